@@ -1,0 +1,40 @@
+"""Exceptions of rapm-cosim. Every domain error subclasses a built-in one."""
+
+from __future__ import annotations
+
+
+class RapmError(Exception):
+    """Base class of all rapm-cosim errors."""
+
+
+class ParameterError(RapmError, ValueError):
+    """A parameter has a value outside what is allowed.
+
+    The message names the field, the value found and what is allowed.
+    """
+
+    def __init__(self, field: str, value: object, allowed: str) -> None:
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field} = {value!r} is invalid: expected {allowed}")
+
+
+class WorkspaceError(RapmError, ValueError):
+    """A pose that a chain cannot reach (outside its annulus of reachable points)."""
+
+    def __init__(self, chain: int, pose: tuple[float, float], reason: str) -> None:
+        self.chain = chain
+        self.pose = pose
+        self.reason = reason
+        super().__init__(
+            f"chain {chain} cannot reach P = ({pose[0]:.6g}, {pose[1]:.6g}) m: {reason}"
+        )
+
+
+class SingularityError(WorkspaceError):
+    """A pose at (or too near) a serial singularity of a chain, sin(q_b - q_a) ~ 0."""
+
+
+class InputError(RapmError, ValueError):
+    """A run-time input (measurement, reference, torque) is not finite or has a bad shape."""

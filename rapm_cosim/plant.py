@@ -1,0 +1,84 @@
+"""The plant: the manipulator's state (P, Pdot) integrated with classical RK4.
+
+State vector (4,): (x, y, vx, vy) [m, m, m/s, m/s]. Inputs held constant over a
+step (zero-order hold): actuator torques tau_a (3,) [N m] and an external force
+f_ext (2,) [N] on the end-effector.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from .dynamics import Manipulator, TaskSpaceState
+from .errors import InputError, ParameterError
+from .parameters import ManipulatorParams
+
+
+class Plant:
+    """The manipulator as a dynamic system with internal state.
+
+    ``step(h, tau_a, f_ext)`` integrates [t, t + h] with ``substeps`` RK4 steps.
+    On a WorkspaceError (the integrator left the workspace) the state is left
+    at the start of the failed step.
+    """
+
+    def __init__(self, params: ManipulatorParams | None = None,
+                 state: Sequence[float] = (0.3, 0.25, 0.0, 0.0), substeps: int = 1) -> None:
+        self.model = Manipulator(params)
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ParameterError("substeps", substeps, "an integer >= 1")
+        self.substeps = substeps
+        self._initial = self._checked_state(state)
+        self.state = self._initial
+        self.model.evaluate(*self.state)  # raises for an unreachable start
+
+    @staticmethod
+    def _checked_state(state: Sequence[float]) -> tuple[float, float, float, float]:
+        if len(state) != 4:
+            raise ParameterError("state", tuple(state), "(x, y, vx, vy), shape (4,)")
+        names = ("x0", "y0", "vx0", "vy0")
+        for n, v in zip(names, state):
+            if not math.isfinite(v):
+                raise ParameterError(n, v, "a finite number")
+        return (float(state[0]), float(state[1]), float(state[2]), float(state[3]))
+
+    def reset(self, state: Sequence[float] | None = None) -> None:
+        """Back to the initial state (or to ``state``)."""
+        if state is not None:
+            self._initial = self._checked_state(state)
+        self.state = self._initial
+
+    def derivative(self, state: Sequence[float], tau_a: Sequence[float],
+                   f_ext: Sequence[float]) -> tuple[float, float, float, float]:
+        """d/dt (x, y, vx, vy) = (vx, vy, Pddot) with Pddot from the forward dynamics (eq. 7)."""
+        x, y, vx, vy = state
+        ax, ay = self.model.forward_dynamics(x, y, vx, vy, tau_a, f_ext)
+        return vx, vy, ax, ay
+
+    def evaluate(self) -> TaskSpaceState:
+        """Kinematics and task-space model at the current state."""
+        return self.model.evaluate(*self.state)
+
+    def step(self, h: float, tau_a: Sequence[float], f_ext: Sequence[float] = (0.0, 0.0)) -> None:
+        """Integrate [t, t + h] with RK4 in ``substeps`` equal steps, inputs held constant."""
+        for name, vals in (("tau_a", tau_a), ("f_ext", f_ext)):
+            for k, v in enumerate(vals):
+                if not math.isfinite(v):
+                    raise InputError(f"{name}[{k}] = {v!r} is not finite")
+        self.state = rk4(self.derivative, self.state, h, self.substeps, tau_a, f_ext)
+
+
+def rk4(f, state, h, substeps, *args):
+    """Classical fourth-order Runge-Kutta over [0, h] in ``substeps`` steps of a
+    time-invariant f(state, *args) -> d state/dt, states as tuples of floats."""
+    dt = h / substeps
+    half = 0.5 * dt
+    s = tuple(state)
+    for _ in range(substeps):
+        k1 = f(s, *args)
+        k2 = f(tuple(a + half * b for a, b in zip(s, k1)), *args)
+        k3 = f(tuple(a + half * b for a, b in zip(s, k2)), *args)
+        k4 = f(tuple(a + dt * b for a, b in zip(s, k3)), *args)
+        s = tuple(a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4))
+    return s
