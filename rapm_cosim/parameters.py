@@ -15,6 +15,7 @@ centre of mass.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, replace
 from typing import Mapping
 
@@ -24,7 +25,7 @@ LINK_NAMES = ("a1", "b1", "a2", "b2", "a3", "b3")
 
 
 def _positive(name: str, value: float) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
         raise ParameterError(name, value, "a positive real number")
     if not math.isfinite(value) or value <= 0.0:
         raise ParameterError(name, value, "a finite number > 0")
@@ -32,7 +33,7 @@ def _positive(name: str, value: float) -> float:
 
 
 def _non_negative(name: str, value: float) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
         raise ParameterError(name, value, "a non-negative real number")
     if not math.isfinite(value) or value < 0.0:
         raise ParameterError(name, value, "a finite number >= 0")
@@ -40,7 +41,7 @@ def _non_negative(name: str, value: float) -> float:
 
 
 def _finite(name: str, value: float) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
         raise ParameterError(name, value, "a finite real number")
     if not math.isfinite(value):
         raise ParameterError(name, value, "a finite real number")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from .disturbance import ForceProfile
 from .dynamics import Manipulator, TaskSpaceState
 from .errors import InputError, ParameterError
 from .parameters import ManipulatorParams
@@ -18,14 +19,17 @@ from .parameters import ManipulatorParams
 class Plant:
     """The manipulator as a dynamic system with internal state.
 
-    ``step(h, tau_a, f_ext)`` integrates [t, t + h] with ``substeps`` RK4 steps.
+    ``step(t, h, tau_a, f_ext)`` integrates [t, t + h] with ``substeps`` RK4 steps,
+    the inputs and the ``disturbance`` force (evaluated at t) held constant.
     On a WorkspaceError (the integrator left the workspace) the state is left
     at the start of the failed step.
     """
 
     def __init__(self, params: ManipulatorParams | None = None,
-                 state: Sequence[float] = (0.3, 0.25, 0.0, 0.0), substeps: int = 1) -> None:
+                 state: Sequence[float] = (0.3, 0.25, 0.0, 0.0), substeps: int = 1,
+                 disturbance: ForceProfile | None = None) -> None:
         self.model = Manipulator(params)
+        self.disturbance = disturbance or ForceProfile()
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ParameterError("substeps", substeps, "an integer >= 1")
         self.substeps = substeps
@@ -60,13 +64,16 @@ class Plant:
         """Kinematics and task-space model at the current state."""
         return self.model.evaluate(*self.state)
 
-    def step(self, h: float, tau_a: Sequence[float], f_ext: Sequence[float] = (0.0, 0.0)) -> None:
-        """Integrate [t, t + h] with RK4 in ``substeps`` equal steps, inputs held constant."""
+    def step(self, t: float, h: float, tau_a: Sequence[float], f_ext: Sequence[float] = (0.0, 0.0)) -> None:
+        """Integrate [t, t + h] with RK4 in ``substeps`` equal steps; tau_a, f_ext and the
+        disturbance force at t are held constant over the step."""
         for name, vals in (("tau_a", tau_a), ("f_ext", f_ext)):
             for k, v in enumerate(vals):
                 if not math.isfinite(v):
                     raise InputError(f"{name}[{k}] = {v!r} is not finite")
-        self.state = rk4(self.derivative, self.state, h, self.substeps, tau_a, f_ext)
+        dx, dy = self.disturbance.force(t)
+        force = (f_ext[0] + dx, f_ext[1] + dy)
+        self.state = rk4(self.derivative, self.state, h, self.substeps, tau_a, force)
 
 
 def rk4(f, state, h, substeps, *args):

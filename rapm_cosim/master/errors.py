@@ -1,0 +1,70 @@
+"""Exceptions and warnings of the co-simulation master."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from rapm_cosim.errors import RapmError
+
+__all__ = ["CosimError", "CosimWarning", "SspError", "SystemValidationError"]
+
+
+class CosimWarning(UserWarning):
+    """A configuration the master accepts but the user should know about.
+
+    Issued with :func:`warnings.warn`: an unconnected input (keeps its start value), a
+    skipped parameter binding (``skip_unknown_parameters=True``), an algebraic loop broken
+    by the order of the components in the system description.
+    """
+
+
+class SspError(RapmError, ValueError):
+    """A system description (.ssd, .ssv, .ssp) that cannot be read.
+
+    The message names the file, the element and what is wrong.
+    """
+
+    def __init__(self, file: str, element: str, reason: str) -> None:
+        self.file = file
+        self.element = element
+        self.reason = reason
+        super().__init__(f"{file}: {element}: {reason}")
+
+
+class SystemValidationError(RapmError, ValueError):
+    """A system whose connections or parameters do not match its FMUs.
+
+    ``problems`` lists every problem found (the check does not stop at the first).
+    """
+
+    def __init__(self, system: str, problems: Sequence[str]) -> None:
+        self.system = system
+        self.problems = list(problems)
+        lines = "\n".join(f"  {i}. {p}" for i, p in enumerate(self.problems, 1))
+        super().__init__(f"system {system!r} has {len(self.problems)} problem(s):\n{lines}")
+
+
+class CosimError(RapmError, RuntimeError):
+    """An FMU failed during a co-simulation run.
+
+    Attributes:
+        component: the component (FMU instance) name.
+        time: the communication point [s] of the failing call (the start time for a failure
+            during initialization).
+        function: the FMI function that failed (e.g. ``fmi2DoStep``).
+        status: ``"discard"``, ``"error"``, ``"fatal"``, or ``"exception"`` (raised in fmpy).
+        message: the FMU's log messages about it (or the exception text).
+    """
+
+    def __init__(
+        self, component: str, time: float, function: str, status: str, message: str
+    ) -> None:
+        self.component = component
+        self.time = time
+        self.function = function
+        self.status = status
+        self.message = message
+        super().__init__(
+            f"component {component!r} failed at t = {time!r} s: {function} returned "
+            f"{status}: {message}"
+        )

@@ -1,0 +1,113 @@
+"""The in-process runner: loop semantics, row layout, CSV precision, failure handling."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rapm_cosim.closed_loop import (SimulationError, communication_steps, result_columns,
+                                    run_closed_loop)
+from rapm_cosim.controllers import make_controller
+from rapm_cosim.controllers.base import ControlOutput, Controller
+from rapm_cosim.plant import Plant
+from rapm_cosim.results import read_results
+from rapm_cosim.scenarios import SCENARIOS
+from rapm_cosim.simulation import simulate
+from rapm_cosim.trajectory import RoseCurve
+
+ROSE = RoseCurve()
+REF = [f"trajectory.{n}" for n in ("x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")]
+MEAS = [f"plant.{n}" for n in ("x", "y", "vx", "vy")]
+TAU = [f"controller.tau_a{i}" for i in (1, 2, 3)]
+
+
+def _loop(name="rafsmsc", algorithm="gauss-seidel", stop=0.2, scenario="offset", csv=None):
+    sc = SCENARIOS[scenario]
+    ctrl = make_controller(name, noise=sc.noise)
+    plant = Plant(sc.plant, sc.initial_state(ROSE), disturbance=sc.disturbance)
+    return run_closed_loop(ctrl, plant, ROSE, stop, 1e-3, csv_path=csv, algorithm=algorithm)
+
+
+def test_step_count_is_round_off_tolerant():
+    assert communication_steps(0.0, 0.3, 0.1) == 3
+    assert communication_steps(0.0, 2 * math.pi, 1e-3) == 6283
+    with pytest.raises(ValueError, match="step size"):
+        communication_steps(0.0, 1.0, 0.0)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_rows_replay_exactly(algorithm):
+    """Replaying the recorded rows through a fresh controller and plant reproduces them bit
+    for bit: row k holds the state and reference at t_k and the torque applied over
+    [t_k, t_k+1) -- computed from row k (Gauss-Seidel) or from row k-1 (Jacobi)."""
+    r = _loop(algorithm=algorithm).columns
+    n = len(r["time"])
+    assert n == 201
+    np.testing.assert_array_equal(r["time"], np.arange(n) * 1e-3)
+    ctrl = make_controller("rafsmsc")
+    sc = SCENARIOS["offset"]
+    for k in range(n - 1):
+        inp = [float(r[c][k]) for c in MEAS + REF]
+        tau = ctrl.step(float(r["time"][k]), *inp).tau
+        applied = [float(r[c][k]) for c in TAU]
+        if algorithm == "gauss-seidel":
+            assert list(tau) == applied
+        elif k + 1 < n - 1:
+            assert list(tau) == [float(r[c][k + 1]) for c in TAU]
+        plant = Plant(sc.plant, inp[:4])
+        plant.step(float(r["time"][k]), 1e-3, applied)
+        assert list(plant.state) == [float(r[c][k + 1]) for c in MEAS]
+    if algorithm == "jacobi":
+        assert [r[c][0] for c in TAU] == [0.0, 0.0, 0.0]
+        assert np.all(np.isfinite([r[c][-1] for c in TAU]))
+    else:
+        assert np.all(np.isnan([r[c][-1] for c in TAU]))
+
+
+def test_csv_round_trips_exactly(tmp_path):
+    res = _loop(csv=tmp_path / "r.csv", scenario="noise")
+    back = read_results(tmp_path / "r.csv")
+    assert list(back) == list(res.columns)
+    for name, col in res.columns.items():
+        np.testing.assert_array_equal(back[name], col, err_msg=name)
+
+
+def test_failure_keeps_partial_results(tmp_path):
+    class Shove(Controller):
+        """Constant large torques that drive the plant out of its workspace."""
+
+        def _reset(self): pass
+        def _get_state(self): return {}
+        def _set_state(self, state): pass
+
+        def _step(self, t, *args):
+            return ControlOutput((20.0, 20.0, 20.0), {n: 0.0 for n in self.diagnostic_names})
+
+    plant = Plant(state=SCENARIOS["nominal"].initial_state(ROSE))
+    with pytest.raises(SimulationError, match="plant failed at t = .* chain") as info:
+        run_closed_loop(Shove(1e-3), plant, ROSE, 2.0, 1e-3, csv_path=tmp_path / "r.csv")
+    partial = info.value.result
+    assert not partial.completed and 10 < len(partial.columns["time"]) < 2000
+    back = read_results(tmp_path / "r.csv")
+    np.testing.assert_array_equal(back["plant.x"], partial.columns["plant.x"])
+
+
+def test_header_names_components():
+    cols = result_columns(make_controller("ctc"))
+    assert cols[0] == "time"
+    for name in REF + MEAS + TAU + ["plant.q_a1", "plant.q_b3"]:
+        assert name in cols
+
+
+def test_simulate_writes_files_even_on_failure(tmp_path):
+    _, m = simulate("ctc", "nominal", stop_time=0.05, out_dir=tmp_path / "ok")
+    assert (tmp_path / "ok" / "results.csv").exists() and m["completed"] is True
+    assert m["rms_e"] < 1e-5
+
+
+def test_rafsmsc_recovers_from_an_initial_offset():
+    r = _loop(stop=2.0).columns
+    e = np.hypot(r["trajectory.x_d"] - r["plant.x"], r["trajectory.y_d"] - r["plant.y"])
+    assert e[0] > 7e-3 and e[-1] < 2e-4

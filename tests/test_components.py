@@ -1,0 +1,119 @@
+"""The FMU components driven directly (no pythonfmu): same loop as the in-process runner."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rapm_cosim.closed_loop import run_closed_loop
+from rapm_cosim.components import CtcComponent, PlantComponent, RafsmscComponent, TrajectoryComponent
+from rapm_cosim.controllers import make_controller
+from rapm_cosim.errors import ParameterError, WorkspaceError
+from rapm_cosim.fmi_interface import INTERFACES
+from rapm_cosim.plant import Plant
+from rapm_cosim.scenarios import SCENARIOS
+from rapm_cosim.trajectory import RoseCurve
+
+CONTROLLER_INPUTS = ("x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
+
+
+def _components(ctrl_cls, scenario):
+    sc = SCENARIOS[scenario]
+    traj, ctrl, plant = TrajectoryComponent(), ctrl_cls(), PlantComponent()
+    for k, v in sc.plant_parameters(RoseCurve()).items():
+        plant.set(k, v)
+    for k, v in sc.controller_parameters().items():
+        ctrl.set(k, v)
+    for c in (traj, ctrl, plant):
+        c.enter_initialization_mode(0.0)
+        c.exit_initialization_mode()
+    return traj, ctrl, plant
+
+
+def _gauss_seidel(traj, ctrl, plant, n, h=1e-3, k0=0):
+    xs = []
+    for k in range(k0, k0 + n):
+        t = k * h
+        for name in CONTROLLER_INPUTS:
+            ctrl.set(name, (plant if name in ("x", "y", "vx", "vy") else traj).get(name))
+        ctrl.step(t, h)
+        for i in (1, 2, 3):
+            plant.set(f"tau_a{i}", ctrl.get(f"tau_a{i}"))
+        plant.step(t, h)
+        traj.step(t, h)
+        xs.append((plant.get("x"), plant.get("y"), ctrl.get("tau_a1")))
+    return xs
+
+
+@pytest.mark.parametrize("ctrl_cls,name", [(CtcComponent, "ctc"), (RafsmscComponent, "rafsmsc")])
+@pytest.mark.parametrize("scenario", ["uncertain", "disturbance", "noise"])
+def test_components_reproduce_the_in_process_loop_bit_for_bit(ctrl_cls, name, scenario):
+    n = 300
+    comps = _components(ctrl_cls, scenario)
+    xs = _gauss_seidel(*comps, n)
+    sc = SCENARIOS[scenario]
+    path = RoseCurve()
+    ref = run_closed_loop(make_controller(name, noise=sc.noise), Plant(sc.plant, sc.initial_state(path),
+                          disturbance=sc.disturbance), path, n * 1e-3, 1e-3).columns
+    np.testing.assert_array_equal([x for x, _, _ in xs], ref["plant.x"][1:])
+    np.testing.assert_array_equal([y for _, y, _ in xs], ref["plant.y"][1:])
+    np.testing.assert_array_equal([t for _, _, t in xs], ref["controller.tau_a1"][:-1])
+
+
+@pytest.mark.parametrize("ctrl_cls", [CtcComponent, RafsmscComponent])
+def test_component_state_restores_exactly(ctrl_cls):
+    comps = _components(ctrl_cls, "noise")
+    _gauss_seidel(*comps, 200)
+    saved = [json.loads(json.dumps(c.get_state())) for c in comps]
+    after = _gauss_seidel(*comps, 200, k0=200)
+    for c, s in zip(comps, saved):
+        c.set_state(s)
+    assert _gauss_seidel(*comps, 200, k0=200) == after
+
+
+def test_initial_outputs_follow_parameters_set_in_initialization_mode():
+    plant = PlantComponent()
+    plant.enter_initialization_mode(0.0)
+    assert plant.get("x") == 0.3
+    plant.set("x0", 0.31)
+    assert plant.get("x") == 0.31
+    plant.exit_initialization_mode()
+    traj = TrajectoryComponent()
+    traj.enter_initialization_mode(1.0)
+    assert traj.get("x_d") == RoseCurve().evaluate(1.0).x
+
+
+def test_plant_failures_are_domain_errors():
+    plant = PlantComponent()
+    plant.enter_initialization_mode()
+    plant.exit_initialization_mode()
+    plant.set("tau_a1", float("nan"))
+    with pytest.raises(ValueError, match="tau_a"):
+        plant.step(0.0, 1e-3)
+    plant.set("tau_a1", 50.0)
+    with pytest.raises(WorkspaceError):
+        for k in range(2000):
+            plant.step(k * 1e-3, 1e-3)
+
+
+def test_controller_rejects_a_communication_step_other_than_h():
+    ctrl = CtcComponent()
+    ctrl.enter_initialization_mode()
+    ctrl.exit_initialization_mode()
+    for n, v in zip(CONTROLLER_INPUTS, (0.3, 0.25, 0.2, 0.0, 0.3, 0.25, 0.2, 0.0, 0.0, 0.5)):
+        ctrl.set(n, v)
+    with pytest.raises(ParameterError, match="sample period"):
+        ctrl.step(0.0, 2e-3)
+
+
+def test_interfaces_have_units_and_unique_names():
+    for iface in INTERFACES.values():
+        names = [v.name for v in iface.variables]
+        assert len(names) == len(set(names)), iface.model_name
+        for v in iface.variables:
+            assert v.description, (iface.model_name, v.name)
+            if v.type == "Real" and v.causality != "parameter":
+                assert v.unit, (iface.model_name, v.name)
+        assert set(iface.dependencies) == set(iface.names("output"))
