@@ -93,8 +93,9 @@ class Component:
         self.values = dict(state["values"])
         self.start_time = state["start_time"]
         self._dirty = True
-        self._ensure_built()
+        self._ensure_built()  # rebuilding may overwrite outputs: restore them after
         self._set_internal(state["internal"])
+        self.values = dict(state["values"])
 
     def _get_internal(self) -> Any:
         return None

@@ -179,9 +179,10 @@ _DIAG_UNITS = {"e_x": ("m", "tracking error x_d - x"), "e_y": ("m", "tracking er
                "tau_ex": ("N", "task-space force command, x"), "tau_ey": ("N", "task-space force command, y"),
                "s_x": ("m/s", "sliding variable s, x"), "s_y": ("m/s", "sliding variable s, y"),
                "sdot_x": ("m/s2", "estimate of ds/dt, x"), "sdot_y": ("m/s2", "estimate of ds/dt, y"),
-               "eps_x": ("N", "sliding term eps theta(s) (fuzzy eps output), x"),
-               "eps_y": ("N", "sliding term eps theta(s) (fuzzy eps output), y"),
-               "k_x": ("N", "sliding term K s (fuzzy K output), x"), "k_y": ("N", "sliding term K s (fuzzy K output), y")}
+               "eps_term_x": ("N", "sliding term eps theta(s) (fuzzy eps output), x"),
+               "eps_term_y": ("N", "sliding term eps theta(s) (fuzzy eps output), y"),
+               "k_term_x": ("N", "sliding term K s (fuzzy K output), x"),
+               "k_term_y": ("N", "sliding term K s (fuzzy K output), y")}
 
 
 def _controller_interface(law: str) -> FmuInterface:

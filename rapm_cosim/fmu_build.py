@@ -147,7 +147,8 @@ def build_fmu(
             ``UnitDefinitions``.
         exclude: extra glob patterns left out of the bundled project files.
         validate: run ``fmpy.validation.validate_fmu`` on the result and raise
-            :class:`FmuBuildError` listing every problem.
+            :class:`FmuBuildError` listing every problem (the FMU is then deleted, as it is
+            when post-processing fails).
 
     Returns:
         The path of the built ``.fmu``.
@@ -181,15 +182,19 @@ def build_fmu(
             sys.path[:] = saved_path
             _forget_modules(set(sys.modules) - modules_before, (slave_script.parent, Path(stage)))
     fmu = Path(fmu)
-    patch_model_description(
-        fmu, dependencies=dependencies, default_experiment=default_experiment, units=units
-    )
-    if validate:
-        from fmpy.validation import validate_fmu  # noqa: PLC0415
+    try:
+        patch_model_description(
+            fmu, dependencies=dependencies, default_experiment=default_experiment, units=units
+        )
+        if validate:
+            from fmpy.validation import validate_fmu  # noqa: PLC0415
 
-        problems = validate_fmu(str(fmu))
-        if problems:
-            raise FmuBuildError(fmu, problems)
+            problems = validate_fmu(str(fmu))
+            if problems:
+                raise FmuBuildError(fmu, problems)
+    except BaseException:
+        fmu.unlink(missing_ok=True)  # no half-finished FMU is left behind
+        raise
     return fmu
 
 

@@ -33,10 +33,10 @@ Three evaluators of the same system:
   whole arrays, with the centroid of ``skfuzzy.defuzzify.centroid`` on the same
   upsampled universe that ``ControlSystemSimulation`` uses. It equals
   ``compute()`` to about 1e-16 (tested to 1e-9) and builds a 129 x 129 surface
-  in about 1.5 s instead of about 2 minutes.
+  in about 1 s instead of about 2.5 minutes.
 - :class:`FuzzySurface`: the control surface precomputed on a grid whose nodes
   include every input membership peak, interpolated bilinearly in plain scalar
-  Python (about 1 us per call). The 129 x 129 table ships with the package
+  Python (under 1 us per call). The 129 x 129 table ships with the package
   (``rapm_cosim/data/fuzzy_surface_129.npz``) with a fingerprint of the fuzzy
   system it was built from; loading checks the fingerprint, so a table left
   stale by a change of rules or membership functions is refused. Regenerate
@@ -44,7 +44,7 @@ Three evaluators of the same system:
 
 Why ship the table although the vectorised builder is fast: loading it takes a
 few ms and imports neither scikit-fuzzy nor networkx (0.3-0.6 s of imports),
-which matters for every FMU instantiation; building costs about 1.5 s plus those
+which matters for every FMU instantiation; building costs about 1 s plus those
 imports.
 
 :class:`FuzzyGains` turns the normalised surface into the two signed terms in
@@ -368,8 +368,8 @@ def build_tables(grid_size: int = DEFAULT_GRID_SIZE, method: str = "vectorised",
                  ) -> tuple[np.ndarray, np.ndarray]:
     """(eps_table, k_table), shape (n, n), ``table[i, j]`` at s = axis[i], sdot = axis[j].
 
-    ``method`` "vectorised" (:func:`vectorised_inference`, about 1.5 s for 129 x 129)
-    or "simulation" (``ControlSystemSimulation.compute()`` at every node, about 2
+    ``method`` "vectorised" (:func:`vectorised_inference`, about 1 s for 129 x 129)
+    or "simulation" (``ControlSystemSimulation.compute()`` at every node, about 2.5
     minutes for 129 x 129; ``progress(done_rows, n)`` is called after each row).
     """
     axis = grid_axis(grid_size)
@@ -483,7 +483,7 @@ class FuzzySurface:
 
     @classmethod
     def default(cls, grid_size: int = DEFAULT_GRID_SIZE) -> FuzzySurface:
-        """The table shipped in ``rapm_cosim/data`` (loaded once per process, fingerprint checked)."""
+        """The shipped table (rapm_cosim/data), loaded once per process, fingerprint checked."""
         return _shipped_surface(_grid_size(grid_size))
 
     def save(self, path: str | Path, meta: dict[str, object] | None = None) -> None:
@@ -517,7 +517,7 @@ class FuzzySurface:
     def evaluate(self, s_n: float, sdot_n: float) -> tuple[float, float]:
         """(eps_n, k_n) at normalised inputs, each clipped to [-1, 1]; bilinear interpolation.
 
-        Scalar Python (no numpy), about 1 us. NaN input raises InputError.
+        Scalar Python (no numpy), about 0.6 us. NaN input raises InputError.
         """
         if not -1.0 <= s_n <= 1.0:
             s_n = _clip_unit(s_n, "s_n")
@@ -602,8 +602,18 @@ class FuzzyGains:
     negative big to move the representative point of the system closer the
     sliding line." (Tables 2 and 3 with output terms down to NB only make sense
     for signed contributions: a gain K or eps must be positive for (22) to hold.)
-    Their sum is non-decreasing in s at every sdot (a fuzzy PD on the sliding
-    variable); eps_term alone is not (see tests/test_fuzzy.py).
+    In normalised units their sum is non-decreasing in s at every sdot (a fuzzy
+    PD on the sliding variable) and 0 at s = sdot = 0; eps_term alone is not
+    monotone in s, k_term is. Two consequences of Tables 2 and 3 as printed for
+    the scaled terms (measured, see tests/test_fuzzy.py):
+
+    - at s = sdot = 0 the rules give eps PS and K NS, i.e. eps_n = 1/3 and
+      k_n = -1/3, so eps_term + k_term = (eps_scale - k_scale) / 3 there: zero
+      only if eps_scale == k_scale (-5 N with the placeholder defaults);
+    - eps_term + k_term stays non-decreasing in s only while
+      eps_scale / k_scale <= about 2.1;
+    - in sdot the sum is not monotone: it dips by up to 0.009 (normalised) for
+      sdot_n in [0, 0.75].
 
     Stateless (no memory): one object serves both axes, call it once per axis
     with that axis's s_j and sdot_j. ``surface`` defaults to the shipped table.
@@ -638,7 +648,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m rapm_cosim.fuzzy --regenerate | --check`` (see --help)."""
     parser = argparse.ArgumentParser(
         prog="python -m rapm_cosim.fuzzy",
-        description="Build or check the precomputed control surface of the section IV fuzzy system.")
+        description="Build or check the precomputed control surface of the section IV "
+                    "fuzzy system.")
     action = parser.add_mutually_exclusive_group(required=True)
     action.add_argument("--regenerate", action="store_true",
                         help="compute the table and write it (default: the shipped data file)")
@@ -647,8 +658,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "vectorised build")
     parser.add_argument("--grid-size", type=int, default=DEFAULT_GRID_SIZE)
     parser.add_argument("--method", choices=("vectorised", "simulation"), default="vectorised",
-                        help="vectorised: ~1.5 s; simulation: ControlSystemSimulation.compute() "
-                             "at every node, ~2 min for 129 x 129 (same values to ~1e-16)")
+                        help="vectorised: ~1 s; simulation: ControlSystemSimulation.compute() "
+                             "at every node, ~2.5 min for 129 x 129 (same values to ~1e-16)")
     parser.add_argument("--output", type=Path, default=None, help="path of the .npz")
     args = parser.parse_args(argv)
     path = args.output or shipped_surface_path(args.grid_size)

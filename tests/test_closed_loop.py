@@ -83,7 +83,7 @@ def test_failure_keeps_partial_results(tmp_path):
         def _set_state(self, state): pass
 
         def _step(self, t, *args):
-            return ControlOutput((20.0, 20.0, 20.0), {n: 0.0 for n in self.diagnostic_names})
+            return ControlOutput((5.0, 0.0, 0.0), {n: 0.0 for n in self.diagnostic_names})
 
     plant = Plant(state=SCENARIOS["nominal"].initial_state(ROSE))
     with pytest.raises(SimulationError, match="plant failed at t = .* chain") as info:

@@ -49,7 +49,10 @@ def _gauss_seidel(traj, ctrl, plant, n, h=1e-3, k0=0):
 
 @pytest.mark.parametrize("ctrl_cls,name", [(CtcComponent, "ctc"), (RafsmscComponent, "rafsmsc")])
 @pytest.mark.parametrize("scenario", ["uncertain", "disturbance", "noise"])
-def test_components_reproduce_the_in_process_loop_bit_for_bit(ctrl_cls, name, scenario):
+def test_components_reproduce_the_in_process_loop(ctrl_cls, name, scenario):
+    # Not bit for bit: the trajectory component evaluates the reference at t_k + h
+    # (what doStep(t_k, h) gives it), the runner at (k + 1) h; the two times differ in
+    # the last bit now and then, which moves the states by ~1e-15 m.
     n = 300
     comps = _components(ctrl_cls, scenario)
     xs = _gauss_seidel(*comps, n)
@@ -57,9 +60,9 @@ def test_components_reproduce_the_in_process_loop_bit_for_bit(ctrl_cls, name, sc
     path = RoseCurve()
     ref = run_closed_loop(make_controller(name, noise=sc.noise), Plant(sc.plant, sc.initial_state(path),
                           disturbance=sc.disturbance), path, n * 1e-3, 1e-3).columns
-    np.testing.assert_array_equal([x for x, _, _ in xs], ref["plant.x"][1:])
-    np.testing.assert_array_equal([y for _, y, _ in xs], ref["plant.y"][1:])
-    np.testing.assert_array_equal([t for _, _, t in xs], ref["controller.tau_a1"][:-1])
+    np.testing.assert_allclose([x for x, _, _ in xs], ref["plant.x"][1:], rtol=0, atol=1e-13)
+    np.testing.assert_allclose([y for _, y, _ in xs], ref["plant.y"][1:], rtol=0, atol=1e-13)
+    np.testing.assert_allclose([t for _, _, t in xs], ref["controller.tau_a1"][:-1], rtol=1e-9, atol=1e-11)
 
 
 @pytest.mark.parametrize("ctrl_cls", [CtcComponent, RafsmscComponent])

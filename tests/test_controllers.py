@@ -131,8 +131,8 @@ def test_ablation_switches():
     out = const.step(0.0, *inputs[0][1])
     g = const.gains
     s = out.diagnostics["s_x"]
-    assert out.diagnostics["eps_x"] == pytest.approx(g.eps[0] * s / (abs(s) + g.delta[0]), rel=1e-15)
-    assert out.diagnostics["k_x"] == pytest.approx(g.k[0] * s, rel=1e-15)
+    assert out.diagnostics["eps_term_x"] == pytest.approx(g.eps[0] * s / (abs(s) + g.delta[0]), rel=1e-15)
+    assert out.diagnostics["k_term_x"] == pytest.approx(g.k[0] * s, rel=1e-15)
     assert const.fuzzy is None and make_controller("rafsmsc").fuzzy is not None
 
 

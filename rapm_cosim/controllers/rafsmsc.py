@@ -59,7 +59,7 @@ class RafsmscGains:
     A: tuple[float, float] = (50.0, 50.0)
     delta: tuple[float, float] = (0.5, 0.5)
     rho: float = 5.0
-    delta_r: float = 1.0
+    delta_r: float = 10.0
     gamma: float | tuple[float, ...] = 0.5
     theta_bounds: tuple[float, float] = (0.2, 5.0)
     tau_max: float = 10.0
@@ -68,7 +68,8 @@ class RafsmscGains:
     adapt: bool = True
     eps: tuple[float, float] = (2.0, 2.0)
     k: tuple[float, float] = (20.0, 20.0)
-    fuzzy_scaling: FuzzyScaling = field(default_factory=FuzzyScaling)
+    fuzzy_scaling: FuzzyScaling = field(default_factory=lambda: FuzzyScaling(
+        s_scale=0.01, sdot_scale=10.0, eps_scale=5.0, k_scale=5.0))
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -104,7 +105,7 @@ class RafsmscController(Controller):
     """
 
     diagnostic_names = Controller.diagnostic_names + (
-        "s_x", "s_y", "sdot_x", "sdot_y", "eps_x", "eps_y", "k_x", "k_y", "tau_ex", "tau_ey")
+        "s_x", "s_y", "sdot_x", "sdot_y", "eps_term_x", "eps_term_y", "k_term_x", "k_term_y", "tau_ex", "tau_ey")
 
     def __init__(self, gains: RafsmscGains | None = None, nominal: ManipulatorParams | None = None,
                  h: float = 1e-3, noise: NoiseSpec | None = None) -> None:
@@ -195,6 +196,6 @@ class RafsmscController(Controller):
                               for p, gm, v, l_, u in zip(th, g.gamma, yts, lo, hi)]
         self.s_prev = [sx, sy]
         self.started = True
-        diag.update(s_x=sx, s_y=sy, sdot_x=self.sdot[0], sdot_y=self.sdot[1], eps_x=eps_x,
-                    eps_y=eps_y, k_x=k_x, k_y=k_y, tau_ex=tex, tau_ey=tey)
+        diag.update(s_x=sx, s_y=sy, sdot_x=self.sdot[0], sdot_y=self.sdot[1], eps_term_x=eps_x,
+                    eps_term_y=eps_y, k_term_x=k_x, k_term_y=k_y, tau_ex=tex, tau_ey=tey)
         return ControlOutput(tau, diag)

@@ -54,6 +54,8 @@ class CosimError(RapmError, RuntimeError):
         function: the FMI function that failed (e.g. ``fmi2DoStep``).
         status: ``"discard"``, ``"error"``, ``"fatal"``, or ``"exception"`` (raised in fmpy).
         message: the FMU's log messages about it (or the exception text).
+        result: the :class:`~rapm_cosim.master.results.CosimResult` of the rows recorded
+            before the failure (set by the master), or None.
     """
 
     def __init__(
@@ -64,6 +66,7 @@ class CosimError(RapmError, RuntimeError):
         self.function = function
         self.status = status
         self.message = message
+        self.result: object | None = None
         super().__init__(
             f"component {component!r} failed at t = {time!r} s: {function} returned "
             f"{status}: {message}"

@@ -34,7 +34,9 @@ from __future__ import annotations
 
 import dataclasses
 import posixpath
+import re
 import shutil
+import tempfile
 import urllib.parse
 import urllib.request
 import xml.etree.ElementTree as ET
@@ -596,20 +598,26 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
     """A path on disk to ``component``'s FMU.
 
     A source in a ``.ssd`` (or a ``file:`` URI) is resolved relative to the ``.ssd``; a
-    source inside an ``.ssp`` is extracted into ``dest_dir`` (as ``<component>.fmu``).
+    source inside an ``.ssp`` is extracted into a new directory under ``dest_dir`` (keeping
+    its file name, which the FMU swap messages show).
     Raises :class:`SspError` if the FMU cannot be found.
     """
     comp = system.component(component)
     origin = system.origin
     if system.archive_dir is not None and origin is not None and not _is_uri(comp.source):
         member = _archive_member(comp.source, system.archive_dir)
-        target = Path(dest_dir) / f"{component}.fmu"
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", component)
+        target = Path(tempfile.mkdtemp(prefix=f"ssp_{safe}_", dir=dest_dir)) / posixpath.basename(
+            member
+        )
         try:
             with zipfile.ZipFile(origin) as zf, zf.open(member) as src, target.open("wb") as dst:
                 shutil.copyfileobj(src, dst)
         except KeyError:
             raise SspError(
-                f"{origin}!/{member}", f'<ssd:Component name="{component}">', "FMU not in the archive"
+                f"{origin}!/{member}",
+                f'<ssd:Component name="{component}">',
+                "FMU not in the archive",
             ) from None
         return target
     base = origin.parent if origin is not None else Path.cwd()
