@@ -4,8 +4,10 @@ The same three trivial pythonfmu FMUs (the test fixtures ``FxSource``, ``FxGain`
 ``FxIntegrator``, wired as reference -> controller <- plant, controller -> plant) run for
 the same number of steps by
 
-(a) the master (``rapm_cosim.master.run``, Gauss-Seidel, results streamed to a CSV and
-    also without a CSV),
+(a) the master (``rapm_cosim.master.run``, Gauss-Seidel), with and without streaming the
+    results to a CSV; "stepping loop only" is timed between progress callbacks (setup,
+    instantiation and initialization excluded, as for the bare loop), "whole run" includes
+    them,
 (b) a bare loop of fmpy calls in the same order: per FMU ``setReal`` (inputs, as a list),
     ``doStep``, ``getReal``/``getInteger`` (all its outputs, as lists),
 (c) libcosim (libcosimpy, the same FMUs in a written ``.ssp``, fixed step, no observer),
@@ -128,7 +130,7 @@ def bench_bare(fmus: dict[str, Path], n_steps: int, step: float) -> float:
     return elapsed
 
 
-def bench_master_loop_only(sysd, n_steps: int, step: float) -> float:
+def bench_master_loop_only(sysd, n_steps: int, step: float, csv: Path | None) -> float:
     """The master's stepping loop alone (instantiation and initialization excluded)."""
     from rapm_cosim.master import RunOptions, run
 
@@ -138,7 +140,7 @@ def bench_master_loop_only(sysd, n_steps: int, step: float) -> float:
         marks.append(time.perf_counter())
 
     opts = RunOptions(step_size=step, stop_time=n_steps * step, report_every=n_steps // 10)
-    run(sysd, opts, progress=progress)
+    run(sysd, opts, progress=progress, csv_path=csv)
     # from the first progress report (10 % of the steps done) to the last
     return (marks[-1] - marks[0]) * 10 / 9
 
@@ -177,11 +179,14 @@ def main(argv: list[str] | None = None) -> int:
         ssp = write_ssp(sysd, fmus, tmp_path / "bench.ssp")
         csv = tmp_path / "results.csv"
         times: dict[str, list[float]] = {
-            k: [] for k in ("bare", "master_loop", "master_csv", "master_nocsv", "libcosim")
+            k: []
+            for k in ("bare", "master_loop", "master_loop_csv", "master_csv", "master_nocsv",
+                      "libcosim")
         }
         for _ in range(args.repeat):
             times["bare"].append(bench_bare(fmus, n, step))
-            times["master_loop"].append(bench_master_loop_only(sysd, n, step))
+            times["master_loop"].append(bench_master_loop_only(sysd, n, step, None))
+            times["master_loop_csv"].append(bench_master_loop_only(sysd, n, step, csv))
             times["master_csv"].append(bench_master(sysd, n, step, csv))
             times["master_nocsv"].append(bench_master(sysd, n, step, None))
             times["libcosim"].append(bench_libcosim(ssp, n, step))
@@ -190,10 +195,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python {sys.version.split()[0]}")
     print(f"  bare fmpy loop (set, doStep, get per FMU)     {us['bare']:8.2f} us/step")
     print(f"  master, stepping loop only (CSV off)          {us['master_loop']:8.2f} us/step")
+    print(f"  master, stepping loop only (CSV on)           {us['master_loop_csv']:8.2f} us/step")
     print(f"  master, whole run incl. setup, CSV on         {us['master_csv']:8.2f} us/step")
     print(f"  master, whole run incl. setup, CSV off        {us['master_nocsv']:8.2f} us/step")
     print(f"  libcosim (fixed step, no observer)            {us['libcosim']:8.2f} us/step")
     print(f"  ratio master loop / bare loop                 {us['master_loop'] / us['bare']:8.3f}")
+    print(f"  ratio master loop with CSV / bare loop        "
+          f"{us['master_loop_csv'] / us['bare']:8.3f}")
     print(f"  ratio master run with CSV / bare loop         {us['master_csv'] / us['bare']:8.3f}")
     return 0
 

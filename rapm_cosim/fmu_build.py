@@ -28,8 +28,10 @@ commit tagged 0.7.0, and checked on FMUs built here):
   script's directory in ``sys.path``) and instantiates the class to read every variable's
   start value; it leaves both the module in ``sys.modules`` and the directory in
   ``sys.path``. :func:`build_fmu` undoes both, so that an FMU run later in the same process
-  imports its bundled copy. Building takes about 10 ms in-process (about 0.1 s through the
-  ``pythonfmu build`` command, interpreter start-up included).
+  imports its bundled copy. Measured here on the trivial test slaves: pythonfmu's build
+  takes about 8 ms in-process (0.1 s through the ``pythonfmu build`` command, interpreter
+  start-up included); :func:`build_fmu` with the post-processing and fmpy's validation
+  about 25 ms per FMU, plus about 0.2 s once per process to import fmpy.
 * **ModelStructure.** pythonfmu lists every output under ``Outputs`` without a
   ``dependencies`` attribute (FMI 2.0: depends on every input) and writes no
   ``InitialUnknowns``; fmpy's validation then reports that the initial unknowns (outputs

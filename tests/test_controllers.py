@@ -180,3 +180,17 @@ def test_flat_defaults_cover_every_gain():
     assert default_gain_parameters("rafsmsc-const")["fuzzy"] is False
     assert default_gain_parameters("ctc") == {"kp_x": 900.0, "kp_y": 900.0, "kd_x": 150.0, "kd_y": 150.0,
                                               "tau_max": 10.0}
+
+
+def test_constant_ablation_has_the_fuzzy_small_signal_gain():
+    # The constant eps, K of the 'rafsmsc-const' ablation are chosen so that
+    # eps theta(s) + K s has the same slope at s = 0 as the fuzzy terms with the
+    # default scaling: the ablation then isolates the fuzzy system's nonlinearity.
+    from rapm_cosim.fuzzy import FuzzyGains
+
+    g = RafsmscGains()
+    fz = FuzzyGains(g.fuzzy_scaling)
+    ds = 1e-4
+    slope = (sum(fz.evaluate(ds, 0.0)) - sum(fz.evaluate(-ds, 0.0))) / (2 * ds)
+    assert g.eps[0] / g.delta[0] + g.k[0] == pytest.approx(slope, rel=0.05)
+    assert sum(fz.evaluate(0.0, 0.0)) == pytest.approx(0.0, abs=1e-12)  # eps_scale == k_scale

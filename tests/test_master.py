@@ -429,7 +429,7 @@ def test_csv_round_trips_to_full_precision_with_the_documented_layout(
     assert len(lines) == n + 2
     rows = [line.split(",") for line in lines[1:]]
     assert [float(r[0]) for r in rows] == [k * h for k in range(n + 1)]  # t_k = t0 + k h
-    assert [r[2] for r in rows] == [str(k) for k in range(n + 1)]  # integers as integers
+    assert [r[2] for r in rows] == [repr(float(k)) for k in range(n + 1)]  # Integer count
     assert rows[-1][3] == ""  # no feedthrough value at the stop time (Gauss-Seidel)
     assert all(r[3] for r in rows[:-1])
     time, columns = read_csv(csv)
@@ -709,3 +709,83 @@ def test_written_ssp_runs_in_libcosim_like_our_jacobi(ssp_file: Path) -> None:
     assert [t / 1e9 for t in times] == list(ours.time[:n])
     assert_same(np.array(x), list(ours["plant.x"][:n]))
     assert_same(np.array(y), list(ours["controller.y"][:n]))
+
+
+@pytest.mark.slow
+def test_written_ssd_with_relative_sources_runs(fmus: dict[str, Path]) -> None:
+    system = SystemDescription(
+        name="loop",
+        components=(Component("trajectory", fmus["source"].name),
+                    Component("controller", fmus["gain"].name),
+                    Component("plant", fmus["integrator"].name)),
+        connections=loop_system(fmus).connections,
+        default_experiment=DefaultExperiment(0.0, 1.0, 0.25),
+    )
+    ssd = write_ssd(system, fmus["source"].parent / "loop.ssd")  # next to the FMUs
+    result = run(ssd, RunOptions(parameters={"controller.k2": -1.0}))
+    exp = expected_loop(0.0, 0.25, 4, offset=0.0, slope=1.0, k1=1.0, k2=-1.0, x0=0.0,
+                        jacobi=False)
+    assert_same(result["plant.x"], exp["plant.x"])
+
+
+def test_archive_errors_name_the_archive(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(bad, "w") as zf:
+        zf.writestr("Other.ssd", "<x/>")
+    with pytest.raises(SspError, match=r"bad.ssp: SystemStructure.ssd: not in the archive "
+                                       r"\(.ssd files: Other.ssd\)"):
+        read_ssp(bad)
+    not_zip = tmp_path / "plain.ssp"
+    not_zip.write_text("hello")
+    with pytest.raises(SspError, match="plain.ssp: archive: is not a readable zip file"):
+        read_system(not_zip)
+
+
+def test_missing_fmus_are_reported_with_the_other_problems(tmp_path: Path) -> None:
+    system = SystemDescription(
+        name="ghosts",
+        components=(Component("a", "nowhere/A.fmu"), Component("b", "B.fmu")),
+        connections=(Connection("a", "y", "c", "u"),),
+    )
+    ssd = write_ssd(system, tmp_path / "ghosts.ssd")
+    with pytest.raises(SystemValidationError) as info:
+        check_system(ssd, RunOptions(step_size=0.1, stop_time=0.35))
+    text = "\n".join(info.value.problems)
+    assert "A.fmu does not exist" in text and "B.fmu does not exist" in text
+    assert "no component 'c'" in text
+    assert "[0.0, 0.35] s is not a whole number of steps of 0.1 s" in text
+    assert len(info.value.problems) == 4
+
+
+@pytest.mark.slow
+def test_pythonfmu_default_state_holds_the_registered_variables(fmus: dict[str, Path]) -> None:
+    """What --handle-state gives: get/set FMU state of the registered variables."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmus["source"]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(str(fmus["source"]))
+    try:
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="s")
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        for k in range(3):
+            slave.doStep(k * 0.5, 0.5)
+        state = slave.getFMUstate()
+        assert bytes(slave.serializeFMUstate(state)) == (
+            b'{"offset": 0.0, "slope": 1.0, "y": 1.5, "count": 3}')
+        for k in range(3, 5):
+            slave.doStep(k * 0.5, 0.5)
+        slave.setFMUstate(state)
+        assert (slave.getReal([vr["y"]]), slave.getInteger([vr["count"]])) == ([1.5], [3])
+        slave.freeFMUstate(state)
+        slave.terminate()
+        slave.freeInstance()
+    finally:
+        shutil.rmtree(unzip, ignore_errors=True)
+        sys.modules.pop("fx_source", None)
+        sys.path[:] = [p for p in sys.path if not p.startswith(str(unzip))]

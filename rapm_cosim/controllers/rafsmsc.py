@@ -40,6 +40,35 @@ from ..sensors import NoiseSpec
 from .base import ControlOutput, Controller, check_scalar, check_vector, saturate, tracking_diagnostics
 
 
+def sliding_variable(ecd: tuple[float, float], ec: tuple[float, float],
+                     a: tuple[float, float]) -> tuple[float, float]:
+    """s = ec' + A e_c (eq. 14), A = diag(a)."""
+    return ecd[0] + a[0] * ec[0], ecd[1] + a[1] * ec[1]
+
+
+def reference_motion(vd: tuple[float, float], ad: tuple[float, float], es: tuple[float, float],
+                     esd: tuple[float, float], ec: tuple[float, float], ecd: tuple[float, float],
+                     r: tuple[float, float], a: tuple[float, float]) -> tuple[float, float, float, float]:
+    """Reference velocity and acceleration (eq. 15 with eqs. 12-13 substituted):
+    v_r = Pdot_d + R e_s + A e_c (= Pdot + s),  a_r = Pddot_d + R es' + A ec'.
+    Returns (v_rx, v_ry, a_rx, a_ry)."""
+    return (vd[0] + r[0] * es[0] + a[0] * ec[0], vd[1] + r[1] * es[1] + a[1] * ec[1],
+            ad[0] + r[0] * esd[0] + a[0] * ecd[0], ad[1] + r[1] * esd[1] + a[1] * ecd[1])
+
+
+def boundary_layer_sign(s: float, delta: float) -> float:
+    """theta(s) = s / (|s| + delta) (eq. 23), the continuous replacement of sgn(s)."""
+    return s / (abs(s) + delta)
+
+
+def robust_scale(yts: list[float], rho: float, delta_r: float) -> float:
+    """The factor c of the robust term r = c Y^T s of eq. 24, with a boundary layer:
+    r = rho Y^T s / (||Y^T s|| + delta_r) (delta_r = 0: the printed, discontinuous term)."""
+    norm = math.sqrt(sum(v * v for v in yts))
+    denom = norm + delta_r
+    return rho / denom if denom > 0.0 else 0.0
+
+
 @dataclass(frozen=True)
 class RafsmscGains:
     """Gains and switches of the RAFSMSC.
@@ -66,8 +95,8 @@ class RafsmscGains:
     sdot_filter: float = 0.005
     fuzzy: bool = True
     adapt: bool = True
-    eps: tuple[float, float] = (2.0, 2.0)
-    k: tuple[float, float] = (20.0, 20.0)
+    eps: tuple[float, float] = (5.0, 5.0)
+    k: tuple[float, float] = (950.0, 950.0)
     fuzzy_scaling: FuzzyScaling = field(default_factory=lambda: FuzzyScaling(
         s_scale=0.01, sdot_scale=10.0, eps_scale=5.0, k_scale=5.0))
 
@@ -144,7 +173,7 @@ class RafsmscController(Controller):
         g = self.gains
         if self.fuzzy is not None:
             return self.fuzzy.evaluate(s, sdot)
-        return g.eps[j] * s / (abs(s) + g.delta[j]), g.k[j] * s
+        return g.eps[j] * boundary_layer_sign(s, g.delta[j]), g.k[j] * s
 
     def _step(self, t, x, y, vx, vy, x_d, y_d, vx_d, vy_d, ax_d, ay_d) -> ControlOutput:
         g = self.gains
@@ -160,17 +189,12 @@ class RafsmscController(Controller):
         esd = (hdx + hex_, hdy + hey)                                # es' = Hdot e + H edot
         ecx, ecy = cross_coupling_error(ex, ey, g.R, (self.integral_es[0], self.integral_es[1]))  # eq. 12
         ecdx, ecdy = cross_coupling_rate(edx, edy, g.R, es)          # eq. 13
-        sx = ecdx + g.A[0] * ecx                                     # eq. 14
-        sy = ecdy + g.A[1] * ecy
-        vrx = vx_d + g.R[0] * es[0] + g.A[0] * ecx                   # eq. 15
-        vry = vy_d + g.R[1] * es[1] + g.A[1] * ecy
-        arx = ax_d + g.R[0] * esd[0] + g.A[0] * ecdx
-        ary = ay_d + g.R[1] * esd[1] + g.A[1] * ecdy
+        sx, sy = sliding_variable((ecdx, ecdy), (ecx, ecy), g.A)     # eq. 14
+        vrx, vry, arx, ary = reference_motion((vx_d, vy_d), (ax_d, ay_d), es, esd, (ecx, ecy),
+                                              (ecdx, ecdy), g.R, g.A)  # eq. 15
         yx, yy = self.model.regressor(st, vrx, vry, arx, ary)       # eq. 8 / 17
         yts = [a * sx + b * sy for a, b in zip(yx, yy)]              # Y^T s
-        norm = math.sqrt(sum(v * v for v in yts))
-        denom = norm + g.delta_r
-        scale = g.rho / denom if denom > 0.0 else 0.0
+        scale = robust_scale(yts, g.rho, g.delta_r)                  # r = scale * Y^T s
         th = self.theta_hat
         tex = sum(a * (p + scale * v) for a, p, v in zip(yx, th, yts))   # Y (Theta_hat + r), eq. 24
         tey = sum(b * (p + scale * v) for b, p, v in zip(yy, th, yts))

@@ -54,6 +54,7 @@ import ctypes
 import itertools
 import logging
 import operator
+import os
 import re
 import shutil
 import sys
@@ -368,15 +369,10 @@ def _call(inst: _Instance, function: str, fn: Callable[..., Any], *args: Any) ->
 
 def _forget_python_fmus(root: Path) -> None:
     """Remove the sys.path entries and sys.modules pythonfmu FMUs added from under ``root``."""
-    root = root.resolve()
+    prefixes = tuple({os.path.join(str(root), ""), os.path.join(os.path.realpath(root), "")})
 
-    def inside(p: str | None) -> bool:
-        if not p:
-            return False
-        try:
-            return Path(p).resolve().is_relative_to(root)
-        except (OSError, ValueError):
-            return False
+    def inside(p: object) -> bool:
+        return isinstance(p, str) and p.startswith(prefixes)
 
     sys.path[:] = [p for p in sys.path if not inside(p)]
     for name, module in list(sys.modules.items()):
@@ -463,8 +459,7 @@ def _execute(
         values: list[Any] = [0.0] * len(plan.slots)
         try:
             _initialize(instances, order, values, t0, t_stop)
-            t_end = _loop(plan, instances, order, values, recorder, options, progress)
-            current = t_end
+            current = _loop(plan, order, values, recorder, options, progress)
         except _Failure as f:
             if f.instance.state in ("instantiated", "ok"):
                 f.instance.state = {"fatal": "fatal", "discard": "discard"}.get(f.status, "error")
@@ -527,7 +522,6 @@ def _initialize(
 
 def _loop(
     plan: Plan,
-    instances: list[_Instance],
     order: list[_Instance],
     values: list[Any],
     recorder: CsvRecorder,
@@ -540,7 +534,7 @@ def _loop(
     gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL
     # row positions (value index + 1) recorded after the step (Gauss-Seidel only)
     after = [s.index for s in plan.slots if s.feedthrough] if gauss_seidel else []
-    add = recorder.add
+    record = recorder.add
     steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs) for inst in order]
     inst: _Instance | None = None
     t = t0
@@ -564,7 +558,7 @@ def _loop(
                         do_step(t, h)
                     for inst, _, _, get_outputs in steppers:
                         get_outputs(values)
-                add(row)  # record
+                record(row)
         except Exception as exc:
             recorder.flush()  # the rows of the steps that completed
             function, status = _status_of(exc)
@@ -578,6 +572,6 @@ def _loop(
             progress(t0 + k1 * h, t_stop)
     t_end = t0 + n_steps * h
     final = [t_end, *values]
-    add(final, missing=[i + 1 for i in after])
+    record(final, missing=[i + 1 for i in after])
     recorder.flush()
     return t_end

@@ -516,15 +516,21 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
     stop = options.stop_time if options.stop_time is not None else (de and de.stop_time)
     step = options.step_size if options.step_size is not None else (de and de.step_size)
     n_steps = 0
+    step_ok = stop_ok = False
     if step is None:
         problems.append("no step size: give one (the system has no OSP FixedStepAlgorithm)")
     elif not (math.isfinite(step) and step > 0):
         problems.append(f"step size {step!r} must be finite and > 0")
+    else:
+        step_ok = True
     if stop is None:
         problems.append("no stop time: give one (the system's DefaultExperiment has none)")
     elif not (math.isfinite(stop) and math.isfinite(start) and stop > start):
         problems.append(f"stop time {stop!r} must be finite and after the start time {start!r}")
-    if not problems and step is not None and stop is not None:
+    else:
+        stop_ok = True
+    if step_ok and stop_ok:
+        assert step is not None and stop is not None
         n_steps = round((stop - start) / step)
         if not math.isclose(start + n_steps * step, stop, rel_tol=1e-9, abs_tol=1e-12):
             problems.append(

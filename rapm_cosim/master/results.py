@@ -1,10 +1,13 @@
 """Co-simulation results: streamed CSV and the in-memory result object.
 
-CSV layout: a header ``time,component.variable,...`` then one row per communication point
-t_k = t0 + k h, k = 0..N. Values are written with ``repr(float)`` (shortest text that
-round-trips to the same double), integers as integers. A missing value is an empty field:
-in a Gauss-Seidel run the final row (t_N) has no value for feedthrough outputs, which are
-only computed when their component steps at t_N (see :mod:`rapm_cosim.master.cosim`).
+CSV layout (the same as ``rapm-cosim simulate``, :mod:`rapm_cosim.results`): a header
+``time,component.variable,...`` then one row per communication point t_k = t0 + k h,
+k = 0..N. Every value is written as ``repr(float(v))`` (the shortest text that reads back
+as the same double; Integer and Boolean values as ``3.0``, ``1.0``). A value that does not
+exist is an empty field and reads back as NaN: in a Gauss-Seidel run, the final row (t_N)
+has no value for the feedthrough outputs, which are only computed when their component
+steps at t_N (see :mod:`rapm_cosim.master.cosim`). A NaN computed by an FMU is written the
+same way.
 """
 
 from __future__ import annotations
@@ -72,11 +75,9 @@ def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
 class CsvRecorder:
     """Collects rows ``[t, v_0, v_1, ...]`` and streams them to a CSV in chunks.
 
-    ``add(row)`` appends a list (kept by reference, not copied); ``flush()`` writes the
-    pending rows, flushes the file and stores them in the preallocated array. A value that
-    does not exist (the feedthrough outputs of the last Gauss-Seidel row) is marked with
-    ``add(row, missing=indices)``: an empty field in the CSV, NaN in the arrays. A NaN
-    computed by an FMU is written as ``nan``.
+    ``add(row)`` appends a list (kept by reference, not copied); ``flush()`` stores the
+    pending rows in the preallocated array, writes them to the CSV and flushes the file.
+    ``add(row, missing=positions)`` marks values that do not exist (empty fields, NaN).
     """
 
     def __init__(self, columns: Sequence[str], n_rows: int, path: Path | None) -> None:
@@ -84,7 +85,6 @@ class CsvRecorder:
         self.data = np.full((n_rows, len(self.columns)), np.nan)
         self.n_rows = 0
         self.pending: list[list[float]] = []
-        self._missing: dict[int, frozenset[int]] = {}
         self.path = path
         self._file: IO[str] | None = None
         if path is not None:
@@ -96,25 +96,29 @@ class CsvRecorder:
     def add(self, row: list[float], missing: Sequence[int] = ()) -> None:
         """Append one row; ``missing`` are row positions with no value."""
         if missing:
-            self._missing[len(self.pending)] = frozenset(missing)
-            row = [math.nan if j in missing else v for j, v in enumerate(row)]
+            row = list(row)
+            for j in missing:
+                row[j] = math.nan
         self.pending.append(row)
 
     def flush(self) -> None:
-        """Write the pending rows and flush the file."""
+        """Store and write the pending rows, then flush the file."""
         rows = self.pending
         if not rows:
             return
-        missing, self._missing = self._missing, {}
         self.pending = []
         k = self.n_rows
-        self.data[k : k + len(rows)] = rows
+        block = self.data[k : k + len(rows)]
+        block[:] = rows
         self.n_rows = k + len(rows)
         if self._file is None:
             return
-        lines = [",".join(map(repr, row)) for row in rows]
-        for i, gone in missing.items():
-            lines[i] = ",".join("" if j in gone else repr(v) for j, v in enumerate(rows[i]))
+        lines = []
+        for row in block.tolist():  # Python floats: repr round-trips
+            line = ",".join(map(repr, row))
+            if "nan" in line:
+                line = ",".join("" if v != v else repr(v) for v in row)
+            lines.append(line)
         self._file.write("\n".join(lines) + "\n")
         self._file.flush()
 

@@ -1,0 +1,58 @@
+"""Sweeps of the RAFSMSC parameters the paper does not give, one at a time around the defaults.
+
+Prints a markdown table: RMS tracking / contour error [um] and the torque total
+variation rate [N m/s] of actuator 1, per scenario, for each variant. These
+are the measurements behind the defaults documented in docs/controllers.md.
+
+    python scripts/sweep_rafsmsc.py > out/sweep.md
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rapm_cosim.closed_loop import SimulationError
+from rapm_cosim.simulation import simulate
+
+SCENARIOS = ("uncertain", "disturbance", "offset", "noise")
+VARIANTS: list[tuple[str, str, dict]] = [
+    ("ctc", "CTC (reference)", {}),
+    ("rafsmsc", "defaults", {}),
+    ("rafsmsc", "delta_r = 0 (robust term as printed)", {"delta_r": 0.0}),
+    ("rafsmsc", "delta_r = 1", {"delta_r": 1.0}),
+    ("rafsmsc", "delta_r = 3", {"delta_r": 3.0}),
+    ("rafsmsc", "delta_r = 30", {"delta_r": 30.0}),
+    ("rafsmsc", "rho = 0 (no robust term)", {"rho": 0.0}),
+    ("rafsmsc", "gamma = 0", {"gamma": 0.0}),
+    ("rafsmsc", "gamma = 5", {"gamma": 5.0}),
+    ("rafsmsc", "gamma = 50", {"gamma": 50.0}),
+    ("rafsmsc", "theta bounds (0.01, 100)", {"theta_lo": 0.01, "theta_hi": 100.0}),
+    ("rafsmsc", "tau_max = 1e6 (no saturation)", {"tau_max": 1e6}),
+    ("rafsmsc", "s_scale = 0.05", {"s_scale": 0.05}),
+    ("rafsmsc", "sdot_scale = 1", {"sdot_scale": 1.0}),
+    ("rafsmsc", "eps_scale = 5, k_scale = 20 (unequal)", {"k_scale": 20.0}),
+    ("rafsmsc", "eps_scale = k_scale = 20", {"eps_scale": 20.0, "k_scale": 20.0}),
+    ("rafsmsc", "sdot_filter = 0", {"sdot_filter": 0.0}),
+]
+
+
+def cell(controller: str, scenario: str, gains: dict) -> str:
+    try:
+        _, m = simulate(controller, scenario, gains=gains)
+    except SimulationError as exc:
+        return f"fails at t = {exc.result.columns['time'][-1]:.3f} s"
+    return f"{m['rms_e'] * 1e6:.3g} / {m['rms_contour'] * 1e6:.3g} / {m['tv_rate_tau1']:.3g}"
+
+
+def main() -> int:
+    print("| variant | " + " | ".join(SCENARIOS) + " |")
+    print("|---|" + "---|" * len(SCENARIOS))
+    for controller, label, gains in VARIANTS:
+        cells = [cell(controller, s, gains) for s in SCENARIOS]
+        print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
+    print("\nCells: RMS tracking error [um] / RMS contour error [um] / total variation rate of tau_a1 [N m/s].")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
