@@ -14,7 +14,9 @@ if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
 from rapm_cosim.components import TrajectoryComponent  # noqa: E402
-from rapm_cosim.slave import ComponentSlave  # noqa: E402
+from rapm_cosim.slave import ComponentSlave, keep_module_globals  # noqa: E402
+
+keep_module_globals(globals())  # pythonfmu over-releases this namespace once per instantiation
 
 
 class RoseTrajectory(ComponentSlave):

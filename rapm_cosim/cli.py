@@ -67,6 +67,53 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_build(args: argparse.Namespace) -> int:
+    from .build import build_all
+    from .systems import SYSTEMS, write_shipped_ssd
+
+    build_all(args.out, log=print)
+    for name in SYSTEMS:
+        print(f"wrote {write_shipped_ssd(name, args.out)}")
+    return 0
+
+
+def ensure_fmus(fmu_dir: Path) -> None:
+    """Build the FMUs into ``fmu_dir`` unless they are all there."""
+    from .build import SLAVES, build_all
+
+    missing = [m for m in SLAVES if not (fmu_dir / f"{m}.fmu").exists()]
+    if missing:
+        print(f"building {', '.join(missing)} into {fmu_dir} (rapm-cosim build)", file=sys.stderr)
+        build_all(fmu_dir, tuple(missing))
+
+
+def _parse_assignments(items: Sequence[str], what: str) -> dict[str, str]:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key or not value:
+            raise SystemExit(f"error: --{what} {item!r}: expected NAME=VALUE")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .cosim_run import run_system
+
+    params = _parse_assignments(args.param, "param")
+    fmus = _parse_assignments(args.fmu, "fmu")
+    return run_system(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time, step=args.step,
+                      algorithm=args.algorithm, params=params, fmus=fmus, fmu_dir=args.fmu_dir,
+                      progress=_progress, end_progress=_end_progress)
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from .paper import run_paper
+
+    return run_paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress,
+                     end_progress=_end_progress)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .controllers import CONTROLLERS
     from .scenarios import SCENARIOS
@@ -89,6 +136,32 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--step", type=_positive_float, default=1e-3)
     c.add_argument("--substeps", type=int, default=1)
     c.set_defaults(func=_cmd_compare)
+
+    b = sub.add_parser("build", help="build the FMUs and the shipped .ssd systems into one folder")
+    b.add_argument("--out", type=Path, default=Path("fmus"), help="output folder (default ./fmus)")
+    b.set_defaults(func=_cmd_build)
+
+    r = sub.add_parser("run", help="co-simulate a shipped system or an .ssd/.ssp with the fmpy master")
+    r.add_argument("system", help="rose-ctc, rose-rafsmsc, or a path to an .ssd/.ssp file")
+    r.add_argument("--out", required=True, type=Path, help="output directory (results.csv, metrics.json)")
+    r.add_argument("--scenario", choices=list(SCENARIOS), default=None,
+                   help="bind the scenario's parameters (plant.*, controller.*); default nominal for shipped systems")
+    r.add_argument("--stop-time", type=_positive_float, default=None, help="[s] (default: the system's)")
+    r.add_argument("--step", type=_positive_float, default=None, help="communication step [s] (default: the system's)")
+    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
+                   help="override a parameter (repeatable)")
+    r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",
+                   help="replace a component's FMU by any FMI 2.0 co-simulation FMU (repeatable)")
+    r.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
+                   help="where the shipped systems' FMUs are (built there if missing; default ./fmus)")
+    r.set_defaults(func=_cmd_run)
+
+    pp = sub.add_parser("paper", help="the paper's comparison by co-simulation: results, table, figures")
+    pp.add_argument("--out", required=True, type=Path)
+    pp.add_argument("--fmu-dir", type=Path, default=Path("fmus"))
+    pp.add_argument("--stop-time", type=_positive_float, default=None)
+    pp.set_defaults(func=_cmd_paper)
     return p
 
 

@@ -31,23 +31,12 @@ from .controllers import Controller
 from .errors import ParameterError, RapmError
 from .plant import Plant
 from .results import CsvRecorder
+from .timegrid import communication_steps
 from .trajectory import Path
 
 TRAJECTORY_OUTPUTS = ("x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
 PLANT_OUTPUTS = ("x", "y", "vx", "vy", "q_a1", "q_a2", "q_a3", "q_b1", "q_b2", "q_b3")
 TORQUES = ("tau_a1", "tau_a2", "tau_a3")
-
-
-def communication_steps(start: float, stop: float, h: float) -> int:
-    """Number N of steps of size h from start to (at most) stop: t_N = start + N h <= stop.
-
-    Round-off tolerant: a stop time that is a multiple of h within 1e-9 h counts as reached.
-    """
-    if not (math.isfinite(h) and h > 0):
-        raise ParameterError("step size", h, "a finite number > 0")
-    if not (math.isfinite(stop) and stop > start):
-        raise ParameterError("stop time", stop, f"a finite number > start time {start}")
-    return int(math.floor((stop - start) / h + 1e-9))
 
 
 class SimulationError(RapmError):

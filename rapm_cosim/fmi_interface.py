@@ -70,7 +70,8 @@ class FmuInterface:
         raise KeyError(name)
 
 
-STOP_TIME = 2 * math.pi
+#: the paper runs t in [0, 2 pi]; on the 1 ms grid that ends at the last point before 2 pi
+STOP_TIME = 6.283
 STEP = 1e-3
 
 _LINK_WORDS = {"m": ("kg", "mass of link"), "l": ("m", "length of link"),

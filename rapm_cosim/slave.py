@@ -14,11 +14,35 @@ from __future__ import annotations
 import traceback
 from typing import Any, ClassVar
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Status, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
 
 from .components import Component
 from .errors import RapmError
+
+#: references that compensate a reference-count bug of pythonfmu's export library (see
+#: :func:`keep_module_globals`)
+_GLOBALS_KEPT: list[dict] = []
+
+
+def keep_module_globals(module_globals: dict) -> None:
+    """Work around pythonfmu's over-release of the slave module's namespace.
+
+    pythonfmu's ``findClass`` (``PySlaveInstance.cpp``, read at commit 6e6f489, the
+    sources of 0.6.9+/0.7.0) takes the slave module's ``__dict__`` with
+    ``PyModule_GetDict`` (a borrowed reference) and then ``Py_DECREF``s it: every
+    ``fmi2Instantiate`` releases one reference too many. It also re-executes the
+    slave script in that namespace at every instantiation. A slave module whose
+    functions are defined elsewhere holds few references to its namespace, so after
+    an instantiation or two the namespace is freed while the module still points at
+    it; the next access to the module (``module.__file__``) crashes the process
+    (measured: a segmentation fault in the master after the first run).
+    Each slave script calls this at top level, so each execution adds back exactly
+    the one reference that the instantiation takes away.
+    """
+    _GLOBALS_KEPT.append(module_globals)
+
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output, "parameter": Fmi2Causality.parameter}

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.closed_loop import (SimulationError, communication_steps, result_columns,
+from rapm_cosim.timegrid import communication_steps
+from rapm_cosim.closed_loop import (SimulationError, result_columns,
                                     run_closed_loop)
 from rapm_cosim.controllers import make_controller
 from rapm_cosim.controllers.base import ControlOutput, Controller

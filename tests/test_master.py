@@ -753,8 +753,9 @@ def test_missing_fmus_are_reported_with_the_other_problems(tmp_path: Path) -> No
     text = "\n".join(info.value.problems)
     assert "A.fmu does not exist" in text and "B.fmu does not exist" in text
     assert "no component 'c'" in text
-    assert "[0.0, 0.35] s is not a whole number of steps of 0.1 s" in text
-    assert len(info.value.problems) == 4
+    # a stop time off the step grid is not a problem (the run ends at the last point before it)
+    assert "whole number of steps" not in text
+    assert len(info.value.problems) == 3
 
 
 @pytest.mark.slow

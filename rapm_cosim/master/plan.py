@@ -24,6 +24,8 @@ from __future__ import annotations
 import difflib
 import heapq
 import math
+
+from rapm_cosim.timegrid import communication_steps
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -531,10 +533,14 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
         stop_ok = True
     if step_ok and stop_ok:
         assert step is not None and stop is not None
-        n_steps = round((stop - start) / step)
-        if not math.isclose(start + n_steps * step, stop, rel_tol=1e-9, abs_tol=1e-12):
-            problems.append(
-                f"the run [{start!r}, {stop!r}] s is not a whole number of steps of {step!r} s"
+        n_steps = communication_steps(start, stop, step)
+        if n_steps < 1:
+            problems.append(f"the run [{start!r}, {stop!r}] s is shorter than one step of {step!r} s")
+        elif not math.isclose(start + n_steps * step, stop, rel_tol=1e-9, abs_tol=1e-12):
+            notes.append(
+                f"the run [{start!r}, {stop!r}] s is not a whole number of steps of {step!r} s: "
+                f"it ends at the last communication point before the stop time, "
+                f"t = {start + n_steps * step!r} s"
             )
     if options.report_every < 1:
         problems.append(f"report_every = {options.report_every!r} must be >= 1")
