@@ -97,9 +97,9 @@ def run_closed_loop(controller: Controller, plant: Plant, path: Path, stop_time:
         for k in range(n_steps + 1):
             t = k * h
             ref = path.evaluate(t)
-            st = plant.evaluate()
+            qa, qb = plant.joint_angles()
             x, y, vx, vy = plant.state
-            row = [t, *ref, x, y, vx, vy, *(ch[0] for ch in st.chains), *(ch[1] for ch in st.chains)]
+            row = [t, *ref, x, y, vx, vy, *qa, *qb]
             if k == n_steps:
                 record(row + (held if jacobi else empty_ctrl))
                 break

@@ -120,12 +120,9 @@ class PlantComponent(Component):
         self._write_outputs()
 
     def _write_outputs(self) -> None:
-        st = self.plant.evaluate()
         v = self.values
         v["x"], v["y"], v["vx"], v["vy"] = self.plant.state
-        for i, ch in enumerate(st.chains, start=1):
-            v[f"q_a{i}"] = ch[0]
-            v[f"q_b{i}"] = ch[1]
+        (v["q_a1"], v["q_a2"], v["q_a3"]), (v["q_b1"], v["q_b2"], v["q_b3"]) = self.plant.joint_angles()
 
     def _initial_outputs(self) -> None:
         self.plant.reset()

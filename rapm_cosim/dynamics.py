@@ -24,8 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import InputError
-from .kinematics import (DEFAULT_MIN_SIN, chain_inverse_kinematics, chain_jacobian,
-                         chain_jacobian_derivative, geometries)
+from .kinematics import DEFAULT_MIN_SIN, chain_jacobian, chain_jacobian_derivative, chain_pose, geometries
 from .parameters import ManipulatorParams
 
 
@@ -126,15 +125,13 @@ class Manipulator:
         chains = []
         min_sin = self.min_sin
         for g, (p1, p2, p3) in zip(self._geom, self._p):
-            qa, qb = chain_inverse_kinematics(g, x, y, min_sin)
-            jac = chain_jacobian(g, qa, qb)
+            qa, qb, ca, sa, cb, sb, c, s = chain_pose(g, x, y, min_sin)
+            jac = chain_jacobian(g, ca, sa, cb, sb)
             j11, j12, j21, j22 = jac
             wa = j11 * vx + j12 * vy
             wb = j21 * vx + j22 * vy
-            jd = chain_jacobian_derivative(g, qa, qb, jac, wa, wb)
+            jd = chain_jacobian_derivative(g, ca, sa, cb, sb, jac, wa, wb)
             d11, d12, d21, d22 = jd
-            dq = qb - qa
-            c, s = math.cos(dq), math.sin(dq)
             m12 = p2 * c
             # M_i J_i
             mj11 = p1 * j11 + m12 * j21
@@ -186,12 +183,13 @@ class Manipulator:
                      f_ext: Sequence[float] = (0.0, 0.0)) -> tuple[float, float]:
         """Forward dynamics (paper eq. 7 solved for Pddot):
         M_e Pddot = S^T (tau_a + tau_friction) + F_ext - C_e Pdot. Returns (ax, ay) [m/s^2]."""
-        tf = self.friction_torques(st)
         fx = f_ext[0] - (st.ce11 * st.vx + st.ce12 * st.vy)
         fy = f_ext[1] - (st.ce21 * st.vx + st.ce22 * st.vy)
-        for ch, t, f in zip(st.chains, tau_a, tf):
+        for ch, t, (fc, fv) in zip(st.chains, tau_a, self._friction):
+            w = ch[2]
+            # friction torque -(fc sign(w) + fv w), as in friction_torques (inlined: hot path)
+            tt = t - fv * w - (fc if w > 0.0 else (-fc if w < 0.0 else 0.0))
             jac = ch[4]
-            tt = t + f
             fx += jac[0] * tt
             fy += jac[1] * tt
         det = st.me11 * st.me22 - st.me12 * st.me12

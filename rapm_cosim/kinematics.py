@@ -49,9 +49,11 @@ def geometries(params: ManipulatorParams) -> tuple[ChainGeometry, ChainGeometry,
     return (g[0], g[1], g[2])
 
 
-def chain_inverse_kinematics(g: ChainGeometry, x: float, y: float,
-                             min_sin: float = DEFAULT_MIN_SIN) -> tuple[float, float]:
-    """Joint angles (q_a, q_b) [rad] of chain ``g`` with its tip at P = (x, y).
+def chain_pose(g: ChainGeometry, x: float, y: float, min_sin: float = DEFAULT_MIN_SIN
+               ) -> tuple[float, float, float, float, float, float, float, float]:
+    """Inverse kinematics of chain ``g`` with its tip at P = (x, y), with the trigonometric
+    values the Jacobians need: (q_a, q_b, cos q_a, sin q_a, cos q_b, sin q_b, c, s) with
+    c = cos(q_b - q_a), s = sin(q_b - q_a).
 
     q_a = atan2(d_y, d_x) + sigma acos((D^2 + l_a^2 - l_b^2) / (2 l_a D)), d = P - A,
     q_b = atan2(P - E), E = A + l_a (cos q_a, sin q_a)   (model-notes section 1).
@@ -73,30 +75,38 @@ def chain_inverse_kinematics(g: ChainGeometry, x: float, y: float,
     cos_arg = (d2 + la * la - lb * lb) / (2.0 * la * dist)
     cos_arg = 1.0 if cos_arg > 1.0 else (-1.0 if cos_arg < -1.0 else cos_arg)
     qa = math.atan2(dy, dx) + g.mode * math.acos(cos_arg)
-    ex = g.ax + la * math.cos(qa)
-    ey = g.ay + la * math.sin(qa)
-    qb = math.atan2(y - ey, x - ex)
-    s = math.sin(qb - qa)
+    ca, sa = math.cos(qa), math.sin(qa)
+    # P - E has length l_b by construction: its direction gives cos q_b, sin q_b directly
+    cb = (dx - la * ca) / lb
+    sb = (dy - la * sa) / lb
+    qb = math.atan2(sb, cb)
+    s = sb * ca - cb * sa
     if abs(s) < min_sin:
         raise SingularityError(g.index, (x, y), f"|sin(q_b - q_a)| = {abs(s):.3g} < {min_sin:g} (serial singularity)")
-    return qa, qb
+    return qa, qb, ca, sa, cb, sb, cb * ca + sb * sa, s
 
 
-def chain_jacobian(g: ChainGeometry, qa: float, qb: float) -> tuple[float, float, float, float]:
-    """J_i = B_i^-1 as (j11, j12, j21, j22): (qdot_a, qdot_b) = J_i Pdot (paper eq. 4).
+def chain_inverse_kinematics(g: ChainGeometry, x: float, y: float,
+                             min_sin: float = DEFAULT_MIN_SIN) -> tuple[float, float]:
+    """Joint angles (q_a, q_b) [rad] of chain ``g`` with its tip at P = (x, y) (see :func:`chain_pose`)."""
+    pose = chain_pose(g, x, y, min_sin)
+    return pose[0], pose[1]
+
+
+def chain_jacobian(g: ChainGeometry, ca: float, sa: float, cb: float, sb: float) -> tuple[float, float, float, float]:
+    """J_i = B_i^-1 as (j11, j12, j21, j22): (qdot_a, qdot_b) = J_i Pdot (paper eq. 4), from
+    the cosines and sines of q_a and q_b.
 
     B_i = [[-l_a sin q_a, -l_b sin q_b], [l_a cos q_a, l_b cos q_b]],
     det B_i = l_a l_b sin(q_b - q_a).
     """
-    ca, sa = math.cos(qa), math.sin(qa)
-    cb, sb = math.cos(qb), math.sin(qb)
     s = sb * ca - cb * sa
     ia = 1.0 / (g.la * s)
     ib = 1.0 / (g.lb * s)
     return cb * ia, sb * ia, -ca * ib, -sa * ib
 
 
-def chain_jacobian_derivative(g: ChainGeometry, qa: float, qb: float,
+def chain_jacobian_derivative(g: ChainGeometry, ca: float, sa: float, cb: float, sb: float,
                               jac: tuple[float, float, float, float],
                               wa: float, wb: float) -> tuple[float, float, float, float]:
     """Jdot_i = -J_i Bdot_i J_i as (d11, d12, d21, d22), for joint rates (wa, wb) (model-notes s. 1)."""
@@ -104,8 +114,8 @@ def chain_jacobian_derivative(g: ChainGeometry, qa: float, qb: float,
     ka = g.la * wa
     kb = g.lb * wb
     # Bdot = [[-ka cos qa, -kb cos qb], [-ka sin qa, -kb sin qb]]
-    b11, b12 = -ka * math.cos(qa), -kb * math.cos(qb)
-    b21, b22 = -ka * math.sin(qa), -kb * math.sin(qb)
+    b11, b12 = -ka * ca, -kb * cb
+    b21, b22 = -ka * sa, -kb * sb
     # T = Bdot J
     t11 = b11 * j11 + b12 * j21
     t12 = b11 * j12 + b12 * j22
@@ -174,8 +184,8 @@ def jacobian(params: ManipulatorParams, x: float, y: float,
     """J (6, 2): (qdot_a1, qdot_a2, qdot_a3, qdot_b1, qdot_b2, qdot_b3) = J Pdot (paper eq. 4)."""
     out = np.empty((6, 2))
     for k, g in enumerate(geometries(params)):
-        qa, qb = chain_inverse_kinematics(g, float(x), float(y), min_sin)
-        j11, j12, j21, j22 = chain_jacobian(g, qa, qb)
+        _qa, _qb, ca, sa, cb, sb, _c, _s = chain_pose(g, float(x), float(y), min_sin)
+        j11, j12, j21, j22 = chain_jacobian(g, ca, sa, cb, sb)
         out[k] = (j11, j12)
         out[3 + k] = (j21, j22)
     return out
@@ -192,11 +202,11 @@ def jacobian_derivative(params: ManipulatorParams, x: float, y: float, vx: float
     """dJ/dt (6, 2) along the motion with end-effector velocity (vx, vy)."""
     out = np.empty((6, 2))
     for k, g in enumerate(geometries(params)):
-        qa, qb = chain_inverse_kinematics(g, float(x), float(y), min_sin)
-        jac = chain_jacobian(g, qa, qb)
+        _qa, _qb, ca, sa, cb, sb, _c, _s = chain_pose(g, float(x), float(y), min_sin)
+        jac = chain_jacobian(g, ca, sa, cb, sb)
         wa = jac[0] * vx + jac[1] * vy
         wb = jac[2] * vx + jac[3] * vy
-        d11, d12, d21, d22 = chain_jacobian_derivative(g, qa, qb, jac, wa, wb)
+        d11, d12, d21, d22 = chain_jacobian_derivative(g, ca, sa, cb, sb, jac, wa, wb)
         out[k] = (d11, d12)
         out[3 + k] = (d21, d22)
     return out

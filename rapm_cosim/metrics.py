@@ -37,6 +37,13 @@ def contour_error_series(r: Mapping[str, np.ndarray]) -> np.ndarray:
     return -np.sin(theta) * ex + np.cos(theta) * ey
 
 
+def contour_vector_series(r: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The synchronisation (contour) error vector e_s = H e (eq. 10) at every row, (x, y) [m]."""
+    theta = np.arctan2(r["trajectory.vy_d"], r["trajectory.vx_d"])
+    ec = contour_error_series(r)
+    return -np.sin(theta) * ec, np.cos(theta) * ec
+
+
 def compute_metrics(r: Mapping[str, np.ndarray], settle_time: float = SETTLE_TIME) -> dict[str, float | bool]:
     """RMS / max tracking error (norm, x, y), RMS / max contour error, each over the whole run
     and after ``settle_time``; RMS / max torque and total variation of the torque

@@ -13,6 +13,7 @@ from typing import Sequence
 from .disturbance import ForceProfile
 from .dynamics import Manipulator, TaskSpaceState
 from .errors import InputError, ParameterError
+from .kinematics import chain_pose, geometries
 from .parameters import ManipulatorParams
 
 
@@ -29,6 +30,7 @@ class Plant:
                  state: Sequence[float] = (0.3, 0.25, 0.0, 0.0), substeps: int = 1,
                  disturbance: ForceProfile | None = None) -> None:
         self.model = Manipulator(params)
+        self._geom = geometries(self.model.params)
         self.disturbance = disturbance or ForceProfile()
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ParameterError("substeps", substeps, "an integer >= 1")
@@ -63,6 +65,12 @@ class Plant:
     def evaluate(self) -> TaskSpaceState:
         """Kinematics and task-space model at the current state."""
         return self.model.evaluate(*self.state)
+
+    def joint_angles(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(q_a1, q_a2, q_a3), (q_b1, q_b2, q_b3) [rad] at the current position (inverse kinematics only)."""
+        x, y = self.state[0], self.state[1]
+        poses = [chain_pose(g, x, y, self.model.min_sin) for g in self._geom]
+        return (poses[0][0], poses[1][0], poses[2][0]), (poses[0][1], poses[1][1], poses[2][1])
 
     def step(self, t: float, h: float, tau_a: Sequence[float], f_ext: Sequence[float] = (0.0, 0.0)) -> None:
         """Integrate [t, t + h] with RK4 in ``substeps`` equal steps; tau_a, f_ext and the

@@ -69,7 +69,7 @@ class ComponentSlave(Fmi2Slave):
             self.register_variable(_TYPES[v.type](
                 v.name, causality=_CAUSALITY[v.causality], variability=_VARIABILITY[v.variability],
                 description=v.description,
-                getter=(lambda n=v.name, c=cast: c(comp.get(n))),
+                getter=(lambda n=v.name, c=cast, get=comp.get: c(get(n))),
                 setter=(lambda value, n=v.name, c=cast: comp.set(n, c(value)))))
 
     # ---------------------------------------------------------------- FMI calls
