@@ -120,9 +120,10 @@ def _plant_interface() -> FmuInterface:
             kind = "actuated base" if name.startswith("q_a") else "passive elbow"
             v.append(Variable(name, "output", "Real", 0.0, "rad", f"absolute angle of the {kind} joint of chain {name[-1]}"))
     v += _model_parameter_variables("")
+    # default start: at rest at the rose's centre (the shipped systems bind the scenario's start)
     for name, value, unit, words in (("x0", ref0.x, "m", "initial position x"), ("y0", ref0.y, "m", "initial position y"),
-                                     ("vx0", ref0.vx, "m/s", "initial velocity x"),
-                                     ("vy0", ref0.vy, "m/s", "initial velocity y")):
+                                     ("vx0", 0.0, "m/s", "initial velocity x"),
+                                     ("vy0", 0.0, "m/s", "initial velocity y")):
         v.append(Variable(name, "parameter", "Real", value, unit, words))
     v.append(Variable("substeps", "parameter", "Integer", 1, None, "RK4 steps per communication step"))
     dist_units = {"pulse_fx": "N", "pulse_fy": "N", "pulse_start": "s", "pulse_duration": "s", "sine_ax": "N",

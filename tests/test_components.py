@@ -120,3 +120,12 @@ def test_interfaces_have_units_and_unique_names():
             if v.type == "Real" and v.causality != "parameter":
                 assert v.unit, (iface.model_name, v.name)
         assert set(iface.dependencies) == set(iface.names("output"))
+
+
+def test_readme_port_tables_match_the_interfaces():
+    from pathlib import Path
+
+    from rapm_cosim.port_tables import markdown_tables
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    assert markdown_tables() in readme, "README port tables are stale: python -m rapm_cosim.port_tables"
