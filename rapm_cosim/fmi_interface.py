@@ -11,7 +11,6 @@ dropped into another tool with its defaults behaves as ours do.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 

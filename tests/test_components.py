@@ -129,3 +129,14 @@ def test_readme_port_tables_match_the_interfaces():
 
     readme = (Path(__file__).parent.parent / "README.md").read_text()
     assert markdown_tables() in readme, "README port tables are stale: python -m rapm_cosim.port_tables"
+
+
+def test_fmu_side_modules_import_no_host_tool():
+    import subprocess
+    import sys
+
+    code = ("import sys, rapm_cosim, rapm_cosim.components, rapm_cosim.fmi_interface; "
+            "bad = [m for m in ('fmpy', 'matplotlib', 'pythonfmu', 'skfuzzy', 'networkx') if m in sys.modules]; "
+            "print(', '.join(bad)); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -12,7 +12,6 @@ same way.
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -61,15 +60,15 @@ class CosimResult:
 
 
 def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Read a results CSV back: ``(time, {column: values})``; empty fields become NaN."""
-    with Path(path).open(newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader)
-        rows = [[float(x) if x else math.nan for x in row] for row in reader]
-    data = np.array(rows, dtype=float).reshape(len(rows), len(header))
-    if header[0] != "time":
-        raise ValueError(f"{path}: the first column is {header[0]!r}, expected 'time'")
-    return data[:, 0].copy(), {name: data[:, j].copy() for j, name in enumerate(header) if j}
+    """Read a results CSV back: ``(time, {column: values})``; empty fields become NaN
+    (the reader of :mod:`rapm_cosim.results`, split into time and the other columns)."""
+    from rapm_cosim.results import read_results
+
+    cols = read_results(path)
+    if next(iter(cols), None) != "time":
+        raise ValueError(f"{path}: the first column is {next(iter(cols), None)!r}, expected 'time'")
+    time = cols.pop("time")
+    return time, cols
 
 
 class CsvRecorder:
