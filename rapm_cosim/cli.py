@@ -71,9 +71,12 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from .build import build_all
     from .systems import SYSTEMS, write_shipped_ssd
 
+    from .scenarios import SCENARIOS
+
     build_all(args.out, log=print)
     for name in SYSTEMS:
-        print(f"wrote {write_shipped_ssd(name, args.out)}")
+        for scenario in SCENARIOS:
+            print(f"wrote {write_shipped_ssd(name, args.out, scenario)}")
     return 0
 
 
