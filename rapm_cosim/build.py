@@ -28,6 +28,7 @@ SLAVES = {
 #: parts of the package that never run inside an FMU (they import fmpy, pythonfmu's
 #: builder or matplotlib, or are command-line tools)
 NOT_BUNDLED = ("master", "cli.py", "build.py", "fmu_build.py", "plot.py", "paper.py", "systems.py", "cosim_run.py",
+               "export.py", "check_swap.py", "native_build.py",
                "compare.py", "*.egg-info")
 
 

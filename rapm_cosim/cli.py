@@ -117,6 +117,18 @@ def _cmd_paper(args: argparse.Namespace) -> int:
                      end_progress=_end_progress)
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .export import export_system
+
+    try:
+        path = export_system(args.system, args.out, args.fmu_dir, args.scenario)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .controllers import CONTROLLERS
     from .scenarios import SCENARIOS
@@ -165,6 +177,13 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--fmu-dir", type=Path, default=Path("fmus"))
     pp.add_argument("--stop-time", type=_positive_float, default=None)
     pp.set_defaults(func=_cmd_paper)
+
+    e = sub.add_parser("export", help="write a self-contained .ssp (system, scenario parameters, FMUs)")
+    e.add_argument("system", help="rose-ctc or rose-rafsmsc")
+    e.add_argument("--scenario", choices=list(SCENARIOS), default="nominal")
+    e.add_argument("--out", required=True, type=Path, help="the .ssp file to write")
+    e.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="where the FMUs are (built if missing)")
+    e.set_defaults(func=_cmd_export)
     return p
 
 
