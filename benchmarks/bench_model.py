@@ -111,6 +111,8 @@ def main() -> None:
         ("(2) Manipulator.regressor (given a state)", lambda: model.regressor(st, *v_r, *a_r)),
         ("(3) Plant.step, RK4, substeps=1", lambda: plant.step(0.0, 1e-3, zero)),
         ("(4) numpy M_e, C_e, S (np.array per chain, @)", lambda: numpy_model.evaluate(*STATE)),
+        ("(5) forward_dynamics (velocity-product form)", lambda: model.forward_dynamics(*STATE, zero)),
+        ("(6) evaluate + acceleration (matrix form)", lambda: model.acceleration(model.evaluate(*STATE), zero)),
     ]
     results = {}
     print(f"{'':48s} {'min us':>9s} {'median us':>10s}")

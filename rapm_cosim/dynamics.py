@@ -198,8 +198,46 @@ class Manipulator:
     def forward_dynamics(self, x: float, y: float, vx: float, vy: float, tau_a: Sequence[float],
                          f_ext: Sequence[float] = (0.0, 0.0)) -> tuple[float, float]:
         """End-effector acceleration (ax, ay) [m/s^2] under actuator torques ``tau_a`` [N m],
-        friction and an external force ``f_ext`` [N] at P (paper eq. 7)."""
-        return self.acceleration(self.evaluate(x, y, vx, vy), tau_a, f_ext)
+        friction and an external force ``f_ext`` [N] at P (paper eq. 7 solved for Pddot):
+        M_e Pddot = S^T (tau_a + tau_friction) + F_ext - C_e Pdot.
+
+        Velocity-product form, the plant's hot path: C_e Pdot is accumulated as the vector
+        sum_i J_i^T (M_i Jdot_i Pdot + C_i w_i), with Jdot_i Pdot = -J_i (Bdot_i w_i) and
+        Bdot_i w_i = -(l_a w_a^2 e(q_a) + l_b w_b^2 e(q_b)), instead of forming Jdot_i and
+        C_e as matrices (:meth:`evaluate` + :meth:`acceleration`, tested equal to 1e-12).
+        Measured: 5.8 us against 7.8 us per call (rows 5 and 6 of benchmarks/bench_model.py).
+        """
+        me11 = me22 = self.m_payload
+        me12 = 0.0
+        fx, fy = f_ext[0], f_ext[1]
+        min_sin = self.min_sin
+        for g, (p1, p2, p3), (fc, fv), t in zip(self._geom, self._p, self._friction, tau_a):
+            _qa, _qb, ca, sa, cb, sb, c, s = chain_pose(g, x, y, min_sin)
+            j11, j12, j21, j22 = chain_jacobian(g, ca, sa, cb, sb)
+            wa = j11 * vx + j12 * vy
+            wb = j21 * vx + j22 * vy
+            ka = g.la * wa * wa
+            kb = g.lb * wb * wb
+            bx = -(ka * ca + kb * cb)          # Bdot_i w_i
+            by = -(ka * sa + kb * sb)
+            da = -(j11 * bx + j12 * by)        # Jdot_i Pdot = -J_i Bdot_i w_i
+            db = -(j21 * bx + j22 * by)
+            m12 = p2 * c
+            na = p1 * da + m12 * db - p2 * s * wb * wb   # M_i Jdot_i Pdot + C_i w_i
+            nb = m12 * da + p3 * db + p2 * s * wa * wa
+            # actuator torque plus friction -(fc sign(w) + fv w) (see friction_torques)
+            tt = t - fv * wa - (fc if wa > 0.0 else (-fc if wa < 0.0 else 0.0))
+            fx += j11 * tt - (j11 * na + j21 * nb)
+            fy += j12 * tt - (j12 * na + j22 * nb)
+            mj11 = p1 * j11 + m12 * j21
+            mj12 = p1 * j12 + m12 * j22
+            mj21 = m12 * j11 + p3 * j21
+            mj22 = m12 * j12 + p3 * j22
+            me11 += j11 * mj11 + j21 * mj21
+            me12 += j11 * mj12 + j21 * mj22
+            me22 += j12 * mj12 + j22 * mj22
+        det = me11 * me22 - me12 * me12
+        return (me22 * fx - me12 * fy) / det, (me11 * fy - me12 * fx) / det
 
     def kinetic_energy(self, st: TaskSpaceState) -> float:
         """T = 1/2 Pdot^T M_e Pdot [J]."""

@@ -428,3 +428,24 @@ def test_joint_space_matrices(modes):
         for a, b in itertools.product(range(3), repeat=2):
             if a != b:
                 assert M[a, b] == M[a, 3 + b] == M[3 + a, 3 + b] == 0.0
+
+
+def test_velocity_product_form_equals_the_matrix_form():
+    # forward_dynamics accumulates C_e Pdot as a vector (the plant's hot path);
+    # evaluate() + acceleration() form Jdot_i and C_e as matrices: two formulations.
+    import dataclasses
+
+    from rapm_cosim.dynamics import Manipulator
+    from rapm_cosim.parameters import ManipulatorParams
+
+    rng = np.random.default_rng(7)
+    base = ManipulatorParams().with_friction(0.05, 0.02)
+    model = Manipulator(dataclasses.replace(base, m_payload=0.5))
+    for _ in range(200):
+        x, y = 0.3 + rng.uniform(-0.07, 0.07), 0.25 + rng.uniform(-0.07, 0.07)
+        vx, vy = rng.normal(0, 0.3, 2)
+        tau = rng.normal(0, 1, 3)
+        f = rng.normal(0, 2, 2)
+        fast = model.forward_dynamics(x, y, vx, vy, tau, f)
+        slow = model.acceleration(model.evaluate(x, y, vx, vy), tau, f)
+        np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)

@@ -196,8 +196,11 @@ class RafsmscController(Controller):
         yts = [a * sx + b * sy for a, b in zip(yx, yy)]              # Y^T s
         scale = robust_scale(yts, g.rho, g.delta_r)                  # r = scale * Y^T s
         th = self.theta_hat
-        tex = sum(a * (p + scale * v) for a, p, v in zip(yx, th, yts))   # Y (Theta_hat + r), eq. 24
-        tey = sum(b * (p + scale * v) for b, p, v in zip(yy, th, yts))
+        tex = tey = 0.0                                              # Y (Theta_hat + r), eq. 24
+        for a, b, p, v in zip(yx, yy, th, yts):
+            q = p + scale * v
+            tex += a * q
+            tey += b * q
         mp = self.model.m_payload                                    # known payload of the nominal model
         tex += mp * arx
         tey += mp * ary
@@ -216,8 +219,11 @@ class RafsmscController(Controller):
         self.integral_es[1] += h * es[1]
         if g.adapt:
             lo, hi = self._lo, self._hi
-            self.theta_hat = [min(u, max(l_, p + h * gm * v))
-                              for p, gm, v, l_, u in zip(th, g.gamma, yts, lo, hi)]
+            new = []
+            for p, gm, v, l_, u in zip(th, g.gamma, yts, lo, hi):   # Euler step, then projection
+                q = p + h * gm * v
+                new.append(l_ if q < l_ else (u if q > u else q))
+            self.theta_hat = new
         self.s_prev = [sx, sy]
         self.started = True
         diag.update(s_x=sx, s_y=sy, sdot_x=self.sdot[0], sdot_y=self.sdot[1], eps_term_x=eps_x,
