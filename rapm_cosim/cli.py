@@ -8,6 +8,7 @@ Subcommands:
 - ``run``: co-simulate a shipped system or an ``.ssd``/``.ssp`` with the fmpy master.
 - ``paper``: the paper's comparison by co-simulation, with figures.
 - ``export``: write a self-contained ``.ssp`` of a shipped system and scenario.
+- ``check-swap``: can one FMU replace another in the shipped systems (and the SSP mapping).
 """
 
 from __future__ import annotations
@@ -129,6 +130,23 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_check_swap(args: argparse.Namespace) -> int:
+    from .check_swap import check_swap, parse_renames, write_mapping
+
+    report = check_swap(args.a, args.b, component=args.component, renames=parse_renames(args.rename))
+    print(report.format())
+    if not report.ok:
+        if args.write_mapping is not None:
+            print(f"{args.write_mapping} not written: B cannot replace A", file=sys.stderr)
+        return 1
+    if args.write_mapping is not None:
+        path = write_mapping(report, args.write_mapping, system=args.system, scenario=args.scenario,
+                             fmu_dir=args.fmu_dir)
+        print(f"wrote {path} (system {args.system or report.systems[0]}, scenario {args.scenario}, "
+              f"{report.component} = {args.b})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .controllers import CONTROLLERS
     from .scenarios import SCENARIOS
@@ -184,6 +202,24 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, type=Path, help="the .ssp file to write")
     e.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="where the FMUs are (built if missing)")
     e.set_defaults(func=_cmd_export)
+
+    cs = sub.add_parser("check-swap", help="can B.fmu replace A.fmu in the shipped systems? "
+                        "(exit 0 yes, 1 no: every blocking difference listed, 2 bad arguments)")
+    cs.add_argument("a", metavar="A.fmu", help="the FMU in the shipped systems")
+    cs.add_argument("b", metavar="B.fmu", help="the candidate replacement")
+    cs.add_argument("--component", choices=["trajectory", "controller", "plant"], default=None,
+                    help="which component A is (default: from the model names, else from the ports)")
+    cs.add_argument("--rename", action="append", default=[], metavar="A_PORT=B_PORT",
+                    help="A's port is B's port under this name (repeatable; taken before the name heuristic)")
+    cs.add_argument("--write-mapping", type=Path, default=None, metavar="FILE.ssd",
+                    help="write the shipped system with B in place of A, connections renamed and unit-converted")
+    cs.add_argument("--system", choices=["rose-ctc", "rose-rafsmsc"], default=None,
+                    help="the system --write-mapping writes (default: the first holding A)")
+    cs.add_argument("--scenario", choices=list(SCENARIOS), default="nominal",
+                    help="the parameters --write-mapping binds (default nominal)")
+    cs.add_argument("--fmu-dir", type=Path, default=None,
+                    help="the other components' FMUs for --write-mapping (default: A's folder)")
+    cs.set_defaults(func=_cmd_check_swap)
     return p
 
 
