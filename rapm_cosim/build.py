@@ -25,6 +25,8 @@ SLAVES = {
     "CtcController": "ctc_controller_fmu.py",
     "RafsmscController": "rafsmsc_controller_fmu.py",
 }
+#: native FMUs (C, compiled with the system C compiler by :mod:`rapm_cosim.native_build`)
+NATIVE = ("RapmPlantNative",)
 #: parts of the package that never run inside an FMU (they import fmpy, pythonfmu's
 #: builder or matplotlib, or are command-line tools)
 NOT_BUNDLED = ("master", "cli.py", "build.py", "fmu_build.py", "plot.py", "paper.py", "systems.py", "cosim_run.py",
@@ -40,13 +42,19 @@ def slave_dir() -> Path:
     return d
 
 
-def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = tuple(SLAVES),
+def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = (*SLAVES, *NATIVE),
               log: Callable[[str], None] = lambda m: None) -> dict[str, Path]:
     """Build the FMUs named in ``models`` into ``out_dir``; returns model name -> .fmu path."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     built = {}
     for name in models:
+        if name in NATIVE:
+            from .native_build import build_native_plant
+
+            built[name] = build_native_plant(out)
+            log(f"built {built[name]}")
+            continue
         iface = INTERFACES[name]
         start, stop, step = iface.default_experiment
         path = build_fmu(

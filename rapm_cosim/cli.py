@@ -83,9 +83,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 def ensure_fmus(fmu_dir: Path) -> None:
     """Build the FMUs into ``fmu_dir`` unless they are all there."""
-    from .build import SLAVES, build_all
+    from .build import NATIVE, SLAVES, build_all
 
-    missing = [m for m in SLAVES if not (fmu_dir / f"{m}.fmu").exists()]
+    missing = [m for m in (*SLAVES, *NATIVE) if not (fmu_dir / f"{m}.fmu").exists()]
     if missing:
         print(f"building {', '.join(missing)} into {fmu_dir} (rapm-cosim build)", file=sys.stderr)
         build_all(fmu_dir, tuple(missing))

@@ -81,7 +81,10 @@ class Plant:
                     raise InputError(f"{name}[{k}] = {v!r} is not finite")
         dx, dy = self.disturbance.force(t)
         force = (f_ext[0] + dx, f_ext[1] + dy)
-        self.state = rk4(self.derivative, self.state, h, self.substeps, tau_a, force)
+        new = rk4(self.derivative, self.state, h, self.substeps, tau_a, force)
+        for g in self._geom:  # the end pose must be reachable too, else keep the old state
+            chain_pose(g, new[0], new[1], self.model.min_sin)
+        self.state = new
 
 
 def rk4(f, state, h, substeps, *args):

@@ -112,3 +112,14 @@ def test_rafsmsc_recovers_from_an_initial_offset():
     r = _loop(stop=2.0).columns
     e = np.hypot(r["trajectory.x_d"] - r["plant.x"], r["trajectory.y_d"] - r["plant.y"])
     assert e[0] > 7e-3 and e[-1] < 2e-4
+
+
+def test_a_step_ending_out_of_the_workspace_leaves_the_state_unchanged():
+    plant = Plant(state=(0.3, 0.25, 0.0, 0.0))
+    # push chain 1 towards full stretch until a step fails; the failed step must not move the state
+    with pytest.raises(ValueError):
+        for k in range(5000):
+            before = plant.state
+            plant.step(k * 1e-3, 1e-3, (-1.0, 0.0, 0.0))
+    assert plant.state == before
+    plant.joint_angles()  # the kept state is a valid pose

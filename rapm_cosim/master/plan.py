@@ -255,10 +255,19 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
         except Exception as exc:  # noqa: BLE001  (fmpy raises bare Exceptions)
             problems.append(f"component {comp.name!r}: cannot read the FMU: {exc}")
             continue
+        if md.fmiVersion == "2.0" and md.coSimulation is None and md.modelExchange is not None:
+            problems.append(
+                f"component {comp.name!r}: {path.name} is a model-exchange FMU (it has no "
+                "CoSimulation interface); this master only runs FMI 2.0 co-simulation FMUs, it does "
+                "not integrate model-exchange FMUs itself: export the model as a co-simulation FMU "
+                "(with its own solver) instead"
+            )
+            continue
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             problems.append(
                 f"component {comp.name!r}: {path.name} is not an FMI 2.0 co-simulation FMU "
-                f"(fmiVersion {md.fmiVersion}, co-simulation: {md.coSimulation is not None})"
+                f"(fmiVersion {md.fmiVersion}, co-simulation: {md.coSimulation is not None}); "
+                "this master only runs FMI 2.0 co-simulation FMUs"
             )
             continue
         mds[comp.name] = md

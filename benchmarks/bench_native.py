@@ -1,0 +1,153 @@
+"""The shipped loops by co-simulation with the Python plant (RapmPlant) and the native C plant
+(RapmPlantNative), in one run, and the per-step cost of each plant alone.
+
+    python benchmarks/bench_native.py [--scenario uncertain] [--repeat 3]
+
+Builds every FMU (``build_all``, RapmPlantNative included) into a temporary folder, then:
+
+1. per system (rose-ctc, rose-rafsmsc): the whole co-simulation run (fmpy master, setup and
+   teardown included, no CSV) with each plant swapped in by ``RunOptions(fmus={"plant": ...})``:
+   best and median wall time, real-time factor (6.283 s simulated / best wall time), cost
+   per communication step, and the largest |x|, |y| difference from the RapmPlant run;
+2. each plant alone in a bare fmpy loop (fmi2SetReal of the 3 torques + fmi2DoStep +
+   fmi2GetReal of the 10 outputs, ctypes buffers prepared once, as the master does),
+   replaying the torques the controller applied in that system's RapmPlant run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import platform
+import shutil
+import statistics
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+OUTPUTS = ("x", "y", "vx", "vy", "q_a1", "q_a2", "q_a3", "q_b1", "q_b2", "q_b3")
+
+
+def timed(fn, repeat):
+    times, result = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), statistics.median(times), result
+
+
+def bare_plant_loop(fmu_path: Path, params: dict, tau: np.ndarray, h: float, repeat: int) -> tuple[float, np.ndarray]:
+    """Best per-step cost [s] of set torques + doStep + get outputs, and the outputs."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    types = {v.name: v.type for v in md.modelVariables}
+    unzip = extract(str(fmu_path))
+    best, out = float("inf"), None
+    try:
+        for _ in range(repeat):
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                            instanceName="plant")
+            fmu.instantiate()
+            fmu.setupExperiment(startTime=0.0)
+            for k, v in params.items():
+                (fmu.setInteger if types[k] == "Integer" else fmu.setReal)([vr[k]], [v])
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            set_real, do_step, get_real, comp = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal, fmu.component
+            vin = (ctypes.c_uint * 3)(*[vr[f"tau_a{i}"] for i in (1, 2, 3)])
+            vout = (ctypes.c_uint * len(OUTPUTS))(*[vr[o] for o in OUTPUTS])
+            bin_ = (ctypes.c_double * 3)()
+            bout = (ctypes.c_double * len(OUTPUTS))()
+            rows = np.empty((len(tau), len(OUTPUTS)))
+            taus = tau.tolist()
+            t0 = time.perf_counter()
+            for k, u in enumerate(taus):
+                bin_[:] = u
+                set_real(comp, vin, 3, bin_)
+                do_step(comp, k * h, h, 1)
+                get_real(comp, vout, len(OUTPUTS), bout)
+                rows[k] = bout
+            elapsed = time.perf_counter() - t0
+            fmu.terminate()
+            fmu.freeInstance()
+            if elapsed < best:
+                best, out = elapsed, rows
+    finally:
+        forget(Path(unzip))
+        shutil.rmtree(unzip, ignore_errors=True)
+    return best / len(tau), out
+
+
+def forget(root: Path) -> None:
+    """Drop the sys.path / sys.modules entries a pythonfmu FMU added from under ``root``."""
+    import sys
+
+    prefix = str(root.resolve())
+    sys.path[:] = [p for p in sys.path if not (isinstance(p, str) and p.startswith(prefix))]
+    for name, module in list(sys.modules.items()):
+        if str(getattr(module, "__file__", "") or "").startswith(prefix):
+            del sys.modules[name]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenario", default="uncertain")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+
+    from rapm_cosim.build import build_all
+    from rapm_cosim.master import CosimWarning, RunOptions, run
+    from rapm_cosim.systems import STOP_TIME, scenario_parameters, shipped_system
+
+    warnings.simplefilter("ignore", CosimWarning)
+    h = 1e-3
+    n = round(STOP_TIME / h)
+    print(f"python {platform.python_version()}, {platform.machine()}; scenario {args.scenario}, "
+          f"t in [0, {STOP_TIME}] s, h = 1 ms ({n} steps), best of {args.repeat}\n")
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu_dir = Path(tmp)
+        built = build_all(fmu_dir)
+        plants = {"RapmPlant": built["RapmPlant"], "RapmPlantNative": built["RapmPlantNative"]}
+        params = {k.split(".", 1)[1]: v for k, v in scenario_parameters(args.scenario).items()
+                  if k.startswith("plant.")}
+        print("1. co-simulation of the shipped loop (fmpy master, whole run incl. setup, CSV off)")
+        print(f"{'system':14s} {'plant':16s} {'best':>8s} {'median':>8s} {'x real time':>12s} {'us/step':>9s}"
+              f" {'speed-up':>9s} {'max|dx|,|dy| vs RapmPlant':>27s}")
+        replay = {}
+        for system in ("rose-ctc", "rose-rafsmsc"):
+            desc = shipped_system(system, fmu_dir, args.scenario)
+            ref, ref_best = None, None
+            for plant, path in plants.items():
+                opts = RunOptions(fmus={"plant": str(path)}, skip_unknown_parameters=True)
+                best, med, res = timed(lambda o=opts: run(desc, o), args.repeat)
+                if ref is None:
+                    ref, ref_best = res, best
+                    replay[system] = np.column_stack([res.values[f"controller.tau_a{i}"][:-1] for i in (1, 2, 3)])
+                    gap = "(reference)"
+                else:
+                    d = max(float(np.max(np.abs(res.values[c] - ref.values[c]))) for c in ("plant.x", "plant.y"))
+                    gap = f"{d:.3g} m"
+                print(f"{system:14s} {plant:16s} {best:7.3f}s {med:7.3f}s {STOP_TIME / best:11.1f}x"
+                      f" {best / n * 1e6:9.1f} {ref_best / best:8.2f}x {gap:>27s}")
+        print("\n2. each plant alone, bare fmpy loop: set 3 torques + doStep + get 10 outputs, us per step"
+              "\n   (replaying the torques of the system's RapmPlant run)")
+        print(f"{'torques of':14s} {'RapmPlant':>10s} {'RapmPlantNative':>16s} {'ratio':>7s} {'max|dx|,|dy|':>13s}")
+        for system, tau in replay.items():
+            cost, outs = {}, {}
+            for plant, path in plants.items():
+                cost[plant], outs[plant] = bare_plant_loop(path, params, tau, h, args.repeat)
+            d = float(np.max(np.abs(outs["RapmPlantNative"][:, :2] - outs["RapmPlant"][:, :2])))
+            print(f"{system:14s} {cost['RapmPlant'] * 1e6:10.2f} {cost['RapmPlantNative'] * 1e6:16.2f}"
+                  f" {cost['RapmPlant'] / cost['RapmPlantNative']:6.1f}x {d:12.3g}m")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
