@@ -35,6 +35,12 @@ for name in ("x", "y"):
     t, _, v = obs.time_series_real_samples(plant, refs[name], 0, n)
     out["time"] = [s / 1e9 for s in t]
     out[name] = list(v)
+# free the FMUs while the interpreter is fully alive: left to interpreter shutdown, the
+# teardown of libcosim's execution (which frees pythonfmu instances from its own threads)
+# aborted once in CI with "corrupted double-linked list" after the results were complete
+del obs, ex
+import gc
+gc.collect()
 print(json.dumps(out))
 '''
 
