@@ -31,6 +31,7 @@ class Plant:
                  disturbance: ForceProfile | None = None) -> None:
         self.model = Manipulator(params)
         self._geom = geometries(self.model.params)
+        self._angles: tuple | None = None  # (state, joint angles) of the last step's end pose
         self.disturbance = disturbance or ForceProfile()
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ParameterError("substeps", substeps, "an integer >= 1")
@@ -68,6 +69,9 @@ class Plant:
 
     def joint_angles(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """(q_a1, q_a2, q_a3), (q_b1, q_b2, q_b3) [rad] at the current position (inverse kinematics only)."""
+        cached = self._angles
+        if cached is not None and cached[0] is self.state:
+            return cached[1]
         x, y = self.state[0], self.state[1]
         poses = [chain_pose(g, x, y, self.model.min_sin) for g in self._geom]
         return (poses[0][0], poses[1][0], poses[2][0]), (poses[0][1], poses[1][1], poses[2][1])
@@ -82,9 +86,10 @@ class Plant:
         dx, dy = self.disturbance.force(t)
         force = (f_ext[0] + dx, f_ext[1] + dy)
         new = rk4(self.derivative, self.state, h, self.substeps, tau_a, force)
-        for g in self._geom:  # the end pose must be reachable too, else keep the old state
-            chain_pose(g, new[0], new[1], self.model.min_sin)
+        # the end pose must be reachable too, else keep the old state; keep its joint angles
+        poses = [chain_pose(g, new[0], new[1], self.model.min_sin) for g in self._geom]
         self.state = new
+        self._angles = (new, ((poses[0][0], poses[1][0], poses[2][0]), (poses[0][1], poses[1][1], poses[2][1])))
 
 
 def rk4(f, state, h, substeps, *args):

@@ -232,6 +232,10 @@ class ComponentSlave(Fmi2Slave):
                 setter=(lambda value, n=v.name, c=cast: comp.set(n, c(value))))
             self.register_variable(var)
             self._ports[var.value_reference] = (v.name, v.type, v.causality)
+        # value reference -> name, per type, for the get/set fast path (below)
+        self._names = {t: {vr: p[0] for vr, p in self._ports.items() if p[1] == t} for t in _CAST}
+        self._inputs = {t: {vr: p[0] for vr, p in self._ports.items() if p[1] == t and p[2] == "input"}
+                        for t in _CAST}
         self._check_bundled_package()
 
     # ---------------------------------------------------------------- version check
@@ -333,6 +337,16 @@ class ComponentSlave(Fmi2Slave):
                 self._refuse(f"{call}: {port[0]} (value reference {vr}) is a {port[1]}, not a {vtype}; refused")
 
     def _set(self, vtype: str, vrs: list[int], values: list[Any]) -> None:
+        if self.mode == STEPPING:
+            # fast path, the one taken every communication step: inputs only, no other check
+            # needed (measured: it takes about 1 us per variable off set/get, see
+            # docs/benchmarks.md); anything else goes through the checks below
+            inputs = self._inputs[vtype]
+            if all(vr in inputs for vr in vrs):
+                comp, cast = self.component, _CAST[vtype]
+                for vr, value in zip(vrs, values):
+                    comp.set(inputs[vr], cast(value))
+                return
         call = f"fmi2Set{vtype}"
         vrs, values = list(vrs), list(values)
         self._check_refs(call, vtype, vrs)
@@ -349,6 +363,10 @@ class ComponentSlave(Fmi2Slave):
             self.vars[vr].setter(value)
 
     def _get(self, vtype: str, vrs: list[int]) -> list[Any]:
+        names = self._names[vtype]
+        if self.mode == STEPPING and all(vr in names for vr in vrs):  # fast path (see _set)
+            values, cast = self.component.values, _CAST[vtype]
+            return [cast(values[names[vr]]) for vr in vrs]
         vrs = list(vrs)
         self._check_refs(f"fmi2Get{vtype}", vtype, vrs)
         cast = _CAST[vtype]
