@@ -339,8 +339,9 @@ class ComponentSlave(Fmi2Slave):
     def _set(self, vtype: str, vrs: list[int], values: list[Any]) -> None:
         if self.mode == STEPPING:
             # fast path, the one taken every communication step: inputs only, no other check
-            # needed (measured: it takes about 1 us per variable off set/get, see
-            # docs/benchmarks.md); anything else goes through the checks below
+            # needed. Measured with benchmarks/bench_cosim.py, without and with the fast
+            # paths, one after the other: the plant's set + doStep + get 65.0 -> 53.0 us, the
+            # trajectory's 15.0 -> 11.4 us per step. Anything else goes through the checks below
             inputs = self._inputs[vtype]
             if all(vr in inputs for vr in vrs):
                 comp, cast = self.component, _CAST[vtype]
