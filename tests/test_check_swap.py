@@ -187,15 +187,6 @@ def model_name(name):
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from rapm_cosim.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
-
-
-@pytest.fixture(scope="module")
 def plant(fmu_dir):
     return fmu_dir / "RapmPlant.fmu"
 

@@ -19,15 +19,6 @@ FIXTURES = Path(__file__).parent / "fixtures"
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from rapm_cosim.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
-
-
-@pytest.fixture(scope="module")
 def rogue_fmu(tmp_path_factory):
     out = tmp_path_factory.mktemp("rogue")
     deps = {f"tau_a{i}": ["x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"] for i in (1, 2, 3)}

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -43,15 +42,6 @@ import gc
 gc.collect()
 print(json.dumps(out))
 '''
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from rapm_cosim.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
 
 
 @pytest.mark.parametrize("system", ["rose-ctc", "rose-rafsmsc"])

@@ -138,12 +138,8 @@ UNCERTAIN_DISTURBED = {**plant_values("uncertain"),
 # ------------------------------------------------------------------------------ fixtures
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    from rapm_cosim.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
+def fmus(fmu_dir):
+    return fmu_dir  # built once per session (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")

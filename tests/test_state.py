@@ -27,15 +27,6 @@ DRIVER = Path(__file__).with_name("fmi_drive.py")
 MODELS = ["RapmPlant", "RoseTrajectory", "CtcController", "RafsmscController"]
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from rapm_cosim.build import build_all
-
-    out = tmp_path_factory.mktemp("state_fmus")
-    build_all(out, models=tuple(MODELS))
-    return out
-
-
 def drive(command: str, work: Path, timeout: float = 300, **args) -> dict:
     """Run ``fmi_drive.py COMMAND`` in a subprocess; a crash fails the test with its signal."""
     work.mkdir(parents=True, exist_ok=True)

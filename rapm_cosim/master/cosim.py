@@ -446,7 +446,7 @@ def _execute(
 ) -> CosimResult:
     by_name: dict[str, _Instance] = {}
     recorder = CsvRecorder(plan.columns, plan.n_steps + 1, csv_path)
-    t0, h, n_steps, t_stop = plan.start_time, plan.step_size, plan.n_steps, plan.stop_time
+    t0, h, t_stop = plan.start_time, plan.step_size, plan.stop_time
     current = t0
     try:
         try:
