@@ -82,13 +82,22 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def ensure_fmus(fmu_dir: Path) -> None:
-    """Build the FMUs into ``fmu_dir`` unless they are all there."""
+    """Build the Python FMUs the shipped systems use into ``fmu_dir`` unless they are there,
+    and the native plant if it is missing and a C compiler is at hand (else a warning)."""
     from .build import NATIVE, SLAVES, build_all
+    from .native_build import NativeBuildError
 
-    missing = [m for m in (*SLAVES, *NATIVE) if not (fmu_dir / f"{m}.fmu").exists()]
+    missing = [m for m in SLAVES if not (fmu_dir / f"{m}.fmu").exists()]
     if missing:
         print(f"building {', '.join(missing)} into {fmu_dir} (rapm-cosim build)", file=sys.stderr)
         build_all(fmu_dir, tuple(missing))
+    native = [m for m in NATIVE if not (fmu_dir / f"{m}.fmu").exists()]
+    if native:
+        try:
+            build_all(fmu_dir, tuple(native))
+        except NativeBuildError as exc:
+            print(f"warning: the native plant was not built (the shipped systems do not need it): {exc}",
+                  file=sys.stderr)
 
 
 def _parse_assignments(items: Sequence[str], what: str) -> dict[str, str]:
