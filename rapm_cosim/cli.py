@@ -1,4 +1,4 @@
-"""The ``rapm-cosim`` command line.
+"""The rapm-cosim command line.
 
 Subcommands:
 
