@@ -7,8 +7,8 @@ Each system has three components, ``trajectory`` (RoseTrajectory), ``controller`
     plant.{x, y, vx, vy}                         -> controller.{x, y, vx, vy}
     controller.{tau_a1, tau_a2, tau_a3}           -> plant.{tau_a1, tau_a2, tau_a3}
 
-(the plant's ``f_ext_x``, ``f_ext_y`` stay unconnected at 0; the ``disturbance``
-scenario uses the plant's built-in force profile). A scenario is a set of
+(the plant's ``f_ext_x``, ``f_ext_y`` are not connected; they are bound to 0 N, and
+the ``disturbance`` scenario uses the plant's built-in force profile). A scenario is a set of
 parameter bindings on ``plant`` and ``controller`` (:mod:`rapm_cosim.scenarios`).
 """
 
@@ -69,6 +69,8 @@ def shipped_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") ->
     for key, v in values.items():
         comp, var = key.split(".", 1)
         per[comp][var] = v
+    # the external-force inputs are not connected: bound to 0 N (scenarios use the plant's force profile)
+    per["plant"].update(f_ext_x=0.0, f_ext_y=0.0)
     comps = (
         Component("trajectory", str(fmu_dir / "RoseTrajectory.fmu"), _connectors("RoseTrajectory")),
         Component("controller", str(fmu_dir / f"{ctrl_model}.fmu"), _connectors(ctrl_model),

@@ -122,3 +122,27 @@ def test_master_runs_the_written_ssd(tmp_path, fmu_dir):
     ref, _ = simulate("rafsmsc", "offset", stop_time=0.2)
     assert np.max(np.abs(res["plant.x"] - ref.columns["plant.x"])) <= 1e-9
     assert math.isnan(res["controller.tau_a1"][-1])
+
+
+def test_an_unconnected_input_warns_unless_it_is_bound(fmu_dir):
+    import warnings
+
+    from rapm_cosim.master import CosimWarning, RunOptions, check_system
+    from rapm_cosim.systems import shipped_system
+
+    system = shipped_system("rose-ctc", fmu_dir)  # binds plant.f_ext_x, f_ext_y to 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CosimWarning)
+        check_system(system, RunOptions())
+    assert not [w for w in caught if "unconnected" in str(w.message)]
+    import dataclasses
+
+    plant = system.component("plant")
+    bindings = tuple(dataclasses.replace(b, parameters=tuple(p for p in b.parameters if not p.name.startswith("f_ext")))
+                     for b in plant.parameter_bindings)
+    bare = dataclasses.replace(system, components=tuple(
+        dataclasses.replace(c, parameter_bindings=bindings) if c.name == "plant" else c for c in system.components))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CosimWarning)
+        check_system(bare, RunOptions())
+    assert any("unconnected inputs of 'plant'" in str(w.message) and "f_ext_x" in str(w.message) for w in caught)

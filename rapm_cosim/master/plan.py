@@ -456,17 +456,6 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
                 f"input {comp}.{var} has {len(srcs)} sources ({', '.join(srcs)}); "
                 "an input takes at most one"
             )
-    for n, md in mds.items():
-        unconnected = [
-            v.name
-            for v in md.modelVariables
-            if v.causality == "input" and (n, v.name) not in sources_of
-        ]
-        if unconnected:
-            notes.append(
-                f"unconnected inputs of {n!r} keep their start values: {_names(unconnected)}"
-            )
-
     # ---- parameters: component bindings, system bindings, then per-run overrides
     values: dict[tuple[str, str], tuple[Value, str]] = {}
     skipped: dict[str, list[str]] = {}
@@ -486,6 +475,19 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
             )
             continue
         values[split] = (value, f"parameter override {qualified}")
+    # an unconnected input keeps its start value: a warning, unless the system or the run
+    # gives it a value explicitly (a parameter binding or override on the input)
+    for n, md in mds.items():
+        unconnected = [
+            v.name
+            for v in md.modelVariables
+            if v.causality == "input" and (n, v.name) not in sources_of and (n, v.name) not in values
+        ]
+        if unconnected:
+            notes.append(
+                f"unconnected inputs of {n!r} keep their start values: {_names(unconnected)}"
+            )
+
     overridden = {system.split_name(q) for q in options.parameters}
     for (cname, var), (value, what) in values.items():
         if cname not in variables:
