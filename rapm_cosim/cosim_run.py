@@ -9,7 +9,6 @@ run failed (partial results kept), 2 the system did not validate.
 
 from __future__ import annotations
 
-import math
 import sys
 import warnings
 from pathlib import Path
@@ -105,5 +104,4 @@ def _metrics_or_empty(columns: Mapping) -> dict:
               "controller.tau_a1", "controller.tau_a2", "controller.tau_a3")
     if not all(n in columns for n in needed):
         return {}
-    m = compute_metrics(columns)
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in m.items()}
+    return compute_metrics(columns)  # NaN becomes null in write_metrics

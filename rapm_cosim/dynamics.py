@@ -185,13 +185,10 @@ class Manipulator:
         M_e Pddot = S^T (tau_a + tau_friction) + F_ext - C_e Pdot. Returns (ax, ay) [m/s^2]."""
         fx = f_ext[0] - (st.ce11 * st.vx + st.ce12 * st.vy)
         fy = f_ext[1] - (st.ce21 * st.vx + st.ce22 * st.vy)
-        for ch, t, (fc, fv) in zip(st.chains, tau_a, self._friction):
-            w = ch[2]
-            # friction torque -(fc sign(w) + fv w), as in friction_torques (inlined: hot path)
-            tt = t - fv * w - (fc if w > 0.0 else (-fc if w < 0.0 else 0.0))
+        for ch, t, f in zip(st.chains, tau_a, self.friction_torques(st)):
             jac = ch[4]
-            fx += jac[0] * tt
-            fy += jac[1] * tt
+            fx += jac[0] * (t + f)
+            fy += jac[1] * (t + f)
         det = st.me11 * st.me22 - st.me12 * st.me12
         return (st.me22 * fx - st.me12 * fy) / det, (st.me11 * fy - st.me12 * fx) / det
 
@@ -225,7 +222,7 @@ class Manipulator:
             m12 = p2 * c
             na = p1 * da + m12 * db - p2 * s * wb * wb   # M_i Jdot_i Pdot + C_i w_i
             nb = m12 * da + p3 * db + p2 * s * wa * wa
-            # actuator torque plus friction -(fc sign(w) + fv w) (see friction_torques)
+            # actuator torque plus friction -(fc sign(w) + fv w), friction_torques inlined (hot path)
             tt = t - fv * wa - (fc if wa > 0.0 else (-fc if wa < 0.0 else 0.0))
             fx += j11 * tt - (j11 * na + j21 * nb)
             fy += j12 * tt - (j12 * na + j22 * nb)
