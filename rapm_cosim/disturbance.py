@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from .errors import ParameterError
+from .validation import finite
 
 
 @dataclass(frozen=True)
@@ -33,9 +34,7 @@ class ForceProfile:
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ParameterError(f"disturbance {name}", value, "a finite real number")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, finite(f"disturbance {name}", value))
         for name in ("pulse_duration", "sine_freq"):
             if getattr(self, name) < 0:
                 raise ParameterError(f"disturbance {name}", getattr(self, name), "a number >= 0")

@@ -14,38 +14,13 @@ centre of mass.
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass, field, replace
 from typing import Mapping
 
 from .errors import ParameterError
+from .validation import finite, non_negative, positive
 
 LINK_NAMES = ("a1", "b1", "a2", "b2", "a3", "b3")
-
-
-def _positive(name: str, value: float) -> float:
-    if not isinstance(value, numbers.Real) or isinstance(value, bool):
-        raise ParameterError(name, value, "a positive real number")
-    if not math.isfinite(value) or value <= 0.0:
-        raise ParameterError(name, value, "a finite number > 0")
-    return float(value)
-
-
-def _non_negative(name: str, value: float) -> float:
-    if not isinstance(value, numbers.Real) or isinstance(value, bool):
-        raise ParameterError(name, value, "a non-negative real number")
-    if not math.isfinite(value) or value < 0.0:
-        raise ParameterError(name, value, "a finite number >= 0")
-    return float(value)
-
-
-def _finite(name: str, value: float) -> float:
-    if not isinstance(value, numbers.Real) or isinstance(value, bool):
-        raise ParameterError(name, value, "a finite real number")
-    if not math.isfinite(value):
-        raise ParameterError(name, value, "a finite real number")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -61,10 +36,10 @@ class Link:
     name: str = "link"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "m", _positive(f"m_{self.name}", self.m))
-        object.__setattr__(self, "l", _positive(f"l_{self.name}", self.l))
-        object.__setattr__(self, "I", _positive(f"I_{self.name}", self.I))
-        lc = _finite(f"lc_{self.name}", self.lc)
+        object.__setattr__(self, "m", positive(f"m_{self.name}", self.m))
+        object.__setattr__(self, "l", positive(f"l_{self.name}", self.l))
+        object.__setattr__(self, "I", positive(f"I_{self.name}", self.I))
+        lc = finite(f"lc_{self.name}", self.lc)
         if not 0.0 <= lc <= self.l:
             raise ParameterError(f"lc_{self.name}", self.lc, f"a distance within the link, 0 <= lc <= l = {self.l}")
         object.__setattr__(self, "lc", lc)
@@ -87,13 +62,13 @@ class Chain:
 
     def __post_init__(self) -> None:
         i = self.index
-        object.__setattr__(self, "base_x", _finite(f"base_x{i}", self.base_x))
-        object.__setattr__(self, "base_y", _finite(f"base_y{i}", self.base_y))
+        object.__setattr__(self, "base_x", finite(f"base_x{i}", self.base_x))
+        object.__setattr__(self, "base_y", finite(f"base_y{i}", self.base_y))
         if self.mode not in (1, -1) or isinstance(self.mode, bool):
             raise ParameterError(f"mode_{i}", self.mode, "+1 or -1")
         object.__setattr__(self, "mode", int(self.mode))
-        object.__setattr__(self, "fc", _non_negative(f"fc_{i}", self.fc))
-        object.__setattr__(self, "fv", _non_negative(f"fv_{i}", self.fv))
+        object.__setattr__(self, "fc", non_negative(f"fc_{i}", self.fc))
+        object.__setattr__(self, "fv", non_negative(f"fv_{i}", self.fv))
         for name, link in (("a", self.a), ("b", self.b)):
             if not isinstance(link, Link):
                 raise ParameterError(f"chain {i} link {name}", link, "a Link")
@@ -157,7 +132,7 @@ class ManipulatorParams:
                 raise ParameterError(f"chains[{i - 1}]", c, "a Chain")
             if c.index != i:
                 raise ParameterError(f"chains[{i - 1}].index", c.index, f"{i}")
-        object.__setattr__(self, "m_payload", _non_negative("m_payload", self.m_payload))
+        object.__setattr__(self, "m_payload", non_negative("m_payload", self.m_payload))
 
     # ------------------------------------------------------------------ views
     def theta(self) -> tuple[float, ...]:
@@ -218,8 +193,8 @@ class ManipulatorParams:
     # --------------------------------------------------------------- variants
     def scaled(self, mass: float = 1.0, inertia: float = 1.0) -> "ManipulatorParams":
         """Every link mass multiplied by ``mass`` and every inertia by ``inertia``."""
-        _positive("mass factor", mass)
-        _positive("inertia factor", inertia)
+        positive("mass factor", mass)
+        positive("inertia factor", inertia)
         chains = tuple(
             replace(c, a=replace(c.a, m=c.a.m * mass, I=c.a.I * inertia),
                     b=replace(c.b, m=c.b.m * mass, I=c.b.I * inertia))

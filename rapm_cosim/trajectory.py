@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 from .errors import ParameterError
+from .validation import finite
 
 
 class Reference(NamedTuple):
@@ -48,11 +49,10 @@ def tangent_angle(vx: float, vy: float, ax: float, ay: float) -> tuple[float, fl
 
 
 def _check(name: str, value: float, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(name, value, "a finite real number")
+    value = finite(name, value)
     if positive and value <= 0:
         raise ParameterError(name, value, "a number > 0")
-    return float(value)
+    return value
 
 
 @dataclass(frozen=True)
