@@ -31,25 +31,68 @@ def best(fn, repeat):
     return min(times), float(np.median(times))
 
 
-def per_fmu_costs(fmu_dir: Path, controller: str, steps: int) -> dict[str, float]:
+class _Direct:
+    """A slave class of fmu_src/ called from Python, with the method names of fmpy's FMU2Slave:
+    the same work as the FMU minus pythonfmu's C++ layer and ctypes."""
+
+    def __init__(self, slave):
+        self.s = slave
+        self.setReal, self.getReal = slave.set_real, slave.get_real
+        self.setInteger, self.setBoolean = slave.set_integer, slave.set_boolean
+        self.doStep = slave.do_step
+
+    def setupExperiment(self, startTime):
+        self.s.setup_experiment(startTime, None, None)
+
+    def enterInitializationMode(self):
+        self.s.enter_initialization_mode()
+
+    def exitInitializationMode(self):
+        self.s.exit_initialization_mode()
+
+    def terminate(self):
+        self.s.terminate()
+
+    def freeInstance(self):
+        pass
+
+
+def _open_fmu(fmu_dir: Path, comp: str, model: str, tmp: list):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
+    path = str(fmu_dir / f"{model}.fmu")
+    md = read_model_description(path)
+    d = extract(path)
+    tmp.append(d)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=comp)
+    fmu.instantiate()
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def _open_direct(fmu_dir: Path, comp: str, model: str, tmp: list):
+    import importlib
+    import sys
+
+    from rapm_cosim.build import SLAVES, slave_dir
+
+    sys.path.insert(0, str(slave_dir()))
+    module = importlib.import_module(SLAVES[model][:-3])
+    slave = getattr(module, model)(instance_name=comp)
+    return _Direct(slave), {v.name: v.value_reference for v in slave.vars.values()}
+
+
+def per_fmu_costs(fmu_dir: Path, controller: str, steps: int, direct: bool = False) -> dict[str, float]:
+    """us per step of set inputs + doStep + get outputs for each component, in a Gauss-Seidel
+    loop through fmpy (the FMUs) or, with ``direct``, calling the slave classes from Python."""
     from rapm_cosim.systems import scenario_parameters
 
     names = {"trajectory": "RoseTrajectory", "controller": controller, "plant": "RapmPlant"}
     inst, vr, tmp = {}, {}, []
     for comp, model in names.items():
-        path = str(fmu_dir / f"{model}.fmu")
-        md = read_model_description(path)
-        d = extract(path)
-        tmp.append(d)
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName=comp)
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        vr[comp] = {v.name: v.valueReference for v in md.modelVariables}
-        inst[comp] = fmu
+        inst[comp], vr[comp] = (_open_direct if direct else _open_fmu)(fmu_dir, comp, model, tmp)
+        inst[comp].setupExperiment(startTime=0.0)
     for key, value in scenario_parameters("uncertain").items():
         comp, var = key.split(".", 1)
         if isinstance(value, bool):
@@ -122,11 +165,24 @@ def main() -> int:
             n = round(STOP_TIME / 1e-3)
             print(f"{system:14s} {inproc:10.3f}s {cosim:8.3f}s {cosim / inproc:6.2f} {STOP_TIME / cosim:11.1f}x"
                   f" {inproc / n * 1e6:16.1f} {cosim / n * 1e6:15.1f}")
-        print("\nbare fmpy loop over the same FMUs, set inputs + doStep + get outputs, us per step:")
+        print("\nset inputs + doStep + get outputs per component, us per step, the same loop through")
+        print("fmpy and the FMUs ('fmu'), and calling the slave classes from Python ('python': no pythonfmu")
+        print("C++ layer, no ctypes); the difference is what pythonfmu's export layer and fmpy add:")
         for ctrl in ("CtcController", "RafsmscController"):
-            c = per_fmu_costs(fmu_dir, ctrl, 3000)
-            print(f"  with {ctrl:18s} " + "  ".join(f"{k} {v:6.1f}" for k, v in c.items())
-                  + f"  total {sum(c.values()):6.1f}")
+            for label, direct in (("fmu", False), ("python", True)):
+                c = per_fmu_costs(fmu_dir, ctrl, 3000, direct=direct)
+                print(f"  {ctrl:18s} {label:7s} " + "  ".join(f"{k} {v:6.1f}" for k, v in c.items())
+                      + f"  total {sum(c.values()):6.1f}")
+        from rapm_cosim.controllers import make_controller
+        from rapm_cosim.trajectory import RoseCurve
+
+        r = RoseCurve().evaluate(0.5)
+        inp = (r.x + 1e-4, r.y - 1e-4, r.vx, r.vy, *r)
+        print("\ncontroller law alone, in process (Controller.step), us per call:")
+        for name in ("ctc", "rafsmsc"):
+            ctrl_obj = make_controller(name)
+            t, _ = best(lambda c=ctrl_obj: [c.step(0.5, *inp) for _ in range(2000)], args.repeat)
+            print(f"  {name:8s} {t / 2000 * 1e6:6.1f}")
     return 0
 
 
