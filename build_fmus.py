@@ -7,7 +7,7 @@ Same as ``rapm-cosim build``.
 
 import sys
 
-from rapm_cosim.cli import main
+from rapm_cosim.app.cli import main
 
 if __name__ == "__main__":
     sys.exit(main(["build", *sys.argv[1:]]))

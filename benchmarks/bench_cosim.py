@@ -75,7 +75,7 @@ def _open_direct(fmu_dir: Path, comp: str, model: str, tmp: list):
     import importlib
     import sys
 
-    from rapm_cosim.build import SLAVES, slave_dir
+    from rapm_cosim.build.sources import SLAVES, slave_dir
 
     sys.path.insert(0, str(slave_dir()))
     module = importlib.import_module(SLAVES[model][:-3])
@@ -86,7 +86,7 @@ def _open_direct(fmu_dir: Path, comp: str, model: str, tmp: list):
 def per_fmu_costs(fmu_dir: Path, controller: str, steps: int, direct: bool = False) -> dict[str, float]:
     """us per step of set inputs + doStep + get outputs for each component, in a Gauss-Seidel
     loop through fmpy (the FMUs) or, with ``direct``, calling the slave classes from Python."""
-    from rapm_cosim.systems import scenario_parameters
+    from rapm_cosim.app.systems import scenario_parameters
 
     names = {"trajectory": "RoseTrajectory", "controller": controller, "plant": "RapmPlant"}
     inst, vr, tmp = {}, {}, []
@@ -145,10 +145,10 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
-    from rapm_cosim.build import build_all
+    from rapm_cosim.build.fmus import build_all
     from rapm_cosim.master import CosimWarning, RunOptions, run
-    from rapm_cosim.simulation import simulate
-    from rapm_cosim.systems import STOP_TIME, shipped_system
+    from rapm_cosim.sim.runner import simulate
+    from rapm_cosim.app.systems import STOP_TIME, shipped_system
 
     warnings.simplefilter("ignore", CosimWarning)
     print(f"python {platform.python_version()}, {platform.machine()}; scenario {args.scenario}, "
@@ -173,8 +173,8 @@ def main() -> int:
                 c = per_fmu_costs(fmu_dir, ctrl, 3000, direct=direct)
                 print(f"  {ctrl:18s} {label:7s} " + "  ".join(f"{k} {v:6.1f}" for k, v in c.items())
                       + f"  total {sum(c.values()):6.1f}")
-        from rapm_cosim.controllers import make_controller
-        from rapm_cosim.trajectory import RoseCurve
+        from rapm_cosim.control.registry import make_controller
+        from rapm_cosim.model.trajectory import RoseCurve
 
         r = RoseCurve().evaluate(0.5)
         inp = (r.x + 1e-4, r.y - 1e-4, r.vx, r.vy, *r)

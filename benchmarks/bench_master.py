@@ -32,7 +32,7 @@ FIXTURES = ROOT / "tests" / "fixtures"
 
 
 def build(out: Path) -> dict[str, Path]:
-    from rapm_cosim.fmu_build import build_fmu
+    from rapm_cosim.build.pythonfmu_build import build_fmu
 
     return {
         "trajectory": build_fmu(

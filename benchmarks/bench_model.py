@@ -22,9 +22,9 @@ import timeit
 
 import numpy as np
 
-from rapm_cosim.dynamics import Manipulator
-from rapm_cosim.parameters import ManipulatorParams
-from rapm_cosim.plant import Plant
+from rapm_cosim.model.dynamics import Manipulator
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.plant import Plant
 
 REPEAT = 7
 TARGET_EVALUATE_US = 20.0

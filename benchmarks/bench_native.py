@@ -102,9 +102,9 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
-    from rapm_cosim.build import build_all
+    from rapm_cosim.build.fmus import build_all
     from rapm_cosim.master import CosimWarning, RunOptions, run
-    from rapm_cosim.systems import STOP_TIME, scenario_parameters, shipped_system
+    from rapm_cosim.app.systems import STOP_TIME, scenario_parameters, shipped_system
 
     warnings.simplefilter("ignore", CosimWarning)
     h = 1e-3

@@ -1,8 +1,8 @@
 """FMU slave RafsmscController: the RAFSMSC controller (eqs. 9-24).
 
 A thin adapter: the FMI interface (inputs, outputs, parameters with units) is
-declared by ``rapm_cosim.fmi_interface`` (see the README's port tables), the
-work is done by ``rapm_cosim.components.RafsmscComponent``. The ``rapm_cosim`` package is
+declared by ``rapm_cosim.fmu.interface`` (see the README's port tables), the
+work is done by ``rapm_cosim.fmu.components.RafsmscComponent``. The ``rapm_cosim`` package is
 bundled in this FMU's resources folder, next to this script.
 """
 
@@ -13,8 +13,8 @@ _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
-from rapm_cosim.components import RafsmscComponent  # noqa: E402
-from rapm_cosim.slave import ComponentSlave, keep_module_globals  # noqa: E402
+from rapm_cosim.fmu.components import RafsmscComponent  # noqa: E402
+from rapm_cosim.fmu.slave import ComponentSlave, keep_module_globals  # noqa: E402
 
 keep_module_globals(globals())  # pythonfmu over-releases this namespace once per instantiation
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import sys
 
-from rapm_cosim.closed_loop import SimulationError
-from rapm_cosim.simulation import simulate
+from rapm_cosim.sim.closed_loop import SimulationError
+from rapm_cosim.sim.runner import simulate
 
 SCENARIOS = ("uncertain", "disturbance", "offset", "noise")
 VARIANTS: list[tuple[str, str, dict]] = [

@@ -10,7 +10,7 @@ a test instead of killing pytest. Usage::
 COMMAND is one of the ``cmd_*`` functions below; ARGS.json holds its keyword arguments;
 the result is written to OUT.json (floats as JSON numbers, which round-trip exactly).
 
-The closed loop is the shipped systems' (rapm_cosim/systems.py): trajectory outputs and
+The closed loop is the shipped systems' (rapm_cosim/app/systems.py): trajectory outputs and
 the plant's x, y, vx, vy feed the controller, the controller's torques feed the plant,
 stepped Gauss-Seidel like the project's master: at t_k the controller reads the plant
 state and the reference valued at t_k and steps, then the plant (with the new torques) and

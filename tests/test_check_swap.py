@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rapm_cosim.check_swap import (SwapArgumentError, _normalise, check_swap, parse_renames, parse_unit,
-                                   unit_transformation, write_mapping)
-from rapm_cosim.cli import main
+from rapm_cosim.app.check_swap import SwapArgumentError, check_swap, parse_renames, write_mapping
+from rapm_cosim.app.check_swap.comparison import _normalise
+from rapm_cosim.master.units import parse_unit, unit_transformation
+from rapm_cosim.app.cli import main
 
 # --------------------------------------------------------------------------------------
 # units and names (no build)
@@ -275,7 +276,7 @@ def test_written_mapping_carries_the_transformations_to_the_master(plant, varian
     assert conns["controller.tau_a1 -> plant.Tau_A1"].factor == 1000.0
     assert conns["plant.y -> controller.y"] is None
     values = {(c, v): p.value for (c, v), p in system.parameter_values().items()}
-    from rapm_cosim.systems import scenario_parameters
+    from rapm_cosim.app.systems import scenario_parameters
 
     assert values[("plant", "x0")] == pytest.approx(1000.0 * scenario_parameters("nominal")["plant.x0"], rel=1e-15)
     with warnings.catch_warnings():
@@ -295,7 +296,7 @@ def test_written_mapping_carries_the_transformations_to_the_master(plant, varian
 @pytest.mark.slow
 @pytest.mark.parametrize("system", ["rose-ctc", "rose-rafsmsc"])
 def test_written_mapping_of_a_renamed_plant_runs_like_the_original(plant, variants, fmu_dir, tmp_path, system):
-    from rapm_cosim.systems import shipped_system
+    from rapm_cosim.app.systems import shipped_system
 
     out = tmp_path / "swap.ssd"
     assert main(["check-swap", str(plant), str(variants["renamed"]), "--write-mapping", str(out),
@@ -308,7 +309,7 @@ def test_written_mapping_of_a_renamed_plant_runs_like_the_original(plant, varian
     for a_col, b_col in (("plant.x", "plant.X"), ("plant.y", "plant.y"), ("plant.vx", "plant.v_x")):
         assert np.max(np.abs(swapped.values[b_col] - original.values[a_col])) <= 1e-9, b_col
     # the offset scenario's start (x0, bound under B's name X_0) was applied
-    from rapm_cosim.systems import scenario_parameters
+    from rapm_cosim.app.systems import scenario_parameters
 
     x0 = scenario_parameters("offset")["plant.x0"]
     assert x0 != scenario_parameters("nominal")["plant.x0"]

@@ -62,7 +62,7 @@ def _clean_env(**extra: str) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory) -> Path:
-    from rapm_cosim.build import build_all
+    from rapm_cosim.build.fmus import build_all
 
     out = tmp_path_factory.mktemp("clean_fmus")
     build_all(out, models=MODELS)
@@ -99,9 +99,9 @@ def test_the_clean_environment_has_no_rapm_cosim(clean_python, work):
                                                          ("rose-ctc", "ctc", "uncertain")])
 def test_closed_loop_in_the_clean_environment_equals_the_project_run(
         tmp_path, clean_python, work, fmu_dir, system, controller, scenario):
-    from rapm_cosim.cosim_run import run_system
-    from rapm_cosim.results import read_results
-    from rapm_cosim.systems import STOP_TIME, scenario_parameters
+    from rapm_cosim.app.runs import run_system
+    from rapm_cosim.common.results_csv import read_results
+    from rapm_cosim.app.systems import STOP_TIME, scenario_parameters
 
     params: dict[str, dict] = {"trajectory": {}, "controller": {}, "plant": {}}
     for key, value in scenario_parameters(scenario).items():
@@ -118,8 +118,7 @@ def test_closed_loop_in_the_clean_environment_equals_the_project_run(
     first = Path(info["unzip_dirs"]["trajectory"]).resolve()
     assert loaded.resolve() == first / "resources" / "rapm_cosim" / "__init__.py"
 
-    code = run_system(system, tmp_path / "project", scenario=scenario, fmu_dir=fmu_dir, quiet=True)
-    assert code == 0
+    assert run_system(system, tmp_path / "project", scenario=scenario, fmu_dir=fmu_dir).completed
     ref = read_results(tmp_path / "project" / "results.csv")
     clean = read_results(csv)
     assert len(clean["time"]) == len(ref["time"]) == n_steps + 1
@@ -141,7 +140,7 @@ def _build_from_copy(tmp: Path, name: str, new_version: str | None) -> Path:
     src = tmp / name
     shutil.copytree(ROOT / "rapm_cosim", src / "rapm_cosim", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     shutil.copytree(ROOT / "fmu_src", src / "fmu_src", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    comp = src / "rapm_cosim" / "components.py"
+    comp = src / "rapm_cosim" / "fmu" / "components.py"
     text = comp.read_text()
     assert text.count(PATCH_FROM) == 1, "the plant's output line moved: update PATCH_FROM"
     comp.write_text(text.replace(PATCH_FROM, PATCH_TO))
@@ -156,7 +155,7 @@ def _build_from_copy(tmp: Path, name: str, new_version: str | None) -> Path:
     script = (
         "import sys; sys.path.insert(0, sys.argv[1])\n"
         "import rapm_cosim; assert rapm_cosim.__file__.startswith(sys.argv[1]), rapm_cosim.__file__\n"
-        "from rapm_cosim.build import build_all\n"
+        "from rapm_cosim.build.fmus import build_all\n"
         "build_all(sys.argv[2], models=('RapmPlant',))\n"
     )
     proc = subprocess.run([sys.executable, "-c", script, str(src), str(out)], cwd=tmp, capture_output=True,

@@ -7,16 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.timegrid import communication_steps
-from rapm_cosim.closed_loop import (SimulationError, result_columns,
+from rapm_cosim.common.timegrid import communication_steps
+from rapm_cosim.sim.closed_loop import (SimulationError, result_columns,
                                     run_closed_loop)
-from rapm_cosim.controllers import make_controller
-from rapm_cosim.controllers.base import ControlOutput, Controller
-from rapm_cosim.plant import Plant
-from rapm_cosim.results import read_results
-from rapm_cosim.scenarios import SCENARIOS
-from rapm_cosim.simulation import simulate
-from rapm_cosim.trajectory import RoseCurve
+from rapm_cosim.control.registry import make_controller
+from rapm_cosim.control.base import ControlOutput, Controller
+from rapm_cosim.model.plant import Plant
+from rapm_cosim.common.results_csv import read_results
+from rapm_cosim.sim.scenarios import SCENARIOS
+from rapm_cosim.sim.runner import simulate
+from rapm_cosim.model.trajectory import RoseCurve
 
 ROSE = RoseCurve()
 REF = [f"trajectory.{n}" for n in ("x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")]

@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from rapm_cosim.closed_loop import run_closed_loop
-from rapm_cosim.components import CtcComponent, PlantComponent, RafsmscComponent, TrajectoryComponent
-from rapm_cosim.controllers import make_controller
-from rapm_cosim.errors import ParameterError, WorkspaceError
-from rapm_cosim.fmi_interface import INTERFACES
-from rapm_cosim.plant import Plant
-from rapm_cosim.scenarios import SCENARIOS
-from rapm_cosim.trajectory import RoseCurve
+from rapm_cosim.sim.closed_loop import run_closed_loop
+from rapm_cosim.fmu.components import CtcComponent, PlantComponent, RafsmscComponent, TrajectoryComponent
+from rapm_cosim.control.registry import make_controller
+from rapm_cosim.common.errors import ParameterError, WorkspaceError
+from rapm_cosim.fmu.interface import INTERFACES
+from rapm_cosim.model.plant import Plant
+from rapm_cosim.sim.scenarios import SCENARIOS
+from rapm_cosim.model.trajectory import RoseCurve
 
 CONTROLLER_INPUTS = ("x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
 
@@ -125,17 +125,17 @@ def test_interfaces_have_units_and_unique_names():
 def test_readme_port_tables_match_the_interfaces():
     from pathlib import Path
 
-    from rapm_cosim.port_tables import markdown_tables
+    from rapm_cosim.fmu.port_tables import markdown_tables
 
     readme = (Path(__file__).parent.parent / "README.md").read_text()
-    assert markdown_tables() in readme, "README port tables are stale: python -m rapm_cosim.port_tables"
+    assert markdown_tables() in readme, "README port tables are stale: python -m rapm_cosim.fmu.port_tables"
 
 
 def test_fmu_side_modules_import_no_host_tool():
     import subprocess
     import sys
 
-    code = ("import sys, rapm_cosim, rapm_cosim.components, rapm_cosim.fmi_interface; "
+    code = ("import sys, rapm_cosim, rapm_cosim.fmu.components, rapm_cosim.fmu.interface; "
             "bad = [m for m in ('fmpy', 'matplotlib', 'pythonfmu', 'skfuzzy', 'networkx') if m in sys.modules]; "
             "print(', '.join(bad)); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)

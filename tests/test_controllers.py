@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.controllers import (CONTROLLERS, ComputedTorqueController, CtcGains, RafsmscController,
-                                    RafsmscGains, default_gain_parameters, make_controller)
-from rapm_cosim.dynamics import Manipulator
-from rapm_cosim.errors import InputError, ParameterError
-from rapm_cosim.parameters import ManipulatorParams
-from rapm_cosim.sensors import NoiseSpec
-from rapm_cosim.trajectory import RoseCurve
+from rapm_cosim.control.ctc import ComputedTorqueController, CtcGains
+from rapm_cosim.control.rafsmsc import RafsmscController, RafsmscGains
+from rapm_cosim.control.registry import CONTROLLERS, default_gain_parameters, make_controller
+from rapm_cosim.model.dynamics import Manipulator
+from rapm_cosim.common.errors import InputError, ParameterError
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.sensors import NoiseSpec
+from rapm_cosim.model.trajectory import RoseCurve
 
 ROSE = RoseCurve()
 
@@ -186,7 +187,7 @@ def test_constant_ablation_has_the_fuzzy_small_signal_gain():
     # The constant eps, K of the 'rafsmsc-const' ablation are chosen so that
     # eps theta(s) + K s has the same slope at s = 0 as the fuzzy terms with the
     # default scaling: the ablation then isolates the fuzzy system's nonlinearity.
-    from rapm_cosim.fuzzy import FuzzyGains
+    from rapm_cosim.control.fuzzy.surface import FuzzyGains
 
     g = RafsmscGains()
     fz = FuzzyGains(g.fuzzy_scaling)

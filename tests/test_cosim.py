@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_helpers import run_code
 
-from rapm_cosim.fmu_build import build_fmu
-from rapm_cosim.results import read_results
-from rapm_cosim.simulation import simulate
+from rapm_cosim.build.pythonfmu_build import build_fmu
+from rapm_cosim.sim.runner import simulate
 
 pytestmark = pytest.mark.slow
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -24,12 +24,6 @@ def rogue_fmu(tmp_path_factory):
     deps = {f"tau_a{i}": ["x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"] for i in (1, 2, 3)}
     return build_fmu(FIXTURES / "fx_rogue_controller.py", out, dependencies=deps)
 
-
-def _run(system, out, fmu_dir, **kw):
-    from rapm_cosim.cosim_run import run_system
-
-    code = run_system(system, out, fmu_dir=fmu_dir, quiet=True, **kw)
-    return code, (read_results(out / "results.csv") if (out / "results.csv").exists() else None)
 
 
 def test_every_fmu_validates(fmu_dir):
@@ -59,7 +53,7 @@ def test_model_description_declares_units_dependencies_and_experiment(fmu_dir):
 @pytest.mark.parametrize("system,controller", [("rose-ctc", "ctc"), ("rose-rafsmsc", "rafsmsc")])
 @pytest.mark.parametrize("scenario", ["uncertain", "offset", "noise", "disturbance"])
 def test_cosimulation_equals_the_in_process_loop(tmp_path, fmu_dir, system, controller, scenario):
-    code, cosim = _run(system, tmp_path / "cosim", fmu_dir, scenario=scenario)
+    code, cosim = run_code(system, tmp_path / "cosim", fmu_dir, scenario=scenario)
     assert code == 0
     result, _ = simulate(controller, scenario, out_dir=tmp_path / "inproc")
     ref = result.columns
@@ -74,7 +68,7 @@ def test_cosimulation_equals_the_in_process_loop(tmp_path, fmu_dir, system, cont
 
 
 def test_jacobi_delays_the_torques_by_one_step(tmp_path, fmu_dir):
-    code, jac = _run("rose-ctc", tmp_path / "j", fmu_dir, scenario="uncertain", algorithm="jacobi",
+    code, jac = run_code("rose-ctc", tmp_path / "j", fmu_dir, scenario="uncertain", algorithm="jacobi",
                      stop_time=0.5)
     assert code == 0
     result, _ = simulate("ctc", "uncertain", stop_time=0.5, algorithm="jacobi")
@@ -85,7 +79,7 @@ def test_jacobi_delays_the_torques_by_one_step(tmp_path, fmu_dir):
 
 def test_plant_leaving_its_workspace_stops_the_run_with_the_reason(tmp_path, fmu_dir, rogue_fmu):
     out = tmp_path / "ws"
-    code, partial = _run("rose-ctc", out, fmu_dir, fmus={"controller": str(rogue_fmu)},
+    code, partial = run_code("rose-ctc", out, fmu_dir, fmus={"controller": str(rogue_fmu)},
                          params={"controller.tau": "5.0"})
     assert code == 1
     metrics = json.loads((out / "metrics.json").read_text())
@@ -97,7 +91,7 @@ def test_plant_leaving_its_workspace_stops_the_run_with_the_reason(tmp_path, fmu
 
 def test_swapped_controller_emitting_nan_is_reported(tmp_path, fmu_dir, rogue_fmu):
     out = tmp_path / "nan"
-    code, partial = _run("rose-ctc", out, fmu_dir, fmus={"controller": str(rogue_fmu)},
+    code, partial = run_code("rose-ctc", out, fmu_dir, fmus={"controller": str(rogue_fmu)},
                          params={"controller.nan_at": "0.05"})
     assert code == 1
     err = json.loads((out / "metrics.json").read_text())["error"]
@@ -109,15 +103,15 @@ def test_swapped_controller_emitting_nan_is_reported(tmp_path, fmu_dir, rogue_fm
 
 
 def test_run_validates_before_starting(tmp_path, fmu_dir):
-    code, res = _run("rose-ctc", tmp_path / "bad", fmu_dir, params={"plant.no_such": "1", "controller.kp_x": "x"})
+    code, res = run_code("rose-ctc", tmp_path / "bad", fmu_dir, params={"plant.no_such": "1", "controller.kp_x": "x"})
     assert code == 2 and res is None
 
 
 def test_master_runs_the_written_ssd(tmp_path, fmu_dir):
-    from rapm_cosim.systems import write_shipped_ssd
+    from rapm_cosim.app.systems import write_shipped_ssd
 
     ssd = write_shipped_ssd("rose-rafsmsc", fmu_dir)
-    code, res = _run(str(ssd), tmp_path / "ssd", fmu_dir, stop_time=0.2, scenario="offset")
+    code, res = run_code(str(ssd), tmp_path / "ssd", fmu_dir, stop_time=0.2, scenario="offset")
     assert code == 0
     ref, _ = simulate("rafsmsc", "offset", stop_time=0.2)
     assert np.max(np.abs(res["plant.x"] - ref.columns["plant.x"])) <= 1e-9
@@ -128,7 +122,7 @@ def test_an_unconnected_input_warns_unless_it_is_bound(fmu_dir):
     import warnings
 
     from rapm_cosim.master import CosimWarning, RunOptions, check_system
-    from rapm_cosim.systems import shipped_system
+    from rapm_cosim.app.systems import shipped_system
 
     system = shipped_system("rose-ctc", fmu_dir)  # binds plant.f_ext_x, f_ext_y to 0
     with warnings.catch_warnings(record=True) as caught:

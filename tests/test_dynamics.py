@@ -5,7 +5,7 @@ joint-space matrices.
 The reference model in this file (:class:`ConstrainedModel`) is written from scratch from the
 rigid-body description of the mechanism: 8 generalized coordinates (the 6 absolute joint angles
 and the payload point (x, y)), the 6 links as rigid bodies, 6 loop-closure constraints and
-Lagrange multipliers. It uses neither rapm_cosim.dynamics nor the lumped parameters p1, p2, p3;
+Lagrange multipliers. It uses neither rapm_cosim.model.dynamics nor the lumped parameters p1, p2, p3;
 from rapm_cosim it only reads the raw link data (mass, length, centre-of-mass distance, inertia,
 bases, modes, friction) out of the parameter object.
 """
@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 from scipy.integrate import simpson
 
-from rapm_cosim.dynamics import Manipulator, distribute_torque
-from rapm_cosim.kinematics import inverse_kinematics
-from rapm_cosim.parameters import ManipulatorParams
-from rapm_cosim.plant import Plant
+from rapm_cosim.model.dynamics import Manipulator, distribute_torque
+from rapm_cosim.model.kinematics import inverse_kinematics
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.plant import Plant
 
 ALL_MODES = list(itertools.product((1, -1), repeat=3))
 
@@ -435,8 +435,8 @@ def test_velocity_product_form_equals_the_matrix_form():
     # evaluate() + acceleration() form Jdot_i and C_e as matrices: two formulations.
     import dataclasses
 
-    from rapm_cosim.dynamics import Manipulator
-    from rapm_cosim.parameters import ManipulatorParams
+    from rapm_cosim.model.dynamics import Manipulator
+    from rapm_cosim.model.parameters import ManipulatorParams
 
     rng = np.random.default_rng(7)
     base = ManipulatorParams().with_friction(0.05, 0.02)

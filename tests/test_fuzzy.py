@@ -1,4 +1,4 @@
-"""Tests of rapm_cosim.fuzzy: the section IV fuzzy system (Tables 2 and 3) and its control surface.
+"""Tests of rapm_cosim.control.fuzzy.surface: the section IV fuzzy system (Tables 2 and 3) and its control surface.
 
 No test builds a full table through ControlSystemSimulation (about 2.5 minutes):
 the shipped 129 x 129 table was built that way, and the vectorised builder is
@@ -17,10 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rapm_cosim import fuzzy as fz
-from rapm_cosim.errors import InputError, ParameterError
+from rapm_cosim.app import fuzzy_table
+from rapm_cosim.control.fuzzy import builder, rules
+from rapm_cosim.control.fuzzy import surface as fsurface
+from rapm_cosim.common.errors import InputError, ParameterError
+from rapm_cosim.control.rafsmsc import RafsmscGains
 
-N = fz.DEFAULT_GRID_SIZE
+N = rules.DEFAULT_GRID_SIZE
 RANGE = 2.0  # width of the normalised universe [-1, 1]
 
 # Worst-case bilinear error of the 129 x 129 table against the exact inference,
@@ -38,13 +41,13 @@ K_ERR_BOUND = 0.0065 * RANGE
 
 
 @pytest.fixture(scope="module")
-def surface() -> fz.FuzzySurface:
-    return fz.FuzzySurface.default()
+def surface() -> fsurface.FuzzySurface:
+    return fsurface.FuzzySurface.default()
 
 
 @pytest.fixture(scope="module")
-def exact() -> fz.ExactFuzzySystem:
-    return fz.ExactFuzzySystem()
+def exact() -> builder.ExactFuzzySystem:
+    return builder.ExactFuzzySystem()
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +57,7 @@ def random_points() -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def exact_at_random(exact: fz.ExactFuzzySystem, random_points: np.ndarray) -> np.ndarray:
+def exact_at_random(exact: builder.ExactFuzzySystem, random_points: np.ndarray) -> np.ndarray:
     """ControlSystemSimulation.compute() at the random points (about 7 ms each)."""
     return np.array([exact.exact_inference(s, d) for s, d in random_points])
 
@@ -66,14 +69,14 @@ def peak_index(value: float) -> int:
 # ------------------------------------------------------- exactness of the builders
 
 def test_vectorised_inference_equals_control_system_simulation(random_points, exact_at_random):
-    eps, k = fz.vectorised_inference(random_points[:, 0], random_points[:, 1])
+    eps, k = builder.vectorised_inference(random_points[:, 0], random_points[:, 1])
     assert np.max(np.abs(eps - exact_at_random[:, 0])) <= 1e-9
     assert np.max(np.abs(k - exact_at_random[:, 1])) <= 1e-9
 
 
 def test_vectorised_inference_clips_like_the_simulation(exact):
     pts = [(-3.0, 0.2), (1.7, -5.0), (0.3, 2.5), (-1.2, -1.2)]
-    eps, k = fz.vectorised_inference([p[0] for p in pts], [p[1] for p in pts])
+    eps, k = builder.vectorised_inference([p[0] for p in pts], [p[1] for p in pts])
     for (s, d), e_v, k_v in zip(pts, eps, k):
         e_x, k_x = exact.exact_inference(s, d)
         assert e_v == pytest.approx(e_x, abs=1e-9)
@@ -83,7 +86,7 @@ def test_vectorised_inference_clips_like_the_simulation(exact):
 
 def test_shipped_table_equals_vectorised_build(surface):
     # The shipped table was computed node by node with ControlSystemSimulation.compute().
-    eps, k = fz.build_tables(N, "vectorised")
+    eps, k = builder.build_tables(N, "vectorised")
     assert np.max(np.abs(eps - surface.eps_table)) <= 1e-12
     assert np.max(np.abs(k - surface.k_table)) <= 1e-12
 
@@ -98,9 +101,9 @@ def test_shipped_table_equals_simulation_at_sample_nodes(surface, exact):
 
 
 def test_each_exact_system_has_its_own_state():
-    a, b = fz.ExactFuzzySystem(), fz.ExactFuzzySystem()
-    alone = [fz.ExactFuzzySystem().exact_inference(0.3, -0.4),
-             fz.ExactFuzzySystem().exact_inference(-0.8, 0.9)]
+    a, b = builder.ExactFuzzySystem(), builder.ExactFuzzySystem()
+    alone = [builder.ExactFuzzySystem().exact_inference(0.3, -0.4),
+             builder.ExactFuzzySystem().exact_inference(-0.8, 0.9)]
     interleaved = [a.exact_inference(0.3, -0.4), b.exact_inference(-0.8, 0.9)]
     assert interleaved == alone
     assert a.exact_inference(0.3, -0.4) == alone[0]  # again, after b computed
@@ -119,17 +122,17 @@ def test_interpolation_error_bounded_in_the_worst_cells(surface):
     # Dense patches where the measured error peaks (vectorised = exact inference).
     for (s0, s1), (d0, d1) in (((0.96, 1.0), (-0.06, 0.0)), ((0.96, 1.0), (0.94, 1.0))):
         s, d = np.meshgrid(np.linspace(s0, s1, 41), np.linspace(d0, d1, 41), indexing="ij")
-        eps, k = fz.vectorised_inference(s, d)
+        eps, k = builder.vectorised_inference(s, d)
         interp = np.array([surface.evaluate(a, b) for a, b in zip(s.ravel(), d.ravel())])
         assert np.abs(interp[:, 0] - eps.ravel()).max() <= EPS_ERR_BOUND
         assert np.abs(interp[:, 1] - k.ravel()).max() <= K_ERR_BOUND
 
 
 def test_outputs_stay_within_output_limit(surface, exact_at_random):
-    assert np.abs(surface.eps_table).max() == pytest.approx(fz.OUTPUT_LIMIT, abs=1e-12)
-    assert np.abs(surface.k_table).max() == pytest.approx(fz.OUTPUT_LIMIT, abs=1e-12)
-    assert np.abs(exact_at_random).max() <= fz.OUTPUT_LIMIT + 1e-12
-    assert fz.OUTPUT_LIMIT < 0.89
+    assert np.abs(surface.eps_table).max() == pytest.approx(rules.OUTPUT_LIMIT, abs=1e-12)
+    assert np.abs(surface.k_table).max() == pytest.approx(rules.OUTPUT_LIMIT, abs=1e-12)
+    assert np.abs(exact_at_random).max() <= rules.OUTPUT_LIMIT + 1e-12
+    assert rules.OUTPUT_LIMIT < 0.89
 
 
 # ------------------------------------------------------- (b) grid nodes
@@ -144,15 +147,15 @@ def test_interpolation_is_exact_at_every_node(surface):
 
 def test_grid_contains_every_membership_peak(surface):
     axis = list(surface.axis)
-    for n_terms in (len(fz.S_TERMS), len(fz.SDOT_TERMS)):
-        for _, peak, _ in fz.membership_params(n_terms):
+    for n_terms in (len(rules.S_TERMS), len(rules.SDOT_TERMS)):
+        for _, peak, _ in rules.membership_params(n_terms):
             assert peak in axis
 
 
 def test_bilinear_interpolation_reproduces_a_bilinear_function():
-    axis = fz.grid_axis(17)
+    axis = rules.grid_axis(17)
     s, d = np.meshgrid(axis, axis, indexing="ij")
-    surf = fz.FuzzySurface(0.1 + 0.3 * s - 0.2 * d + 0.4 * s * d, -0.5 * s + 0.25 * d)
+    surf = fsurface.FuzzySurface(0.1 + 0.3 * s - 0.2 * d + 0.4 * s * d, -0.5 * s + 0.25 * d)
     rng = np.random.default_rng(3)
     for a, b in rng.uniform(-1, 1, size=(200, 2)):
         e, k = surf.evaluate(a, b)
@@ -191,25 +194,25 @@ def test_evaluate_rejects_nan(surface, args):
 def test_rule_tables_at_membership_peaks(surface, i_row, j_col):
     # At a cell centre (sdot peak, s peak) exactly one rule fires, fully: the output
     # is the centroid of its consequent term (Table 2 for eps, Table 3 for K).
-    centroid = fz.term_centroids()
-    s_peak = fz.membership_params(5)[j_col][1]
-    d_peak = fz.membership_params(3)[i_row][1]
+    centroid = rules.term_centroids()
+    s_peak = rules.membership_params(5)[j_col][1]
+    d_peak = rules.membership_params(3)[i_row][1]
     e, k = surface.evaluate(s_peak, d_peak)
-    assert e == pytest.approx(centroid[fz.EPS_RULES[i_row][j_col]], abs=1e-12)
-    assert k == pytest.approx(centroid[fz.K_RULES[i_row][j_col]], abs=1e-12)
+    assert e == pytest.approx(centroid[rules.EPS_RULES[i_row][j_col]], abs=1e-12)
+    assert k == pytest.approx(centroid[rules.K_RULES[i_row][j_col]], abs=1e-12)
 
 
 def test_rule_tables_are_the_papers():
-    assert fz.EPS_RULES == (("NB", "NS", "Z", "PS", "PB"),
+    assert rules.EPS_RULES == (("NB", "NS", "Z", "PS", "PB"),
                             ("NS", "Z", "PS", "PB", "PB"),
                             ("NS", "Z", "PS", "PB", "PB"))
-    assert fz.K_RULES == (("NB", "NM", "NS", "Z", "PS"),
+    assert rules.K_RULES == (("NB", "NM", "NS", "Z", "PS"),
                           ("NB", "NM", "NS", "Z", "PM"),
                           ("NM", "NS", "Z", "PS", "PB"))
 
 
 def test_term_centroids():
-    c = fz.term_centroids()
+    c = rules.term_centroids()
     assert c["NB"] == pytest.approx(-8 / 9) and c["PB"] == pytest.approx(8 / 9)
     assert c["NM"] == pytest.approx(-2 / 3) and c["NS"] == pytest.approx(-1 / 3)
     assert c["Z"] == 0.0
@@ -220,8 +223,8 @@ def test_term_centroids():
 def test_corner_and_centre_values(surface, exact):
     # s NB, sdot N: both outputs NB, i.e. at the negative end (-8/9).
     e, k = exact.exact_inference(-1.0, -1.0)
-    assert e == pytest.approx(-fz.OUTPUT_LIMIT, abs=1e-12)
-    assert k == pytest.approx(-fz.OUTPUT_LIMIT, abs=1e-12)
+    assert e == pytest.approx(-rules.OUTPUT_LIMIT, abs=1e-12)
+    assert k == pytest.approx(-rules.OUTPUT_LIMIT, abs=1e-12)
     # s Z, sdot Z: Table 2 says eps PS, Table 3 says K NS. Each output alone is NOT
     # ~0 at the origin (+-1/3); their sum, the control contribution, is 0.
     e, k = exact.exact_inference(0.0, 0.0)
@@ -243,7 +246,7 @@ def test_sum_is_nondecreasing_in_s_on_the_table(surface):
 def test_sum_is_nondecreasing_in_s_exact_and_interpolated(surface):
     s = np.linspace(-1.0, 1.0, 1001)
     for d in np.linspace(-1.0, 1.0, 13):
-        eps, k = fz.vectorised_inference(s, d)
+        eps, k = builder.vectorised_inference(s, d)
         assert np.diff(eps + k).min() >= -1e-12, d  # measured min step 0.00085 at 1/256
         interp = [sum(surface.evaluate(x, d)) for x in s]
         assert np.diff(interp).min() >= -1e-12, d
@@ -330,28 +333,28 @@ def test_signs_along_each_s_peak(surface, s, eps_sign, k_sign):
 # ------------------------------------------------------- (f) fingerprint
 
 def test_shipped_table_fingerprint_is_current(surface):
-    assert surface.fingerprint == fz.surface_fingerprint(N)
-    assert fz.shipped_surface_path(N).is_file()
+    assert surface.fingerprint == rules.surface_fingerprint(N)
+    assert fsurface.shipped_surface_path(N).is_file()
 
 
 def test_fingerprint_depends_on_rules_and_grid():
-    base = fz.surface_fingerprint(N)
-    assert fz.surface_fingerprint(N) == base
-    assert fz.surface_fingerprint(65) != base
-    eps = [list(r) for r in fz.EPS_RULES]
+    base = rules.surface_fingerprint(N)
+    assert rules.surface_fingerprint(N) == base
+    assert rules.surface_fingerprint(65) != base
+    eps = [list(r) for r in rules.EPS_RULES]
     eps[1][0] = "NB"
-    assert fz.surface_fingerprint(N, eps_rules=eps) != base
-    k = [list(r) for r in fz.K_RULES]
+    assert rules.surface_fingerprint(N, eps_rules=eps) != base
+    k = [list(r) for r in rules.K_RULES]
     k[2][4] = "PM"
-    assert fz.surface_fingerprint(N, k_rules=k) != base
+    assert rules.surface_fingerprint(N, k_rules=k) != base
 
 
 def test_save_and_load_round_trip(tmp_path):
-    surf = fz.FuzzySurface.build(17)
+    surf = fsurface.FuzzySurface.build(17)
     path = tmp_path / "surface.npz"
     surf.save(path, {"note": "test"})
-    back = fz.FuzzySurface.from_file(path)
-    assert back.fingerprint == surf.fingerprint == fz.surface_fingerprint(17)
+    back = fsurface.FuzzySurface.from_file(path)
+    assert back.fingerprint == surf.fingerprint == rules.surface_fingerprint(17)
     assert np.array_equal(back.eps_table, surf.eps_table)
     assert back.evaluate(0.3, -0.2) == surf.evaluate(0.3, -0.2)
 
@@ -369,13 +372,13 @@ def _rewrite(path: Path, **changes: object) -> None:
 
 def test_stale_fingerprint_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
-    fz.FuzzySurface.build(17).save(path)
+    fsurface.FuzzySurface.build(17).save(path)
     # A table built from other rules carries their fingerprint: refused.
-    eps = [list(r) for r in fz.EPS_RULES]
+    eps = [list(r) for r in rules.EPS_RULES]
     eps[0][2] = "NS"
-    _rewrite(path, fingerprint=fz.surface_fingerprint(17, eps_rules=eps))
-    with pytest.raises(fz.StaleSurfaceError) as info:
-        fz.FuzzySurface.from_file(path)
+    _rewrite(path, fingerprint=rules.surface_fingerprint(17, eps_rules=eps))
+    with pytest.raises(fsurface.StaleSurfaceError) as info:
+        fsurface.FuzzySurface.from_file(path)
     assert info.value.field == "fingerprint"
     assert "regenerate" in str(info.value)
     assert isinstance(info.value, ParameterError)
@@ -383,24 +386,24 @@ def test_stale_fingerprint_is_detected(tmp_path):
 
 def test_grid_size_tampering_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
-    fz.FuzzySurface.build(17).save(path)
+    fsurface.FuzzySurface.build(17).save(path)
     _rewrite(path, grid_size=21)  # fingerprint no longer matches the stated grid
-    with pytest.raises(fz.StaleSurfaceError):
-        fz.FuzzySurface.from_file(path)
+    with pytest.raises(fsurface.StaleSurfaceError):
+        fsurface.FuzzySurface.from_file(path)
 
 
 def test_missing_entry_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
-    fz.FuzzySurface.build(17).save(path)
+    fsurface.FuzzySurface.build(17).save(path)
     _rewrite(path, fingerprint=None)
-    with pytest.raises(fz.StaleSurfaceError):
-        fz.FuzzySurface.from_file(path)
+    with pytest.raises(fsurface.StaleSurfaceError):
+        fsurface.FuzzySurface.from_file(path)
 
 
 def test_cli_regenerate_and_check(tmp_path, capsys):
     path = tmp_path / "s.npz"
-    assert fz.main(["--regenerate", "--grid-size", "17", "--output", str(path)]) == 0
-    assert fz.main(["--check", "--output", str(path)]) == 0
+    assert fuzzy_table.main(["--regenerate", "--grid-size", "17", "--output", str(path)]) == 0
+    assert fuzzy_table.main(["--check", "--output", str(path)]) == 0
     assert "fingerprint ok" in capsys.readouterr().out
 
 
@@ -410,7 +413,7 @@ def test_cli_regenerate_and_check(tmp_path, capsys):
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, "1.0", True, None])
 def test_scaling_validation_names_the_field(field, bad):
     with pytest.raises(ParameterError) as info:
-        fz.FuzzyScaling(**{field: bad})
+        fsurface.FuzzyScaling(**{field: bad})
     assert info.value.field == field
     assert field in str(info.value)
 
@@ -418,38 +421,39 @@ def test_scaling_validation_names_the_field(field, bad):
 @pytest.mark.parametrize("bad", [4, 128, 130, 129.0, True, "129"])
 def test_grid_size_validation(bad):
     with pytest.raises(ParameterError) as info:
-        fz.grid_axis(bad)
+        rules.grid_axis(bad)
     assert info.value.field == "grid_size"
 
 
-def test_default_scaling_placeholders():
-    sc = fz.FuzzyScaling()
-    assert (sc.s_scale, sc.sdot_scale, sc.eps_scale, sc.k_scale) == (0.05, 1.0, 5.0, 20.0)
+def test_default_scaling_is_the_controllers():
+    sc = fsurface.FuzzyScaling()
+    assert (sc.s_scale, sc.sdot_scale, sc.eps_scale, sc.k_scale) == (0.01, 10.0, 5.0, 5.0)
+    assert RafsmscGains().fuzzy_scaling == sc
 
 
 def test_fuzzy_gains_scale_and_clip(surface):
-    sc = fz.FuzzyScaling(s_scale=0.1, sdot_scale=2.0, eps_scale=3.0, k_scale=7.0)
-    gains = fz.FuzzyGains(sc, surface)
+    sc = fsurface.FuzzyScaling(s_scale=0.1, sdot_scale=2.0, eps_scale=3.0, k_scale=7.0)
+    gains = fsurface.FuzzyGains(sc, surface)
     e_n, k_n = surface.evaluate(0.04 / 0.1, -0.5 / 2.0)
     e, k = gains.evaluate(0.04, -0.5)
     assert e == pytest.approx(3.0 * e_n, rel=1e-15)
     assert k == pytest.approx(7.0 * k_n, rel=1e-15)
-    assert gains.evaluate(10.0, 10.0) == pytest.approx((3.0 * fz.OUTPUT_LIMIT,
-                                                        7.0 * fz.OUTPUT_LIMIT))
-    assert gains.evaluate(-10.0, -10.0) == pytest.approx((-3.0 * fz.OUTPUT_LIMIT,
-                                                          -7.0 * fz.OUTPUT_LIMIT))
+    assert gains.evaluate(10.0, 10.0) == pytest.approx((3.0 * rules.OUTPUT_LIMIT,
+                                                        7.0 * rules.OUTPUT_LIMIT))
+    assert gains.evaluate(-10.0, -10.0) == pytest.approx((-3.0 * rules.OUTPUT_LIMIT,
+                                                          -7.0 * rules.OUTPUT_LIMIT))
 
 
 def test_fuzzy_gains_is_stateless_and_serves_both_axes():
-    gains = fz.FuzzyGains()
+    gains = fsurface.FuzzyGains()
     x1 = gains.evaluate(0.01, 0.2)
     gains.evaluate(-0.03, -0.7)  # the other axis
     assert gains.evaluate(0.01, 0.2) == x1
-    assert gains.surface is fz.FuzzySurface.default()
+    assert gains.surface is fsurface.FuzzySurface.default()
 
 
 def test_fuzzy_gains_sum_has_the_sign_of_s_at_zero_sdot_with_equal_scales():
-    gains = fz.FuzzyGains(fz.FuzzyScaling(eps_scale=10.0, k_scale=10.0))
+    gains = fsurface.FuzzyGains(fsurface.FuzzyScaling(eps_scale=10.0, k_scale=10.0))
     for s in (-0.2, -0.05, -0.01, -1e-4, 1e-4, 0.01, 0.05, 0.2):
         assert math.copysign(1.0, sum(gains.evaluate(s, 0.0))) == math.copysign(1.0, s)
 
@@ -457,9 +461,9 @@ def test_fuzzy_gains_sum_has_the_sign_of_s_at_zero_sdot_with_equal_scales():
 def test_fuzzy_gains_offset_at_origin_with_unequal_scales():
     # Tables 2 and 3 give eps PS and K NS at (Z, Z): eps_n = 1/3, k_n = -1/3. In
     # physical units the sum at s = sdot = 0 is (eps_scale - k_scale) / 3, not 0,
-    # unless eps_scale == k_scale (-5 N with the placeholder defaults 5 N / 20 N).
-    sc = fz.FuzzyScaling()
-    e, k = fz.FuzzyGains(sc).evaluate(0.0, 0.0)
+    # unless eps_scale == k_scale.
+    sc = fsurface.FuzzyScaling(eps_scale=5.0, k_scale=20.0)
+    e, k = fsurface.FuzzyGains(sc).evaluate(0.0, 0.0)
     assert e == pytest.approx(sc.eps_scale / 3, abs=1e-12)
     assert k == pytest.approx(-sc.k_scale / 3, abs=1e-12)
     assert e + k == pytest.approx((sc.eps_scale - sc.k_scale) / 3, abs=1e-12)
@@ -476,45 +480,46 @@ def test_weighted_sum_monotone_in_s_only_for_moderate_eps_weight(surface, ratio,
 
 def test_fuzzy_gains_rejects_bad_arguments():
     with pytest.raises(ParameterError) as info:
-        fz.FuzzyGains(scaling=(0.05, 1.0, 5.0, 20.0))
+        fsurface.FuzzyGains(scaling=(0.05, 1.0, 5.0, 20.0))
     assert info.value.field == "scaling"
     with pytest.raises(ParameterError) as info:
-        fz.FuzzyGains(surface="table")
+        fsurface.FuzzyGains(surface="table")
     assert info.value.field == "surface"
 
 
 def test_surface_constructor_validation():
     with pytest.raises(ParameterError):
-        fz.FuzzySurface(np.zeros((3, 4)), np.zeros((3, 4)))
+        fsurface.FuzzySurface(np.zeros((3, 4)), np.zeros((3, 4)))
     with pytest.raises(ParameterError):
-        fz.FuzzySurface(np.zeros((17, 17)), np.zeros((9, 9)))
+        fsurface.FuzzySurface(np.zeros((17, 17)), np.zeros((9, 9)))
     bad = np.zeros((17, 17))
     bad[3, 4] = math.nan
     with pytest.raises(ParameterError):
-        fz.FuzzySurface(bad, np.zeros((17, 17)))
+        fsurface.FuzzySurface(bad, np.zeros((17, 17)))
 
 
 # ------------------------------------------------------- FMU constraints
 
-def test_module_imports_only_allowed_packages():
-    tree = ast.parse(Path(fz.__file__).read_text(encoding="utf-8"))
+@pytest.mark.parametrize("module", [rules, builder, fsurface])
+def test_module_imports_only_allowed_packages(module):
+    tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
     allowed = {"numpy", "scipy", "skfuzzy"} | set(sys.stdlib_module_names)
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            if node.level:  # relative import: only rapm_cosim.errors
-                assert node.module == "errors"
-                continue
             names = [node.module or ""]
         else:
             continue
         for name in names:
-            assert name.split(".")[0] in allowed, name
+            if name.startswith("rapm_cosim."):
+                assert name.startswith(("rapm_cosim.common.", "rapm_cosim.control.fuzzy.")), name
+            else:
+                assert name.split(".")[0] in allowed, name
 
 
 def test_run_time_path_does_not_import_skfuzzy():
-    code = ("import sys, rapm_cosim.fuzzy as f; g = f.FuzzyGains(); g.evaluate(0.01, 0.1); "
+    code = ("import sys, rapm_cosim.control.fuzzy.surface as f; g = f.FuzzyGains(); g.evaluate(0.01, 0.1); "
             "print('skfuzzy' in sys.modules, 'networkx' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

@@ -13,12 +13,12 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.dynamics import Manipulator
-from rapm_cosim.errors import ParameterError, SingularityError, WorkspaceError
-from rapm_cosim.kinematics import (actuated_jacobian, check_pose, forward_kinematics,
+from rapm_cosim.model.dynamics import Manipulator
+from rapm_cosim.common.errors import ParameterError, SingularityError, WorkspaceError
+from rapm_cosim.model.kinematics import (actuated_jacobian, check_pose, forward_kinematics,
                                    inverse_kinematics, jacobian, jacobian_derivative,
                                    transmission_condition)
-from rapm_cosim.parameters import ManipulatorParams
+from rapm_cosim.model.parameters import ManipulatorParams
 
 BASES = np.array([(0.0, 0.25), (0.4330, 0.0), (0.4330, 0.5)])  # paper section II.A
 L = 0.244  # every link length, Table 1

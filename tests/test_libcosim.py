@@ -48,9 +48,9 @@ print(json.dumps(out))
 def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(tmp_path, fmu_dir, system):
     import json
 
-    from rapm_cosim.cosim_run import run_system
-    from rapm_cosim.export import export_system
-    from rapm_cosim.results import read_results
+    from rapm_cosim.app.runs import run_system
+    from rapm_cosim.app.export import export_system
+    from rapm_cosim.common.results_csv import read_results
 
     ssp = export_system(system, tmp_path / f"{system}.ssp", fmu_dir, "uncertain")
     stop = 6.283
@@ -61,7 +61,7 @@ def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(tmp_path, fmu_dir
     assert proc.returncode == 0, proc.stderr[-2000:]
     lib = json.loads(proc.stdout.strip().splitlines()[-1])
     # our master runs the same archive
-    assert run_system(str(ssp), tmp_path / "ours", algorithm="jacobi", quiet=True) == 0
+    assert run_system(str(ssp), tmp_path / "ours", algorithm="jacobi").completed
     ours = read_results(tmp_path / "ours" / "results.csv")
     k = len(lib["time"])
     assert k >= 6283  # libcosim's observer gives t_0 .. t_{N-1}
@@ -74,7 +74,7 @@ def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(tmp_path, fmu_dir
 def test_exported_archive_is_self_contained(tmp_path, fmu_dir):
     import zipfile
 
-    from rapm_cosim.export import export_system
+    from rapm_cosim.app.export import export_system
     from rapm_cosim.master import read_system
 
     ssp = export_system("rose-ctc", tmp_path / "a.ssp", fmu_dir, "offset")

@@ -64,7 +64,7 @@ FIXTURES = Path(__file__).parent / "fixtures"
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The four fixture FMUs, built once (about 25 ms each)."""
-    from rapm_cosim.fmu_build import Experiment, build_fmu
+    from rapm_cosim.build.pythonfmu_build import Experiment, build_fmu
 
     out = tmp_path_factory.mktemp("fmus")
     return {
@@ -153,7 +153,7 @@ def assert_same(actual: np.ndarray, expected: list[float]) -> None:
 
 def test_importing_the_package_does_not_import_fmpy() -> None:
     code = (
-        "import sys, rapm_cosim, rapm_cosim.master, rapm_cosim.fmu_build; "
+        "import sys, rapm_cosim, rapm_cosim.master, rapm_cosim.build.pythonfmu_build; "
         "bad = [m for m in ('fmpy', 'pythonfmu', 'libcosimpy') if m in sys.modules]; "
         "print(', '.join(bad)); sys.exit(1 if bad else 0)"
     )
@@ -217,7 +217,7 @@ def test_the_slave_imports_the_bundled_package(fmus: dict[str, Path]) -> None:
 
 @pytest.mark.slow
 def test_build_rejects_unknown_dependency_names(tmp_path: Path) -> None:
-    from rapm_cosim.fmu_build import FmuBuildError, build_fmu
+    from rapm_cosim.build.pythonfmu_build import FmuBuildError, build_fmu
 
     with pytest.raises(FmuBuildError) as info:
         build_fmu(FIXTURES / "fx_gain.py", tmp_path, dependencies={"z": [], "y": ["u3", "k1"]})

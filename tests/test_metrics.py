@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.metrics import compute_metrics, contour_error_series
+from rapm_cosim.sim.metrics import compute_metrics, contour_error_series
 
 
 def _series(n=1001, dx=0.0, dy=0.0, tau=None):

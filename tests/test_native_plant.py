@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_helpers import run_code
 
 FIXTURES = Path(__file__).parent / "fixtures"
 OUTPUTS = ("x", "y", "vx", "vy", "q_a1", "q_a2", "q_a3", "q_b1", "q_b2", "q_b3")
@@ -123,7 +124,7 @@ def torques(amp: float, force: float):
 
 
 def plant_values(scenario: str) -> dict:
-    from rapm_cosim.systems import scenario_parameters
+    from rapm_cosim.app.systems import scenario_parameters
 
     return {k.split(".", 1)[1]: v for k, v in scenario_parameters(scenario).items() if k.startswith("plant.")}
 
@@ -149,32 +150,25 @@ def native(fmus):
 
 @pytest.fixture(scope="module")
 def me_fmu(tmp_path_factory):
-    from rapm_cosim.native_build import build_model_exchange_fixture
+    from rapm_cosim.build.native import build_model_exchange_fixture
 
     return build_model_exchange_fixture(tmp_path_factory.mktemp("me"))
 
 
 @pytest.fixture(scope="module")
 def rogue_fmu(tmp_path_factory):
-    from rapm_cosim.fmu_build import build_fmu
+    from rapm_cosim.build.pythonfmu_build import build_fmu
 
     deps = {f"tau_a{i}": ["x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"] for i in (1, 2, 3)}
     return build_fmu(FIXTURES / "fx_rogue_controller.py", tmp_path_factory.mktemp("rogue"), dependencies=deps)
 
 
-def _run(system, out, fmu_dir, **kw):
-    from rapm_cosim.cosim_run import run_system
-    from rapm_cosim.results import read_results
-
-    code = run_system(system, out, fmu_dir=fmu_dir, quiet=True, **kw)
-    return code, (read_results(out / "results.csv") if (out / "results.csv").exists() else None)
-
 
 # ------------------------------------------------------------------------ generated files
 
 def test_generated_header_is_the_interface():
-    from rapm_cosim.fmi_interface import PLANT
-    from rapm_cosim.native_build import generate_header
+    from rapm_cosim.fmu.interface import PLANT
+    from rapm_cosim.build.native import generate_header
 
     header = generate_header(PLANT, "{guid}")
     vrs = dict(re.findall(r"#define VR_(\w+) (\d+)", header))
@@ -221,7 +215,7 @@ def test_native_fmu_validates_and_declares_the_plant_interface(fmus, native):
 
 @pytest.mark.slow
 def test_build_errors_name_the_compiler_command(tmp_path, monkeypatch):
-    from rapm_cosim.native_build import NativeBuildError, build_native_plant
+    from rapm_cosim.build.native import NativeBuildError, build_native_plant
 
     bad = tmp_path / "broken.c"
     bad.write_text("int main(void) { return this_is_not_c }\n")
@@ -269,8 +263,8 @@ def test_native_equals_python_plant_under_the_same_inputs(fmus, native, params, 
 @pytest.mark.parametrize("system", ["rose-ctc", "rose-rafsmsc"])
 @pytest.mark.parametrize("scenario", ["uncertain", "disturbance"])
 def test_native_plant_swapped_into_the_shipped_systems(tmp_path, fmus, native, system, scenario):
-    code_p, py = _run(system, tmp_path / "py", fmus, scenario=scenario)
-    code_n, nat = _run(system, tmp_path / "nat", fmus, scenario=scenario, fmus={"plant": str(native)})
+    code_p, py = run_code(system, tmp_path / "py", fmus, scenario=scenario)
+    code_n, nat = run_code(system, tmp_path / "nat", fmus, scenario=scenario, fmus={"plant": str(native)})
     assert code_p == code_n == 0
     assert len(nat["time"]) == len(py["time"]) == 6284
     worst = {n: float(np.max(np.abs(nat[n] - py[n]))) for n in ("plant.x", "plant.y", "plant.vx", "plant.vy")}
@@ -317,7 +311,7 @@ def test_leaving_the_workspace_is_an_error_with_the_chain_and_pose(native, tau, 
 
 @pytest.mark.slow
 def test_master_reports_the_native_plant_leaving_its_workspace(tmp_path, fmus, native, rogue_fmu):
-    code_n, nat = _run("rose-ctc", tmp_path / "n", fmus, fmus={"controller": str(rogue_fmu), "plant": str(native)},
+    code_n, nat = run_code("rose-ctc", tmp_path / "n", fmus, fmus={"controller": str(rogue_fmu), "plant": str(native)},
                        params={"controller.tau": "5.0"})
     assert code_n == 1
     metrics = json.loads((tmp_path / "n" / "metrics.json").read_text())
@@ -325,7 +319,7 @@ def test_master_reports_the_native_plant_leaving_its_workspace(tmp_path, fmus, n
     err = metrics["error"]
     assert "plant" in err and "cannot reach" in err and "RapmPlantNative" in err and "fmi2DoStep" in err
     assert 10 < len(nat["time"]) < 6284 and np.all(np.isfinite(nat["plant.x"]))
-    code_p, py = _run("rose-ctc", tmp_path / "p", fmus, fmus={"controller": str(rogue_fmu)},
+    code_p, py = run_code("rose-ctc", tmp_path / "p", fmus, fmus={"controller": str(rogue_fmu)},
                       params={"controller.tau": "5.0"})
     assert code_p == 1
     assert len(py["time"]) == len(nat["time"])  # the same failing step
@@ -335,7 +329,7 @@ def test_master_reports_the_native_plant_leaving_its_workspace(tmp_path, fmus, n
 @pytest.mark.slow
 def test_nan_torque_is_an_error_naming_the_input(tmp_path, fmus, native, rogue_fmu):
     out = tmp_path / "nan"
-    code, partial = _run("rose-ctc", out, fmus, fmus={"controller": str(rogue_fmu), "plant": str(native)},
+    code, partial = run_code("rose-ctc", out, fmus, fmus={"controller": str(rogue_fmu), "plant": str(native)},
                          params={"controller.nan_at": "0.05"})
     assert code == 1
     err = json.loads((out / "metrics.json").read_text())["error"]
@@ -499,17 +493,16 @@ def test_model_exchange_fixture_is_a_working_me_fmu(me_fmu):
 
 
 @pytest.mark.slow
-def test_master_refuses_a_model_exchange_fmu_before_starting(tmp_path, fmus, me_fmu, capsys):
-    from rapm_cosim.cosim_run import run_system
+def test_master_refuses_a_model_exchange_fmu_before_starting(tmp_path, fmus, me_fmu):
+    from rapm_cosim.app.runs import run_system
     from rapm_cosim.master import SystemValidationError, check_system
-    from rapm_cosim.systems import shipped_system
+    from rapm_cosim.app.systems import shipped_system
 
     out = tmp_path / "me"
-    code = run_system("rose-ctc", out, fmu_dir=fmus, fmus={"plant": str(me_fmu)})
-    assert code == 2
-    err = capsys.readouterr().err
-    assert "NativeDecay.fmu is a model-exchange FMU" in err
-    assert "only runs FMI 2.0 co-simulation FMUs" in err
+    with pytest.raises(SystemValidationError) as refused:
+        run_system("rose-ctc", out, fmu_dir=fmus, fmus={"plant": str(me_fmu)})
+    assert "NativeDecay.fmu is a model-exchange FMU" in str(refused.value)
+    assert "only runs FMI 2.0 co-simulation FMUs" in str(refused.value)
     assert not (out / "results.csv").exists()  # refused before starting
     from rapm_cosim.master import RunOptions
 

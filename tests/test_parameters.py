@@ -2,7 +2,7 @@
 the field and the value, flat round trip, immutability.
 
 The expected numbers are typed in from paper.md (Table 1, section II.A) and model-notes.md
-(section 2), not taken from rapm_cosim.parameters.
+(section 2), not taken from rapm_cosim.model.parameters.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.errors import ParameterError
-from rapm_cosim.parameters import Chain, Link, ManipulatorParams
+from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.model.parameters import Chain, Link, ManipulatorParams
 
 # paper.md, Table 1: link -> (mass kg, length m, mass-centre distance m, inertia kg m^2)
 TABLE1 = {

@@ -41,7 +41,7 @@ def drive(command: str, work: Path, timeout: float = 300, **args) -> dict:
 
 
 def split_parameters(scenario: str) -> dict[str, dict]:
-    from rapm_cosim.systems import scenario_parameters
+    from rapm_cosim.app.systems import scenario_parameters
 
     per: dict[str, dict] = {"trajectory": {}, "controller": {}, "plant": {}}
     for key, value in scenario_parameters(scenario).items():

@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.errors import ParameterError
-from rapm_cosim.trajectory import Circle, Reference, RoseCurve, tangent_angle
+from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.model.trajectory import Circle, Reference, RoseCurve, tangent_angle
 
 T = np.linspace(0.0, 2 * np.pi, 97)
 # central differences with dt = 1e-5 s: truncation dt^2 |x'''| / 6 with |x'''| <= 15 m/s^3 and

@@ -1,5 +1,5 @@
 /*
- * RapmPlantNative: the RapmPlant FMU (rapm_cosim.components.PlantComponent) in C,
+ * RapmPlantNative: the RapmPlant FMU (rapm_cosim.fmu.components.PlantComponent) in C,
  * FMI 2.0 co-simulation, no Python at run time.
  *
  * The plant: the end-effector state (x, y, vx, vy) of the planar 2-DOF manipulator
@@ -9,17 +9,17 @@
  *
  * The arithmetic is a line-by-line port of the Python plant, in the same order of
  * operations, so that both give the same doubles:
- *   rapm_cosim/kinematics.py  chain_pose, chain_jacobian
- *   rapm_cosim/dynamics.py    Manipulator.forward_dynamics (the velocity-product form the
+ *   rapm_cosim/model/kinematics.py  chain_pose, chain_jacobian
+ *   rapm_cosim/model/dynamics.py    Manipulator.forward_dynamics (the velocity-product form the
  *                             plant integrates, equal to evaluate + acceleration to 1e-12)
- *   rapm_cosim/plant.py       Plant.step, rk4
- *   rapm_cosim/disturbance.py ForceProfile.force
- *   rapm_cosim/parameters.py  the parameter checks and p1, p2, p3 (with pow(x, 2) as
+ *   rapm_cosim/model/plant.py       Plant.step, rk4
+ *   rapm_cosim/model/disturbance.py ForceProfile.force
+ *   rapm_cosim/model/parameters.py  the parameter checks and p1, p2, p3 (with pow(x, 2) as
  *                             Python's x**2 calls the C library's pow)
  *
  * Value references, names, types, causalities, start values, the GUID and
  * DEFAULT_MIN_SIN come from the header generated at build time from
- * rapm_cosim.fmi_interface.PLANT by rapm_cosim/native_build.py (one source of truth).
+ * rapm_cosim.fmu.interface.PLANT by rapm_cosim/build/native.py (one source of truth).
  *
  * FMI state machine (FMI 2.0 section 4.2.4): instantiated -> (setupExperiment)
  * -> initialization mode -> step complete <-> doStep -> terminated; error after a

@@ -11,7 +11,7 @@ Algorithms (``RunOptions.algorithm``):
 
 * **Gauss-Seidel** (default): components step one after the other in the order derived
   from the connections and the FMUs' declared output dependencies
-  (:func:`rapm_cosim.master.plan.gauss_seidel_order`); each one, in turn, gets its inputs
+  (:func:`rapm_cosim.master.dependencies.gauss_seidel_order`); each one, in turn, gets its inputs
   from the current values of its sources, steps [t_k, t_k + h] and has its outputs read.
   With a sampled feedthrough controller C, a plant P whose outputs are its state and a
   reference T, the order is C, T, P: at t_k, C reads the state and the reference valued at

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from rapm_cosim.errors import RapmError
+from rapm_cosim.common.errors import RapmError
 
 __all__ = ["CosimError", "CosimWarning", "SspError", "SystemValidationError"]
 

@@ -1,6 +1,6 @@
 """Co-simulation results: streamed CSV and the in-memory result object.
 
-CSV layout (the same as ``rapm-cosim simulate``, :mod:`rapm_cosim.results`): a header
+CSV layout (the same as ``rapm-cosim simulate``, :mod:`rapm_cosim.common.results_csv`): a header
 ``time,component.variable,...`` then one row per communication point t_k = t0 + k h,
 k = 0..N. Every value is written as ``repr(float(v))`` (the shortest text that reads back
 as the same double; Integer and Boolean values as ``3.0``, ``1.0``). A value that does not
@@ -61,8 +61,8 @@ class CosimResult:
 
 def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Read a results CSV back: ``(time, {column: values})``; empty fields become NaN
-    (the reader of :mod:`rapm_cosim.results`, split into time and the other columns)."""
-    from rapm_cosim.results import read_results
+    (the reader of :mod:`rapm_cosim.common.results_csv`, split into time and the other columns)."""
+    from rapm_cosim.common.results_csv import read_results
 
     cols = read_results(path)
     if next(iter(cols), None) != "time":

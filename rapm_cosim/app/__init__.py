@@ -1,0 +1,5 @@
+"""The application: shipped systems, runs, export, comparison, paper, plots, check-swap, the CLI.
+
+May import every other layer. Only :mod:`rapm_cosim.app.cli` prints to the user and
+chooses exit codes; the other modules return results or raise the package's exceptions.
+"""

@@ -1,0 +1,82 @@
+"""Writing the shipped system with B in place of A (``check-swap --write-mapping``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+from rapm_cosim.app.check_swap.comparison import SwapReport
+from rapm_cosim.app.check_swap.fmu_info import SwapArgumentError
+from rapm_cosim.app.systems import shipped_system
+from rapm_cosim.master.ssp import KINDS, TYPES, Connection, Connector, Parameter, write_ssd
+from rapm_cosim.master.units import unit_transformation
+from rapm_cosim.sim.scenarios import SCENARIOS
+
+
+def _rel(target: Path, base: Path) -> str:
+    try:
+        return Path(os.path.relpath(target.resolve(), base.resolve())).as_posix()
+    except ValueError:  # another drive
+        return target.resolve().as_uri()
+
+
+def write_mapping(report: SwapReport, path: str | Path, *, system: str | None = None, scenario: str = "nominal",
+                  fmu_dir: str | Path | None = None) -> Path:
+    """Write shipped ``system`` (default: the first of ``report.systems``) with the scenario's
+    parameters, B in place of A, the connections renamed and carrying the unit
+    transformations, as an ``.ssd`` at ``path``. The other components' FMUs are taken from
+    ``fmu_dir`` (default: A's folder); sources are written relative to the ``.ssd``."""
+    if not report.ok:
+        raise SwapArgumentError(f"B ({report.b.path}) cannot replace A: no mapping written "
+                                f"({len(report.blocking)} blocking differences)")
+    system = system or report.systems[0]
+    if system not in report.systems:
+        raise SwapArgumentError(f"--system {system!r}: component {report.component!r} with A's model "
+                                f"{report.a.model_name!r} is in {', '.join(report.systems)}")
+    if scenario not in SCENARIOS:
+        raise SwapArgumentError(f"--scenario {scenario!r}: expected one of {', '.join(SCENARIOS)}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else report.a.path.resolve().parent
+    base = shipped_system(system, fmu_dir.resolve(), scenario)
+    comp, b = report.component, report.b
+    mapping = report.mapping
+    components = []
+    for c in base.components:
+        if c.name != comp:
+            components.append(dataclasses.replace(c, source=_rel(Path(c.source), path.parent)))
+            continue
+        connectors = tuple(Connector(p.name, p.causality, p.type, p.unit if p.type == "Real" else None)
+                           for p in b.ports.values() if p.causality in KINDS and p.type in TYPES)
+        bindings = []
+        for binding in c.parameter_bindings:
+            params = []
+            for p in binding.parameters:
+                m = mapping.get(p.name)
+                if m is None:
+                    continue  # B lacks it: the report warns
+                value = p.value
+                if m.transformation is not None and p.type == "Real":
+                    value = m.transformation.factor * float(value) + m.transformation.offset
+                params.append(Parameter(m.b_port, b.ports[m.b_port].type, value))
+            bindings.append(dataclasses.replace(binding, parameters=tuple(params)))
+        components.append(dataclasses.replace(c, source=_rel(b.path, path.parent), connectors=connectors,
+                                              parameter_bindings=tuple(bindings)))
+    others = {c.name: c for c in base.components}
+    connections = []
+    for c in base.connections:
+        s, e = c.start_connector, c.end_connector
+        s_unit = others[c.start_element].connector(s).unit if others[c.start_element].connector(s) else None
+        e_unit = others[c.end_element].connector(e).unit if others[c.end_element].connector(e) else None
+        if c.start_element == comp:
+            s = mapping[s].b_port
+            s_unit = b.ports[s].unit or s_unit
+        if c.end_element == comp:
+            e = mapping[e].b_port
+            e_unit = b.ports[e].unit or e_unit
+        uc = unit_transformation(s_unit, e_unit, b.units if c.start_element == comp else None,
+                                 b.units if c.end_element == comp else None)
+        connections.append(Connection(c.start_element, s, c.end_element, e, uc.transformation))
+    new = dataclasses.replace(base, components=tuple(components), connections=tuple(connections))
+    return write_ssd(new, path)

@@ -1,0 +1,70 @@
+"""The paper's comparison by co-simulation: what ``rapm-cosim paper`` does.
+
+Runs both shipped systems (rose-ctc, rose-rafsmsc) in every scenario with the
+fmpy master (Gauss-Seidel), and writes ``DIR/<scenario>/<system>/{results.csv,
+metrics.json}``, ``DIR/comparison.md`` (metrics table and the check of the
+paper's claim), ``DIR/comparison.json`` and, per scenario, ``DIR/fig4_<scenario>.png``
+(desired and actual paths) and ``DIR/fig5_<scenario>.png`` (x, y tracking errors
+and x, y synchronisation errors over time, both controllers).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rapm_cosim.app.compare import comparison_markdown
+from rapm_cosim.app.runs import RunReport, run_system
+from rapm_cosim.common.results_csv import read_results
+from rapm_cosim.sim.scenarios import SCENARIOS
+
+SYSTEMS = {"rose-ctc": "ctc", "rose-rafsmsc": "rafsmsc"}
+
+
+@dataclass
+class PaperReport:
+    """What :func:`run_paper` produced: every run, the table and the files written."""
+
+    runs: list[RunReport] = field(default_factory=list)
+    table: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    markdown: str = ""
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def all_completed(self) -> bool:
+        return all(r.completed for r in self.runs)
+
+
+def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: float | None = None,
+              progress: Callable[[float, float], None] | None = None,
+              log: Callable[[str], None] = lambda m: None) -> PaperReport:
+    """Run the comparison and write its files; raises what :func:`run_system` raises."""
+    from rapm_cosim.app.plot import plot_errors, plot_paths
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report = PaperReport()
+    for scen in SCENARIOS:
+        report.table[scen] = {}
+        runs = {}
+        for system, label in SYSTEMS.items():
+            log(f"{scen} / {system}")
+            run = run_system(system, out / scen / system, scenario=scen, stop_time=stop_time,
+                             fmu_dir=Path(fmu_dir), progress=progress, log=log)
+            report.runs.append(run)
+            report.table[scen][label] = json.loads((run.out_dir / "metrics.json").read_text())
+            runs[label.upper()] = read_results(run.csv_path)
+        for fig, plot, title in ((f"fig4_{scen}.png", plot_paths, "Desired and actual paths"),
+                                 (f"fig5_{scen}.png", plot_errors, "Tracking and synchronisation errors")):
+            plot(runs, out / fig, f"{title} ({scen})")
+            report.files.append(out / fig)
+    (out / "comparison.json").write_text(json.dumps(report.table, indent=1) + "\n")
+    report.markdown = comparison_markdown("The paper's comparison by co-simulation",
+                                          f"rapm-cosim paper --out {out_dir}", report.table,
+                                          note="(fmpy master, Gauss-Seidel, 1 ms)")
+    (out / "comparison.md").write_text(report.markdown)
+    report.files += [out / "comparison.json", out / "comparison.md"]
+    return report

@@ -1,0 +1,93 @@
+"""The shipped systems ``rose-ctc`` and ``rose-rafsmsc`` and the scenarios as parameter sets.
+
+Each system has three components, ``trajectory`` (RoseTrajectory), ``controller``
+(CtcController or RafsmscController) and ``plant`` (RapmPlant), wired:
+
+    trajectory.{x_d, y_d, vx_d, vy_d, ax_d, ay_d} -> controller.{same names}
+    plant.{x, y, vx, vy}                         -> controller.{x, y, vx, vy}
+    controller.{tau_a1, tau_a2, tau_a3}           -> plant.{tau_a1, tau_a2, tau_a3}
+
+(the plant's ``f_ext_x``, ``f_ext_y`` are not connected; they are bound to 0 N, and
+the ``disturbance`` scenario uses the plant's built-in force profile). A scenario is a set of
+parameter bindings on ``plant`` and ``controller`` (:mod:`rapm_cosim.sim.scenarios`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rapm_cosim.fmu.ports import TORQUES, TRAJECTORY_OUTPUTS
+from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.fmu.interface import INTERFACES, STEP
+from rapm_cosim.fmu.interface import STOP_TIME as STOP
+from rapm_cosim.master.ssp import (Component, Connection, Connector, DefaultExperiment, Parameter, ParameterBinding,
+                         SystemDescription, write_ssd)
+from rapm_cosim.sim.scenarios import get_scenario
+from rapm_cosim.model.trajectory import RoseCurve
+
+#: system name -> controller model name
+SYSTEMS = {"rose-ctc": "CtcController", "rose-rafsmsc": "RafsmscController"}
+#: the run of the paper, t in [0, 2 pi] on a 1 ms grid (the last grid point before 2 pi)
+STOP_TIME = STOP
+MEASURED = ("x", "y", "vx", "vy")
+
+
+def _connectors(model: str) -> tuple[Connector, ...]:
+    iface = INTERFACES[model]
+    kinds = {"input": "input", "output": "output", "parameter": "parameter"}
+    return tuple(Connector(v.name, kinds[v.causality], v.type, v.unit) for v in iface.variables)
+
+
+def _binding(values: dict) -> ParameterBinding:
+    params = []
+    for name, value in values.items():
+        t = "Boolean" if isinstance(value, bool) else ("Integer" if isinstance(value, int) else "Real")
+        params.append(Parameter(name, t, value))
+    return ParameterBinding(tuple(params))
+
+
+def scenario_parameters(scenario: str) -> dict[str, float | int | bool]:
+    """The scenario's values as ``component.variable`` overrides."""
+    sc = get_scenario(scenario)
+    out: dict[str, float | int | bool] = {}
+    for k, v in sc.plant_parameters(RoseCurve()).items():
+        out[f"plant.{k}"] = v
+    for k, v in sc.controller_parameters().items():
+        out[f"controller.{k}"] = v
+    return out
+
+
+def shipped_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
+    """System ``name`` with its FMUs taken from ``fmu_dir`` and the scenario's parameters bound."""
+    try:
+        ctrl_model = SYSTEMS[name]
+    except KeyError:
+        raise ParameterError("system", name, f"one of {', '.join(SYSTEMS)} or a path to an .ssd/.ssp") from None
+    fmu_dir = Path(fmu_dir)
+    values = scenario_parameters(scenario)
+    per = {"plant": {}, "controller": {}}
+    for key, v in values.items():
+        comp, var = key.split(".", 1)
+        per[comp][var] = v
+    # the external-force inputs are not connected: bound to 0 N (scenarios use the plant's force profile)
+    per["plant"].update(f_ext_x=0.0, f_ext_y=0.0)
+    comps = (
+        Component("trajectory", str(fmu_dir / "RoseTrajectory.fmu"), _connectors("RoseTrajectory")),
+        Component("controller", str(fmu_dir / f"{ctrl_model}.fmu"), _connectors(ctrl_model),
+                  (_binding(per["controller"]),)),
+        Component("plant", str(fmu_dir / "RapmPlant.fmu"), _connectors("RapmPlant"), (_binding(per["plant"]),)),
+    )
+    conns = ([Connection("trajectory", n, "controller", n) for n in TRAJECTORY_OUTPUTS]
+             + [Connection("plant", n, "controller", n) for n in MEASURED]
+             + [Connection("controller", n, "plant", n) for n in TORQUES])
+    return SystemDescription(name=name, components=comps, connections=tuple(conns),
+                             default_experiment=DefaultExperiment(0.0, STOP_TIME, STEP))
+
+
+def write_shipped_ssd(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> Path:
+    """Write ``fmu_dir/<name>.ssd`` (FMU sources relative to it) and return its path."""
+    fmu_dir = Path(fmu_dir)
+    system = shipped_system(name, Path("."), scenario)
+    path = fmu_dir / (name + ("" if scenario == "nominal" else f"-{scenario}") + ".ssd")
+    write_ssd(system, path)
+    return path

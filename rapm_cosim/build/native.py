@@ -1,0 +1,329 @@
+"""Build the native (C) plant FMU ``RapmPlantNative`` and the model-exchange test fixture.
+
+``RapmPlantNative`` is ``RapmPlant`` (:class:`rapm_cosim.fmu.components.PlantComponent`)
+written in C against the FMI 2.0 headers that fmpy ships (``fmpy/c-code``), compiled
+with the system C compiler into ``binaries/<platform>/RapmPlantNative.so``: no
+Python at run time. Its ports, parameters, units, defaults, output dependencies and
+default experiment are those of :data:`rapm_cosim.fmu.interface.PLANT`, the one
+source of truth: at build time this module generates from it
+
+* ``rapm_plant_native_vars.h``: the value-reference table (``VR_<name>``, names,
+  types, causalities, start values as exact hexadecimal doubles), the GUID and
+  ``DEFAULT_MIN_SIN``, included by ``fmu_src/native/rapm_plant_native.c``;
+* ``modelDescription.xml`` with the same value references, post-processed by
+  :func:`rapm_cosim.build.pythonfmu_build.patch_model_description` (Outputs with their
+  dependencies, InitialUnknowns, units and UnitDefinitions, DefaultExperiment).
+
+The GUID is derived from the generated header and the C source (a uuid5), so it is
+new whenever the interface or the code changes and the same for identical builds.
+The FMU also carries its C sources under ``sources/`` (listed in ``SourceFiles``).
+
+``build_model_exchange_fixture`` compiles ``tests/fixtures/native_me`` (x' = -x, one
+state, one output) into a model-exchange-only FMU for the tests of what the master
+does with one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from datetime import datetime, timezone
+from pathlib import Path
+
+from rapm_cosim.fmu.interface import PLANT, FmuInterface
+from rapm_cosim.build.sources import slave_dir
+from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
+from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
+
+#: the model-exchange test fixture (only in a source checkout)
+ME_FIXTURE_DIR = Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "native_me"
+MODEL_NAME = "RapmPlantNative"
+HEADER_NAME = "rapm_plant_native_vars.h"
+#: compiler flags (besides -I and -o); -ffp-contract=off keeps the compiler from fusing
+#: a * b + c into one rounding (fma), which would break bit-equality with the Python plant
+CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra")
+
+__all__ = ["NativeBuildError", "build_model_exchange_fixture", "build_native_plant", "fmi_headers",
+           "generate_header", "MODEL_NAME"]
+
+
+class NativeBuildError(FmuBuildError):
+    """Compiling or packaging a native FMU failed (the message has the command and its stderr)."""
+
+
+# ------------------------------------------------------------------------------ tools
+
+def fmi_headers() -> Path:
+    """The directory of the FMI 2.0 headers shipped with fmpy (``fmi2Functions.h`` ...)."""
+    import fmpy  # noqa: PLC0415
+
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (d / "fmi2Functions.h").is_file():
+        raise NativeBuildError(d, [f"fmpy's FMI 2.0 headers not found (no {d / 'fmi2Functions.h'})"])
+    return d
+
+
+def _platform() -> tuple[str, str]:
+    """(FMI 2.0 binaries folder, shared library suffix) of this machine."""
+    system = platform.system()
+    bits64 = platform.architecture()[0] == "64bit"
+    if system == "Linux":
+        return ("linux64" if bits64 else "linux32"), ".so"
+    if system == "Darwin":
+        return "darwin64", ".dylib"
+    if system == "Windows":
+        return ("win64" if bits64 else "win32"), ".dll"
+    raise NativeBuildError(system, [f"no FMI 2.0 platform name for {system}"])
+
+
+def _compiler() -> list[str]:
+    cc = os.environ.get("CC")
+    if cc:
+        return shlex.split(cc)
+    for name in ("cc", "gcc", "clang"):
+        found = shutil.which(name)
+        if found:
+            return [found]
+    raise NativeBuildError("cc", ["no C compiler found (looked for $CC, cc, gcc, clang on PATH): install one, "
+                                  "e.g. apt-get install gcc, or set CC"])
+
+
+def compile_shared(sources: list[Path], output: Path, include_dirs: list[Path],
+                   defines: dict[str, str] | None = None) -> list[str]:
+    """Compile ``sources`` into the shared library ``output``; returns the command run.
+
+    Raises :class:`NativeBuildError` naming the command, with the compiler's stderr, when
+    the compiler is missing or fails.
+    """
+    cmd = [*_compiler(), *CFLAGS]
+    for d in include_dirs:
+        cmd.append(f"-I{d}")
+    for k, v in (defines or {}).items():
+        cmd.append(f"-D{k}={v}")
+    cmd += [str(s) for s in sources]
+    cmd += ["-o", str(output), "-lm"]
+    pretty = " ".join(shlex.quote(c) for c in cmd)
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    except OSError as exc:
+        raise NativeBuildError(output.name, [f"cannot run the C compiler: {pretty}: {exc}"]) from exc
+    if proc.returncode != 0 or not output.is_file():
+        raise NativeBuildError(output.name, [f"compilation failed (exit {proc.returncode}): {pretty}",
+                                             "compiler stderr:\n" + (proc.stderr.strip() or "(empty)")])
+    return cmd
+
+
+# ------------------------------------------------------------------- generated files
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _c_double(value: float) -> str:
+    """An exact C99 hexadecimal literal for ``value`` (with its repr as a comment)."""
+    v = float(value)
+    return f"{v.hex()} /* {v!r} */"
+
+
+def generate_header(iface: FmuInterface = PLANT, guid: str = "{GUID}", model_name: str = MODEL_NAME) -> str:
+    """The C header with the value-reference table of ``iface`` (value reference = position
+    in ``iface.variables``, as in the modelDescription)."""
+    types = {"Real": "RAPM_REAL", "Integer": "RAPM_INTEGER"}
+    caus = {"input": "RAPM_INPUT", "output": "RAPM_OUTPUT", "parameter": "RAPM_PARAMETER"}
+    lines = [
+        f"/* {HEADER_NAME}: generated by rapm_cosim.build.native from rapm_cosim.fmu.interface ({iface.model_name}).",
+        "   Do not edit: rebuild with rapm_cosim.build.native.build_native_plant. */",
+        "#ifndef RAPM_PLANT_NATIVE_VARS_H",
+        "#define RAPM_PLANT_NATIVE_VARS_H",
+        "",
+        f"#define RAPM_MODEL_IDENTIFIER {_c_string(model_name)}",
+        f"#define RAPM_GUID {_c_string(guid)}",
+        f"#define RAPM_DEFAULT_MIN_SIN {_c_double(DEFAULT_MIN_SIN)}",
+        f"#define RAPM_NVARS {len(iface.variables)}",
+        "",
+        "enum { RAPM_REAL = 0, RAPM_INTEGER = 1 };",
+        "enum { RAPM_INPUT = 0, RAPM_OUTPUT = 1, RAPM_PARAMETER = 2 };",
+        "",
+    ]
+    for vr, v in enumerate(iface.variables):
+        if v.type not in types:
+            raise NativeBuildError(model_name, [f"variable {v.name}: type {v.type} is not supported by the C plant"])
+        if not v.name.isidentifier():
+            raise NativeBuildError(model_name, [f"variable {v.name!r} is not a C identifier"])
+        lines.append(f"#define VR_{v.name} {vr}")
+    lines.append("")
+    lines.append("static const char *const RAPM_NAMES[RAPM_NVARS] = {")
+    lines += [f"    {_c_string(v.name)}," for v in iface.variables]
+    lines += ["};", "static const int RAPM_TYPES[RAPM_NVARS] = {"]
+    lines += [f"    {types[v.type]}, /* {v.name} */" for v in iface.variables]
+    lines += ["};", "static const int RAPM_CAUSALITY[RAPM_NVARS] = {"]
+    lines += [f"    {caus[v.causality]}, /* {v.name} */" for v in iface.variables]
+    lines += ["};", "static const double RAPM_REAL_START[RAPM_NVARS] = {"]
+    lines += [f"    {_c_double(v.start if v.type == 'Real' else 0.0)}, /* {v.name} */" for v in iface.variables]
+    lines += ["};", "static const int RAPM_INT_START[RAPM_NVARS] = {"]
+    lines += [f"    {int(v.start) if v.type == 'Integer' else 0}, /* {v.name} */" for v in iface.variables]
+    lines.append("};")
+    inputs = [vr for vr, v in enumerate(iface.variables) if v.causality == "input"]
+    outputs = [vr for vr, v in enumerate(iface.variables) if v.causality == "output"]
+    lines += ["", f"#define RAPM_N_INPUTS {len(inputs)}",
+              f"static const int RAPM_INPUT_VRS[RAPM_N_INPUTS] = {{{', '.join(map(str, inputs))}}};",
+              f"#define RAPM_N_OUTPUTS {len(outputs)}",
+              f"static const int RAPM_OUTPUT_VRS[RAPM_N_OUTPUTS] = {{{', '.join(map(str, outputs))}}};",
+              "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _fmt_start(v) -> str:
+    if v.type == "Real":
+        return repr(float(v.start))
+    if v.type == "Boolean":
+        return "true" if v.start else "false"
+    return str(int(v.start))
+
+
+def model_description(iface: FmuInterface, guid: str, model_name: str, source_files: list[str]) -> bytes:
+    """The modelDescription before post-processing (ModelStructure, units and the default
+    experiment are added by :func:`patch_model_description`)."""
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": model_name, "guid": guid,
+        "description": iface.description + " (native C implementation)",
+        "generationTool": "rapm_cosim.build.native",
+        "generationDateAndTime": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "variableNamingConvention": "flat", "numberOfEventIndicators": "0"})
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": model_name, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true",
+        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "false"})
+    files = ET.SubElement(cs, "SourceFiles")
+    for name in source_files:
+        ET.SubElement(files, "File", {"name": name})
+    cats = ET.SubElement(root, "LogCategories")
+    for name, words in (("logStatusWarning", "warnings (always logged)"),
+                        ("logStatusError", "errors (always logged)"),
+                        ("logCalls", "every FMI call (with logging on)"),
+                        ("logAll", "all of the above")):
+        ET.SubElement(cats, "Category", {"name": name, "description": words})
+    mv = ET.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(iface.variables):
+        sv = ET.SubElement(mv, "ScalarVariable", {
+            "name": v.name, "valueReference": str(vr), "description": v.description,
+            "causality": v.causality, "variability": v.variability})
+        attrib = {} if v.causality == "output" else {"start": _fmt_start(v)}
+        ET.SubElement(sv, v.type, attrib)
+    ET.SubElement(root, "ModelStructure")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _guid(header_without_guid: str, source: bytes) -> str:
+    digest = hashlib.sha256(header_without_guid.encode() + b"\0" + source).hexdigest()
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rapm-cosim:{MODEL_NAME}:{digest}")) + "}"
+
+
+def _zip(fmu: Path, members: dict[str, bytes | Path]) -> None:
+    tmp = fmu.with_suffix(".fmu.part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, data in members.items():
+            if isinstance(data, Path):
+                zf.write(data, name)
+            else:
+                zf.writestr(name, data)
+    os.replace(tmp, fmu)
+
+
+def _validate(fmu: Path) -> None:
+    from fmpy.validation import validate_fmu  # noqa: PLC0415
+
+    problems = validate_fmu(str(fmu))
+    if problems:
+        fmu.unlink(missing_ok=True)
+        raise NativeBuildError(fmu, problems)
+
+
+# ---------------------------------------------------------------------------- builders
+
+def native_source() -> Path:
+    """The C source of the native plant."""
+    return slave_dir() / "native" / "rapm_plant_native.c"
+
+
+def build_native_plant(out_dir: Path | str, source: Path | str | None = None, validate: bool = True) -> Path:
+    """Build ``out_dir/RapmPlantNative.fmu`` from ``fmu_src/native/rapm_plant_native.c``; returns its path.
+
+    Generates the value-reference header and the modelDescription from
+    :data:`rapm_cosim.fmu.interface.PLANT`, compiles with the system C compiler
+    (``$CC``, else ``cc``/``gcc``/``clang``) against fmpy's FMI 2.0 headers, zips the
+    FMU and checks it with ``fmpy.validation.validate_fmu``. Raises
+    :class:`NativeBuildError` (with the compiler command and its stderr) on failure.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    source = native_source() if source is None else Path(source)
+    if not source.is_file():
+        raise NativeBuildError(source, [f"C source {source} not found: reinstall rapm-cosim"])
+    src_bytes = source.read_bytes()
+    guid = _guid(generate_header(PLANT), src_bytes)
+    header = generate_header(PLANT, guid)
+    folder, suffix = _platform()
+    fmu = out / f"{MODEL_NAME}.fmu"
+    with tempfile.TemporaryDirectory(prefix="rapm_native_") as tmp:
+        work = Path(tmp)
+        (work / HEADER_NAME).write_text(header)
+        (work / source.name).write_bytes(src_bytes)
+        lib = work / f"{MODEL_NAME}{suffix}"
+        compile_shared([work / source.name], lib, [work, fmi_headers()])
+        xml = model_description(PLANT, guid, MODEL_NAME, [source.name])
+        _zip(fmu, {"modelDescription.xml": xml, f"binaries/{folder}/{lib.name}": lib,
+                   f"sources/{source.name}": src_bytes, f"sources/{HEADER_NAME}": header.encode()})
+    start, stop, step = PLANT.default_experiment
+    try:
+        patch_model_description(
+            fmu, dependencies={o: list(d) for o, d in PLANT.dependencies.items()},
+            default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
+            units={v.name: v.unit for v in PLANT.variables if v.unit and v.type == "Real"})
+    except BaseException:
+        fmu.unlink(missing_ok=True)
+        raise
+    if validate:
+        _validate(fmu)
+    return fmu
+
+
+def build_model_exchange_fixture(out_dir: Path | str, src_dir: Path | str = ME_FIXTURE_DIR) -> Path:
+    """Build the model-exchange-only test FMU of ``tests/fixtures/native_me`` (x' = -x) into
+    ``out_dir/<modelIdentifier>.fmu``; returns its path. The GUID and model identifier are
+    read from the fixture's modelDescription.xml and passed to the C code."""
+    src_dir = Path(src_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md_path = src_dir / "modelDescription.xml"
+    root = ET.parse(md_path).getroot()
+    me = root.find("ModelExchange")
+    if me is None or root.find("CoSimulation") is not None:
+        raise NativeBuildError(md_path, ["the fixture must declare ModelExchange only"])
+    ident = me.get("modelIdentifier")
+    guid = root.get("guid")
+    sources = sorted(src_dir.glob("*.c"))
+    folder, suffix = _platform()
+    fmu = out / f"{ident}.fmu"
+    with tempfile.TemporaryDirectory(prefix="rapm_me_") as tmp:
+        lib = Path(tmp) / f"{ident}{suffix}"
+        compile_shared(sources, lib, [src_dir, fmi_headers()],
+                       defines={"FIXTURE_GUID": _c_string(guid), "FIXTURE_IDENTIFIER": _c_string(ident)})
+        members: dict[str, bytes | Path] = {"modelDescription.xml": md_path.read_bytes(),
+                                            f"binaries/{folder}/{lib.name}": lib}
+        for s in sources:
+            members[f"sources/{s.name}"] = s
+        _zip(fmu, members)
+    _validate(fmu)
+    return fmu

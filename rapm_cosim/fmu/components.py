@@ -1,0 +1,227 @@
+"""The three co-simulation components as plain Python objects: what each FMU does.
+
+A component holds its FMI variables in ``values`` (name -> value, initialised
+from :mod:`rapm_cosim.fmu.interface`), builds its library object from its
+parameters when first needed after a parameter changed, and has
+
+- ``outputs_at_start()``: the outputs valued at the start time (initialization mode);
+- ``step(t, h)``: one communication step [t, t + h] from the inputs in ``values``;
+- ``get_state()`` / ``set_state()``: the complete state, JSON-serialisable.
+
+The pythonfmu slaves in ``fmu_src/`` are thin adapters over these classes; the
+tests drive the classes directly, without pythonfmu. Failures raise
+:class:`~rapm_cosim.common.errors.RapmError` subclasses with a message; the slaves turn
+them into an FMI status and a log message.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from rapm_cosim.fmu.ports import CONTROLLER_INPUTS, PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
+from rapm_cosim.control.base import Controller
+from rapm_cosim.control.registry import make_controller
+from rapm_cosim.model.disturbance import ForceProfile
+from rapm_cosim.common.errors import InputError, ParameterError
+from rapm_cosim.fmu.interface import CTC, PLANT, RAFSMSC, TRAJECTORY, FmuInterface
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.plant import Plant
+from rapm_cosim.model.sensors import NoiseSpec
+from rapm_cosim.model.trajectory import RoseCurve
+
+_MODEL_NAMES = tuple(ManipulatorParams().to_flat())
+
+
+class Component:
+    """Common part: the variable store and the rebuild-on-parameter-change logic."""
+
+    interface: FmuInterface
+
+    def __init__(self) -> None:
+        self.values: dict[str, Any] = {v.name: v.start for v in self.interface.variables}
+        self._parameters = frozenset(self.interface.names("parameter"))
+        self._dirty = True
+        self._init_mode = False
+        self.start_time = 0.0
+
+    def set(self, name: str, value: Any) -> None:
+        """Set a variable; setting a parameter makes the component rebuild before its next use."""
+        self.values[name] = value
+        if name in self._parameters:
+            self._dirty = True
+
+    def get(self, name: str) -> Any:
+        """Read a variable; in initialization mode the outputs follow the parameters set so far."""
+        if self._init_mode and self._dirty:
+            self.outputs_at_start()
+        return self.values[name]
+
+    def enter_initialization_mode(self, start_time: float = 0.0) -> None:
+        self.start_time = float(start_time)
+        self._init_mode = True
+        self.outputs_at_start()
+
+    def exit_initialization_mode(self) -> None:
+        if self._dirty:
+            self.outputs_at_start()
+        self._init_mode = False
+
+    def parameters(self) -> dict[str, Any]:
+        return {n: self.values[n] for n in self.interface.names("parameter")}
+
+    def _ensure_built(self) -> None:
+        if self._dirty:
+            self._build(self.parameters())
+            self._dirty = False
+
+    def _build(self, params: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def outputs_at_start(self) -> None:
+        """Build from the parameters and set the outputs valued at the start time."""
+        self._ensure_built()
+        self._initial_outputs()
+
+    def _initial_outputs(self) -> None:
+        raise NotImplementedError
+
+    def get_state(self) -> dict:
+        return {"values": dict(self.values), "start_time": self.start_time, "internal": self._get_internal()}
+
+    def set_state(self, state: dict) -> None:
+        self.values = dict(state["values"])
+        self.start_time = state["start_time"]
+        self._dirty = True
+        self._ensure_built()  # rebuilding may overwrite outputs: restore them after
+        self._set_internal(state["internal"])
+        self.values = dict(state["values"])
+
+    def _get_internal(self) -> Any:
+        return None
+
+    def _set_internal(self, internal: Any) -> None:
+        pass
+
+
+def _model_params(values: dict[str, Any]) -> ManipulatorParams:
+    return ManipulatorParams.from_flat({n: values[n] for n in _MODEL_NAMES})
+
+
+class PlantComponent(Component):
+    """RapmPlant: integrates the manipulator over each communication step (RK4)."""
+
+    interface = PLANT
+
+    def _build(self, p: dict[str, Any]) -> None:
+        dist = ForceProfile(**{k[5:]: p[k] for k in p if k.startswith("dist_")})
+        self.plant = Plant(_model_params(p), (p["x0"], p["y0"], p["vx0"], p["vy0"]), substeps=int(p["substeps"]),
+                           disturbance=dist)
+        self._write_outputs()
+
+    def _write_outputs(self) -> None:
+        v = self.values
+        v["x"], v["y"], v["vx"], v["vy"] = self.plant.state
+        (v["q_a1"], v["q_a2"], v["q_a3"]), (v["q_b1"], v["q_b2"], v["q_b3"]) = self.plant.joint_angles()
+
+    def _initial_outputs(self) -> None:
+        self.plant.reset()
+        self._write_outputs()
+
+    def step(self, t: float, h: float) -> None:
+        self._ensure_built()
+        v = self.values
+        tau = (float(v["tau_a1"]), float(v["tau_a2"]), float(v["tau_a3"]))
+        f = (float(v["f_ext_x"]), float(v["f_ext_y"]))
+        self.plant.step(t, h, tau, f)
+        self._write_outputs()
+
+    def _get_internal(self) -> Any:
+        return list(self.plant.state)
+
+    def _set_internal(self, internal: Any) -> None:
+        self.plant.state = tuple(float(x) for x in internal)
+
+
+class TrajectoryComponent(Component):
+    """RoseTrajectory: outputs the reference valued at the end of each step."""
+
+    interface = TRAJECTORY
+
+    def _build(self, p: dict[str, Any]) -> None:
+        self.path = RoseCurve(p["center_x"], p["center_y"], p["amplitude"], p["petal_factor"], p["omega"])
+
+    def _write(self, t: float) -> None:
+        for name, value in zip(TRAJECTORY_OUTPUTS, self.path.evaluate(t)):
+            self.values[name] = value
+
+    def _initial_outputs(self) -> None:
+        self._write(self.start_time)
+
+    def step(self, t: float, h: float) -> None:
+        self._ensure_built()
+        self._write(t + h)
+
+
+class ControllerComponent(Component):
+    """CtcController / RafsmscController: one control period per communication step.
+
+    ``step(t, h)`` reads the inputs (valued at t), computes the torques to hold over
+    [t, t + h] and updates the controller's state; the outputs read after the
+    step are those torques. The communication step must equal the sample period h.
+    """
+
+    law: str
+
+    def _build(self, p: dict[str, Any]) -> None:
+        gains = {k: p[k] for k in p if k not in _MODEL_NAMES and k not in ("h", "noise_pos", "noise_vel", "noise_seed")}
+        noise = NoiseSpec(float(p["noise_pos"]), float(p["noise_vel"]), int(p["noise_seed"]))
+        self.controller: Controller = make_controller(self.law, h=float(p["h"]), nominal=_model_params(p),
+                                                      noise=noise, gains=gains)
+
+    def _initial_outputs(self) -> None:
+        self.controller.reset()
+        for n in self.interface.names("output"):
+            self.values[n] = 0.0
+
+    def step(self, t: float, h: float) -> None:
+        self._ensure_built()
+        period = self.controller.h
+        if not math.isclose(h, period, rel_tol=1e-9, abs_tol=0.0):
+            raise ParameterError("communication step", h, f"the controller's sample period h = {period!r} s "
+                                 "(set parameter h)")
+        v = self.values
+        try:
+            inputs = [float(v[n]) for n in CONTROLLER_INPUTS]
+        except (TypeError, ValueError) as exc:
+            raise InputError(str(exc)) from None
+        out = self.controller.step(t, *inputs)
+        for n, tau in zip(TORQUES, out.tau):
+            v[n] = tau
+        for n in self.controller.diagnostic_names:
+            v[n] = out.diagnostics[n]
+
+    def _get_internal(self) -> Any:
+        return self.controller.get_state()
+
+    def _set_internal(self, internal: Any) -> None:
+        self.controller.set_state(internal)
+
+
+class CtcComponent(ControllerComponent):
+    interface = CTC
+    law = "ctc"
+
+
+class RafsmscComponent(ControllerComponent):
+    interface = RAFSMSC
+    law = "rafsmsc"
+
+
+COMPONENTS: dict[str, type[Component]] = {
+    "RapmPlant": PlantComponent, "RoseTrajectory": TrajectoryComponent,
+    "CtcController": CtcComponent, "RafsmscController": RafsmscComponent,
+}
+
+__all__ = ["COMPONENTS", "Component", "CtcComponent", "PlantComponent", "RafsmscComponent",
+           "TrajectoryComponent", "PLANT_OUTPUTS"]

@@ -1,0 +1,132 @@
+"""The in-process closed loop (no FMI): the reference every co-simulation must reproduce.
+
+At each communication point t_k = k h (k an integer, never accumulated):
+
+1. the trajectory gives the reference at t_k;
+2. the controller reads the plant state at t_k (through its sensor model) and
+   the reference at t_k, and returns the torques to hold over [t_k, t_k+1];
+3. the row for t_k is recorded (state and reference at t_k, the torques applied
+   over [t_k, t_k+1), the controller's diagnostics);
+4. the plant integrates [t_k, t_k+1] with RK4 (``substeps`` per step), torques
+   and disturbance force held constant (zero-order hold).
+
+The last row, at t_N, has the state and reference; the controller's columns are
+empty there (no torque is applied after the stop time). This is the
+Gauss-Seidel order of the co-simulation master (controller, then plant and
+trajectory). ``algorithm="jacobi"`` instead gives the plant the torques computed
+at the previous point (zero at t_0), which is what a Jacobi master (libcosim)
+does; its rows then hold the controller's outputs as the plant saw them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Callable
+
+import numpy as np
+
+from rapm_cosim.control.base import Controller
+from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.model.plant import Plant
+from rapm_cosim.common.results_csv import CsvRecorder
+from rapm_cosim.common.timegrid import communication_steps
+from rapm_cosim.fmu.ports import PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
+from rapm_cosim.model.trajectory import Path
+
+
+
+class SimulationError(RapmError):
+    """A run stopped early; ``result`` holds everything up to the last good step."""
+
+    def __init__(self, message: str, result: "LoopResult") -> None:
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass
+class LoopResult:
+    """Columns (``time`` and ``component.variable`` -> array), and where they were written."""
+
+    columns: dict[str, np.ndarray]
+    csv_path: FsPath | None = None
+    completed: bool = True
+    error: str | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def result_columns(controller: Controller) -> list[str]:
+    """The CSV header of a run with this controller."""
+    return (["time"] + [f"trajectory.{n}" for n in TRAJECTORY_OUTPUTS] + [f"plant.{n}" for n in PLANT_OUTPUTS]
+            + [f"controller.{n}" for n in TORQUES] + [f"controller.{n}" for n in controller.diagnostic_names])
+
+
+def run_closed_loop(controller: Controller, plant: Plant, path: Path, stop_time: float = 2 * math.pi,
+                    h: float | None = None, csv_path: FsPath | str | None = None,
+                    algorithm: str = "gauss-seidel",
+                    progress: Callable[[float, float], None] | None = None) -> LoopResult:
+    """Run the loop over [0, stop_time] with communication step h (default: the controller's period).
+
+    Returns the columns; writes them to ``csv_path`` while running when given.
+    Raises SimulationError (carrying the partial result) when the plant or the
+    controller fails (e.g. the plant leaves the workspace).
+    """
+    h = controller.h if h is None else h
+    if algorithm not in ("gauss-seidel", "jacobi"):
+        raise ParameterError("algorithm", algorithm, "'gauss-seidel' or 'jacobi'")
+    n_steps = communication_steps(0.0, stop_time, h)
+    names = result_columns(controller)
+    rows: list[list[float]] = []
+    recorder = CsvRecorder(csv_path, names) if csv_path is not None else None
+    n_diag = len(controller.diagnostic_names)
+    empty_ctrl = [math.nan] * (3 + n_diag)
+    jacobi = algorithm == "jacobi"
+    held = [0.0] * (3 + n_diag)  # Jacobi: the controller's outputs before it steps (initial: zeros)
+    error: str | None = None
+    every = max(1, n_steps // 100)
+
+    def record(row: list[float]) -> None:
+        rows.append(row)
+        if recorder is not None:
+            recorder.write(row)
+
+    try:
+        for k in range(n_steps + 1):
+            t = k * h
+            ref = path.evaluate(t)
+            qa, qb = plant.joint_angles()
+            x, y, vx, vy = plant.state
+            row = [t, *ref, x, y, vx, vy, *qa, *qb]
+            if k == n_steps:
+                record(row + (held if jacobi else empty_ctrl))
+                break
+            try:
+                out = controller.step(t, x, y, vx, vy, *ref)
+            except RapmError as exc:
+                record(row + empty_ctrl)
+                error = f"controller failed at t = {t:.6g} s: {exc}"
+                break
+            d = out.diagnostics
+            fresh = [*out.tau, *(d[n] for n in controller.diagnostic_names)]
+            outputs = held if jacobi else fresh
+            record(row + outputs)
+            held = fresh
+            try:
+                plant.step(t, h, outputs[:3])
+            except RapmError as exc:
+                error = f"plant failed at t = {t:.6g} s: {exc}"
+                break
+            if progress is not None and k % every == 0:
+                progress(t, stop_time)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    arr = np.array(rows, dtype=float).reshape(len(rows), len(names))
+    result = LoopResult({n: arr[:, i] for i, n in enumerate(names)},
+                        FsPath(csv_path) if csv_path is not None else None,
+                        completed=error is None, error=error)
+    if error is not None:
+        raise SimulationError(error, result)
+    return result
+

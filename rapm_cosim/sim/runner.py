@@ -1,0 +1,55 @@
+"""One in-process run of a named controller in a named scenario, with its files.
+
+This is what ``rapm-cosim simulate`` does: build the rose trajectory, the
+scenario's plant and the controller (with the scenario's sensor noise), run
+:func:`rapm_cosim.sim.closed_loop.run_closed_loop`, then write ``results.csv``
+(streamed while running) and ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable, Mapping
+
+from rapm_cosim.sim.closed_loop import LoopResult, SimulationError, run_closed_loop
+from rapm_cosim.control.registry import make_controller
+from rapm_cosim.sim.metrics import compute_metrics, write_metrics
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.plant import Plant
+from rapm_cosim.sim.scenarios import get_scenario
+from rapm_cosim.model.trajectory import RoseCurve
+
+
+def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: float = 2 * math.pi,
+             h: float = 1e-3, substeps: int = 1, out_dir: Path | str | None = None,
+             gains: Mapping[str, float | bool] | None = None, algorithm: str = "gauss-seidel",
+             progress: Callable[[float, float], None] | None = None) -> tuple[LoopResult, dict]:
+    """Run ``controller`` in ``scenario``; returns the result and its metrics.
+
+    With ``out_dir``, writes ``out_dir/results.csv`` and ``out_dir/metrics.json``;
+    on failure both are still written (metrics of the partial run, with the
+    error) before SimulationError propagates.
+    """
+    sc = get_scenario(scenario)
+    path = RoseCurve()
+    ctrl = make_controller(controller, h=h, nominal=ManipulatorParams(), noise=sc.noise, gains=gains)
+    plant = Plant(sc.plant, sc.initial_state(path), substeps=substeps, disturbance=sc.disturbance)
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    info = {"controller": controller, "scenario": scenario, "stop_time": stop_time, "step": h,
+            "substeps": substeps, "algorithm": algorithm, "runner": "in-process"}
+    try:
+        result = run_closed_loop(ctrl, plant, path, stop_time, h,
+                                 csv_path=out / "results.csv" if out else None,
+                                 algorithm=algorithm, progress=progress)
+    except SimulationError as exc:
+        metrics = {**info, "completed": False, "error": str(exc), **compute_metrics(exc.result.columns)}
+        if out is not None:
+            write_metrics(out / "metrics.json", metrics)
+        raise
+    metrics = {**info, "completed": True, **compute_metrics(result.columns)}
+    if out is not None:
+        write_metrics(out / "metrics.json", metrics)
+    return result, metrics
