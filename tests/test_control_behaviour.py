@@ -173,13 +173,13 @@ def _reference_for(gains, nominal):
 
 def test_rafsmsc_law_step_by_step_over_a_closed_loop_run():
     """Over 300 closed-loop steps from the offset start on a heavier plant (adaptation
-    active), every s, sdot, tau_e and the final Theta_hat equal the law written out
+    active, a 0.2 kg payload in the controller's model), every s, sdot, tau_e and the final Theta_hat equal the law written out
     here (eqs. 9-24 with the notes' corrections, constant eps and K)."""
-    nominal = ManipulatorParams()
+    nominal = replace(ManipulatorParams(), m_payload=0.2)   # a known payload in the model, too
     gains = dict(CONST_GAINS, tau_max=10.0)           # saturated torques: tau_e is before saturation
     ctrl = make_controller("rafsmsc", nominal=nominal, gains=gains)
     sc = SCENARIOS["offset"]
-    plant = Plant(nominal.scaled(mass=1.3, inertia=1.3), sc.initial_state(ROSE))
+    plant = Plant(replace(nominal.scaled(mass=1.3, inertia=1.3), m_payload=0.5), sc.initial_state(ROSE))
     r = run_closed_loop(ctrl, plant, ROSE, 0.3, H).columns
     ref = _reference_for(gains, nominal)
     n = len(r["time"]) - 1
