@@ -1,0 +1,60 @@
+"""The figures (rapm_cosim.plot): each function writes a real, non-blank PNG of the expected size."""
+
+# one `from rapm_cosim.X import Y` per name, so the imports can be re-pointed with sed
+# ruff: noqa: I001
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from rapm_cosim.plot import plot_errors
+from rapm_cosim.plot import plot_paths
+from rapm_cosim.simulation import simulate
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {"CTC": simulate("ctc", "offset", stop_time=0.3)[0].columns,
+            "RAFSMSC": simulate("rafsmsc", "offset", stop_time=0.3)[0].columns}
+
+
+def _png_size(path):
+    """(width, height) from the IHDR chunk, the first chunk of every PNG."""
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC
+    length, kind = struct.unpack(">I4s", data[8:16])
+    assert kind == b"IHDR" and length == 13
+    return struct.unpack(">II", data[16:24])
+
+
+def _distinct_colours(path):
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(path)
+    return len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)), img.shape
+
+
+@pytest.mark.parametrize(("func", "size"), [(plot_paths, (715, 715)), (plot_errors, (1300, 845))])
+def test_plot_writes_a_png_of_the_figure_size(tmp_path, runs, func, size):
+    """Figure sizes in inches times 130 dpi: Fig. 4 is 5.5 x 5.5 in, Fig. 5 is 10 x 6.5 in."""
+    out = tmp_path / f"{func.__name__}.png"
+    assert func(runs, out, "a title") == out
+    assert _png_size(out) == size
+    n, shape = _distinct_colours(out)
+    assert shape[:2] == (size[1], size[0])
+    assert n > 10                     # axes, text and one line per run: not a blank canvas
+
+
+def test_each_run_adds_its_own_colour(tmp_path, runs):
+    one, two = tmp_path / "one.png", tmp_path / "two.png"
+    plot_paths({"CTC": runs["CTC"]}, one, "t")
+    plot_paths(runs, two, "t")
+    import matplotlib.image as mpimg
+
+    a, b = mpimg.imread(one), mpimg.imread(two)
+    assert a.shape == b.shape and not np.array_equal(a, b)
