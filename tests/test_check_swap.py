@@ -77,7 +77,7 @@ def test_name_normalisation():
 def test_parse_renames():
     assert parse_renames(["x=X", " vx = v_x "]) == {"x": "X", "vx": "v_x"}
     for bad in (["x"], ["=X"], ["x="], ["x=a", "x=b"]):
-        with pytest.raises(SwapArgumentError):
+        with pytest.raises(SwapArgumentError, match=r"^--rename '[^']*': (expected A_PORT=B_PORT|'x' is renamed twice)$"):
             parse_renames(bad)
 
 

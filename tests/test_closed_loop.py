@@ -117,7 +117,7 @@ def test_rafsmsc_recovers_from_an_initial_offset():
 def test_a_step_ending_out_of_the_workspace_leaves_the_state_unchanged():
     plant = Plant(state=(0.3, 0.25, 0.0, 0.0))
     # push chain 1 towards full stretch until a step fails; the failed step must not move the state
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^chain 1 cannot reach P = .* \(serial singularity\)$"):
         for k in range(5000):
             before = plant.state
             plant.step(k * 1e-3, 1e-3, (-1.0, 0.0, 0.0))

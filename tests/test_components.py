@@ -96,7 +96,7 @@ def test_plant_failures_are_domain_errors():
     with pytest.raises(ValueError, match="tau_a"):
         plant.step(0.0, 1e-3)
     plant.set("tau_a1", 50.0)
-    with pytest.raises(WorkspaceError):
+    with pytest.raises(WorkspaceError, match=r"^chain \d cannot reach P = \(.*\) m: distance to the base .* > l_a \+ l_b"):
         for k in range(2000):
             plant.step(k * 1e-3, 1e-3)
 

@@ -169,7 +169,7 @@ def test_non_finite_inputs_are_named(index, name, bad):
     (lambda: make_controller("pid"), "controller"),
 ])
 def test_invalid_gains_name_the_parameter(make, field):
-    with pytest.raises(ParameterError) as info:
+    with pytest.raises(ParameterError, match=f"^{field} = .* is invalid: expected") as info:
         make()
     assert info.value.field == field
 

@@ -180,7 +180,7 @@ def test_evaluate_clips_inputs_and_returns_floats(surface):
 
 @pytest.mark.parametrize("args", [(math.nan, 0.0), (0.0, math.nan)])
 def test_evaluate_rejects_nan(surface, args):
-    with pytest.raises(InputError):
+    with pytest.raises(InputError, match=r"^(s|sdot)_n = nan is not a number$"):
         surface.evaluate(*args)
 
 
@@ -374,7 +374,7 @@ def test_stale_fingerprint_is_detected(tmp_path):
     eps = [list(r) for r in fz.EPS_RULES]
     eps[0][2] = "NS"
     _rewrite(path, fingerprint=fz.surface_fingerprint(17, eps_rules=eps))
-    with pytest.raises(fz.StaleSurfaceError) as info:
+    with pytest.raises(fz.StaleSurfaceError, match=r"^fingerprint = '[0-9a-f]+' is invalid: expected [0-9a-f]+") as info:
         fz.FuzzySurface.from_file(path)
     assert info.value.field == "fingerprint"
     assert "regenerate" in str(info.value)
@@ -385,7 +385,7 @@ def test_grid_size_tampering_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
     fz.FuzzySurface.build(17).save(path)
     _rewrite(path, grid_size=21)  # fingerprint no longer matches the stated grid
-    with pytest.raises(fz.StaleSurfaceError):
+    with pytest.raises(fz.StaleSurfaceError, match=r"^fingerprint = '[0-9a-f]+' is invalid: expected [0-9a-f]+"):
         fz.FuzzySurface.from_file(path)
 
 
@@ -393,7 +393,7 @@ def test_missing_entry_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
     fz.FuzzySurface.build(17).save(path)
     _rewrite(path, fingerprint=None)
-    with pytest.raises(fz.StaleSurfaceError):
+    with pytest.raises(fz.StaleSurfaceError, match=r"surface\.npz: entry = 'fingerprint is not a file in the archive' is invalid"):
         fz.FuzzySurface.from_file(path)
 
 
@@ -409,7 +409,7 @@ def test_cli_regenerate_and_check(tmp_path, capsys):
 @pytest.mark.parametrize("field", ["s_scale", "sdot_scale", "eps_scale", "k_scale"])
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, "1.0", True, None])
 def test_scaling_validation_names_the_field(field, bad):
-    with pytest.raises(ParameterError) as info:
+    with pytest.raises(ParameterError, match=f"^{field} = .* is invalid: expected a (positive real number|finite number > 0)$") as info:
         fz.FuzzyScaling(**{field: bad})
     assert info.value.field == field
     assert field in str(info.value)
@@ -417,7 +417,7 @@ def test_scaling_validation_names_the_field(field, bad):
 
 @pytest.mark.parametrize("bad", [4, 128, 130, 129.0, True, "129"])
 def test_grid_size_validation(bad):
-    with pytest.raises(ParameterError) as info:
+    with pytest.raises(ParameterError, match=r"^grid_size = .* is invalid: expected an integer n >= 5 with \(n - 1\) divisible by 4") as info:
         fz.grid_axis(bad)
     assert info.value.field == "grid_size"
 
@@ -475,22 +475,22 @@ def test_weighted_sum_monotone_in_s_only_for_moderate_eps_weight(surface, ratio,
 
 
 def test_fuzzy_gains_rejects_bad_arguments():
-    with pytest.raises(ParameterError) as info:
+    with pytest.raises(ParameterError, match=r"^scaling = .* is invalid: expected a FuzzyScaling$") as info:
         fz.FuzzyGains(scaling=(0.05, 1.0, 5.0, 20.0))
     assert info.value.field == "scaling"
-    with pytest.raises(ParameterError) as info:
+    with pytest.raises(ParameterError, match=r"^surface = 'table' is invalid: expected a FuzzySurface$") as info:
         fz.FuzzyGains(surface="table")
     assert info.value.field == "surface"
 
 
 def test_surface_constructor_validation():
-    with pytest.raises(ParameterError):
+    with pytest.raises(ParameterError, match=r"^eps_table = \(3, 4\) is invalid: expected a square \(n, n\) array$"):
         fz.FuzzySurface(np.zeros((3, 4)), np.zeros((3, 4)))
-    with pytest.raises(ParameterError):
+    with pytest.raises(ParameterError, match=r"^k_table = \(9, 9\) is invalid: expected shape \(17, 17\) like eps_table$"):
         fz.FuzzySurface(np.zeros((17, 17)), np.zeros((9, 9)))
     bad = np.zeros((17, 17))
     bad[3, 4] = math.nan
-    with pytest.raises(ParameterError):
+    with pytest.raises(ParameterError, match=r"^eps_table = 'non-finite entries' is invalid: expected finite values$"):
         fz.FuzzySurface(bad, np.zeros((17, 17)))
 
 

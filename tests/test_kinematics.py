@@ -100,14 +100,14 @@ def test_fk_rejects_inconsistent_angles():
     for k in range(3):
         bad = qa.copy()
         bad[k] += 1e-3  # elbow moves 0.24 mm: the three circles no longer meet
-        with pytest.raises(ParameterError):
+        with pytest.raises(ParameterError, match=r"^qa\[\d\] = .* is invalid: expected angles consistent with a closed loop \(chain \d misses P by"):
             forward_kinematics(params, bad)
-    with pytest.raises(ParameterError):
+    with pytest.raises(ParameterError, match=r"^qa = .* is invalid: expected three actuated angles, shape \(3,\)$"):
         forward_kinematics(params, qa[:2])
     # closed-loop angles, but chain 2 in the other working mode than the parameters say
     qa_other, _ = inverse_kinematics(params.with_modes((1, -1, 1)), 0.31, 0.27)
     assert abs(wrap(qa_other[1] - qa[1])) > 0.1
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^qa\[1\] = .* is invalid: expected an angle of working mode \+1 for chain 2$") as err:
         forward_kinematics(params, qa_other)
     assert "qa[1]" in str(err.value)
     # and accepted with the matching modes
@@ -180,22 +180,22 @@ def _no_nan_or_workspace_error(fn):
 def test_unreachable_point_names_chain_and_pose():
     params = ManipulatorParams()
     # 0.9 m from A1 > l_a + l_b = 0.488 m
-    with pytest.raises(WorkspaceError) as err:
+    with pytest.raises(WorkspaceError, match=r"^chain 1 cannot reach P = \(0\.9, 0\.25\) m: distance to the base 0\.9 m > l_a \+ l_b") as err:
         inverse_kinematics(params, 0.9, 0.25)
     assert err.value.chain == 1 and "chain 1" in str(err.value) and "0.9" in str(err.value)
     assert not isinstance(err.value, SingularityError)
     # reachable by chain 1 (0.38 m) but 0.508 m from A2
-    with pytest.raises(WorkspaceError) as err:
+    with pytest.raises(WorkspaceError, match=r"^chain 2 cannot reach P = \(0\.3, 0\.49\) m: distance to the base .* > l_a \+ l_b") as err:
         inverse_kinematics(params, 0.3, 0.49)
     assert err.value.chain == 2 and err.value.pose == (0.3, 0.49)
     assert "chain 2" in str(err.value) and "(0.3, 0.49)" in str(err.value)
     # exactly at base A1: no direction to the point
-    with pytest.raises(WorkspaceError) as err:
+    with pytest.raises(WorkspaceError, match=r"^chain 1 cannot reach P = \(0, 0\.25\) m: distance to the base 0 m < \|l_a - l_b\|") as err:
         inverse_kinematics(params, 0.0, 0.25)
     assert err.value.chain == 1 and "(0, 0.25)" in str(err.value)
     for fn in (lambda: check_pose(params, 0.3, 0.49), lambda: jacobian(params, 0.3, 0.49),
                lambda: Manipulator(params).evaluate(0.3, 0.49, 0.0, 0.0)):
-        with pytest.raises(WorkspaceError):
+        with pytest.raises(WorkspaceError, match=r"^chain 2 cannot reach P = \(0\.3, 0\.49\) m: distance to the base .* > l_a \+ l_b"):
             fn()
 
 
@@ -206,15 +206,15 @@ def test_stretched_chain_is_a_singularity():
     u /= np.linalg.norm(u)
     for reach in (2 * L, 2 * L * (1 - 1e-12), 2 * L * (1 - 1e-6)):
         P = A3 + reach * u  # chains 1 and 2 are comfortably inside their reach there
-        with pytest.raises(SingularityError) as err:
+        with pytest.raises(SingularityError, match=r"^chain 3 cannot reach P = .* < 0\.01 \(serial singularity\)$") as err:
             inverse_kinematics(params, *P)
         assert err.value.chain == 3 and "chain 3" in str(err.value)
         assert f"{P[0]:.6g}" in str(err.value)
-        with pytest.raises(SingularityError):
+        with pytest.raises(SingularityError, match=r"^chain 3 cannot reach P = .* < 0\.01 \(serial singularity\)$"):
             Manipulator(params).evaluate(*P, 0.01, 0.0)
     # a hair beyond the reach: a WorkspaceError, not NaN from acos
     P = A3 + 2 * L * (1 + 1e-15) * u
-    with pytest.raises(WorkspaceError):
+    with pytest.raises(WorkspaceError, match=r"^chain 3 cannot reach P = .* m: distance to the base .* > l_a \+ l_b"):
         inverse_kinematics(params, *P)
     # far enough from stretched (|sin| ~ 0.2) is fine
     qa, qb = inverse_kinematics(params, *(A3 + 0.98 * 2 * L * u))
@@ -230,7 +230,7 @@ def test_never_nan_over_a_large_box():
         ok += _no_nan_or_workspace_error(lambda: np.concatenate(inverse_kinematics(params, x, y)))
         _no_nan_or_workspace_error(lambda: model.evaluate(x, y, 0.1, -0.1).M_e)
     assert 20 < ok < 400  # the box holds both reachable and unreachable points
-    with pytest.raises(WorkspaceError):
+    with pytest.raises(WorkspaceError, match=r"^chain 1 cannot reach P = \(nan, 0\.25\) m: the pose is not finite$"):
         inverse_kinematics(params, math.nan, 0.25)
 
 

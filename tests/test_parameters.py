@@ -95,33 +95,33 @@ def _assert_names(err: pytest.ExceptionInfo, field: str, value: object) -> None:
     ("base_x1", math.nan), ("base_y3", math.inf),
 ])
 def test_invalid_flat_value_names_field_and_value(field, value):
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=f"^{field} = .* is invalid: expected") as err:
         ManipulatorParams.from_flat({field: value})
     _assert_names(err, field, value)
 
 
 def test_bool_mode_rejected():
     # True == 1 in Python, but a bool is not a working mode
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^mode_2 = True is invalid: expected \+1 or -1$") as err:
         ManipulatorParams.from_flat({"mode_2": True})
     _assert_names(err, "mode_2", True)
 
 
 def test_invalid_link_and_chain_constructed_directly():
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^m_a1 = -1\.2525 is invalid: expected a finite number > 0$") as err:
         Link(-1.2525, 0.244, 0.1156, 0.0124, name="a1")
     _assert_names(err, "m_a1", -1.2525)
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^lc_b2 = 0\.25 is invalid: expected a distance within the link") as err:
         Link(1.0, 0.2, 0.25, 0.01, name="b2")  # lc beyond the link's end
     _assert_names(err, "lc_b2", 0.25)
     a, b = Link(*TABLE1["a1"], name="a1"), Link(*TABLE1["b1"], name="b1")
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^mode_1 = 3 is invalid: expected \+1 or -1$") as err:
         Chain(0.0, 0.25, a, b, mode=3, index=1)
     _assert_names(err, "mode_1", 3)
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^fv_1 = -0\.2 is invalid: expected a finite number >= 0$") as err:
         Chain(0.0, 0.25, a, b, fv=-0.2, index=1)
     _assert_names(err, "fv_1", -0.2)
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^m_payload = -2\.0 is invalid: expected a finite number >= 0$") as err:
         ManipulatorParams(m_payload=-2.0)
     _assert_names(err, "m_payload", -2.0)
 
@@ -136,10 +136,10 @@ def test_boundary_values_accepted():
 
 
 def test_unknown_flat_name_rejected():
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^m_a4 = 1\.0 is invalid: expected one of m_a1, ") as err:
         ManipulatorParams.from_flat({"m_a4": 1.0})
     assert "m_a4" in str(err.value)
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^payload = 0\.3 is invalid: expected one of m_a1, ") as err:
         ManipulatorParams.from_flat({"m_a1": 1.0, "payload": 0.3})
     assert "payload" in str(err.value)
 
@@ -173,11 +173,11 @@ def test_flat_round_trip():
 
 def test_frozen():
     p = ManipulatorParams()
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(dataclasses.FrozenInstanceError, match=r"^cannot assign to field 'm_payload'$"):
         p.m_payload = 1.0  # type: ignore[misc]
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(dataclasses.FrozenInstanceError, match=r"^cannot assign to field 'mode'$"):
         p.chains[0].mode = -1  # type: ignore[misc]
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(dataclasses.FrozenInstanceError, match=r"^cannot assign to field 'm'$"):
         p.chains[1].a.m = 2.0  # type: ignore[misc]
     assert p == ManipulatorParams()
 
@@ -189,8 +189,8 @@ def test_variants_validate_and_do_not_mutate():
     assert p == ManipulatorParams()
     s = p.scaled(mass=2.0, inertia=3.0)
     assert s.chains[0].a.m == pytest.approx(2 * 1.2525) and s.chains[2].b.I == pytest.approx(3 * 0.0036)
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^fc_1 = -1\.0 is invalid: expected a finite number >= 0$") as err:
         p.with_friction(-1.0, 0.0)
     assert "fc_1" in str(err.value)
-    with pytest.raises(ParameterError):
+    with pytest.raises(ParameterError, match=r"^mode_2 = 0 is invalid: expected \+1 or -1$"):
         p.with_modes((1, 0, 1))

@@ -111,10 +111,10 @@ def test_circle_geometry():
 
 
 def test_tangent_angle_undefined_at_rest():
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=r"^reference speed = 0\.0 is invalid: expected a non-zero speed") as err:
         tangent_angle(0.0, 0.0, 1.0, 0.0)
     assert "speed" in str(err.value)
-    with pytest.raises(ParameterError):
+    with pytest.raises(ParameterError, match=r"^reference speed = nan is invalid: expected a non-zero speed"):
         tangent_angle(math.nan, 0.0, 0.0, 0.0)
 
 
@@ -127,7 +127,7 @@ def test_tangent_angle_undefined_at_rest():
     (Circle, "center_x", -math.inf),
 ])
 def test_invalid_parameters_name_the_field(cls, field, value):
-    with pytest.raises(ParameterError) as err:
+    with pytest.raises(ParameterError, match=f"^{field} = .* is invalid: expected") as err:
         cls(**{field: value})
     assert err.value.field == field
     assert str(err.value).startswith(field) and repr(value) in str(err.value)
