@@ -219,7 +219,7 @@ def test_the_slave_imports_the_bundled_package(fmus: dict[str, Path]) -> None:
 def test_build_rejects_unknown_dependency_names(tmp_path: Path) -> None:
     from rapm_cosim.fmu_build import FmuBuildError, build_fmu
 
-    with pytest.raises(FmuBuildError) as info:
+    with pytest.raises(FmuBuildError, match=r"FxGain\.fmu: 3 problem\(s\):\n  - dependencies: no output 'z'") as info:
         build_fmu(FIXTURES / "fx_gain.py", tmp_path, dependencies={"z": [], "y": ["u3", "k1"]})
     text = str(info.value)
     assert "no output 'z'" in text
@@ -363,7 +363,7 @@ def test_bad_ssd_errors_name_file_element_and_reason(
     text = text.replace("</S>", "</ssd:SystemStructureDescription>")
     path = tmp_path / "bad.ssd"
     path.write_text(text)
-    with pytest.raises(SspError) as info:
+    with pytest.raises(SspError, match=r"/(bad\.ssd|missing\.ssv): ") as info:
         read_ssd(path)
     message = str(info.value)
     assert "bad.ssd" in message or "missing.ssv" in message
@@ -499,7 +499,7 @@ def test_validation_reports_every_problem_at_once(fmus: dict[str, Path]) -> None
                               Parameter("plant.x", "Real", 1.0))),  # an output
         ),
     )
-    with pytest.raises(SystemValidationError) as info:
+    with pytest.raises(SystemValidationError, match=r"^system 'broken' has 11 problem\(s\):\n  1\. connection trajectory\.y -> ghost\.u: no component 'ghost'") as info:
         check_system(system, RunOptions(step_size=0.1, stop_time=1.0,
                                         parameters={"plant.nope": 1.0,
                                                     "controller.fail_mode": 1.5}))
@@ -556,7 +556,7 @@ def test_swapped_fmu_unknown_bindings_error_or_skip_with_warning(
                                     Parameter("controller.k2", "Real", -1.0))),),
     )
     options = RunOptions(step_size=0.25, stop_time=1.0, fmus={"trajectory": fmus["ramp"]})
-    with pytest.raises(SystemValidationError) as info:
+    with pytest.raises(SystemValidationError, match=r"^system 'loop' has 2 problem\(s\):\n  1\. parameter binding trajectory\.offset") as info:
         check_system(system, options)
     assert len(info.value.problems) == 2
     assert "FxRamp.fmu of 'trajectory' has no variable 'offset'" in info.value.problems[0]
@@ -605,7 +605,7 @@ def test_failure_mid_run_names_component_time_and_message(
     opts = RunOptions(step_size=0.25, stop_time=2.0, report_every=2,
                       parameters={"controller.fail_at": 0.75, "controller.fail_mode": mode,
                                   "controller.k2": -1.0})
-    with pytest.raises(CosimError) as info:
+    with pytest.raises(CosimError, match=r"^component 'controller' failed at t = 0\.75 s: fmi2DoStep returned (discard|fatal)") as info:
         run(system, opts, csv_path=csv)
     err = info.value
     assert (err.component, err.time, err.function, err.status) == (
@@ -748,7 +748,7 @@ def test_missing_fmus_are_reported_with_the_other_problems(tmp_path: Path) -> No
         connections=(Connection("a", "y", "c", "u"),),
     )
     ssd = write_ssd(system, tmp_path / "ghosts.ssd")
-    with pytest.raises(SystemValidationError) as info:
+    with pytest.raises(SystemValidationError, match=r"^system 'ghosts' has 3 problem\(s\):\n  1\. .*nowhere/A\.fmu does not exist") as info:
         check_system(ssd, RunOptions(step_size=0.1, stop_time=0.35))
     text = "\n".join(info.value.problems)
     assert "A.fmu does not exist" in text and "B.fmu does not exist" in text

@@ -225,7 +225,7 @@ def test_build_errors_name_the_compiler_command(tmp_path, monkeypatch):
 
     bad = tmp_path / "broken.c"
     bad.write_text("int main(void) { return this_is_not_c }\n")
-    with pytest.raises(NativeBuildError) as err:
+    with pytest.raises(NativeBuildError, match=r"^RapmPlantNative\.so: 2 problem\(s\):\n  - compilation failed \(exit 1\)") as err:
         build_native_plant(tmp_path / "out", source=bad)
     text = str(err.value)
     assert "compilation failed" in text and "-std=c99" in text and "broken.c" in text
@@ -294,7 +294,7 @@ def test_leaving_the_workspace_is_an_error_with_the_chain_and_pose(native, tau, 
     try:
         s.initialize()
         before, k = None, 0
-        with pytest.raises(FMICallException) as exc:
+        with pytest.raises(FMICallException, match=r"^fmi2DoStep failed with status 3 \(error\)\.$") as exc:
             for k in range(5000):
                 before = s.outputs()
                 s.fmu.setReal([s.vr["tau_a1"]], [tau])
@@ -308,7 +308,7 @@ def test_leaving_the_workspace_is_an_error_with_the_chain_and_pose(native, tau, 
         # end pose is bad (the Python plant commits the new x, y, vx, vy in that case)
         assert s.outputs() == before
         assert s.fmu.getRealStatus(2) == pytest.approx(step * 1e-3)  # fmi2LastSuccessfulTime
-        with pytest.raises(FMICallException):  # no further step in the error state
+        with pytest.raises(FMICallException, match=r"^fmi2DoStep failed with status 3 \(error\)\.$"):  # no further step in the error state
             s.fmu.doStep(1.0, 1e-3)
         assert "not allowed in state 'error'" in s.messages[-1][1]
     finally:
@@ -348,7 +348,7 @@ def test_nan_torque_is_an_error_naming_the_input(tmp_path, fmus, native, rogue_f
     try:
         s.initialize()
         s.set({"f_ext_y": math.inf})
-        with pytest.raises(FMICallException) as exc:
+        with pytest.raises(FMICallException, match=r"^fmi2DoStep failed with status 3 \(error\)\.$") as exc:
             s.fmu.doStep(0.0, 1e-3)
         assert exc.value.status == 3 and "input f_ext_y = inf is not finite" in s.errors()
     finally:
@@ -381,7 +381,7 @@ def test_invalid_parameters_fail_at_exit_initialization_naming_the_parameter(nat
         s.set({name: value})
         s.fmu.setupExperiment(startTime=0.0)
         s.fmu.enterInitializationMode()  # a warning, not an error: parameters may still change
-        with pytest.raises(FMICallException) as exc:
+        with pytest.raises(FMICallException, match=r"^fmi2ExitInitializationMode failed with status 3 \(error\)\.$") as exc:
             s.fmu.exitInitializationMode()
         assert exc.value.status == 3
         assert words in s.errors(), s.errors()
@@ -439,7 +439,7 @@ def test_fmu_state_restore_and_serialization_are_bit_identical(native):
         from fmpy.fmi1 import FMICallException
 
         s.set({"tau_a1": math.nan})
-        with pytest.raises(FMICallException):
+        with pytest.raises(FMICallException, match=r"^fmi2DoStep failed with status 3 \(error\)\.$"):
             s.fmu.doStep(2.0, 1e-3)
         s.fmu.setFMUstate(good)
         s.set({"tau_a1": 0.0})
