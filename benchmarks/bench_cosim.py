@@ -110,7 +110,7 @@ def per_fmu_costs(fmu_dir: Path, controller: str, steps: int, direct: bool = Fal
     ctrl_vr = [vr["controller"][n] for n in ctrl_in]
     tau_c = [vr["controller"][f"tau_a{i}"] for i in (1, 2, 3)]
     tau_p = [vr["plant"][f"tau_a{i}"] for i in (1, 2, 3)]
-    cost = {k: 0.0 for k in names}
+    cost = dict.fromkeys(names, 0.0)
     h = 1e-3
     for k in range(steps):
         t = k * h
@@ -145,10 +145,10 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
+    from rapm_cosim.app.systems import STOP_TIME, shipped_system
     from rapm_cosim.build.fmus import build_all
     from rapm_cosim.master import CosimWarning, RunOptions, run
     from rapm_cosim.sim.runner import simulate
-    from rapm_cosim.app.systems import STOP_TIME, shipped_system
 
     warnings.simplefilter("ignore", CosimWarning)
     print(f"python {platform.python_version()}, {platform.machine()}; scenario {args.scenario}, "

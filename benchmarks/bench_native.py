@@ -102,9 +102,9 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
+    from rapm_cosim.app.systems import STOP_TIME, scenario_parameters, shipped_system
     from rapm_cosim.build.fmus import build_all
     from rapm_cosim.master import CosimWarning, RunOptions, run
-    from rapm_cosim.app.systems import STOP_TIME, scenario_parameters, shipped_system
 
     warnings.simplefilter("ignore", CosimWarning)
     h = 1e-3
@@ -126,7 +126,7 @@ def main() -> int:
             ref, ref_best = None, None
             for plant, path in plants.items():
                 opts = RunOptions(fmus={"plant": str(path)}, skip_unknown_parameters=True)
-                best, med, res = timed(lambda o=opts: run(desc, o), args.repeat)
+                best, med, res = timed(lambda o=opts, d=desc: run(d, o), args.repeat)
                 if ref is None:
                     ref, ref_best = res, best
                     replay[system] = np.column_stack([res.values[f"controller.tau_a{i}"][:-1] for i in (1, 2, 3)])

@@ -29,8 +29,15 @@ from typing import Any
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
 
 REFERENCE = ("x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
 MEASURED = ("x", "y", "vx", "vy")
@@ -395,7 +402,7 @@ def _call(fn: Any, *args: Any) -> str:
         fn(*args)
     except FMICallException as exc:
         return STATUS.get(exc.status, str(exc.status))
-    except Exception as exc:  # noqa: BLE001 - fmpy raises a plain Exception when instantiation fails
+    except Exception as exc:
         return f"exception: {exc}"
     return "ok"
 
@@ -437,7 +444,7 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
             value = None
             try:
                 value = f.slave.getReal([f.vr[output]])[0]
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 value = f"get failed: {exc}"
             statuses.append(_call(f.slave.terminate))
             statuses.append(_call(f.slave.freeInstance))
@@ -448,7 +455,7 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
             f = fresh()
             try:
                 calls = body(f)
-            except Exception:  # noqa: BLE001
+            except Exception:
                 calls = {"driver error": traceback.format_exc()}
             entry = {"calls": calls, "log": [(s, m[:300]) for s, m in f.messages()]}
             if not label.startswith("free"):

@@ -100,8 +100,8 @@ def test_the_clean_environment_has_no_rapm_cosim(clean_python, work):
 def test_closed_loop_in_the_clean_environment_equals_the_project_run(
         tmp_path, clean_python, work, fmu_dir, system, controller, scenario):
     from rapm_cosim.app.runs import run_system
-    from rapm_cosim.common.results_csv import read_results
     from rapm_cosim.app.systems import STOP_TIME, scenario_parameters
+    from rapm_cosim.common.results_csv import read_results
 
     params: dict[str, dict] = {"trajectory": {}, "controller": {}, "plant": {}}
     for key, value in scenario_parameters(scenario).items():

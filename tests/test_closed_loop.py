@@ -7,16 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.common.timegrid import communication_steps
-from rapm_cosim.sim.closed_loop import (SimulationError, result_columns,
-                                    run_closed_loop)
-from rapm_cosim.control.registry import make_controller
-from rapm_cosim.control.base import ControlOutput, Controller
-from rapm_cosim.model.plant import Plant
 from rapm_cosim.common.results_csv import read_results
-from rapm_cosim.sim.scenarios import SCENARIOS
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.common.timegrid import communication_steps
+from rapm_cosim.control.base import Controller, ControlOutput
+from rapm_cosim.control.registry import make_controller
+from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import RoseCurve
+from rapm_cosim.sim.closed_loop import SimulationError, result_columns, run_closed_loop
+from rapm_cosim.sim.runner import simulate
+from rapm_cosim.sim.scenarios import SCENARIOS
 
 ROSE = RoseCurve()
 REF = [f"trajectory.{n}" for n in ("x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")]
@@ -84,7 +83,7 @@ def test_failure_keeps_partial_results(tmp_path):
         def _set_state(self, state): pass
 
         def _step(self, t, *args):
-            return ControlOutput((5.0, 0.0, 0.0), {n: 0.0 for n in self.diagnostic_names})
+            return ControlOutput((5.0, 0.0, 0.0), dict.fromkeys(self.diagnostic_names, 0.0))
 
     plant = Plant(state=SCENARIOS["nominal"].initial_state(ROSE))
     with pytest.raises(SimulationError, match="plant failed at t = .* chain") as info:

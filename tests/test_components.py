@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from rapm_cosim.sim.closed_loop import run_closed_loop
-from rapm_cosim.fmu.components import CtcComponent, PlantComponent, RafsmscComponent, TrajectoryComponent
-from rapm_cosim.control.registry import make_controller
 from rapm_cosim.common.errors import ParameterError, WorkspaceError
+from rapm_cosim.control.registry import make_controller
+from rapm_cosim.fmu.components import CtcComponent, PlantComponent, RafsmscComponent, TrajectoryComponent
 from rapm_cosim.fmu.interface import INTERFACES
 from rapm_cosim.model.plant import Plant
-from rapm_cosim.sim.scenarios import SCENARIOS
 from rapm_cosim.model.trajectory import RoseCurve
+from rapm_cosim.sim.closed_loop import run_closed_loop
+from rapm_cosim.sim.scenarios import SCENARIOS
 
 CONTROLLER_INPUTS = ("x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
 
@@ -128,7 +128,7 @@ def test_readme_port_tables_match_the_interfaces():
     from rapm_cosim.fmu.port_tables import markdown_tables
 
     readme = (Path(__file__).parent.parent / "README.md").read_text()
-    assert markdown_tables() in readme, "README port tables are stale: python -m rapm_cosim.fmu.port_tables"
+    assert markdown_tables() in readme, "README port tables are stale: rapm-cosim port-tables --write README.md"
 
 
 def test_fmu_side_modules_import_no_host_tool():

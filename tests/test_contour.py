@@ -13,8 +13,14 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from rapm_cosim.control.contour import (contour_error, contour_matrix, contour_matrix_rate,
-                                cross_coupling_error, cross_coupling_rate, normal_distance)
+from rapm_cosim.control.contour import (
+    contour_error,
+    contour_matrix,
+    contour_matrix_rate,
+    cross_coupling_error,
+    cross_coupling_rate,
+    normal_distance,
+)
 from rapm_cosim.model.trajectory import RoseCurve, tangent_angle
 
 THETAS = np.linspace(-np.pi, np.pi, 73)

@@ -24,13 +24,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rapm_cosim.sim.closed_loop import run_closed_loop
 from rapm_cosim.control.registry import make_controller
 from rapm_cosim.model.dynamics import Manipulator
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.plant import Plant
-from rapm_cosim.sim.scenarios import SCENARIOS
 from rapm_cosim.model.trajectory import RoseCurve
+from rapm_cosim.sim.closed_loop import run_closed_loop
+from rapm_cosim.sim.scenarios import SCENARIOS
 
 ROSE = RoseCurve()
 H = 1e-3

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.control.ctc import ComputedTorqueController, CtcGains
 from rapm_cosim.control.rafsmsc import RafsmscController, RafsmscGains
 from rapm_cosim.control.registry import CONTROLLERS, default_gain_parameters, make_controller
 from rapm_cosim.model.dynamics import Manipulator
-from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.sensors import NoiseSpec
 from rapm_cosim.model.trajectory import RoseCurve

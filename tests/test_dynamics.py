@@ -46,9 +46,9 @@ class ConstrainedModel:
     def __init__(self, params: ManipulatorParams) -> None:
         self.chains = []
         for c in params.chains:
-            self.chains.append(dict(A=np.array([c.base_x, c.base_y]), mode=c.mode, fc=c.fc, fv=c.fv,
-                                    ma=c.a.m, la=c.a.l, lca=c.a.lc, Ia=c.a.I,
-                                    mb=c.b.m, lb=c.b.l, lcb=c.b.lc, Ib=c.b.I))
+            self.chains.append({"A": np.array([c.base_x, c.base_y]), "mode": c.mode, "fc": c.fc, "fv": c.fv,
+                                    "ma": c.a.m, "la": c.a.l, "lca": c.a.lc, "Ia": c.a.I,
+                                    "mb": c.b.m, "lb": c.b.l, "lcb": c.b.lc, "Ib": c.b.I})
         self.mp = params.m_payload
 
     # ---- kinematics, from the triangle A - E - P

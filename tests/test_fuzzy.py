@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rapm_cosim.app import fuzzy_table
+from rapm_cosim.app.cli import main
+from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.control.fuzzy import builder, rules
 from rapm_cosim.control.fuzzy import surface as fsurface
-from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.control.rafsmsc import RafsmscGains
 
 N = rules.DEFAULT_GRID_SIZE
@@ -402,8 +402,8 @@ def test_missing_entry_is_detected(tmp_path):
 
 def test_cli_regenerate_and_check(tmp_path, capsys):
     path = tmp_path / "s.npz"
-    assert fuzzy_table.main(["--regenerate", "--grid-size", "17", "--output", str(path)]) == 0
-    assert fuzzy_table.main(["--check", "--output", str(path)]) == 0
+    assert main(["fuzzy-table", "--regenerate", "--grid-size", "17", "--output", str(path)]) == 0
+    assert main(["fuzzy-table", "--check", "--output", str(path)]) == 0
     assert "fingerprint ok" in capsys.readouterr().out
 
 

@@ -13,11 +13,17 @@ import math
 import numpy as np
 import pytest
 
-from rapm_cosim.model.dynamics import Manipulator
 from rapm_cosim.common.errors import ParameterError, SingularityError, WorkspaceError
-from rapm_cosim.model.kinematics import (actuated_jacobian, check_pose, forward_kinematics,
-                                   inverse_kinematics, jacobian, jacobian_derivative,
-                                   transmission_condition)
+from rapm_cosim.model.dynamics import Manipulator
+from rapm_cosim.model.kinematics import (
+    actuated_jacobian,
+    check_pose,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian,
+    jacobian_derivative,
+    transmission_condition,
+)
 from rapm_cosim.model.parameters import ManipulatorParams
 
 BASES = np.array([(0.0, 0.25), (0.4330, 0.0), (0.4330, 0.5)])  # paper section II.A

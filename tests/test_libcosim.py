@@ -48,8 +48,8 @@ print(json.dumps(out))
 def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(tmp_path, fmu_dir, system):
     import json
 
-    from rapm_cosim.app.runs import run_system
     from rapm_cosim.app.export import export_system
+    from rapm_cosim.app.runs import run_system
     from rapm_cosim.common.results_csv import read_results
 
     ssp = export_system(system, tmp_path / f"{system}.ssp", fmu_dir, "uncertain")

@@ -12,6 +12,7 @@ and that the master refuses a model-exchange FMU before starting, saying so.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -38,8 +39,13 @@ class Slave:
 
     def __init__(self, fmu_path: Path, name: str = "plant") -> None:
         from fmpy import calloc, extract, free, read_model_description
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
 
         md = read_model_description(str(fmu_path))
         self.md = md
@@ -97,10 +103,8 @@ class Slave:
     def close(self) -> None:
         from fmpy.fmi1 import FMICallException
 
-        try:
+        with contextlib.suppress(FMICallException):
             self.fmu.terminate()
-        except FMICallException:
-            pass
         self.fmu.freeInstance()
         _forget(Path(self.dir))
         shutil.rmtree(self.dir, ignore_errors=True)
@@ -167,8 +171,8 @@ def rogue_fmu(tmp_path_factory):
 # ------------------------------------------------------------------------ generated files
 
 def test_generated_header_is_the_interface():
-    from rapm_cosim.fmu.interface import PLANT
     from rapm_cosim.build.native import generate_header
+    from rapm_cosim.fmu.interface import PLANT
 
     header = generate_header(PLANT, "{guid}")
     vrs = dict(re.findall(r"#define VR_(\w+) (\d+)", header))
@@ -495,8 +499,8 @@ def test_model_exchange_fixture_is_a_working_me_fmu(me_fmu):
 @pytest.mark.slow
 def test_master_refuses_a_model_exchange_fmu_before_starting(tmp_path, fmus, me_fmu):
     from rapm_cosim.app.runs import run_system
-    from rapm_cosim.master import SystemValidationError, check_system
     from rapm_cosim.app.systems import shipped_system
+    from rapm_cosim.master import SystemValidationError, check_system
 
     out = tmp_path / "me"
     with pytest.raises(SystemValidationError) as refused:

@@ -188,7 +188,7 @@ def test_variants_validate_and_do_not_mutate():
     assert [(c.fc, c.fv, c.mode) for c in q.chains] == [(0.1, 0.05, 1), (0.1, 0.05, -1), (0.1, 0.05, 1)]
     assert p == ManipulatorParams()
     s = p.scaled(mass=2.0, inertia=3.0)
-    assert s.chains[0].a.m == pytest.approx(2 * 1.2525) and s.chains[2].b.I == pytest.approx(3 * 0.0036)
+    assert s.chains[0].a.m == pytest.approx(2 * 1.2525) and pytest.approx(3 * 0.0036) == s.chains[2].b.I
     with pytest.raises(ParameterError, match=r"^fc_1 = -1\.0 is invalid: expected a finite number >= 0$") as err:
         p.with_friction(-1.0, 0.0)
     assert "fc_1" in str(err.value)

@@ -16,8 +16,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from pathlib import Path
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rapm_cosim.common.errors import RapmError
@@ -173,6 +173,35 @@ def _cmd_check_swap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fuzzy_table(args: argparse.Namespace) -> int:
+    from rapm_cosim.control.fuzzy.builder import check_table, regenerate_table
+
+    if args.check:
+        path, err = check_table(args.output, args.grid_size)
+        print(f"{path}: fingerprint ok, max |table - vectorised build| = {err:.3e}")
+        return 0 if err <= 1e-12 else 1
+
+    def progress(done: int, total: int) -> None:
+        if done % 16 == 0 or done == total:
+            _say(f"  row {done}/{total}")
+
+    path, seconds, surf = regenerate_table(args.grid_size, args.method, args.output, progress)
+    print(f"wrote {path} ({args.grid_size} x {args.grid_size}, {args.method}, {seconds:.1f} s, "
+          f"max |eps_n| {abs(surf.eps_table).max():.6f}, max |k_n| {abs(surf.k_table).max():.6f})")
+    return 0
+
+
+def _cmd_port_tables(args: argparse.Namespace) -> int:
+    from rapm_cosim.fmu.port_tables import markdown_tables, replace_tables
+
+    if args.write is None:
+        print(markdown_tables())
+        return 0
+    args.write.write_text(replace_tables(args.write.read_text()))
+    print(f"wrote the port tables into {args.write}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from rapm_cosim.control.registry import CONTROLLERS
     from rapm_cosim.sim.scenarios import SCENARIOS
@@ -246,6 +275,24 @@ def build_parser() -> argparse.ArgumentParser:
     cs.add_argument("--fmu-dir", type=Path, default=None,
                     help="the other components' FMUs for --write-mapping (default: A's folder)")
     cs.set_defaults(func=_cmd_check_swap)
+
+    ft = sub.add_parser("fuzzy-table", help="(development) build or check the shipped fuzzy control surface")
+    act = ft.add_mutually_exclusive_group(required=True)
+    act.add_argument("--regenerate", action="store_true",
+                     help="compute the table and write it (default: the shipped data file)")
+    act.add_argument("--check", action="store_true",
+                     help="load the table (fingerprint check) and compare it with a fresh vectorised build")
+    ft.add_argument("--grid-size", type=int, default=129, help="nodes per axis (default 129)")
+    ft.add_argument("--method", choices=("vectorised", "simulation"), default="vectorised",
+                    help="vectorised: ~1 s; simulation: ControlSystemSimulation.compute() at every node, "
+                         "~2.5 min for 129 x 129 (same values to ~1e-16)")
+    ft.add_argument("--output", type=Path, default=None, help="path of the .npz (default: the shipped table)")
+    ft.set_defaults(func=_cmd_fuzzy_table)
+
+    pt = sub.add_parser("port-tables", help="(development) the README's FMU port tables, from the interfaces")
+    pt.add_argument("--write", type=Path, default=None, metavar="README.md",
+                    help="replace the tables in this file instead of printing them")
+    pt.set_defaults(func=_cmd_port_tables)
     return p
 
 

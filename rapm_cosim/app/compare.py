@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import Callable, Iterable, Mapping
 
-from rapm_cosim.sim.closed_loop import SimulationError
 from rapm_cosim.control.registry import CONTROLLERS
-from rapm_cosim.sim.scenarios import SCENARIOS
+from rapm_cosim.sim.closed_loop import SimulationError
 from rapm_cosim.sim.runner import simulate
+from rapm_cosim.sim.scenarios import SCENARIOS
 
 TABLE_COLUMNS = (
     ("rms_e", "RMS e [mm]", 1e3), ("max_e", "max e [mm]", 1e3), ("rms_e_settled", "RMS e t>0.5 [mm]", 1e3),

@@ -11,10 +11,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from rapm_cosim.common.errors import ParameterError
-
-from rapm_cosim.master.ssp import write_ssp
 from rapm_cosim.app.systems import shipped_system
+from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.master.ssp import write_ssp
 
 
 def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scenario: str = "nominal",

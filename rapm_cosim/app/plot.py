@@ -3,8 +3,8 @@ synchronisation errors over time), from result columns. Uses matplotlib's Agg ba
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 

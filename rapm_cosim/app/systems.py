@@ -16,14 +16,22 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rapm_cosim.fmu.ports import TORQUES, TRAJECTORY_OUTPUTS
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.fmu.interface import INTERFACES, STEP
 from rapm_cosim.fmu.interface import STOP_TIME as STOP
-from rapm_cosim.master.ssp import (Component, Connection, Connector, DefaultExperiment, Parameter, ParameterBinding,
-                         SystemDescription, write_ssd)
-from rapm_cosim.sim.scenarios import get_scenario
+from rapm_cosim.fmu.ports import TORQUES, TRAJECTORY_OUTPUTS
+from rapm_cosim.master.ssp import (
+    Component,
+    Connection,
+    Connector,
+    DefaultExperiment,
+    Parameter,
+    ParameterBinding,
+    SystemDescription,
+    write_ssd,
+)
 from rapm_cosim.model.trajectory import RoseCurve
+from rapm_cosim.sim.scenarios import get_scenario
 
 #: system name -> controller model name
 SYSTEMS = {"rose-ctc": "CtcController", "rose-rafsmsc": "RafsmscController"}

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -48,7 +48,7 @@ class CsvRecorder:
         if not self._file.closed:
             self._file.close()
 
-    def __enter__(self) -> "CsvRecorder":
+    def __enter__(self) -> CsvRecorder:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import ClassVar, Sequence
+from typing import ClassVar
 
-from rapm_cosim.control.contour import contour_error, contour_matrix, normal_distance
 from rapm_cosim.common.errors import InputError, ParameterError
+from rapm_cosim.control.contour import contour_error, contour_matrix, normal_distance
 from rapm_cosim.model.sensors import NoiseSpec, SensorNoise
 from rapm_cosim.model.trajectory import tangent_angle
 

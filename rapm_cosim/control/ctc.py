@@ -10,10 +10,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from rapm_cosim.control.base import (
+    Controller,
+    ControlOutput,
+    check_scalar,
+    check_vector,
+    saturate,
+    tracking_diagnostics,
+)
 from rapm_cosim.model.dynamics import Manipulator, distribute_torque
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.sensors import NoiseSpec
-from rapm_cosim.control.base import ControlOutput, Controller, check_scalar, check_vector, saturate, tracking_diagnostics
 
 
 @dataclass(frozen=True)

@@ -6,10 +6,10 @@ here, for the FMUs, the scenarios and the CLI.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
-from rapm_cosim.control.fuzzy.surface import FuzzyScaling
 from rapm_cosim.control.ctc import CtcGains
+from rapm_cosim.control.fuzzy.surface import FuzzyScaling
 from rapm_cosim.control.rafsmsc import RafsmscGains
 
 

@@ -31,13 +31,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from rapm_cosim.control.contour import contour_error, contour_matrix_rate, cross_coupling_error, cross_coupling_rate
-from rapm_cosim.model.dynamics import Manipulator, distribute_torque
 from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.control.base import (
+    Controller,
+    ControlOutput,
+    check_scalar,
+    check_vector,
+    saturate,
+    tracking_diagnostics,
+)
+from rapm_cosim.control.contour import contour_error, contour_matrix_rate, cross_coupling_error, cross_coupling_rate
 from rapm_cosim.control.fuzzy.surface import FuzzyGains, FuzzyScaling
+from rapm_cosim.model.dynamics import Manipulator, distribute_torque
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.sensors import NoiseSpec
-from rapm_cosim.control.base import ControlOutput, Controller, check_scalar, check_vector, saturate, tracking_diagnostics
 
 
 def sliding_variable(ecd: tuple[float, float], ec: tuple[float, float],

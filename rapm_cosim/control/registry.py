@@ -7,15 +7,20 @@ runner and the FMUs construct exactly the same object.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 from rapm_cosim.common.errors import ParameterError
-from rapm_cosim.model.parameters import ManipulatorParams
-from rapm_cosim.model.sensors import NoiseSpec
 from rapm_cosim.control.base import Controller
 from rapm_cosim.control.ctc import ComputedTorqueController, CtcGains
+from rapm_cosim.control.flat_gains import (
+    ctc_gains_from_flat,
+    ctc_gains_to_flat,
+    rafsmsc_gains_from_flat,
+    rafsmsc_gains_to_flat,
+)
 from rapm_cosim.control.rafsmsc import RafsmscController, RafsmscGains
-from rapm_cosim.control.flat_gains import ctc_gains_from_flat, ctc_gains_to_flat, rafsmsc_gains_from_flat, rafsmsc_gains_to_flat
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.sensors import NoiseSpec
 
 #: controller name -> (base law, flat overrides that define the variant, description)
 CONTROLLERS: dict[str, tuple[str, dict[str, float | bool], str]] = {

@@ -19,12 +19,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from rapm_cosim.fmu.ports import CONTROLLER_INPUTS, PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
+from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.control.base import Controller
 from rapm_cosim.control.registry import make_controller
-from rapm_cosim.model.disturbance import ForceProfile
-from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.fmu.interface import CTC, PLANT, RAFSMSC, TRAJECTORY, FmuInterface
+from rapm_cosim.fmu.ports import CONTROLLER_INPUTS, PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
+from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.sensors import NoiseSpec

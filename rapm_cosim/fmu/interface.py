@@ -131,7 +131,7 @@ def _plant_interface() -> FmuInterface:
                           f"built-in disturbance force profile: {name.replace('_', ' ')} (added to f_ext)"))
     outs = tuple(n for n in PLANT_OUTPUTS)
     return FmuInterface("RapmPlant", "2-DOF redundantly actuated planar parallel manipulator (3 actuated 2R chains), RK4",
-                        tuple(v), {o: () for o in outs}, (0.0, STOP_TIME, STEP))
+                        tuple(v), dict.fromkeys(outs, ()), (0.0, STOP_TIME, STEP))
 
 
 def _trajectory_interface() -> FmuInterface:
@@ -146,7 +146,7 @@ def _trajectory_interface() -> FmuInterface:
           Variable("petal_factor", "parameter", "Real", r.petal_factor, None, "petal factor k (2: four leaves)"),
           Variable("omega", "parameter", "Real", r.omega, "rad/s", "time scale w of the rose")]
     return FmuInterface("RoseTrajectory", "four-leaf rose reference of eq. 25 with analytic derivatives",
-                        tuple(v), {n: () for n in TRAJECTORY_OUTPUTS}, (0.0, STOP_TIME, STEP))
+                        tuple(v), dict.fromkeys(TRAJECTORY_OUTPUTS, ()), (0.0, STOP_TIME, STEP))
 
 
 _GAIN_UNITS = {
@@ -211,7 +211,7 @@ def _controller_interface(law: str) -> FmuInterface:
     name = {"ctc": "CtcController", "rafsmsc": "RafsmscController"}[law]
     desc = {"ctc": "computed-torque controller (eq. 26), sampled",
             "rafsmsc": "robust adaptive fuzzy sliding-mode synchronous controller (eqs. 9-24), sampled"}[law]
-    return FmuInterface(name, desc, tuple(v), {o: CONTROLLER_INPUTS for o in outs}, (0.0, STOP_TIME, STEP))
+    return FmuInterface(name, desc, tuple(v), dict.fromkeys(outs, CONTROLLER_INPUTS), (0.0, STOP_TIME, STEP))
 
 
 PLANT = _plant_interface()

@@ -67,16 +67,17 @@ import math
 import os
 import re
 import traceback
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, ClassVar, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from rapm_cosim import __version__
-from rapm_cosim.fmu.components import Component
 from rapm_cosim.common.errors import RapmError
+from rapm_cosim.fmu.components import Component
 
 _incref = ctypes.pythonapi.Py_IncRef
 _incref.argtypes = [ctypes.py_object]
@@ -301,7 +302,7 @@ class ComponentSlave(Fmi2Slave):
     def _run(self, call: str, fn: Callable[..., Any], *args: Any) -> None:
         try:
             fn(*args)
-        except Exception as exc:  # noqa: BLE001 - a domain error (bad parameter) is refused
+        except Exception as exc:
             self._refuse(f"{call}: {exc}")
 
     @_fmi_entry
@@ -321,7 +322,7 @@ class ComponentSlave(Fmi2Slave):
         except RapmError as exc:
             self.log(f"{self.modelName} at t = {current_time!r} s: {exc}", Fmi2Status.error)
             return False
-        except Exception:  # noqa: BLE001 - report, never bring the host down
+        except Exception:
             self.log(f"{self.modelName} at t = {current_time!r} s: internal error\n{traceback.format_exc()}",
                      Fmi2Status.error)
             return False
@@ -447,7 +448,7 @@ class ComponentSlave(Fmi2Slave):
             return bytes(state)
         try:
             return json.dumps(state, default=_json_default).encode("utf-8")
-        except Exception:  # noqa: BLE001
+        except Exception:
             return b"{}"
 
     @staticmethod

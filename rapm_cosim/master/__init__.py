@@ -14,8 +14,8 @@ not import it at all.
 """
 
 from rapm_cosim.master.cosim import check_system, run
-from rapm_cosim.master.errors import CosimError, CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.dependencies import gauss_seidel_order
+from rapm_cosim.master.errors import CosimError, CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions
 from rapm_cosim.master.results import CosimResult, read_csv
 from rapm_cosim.master.ssp import (

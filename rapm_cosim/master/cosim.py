@@ -100,14 +100,14 @@ class _Instance:
     """One FMU instance with the buffers of its per-step calls."""
 
     def __init__(self, plan: ComponentPlan, work_dir: Path) -> None:
-        from fmpy import calloc, extract, free  # noqa: PLC0415
-        from fmpy.fmi2 import (  # noqa: PLC0415
+        from fmpy import calloc, extract, free
+        from fmpy.fmi2 import (
             FMU2Slave,
             fmi2CallbackAllocateMemoryTYPE,
             fmi2CallbackFreeMemoryTYPE,
             fmi2CallbackFunctions,
         )
-        from fmpy.logging import addLoggerProxy  # noqa: PLC0415
+        from fmpy.logging import addLoggerProxy
 
         self.name = plan.name
         self.plan = plan
@@ -295,7 +295,7 @@ class _Instance:
             if self.state in ("ok", "discard"):
                 try:
                     fmu.terminate()
-                except Exception as exc:  # noqa: BLE001
+                except Exception as exc:
                     log.warning("%s: fmi2Terminate failed: %s", self.name, exc)
             if self.state == "fatal":
                 return  # FMI 2.0: no further call, not even fmi2FreeInstance
@@ -303,7 +303,7 @@ class _Instance:
                 fmu.freeInstance()  # also unloads the library
             elif self.state == "loaded":
                 fmu.freeLibrary()
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             log.warning("%s: freeing the instance failed: %s", self.name, exc)
         finally:
             _LOG_SINKS.pop(self.env, None)
@@ -327,20 +327,20 @@ def _dispatch_log(env: int | None, instance: bytes, status: int, category: bytes
     try:
         sink = _LOG_SINKS.get(env or 0)
         if sink is None:
-            from fmpy.fmi1 import printLogMessage  # noqa: PLC0415
+            from fmpy.fmi1 import printLogMessage
 
             printLogMessage(env, instance, status, category, message)
         else:
             sink.on_log(status, category, message)
-    except Exception:  # noqa: BLE001, S110  (never raise into C)
+    except Exception:
         pass
 
 
 def _log_dispatcher() -> Any:
     """The one ctypes logger callback of the master (kept alive for the process)."""
-    global _DISPATCHER  # noqa: PLW0603
+    global _DISPATCHER
     if _DISPATCHER is None:
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE  # noqa: PLC0415
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
 
         _DISPATCHER = fmi2CallbackLoggerTYPE(_dispatch_log)
     return _DISPATCHER
@@ -348,7 +348,7 @@ def _log_dispatcher() -> Any:
 
 def _status_of(exc: BaseException) -> tuple[str, str]:
     """(function, status) of an exception raised by an fmpy call."""
-    from fmpy.fmi1 import FMICallException  # noqa: PLC0415
+    from fmpy.fmi1 import FMICallException
 
     if isinstance(exc, FMICallException):
         status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else "illegal status"
@@ -360,7 +360,7 @@ def _call(inst: _Instance, function: str, fn: Callable[..., Any], *args: Any) ->
     """Run one lifecycle call, turning a failure into :class:`_Failure`."""
     try:
         return fn(*args)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         name, status = _status_of(exc)
         if name == "fmpy call":
             name = function
@@ -545,18 +545,18 @@ def _loop(
                 t = t0 + k * h
                 row = [t, *values]  # values at t_k, before any component steps
                 if gauss_seidel:
-                    for inst, set_inputs, do_step, get_outputs in steppers:
+                    for _inst, set_inputs, do_step, get_outputs in steppers:
                         set_inputs(values)
                         do_step(t, h)
                         get_outputs(values)
                     for i in after:
                         row[i + 1] = values[i]
                 else:
-                    for inst, set_inputs, _, _ in steppers:
+                    for _inst, set_inputs, _, _ in steppers:
                         set_inputs(values)
-                    for inst, _, do_step, _ in steppers:
+                    for _inst, _, do_step, _ in steppers:
                         do_step(t, h)
-                    for inst, _, _, get_outputs in steppers:
+                    for _inst, _, _, get_outputs in steppers:
                         get_outputs(values)
                 record(row)
         except Exception as exc:

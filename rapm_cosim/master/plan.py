@@ -243,7 +243,7 @@ class _Planner:
 
     # ---- phase 1: model descriptions
     def read_fmus(self, work_dir: Path) -> None:
-        from fmpy import read_model_description  # noqa: PLC0415
+        from fmpy import read_model_description
 
         for comp in self.system.components:
             try:
@@ -257,7 +257,7 @@ class _Planner:
             except SspError as exc:
                 self.problems.append(str(exc))
                 continue
-            except Exception as exc:  # noqa: BLE001  (fmpy raises bare Exceptions)
+            except Exception as exc:
                 self.problems.append(f"component {comp.name!r}: cannot read the FMU: {exc}")
                 continue
             problem = _interface_problem(comp.name, path, md)

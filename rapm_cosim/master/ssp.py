@@ -763,7 +763,7 @@ def connectors_from_fmus(
 ) -> SystemDescription:
     """A copy where every connection end missing from a component's ``Connectors`` is
     declared, with kind and type from the FMU's model description."""
-    from fmpy import read_model_description  # noqa: PLC0415
+    from fmpy import read_model_description
 
     used: dict[str, list[str]] = {c.name: [] for c in system.components}
     for c in system.connections:

@@ -19,12 +19,18 @@ evaluates everything with scalar ``math`` (measured: see docs/benchmarks.md).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from rapm_cosim.common.errors import InputError
-from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN, chain_jacobian, chain_jacobian_derivative, chain_pose, geometries
+from rapm_cosim.model.kinematics import (
+    DEFAULT_MIN_SIN,
+    chain_jacobian,
+    chain_jacobian_derivative,
+    chain_pose,
+    geometries,
+)
 from rapm_cosim.model.parameters import ManipulatorParams
 
 

@@ -16,7 +16,8 @@ Joint order of stacked quantities is the paper's: a1 a2 a3 b1 b2 b3.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,7 +40,7 @@ class ChainGeometry(NamedTuple):
     mode: int
 
     @classmethod
-    def of(cls, chain: Chain) -> "ChainGeometry":
+    def of(cls, chain: Chain) -> ChainGeometry:
         return cls(chain.index, chain.base_x, chain.base_y, chain.a.l, chain.b.l, chain.mode)
 
 

@@ -14,8 +14,8 @@ centre of mass.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Mapping
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.common.validation import finite, non_negative, positive
@@ -165,7 +165,7 @@ class ManipulatorParams:
         return flat
 
     @classmethod
-    def from_flat(cls, values: Mapping[str, float | int], base: "ManipulatorParams | None" = None) -> "ManipulatorParams":
+    def from_flat(cls, values: Mapping[str, float | int], base: ManipulatorParams | None = None) -> ManipulatorParams:
         """Build from flat names (see :meth:`to_flat`); names not given keep ``base``'s values.
 
         An unknown name raises ParameterError listing the known ones.
@@ -191,7 +191,7 @@ class ManipulatorParams:
         return cls(chains=(chains[0], chains[1], chains[2]), m_payload=flat["m_payload"])
 
     # --------------------------------------------------------------- variants
-    def scaled(self, mass: float = 1.0, inertia: float = 1.0) -> "ManipulatorParams":
+    def scaled(self, mass: float = 1.0, inertia: float = 1.0) -> ManipulatorParams:
         """Every link mass multiplied by ``mass`` and every inertia by ``inertia``."""
         positive("mass factor", mass)
         positive("inertia factor", inertia)
@@ -202,11 +202,11 @@ class ManipulatorParams:
         )
         return replace(self, chains=chains)
 
-    def with_friction(self, fc: float, fv: float) -> "ManipulatorParams":
+    def with_friction(self, fc: float, fv: float) -> ManipulatorParams:
         """The same mechanism with Coulomb fc [N m] and viscous fv [N m s/rad] at every actuated joint."""
         return replace(self, chains=tuple(replace(c, fc=fc, fv=fv) for c in self.chains))
 
-    def with_modes(self, modes: tuple[int, int, int]) -> "ManipulatorParams":
+    def with_modes(self, modes: tuple[int, int, int]) -> ManipulatorParams:
         """The same mechanism with the given working modes."""
         if len(modes) != 3:
             raise ParameterError("modes", modes, "three values, each +1 or -1")

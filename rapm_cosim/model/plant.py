@@ -8,11 +8,11 @@ f_ext (2,) [N] on the end-effector.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
+from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.dynamics import Manipulator, TaskSpaceState
-from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.model.kinematics import chain_pose, geometries
 from rapm_cosim.model.parameters import ManipulatorParams
 

@@ -21,26 +21,25 @@ does; its rows then hold the controller's outputs as the plant saw them.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
-from typing import Callable
 
 import numpy as np
 
-from rapm_cosim.control.base import Controller
 from rapm_cosim.common.errors import ParameterError, RapmError
-from rapm_cosim.model.plant import Plant
 from rapm_cosim.common.results_csv import CsvRecorder
 from rapm_cosim.common.timegrid import communication_steps
+from rapm_cosim.control.base import Controller
 from rapm_cosim.fmu.ports import PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
+from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import Path
-
 
 
 class SimulationError(RapmError):
     """A run stopped early; ``result`` holds everything up to the last good step."""
 
-    def __init__(self, message: str, result: "LoopResult") -> None:
+    def __init__(self, message: str, result: LoopResult) -> None:
         super().__init__(message)
         self.result = result
 

@@ -9,16 +9,16 @@ scenario's plant and the controller (with the scenario's sensor noise), run
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Callable, Mapping
 
-from rapm_cosim.sim.closed_loop import LoopResult, SimulationError, run_closed_loop
 from rapm_cosim.control.registry import make_controller
-from rapm_cosim.sim.metrics import compute_metrics, write_metrics
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.plant import Plant
-from rapm_cosim.sim.scenarios import get_scenario
 from rapm_cosim.model.trajectory import RoseCurve
+from rapm_cosim.sim.closed_loop import LoopResult, SimulationError, run_closed_loop
+from rapm_cosim.sim.metrics import compute_metrics, write_metrics
+from rapm_cosim.sim.scenarios import get_scenario
 
 
 def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: float = 2 * math.pi,

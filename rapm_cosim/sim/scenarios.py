@@ -18,8 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.sensors import NoiseSpec
 from rapm_cosim.model.trajectory import Path

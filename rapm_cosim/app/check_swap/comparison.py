@@ -341,7 +341,7 @@ def check_swap(a_path: str | Path, b_path: str | Path, *, component: str | None 
     for bn in set(targets):
         if targets.count(bn) > 1:
             raise SwapArgumentError(f"--rename: B's port {bn!r} is the target of several renames")
-    order = ([n for n in connected] + [n for n in bound if n not in connected]
+    order = (list(connected) + [n for n in bound if n not in connected]
              + [n for n in ref if n not in connected and n not in bound])
     order = [n for n in order if n in ref]
     chosen: dict[str, tuple[str, str]] = {an: (bn, "--rename") for an, bn in renames.items()}

@@ -61,19 +61,19 @@ class FmuInfo:
 
 def read_fmu(path: str | Path) -> FmuInfo:
     """Read an FMU's model description (SwapArgumentError naming the file if it cannot)."""
-    from fmpy import read_model_description  # noqa: PLC0415
+    from fmpy import read_model_description
 
     path = Path(path)
     if not path.exists():
         raise SwapArgumentError(f"{path}: no such file")
     try:
         md = read_model_description(str(path), validate=False)
-    except Exception as exc:  # noqa: BLE001  (fmpy and zipfile raise many kinds)
+    except Exception as exc:
         raise SwapArgumentError(f"{path}: cannot read an FMI model description from it: {exc}") from None
     error = None
     try:
         read_model_description(str(path), validate=True)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         error = str(exc)
     cs = None
     if md.coSimulation is not None:

@@ -10,8 +10,9 @@
   ``compute()`` to about 1e-16 (tested to 1e-9) and builds a 129 x 129 surface
   in about 1 s instead of about 2.5 minutes.
 - :func:`build_tables`: the control-surface tables that
-  :class:`~rapm_cosim.control.fuzzy.surface.FuzzySurface` interpolates. Regenerate the
-  shipped table with ``python -m rapm_cosim.app.fuzzy_table --regenerate``.
+  :class:`~rapm_cosim.control.fuzzy.surface.FuzzySurface` interpolates;
+  :func:`regenerate_table` writes one (the shipped one by default) and :func:`check_table`
+  compares a saved one with a fresh build: ``rapm-cosim fuzzy-table --regenerate | --check``.
 
 scikit-fuzzy (and networkx, 0.3-0.6 s of imports) is imported lazily, inside the
 functions.
@@ -19,7 +20,9 @@ functions.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,12 +35,15 @@ from rapm_cosim.control.fuzzy.rules import (
     OUTPUT_TERMS,
     S_TERMS,
     SDOT_TERMS,
+    UNIVERSE_POINTS,
     check_rules,
     grid_axis,
     membership_params,
+    surface_fingerprint,
     universe,
 )
-from rapm_cosim.control.fuzzy.surface import clip_unit
+from rapm_cosim.control.fuzzy.surface import FuzzySurface, clip_unit, shipped_surface_path
+
 
 def build_control_system(eps_rules: Sequence[Sequence[str]] = EPS_RULES,
                          k_rules: Sequence[Sequence[str]] = K_RULES) -> Any:
@@ -198,3 +204,28 @@ def build_tables(grid_size: int = DEFAULT_GRID_SIZE, method: str = "vectorised",
                 progress(i + 1, n)
         return eps, k
     raise ParameterError("method", method, "'vectorised' or 'simulation'")
+
+
+def regenerate_table(grid_size: int = DEFAULT_GRID_SIZE, method: str = "vectorised", output: Path | None = None,
+                     progress: Callable[[int, int], None] | None = None) -> tuple[Path, float, FuzzySurface]:
+    """Build the table and save it at ``output`` (default: the shipped file); returns
+    (path, build seconds, surface)."""
+    path = output or shipped_surface_path(grid_size)
+    t0 = time.perf_counter()
+    eps, k = build_tables(grid_size, method, progress)
+    seconds = time.perf_counter() - t0
+    surf = FuzzySurface(eps, k, surface_fingerprint(grid_size))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    builder = ("skfuzzy.control.ControlSystemSimulation.compute" if method == "simulation"
+               else "rapm_cosim.control.fuzzy.builder.vectorised_inference")
+    surf.save(path, {"builder": builder, "build_seconds": round(seconds, 3), "universe_points": UNIVERSE_POINTS})
+    return path, seconds, surf
+
+
+def check_table(path: Path | None = None, grid_size: int = DEFAULT_GRID_SIZE) -> tuple[Path, float]:
+    """Load a saved table (fingerprint checked, StaleSurfaceError if stale) and return
+    (path, max |table - fresh vectorised build|)."""
+    path = path or shipped_surface_path(grid_size)
+    surf = FuzzySurface.from_file(path)
+    eps, k = build_tables(surf.grid_size, "vectorised")
+    return path, max(float(np.abs(eps - surf.eps_table).max()), float(np.abs(k - surf.k_table).max()))

@@ -19,7 +19,7 @@ are in :mod:`rapm_cosim.control.fuzzy.builder`. This module is the run time:
   (``rapm_cosim/control/fuzzy/fuzzy_surface_129.npz``) with a fingerprint of the fuzzy
   system it was built from; loading checks the fingerprint, so a table left
   stale by a change of rules or membership functions is refused. Regenerate
-  it with ``python -m rapm_cosim.app.fuzzy_table --regenerate``.
+  it with ``rapm-cosim fuzzy-table --regenerate``.
 
 Why ship the table although the vectorised builder is fast: loading it takes a
 few ms and imports neither scikit-fuzzy nor networkx (0.3-0.6 s of imports),
@@ -66,7 +66,7 @@ class StaleSurfaceError(ParameterError):
 
     Its stored fingerprint differs from :func:`surface_fingerprint` (rules,
     membership functions, universe or grid changed since it was built), or its
-    content is malformed. Regenerate with ``python -m rapm_cosim.app.fuzzy_table --regenerate``.
+    content is malformed. Regenerate with ``rapm-cosim fuzzy-table --regenerate``.
     """
 
 
@@ -145,7 +145,7 @@ class FuzzySurface:
             raise StaleSurfaceError(
                 "fingerprint", stored,
                 f"{expected} (the fuzzy system of rapm_cosim.control.fuzzy.rules for grid size {n}); "
-                f"{path} is stale: regenerate with python -m rapm_cosim.app.fuzzy_table --regenerate")
+                f"{path} is stale: regenerate with rapm-cosim fuzzy-table --regenerate")
         if eps.shape != (n, n) or k.shape != (n, n):
             raise StaleSurfaceError("table shape", (eps.shape, k.shape), f"({n}, {n})")
         if not np.array_equal(axis, grid_axis(n)):
@@ -217,13 +217,13 @@ def _padded_list(table: np.ndarray) -> list[float]:
     return [float(v) for v in padded.ravel()]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _shipped_surface(grid_size: int) -> FuzzySurface:
     path = shipped_surface_path(grid_size)
     if not path.is_file():
         raise FileNotFoundError(
             f"no shipped fuzzy control surface {path}; create it with "
-            f"python -m rapm_cosim.app.fuzzy_table --regenerate --grid-size {grid_size}, or use "
+            f"rapm-cosim fuzzy-table --regenerate --grid-size {grid_size}, or use "
             f"FuzzySurface.build({grid_size})")
     return FuzzySurface.from_file(path)
 
