@@ -350,7 +350,7 @@ def test_fingerprint_depends_on_rules_and_grid():
 
 
 def test_save_and_load_round_trip(tmp_path):
-    surf = fsurface.FuzzySurface.build(17)
+    surf = builder.build_surface(17)
     path = tmp_path / "surface.npz"
     surf.save(path, {"note": "test"})
     back = fsurface.FuzzySurface.from_file(path)
@@ -372,7 +372,7 @@ def _rewrite(path: Path, **changes: object) -> None:
 
 def test_stale_fingerprint_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
-    fsurface.FuzzySurface.build(17).save(path)
+    builder.build_surface(17).save(path)
     # A table built from other rules carries their fingerprint: refused.
     eps = [list(r) for r in rules.EPS_RULES]
     eps[0][2] = "NS"
@@ -386,7 +386,7 @@ def test_stale_fingerprint_is_detected(tmp_path):
 
 def test_grid_size_tampering_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
-    fsurface.FuzzySurface.build(17).save(path)
+    builder.build_surface(17).save(path)
     _rewrite(path, grid_size=21)  # fingerprint no longer matches the stated grid
     with pytest.raises(fsurface.StaleSurfaceError, match=r"^fingerprint = '[0-9a-f]+' is invalid: expected [0-9a-f]+"):
         fsurface.FuzzySurface.from_file(path)
@@ -394,7 +394,7 @@ def test_grid_size_tampering_is_detected(tmp_path):
 
 def test_missing_entry_is_detected(tmp_path):
     path = tmp_path / "surface.npz"
-    fsurface.FuzzySurface.build(17).save(path)
+    builder.build_surface(17).save(path)
     _rewrite(path, fingerprint=None)
     with pytest.raises(fsurface.StaleSurfaceError, match=r"surface\.npz: entry = 'fingerprint is not a file in the archive' is invalid"):
         fsurface.FuzzySurface.from_file(path)

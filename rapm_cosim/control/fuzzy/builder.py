@@ -206,6 +206,12 @@ def build_tables(grid_size: int = DEFAULT_GRID_SIZE, method: str = "vectorised",
     raise ParameterError("method", method, "'vectorised' or 'simulation'")
 
 
+def build_surface(grid_size: int = DEFAULT_GRID_SIZE, method: str = "vectorised") -> FuzzySurface:
+    """A :class:`FuzzySurface` built now from the definitions of :mod:`rapm_cosim.control.fuzzy.rules`."""
+    eps, k = build_tables(grid_size, method)
+    return FuzzySurface(eps, k, surface_fingerprint(grid_size))
+
+
 def regenerate_table(grid_size: int = DEFAULT_GRID_SIZE, method: str = "vectorised", output: Path | None = None,
                      progress: Callable[[int, int], None] | None = None) -> tuple[Path, float, FuzzySurface]:
     """Build the table and save it at ``output`` (default: the shipped file); returns

@@ -86,7 +86,7 @@ class FuzzySurface:
     can serve any number of controllers and axes.
 
     Get one with :meth:`default` (the shipped 129 x 129 table, cached per
-    process), :meth:`from_file` or :meth:`build`.
+    process), :meth:`from_file`, or build one with :func:`rapm_cosim.control.fuzzy.builder.build_surface`.
     """
 
     __slots__ = ("_n", "_inv_h", "_eps", "_k", "_eps_table", "_k_table", "fingerprint")
@@ -116,14 +116,6 @@ class FuzzySurface:
         self.fingerprint = surface_fingerprint(n) if fingerprint is None else fingerprint
 
     # -- construction
-    @classmethod
-    def build(cls, grid_size: int = DEFAULT_GRID_SIZE, method: str = "vectorised") -> FuzzySurface:
-        """Build the table now from the definitions in this module (see :func:`build_tables`)."""
-        from rapm_cosim.control.fuzzy.builder import build_tables
-
-        eps, k = build_tables(grid_size, method)
-        return cls(eps, k, surface_fingerprint(grid_size))
-
     @classmethod
     def from_file(cls, path: str | Path) -> FuzzySurface:
         """Load a table saved by :meth:`save`; refuse it if its fingerprint is stale.
@@ -224,7 +216,7 @@ def _shipped_surface(grid_size: int) -> FuzzySurface:
         raise FileNotFoundError(
             f"no shipped fuzzy control surface {path}; create it with "
             f"rapm-cosim fuzzy-table --regenerate --grid-size {grid_size}, or use "
-            f"FuzzySurface.build({grid_size})")
+            f"rapm_cosim.control.fuzzy.builder.build_surface({grid_size})")
     return FuzzySurface.from_file(path)
 
 

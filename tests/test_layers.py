@@ -1,0 +1,234 @@
+"""The package's layers and the direction of their imports, read from the sources with ``ast``.
+
+Every ``import`` and ``from ... import`` is counted, at module level or inside a function
+(a lazy import is still a dependency). The rules are those of the subpackages'
+docstrings:
+
+- no import cycle between modules;
+- ``common`` imports no other layer; ``model`` only ``common``; ``control`` only ``common``
+  and ``model``; ``fmu`` only those three; ``sim`` those four; ``build`` not ``sim``,
+  ``master`` or ``app``; ``master`` only ``common`` (it is a general SSP/FMI master and
+  knows nothing of manipulators); ``app`` anything;
+- the FMU side (``common``, ``model``, ``control``, ``fmu``, what :data:`BUNDLED` puts in an
+  FMU) imports no fmpy, matplotlib or argparse, and pythonfmu only in ``fmu.slave``;
+- an FMU bundles exactly the FMU-side layers.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import pytest
+
+from rapm_cosim.build.fmus import BUNDLED
+
+PACKAGE = Path(__file__).resolve().parents[1] / "rapm_cosim"
+
+#: layer -> the layers it may import (itself included)
+ALLOWED = {
+    "common": {"common"},
+    "model": {"common", "model"},
+    "control": {"common", "model", "control"},
+    "fmu": {"common", "model", "control", "fmu"},
+    "sim": {"common", "model", "control", "fmu", "sim"},
+    "build": {"common", "model", "control", "fmu", "build"},
+    "master": {"common", "master"},
+    "app": {"common", "model", "control", "fmu", "sim", "build", "master", "app"},
+}
+FMU_SIDE = ("common", "model", "control", "fmu")
+BANNED_ON_FMU_SIDE = ("fmpy", "matplotlib", "argparse")
+
+
+def module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports_of(path: Path, name: str) -> set[str]:
+    """Every module ``path`` (module ``name``) imports, relative imports resolved."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            found.add(target)
+            # "from pkg import submodule" depends on the submodule
+            found.update(f"{target}.{a.name}" for a in node.names)
+    return found
+
+
+def read_package(root: Path) -> dict[str, set[str]]:
+    """module -> the package's modules it imports."""
+    files = {module_name(p, root): p for p in root.rglob("*.py") if "__pycache__" not in p.parts}
+    return {name: {m for m in imports_of(p, name) if m in files and m != name} for name, p in files.items()}
+
+
+def external_imports(root: Path) -> dict[str, set[str]]:
+    """module -> the top-level names of the packages outside ``root`` it imports."""
+    out = {}
+    for p in root.rglob("*.py"):
+        if "__pycache__" in p.parts:
+            continue
+        name = module_name(p, root)
+        out[name] = {m.split(".")[0] for m in imports_of(p, name) if not m.startswith(root.name)}
+    return out
+
+
+def layer(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in ALLOWED else None
+
+
+def cycles(graph: Mapping[str, Iterable[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10_000))
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def upward_imports(graph: Mapping[str, Iterable[str]]) -> list[str]:
+    """Every import that breaks :data:`ALLOWED`, as 'importer -> imported'."""
+    bad = []
+    for mod, targets in sorted(graph.items()):
+        src = layer(mod)
+        for t in sorted(targets):
+            dst = layer(t)
+            if src is None:
+                continue  # rapm_cosim/__init__.py, __main__.py
+            if dst is None:
+                if t != "rapm_cosim":  # the version, from the package's own __init__
+                    bad.append(f"{mod} -> {t}")
+            elif dst not in ALLOWED[src]:
+                bad.append(f"{mod} -> {t} ({src} may import {', '.join(sorted(ALLOWED[src]))})")
+    return bad
+
+
+def banned_on_fmu_side(externals: Mapping[str, set[str]]) -> list[str]:
+    bad = []
+    for mod, names in sorted(externals.items()):
+        if layer(mod) not in FMU_SIDE:
+            continue
+        for n in sorted(names):
+            if n in BANNED_ON_FMU_SIDE or (n == "pythonfmu" and mod != "rapm_cosim.fmu.slave"):
+                bad.append(f"{mod} imports {n}")
+    return bad
+
+
+# ---------------------------------------------------------------- the package
+
+
+def test_every_module_is_in_a_layer():
+    graph = read_package(PACKAGE)
+    loose = [m for m in graph if layer(m) is None and m not in ("rapm_cosim", "rapm_cosim.__main__")]
+    assert loose == []
+
+
+def test_no_import_cycle():
+    assert cycles(read_package(PACKAGE)) == []
+
+
+def test_no_upward_import():
+    assert upward_imports(read_package(PACKAGE)) == []
+
+
+def test_fmu_side_imports_no_host_tooling():
+    assert banned_on_fmu_side(external_imports(PACKAGE)) == []
+
+
+def test_fmu_side_imports_only_numpy_scipy_skfuzzy_and_the_standard_library():
+    allowed = {"numpy", "scipy", "skfuzzy", "pythonfmu", "rapm_cosim"} | set(sys.stdlib_module_names)
+    externals = external_imports(PACKAGE)
+    odd = {m: sorted(n - allowed) for m, n in externals.items() if layer(m) in FMU_SIDE and n - allowed}
+    assert odd == {}
+
+
+def test_the_fmus_bundle_exactly_the_fmu_side():
+    assert set(BUNDLED) == {"__init__.py", *FMU_SIDE}
+
+
+def test_the_package_init_is_light():
+    """``import rapm_cosim`` imports nothing of the package and no third-party package."""
+    externals = external_imports(PACKAGE)["rapm_cosim"]
+    assert externals <= set(sys.stdlib_module_names)
+    assert read_package(PACKAGE)["rapm_cosim"] == set()
+
+
+# ---------------------------------------------------------------- the checker itself
+
+
+def _fake_package(tmp_path: Path, files: Mapping[str, str]) -> Path:
+    root = tmp_path / "rapm_cosim"
+    for rel, text in files.items():
+        f = root / rel
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(text)
+    for d in [root, *[p for p in root.rglob("*") if p.is_dir()]]:
+        (d / "__init__.py").touch()
+    return root
+
+
+def test_the_checker_finds_an_upward_import(tmp_path):
+    root = _fake_package(tmp_path, {
+        "model/plant.py": "from rapm_cosim.control.ctc import X\n",
+        "control/ctc.py": "X = 1\n",
+        "master/cosim.py": "def f():\n    from rapm_cosim.model import plant\n",
+    })
+    bad = upward_imports(read_package(root))
+    assert any(b.startswith("rapm_cosim.model.plant -> rapm_cosim.control.ctc") for b in bad)
+    assert any(b.startswith("rapm_cosim.master.cosim -> rapm_cosim.model") for b in bad)  # lazy import too
+
+
+def test_the_checker_finds_a_cycle_through_a_relative_import(tmp_path):
+    root = _fake_package(tmp_path, {
+        "app/a.py": "from .b import y\nx = 1\n",
+        "app/b.py": "def g():\n    from rapm_cosim.app.a import x\ny = 2\n",
+    })
+    assert cycles(read_package(root)) == [["rapm_cosim.app.a", "rapm_cosim.app.b"]]
+
+
+@pytest.mark.parametrize("banned", BANNED_ON_FMU_SIDE)
+def test_the_checker_finds_host_tooling_on_the_fmu_side(tmp_path, banned):
+    root = _fake_package(tmp_path, {"control/x.py": f"import {banned}\n", "app/y.py": f"import {banned}\n"})
+    assert banned_on_fmu_side(external_imports(root)) == [f"rapm_cosim.control.x imports {banned}"]
