@@ -65,7 +65,7 @@ from typing import Any
 
 from rapm_cosim.master.errors import CosimError
 from rapm_cosim.master.plan import Algorithm, ComponentPlan, Link, Plan, RunOptions, make_plan
-from rapm_cosim.master.results import CosimResult, CsvRecorder
+from rapm_cosim.master.results import CosimResult, ResultRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system
 
 __all__ = ["check_system", "run"]
@@ -445,7 +445,7 @@ def _execute(
     progress: ProgressCallback | None,
 ) -> CosimResult:
     by_name: dict[str, _Instance] = {}
-    recorder = CsvRecorder(plan.columns, plan.n_steps + 1, csv_path)
+    recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path)
     t0, h, t_stop = plan.start_time, plan.step_size, plan.stop_time
     current = t0
     try:
@@ -524,7 +524,7 @@ def _loop(
     plan: Plan,
     order: list[_Instance],
     values: list[Any],
-    recorder: CsvRecorder,
+    recorder: ResultRecorder,
     options: RunOptions,
     progress: ProgressCallback | None,
 ) -> float:
@@ -545,18 +545,18 @@ def _loop(
                 t = t0 + k * h
                 row = [t, *values]  # values at t_k, before any component steps
                 if gauss_seidel:
-                    for _inst, set_inputs, do_step, get_outputs in steppers:
+                    for inst, set_inputs, do_step, get_outputs in steppers:  # noqa: B007  (inst names the failing component)
                         set_inputs(values)
                         do_step(t, h)
                         get_outputs(values)
                     for i in after:
                         row[i + 1] = values[i]
                 else:
-                    for _inst, set_inputs, _, _ in steppers:
+                    for inst, set_inputs, _, _ in steppers:  # noqa: B007
                         set_inputs(values)
-                    for _inst, _, do_step, _ in steppers:
+                    for inst, _, do_step, _ in steppers:  # noqa: B007
                         do_step(t, h)
-                    for _inst, _, _, get_outputs in steppers:
+                    for inst, _, _, get_outputs in steppers:  # noqa: B007
                         get_outputs(values)
                 record(row)
         except Exception as exc:

@@ -1,8 +1,8 @@
 """Co-simulation results: streamed CSV and the in-memory result object.
 
-CSV layout (the same as ``rapm-cosim simulate``, :mod:`rapm_cosim.common.results_csv`): a header
-``time,component.variable,...`` then one row per communication point t_k = t0 + k h,
-k = 0..N. Every value is written as ``repr(float(v))`` (the shortest text that reads back
+CSV layout (the one of :mod:`rapm_cosim.common.results_csv`, which writes it for the master
+and ``rapm-cosim simulate``): a header ``time,component.variable,...`` then one row per
+communication point t_k = t0 + k h, k = 0..N. Every value is written as ``repr(float(v))`` (the shortest text that reads back
 as the same double; Integer and Boolean values as ``3.0``, ``1.0``). A value that does not
 exist is an empty field and reads back as NaN: in a Gauss-Seidel run, the final row (t_N)
 has no value for the feedthrough outputs, which are only computed when their component
@@ -16,11 +16,12 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
 
 import numpy as np
 
-__all__ = ["CosimResult", "CsvRecorder", "read_csv"]
+from rapm_cosim.common.results_csv import CsvRecorder, read_results
+
+__all__ = ["CosimResult", "ResultRecorder", "read_csv"]
 
 
 @dataclass(frozen=True)
@@ -62,8 +63,6 @@ class CosimResult:
 def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Read a results CSV back: ``(time, {column: values})``; empty fields become NaN
     (the reader of :mod:`rapm_cosim.common.results_csv`, split into time and the other columns)."""
-    from rapm_cosim.common.results_csv import read_results
-
     cols = read_results(path)
     if next(iter(cols), None) != "time":
         raise ValueError(f"{path}: the first column is {next(iter(cols), None)!r}, expected 'time'")
@@ -71,8 +70,9 @@ def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return time, cols
 
 
-class CsvRecorder:
-    """Collects rows ``[t, v_0, v_1, ...]`` and streams them to a CSV in chunks.
+class ResultRecorder:
+    """Collects rows ``[t, v_0, v_1, ...]`` for the :class:`CosimResult` and streams them to a
+    CSV in chunks (through :class:`~rapm_cosim.common.results_csv.CsvRecorder`).
 
     ``add(row)`` appends a list (kept by reference, not copied); ``flush()`` stores the
     pending rows in the preallocated array, writes them to the CSV and flushes the file.
@@ -85,12 +85,7 @@ class CsvRecorder:
         self.n_rows = 0
         self.pending: list[list[float]] = []
         self.path = path
-        self._file: IO[str] | None = None
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = path.open("w", newline="")
-            self._file.write(",".join(self.columns) + "\n")
-            self._file.flush()
+        self._csv = CsvRecorder(path, self.columns) if path is not None else None
 
     def add(self, row: list[float], missing: Sequence[int] = ()) -> None:
         """Append one row; ``missing`` are row positions with no value."""
@@ -110,23 +105,15 @@ class CsvRecorder:
         block = self.data[k : k + len(rows)]
         block[:] = rows
         self.n_rows = k + len(rows)
-        if self._file is None:
-            return
-        lines = []
-        for row in block.tolist():  # Python floats: repr round-trips
-            line = ",".join(map(repr, row))
-            if "nan" in line:
-                line = ",".join("" if v != v else repr(v) for v in row)
-            lines.append(line)
-        self._file.write("\n".join(lines) + "\n")
-        self._file.flush()
+        if self._csv is not None:
+            self._csv.write_rows(block.tolist())  # Python floats: repr round-trips
+            self._csv.flush()
 
     def close(self) -> None:
         """Flush and close the file (idempotent)."""
         self.flush()
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        if self._csv is not None:
+            self._csv.close()
 
     def result(self, **kwargs: object) -> CosimResult:
         """The rows recorded so far as a :class:`CosimResult`."""
