@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rapm_cosim.common.python_modules import forget_fmu_modules
+
 OUTPUTS = ("x", "y", "vx", "vy", "q_a1", "q_a2", "q_a3", "q_b1", "q_b2", "q_b3")
 
 
@@ -80,20 +82,11 @@ def bare_plant_loop(fmu_path: Path, params: dict, tau: np.ndarray, h: float, rep
             if elapsed < best:
                 best, out = elapsed, rows
     finally:
-        forget(Path(unzip))
+        forget_fmu_modules(Path(unzip))
         shutil.rmtree(unzip, ignore_errors=True)
     return best / len(tau), out
 
 
-def forget(root: Path) -> None:
-    """Drop the sys.path / sys.modules entries a pythonfmu FMU added from under ``root``."""
-    import sys
-
-    prefix = str(root.resolve())
-    sys.path[:] = [p for p in sys.path if not (isinstance(p, str) and p.startswith(prefix))]
-    for name, module in list(sys.modules.items()):
-        if str(getattr(module, "__file__", "") or "").startswith(prefix):
-            del sys.modules[name]
 
 
 def main() -> int:

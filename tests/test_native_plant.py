@@ -26,6 +26,8 @@ import numpy as np
 import pytest
 from run_helpers import run_code
 
+from rapm_cosim.common.python_modules import forget_fmu_modules
+
 FIXTURES = Path(__file__).parent / "fixtures"
 OUTPUTS = ("x", "y", "vx", "vy", "q_a1", "q_a2", "q_a3", "q_b1", "q_b2", "q_b3")
 INPUTS = ("tau_a1", "tau_a2", "tau_a3", "f_ext_x", "f_ext_y")
@@ -106,17 +108,10 @@ class Slave:
         with contextlib.suppress(FMICallException):
             self.fmu.terminate()
         self.fmu.freeInstance()
-        _forget(Path(self.dir))
+        forget_fmu_modules(Path(self.dir))
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def _forget(root: Path) -> None:
-    """Drop the sys.path / sys.modules entries a pythonfmu FMU added from under ``root``."""
-    prefix = str(root.resolve())
-    sys.path[:] = [p for p in sys.path if not (isinstance(p, str) and p.startswith(prefix))]
-    for name, module in list(sys.modules.items()):
-        if str(getattr(module, "__file__", "") or "").startswith(prefix):
-            del sys.modules[name]
 
 
 def torques(amp: float, force: float):

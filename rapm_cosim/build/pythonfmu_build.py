@@ -80,6 +80,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rapm_cosim.common.errors import RapmError
+from rapm_cosim.common.python_modules import forget_modules_under
 
 __all__ = [
     "Experiment",
@@ -182,7 +183,8 @@ def build_fmu(
             # the script (and modules next to it) in sys.modules. Otherwise an FMU run later
             # in this process would use these copies instead of the bundled ones.
             sys.path[:] = saved_path
-            _forget_modules(set(sys.modules) - modules_before, (slave_script.parent, Path(stage)))
+            forget_modules_under((slave_script.parent, Path(stage)), names=set(sys.modules) - modules_before,
+                                 sys_path=False)
     fmu = Path(fmu)
     try:
         patch_model_description(
@@ -198,18 +200,6 @@ def build_fmu(
         fmu.unlink(missing_ok=True)  # no half-finished FMU is left behind
         raise
     return fmu
-
-
-def _forget_modules(names: Iterable[str], roots: Iterable[Path]) -> None:
-    """Drop from sys.modules the modules among ``names`` loaded from under ``roots``."""
-    roots = [r.resolve() for r in roots]
-    for name in names:
-        file = getattr(sys.modules.get(name), "__file__", None)
-        if file is None:
-            continue
-        path = Path(file).resolve()
-        if any(path.is_relative_to(r) for r in roots):
-            del sys.modules[name]
 
 
 def _stage(src: Path, stage: Path, patterns: Sequence[str], script: Path) -> Path:
@@ -288,18 +278,34 @@ def patch_model_description(
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as zf:
         root = ET.fromstring(zf.read("modelDescription.xml"))
-
-    problems: list[str] = []
     variables = root.findall("ModelVariables/ScalarVariable")
-    index = {v.get("name"): i + 1 for i, v in enumerate(variables)}
-    causality = {v.get("name"): v.get("causality", "local") for v in variables}
-    outputs = [v.get("name") for v in variables if causality[v.get("name")] == "output"]
-    inputs = [v.get("name") for v in variables if causality[v.get("name")] == "input"]
-    parameters = [v.get("name") for v in variables if causality[v.get("name")] == "parameter"]
-
     deps = dict(dependencies or {})
+    problems = _argument_problems(variables, deps, units or {})
+    if problems:
+        raise FmuBuildError(fmu, problems)
+    _write_model_structure(root, variables, deps)
+    if default_experiment is not None:
+        _write_default_experiment(root, default_experiment)
+    if units:
+        _write_units(fmu, root, variables, units)
+    ET.indent(root, space="  ")
+    xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    _replace_member(fmu, "modelDescription.xml", xml)
+
+
+def _names_by_causality(variables: Sequence[ET.Element], wanted: str) -> list[str]:
+    return [str(v.get("name")) for v in variables if v.get("causality", "local") == wanted]
+
+
+def _argument_problems(variables: Sequence[ET.Element], deps: Mapping[str, Sequence[str]],
+                       units: Mapping[str, str]) -> list[str]:
+    """What is wrong with the ``dependencies`` and ``units`` given for these variables."""
+    causality = {v.get("name"): v.get("causality", "local") for v in variables}
+    outputs = _names_by_causality(variables, "output")
+    inputs = _names_by_causality(variables, "input")
+    problems: list[str] = []
     for out, ins in deps.items():
-        if out not in index:
+        if out not in causality:
             problems.append(f"dependencies: no output {out!r} (outputs: {', '.join(outputs)})")
             continue
         if causality[out] != "output":
@@ -313,14 +319,30 @@ def patch_model_description(
                     f"dependencies[{out!r}]: {name!r} is not an input "
                     f"(inputs: {', '.join(inputs) or 'none'})"
                 )
-    for name in units or {}:
-        if name not in index:
+    for name in units:
+        if name not in causality:
             problems.append(f"units: no variable {name!r}")
-    if problems:
-        raise FmuBuildError(fmu, problems)
+    return problems
+
+
+def _write_model_structure(root: ET.Element, variables: Sequence[ET.Element],
+                           deps: Mapping[str, Sequence[str]]) -> None:
+    """``ModelStructure/Outputs`` and ``InitialUnknowns`` (see :func:`patch_model_description`)."""
+    index = {v.get("name"): i + 1 for i, v in enumerate(variables)}
+    outputs = _names_by_causality(variables, "output")
+    parameters = _names_by_causality(variables, "parameter")
 
     def dep_attr(names: Iterable[str]) -> str:
         return " ".join(str(i) for i in sorted({index[n] for n in names}))
+
+    def unknowns(tag: str, names: Sequence[str], extra: Sequence[str]) -> ET.Element:
+        el = ET.Element(tag)
+        for name in names:
+            attrib = {"index": str(index[name])}
+            if name in deps:
+                attrib["dependencies"] = dep_attr([*deps[name], *extra])
+            ET.SubElement(el, "Unknown", attrib)
+        return el
 
     structure = root.find("ModelStructure")
     if structure is None:
@@ -328,79 +350,58 @@ def patch_model_description(
     for tag in ("Outputs", "InitialUnknowns"):
         for old in structure.findall(tag):
             structure.remove(old)
-    new_children = []
-    if outputs:
-        outs = ET.Element("Outputs")
-        for name in outputs:
-            attrib = {"index": str(index[name])}
-            if name in deps:
-                attrib["dependencies"] = dep_attr(deps[name])
-            ET.SubElement(outs, "Unknown", attrib)
-        new_children.append(outs)
-
     initial_unknowns = []
     for v in variables:
-        name = v.get("name")
-        caus = causality[name]
-        var = v.get("variability", "continuous")
-        initial = v.get("initial") or _INITIAL_DEFAULT.get((caus, var))
-        if (caus == "output" and initial in ("approx", "calculated")) or caus == (
-            "calculatedParameter"
-        ):
+        name = str(v.get("name"))
+        caus = v.get("causality", "local")
+        initial = v.get("initial") or _INITIAL_DEFAULT.get((caus, v.get("variability", "continuous")))
+        if (caus == "output" and initial in ("approx", "calculated")) or caus == "calculatedParameter":
             initial_unknowns.append(name)
-    if initial_unknowns:
-        unknowns = ET.Element("InitialUnknowns")
-        for name in initial_unknowns:
-            attrib = {"index": str(index[name])}
-            if name in deps:
-                attrib["dependencies"] = dep_attr([*deps[name], *parameters])
-            ET.SubElement(unknowns, "Unknown", attrib)
-        new_children.append(unknowns)
     # Outputs first, then whatever else was there (Derivatives), then InitialUnknowns.
     rest = list(structure)
     for child in rest:
         structure.remove(child)
     if outputs:
-        structure.append(new_children.pop(0))
+        structure.append(unknowns("Outputs", outputs, ()))
     for child in rest:
         structure.append(child)
-    for child in new_children:
-        structure.append(child)
+    if initial_unknowns:
+        # an initial unknown with declared dependencies may also depend on every parameter
+        structure.append(unknowns("InitialUnknowns", initial_unknowns, parameters))
 
-    if default_experiment is not None:
-        for old in root.findall("DefaultExperiment"):
-            root.remove(old)
-        attrib = {}
-        for key, value in (
-            ("startTime", default_experiment.start_time),
-            ("stopTime", default_experiment.stop_time),
-            ("tolerance", default_experiment.tolerance),
-            ("stepSize", default_experiment.step_size),
-        ):
-            if value is not None:
-                attrib[key] = repr(float(value))
-        _insert_ordered(root, ET.Element("DefaultExperiment", attrib))
 
-    if units:
-        by_name = {v.get("name"): v for v in variables}
-        for name, unit in units.items():
-            real = by_name[name].find("Real")
-            if real is None:
-                raise FmuBuildError(fmu, [f"units: {name!r} is not a Real variable"])
-            real.set("unit", unit)
-        used = sorted({r.get("unit") for r in root.iter("Real") if r.get("unit")})
-        unit_defs = root.find("UnitDefinitions")
-        if unit_defs is None:
-            unit_defs = ET.Element("UnitDefinitions")
-            _insert_ordered(root, unit_defs)
-        defined = {u.get("name") for u in unit_defs.findall("Unit")}
-        for unit in used:
-            if unit not in defined:
-                ET.SubElement(unit_defs, "Unit", {"name": unit})
+def _write_default_experiment(root: ET.Element, experiment: Experiment) -> None:
+    for old in root.findall("DefaultExperiment"):
+        root.remove(old)
+    attrib = {}
+    for key, value in (
+        ("startTime", experiment.start_time),
+        ("stopTime", experiment.stop_time),
+        ("tolerance", experiment.tolerance),
+        ("stepSize", experiment.step_size),
+    ):
+        if value is not None:
+            attrib[key] = repr(float(value))
+    _insert_ordered(root, ET.Element("DefaultExperiment", attrib))
 
-    ET.indent(root, space="  ")
-    xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-    _replace_member(fmu, "modelDescription.xml", xml)
+
+def _write_units(fmu: Path, root: ET.Element, variables: Sequence[ET.Element], units: Mapping[str, str]) -> None:
+    """``unit`` attributes on the Real variables, and a ``UnitDefinitions`` entry per unit used."""
+    by_name = {v.get("name"): v for v in variables}
+    for name, unit in units.items():
+        real = by_name[name].find("Real")
+        if real is None:
+            raise FmuBuildError(fmu, [f"units: {name!r} is not a Real variable"])
+        real.set("unit", unit)
+    used = sorted({str(r.get("unit")) for r in root.iter("Real") if r.get("unit")})
+    unit_defs = root.find("UnitDefinitions")
+    if unit_defs is None:
+        unit_defs = ET.Element("UnitDefinitions")
+        _insert_ordered(root, unit_defs)
+    defined = {u.get("name") for u in unit_defs.findall("Unit")}
+    for unit in used:
+        if unit not in defined:
+            ET.SubElement(unit_defs, "Unit", {"name": unit})
 
 
 def _insert_ordered(root: ET.Element, element: ET.Element) -> None:

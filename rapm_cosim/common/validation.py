@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 
 from rapm_cosim.common.errors import ParameterError
 
@@ -38,3 +39,43 @@ def finite(name: str, value: float) -> float:
     if not math.isfinite(value):
         raise ParameterError(name, value, "a finite real number")
     return float(value)
+
+
+def check_vector(name: str, value: Sequence[float], n: int, *, positive: bool = False,
+                 non_negative: bool = False) -> tuple[float, ...]:
+    """Validate a gain vector: length ``n`` of finite numbers (> 0 / >= 0 as asked)."""
+    try:
+        vals = tuple(value)
+    except TypeError:
+        raise ParameterError(name, value, f"a sequence of {n} numbers") from None
+    if len(vals) != n:
+        raise ParameterError(name, value, f"shape ({n},) but found ({len(vals)},)")
+    for v in vals:
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            raise ParameterError(name, value, f"{n} finite numbers")
+        if positive and v <= 0:
+            raise ParameterError(name, value, f"{n} numbers > 0")
+        if non_negative and v < 0:
+            raise ParameterError(name, value, f"{n} numbers >= 0")
+    return tuple(float(v) for v in vals)
+
+
+def check_scalar(name: str, value: float, *, positive: bool = False, non_negative: bool = False,
+                 allow_inf: bool = False) -> float:
+    """Validate a scalar gain: a real number (finite unless ``allow_inf`` allows +inf; > 0 / >= 0 as asked)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or math.isnan(value):
+        raise ParameterError(name, value, "a real number")
+    if math.isinf(value) and not (allow_inf and value > 0):
+        raise ParameterError(name, value, "a finite number")
+    if positive and value <= 0:
+        raise ParameterError(name, value, "a number > 0")
+    if non_negative and value < 0:
+        raise ParameterError(name, value, "a number >= 0")
+    return float(value)
+
+
+def non_negative_int(name: str, value: int) -> int:
+    """``value`` as an int if it is an integer >= 0 (numpy integers included), else ParameterError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+        raise ParameterError(name, value, "an integer >= 0")
+    return int(value)

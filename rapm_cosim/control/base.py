@@ -23,7 +23,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
-from rapm_cosim.common.errors import InputError, ParameterError
+from rapm_cosim.common.errors import InputError
+from rapm_cosim.common.validation import check_scalar
 from rapm_cosim.control.contour import contour_error, contour_matrix, normal_distance
 from rapm_cosim.model.sensors import NoiseSpec, SensorNoise
 from rapm_cosim.model.trajectory import tangent_angle
@@ -45,38 +46,6 @@ def check_inputs(values: Sequence[float]) -> None:
         if not math.isfinite(v):
             kind = "measurement" if not name.endswith("_d") else "reference"
             raise InputError(f"{kind} {name} = {v!r} is not finite")
-
-
-def check_vector(name: str, value: Sequence[float], n: int, *, positive: bool = False,
-                 non_negative: bool = False) -> tuple[float, ...]:
-    """Validate a gain vector: length ``n`` of finite numbers (> 0 / >= 0 as asked)."""
-    try:
-        vals = tuple(value)
-    except TypeError:
-        raise ParameterError(name, value, f"a sequence of {n} numbers") from None
-    if len(vals) != n:
-        raise ParameterError(name, value, f"shape ({n},) but found ({len(vals)},)")
-    for v in vals:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ParameterError(name, value, f"{n} finite numbers")
-        if positive and v <= 0:
-            raise ParameterError(name, value, f"{n} numbers > 0")
-        if non_negative and v < 0:
-            raise ParameterError(name, value, f"{n} numbers >= 0")
-    return tuple(float(v) for v in vals)
-
-
-def check_scalar(name: str, value: float, *, positive: bool = False, non_negative: bool = False,
-                 allow_inf: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-        raise ParameterError(name, value, "a real number")
-    if math.isinf(value) and not (allow_inf and value > 0):
-        raise ParameterError(name, value, "a finite number")
-    if positive and value <= 0:
-        raise ParameterError(name, value, "a number > 0")
-    if non_negative and value < 0:
-        raise ParameterError(name, value, "a number >= 0")
-    return float(value)
 
 
 def saturate(tau: tuple[float, float, float], tau_max: float) -> tuple[float, float, float]:

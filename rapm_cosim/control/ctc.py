@@ -10,11 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from rapm_cosim.common.validation import check_scalar, check_vector
 from rapm_cosim.control.base import (
     Controller,
     ControlOutput,
-    check_scalar,
-    check_vector,
     saturate,
     tracking_diagnostics,
 )

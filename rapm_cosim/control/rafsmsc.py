@@ -32,11 +32,10 @@ import math
 from dataclasses import dataclass, field
 
 from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.common.validation import check_scalar, check_vector
 from rapm_cosim.control.base import (
     Controller,
     ControlOutput,
-    check_scalar,
-    check_vector,
     saturate,
     tracking_diagnostics,
 )

@@ -61,12 +61,6 @@ class FmuInterface:
     def defaults(self, causality: Causality = "parameter") -> dict[str, float | int | bool]:
         return {v.name: v.start for v in self.variables if v.causality == causality}
 
-    def variable(self, name: str) -> Variable:
-        for v in self.variables:
-            if v.name == name:
-                return v
-        raise KeyError(name)
-
 
 #: the paper runs t in [0, 2 pi]; on the 1 ms grid that ends at the last point before 2 pi
 STOP_TIME = 6.283

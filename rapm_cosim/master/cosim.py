@@ -54,15 +54,14 @@ import ctypes
 import itertools
 import logging
 import operator
-import os
 import re
 import shutil
-import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common.python_modules import forget_fmu_modules
 from rapm_cosim.master.errors import CosimError
 from rapm_cosim.master.plan import Algorithm, ComponentPlan, Link, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import CosimResult, ResultRecorder
@@ -367,19 +366,6 @@ def _call(inst: _Instance, function: str, fn: Callable[..., Any], *args: Any) ->
         raise _Failure(inst, name, status, str(exc)) from exc
 
 
-def _forget_python_fmus(root: Path) -> None:
-    """Remove the sys.path entries and sys.modules pythonfmu FMUs added from under ``root``."""
-    prefixes = tuple({os.path.join(str(root), ""), os.path.join(os.path.realpath(root), "")})
-
-    def inside(p: object) -> bool:
-        return isinstance(p, str) and p.startswith(prefixes)
-
-    sys.path[:] = [p for p in sys.path if not inside(p)]
-    for name, module in list(sys.modules.items()):
-        if inside(getattr(module, "__file__", None)):
-            del sys.modules[name]
-
-
 # ------------------------------------------------------------------------------------
 # public API
 # ------------------------------------------------------------------------------------
@@ -433,7 +419,7 @@ def run(
         try:
             return _execute(plan, options, work, path, progress)
         finally:
-            _forget_python_fmus(work)
+            forget_fmu_modules(work)
             shutil.rmtree(work, ignore_errors=True)
 
 

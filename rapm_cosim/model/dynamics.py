@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,15 +34,30 @@ from rapm_cosim.model.kinematics import (
 )
 from rapm_cosim.model.parameters import ManipulatorParams
 
+_new_tuple = tuple.__new__
+
+
+class ChainState(NamedTuple):
+    """One chain at a state (P, Pdot): joint angles [rad] and rates [rad/s], its Jacobian
+    J_i = (j11, j12, j21, j22) (row-major, (qdot_a, qdot_b) = J_i Pdot) and dJ_i/dt, and
+    cos / sin of the relative angle q_b - q_a."""
+
+    qa: float
+    qb: float
+    qa_dot: float
+    qb_dot: float
+    jac: tuple[float, float, float, float]
+    jac_dot: tuple[float, float, float, float]
+    cos_rel: float
+    sin_rel: float
+
 
 class TaskSpaceState:
     """Everything the model knows at one state (P, Pdot): joint angles and rates, the
     chains' Jacobians, and the task-space M_e, C_e and S.
 
     Scalar fields are for the hot path; the properties return numpy arrays.
-    ``chains`` holds per chain the tuple
-    ``(qa, qb, wa, wb, (j11, j12, j21, j22), (d11, d12, d21, d22), c, s)``
-    with w the joint rates, J_i, Jdot_i, c = cos(q_b - q_a), s = sin(q_b - q_a).
+    ``chains`` holds one :class:`ChainState` per chain.
     """
 
     __slots__ = ("x", "y", "vx", "vy", "chains", "me11", "me12", "me22",
@@ -61,39 +77,39 @@ class TaskSpaceState:
     @property
     def S(self) -> np.ndarray:
         """Actuated Jacobian (3, 2): qdot_a = S Pdot (paper eq. 4)."""
-        return np.array([[ch[4][0], ch[4][1]] for ch in self.chains])
+        return np.array([[ch.jac[0], ch.jac[1]] for ch in self.chains])
 
     @property
     def J(self) -> np.ndarray:
         """Full Jacobian (6, 2), joint order a1 a2 a3 b1 b2 b3 (paper eq. 4)."""
-        rows = [(ch[4][0], ch[4][1]) for ch in self.chains] + [(ch[4][2], ch[4][3]) for ch in self.chains]
+        rows = [ch.jac[:2] for ch in self.chains] + [ch.jac[2:] for ch in self.chains]
         return np.array(rows)
 
     @property
     def J_dot(self) -> np.ndarray:
         """dJ/dt (6, 2) along the current motion."""
-        rows = [(ch[5][0], ch[5][1]) for ch in self.chains] + [(ch[5][2], ch[5][3]) for ch in self.chains]
+        rows = [ch.jac_dot[:2] for ch in self.chains] + [ch.jac_dot[2:] for ch in self.chains]
         return np.array(rows)
 
     @property
     def qa(self) -> np.ndarray:
         """Actuated joint angles (3,) [rad]."""
-        return np.array([ch[0] for ch in self.chains])
+        return np.array([ch.qa for ch in self.chains])
 
     @property
     def qb(self) -> np.ndarray:
         """Passive joint angles (3,) [rad]."""
-        return np.array([ch[1] for ch in self.chains])
+        return np.array([ch.qb for ch in self.chains])
 
     @property
     def qa_dot(self) -> np.ndarray:
         """Actuated joint rates (3,) [rad/s]."""
-        return np.array([ch[2] for ch in self.chains])
+        return np.array([ch.qa_dot for ch in self.chains])
 
     @property
     def qb_dot(self) -> np.ndarray:
         """Passive joint rates (3,) [rad/s]."""
-        return np.array([ch[3] for ch in self.chains])
+        return np.array([ch.qb_dot for ch in self.chains])
 
 
 class Manipulator:
@@ -128,7 +144,7 @@ class Manipulator:
         me11 = me22 = self.m_payload
         me12 = 0.0
         ce11 = ce12 = ce21 = ce22 = 0.0
-        chains = []
+        chains: list[ChainState] = []
         min_sin = self.min_sin
         for g, (p1, p2, p3) in zip(self._geom, self._p):
             qa, qb, ca, sa, cb, sb, c, s = chain_pose(g, x, y, min_sin)
@@ -158,7 +174,9 @@ class Manipulator:
             ce12 += j11 * n12 + j21 * n22
             ce21 += j12 * n11 + j22 * n21
             ce22 += j12 * n12 + j22 * n22
-            chains.append((qa, qb, wa, wb, jac, jd, c, s))
+            # tuple.__new__ instead of ChainState(...): 0.16 us against 0.37 us per call,
+            # measured with timeit (12 calls per RK4 step of the plant)
+            chains.append(_new_tuple(ChainState, (qa, qb, wa, wb, jac, jd, c, s)))
         st.chains = chains
         st.me11, st.me12, st.me22 = me11, me12, me22
         st.ce11, st.ce12, st.ce21, st.ce22 = ce11, ce12, ce21, ce22
@@ -181,7 +199,7 @@ class Manipulator:
         """Friction torque at each actuated joint [N m]: -(fc sign(qdot_a) + fv qdot_a)."""
         out = []
         for (fc, fv), ch in zip(self._friction, st.chains):
-            w = ch[2]
+            w = ch.qa_dot
             out.append(-(fc * (1.0 if w > 0.0 else (-1.0 if w < 0.0 else 0.0)) + fv * w))
         return out[0], out[1], out[2]
 
@@ -192,7 +210,7 @@ class Manipulator:
         fx = f_ext[0] - (st.ce11 * st.vx + st.ce12 * st.vy)
         fy = f_ext[1] - (st.ce21 * st.vx + st.ce22 * st.vy)
         for ch, t, f in zip(st.chains, tau_a, self.friction_torques(st)):
-            jac = ch[4]
+            jac = ch.jac
             fx += jac[0] * (t + f)
             fy += jac[1] * (t + f)
         det = st.me11 * st.me22 - st.me12 * st.me12
@@ -287,7 +305,7 @@ def distribute_torque(st: TaskSpaceState, tau_ex: float, tau_ey: float) -> tuple
     The redundant map tau_a -> S^T tau_a is 3 -> 2; this is the solution of least
     Euclidean norm (model-notes section 2). Returns (tau_a1, tau_a2, tau_a3) [N m].
     """
-    s = [ch[4] for ch in st.chains]
+    s = [ch.jac for ch in st.chains]
     g11 = s[0][0] ** 2 + s[1][0] ** 2 + s[2][0] ** 2
     g12 = s[0][0] * s[0][1] + s[1][0] * s[1][1] + s[2][0] * s[2][1]
     g22 = s[0][1] ** 2 + s[1][1] ** 2 + s[2][1] ** 2

@@ -126,12 +126,6 @@ def chain_jacobian_derivative(g: ChainGeometry, ca: float, sa: float, cb: float,
             -(j21 * t11 + j22 * t21), -(j21 * t12 + j22 * t22))
 
 
-def chain_tip(g: ChainGeometry, qa: float, qb: float) -> tuple[float, float]:
-    """P = A_i + l_a (cos q_a, sin q_a) + l_b (cos q_b, sin q_b)."""
-    return (g.ax + g.la * math.cos(qa) + g.lb * math.cos(qb),
-            g.ay + g.la * math.sin(qa) + g.lb * math.sin(qb))
-
-
 # --------------------------------------------------------------------------- array API
 
 def inverse_kinematics(params: ManipulatorParams, x: float, y: float,

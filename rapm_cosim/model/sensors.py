@@ -10,12 +10,11 @@ saved and restored exactly.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.common.validation import check_scalar, non_negative_int
 
 
 @dataclass(frozen=True)
@@ -28,11 +27,8 @@ class NoiseSpec:
 
     def __post_init__(self) -> None:
         for name in ("std_pos", "std_vel"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ParameterError(f"noise {name}", v, "a finite number >= 0")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ParameterError("noise seed", self.seed, "an integer >= 0")
+            object.__setattr__(self, name, check_scalar(f"noise {name}", getattr(self, name), non_negative=True))
+        object.__setattr__(self, "seed", non_negative_int("noise seed", self.seed))
 
     @property
     def active(self) -> bool:

@@ -28,7 +28,7 @@ class Reference(NamedTuple):
     ay: float
 
 
-class Path(Protocol):
+class ReferencePath(Protocol):
     """What a reference trajectory implements."""
 
     def evaluate(self, t: float) -> Reference:

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path as FsPath
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -33,7 +33,7 @@ from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.control.base import Controller
 from rapm_cosim.fmu.ports import PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
 from rapm_cosim.model.plant import Plant
-from rapm_cosim.model.trajectory import Path
+from rapm_cosim.model.trajectory import ReferencePath
 
 
 class SimulationError(RapmError):
@@ -49,10 +49,9 @@ class LoopResult:
     """Columns (``time`` and ``component.variable`` -> array), and where they were written."""
 
     columns: dict[str, np.ndarray]
-    csv_path: FsPath | None = None
+    csv_path: Path | None = None
     completed: bool = True
     error: str | None = None
-    extra: dict = field(default_factory=dict)
 
 
 def result_columns(controller: Controller) -> list[str]:
@@ -61,8 +60,8 @@ def result_columns(controller: Controller) -> list[str]:
             + [f"controller.{n}" for n in TORQUES] + [f"controller.{n}" for n in controller.diagnostic_names])
 
 
-def run_closed_loop(controller: Controller, plant: Plant, path: Path, stop_time: float = 2 * math.pi,
-                    h: float | None = None, csv_path: FsPath | str | None = None,
+def run_closed_loop(controller: Controller, plant: Plant, path: ReferencePath, stop_time: float = 2 * math.pi,
+                    h: float | None = None, csv_path: Path | str | None = None,
                     algorithm: str = "gauss-seidel",
                     progress: Callable[[float, float], None] | None = None) -> LoopResult:
     """Run the loop over [0, stop_time] with communication step h (default: the controller's period).
@@ -123,7 +122,7 @@ def run_closed_loop(controller: Controller, plant: Plant, path: Path, stop_time:
             recorder.close()
     arr = np.array(rows, dtype=float).reshape(len(rows), len(names))
     result = LoopResult({n: arr[:, i] for i, n in enumerate(names)},
-                        FsPath(csv_path) if csv_path is not None else None,
+                        Path(csv_path) if csv_path is not None else None,
                         completed=error is None, error=error)
     if error is not None:
         raise SimulationError(error, result)

@@ -22,7 +22,7 @@ from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.sensors import NoiseSpec
-from rapm_cosim.model.trajectory import Path
+from rapm_cosim.model.trajectory import ReferencePath
 
 
 @dataclass(frozen=True)
@@ -37,13 +37,13 @@ class Scenario:
     disturbance: ForceProfile = field(default_factory=ForceProfile)
     noise: NoiseSpec = field(default_factory=NoiseSpec)
 
-    def initial_state(self, path: Path) -> tuple[float, float, float, float]:
+    def initial_state(self, path: ReferencePath) -> tuple[float, float, float, float]:
         """Plant state at t = 0: the reference's position (plus the offset) and velocity (or rest)."""
         ref = path.evaluate(0.0)
         vx, vy = (0.0, 0.0) if self.start_at_rest else (ref.vx, ref.vy)
         return ref.x + self.start_offset[0], ref.y + self.start_offset[1], vx, vy
 
-    def plant_parameters(self, path: Path) -> dict[str, float | int]:
+    def plant_parameters(self, path: ReferencePath) -> dict[str, float | int]:
         """The plant FMU's parameters for this scenario (flat names)."""
         flat = dict(self.plant.to_flat())
         x0, y0, vx0, vy0 = self.initial_state(path)
