@@ -16,6 +16,7 @@ from typing import Callable
 
 from .fmi_interface import INTERFACES
 from .fmu_build import Experiment, build_fmu
+from .python_loader import install_python_loader
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = Path(__file__).resolve().parent
@@ -30,7 +31,7 @@ NATIVE = ("RapmPlantNative",)
 #: parts of the package that never run inside an FMU (they import fmpy, pythonfmu's
 #: builder or matplotlib, or are command-line tools)
 NOT_BUNDLED = ("master", "cli.py", "build.py", "fmu_build.py", "plot.py", "paper.py", "systems.py", "cosim_run.py",
-               "export.py", "check_swap.py", "native_build.py",
+               "export.py", "check_swap.py", "native_build.py", "python_loader.py",
                "compare.py", "*.egg-info")
 
 
@@ -63,6 +64,7 @@ def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = (*SLAVES, 
             units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
             default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
             handle_state=True, serialize_state=True, exclude=NOT_BUNDLED)
+        install_python_loader(path, name)  # runs in hosts without Python, exits cleanly
         log(f"built {path}")
         built[name] = path
     return built

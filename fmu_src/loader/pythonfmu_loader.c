@@ -1,0 +1,531 @@
+/* pythonfmu_loader.c: the binaries/linux64/<modelIdentifier>.so of rapm-cosim's Python FMUs.
+
+   pythonfmu 0.7.0's export library (kept beside this file as RAPM_REAL_LIBRARY) leaves the
+   Python C API unresolved, so on its own it only loads into a process that already has
+   libpython, and at process exit its ELF destructor releases a std::shared_ptr that the C++
+   static destructors have already destroyed (a use-after-free that corrupts the heap).
+   This loader, built by rapm_cosim.python_loader at FMU build time:
+
+   * at the first fmi2Instantiate, when the process has no Python (no Py_IsInitialized in
+     the global scope), dlopens the libpython recorded at build time with RTLD_GLOBAL,
+     initialises it (isolated PyConfig, argv[0] = the recorded python executable, so that
+     the build venv's pyvenv.cfg and site-packages are used) and releases the GIL;
+     RAPM_COSIM_PYTHON (a python executable) and RAPM_COSIM_LIBPYTHON (its libpython, asked
+     from that python when not given) override the recorded interpreter;
+   * checks that numpy imports and otherwise returns NULL after logging what is missing;
+   * dlopens the real library and forwards every FMI 2.0 function to it (pythonfmu takes
+     the GIL with PyGILState_Ensure in every call, so the host may use any thread);
+   * registers an atexit handler, after the real library's static destructors were
+     registered, that calls the real library's finalizePythonInterpreter() while its state
+     is still alive; the later ELF destructor then finds a null pointer and does nothing.
+     An interpreter started here is deliberately left alive at exit (never finalised).
+
+   The configuration header (RAPM_LOADER_CONFIG, generated at build time) defines
+   RAPM_MODEL_IDENTIFIER, RAPM_REAL_LIBRARY, RAPM_PY_EXECUTABLE, RAPM_PY_LIBRARY,
+   RAPM_PY_VERSION and RAPM_LIBPYTHON_QUERY. */
+
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <errno.h>
+#include <pthread.h>
+#include <spawn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "fmi2Functions.h"
+#include RAPM_LOADER_CONFIG
+
+#define ENV_PYTHON "RAPM_COSIM_PYTHON"
+#define ENV_LIBPYTHON "RAPM_COSIM_LIBPYTHON"
+#define MSG_SIZE 8192
+#define PATH_SIZE 4096
+
+extern char **environ;
+
+/* ------------------------------------------------------------------ Python C API, by dlsym */
+
+typedef struct {            /* PyStatus, identical from Python 3.8 to 3.13 */
+    int type;
+    const char *func;
+    const char *err_msg;
+    int exitcode;
+} PyStatusLike;
+
+typedef void *PyObj;
+
+static struct {
+    int (*IsInitialized)(void);
+    void (*ConfigInitIsolated)(void *);
+    PyStatusLike (*ConfigSetBytesArgv)(void *, long, char *const *);
+    PyStatusLike (*InitializeFromConfig)(const void *);
+    void (*ConfigClear)(void *);
+    int (*StatusException)(PyStatusLike);
+    void *(*SaveThread)(void);
+    int (*GILEnsure)(void);
+    void (*GILRelease)(int);
+    PyObj (*ImportModule)(const char *);
+    void (*ErrFetch)(PyObj *, PyObj *, PyObj *);
+    PyObj (*ObjectStr)(PyObj);
+    const char *(*UnicodeAsUTF8)(PyObj);
+    void (*DecRef)(PyObj);
+    const char *(*GetVersion)(void);
+} py;
+
+/* ------------------------------------------------------------------ the real library */
+
+static struct {
+    void *handle;
+    fmi2InstantiateTYPE *Instantiate;
+    fmi2SetDebugLoggingTYPE *SetDebugLogging;
+    fmi2FreeInstanceTYPE *FreeInstance;
+    fmi2SetupExperimentTYPE *SetupExperiment;
+    fmi2EnterInitializationModeTYPE *EnterInitializationMode;
+    fmi2ExitInitializationModeTYPE *ExitInitializationMode;
+    fmi2TerminateTYPE *Terminate;
+    fmi2ResetTYPE *Reset;
+    fmi2GetRealTYPE *GetReal;
+    fmi2GetIntegerTYPE *GetInteger;
+    fmi2GetBooleanTYPE *GetBoolean;
+    fmi2GetStringTYPE *GetString;
+    fmi2SetRealTYPE *SetReal;
+    fmi2SetIntegerTYPE *SetInteger;
+    fmi2SetBooleanTYPE *SetBoolean;
+    fmi2SetStringTYPE *SetString;
+    fmi2GetFMUstateTYPE *GetFMUstate;
+    fmi2SetFMUstateTYPE *SetFMUstate;
+    fmi2FreeFMUstateTYPE *FreeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *SerializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *SerializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *DeSerializeFMUstate;
+    fmi2GetDirectionalDerivativeTYPE *GetDirectionalDerivative;
+    fmi2SetRealInputDerivativesTYPE *SetRealInputDerivatives;
+    fmi2GetRealOutputDerivativesTYPE *GetRealOutputDerivatives;
+    fmi2DoStepTYPE *DoStep;
+    fmi2CancelStepTYPE *CancelStep;
+    fmi2GetStatusTYPE *GetStatus;
+    fmi2GetRealStatusTYPE *GetRealStatus;
+    fmi2GetIntegerStatusTYPE *GetIntegerStatus;
+    fmi2GetBooleanStatusTYPE *GetBooleanStatus;
+    fmi2GetStringStatusTYPE *GetStringStatus;
+    void (*Finalize)(void);
+} real;
+
+static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+static int python_ready = 0;     /* a usable, initialised interpreter is in the process */
+static int python_started = 0;   /* ... and this loader started it */
+static char python_failure[MSG_SIZE];  /* set once initialising failed: never retried */
+static char python_used[PATH_SIZE];    /* the executable the interpreter was started for */
+
+/* --------------------------------------------------------------------------- logging */
+
+static void say(const fmi2CallbackFunctions *f, fmi2String instance, fmi2Status status,
+                const char *fmt, ...) {
+    char text[MSG_SIZE], escaped[2 * MSG_SIZE];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    /* the logger's message is a printf format (FMI 2.0, 2.1.5): escape '%' */
+    size_t j = 0;
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    if (f != NULL && f->logger != NULL)
+        f->logger(f->componentEnvironment, instance ? instance : "", status, "logStatusError", escaped);
+    else
+        fprintf(stderr, "%s: %s\n", instance ? instance : RAPM_MODEL_IDENTIFIER, text);
+}
+
+/* --------------------------------------------------------------------- finding Python */
+
+static int is_executable_file(const char *path) {
+    struct stat st;
+    return path[0] != '\0' && stat(path, &st) == 0 && S_ISREG(st.st_mode) && access(path, X_OK) == 0;
+}
+
+/* Ask `exe` for its libpython (RAPM_LIBPYTHON_QUERY prints the path); 1 on success. */
+static int query_libpython(const char *exe, char *out, size_t size, char *err, size_t errsize) {
+    int fds[2];
+    if (pipe(fds) != 0) {
+        snprintf(err, errsize, "cannot create a pipe to ask %s for its libpython: %s", exe, strerror(errno));
+        return 0;
+    }
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, fds[1], 1);
+    posix_spawn_file_actions_addclose(&fa, fds[0]);
+    posix_spawn_file_actions_addclose(&fa, fds[1]);
+    char *argv[] = {(char *)exe, "-I", "-c", (char *)RAPM_LIBPYTHON_QUERY, NULL};
+    pid_t pid;
+    int rc = posix_spawn(&pid, exe, &fa, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&fa);
+    close(fds[1]);
+    if (rc != 0) {
+        close(fds[0]);
+        snprintf(err, errsize, "cannot run %s to ask for its libpython: %s", exe, strerror(rc));
+        return 0;
+    }
+    size_t n = 0;
+    ssize_t got;
+    while (n + 1 < size && (got = read(fds[0], out + n, size - 1 - n)) > 0) n += (size_t)got;
+    close(fds[0]);
+    out[n] = '\0';
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
+    while (n > 0 && (out[n - 1] == '\n' || out[n - 1] == '\r')) out[--n] = '\0';
+    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || n == 0) {
+        snprintf(err, errsize, "%s did not name its libpython (exit status %d): it is not a Python built "
+                 "with a shared libpython; set " ENV_LIBPYTHON " to the libpython of that Python",
+                 exe, WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+        return 0;
+    }
+    return 1;
+}
+
+#define BIND(lib, field, name)                                                  \
+    do {                                                                        \
+        *(void **)(&py.field) = dlsym(lib, name);                               \
+        if (py.field == NULL) {                                                 \
+            snprintf(err, errsize, "%s has no %s (Python 3.8 or later needed)", \
+                     where, name);                                              \
+            return 0;                                                           \
+        }                                                                       \
+    } while (0)
+
+static int bind_runtime(void *lib, const char *where, char *err, size_t errsize) {
+    BIND(lib, IsInitialized, "Py_IsInitialized");
+    BIND(lib, GILEnsure, "PyGILState_Ensure");
+    BIND(lib, GILRelease, "PyGILState_Release");
+    BIND(lib, ImportModule, "PyImport_ImportModule");
+    BIND(lib, ErrFetch, "PyErr_Fetch");
+    BIND(lib, ObjectStr, "PyObject_Str");
+    BIND(lib, UnicodeAsUTF8, "PyUnicode_AsUTF8");
+    BIND(lib, DecRef, "Py_DecRef");
+    BIND(lib, GetVersion, "Py_GetVersion");
+    return 1;
+}
+
+static int bind_init(void *lib, const char *where, char *err, size_t errsize) {
+    BIND(lib, ConfigInitIsolated, "PyConfig_InitIsolatedConfig");
+    BIND(lib, ConfigSetBytesArgv, "PyConfig_SetBytesArgv");
+    BIND(lib, InitializeFromConfig, "Py_InitializeFromConfig");
+    BIND(lib, ConfigClear, "PyConfig_Clear");
+    BIND(lib, StatusException, "PyStatus_Exception");
+    BIND(lib, SaveThread, "PyEval_SaveThread");
+    return 1;
+}
+
+static const char *how_to_override(void) {
+    return "point the FMU at another Python (one with numpy and scipy) with the environment variable "
+           ENV_PYTHON "=/path/to/python (its libpython is asked from it, or set " ENV_LIBPYTHON
+           "=/path/to/libpython3.X.so.1.0)";
+}
+
+/* Make sure an initialised interpreter is in the process; 1 if so, else 0 with `err`. */
+static int ensure_python(char *err, size_t errsize) {
+    if (python_ready) return 1;
+    if (python_failure[0]) {
+        snprintf(err, errsize, "%s", python_failure);
+        return 0;
+    }
+    void *global_init = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (global_init != NULL && ((int (*)(void))global_init)()) {
+        /* a Python host (or an FMU loaded before): use its interpreter as it is */
+        if (!bind_runtime(RTLD_DEFAULT, "the process's Python", err, errsize)) return 0;
+        python_ready = 1;
+        return 1;
+    }
+    const char *exe = RAPM_PY_EXECUTABLE;
+    const char *lib = RAPM_PY_LIBRARY;
+    const char *origin = "recorded at build time";
+    char asked[PATH_SIZE];
+    const char *env_exe = getenv(ENV_PYTHON);
+    const char *env_lib = getenv(ENV_LIBPYTHON);
+    if (env_exe != NULL && env_exe[0] != '\0') {
+        exe = env_exe;
+        origin = "set by " ENV_PYTHON;
+        lib = NULL;
+    }
+    if (!is_executable_file(exe)) {
+        snprintf(python_failure, sizeof python_failure,
+                 "the Python interpreter %s (%s) does not exist or is not executable, so this Python FMU "
+                 "cannot run in a process without Python; %s", exe, origin, how_to_override());
+        snprintf(err, errsize, "%s", python_failure);
+        return 0;
+    }
+    if (env_lib != NULL && env_lib[0] != '\0') {
+        lib = env_lib;
+    } else if (lib == NULL || lib[0] == '\0') {
+        if (!query_libpython(exe, asked, sizeof asked, python_failure, sizeof python_failure)) {
+            snprintf(err, errsize, "%s; %s", python_failure, how_to_override());
+            snprintf(python_failure, sizeof python_failure, "%s", err);
+            return 0;
+        }
+        lib = asked;
+    }
+    void *handle = global_init != NULL ? RTLD_DEFAULT : dlopen(lib, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
+    if (handle == NULL) {
+        snprintf(python_failure, sizeof python_failure,
+                 "cannot load libpython %s for the Python interpreter %s (%s): %s; %s", lib, exe, origin,
+                 dlerror(), how_to_override());
+        snprintf(err, errsize, "%s", python_failure);
+        return 0;
+    }
+    const char *where = global_init != NULL ? "the process's libpython" : lib;
+    if (!bind_runtime(handle, where, python_failure, sizeof python_failure) ||
+        !bind_init(handle, where, python_failure, sizeof python_failure)) {
+        snprintf(err, errsize, "%s; %s", python_failure, how_to_override());
+        return 0;
+    }
+    /* PyConfig is opaque here (its layout changes between versions): a generous, aligned
+       buffer; the program name comes from argv[0], so no field is addressed directly */
+    static _Alignas(64) unsigned char config[1 << 16];
+    char *argv[] = {(char *)exe, NULL};
+    py.ConfigInitIsolated(config);
+    PyStatusLike st = py.ConfigSetBytesArgv(config, 1, argv);
+    if (!py.StatusException(st)) st = py.InitializeFromConfig(config);
+    py.ConfigClear(config);
+    if (py.StatusException(st)) {
+        snprintf(python_failure, sizeof python_failure,
+                 "initialising Python %s (%s, libpython %s) failed: %s%s%s; %s", exe, origin, lib,
+                 st.func ? st.func : "", st.func ? ": " : "", st.err_msg ? st.err_msg : "(no message)",
+                 how_to_override());
+        snprintf(err, errsize, "%s", python_failure);
+        return 0;
+    }
+    py.SaveThread();  /* release the GIL: every later call takes it with PyGILState_Ensure */
+    snprintf(python_used, sizeof python_used, "%s", exe);
+    python_started = 1;
+    python_ready = 1;
+    return 1;
+}
+
+/* numpy must import (the slaves need it); 1 if so, else 0 with `err`. */
+static int check_numpy(char *err, size_t errsize) {
+    int gil = py.GILEnsure();
+    PyObj mod = py.ImportModule("numpy");
+    int ok = mod != NULL;
+    if (ok) {
+        py.DecRef(mod);
+    } else {
+        PyObj type = NULL, value = NULL, tb = NULL;
+        py.ErrFetch(&type, &value, &tb);
+        const char *why = "(no exception)";
+        PyObj text = value != NULL ? py.ObjectStr(value) : NULL;
+        if (text != NULL) why = py.UnicodeAsUTF8(text);
+        snprintf(err, errsize, "numpy cannot be imported by the Python %s: %s; %s",
+                 python_started ? python_used : "of this process", why ? why : "?",
+                 python_started ? how_to_override() : "install numpy (and scipy) in it");
+        if (text != NULL) py.DecRef(text);
+        if (type != NULL) py.DecRef(type);
+        if (value != NULL) py.DecRef(value);
+        if (tb != NULL) py.DecRef(tb);
+    }
+    py.GILRelease(gil);
+    return ok;
+}
+
+/* ------------------------------------------------------------------ the real library */
+
+static void reset_pythonfmu_state(void) {
+    /* runs before the real library's C++ static destructors (registered earlier, so run
+       later): pythonfmu's global shared_ptr<PyState> is reset while it is still alive, and
+       its ELF destructor finalizePythonInterpreter() then has nothing left to release */
+    if (real.Finalize != NULL) real.Finalize();
+}
+
+#define REAL(field, name)                                                       \
+    do {                                                                        \
+        *(void **)(&real.field) = dlsym(h, name);                               \
+        if (real.field == NULL) {                                               \
+            snprintf(err, errsize, "%s has no %s", path, name);                 \
+            return 0;                                                           \
+        }                                                                       \
+    } while (0)
+
+static int ensure_real(char *err, size_t errsize) {
+    if (real.handle != NULL) return 1;
+    Dl_info info;
+    char path[PATH_SIZE];
+    if (dladdr((void *)&ensure_real, &info) == 0 || info.dli_fname == NULL) {
+        snprintf(err, errsize, "cannot find where the FMU's loader library is (dladdr failed)");
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s", info.dli_fname);
+    char *slash = strrchr(path, '/');
+    size_t dir = slash != NULL ? (size_t)(slash - path + 1) : 0;
+    snprintf(path + dir, sizeof path - dir, "%s", RAPM_REAL_LIBRARY);
+    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
+    if (h == NULL) {
+        snprintf(err, errsize, "cannot load pythonfmu's export library %s: %s", path, dlerror());
+        return 0;
+    }
+    REAL(Instantiate, "fmi2Instantiate");
+    REAL(SetDebugLogging, "fmi2SetDebugLogging");
+    REAL(FreeInstance, "fmi2FreeInstance");
+    REAL(SetupExperiment, "fmi2SetupExperiment");
+    REAL(EnterInitializationMode, "fmi2EnterInitializationMode");
+    REAL(ExitInitializationMode, "fmi2ExitInitializationMode");
+    REAL(Terminate, "fmi2Terminate");
+    REAL(Reset, "fmi2Reset");
+    REAL(GetReal, "fmi2GetReal");
+    REAL(GetInteger, "fmi2GetInteger");
+    REAL(GetBoolean, "fmi2GetBoolean");
+    REAL(GetString, "fmi2GetString");
+    REAL(SetReal, "fmi2SetReal");
+    REAL(SetInteger, "fmi2SetInteger");
+    REAL(SetBoolean, "fmi2SetBoolean");
+    REAL(SetString, "fmi2SetString");
+    REAL(GetFMUstate, "fmi2GetFMUstate");
+    REAL(SetFMUstate, "fmi2SetFMUstate");
+    REAL(FreeFMUstate, "fmi2FreeFMUstate");
+    REAL(SerializedFMUstateSize, "fmi2SerializedFMUstateSize");
+    REAL(SerializeFMUstate, "fmi2SerializeFMUstate");
+    REAL(DeSerializeFMUstate, "fmi2DeSerializeFMUstate");
+    REAL(GetDirectionalDerivative, "fmi2GetDirectionalDerivative");
+    REAL(SetRealInputDerivatives, "fmi2SetRealInputDerivatives");
+    REAL(GetRealOutputDerivatives, "fmi2GetRealOutputDerivatives");
+    REAL(DoStep, "fmi2DoStep");
+    REAL(CancelStep, "fmi2CancelStep");
+    REAL(GetStatus, "fmi2GetStatus");
+    REAL(GetRealStatus, "fmi2GetRealStatus");
+    REAL(GetIntegerStatus, "fmi2GetIntegerStatus");
+    REAL(GetBooleanStatus, "fmi2GetBooleanStatus");
+    REAL(GetStringStatus, "fmi2GetStringStatus");
+    REAL(Finalize, "finalizePythonInterpreter");
+    /* registered after the real library's static destructors: runs before them, at exit or
+       when this loader is unloaded (glibc runs a shared object's atexit handlers at dlclose) */
+    atexit(reset_pythonfmu_state);
+    real.handle = h;
+    return 1;
+}
+
+/* ------------------------------------------------------------------------- FMI 2.0 API */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    char err[MSG_SIZE];
+    pthread_mutex_lock(&load_lock);
+    int ok = ensure_python(err, sizeof err) && ensure_real(err, sizeof err);
+    pthread_mutex_unlock(&load_lock);
+    if (!ok) {
+        say(functions, instanceName, fmi2Fatal, "%s: fmi2Instantiate failed: %s", RAPM_MODEL_IDENTIFIER, err);
+        return NULL;
+    }
+    if (!check_numpy(err, sizeof err)) {
+        say(functions, instanceName, fmi2Fatal, "%s: fmi2Instantiate failed: %s", RAPM_MODEL_IDENTIFIER, err);
+        return NULL;
+    }
+    fmi2Component c = real.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions,
+                                       visible, loggingOn);
+    if (c == NULL && python_started)
+        say(functions, instanceName, fmi2Fatal,
+            "%s: fmi2Instantiate failed in the Python %s started for this process (see the message "
+            "before); if a package is missing, %s", RAPM_MODEL_IDENTIFIER, python_used, how_to_override());
+    return c;
+}
+
+#define FORWARD(field, ...) return real.field != NULL ? real.field(__VA_ARGS__) : fmi2Error
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (c != NULL && real.FreeInstance != NULL) real.FreeInstance(c);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
+    FORWARD(SetDebugLogging, c, on, n, cats);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol, fmi2Real start,
+                               fmi2Boolean stopDefined, fmi2Real stop) {
+    FORWARD(SetupExperiment, c, tolDefined, tol, start, stopDefined, stop);
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { FORWARD(EnterInitializationMode, c); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { FORWARD(ExitInitializationMode, c); }
+fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(Terminate, c); }
+fmi2Status fmi2Reset(fmi2Component c) { FORWARD(Reset, c); }
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    FORWARD(GetReal, c, vr, n, v);
+}
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
+    FORWARD(GetInteger, c, vr, n, v);
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
+    FORWARD(GetBoolean, c, vr, n, v);
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
+    FORWARD(GetString, c, vr, n, v);
+}
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    FORWARD(SetReal, c, vr, n, v);
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
+    FORWARD(SetInteger, c, vr, n, v);
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
+    FORWARD(SetBoolean, c, vr, n, v);
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
+    FORWARD(SetString, c, vr, n, v);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { FORWARD(GetFMUstate, c, s); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { FORWARD(SetFMUstate, c, s); }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { FORWARD(FreeFMUstate, c, s); }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size) {
+    FORWARD(SerializedFMUstateSize, c, s, size);
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size) {
+    FORWARD(SerializeFMUstate, c, s, bytes, size);
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s) {
+    FORWARD(DeSerializeFMUstate, c, bytes, size, s);
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                        const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
+                                        fmi2Real dz[]) {
+    FORWARD(GetDirectionalDerivative, c, u, nu, z, nz, dv, dz);
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real v[]) {
+    FORWARD(SetRealInputDerivatives, c, vr, n, order, v);
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                        const fmi2Integer order[], fmi2Real v[]) {
+    FORWARD(GetRealOutputDerivatives, c, vr, n, order, v);
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    FORWARD(DoStep, c, t, h, noSetPrior);
+}
+fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(CancelStep, c); }
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) { FORWARD(GetStatus, c, k, v); }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    FORWARD(GetRealStatus, c, k, v);
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
+    FORWARD(GetIntegerStatus, c, k, v);
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    FORWARD(GetBooleanStatus, c, k, v);
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
+    FORWARD(GetStringStatus, c, k, v);
+}
