@@ -1,0 +1,146 @@
+"""The Python FMUs in a host without Python: ``tests/c_host/fmu_host.c``, compiled here with the
+system C compiler, dlopens an FMU's ``binaries/linux64/<modelIdentifier>.so`` (the loader of
+:mod:`rapm_cosim.python_loader`), steps a fixed input sequence and writes every output with
+``%.17g``; fmpy (``FMU2Slave``, the FMU inside a Python process) drives the same sequence,
+and the two outputs are equal to the last bit. Every host run must exit with status 0."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+HERE = Path(__file__).resolve().parent / "c_host"
+PYTHON_FMUS = ("RapmPlant", "RoseTrajectory", "CtcController", "RafsmscController")
+STEPS = 40
+#: input values around which the sequence moves: the controllers' poses at the rose's centre
+BASE = {"x": 0.3, "y": 0.25, "x_d": 0.3, "y_d": 0.25}
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    from rapm_cosim.python_loader import fmi_headers
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.fail("no C compiler (cc or gcc) on PATH")
+    exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
+    cmd = [cc, "-O2", "-std=c11", "-Wall", "-Wextra", "-Werror", f"-I{fmi_headers()}", str(HERE / "fmu_host.c"),
+           "-o", str(exe), "-ldl", "-pthread"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+def unzip(fmu: Path, where: Path) -> Path:
+    where.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(where)
+    return where
+
+
+def write_spec(unzipdir: Path, path: Path, *, instances: int = 2, free: bool = True, threads: bool = False,
+               state: bool = False, steps: int = STEPS) -> None:
+    """Inputs: every Real input at :data:`BASE` (else 0) plus a small deterministic wave."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(unzipdir))
+    ins = [v for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
+    outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    lines = [f"instances {instances}", f"free {int(free)}", f"threads {int(threads)}", f"state {int(state)}",
+             f"steps {steps}", "step 0.001",
+             "inputs " + " ".join([str(len(ins))] + [str(v.valueReference) for v in ins]),
+             "outputs " + " ".join([str(len(outs))] + [str(v.valueReference) for v in outs])]
+    for k in range(steps):
+        row = []
+        for j, v in enumerate(ins):
+            row.append(repr(BASE.get(v.name, 0.0) + 1e-3 * math.sin(0.1 * k + j)))
+        lines.append(" ".join(row))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def run_host(host: Path, unzipdir: Path, spec: Path, out: Path, env: dict[str, str] | None = None
+             ) -> subprocess.CompletedProcess[str]:
+    from fmpy import read_model_description
+
+    md = read_model_description(str(unzipdir))
+    binary = unzipdir / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    return subprocess.run([str(host), str(binary), (unzipdir / "resources").as_uri(), md.guid, str(spec), str(out)],
+                          capture_output=True, text=True, timeout=300, check=False,
+                          env={**os.environ, **(env or {})})
+
+
+def run_fmpy(unzipdir: Path, spec: Path, out: Path) -> None:
+    proc = subprocess.run([sys.executable, str(HERE / "fmpy_host.py"), str(unzipdir), str(spec), str(out)],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+@pytest.mark.parametrize("model", PYTHON_FMUS)
+@pytest.mark.parametrize("free", [True, False], ids=["free", "nofree"])
+def test_c_host_equals_fmpy_bit_for_bit(host, fmu_dir, tmp_path, model, free):
+    d = unzip(fmu_dir / f"{model}.fmu", tmp_path / "u")
+    spec = tmp_path / "spec.txt"
+    # without fmi2FreeInstance: three instances stepped by their own threads
+    write_spec(d, spec, instances=2 if free else 3, free=free, threads=not free, state=free)
+    proc = run_host(host, d, spec, tmp_path / "c.txt")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_fmpy(d, spec, tmp_path / "py.txt")
+    c_lines = (tmp_path / "c.txt").read_text().splitlines()
+    assert len(c_lines) == (2 if free else 3) * STEPS
+    assert c_lines == (tmp_path / "py.txt").read_text().splitlines()
+
+
+def test_c_host_many_instances_exit_cleanly(host, fmu_dir, tmp_path):
+    d = unzip(fmu_dir / "RapmPlant.fmu", tmp_path / "u")
+    for free in (True, False):
+        spec = tmp_path / f"spec{free}.txt"
+        write_spec(d, spec, instances=8, free=free, threads=True, steps=5)
+        proc = run_host(host, d, spec, tmp_path / "c.txt")
+        assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def test_missing_interpreter_gives_null_and_a_message(host, fmu_dir, tmp_path):
+    d = unzip(fmu_dir / "RoseTrajectory.fmu", tmp_path / "u")
+    spec = tmp_path / "spec.txt"
+    write_spec(d, spec, instances=1, steps=2)
+    missing = str(tmp_path / "no" / "such" / "python")
+    proc = run_host(host, d, spec, tmp_path / "c.txt", env={"RAPM_COSIM_PYTHON": missing})
+    assert proc.returncode == 3, proc.stderr  # fmi2Instantiate returned NULL: no crash
+    assert "fmi2Instantiate returned NULL" in proc.stderr
+    assert missing in proc.stderr and "RAPM_COSIM_PYTHON" in proc.stderr
+    assert "does not exist" in proc.stderr
+
+
+def test_python_without_numpy_gives_null_and_a_message_naming_numpy(host, fmu_dir, tmp_path):
+    bare = tmp_path / "bare"
+    subprocess.run([shutil.which("python3") or sys.executable, "-m", "venv", "--without-pip", str(bare)],
+                   check=True, capture_output=True, timeout=120)
+    d = unzip(fmu_dir / "CtcController.fmu", tmp_path / "u")
+    spec = tmp_path / "spec.txt"
+    write_spec(d, spec, instances=1, steps=2)
+    proc = run_host(host, d, spec, tmp_path / "c.txt", env={"RAPM_COSIM_PYTHON": str(bare / "bin" / "python")})
+    assert proc.returncode == 3, proc.stderr
+    assert "numpy" in proc.stderr and "RAPM_COSIM_PYTHON" in proc.stderr
+    assert "No module named 'numpy'" in proc.stderr
+
+
+def test_loader_layout_and_record(fmu_dir):
+    import json
+
+    for model in PYTHON_FMUS:
+        with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as zf:
+            names = set(zf.namelist())
+            assert f"binaries/linux64/{model}.so" in names
+            assert f"binaries/linux64/{model}.pythonfmu.so" in names
+            env = json.loads(zf.read("resources/python_env.json"))
+        assert env["executable"] == sys.executable
+        assert Path(env["libpython"]).is_file()
