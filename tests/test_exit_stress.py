@@ -1,0 +1,80 @@
+"""Hosts exit cleanly, every time: ``rapm-cosim run`` launched again and again through subprocess
+with captured output (where pythonfmu's exit use-after-free used to abort it with
+``corrupted double-linked list``, see :mod:`rapm_cosim.python_loader`), and libcosim several
+times in a row, with and without freeing its execution before interpreter shutdown."""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+HERE = Path(__file__).resolve().parent
+
+
+def rapm_cosim() -> list[str]:
+    script = Path(sys.executable).with_name("rapm-cosim")
+    if script.is_file():
+        return [str(script)]
+    found = shutil.which("rapm-cosim")
+    return [found] if found else [sys.executable, "-c", "import sys; from rapm_cosim.cli import main; sys.exit(main())"]
+
+
+def _runs() -> list[tuple[str, ...]]:
+    runs: list[tuple[str, ...]] = []
+    for i in range(4):
+        runs.append(("rose-ctc", "--stop-time", "0.2"))
+        runs.append(("rose-rafsmsc", "--scenario", "uncertain", "--stop-time", "0.2"))
+        runs.append(("rose-ctc", "--scenario", "noise", "--stop-time", "0.2", "--fmu", "plant=NATIVE"))
+        runs.append(("rose-rafsmsc", "--scenario", "uncertain", "--stop-time", "0.2", "--fmu", "plant=NATIVE"))
+    runs.append(("rose-rafsmsc", "--scenario", "uncertain", "--stop-time", "0.2", "--algorithm", "jacobi"))
+    runs.append(("rose-ctc", "--scenario", "uncertain", "--stop-time", "0.2", "--algorithm", "jacobi",
+                 "--fmu", "plant=NATIVE"))
+    runs.append(("rose-ctc", "--scenario", "disturbance"))  # one full run of each system
+    runs.append(("rose-rafsmsc", "--scenario", "uncertain"))
+    return runs
+
+
+def test_rapm_cosim_run_exits_0_every_time(fmu_dir, tmp_path):
+    runs = _runs()
+    assert len(runs) == 20
+    failures = []
+    for n, args in enumerate(runs):
+        args = tuple(a.replace("NATIVE", str(fmu_dir / "RapmPlantNative.fmu")) for a in args)
+        cmd = [*rapm_cosim(), "run", *args, "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / f"run{n}")]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
+        if proc.returncode != 0 or not (tmp_path / f"run{n}" / "results.csv").is_file():
+            failures.append((args, proc.returncode, proc.stderr[-1500:]))
+    assert not failures, failures
+
+
+def _libcosim_script(free_first: bool) -> str:
+    spec = importlib.util.spec_from_file_location("_test_libcosim", HERE / "test_libcosim.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    script: str = module.LIBCOSIM_SCRIPT
+    if not free_first:  # leave the execution to interpreter shutdown, where the abort was seen
+        script = script.replace("del obs, ex\n", "")
+        assert "del obs, ex" not in script
+    return script
+
+
+@pytest.mark.parametrize("free_first", [True, False], ids=["freed", "left-to-shutdown"])
+def test_libcosim_exits_0_several_times_in_a_row(fmu_dir, tmp_path, free_first):
+    from rapm_cosim.export import export_system
+
+    script = _libcosim_script(free_first)
+    for system in ("rose-ctc", "rose-rafsmsc"):
+        ssp = export_system(system, tmp_path / f"{system}.ssp", fmu_dir, "uncertain")
+        for _ in range(3):
+            proc = subprocess.run([sys.executable, "-c", script, str(ssp), str(round(0.5e9)), "500"],
+                                  capture_output=True, text=True, timeout=600, check=False)
+            assert proc.returncode == 0, (system, proc.returncode, proc.stderr[-2000:])
+            assert proc.stdout.strip().splitlines()[-1].startswith("{")
