@@ -69,8 +69,8 @@ from pathlib import Path
 
 from .errors import RapmError
 
-__all__ = ["ENV_LIBPYTHON", "ENV_PYTHON", "LoaderBuildError", "install_python_loader", "restore_pythonfmu_binary",
-           "python_env"]
+__all__ = ["ENV_LIBPYTHON", "ENV_PYTHON", "LoaderBuildError", "install_python_loader", "python_env",
+           "restore_pythonfmu_binary"]
 
 #: a python executable whose interpreter the FMUs start in a host without Python
 ENV_PYTHON = "RAPM_COSIM_PYTHON"
