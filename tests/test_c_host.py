@@ -144,3 +144,24 @@ def test_loader_layout_and_record(fmu_dir):
             env = json.loads(zf.read("resources/python_env.json"))
         assert env["executable"] == sys.executable
         assert Path(env["libpython"]).is_file()
+
+
+def test_install_twice_then_restore(fmu_dir, tmp_path):
+    import pythonfmu
+
+    from rapm_cosim.python_loader import install_python_loader, restore_pythonfmu_binary
+
+    stock = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64"
+             / "libpythonfmu-export.so").read_bytes()
+    fmu = tmp_path / "RoseTrajectory.fmu"
+    shutil.copy2(fmu_dir / "RoseTrajectory.fmu", fmu)
+    install_python_loader(fmu, "RoseTrajectory")  # again: keeps pythonfmu's original
+    with zipfile.ZipFile(fmu) as zf:
+        assert zf.read("binaries/linux64/RoseTrajectory.pythonfmu.so") == stock
+        assert zf.read("binaries/linux64/RoseTrajectory.so") != stock
+    restore_pythonfmu_binary(fmu, "RoseTrajectory")
+    with zipfile.ZipFile(fmu) as zf:
+        names = set(zf.namelist())
+        assert zf.read("binaries/linux64/RoseTrajectory.so") == stock
+    assert "binaries/linux64/RoseTrajectory.pythonfmu.so" not in names
+    assert "resources/python_env.json" not in names
