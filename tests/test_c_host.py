@@ -165,3 +165,36 @@ def test_install_twice_then_restore(fmu_dir, tmp_path):
         assert zf.read("binaries/linux64/RoseTrajectory.so") == stock
     assert "binaries/linux64/RoseTrajectory.pythonfmu.so" not in names
     assert "resources/python_env.json" not in names
+
+
+def test_override_with_a_good_python_and_a_bad_libpython(host, fmu_dir, tmp_path):
+    d = unzip(fmu_dir / "RapmPlant.fmu", tmp_path / "u")
+    spec = tmp_path / "spec.txt"
+    write_spec(d, spec, instances=1, steps=5)
+    # RAPM_COSIM_PYTHON set: the libpython is asked from that python
+    proc = run_host(host, d, spec, tmp_path / "c.txt", env={"RAPM_COSIM_PYTHON": sys.executable})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = run_host(host, d, spec, tmp_path / "c.txt",
+                    env={"RAPM_COSIM_PYTHON": sys.executable, "RAPM_COSIM_LIBPYTHON": str(tmp_path / "libpython9.so")})
+    assert proc.returncode == 3, proc.stderr
+    assert "cannot load libpython" in proc.stderr and "libpython9.so" in proc.stderr
+
+
+def test_two_fmus_instantiated_at_once_from_two_threads(fmu_dir, tmp_path):
+    """Each FMU's loader has its own lock; the first start of Python is serialised across them."""
+    from fmpy import read_model_description
+
+    from rapm_cosim.python_loader import fmi_headers
+
+    exe = tmp_path / "two_fmus"
+    subprocess.run([shutil.which("cc") or "gcc", "-O2", "-std=c11", "-Wall", "-Wextra", "-Werror",
+                    f"-I{fmi_headers()}", str(HERE / "two_fmus.c"), "-o", str(exe), "-ldl", "-pthread"],
+                   check=True, capture_output=True)
+    args = []
+    for model in ("RapmPlant", "RoseTrajectory"):
+        d = unzip(fmu_dir / f"{model}.fmu", tmp_path / model)
+        md = read_model_description(str(d))
+        args += [str(d / "binaries" / "linux64" / f"{model}.so"), (d / "resources").as_uri(), md.guid]
+    for _ in range(5):
+        proc = subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=120, check=False)
+        assert proc.returncode == 0, proc.stderr[-3000:]

@@ -271,8 +271,9 @@ static int ensure_python(char *err, size_t errsize) {
         }
         lib = asked;
     }
-    void *handle = global_init != NULL ? RTLD_DEFAULT : dlopen(lib, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
-    if (handle == NULL) {
+    /* libpython already in the process but not initialised (a host linked with it): use it */
+    void *handle = RTLD_DEFAULT;  /* (a null pointer in glibc) */
+    if (global_init == NULL && (handle = dlopen(lib, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE)) == NULL) {
         snprintf(python_failure, sizeof python_failure,
                  "cannot load libpython %s for the Python interpreter %s (%s): %s; %s", lib, exe, origin,
                  dlerror(), how_to_override());
@@ -419,7 +420,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     char err[MSG_SIZE];
     pthread_mutex_lock(&load_lock);
-    int ok = ensure_python(err, sizeof err) && ensure_real(err, sizeof err);
+    /* load_lock is this FMU's; two FMUs instantiated at once from two threads in a process
+       without Python must not both start it: stderr's stdio lock is one per process (one
+       libc), recursive, and nothing in Python's start-up waits for another thread */
+    flockfile(stderr);
+    int ok = ensure_python(err, sizeof err);
+    funlockfile(stderr);
+    ok = ok && ensure_real(err, sizeof err);
     pthread_mutex_unlock(&load_lock);
     if (!ok) {
         say(functions, instanceName, fmi2Fatal, "%s: fmi2Instantiate failed: %s", RAPM_MODEL_IDENTIFIER, err);
