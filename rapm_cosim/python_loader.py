@@ -28,7 +28,8 @@ fmpy's FMI 2.0 headers) becomes ``binaries/linux64/<modelIdentifier>.so``. The l
   site-packages, numpy and scipy, are used), then releases the GIL; the environment
   variable :data:`ENV_PYTHON` (``RAPM_COSIM_PYTHON``, a python executable) overrides the
   recorded one, and :data:`ENV_LIBPYTHON` (``RAPM_COSIM_LIBPYTHON``) its libpython, which is
-  otherwise asked from that python;
+  otherwise asked from that python; the start is serialised across every FMU of the
+  process (under stderr's stdio lock, the one lock all shared objects share);
 * makes ``fmi2Instantiate`` return NULL, after logging through the host's logger what is
   missing and how to set :data:`ENV_PYTHON`, when that interpreter, its libpython or numpy
   is missing (never a crash);

@@ -9,7 +9,8 @@
    * at the first fmi2Instantiate, when the process has no Python (no Py_IsInitialized in
      the global scope), dlopens the libpython recorded at build time with RTLD_GLOBAL,
      initialises it (isolated PyConfig, argv[0] = the recorded python executable, so that
-     the build venv's pyvenv.cfg and site-packages are used) and releases the GIL;
+     the build venv's pyvenv.cfg and site-packages are used) and releases the GIL, under
+     stderr's stdio lock so that two FMUs instantiated at once cannot both start it;
      RAPM_COSIM_PYTHON (a python executable) and RAPM_COSIM_LIBPYTHON (its libpython, asked
      from that python when not given) override the recorded interpreter;
    * checks that numpy imports and otherwise returns NULL after logging what is missing;
