@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from rapm_cosim.build.python_loader import install_python_loader
 from rapm_cosim.build.pythonfmu_build import ALWAYS_EXCLUDED, Experiment, build_fmu
 from rapm_cosim.build.sources import PACKAGE, SLAVES, slave_dir
 from rapm_cosim.fmu.interface import INTERFACES
@@ -69,6 +70,7 @@ def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = (*SLAVES, 
                 units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
                 default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
                 handle_state=True, serialize_state=True)
+        install_python_loader(path, name)  # runs in hosts without Python, exits cleanly
         log(f"built {path}")
         built[name] = path
     return built
