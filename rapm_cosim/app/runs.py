@@ -83,7 +83,7 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
     out.mkdir(parents=True, exist_ok=True)
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
                          fmus=dict(fmus or {}), skip_unknown_parameters=bool(fmus))
-    info = {"system": system, "scenario": scenario or ("nominal" if isinstance(sys_desc, str) else None),
+    info: dict[str, Any] = {"system": system, "scenario": scenario or ("nominal" if isinstance(sys_desc, str) else None),
             "algorithm": algorithm, "runner": "co-simulation (fmpy master)", "fmus": dict(fmus or {})}
     csv = out / "results.csv"
     with warnings.catch_warnings(record=True) as caught:
@@ -92,7 +92,7 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
             result = run(sys_desc, options, csv_path=csv, progress=progress)
         except CosimError as exc:
             partial = getattr(exc, "result", None)
-            metrics = {**info, "completed": False, "error": str(exc)}
+            metrics: dict[str, Any] = {**info, "completed": False, "error": str(exc)}
             if partial is not None and len(partial.time) > 0:
                 metrics.update(_metrics_or_empty({"time": partial.time, **partial.values}))
             write_metrics(out / "metrics.json", metrics)

@@ -73,7 +73,7 @@ def shipped_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") ->
         raise ParameterError("system", name, f"one of {', '.join(SYSTEMS)} or a path to an .ssd/.ssp") from None
     fmu_dir = Path(fmu_dir)
     values = scenario_parameters(scenario)
-    per = {"plant": {}, "controller": {}}
+    per: dict[str, dict[str, float | int | bool]] = {"plant": {}, "controller": {}}
     for key, v in values.items():
         comp, var = key.split(".", 1)
         per[comp][var] = v

@@ -311,8 +311,8 @@ def build_model_exchange_fixture(out_dir: Path | str, src_dir: Path | str = ME_F
     me = root.find("ModelExchange")
     if me is None or root.find("CoSimulation") is not None:
         raise NativeBuildError(md_path, ["the fixture must declare ModelExchange only"])
-    ident = me.get("modelIdentifier")
-    guid = root.get("guid")
+    ident = str(me.get("modelIdentifier"))
+    guid = str(root.get("guid"))
     sources = sorted(src_dir.glob("*.c"))
     folder, suffix = _platform()
     fmu = out / f"{ident}.fmu"

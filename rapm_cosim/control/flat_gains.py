@@ -23,12 +23,12 @@ def ctc_gains_from_flat(f: Mapping[str, float | bool]) -> CtcGains:
 
 def rafsmsc_gains_to_flat(g: RafsmscGains) -> dict[str, float | bool]:
     sc = g.fuzzy_scaling
-    if len(set(g.gamma)) != 1:
+    if len(set(g.gammas)) != 1:
         raise ValueError("per-parameter gamma has no flat form; use one value")
     return {
         "R_x": g.R[0], "R_y": g.R[1], "A_x": g.A[0], "A_y": g.A[1],
         "delta_x": g.delta[0], "delta_y": g.delta[1], "rho": g.rho, "delta_r": g.delta_r,
-        "gamma": g.gamma[0], "theta_lo": g.theta_bounds[0], "theta_hi": g.theta_bounds[1],
+        "gamma": g.gammas[0], "theta_lo": g.theta_bounds[0], "theta_hi": g.theta_bounds[1],
         "tau_max": g.tau_max, "sdot_filter": g.sdot_filter, "fuzzy": g.fuzzy, "adapt": g.adapt,
         "eps_x": g.eps[0], "eps_y": g.eps[1], "k_x": g.k[0], "k_y": g.k[1],
         "s_scale": sc.s_scale, "sdot_scale": sc.sdot_scale, "eps_scale": sc.eps_scale, "k_scale": sc.k_scale,

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.common.validation import check_scalar, check_vector
@@ -105,6 +106,11 @@ class RafsmscGains:
     k: tuple[float, float] = (950.0, 950.0)
     fuzzy_scaling: FuzzyScaling = field(default_factory=FuzzyScaling)
 
+    @property
+    def gammas(self) -> tuple[float, ...]:
+        """The adaptation gain of each of the 9 parameters (``gamma`` after validation)."""
+        return cast(tuple[float, ...], self.gamma)
+
     def __post_init__(self) -> None:
         s = object.__setattr__
         s(self, "R", check_vector("R", self.R, 2, non_negative=True))
@@ -115,7 +121,7 @@ class RafsmscGains:
         if isinstance(self.gamma, (int, float)) and not isinstance(self.gamma, bool):
             s(self, "gamma", (check_scalar("gamma", self.gamma, non_negative=True),) * 9)
         else:
-            s(self, "gamma", check_vector("gamma", self.gamma, 9, non_negative=True))
+            s(self, "gamma", check_vector("gamma", cast(tuple[float, ...], self.gamma), 9, non_negative=True))
         lo, hi = check_vector("theta_bounds", self.theta_bounds, 2, positive=True)
         if not lo <= 1.0 <= hi:
             raise ParameterError("theta_bounds", self.theta_bounds, "(lo, hi) with 0 < lo <= 1 <= hi")
@@ -225,7 +231,7 @@ class RafsmscController(Controller):
         if g.adapt:
             lo, hi = self._lo, self._hi
             new = []
-            for p, gm, v, l_, u in zip(th, g.gamma, yts, lo, hi):   # Euler step, then projection
+            for p, gm, v, l_, u in zip(th, g.gammas, yts, lo, hi):   # Euler step, then projection
                 q = p + h * gm * v
                 new.append(l_ if q < l_ else (u if q > u else q))
             self.theta_hat = new

@@ -45,6 +45,10 @@ class Component:
         self._init_mode = False
         self.start_time = 0.0
 
+    def step(self, t: float, h: float) -> None:
+        """Advance over [t, t + h] (each component implements it)."""
+        raise NotImplementedError
+
     def set(self, name: str, value: Any) -> None:
         """Set a variable; setting a parameter makes the component rebuild before its next use."""
         self.values[name] = value
@@ -140,7 +144,8 @@ class PlantComponent(Component):
         return list(self.plant.state)
 
     def _set_internal(self, internal: Any) -> None:
-        self.plant.state = tuple(float(x) for x in internal)
+        x, y, vx, vy = (float(v) for v in internal)
+        self.plant.state = (x, y, vx, vy)
 
 
 class TrajectoryComponent(Component):

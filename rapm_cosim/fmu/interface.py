@@ -196,7 +196,7 @@ def _controller_interface(law: str) -> FmuInterface:
     v.append(Variable("h", "parameter", "Real", STEP, "s", "sample period (must equal the communication step)"))
     for n, val in default_gain_parameters(law).items():
         unit, words_ = _GAIN_UNITS[n]
-        t = "Boolean" if isinstance(val, bool) else "Real"
+        t: VarType = "Boolean" if isinstance(val, bool) else "Real"
         v.append(Variable(n, "parameter", t, val, unit, words_))
     v += _model_parameter_variables("nominal model: ")
     v += [Variable("noise_pos", "parameter", "Real", 0.0, "m", "std of Gaussian noise added to the measured position"),

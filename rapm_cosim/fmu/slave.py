@@ -69,7 +69,7 @@ import re
 import traceback
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NoReturn, TypeVar
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
@@ -269,7 +269,7 @@ class ComponentSlave(Fmi2Slave):
                      f"imported in this process ({running}), whose files differ: {shown}", Fmi2Status.warning)
 
     # ---------------------------------------------------------------- state machine
-    def _refuse(self, message: str) -> None:
+    def _refuse(self, message: str) -> NoReturn:
         text = f"{self.modelName}: {message}"
         self.log(text, Fmi2Status.error)
         raise FmiCallRefused(text)

@@ -62,6 +62,18 @@ class TaskSpaceState:
 
     __slots__ = ("x", "y", "vx", "vy", "chains", "me11", "me12", "me22",
                  "ce11", "ce12", "ce21", "ce22")
+    x: float
+    y: float
+    vx: float
+    vy: float
+    chains: list[ChainState]
+    me11: float
+    me12: float
+    me22: float
+    ce11: float
+    ce12: float
+    ce21: float
+    ce22: float
 
     # ---- numpy views (not used on the hot path)
     @property

@@ -32,7 +32,7 @@ DEFAULT_MIN_SIN = 1e-2
 class ChainGeometry(NamedTuple):
     """The kinematic constants of one chain."""
 
-    index: int
+    number: int  # the chain, 1..3 (not "index": that is tuple.index)
     ax: float
     ay: float
     la: float
@@ -68,11 +68,11 @@ def chain_pose(g: ChainGeometry, x: float, y: float, min_sin: float = DEFAULT_MI
     dist = math.sqrt(d2)
     la, lb = g.la, g.lb
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise WorkspaceError(g.index, (x, y), "the pose is not finite")
+        raise WorkspaceError(g.number, (x, y), "the pose is not finite")
     if dist > la + lb:
-        raise WorkspaceError(g.index, (x, y), f"distance to the base {dist:.6g} m > l_a + l_b = {la + lb:.6g} m")
+        raise WorkspaceError(g.number, (x, y), f"distance to the base {dist:.6g} m > l_a + l_b = {la + lb:.6g} m")
     if dist < abs(la - lb) or dist < 1e-12:
-        raise WorkspaceError(g.index, (x, y), f"distance to the base {dist:.6g} m < |l_a - l_b| = {abs(la - lb):.6g} m")
+        raise WorkspaceError(g.number, (x, y), f"distance to the base {dist:.6g} m < |l_a - l_b| = {abs(la - lb):.6g} m")
     cos_arg = (d2 + la * la - lb * lb) / (2.0 * la * dist)
     cos_arg = 1.0 if cos_arg > 1.0 else (-1.0 if cos_arg < -1.0 else cos_arg)
     qa = math.atan2(dy, dx) + g.mode * math.acos(cos_arg)
@@ -83,7 +83,7 @@ def chain_pose(g: ChainGeometry, x: float, y: float, min_sin: float = DEFAULT_MI
     qb = math.atan2(sb, cb)
     s = sb * ca - cb * sa
     if abs(s) < min_sin:
-        raise SingularityError(g.index, (x, y), f"|sin(q_b - q_a)| = {abs(s):.3g} < {min_sin:g} (serial singularity)")
+        raise SingularityError(g.number, (x, y), f"|sin(q_b - q_a)| = {abs(s):.3g} < {min_sin:g} (serial singularity)")
     return qa, qb, ca, sa, cb, sb, cb * ca + sb * sa, s
 
 
@@ -166,11 +166,11 @@ def forward_kinematics(params: ManipulatorParams, qa: Sequence[float],
         gap = math.hypot(x - ex[k], y - ey[k]) - g.lb
         if abs(gap) > tol:
             raise ParameterError(f"qa[{k}]", float(qa[k]),
-                                 f"angles consistent with a closed loop (chain {g.index} misses P by {gap:.3g} m)")
+                                 f"angles consistent with a closed loop (chain {g.number} misses P by {gap:.3g} m)")
         qa_back, _ = chain_inverse_kinematics(g, x, y, min_sin)
         if abs(math.remainder(qa_back - qa[k], 2.0 * math.pi)) > max(1e3 * tol, 1e-6):
             raise ParameterError(f"qa[{k}]", float(qa[k]),
-                                 f"an angle of working mode {g.mode:+d} for chain {g.index}")
+                                 f"an angle of working mode {g.mode:+d} for chain {g.number}")
     return x, y
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.common.validation import finite, non_negative, positive
@@ -185,7 +186,7 @@ class ManipulatorParams:
             if isinstance(mode, float) and mode.is_integer():
                 mode = int(mode)
             chains.append(
-                Chain(flat[f"base_x{i}"], flat[f"base_y{i}"], links[0], links[1], mode=mode,
+                Chain(flat[f"base_x{i}"], flat[f"base_y{i}"], links[0], links[1], mode=cast(int, mode),
                       fc=flat[f"fc_{i}"], fv=flat[f"fv_{i}"], index=i)
             )
         return cls(chains=(chains[0], chains[1], chains[2]), m_payload=flat["m_payload"])
@@ -200,14 +201,18 @@ class ManipulatorParams:
                     b=replace(c.b, m=c.b.m * mass, I=c.b.I * inertia))
             for c in self.chains
         )
-        return replace(self, chains=chains)
+        return replace(self, chains=_three(chains))
 
     def with_friction(self, fc: float, fv: float) -> ManipulatorParams:
         """The same mechanism with Coulomb fc [N m] and viscous fv [N m s/rad] at every actuated joint."""
-        return replace(self, chains=tuple(replace(c, fc=fc, fv=fv) for c in self.chains))
+        return replace(self, chains=_three(tuple(replace(c, fc=fc, fv=fv) for c in self.chains)))
 
     def with_modes(self, modes: tuple[int, int, int]) -> ManipulatorParams:
         """The same mechanism with the given working modes."""
         if len(modes) != 3:
             raise ParameterError("modes", modes, "three values, each +1 or -1")
-        return replace(self, chains=tuple(replace(c, mode=m) for c, m in zip(self.chains, modes)))
+        return replace(self, chains=_three(tuple(replace(c, mode=m) for c, m in zip(self.chains, modes))))
+
+
+def _three(chains: tuple[Chain, ...]) -> tuple[Chain, Chain, Chain]:
+    return chains[0], chains[1], chains[2]

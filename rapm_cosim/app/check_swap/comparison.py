@@ -439,7 +439,7 @@ def check_swap(a_path: str | Path, b_path: str | Path, *, component: str | None 
                 shown = f"{pa.start} {pa.unit} = {sa!r} {pb.unit}"
             if sa != sb and not (isinstance(sa, float) and isinstance(sb, float) and math.isclose(sa, sb)):
                 add("start", n, pa.start, pb.start, "note",
-                    f"{label}: start value {shown} (A) vs {pb.start}{' ' + pb.unit if tr else ''} (B)"
+                    f"{label}: start value {shown} (A) vs {pb.start}{' ' + str(pb.unit) if tr else ''} (B)"
                     + ("; the scenarios bind it" if is_bound else ""))
         report.mapping[n] = PortMapping(n, bn, pa.causality, pa.unit, pb.unit, tr, reason, is_conn)
 
@@ -474,17 +474,17 @@ def _graphs(report: SwapReport, system: str, use_b: bool) -> tuple[dict, dict[st
             deps[c.name] = {o: frozenset(d) for o, d in iface.dependencies.items()}
     rename = {a: m.b_port for a, m in report.mapping.items()} if use_b else {}
     conns = []
-    for c in sd.connections:
-        s, e = c.start_connector, c.end_connector
-        if c.start_element == comp:
+    for conn in sd.connections:
+        s, e = conn.start_connector, conn.end_connector
+        if conn.start_element == comp:
             if use_b and s not in rename:
                 continue
             s = rename.get(s, s) if use_b else s
-        if c.end_element == comp:
+        if conn.end_element == comp:
             if use_b and e not in rename:
                 continue
             e = rename.get(e, e) if use_b else e
-        conns.append((c.start_element, s, c.end_element, e))
+        conns.append((conn.start_element, s, conn.end_element, e))
     succ: dict[tuple[str, str], set[tuple[str, str]]] = {}
     for se, sc, ee, ec in conns:
         succ.setdefault((se, sc), set()).add((ee, ec))

@@ -65,18 +65,19 @@ def write_mapping(report: SwapReport, path: str | Path, *, system: str | None = 
                                               parameter_bindings=tuple(bindings)))
     others = {c.name: c for c in base.components}
     connections = []
-    for c in base.connections:
-        s, e = c.start_connector, c.end_connector
-        s_unit = others[c.start_element].connector(s).unit if others[c.start_element].connector(s) else None
-        e_unit = others[c.end_element].connector(e).unit if others[c.end_element].connector(e) else None
-        if c.start_element == comp:
+    for conn in base.connections:
+        s, e = conn.start_connector, conn.end_connector
+        s_con, e_con = others[conn.start_element].connector(s), others[conn.end_element].connector(e)
+        s_unit = s_con.unit if s_con is not None else None
+        e_unit = e_con.unit if e_con is not None else None
+        if conn.start_element == comp:
             s = mapping[s].b_port
             s_unit = b.ports[s].unit or s_unit
-        if c.end_element == comp:
+        if conn.end_element == comp:
             e = mapping[e].b_port
             e_unit = b.ports[e].unit or e_unit
-        uc = unit_transformation(s_unit, e_unit, b.units if c.start_element == comp else None,
-                                 b.units if c.end_element == comp else None)
-        connections.append(Connection(c.start_element, s, c.end_element, e, uc.transformation))
+        uc = unit_transformation(s_unit, e_unit, b.units if conn.start_element == comp else None,
+                                 b.units if conn.end_element == comp else None)
+        connections.append(Connection(conn.start_element, s, conn.end_element, e, uc.transformation))
     new = dataclasses.replace(base, components=tuple(components), connections=tuple(connections))
     return write_ssd(new, path)
