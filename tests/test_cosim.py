@@ -11,18 +11,12 @@ import numpy as np
 import pytest
 from run_helpers import run_code
 
-from rapm_cosim.build.pythonfmu_build import build_fmu
 from rapm_cosim.sim.runner import simulate
 
 pytestmark = pytest.mark.slow
 FIXTURES = Path(__file__).parent / "fixtures"
 
 
-@pytest.fixture(scope="module")
-def rogue_fmu(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rogue")
-    deps = {f"tau_a{i}": ["x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"] for i in (1, 2, 3)}
-    return build_fmu(FIXTURES / "fx_rogue_controller.py", out, dependencies=deps)
 
 
 

@@ -154,12 +154,6 @@ def me_fmu(tmp_path_factory):
     return build_model_exchange_fixture(tmp_path_factory.mktemp("me"))
 
 
-@pytest.fixture(scope="module")
-def rogue_fmu(tmp_path_factory):
-    from rapm_cosim.build.pythonfmu_build import build_fmu
-
-    deps = {f"tau_a{i}": ["x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"] for i in (1, 2, 3)}
-    return build_fmu(FIXTURES / "fx_rogue_controller.py", tmp_path_factory.mktemp("rogue"), dependencies=deps)
 
 
 
