@@ -101,7 +101,8 @@ def test_header_names_components():
         assert name in cols
 
 
-def test_simulate_writes_files_even_on_failure(tmp_path):
+def test_simulate_writes_its_files_on_success(tmp_path):
+    # the failure path: tests/test_simulation_failure.py
     _, m = simulate("ctc", "nominal", stop_time=0.05, out_dir=tmp_path / "ok")
     assert (tmp_path / "ok" / "results.csv").exists() and m["completed"] is True
     assert m["rms_e"] < 1e-5
