@@ -1,7 +1,7 @@
 """Hosts exit cleanly, every time: ``rapm-cosim run`` launched again and again through subprocess
 with captured output (where pythonfmu's exit use-after-free used to abort it with
-``corrupted double-linked list``, see :mod:`rapm_cosim.build.python_loader`), and libcosim several
-times in a row, with and without freeing its execution before interpreter shutdown."""
+``corrupted double-linked list``, see :mod:`rapm_cosim.build.python_loader`), and libcosim twenty
+times in a row under CPU load, with and without freeing its execution before interpreter shutdown."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def rapm_cosim() -> list[str]:
 
 def _runs() -> list[tuple[str, ...]]:
     runs: list[tuple[str, ...]] = []
-    for _ in range(4):
+    for _ in range(11):
         runs.append(("rose-ctc", "--stop-time", "0.2"))
         runs.append(("rose-rafsmsc", "--scenario", "uncertain", "--stop-time", "0.2"))
         runs.append(("rose-ctc", "--scenario", "noise", "--stop-time", "0.2", "--fmu", "plant=NATIVE"))
@@ -36,14 +36,15 @@ def _runs() -> list[tuple[str, ...]]:
     runs.append(("rose-rafsmsc", "--scenario", "uncertain", "--stop-time", "0.2", "--algorithm", "jacobi"))
     runs.append(("rose-ctc", "--scenario", "uncertain", "--stop-time", "0.2", "--algorithm", "jacobi",
                  "--fmu", "plant=NATIVE"))
-    runs.append(("rose-ctc", "--scenario", "disturbance"))  # one full run of each system
-    runs.append(("rose-rafsmsc", "--scenario", "uncertain"))
+    for _ in range(2):  # full runs of each system, Python and native plant
+        runs.append(("rose-ctc", "--scenario", "disturbance"))
+        runs.append(("rose-rafsmsc", "--scenario", "uncertain", "--fmu", "plant=NATIVE"))
     return runs
 
 
 def test_rapm_cosim_run_exits_0_every_time(fmu_dir, tmp_path):
     runs = _runs()
-    assert len(runs) == 20
+    assert len(runs) == 50
     failures = []
     for n, args in enumerate(runs):
         args = tuple(a.replace("NATIVE", str(fmu_dir / "RapmPlantNative.fmu")) for a in args)
@@ -66,15 +67,30 @@ def _libcosim_script(free_first: bool) -> str:
     return script
 
 
-@pytest.mark.parametrize("free_first", [True, False], ids=["freed", "left-to-shutdown"])
-def test_libcosim_exits_0_several_times_in_a_row(fmu_dir, tmp_path, free_first):
+@pytest.fixture
+def cpu_load():
+    """A busy process beside the test (the intermittent abort was seen under CPU load)."""
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield busy
+    finally:
+        busy.kill()
+        busy.wait()
+
+
+def test_libcosim_exits_0_twenty_times_in_a_row_under_load(fmu_dir, tmp_path, cpu_load):
     from rapm_cosim.app.export import export_system
 
-    script = _libcosim_script(free_first)
-    for system in ("rose-ctc", "rose-rafsmsc"):
-        ssp = export_system(system, tmp_path / f"{system}.ssp", fmu_dir, "uncertain")
-        for _ in range(3):
-            proc = subprocess.run([sys.executable, "-c", script, str(ssp), str(round(0.5e9)), "500"],
-                                  capture_output=True, text=True, timeout=600, check=False)
-            assert proc.returncode == 0, (system, proc.returncode, proc.stderr[-2000:])
-            assert proc.stdout.strip().splitlines()[-1].startswith("{")
+    scripts = {free: _libcosim_script(free) for free in (True, False)}
+    ssps = {system: export_system(system, tmp_path / f"{system}.ssp", fmu_dir, "uncertain")
+            for system in ("rose-ctc", "rose-rafsmsc")}
+    failures = []
+    for k in range(20):  # both systems, with and without freeing the execution first
+        system, free = ("rose-ctc", "rose-rafsmsc")[k % 2], k % 4 < 2
+        proc = subprocess.run([sys.executable, "-c", scripts[free], str(ssps[system]), str(round(0.5e9)), "500"],
+                              capture_output=True, text=True, timeout=600, check=False)
+        lines = proc.stdout.strip().splitlines()
+        if proc.returncode != 0 or not lines or not lines[-1].startswith("{"):
+            failures.append((k, system, free, proc.returncode, proc.stderr[-1500:]))
+        assert cpu_load.poll() is None  # the load was there throughout
+    assert not failures, failures

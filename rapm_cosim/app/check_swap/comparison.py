@@ -6,7 +6,7 @@ import dataclasses
 import difflib
 import math
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -283,7 +283,11 @@ def check_swap(a_path: str | Path, b_path: str | Path, *, component: str | None 
     """Compare FMU ``a_path`` with ``b_path`` and decide whether B can replace A in the shipped
     systems (``report.ok``). ``component``: trajectory, controller or plant (default: found
     from the model names or the ports). ``renames``: A port -> B port, taken first.
-    Raises :class:`SwapArgumentError` for unreadable files and bad arguments."""
+    Raises :class:`SwapArgumentError` for unreadable files and bad arguments.
+
+    The phases: the interfaces (version, flags, experiment), the mapping of A's ports to
+    B's, each port of A against its B port, B's extra ports, the output dependencies.
+    """
     a, b = read_fmu(a_path), read_fmu(b_path)
     comp, systems = _identify(a, b, component)
     connected = _connected_ports(comp, systems)
@@ -294,7 +298,21 @@ def check_swap(a_path: str | Path, b_path: str | Path, *, component: str | None 
     def add(kind: str, port: str | None, av: Any, bv: Any, sev: str, msg: str) -> None:
         diffs.append(Difference(kind, port, av, bv, sev, msg))
 
-    # ---- interface, version, flags, experiment
+    _compare_interfaces(a, b, add)
+    ref = _reference_ports(a, comp, systems)
+    ports = _map_ports(report, ref, dict(renames or {}))
+    for n in ports.order:
+        _compare_port(report, add, n, ref[n], ports)
+    _note_extra_ports(report, add)
+    _check_dependencies(report, add)
+    return report
+
+
+_Add = Callable[[str, "str | None", Any, Any, str, str], None]
+
+
+def _compare_interfaces(a: FmuInfo, b: FmuInfo, add: _Add) -> None:
+    """Interface, FMI version, validation, model name, capability flags, default experiment."""
     if b.co_simulation is None:
         add("co-simulation", None, a.co_simulation is not None, False, "blocking",
             f"B has no co-simulation interface (no CoSimulation element"
@@ -329,9 +347,22 @@ def check_swap(a_path: str | Path, b_path: str | Path, *, component: str | None 
             add("default-experiment", None, va, vb, "note",
                 f"DefaultExperiment {key}: {va} (A) vs {vb} (B); the shipped systems set their own experiment")
 
-    # ---- the mapping A port -> B port
-    ref = _reference_ports(a, comp, systems)
-    renames = dict(renames or {})
+
+
+@dataclass
+class _PortChoice:
+    """The mapping of A's ports to B's: the order to report them in, the chosen B port and
+    why, the ambiguous candidates and the suggestions that need a --rename."""
+
+    order: list[str]
+    chosen: dict[str, tuple[str, str]]
+    ambiguous: dict[str, list[str]]
+    suggested: dict[str, str]
+
+
+def _map_ports(report: SwapReport, ref: Mapping[str, Port], renames: dict[str, str]) -> _PortChoice:
+    """Which B port each of A's ports is (see the module docstring: renames, same name, normalised name)."""
+    a, b, connected, bound = report.a, report.b, report.connected, report.bound_parameters
     for an, bn in renames.items():
         if an not in ref:
             raise SwapArgumentError(f"--rename {an}={bn}: A ({a.path}) has no port {an!r}")
@@ -371,79 +402,95 @@ def check_swap(a_path: str | Path, b_path: str | Path, *, component: str | None 
             if scored and scored[0][0] >= SIMILARITY and (len(scored) == 1 or scored[1][0] < scored[0][0]):
                 suggested[n] = scored[0][1]
 
-    # ---- per port of A
-    for n in order:
-        pa = ref[n]
-        is_conn = n in connected
-        is_bound = n in bound and pa.causality == "parameter"
-        where = f" (connected {', '.join(connected[n])})" if is_conn else (
-            " (bound by the scenarios)" if is_bound else "")
-        sev = "blocking" if (is_conn or is_bound) else "note"
-        if n not in a.ports:
-            add("missing-in-A", n, None, None, "note",
-                f"A has no port {n!r} that the shipped systems connect; B is checked against the shipped connector")
-        if n not in chosen:
-            if is_bound:
-                add("missing-parameter", n, pa.start, None, "warning",
-                    f"parameter {n!r}{where}: B has none; the master skips the binding with a warning, "
-                    f"so B keeps its own value")
-                continue
-            hint = ""
-            if n in ambiguous:
-                hint = f"; several B ports could be it: {', '.join(ambiguous[n])} (choose with --rename {n}=NAME)"
-            elif n in suggested:
-                hint = f"; did you mean {suggested[n]!r}? confirm with --rename {n}={suggested[n]}"
-            add("missing-port", n, _port_kind(pa), None, sev,
-                f"{_port_kind(pa)} {n!r}{where}: B has no such port{hint}")
-            continue
-        bn, reason = chosen[n]
-        pb = b.ports[bn]
-        if bn != n:
-            add("renamed-port", n, n, bn, "note", f"{_port_kind(pa)} {n!r}{where} is B's {bn!r} ({reason})")
-        label = n if bn == n else f"{n!r} (B: {bn!r})"
-        if pa.causality != pb.causality:
-            # a bound parameter only has to stay settable (the master sets parameters and inputs)
-            c_sev = ("note" if pb.causality in ("parameter", "input") else "blocking") if is_bound else sev
-            add("causality", n, pa.causality, pb.causality, c_sev,
-                f"{label}{where}: causality {pa.causality} (A) vs {pb.causality} (B)"
-                + ("; still settable" if is_bound and c_sev == "note" else ""))
-        if pa.type != pb.type:
-            add("type", n, pa.type, pb.type, sev, f"{label}{where}: type {pa.type} (A) vs {pb.type} (B)")
-        if (pa.variability and pb.variability and pa.variability != pb.variability
-                and pa.causality == pb.causality):
-            add("variability", n, pa.variability, pb.variability, "note",
-                f"{label}: variability {pa.variability} (A) vs {pb.variability} (B)")
-        # along the data flow: input / parameter value A-unit -> B-unit, output B-unit -> A-unit
-        flow = (pb.unit, pa.unit, b.units, a.units) if pa.causality == "output" else (pa.unit, pb.unit, a.units,
-                                                                                      b.units)
-        uc = unit_transformation(*flow)
-        tr = uc.transformation
-        if uc.status == "linear":
-            add("unit", n, pa.unit, pb.unit, "note",
-                f"{label}{where}: unit {pa.unit} (A) vs {pb.unit} (B), converted linearly ({_describe_tr(tr)} "
-                f"from {flow[0]} to {flow[1]})")
-        elif uc.status == "equivalent":
-            add("unit", n, pa.unit, pb.unit, "note", f"{label}: unit {pa.unit} (A) vs {pb.unit} (B), equivalent")
-        elif uc.status == "unspecified":
-            add("unit", n, pa.unit, pb.unit, "note",
-                f"{label}: unit {pa.unit or 'none'} (A) vs {pb.unit or 'none'} (B); assumed the same")
-        elif uc.status in ("incompatible", "unknown"):
-            why = ("other dimensions" if uc.status == "incompatible"
-                   else "the unit table does not know one of them, so no conversion can be proven")
-            add("unit", n, pa.unit, pb.unit, sev, f"{label}{where}: unit {pa.unit} (A) vs {pb.unit} (B): {why}")
-        if pa.causality in ("input", "parameter") and pa.causality == pb.causality:
-            sa, sb = _float_or_text(pa.start), _float_or_text(pb.start)
-            shown = f"{pa.start}"
-            if tr is not None and isinstance(sa, float) and isinstance(sb, float):
-                sa = tr.factor * sa + tr.offset  # in B's unit
-                shown = f"{pa.start} {pa.unit} = {sa!r} {pb.unit}"
-            if sa != sb and not (isinstance(sa, float) and isinstance(sb, float) and math.isclose(sa, sb)):
-                add("start", n, pa.start, pb.start, "note",
-                    f"{label}: start value {shown} (A) vs {pb.start}{' ' + str(pb.unit) if tr else ''} (B)"
-                    + ("; the scenarios bind it" if is_bound else ""))
-        report.mapping[n] = PortMapping(n, bn, pa.causality, pa.unit, pb.unit, tr, reason, is_conn)
+    return _PortChoice(order, chosen, ambiguous, suggested)
 
-    # ---- B's ports that are none of A's
+
+def _compare_port(report: SwapReport, add: _Add, n: str, pa: Port, ports: _PortChoice) -> None:
+    """A's port ``n`` against the B port it maps to (or its absence); records the mapping."""
+    a, b, connected, bound = report.a, report.b, report.connected, report.bound_parameters
+    chosen, ambiguous, suggested = ports.chosen, ports.ambiguous, ports.suggested
+    is_conn = n in connected
+    is_bound = n in bound and pa.causality == "parameter"
+    where = f" (connected {', '.join(connected[n])})" if is_conn else (
+        " (bound by the scenarios)" if is_bound else "")
+    sev = "blocking" if (is_conn or is_bound) else "note"
+    if n not in a.ports:
+        add("missing-in-A", n, None, None, "note",
+            f"A has no port {n!r} that the shipped systems connect; B is checked against the shipped connector")
+    if n not in chosen:
+        if is_bound:
+            add("missing-parameter", n, pa.start, None, "warning",
+                f"parameter {n!r}{where}: B has none; the master skips the binding with a warning, "
+                f"so B keeps its own value")
+            return
+        hint = ""
+        if n in ambiguous:
+            hint = f"; several B ports could be it: {', '.join(ambiguous[n])} (choose with --rename {n}=NAME)"
+        elif n in suggested:
+            hint = f"; did you mean {suggested[n]!r}? confirm with --rename {n}={suggested[n]}"
+        add("missing-port", n, _port_kind(pa), None, sev,
+            f"{_port_kind(pa)} {n!r}{where}: B has no such port{hint}")
+        return
+    bn, reason = chosen[n]
+    pb = b.ports[bn]
+    if bn != n:
+        add("renamed-port", n, n, bn, "note", f"{_port_kind(pa)} {n!r}{where} is B's {bn!r} ({reason})")
+    label = n if bn == n else f"{n!r} (B: {bn!r})"
+    if pa.causality != pb.causality:
+        # a bound parameter only has to stay settable (the master sets parameters and inputs)
+        c_sev = ("note" if pb.causality in ("parameter", "input") else "blocking") if is_bound else sev
+        add("causality", n, pa.causality, pb.causality, c_sev,
+            f"{label}{where}: causality {pa.causality} (A) vs {pb.causality} (B)"
+            + ("; still settable" if is_bound and c_sev == "note" else ""))
+    if pa.type != pb.type:
+        add("type", n, pa.type, pb.type, sev, f"{label}{where}: type {pa.type} (A) vs {pb.type} (B)")
+    if (pa.variability and pb.variability and pa.variability != pb.variability
+            and pa.causality == pb.causality):
+        add("variability", n, pa.variability, pb.variability, "note",
+            f"{label}: variability {pa.variability} (A) vs {pb.variability} (B)")
+    tr = _compare_units(report, add, n, pa, pb, label, where, sev, is_bound)
+    report.mapping[n] = PortMapping(n, bn, pa.causality, pa.unit, pb.unit, tr, reason, is_conn)
+
+
+
+def _compare_units(report: SwapReport, add: _Add, n: str, pa: Port, pb: Port, label: str, where: str, sev: str,
+                   is_bound: bool) -> LinearTransformation | None:
+    """A's and B's units (and start values, in B's unit) of one port; the conversion along the data flow."""
+    a, b = report.a, report.b
+    # along the data flow: input / parameter value A-unit -> B-unit, output B-unit -> A-unit
+    flow = (pb.unit, pa.unit, b.units, a.units) if pa.causality == "output" else (pa.unit, pb.unit, a.units,
+                                                                                  b.units)
+    uc = unit_transformation(*flow)
+    tr = uc.transformation
+    if uc.status == "linear":
+        add("unit", n, pa.unit, pb.unit, "note",
+            f"{label}{where}: unit {pa.unit} (A) vs {pb.unit} (B), converted linearly ({_describe_tr(tr)} "
+            f"from {flow[0]} to {flow[1]})")
+    elif uc.status == "equivalent":
+        add("unit", n, pa.unit, pb.unit, "note", f"{label}: unit {pa.unit} (A) vs {pb.unit} (B), equivalent")
+    elif uc.status == "unspecified":
+        add("unit", n, pa.unit, pb.unit, "note",
+            f"{label}: unit {pa.unit or 'none'} (A) vs {pb.unit or 'none'} (B); assumed the same")
+    elif uc.status in ("incompatible", "unknown"):
+        why = ("other dimensions" if uc.status == "incompatible"
+               else "the unit table does not know one of them, so no conversion can be proven")
+        add("unit", n, pa.unit, pb.unit, sev, f"{label}{where}: unit {pa.unit} (A) vs {pb.unit} (B): {why}")
+    if pa.causality in ("input", "parameter") and pa.causality == pb.causality:
+        sa, sb = _float_or_text(pa.start), _float_or_text(pb.start)
+        shown = f"{pa.start}"
+        if tr is not None and isinstance(sa, float) and isinstance(sb, float):
+            sa = tr.factor * sa + tr.offset  # in B's unit
+            shown = f"{pa.start} {pa.unit} = {sa!r} {pb.unit}"
+        if sa != sb and not (isinstance(sa, float) and isinstance(sb, float) and math.isclose(sa, sb)):
+            add("start", n, pa.start, pb.start, "note",
+                f"{label}: start value {shown} (A) vs {pb.start}{' ' + str(pb.unit) if tr else ''} (B)"
+                + ("; the scenarios bind it" if is_bound else ""))
+    return tr
+
+
+def _note_extra_ports(report: SwapReport, add: _Add) -> None:
+    """B's inputs, outputs and parameters that none of A's ports maps to."""
+    b = report.b
     mapped_b = {m.b_port for m in report.mapping.values()}
     for bn, pb in b.ports.items():
         if bn in mapped_b or pb.causality not in ("input", "output", "parameter"):
@@ -451,10 +498,6 @@ def check_swap(a_path: str | Path, b_path: str | Path, *, component: str | None 
         extra = (f"; unconnected in the shipped systems, it keeps its start value {pb.start}"
                  if pb.causality == "input" else "")
         add("extra-port", bn, None, pb.causality, "note", f"B has an extra {pb.causality} {bn!r}{extra}")
-
-    # ---- dependencies of outputs, algebraic loops, step order
-    _check_dependencies(report, add)
-    return report
 
 
 def _graphs(report: SwapReport, system: str, use_b: bool) -> tuple[dict, dict[str, dict[str, frozenset[str]]],
