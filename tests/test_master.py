@@ -42,6 +42,7 @@ from rapm_cosim.master import (
     SspError,
     SystemDescription,
     SystemValidationError,
+    Unit,
     check_system,
     gauss_seidel_order,
     read_csv,
@@ -75,7 +76,7 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             default_experiment=Experiment(start_time=0.0, stop_time=1.0, step_size=0.1),
         ),
         "gain": build_fmu(
-            FIXTURES / "fx_gain.py", out, dependencies={"y": ["u1", "u2"]}, units={"y": "N.m"}
+            FIXTURES / "fx_gain.py", out, dependencies={"y": ["u1", "u2"]}, units={"y": "m/s"}
         ),
         "integrator": build_fmu(
             FIXTURES / "fx_integrator.py",
@@ -179,7 +180,7 @@ def test_built_fmus_pass_fmpy_validation_and_declare_dependencies(fmus: dict[str
     assert [d.name for d in y.dependencies] == ["u1", "u2"]
     assert md.coSimulation.needsExecutionTool is False
     assert md.coSimulation.canGetAndSetFMUstate is True
-    assert {v.name: v.unit for v in md.modelVariables}["y"] == "N.m"
+    assert {v.name: v.unit for v in md.modelVariables}["y"] == "m/s"
     md = read_model_description(str(fmus["source"]))
     assert [u.dependencies for u in md.outputs] == [[], []]
     assert {u.variable.name for u in md.initialUnknowns} == {"y", "count"}
@@ -282,6 +283,7 @@ def _full_system() -> SystemDescription:
         parameter_bindings=(ParameterBinding((Parameter("b.g", "Real", 1e-17),)),),
         default_experiment=DefaultExperiment(0.5, 2.0, 1e-3),
         description_name="described",
+        units=(Unit("m", (0, 1, 0, 0, 0, 0, 0, 0)),),  # what the writer defines for "m"
     )
 
 
@@ -429,7 +431,7 @@ def test_csv_round_trips_to_full_precision_with_the_documented_layout(
     assert len(lines) == n + 2
     rows = [line.split(",") for line in lines[1:]]
     assert [float(r[0]) for r in rows] == [k * h for k in range(n + 1)]  # t_k = t0 + k h
-    assert [r[2] for r in rows] == [repr(float(k)) for k in range(n + 1)]  # Integer count
+    assert [r[2] for r in rows] == [str(k) for k in range(n + 1)]  # Integer count, as an integer
     assert rows[-1][3] == ""  # no feedthrough value at the stop time (Gauss-Seidel)
     assert all(r[3] for r in rows[:-1])
     time, columns = read_csv(csv)

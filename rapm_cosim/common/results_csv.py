@@ -4,6 +4,19 @@ Values are written with ``repr(float)``, which round-trips exactly, so two runs
 can be compared to 1e-12 or bit for bit. A value that does not exist at a row
 (the controller's torques at the stop time, after which nothing is applied) is
 an empty field and reads back as NaN. Lines end with ``\\n``.
+
+Column kinds (``CsvRecorder(..., kinds=...)``, one per column; all ``"real"`` by default):
+
+* ``"real"``: ``repr(float(v))``; the only kind of the shipped systems, whose files stay
+  byte-identical;
+* ``"integer"`` (FMI Integer, Boolean and Enumeration values): ``str(int(v))``, ``3``, ``1``;
+* ``"string"``: the text, quoted as RFC 4180 says when it holds a comma, a double quote,
+  CR or LF, or leading/trailing blanks (``"a,b"``), a double quote inside doubled; an empty string is written as two
+  double quotes.
+
+A missing value (NaN or None) is an empty field whatever the kind. :func:`read_results`
+reads numeric columns as float arrays and a column with any non-numeric field as an object
+array of strings.
 """
 
 from __future__ import annotations
@@ -16,13 +29,41 @@ from typing import IO
 
 import numpy as np
 
+KINDS = ("real", "integer", "string")
+_NEEDS_QUOTES = (",", '"', "\r", "\n")
 
-def format_rows(rows: Iterable[Sequence[float]]) -> str:
-    """CSV lines (each ending in a newline) of rows of numbers: ``repr(float(v))``, the
-    shortest text that reads back as the same double; NaN as an empty field."""
+
+def _missing(v: object) -> bool:
+    return v is None or (isinstance(v, float) and v != v)
+
+
+def format_string(text: str) -> str:
+    """One CSV field holding ``text`` (quoted where RFC 4180 needs it; ``""`` if empty)."""
+    if text == "" or any(c in text for c in _NEEDS_QUOTES) or text != text.strip():
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def _format_value(v: object, kind: str) -> str:
+    if _missing(v):
+        return ""
+    if kind == "real":
+        return repr(float(v))  # type: ignore[arg-type]
+    if kind == "integer":
+        return str(int(v))  # type: ignore[call-overload]
+    return format_string(str(v))
+
+
+def format_rows(rows: Iterable[Sequence[object]], kinds: Sequence[str] | None = None) -> str:
+    """CSV lines (each ending in a newline) of rows: ``repr(float(v))`` for ``"real"``
+    columns (the shortest text that reads back as the same double), see the module for the
+    other kinds; NaN or None as an empty field. ``kinds`` None: every column is real."""
+    if kinds is not None and any(k != "real" for k in kinds):
+        return "".join(",".join(_format_value(v, k) for v, k in zip(row, kinds, strict=True)) + "\n"
+                       for row in rows)
     lines = []
     for row in rows:
-        floats = list(map(float, row))
+        floats = list(map(float, row))  # type: ignore[arg-type]
         line = ",".join(map(repr, floats))
         if "nan" in line:  # rare: only then pay for the per-value test
             line = ",".join("" if v != v else repr(v) for v in floats)
@@ -38,9 +79,16 @@ class CsvRecorder:
     context manager, or call :meth:`close`.
     """
 
-    def __init__(self, path: Path | str, columns: Sequence[str], flush_every: int = 200) -> None:
+    def __init__(self, path: Path | str, columns: Sequence[str], flush_every: int = 200,
+                 kinds: Sequence[str] | None = None) -> None:
         if not columns or columns[0] != "time":
             raise ValueError(f"the first column must be 'time', not {columns[0] if columns else None!r}")
+        if kinds is not None:
+            if len(kinds) != len(columns) or any(k not in KINDS for k in kinds):
+                raise ValueError(f"kinds {list(kinds)!r}: expected one of {KINDS} per column")
+            if kinds[0] != "real":
+                raise ValueError("the time column is real")
+        self.kinds = None if kinds is None or all(k == "real" for k in kinds) else tuple(kinds)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.columns = tuple(columns)
@@ -51,17 +99,17 @@ class CsvRecorder:
         self._pending = 0
         self.rows = 0
 
-    def write(self, values: Sequence[float]) -> None:
+    def write(self, values: Sequence[object]) -> None:
         """One row (NaN or None: no value)."""
         if len(values) != len(self.columns):
             raise ValueError(f"row has {len(values)} values, expected {len(self.columns)}")
         self.write_rows([[math.nan if v is None else v for v in values]])
 
-    def write_rows(self, rows: Sequence[Sequence[float]]) -> None:
-        """Several rows of numbers (NaN: no value)."""
+    def write_rows(self, rows: Sequence[Sequence[object]]) -> None:
+        """Several rows (NaN or None: no value)."""
         if self._file is None:
             raise ValueError(f"{self.path} is closed")
-        self._file.write(format_rows(rows))
+        self._file.write(format_rows(rows, self.kinds))
         self.rows += len(rows)
         self._pending += len(rows)
         if self._pending >= self._flush_every:
@@ -86,10 +134,22 @@ class CsvRecorder:
 
 
 def read_results(path: Path | str) -> dict[str, np.ndarray]:
-    """Read a results CSV into name -> float array (empty fields -> NaN)."""
+    """Read a results CSV into name -> float array (empty fields -> NaN); a column with a
+    field that is not a number (a String column) is an object array of str (an empty field: the empty string)."""
     with Path(path).open(newline="") as f:
         reader = csv.reader(f)
         header = next(reader)
-        data = [[float(v) if v != "" else math.nan for v in row] for row in reader]
+        rows = list(reader)
+    try:
+        data = [[float(v) if v != "" else math.nan for v in row] for row in rows]
+    except ValueError:
+        return {name: _column([row[k] for row in rows]) for k, name in enumerate(header)}
     arr = np.array(data, dtype=float).reshape(len(data), len(header))
     return {name: arr[:, k] for k, name in enumerate(header)}
+
+
+def _column(fields: list[str]) -> np.ndarray:
+    try:
+        return np.array([float(v) if v != "" else math.nan for v in fields], dtype=float)
+    except ValueError:
+        return np.array(fields, dtype=object)

@@ -76,7 +76,13 @@ fmu_log = logging.getLogger("rapm_cosim.master.fmu")
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
           logging.INFO)
-_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
+          "Enumeration": ctypes.c_int, "String": ctypes.c_char_p}
+#: the FMI 2.0 types the master connects, records and sets (one fmi2Set/GetXxx each)
+_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
+#: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
+#: LastSuccessfulTime 2, Terminated 3)
+FMI2_TERMINATED = 3
 
 ProgressCallback = Callable[[float, float], None]
 
@@ -113,6 +119,7 @@ class _Instance:
         self.plan = plan
         self.state = "new"  # new, loaded, instantiated, ok, discard, error, fatal, freed
         self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
+        self.errors_logged = 0  # messages of status error or fatal
         md = plan.model_description
         safe = re.sub(r"[^A-Za-z0-9_.-]", "_", plan.name)
         unzip = Path(tempfile.mkdtemp(prefix=f"fmu_{safe}_", dir=work_dir))
@@ -141,23 +148,28 @@ class _Instance:
     def _prepare_buffers(self) -> None:
         fmu = self.fmu
         plan = self.plan
+        raw_set = {"Real": fmu.fmi2SetReal, "Integer": fmu.fmi2SetInteger,
+                   "Boolean": fmu.fmi2SetBoolean, "Enumeration": fmu.fmi2SetInteger,
+                   "String": fmu.fmi2SetString}
+        raw_get = {"Real": fmu.fmi2GetReal, "Integer": fmu.fmi2GetInteger,
+                   "Boolean": fmu.fmi2GetBoolean, "Enumeration": fmu.fmi2GetInteger,
+                   "String": fmu.fmi2GetString}
         setters: list[Callable[[list[Any]], None]] = []
-        for vtype, raw in (("Real", fmu.fmi2SetReal), ("Integer", fmu.fmi2SetInteger),
-                           ("Boolean", fmu.fmi2SetBoolean)):
+        for vtype in _TYPES:
             links = [ln for ln in plan.inputs if ln.type == vtype]
             if links:
-                setters.append(self._make_setter(links, vtype, raw))
+                setters.append(self._make_setter(links, vtype, raw_set[vtype]))
         getters: list[Callable[[list[Any]], None]] = []
-        for vtype, raw in (("Real", fmu.fmi2GetReal), ("Integer", fmu.fmi2GetInteger),
-                           ("Boolean", fmu.fmi2GetBoolean)):
+        for vtype in _TYPES:
             slots = [s for s in plan.slots if s.type == vtype]
             if slots:
                 getters.append(self._make_getter([s.index for s in slots],
-                                                 [s.value_reference for s in slots], vtype, raw))
+                                                 [s.value_reference for s in slots], vtype,
+                                                 raw_get[vtype]))
         init_setters = [
-            self._make_setter([ln for ln in plan.init_links if ln.type == vtype], vtype, raw)
-            for vtype, raw in (("Real", fmu.fmi2SetReal), ("Integer", fmu.fmi2SetInteger),
-                               ("Boolean", fmu.fmi2SetBoolean))
+            self._make_setter([ln for ln in plan.init_links if ln.type == vtype], vtype,
+                              raw_set[vtype])
+            for vtype in _TYPES
             if any(ln.type == vtype for ln in plan.init_links)
         ]
 
@@ -210,6 +222,12 @@ class _Instance:
             def pick(values: list[Any]) -> list[int]:  # type: ignore[misc]
                 return [1 if v else 0 for v in inner(values)]
 
+        elif vtype == "String":
+            inner_s = pick
+
+            def pick(values: list[Any]) -> list[bytes]:  # type: ignore[misc]
+                return [("" if v is None else str(v)).encode("utf-8") for v in inner_s(values)]
+
         def set_values(values: list[Any]) -> None:
             buf[:] = pick(values)
             raw(fmu.component, vr, n, buf)
@@ -224,6 +242,14 @@ class _Instance:
         buf = (_CTYPE[vtype] * n)()
         fmu = self.fmu
         first = slots[0]
+        if vtype == "String":
+
+            def get_strings(values: list[Any]) -> None:
+                raw(fmu.component, vr, n, buf)
+                for i, v in zip(slots, buf, strict=True):
+                    values[i] = v.decode("utf-8", "replace") if v is not None else ""
+
+            return get_strings
         if slots == list(range(first, first + n)):
             end = first + n
 
@@ -260,7 +286,7 @@ class _Instance:
             elif vtype == "Boolean":
                 fmu.setBoolean(vrs, [1 if v else 0 for v in vals])
             else:
-                fmu.setString(vrs, vals)
+                fmu.setString(vrs, [str(v) for v in vals])
 
     def do_step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)``; replaced by the bound raw call in :meth:`bind_step`."""
@@ -279,8 +305,27 @@ class _Instance:
         text = message.decode("utf-8", "replace") if message else ""
         cat = category.decode("utf-8", "replace") if category else ""
         self.messages.append((status, cat, text))
+        if status >= 3:
+            self.errors_logged += 1
         level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
         fmu_log.log(level, "%s [%s]: %s", self.name, cat, text)
+
+    def requests_termination(self) -> bool:
+        """After a discard from fmi2DoStep: does the FMU ask to end the run?
+
+        True when ``fmi2GetBooleanStatus(fmi2Terminated)`` says so and the FMU logged no
+        message of status error or fatal during the run. pythonfmu sets fmi2Terminated on
+        every discard (``do_step`` returning False), also when the step failed; an FMU whose
+        step failed says so in its log, and that is a failure, not a terminate request.
+        """
+        if self.errors_logged:
+            return False
+        flag = ctypes.c_int(0)
+        try:
+            self.fmu.fmi2GetBooleanStatus(self.fmu.component, FMI2_TERMINATED, ctypes.byref(flag))
+        except Exception:
+            return False  # the FMU does not answer the inquiry: not a terminate request
+        return bool(flag.value)
 
     def failure_text(self) -> str:
         bad = [m for s, _, m in self.messages if s >= 2]
@@ -445,7 +490,8 @@ def _execute(
     progress: ProgressCallback | None,
 ) -> CosimResult:
     by_name: dict[str, _Instance] = {}
-    recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path)
+    recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path,
+                              types=[s.type for s in plan.slots])
     t0, h, t_stop = plan.start_time, plan.step_size, plan.stop_time
     current = t0
     try:
@@ -456,10 +502,11 @@ def _execute(
             raise CosimError(cp.name, t0, "loading the FMU", "exception", str(exc)) from exc
         instances = [by_name[n] for n in (c.name for c in plan.components)]
         order = [by_name[n] for n in plan.order]
-        values: list[Any] = [0.0] * len(plan.slots)
+        values: list[Any] = ["" if s.type == "String" else 0.0 for s in plan.slots]
+        reason: str | None = None
         try:
             _initialize(instances, order, values, t0, t_stop)
-            current = _loop(plan, order, values, recorder, options, progress)
+            current, reason = _loop(plan, order, values, recorder, options, progress)
         except _Failure as f:
             if f.instance.state in ("instantiated", "ok"):
                 f.instance.state = {"fatal": "fatal", "discard": "discard"}.get(f.status, "error")
@@ -480,6 +527,9 @@ def _execute(
             step_order=tuple(plan.order),
             step_size=h,
             warnings=tuple(plan.warnings),
+            terminated=reason is not None,
+            end_time=current,
+            reason=reason,
         )
     finally:
         recorder.close()
@@ -527,8 +577,9 @@ def _loop(
     recorder: ResultRecorder,
     options: RunOptions,
     progress: ProgressCallback | None,
-) -> float:
-    """The stepping loop; returns the final time. Raises :class:`_Failure`."""
+) -> tuple[float, str | None]:
+    """The stepping loop; returns the final time and, if an FMU asked to terminate, why.
+    Raises :class:`_Failure`."""
     t0, h, n_steps, t_stop = plan.start_time, plan.step_size, plan.n_steps, plan.stop_time
     every = options.report_every
     gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL
@@ -538,6 +589,7 @@ def _loop(
     steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs) for inst in order]
     inst: _Instance | None = None
     t = t0
+    row: list[Any] = []
     for k0 in range(0, n_steps, every):
         k1 = min(n_steps, k0 + every)
         try:
@@ -560,11 +612,21 @@ def _loop(
                         get_outputs(values)
                 record(row)
         except Exception as exc:
-            recorder.flush()  # the rows of the steps that completed
             function, status = _status_of(exc)
+            assert inst is not None
+            if function == "fmi2DoStep" and status == "discard" and inst.requests_termination():
+                # t_k is the run's last communication point: its row as the final row at t_N
+                inst.state = "discard"
+                record(row, missing=[i + 1 for i in after])
+                recorder.flush()
+                reason = (f"component {inst.name!r} asked to end the run at t = {t!r} s "
+                          f"(fmi2DoStep returned discard with fmi2Terminated = true): "
+                          f"{inst.failure_text()}")
+                log.info("%s", reason)
+                return t, reason
+            recorder.flush()  # the rows of the steps that completed
             if function == "fmpy call":
                 function = "fmi2SetXxx/fmi2DoStep/fmi2GetXxx"
-            assert inst is not None
             detail = str(exc) if status == "exception" else ""
             raise _Failure(inst, function, status, detail, time=t) from exc
         recorder.flush()
@@ -574,4 +636,4 @@ def _loop(
     final = [t_end, *values]
     record(final, missing=[i + 1 for i in after])
     recorder.flush()
-    return t_end
+    return t_end, None

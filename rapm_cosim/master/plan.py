@@ -29,6 +29,7 @@ from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.ssp import SystemDescription, Value, materialize_fmu
+from rapm_cosim.master.units import UnitCheck, unit_definitions, unit_transformation
 
 __all__ = [
     "Algorithm",
@@ -41,6 +42,8 @@ __all__ = [
 ]
 
 SETTABLE = ("parameter", "input")
+#: the FMI 2.0 types the master connects, records and sets
+VALUE_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
 
 
 class Algorithm(str, Enum):
@@ -187,6 +190,26 @@ def _coerce(value: Any, vtype: str) -> Value:
     raise ValueError(f"type {vtype} is not supported")
 
 
+def _enum_name(v: Any) -> str | None:
+    """The declared type name of an Enumeration variable."""
+    return getattr(v.declaredType, "name", None)
+
+
+def _enum_value(value: Any, v: Any) -> Any:
+    """An Enumeration item given by name (``"Fast"``) as its integer value; other values as given."""
+    if v.type != "Enumeration" or not isinstance(value, str):
+        return value
+    items = getattr(v.declaredType, "items", None) or []
+    for item in items:
+        if item.name == value:
+            return int(item.value)
+    try:
+        return int(value)
+    except ValueError:
+        names = ", ".join(f"{i.name}={i.value}" for i in items) or "none declared"
+        raise ValueError(f"not an item of the enumeration {_enum_name(v)!r} (items: {names})") from None
+
+
 def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) -> Plan:
     """Validate ``system`` with ``options`` against its FMUs and return the run plan.
 
@@ -240,6 +263,7 @@ class _Planner:
         self.stop: float | None = None
         self.step: float | None = None
         self.n_steps = 0
+        self._experiment_conflict: set[str] = set()  # DefaultExperiment attributes the FMUs disagree on
 
     # ---- phase 1: model descriptions
     def read_fmus(self, work_dir: Path) -> None:
@@ -296,7 +320,7 @@ class _Planner:
             if comp.name not in self.mds:
                 continue
             for v in self.mds[comp.name].modelVariables:
-                if v.causality == "output" and v.type in ("Real", "Integer", "Boolean"):
+                if v.causality == "output" and v.type in VALUE_TYPES:
                     by_comp[comp.name].append((v.name, v.type, v.valueReference,
                                                self.feedthrough[comp.name][v.name]))
         comp_ft = {n: any(ft.values()) for n, ft in self.feedthrough.items()}
@@ -339,7 +363,7 @@ class _Planner:
                 f"{_hint(var, list(self.variables[cname]))}"
             )
             return None
-        if v.type not in ("Real", "Integer", "Boolean"):
+        if v.type not in VALUE_TYPES:
             self.problems.append(f"recorded variable {qualified!r}: type {v.type} cannot be recorded")
             return None
         return cname, v
@@ -419,24 +443,72 @@ class _Planner:
                 f"connection {c}: type mismatch, {c.start_element}.{c.start_connector} is "
                 f"{sv.type} but {c.end_element}.{c.end_connector} is {ev.type}"
             )
-        elif sv.type not in ("Real", "Integer", "Boolean"):
+        elif sv.type not in VALUE_TYPES:
             found.append(f"connection {c}: {sv.type} connections are not supported")
+        elif sv.type == "Enumeration" and _enum_name(sv) != _enum_name(ev):
+            found.append(
+                f"connection {c}: {c.start_element}.{c.start_connector} is an Enumeration of type "
+                f"{_enum_name(sv)!r} but {c.end_element}.{c.end_connector} one of type {_enum_name(ev)!r}"
+            )
         if c.transformation is not None and sv.type != "Real":
             found.append(
                 f"connection {c}: a LinearTransformation needs Real ends, not {sv.type}"
             )
+        if not found and sv.type == "Real" and not c.suppress_unit_conversion:
+            check = self._unit_check(c, sv, ev)
+            if check.status in ("incompatible", "unknown"):
+                su, eu = self._unit(c.start_element, c.start_connector, sv), self._unit(
+                    c.end_element, c.end_connector, ev)
+                why = ("their dimensions differ" if check.status == "incompatible"
+                       else "a unit is not defined (no ssd:Units or FMU UnitDefinitions entry, not a known SI unit)")
+                found.append(
+                    f"connection {c}: units do not convert, {c.start_element}.{c.start_connector} "
+                    f"is in {su!r} but {c.end_element}.{c.end_connector} in {eu!r} ({why}); "
+                    "connect ports of convertible units, or set suppressUnitConversion=\"true\" "
+                    "(with a LinearTransformation if a scaling is needed)"
+                )
         self.problems += found
         return not found
+
+    def _unit(self, comp: str, connector: str, v: Any) -> str | None:
+        """The unit of a connection end: the system's declared connector's, else the FMU's."""
+        try:
+            con = self.system.component(comp).connector(connector)
+        except KeyError:
+            con = None
+        if con is not None and con.unit:
+            return str(con.unit)
+        unit = v.unit or getattr(v.declaredType, "unit", None)
+        return None if unit is None else str(unit)
+
+    def _unit_defs(self, comp: str) -> dict[str, Any]:
+        """Unit definitions visible at a component: its FMU's, overridden by the ssd:Units."""
+        return {**unit_definitions(self.mds[comp]), **self.system.unit_definitions()}
+
+    def _unit_check(self, c: Any, sv: Any, ev: Any) -> UnitCheck:
+        return unit_transformation(
+            self._unit(c.start_element, c.start_connector, sv),
+            self._unit(c.end_element, c.end_connector, ev),
+            self._unit_defs(c.start_element), self._unit_defs(c.end_element),
+        )
 
     def _link(self, c: Any, ev: Any) -> None:
         """Record a valid connection: the end's link, and the step-order constraint."""
         tr = c.transformation
+        factor = 1.0 if tr is None else tr.factor
+        offset = 0.0 if tr is None else tr.offset
+        if ev.type == "Real" and not c.suppress_unit_conversion:
+            # SSP: the unit conversion first, then the LinearTransformation on the converted value
+            sv = self.variables[c.start_element][c.start_connector]
+            conv = self._unit_check(c, sv, ev).transformation
+            if conv is not None:
+                factor, offset = factor * conv.factor, factor * conv.offset + offset
         link = Link(
             source=self.slot_of[(c.start_element, c.start_connector)],
             value_reference=ev.valueReference,
             type=ev.type,
-            factor=1.0 if tr is None else tr.factor,
-            offset=0.0 if tr is None else tr.offset,
+            factor=factor,
+            offset=offset,
         )
         if ev.causality == "parameter":
             self.plans[c.end_element].init_links.append(link)
@@ -494,7 +566,7 @@ class _Planner:
                 )
                 continue
             try:
-                coerced = _coerce(value, v.type)
+                coerced = _coerce(_enum_value(value, v), v.type)
             except (ValueError, TypeError) as exc:
                 self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc})")
                 continue
@@ -524,18 +596,26 @@ class _Planner:
         options, de = self.options, self.system.default_experiment
         start = options.start_time
         if start is None:
-            start = de.start_time if de is not None else 0.0
+            start = de.start_time if de is not None else self._fmu_experiment("startTime", 0.0)
         stop = options.stop_time if options.stop_time is not None else (de and de.stop_time)
+        if stop is None and (de is None or de.stop_time is None):
+            stop = self._fmu_experiment("stopTime")
         step = options.step_size if options.step_size is not None else (de and de.step_size)
+        if step is None and (de is None or de.step_size is None):
+            step = self._fmu_experiment("stepSize")
         step_ok = stop_ok = False
         if step is None:
-            self.problems.append("no step size: give one (the system has no OSP FixedStepAlgorithm)")
+            if "stepSize" not in self._experiment_conflict:
+                self.problems.append("no step size: give one (the system has no OSP FixedStepAlgorithm "
+                                     "and no FMU a DefaultExperiment stepSize)")
         elif not (math.isfinite(step) and step > 0):
             self.problems.append(f"step size {step!r} must be finite and > 0")
         else:
             step_ok = True
         if stop is None:
-            self.problems.append("no stop time: give one (the system's DefaultExperiment has none)")
+            if "stopTime" not in self._experiment_conflict:
+                self.problems.append("no stop time: give one (neither the system's DefaultExperiment "
+                                     "nor any FMU's has one)")
         elif not (math.isfinite(stop) and math.isfinite(start) and stop > start):
             self.problems.append(f"stop time {stop!r} must be finite and after the start time {start!r}")
         else:
@@ -554,6 +634,34 @@ class _Planner:
         if options.report_every < 1:
             self.problems.append(f"report_every = {options.report_every!r} must be >= 1")
         self.start, self.stop, self.step = start, stop, step
+
+    def _fmu_experiment(self, attr: str, default: float | None = None) -> float | None:
+        """The FMUs' ``DefaultExperiment/@attr`` where the system gives none: the value they
+        agree on (FMUs without one are left out), else ``default``; a problem naming every
+        FMU's value where they disagree."""
+        found: dict[str, float] = {}
+        for name, md in self.mds.items():
+            de = md.defaultExperiment
+            raw = getattr(de, attr, None) if de is not None else None
+            if raw is None:
+                continue
+            try:
+                found[name] = float(raw)
+            except (TypeError, ValueError):
+                self.problems.append(f"component {name!r}: DefaultExperiment {attr}={raw!r} is not a number")
+        values = set(found.values())
+        if len(values) > 1:
+            self._experiment_conflict.add(attr)
+            listed = ", ".join(f"{n} ({self.fmu_files[n].name}) {attr}={v!r}" for n, v in found.items())
+            self.problems.append(
+                f"the system has no DefaultExperiment {attr} and its FMUs' DefaultExperiments "
+                f"disagree: {listed}; give the value for the run (e.g. --stop-time/--step)"
+            )
+            return None
+        if values:
+            value = values.pop()
+            return value
+        return default
 
     # ---- the plan, or every problem at once
     def finish(self) -> Plan:

@@ -2,8 +2,11 @@
 
 CSV layout (the one of :mod:`rapm_cosim.common.results_csv`, which writes it for the master
 and ``rapm-cosim simulate``): a header ``time,component.variable,...`` then one row per
-communication point t_k = t0 + k h, k = 0..N. Every value is written as ``repr(float(v))`` (the shortest text that reads back
-as the same double; Integer and Boolean values as ``3.0``, ``1.0``). A value that does not
+communication point t_k = t0 + k h, k = 0..N. Real values are written as ``repr(float(v))``
+(the shortest text that reads back as the same double); Integer, Boolean and Enumeration
+values as integers (``3``, ``1``); String values as text, CSV-quoted where needed
+(``"a,b"``). In :class:`CosimResult` numeric columns are float arrays and String columns
+object arrays of str. A value that does not
 exist is an empty field and reads back as NaN: in a Gauss-Seidel run, the final row (t_N)
 has no value for the feedthrough outputs, which are only computed when their component
 steps at t_N (see :mod:`rapm_cosim.master.cosim`). A NaN computed by an FMU is written the
@@ -16,12 +19,17 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from rapm_cosim.common.results_csv import CsvRecorder, read_results
 
 __all__ = ["CosimResult", "ResultRecorder", "read_csv"]
+
+#: CSV column kind of each FMI type
+_KIND = {"Real": "real", "Integer": "integer", "Boolean": "integer", "Enumeration": "integer",
+         "String": "string"}
 
 
 @dataclass(frozen=True)
@@ -36,6 +44,9 @@ class CosimResult:
         algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
         step_order: the order the components stepped in.
         step_size: h [s].
+        terminated: an FMU asked to end the run (``fmi2Terminated``) before the stop time.
+        end_time: the last communication point of the run [s].
+        reason: why the run ended early (None when it reached the stop time).
     """
 
     time: np.ndarray
@@ -45,6 +56,9 @@ class CosimResult:
     step_order: tuple[str, ...] = ()
     step_size: float = math.nan
     warnings: tuple[str, ...] = field(default=())
+    terminated: bool = False
+    end_time: float = math.nan
+    reason: str | None = None
 
     @property
     def columns(self) -> list[str]:
@@ -79,20 +93,25 @@ class ResultRecorder:
     ``add(row, missing=positions)`` marks values that do not exist (empty fields, NaN).
     """
 
-    def __init__(self, columns: Sequence[str], n_rows: int, path: Path | None) -> None:
+    def __init__(self, columns: Sequence[str], n_rows: int, path: Path | None,
+                 types: Sequence[str] | None = None) -> None:
         self.columns = ["time", *columns]
         self.data = np.full((n_rows, len(self.columns)), np.nan)
         self.n_rows = 0
-        self.pending: list[list[float]] = []
+        self.pending: list[list[Any]] = []
         self.path = path
-        self._csv = CsvRecorder(path, self.columns) if path is not None else None
+        kinds = ["real", *(_KIND.get(t, "real") for t in (types or ["Real"] * len(columns)))]
+        #: row positions of String columns: their values are kept in ``text``, not in ``data``
+        self.strings = [j for j, k in enumerate(kinds) if k == "string"]
+        self.text: dict[int, list[str | None]] = {j: [] for j in self.strings}
+        self._csv = CsvRecorder(path, self.columns, kinds=kinds) if path is not None else None
 
-    def add(self, row: list[float], missing: Sequence[int] = ()) -> None:
+    def add(self, row: list[Any], missing: Sequence[int] = ()) -> None:
         """Append one row; ``missing`` are row positions with no value."""
         if missing:
             row = list(row)
             for j in missing:
-                row[j] = math.nan
+                row[j] = None if j in self.text else math.nan
         self.pending.append(row)
 
     def flush(self) -> None:
@@ -103,10 +122,22 @@ class ResultRecorder:
         self.pending = []
         k = self.n_rows
         block = self.data[k : k + len(rows)]
-        block[:] = rows
+        if self.strings:
+            for j in self.strings:
+                self.text[j].extend(row[j] for row in rows)
+            numeric = [list(row) for row in rows]
+            for row in numeric:
+                for j in self.strings:
+                    row[j] = math.nan
+            block[:] = numeric
+        else:
+            block[:] = rows
         self.n_rows = k + len(rows)
         if self._csv is not None:
-            self._csv.write_rows(block.tolist())  # Python floats: repr round-trips
+            if self.strings:
+                self._csv.write_rows(rows)
+            else:
+                self._csv.write_rows(block.tolist())  # Python floats: repr round-trips
             self._csv.flush()
 
     def close(self) -> None:
@@ -118,7 +149,8 @@ class ResultRecorder:
     def result(self, **kwargs: object) -> CosimResult:
         """The rows recorded so far as a :class:`CosimResult`."""
         data = self.data[: self.n_rows]
-        values = {name: data[:, j] for j, name in enumerate(self.columns) if j}
+        values = {name: (np.array(self.text[j], dtype=object) if j in self.text else data[:, j])
+                  for j, name in enumerate(self.columns) if j}
         return CosimResult(
             time=data[:, 0], values=values, csv_path=self.path, **kwargs  # type: ignore[arg-type]
         )

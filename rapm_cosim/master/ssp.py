@@ -59,6 +59,7 @@ __all__ = [
     "Parameter",
     "ParameterBinding",
     "SystemDescription",
+    "Unit",
     "connectors_from_fmus",
     "materialize_fmu",
     "read_ssd",
@@ -76,7 +77,9 @@ _PREFIX = {SSD: "ssd", SSC: "ssc", SSV: "ssv", OSP: "osp"}
 
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 KINDS = ("input", "output", "inout", "parameter", "calculatedParameter")
-TYPES = ("Real", "Integer", "Boolean", "String")
+TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+#: the exponent attributes of ssc:BaseUnit, in the schema's order
+BASE_UNIT_EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 SSD_FILE_NAME = "SystemStructure.ssd"
 
 Value = float | int | bool | str
@@ -89,12 +92,25 @@ Value = float | int | bool | str
 
 @dataclass(frozen=True)
 class Connector:
-    """A component's port: ``kind`` as in SSP, ``type`` Real/Integer/Boolean/String or None."""
+    """A component's port: ``kind`` as in SSP, ``type`` Real/Integer/Boolean/String/Enumeration
+    or None; ``enumeration`` names an Enumeration connector's type (``ssc:Enumeration/@name``)."""
 
     name: str
     kind: str
     type: str | None = "Real"
     unit: str | None = None
+    enumeration: str | None = None
+
+
+@dataclass(frozen=True)
+class Unit:
+    """An ``ssc:Unit``: ``value_SI = factor * value + offset``, SI exponents in
+    :data:`BASE_UNIT_EXPONENTS` order (kg, m, s, A, K, mol, cd, rad)."""
+
+    name: str
+    exponents: tuple[int, ...]
+    factor: float = 1.0
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -158,6 +174,8 @@ class Connection:
     end_element: str
     end_connector: str
     transformation: LinearTransformation | None = None
+    #: SSP ``suppressUnitConversion``: no unit conversion; the transformation (if any) alone
+    suppress_unit_conversion: bool = False
 
     def __str__(self) -> str:
         return (
@@ -190,6 +208,8 @@ class SystemDescription:
     parameter_bindings: tuple[ParameterBinding, ...] = ()
     default_experiment: DefaultExperiment | None = None
     description_name: str | None = None
+    #: the ``ssd:Units`` of the description (written for every unit the connectors use)
+    units: tuple[Unit, ...] = ()
     origin: Path | None = field(default=None, compare=False)
     archive_dir: str | None = field(default=None, compare=False)
 
@@ -212,6 +232,11 @@ class SystemDescription:
         return dataclasses.replace(
             self, components=tuple(new if c is comp else c for c in self.components)
         )
+
+    def unit_definitions(self) -> dict[str, tuple[float, float, tuple[int, ...]]]:
+        """The ``ssd:Units`` as ``name -> (factor, offset, exponents)`` (as
+        :func:`rapm_cosim.master.units.parse_unit` gives)."""
+        return {u.name: (u.factor, u.offset, u.exponents) for u in self.units}
 
     def split_name(self, qualified: str) -> tuple[str, str] | None:
         """Split ``component.variable`` at the longest matching component name."""
@@ -417,7 +442,26 @@ def _parse_ssd(
         parameter_bindings=bindings,
         default_experiment=experiment,
         description_name=root.get("name"),
+        units=_parse_units(root.find(_qn(SSD, "Units")), file),
     )
+
+
+def _parse_units(units_el: ET.Element | None, file: str) -> tuple[Unit, ...]:
+    """The ``ssc:Unit`` definitions of an ``ssd:Units`` element."""
+    units = []
+    for el in units_el.findall(_qn(SSC, "Unit")) if units_el is not None else ():
+        name = _required(el, "name", file)
+        base = el.find(_qn(SSC, "BaseUnit"))
+        if base is None:
+            raise SspError(file, _describe(el), "has no ssc:BaseUnit")
+        try:
+            exps = tuple(int(base.get(k, "0")) for k in BASE_UNIT_EXPONENTS)
+        except ValueError:
+            raise SspError(file, _describe(el), "an ssc:BaseUnit exponent is not an integer") from None
+        factor = _float(base, "factor", file, 1.0)
+        offset = _float(base, "offset", file, 0.0)
+        units.append(Unit(name, exps, 1.0 if factor is None else factor, 0.0 if offset is None else offset))
+    return tuple(units)
 
 
 def _parse_component(
@@ -447,15 +491,17 @@ def _parse_connector(el: ET.Element, file: str) -> Connector:
         raise SspError(file, _describe(el), f"kind {kind!r} is not one of {', '.join(KINDS)}")
     ctype = None
     unit = None
+    enumeration = None
     for child in el:
         if child.tag.startswith("{" + SSC + "}"):
             local = child.tag.split("}", 1)[1]
             if local in TYPES:
                 ctype = local
                 unit = child.get("unit")
-            elif local in ("Enumeration", "Binary"):
+                enumeration = child.get("name") if local == "Enumeration" else None
+            elif local == "Binary":
                 raise SspError(file, _describe(el), f"type ssc:{local} is not supported")
-    return Connector(name=name, kind=kind, type=ctype, unit=unit)
+    return Connector(name=name, kind=kind, type=ctype, unit=unit, enumeration=enumeration)
 
 
 def _parse_connection(el: ET.Element, file: str) -> Connection:
@@ -484,6 +530,7 @@ def _parse_connection(el: ET.Element, file: str) -> Connection:
         end_element=_required(el, "endElement", file),
         end_connector=_required(el, "endConnector", file),
         transformation=transformation,
+        suppress_unit_conversion=el.get("suppressUnitConversion", "false").strip() in ("true", "1"),
     )
 
 
@@ -559,7 +606,7 @@ def _parse_parameter_set(set_el: ET.Element, file: str) -> tuple[Parameter, ...]
                 if raw not in ("true", "false", "1", "0"):
                     raise ValueError(raw)
                 value = raw in ("true", "1")
-            elif local == "String":
+            elif local in ("String", "Enumeration"):  # an Enumeration value is an item name
                 value = raw
             else:
                 raise SspError(file, _describe(el), f"type ssv:{local} is not supported")
@@ -657,6 +704,10 @@ def _parameter_set(parent: ET.Element, name: str, parameters: Iterable[Parameter
 
 
 def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Element:
+    """The ``ssd:SystemStructureDescription`` element, in the order the SSP 1.0 schema
+    requires: ``ssd:System`` (its ``ssd:ParameterBindings``, then ``ssd:Elements``, then
+    ``ssd:Connections``), ``ssd:Units`` (every unit a connector uses, SSP 1.0 §4.4.2, §5.1),
+    ``ssd:DefaultExperiment``."""
     root = ET.Element(
         "ssd:SystemStructureDescription",
         {
@@ -669,6 +720,8 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
         },
     )
     sys_el = _sub(root, "ssd:System", name=system.name)
+    if not flatten_parameters and system.parameter_bindings:
+        _write_bindings(sys_el, system.parameter_bindings)  # TElement: before Elements
     elements = _sub(sys_el, "ssd:Elements")
     merged = system.parameter_values() if flatten_parameters else {}
     for comp in system.components:
@@ -677,7 +730,10 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
             conns = _sub(c_el, "ssd:Connectors")
             for con in comp.connectors:
                 con_el = _sub(conns, "ssd:Connector", name=con.name, kind=con.kind)
-                if con.type is not None:
+                if con.type == "Enumeration":
+                    if con.enumeration:  # ssc:Enumeration needs the enumeration's name
+                        _sub(con_el, "ssc:Enumeration", name=con.enumeration)
+                elif con.type is not None:
                     _sub(con_el, f"ssc:{con.type}", unit=con.unit if con.type == "Real" else None)
         if flatten_parameters:
             params = [
@@ -700,6 +756,7 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
                 startConnector=c.start_connector,
                 endElement=c.end_element,
                 endConnector=c.end_connector,
+                suppressUnitConversion="true" if c.suppress_unit_conversion else None,
             )
             if c.transformation is not None:
                 _sub(
@@ -708,8 +765,16 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
                     factor=repr(float(c.transformation.factor)),
                     offset=repr(float(c.transformation.offset)),
                 )
-    if not flatten_parameters and system.parameter_bindings:
-        _write_bindings(sys_el, system.parameter_bindings)
+    units = _units_used(system)
+    if units:
+        units_el = _sub(root, "ssd:Units")
+        for u in units:
+            u_el = _sub(units_el, "ssc:Unit", name=u.name)
+            attrs = {k: str(e) for k, e in zip(BASE_UNIT_EXPONENTS, u.exponents, strict=True) if e}
+            attrs["factor"] = repr(float(u.factor))
+            if u.offset:
+                attrs["offset"] = repr(float(u.offset))
+            _sub(u_el, "ssc:BaseUnit", **attrs)
     de = system.default_experiment
     if de is not None:
         de_el = _sub(
@@ -729,6 +794,35 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
             )
     ET.indent(root, space="  ")
     return root
+
+
+def _units_used(system: SystemDescription) -> list[Unit]:
+    """A definition of every unit the connectors use: the system's own ``units`` where it
+    has one, else from the unit algebra of :func:`rapm_cosim.master.units.parse_unit`.
+    Raises :class:`SspError` for a unit that is neither (the file would be incomplete)."""
+    from rapm_cosim.master.units import parse_unit
+
+    own = {u.name: u for u in system.units}
+    names = list(own)
+    for comp in system.components:
+        for con in comp.connectors:
+            if con.type == "Real" and con.unit and con.unit not in names:
+                names.append(con.unit)
+    out = []
+    for name in names:
+        if name in own:
+            out.append(own[name])
+            continue
+        parsed = parse_unit(name)
+        if parsed is None:
+            raise SspError(
+                system.name, f'unit="{name}"',
+                "is not a unit the writer can define (SSP 1.0 requires an ssd:Units entry for "
+                "every unit used): give its definition in SystemDescription.units",
+            )
+        factor, offset, dims = parsed
+        out.append(Unit(name, tuple(dims), factor, offset))
+    return out
 
 
 def _write_bindings(owner: ET.Element, bindings: Iterable[ParameterBinding]) -> None:
@@ -781,8 +875,11 @@ def connectors_from_fmus(
                 v = by_name.get(n)
                 if v is None or v.type not in TYPES:
                     continue  # the master's validation reports it
-                kind = v.causality if v.causality in KINDS else "output"
-                added.append(Connector(name=n, kind=kind, type=v.type, unit=v.unit))
+                if v.causality not in KINDS:
+                    continue  # local/independent: no SSP kind matches (the master reports it)
+                enum = getattr(v.declaredType, "name", None) if v.type == "Enumeration" else None
+                added.append(Connector(name=n, kind=v.causality, type=v.type,
+                                       unit=v.unit if v.type == "Real" else None, enumeration=enum))
             comp = dataclasses.replace(comp, connectors=comp.connectors + tuple(added))
         new_components.append(comp)
     return dataclasses.replace(system, components=tuple(new_components))
