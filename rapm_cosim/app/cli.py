@@ -106,6 +106,8 @@ def _print_run(report: RunReport) -> int:
         _say(f"error: {report.error}\npartial results kept in {report.csv_path}")
         return 1
     m = report.metrics
+    if report.status == "terminated":
+        _say(f"note: the run ended early at t = {m.get('end_time')!r} s: {m.get('termination_reason')}")
     if "rms_e" in m:
         print(f"{report.system}: RMS tracking error {m['rms_e']:.4g} m, RMS contour error "
               f"{m['rms_contour']:.4g} m -> {report.out_dir}")

@@ -44,6 +44,12 @@ class RunReport:
         return bool(self.metrics.get("completed"))
 
     @property
+    def status(self) -> str:
+        """``completed`` (reached the stop time), ``terminated`` (an FMU ended the run
+        early through fmi2Terminated: a completed run) or ``failed``."""
+        return str(self.metrics.get("status", "completed" if self.completed else "failed"))
+
+    @property
     def error(self) -> str | None:
         return self.metrics.get("error")
 
@@ -92,13 +98,16 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
             result = run(sys_desc, options, csv_path=csv, progress=progress)
         except CosimError as exc:
             partial = getattr(exc, "result", None)
-            metrics = {**info, "completed": False, "error": str(exc)}
+            metrics = {**info, "completed": False, "status": "failed", "error": str(exc)}
             if partial is not None and len(partial.time) > 0:
                 metrics.update(_metrics_or_empty({"time": partial.time, **partial.values}))
             write_metrics(out / "metrics.json", metrics)
             return RunReport(system, out, metrics, _unique_messages(caught))
-    metrics = {**info, "completed": True, "stop_time": float(result.time[-1]), "step": result.step_size,
+    metrics = {**info, "completed": True, "status": "terminated" if result.terminated else "completed",
+               "stop_time": float(result.time[-1]), "step": result.step_size,
                "step_order": list(result.step_order), **_metrics_or_empty({"time": result.time, **result.values})}
+    if result.terminated:
+        metrics.update(end_time=result.end_time, termination_reason=result.reason)
     write_metrics(out / "metrics.json", metrics)
     return RunReport(system, out, metrics, _unique_messages(caught))
 

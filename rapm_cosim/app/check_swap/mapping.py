@@ -77,6 +77,8 @@ def write_mapping(report: SwapReport, path: str | Path, *, system: str | None = 
             e_unit = b.ports[e].unit or e_unit
         uc = unit_transformation(s_unit, e_unit, b.units if c.start_element == comp else None,
                                  b.units if c.end_element == comp else None)
-        connections.append(Connection(c.start_element, s, c.end_element, e, uc.transformation))
+        # the transformation does the unit conversion: a conforming tool must not convert again
+        connections.append(Connection(c.start_element, s, c.end_element, e, uc.transformation,
+                                      suppress_unit_conversion=uc.transformation is not None))
     new = dataclasses.replace(base, components=tuple(components), connections=tuple(connections))
     return write_ssd(new, path)
