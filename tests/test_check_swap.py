@@ -275,6 +275,10 @@ def test_written_mapping_carries_the_transformations_to_the_master(plant, varian
     assert conns["plant.vx -> controller.vx"].factor == 0.001
     assert conns["controller.tau_a1 -> plant.Tau_A1"].factor == 1000.0
     assert conns["plant.y -> controller.y"] is None
+    # the factor does the unit conversion: SSP tools must not convert mm -> m again
+    suppressed = {str(c): c.suppress_unit_conversion for c in system.connections}
+    assert suppressed["plant.x_mm -> controller.x"] and suppressed["controller.tau_a1 -> plant.Tau_A1"]
+    assert not suppressed["plant.y -> controller.y"]
     values = {(c, v): p.value for (c, v), p in system.parameter_values().items()}
     from rapm_cosim.app.systems import scenario_parameters
 
