@@ -227,7 +227,7 @@ def cmd_state(fmu_dir: str, controller: str, params: dict, save_at: int, n_steps
     loop.set_states(states)
     restored = loop.run(save_at, n_steps)
     # the saved states again, through serialize/deserialize, into the same instances
-    loop.run(save_at, save_at + 17)  # move away first
+    loop.run(n_steps, n_steps + 17)  # move away first (on from where the FMUs are: they refuse going back)
     deser = [f.slave.deSerializeFMUstate(b) for f, b in zip(loop.fmus, blobs)]
     loop.set_states(deser)
     same_instance = loop.run(save_at, n_steps)
@@ -382,7 +382,7 @@ def cmd_reset(fmu_dir: str, controller: str, params: dict, n_steps: int) -> dict
         f.slave.exitInitializationMode()
     second = loop.run(0, n_steps)
     # a reset in the middle of stepping, without setting the parameters again: defaults
-    loop.run(0, 5)
+    loop.run(n_steps, n_steps + 5)  # on from where the FMUs are (they refuse going back)
     for f in loop.fmus:
         f.slave.reset()
     for f in loop.fmus:

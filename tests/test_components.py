@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
 
 from rapm_cosim.common.errors import ParameterError, WorkspaceError
 from rapm_cosim.control.registry import make_controller
-from rapm_cosim.fmu.components import CtcComponent, PlantComponent, RafsmscComponent, TrajectoryComponent
+from rapm_cosim.fmu.components import (
+    CtcComponent,
+    PlantComponent,
+    RafsmscComponent,
+    TrajectoryComponent,
+    samples_per_step,
+    step_problem,
+)
 from rapm_cosim.fmu.interface import INTERFACES
 from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import RoseCurve
@@ -101,14 +109,38 @@ def test_plant_failures_are_domain_errors():
             plant.step(k * 1e-3, 1e-3)
 
 
-def test_controller_rejects_a_communication_step_other_than_h():
-    ctrl = CtcComponent()
-    ctrl.enter_initialization_mode()
-    ctrl.exit_initialization_mode()
-    for n, v in zip(CONTROLLER_INPUTS, (0.3, 0.25, 0.2, 0.0, 0.3, 0.25, 0.2, 0.0, 0.0, 0.5)):
-        ctrl.set(n, v)
-    with pytest.raises(ParameterError, match="sample period"):
-        ctrl.step(0.0, 2e-3)
+@pytest.mark.parametrize("ctrl_cls", [CtcComponent, RafsmscComponent])
+def test_controller_runs_n_samples_for_a_step_of_n_periods_and_refuses_other_steps(ctrl_cls):
+    inputs = (0.3, 0.25, 0.2, 0.0, 0.3, 0.25, 0.2, 0.0, 0.0, 0.5)
+
+    def fresh():
+        ctrl = ctrl_cls()
+        ctrl.enter_initialization_mode()
+        ctrl.exit_initialization_mode()
+        for n, v in zip(CONTROLLER_INPUTS, inputs):
+            ctrl.set(n, v)
+        return ctrl
+
+    one, many = fresh(), fresh()
+    for k in range(4):  # four steps of h on the held inputs ...
+        one.step(k * 1e-3, 1e-3)
+    many.step(0.0, 4e-3)  # ... are one step of 4 h
+    assert many.get_state() == one.get_state()
+    for bad in (1.5e-3, 0.5e-3, 2.0000001e-3):
+        with pytest.raises(ParameterError, match="an integer multiple of the controller's sample period"):
+            fresh().step(0.0, bad)
+
+
+def test_step_checks():
+    assert step_problem(0.0, 1e-3, 0.0) is None
+    assert step_problem(0.001 * 3, 1e-3, 0.001 + 0.001 + 0.001) is None  # rounding is tolerated
+    for h in (0.0, -1e-3, math.nan, math.inf):
+        assert "must be finite and > 0" in step_problem(0.0, h, 0.0)
+    assert "is not finite" in step_problem(math.nan, 1e-3, 0.0)
+    assert "is not the FMU's time 0.0 s" in step_problem(0.5, 1e-3, 0.0)
+    assert step_problem(0.5, 1e-3, None) is None  # before the FMU knows its time
+    assert samples_per_step(8e-3, 1e-3) == 8 and samples_per_step(1e-3, 1e-3) == 1
+    assert samples_per_step(1.5e-3, 1e-3) is None and samples_per_step(0.4e-3, 1e-3) is None
 
 
 def test_interfaces_have_units_and_unique_names():

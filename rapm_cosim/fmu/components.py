@@ -32,6 +32,38 @@ from rapm_cosim.model.trajectory import RoseCurve
 
 _MODEL_NAMES = tuple(ManipulatorParams().to_flat())
 
+#: a ``currentCommunicationPoint`` may differ from the FMU's own time (the end of its last
+#: step, or the start time) by this much relative to max(1 s, |own time|): 1e-9, i.e. 1 ns
+#: at t <= 1 s, far above the rounding of t0 + k h against repeated additions of h (about
+#: k * 1e-16 relative) and far below any real step.
+TIME_TOLERANCE = 1e-9
+#: a communication step of a sampled controller is n sample periods when it is within this
+#: relative tolerance of n h
+SAMPLE_TOLERANCE = 1e-9
+
+
+def step_problem(t: float, h: float, own_time: float | None) -> str | None:
+    """Why ``fmi2DoStep(t, h)`` is refused, or None: ``h`` must be finite and > 0, ``t``
+    finite and (when the FMU knows its time) within :data:`TIME_TOLERANCE` of ``own_time``."""
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        return f"the communication step size {h!r} s must be finite and > 0"
+    if not (isinstance(t, (int, float)) and math.isfinite(t)):
+        return f"the communication point {t!r} s is not finite"
+    if own_time is not None and abs(t - own_time) > TIME_TOLERANCE * max(1.0, abs(own_time)):
+        return (f"the communication point t = {t!r} s is not the FMU's time {own_time!r} s (the end of "
+                f"its last step; tolerance {TIME_TOLERANCE!r} relative to max(1 s, |t|)): this FMU "
+                "cannot go back or skip time")
+    return None
+
+
+def samples_per_step(h: float, period: float) -> int | None:
+    """The number n of sample periods in a communication step ``h = n * period``, or None
+    when ``h`` is not an integer multiple of ``period`` (within :data:`SAMPLE_TOLERANCE`)."""
+    n = round(h / period)
+    if n < 1 or abs(n * period - h) > SAMPLE_TOLERANCE * h:
+        return None
+    return int(n)
+
 
 class Component:
     """Common part: the variable store and the rebuild-on-parameter-change logic."""
@@ -168,7 +200,9 @@ class ControllerComponent(Component):
 
     ``step(t, h)`` reads the inputs (valued at t), computes the torques to hold over
     [t, t + h] and updates the controller's state; the outputs read after the
-    step are those torques. The communication step must equal the sample period h.
+    step are those torques. The communication step must be an integer multiple n of the
+    sample period h (n = 1 in the shipped systems): the controller then runs n samples at
+    t, t + h, ... on the inputs held over the step, and the outputs are the last sample's.
     """
 
     law: str
@@ -187,19 +221,23 @@ class ControllerComponent(Component):
     def step(self, t: float, h: float) -> None:
         self._ensure_built()
         period = self.controller.h
-        if not math.isclose(h, period, rel_tol=1e-9, abs_tol=0.0):
-            raise ParameterError("communication step", h, f"the controller's sample period h = {period!r} s "
-                                 "(set parameter h)")
+        n = samples_per_step(h, period)
+        if n is None:
+            raise ParameterError("communication step", h, f"an integer multiple of the controller's sample period "
+                                 f"h = {period!r} s (set parameter h, or step by n * h)")
         v = self.values
         try:
-            inputs = [float(v[n]) for n in CONTROLLER_INPUTS]
+            inputs = [float(v[name]) for name in CONTROLLER_INPUTS]
         except (TypeError, ValueError) as exc:
             raise InputError(str(exc)) from None
-        out = self.controller.step(t, *inputs)
-        for n, tau in zip(TORQUES, out.tau):
-            v[n] = tau
-        for n in self.controller.diagnostic_names:
-            v[n] = out.diagnostics[n]
+        # n samples on the inputs held over the step, as a sampled controller between two
+        # communication points; the outputs are the last sample's (held over its period)
+        for i in range(n):
+            out = self.controller.step(t + i * period, *inputs)
+        for name, tau in zip(TORQUES, out.tau):
+            v[name] = tau
+        for name in self.controller.diagnostic_names:
+            v[name] = out.diagnostics[name]
 
     def _get_internal(self) -> Any:
         return self.controller.get_state()
@@ -224,4 +262,5 @@ COMPONENTS: dict[str, type[Component]] = {
 }
 
 __all__ = ["COMPONENTS", "Component", "CtcComponent", "PlantComponent", "RafsmscComponent",
-           "TrajectoryComponent", "PLANT_OUTPUTS"]
+           "TrajectoryComponent", "PLANT_OUTPUTS", "SAMPLE_TOLERANCE", "TIME_TOLERANCE", "samples_per_step",
+           "step_problem"]

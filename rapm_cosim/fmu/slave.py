@@ -52,6 +52,15 @@ and ``fmi2.cpp`` at commit 6e6f489, the sources of 0.7.0), and what this adapter
   the running package's is logged as a warning. The FMU's version is written as the
   modelDescription's ``version`` attribute.
 
+Checks of a step (:func:`rapm_cosim.fmu.components.step_problem`): ``fmi2DoStep`` with a
+step size that is not finite and > 0, a communication point that is not finite, or one that
+differs from the FMU's own time (the start time, then the end of its last step; restored
+with an FMU state) by more than ``TIME_TOLERANCE`` (1e-9 relative to max(1 s, |t|)) is
+refused: the reason is logged with status error and the call returns fmi2Discard (fmi2Error
+is unreachable from Python; discard leaves the instance usable, unlike fatal, and nothing
+changed). pythonfmu also reports fmi2Terminated = true after a discard; the project's master
+treats a discard with an error message logged as a failure, not a terminate request.
+
 Failure path of a step: a domain error (or any exception) in ``do_step`` is logged with
 status error and the step returns False, which pythonfmu reports as fmi2Discard;
 the host process is never brought down by it.
@@ -77,7 +86,7 @@ from pythonfmu.enums import Fmi2Status
 
 from rapm_cosim import __version__
 from rapm_cosim.common.errors import RapmError
-from rapm_cosim.fmu.components import Component
+from rapm_cosim.fmu.components import Component, step_problem
 
 _incref = ctypes.pythonapi.Py_IncRef
 _incref.argtypes = [ctypes.py_object]
@@ -215,6 +224,7 @@ class ComponentSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.mode = INSTANTIATED
         self._built = False  # the component has been built (fmi2EnterInitializationMode succeeded)
+        self._time: float | None = None  # the FMU's time once stepping: the end of its last step
         comp = self.component = self.component_class()
         iface = comp.interface
         self.modelName = iface.model_name
@@ -298,6 +308,7 @@ class ComponentSlave(Fmi2Slave):
         self._require("fmi2ExitInitializationMode", INITIALIZATION)
         self._run("fmi2ExitInitializationMode", self.component.exit_initialization_mode)
         self.mode = STEPPING
+        self._time = self.component.start_time
 
     def _run(self, call: str, fn: Callable[..., Any], *args: Any) -> None:
         try:
@@ -317,6 +328,13 @@ class ComponentSlave(Fmi2Slave):
             self.log(f"{self.modelName}: fmi2DoStep at t = {current_time!r} s called in {self.mode} mode (allowed "
                      "after fmi2ExitInitializationMode, before fmi2Terminate); refused", Fmi2Status.error)
             return False
+        problem = step_problem(current_time, step_size, self._time)
+        if problem is not None:
+            # fmi2Error is unreachable from Python: discard (the instance stays usable, nothing
+            # changed) with the reason logged at status error
+            self.log(f"{self.modelName}: fmi2DoStep(currentCommunicationPoint={current_time!r}, "
+                     f"communicationStepSize={step_size!r}): {problem}; refused", Fmi2Status.error)
+            return False
         try:
             self.component.step(current_time, step_size)
         except RapmError as exc:
@@ -326,6 +344,7 @@ class ComponentSlave(Fmi2Slave):
             self.log(f"{self.modelName} at t = {current_time!r} s: internal error\n{traceback.format_exc()}",
                      Fmi2Status.error)
             return False
+        self._time = current_time + step_size
         return True
 
     # ---------------------------------------------------------------- variables
@@ -416,7 +435,7 @@ class ComponentSlave(Fmi2Slave):
         else:
             payload = comp.get_state()
         doc = {"format": STATE_FORMAT, "model": self.modelName, "version": __version__, "mode": self.mode,
-               "built": self._built, "component": payload}
+               "built": self._built, "time": self._time, "component": payload}
         return json.dumps(doc, default=_json_default, allow_nan=True, separators=(",", ":")).encode("utf-8")
 
     @_fmi_entry
@@ -438,6 +457,8 @@ class ComponentSlave(Fmi2Slave):
             comp.start_time = payload["start_time"]
             comp._dirty = True
         self._built = bool(doc["built"])
+        time = doc.get("time")
+        self._time = float(time) if isinstance(time, (int, float)) else None
         comp._init_mode = doc["mode"] == INITIALIZATION
         self.mode = doc["mode"]
 
