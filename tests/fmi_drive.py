@@ -440,7 +440,8 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
             statuses = []
             if good_inputs:
                 _call(f.set, good_inputs)
-            statuses.append(_call(f.slave.doStep, 0.0, STEP))
+            # at the FMU's time (FMUs refuse a communication point that goes back)
+            statuses.append(_call(f.slave.doStep, getattr(f, "t_next", 0.0), STEP))
             value = None
             try:
                 value = f.slave.getReal([f.vr[output]])[0]
@@ -494,6 +495,7 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
             out["setReal fixed parameter"] = _call(f.slave.setReal, [f.vr[param]], [before * 2 + 1.0])
             out["parameter unchanged"] = f.slave.getReal([f.vr[param]])[0] == before
             out["doStep"] = _call(f.slave.doStep, 0.0, STEP)
+            f.t_next = STEP  # type: ignore[attr-defined]
             return out
 
         case("setReal fixed parameter after initialization", param_after_init)

@@ -51,7 +51,7 @@ def _make_enumeration(fmu: Path, names: tuple[str, ...]) -> None:
         members = {n: zf.read(n) for n in zf.namelist()}
     md = members["modelDescription.xml"].decode("utf-8")
     for name in names:
-        pattern = re.compile(r'(<ScalarVariable name="%s"[^>]*>\s*)<Integer' % re.escape(name))
+        pattern = re.compile(rf'(<ScalarVariable name="{re.escape(name)}"[^>]*>\s*)<Integer')
         md, count = pattern.subn(r'\1<Enumeration declaredType="Mode"', md)
         assert count == 1, name
     anchor = md.index("<ModelVariables")
