@@ -227,7 +227,7 @@ def cmd_state(fmu_dir: str, controller: str, params: dict, save_at: int, n_steps
     loop.set_states(states)
     restored = loop.run(save_at, n_steps)
     # the saved states again, through serialize/deserialize, into the same instances
-    loop.run(save_at, save_at + 17)  # move away first
+    loop.run(n_steps, n_steps + 17)  # move away first (on from where the FMUs are: they refuse going back)
     deser = [f.slave.deSerializeFMUstate(b) for f, b in zip(loop.fmus, blobs)]
     loop.set_states(deser)
     same_instance = loop.run(save_at, n_steps)
@@ -382,7 +382,7 @@ def cmd_reset(fmu_dir: str, controller: str, params: dict, n_steps: int) -> dict
         f.slave.exitInitializationMode()
     second = loop.run(0, n_steps)
     # a reset in the middle of stepping, without setting the parameters again: defaults
-    loop.run(0, 5)
+    loop.run(n_steps, n_steps + 5)  # on from where the FMUs are (they refuse going back)
     for f in loop.fmus:
         f.slave.reset()
     for f in loop.fmus:
@@ -440,7 +440,8 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
             statuses = []
             if good_inputs:
                 _call(f.set, good_inputs)
-            statuses.append(_call(f.slave.doStep, 0.0, STEP))
+            # at the FMU's time (FMUs refuse a communication point that goes back)
+            statuses.append(_call(f.slave.doStep, getattr(f, "t_next", 0.0), STEP))
             value = None
             try:
                 value = f.slave.getReal([f.vr[output]])[0]
@@ -494,6 +495,7 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
             out["setReal fixed parameter"] = _call(f.slave.setReal, [f.vr[param]], [before * 2 + 1.0])
             out["parameter unchanged"] = f.slave.getReal([f.vr[param]])[0] == before
             out["doStep"] = _call(f.slave.doStep, 0.0, STEP)
+            f.t_next = STEP  # type: ignore[attr-defined]
             return out
 
         case("setReal fixed parameter after initialization", param_after_init)
@@ -542,6 +544,7 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
             out["deSerialize garbage"] = "ok"
             out["setFMUstate garbage"] = _call(f.slave.setFMUstate, garbage)
             out["doStep after refused state"] = _call(f.slave.doStep, 0.0, STEP)
+            f.t_next = STEP  # type: ignore[attr-defined]  # the FMU's time after that step
             f.slave.freeFMUstate(s0)
             f.slave.freeFMUstate(garbage)
             return out
@@ -563,6 +566,7 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
                 f.set(good_inputs)
             out["exit again"] = _call(f.slave.exitInitializationMode)
             out["doStep again"] = _call(f.slave.doStep, 0.0, STEP)
+            f.t_next = STEP  # type: ignore[attr-defined]  # the FMU's time after that step
             f.slave.freeFMUstate(s1)
             return out
 
