@@ -68,7 +68,7 @@ from rapm_cosim.master.plan import Algorithm, ComponentPlan, Link, Plan, RunOpti
 from rapm_cosim.master.results import CosimResult, CsvRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system
 
-__all__ = ["check_system", "run"]
+__all__ = ["InstanceCache", "check_system", "run"]
 
 log = logging.getLogger("rapm_cosim.master")
 fmu_log = logging.getLogger("rapm_cosim.master.fmu")
@@ -380,6 +380,65 @@ def _forget_python_fmus(root: Path) -> None:
             del sys.modules[name]
 
 
+class InstanceCache:
+    """FMU instances kept between runs of one process (opt-in, ``run(..., keep=cache)``).
+
+    An instance is keyed by its component name, FMU file and GUID. After a run that
+    completed, :func:`run` terminates it and puts it back; the next run with the same key
+    takes it with ``fmi2Reset`` (back to the instantiated state, start values restored)
+    instead of extracting, loading and instantiating the FMU again. A run that failed frees
+    its instances as usual. :meth:`close` frees every kept instance.
+    """
+
+    def __init__(self) -> None:
+        self.work_dir = Path(tempfile.mkdtemp(prefix="rapm_cosim_keep_"))
+        self._kept: dict[tuple[str, str, str], _Instance] = {}
+        self.loads = 0
+        self.resets = 0
+
+    def take(self, plan: ComponentPlan) -> _Instance:
+        key = (plan.name, str(plan.fmu), str(plan.model_description.guid))
+        inst = self._kept.pop(key, None)
+        if inst is None:
+            self.loads += 1
+            return _Instance(plan, self.work_dir)
+        try:
+            inst.fmu.reset()
+        except Exception:
+            inst.state = "error"
+            inst.close()
+            self.loads += 1
+            return _Instance(plan, self.work_dir)
+        self.resets += 1
+        inst.plan = plan
+        inst.messages.clear()
+        inst.state = "instantiated"
+        _LOG_SINKS[inst.env] = inst
+        inst.__dict__.pop("do_step", None)
+        inst._prepare_buffers()
+        return inst
+
+    def put(self, inst: _Instance) -> None:
+        try:
+            inst.fmu.terminate()
+        except Exception:
+            inst.close()
+            return
+        key = (inst.plan.name, str(inst.plan.fmu), str(inst.plan.model_description.guid))
+        old = self._kept.pop(key, None)
+        if old is not None:
+            old.close()
+        self._kept[key] = inst
+
+    def close(self) -> None:
+        for inst in self._kept.values():
+            inst.state = "instantiated"  # terminated: free without a second fmi2Terminate
+            inst.close()
+        self._kept.clear()
+        _forget_python_fmus(self.work_dir)
+        shutil.rmtree(self.work_dir, ignore_errors=True)
+
+
 # ------------------------------------------------------------------------------------
 # public API
 # ------------------------------------------------------------------------------------
@@ -406,6 +465,7 @@ def run(
     *,
     csv_path: str | Path | None = None,
     progress: ProgressCallback | None = None,
+    keep: InstanceCache | None = None,
 ) -> CosimResult:
     """Run a co-simulation of ``system`` (a description or a ``.ssd``/``.ssp`` path).
 
@@ -415,6 +475,8 @@ def run(
             parameter overrides, FMU overrides, extra recorded variables...
         csv_path: where to stream the results (None: keep them in memory only).
         progress: called as ``progress(t, stop_time)`` every ``options.report_every`` steps.
+        keep: optional :class:`InstanceCache`: instances are taken from it (``fmi2Reset``) and
+            put back after a run that completed, instead of being loaded and freed every run.
 
     Returns:
         The :class:`CosimResult` (time series as numpy arrays, the CSV path).
@@ -431,7 +493,7 @@ def run(
         work = Path(tmp)
         plan = make_plan(system, options, work)
         try:
-            return _execute(plan, options, work, path, progress)
+            return _execute(plan, options, work, path, progress, keep)
         finally:
             _forget_python_fmus(work)
             shutil.rmtree(work, ignore_errors=True)
@@ -443,15 +505,17 @@ def _execute(
     work: Path,
     csv_path: Path | None,
     progress: ProgressCallback | None,
+    keep: InstanceCache | None = None,
 ) -> CosimResult:
     by_name: dict[str, _Instance] = {}
+    completed = False
     recorder = CsvRecorder(plan.columns, plan.n_steps + 1, csv_path)
     t0, h, t_stop = plan.start_time, plan.step_size, plan.stop_time
     current = t0
     try:
         try:
             for cp in plan.components:
-                by_name[cp.name] = _Instance(cp, work)
+                by_name[cp.name] = keep.take(cp) if keep is not None else _Instance(cp, work)
         except Exception as exc:
             raise CosimError(cp.name, t0, "loading the FMU", "exception", str(exc)) from exc
         instances = [by_name[n] for n in (c.name for c in plan.components)]
@@ -475,6 +539,7 @@ def _execute(
             raise err from f
         recorder.close()
         log.debug("run of %r finished at t = %r", plan.system.name, current)
+        completed = True
         return recorder.result(
             algorithm=plan.algorithm.value,
             step_order=tuple(plan.order),
@@ -484,7 +549,10 @@ def _execute(
     finally:
         recorder.close()
         for inst in reversed(list(by_name.values())):
-            inst.close()
+            if keep is not None and completed:
+                keep.put(inst)
+            else:
+                inst.close()
 
 
 def _initialize(
@@ -493,7 +561,8 @@ def _initialize(
 ) -> None:
     """FMI 2.0 initialization: parameters, setupExperiment, initial exchange."""
     for inst in instances:
-        _call(inst, "fmi2Instantiate", inst.instantiate)
+        if inst.state != "instantiated":  # a kept instance was reset (InstanceCache)
+            _call(inst, "fmi2Instantiate", inst.instantiate)
     for inst in instances:
         _call(inst, "fmi2SetReal/Integer/Boolean/String (parameters)", inst.set_parameters)
     for inst in instances:
