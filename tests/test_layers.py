@@ -36,7 +36,8 @@ ALLOWED = {
     "sim": {"common", "model", "control", "fmu", "sim"},
     "build": {"common", "model", "control", "fmu", "build"},
     "master": {"common", "master"},
-    "app": {"common", "model", "control", "fmu", "sim", "build", "master", "app"},
+    "study": {"common", "model", "control", "fmu", "sim", "build", "master", "study"},
+    "app": {"common", "model", "control", "fmu", "sim", "build", "master", "study", "app"},
 }
 FMU_SIDE = ("common", "model", "control", "fmu")
 BANNED_ON_FMU_SIDE = ("fmpy", "matplotlib", "argparse")

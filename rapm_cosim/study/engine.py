@@ -1,0 +1,334 @@
+"""The batch engine: one run per variation, serially, in a process pool or on Dask.
+
+:func:`run_batch` expands a :class:`~rapm_cosim.study.spec.Study`, skips the runs already
+recorded in ``out_dir/runs.jsonl`` (resume: a run is keyed by a hash of its variation, the
+stop time and the base's fingerprint, i.e. the FMUs' bytes or the in-process sources),
+runs the others and appends each record as it arrives, then writes ``out_dir/table.csv``
+(one row per run, in study order: its parameters, outcome and metrics).
+
+Executors, all running :func:`rapm_cosim.study.execute.execute` on the same inputs, so
+their results are bit-identical:
+
+- ``serial``: in this process.
+- ``pool``: a :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` context;
+  each worker receives the FMU bundle once (initializer), writes it to its own folder and
+  keeps its FMU instances between runs. A worker that dies breaks the pool: the runs
+  that had not returned are resubmitted to a new pool (at most ``max_retries`` times each,
+  then recorded as failed).
+- ``dask``: ``distributed``: a scheduler address (``tcp://host:port``) or a
+  :class:`~distributed.LocalCluster` of ``workers`` processes; the bundle is scattered to
+  every worker (bytes, no shared disk). Dask reschedules the tasks of a worker that dies.
+
+Runs that fail are records with ``status = "failed"`` (component, time, message); the
+batch goes on. A run's ``results.csv`` travels back as bytes and is kept only with
+``keep_results`` (``out_dir/runs/<index>_<key>/results.csv``).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.study.execute import SUMMARY, Base, Bundle, FmuBase, execute, set_instance_reuse
+from rapm_cosim.study.spec import Study, Variation
+
+EXECUTORS = ("serial", "pool", "dask")
+
+#: progress(done, failed, total): after every finished (or resumed) run
+Progress = Callable[[int, int, int], None]
+
+
+class StudyError(RapmError, RuntimeError):
+    """A batch that cannot run (e.g. an unreachable Dask scheduler)."""
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What a batch produced.
+
+    Attributes:
+        records: one per run, in study order (see :data:`TABLE_FIXED` for the fields).
+        table: the CSV written.
+        resumed: how many runs were taken from a previous (interrupted) batch.
+        executed: how many ran now.
+    """
+
+    records: list[dict[str, Any]]
+    table: Path
+    resumed: int
+    executed: int
+
+    @property
+    def failed(self) -> int:
+        return sum(1 for r in self.records if r.get("status") != "ok")
+
+
+TABLE_FIXED = ("index", "key", "controller", "law", "scenario", "sample", "status")
+TABLE_TAIL = ("bounded", "saturated", "error_component", "error_time", "error", "wall_s")
+
+
+def run_key(base: Base, study: Study, v: Variation) -> str:
+    """The resume key of a run: its variation, the stop time and the base's fingerprint."""
+    blob = json.dumps({"base": base.fingerprint(), "stop_time": study.stop_time, "v": v.describe()},
+                      sort_keys=True, default=repr)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------- worker entry points
+_BUNDLE: Bundle | None = None
+
+
+def _init_worker(bundle: Bundle | None, reuse: bool) -> None:
+    global _BUNDLE
+    _BUNDLE = bundle
+    set_instance_reuse(reuse)
+
+
+def _task(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time: float | None,
+          keep_csv: bool) -> dict[str, Any]:
+    """Run one variation; with keep_csv the record carries ``_csv`` (the results.csv bytes)."""
+    if not keep_csv:
+        return execute(base, bundle, v, key, stop_time)
+    with tempfile.TemporaryDirectory(prefix="rapm_study_csv_") as tmp:
+        rec = execute(base, bundle, v, key, stop_time, results_dir=tmp)
+        files = list(Path(tmp).rglob("results.csv"))
+        if files:
+            rec["_csv"] = files[0].read_bytes()
+        return rec
+
+
+def _pool_task(base: Base, v: Variation, key: str, stop_time: float | None, keep_csv: bool) -> dict[str, Any]:
+    return _task(base, _BUNDLE, v, key, stop_time, keep_csv)
+
+
+def _dask_task(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time: float | None,
+               keep_csv: bool, reuse: bool) -> dict[str, Any]:
+    set_instance_reuse(reuse)
+    return _task(base, bundle, v, key, stop_time, keep_csv)
+
+
+# ---------------------------------------------------------------------- records
+def _read_log(path: Path) -> dict[str, dict[str, Any]]:
+    done: dict[str, dict[str, Any]] = {}
+    if not path.exists():
+        return done
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line torn by a kill
+        if isinstance(rec, dict) and "key" in rec:
+            done[rec["key"]] = rec
+    return done
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else repr(v))
+    return str(v)
+
+
+def write_table(records: Sequence[dict[str, Any]], path: Path) -> Path:
+    """The study table: fixed columns, the parameters (sorted), the metrics, the outcome."""
+    params = sorted({k for r in records for k in r.get("params", {})})
+    header = [*TABLE_FIXED, *params, *SUMMARY, *TABLE_TAIL]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for r in records:
+            p = r.get("params", {})
+            w.writerow([_fmt(r.get(c)) for c in TABLE_FIXED] + [_fmt(p.get(c)) for c in params]
+                       + [_fmt(r.get(c)) for c in SUMMARY] + [_fmt(r.get(c)) for c in TABLE_TAIL])
+    return path
+
+
+def read_table(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a study table (strings)."""
+    with Path(path).open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+# ---------------------------------------------------------------------- the batch
+def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle | None = None,
+              executor: str = "serial", workers: int = 1, scheduler: str | None = None,
+              keep_results: bool = False, reuse_instances: bool = True, max_retries: int = 2,
+              progress: Progress | None = None, table_name: str = "table.csv") -> BatchResult:
+    """Run every variation of ``study`` on ``base`` (see the module docstring).
+
+    Parameters:
+        study: the variations.
+        base: :class:`~rapm_cosim.study.execute.InProcessBase` or
+            :class:`~rapm_cosim.study.execute.FmuBase` (with its ``bundle``).
+        out_dir: where ``runs.jsonl`` (the resume log) and the table go.
+        executor: ``serial``, ``pool`` or ``dask`` (``dask`` with ``scheduler`` or ``workers``).
+        workers: processes of the pool or of the Dask LocalCluster.
+        scheduler: a Dask scheduler address; implies ``executor = "dask"``.
+        keep_results: keep each run's ``results.csv``.
+        reuse_instances: keep FMU instances between runs in each worker (fmi2Reset).
+        max_retries: resubmissions of a run whose pool worker died.
+        progress: ``progress(done, failed, total)``.
+
+    Raises:
+        ParameterError: a bad executor, worker count or empty study.
+        StudyError: the Dask scheduler cannot be reached.
+    """
+    if scheduler is not None:
+        executor = "dask"
+    if executor not in EXECUTORS:
+        raise ParameterError("executor", executor, f"one of {', '.join(EXECUTORS)}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("workers", workers, "an integer >= 1")
+    if isinstance(base, FmuBase) and (bundle is None or bundle.digest != base.digest):
+        raise ParameterError("bundle", None if bundle is None else bundle.digest, f"the bundle {base.digest}")
+    variations = study.variations()
+    if not variations:
+        raise ParameterError("study", study.name, "at least one variation")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "runs.jsonl"
+    previous = _read_log(log_path)
+    keyed = [(run_key(base, study, v), v) for v in variations]
+    by_key: dict[str, dict[str, Any]] = {}
+    todo: list[tuple[str, Variation]] = []
+    for key, v in keyed:
+        rec = previous.get(key)
+        if rec is not None and (not keep_results or (out / "runs" / f"{v.index:05d}_{key}").exists()):
+            by_key[key] = {**rec, "index": v.index}
+        else:
+            todo.append((key, v))
+    resumed = len(by_key)
+    total = len(keyed)
+    failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
+    if progress is not None:
+        progress(len(by_key), failed, total)
+
+    with log_path.open("a", encoding="utf-8") as log:
+
+        def accept(rec: dict[str, Any], v: Variation) -> None:
+            nonlocal failed
+            data = rec.pop("_csv", None)
+            if keep_results and data is not None:
+                d = out / "runs" / f"{v.index:05d}_{rec['key']}"
+                d.mkdir(parents=True, exist_ok=True)
+                (d / "results.csv").write_bytes(data)
+            log.write(json.dumps(rec, sort_keys=True, default=repr) + "\n")
+            log.flush()
+            os.fsync(log.fileno())
+            by_key[rec["key"]] = rec
+            if rec.get("status") != "ok":
+                failed += 1
+            if progress is not None:
+                progress(len(by_key), failed, total)
+
+        if todo:
+            if executor == "serial":
+                _init_worker(bundle, reuse_instances)
+                for key, v in todo:
+                    accept(_task(base, bundle, v, key, study.stop_time, keep_results), v)
+            elif executor == "pool":
+                _run_pool(todo, base, bundle, study, workers, keep_results, reuse_instances, max_retries, accept)
+            else:
+                _run_dask(todo, base, bundle, study, workers, scheduler, keep_results, reuse_instances, accept)
+    records = [by_key[k] for k, _ in keyed]
+    table = write_table(records, out / table_name)
+    return BatchResult(records, table, resumed, len(todo))
+
+
+def _lost(v: Variation, key: str, why: str) -> dict[str, Any]:
+    return {"key": key, "index": v.index, "controller": v.controller.label, "law": v.controller.law,
+            "scenario": v.scenario, "sample": v.sample, "params": dict(v.params), "status": "failed",
+            "error_component": "worker", "error_time": None, "error": why}
+
+
+def _run_pool(todo: Iterable[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
+              workers: int, keep: bool, reuse: bool, max_retries: int,
+              accept: Callable[[dict[str, Any], Variation], None]) -> None:
+    ctx = multiprocessing.get_context("spawn")
+    pending = list(todo)
+    attempts: dict[str, int] = {}
+    while pending:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(bundle, reuse)) as pool:
+            futures: dict[Future[dict[str, Any]], tuple[str, Variation]] = {
+                pool.submit(_pool_task, base, v, key, study.stop_time, keep): (key, v) for key, v in pending}
+            pending = []
+            remaining = set(futures)
+            broken = False
+            while remaining:
+                done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    key, v = futures[fut]
+                    try:
+                        rec = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        attempts[key] = attempts.get(key, 0) + 1
+                        if attempts[key] > max_retries:
+                            accept(_lost(v, key, f"its worker process died {attempts[key]} times"), v)
+                        else:
+                            pending.append((key, v))
+                        continue
+                    except Exception as exc:  # an unpicklable result or similar: record, go on
+                        accept(_lost(v, key, f"{type(exc).__name__}: {exc}"), v)
+                        continue
+                    accept(rec, v)
+            if broken:
+                pool.shutdown(wait=True, cancel_futures=True)
+        pending.sort(key=lambda kv: kv[1].index)
+
+
+def _dask_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover
+        raise StudyError("the Dask executor needs the 'distributed' package") from exc
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout="10s"), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise StudyError(f"Dask scheduler {scheduler} is unreachable: {exc}") from exc
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _run_dask(todo: Sequence[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
+              workers: int, scheduler: str | None, keep: bool, reuse: bool,
+              accept: Callable[[dict[str, Any], Variation], None]) -> None:
+    from distributed import as_completed
+
+    client, cluster = _dask_client(workers, scheduler)
+    try:
+        remote = client.scatter(bundle, broadcast=True) if bundle is not None else None
+        futures = {}
+        for key, v in todo:
+            f = client.submit(_dask_task, base, remote, v, key, study.stop_time, keep, reuse,
+                              key=f"rapm-run-{key}-{v.index}", pure=False, retries=1)
+            futures[f] = (key, v)
+        for f in as_completed(list(futures)):
+            key, v = futures[f]
+            try:
+                rec = f.result()
+            except Exception as exc:  # KilledWorker after the retries, a cancelled task...
+                rec = _lost(v, key, f"{type(exc).__name__}: {exc}")
+            accept(rec, v)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

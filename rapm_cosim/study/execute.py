@@ -1,0 +1,344 @@
+"""One run of a variation, in whatever process runs it (the worker side of the engine).
+
+Two bases:
+
+- :class:`InProcessBase`: the closed loop of :mod:`rapm_cosim.sim` (no FMI); the
+  ``plant.*``, ``controller.*``, ``trajectory.*`` names map onto the simulation's inputs:
+  the plant's :class:`~rapm_cosim.model.parameters.ManipulatorParams` fields (flat names)
+  and initial state ``x0, y0, vx0, vy0``, the controller's gains, nominal model
+  (``controller.m_a1`` ...), noise (``noise_pos``, ``noise_vel``, ``noise_seed``) and period
+  ``h``, the :class:`~rapm_cosim.model.trajectory.RoseCurve` fields (``omega`` ...), and
+  ``run.step`` = h.
+- :class:`FmuBase`: an ``.ssd``/``.ssp`` and its FMUs carried as bytes (a
+  :class:`Bundle`): each worker writes them once into its own cache folder (no shared
+  disk) and runs them with the fmpy master, keeping its FMU instances between runs
+  (:class:`~rapm_cosim.master.cosim.InstanceCache`, ``fmi2Reset``).
+
+:func:`execute` never raises for a run that fails: the record says ``status = "failed"``
+with the component, the time and the message.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tempfile
+import time as _time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.control.registry import CONTROLLERS, default_gain_parameters
+from rapm_cosim.fmu.interface import STOP_TIME
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.trajectory import RoseCurve
+from rapm_cosim.sim.metrics import compute_metrics
+from rapm_cosim.sim.scenarios import get_scenario
+from rapm_cosim.study.spec import Value, Variation
+
+#: the per-run metrics kept in the study table (TV(tau) and max |tau| over the three actuators)
+SUMMARY = ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled", "rms_contour_settled",
+           "max_tau", "tv_tau", "tv_rate_tau", "final_time")
+
+
+@dataclass(frozen=True)
+class InProcessBase:
+    """The in-process loop (:func:`rapm_cosim.sim.closed_loop.run_closed_loop`)."""
+
+    substeps: int = 1
+    kind: str = "inprocess"
+
+    def fingerprint(self) -> str:
+        """A hash of the sources the in-process runs depend on (model, control, sim)."""
+        root = Path(__file__).resolve().parents[1]
+        h = hashlib.sha256(f"substeps={self.substeps}".encode())
+        for sub in ("model", "control", "sim"):
+            for p in sorted((root / sub).rglob("*.py")):
+                h.update(p.read_bytes())
+        return "inprocess:" + h.hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Bundle:
+    """Files shipped to the workers: relative path -> bytes (the system file and its FMUs)."""
+
+    files: Mapping[str, bytes]
+    digest: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.digest:
+            h = hashlib.sha256()
+            for name in sorted(self.files):
+                h.update(name.encode() + b"\0" + hashlib.sha256(self.files[name]).digest())
+            object.__setattr__(self, "digest", h.hexdigest()[:16])
+
+
+@dataclass(frozen=True)
+class FmuBase:
+    """An ``.ssd``/``.ssp`` system: its file name in the bundle and the controller FMUs to swap in.
+
+    Attributes:
+        system_file: the system's relative path in the bundle.
+        controller_fmus: law (``ctc``, ``rafsmsc``) -> relative path of its controller FMU in
+            the bundle; a variation whose controller has another law than the system's
+            gets the ``controller`` component swapped (none: no swap).
+        digest: the bundle's digest (the FMUs' part of the resume key).
+    """
+
+    system_file: str
+    digest: str
+    controller_fmus: Mapping[str, str] = field(default_factory=dict)
+    kind: str = "fmu"
+
+    def fingerprint(self) -> str:
+        return f"fmu:{self.system_file}:{self.digest}"
+
+
+Base = InProcessBase | FmuBase
+
+
+def bundle_from_system(path: str | Path) -> tuple[FmuBase, Bundle]:
+    """Read a system file and every FMU it references (and the controller FMUs beside it)."""
+    from rapm_cosim.master.ssp import read_system
+
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError("system", str(p), "an existing .ssd or .ssp file")
+    files: dict[str, bytes] = {p.name: p.read_bytes()}
+    controllers: dict[str, str] = {}
+    if p.suffix.lower() == ".ssd":
+        system = read_system(p)
+        for comp in system.components:
+            src = (p.parent / comp.source).resolve()
+            rel = os.path.relpath(src, p.parent.resolve())
+            if rel.startswith(".."):
+                raise ParameterError(f"component {comp.name} source", comp.source,
+                                     "an FMU in the system file's folder or below it")
+            files[rel] = src.read_bytes()
+    for law, fname in (("ctc", "CtcController.fmu"), ("rafsmsc", "RafsmscController.fmu")):
+        cand = p.parent / fname
+        if cand.is_file():
+            files.setdefault(fname, cand.read_bytes())
+            controllers[law] = fname
+    bundle = Bundle(files)
+    return FmuBase(p.name, bundle.digest, controllers), bundle
+
+
+# ---------------------------------------------------------------------- worker state
+class _WorkerState:
+    """Per process: the bundles written to disk and the kept FMU instances."""
+
+    def __init__(self) -> None:
+        self.root = Path(tempfile.mkdtemp(prefix="rapm_study_worker_"))
+        self.dirs: dict[str, Path] = {}
+        self.cache: Any = None
+        self.reuse = True
+
+    def folder(self, bundle: Bundle) -> Path:
+        d = self.dirs.get(bundle.digest)
+        if d is None:
+            d = self.root / bundle.digest
+            for name, data in bundle.files.items():
+                target = d / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
+            self.dirs[bundle.digest] = d
+        return d
+
+    def instances(self) -> Any:
+        if not self.reuse:
+            return None
+        if self.cache is None:
+            from rapm_cosim.master.cosim import InstanceCache
+
+            self.cache = InstanceCache()
+        return self.cache
+
+
+_STATE: _WorkerState | None = None
+
+
+def worker_state() -> _WorkerState:
+    global _STATE
+    if _STATE is None:
+        _STATE = _WorkerState()
+    return _STATE
+
+
+def set_instance_reuse(on: bool) -> None:
+    """Keep FMU instances between runs in this process (default on)."""
+    st = worker_state()
+    st.reuse = on
+    if not on and st.cache is not None:
+        st.cache.close()
+        st.cache = None
+
+
+# ---------------------------------------------------------------------- parameters
+def _split(params: Mapping[str, Value]) -> dict[str, dict[str, Value]]:
+    out: dict[str, dict[str, Value]] = {"plant": {}, "controller": {}, "trajectory": {}, "run": {}}
+    for name, value in params.items():
+        comp, _, var = name.partition(".")
+        out.setdefault(comp, {})[var] = value
+    return out
+
+
+def _base_values(v: Variation, path: RoseCurve) -> dict[str, Value]:
+    """The value every parameter has before the variation (for relative draws)."""
+    sc = get_scenario(v.scenario)
+    base: dict[str, Value] = {f"plant.{k}": val for k, val in sc.plant_parameters(path).items()}
+    base.update({f"controller.{k}": val for k, val in ManipulatorParams().to_flat().items()})
+    base.update({f"controller.{k}": val for k, val in default_gain_parameters(v.controller.controller).items()})
+    base.update({f"controller.{k}": val for k, val in sc.controller_parameters().items()})
+    base.update({f"trajectory.{k}": val for k, val in path.__dict__.items()})
+    base["run.step"] = 1e-3
+    return base
+
+
+def resolved_parameters(v: Variation) -> dict[str, Value]:
+    """The variation's parameters with the relative draws applied to their base values."""
+    params = dict(v.params)
+    traj = {k.split(".", 1)[1]: val for k, val in params.items() if k.startswith("trajectory.")}
+    path = RoseCurve(**{k: float(x) for k, x in traj.items()})
+    if v.relative:
+        base = _base_values(v, path)
+        for name, factor in v.relative.items():
+            if name not in base:
+                raise ParameterError(name, factor, "a parameter with a base value for a relative draw")
+            params[name] = float(base[name]) * factor
+    return params
+
+
+# ---------------------------------------------------------------------- one run
+def _summary(columns: Mapping[str, np.ndarray], tau_max: float) -> dict[str, Any]:
+    m = compute_metrics(columns)
+    out: dict[str, Any] = {k: m[k] for k in ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled",
+                                            "rms_contour_settled", "final_time")}
+    out["max_tau"] = max(m[f"max_tau{i}"] for i in (1, 2, 3))
+    out["tv_tau"] = sum(m[f"tv_tau{i}"] for i in (1, 2, 3))
+    out["tv_rate_tau"] = sum(m[f"tv_rate_tau{i}"] for i in (1, 2, 3))
+    out["bounded"] = bool(m["bounded"])
+    out["saturated"] = bool(math.isfinite(out["max_tau"]) and out["max_tau"] >= tau_max * (1 - 1e-9))
+    return out
+
+
+def _run_inprocess(v: Variation, params: Mapping[str, Value], stop_time: float, substeps: int,
+                   csv: Path | None) -> tuple[dict[str, np.ndarray], str | None, float | None]:
+    from rapm_cosim.control.registry import make_controller
+    from rapm_cosim.model.disturbance import ForceProfile
+    from rapm_cosim.model.plant import Plant
+    from rapm_cosim.model.sensors import NoiseSpec
+    from rapm_cosim.sim.closed_loop import SimulationError, run_closed_loop
+
+    sc = get_scenario(v.scenario)
+    p = _split(params)
+    path = RoseCurve(**{k: float(x) for k, x in p["trajectory"].items()})
+    plant_flat = dict(p["plant"])
+    x0, y0, vx0, vy0 = sc.initial_state(path)
+    x0 = float(plant_flat.pop("x0", x0))
+    y0 = float(plant_flat.pop("y0", y0))
+    vx0 = float(plant_flat.pop("vx0", vx0))
+    vy0 = float(plant_flat.pop("vy0", vy0))
+    substeps = int(plant_flat.pop("substeps", substeps))
+    dist = {k[5:]: float(plant_flat.pop(k)) for k in list(plant_flat) if k.startswith("dist_")}
+    disturbance = replace(sc.disturbance, **dist) if dist else sc.disturbance
+    if not isinstance(disturbance, ForceProfile):  # pragma: no cover
+        raise ParameterError("plant.dist_*", dist, "force profile fields")
+    plant_params = ManipulatorParams.from_flat(plant_flat, base=sc.plant)
+    ctrl_flat = dict(p["controller"])
+    h = float(p["run"].get("step", ctrl_flat.pop("h", 1e-3)))
+    ctrl_flat.pop("h", None)
+    noise = NoiseSpec(std_pos=float(ctrl_flat.pop("noise_pos", sc.noise.std_pos)),
+                      std_vel=float(ctrl_flat.pop("noise_vel", sc.noise.std_vel)),
+                      seed=int(ctrl_flat.pop("noise_seed", sc.noise.seed)))
+    model_names = set(ManipulatorParams().to_flat())
+    nominal = ManipulatorParams.from_flat({k: ctrl_flat.pop(k) for k in list(ctrl_flat) if k in model_names})
+    gains = dict(CONTROLLERS[v.controller.controller][1])
+    gains.update(ctrl_flat)
+    ctrl = make_controller(v.controller.controller, h=h, nominal=nominal, noise=noise, gains=gains)
+    plant = Plant(plant_params, (x0, y0, vx0, vy0), substeps=substeps, disturbance=disturbance)
+    try:
+        result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=csv)
+    except SimulationError as exc:
+        t = exc.result.columns["time"]
+        return exc.result.columns, str(exc), float(t[-1]) if t.size else 0.0
+    return result.columns, None, None
+
+
+def _run_fmu(base: FmuBase, bundle: Bundle, v: Variation, params: Mapping[str, Value], stop_time: float | None,
+             csv: Path | None) -> tuple[dict[str, np.ndarray], str | None, float | None, str | None]:
+    from rapm_cosim.master import CosimError, RunOptions, run
+
+    st = worker_state()
+    folder = st.folder(bundle)
+    sc = get_scenario(v.scenario)
+    p = _split(params)
+    path = RoseCurve(**{k: float(x) for k, x in p["trajectory"].items()})
+    overrides: dict[str, Value] = {f"plant.{k}": val for k, val in sc.plant_parameters(path).items()}
+    overrides.update({f"controller.{k}": val for k, val in sc.controller_parameters().items()})
+    overrides.update({f"controller.{k}": val for k, val in CONTROLLERS[v.controller.controller][1].items()})
+    step = params.get("run.step")
+    overrides.update({k: val for k, val in params.items() if not k.startswith("run.")})
+    if step is not None:
+        overrides["controller.h"] = step
+    fmus = {}
+    law = v.controller.law
+    if law in base.controller_fmus:
+        fmus["controller"] = str(folder / base.controller_fmus[law])
+    options = RunOptions(step_size=None if step is None else float(step), stop_time=stop_time,
+                         parameters=overrides, fmus=fmus)
+    try:
+        result = run(folder / base.system_file, options, csv_path=csv, keep=st.instances())
+    except CosimError as exc:
+        partial: Any = exc.result
+        cols = {"time": partial.time, **partial.values} if partial is not None else {}
+        return cols, exc.message, exc.time, exc.component
+    return {"time": result.time, **result.values}, None, None, None
+
+
+def execute(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time: float | None,
+            results_dir: str | None = None) -> dict[str, Any]:
+    """Run variation ``v``; a record (its parameters, outcome and metrics), never an exception."""
+    t_start = _time.perf_counter()
+    record: dict[str, Any] = {"key": key, "index": v.index, "controller": v.controller.label,
+                              "law": v.controller.law, "scenario": v.scenario, "sample": v.sample}
+    csv = None
+    if results_dir is not None:
+        d = Path(results_dir) / f"run_{v.index:05d}_{key}"
+        d.mkdir(parents=True, exist_ok=True)
+        csv = d / "results.csv"
+    component: str | None = None
+    try:
+        params = resolved_parameters(v)
+        record["params"] = params
+        stop = stop_time if stop_time is not None else STOP_TIME
+        if isinstance(base, InProcessBase):
+            cols, error, when = _run_inprocess(v, params, stop, base.substeps, csv)
+            component = "closed loop" if error else None
+            if error:
+                component = "plant" if error.startswith("plant") else "controller"
+        else:
+            if bundle is None:
+                raise ParameterError("bundle", None, "the FMU bundle of an FMU base")
+            cols, error, when, component = _run_fmu(base, bundle, v, params, stop_time, csv)
+    except (RapmError, ValueError) as exc:
+        record.update(status="failed", error_component=component or "setup", error_time=0.0, error=str(exc))
+        record["wall_s"] = _time.perf_counter() - t_start
+        return record
+    tau_max = float(params.get("controller.tau_max", default_gain_parameters(v.controller.controller)["tau_max"]))
+    try:
+        metrics = _summary(cols, tau_max) if cols and len(cols.get("time", ())) > 1 else {}
+    except KeyError:
+        metrics = {}
+    record.update(metrics)
+    if error is not None:
+        record.update(status="failed", error_component=component, error_time=when, error=error)
+    else:
+        record.update(status="ok", error_component=None, error_time=None, error=None)
+    record["wall_s"] = _time.perf_counter() - t_start
+    return record
