@@ -14,6 +14,8 @@ Python. Its keys::
     "run.step" = 0.001
     [grid]                         # a full factorial grid
     "trajectory.omega" = [0.5, 1.0, 2.0]
+    cases = [{"controller.noise_pos" = 1e-5, "controller.noise_vel" = 1e-3}, ...]
+                                   # coupled settings, each crossed with the grid
     [distributions]                # drawn per sample, the same draws for every controller
     "plant.m_a1" = {kind = "uniform", lo = 0.7, hi = 1.3, relative = true}
     "plant.fv_1" = {kind = "normal", mean = 0.02, std = 0.005}
@@ -24,7 +26,7 @@ Parameter names are ``component.parameter`` as ``rapm-cosim run --param`` takes 
 communication step h [s]). ``relative = true`` multiplies the base's value of the
 parameter (the scenario's plant, the nominal gains) by the draw.
 
-The variations are the product controllers x scenarios x grid points x samples, in that
+The variations are the product controllers x scenarios x cases x grid points x samples, in that
 order (the sample index varies fastest); every variation records its parameters. The draws
 depend only on ``seed``, ``samples`` and the distributions, so every controller meets the
 same plants.
@@ -150,6 +152,7 @@ class Study:
     controllers: tuple[ControllerSpec, ...] = (ControllerSpec("rafsmsc", "rafsmsc"),)
     scenarios: tuple[str, ...] = ("nominal",)
     grid: Mapping[str, tuple[Value, ...]] = field(default_factory=dict)
+    cases: tuple[Mapping[str, Value], ...] = ()
     distributions: Mapping[str, Distribution] = field(default_factory=dict)
     fixed: Mapping[str, Value] = field(default_factory=dict)
     samples: int = 1
@@ -176,6 +179,11 @@ class Study:
             raise ParameterError("seed", self.seed, "an integer >= 0")
         if self.stop_time is not None and not (math.isfinite(self.stop_time) and self.stop_time > 0):
             raise ParameterError("stop_time", self.stop_time, "a finite number > 0")
+        for i, case in enumerate(self.cases):
+            if not isinstance(case, Mapping) or not case:
+                raise ParameterError(f"cases[{i}]", case, "a non-empty table of parameter values")
+            for n in case:
+                check_name(n, f"cases[{i}]")
         for where, names in (("fixed", self.fixed), ("grid", self.grid), ("distributions", self.distributions)):
             for n in names:
                 check_name(n, where)
@@ -189,26 +197,27 @@ class Study:
         grid_names = list(self.grid)
         points = list(itertools.product(*(self.grid[n] for n in grid_names))) if grid_names else [()]
         out: list[Variation] = []
-        for ctrl in self.controllers:
-            for scenario in self.scenarios:
-                for point in points:
-                    for i, draw in enumerate(draws):
-                        params: dict[str, Value] = dict(self.fixed)
-                        params.update(ctrl.params)
-                        params.update(zip(grid_names, point))
-                        relative: dict[str, float] = {}
-                        for n, v in draw.items():
-                            if self.distributions[n].relative:
-                                relative[n] = v
-                            else:
-                                params[n] = v
-                        out.append(Variation(len(out), ctrl, scenario, i, params, relative))
+        cases: list[Mapping[str, Value]] = list(self.cases) or [{}]
+        for ctrl, scenario, case, point in itertools.product(self.controllers, self.scenarios, cases, points):
+            for i, draw in enumerate(draws):
+                params: dict[str, Value] = dict(self.fixed)
+                params.update(ctrl.params)
+                params.update(case)
+                params.update(zip(grid_names, point))
+                relative: dict[str, float] = {}
+                for n, v in draw.items():
+                    if self.distributions[n].relative:
+                        relative[n] = v
+                    else:
+                        params[n] = v
+                out.append(Variation(len(out), ctrl, scenario, i, params, relative))
         return out
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"name": self.name, "controllers": [c.to_dict() for c in self.controllers],
                              "scenarios": list(self.scenarios), "samples": self.samples, "seed": self.seed,
                              "fixed": dict(self.fixed), "grid": {k: list(v) for k, v in self.grid.items()},
+                             "cases": [dict(c) for c in self.cases],
                              "distributions": {k: v.to_dict() for k, v in self.distributions.items()}}
         if self.stop_time is not None:
             d["stop_time"] = self.stop_time
@@ -286,7 +295,7 @@ def study_from_dict(d: Mapping[str, Any]) -> Study:
     """A :class:`Study` from the parsed content of a study file (errors name the field)."""
     if not isinstance(d, Mapping) or not d:
         raise ParameterError("study", d, "a non-empty table (controllers, grid, distributions, ...)")
-    known = {"name", "controllers", "scenarios", "grid", "distributions", "fixed", "samples", "seed", "stop_time"}
+    known = {"name", "cases", "controllers", "scenarios", "grid", "distributions", "fixed", "samples", "seed", "stop_time"}
     unknown = sorted(set(d) - known)
     if unknown:
         raise ParameterError(unknown[0], d[unknown[0]], f"a study key: one of {', '.join(sorted(known))}")
@@ -297,7 +306,7 @@ def study_from_dict(d: Mapping[str, Any]) -> Study:
         bad = set(spec) - {"kind", "lo", "hi", "mean", "std", "relative"}
         if bad:
             raise ParameterError(f"distributions.{n}.{sorted(bad)[0]}", spec, "keys kind, lo, hi, mean, std, relative")
-        dists[n] = Distribution(name=f"distributions.{n}", **{k: v for k, v in spec.items()})
+        dists[n] = Distribution(name=f"distributions.{n}", **dict(spec))
     grid = {}
     for n, values in dict(d.get("grid", {})).items():
         if not isinstance(values, Sequence) or isinstance(values, str):
@@ -308,8 +317,11 @@ def study_from_dict(d: Mapping[str, Any]) -> Study:
     if not isinstance(scenarios, list):
         raise ParameterError("scenarios", scenarios, "a list of scenario names")
     stop = d.get("stop_time")
+    cases = d.get("cases", [])
+    if not isinstance(cases, list):
+        raise ParameterError("cases", cases, "a list of tables of parameter values")
     return Study(name=str(d.get("name", "study")), controllers=controllers, scenarios=tuple(scenarios),
-                 grid=grid, distributions=dists, fixed=dict(d.get("fixed", {})),
+                 grid=grid, cases=tuple(dict(c) if isinstance(c, Mapping) else c for c in cases), distributions=dists, fixed=dict(d.get("fixed", {})),
                  samples=d.get("samples", 1), seed=d.get("seed", 0),
                  stop_time=None if stop is None else float(stop))
 
