@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -115,7 +115,12 @@ def _print_run(report: RunReport) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from rapm_cosim.app.runs import run_system
 
-    params = _parse_assignments(args.param, "param")
+    params: dict = {}
+    if getattr(args, "parameter_set", None) is not None:
+        from rapm_cosim.study.tune import read_ssv
+
+        params.update(read_ssv(args.parameter_set))
+    params.update(_parse_assignments(args.param, "param"))
     fmus = _parse_assignments(args.fmu, "fmu")
     try:
         report = run_system(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
@@ -151,7 +156,12 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from rapm_cosim.app.export import export_system
 
-    path = export_system(args.system, args.out, args.fmu_dir, args.scenario, log=_say)
+    extra = None
+    if getattr(args, "parameter_set", None) is not None:
+        from rapm_cosim.study.tune import read_ssv
+
+        extra = read_ssv(args.parameter_set)
+    path = export_system(args.system, args.out, args.fmu_dir, args.scenario, log=_say, parameters=extra)
     print(f"wrote {path}")
     return 0
 
@@ -202,6 +212,17 @@ def _cmd_port_tables(args: argparse.Namespace) -> int:
     return 0
 
 
+def _printing(handler: Callable[[argparse.Namespace], tuple[int, str]]) -> Callable[[argparse.Namespace], int]:
+    """A study handler's text printed on stdout; its exit code returned."""
+
+    def run(args: argparse.Namespace) -> int:
+        code, text = handler(args)
+        print(text)
+        return code
+
+    return run
+
+
 def build_parser() -> argparse.ArgumentParser:
     from rapm_cosim.control.registry import CONTROLLERS
     from rapm_cosim.sim.scenarios import SCENARIOS
@@ -243,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace a component's FMU by any FMI 2.0 co-simulation FMU (repeatable)")
     r.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
                    help="where the shipped systems' FMUs are (built there if missing; default ./fmus)")
+    r.add_argument("--parameter-set", type=Path, default=None, metavar="FILE.ssv",
+                   help="bind an SSP parameter set (component.variable names, e.g. from 'tune'); --param wins")
     r.set_defaults(func=_cmd_run)
 
     pp = sub.add_parser("paper", help="the paper's comparison by co-simulation: results, table, figures")
@@ -256,6 +279,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--scenario", choices=list(SCENARIOS), default="nominal")
     e.add_argument("--out", required=True, type=Path, help="the .ssp file to write")
     e.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="where the FMUs are (built if missing)")
+    e.add_argument("--parameter-set", type=Path, default=None, metavar="FILE.ssv",
+                   help="bind an SSP parameter set (component.variable names, e.g. from 'tune') in the archive")
     e.set_defaults(func=_cmd_export)
 
     cs = sub.add_parser("check-swap", help="can B.fmu replace A.fmu in the shipped systems? "
@@ -293,6 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--write", type=Path, default=None, metavar="README.md",
                     help="replace the tables in this file instead of printing them")
     pt.set_defaults(func=_cmd_port_tables)
+    from rapm_cosim.app.study_cli import add_study_commands
+
+    add_study_commands(sub, _printing)
     return p
 
 

@@ -155,7 +155,7 @@ def build_fmu(
     Returns:
         The path of the built ``.fmu``.
     """
-    from pythonfmu.builder import FmuBuilder  # noqa: PLC0415  (heavy-ish, only when building)
+    from pythonfmu.builder import FmuBuilder
 
     slave_script = Path(slave_script).resolve()
     out_dir = Path(out_dir)
@@ -189,7 +189,7 @@ def build_fmu(
             fmu, dependencies=dependencies, default_experiment=default_experiment, units=units
         )
         if validate:
-            from fmpy.validation import validate_fmu  # noqa: PLC0415
+            from fmpy.validation import validate_fmu
 
             problems = validate_fmu(str(fmu))
             if problems:

@@ -1,0 +1,180 @@
+"""The parsers of ``rapm-cosim study {montecarlo, sweep, fair, file}`` and ``rapm-cosim tune``.
+
+Each handler returns ``(exit code, text)``; :mod:`rapm_cosim.app.cli` prints the text (only
+the CLI prints). The progress bar (tqdm, on stderr) shows runs done, failed, remaining and
+the ETA.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rapm_cosim.study import catalog
+
+Handler = Callable[[argparse.Namespace], tuple[int, str]]
+
+
+class _Bar:
+    """tqdm progress: done / total, failed and remaining in the postfix, ETA from tqdm."""
+
+    def __init__(self, desc: str) -> None:
+        self.desc = desc
+        self.bar: Any = None
+
+    def __call__(self, done: int, failed: int, total: int) -> None:
+        from tqdm import tqdm
+
+        if self.bar is None or self.bar.total != total:
+            if self.bar is not None:
+                self.bar.close()
+            self.bar = tqdm(total=total, desc=self.desc, unit="run", dynamic_ncols=True)
+        self.bar.n = done
+        self.bar.set_postfix(failed=failed, remaining=total - done, refresh=False)
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _exec(args: argparse.Namespace, desc: str) -> tuple[Any, _Bar]:
+    from rapm_cosim.app.studies import Exec
+
+    bar = _Bar(desc)
+    return Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
+                dask=args.dask, keep_results=getattr(args, "keep_results", False), progress=bar), bar
+
+
+def _finish(report: Any, bar: _Bar) -> tuple[int, str]:
+    bar.close()
+    files = "\n".join(f"wrote {p}" for p in [*report.tables, *report.figures])
+    return (1 if report.failed else 0), f"{report.markdown}\n{files}"
+
+
+def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
+    from rapm_cosim.app.studies import run_montecarlo
+
+    ex, bar = _exec(args, "montecarlo")
+    try:
+        rep = run_montecarlo(args.out, ex, args.runs, args.seed, args.controllers, args.stop_time)
+    finally:
+        bar.close()
+    return _finish(rep, bar)
+
+
+def _sweep(args: argparse.Namespace) -> tuple[int, str]:
+    from rapm_cosim.app.studies import run_sweep
+
+    ex, bar = _exec(args, "sweep")
+    try:
+        rep = run_sweep(args.out, ex, args.kind or list(catalog.SWEEPS), args.plants, args.seed,
+                        args.controllers, args.stop_time)
+    finally:
+        bar.close()
+    return _finish(rep, bar)
+
+
+def _fair(args: argparse.Namespace) -> tuple[int, str]:
+    from rapm_cosim.app.studies import run_fair
+
+    ex, bar = _exec(args, "fair")
+    try:
+        rep = run_fair(args.out, ex, args.runs, args.plants, args.stop_time)
+    finally:
+        bar.close()
+    return _finish(rep, bar)
+
+
+def _file(args: argparse.Namespace) -> tuple[int, str]:
+    from rapm_cosim.app.studies import run_file
+
+    ex, bar = _exec(args, "study")
+    try:
+        rep = run_file(args.study, args.out, ex)
+    finally:
+        bar.close()
+    return _finish(rep, bar)
+
+
+def _tune(args: argparse.Namespace) -> tuple[int, str]:
+    from rapm_cosim.app.studies import Exec, run_tune
+
+    bar = _Bar("held-out")
+    msgs: list[str] = []
+    ex = Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
+              dask=args.dask, progress=bar, log=msgs.append)
+    try:
+        rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,
+                       args.stop_time)
+    finally:
+        bar.close()
+    code, text = _finish(rep, bar)
+    return code, "\n".join(msgs) + "\n" + text
+
+
+def _common(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
+    p.add_argument("--out", type=Path, required=out_default is None,
+                   default=None if out_default is None else Path(out_default),
+                   help="output folder: table.csv, runs.jsonl (resume log), summary.md, figures")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1,
+                       help="local processes (a spawn process pool; with --dask a Dask LocalCluster)")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="run on this Dask scheduler's workers (FMUs are shipped as bytes)")
+    p.add_argument("--dask", action="store_true", help="with --workers N: a Dask LocalCluster instead of the pool")
+    p.add_argument("--base", default="inprocess",
+                   help="inprocess (the closed loop, no FMI), fmu (the shipped FMUs, co-simulated) "
+                        "or a path to an .ssd/.ssp")
+    p.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="the shipped FMUs (built if missing)")
+    p.add_argument("--stop-time", type=float, default=None, help="[s] (default: 2 pi on the 1 ms grid)")
+
+
+def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Namespace], int]]) -> None:
+    """Append ``study`` and ``tune`` to the CLI's subparsers; ``wrap`` prints a handler's text."""
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    st = sub.add_parser("study", help="batch studies: Monte Carlo, sweeps, fair comparison, any study file")
+    ss = st.add_subparsers(dest="study_command", required=True)
+
+    mc = ss.add_parser("montecarlo", formatter_class=fmt,
+                       help="the paper's claim over sampled plants: CTC, RAFSMSC and the ablations")
+    _common(mc)
+    mc.add_argument("--runs", type=int, default=30, help="sampled plants")
+    mc.add_argument("--seed", type=int, default=catalog.MC_SEED, help="seed of the plant draws")
+    mc.add_argument("--controllers", nargs="+", default=list(catalog.MC_CONTROLLERS))
+    mc.add_argument("--keep-results", action="store_true", help="keep each run's results.csv")
+    mc.set_defaults(func=wrap(_montecarlo))
+
+    sw = ss.add_parser("sweep", formatter_class=fmt,
+                       help="sensitivity sweeps (h, omega, noise, payload): median/p95 bands, where each breaks")
+    _common(sw)
+    sw.add_argument("--kind", nargs="+", choices=list(catalog.SWEEPS), default=None, help="default: all four")
+    sw.add_argument("--plants", type=int, default=5, help="sampled plants per swept value")
+    sw.add_argument("--seed", type=int, default=catalog.MC_SEED)
+    sw.add_argument("--controllers", nargs="+", default=["ctc", "rafsmsc"])
+    sw.set_defaults(func=wrap(_sweep))
+
+    fa = ss.add_parser("fair", formatter_class=fmt,
+                       help="RAFSMSC vs a CTC with its linearised poles (computed from M_e and the gains)")
+    _common(fa)
+    fa.add_argument("--runs", type=int, default=30, help="Monte Carlo plants")
+    fa.add_argument("--plants", type=int, default=5, help="plants per value in the omega and h sweeps")
+    fa.set_defaults(func=wrap(_fair))
+
+    fi = ss.add_parser("run", formatter_class=fmt, help="any study file (.toml or .json)")
+    fi.add_argument("study", type=Path, help="the study file")
+    _common(fi)
+    fi.add_argument("--keep-results", action="store_true", help="keep each run's results.csv")
+    fi.set_defaults(func=wrap(_file))
+
+    tu = sub.add_parser("tune", formatter_class=fmt,
+                        help="tune CTC and/or RAFSMSC with differential evolution (same budget), .ssv, held-out report")
+    _common(tu)
+    tu.add_argument("--controller", nargs="+", choices=["ctc", "rafsmsc"], default=["ctc", "rafsmsc"])
+    tu.add_argument("--popsize", type=int, default=12, help="candidates per generation (both controllers)")
+    tu.add_argument("--maxiter", type=int, default=3, help="generations after the initial one")
+    tu.add_argument("--plants", type=int, default=3, help="training plants (x no noise / noise)")
+    tu.add_argument("--held-out", type=int, default=10, help="held-out plants of the report")
+    tu.set_defaults(func=wrap(_tune), stop_time=3.14159)
