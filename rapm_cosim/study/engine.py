@@ -41,7 +41,15 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import ParameterError, RapmError
-from rapm_cosim.study.execute import SUMMARY, Base, Bundle, FmuBase, execute, set_instance_reuse
+from rapm_cosim.study.execute import (
+    SUMMARY,
+    Base,
+    Bundle,
+    FmuBase,
+    execute,
+    release_worker_state,
+    set_instance_reuse,
+)
 from rapm_cosim.study.spec import Study, Variation
 
 EXECUTORS = ("serial", "pool", "dask")
@@ -240,8 +248,11 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
         if todo:
             if executor == "serial":
                 _init_worker(bundle, reuse_instances)
-                for key, v in todo:
-                    accept(_task(base, bundle, v, key, study.stop_time, keep_results), v)
+                try:
+                    for key, v in todo:
+                        accept(_task(base, bundle, v, key, study.stop_time, keep_results), v)
+                finally:
+                    release_worker_state()
             elif executor == "pool":
                 _run_pool(todo, base, bundle, study, workers, keep_results, reuse_instances, max_retries, accept)
             else:

@@ -170,6 +170,18 @@ def worker_state() -> _WorkerState:
     return _STATE
 
 
+def release_worker_state() -> None:
+    """Free this process's kept FMU instances and bundle folders (after a serial batch)."""
+    global _STATE
+    if _STATE is not None:
+        if _STATE.cache is not None:
+            _STATE.cache.close()
+        import shutil
+
+        shutil.rmtree(_STATE.root, ignore_errors=True)
+        _STATE = None
+
+
 def set_instance_reuse(on: bool) -> None:
     """Keep FMU instances between runs in this process (default on)."""
     st = worker_state()

@@ -1,0 +1,183 @@
+"""The batch engine: bit-identity across executors, failures recorded, resume, bad input, killed workers."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.study.engine import StudyError, read_table, run_batch
+from rapm_cosim.study.execute import InProcessBase
+from rapm_cosim.study.spec import Study, load_study, study_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+STOP = 0.3
+
+
+def small_study(samples: int = 3, **extra: object) -> Study:
+    d: dict[str, object] = {"controllers": ["ctc", "rafsmsc"], "samples": samples, "seed": 3, "stop_time": STOP,
+                            "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0.0, "hi": 1.0},
+                                              "plant.m_a1": {"kind": "uniform", "lo": 0.7, "hi": 1.3,
+                                                             "relative": True}}}
+    d.update(extra)
+    return study_from_dict(d)
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    rows = read_table(path)
+    for r in rows:
+        r.pop("wall_s")
+    return rows
+
+
+def test_serial_and_pool_give_identical_tables(tmp_path: Path) -> None:
+    st = small_study()
+    a = run_batch(st, InProcessBase(), tmp_path / "serial")
+    b = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2)
+    assert a.failed == 0 and len(a.records) == 6
+    assert _rows(a.table) == _rows(b.table)
+
+
+def test_params_recorded_and_relative_draws_applied(tmp_path: Path) -> None:
+    res = run_batch(small_study(samples=2), InProcessBase(), tmp_path)
+    rows = read_table(res.table)
+    assert {"plant.m_a1", "plant.m_payload"} <= set(rows[0])
+    assert 0.7 * 1.2525 <= float(rows[0]["plant.m_a1"]) <= 1.3 * 1.2525
+    # the same plants for every controller (common random numbers)
+    assert rows[0]["plant.m_payload"] == rows[2]["plant.m_payload"]
+
+
+def test_failing_variation_is_recorded_and_the_others_complete(tmp_path: Path) -> None:
+    st = small_study(samples=1, grid={"trajectory.amplitude": [0.1, 0.6]})  # 0.6 m leaves the workspace
+    res = run_batch(st, InProcessBase(), tmp_path)
+    bad = [r for r in res.records if r["status"] != "ok"]
+    good = [r for r in res.records if r["status"] == "ok"]
+    assert len(bad) == 2 and len(good) == 2
+    for r in bad:
+        assert r["error"] and r["error_component"] in ("plant", "controller", "setup")
+        assert r["error_time"] is not None
+    rows = read_table(res.table)
+    assert [r["status"] for r in rows].count("failed") == 2
+
+
+def test_resume_skips_finished_runs(tmp_path: Path) -> None:
+    st = small_study()
+    first = run_batch(st, InProcessBase(), tmp_path)
+    again = run_batch(st, InProcessBase(), tmp_path)
+    assert first.executed == 6 and again.executed == 0 and again.resumed == 6
+    assert _rows(first.table) == _rows(again.table)
+
+
+def test_keep_results_writes_each_csv(tmp_path: Path) -> None:
+    res = run_batch(small_study(samples=1), InProcessBase(), tmp_path, keep_results=True)
+    assert len(list((tmp_path / "runs").rglob("results.csv"))) == len(res.records) == 2
+
+
+@pytest.mark.parametrize(("data", "field"), [
+    ({"distributions": {"plant.m_nope": {"kind": "uniform", "lo": 0, "hi": 1}}}, "distributions.plant.m_nope"),
+    ({"distributions": {"plant.m_payload": {"kind": "uniform", "lo": 2, "hi": 1}}}, "distributions.plant.m_payload.lo"),
+    ({"grid": {"controller.kp_x": []}}, "grid.controller.kp_x"),
+    ({}, "study"),
+    ({"controllers": []}, "controllers"),
+    ({"controllers": ["pid"]}, "controllers[0]"),
+    ({"scenarios": ["mars"]}, "scenarios"),
+    ({"samples": 0}, "samples"),
+])
+def test_bad_study_names_the_field(data: dict, field: str) -> None:
+    with pytest.raises(ParameterError, match="invalid") as info:
+        study_from_dict(data)
+    assert info.value.field == field
+
+
+def test_study_files_toml_and_json(tmp_path: Path) -> None:
+    toml = tmp_path / "s.toml"
+    toml.write_text('[study]\ncontrollers = ["ctc"]\nsamples = 2\nseed = 5\n'
+                    '[distributions]\n"plant.m_payload" = {kind = "loguniform", lo = 0.01, hi = 1.0}\n')
+    js = tmp_path / "s.json"
+    js.write_text(json.dumps({"controllers": ["ctc"], "samples": 2, "seed": 5,
+                              "distributions": {"plant.m_payload": {"kind": "loguniform", "lo": 0.01, "hi": 1.0}}}))
+    a, b = load_study(toml), load_study(js)
+    assert [v.params for v in a.variations()] == [v.params for v in b.variations()]
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[grid]\n"plant.zzz" = [1.0]\n')
+    with pytest.raises(ParameterError, match="plant.zzz"):
+        load_study(bad)
+
+
+def test_unreachable_scheduler_is_named(tmp_path: Path) -> None:
+    with pytest.raises(StudyError, match="tcp://127.0.0.1:9"):
+        run_batch(small_study(samples=1), InProcessBase(), tmp_path, scheduler="tcp://127.0.0.1:9")
+
+
+def test_bad_executor_and_workers(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match="executor"):
+        run_batch(small_study(), InProcessBase(), tmp_path, executor="threads")
+    with pytest.raises(ParameterError, match="workers"):
+        run_batch(small_study(), InProcessBase(), tmp_path, executor="pool", workers=0)
+
+
+@pytest.mark.slow
+def test_killed_pool_worker_runs_are_redone(tmp_path: Path) -> None:
+    import psutil
+
+    st = small_study(samples=4, stop_time=1.0)
+    killed: list[int] = []
+
+    def killer(done: int, failed: int, total: int) -> None:
+        if done >= 1 and not killed:
+            kids = [p for p in psutil.Process().children(recursive=True)
+                    if "spawn_main" in " ".join(p.cmdline())]
+            if kids:
+                killed.append(kids[0].pid)
+                os.kill(kids[0].pid, signal.SIGKILL)
+
+    res = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2, progress=killer)
+    assert killed, "no worker was killed"
+    assert res.failed == 0 and len(res.records) == 8
+    ref = run_batch(st, InProcessBase(), tmp_path / "serial")
+    assert _rows(res.table) == _rows(ref.table)
+
+
+@pytest.mark.slow
+def test_resume_after_killing_a_batch_halfway(tmp_path: Path) -> None:
+    study = tmp_path / "s.json"
+    study.write_text(json.dumps({"controllers": ["ctc", "rafsmsc"], "samples": 6, "seed": 1, "stop_time": 1.0,
+                                 "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0, "hi": 1}}}))
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "rapm_cosim", "study", "run", str(study), "--out", str(out)]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = out / "runs.jsonl"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if log.exists() and len(log.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = len([ln for ln in log.read_text().splitlines() if ln.strip()])
+    assert 3 <= done_before < 12
+    res = run_batch(load_study(study), InProcessBase(), out)
+    assert res.resumed >= 3 and res.resumed + res.executed == 12 and res.failed == 0
+    ref = run_batch(load_study(study), InProcessBase(), tmp_path / "ref")
+    assert _rows(res.table) == _rows(ref.table)
+
+
+def test_progress_counts(tmp_path: Path) -> None:
+    seen: list[tuple[int, int, int]] = []
+    lock = threading.Lock()
+
+    def cb(d: int, f: int, t: int) -> None:
+        with lock:
+            seen.append((d, f, t))
+
+    run_batch(small_study(samples=1), InProcessBase(), tmp_path, progress=cb)
+    assert seen[0] == (0, 0, 2) and seen[-1] == (2, 0, 2)
