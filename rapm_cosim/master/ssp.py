@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.units import LinearTransformation, parse_unit
 
 __all__ = [
     "SSC",
@@ -155,14 +156,6 @@ class Component:
             if c.name == name:
                 return c
         return None
-
-
-@dataclass(frozen=True)
-class LinearTransformation:
-    """``end = factor * start + offset`` on a connection."""
-
-    factor: float = 1.0
-    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -819,7 +812,6 @@ def _units_used(system: SystemDescription) -> list[Unit]:
     """A definition of every unit the connectors use: the system's own ``units`` where it
     has one, else from the unit algebra of :func:`rapm_cosim.master.units.parse_unit`.
     Raises :class:`SspError` for a unit that is neither (the file would be incomplete)."""
-    from rapm_cosim.master.units import parse_unit
 
     own = {u.name: u for u in system.units}
     names = list(own)

@@ -24,9 +24,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from rapm_cosim.master.ssp import LinearTransformation
+__all__ = ["DIMENSIONS", "LinearTransformation", "UnitCheck", "UnitDefs", "parse_unit", "unit_definitions", "unit_transformation"]
 
-__all__ = ["DIMENSIONS", "UnitCheck", "UnitDefs", "parse_unit", "unit_definitions", "unit_transformation"]
+@dataclass(frozen=True)
+class LinearTransformation:
+    """``end = factor * start + offset`` on a connection (SSP's ``ssc:LinearTransformation``)."""
+
+    factor: float = 1.0
+    offset: float = 0.0
+
 
 #: exponents of (kg, m, s, A, K, mol, cd, rad), the order of FMI 2.0's BaseUnit
 DIMENSIONS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
