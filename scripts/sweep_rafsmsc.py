@@ -1,7 +1,8 @@
 """Sweeps of the RAFSMSC parameters the paper does not give, one at a time around the defaults.
 
 Prints a markdown table: RMS tracking / contour error [um] and the torque total
-variation rate [N m/s] of actuator 1, per scenario, for each variant. These
+variation rate TV(tau) [N m/s] (summed over the three actuators, the definition of
+docs/results.md), per scenario, for each variant. These
 are the measurements behind the defaults documented in docs/controllers.md.
 
     python scripts/sweep_rafsmsc.py > out/sweep.md
@@ -41,16 +42,26 @@ def cell(controller: str, scenario: str, gains: dict) -> str:
         _, m = simulate(controller, scenario, gains=gains)
     except SimulationError as exc:
         return f"fails at t = {exc.result.columns['time'][-1]:.3f} s"
-    return f"{m['rms_e'] * 1e6:.3g} / {m['rms_contour'] * 1e6:.3g} / {m['tv_rate_tau1']:.3g}"
+    tv = sum(m[f"tv_rate_tau{i}"] for i in (1, 2, 3))
+    return f"{m['rms_e'] * 1e6:.3g} / {m['rms_contour'] * 1e6:.3g} / {tv:.3g}"
+
+
+CAPTION = ("Cells: RMS tracking error [um] / RMS contour error [um] / TV(tau) rate, summed over the three "
+           "actuators [N m/s].")
+
+
+def table() -> str:
+    """The markdown table (as docs/controllers.md holds it)."""
+    lines = ["| variant | " + " | ".join(SCENARIOS) + " |", "|---|" + "---|" * len(SCENARIOS)]
+    for controller, label, gains in VARIANTS:
+        cells = [cell(controller, s, gains) for s in SCENARIOS]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def main() -> int:
-    print("| variant | " + " | ".join(SCENARIOS) + " |")
-    print("|---|" + "---|" * len(SCENARIOS))
-    for controller, label, gains in VARIANTS:
-        cells = [cell(controller, s, gains) for s in SCENARIOS]
-        print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
-    print("\nCells: RMS tracking error [um] / RMS contour error [um] / total variation rate of tau_a1 [N m/s].")
+    print(table())
+    print("\n" + CAPTION)
     return 0
 
 
