@@ -1,8 +1,40 @@
 """rapm-cosim: a redundantly actuated planar parallel manipulator as FMI co-simulation parts.
 
-Importing the package is cheap and side-effect free: it imports neither fmpy nor
-matplotlib (those live in :mod:`rapm_cosim.master`, :mod:`rapm_cosim.app.plot` and
-:mod:`rapm_cosim.app.cli`).
+The Python API (:mod:`rapm_cosim.app.api`) is reachable from the package itself::
+
+    import rapm_cosim as rc
+
+    run = rc.run("rose-rafsmsc", scenario="uncertain")
+    print(run.summary(), run.metrics.rms_e, run.results.unit("plant.x"))
+
+Importing the package is cheap and side-effect free: the API's names are loaded on first
+attribute access (module ``__getattr__``), so ``import rapm_cosim`` imports neither numpy,
+fmpy nor matplotlib, nor any of its own modules.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
 __version__ = "0.1.0"
+
+#: the names of :mod:`rapm_cosim.app.api`, loaded on first access
+API_NAMES = (
+    "Metrics", "MissingDependencyError", "Results", "Run", "RunFailedError", "build", "check_swap",
+    "compare", "export", "paper", "plot_fuzzy", "plot_runs", "read_run", "run", "simulate",
+)
+
+__all__ = ["__version__", *API_NAMES]
+
+
+def __getattr__(name: str) -> Any:
+    if name in API_NAMES:
+        value = getattr(importlib.import_module("rapm_cosim.app.api"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'rapm_cosim' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *API_NAMES})

@@ -3,6 +3,13 @@
 ``run_comparison(out_dir)`` writes ``out_dir/<scenario>/<controller>/{results.csv,metrics.json}``,
 ``out_dir/comparison.json`` (all metrics) and ``out_dir/comparison.md`` (the table
 and the check of the paper's claim), generated, never typed by hand.
+
+Units, one convention for every table and summary line the package prints or writes:
+errors in millimetres (``[mm]``), torques in newton metres (``[N m]``), times in seconds,
+the unit in the column header or after the number. The files (``results.csv``,
+``metrics.json``) stay in SI (m, N.m, s), their units named in ``results.units.json`` and
+``metrics.json``'s ``units``. A pipe in a header is escaped (``\\|``) so the table stays a
+table for CommonMark/GFM readers.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ TABLE_COLUMNS = (
     ("rms_e", "RMS e [mm]", 1e3), ("max_e", "max e [mm]", 1e3), ("rms_e_settled", "RMS e t>0.5 [mm]", 1e3),
     ("rms_contour", "RMS contour [mm]", 1e3), ("max_contour", "max contour [mm]", 1e3),
     ("rms_contour_settled", "RMS contour t>0.5 [mm]", 1e3),
-    ("max_tau", "max |tau| [N m]", 1.0), ("tv_rate", "TV(tau) [N m/s]", 1.0),
+    ("max_tau", "max \\|tau\\| [N m]", 1.0), ("tv_rate", "TV(tau) [N m/s]", 1.0),
 )
 
 
@@ -92,8 +99,8 @@ def run_comparison(out_dir: Path | str, controllers: Iterable[str] = tuple(CONTR
             except SimulationError:
                 m = json.loads((run_dir / "metrics.json").read_text())
             all_metrics[scen][ctrl] = m
-            log(f"{scen:12s} {ctrl:16s} RMS e {m['rms_e'] * 1e3:9.4f} mm  RMS contour "
-                f"{m['rms_contour'] * 1e3:9.4f} mm  {'ok' if m['completed'] else 'FAILED: ' + str(m.get('error'))}")
+            log(f"{scen:12s} {ctrl:16s} RMS e {m['rms_e'] * 1e3:10.4g} mm  RMS contour "
+                f"{m['rms_contour'] * 1e3:10.4g} mm  {'ok' if m['completed'] else 'FAILED: ' + str(m.get('error'))}")
     (out / "comparison.json").write_text(json.dumps(all_metrics, indent=1) + "\n")
     cmd = f"rapm-cosim compare --out {out_dir} --stop-time {stop_time:.6g} --step {h:g} --substeps {substeps}"
     (out / "comparison.md").write_text(

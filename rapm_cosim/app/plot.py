@@ -1,15 +1,16 @@
-"""Figures like the paper's Fig. 4 (desired and actual paths) and Fig. 5 (tracking and
+"""Figures like the paper's Fig. 4 (desired and actual paths, the error magnified) and Fig. 5 (tracking and
 synchronisation errors over time), from result columns. Uses matplotlib's Agg backend."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 
-def _plt():
+def _plt() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -18,19 +19,56 @@ def _plt():
     return plt
 
 
+def magnification(runs: Mapping[str, Mapping[str, np.ndarray]], target: float = 0.015) -> float:
+    """The factor k of Fig. 4's magnified error: a 1-2-5 number making the largest error
+    (over every run, after the first 0.5 s) about ``target`` [m] on the figure, at least 1.
+
+    Parameters
+    ----------
+    runs : Mapping[str, Mapping[str, numpy.ndarray]]
+        Label -> result columns.
+    target : float
+        The magnified error wanted [m].
+
+    Returns
+    -------
+    float
+        k >= 1.
+    """
+    worst = 0.0
+    for r in runs.values():
+        settled = r["time"] >= min(0.5, float(r["time"][-1]) / 2)
+        e = np.hypot(r["trajectory.x_d"] - r["plant.x"], r["trajectory.y_d"] - r["plant.y"])[settled]
+        if e.size and np.isfinite(e).all():
+            worst = max(worst, float(e.max()))
+    if worst <= 0.0 or worst >= target:
+        return 1.0
+    raw = target / worst
+    decade = 10.0 ** np.floor(np.log10(raw))
+    k = max(m * decade for m in (1.0, 2.0, 5.0) if m * decade <= raw)
+    return float(max(k, 1.0))
+
+
 def plot_paths(runs: Mapping[str, Mapping[str, np.ndarray]], path: Path, title: str) -> Path:
-    """Fig. 4: the desired rose and each controller's actual path."""
+    """Fig. 4: the desired rose and each controller's path with its error magnified k times
+    (P_d + k (P - P_d), k from :func:`magnification`, stated in the legend and the title), so
+    that errors of a fraction of a millimetre on a 200 mm rose can be seen."""
     plt = _plt()
+    k = magnification(runs)
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     first = next(iter(runs.values()))
-    ax.plot(first["trajectory.x_d"], first["trajectory.y_d"], "k-", lw=2.5, alpha=0.35, label="desired")
+    xd, yd = first["trajectory.x_d"], first["trajectory.y_d"]
     for label, r in runs.items():
-        ax.plot(r["plant.x"], r["plant.y"], lw=0.9, label=label)
+        x = r["trajectory.x_d"] + k * (r["plant.x"] - r["trajectory.x_d"])
+        y = r["trajectory.y_d"] + k * (r["plant.y"] - r["trajectory.y_d"])
+        ax.plot(x, y, lw=1.0, label=f"{label} (error x {k:g})")
+    ax.plot(xd, yd, "k--", lw=1.0, label="desired", zorder=5)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
-    ax.set_title(title)
+    ax.set_title(f"{title}\nactual path = desired + {k:g} x error", fontsize=10)
     ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

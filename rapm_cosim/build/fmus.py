@@ -28,6 +28,10 @@ from rapm_cosim.fmu.interface import INTERFACES
 
 #: native FMUs (C, compiled with the system C compiler by :mod:`rapm_cosim.build.native`)
 NATIVE = ("RapmPlantNative",)
+#: what a pythonfmu FMU needs of its host, appended to its modelDescription ``description``
+#: (what ``fmpy info`` prints); the native plant needs nothing
+HOST_REQUIREMENTS = ("Python FMU (pythonfmu 0.7): needs a Python 3.10+ host environment with numpy and "
+                     "scipy importable (pip install numpy scipy); the rest is bundled in resources/")
 #: what of ``rapm_cosim`` goes into a Python FMU: the FMU-side layers, nothing else
 BUNDLED = ("__init__.py", "common", "model", "control", "fmu")
 
@@ -68,7 +72,8 @@ def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = (*SLAVES, 
                 dependencies={o: list(d) for o, d in iface.dependencies.items()},
                 units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
                 default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
-                handle_state=True, serialize_state=True)
+                handle_state=True, serialize_state=True,
+                description=f"{iface.description}. {HOST_REQUIREMENTS}")
         log(f"built {path}")
         built[name] = path
     return built

@@ -38,9 +38,10 @@ import zipfile
 from datetime import datetime, timezone
 from pathlib import Path
 
-from rapm_cosim.fmu.interface import PLANT, FmuInterface
-from rapm_cosim.build.sources import slave_dir
+from rapm_cosim.build.filemode import apply_umask
 from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
+from rapm_cosim.build.sources import slave_dir
+from rapm_cosim.fmu.interface import PLANT, FmuInterface
 from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
 
 #: the model-exchange test fixture (only in a source checkout)
@@ -63,7 +64,7 @@ class NativeBuildError(FmuBuildError):
 
 def fmi_headers() -> Path:
     """The directory of the FMI 2.0 headers shipped with fmpy (``fmi2Functions.h`` ...)."""
-    import fmpy  # noqa: PLC0415
+    import fmpy
 
     d = Path(fmpy.__file__).resolve().parent / "c-code"
     if not (d / "fmi2Functions.h").is_file():
@@ -239,10 +240,11 @@ def _zip(fmu: Path, members: dict[str, bytes | Path]) -> None:
             else:
                 zf.writestr(name, data)
     os.replace(tmp, fmu)
+    apply_umask(fmu)
 
 
 def _validate(fmu: Path) -> None:
-    from fmpy.validation import validate_fmu  # noqa: PLC0415
+    from fmpy.validation import validate_fmu
 
     problems = validate_fmu(str(fmu))
     if problems:

@@ -79,6 +79,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from rapm_cosim.build.filemode import apply_umask
 from rapm_cosim.common.errors import RapmError
 
 __all__ = [
@@ -125,6 +126,7 @@ def build_fmu(
     units: Mapping[str, str] | None = None,
     exclude: Sequence[str] = (),
     validate: bool = True,
+    description: str | None = None,
 ) -> Path:
     """Build ``slave_script`` into ``out_dir/<modelName>.fmu`` and patch its modelDescription.
 
@@ -147,6 +149,7 @@ def build_fmu(
         default_experiment: written as ``DefaultExperiment`` (replacing pythonfmu's).
         units: variable name -> unit, written on the ``Real`` elements with matching
             ``UnitDefinitions``.
+        description: the modelDescription ``description`` (None: the slave's own).
         exclude: extra glob patterns left out of the bundled project files.
         validate: run ``fmpy.validation.validate_fmu`` on the result and raise
             :class:`FmuBuildError` listing every problem (the FMU is then deleted, as it is
@@ -155,7 +158,7 @@ def build_fmu(
     Returns:
         The path of the built ``.fmu``.
     """
-    from pythonfmu.builder import FmuBuilder  # noqa: PLC0415  (heavy-ish, only when building)
+    from pythonfmu.builder import FmuBuilder
 
     slave_script = Path(slave_script).resolve()
     out_dir = Path(out_dir)
@@ -186,10 +189,11 @@ def build_fmu(
     fmu = Path(fmu)
     try:
         patch_model_description(
-            fmu, dependencies=dependencies, default_experiment=default_experiment, units=units
+            fmu, dependencies=dependencies, default_experiment=default_experiment, units=units,
+            description=description,
         )
         if validate:
-            from fmpy.validation import validate_fmu  # noqa: PLC0415
+            from fmpy.validation import validate_fmu
 
             problems = validate_fmu(str(fmu))
             if problems:
@@ -270,8 +274,11 @@ def patch_model_description(
     dependencies: Mapping[str, Sequence[str]] | None = None,
     default_experiment: Experiment | None = None,
     units: Mapping[str, str] | None = None,
+    description: str | None = None,
 ) -> None:
     """Rewrite ``modelDescription.xml`` inside ``fmu`` in place.
+
+    * ``description`` (what ``fmpy info`` prints) when given.
 
     * ``ModelStructure/Outputs``: one ``Unknown`` per output (ordered by index), with
       ``dependencies`` from ``dependencies`` (1-based indices of the inputs in
@@ -318,6 +325,8 @@ def patch_model_description(
             problems.append(f"units: no variable {name!r}")
     if problems:
         raise FmuBuildError(fmu, problems)
+    if description is not None:
+        root.set("description", description)
 
     def dep_attr(names: Iterable[str]) -> str:
         return " ".join(str(i) for i in sorted({index[n] for n in names}))
@@ -427,6 +436,7 @@ def _replace_member(archive: Path, member: str, data: bytes) -> None:
                 dst.writestr(info, src.read(info.filename))
             dst.writestr(member, data)
         os.replace(tmp, archive)
+        apply_umask(archive)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -190,9 +190,14 @@ def _controller_interface(law: str) -> FmuInterface:
     v: list[Variable] = []
     words = {"x": "measured position x", "y": "measured position y", "vx": "measured velocity x",
              "vy": "measured velocity y"}
+    # input start values: a feasible state, on the rose's start point at t = 0 with the robot
+    # on it (x = x_d, v = v_d), so the FMU runs alone (fmpy simulate) with no input given
+    ref0 = RoseCurve().evaluate(0.0)
+    start = {"x": ref0.x, "y": ref0.y, "vx": ref0.vx, "vy": ref0.vy, "x_d": ref0.x, "y_d": ref0.y,
+             "vx_d": ref0.vx, "vy_d": ref0.vy, "ax_d": ref0.ax, "ay_d": ref0.ay}
     for n in CONTROLLER_INPUTS:
         w = words.get(n) or f"reference {n[:-2]}"
-        v.append(Variable(n, "input", "Real", 0.0, _INPUT_UNITS[n], w))
+        v.append(Variable(n, "input", "Real", float(start[n]) + 0.0, _INPUT_UNITS[n], w))
     outs = list(TORQUES) + list(diagnostics)
     for n in TORQUES:
         v.append(Variable(n, "output", "Real", 0.0, "N.m", f"actuator torque {n[-1]}, held over the next period",

@@ -80,7 +80,60 @@ def compute_metrics(r: Mapping[str, np.ndarray], settle_time: float = SETTLE_TIM
     return out
 
 
+#: the unit of every metric and run fact in ``metrics.json`` (SI, FMI notation; the files are in SI,
+#: the tables and summary lines in mm, see :mod:`rapm_cosim.app.compare`)
+_UNIT_OF_PREFIX = (("rms_tau", "N.m"), ("max_tau", "N.m"), ("tv_rate_tau", "N.m/s"), ("tv_tau", "N.m"),
+                   ("rms_", "m"), ("max_", "m"))
+RUN_FACT_UNITS = {"final_time": "s", "stop_time": "s", "requested_stop_time": "s", "last_time": "s",
+                  "start_time": "s", "step": "s", "elapsed": "s", "settle_time": "s", "bound": "m"}
+
+
+def metric_unit(name: str) -> str | None:
+    """The unit of metric ``name`` (``rms_e`` -> ``m``, ``tv_rate_tau1`` -> ``N.m/s``), None if it has none.
+
+    Parameters
+    ----------
+    name : str
+        A key of :func:`compute_metrics` or a run fact of ``metrics.json`` (``stop_time``, ``step``).
+
+    Returns
+    -------
+    str or None
+        The unit in FMI notation.
+    """
+    if name in RUN_FACT_UNITS:
+        return RUN_FACT_UNITS[name]
+    for prefix, unit in _UNIT_OF_PREFIX:
+        if name.startswith(prefix):
+            return unit
+    return None
+
+
+def metric_units(metrics: Mapping[str, object]) -> dict[str, str]:
+    """The ``units`` entry of ``metrics.json``: every key of ``metrics`` that has a unit -> its unit.
+
+    Parameters
+    ----------
+    metrics : Mapping[str, object]
+        The metrics and run facts.
+
+    Returns
+    -------
+    dict[str, str]
+        Key -> unit.
+    """
+    out = {}
+    for k, v in metrics.items():
+        unit = metric_unit(k)
+        if unit is not None and (v is None or isinstance(v, (int, float))) and not isinstance(v, bool):
+            out[k] = unit
+    return out
+
+
 def write_metrics(path: Path, metrics: Mapping) -> None:
-    """metrics.json: plain JSON, floats at full precision, NaN written as null."""
-    clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
+    """metrics.json: plain JSON, floats at full precision, NaN written as null, and a ``units``
+    entry (:func:`metric_units`) naming the unit of every quantity."""
+    clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()
+             if k != "units"}
+    clean["units"] = metric_units(clean)
     path.write_text(json.dumps(clean, indent=2, sort_keys=False) + "\n")

@@ -9,14 +9,19 @@ scenario's plant and the controller (with the scenario's sensor noise), run
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
+import numpy as np
+
+from rapm_cosim.common.units import write_units
 from rapm_cosim.control.registry import make_controller
+from rapm_cosim.fmu.column_units import column_units
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import RoseCurve
-from rapm_cosim.sim.closed_loop import LoopResult, SimulationError, run_closed_loop
+from rapm_cosim.sim.closed_loop import LoopResult, SimulationError, result_columns, run_closed_loop
 from rapm_cosim.sim.metrics import compute_metrics, write_metrics
 from rapm_cosim.sim.scenarios import get_scenario
 
@@ -27,8 +32,9 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: 
              progress: Callable[[float, float], None] | None = None) -> tuple[LoopResult, dict]:
     """Run ``controller`` in ``scenario``; returns the result and its metrics.
 
-    With ``out_dir``, writes ``out_dir/results.csv`` and ``out_dir/metrics.json``;
-    on failure both are still written (metrics of the partial run, with the
+    With ``out_dir``, writes ``out_dir/results.csv``, its units (``results.units.json``,
+    :mod:`rapm_cosim.common.units`) and ``out_dir/metrics.json`` (``stop_time`` the requested
+    stop time, ``last_time`` the last communication point reached); on failure all are still written (metrics of the partial run, with the
     error) before SimulationError propagates.
     """
     sc = get_scenario(scenario)
@@ -40,16 +46,27 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: 
         out.mkdir(parents=True, exist_ok=True)
     info = {"controller": controller, "scenario": scenario, "stop_time": stop_time, "step": h,
             "substeps": substeps, "algorithm": algorithm, "runner": "in-process"}
+    if out is not None:
+        write_units(out / "results.csv", column_units(result_columns(ctrl)))
+    started = time.perf_counter()
     try:
         result = run_closed_loop(ctrl, plant, path, stop_time, h,
                                  csv_path=out / "results.csv" if out else None,
                                  algorithm=algorithm, progress=progress)
     except SimulationError as exc:
-        metrics = {**info, "completed": False, "error": str(exc), **compute_metrics(exc.result.columns)}
+        metrics = {**info, "completed": False, "error": str(exc), **_last_time(exc.result.columns),
+                   "elapsed": time.perf_counter() - started,
+                   **compute_metrics(exc.result.columns)}
         if out is not None:
             write_metrics(out / "metrics.json", metrics)
         raise
-    metrics = {**info, "completed": True, **compute_metrics(result.columns)}
+    metrics = {**info, "completed": True, **_last_time(result.columns), "elapsed": time.perf_counter() - started,
+               **compute_metrics(result.columns)}
     if out is not None:
         write_metrics(out / "metrics.json", metrics)
     return result, metrics
+
+
+def _last_time(columns: Mapping[str, np.ndarray]) -> dict[str, float]:
+    t = columns["time"]
+    return {"last_time": float(t[-1]) if len(t) else math.nan}

@@ -1,0 +1,108 @@
+"""Build the FMUs and write the shipped systems beside them: what ``rapm-cosim build`` writes,
+and what the commands that need FMUs (``run``, ``paper``, ``export``) write when the FMU folder
+is incomplete, so the two never differ.
+
+Into one folder: ``RapmPlant.fmu``, ``RoseTrajectory.fmu``, ``CtcController.fmu``,
+``RafsmscController.fmu``, ``RapmPlantNative.fmu`` (when a C compiler is at hand), and the
+shipped systems ``rose-ctc.ssd``, ``rose-rafsmsc.ssd`` (nominal parameters) and
+``rose-ctc-<scenario>.ssd``, ``rose-rafsmsc-<scenario>.ssd`` for the other scenarios.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from rapm_cosim.app.systems import SYSTEMS, write_shipped_ssd
+from rapm_cosim.sim.scenarios import SCENARIOS
+
+
+def shipped_ssd_paths(fmu_dir: Path | str) -> list[Path]:
+    """The ``.ssd`` files :func:`build` writes into ``fmu_dir``.
+
+    Parameters
+    ----------
+    fmu_dir : Path or str
+        The FMU folder.
+
+    Returns
+    -------
+    list[Path]
+        One per shipped system and scenario.
+    """
+    d = Path(fmu_dir)
+    return [d / (name + ("" if scen == "nominal" else f"-{scen}") + ".ssd") for name in SYSTEMS for scen in SCENARIOS]
+
+
+def write_systems(fmu_dir: Path | str) -> list[Path]:
+    """Write every shipped system in every scenario as ``fmu_dir/<system>[-<scenario>].ssd``.
+
+    Parameters
+    ----------
+    fmu_dir : Path or str
+        The folder holding the FMUs (the ``.ssd`` files name them relative to it).
+
+    Returns
+    -------
+    list[Path]
+        The files written.
+    """
+    return [write_shipped_ssd(name, fmu_dir, scen) for name in SYSTEMS for scen in SCENARIOS]
+
+
+def build(fmu_dir: Path | str = "fmus", log: Callable[[str], None] = lambda m: None) -> list[Path]:
+    """Build every FMU into ``fmu_dir`` and write the shipped systems there.
+
+    Parameters
+    ----------
+    fmu_dir : Path or str, default "fmus"
+        The output folder (created).
+    log : Callable[[str], None]
+        Called with a line per file built.
+
+    Returns
+    -------
+    list[Path]
+        Every file written: the FMUs, then the ``.ssd`` files.
+
+    Raises
+    ------
+    FmuBuildError, NativeBuildError
+        A build failed.
+    """
+    from rapm_cosim.build.fmus import build_all
+
+    built = list(build_all(fmu_dir, log=log).values())
+    systems = write_systems(fmu_dir)
+    for p in systems:
+        log(f"wrote {p}")
+    return built + systems
+
+
+def ensure_built(fmu_dir: Path | str, log: Callable[[str], None] = lambda m: None) -> list[Path]:
+    """Build what is missing of what :func:`build` writes (the FMUs, the ``.ssd`` files).
+
+    The native plant is skipped with a warning to ``log`` when no C compiler is at hand (the
+    shipped systems do not need it).
+
+    Parameters
+    ----------
+    fmu_dir : Path or str
+        The FMU folder.
+    log : Callable[[str], None]
+        Called with what is being built.
+
+    Returns
+    -------
+    list[Path]
+        The ``.ssd`` files written (empty when they were all there).
+    """
+    from rapm_cosim.build.fmus import ensure_fmus
+
+    d = Path(fmu_dir)
+    ensure_fmus(d, log=log)
+    if all(p.exists() for p in shipped_ssd_paths(d)):
+        return []
+    written = write_systems(d)
+    log(f"wrote the shipped systems {', '.join(p.name for p in written)} into {d} (rapm-cosim build)")
+    return written
