@@ -4,11 +4,13 @@ Subcommands:
 
 - ``simulate``: one in-process closed-loop run (no FMI).
 - ``compare``: every controller in every scenario, in process; writes the metrics table.
-- ``build``: build the FMUs (same as ``python build_fmus.py``).
+- ``build``: build the FMUs and the shipped ``.ssd`` systems (same as ``python build_fmus.py``).
 - ``run``: co-simulate a shipped system or an ``.ssd``/``.ssp`` with the fmpy master.
 - ``paper``: the paper's comparison by co-simulation, with figures.
-- ``export``: write a self-contained ``.ssp`` of a shipped system and scenario.
+- ``export``: write a self-contained ``.ssp`` of a shipped system and scenario, or of an ``.ssd``.
 - ``check-swap``: can one FMU replace another in the shipped systems (and the SSP mapping).
+
+Every command is a thin layer over the Python API, :mod:`rapm_cosim.app.api`.
 """
 
 from __future__ import annotations
@@ -20,10 +22,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rapm_cosim.app.cli_help import MAIN_DESCRIPTION, MAIN_EPILOG, HelpFormatter, subcommand
 from rapm_cosim.common.errors import RapmError
 
 if TYPE_CHECKING:
-    from rapm_cosim.app.runs import RunReport
+    from rapm_cosim.app.api import Run
 
 
 def _positive_float(text: str) -> float:
@@ -47,27 +50,25 @@ def _end_progress() -> None:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from rapm_cosim.sim.closed_loop import SimulationError
-    from rapm_cosim.sim.runner import simulate
+    from rapm_cosim.app import api
 
     try:
-        _, metrics = simulate(args.controller, args.scenario, args.stop_time, args.step, args.substeps,
-                              args.out, progress=_progress)
-    except SimulationError as exc:
+        run = api.simulate(args.controller, args.scenario, args.out, stop_time=args.stop_time, step=args.step,
+                           substeps=args.substeps, check=False, progress=_progress)
+    finally:
         _end_progress()
-        print(f"error: {exc}\npartial results kept in {args.out}/results.csv", file=sys.stderr)
+    if not run.completed:
+        print(f"error: {run.error}\npartial results kept in {args.out}/results.csv", file=sys.stderr)
         return 1
-    _end_progress()
-    print(f"{args.controller} / {args.scenario}: RMS tracking error {metrics['rms_e']:.4g} m, "
-          f"RMS contour error {metrics['rms_contour']:.4g} m -> {args.out}")
+    print(run.summary())
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from rapm_cosim.app.compare import run_comparison
+    from rapm_cosim.app import api
 
-    run_comparison(args.out, stop_time=args.stop_time, h=args.step, substeps=args.substeps,
-                   log=lambda m: print(m, file=sys.stderr))
+    api.compare(args.out, stop_time=args.stop_time, step=args.step, substeps=args.substeps,
+                log=lambda m: print(m, file=sys.stderr))
     print(f"table written to {Path(args.out) / 'comparison.md'}")
     return 0
 
@@ -77,14 +78,9 @@ def _say(msg: str) -> None:
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from rapm_cosim.app.systems import SYSTEMS, write_shipped_ssd
-    from rapm_cosim.build.fmus import build_all
-    from rapm_cosim.sim.scenarios import SCENARIOS
+    from rapm_cosim.app import api
 
-    build_all(args.out, log=print)
-    for name in SYSTEMS:
-        for scenario in SCENARIOS:
-            print(f"wrote {write_shipped_ssd(name, args.out, scenario)}")
+    api.build(args.out, log=print)
     return 0
 
 
@@ -98,43 +94,40 @@ def _parse_assignments(items: Sequence[str], what: str) -> dict[str, str]:
     return out
 
 
-def _print_run(report: RunReport) -> int:
+def _print_run(report: Run) -> int:
     """Print a run's warnings and outcome; the exit code (0 done, 1 failed)."""
     for w in report.warnings:
         _say(f"warning: {w}")
     if not report.completed:
-        _say(f"error: {report.error}\npartial results kept in {report.csv_path}")
+        _say(f"error: {report.error}\npartial results kept in {report.out_dir}/results.csv")
         return 1
-    m = report.metrics
-    if "rms_e" in m:
-        print(f"{report.system}: RMS tracking error {m['rms_e']:.4g} m, RMS contour error "
-              f"{m['rms_contour']:.4g} m -> {report.out_dir}")
+    print(report.summary())
     return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from rapm_cosim.app.runs import run_system
+    from rapm_cosim.app import api
 
     params = _parse_assignments(args.param, "param")
     fmus = _parse_assignments(args.fmu, "fmu")
     try:
-        report = run_system(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
-                            step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
-                            fmu_dir=args.fmu_dir, progress=_progress, log=_say)
+        report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
+                         step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
+                         fmu_dir=args.fmu_dir, check=False, progress=_progress, log=_say)
     finally:
         _end_progress()
     return _print_run(report)
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from rapm_cosim.app.paper import run_paper
+    from rapm_cosim.app import api
 
     def log(msg: str) -> None:
         _end_progress()
         print(msg, file=sys.stderr, flush=True)
 
     try:
-        report = run_paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress, log=log)
+        report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress, log=log)
     finally:
         _end_progress()
     worst = 0
@@ -145,13 +138,16 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             _say(f"error: {run.system} in {run.out_dir}: {run.error}")
             worst = 1
     print(report.markdown)
+    print(f"wrote {len(report.files)} files:")
+    for path in report.files:
+        print(f"  {path}")
     return worst
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from rapm_cosim.app.export import export_system
+    from rapm_cosim.app import api
 
-    path = export_system(args.system, args.out, args.fmu_dir, args.scenario, log=_say)
+    path = api.export(args.system, args.out, scenario=args.scenario, fmu_dir=args.fmu_dir, log=_say)
     print(f"wrote {path}")
     return 0
 
@@ -203,93 +199,108 @@ def _cmd_port_tables(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from rapm_cosim import __version__
     from rapm_cosim.control.registry import CONTROLLERS
     from rapm_cosim.sim.scenarios import SCENARIOS
 
-    p = argparse.ArgumentParser(prog="rapm-cosim", description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = argparse.ArgumentParser(prog="rapm-cosim", description=MAIN_DESCRIPTION, formatter_class=HelpFormatter,
+                                epilog=MAIN_EPILOG)
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    s = sub.add_parser("simulate", help="one in-process closed-loop run (no FMI)")
-    s.add_argument("--controller", choices=list(CONTROLLERS), default="rafsmsc")
-    s.add_argument("--scenario", choices=list(SCENARIOS), default="nominal")
-    s.add_argument("--out", required=True, type=Path, help="output directory (results.csv, metrics.json)")
-    s.add_argument("--stop-time", type=_positive_float, default=2 * math.pi, help="[s], default 2 pi")
-    s.add_argument("--step", type=_positive_float, default=1e-3, help="control period h [s], default 1e-3")
+    s = sub.add_parser("simulate", **subcommand("simulate"))
+    s.add_argument("--controller", choices=list(CONTROLLERS), default="rafsmsc", help="the control law")
+    s.add_argument("--scenario", choices=list(SCENARIOS), default="nominal", help="the scenario")
+    s.add_argument("--out", required=True, type=Path, help="output folder (results.csv, results.units.json, "
+                   "metrics.json)")
+    s.add_argument("--stop-time", type=_positive_float, default=2 * math.pi, help="[s] (default: 2 pi = %(default)s)")
+    s.add_argument("--step", type=_positive_float, default=1e-3, help="control period h [s]")
     s.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per control period")
     s.set_defaults(func=_cmd_simulate)
 
-    c = sub.add_parser("compare", help="every controller in every scenario (in process), metrics table")
-    c.add_argument("--out", required=True, type=Path)
-    c.add_argument("--stop-time", type=_positive_float, default=2 * math.pi)
-    c.add_argument("--step", type=_positive_float, default=1e-3)
-    c.add_argument("--substeps", type=int, default=1)
+    c = sub.add_parser("compare", **subcommand("compare"))
+    c.add_argument("--out", required=True, type=Path,
+                   help="output folder (comparison.md, comparison.json, one folder per scenario and controller)")
+    c.add_argument("--stop-time", type=_positive_float, default=2 * math.pi, help="[s] of every run (default: 2 pi = %(default)s)")
+    c.add_argument("--step", type=_positive_float, default=1e-3, help="control period h [s]")
+    c.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per control period")
     c.set_defaults(func=_cmd_compare)
 
-    b = sub.add_parser("build", help="build the FMUs and the shipped .ssd systems into one folder")
-    b.add_argument("--out", type=Path, default=Path("fmus"), help="output folder (default ./fmus)")
+    b = sub.add_parser("build", **subcommand("build"))
+    b.add_argument("--out", type=Path, default=Path("fmus"), help="output folder")
     b.set_defaults(func=_cmd_build)
 
-    r = sub.add_parser("run", help="co-simulate a shipped system or an .ssd/.ssp with the fmpy master")
+    r = sub.add_parser("run", **subcommand("run"))
     r.add_argument("system", help="rose-ctc, rose-rafsmsc, or a path to an .ssd/.ssp file")
-    r.add_argument("--out", required=True, type=Path, help="output directory (results.csv, metrics.json)")
+    r.add_argument("--out", required=True, type=Path, help="output folder (results.csv, results.units.json, "
+                   "metrics.json)")
     r.add_argument("--scenario", choices=list(SCENARIOS), default=None,
-                   help="bind the scenario's parameters (plant.*, controller.*); default nominal for shipped systems")
-    r.add_argument("--stop-time", type=_positive_float, default=None, help="[s] (default: the system's)")
-    r.add_argument("--step", type=_positive_float, default=None, help="communication step [s] (default: the system's)")
-    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+                   help="bind the scenario's parameters (plant.*, controller.*); default: nominal for shipped "
+                        "systems, the file's own parameters for a file")
+    r.add_argument("--stop-time", type=_positive_float, default=None, help="[s]; default: the system's (6.283 s)")
+    r.add_argument("--step", type=_positive_float, default=None,
+                   help="communication step [s]; default: the system's (1 ms)")
+    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
+                   help="the master algorithm")
     r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter (repeatable)")
     r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",
-                   help="replace a component's FMU by any FMI 2.0 co-simulation FMU (repeatable)")
+                   help="replace a component's FMU by any FMI 2.0 co-simulation FMU (repeatable); a PATH that "
+                        "does not exist is looked up in --fmu-dir")
     r.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
-                   help="where the shipped systems' FMUs are (built there if missing; default ./fmus)")
+                   help="where the shipped systems' FMUs are (built there if missing, as 'build' does)")
     r.set_defaults(func=_cmd_run)
 
-    pp = sub.add_parser("paper", help="the paper's comparison by co-simulation: results, table, figures")
-    pp.add_argument("--out", required=True, type=Path)
-    pp.add_argument("--fmu-dir", type=Path, default=Path("fmus"))
-    pp.add_argument("--stop-time", type=_positive_float, default=None)
+    pp = sub.add_parser("paper", **subcommand("paper"))
+    pp.add_argument("--out", required=True, type=Path,
+                    help="output folder (comparison.md, figures, one folder per scenario and system)")
+    pp.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
+                    help="where the FMUs are (built there if missing, as 'build' does)")
+    pp.add_argument("--stop-time", type=_positive_float, default=None,
+                    help="[s] of every run; default: the systems' (6.283 s)")
     pp.set_defaults(func=_cmd_paper)
 
-    e = sub.add_parser("export", help="write a self-contained .ssp (system, scenario parameters, FMUs)")
-    e.add_argument("system", help="rose-ctc or rose-rafsmsc")
-    e.add_argument("--scenario", choices=list(SCENARIOS), default="nominal")
+    e = sub.add_parser("export", **subcommand("export"))
+    e.add_argument("system", help="rose-ctc, rose-rafsmsc, or a path to an .ssd file")
+    e.add_argument("--scenario", choices=list(SCENARIOS), default="nominal",
+                   help="the parameters bound on a shipped system (an .ssd keeps its own)")
     e.add_argument("--out", required=True, type=Path, help="the .ssp file to write")
-    e.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="where the FMUs are (built if missing)")
+    e.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
+                   help="where the shipped systems' FMUs are (built there if missing)")
     e.set_defaults(func=_cmd_export)
 
-    cs = sub.add_parser("check-swap", help="can B.fmu replace A.fmu in the shipped systems? "
-                        "(exit 0 yes, 1 no: every blocking difference listed, 2 bad arguments)")
+    cs = sub.add_parser("check-swap", **subcommand("check-swap"))
     cs.add_argument("a", metavar="A.fmu", help="the FMU in the shipped systems")
     cs.add_argument("b", metavar="B.fmu", help="the candidate replacement")
     cs.add_argument("--component", choices=["trajectory", "controller", "plant"], default=None,
-                    help="which component A is (default: from the model names, else from the ports)")
+                    help="which component A is; default: from the model names, else from the ports")
     cs.add_argument("--rename", action="append", default=[], metavar="A_PORT=B_PORT",
                     help="A's port is B's port under this name (repeatable; taken before the name heuristic)")
     cs.add_argument("--write-mapping", type=Path, default=None, metavar="FILE.ssd",
-                    help="write the shipped system with B in place of A, connections renamed and unit-converted")
+                    help="write the shipped system with B in place of A, connections renamed and unit-converted "
+                         "(default: nothing written)")
     cs.add_argument("--system", choices=["rose-ctc", "rose-rafsmsc"], default=None,
-                    help="the system --write-mapping writes (default: the first holding A)")
+                    help="the system --write-mapping writes; default: the first holding A")
     cs.add_argument("--scenario", choices=list(SCENARIOS), default="nominal",
-                    help="the parameters --write-mapping binds (default nominal)")
+                    help="the parameters --write-mapping binds")
     cs.add_argument("--fmu-dir", type=Path, default=None,
-                    help="the other components' FMUs for --write-mapping (default: A's folder)")
+                    help="the other components' FMUs for --write-mapping; default: A's folder")
     cs.set_defaults(func=_cmd_check_swap)
 
-    ft = sub.add_parser("fuzzy-table", help="(development) build or check the shipped fuzzy control surface")
+    ft = sub.add_parser("fuzzy-table", **subcommand("fuzzy-table"))
     act = ft.add_mutually_exclusive_group(required=True)
     act.add_argument("--regenerate", action="store_true",
-                     help="compute the table and write it (default: the shipped data file)")
+                     help="compute the table and write it (to --output, else the shipped data file)")
     act.add_argument("--check", action="store_true",
                      help="load the table (fingerprint check) and compare it with a fresh vectorised build")
-    ft.add_argument("--grid-size", type=int, default=129, help="nodes per axis (default 129)")
+    ft.add_argument("--grid-size", type=int, default=129, help="nodes per axis")
     ft.add_argument("--method", choices=("vectorised", "simulation"), default="vectorised",
                     help="vectorised: ~1 s; simulation: ControlSystemSimulation.compute() at every node, "
                          "~2.5 min for 129 x 129 (same values to ~1e-16)")
-    ft.add_argument("--output", type=Path, default=None, help="path of the .npz (default: the shipped table)")
+    ft.add_argument("--output", type=Path, default=None, help="path of the .npz; default: the shipped table")
     ft.set_defaults(func=_cmd_fuzzy_table)
 
-    pt = sub.add_parser("port-tables", help="(development) the README's FMU port tables, from the interfaces")
+    pt = sub.add_parser("port-tables", **subcommand("port-tables"))
     pt.add_argument("--write", type=Path, default=None, metavar="README.md",
                     help="replace the tables in this file instead of printing them")
     pt.set_defaults(func=_cmd_port_tables)

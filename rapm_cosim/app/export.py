@@ -1,9 +1,11 @@
-"""``rapm-cosim export``: a self-contained ``.ssp`` of a shipped system and scenario.
+"""``rapm-cosim export``: a self-contained ``.ssp`` of a shipped system and scenario, or of an ``.ssd``.
 
 The archive holds ``SystemStructure.ssd`` (the system with the scenario's
 parameters bound inline on the components, the flat subset libcosim reads, and
 the OSP fixed-step annotation) and the FMUs under ``resources/``. libcosim loads
 it with ``CosimExecution.from_ssp_file``; the project's master runs it as well.
+An ``.ssd`` file is packed with the FMUs its components name (relative to it), with its
+own parameters (``scenario`` is then not applied).
 """
 
 from __future__ import annotations
@@ -11,21 +13,54 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from rapm_cosim.app.systems import shipped_system
+from rapm_cosim.app.systems import SYSTEMS, shipped_system
 from rapm_cosim.common.errors import ParameterError
-from rapm_cosim.master.ssp import write_ssp
+from rapm_cosim.master.ssp import read_ssd, write_ssp
 
 
 def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scenario: str = "nominal",
                   log: Callable[[str], None] = lambda m: None) -> Path:
-    """Write ``out`` (an ``.ssp``) for shipped system ``name`` in ``scenario``; FMUs from ``fmu_dir``."""
-    from rapm_cosim.build.fmus import ensure_fmus
+    """Write ``out`` (an ``.ssp``) for shipped system ``name`` in ``scenario``, or for the ``.ssd`` file ``name``.
 
+    Parameters
+    ----------
+    name : str
+        ``rose-ctc``, ``rose-rafsmsc`` (FMUs from ``fmu_dir``, built there if missing) or a
+        path to an ``.ssd`` file.
+    out : Path or str
+        The ``.ssp`` to write.
+    fmu_dir : Path or str, default "fmus"
+        The FMUs of the shipped systems.
+    scenario : str, default "nominal"
+        The scenario bound on a shipped system.
+    log : callable, optional
+        Called with what is being built.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ParameterError
+        ``out`` does not end in ``.ssp``, or ``name`` is neither a shipped system nor an ``.ssd``.
+    """
     out = Path(out)
     if out.suffix != ".ssp":
         raise ParameterError("--out", str(out), "a file name ending in .ssp")
+    if name not in SYSTEMS:
+        src = Path(name)
+        if src.suffix != ".ssd" or not src.is_file():
+            raise ParameterError("system", name, f"a shipped system ({', '.join(SYSTEMS)}) or an existing .ssd file "
+                                 "(an .ssp is already self-contained)")
+        system = read_ssd(src)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        return write_ssp(system, {}, out)
+    from rapm_cosim.app.building import ensure_built
+
     fmu_dir = Path(fmu_dir)
-    ensure_fmus(fmu_dir, log=log)
+    ensure_built(fmu_dir, log=log)
     system = shipped_system(name, fmu_dir.resolve(), scenario)
     out.parent.mkdir(parents=True, exist_ok=True)
     return write_ssp(system, {c.name: c.source for c in system.components}, out)

@@ -2,10 +2,14 @@
 
 Runs both shipped systems (rose-ctc, rose-rafsmsc) in every scenario with the
 fmpy master (Gauss-Seidel), and writes ``DIR/<scenario>/<system>/{results.csv,
-metrics.json}``, ``DIR/comparison.md`` (metrics table and the check of the
-paper's claim), ``DIR/comparison.json`` and, per scenario, ``DIR/fig4_<scenario>.png``
-(desired and actual paths) and ``DIR/fig5_<scenario>.png`` (x, y tracking errors
-and x, y synchronisation errors over time, both controllers).
+results.units.json, metrics.json}``, ``DIR/comparison.md`` (metrics table and the check of
+the paper's claim), ``DIR/comparison.json``, per scenario ``DIR/fig4_<scenario>.png``
+(desired and actual paths, the error magnified k times, k on the figure),
+``DIR/fig5_<scenario>.png`` (x, y tracking errors and x, y synchronisation errors over
+time), ``DIR/torques_<scenario>.png`` (both controllers' torques over time) and
+``DIR/sliding_terms_<scenario>.png`` (RAFSMSC's eps and K terms over time), and once
+``DIR/fuzzy_membership.png`` and ``DIR/fuzzy_surfaces.png``. :attr:`PaperReport.files`
+lists every file written.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from typing import Any
 from rapm_cosim.app.compare import comparison_markdown
 from rapm_cosim.app.runs import RunReport, run_system
 from rapm_cosim.common.results_csv import read_results
+from rapm_cosim.common.units import units_path
 from rapm_cosim.sim.scenarios import SCENARIOS
 
 SYSTEMS = {"rose-ctc": "ctc", "rose-rafsmsc": "rafsmsc"}
@@ -42,7 +47,7 @@ def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: floa
               progress: Callable[[float, float], None] | None = None,
               log: Callable[[str], None] = lambda m: None) -> PaperReport:
     """Run the comparison and write its files; raises what :func:`run_system` raises."""
-    from rapm_cosim.app.plot import plot_errors, plot_paths
+    from rapm_cosim.app.figures import fuzzy_figures, run_figures
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -57,10 +62,10 @@ def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: floa
             report.runs.append(run)
             report.table[scen][label] = json.loads((run.out_dir / "metrics.json").read_text())
             runs[label.upper()] = read_results(run.csv_path)
-        for fig, plot, title in ((f"fig4_{scen}.png", plot_paths, "Desired and actual paths"),
-                                 (f"fig5_{scen}.png", plot_errors, "Tracking and synchronisation errors")):
-            plot(runs, out / fig, f"{title} ({scen})")
-            report.files.append(out / fig)
+            report.files += [p for p in (run.csv_path, units_path(run.csv_path), run.out_dir / "metrics.json")
+                             if p.exists()]
+        report.files += run_figures(runs, out, scen)
+    report.files += fuzzy_figures(out)
     (out / "comparison.json").write_text(json.dumps(report.table, indent=1) + "\n")
     report.markdown = comparison_markdown("The paper's comparison by co-simulation",
                                           f"rapm-cosim paper --out {out_dir}", report.table,

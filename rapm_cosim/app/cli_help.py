@@ -1,0 +1,102 @@
+"""The help pages of the command line: one example per subcommand, defaults shown.
+
+Kept apart from :mod:`rapm_cosim.app.cli` so the parser stays a list of arguments. Every
+subcommand parser takes ``**subcommand(name)``: its help line, its description, an epilog
+with examples, and :class:`HelpFormatter` (examples kept as typed, every option's default
+appended to its help).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Descriptions and epilogs as typed; ``(default: ...)`` after each option's help.
+
+    A required option gets none; an option whose default is None says in its help what
+    happens then (``default: the system's``); a repeatable option's default is ``none``; a
+    flag's is ``off``.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "%(default)" in text or action.default is argparse.SUPPRESS or not action.option_strings:
+            return text
+        if action.required or action.default is None:
+            return text
+        if isinstance(action.default, list) and not action.default:
+            return text + " (default: none)"
+        if action.default is False and action.nargs == 0:
+            return text + " (default: off)"
+        return text + " (default: %(default)s)"
+
+
+#: the main help page
+MAIN_DESCRIPTION = """\
+A planar 2-DOF parallel manipulator with three actuated 2R chains, a computed-torque
+controller (CTC) and the robust adaptive fuzzy sliding-mode synchronous controller
+(RAFSMSC), as FMI 2.0 co-simulation FMUs run by an fmpy-based SSP master."""
+MAIN_EPILOG = """\
+quick start:
+  rapm-cosim paper --out out/paper        # builds ./fmus if needed, runs the paper's comparison
+  rapm-cosim run rose-rafsmsc --scenario uncertain --out out/run
+  rapm-cosim run rose-ctc --fmu plant=RapmPlantNative.fmu --out out/native
+
+Run 'rapm-cosim COMMAND --help' for a command's options and examples.
+Exit codes: 0 done, 1 a run failed (partial results kept), 2 invalid input."""
+
+
+#: subcommand -> (one-line help, examples)
+PAGES: dict[str, tuple[str, str]] = {
+    "simulate": ("one in-process closed-loop run (no FMI)",
+                 "  rapm-cosim simulate --controller rafsmsc --scenario uncertain --out out/sim\n"
+                 "  rapm-cosim simulate --controller ctc --scenario offset --stop-time 1 --out out/ctc-offset"),
+    "compare": ("every controller and ablation in every scenario (in process), metrics table",
+                "  rapm-cosim compare --out out/compare\n"
+                "  rapm-cosim compare --out out/quick --stop-time 1"),
+    "build": ("build the FMUs and the shipped .ssd systems into one folder",
+              "  rapm-cosim build\n"
+              "  rapm-cosim build --out /shared/fmus"),
+    "run": ("co-simulate a shipped system or an .ssd/.ssp with the fmpy master",
+            "  rapm-cosim run rose-rafsmsc --scenario uncertain --out out/run\n"
+            "  rapm-cosim run rose-ctc --fmu plant=RapmPlantNative.fmu --out out/native\n"
+            "  rapm-cosim run fmus/rose-ctc-offset.ssd --algorithm jacobi --out out/jacobi\n"
+            "  rapm-cosim run rose-ctc --param controller.kp_x=400 --stop-time 2 --out out/kp"),
+    "paper": ("the paper's comparison by co-simulation: results, table, every figure",
+              "  rapm-cosim paper --out out/paper\n"
+              "  rapm-cosim paper --out out/paper-short --stop-time 1"),
+    "export": ("write a self-contained .ssp (system, scenario parameters, FMUs)",
+               "  rapm-cosim export rose-rafsmsc --scenario disturbance --out out/rose-rafsmsc-disturbance.ssp\n"
+               "  rapm-cosim export fmus/rose-ctc-offset.ssd --out out/rose-ctc-offset.ssp"),
+    "check-swap": ("can B.fmu replace A.fmu in the shipped systems? "
+                   "(exit 0 yes, 1 no: every blocking difference listed, 2 bad arguments)",
+                   "  rapm-cosim check-swap fmus/RapmPlant.fmu fmus/RapmPlantNative.fmu\n"
+                   "  rapm-cosim check-swap fmus/RapmPlant.fmu Their.fmu --rename tau1=tau_a1 "
+                   "--write-mapping out/their.ssd"),
+    "fuzzy-table": ("(development) build or check the shipped fuzzy control surface",
+                    "  rapm-cosim fuzzy-table --check\n"
+                    "  rapm-cosim fuzzy-table --regenerate --output /tmp/surface.npz"),
+    "port-tables": ("(development) the README's FMU port tables, from the interfaces",
+                    "  rapm-cosim port-tables\n"
+                    "  rapm-cosim port-tables --write README.md"),
+}
+
+
+def subcommand(name: str) -> dict[str, Any]:
+    """The keyword arguments of ``add_parser(name, ...)``: help, description, epilog, formatter.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PAGES`.
+
+    Returns
+    -------
+    dict[str, Any]
+        For ``argparse._SubParsersAction.add_parser``.
+    """
+    line, examples = PAGES[name]
+    return {"help": line, "description": line[0].upper() + line[1:] + ".",
+            "epilog": "examples:\n" + examples, "formatter_class": HelpFormatter}
