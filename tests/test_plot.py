@@ -58,3 +58,54 @@ def test_each_run_adds_its_own_colour(tmp_path, runs):
 
     a, b = mpimg.imread(one), mpimg.imread(two)
     assert a.shape == b.shape and not np.array_equal(a, b)
+
+
+# one `from rapm_cosim.X import Y` per name (see the top of the file)
+from rapm_cosim.app.figures import fuzzy_figures  # noqa: E402
+from rapm_cosim.app.figures import run_figures  # noqa: E402
+from rapm_cosim.app.plot import magnification  # noqa: E402
+
+
+def _not_blank(path):
+    n, shape = _distinct_colours(path)
+    assert n > 10, path            # axes, text and lines: not a blank canvas
+    return shape
+
+
+def test_every_run_figure_is_written_and_not_blank(tmp_path, runs):
+    """Fig. 4, Fig. 5, the torques and the sliding terms (the RAFSMSC run has them)."""
+    files = run_figures(runs, tmp_path, "offset")
+    assert [p.name for p in files] == ["fig4_offset.png", "fig5_offset.png", "torques_offset.png",
+                                       "sliding_terms_offset.png"]
+    for p in files:
+        _not_blank(p)
+
+
+def test_the_sliding_terms_figure_needs_a_run_that_has_them(tmp_path, runs):
+    files = run_figures({"CTC": runs["CTC"]}, tmp_path, "")
+    assert [p.name for p in files] == ["fig4.png", "fig5.png", "torques.png"]
+
+
+def test_fuzzy_figures_are_written_and_not_blank(tmp_path):
+    files = fuzzy_figures(tmp_path)
+    assert [p.name for p in files] == ["fuzzy_membership.png", "fuzzy_surfaces.png"]
+    for p in files:
+        _not_blank(p)
+
+
+def test_fig4_magnifies_a_small_error_and_states_k():
+    t = np.linspace(0, 2, 201)
+    r = {"time": t, "trajectory.x_d": np.cos(t), "trajectory.y_d": np.sin(t),
+         "plant.x": np.cos(t) + 2.9e-4, "plant.y": np.sin(t)}
+    assert magnification({"A": r}) == 50.0          # 1-2-5 factor bringing 0.29 mm to <= 15 mm
+    big = dict(r, **{"plant.x": np.cos(t) + 0.02})
+    assert magnification({"A": big}) == 1.0
+
+
+def test_the_api_writes_the_figures(tmp_path, runs):
+    import rapm_cosim as rc
+
+    files = rc.plot_runs({k: rc.Results(v["time"], {n: a for n, a in v.items() if n != "time"}) for k, v in runs.items()},
+                         tmp_path, "x")
+    assert len(files) == 4 and all(p.exists() for p in files)
+    assert [p.name for p in rc.plot_fuzzy(tmp_path)] == ["fuzzy_membership.png", "fuzzy_surfaces.png"]

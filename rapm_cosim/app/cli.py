@@ -302,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pt = sub.add_parser("port-tables", **subcommand("port-tables"))
     pt.add_argument("--write", type=Path, default=None, metavar="README.md",
-                    help="replace the tables in this file instead of printing them")
+                    help="replace the tables in this file (default: print them)")
     pt.set_defaults(func=_cmd_port_tables)
     return p
 

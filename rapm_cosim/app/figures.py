@@ -27,8 +27,60 @@ def _title(what: str, scenario: str) -> str:
     return f"{what} ({scenario})" if scenario else what
 
 
+#: the left column of the time figures: the start of the run [s]
+TRANSIENT = 0.2
+#: the right column's y range is that of t >= SETTLED [s] (the transient would flatten it)
+SETTLED = 0.5
+
+
+def _settled_limits(series: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float] | None:
+    vals = [v[(t >= SETTLED) & np.isfinite(v)] for t, v in series]
+    vals = [v for v in vals if v.size]
+    if not vals:
+        return None
+    lo, hi = min(float(v.min()) for v in vals), max(float(v.max()) for v in vals)
+    pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1e-9) * 0.1
+    return lo - pad, hi + pad
+
+
+def _time_figure(runs: Mapping[str, Columns], rows: list[tuple[str, str]], unit: str, path: Path,
+                 title: str) -> Path:
+    """One row per signal (column name, label); left: the first TRANSIENT s, right: the whole
+    run with the y range of t >= SETTLED s, so a start transient does not flatten the rest."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(rows), 2, figsize=(11, 2.3 * len(rows) + 0.9), sharex="col",
+                             gridspec_kw={"width_ratios": [1, 2.4]}, squeeze=False)
+    for k, (name, words) in enumerate(rows):
+        left, right = axes[k]
+        series = []
+        for label, r in runs.items():
+            t, v = r["time"], r[name]
+            early = t <= TRANSIENT
+            left.plot(t[early], v[early], lw=0.9, label=label)
+            right.plot(t, v, lw=0.8, label=label)
+            series.append((t, v))
+        lim = _settled_limits(series)
+        if lim is not None:
+            right.set_ylim(*lim)
+        left.set_ylabel(f"{words}\n[{unit}]", fontsize=9)
+        for ax in (left, right):
+            ax.axhline(0.0, color="k", lw=0.5)
+            ax.grid(alpha=0.3)
+    axes[0][0].set_title(f"t = 0 .. {TRANSIENT:g} s", fontsize=10)
+    axes[0][1].set_title(f"whole run (y range of t >= {SETTLED:g} s)", fontsize=10)
+    axes[-1][0].set_xlabel("t [s]")
+    axes[-1][1].set_xlabel("t [s]")
+    axes[0][1].legend(fontsize=8, loc="upper right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_torques(runs: Mapping[str, Columns], path: Path, title: str) -> Path:
-    """The three actuator torques over time, one line per controller.
+    """The three actuator torques over time, one line per controller (left: the start of the
+    run, right: the whole run).
 
     Parameters
     ----------
@@ -44,21 +96,8 @@ def plot_torques(runs: Mapping[str, Columns], path: Path, title: str) -> Path:
     Path
         ``path``.
     """
-    plt = _plt()
-    fig, axes = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
-    for label, r in runs.items():
-        for i, ax in enumerate(axes, start=1):
-            ax.plot(r["time"], r[f"controller.tau_a{i}"], lw=0.8, label=label)
-    for i, ax in enumerate(axes, start=1):
-        ax.set_ylabel(f"tau_a{i} [N m]")
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
-    axes[0].legend(fontsize=8, loc="upper right")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    rows = [(f"controller.tau_a{i}", f"tau_a{i}") for i in (1, 2, 3)]
+    return _time_figure(runs, rows, "N m", path, title)
 
 
 def plot_sliding_terms(runs: Mapping[str, Columns], path: Path, title: str) -> Path | None:
@@ -73,24 +112,8 @@ def plot_sliding_terms(runs: Mapping[str, Columns], path: Path, title: str) -> P
     having = {k: r for k, r in runs.items() if all(f"controller.{n}" in r for n, _ in SLIDING_TERMS)}
     if not having:
         return None
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
-    for label, r in having.items():
-        for ax, (name, _) in zip(axes.flat, SLIDING_TERMS):
-            ax.plot(r["time"], r[f"controller.{name}"], lw=0.8, label=label)
-    for ax, (_, words) in zip(axes.flat, SLIDING_TERMS):
-        ax.set_title(words, fontsize=10)
-        ax.set_ylabel("[N]")
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t [s]")
-    axes.flat[0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    rows = [(f"controller.{n}", words[4:]) for n, words in SLIDING_TERMS]
+    return _time_figure(having, rows, "N", path, title)
 
 
 def plot_membership(path: Path) -> Path:

@@ -19,6 +19,10 @@ def _plt() -> Any:
     return plt
 
 
+#: Fig. 4 magnifies the error after this time [s] (runs longer than twice it)
+SETTLED = 0.5
+
+
 def magnification(runs: Mapping[str, Mapping[str, np.ndarray]], target: float = 0.015) -> float:
     """The factor k of Fig. 4's magnified error: a 1-2-5 number making the largest error
     (over every run, after the first 0.5 s) about ``target`` [m] on the figure, at least 1.
@@ -37,7 +41,7 @@ def magnification(runs: Mapping[str, Mapping[str, np.ndarray]], target: float = 
     """
     worst = 0.0
     for r in runs.values():
-        settled = r["time"] >= min(0.5, float(r["time"][-1]) / 2)
+        settled = r["time"] >= min(SETTLED, float(r["time"][-1]) / 2)
         e = np.hypot(r["trajectory.x_d"] - r["plant.x"], r["trajectory.y_d"] - r["plant.y"])[settled]
         if e.size and np.isfinite(e).all():
             worst = max(worst, float(e.max()))
@@ -58,16 +62,20 @@ def plot_paths(runs: Mapping[str, Mapping[str, np.ndarray]], path: Path, title: 
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     first = next(iter(runs.values()))
     xd, yd = first["trajectory.x_d"], first["trajectory.y_d"]
+    settled = ""
     for label, r in runs.items():
+        # after the start transient (a magnified initial offset would fill the figure)
+        keep = r["time"] >= SETTLED if float(r["time"][-1]) > 2 * SETTLED else np.ones_like(r["time"], bool)
+        settled = f", t >= {SETTLED:g} s" if not keep.all() else settled
         x = r["trajectory.x_d"] + k * (r["plant.x"] - r["trajectory.x_d"])
         y = r["trajectory.y_d"] + k * (r["plant.y"] - r["trajectory.y_d"])
-        ax.plot(x, y, lw=1.0, label=f"{label} (error x {k:g})")
+        ax.plot(x[keep], y[keep], lw=1.0, label=f"{label} (error x {k:g})")
     ax.plot(xd, yd, "k--", lw=1.0, label="desired", zorder=5)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
-    ax.set_title(f"{title}\nactual path = desired + {k:g} x error", fontsize=10)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"{title}\nactual path drawn as desired + {k:g} x error{settled}", fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=3, fontsize=8, frameon=False)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
