@@ -248,7 +248,7 @@ class Metrics:
         names = [f.name for f in fields(cls)]
         if not all(n in m for n in names):
             return None
-        values = {n: (math.nan if m[n] is None and n != "bounded" else m[n]) for n in names}
+        values: dict[str, Any] = {n: (math.nan if m[n] is None and n != "bounded" else m[n]) for n in names}
         values["bounded"] = bool(values["bounded"])
         return cls(**values)
 

@@ -62,9 +62,9 @@ def system_facts(system: SystemDescription | Path | str, options: RunOptions) ->
     desc = system if isinstance(system, SystemDescription) else read_system(system)
     plan = check_system(desc, options)
     units = {"time": "s"}
-    for comp in plan.components:
-        variables = {v.name: v for v in comp.model_description.modelVariables}
-        for slot in comp.slots:
+    for cp in plan.components:
+        variables = {v.name: v for v in cp.model_description.modelVariables}
+        for slot in cp.slots:
             units[slot.column] = _unit(variables.get(slot.name))
     ordered = {"time": "s", **{c: units.get(c, "") for c in plan.columns}}
     fmus: dict[str, str] = {}

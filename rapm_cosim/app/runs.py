@@ -122,7 +122,7 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
         facts = system_facts(sys_desc, options)
         write_units(csv, facts.units)
         requested = stop_time if stop_time is not None else facts.default_stop_time
-        info = {"system": system, "scenario": scenario or ("nominal" if system in _shipped() else None),
+        info: dict[str, Any] = {"system": system, "scenario": scenario or ("nominal" if system in _shipped() else None),
                 "algorithm": algorithm, "runner": "co-simulation (fmpy master)", "fmus": facts.fmus,
                 "stop_time": requested}
         started = time.perf_counter()
