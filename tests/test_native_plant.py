@@ -275,7 +275,14 @@ def test_native_plant_swapped_into_the_shipped_systems(tmp_path, fmus, native, s
     print(system, scenario, worst)
     assert worst["plant.x"] <= TOL and worst["plant.y"] <= TOL
     metrics = json.loads((tmp_path / "nat" / "metrics.json").read_text())
-    assert metrics["completed"] is True and metrics["fmus"] == {"plant": str(native)}
+    # every FMU the run used, the swapped one included (not only the swaps)
+    assert metrics["completed"] is True and metrics["fmus"] == {
+        "trajectory": str((fmus / "RoseTrajectory.fmu").resolve()),
+        "controller": str((fmus / f"{SYSTEM_CONTROLLERS[system]}.fmu").resolve()),
+        "plant": str(native.resolve())}
+
+
+SYSTEM_CONTROLLERS = {"rose-ctc": "CtcController", "rose-rafsmsc": "RafsmscController"}
 
 
 # ---------------------------------------------------------------------------- failures

@@ -111,14 +111,20 @@ def _readme_example() -> str:
 
 
 @pytest.mark.slow
-def test_the_readme_example_runs(tmp_path, fmu_dir, monkeypatch):
-    """The README's Python example, as printed, in a folder whose ./fmus holds the built FMUs."""
+def test_the_readme_example_runs(tmp_path, fmu_dir):
+    """The README's Python example, as printed, in a folder whose ./fmus holds the built FMUs.
+    In a child process: a Python FMU's library unloaded under a later garbage collection must
+    fail this test, not the test session."""
     (tmp_path / "fmus").symlink_to(fmu_dir, target_is_directory=True)
-    monkeypatch.chdir(tmp_path)
-    namespace: dict = {}
-    exec(compile(_readme_example(), "README.md", "exec"), namespace)
-    assert namespace["run"].completed
+    script = tmp_path / "example.py"
+    script.write_text(_readme_example())
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "rose-rafsmsc / uncertain / gauss-seidel" in out.stdout
     assert (tmp_path / "out" / "api" / "figures" / "fig4.png").exists()
+    assert (tmp_path / "out" / "api" / "run" / "results.units.json").exists()
 
 
 # ----------------------------------------------------------------------- Markdown

@@ -545,18 +545,18 @@ def _loop(
                 t = t0 + k * h
                 row = [t, *values]  # values at t_k, before any component steps
                 if gauss_seidel:
-                    for _inst, set_inputs, do_step, get_outputs in steppers:
+                    for inst, set_inputs, do_step, get_outputs in steppers:  # noqa: B007 (inst: who failed)
                         set_inputs(values)
                         do_step(t, h)
                         get_outputs(values)
                     for i in after:
                         row[i + 1] = values[i]
                 else:
-                    for _inst, set_inputs, _, _ in steppers:
+                    for inst, set_inputs, _, _ in steppers:  # noqa: B007
                         set_inputs(values)
-                    for _inst, _, do_step, _ in steppers:
+                    for inst, _, do_step, _ in steppers:  # noqa: B007
                         do_step(t, h)
-                    for _inst, _, _, get_outputs in steppers:
+                    for inst, _, _, get_outputs in steppers:  # noqa: B007
                         get_outputs(values)
                 record(row)
         except Exception as exc:
