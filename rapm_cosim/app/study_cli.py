@@ -123,7 +123,7 @@ def _common(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
     where.add_argument("--workers", type=int, default=1,
                        help="local processes (a spawn process pool; with --dask a Dask LocalCluster)")
     where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                       help="run on this Dask scheduler's workers (FMUs are shipped as bytes)")
+                       help="run on this Dask scheduler's workers (FMUs are shipped as bytes; default: local processes)")
     p.add_argument("--dask", action="store_true", help="with --workers N: a Dask LocalCluster instead of the pool")
     p.add_argument("--base", default="inprocess",
                    help="inprocess (the closed loop, no FMI), fmu (the shipped FMUs, co-simulated) "
@@ -135,7 +135,9 @@ def _common(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
 def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Namespace], int]]) -> None:
     """Append ``study`` and ``tune`` to the CLI's subparsers; ``wrap`` prints a handler's text."""
     fmt = argparse.ArgumentDefaultsHelpFormatter
-    st = sub.add_parser("study", help="batch studies: Monte Carlo, sweeps, fair comparison, any study file")
+    from rapm_cosim.app.cli_help import subcommand
+
+    st = sub.add_parser("study", **subcommand("study"))
     ss = st.add_subparsers(dest="study_command", required=True)
 
     mc = ss.add_parser("montecarlo", formatter_class=fmt,
@@ -169,8 +171,7 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     fi.add_argument("--keep-results", action="store_true", help="keep each run's results.csv")
     fi.set_defaults(func=wrap(_file))
 
-    tu = sub.add_parser("tune", formatter_class=fmt,
-                        help="tune CTC and/or RAFSMSC with differential evolution (same budget), .ssv, held-out report")
+    tu = sub.add_parser("tune", **subcommand("tune"))
     _common(tu)
     tu.add_argument("--controller", nargs="+", choices=["ctc", "rafsmsc"], default=["ctc", "rafsmsc"])
     tu.add_argument("--popsize", type=int, default=12, help="candidates per generation (both controllers)")

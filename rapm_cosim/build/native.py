@@ -38,6 +38,7 @@ import zipfile
 from datetime import datetime, timezone
 from pathlib import Path
 
+from rapm_cosim.build.filemode import apply_umask
 from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
 from rapm_cosim.build.sources import slave_dir
 from rapm_cosim.fmu.interface import PLANT, FmuInterface
@@ -239,6 +240,7 @@ def _zip(fmu: Path, members: dict[str, bytes | Path]) -> None:
             else:
                 zf.writestr(name, data)
     os.replace(tmp, fmu)
+    apply_umask(fmu)
 
 
 def _validate(fmu: Path) -> None:

@@ -79,6 +79,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from rapm_cosim.build.filemode import apply_umask
 from rapm_cosim.common.errors import RapmError
 from rapm_cosim.common.python_modules import forget_modules_under
 
@@ -126,6 +127,7 @@ def build_fmu(
     units: Mapping[str, str] | None = None,
     exclude: Sequence[str] = (),
     validate: bool = True,
+    description: str | None = None,
 ) -> Path:
     """Build ``slave_script`` into ``out_dir/<modelName>.fmu`` and patch its modelDescription.
 
@@ -148,6 +150,7 @@ def build_fmu(
         default_experiment: written as ``DefaultExperiment`` (replacing pythonfmu's).
         units: variable name -> unit, written on the ``Real`` elements with matching
             ``UnitDefinitions``.
+        description: the modelDescription ``description`` (None: the slave's own).
         exclude: extra glob patterns left out of the bundled project files.
         validate: run ``fmpy.validation.validate_fmu`` on the result and raise
             :class:`FmuBuildError` listing every problem (the FMU is then deleted, as it is
@@ -188,7 +191,8 @@ def build_fmu(
     fmu = Path(fmu)
     try:
         patch_model_description(
-            fmu, dependencies=dependencies, default_experiment=default_experiment, units=units
+            fmu, dependencies=dependencies, default_experiment=default_experiment, units=units,
+            description=description,
         )
         if validate:
             from fmpy.validation import validate_fmu
@@ -260,8 +264,11 @@ def patch_model_description(
     dependencies: Mapping[str, Sequence[str]] | None = None,
     default_experiment: Experiment | None = None,
     units: Mapping[str, str] | None = None,
+    description: str | None = None,
 ) -> None:
     """Rewrite ``modelDescription.xml`` inside ``fmu`` in place.
+
+    * ``description`` (what ``fmpy info`` prints) when given.
 
     * ``ModelStructure/Outputs``: one ``Unknown`` per output (ordered by index), with
       ``dependencies`` from ``dependencies`` (1-based indices of the inputs in
@@ -283,6 +290,8 @@ def patch_model_description(
     problems = _argument_problems(variables, deps, units or {})
     if problems:
         raise FmuBuildError(fmu, problems)
+    if description is not None:
+        root.set("description", description)
     _write_model_structure(root, variables, deps)
     if default_experiment is not None:
         _write_default_experiment(root, default_experiment)
@@ -428,6 +437,7 @@ def _replace_member(archive: Path, member: str, data: bytes) -> None:
                 dst.writestr(info, src.read(info.filename))
             dst.writestr(member, data)
         os.replace(tmp, archive)
+        apply_umask(archive)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
