@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rapm_cosim.common.errors import RapmError
+from rapm_cosim.common.errors import ParameterError, RapmError
 
 if TYPE_CHECKING:
     from rapm_cosim.app.runs import RunReport
@@ -52,7 +52,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     try:
         _, metrics = simulate(args.controller, args.scenario, args.stop_time, args.step, args.substeps,
-                              args.out, progress=_progress)
+                              args.out, progress=_progress, overwrite=args.overwrite)
     except SimulationError as exc:
         _end_progress()
         print(f"error: {exc}\npartial results kept in {args.out}/results.csv", file=sys.stderr)
@@ -67,7 +67,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rapm_cosim.app.compare import run_comparison
 
     run_comparison(args.out, stop_time=args.stop_time, h=args.step, substeps=args.substeps,
-                   log=lambda m: print(m, file=sys.stderr))
+                   log=lambda m: print(m, file=sys.stderr), overwrite=args.overwrite)
     print(f"table written to {Path(args.out) / 'comparison.md'}")
     return 0
 
@@ -93,7 +93,7 @@ def _parse_assignments(items: Sequence[str], what: str) -> dict[str, str]:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key or not value:
-            raise SystemExit(f"error: --{what} {item!r}: expected NAME=VALUE")
+            raise ParameterError(f"--{what}", item, "NAME=VALUE")
         out[key.strip()] = value.strip()
     return out
 
@@ -120,7 +120,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         report = run_system(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
                             step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
-                            fmu_dir=args.fmu_dir, progress=_progress, log=_say)
+                            fmu_dir=args.fmu_dir, progress=_progress, log=_say,
+                            overwrite=args.overwrite)
     finally:
         _end_progress()
     return _print_run(report)
@@ -134,7 +135,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     try:
-        report = run_paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress, log=log)
+        report = run_paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress, log=log,
+                           overwrite=args.overwrite)
     finally:
         _end_progress()
     worst = 0
@@ -293,19 +295,67 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--write", type=Path, default=None, metavar="README.md",
                     help="replace the tables in this file instead of printing them")
     pt.set_defaults(func=_cmd_port_tables)
+    _add_overwrite(s, c, r, pp)
     return p
 
 
+def _add_overwrite(*parsers: argparse.ArgumentParser) -> None:
+    for q in parsers:
+        q.add_argument("--overwrite", action="store_true",
+                       help="replace an earlier result in --out (default: refuse, exit 2)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 done, 1 run failed, 2 invalid input)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command line; returns the exit code: 0 done, 1 run failed, 2 invalid input or
+    refused, 130 interrupted (SIGINT), 143 terminated (SIGTERM). Every failure is a message."""
+    from rapm_cosim.common import interrupts
+    from rapm_cosim.common.errors import Interrupted
+
+    interrupts.install()
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
         return int(args.func(args))
+    except SystemExit as exc:  # argparse: 0 for --help, 2 for bad arguments
+        if exc.code is None or isinstance(exc.code, int):
+            return int(exc.code or 0)
+        _end_progress()
+        _say(str(exc.code))
+        return 2
+    except Interrupted as exc:
+        _end_progress()
+        _say(f"interrupted ({'SIGTERM' if exc.signum == 15 else 'SIGINT'}); the rows so far are kept")
+        return 128 + exc.signum
+    except KeyboardInterrupt:
+        _end_progress()
+        _say("interrupted (SIGINT)")
+        return 130
     except RapmError as exc:
         _end_progress()
-        print(f"error: {exc}", file=sys.stderr)
+        _say(f"error: {exc}")
         return 2
+    except OSError as exc:
+        _end_progress()
+        _say(f"error: {_os_error_text(exc)}")
+        return 2
+    except MemoryError:
+        _end_progress()
+        _say("error: out of memory")
+        return 1
+    except Exception as exc:  # a bug: still no traceback, but say what it was
+        _end_progress()
+        _say(f"error: internal error ({type(exc).__name__}: {exc}); please report it")
+        return 1
+
+
+def _os_error_text(exc: OSError) -> str:
+    """``path: reason`` (both paths of a rename) of an OSError."""
+    reason = exc.strerror or str(exc)
+    if exc.filename is not None and exc.filename2 is not None:
+        return f"{exc.filename} -> {exc.filename2}: {reason}"
+    if exc.filename is not None:
+        return f"{exc.filename}: {reason}"
+    return reason
 
 
 if __name__ == "__main__":

@@ -80,22 +80,34 @@ def comparison_markdown(title: str, command: str, all_metrics: Mapping[str, Mapp
 
 def run_comparison(out_dir: Path | str, controllers: Iterable[str] = tuple(CONTROLLERS),
                    scenarios: Iterable[str] = tuple(SCENARIOS), stop_time: float = 2 * math.pi,
-                   h: float = 1e-3, substeps: int = 1, log: Callable[[str], None] = lambda m: None) -> dict:
+                   h: float = 1e-3, substeps: int = 1, log: Callable[[str], None] = lambda m: None,
+                   overwrite: bool = False) -> dict:
+    from rapm_cosim.common.files import atomic_write_text, prepare_output_dir
+
     out = Path(out_dir)
+    with prepare_output_dir(out, overwrite=overwrite, purpose="compare",
+                            files=("comparison.md", "comparison.json")):
+        return _run_comparison(out, out_dir, controllers, scenarios, stop_time, h, substeps, log, overwrite,
+                               atomic_write_text)
+
+
+def _run_comparison(out: Path, out_dir: Path | str, controllers: Iterable[str], scenarios: Iterable[str],
+                    stop_time: float, h: float, substeps: int, log: Callable[[str], None], overwrite: bool,
+                    write: Callable[[Path, str], None]) -> dict:
     all_metrics: dict[str, dict[str, dict]] = {}
     for scen in scenarios:
         all_metrics[scen] = {}
         for ctrl in controllers:
             run_dir = out / scen / ctrl
             try:
-                _, m = simulate(ctrl, scen, stop_time, h, substeps, run_dir)
+                _, m = simulate(ctrl, scen, stop_time, h, substeps, run_dir, overwrite=overwrite)
             except SimulationError:
                 m = json.loads((run_dir / "metrics.json").read_text())
             all_metrics[scen][ctrl] = m
             log(f"{scen:12s} {ctrl:16s} RMS e {m['rms_e'] * 1e3:9.4f} mm  RMS contour "
                 f"{m['rms_contour'] * 1e3:9.4f} mm  {'ok' if m['completed'] else 'FAILED: ' + str(m.get('error'))}")
-    (out / "comparison.json").write_text(json.dumps(all_metrics, indent=1) + "\n")
+    write(out / "comparison.json", json.dumps(all_metrics, indent=1) + "\n")
     cmd = f"rapm-cosim compare --out {out_dir} --stop-time {stop_time:.6g} --step {h:g} --substeps {substeps}"
-    (out / "comparison.md").write_text(
+    write(out / "comparison.md",
         comparison_markdown("Controller comparison (in-process runner)", cmd, all_metrics))
     return all_metrics

@@ -40,12 +40,23 @@ class PaperReport:
 
 def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: float | None = None,
               progress: Callable[[float, float], None] | None = None,
-              log: Callable[[str], None] = lambda m: None) -> PaperReport:
-    """Run the comparison and write its files; raises what :func:`run_system` raises."""
-    from rapm_cosim.app.plot import plot_errors, plot_paths
+              log: Callable[[str], None] = lambda m: None, overwrite: bool = False) -> PaperReport:
+    """Run the comparison and write its files; raises what :func:`run_system` raises.
+    ``out_dir`` is locked for the whole comparison; an earlier comparison in it is refused
+    unless ``overwrite``."""
+    from rapm_cosim.common.files import prepare_output_dir
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with prepare_output_dir(out, overwrite=overwrite, purpose="paper", files=("comparison.md", "comparison.json")):
+        return _run_paper(out, out_dir, fmu_dir, stop_time, progress, log, overwrite)
+
+
+def _run_paper(out: Path, out_dir: Path | str, fmu_dir: Path | str, stop_time: float | None,
+               progress: Callable[[float, float], None] | None, log: Callable[[str], None],
+               overwrite: bool) -> PaperReport:
+    from rapm_cosim.app.plot import plot_errors, plot_paths
+    from rapm_cosim.common.files import atomic_write_text
+
     report = PaperReport()
     for scen in SCENARIOS:
         report.table[scen] = {}
@@ -53,7 +64,7 @@ def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: floa
         for system, label in SYSTEMS.items():
             log(f"{scen} / {system}")
             run = run_system(system, out / scen / system, scenario=scen, stop_time=stop_time,
-                             fmu_dir=Path(fmu_dir), progress=progress, log=log)
+                             fmu_dir=Path(fmu_dir), progress=progress, log=log, overwrite=overwrite)
             report.runs.append(run)
             report.table[scen][label] = json.loads((run.out_dir / "metrics.json").read_text())
             runs[label.upper()] = read_results(run.csv_path)
@@ -61,10 +72,10 @@ def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: floa
                                  (f"fig5_{scen}.png", plot_errors, "Tracking and synchronisation errors")):
             plot(runs, out / fig, f"{title} ({scen})")
             report.files.append(out / fig)
-    (out / "comparison.json").write_text(json.dumps(report.table, indent=1) + "\n")
+    atomic_write_text(out / "comparison.json", json.dumps(report.table, indent=1) + "\n")
     report.markdown = comparison_markdown("The paper's comparison by co-simulation",
                                           f"rapm-cosim paper --out {out_dir}", report.table,
                                           note="(fmpy master, Gauss-Seidel, 1 ms)")
-    (out / "comparison.md").write_text(report.markdown)
+    atomic_write_text(out / "comparison.md", report.markdown)
     report.files += [out / "comparison.json", out / "comparison.md"]
     return report

@@ -13,8 +13,12 @@ after it started is a report with ``completed=False``) and raises
 
 from __future__ import annotations
 
+import contextlib
+import logging
+import math
+import os
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -73,34 +77,131 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
                step: float | None = None, algorithm: str = "gauss-seidel",
                params: Mapping[str, str] | None = None, fmus: Mapping[str, str] | None = None,
                fmu_dir: Path = Path("fmus"), progress: Callable[[float, float], None] | None = None,
-               log: Callable[[str], None] = lambda m: None) -> RunReport:
-    """Run and write ``out_dir/results.csv`` and ``out_dir/metrics.json``."""
-    from rapm_cosim.master import CosimError, CosimWarning, RunOptions, run
+               log: Callable[[str], None] = lambda m: None, overwrite: bool = False,
+               fmu_log: Callable[[str], None] | None = None) -> RunReport:
+    """Run and write ``out_dir/results.csv`` and ``out_dir/metrics.json``.
+
+    Before anything is written the system is validated and ``out_dir`` is locked for this
+    run (:class:`~rapm_cosim.common.errors.BusyError` naming the holder if another process
+    has it) and checked for an earlier result (:class:`~rapm_cosim.common.errors.RefusedError`
+    unless ``overwrite``). ``metrics.json`` is written atomically, first with status
+    ``running``, at the end with ``completed``, ``failed`` or ``interrupted``, the end time,
+    the rows of ``results.csv`` and the message. A SIGINT/SIGTERM (see
+    :mod:`rapm_cosim.common.interrupts`) is taken between steps: the rows so far are kept,
+    metrics.json says ``interrupted`` and :class:`~rapm_cosim.common.errors.Interrupted`
+    propagates. FMU log messages go to ``fmu_log`` (default: nowhere).
+    """
+    from rapm_cosim.common import interrupts
+    from rapm_cosim.common.errors import Interrupted
+    from rapm_cosim.common.files import count_rows, now_iso, prepare_output_dir
+    from rapm_cosim.master import CosimError, CosimWarning, RunOptions, check_system, read_system, run
 
     sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario, log)
+    shipped = not isinstance(sys_desc, (str, Path))
+    if not shipped:
+        sys_desc = read_system(sys_desc)
     overrides = {**overrides, **(params or {})}
+    _check_step(sys_desc, step, overrides)
+    check_parameters(sys_desc, overrides, dict(fmus or {}))
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        from rapm_cosim.common.errors import RefusedError
+
+        raise RefusedError(f"--out {out}: exists and is not a directory")
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
                          fmus=dict(fmus or {}), skip_unknown_parameters=bool(fmus))
-    info = {"system": system, "scenario": scenario or ("nominal" if isinstance(sys_desc, str) else None),
+    info = {"system": system, "scenario": scenario or ("nominal" if shipped else None),
             "algorithm": algorithm, "runner": "co-simulation (fmpy master)", "fmus": dict(fmus or {})}
     csv = out / "results.csv"
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, _fmu_messages(fmu_log):
         warnings.simplefilter("always", CosimWarning)
+        check_system(sys_desc, options)  # validation before the folder is created or locked
+        lock = prepare_output_dir(out, overwrite=overwrite, purpose="run")
         try:
-            result = run(sys_desc, options, csv_path=csv, progress=progress)
-        except CosimError as exc:
-            partial = getattr(exc, "result", None)
-            metrics = {**info, "completed": False, "error": str(exc)}
-            if partial is not None and len(partial.time) > 0:
-                metrics.update(_metrics_or_empty({"time": partial.time, **partial.values}))
-            write_metrics(out / "metrics.json", metrics)
+            if lock.stale:
+                log(f"note: took over the lock of {out} left by {lock.stale}")
+            started = now_iso()
+            write_metrics(out / "metrics.json", {**info, "status": "running", "completed": False,
+                                                 "start_time": started, "pid": os.getpid()})
+
+            def finish(status: str, message: str | None, extra: Mapping[str, Any]) -> dict[str, Any]:
+                m = {**info, "status": status, "completed": status == "completed", "error": message,
+                     "start_time": started, "end_time": now_iso(), "rows": count_rows(csv), **extra}
+                if status == "completed":
+                    del m["error"]
+                write_metrics(out / "metrics.json", m)
+                return m
+
+            def tick(t: float, stop: float) -> None:
+                interrupts.check()
+                if progress is not None:
+                    progress(t, stop)
+
+            try:
+                with interrupts.deferred():
+                    result = run(sys_desc, options, csv_path=csv, progress=tick)
+            except CosimError as exc:
+                partial = getattr(exc, "result", None)
+                extra: dict[str, Any] = {}
+                if partial is not None and len(partial.time) > 0:
+                    extra = _metrics_or_empty({"time": partial.time, **partial.values})
+                interrupts.check()
+                metrics = finish("failed", str(exc), extra)
+                return RunReport(system, out, metrics, _unique_messages(caught))
+            except Interrupted as exc:
+                name = {2: "SIGINT", 15: "SIGTERM"}.get(exc.signum, f"signal {exc.signum}")
+                finish("interrupted", f"interrupted by {name}; the rows before it are kept", {})
+                raise
+            metrics = finish("completed", None, {
+                "stop_time": float(result.time[-1]), "step": result.step_size,
+                "step_order": list(result.step_order),
+                **_metrics_or_empty({"time": result.time, **result.values})})
             return RunReport(system, out, metrics, _unique_messages(caught))
-    metrics = {**info, "completed": True, "stop_time": float(result.time[-1]), "step": result.step_size,
-               "step_order": list(result.step_order), **_metrics_or_empty({"time": result.time, **result.values})}
-    write_metrics(out / "metrics.json", metrics)
-    return RunReport(system, out, metrics, _unique_messages(caught))
+        finally:
+            lock.release()
+
+
+@contextlib.contextmanager
+def _fmu_messages(sink: Callable[[str], None] | None) -> Iterator[None]:
+    """Route the master's FMU log messages to ``sink`` (or nowhere) while running."""
+    logger = logging.getLogger("rapm_cosim.master.fmu")
+    handler: logging.Handler
+    if sink is None:
+        handler = logging.NullHandler()
+    else:
+        class _Forward(logging.Handler):
+            def emit(self, record: logging.LogRecord) -> None:
+                sink(record.getMessage())
+
+        handler = _Forward()
+    propagate = logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+
+def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any]) -> None:
+    """``--step`` must equal the controller's sample period h of a shipped system."""
+    if step is None or "controller" not in sys_desc.component_names:
+        return
+    from rapm_cosim.fmu.interface import STEP
+
+    if "controller.h" in overrides:
+        raw: Any = overrides["controller.h"]
+    else:
+        bound = sys_desc.parameter_values().get(("controller", "h"))
+        raw = bound.value if bound is not None else STEP
+    try:
+        h = float(raw)
+    except (TypeError, ValueError):
+        return  # the master names the bad value
+    if not math.isclose(step, h, rel_tol=1e-9, abs_tol=0.0):
+        raise ParameterError("--step", step, f"the controller's sample period h = {h!r} s: pass "
+                             f"--param controller.h={step!r} with --step {step!r}, or leave --step out")
 
 
 def _unique_messages(caught: list[warnings.WarningMessage]) -> tuple[str, ...]:
@@ -114,3 +215,94 @@ def _metrics_or_empty(columns: Mapping[str, Any]) -> dict[str, Any]:
     if not all(n in columns for n in needed):
         return {}
     return compute_metrics(columns)  # NaN becomes null in write_metrics
+
+
+#: FMUs whose parameters can be checked in process before a run (model name -> component model)
+_CHECKABLE = {"RapmPlant": "RapmPlant", "RapmPlantNative": "RapmPlant", "RoseTrajectory": "RoseTrajectory",
+              "CtcController": "CtcController", "RafsmscController": "RafsmscController"}
+
+
+def _typed(var: Any, raw: Any) -> Any:
+    if var.type == "Real":
+        return float(raw)
+    if var.type == "Integer":
+        if isinstance(raw, str):
+            return int(raw.strip())
+        if isinstance(raw, float) and not raw.is_integer():
+            raise ValueError(raw)
+        return int(raw)
+    if var.type == "Boolean":
+        if isinstance(raw, str):
+            return {"true": True, "1": True, "false": False, "0": False}[raw.strip().lower()]
+        return bool(raw)
+    return raw
+
+
+def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> None:
+    """Build each component of this package's FMUs in process with the parameters it will
+    get, so that a bad value is refused before the run (ParameterError naming
+    ``component.parameter`` as the user typed it, and the value) instead of failing at
+    initialisation inside the FMU. Values the master cannot convert are left to it."""
+    from rapm_cosim.fmu.components import COMPONENTS
+
+    bound = sys_desc.parameter_values()
+    for comp in sys_desc.components:
+        model = _CHECKABLE.get(Path(str(comp.source)).stem)
+        if model is None or comp.name in fmus:
+            continue
+        cls = COMPONENTS[model]
+        variables = {v.name: v for v in cls.interface.variables if v.causality == "parameter"}
+        given: dict[str, Any] = {}
+        for (cname, var), p in bound.items():
+            if cname == comp.name and var in variables:
+                given[var] = p.value
+        for key, raw in overrides.items():
+            split = sys_desc.split_name(key)
+            if split is not None and split[0] == comp.name and split[1] in variables:
+                given[split[1]] = raw
+        values: dict[str, Any] = {}
+        for name, raw in given.items():
+            try:
+                values[name] = _typed(variables[name], raw)
+            except (TypeError, ValueError, KeyError):
+                continue  # the master reports the value it cannot convert
+        problem = _build_problem(cls, values)
+        if problem is None:
+            continue
+        # name the culprit: the first value that fails on its own (defaults elsewhere)
+        for name, value in values.items():
+            alone = _build_problem(cls, {name: value})
+            if alone is not None:
+                raise ParameterError(f"{comp.name}.{name}", value, f"a value {comp.name} ({model}) accepts: "
+                                     f"{_reason(alone)}") from None
+        raise ParameterError(f"{comp.name} parameters", {k: values[k] for k in values}, _reason(problem))
+
+
+def _reason(exc: Exception) -> str:
+    from rapm_cosim.common.errors import ParameterError as PE
+
+    if isinstance(exc, PE):
+        return f"{exc.allowed}" if exc.allowed else str(exc)
+    return str(exc)
+
+
+def _build_problem(cls: Any, values: Mapping[str, Any]) -> Exception | None:
+    import math as _m
+
+    from rapm_cosim.common.errors import RapmError
+
+    comp = cls()
+    for name, value in values.items():
+        comp.set(name, value)
+    try:
+        comp.outputs_at_start()
+        if cls.__name__ == "TrajectoryComponent":
+            for t in (0.0, 1e-3, 1.0):
+                if not all(_m.isfinite(v) for v in comp.path.evaluate(t)):
+                    return ValueError(f"the reference is not finite at t = {t} s")
+        outs = [comp.values[n] for n in comp.interface.names("output")]
+        if not all(_m.isfinite(float(v)) for v in outs):
+            return ValueError("the initial outputs are not finite")
+    except (RapmError, ValueError, ArithmeticError, TypeError) as exc:
+        return exc
+    return None

@@ -38,3 +38,35 @@ class SingularityError(WorkspaceError):
 
 class InputError(RapmError, ValueError):
     """A run-time input (measurement, reference, torque) is not finite or has a bad shape."""
+
+
+# ---- hardening: refusals, limits and interrupts (see rapm_cosim.common.files)
+class RefusedError(RapmError, ValueError):
+    """A request refused before it starts (an output that would be destroyed, a busy folder)."""
+
+
+class BusyError(RefusedError):
+    """A directory locked by another process; ``holder`` names it (pid, start time)."""
+
+    def __init__(self, directory: str, holder: str, message: str) -> None:
+        self.directory = directory
+        self.holder = holder
+        super().__init__(message)
+
+
+class LimitError(RapmError, ValueError):
+    """A file or archive over a reading limit; ``limit`` is the limit's name, ``env`` the
+    environment variable that raises it."""
+
+    def __init__(self, limit: str, env: str, message: str) -> None:
+        self.limit = limit
+        self.env = env
+        super().__init__(message)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; ``signum`` says which (exit 128 + signum)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(f"interrupted by signal {signum}")

@@ -28,7 +28,7 @@ from typing import Any
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
-from rapm_cosim.master.ssp import SystemDescription, Value, materialize_fmu
+from rapm_cosim.master.ssp import SystemDescription, Value, check_fmu, materialize_fmu
 
 __all__ = [
     "Algorithm",
@@ -250,7 +250,9 @@ class _Planner:
                 if comp.name in self.options.fmus:
                     path = Path(self.options.fmus[comp.name])
                     if not path.is_file():
-                        raise SspError(str(path), f"FMU of component {comp.name!r}", "does not exist")
+                        raise SspError(str(path), f"FMU of component {comp.name!r}",
+                                       "is a directory, not an .fmu file" if path.is_dir() else "does not exist")
+                    check_fmu(path)
                 else:
                     path = materialize_fmu(self.system, comp.name, work_dir)
                 md = read_model_description(str(path), validate=True)

@@ -45,6 +45,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rapm_cosim.common.files import check_zip, check_zip_file, read_bounded, read_member
 from rapm_cosim.master.errors import SspError
 
 __all__ = [
@@ -271,14 +272,14 @@ def read_ssd(path: str | Path) -> SystemDescription:
     """Read an ``.ssd`` file; ``.ssv`` sources are read relative to it."""
     path = Path(path)
     try:
-        data = path.read_bytes()
+        data = read_bounded(path, what="system description")
     except OSError as exc:
         raise SspError(str(path), "file", f"cannot be read: {exc.strerror or exc}") from exc
 
     def load(source: str) -> tuple[str, bytes]:
         file = _local_path(source, path.parent)
         try:
-            return str(file), file.read_bytes()
+            return str(file), read_bounded(file, what="parameter file")
         except OSError as exc:
             raise SspError(str(file), "file", f"cannot be read: {exc.strerror or exc}") from exc
 
@@ -294,9 +295,10 @@ def read_ssp(path: str | Path, ssd_name: str = SSD_FILE_NAME) -> SystemDescripti
     except (OSError, zipfile.BadZipFile) as exc:
         raise SspError(str(path), "archive", f"is not a readable zip file: {exc}") from exc
     with zf:
+        check_zip(zf, str(path))
         base = posixpath.dirname(ssd_name)
         try:
-            data = zf.read(ssd_name)
+            data = read_member(zf, ssd_name, f"{path}!/{ssd_name}")
         except KeyError:
             ssds = [n for n in zf.namelist() if n.endswith(".ssd")]
             raise SspError(
@@ -307,7 +309,7 @@ def read_ssp(path: str | Path, ssd_name: str = SSD_FILE_NAME) -> SystemDescripti
             member = _archive_member(source, base)
             where = f"{path}!/{member}"
             try:
-                return where, zf.read(member)
+                return where, read_member(zf, member, where)
             except KeyError:
                 raise SspError(where, "file", "not in the archive") from None
 
@@ -611,14 +613,17 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
             member
         )
         try:
-            with zipfile.ZipFile(origin) as zf, zf.open(member) as src, target.open("wb") as dst:
-                shutil.copyfileobj(src, dst)
+            with zipfile.ZipFile(origin) as zf:
+                check_zip(zf, str(origin))
+                with zf.open(member) as src, target.open("wb") as dst:
+                    shutil.copyfileobj(src, dst)
         except KeyError:
             raise SspError(
                 f"{origin}!/{member}",
                 f'<ssd:Component name="{component}">',
                 "FMU not in the archive",
             ) from None
+        check_fmu(target)
         return target
     base = origin.parent if origin is not None else Path.cwd()
     path = _local_path(comp.source, base)
@@ -626,9 +631,16 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
         raise SspError(
             str(origin or "<system>"),
             f'<ssd:Component name="{component}" source="{comp.source}">',
-            f"FMU {path} does not exist",
+            f"FMU {path} " + ("is a directory, not an .fmu file" if path.is_dir() else "does not exist"),
         )
+    check_fmu(path)
     return path
+
+
+def check_fmu(path: str | Path, what: str = "FMU") -> None:
+    """Refuse an FMU that is not a regular file or whose archive exceeds the reading limits
+    (:class:`~rapm_cosim.common.errors.LimitError` naming the limit), before fmpy opens it."""
+    check_zip_file(path, what)
 
 
 # --------------------------------------------------------------------------------------

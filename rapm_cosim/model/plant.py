@@ -16,6 +16,9 @@ from rapm_cosim.model.dynamics import Manipulator, TaskSpaceState
 from rapm_cosim.model.kinematics import chain_pose, geometries
 from rapm_cosim.model.parameters import ManipulatorParams
 
+#: the upper limit of ``substeps`` (the cost of one step grows linearly with it)
+MAX_SUBSTEPS = 10_000
+
 
 class Plant:
     """The manipulator as a dynamic system with internal state.
@@ -33,8 +36,9 @@ class Plant:
         self._geom = geometries(self.model.params)
         self._angles: tuple | None = None  # (state, joint angles) of the last step's end pose
         self.disturbance = disturbance or ForceProfile()
-        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-            raise ParameterError("substeps", substeps, "an integer >= 1")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= MAX_SUBSTEPS:
+            raise ParameterError("substeps", substeps, f"an integer from 1 to MAX_SUBSTEPS = {MAX_SUBSTEPS} "
+                                 "(each step costs substeps RK4 steps)")
         self.substeps = substeps
         self._initial = self._checked_state(state)
         self.state = self._initial

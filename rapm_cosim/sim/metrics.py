@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rapm_cosim.common.files import atomic_write_text
+
 #: metrics are also reported for the part of the run after this time [s] (transient excluded)
 SETTLE_TIME = 0.5
 
@@ -83,4 +85,4 @@ def compute_metrics(r: Mapping[str, np.ndarray], settle_time: float = SETTLE_TIM
 def write_metrics(path: Path, metrics: Mapping) -> None:
     """metrics.json: plain JSON, floats at full precision, NaN written as null."""
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
-    path.write_text(json.dumps(clean, indent=2, sort_keys=False) + "\n")
+    atomic_write_text(path, json.dumps(clean, indent=2, sort_keys=False) + "\n")  # never half-written

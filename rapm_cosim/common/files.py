@@ -1,0 +1,381 @@
+"""Safe files: directory locks, atomic writes and bounded reading.
+
+* :class:`DirLock` makes a directory belong to one process at a time: an ``fcntl`` lock
+  on ``<dir>/.rapm-cosim.lock``, whose content names the holder (pid, start time,
+  command). The kernel releases the lock when its holder dies, so a lock file left by a
+  dead process is simply taken over (:attr:`DirLock.stale` then names the dead holder).
+* :func:`atomic_write_text` / :func:`atomic_write_bytes`: a temporary file in the same
+  directory, flushed, then renamed over the target (a reader sees the old or the new
+  file, never half of one).
+* :func:`read_bounded` reads a regular file under a byte limit (device files, FIFOs and
+  directories are refused); :func:`check_zip` checks an archive's member count, total
+  uncompressed size and compression ratio before anything is extracted;
+  :func:`read_member` reads one member under a byte limit.
+
+The limits (:class:`Limits`) have defaults and can be raised by environment variables:
+
+============================  ==================================  ===========
+limit                         environment variable                default
+============================  ==================================  ===========
+``max_xml_bytes``             ``RAPM_COSIM_MAX_XML_BYTES``        16 MiB
+``max_archive_bytes``         ``RAPM_COSIM_MAX_ARCHIVE_BYTES``    1 GiB
+``max_archive_members``       ``RAPM_COSIM_MAX_ARCHIVE_MEMBERS``  10000
+``max_compression_ratio``     ``RAPM_COSIM_MAX_COMPRESSION_RATIO`` 200
+============================  ==================================  ===========
+
+``max_xml_bytes`` applies to every ``.ssd``, ``.ssv`` and XML member read;
+``max_archive_bytes`` to the sum of the declared uncompressed sizes of an ``.ssp`` or
+``.fmu``; ``max_compression_ratio`` to each member larger than 1 MiB (uncompressed size /
+compressed size). zipfile stops reading a member at its declared size, so the declared
+sizes bound what is extracted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import datetime
+import errno
+import fcntl
+import json
+import os
+import stat
+import sys
+import tempfile
+import time
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from rapm_cosim.common.errors import BusyError, LimitError
+
+__all__ = ["LOCK_NAME", "DirLock", "Limits", "atomic_write_bytes", "atomic_write_text", "check_zip",
+           "limits", "read_bounded", "read_member"]
+
+LOCK_NAME = ".rapm-cosim.lock"
+_MiB = 1 << 20
+
+
+# ------------------------------------------------------------------------------ limits
+@dataclass(frozen=True)
+class Limits:
+    """The bounds of reading (see the module docstring for the environment variables)."""
+
+    max_xml_bytes: int = 16 * _MiB
+    max_archive_bytes: int = 1024 * _MiB
+    max_archive_members: int = 10_000
+    max_compression_ratio: float = 200.0
+
+    @staticmethod
+    def env_name(limit: str) -> str:
+        return f"RAPM_COSIM_{limit.upper()}"
+
+
+def limits() -> Limits:
+    """The limits in force: the defaults, raised or lowered by the environment variables."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(Limits):
+        raw = os.environ.get(Limits.env_name(f.name))
+        if raw is None or not raw.strip():
+            continue
+        try:
+            v = float(raw)
+        except ValueError:
+            raise LimitError(f.name, Limits.env_name(f.name), f"{Limits.env_name(f.name)}={raw!r} "
+                             "is not a number") from None
+        if not v > 0:
+            raise LimitError(f.name, Limits.env_name(f.name), f"{Limits.env_name(f.name)}={raw!r} must be > 0")
+        values[f.name] = v if f.name == "max_compression_ratio" else int(v)
+    return Limits(**values)
+
+
+def _exceeded(limit: str, what: str, found: str, value: float) -> LimitError:
+    env = Limits.env_name(limit)
+    return LimitError(limit, env, f"{what}: {found} exceeds the limit {limit} = {value:g} "
+                      f"(raise it with the environment variable {env})")
+
+
+# ------------------------------------------------------------------------------ reading
+def read_bounded(path: str | Path, limit: int | None = None, what: str = "file") -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` (default
+    :attr:`Limits.max_xml_bytes`); a device, FIFO, socket or directory is refused
+    (:class:`LimitError` ``regular_file``) without reading it."""
+    path = Path(path)
+    limit = limits().max_xml_bytes if limit is None else limit
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a device file"
+                    if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "not a regular file")
+            raise LimitError("regular_file", "", f"{path}: {what} is {kind}: only regular files are read")
+        if st.st_size > limit:
+            raise _exceeded("max_xml_bytes", f"{path}", f"{st.st_size} bytes", limit)
+        chunks = []
+        total = 0
+        while True:
+            chunk = os.read(fd, min(1 << 16, limit + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+            if total > limit:
+                raise _exceeded("max_xml_bytes", f"{path}", f"more than {limit} bytes", limit)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def check_zip(zf: zipfile.ZipFile, where: str, lim: Limits | None = None) -> None:
+    """Refuse an archive whose member count, total uncompressed size or compression ratio
+    exceeds the limits (:class:`LimitError` naming the limit), before anything is read."""
+    lim = lim or limits()
+    infos = zf.infolist()
+    if len(infos) > lim.max_archive_members:
+        raise _exceeded("max_archive_members", where, f"{len(infos)} members", lim.max_archive_members)
+    total = 0
+    for info in infos:
+        total += info.file_size
+        if info.file_size > _MiB:
+            ratio = info.file_size / max(info.compress_size, 1)
+            if ratio > lim.max_compression_ratio:
+                raise _exceeded("max_compression_ratio", f"{where}!/{info.filename}",
+                                f"{info.file_size} bytes from {info.compress_size} (ratio {ratio:.0f})",
+                                lim.max_compression_ratio)
+    if total > lim.max_archive_bytes:
+        raise _exceeded("max_archive_bytes", where, f"{total} bytes uncompressed", lim.max_archive_bytes)
+
+
+def check_zip_file(path: str | Path, what: str = "archive") -> None:
+    """:func:`check_zip` on the file ``path`` (a regular file; a bad zip is left to the caller)."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return  # the caller reports a missing file
+    if not stat.S_ISREG(st.st_mode):
+        raise LimitError("regular_file", "", f"{p}: {what} is not a regular file")
+    try:
+        zf = zipfile.ZipFile(p)
+    except (OSError, zipfile.BadZipFile):
+        return
+    with zf:
+        check_zip(zf, str(p))
+
+
+def read_member(zf: zipfile.ZipFile, name: str, where: str, limit: int | None = None) -> bytes:
+    """One member of ``zf`` under a byte limit (default :attr:`Limits.max_xml_bytes`);
+    KeyError if absent."""
+    limit = limits().max_xml_bytes if limit is None else limit
+    info = zf.getinfo(name)
+    if info.file_size > limit:
+        raise _exceeded("max_xml_bytes", where, f"{info.file_size} bytes", limit)
+    with zf.open(info) as f:
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise _exceeded("max_xml_bytes", where, f"more than {limit} bytes", limit)
+    return data
+
+
+# ------------------------------------------------------------------------------ writing
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory + rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """:func:`atomic_write_bytes` of UTF-8 text."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# ------------------------------------------------------------------------------ locks
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _describe_holder(info: dict[str, Any]) -> str:
+    parts = [f"pid {info.get('pid', '?')}"]
+    if info.get("started"):
+        parts.append(f"started {info['started']}")
+    if info.get("command"):
+        parts.append(f"command {info['command']!r}")
+    return ", ".join(parts)
+
+
+class DirLock:
+    """An exclusive lock on a directory (``<dir>/.rapm-cosim.lock``), for one process.
+
+    ``wait=None`` refuses at once when another process holds it (:class:`BusyError`
+    naming the holder's pid and start time); ``wait=seconds`` waits up to that long first.
+    The directory is created if needed. Use as a context manager; the lock file is removed
+    on release.
+    """
+
+    def __init__(self, directory: str | Path, purpose: str = "run", wait: float | None = None) -> None:
+        self.directory = Path(directory)
+        self.path = self.directory / LOCK_NAME
+        self.purpose = purpose
+        self.wait = wait
+        self.stale: str | None = None  # the dead holder whose lock was taken over
+        self._file: IO[str] | None = None
+
+    def acquire(self) -> DirLock:
+        self.directory.mkdir(parents=True, exist_ok=True)
+        deadline = None if self.wait is None else time.monotonic() + self.wait
+        while True:
+            f = open(self.path, "a+")  # noqa: SIM115  (kept open while locked)
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                f.seek(0)
+                holder = _read_holder(f.read())
+                f.close()
+                if exc.errno not in (errno.EAGAIN, errno.EACCES):
+                    raise
+                if deadline is not None and time.monotonic() < deadline:
+                    time.sleep(0.2)
+                    continue
+                raise BusyError(str(self.directory), _describe_holder(holder),
+                                f"{self.directory} is in use by another {holder.get('purpose', 'run')} "
+                                f"({_describe_holder(holder)}); wait for it to finish or choose another "
+                                "directory") from None
+            # the file we locked must still be the one at the path (not unlinked by a releaser)
+            try:
+                same = os.path.samestat(os.fstat(f.fileno()), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if not same:
+                f.close()
+                continue
+            f.seek(0)
+            old = _read_holder(f.read())
+            if old.get("pid") and old.get("pid") != os.getpid():
+                self.stale = _describe_holder(old) + (" (dead)" if not _pid_alive(int(old["pid"])) else "")
+            f.seek(0)
+            f.truncate()
+            f.write(json.dumps({"pid": os.getpid(), "purpose": self.purpose,
+                                "started": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+                                "command": " ".join(sys.argv)[:300]}))
+            f.flush()
+            self._file = f
+            return self
+
+    def release(self) -> None:
+        f = self._file
+        if f is None:
+            return
+        self._file = None
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        with contextlib.suppress(OSError):
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+        f.close()
+
+    def __enter__(self) -> DirLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _read_holder(text: str) -> dict[str, Any]:
+    try:
+        info = json.loads(text)
+    except ValueError:
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+@contextlib.contextmanager
+def locked(directory: str | Path, purpose: str = "run", wait: float | None = None) -> Iterator[DirLock]:
+    """``with locked(dir):`` — a :class:`DirLock` held for the block."""
+    lock = DirLock(directory, purpose, wait)
+    with lock:
+        yield lock
+
+
+# ------------------------------------------------------------------------------ outputs
+#: the files whose presence means a folder holds an earlier result
+RESULT_FILES = ("results.csv", "metrics.json", "comparison.md", "paper.md")
+
+
+def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpose: str = "run",
+                       files: tuple[str, ...] = RESULT_FILES) -> DirLock:
+    """Lock ``directory`` for one run (created if needed) and check that it does not hold an
+    earlier result; returns the held :class:`DirLock` (release it when the run ends).
+
+    Refuses (:class:`~rapm_cosim.common.errors.RefusedError`, before anything is written):
+    a path that exists and is not a directory, a result file that is not a regular file,
+    and, without ``overwrite``, a folder holding one of ``files``. With ``overwrite`` the
+    earlier ``metrics.json`` is removed first, so it never describes the new results.
+    """
+    from rapm_cosim.common.errors import RefusedError
+
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise RefusedError(f"--out {d}: exists and is not a directory")
+    lock = DirLock(d, purpose).acquire()
+    try:
+        for name in files:
+            p = d / name
+            if not os.path.lexists(p):
+                continue
+            if not p.is_file():
+                raise RefusedError(f"{p}: exists and is not a regular file; remove it or choose another --out")
+            if not overwrite:
+                raise RefusedError(f"{d} holds an earlier result ({_describe_result(d, name)}); pass "
+                                   "--overwrite to replace it, or choose another --out")
+        if overwrite:
+            for name in files:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(d / name)
+    except BaseException:
+        lock.release()
+        raise
+    return lock
+
+
+def _describe_result(d: Path, name: str) -> str:
+    try:
+        info = json.loads(read_bounded(d / "metrics.json", 1 << 20))
+    except (OSError, ValueError, LimitError):
+        return name
+    if not isinstance(info, dict):
+        return name
+    status = info.get("status") or ("completed" if info.get("completed") else "failed")
+    ended = info.get("end_time")
+    return f"{name}, status {status}" + (f", ended {ended}" if ended else "")
+
+
+def now_iso() -> str:
+    """The local time, ISO 8601 to the second, with the offset."""
+    return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def count_rows(csv_path: str | Path) -> int:
+    """Data rows of a results CSV (lines after the header; 0 if absent)."""
+    try:
+        with open(csv_path, "rb") as f:
+            n = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
+    except OSError:
+        return 0
+    return max(n - 1, 0)

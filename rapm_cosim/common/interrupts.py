@@ -1,0 +1,62 @@
+"""SIGINT and SIGTERM as :class:`~rapm_cosim.common.errors.Interrupted`, raised where it is safe.
+
+:func:`install` (called by the CLI) makes both signals raise ``Interrupted(signum)`` in the
+main thread. Inside :func:`deferred` (a run's stepping loop, where the signal could
+otherwise land inside an FMU's Python code and be reported as that FMU's failure) a
+signal only sets a flag, and :func:`check`, called between steps, raises it; a second
+signal inside :func:`deferred` raises at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from types import FrameType
+
+from rapm_cosim.common.errors import Interrupted
+
+__all__ = ["check", "deferred", "install", "pending"]
+
+_state = {"defer": 0, "pending": 0}
+
+
+def _handler(signum: int, frame: FrameType | None) -> None:
+    if _state["defer"] and not _state["pending"]:
+        _state["pending"] = signum
+        return
+    _state["pending"] = 0
+    raise Interrupted(signum)
+
+
+def install() -> None:
+    """Route SIGINT and SIGTERM to :class:`Interrupted` (main thread only; else a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _handler)
+
+
+def pending() -> int:
+    """The signal number waiting to be raised by :func:`check` (0: none)."""
+    return _state["pending"]
+
+
+def check() -> None:
+    """Raise the signal that arrived inside :func:`deferred`, if any."""
+    signum = _state["pending"]
+    if signum:
+        _state["pending"] = 0
+        raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """Signals inside the block set a flag for :func:`check`; the block's end checks it."""
+    _state["defer"] += 1
+    try:
+        yield
+    finally:
+        _state["defer"] -= 1
+    check()
