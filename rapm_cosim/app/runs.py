@@ -300,6 +300,8 @@ def _build_problem(cls: Any, values: Mapping[str, Any]) -> Exception | None:
             for t in (0.0, 1e-3, 1.0):
                 if not all(_m.isfinite(v) for v in comp.path.evaluate(t)):
                     return ValueError(f"the reference is not finite at t = {t} s")
+        if cls.__name__ == "PlantComponent":
+            comp.step(0.0, 1e-3)  # one dry step with zero torques: a model that cannot move fails here
         outs = [comp.values[n] for n in comp.interface.names("output")]
         if not all(_m.isfinite(float(v)) for v in outs):
             return ValueError("the initial outputs are not finite")

@@ -16,6 +16,7 @@ wheel can build FMUs too.
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
@@ -47,45 +48,99 @@ def staged_package() -> Iterator[Path]:
         yield dest
 
 
-def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = (*SLAVES, *NATIVE),
-              log: Callable[[str], None] = lambda m: None) -> dict[str, Path]:
-    """Build the FMUs named in ``models`` into ``out_dir``; returns model name -> .fmu path."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    built = {}
-    for name in models:
-        if name in NATIVE:
-            from rapm_cosim.build.native import build_native_plant
+#: how long a build waits for a concurrent build of the same folder [s]
+BUILD_WAIT = 600.0
 
-            built[name] = build_native_plant(out)
-            log(f"built {built[name]}")
-            continue
-        iface = INTERFACES[name]
-        start, stop, step = iface.default_experiment
-        with staged_package() as package:
-            path = build_fmu(
-                slave_dir() / SLAVES[name], out, [package],
-                dependencies={o: list(d) for o, d in iface.dependencies.items()},
-                units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
-                default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
-                handle_state=True, serialize_state=True)
-        log(f"built {path}")
-        built[name] = path
+
+def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = (*SLAVES, *NATIVE),
+              log: Callable[[str], None] = lambda m: None, wait: float | None = BUILD_WAIT) -> dict[str, Path]:
+    """Build the FMUs named in ``models`` into ``out_dir``; returns model name -> .fmu path.
+
+    Atomic and concurrency-safe: ``out_dir`` is locked for the build (a concurrent build
+    waits up to ``wait`` seconds, then :class:`~rapm_cosim.common.errors.BusyError` names
+    the holder), each FMU is built in a temporary folder inside ``out_dir`` and moved into
+    place with ``os.replace`` once complete, so a reader never sees a half-written ``.fmu``
+    and an interrupted or failed build leaves the previous FMUs as they were.
+    """
+    from rapm_cosim.common.files import DirLock
+
+    out = _checked_dir(out_dir)
+    with DirLock(out, "build", wait=wait):
+        return _build_locked(out, models, log)
+
+
+def _checked_dir(out_dir: Path | str) -> Path:
+    from rapm_cosim.common.errors import RefusedError
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise RefusedError(f"--out {out}: exists and is not a directory")
+    return out
+
+
+def _build_locked(out: Path, models: tuple[str, ...], log: Callable[[str], None]) -> dict[str, Path]:
+    built = {}
+    stage_root = Path(tempfile.mkdtemp(prefix=".build-", dir=out))
+    try:
+        for name in models:
+            stage = stage_root / name
+            stage.mkdir()
+            if name in NATIVE:
+                from rapm_cosim.build.native import build_native_plant
+
+                path = build_native_plant(stage)
+            else:
+                iface = INTERFACES[name]
+                start, stop, step = iface.default_experiment
+                with staged_package() as package:
+                    path = build_fmu(
+                        slave_dir() / SLAVES[name], stage, [package],
+                        dependencies={o: list(d) for o, d in iface.dependencies.items()},
+                        units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
+                        default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
+                        handle_state=True, serialize_state=True)
+            final = out / path.name
+            os.chmod(path, 0o666 & ~_umask())
+            os.replace(path, final)  # atomic: readers see the old FMU or the new one
+            log(f"built {final}")
+            built[name] = final
+    finally:
+        shutil.rmtree(stage_root, ignore_errors=True)
     return built
 
 
-def ensure_fmus(fmu_dir: Path, log: Callable[[str], None] = lambda m: None) -> None:
-    """Build the Python FMUs the shipped systems use into ``fmu_dir`` unless they are there,
-    and the native plant if it is missing and a C compiler is at hand (else a warning to ``log``)."""
-    from rapm_cosim.build.native import NativeBuildError
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
-    missing = [m for m in SLAVES if not (fmu_dir / f"{m}.fmu").exists()]
-    if missing:
-        log(f"building {', '.join(missing)} into {fmu_dir} (rapm-cosim build)")
-        build_all(fmu_dir, tuple(missing))
-    native = [m for m in NATIVE if not (fmu_dir / f"{m}.fmu").exists()]
-    if native:
-        try:
-            build_all(fmu_dir, tuple(native))
-        except NativeBuildError as exc:
-            log(f"warning: the native plant was not built (the shipped systems do not need it): {exc}")
+
+def ensure_fmus(fmu_dir: Path, log: Callable[[str], None] = lambda m: None,
+                wait: float | None = BUILD_WAIT) -> None:
+    """Build the Python FMUs the shipped systems use into ``fmu_dir`` unless they are there,
+    and the native plant if it is missing and a C compiler is at hand (else a warning to ``log``).
+
+    Concurrent callers on one folder build once: each takes the folder's build lock (waiting
+    for another build to finish) and looks again for what is missing."""
+    from rapm_cosim.build.native import NativeBuildError
+    from rapm_cosim.common.files import DirLock
+
+    fmu_dir = Path(fmu_dir)
+
+    def missing(names: tuple[str, ...] | dict[str, str]) -> list[str]:
+        return [m for m in names if not (fmu_dir / f"{m}.fmu").is_file()]
+
+    if not missing(SLAVES) and not missing(NATIVE):
+        return
+    out = _checked_dir(fmu_dir)
+    with DirLock(out, "build", wait=wait):
+        todo = missing(SLAVES)
+        if todo:
+            log(f"building {', '.join(todo)} into {fmu_dir} (rapm-cosim build)")
+            _build_locked(out, tuple(todo), log=lambda m: None)
+        native = missing(NATIVE)
+        if native:
+            try:
+                _build_locked(out, tuple(native), log=lambda m: None)
+            except NativeBuildError as exc:
+                log(f"warning: the native plant was not built (the shipped systems do not need it): {exc}")
