@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import ParameterError
-from rapm_cosim.sim.metrics import compute_metrics, write_metrics
+from rapm_cosim.sim.metrics import StreamingMetrics, compute_metrics, write_metrics
 
 
 @dataclass(frozen=True)
@@ -137,25 +137,33 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
                 if progress is not None:
                     progress(t, stop)
 
+            acc: list[StreamingMetrics] = []
+
+            def on_block(block: Any) -> None:  # metrics as the rows stream by: memory stays bounded
+                if not acc:
+                    with csv.open() as f:
+                        acc.append(StreamingMetrics(f.readline().strip().split(",")))
+                acc[0].add(block)
+
+            def streamed() -> dict[str, Any]:
+                return acc[0].result() if acc and acc[0].usable() else {}
+
             try:
                 with interrupts.deferred():
-                    result = run(sys_desc, options, csv_path=csv, progress=tick)
+                    result = run(sys_desc, options, csv_path=csv, progress=tick, keep_rows=False,
+                                 on_block=on_block)
             except CosimError as exc:
-                partial = getattr(exc, "result", None)
-                extra: dict[str, Any] = {}
-                if partial is not None and len(partial.time) > 0:
-                    extra = _metrics_or_empty({"time": partial.time, **partial.values})
+                extra: dict[str, Any] = streamed()
                 interrupts.check()
                 metrics = finish("failed", str(exc), extra)
                 return RunReport(system, out, metrics, _unique_messages(caught))
             except Interrupted as exc:
                 name = {2: "SIGINT", 15: "SIGTERM"}.get(exc.signum, f"signal {exc.signum}")
-                finish("interrupted", f"interrupted by {name}; the rows before it are kept", {})
+                finish("interrupted", f"interrupted by {name}; the rows before it are kept", streamed())
                 raise
             metrics = finish("completed", None, {
                 "stop_time": float(result.time[-1]), "step": result.step_size,
-                "step_order": list(result.step_order),
-                **_metrics_or_empty({"time": result.time, **result.values})})
+                "step_order": list(result.step_order), **streamed()})
             return RunReport(system, out, metrics, _unique_messages(caught))
         finally:
             lock.release()

@@ -291,7 +291,7 @@ class DirLock:
         f.close()
 
     def __enter__(self) -> DirLock:
-        return self.acquire()
+        return self if self._file is not None else self.acquire()
 
     def __exit__(self, *exc: object) -> None:
         self.release()

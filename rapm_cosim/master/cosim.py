@@ -406,6 +406,8 @@ def run(
     *,
     csv_path: str | Path | None = None,
     progress: ProgressCallback | None = None,
+    keep_rows: bool = True,
+    on_block: Callable[[Any], None] | None = None,
 ) -> CosimResult:
     """Run a co-simulation of ``system`` (a description or a ``.ssd``/``.ssp`` path).
 
@@ -415,6 +417,10 @@ def run(
             parameter overrides, FMU overrides, extra recorded variables...
         csv_path: where to stream the results (None: keep them in memory only).
         progress: called as ``progress(t, stop_time)`` every ``options.report_every`` steps.
+        keep_rows: False: do not keep the rows in memory (only the CSV and ``on_block`` get
+            them; the result holds the last row), so memory does not grow with the run.
+        on_block: called with each block of rows (numpy array, columns ``time``, ...) as it
+            is written.
 
     Returns:
         The :class:`CosimResult` (time series as numpy arrays, the CSV path).
@@ -431,7 +437,7 @@ def run(
         work = Path(tmp)
         plan = make_plan(system, options, work)
         try:
-            return _execute(plan, options, work, path, progress)
+            return _execute(plan, options, work, path, progress, keep_rows, on_block)
         finally:
             _forget_python_fmus(work)
             shutil.rmtree(work, ignore_errors=True)
@@ -443,9 +449,11 @@ def _execute(
     work: Path,
     csv_path: Path | None,
     progress: ProgressCallback | None,
+    keep_rows: bool = True,
+    on_block: Callable[[Any], None] | None = None,
 ) -> CosimResult:
     by_name: dict[str, _Instance] = {}
-    recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path)
+    recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path, keep_rows, on_block)
     t0, h, t_stop = plan.start_time, plan.step_size, plan.stop_time
     current = t0
     try:

@@ -13,7 +13,7 @@ same way.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,9 +79,14 @@ class ResultRecorder:
     ``add(row, missing=positions)`` marks values that do not exist (empty fields, NaN).
     """
 
-    def __init__(self, columns: Sequence[str], n_rows: int, path: Path | None) -> None:
+    def __init__(self, columns: Sequence[str], n_rows: int, path: Path | None, keep: bool = True,
+                 on_block: Callable[[np.ndarray], None] | None = None) -> None:
+        # keep=False: rows are not kept in memory (streamed to the CSV and to ``on_block`` only;
+        # the result then holds the last row): memory does not grow with the run's length
         self.columns = ["time", *columns]
-        self.data = np.full((n_rows, len(self.columns)), np.nan)
+        self.keep = keep
+        self.on_block = on_block
+        self.data = np.full((n_rows if keep else 1, len(self.columns)), np.nan)
         self.n_rows = 0
         self.pending: list[list[float]] = []
         self.path = path
@@ -102,9 +107,15 @@ class ResultRecorder:
             return
         self.pending = []
         k = self.n_rows
-        block = self.data[k : k + len(rows)]
-        block[:] = rows
+        if self.keep:
+            block = self.data[k : k + len(rows)]
+            block[:] = rows
+        else:
+            block = np.array(rows, dtype=float)
+            self.data[0] = block[-1]
         self.n_rows = k + len(rows)
+        if self.on_block is not None:
+            self.on_block(block)
         if self._csv is not None:
             self._csv.write_rows(block.tolist())  # Python floats: repr round-trips
             self._csv.flush()
@@ -117,7 +128,7 @@ class ResultRecorder:
 
     def result(self, **kwargs: object) -> CosimResult:
         """The rows recorded so far as a :class:`CosimResult`."""
-        data = self.data[: self.n_rows]
+        data = self.data[: self.n_rows] if self.keep else self.data[: min(self.n_rows, 1)]
         values = {name: data[:, j] for j, name in enumerate(self.columns) if j}
         return CosimResult(
             time=data[:, 0], values=values, csv_path=self.path, **kwargs  # type: ignore[arg-type]

@@ -86,3 +86,116 @@ def write_metrics(path: Path, metrics: Mapping) -> None:
     """metrics.json: plain JSON, floats at full precision, NaN written as null."""
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
     atomic_write_text(path, json.dumps(clean, indent=2, sort_keys=False) + "\n")  # never half-written
+
+
+class StreamingMetrics:
+    """:func:`compute_metrics` over rows that arrive in blocks, in bounded memory.
+
+    ``add(block)`` takes an array of rows (columns ``names``); :meth:`result` gives the
+    metrics. Up to ``exact_rows`` rows are kept and the metrics computed exactly as
+    :func:`compute_metrics` does; past that the blocks are folded into running sums
+    (sums of squares, maxima, total variation), equal to the exact values to rounding.
+    """
+
+    _KEYS = ("e", "ex", "ey", "contour")
+
+    def __init__(self, names: list[str], settle_time: float = SETTLE_TIME, exact_rows: int = 200_000) -> None:
+        self.index = {n: i for i, n in enumerate(names)}
+        self.settle = settle_time
+        self.exact_rows = exact_rows
+        self.kept: list[np.ndarray] | None = []
+        self.n_kept = 0
+        self.sq: dict[str, float] = {}
+        self.count: dict[str, int] = {}
+        self.mx: dict[str, float] = {}
+        self.tau_last: dict[int, float | None] = {1: None, 2: None, 3: None}
+        self.tv = {1: 0.0, 2: 0.0, 3: 0.0}
+        self.t_first = math.nan
+        self.t_last = math.nan
+        self.all_finite = True
+        self.n = 0
+
+    def usable(self) -> bool:
+        needed = ("time", "trajectory.x_d", "trajectory.y_d", "trajectory.vx_d", "trajectory.vy_d", "plant.x",
+                  "plant.y", "controller.tau_a1", "controller.tau_a2", "controller.tau_a3")
+        return all(n in self.index for n in needed)
+
+    def _columns(self, block: np.ndarray) -> dict[str, np.ndarray]:
+        return {n: block[:, i] for n, i in self.index.items()}
+
+    def add(self, block: np.ndarray) -> None:
+        if not len(block):
+            return
+        if self.kept is not None:
+            self.kept.append(np.array(block, dtype=float))
+            self.n_kept += len(block)
+            if self.n_kept <= self.exact_rows:
+                return
+            kept, self.kept = self.kept, None
+            for b in kept:
+                self._fold(b)
+            return
+        self._fold(np.asarray(block, dtype=float))
+
+    def _acc(self, key: str, values: np.ndarray) -> None:
+        self.sq[key] = self.sq.get(key, 0.0) + float(np.sum(np.square(values)))
+        self.count[key] = self.count.get(key, 0) + values.size
+        if values.size:
+            m = float(np.max(np.abs(values)))
+            old = self.mx.get(key, -math.inf)
+            self.mx[key] = math.nan if (math.isnan(m) or math.isnan(old)) else max(old, m)
+
+    def _fold(self, block: np.ndarray) -> None:
+        r = self._columns(block)
+        t = r["time"]
+        if self.n == 0:
+            self.t_first = float(t[0])
+        self.t_last = float(t[-1])
+        self.n += len(t)
+        ex = r["trajectory.x_d"] - r["plant.x"]
+        ey = r["trajectory.y_d"] - r["plant.y"]
+        en = np.hypot(ex, ey)
+        ec = contour_error_series(r)
+        if not np.all(np.isfinite(en)):
+            self.all_finite = False
+        settled = t >= self.settle - 1e-12
+        for suffix, mask in (("", slice(None)), ("_settled", settled)):
+            for key, arr in zip(self._KEYS, (en, ex, ey, ec), strict=True):
+                self._acc(key + suffix, arr[mask])
+        for i in (1, 2, 3):
+            tau = r[f"controller.tau_a{i}"]
+            tau = tau[np.isfinite(tau)]
+            if not tau.size:
+                continue
+            self._acc(f"tau{i}", tau)
+            last = self.tau_last[i]
+            seq = tau if last is None else np.concatenate(([last], tau))
+            self.tv[i] += float(np.sum(np.abs(np.diff(seq))))
+            self.tau_last[i] = float(tau[-1])
+
+    def result(self) -> dict[str, float | bool]:
+        if self.kept is not None:
+            if not self.kept:
+                return {}
+            return compute_metrics(self._columns(np.concatenate(self.kept)), self.settle)
+        out: dict[str, float | bool] = {}
+
+        def rms(key: str) -> float:
+            c = self.count.get(key, 0)
+            return math.sqrt(self.sq[key] / c) if c else math.nan
+
+        for suffix in ("", "_settled"):
+            for key in self._KEYS:
+                name = "e" if key == "e" else key
+                out[f"rms_{name}{suffix}"] = rms(key + suffix)
+                out[f"max_{name}{suffix}"] = self.mx.get(key + suffix, math.nan)
+        duration = self.t_last - self.t_first if self.n > 1 else math.nan
+        for i in (1, 2, 3):
+            out[f"rms_tau{i}"] = rms(f"tau{i}")
+            out[f"max_tau{i}"] = self.mx.get(f"tau{i}", math.nan)
+            out[f"tv_tau{i}"] = self.tv[i]
+            out[f"tv_rate_tau{i}"] = self.tv[i] / duration if duration > 0 else math.nan
+        out["final_time"] = self.t_last
+        max_e = self.mx.get("e", math.nan)
+        out["bounded"] = bool(self.all_finite and self.n > 0 and max_e < BOUND)
+        return out
