@@ -375,9 +375,17 @@ def _forget_python_fmus(root: Path) -> None:
         return isinstance(p, str) and p.startswith(prefixes)
 
     sys.path[:] = [p for p in sys.path if not inside(p)]
+    for entry in [p for p in sys.path_importer_cache if inside(os.path.join(p, ""))]:
+        del sys.path_importer_cache[entry]
     for name, module in list(sys.modules.items()):
-        if inside(getattr(module, "__file__", None)):
+        file = getattr(module, "__file__", None)
+        if inside(file):
             del sys.modules[name]
+            if os.path.basename(os.path.dirname(str(file))) == "resources" and "." not in name:
+                # a slave script: pythonfmu keeps its namespace alive for good (one reference
+                # never released per module, see rapm_cosim.fmu.slave.keep_module_globals);
+                # empty it so that only the empty dict stays, not its classes (memory per run)
+                module.__dict__.clear()
 
 
 # ------------------------------------------------------------------------------------

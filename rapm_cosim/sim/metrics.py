@@ -99,7 +99,7 @@ class StreamingMetrics:
 
     _KEYS = ("e", "ex", "ey", "contour")
 
-    def __init__(self, names: list[str], settle_time: float = SETTLE_TIME, exact_rows: int = 200_000) -> None:
+    def __init__(self, names: list[str], settle_time: float = SETTLE_TIME, exact_rows: int = 100_000) -> None:
         self.index = {n: i for i, n in enumerate(names)}
         self.settle = settle_time
         self.exact_rows = exact_rows
