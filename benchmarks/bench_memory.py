@@ -80,7 +80,7 @@ def main() -> int:
     finally:
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)
-    print(f"{args.runs} runs ({m['failed']:.0f} failed) in {m['seconds']:.1f} s: RSS {m['start_mb']:.1f} MB "  # noqa: T201
+    print(f"{args.runs} runs ({m['failed']:.0f} failed) in {m['seconds']:.1f} s: RSS {m['start_mb']:.1f} MB "
           f"after {args.warmup} warm-up runs -> {m['end_mb']:.1f} MB, growth {m['growth_mb']:+.1f} MB "
           f"(limit {args.limit_mb} MB)")
     return 0 if m["growth_mb"] <= args.limit_mb else 1

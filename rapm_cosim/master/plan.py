@@ -251,7 +251,8 @@ class _Planner:
                     path = Path(self.options.fmus[comp.name])
                     if not path.is_file():
                         raise SspError(str(path), f"FMU of component {comp.name!r}",
-                                       "is a directory, not an .fmu file" if path.is_dir() else "does not exist")
+                                       "is a directory, not an .fmu file" if path.is_dir() else
+                                       "is not a regular file" if path.exists() else "does not exist")
                     check_fmu(path)
                 else:
                     path = materialize_fmu(self.system, comp.name, work_dir)
