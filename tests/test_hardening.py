@@ -1,0 +1,255 @@
+"""Issue 10: one run per output folder, results never silently destroyed, interrupts, atomic
+builds, streamed results, bounded memory, FMU messages kept off the terminal."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from rapm_cosim.app.runs import run_system
+from rapm_cosim.common.errors import BusyError, ParameterError, RefusedError
+from rapm_cosim.common.files import LOCK_NAME, DirLock, atomic_write_text, prepare_output_dir
+
+ROOT = Path(__file__).resolve().parents[1]
+FAIL = {"plant.dist_pulse_fx": "1e7", "plant.dist_pulse_duration": "1", "plant.dist_pulse_start": "0.01"}
+
+
+def _env(tmp: Path) -> dict[str, str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp))
+    return env
+
+
+def _cli(args: list[str], tmp: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "rapm_cosim", *args], env=_env(tmp), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_for(path: Path, timeout: float = 60.0) -> None:
+    end = time.monotonic() + timeout
+    while not path.exists():
+        if time.monotonic() > end:
+            raise AssertionError(f"{path} did not appear")
+        time.sleep(0.05)
+
+
+# ------------------------------------------------------------------------------ locks
+def test_a_second_holder_is_refused_naming_the_first(tmp_path: Path) -> None:
+    with DirLock(tmp_path / "d", "run"), pytest.raises(BusyError, match=rf"in use by another run \(pid {os.getpid()}, "):
+        DirLock(tmp_path / "d").acquire()
+    assert not (tmp_path / "d" / LOCK_NAME).exists()
+    DirLock(tmp_path / "d").acquire().release()  # free again
+
+
+def test_a_lock_left_by_a_dead_process_is_taken_over(tmp_path: Path) -> None:
+    d = tmp_path / "d"
+    d.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    pid = int(dead.stdout)
+    (d / LOCK_NAME).write_text(json.dumps({"pid": pid, "started": "2026-01-01T00:00:00+00:00"}))
+    with DirLock(d) as lock:
+        assert lock.stale is not None and f"pid {pid}" in lock.stale and "(dead)" in lock.stale
+
+
+def test_concurrent_run_is_refused_and_sigterm_interrupts_cleanly(fmu_dir: Path, tmp_path: Path) -> None:
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "out"
+    a = _cli(["run", "rose-ctc", "--fmu-dir", str(fmu_dir), "--out", str(out), "--stop-time", "60"], tmp)
+    try:
+        _wait_for(out / "results.csv")
+        with pytest.raises(BusyError, match=rf"pid {a.pid}, started"):
+            run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.01)
+        time.sleep(0.5)
+        a.send_signal(signal.SIGTERM)
+        _, err = a.communicate(timeout=60)
+    finally:
+        a.kill()
+    assert a.returncode == 143, err
+    assert "Traceback" not in err and "interrupted (SIGTERM)" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "interrupted" and m["end_time"]
+    rows = (out / "results.csv").read_text().count("\n") - 1
+    assert m["rows"] == rows > 0
+    assert list(tmp.iterdir()) == [], "temp dirs left behind"
+    assert not (out / LOCK_NAME).exists()
+
+
+def test_sigint_exits_130_with_the_rows_so_far(fmu_dir: Path, tmp_path: Path) -> None:
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "out"
+    a = _cli(["simulate", "--out", str(out), "--stop-time", "600"], tmp)
+    try:
+        _wait_for(out / "results.csv")
+        time.sleep(0.5)
+        a.send_signal(signal.SIGINT)
+        _, err = a.communicate(timeout=60)
+    finally:
+        a.kill()
+    assert a.returncode == 130, err
+    assert "Traceback" not in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "interrupted"
+    assert m["rows"] == (out / "results.csv").read_text().count("\n") - 1
+
+
+# ------------------------------------------------------------------------------ results kept
+def test_an_earlier_result_is_refused_then_replaced_with_overwrite(fmu_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    first = run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05)
+    assert first.completed and first.metrics["status"] == "completed"
+    assert first.metrics["scenario"] == "nominal"
+    before = (out / "results.csv").read_bytes()
+    with pytest.raises(ParameterError, match="plant.m_a1"):  # refused before the folder is looked at
+        run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05, params={"plant.m_a1": "-1"})
+    with pytest.raises(RefusedError, match="--overwrite"):
+        run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05)
+    assert (out / "results.csv").read_bytes() == before
+    failed = run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05, params=FAIL, overwrite=True)
+    m = json.loads((out / "metrics.json").read_text())
+    assert not failed.completed and m["status"] == "failed" and "cannot reach" in m["error"]
+    assert m["rows"] == (out / "results.csv").read_text().count("\n") - 1 == 10
+    assert m["end_time"] and m["start_time"]
+
+
+def test_validation_failure_creates_no_folder(fmu_dir: Path, tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match=r"plant\.m_a1 = -1\.0"):
+        run_system("rose-ctc", tmp_path / "never", fmu_dir=fmu_dir, params={"plant.m_a1": "-1"})
+    assert not (tmp_path / "never").exists()
+
+
+def test_prepare_output_dir_refuses_a_file_and_a_csv_directory(tmp_path: Path) -> None:
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(RefusedError, match="not a directory"):
+        prepare_output_dir(tmp_path / "f")
+    (tmp_path / "d" / "results.csv").mkdir(parents=True)
+    with pytest.raises(RefusedError, match="not a regular file"):
+        prepare_output_dir(tmp_path / "d", overwrite=True)
+
+
+def test_atomic_write_leaves_no_temp_file(tmp_path: Path) -> None:
+    atomic_write_text(tmp_path / "m.json", "{}\n")
+    atomic_write_text(tmp_path / "m.json", '{"a": 1}\n')
+    assert [p.name for p in tmp_path.iterdir()] == ["m.json"]
+    assert json.loads((tmp_path / "m.json").read_text()) == {"a": 1}
+
+
+# ------------------------------------------------------------------------------ builds
+def _fmus_ok(folder: Path) -> dict[str, bytes]:
+    out = {}
+    for f in sorted(folder.glob("*.fmu")):
+        with zipfile.ZipFile(f) as zf:
+            assert zf.testzip() is None
+            assert "modelDescription.xml" in zf.namelist()
+        out[f.name] = f.read_bytes()
+    return out
+
+
+def test_concurrent_builds_both_succeed(tmp_path: Path) -> None:
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "F"
+    procs = [_cli(["build", "--out", str(out)], tmp) for _ in range(2)]
+    results = [p.communicate(timeout=600) for p in procs]
+    for p, (_, err) in zip(procs, results, strict=True):
+        assert p.returncode == 0, err
+        assert "Traceback" not in err
+    assert len(_fmus_ok(out)) >= 4
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_an_interrupted_build_keeps_the_previous_fmus(fmu_dir: Path, tmp_path: Path) -> None:
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "F"
+    out.mkdir()
+    for f in fmu_dir.glob("*.fmu"):
+        (out / f.name).write_bytes(f.read_bytes())
+    before = _fmus_ok(out)
+    p = _cli(["build", "--out", str(out)], tmp)
+    _wait_for(out / LOCK_NAME)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode in (0, 143), err
+    assert "Traceback" not in err
+    after = _fmus_ok(out)
+    assert set(after) == set(before)
+    assert not [q for q in out.iterdir() if q.name.startswith(".")]
+
+
+def test_a_busy_build_folder_is_waited_for_then_refused(tmp_path: Path) -> None:
+    from rapm_cosim.build.fmus import build_all
+
+    with DirLock(tmp_path / "F", "build"):
+        t0 = time.monotonic()
+        with pytest.raises(BusyError, match="in use by another build"):
+            build_all(tmp_path / "F", ("RapmPlant",), wait=0.5)
+        assert time.monotonic() - t0 >= 0.4
+
+
+# ------------------------------------------------------------------------------ streaming, messages, memory
+def test_a_run_keeps_no_rows_in_memory_and_metrics_match(fmu_dir: Path, tmp_path: Path) -> None:
+    from rapm_cosim.common.results_csv import read_results
+    from rapm_cosim.sim.metrics import compute_metrics
+
+    report = run_system("rose-ctc", tmp_path / "o", fmu_dir=fmu_dir, stop_time=0.2)
+    exact = compute_metrics(read_results(report.csv_path))
+    for k in ("rms_e", "max_e", "rms_contour", "tv_tau1", "final_time"):
+        assert report.metrics[k] == pytest.approx(exact[k], rel=1e-12)
+    assert report.metrics["rows"] == 201
+
+
+def test_streaming_metrics_equal_the_exact_ones_past_the_exact_window() -> None:
+    import numpy as np
+
+    from rapm_cosim.sim.metrics import StreamingMetrics, compute_metrics
+
+    names = ["time", "trajectory.x_d", "trajectory.y_d", "trajectory.vx_d", "trajectory.vy_d", "plant.x", "plant.y",
+             "controller.tau_a1", "controller.tau_a2", "controller.tau_a3"]
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(5003, len(names)))
+    a[:, 0] = np.arange(len(a)) * 1e-3
+    a[-1, 7:] = np.nan
+    exact = compute_metrics({n: a[:, i] for i, n in enumerate(names)})
+    s = StreamingMetrics(names, exact_rows=100)
+    for k in range(0, len(a), 97):
+        s.add(a[k:k + 97])
+    got = s.result()
+    assert set(got) == set(exact)
+    for k, v in exact.items():
+        assert got[k] == pytest.approx(v, rel=1e-9, nan_ok=True), k
+
+
+def test_fmu_messages_go_to_the_callback_not_the_terminal(fmu_dir: Path, tmp_path: Path,
+                                                          capfd: pytest.CaptureFixture[str]) -> None:
+    got: list[str] = []
+    report = run_system("rose-ctc", tmp_path / "a", fmu_dir=fmu_dir, stop_time=0.05, params=FAIL)
+    assert not report.completed
+    out, err = capfd.readouterr()
+    assert "cannot reach" not in out + err
+    report = run_system("rose-ctc", tmp_path / "b", fmu_dir=fmu_dir, stop_time=0.05, params=FAIL, fmu_log=got.append)
+    assert any("cannot reach" in m for m in got)
+
+
+def test_memory_of_many_runs_half_failing(fmu_dir: Path) -> None:
+    """A smaller count of benchmarks/bench_memory.py (its 1000-run figure is in docs/benchmarks.md)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from bench_memory import measure
+    finally:
+        sys.path.pop(0)
+    m: dict[str, Any] = measure(60, fmu_dir, warmup=10)
+    assert m["failed"] == 30
+    # pythonfmu 0.7.0 keeps ~25 kB per run alive (see docs/benchmarks.md); the bound catches a
+    # regression to the 0.4 MB per failed run of issue 10
+    assert m["growth_mb"] < 4.0, m
