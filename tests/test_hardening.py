@@ -253,3 +253,22 @@ def test_memory_of_many_runs_half_failing(fmu_dir: Path) -> None:
     # pythonfmu 0.7.0 keeps ~25 kB per run alive (see docs/benchmarks.md); the bound catches a
     # regression to the 0.4 MB per failed run of issue 10
     assert m["growth_mb"] < 4.0, m
+
+
+def test_the_jacobi_loop_warning_does_not_quote_a_step_order(tmp_path: Path) -> None:
+    import warnings
+
+    from rapm_cosim.build.pythonfmu_build import build_fmu
+    from rapm_cosim.master import CosimWarning, RunOptions, check_system
+    from rapm_cosim.master.ssp import Component, Connection, SystemDescription
+
+    gain = build_fmu(ROOT / "tests" / "fixtures" / "fx_gain.py", tmp_path, dependencies={"y": ["u1", "u2"]})
+    system = SystemDescription(name="ring", components=(Component("g1", str(gain)), Component("g2", str(gain))),
+                               connections=(Connection("g1", "y", "g2", "u1"), Connection("g2", "y", "g1", "u1")))
+    for algorithm, expected, absent in (("gauss-seidel", "stepping g1, g2", "under Jacobi"),
+                                        ("jacobi", "under Jacobi", "stepping")):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            check_system(system, RunOptions(step_size=0.5, stop_time=1.0, algorithm=algorithm))
+        loop = [str(w.message) for w in caught if issubclass(w.category, CosimWarning) and "loop" in str(w.message)]
+        assert loop and expected in loop[0] and absent not in loop[0], loop

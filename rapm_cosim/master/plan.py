@@ -564,6 +564,9 @@ class _Planner:
             raise SystemValidationError(self.system.name, self.problems)
         order, loop_note = gauss_seidel_order(list(self.plans), self.edges)
         if loop_note:
+            if self.algorithm is not Algorithm.GAUSS_SEIDEL:  # Jacobi: no step order breaks the loop
+                loop_note = (loop_note.split("; broken by", 1)[0] + "; under Jacobi every component reads the "
+                             "outputs valued at t_k, so the loop is broken by a delay of one step")
             self.notes.append(loop_note)
         for loop in self.self_loops:
             self.notes.append(f"algebraic loop: {loop} connects a feedthrough output to its own input")
