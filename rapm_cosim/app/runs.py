@@ -155,7 +155,12 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
             except CosimError as exc:
                 extra: dict[str, Any] = streamed()
                 interrupts.check()
-                metrics = finish("failed", str(exc), extra)
+                message = _without_pythonfmu_noise(exc)
+                metrics = finish("failed", message, extra)
+                if _at_initialisation(exc):
+                    from rapm_cosim.common.errors import StartError
+
+                    raise StartError(exc.component, f"{message} (the run did not start)") from None
                 return RunReport(system, out, metrics, _unique_messages(caught))
             except Interrupted as exc:
                 name = {2: "SIGINT", 15: "SIGTERM"}.get(exc.signum, f"signal {exc.signum}")
@@ -167,6 +172,25 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
             return RunReport(system, out, metrics, _unique_messages(caught))
         finally:
             lock.release()
+
+
+_INIT_CALLS = ("fmi2Instantiate", "fmi2SetReal/Integer/Boolean/String (parameters)", "fmi2SetupExperiment",
+               "fmi2EnterInitializationMode", "fmi2ExitInitializationMode")
+_NOISE = ("Fatal py exception encountered", "unknown error")
+
+
+def _at_initialisation(exc: Any) -> bool:
+    """A failure of the instantiation or initialisation calls (before the first step)."""
+    return any(str(exc.function).startswith(c) for c in _INIT_CALLS) or "initial" in str(exc.function)
+
+
+def _without_pythonfmu_noise(exc: Any) -> str:
+    """The CosimError message without pythonfmu's generic lines ("Fatal py exception ...")."""
+    parts = [p for p in str(exc.message).split(" | ")
+             if p.strip() and not any(p.strip().startswith(n) for n in _NOISE)]
+    parts = [" ".join(ln for ln in p.splitlines() if ln.strip() and ln.strip() not in _NOISE) for p in parts]
+    text = " | ".join(p for p in parts if p) or "(the FMU logged no message)"
+    return f"component {exc.component!r} failed at t = {exc.time!r} s: {exc.function} returned {exc.status}: {text}"
 
 
 @contextlib.contextmanager

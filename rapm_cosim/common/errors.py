@@ -70,3 +70,12 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum: int) -> None:
         self.signum = signum
         super().__init__(f"interrupted by signal {signum}")
+
+
+class StartError(RefusedError):
+    """A run refused by an FMU during initialisation (a parameter it does not accept): the
+    run did not start. ``component`` names the FMU instance."""
+
+    def __init__(self, component: str, message: str) -> None:
+        self.component = component
+        super().__init__(message)

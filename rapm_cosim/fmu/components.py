@@ -72,8 +72,26 @@ class Component:
 
     def _ensure_built(self) -> None:
         if self._dirty:
-            self._build(self.parameters())
+            try:
+                self._build(self.parameters())
+            except ParameterError as exc:
+                raise self._named(exc) from None
             self._dirty = False
+
+    def _named(self, exc: ParameterError) -> ParameterError:
+        """The error naming the FMU parameter (as set) instead of the model's internal field:
+        the first parameter changed from its start value that fails on its own."""
+        starts = {v.name: v.start for v in self.interface.variables if v.causality == "parameter"}
+        for name, value in self.parameters().items():
+            if value == starts[name]:
+                continue
+            try:
+                type(self)()._build({**starts, name: value})
+            except ParameterError as alone:
+                return ParameterError(name, value, alone.allowed)
+            except Exception:  # another failure: not this parameter alone
+                continue
+        return exc
 
     def _build(self, params: dict[str, Any]) -> None:
         raise NotImplementedError
