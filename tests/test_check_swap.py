@@ -429,6 +429,5 @@ def test_cli_exit_codes(plant, variants, fmu_dir, tmp_path, capsys):
     other = variant(Path(unknown), tmp_path / "Odd.fmu", model_name("Odd"), rename("x_d", "p"), rename("y_d", "q"))
     assert main(["check-swap", str(other), str(other)]) == 2
     assert "--component" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        main(["check-swap", str(plant), str(plant), "--component", "robot"])
-    assert exc.value.code == 2
+    # argparse's refusal is an exit code of main() too (no SystemExit out of main)
+    assert main(["check-swap", str(plant), str(plant), "--component", "robot"]) == 2

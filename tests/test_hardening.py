@@ -226,8 +226,8 @@ def test_streaming_metrics_equal_the_exact_ones_past_the_exact_window() -> None:
         s.add(a[k:k + 97])
     got = s.result()
     assert set(got) == set(exact)
-    for k, v in exact.items():
-        assert got[k] == pytest.approx(v, rel=1e-9, nan_ok=True), k
+    for key, v in exact.items():
+        assert got[key] == pytest.approx(v, rel=1e-9, nan_ok=True), key
 
 
 def test_fmu_messages_go_to_the_callback_not_the_terminal(fmu_dir: Path, tmp_path: Path,

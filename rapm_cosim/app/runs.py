@@ -201,9 +201,11 @@ def _fmu_messages(sink: Callable[[str], None] | None) -> Iterator[None]:
     if sink is None:
         handler = logging.NullHandler()
     else:
+        forward: Callable[[str], None] = sink
+
         class _Forward(logging.Handler):
             def emit(self, record: logging.LogRecord) -> None:
-                sink(record.getMessage())
+                forward(record.getMessage())
 
         handler = _Forward()
     propagate = logger.propagate
