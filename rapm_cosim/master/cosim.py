@@ -385,7 +385,27 @@ def _forget_python_fmus(root: Path) -> None:
                 # a slave script: pythonfmu keeps its namespace alive for good (one reference
                 # never released per module, see rapm_cosim.fmu.slave.keep_module_globals);
                 # empty it so that only the empty dict stays, not its classes (memory per run)
+                classes = [v for v in vars(module).values() if isinstance(v, type) and v.__module__ == name]
                 module.__dict__.clear()
+                _release_leaked_mro_lists(classes)
+
+
+def _release_leaked_mro_lists(classes: list[type]) -> None:
+    """Empty the ``cls.mro()`` lists that pythonfmu 0.7.0's export library obtains for each
+    slave class (when it looks for the class at instantiation) and never releases: each
+    keeps a forgotten slave class, its methods and its ABC data alive for good. Only the
+    lists stay (a few dozen bytes each)."""
+    import gc
+
+    # every class of the script's executions (pythonfmu runs the script again at each
+    # instantiation), found through the bases' subclass lists (weak references)
+    every = {sub for cls in classes for base in cls.__bases__ for sub in base.__subclasses__()
+             if sub.__module__ == cls.__module__ and sub.__qualname__ == cls.__qualname__}
+    for cls in every:
+        mro = cls.__mro__
+        for ref in gc.get_referrers(cls):
+            if type(ref) is list and len(ref) == len(mro) and tuple(ref) == mro:
+                ref.clear()
 
 
 # ------------------------------------------------------------------------------------
