@@ -375,6 +375,7 @@ def _forget_python_fmus(root: Path) -> None:
         return isinstance(p, str) and p.startswith(prefixes)
 
     sys.path[:] = [p for p in sys.path if not inside(p)]
+    classes: list[type] = []
     for entry in [p for p in sys.path_importer_cache if inside(os.path.join(p, ""))]:
         del sys.path_importer_cache[entry]
     for name, module in list(sys.modules.items()):
@@ -385,9 +386,9 @@ def _forget_python_fmus(root: Path) -> None:
                 # a slave script: pythonfmu keeps its namespace alive for good (one reference
                 # never released per module, see rapm_cosim.fmu.slave.keep_module_globals);
                 # empty it so that only the empty dict stays, not its classes (memory per run)
-                classes = [v for v in vars(module).values() if isinstance(v, type) and v.__module__ == name]
+                classes += [v for v in vars(module).values() if isinstance(v, type) and v.__module__ == name]
                 module.__dict__.clear()
-                _release_leaked_mro_lists(classes)
+    _release_leaked_mro_lists(classes)
 
 
 def _release_leaked_mro_lists(classes: list[type]) -> None:
@@ -401,11 +402,12 @@ def _release_leaked_mro_lists(classes: list[type]) -> None:
     # instantiation), found through the bases' subclass lists (weak references)
     every = {sub for cls in classes for base in cls.__bases__ for sub in base.__subclasses__()
              if sub.__module__ == cls.__module__ and sub.__qualname__ == cls.__qualname__}
-    for cls in every:
-        mro = cls.__mro__
-        for ref in gc.get_referrers(cls):
-            if type(ref) is list and len(ref) == len(mro) and tuple(ref) == mro:
-                ref.clear()
+    if not every:
+        return
+    mros = {cls.__mro__ for cls in every}
+    for ref in gc.get_referrers(*every):  # one pass over the tracked objects
+        if type(ref) is list and ref and ref[0] in every and tuple(ref) in mros:
+            ref.clear()
 
 
 # ------------------------------------------------------------------------------------
