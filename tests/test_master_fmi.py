@@ -181,7 +181,7 @@ def test_terminate_request_ends_the_run_cleanly(fx: dict[str, Path], tmp_path: P
     report = run_system(str(ssd), tmp_path / "run", stop_time=2.0, step=0.25, params={"b.stop_at": "0.5"})
     assert report.completed and report.status == "terminated"
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    assert metrics["status"] == "terminated" and metrics["end_time"] == 0.5
+    assert metrics["status"] == "terminated" and metrics["terminated_at"] == 0.5
     assert "asked to end the run at t = 0.5 s" in metrics["termination_reason"]
     assert main(["run", str(ssd), "--out", str(tmp_path / "cli"), "--stop-time", "2", "--step", "0.25",
                  "--param", "b.stop_at=0.5"]) == 0

@@ -206,9 +206,8 @@ def test_every_relative_link_in_the_docs_resolves_inside_the_repository(path):
 
 
 def test_version(capsys):
-    with pytest.raises(SystemExit) as e:
-        main(["--version"])
-    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"rapm-cosim {rc.__version__}"
+    assert main(["--version"]) == 0  # main() returns argparse's exit code, it never raises
+    assert capsys.readouterr().out.strip() == f"rapm-cosim {rc.__version__}"
 
 
 def test_every_help_page_has_an_example_and_every_option_its_default():

@@ -384,7 +384,7 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
         stop_time: float | None = None, step: float | None = None, algorithm: str = "gauss-seidel",
         params: Mapping[str, Any] | None = None, fmus: Mapping[str, str | Path] | None = None,
         fmu_dir: Path | str = "fmus", check: bool = True, progress: ProgressCallback | None = None,
-        log: LogCallback = _quiet) -> Run:
+        log: LogCallback = _quiet, overwrite: bool = False) -> Run:
     """Co-simulate a shipped system or an ``.ssd``/``.ssp`` file with the fmpy master.
 
     Parameters
@@ -437,7 +437,7 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
         report = run_system(str(system), folder, scenario=scenario, stop_time=stop_time, step=step,
                             algorithm=algorithm, params=dict(params or {}),
                             fmus={k: str(v) for k, v in (fmus or {}).items()}, fmu_dir=Path(fmu_dir),
-                            progress=progress, log=log)
+                            progress=progress, log=log, overwrite=overwrite)
         result = read_run(folder)
         result = Run(result.system, result.scenario, result.algorithm, result.runner, result.results,
                      result.metrics, result.info, folder, report.warnings)
@@ -449,7 +449,7 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
 def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path | str | None = None, *,
              stop_time: float = 2 * math.pi, step: float = 1e-3, substeps: int = 1,
              gains: Mapping[str, float | bool] | None = None, algorithm: str = "gauss-seidel",
-             check: bool = True, progress: ProgressCallback | None = None) -> Run:
+             check: bool = True, progress: ProgressCallback | None = None, overwrite: bool = False) -> Run:
     """Run the closed loop in process (no FMI): the reference the co-simulation reproduces.
 
     Parameters
@@ -474,6 +474,8 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
         Raise :class:`RunFailedError` when the run stops early.
     progress : callable, optional
         Called as ``progress(t, stop_time)``.
+    overwrite : bool, default False
+        Replace an earlier result in ``out`` (else refused: nothing is silently destroyed).
 
     Returns
     -------
@@ -494,7 +496,7 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
 
     try:
         loop, metrics = _simulate(controller, scenario, stop_time, step, substeps, out, gains=gains,
-                                  algorithm=algorithm, progress=progress)
+                                  algorithm=algorithm, progress=progress, overwrite=overwrite)
         columns = loop.columns
     except SimulationError as exc:
         columns = exc.result.columns
@@ -535,7 +537,7 @@ def build(fmu_dir: Path | str = "fmus", log: LogCallback = _quiet) -> list[Path]
 
 
 def compare(out: Path | str, *, stop_time: float = 2 * math.pi, step: float = 1e-3, substeps: int = 1,
-            log: LogCallback = _quiet) -> dict[str, dict[str, dict[str, Any]]]:
+            log: LogCallback = _quiet, overwrite: bool = False) -> dict[str, dict[str, dict[str, Any]]]:
     """Every controller and ablation in every scenario, in process (``rapm-cosim compare``).
 
     Writes ``out/<scenario>/<controller>/`` run folders, ``out/comparison.json`` and
@@ -548,11 +550,12 @@ def compare(out: Path | str, *, stop_time: float = 2 * math.pi, step: float = 1e
     """
     from rapm_cosim.app.compare import run_comparison
 
-    return run_comparison(out, stop_time=stop_time, h=step, substeps=substeps, log=log)
+    return run_comparison(out, stop_time=stop_time, h=step, substeps=substeps, log=log, overwrite=overwrite)
 
 
 def paper(out: Path | str, *, fmu_dir: Path | str = "fmus", stop_time: float | None = None,
-          progress: ProgressCallback | None = None, log: LogCallback = _quiet) -> PaperReport:
+          progress: ProgressCallback | None = None, log: LogCallback = _quiet,
+          overwrite: bool = False) -> PaperReport:
     """The paper's comparison by co-simulation, with every table and figure (``rapm-cosim paper``).
 
     Returns
@@ -562,7 +565,7 @@ def paper(out: Path | str, *, fmu_dir: Path | str = "fmus", stop_time: float | N
     """
     from rapm_cosim.app.paper import run_paper
 
-    return run_paper(out, fmu_dir=fmu_dir, stop_time=stop_time, progress=progress, log=log)
+    return run_paper(out, fmu_dir=fmu_dir, stop_time=stop_time, progress=progress, log=log, overwrite=overwrite)
 
 
 def export(system: str | Path, out: Path | str, *, scenario: str = "nominal", fmu_dir: Path | str = "fmus",

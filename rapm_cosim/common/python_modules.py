@@ -42,5 +42,50 @@ def forget_modules_under(roots: Iterable[str | os.PathLike[str]], *, names: Iter
 
 
 def forget_fmu_modules(root: Path | str) -> None:
-    """Forget what a pythonfmu FMU extracted at ``root`` added to ``sys.path`` and ``sys.modules``."""
+    """Forget what pythonfmu FMUs extracted under ``root`` added to ``sys.path``,
+    ``sys.path_importer_cache`` and ``sys.modules``, and release what pythonfmu 0.7.0 keeps
+    alive of their slave scripts (measured by benchmarks/bench_memory.py: memory per run).
+
+    pythonfmu keeps each slave script's namespace for good (one reference never released per
+    module, see :func:`rapm_cosim.fmu.slave.keep_module_globals`): it is emptied, so that only
+    the empty dict stays, not its classes; and the ``cls.mro()`` lists its export library
+    obtains for each slave class and never releases are emptied (:func:`release_leaked_mro_lists`).
+    """
+    prefixes = tuple({os.path.join(os.fspath(root), ""), os.path.join(os.path.realpath(root), "")})
+
+    def inside(p: object) -> bool:
+        return isinstance(p, str) and p.startswith(prefixes)
+
+    for entry in [p for p in sys.path_importer_cache if inside(os.path.join(p, ""))]:
+        del sys.path_importer_cache[entry]
+    slave_scripts = [m for n, m in sys.modules.items() if inside(getattr(m, "__file__", None))
+                     and os.path.basename(os.path.dirname(str(m.__file__))) == "resources" and "." not in n]
     forget_modules_under([root])
+    classes: list[type] = []
+    for module in slave_scripts:
+        name = module.__name__
+        classes += [v for v in vars(module).values() if isinstance(v, type) and v.__module__ == name]
+        module.__dict__.clear()
+    release_leaked_mro_lists(classes)
+
+
+def release_leaked_mro_lists(classes: list[type]) -> None:
+    """Empty the ``cls.mro()`` lists that pythonfmu 0.7.0's export library obtains for each
+    slave class (when it looks for the class at instantiation) and never releases: each
+    keeps a forgotten slave class, its methods and its ABC data alive for good. Only the
+    lists stay (a few dozen bytes each)."""
+    import gc
+
+    # every class of the script's executions (pythonfmu runs the script again at each
+    # instantiation), found through the bases' subclass lists (weak references)
+    every: set[type] = set()
+    for cls in classes:
+        for base in cls.__bases__:
+            subs: list[type] = base.__subclasses__()
+            every.update(s for s in subs if s.__module__ == cls.__module__ and s.__qualname__ == cls.__qualname__)
+    if not every:
+        return
+    mros = {cls.__mro__ for cls in every}
+    for ref in gc.get_referrers(*every):  # one pass over the tracked objects
+        if type(ref) is list and ref and ref[0] in every and tuple(ref) in mros:
+            ref.clear()

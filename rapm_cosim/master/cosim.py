@@ -63,6 +63,8 @@ from typing import Any
 
 from rapm_cosim.common.python_modules import forget_fmu_modules
 from rapm_cosim.master.errors import CosimError
+from rapm_cosim.master.extraction import acquire as acquire_extraction
+from rapm_cosim.master.extraction import release as release_extraction
 from rapm_cosim.master.plan import Algorithm, ComponentPlan, Link, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import CosimResult, ResultRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system
@@ -105,7 +107,7 @@ class _Instance:
     """One FMU instance with the buffers of its per-step calls."""
 
     def __init__(self, plan: ComponentPlan, work_dir: Path) -> None:
-        from fmpy import calloc, extract, free
+        from fmpy import calloc, free
         from fmpy.fmi2 import (
             FMU2Slave,
             fmi2CallbackAllocateMemoryTYPE,
@@ -120,9 +122,9 @@ class _Instance:
         self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
         self.errors_logged = 0  # messages of status error or fatal
         md = plan.model_description
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", plan.name)
-        unzip = Path(tempfile.mkdtemp(prefix=f"fmu_{safe}_", dir=work_dir))
-        self.unzip_dir = Path(extract(str(plan.fmu), unzipdir=str(unzip)))
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
+        self.unzip_dir = acquire_extraction(plan.fmu, safe)  # once per FMU and process
+        self.released = False
         self.fmu = FMU2Slave(
             guid=md.guid,
             unzipDirectory=str(self.unzip_dir),
@@ -359,6 +361,9 @@ class _Instance:
             _LOG_SINKS.pop(self.env, None)
             if self.state != "fatal":
                 self.state = "freed"
+            if not self.released:
+                self.released = True
+                release_extraction(self.unzip_dir)
 
 
 _LOG_SINKS: dict[int, _Instance] = {}
@@ -503,6 +508,8 @@ def run(
     csv_path: str | Path | None = None,
     progress: ProgressCallback | None = None,
     keep: InstanceCache | None = None,
+    keep_rows: bool = True,
+    on_block: Callable[[Any], None] | None = None,
 ) -> CosimResult:
     """Run a co-simulation of ``system`` (a description or a ``.ssd``/``.ssp`` path).
 
@@ -514,6 +521,10 @@ def run(
         progress: called as ``progress(t, stop_time)`` every ``options.report_every`` steps.
         keep: optional :class:`InstanceCache`: instances are taken from it (``fmi2Reset``) and
             put back after a run that completed, instead of being loaded and freed every run.
+        keep_rows: False: do not keep the rows in memory (only the CSV and ``on_block`` get
+            them; the result holds the last row), so memory does not grow with the run.
+        on_block: called with each block of rows (numpy array, columns ``time``, ...) as it
+            is written.
 
     Returns:
         The :class:`CosimResult` (time series as numpy arrays, the CSV path).
@@ -530,7 +541,7 @@ def run(
         work = Path(tmp)
         plan = make_plan(system, options, work)
         try:
-            return _execute(plan, options, work, path, progress, keep)
+            return _execute(plan, options, work, path, progress, keep, keep_rows, on_block)
         finally:
             forget_fmu_modules(work)
             shutil.rmtree(work, ignore_errors=True)
@@ -543,11 +554,13 @@ def _execute(
     csv_path: Path | None,
     progress: ProgressCallback | None,
     keep: InstanceCache | None = None,
+    keep_rows: bool = True,
+    on_block: Callable[[Any], None] | None = None,
 ) -> CosimResult:
     by_name: dict[str, _Instance] = {}
     completed = False
     recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path,
-                              types=[s.type for s in plan.slots])
+                              types=[s.type for s in plan.slots], keep=keep_rows, on_block=on_block)
     t0, h, t_stop = plan.start_time, plan.step_size, plan.stop_time
     current = t0
     try:

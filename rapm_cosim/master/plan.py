@@ -28,7 +28,7 @@ from typing import Any
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
-from rapm_cosim.master.ssp import SystemDescription, Value, materialize_fmu
+from rapm_cosim.master.ssp import SystemDescription, Value, check_fmu, materialize_fmu
 from rapm_cosim.master.units import UnitCheck, unit_definitions, unit_transformation
 
 __all__ = [
@@ -274,7 +274,10 @@ class _Planner:
                 if comp.name in self.options.fmus:
                     path = Path(self.options.fmus[comp.name])
                     if not path.is_file():
-                        raise SspError(str(path), f"FMU of component {comp.name!r}", "does not exist")
+                        raise SspError(str(path), f"FMU of component {comp.name!r}",
+                                       "is a directory, not an .fmu file" if path.is_dir() else
+                                       "is not a regular file" if path.exists() else "does not exist")
+                    check_fmu(path)
                 else:
                     path = materialize_fmu(self.system, comp.name, work_dir)
                 md = read_model_description(str(path), validate=True)
@@ -678,6 +681,9 @@ class _Planner:
             raise SystemValidationError(self.system.name, self.problems)
         order, loop_note = gauss_seidel_order(list(self.plans), self.edges)
         if loop_note:
+            if self.algorithm is not Algorithm.GAUSS_SEIDEL:  # Jacobi: no step order breaks the loop
+                loop_note = (loop_note.split("; broken by", 1)[0] + "; under Jacobi every component reads the "
+                             "outputs valued at t_k, so the loop is broken by a delay of one step")
             self.notes.append(loop_note)
         for loop in self.self_loops:
             self.notes.append(f"algebraic loop: {loop} connects a feedthrough output to its own input")

@@ -16,7 +16,7 @@ same way.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -94,9 +94,14 @@ class ResultRecorder:
     """
 
     def __init__(self, columns: Sequence[str], n_rows: int, path: Path | None,
-                 types: Sequence[str] | None = None) -> None:
+                 types: Sequence[str] | None = None, keep: bool = True,
+                 on_block: Callable[[np.ndarray], None] | None = None) -> None:
+        # keep=False: rows are not kept in memory (streamed to the CSV and to ``on_block`` only;
+        # the result then holds the last row): memory does not grow with the run's length
         self.columns = ["time", *columns]
-        self.data = np.full((n_rows, len(self.columns)), np.nan)
+        self.keep = keep
+        self.on_block = on_block
+        self.data = np.full((n_rows if keep else 1, len(self.columns)), np.nan)
         self.n_rows = 0
         self.pending: list[list[Any]] = []
         self.path = path
@@ -121,18 +126,26 @@ class ResultRecorder:
             return
         self.pending = []
         k = self.n_rows
-        block = self.data[k : k + len(rows)]
+        numeric: list[list[Any]] = rows
         if self.strings:
             for j in self.strings:
-                self.text[j].extend(row[j] for row in rows)
+                if self.keep:
+                    self.text[j].extend(row[j] for row in rows)
+                else:
+                    self.text[j][:] = [rows[-1][j]]
             numeric = [list(row) for row in rows]
             for row in numeric:
                 for j in self.strings:
                     row[j] = math.nan
+        if self.keep:
+            block = self.data[k : k + len(rows)]
             block[:] = numeric
         else:
-            block[:] = rows
+            block = np.array(numeric, dtype=float)
+            self.data[0] = block[-1]
         self.n_rows = k + len(rows)
+        if self.on_block is not None:
+            self.on_block(block)
         if self._csv is not None:
             if self.strings:
                 self._csv.write_rows(rows)
@@ -148,7 +161,7 @@ class ResultRecorder:
 
     def result(self, **kwargs: object) -> CosimResult:
         """The rows recorded so far as a :class:`CosimResult`."""
-        data = self.data[: self.n_rows]
+        data = self.data[: self.n_rows] if self.keep else self.data[: min(self.n_rows, 1)]
         values = {name: (np.array(self.text[j], dtype=object) if j in self.text else data[:, j])
                   for j, name in enumerate(self.columns) if j}
         return CosimResult(

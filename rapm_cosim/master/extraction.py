@@ -1,0 +1,76 @@
+"""One extraction per FMU and process: the folders the master loads FMU binaries from.
+
+Every run used to extract its FMUs into a fresh temporary folder. A shared library loaded
+from a new path is a new mapping, and the libraries of pythonfmu FMUs (pythonfmu's export
+library has ``STB_GNU_UNIQUE`` symbols, and the C loader in front of it) are never unloaded:
+each run then left about 0.8 MB mapped for good (measured with benchmarks/bench_memory.py:
++33 MB over 40 runs with the loader, +0.35 MB with one extraction per FMU). So an FMU is
+extracted once per process, into a folder keyed by its content (SHA-256), reused by every
+later run of the same FMU, and removed at process exit.
+
+The Python modules a pythonfmu FMU imported from its folder are forgotten when the last
+instance using the folder is released (:func:`rapm_cosim.common.python_modules.forget_fmu_modules`),
+so a later run of another build of the same model imports its own copy.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import hashlib
+import shutil
+import tempfile
+import threading
+from pathlib import Path
+
+from rapm_cosim.common.python_modules import forget_fmu_modules
+
+_LOCK = threading.Lock()
+_ROOT: Path | None = None
+_BY_DIGEST: dict[str, Path] = {}
+_USERS: collections.Counter[Path] = collections.Counter()
+
+
+def _root() -> Path:
+    global _ROOT
+    if _ROOT is None:
+        _ROOT = Path(tempfile.mkdtemp(prefix="rapm_cosim_fmus_"))
+        atexit.register(shutil.rmtree, _ROOT, True)
+    return _ROOT
+
+
+def _digest(fmu: Path) -> str:
+    h = hashlib.sha256()
+    with fmu.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def acquire(fmu: Path | str, name: str) -> Path:
+    """The folder ``fmu`` is extracted in (extracted now if this process has not yet);
+    counted as used until :func:`release`."""
+    from fmpy import extract
+
+    fmu = Path(fmu)
+    digest = _digest(fmu)
+    with _LOCK:
+        folder = _BY_DIGEST.get(digest)
+        if folder is None or not folder.is_dir():
+            folder = _root() / f"{name}_{digest[:16]}"
+            shutil.rmtree(folder, ignore_errors=True)
+            folder = Path(extract(str(fmu), unzipdir=str(folder)))
+            _BY_DIGEST[digest] = folder
+        _USERS[folder] += 1
+        return folder
+
+
+def release(folder: Path) -> None:
+    """One user less of ``folder``; the last one forgets the Python modules loaded from it."""
+    with _LOCK:
+        _USERS[folder] -= 1
+        last = _USERS[folder] <= 0
+        if last:
+            del _USERS[folder]
+    if last:
+        forget_fmu_modules(folder)
