@@ -29,7 +29,6 @@ import hashlib
 import os
 import platform
 import shlex
-import shutil
 import subprocess
 import tempfile
 import uuid
@@ -40,7 +39,7 @@ from pathlib import Path
 
 from rapm_cosim.build.filemode import apply_umask
 from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
-from rapm_cosim.build.sources import slave_dir
+from rapm_cosim.build.sources import c_compiler, slave_dir
 from rapm_cosim.fmu.interface import PLANT, FmuInterface
 from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
 
@@ -86,13 +85,9 @@ def _platform() -> tuple[str, str]:
 
 
 def _compiler() -> list[str]:
-    cc = os.environ.get("CC")
-    if cc:
-        return shlex.split(cc)
-    for name in ("cc", "gcc", "clang"):
-        found = shutil.which(name)
-        if found:
-            return [found]
+    found = c_compiler()
+    if found:
+        return found
     raise NativeBuildError("cc", ["no C compiler found (looked for $CC, cc, gcc, clang on PATH): install one, "
                                   "e.g. apt-get install gcc, or set CC"])
 

@@ -61,14 +61,13 @@ import json
 import os
 import platform
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
 import zipfile
 from pathlib import Path
 
-from rapm_cosim.build.sources import slave_dir
+from rapm_cosim.build.sources import c_compiler, slave_dir
 from rapm_cosim.common.errors import RapmError
 
 __all__ = ["ENV_LIBPYTHON", "ENV_PYTHON", "LoaderBuildError", "install_python_loader", "python_env",
@@ -142,13 +141,9 @@ def fmi_headers() -> Path:
 
 
 def _compiler() -> list[str]:
-    cc = os.environ.get("CC")
-    if cc:
-        return shlex.split(cc)
-    for name in ("cc", "gcc", "clang"):
-        found = shutil.which(name)
-        if found:
-            return [found]
+    found = c_compiler()
+    if found:
+        return found
     raise LoaderBuildError("no C compiler found (looked for $CC, cc, gcc, clang on PATH): the Python FMUs "
                            "need one to compile their loader (fmu_src/loader/pythonfmu_loader.c); install "
                            "one, e.g. apt-get install gcc, or set CC")
