@@ -18,13 +18,11 @@ evaluates everything with scalar ``math`` (measured: see docs/benchmarks.md).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
-from rapm_cosim.common.errors import InputError
 from rapm_cosim.model.kinematics import (
     DEFAULT_MIN_SIN,
     chain_jacobian,
@@ -326,9 +324,3 @@ def distribute_torque(st: TaskSpaceState, tau_ex: float, tau_ey: float) -> tuple
     uy = (g11 * tau_ey - g12 * tau_ex) / det
     return (s[0][0] * ux + s[0][1] * uy, s[1][0] * ux + s[1][1] * uy, s[2][0] * ux + s[2][1] * uy)
 
-
-def check_finite(name: str, values: Sequence[float]) -> None:
-    """Raise InputError naming ``name`` unless every value is a finite number."""
-    for k, v in enumerate(values):
-        if not math.isfinite(v):
-            raise InputError(f"{name}[{k}] = {v!r} is not finite")

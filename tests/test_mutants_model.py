@@ -1,0 +1,225 @@
+"""Tests written for the survivors of a mutmut run over rapm_cosim/model (docs/testing.md).
+
+Each test checks behaviour that no other test pinned down, against an independent
+expectation: the documented message format of ParameterError ("field = value is invalid:
+expected ..."), Coulomb friction's sign convention at rest, a mechanism with unequal link
+lengths (the paper's Table 1 makes chains 2 and 3 identical, which hides index mix-ups),
+a caller's ``min_sin`` actually reaching the singularity check, and the working-mode
+check of the forward kinematics close to a stretched chain.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rapm_cosim.common.errors import ParameterError, SingularityError
+from rapm_cosim.model import kinematics as kin
+from rapm_cosim.model.disturbance import ForceProfile
+from rapm_cosim.model.dynamics import Manipulator
+from rapm_cosim.model.parameters import ManipulatorParams
+from rapm_cosim.model.plant import Plant
+from rapm_cosim.model.trajectory import Circle, RoseCurve
+
+PARAMS = ManipulatorParams()
+
+
+def _exact(message: str) -> str:
+    return "^" + re.escape(message) + "$"
+
+
+# --------------------------------------------------------------- parameters
+
+def test_with_modes_needs_three_values():
+    with pytest.raises(ParameterError, match=_exact("modes = (1, 1) is invalid: expected three values, each +1 or -1")):
+        PARAMS.with_modes((1, 1))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"mass": 0.0}, "mass factor = 0.0 is invalid: expected a finite number > 0"),
+    ({"inertia": -1.0}, "inertia factor = -1.0 is invalid: expected a finite number > 0"),
+])
+def test_scaled_names_the_bad_factor(kwargs, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        PARAMS.scaled(**kwargs)
+
+
+def test_scaled_defaults_leave_the_other_factor_alone():
+    heavier = PARAMS.scaled(mass=2.0)
+    stiffer = PARAMS.scaled(inertia=3.0)
+    assert PARAMS.scaled() == PARAMS
+    for c0, cm, ci in zip(PARAMS.chains, heavier.chains, stiffer.chains):
+        for l0, lm, li in ((c0.a, cm.a, ci.a), (c0.b, cm.b, ci.b)):
+            assert (lm.m, lm.I) == (2.0 * l0.m, l0.I)
+            assert (li.m, li.I) == (l0.m, 3.0 * l0.I)
+
+
+# --------------------------------------------------------------- disturbance and trajectories
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"pulse_fx": math.nan}, "disturbance pulse_fx = nan is invalid: expected a finite real number"),
+    ({"pulse_duration": -1.0}, "disturbance pulse_duration = -1.0 is invalid: expected a number >= 0"),
+    ({"sine_freq": -2.0}, "disturbance sine_freq = -2.0 is invalid: expected a number >= 0"),
+])
+def test_force_profile_names_the_bad_field(kwargs, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        ForceProfile(**kwargs)
+
+
+@pytest.mark.parametrize(("make", "message"), [
+    (lambda: Circle(radius=0.0), "radius = 0.0 is invalid: expected a number > 0"),
+    (lambda: Circle(omega=-1.0), "omega = -1.0 is invalid: expected a number > 0"),
+    (lambda: Circle(center_y=math.inf), "center_y = inf is invalid: expected a finite real number"),
+    (lambda: RoseCurve(amplitude=-0.1), "amplitude = -0.1 is invalid: expected a number > 0"),
+])
+def test_path_parameters_name_the_field(make, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        make()
+
+
+def test_centres_and_phase_may_be_zero_or_negative():
+    """Only radius, amplitude, petal factor and omega must be positive: a centre or a phase is any number."""
+    c = Circle(center_x=0.0, center_y=-0.5, phase=-1.0)
+    r = c.evaluate(0.0)
+    assert (r.x, r.y) == pytest.approx((0.05 * math.cos(-1.0), -0.5 + 0.05 * math.sin(-1.0)))
+    rose = RoseCurve(center_x=0.0, center_y=-0.25)
+    assert (rose.evaluate(0.0).x, rose.evaluate(0.0).y) == (0.0, -0.25)
+
+
+# --------------------------------------------------------------- friction
+
+def test_coulomb_friction_is_zero_at_rest_and_opposes_motion():
+    """-(fc sign(w) + fv w) with sign(0) = 0: no friction torque on a joint at rest."""
+    model = Manipulator(PARAMS.with_friction(fc=0.3, fv=0.7))
+    assert model.friction_torques(model.evaluate(0.3, 0.25, 0.0, 0.0)) == (0.0, 0.0, 0.0)
+    st = model.evaluate(0.3, 0.25, 0.05, -0.02)
+    for tau, ch in zip(model.friction_torques(st), st.chains):
+        w = ch.qa_dot
+        assert w != 0.0
+        assert tau == pytest.approx(-(0.3 * math.copysign(1.0, w) + 0.7 * w), rel=1e-15)
+    # at rest the forward dynamics (friction inlined) equal the model without friction
+    free = Manipulator(PARAMS)
+    tau = (0.1, -0.2, 0.05)
+    assert model.forward_dynamics(0.3, 0.25, 0.0, 0.0, tau) == pytest.approx(
+        free.forward_dynamics(0.3, 0.25, 0.0, 0.0, tau), rel=1e-14)
+
+
+# --------------------------------------------------------------- kinematics
+
+STRICT = 0.999  # larger than |sin(q_b - q_a)| of every chain at the rose's centre
+
+
+def test_the_callers_min_sin_reaches_the_singularity_check():
+    x, y = 0.3, 0.25
+    sins = [abs(kin.chain_pose(g, x, y, 0.0)[7]) for g in kin.geometries(PARAMS)]
+    assert max(sins) < STRICT  # so each call below must refuse the pose
+    g1 = kin.geometries(PARAMS)[0]
+    calls = [
+        lambda: kin.chain_inverse_kinematics(g1, x, y, STRICT),
+        lambda: kin.inverse_kinematics(PARAMS, x, y, STRICT),
+        lambda: kin.jacobian(PARAMS, x, y, STRICT),
+        lambda: kin.actuated_jacobian(PARAMS, x, y, STRICT),
+        lambda: kin.jacobian_derivative(PARAMS, x, y, 0.1, 0.0, STRICT),
+        lambda: kin.check_pose(PARAMS, x, y, STRICT),
+        lambda: kin.transmission_condition(PARAMS, x, y, STRICT),
+        lambda: kin.forward_kinematics(PARAMS, kin.inverse_kinematics(PARAMS, x, y)[0], min_sin=STRICT),
+    ]
+    for call in calls:
+        with pytest.raises(SingularityError, match=r"serial singularity"):
+            call()
+
+
+def test_a_small_min_sin_accepts_a_pose_near_a_singularity():
+    """A stretched-out chain 1 (|sin| about 5e-3) passes with min_sin = 1e-3, is refused by the default 1e-2."""
+    g1 = kin.geometries(PARAMS)[0]
+    x, y = g1.ax + 0.4879985, g1.ay  # l_a + l_b = 0.488
+    s = abs(kin.chain_pose(g1, x, y, 0.0)[7])
+    assert 1e-3 < s < 1e-2
+    with pytest.raises(SingularityError):
+        kin.check_pose(PARAMS, x, y)
+    with pytest.raises(SingularityError):
+        kin.chain_inverse_kinematics(g1, x, y)
+    kin.chain_inverse_kinematics(g1, x, y, 1e-3)
+
+
+def test_forward_kinematics_with_unequal_distal_links():
+    """Chains with three different l_b: FK(IK(P)) = P (Table 1 has l_b equal for all chains)."""
+    params = ManipulatorParams.from_flat({"l_b1": 0.25, "l_b2": 0.27, "l_b3": 0.23})
+    for x, y in ((0.3, 0.25), (0.33, 0.2), (0.27, 0.3)):
+        qa, _ = kin.inverse_kinematics(params, x, y)
+        assert kin.forward_kinematics(params, qa) == pytest.approx((x, y), abs=1e-12)
+
+
+def test_forward_kinematics_error_messages():
+    with pytest.raises(ParameterError, match=_exact(
+            "qa = [0.1, 0.2] is invalid: expected three actuated angles, shape (3,)")):
+        kin.forward_kinematics(PARAMS, [0.1, 0.2])
+    # elbows on one line: the two circle differences are parallel
+    params = ManipulatorParams.from_flat({"base_x1": 0.0, "base_y1": 0.0, "base_x2": 0.2, "base_y2": 0.0,
+                                          "base_x3": 0.4, "base_y3": 0.0})
+    with pytest.raises(ParameterError, match=_exact(
+            "qa = (0.0, 0.0, 0.0) is invalid: expected angles whose three elbows are not collinear")):
+        kin.forward_kinematics(params, (0.0, 0.0, 0.0))
+
+
+def test_forward_kinematics_names_the_chain_that_misses():
+    qa, _ = kin.inverse_kinematics(PARAMS, 0.3, 0.25)
+    bad = (float(qa[0]), float(qa[1]), float(qa[2]) + 0.05)
+    with pytest.raises(ParameterError) as err:
+        kin.forward_kinematics(PARAMS, bad)
+    k = int(err.value.field[3])
+    assert err.value.field == f"qa[{k}]" and err.value.value == bad[k]
+    assert re.fullmatch(rf"angles consistent with a closed loop \(chain {k + 1} misses P by -?[0-9.e-]+ m\)",
+                        err.value.allowed)
+
+
+def test_forward_kinematics_rejects_the_other_working_mode_near_a_stretched_chain():
+    """Close to stretched, the two elbow solutions of chain 1 differ by 2 acos(...) < 1 rad:
+    the mode check must still see the difference."""
+    x, y = 0.46, 0.25
+    g1 = kin.geometries(PARAMS)[0]
+    d = math.hypot(x - g1.ax, y - g1.ay)
+    half = math.acos((d * d + g1.la ** 2 - g1.lb ** 2) / (2.0 * g1.la * d))
+    assert 2.0 * half < 1.0
+    qa_minus, _ = kin.inverse_kinematics(PARAMS.with_modes((-1, 1, 1)), x, y)
+    assert kin.forward_kinematics(PARAMS.with_modes((-1, 1, 1)), qa_minus) == pytest.approx((x, y), abs=1e-12)
+    with pytest.raises(ParameterError) as err:
+        kin.forward_kinematics(PARAMS, qa_minus)
+    assert str(err.value) == (f"qa[0] = {float(qa_minus[0])!r} is invalid: "
+                              "expected an angle of working mode +1 for chain 1")
+
+
+# --------------------------------------------------------------- plant
+
+def test_plant_reset_to_a_new_state_and_back():
+    plant = Plant(PARAMS)
+    plant.step(0.0, 1e-3, (0.5, -0.3, 0.2))
+    assert plant.state != (0.3, 0.25, 0.0, 0.0)
+    plant.reset()
+    assert plant.state == (0.3, 0.25, 0.0, 0.0)
+    plant.reset((0.31, 0.24, 0.01, 0.0))
+    assert plant.state == (0.31, 0.24, 0.01, 0.0)
+    plant.step(0.0, 1e-3, (0.0, 0.0, 0.0))
+    plant.reset()
+    assert plant.state == (0.31, 0.24, 0.01, 0.0)  # the new initial state
+    with pytest.raises(ParameterError, match=_exact("vx0 = nan is invalid: expected a finite number")):
+        plant.reset((0.3, 0.25, math.nan, 0.0))
+
+
+def test_plant_joint_angles_are_the_inverse_kinematics():
+    plant = Plant(PARAMS, state=(0.31, 0.26, 0.0, 0.0))
+    for _ in range(2):  # before any step (computed) and after one (cached)
+        qa, qb = plant.joint_angles()
+        want_a, want_b = kin.inverse_kinematics(PARAMS, plant.state[0], plant.state[1])
+        np.testing.assert_allclose(qa, want_a, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(qb, want_b, rtol=0, atol=1e-15)
+        plant.step(0.0, 1e-3, (0.3, 0.1, -0.2))
+
+
+def test_replace_keeps_validation():
+    with pytest.raises(ParameterError, match=_exact("mode_1 = 0 is invalid: expected +1 or -1")):
+        replace(PARAMS.chains[0], mode=0)
