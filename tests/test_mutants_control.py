@@ -111,6 +111,7 @@ def test_rafsmsc_gains_boundary_values_accepted():
     ({"eps": (-1.0, 0.0)}, "eps = (-1.0, 0.0) is invalid: expected 2 numbers >= 0"),
     ({"k": (0.0, -1.0)}, "k = (0.0, -1.0) is invalid: expected 2 numbers >= 0"),
     ({"fuzzy_scaling": None}, "fuzzy_scaling = None is invalid: expected a FuzzyScaling"),
+    ({"fuzzy_scaling": 0.5}, "fuzzy_scaling = 0.5 is invalid: expected a FuzzyScaling"),
 ])
 def test_rafsmsc_gains_name_the_bad_field(kwargs, message):
     with pytest.raises(ParameterError, match=_exact(message)):
@@ -209,7 +210,7 @@ def test_constant_sliding_terms_of_both_axes_follow_eq_23():
 
 def test_check_rules_messages():
     bad_rows = (("Z",) * 5,) * 2
-    with pytest.raises(ParameterError, match=r"^eps_rules = .* is invalid: expected 3 rows of 5 terms$"):
+    with pytest.raises(ParameterError, match=_exact(f"eps_rules = {bad_rows!r} is invalid: expected 3 rows of 5 terms")):
         rules.surface_fingerprint(17, eps_rules=bad_rows)
     short = (("Z",) * 5, ("Z",) * 5, ("Z",) * 4)
     with pytest.raises(ParameterError, match=r"^k_rules = .* is invalid: expected 3 rows of 5 terms$"):
@@ -295,3 +296,38 @@ def test_fuzzy_gains_keep_their_scaling_and_name_a_bad_one():
         FuzzyGains(1.0)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match=_exact("surface = 'table' is invalid: expected a FuzzySurface")):
         FuzzyGains(sc, "table")  # type: ignore[arg-type]
+
+
+GRID_RULE = ("an integer n >= 5 with (n - 1) divisible by 4, so that the grid contains "
+             "every membership peak of s (step 0.5) and sdot (step 1)")
+
+
+@pytest.mark.parametrize("bad", [1, 3, 6, 7, 8, True, 9.0, np.float64(9.0)])
+def test_grid_size_needs_four_intervals_per_unit_and_at_least_5_nodes(bad):
+    with pytest.raises(ParameterError, match=_exact(f"grid_size = {bad!r} is invalid: expected {GRID_RULE}")):
+        rules.check_grid_size(bad)
+
+
+def test_smallest_grid_has_5_nodes():
+    """n = 5: nodes -1, -0.5, 0, 0.5, 1, every peak of s (step 0.5) and of sdot (step 1)."""
+    assert rules.check_grid_size(5) == 5 and rules.check_grid_size(np.int64(9)) == 9
+    np.testing.assert_array_equal(rules.grid_axis(5), [-1.0, -0.5, 0.0, 0.5, 1.0])
+    eps, k = np.arange(25.0).reshape(5, 5), -np.arange(25.0).reshape(5, 5)
+    surf = FuzzySurface(eps, k)
+    assert surf.grid_size == 5 and surf.evaluate(0.5, -1.0) == (15.0, -15.0)
+
+
+@pytest.mark.parametrize(("s_n", "sdot_n", "clipped"), [
+    (-1.5, 0.25, (-1.0, 0.25)), (0.25, -1.5, (0.25, -1.0)), (1.7, -3.0, (1.0, -1.0)),
+    (-2.5, 2.5, (-1.0, 1.0)),
+])
+def test_surface_clips_each_input_to_the_unit_interval(s_n, sdot_n, clipped):
+    """Outside [-1, 1] an input is clipped: the value is the edge value, from a bilinear table
+    f = 3 s + 2 sdot + s sdot that the interpolation reproduces exactly."""
+    axis = rules.grid_axis(17)
+    s, sd = np.meshgrid(axis, axis, indexing="ij")
+    surf = FuzzySurface(3.0 * s + 2.0 * sd + s * sd, -s)
+    cs, cd = clipped
+    eps, k = surf.evaluate(s_n, sdot_n)
+    assert eps == pytest.approx(3.0 * cs + 2.0 * cd + cs * cd, abs=1e-14)
+    assert k == pytest.approx(-cs, abs=1e-14)
