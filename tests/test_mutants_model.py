@@ -223,3 +223,27 @@ def test_plant_joint_angles_are_the_inverse_kinematics():
 def test_replace_keeps_validation():
     with pytest.raises(ParameterError, match=_exact("mode_1 = 0 is invalid: expected +1 or -1")):
         replace(PARAMS.chains[0], mode=0)
+
+
+def test_plant_defaults_to_one_rk4_step_per_period():
+    assert Plant().substeps == 1 and Plant().state == (0.3, 0.25, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.0, True, None])
+def test_plant_substeps_must_be_a_positive_integer(bad):
+    with pytest.raises(ParameterError, match=_exact(f"substeps = {bad!r} is invalid: expected an integer >= 1")):
+        Plant(substeps=bad)
+
+
+def test_plant_joint_angles_follow_a_reset():
+    """The angles cached by a step are not reused once the state changed (here by reset)."""
+    plant = Plant(PARAMS)
+    plant.step(0.0, 1e-3, (2.0, -1.5, 1.0))
+    plant.step(1e-3, 1e-3, (2.0, -1.5, 1.0))
+    moved = plant.joint_angles()
+    plant.reset()
+    qa, qb = plant.joint_angles()
+    want_a, want_b = kin.inverse_kinematics(PARAMS, 0.3, 0.25)
+    np.testing.assert_allclose(qa, want_a, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(qb, want_b, rtol=0, atol=1e-15)
+    assert moved[0] != qa
