@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rapm_cosim.common.errors import ParameterError, SingularityError
+from rapm_cosim.common.errors import InputError, ParameterError, SingularityError
 from rapm_cosim.model import kinematics as kin
 from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.dynamics import Manipulator
@@ -247,3 +247,14 @@ def test_plant_joint_angles_follow_a_reset():
     np.testing.assert_allclose(qa, want_a, rtol=0, atol=1e-15)
     np.testing.assert_allclose(qb, want_b, rtol=0, atol=1e-15)
     assert moved[0] != qa
+
+
+@pytest.mark.parametrize(("tau", "f_ext", "message"), [
+    ((0.0, math.nan, 0.0), (0.0, 0.0), "tau_a[1] = nan is not finite"),
+    ((0.0, 0.0, 0.0), (math.inf, 0.0), "f_ext[0] = inf is not finite"),
+])
+def test_plant_step_names_a_non_finite_input_and_keeps_its_state(tau, f_ext, message):
+    plant = Plant(PARAMS)
+    with pytest.raises(InputError, match=_exact(message)):
+        plant.step(0.0, 1e-3, tau, f_ext)
+    assert plant.state == (0.3, 0.25, 0.0, 0.0)
