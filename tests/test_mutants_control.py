@@ -331,3 +331,16 @@ def test_surface_clips_each_input_to_the_unit_interval(s_n, sdot_n, clipped):
     eps, k = surf.evaluate(s_n, sdot_n)
     assert eps == pytest.approx(3.0 * cs + 2.0 * cd + cs * cd, abs=1e-14)
     assert k == pytest.approx(-cs, abs=1e-14)
+
+
+def test_tracking_error_norm_uses_both_axes():
+    ctrl = ComputedTorqueController()
+    d = ctrl.step(0.0, 0.3, 0.25, 0.0, 0.0, 0.303, 0.254, 0.2, 0.0, 0.0, 0.0).diagnostics
+    assert (d["e_x"], d["e_y"]) == pytest.approx((0.003, 0.004), abs=1e-15)
+    assert d["e_norm"] == pytest.approx(0.005, abs=1e-15)
+
+
+def test_make_controller_names_an_unknown_gain():
+    names = ", ".join(registry.default_gain_parameters("ctc"))
+    with pytest.raises(ParameterError, match=_exact(f"rho = 5.0 is invalid: expected a gain of ctc: one of {names}")):
+        registry.make_controller("ctc", gains={"rho": 5.0})

@@ -23,7 +23,7 @@ from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.dynamics import Manipulator
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.plant import Plant
-from rapm_cosim.model.trajectory import Circle, RoseCurve
+from rapm_cosim.model.trajectory import Circle, RoseCurve, tangent_angle
 
 PARAMS = ManipulatorParams()
 
@@ -258,3 +258,42 @@ def test_plant_step_names_a_non_finite_input_and_keeps_its_state(tau, f_ext, mes
     with pytest.raises(InputError, match=_exact(message)):
         plant.step(0.0, 1e-3, tau, f_ext)
     assert plant.state == (0.3, 0.25, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(("state", "message"), [
+    ((0.3, 0.25, 0.0), "state = (0.3, 0.25, 0.0) is invalid: expected (x, y, vx, vy), shape (4,)"),
+    ((math.nan, 0.25, 0.0, 0.0), "x0 = nan is invalid: expected a finite number"),
+    ((0.3, math.inf, 0.0, 0.0), "y0 = inf is invalid: expected a finite number"),
+    ((0.3, 0.25, 0.0, -math.inf), "vy0 = -inf is invalid: expected a finite number"),
+])
+def test_plant_initial_state_is_checked(state, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        Plant(PARAMS, state=state)
+
+
+def test_force_profile_is_a_pulse_plus_a_delayed_sine():
+    """F(t) = pulse on [start, start + duration) + amplitude sin(2 pi f (t - sine_start)) for t >= sine_start."""
+    f = ForceProfile(pulse_fx=3.0, pulse_fy=-2.0, pulse_start=0.1, pulse_duration=0.2,
+                     sine_ax=1.5, sine_ay=-0.5, sine_freq=0.5, sine_start=0.25)
+    assert f.force(0.05) == (0.0, 0.0)
+    assert f.force(0.1) == (3.0, -2.0)                   # pulse only: the sine has not started
+    for t in (0.26, 0.29, 0.75, 1.6):
+        w = math.sin(math.pi * (t - 0.25))             # 2 pi * 0.5 Hz
+        pulse = (3.0, -2.0) if 0.1 <= t < 0.3 else (0.0, 0.0)
+        assert f.force(t) == pytest.approx((pulse[0] + 1.5 * w, pulse[1] - 0.5 * w), abs=1e-15)
+    assert f.force(0.75) == pytest.approx((1.5, -0.5), abs=1e-15)  # a quarter period after the start
+    assert ForceProfile(sine_ax=1.0, sine_freq=2.0, sine_start=1.0).force(0.9) == (0.0, 0.0)
+
+
+def test_tangent_angle_reports_the_speed_at_rest():
+    with pytest.raises(ParameterError, match=_exact(
+            "reference speed = 1e-15 is invalid: expected a non-zero speed (the tangent angle is undefined at rest)")):
+        tangent_angle(1e-15, 0.0, 0.0, 0.0)
+
+
+def test_manipulator_min_sin_reaches_both_model_paths():
+    model = Manipulator(PARAMS, min_sin=STRICT)
+    with pytest.raises(SingularityError):
+        model.forward_dynamics(0.3, 0.25, 0.0, 0.0, (0.0, 0.0, 0.0))
+    with pytest.raises(SingularityError):
+        model.evaluate(0.3, 0.25, 0.0, 0.0)
