@@ -297,3 +297,22 @@ def test_manipulator_min_sin_reaches_both_model_paths():
         model.forward_dynamics(0.3, 0.25, 0.0, 0.0, (0.0, 0.0, 0.0))
     with pytest.raises(SingularityError):
         model.evaluate(0.3, 0.25, 0.0, 0.0)
+
+
+def test_rose_with_another_time_scale_is_eq_25():
+    """omega = 2, petal factor 3 (the paper's omega = 1 hides k w against k / w): positions from
+    eq. 25 typed in, velocity and acceleration from central differences of them."""
+    rose = RoseCurve(center_x=0.3, center_y=0.25, amplitude=0.1, petal_factor=3.0, omega=2.0)
+
+    def pos(t):
+        r = 0.1 * math.sin(3.0 * 2.0 * t)
+        return np.array([0.3 + r * math.cos(2.0 * t), 0.25 + r * math.sin(2.0 * t)])
+
+    h = 1e-4
+    for t in (0.1, 0.7, 1.9):
+        ref = rose.evaluate(t)
+        np.testing.assert_allclose((ref.x, ref.y), pos(t), rtol=0, atol=1e-15)
+        v = (pos(t + h) - pos(t - h)) / (2 * h)
+        a = (pos(t + h) - 2 * pos(t) + pos(t - h)) / h ** 2
+        np.testing.assert_allclose((ref.vx, ref.vy), v, rtol=0, atol=1e-6)
+        np.testing.assert_allclose((ref.ax, ref.ay), a, rtol=0, atol=1e-4)
