@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rapm_cosim.common.errors import InputError, ParameterError, SingularityError
+from rapm_cosim.common.errors import InputError, ParameterError, SingularityError, WorkspaceError
 from rapm_cosim.model import kinematics as kin
 from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.dynamics import Manipulator
@@ -316,3 +316,29 @@ def test_rose_with_another_time_scale_is_eq_25():
         a = (pos(t + h) - 2 * pos(t) + pos(t - h)) / h ** 2
         np.testing.assert_allclose((ref.vx, ref.vy), v, rtol=0, atol=1e-6)
         np.testing.assert_allclose((ref.ax, ref.ay), a, rtol=0, atol=1e-4)
+
+
+def test_workspace_messages_name_the_reach():
+    with pytest.raises(WorkspaceError, match=_exact(
+            "chain 1 cannot reach P = (0.6, 0.25) m: distance to the base 0.6 m > l_a + l_b = 0.488 m")):
+        kin.check_pose(PARAMS, 0.6, 0.25)
+    g = kin.ChainGeometry(1, 0.0, 0.0, 0.3, 0.1, 1)  # an annulus 0.2 <= |P - A| <= 0.4
+    with pytest.raises(WorkspaceError, match=_exact(
+            "chain 1 cannot reach P = (0.1, 0) m: distance to the base 0.1 m < |l_a - l_b| = 0.2 m")):
+        kin.chain_pose(g, 0.1, 0.0)
+
+
+@pytest.mark.parametrize(("la", "lb", "x", "y"), [
+    (0.2, 0.3, 0.2539736080967859, 0.4306940983926994),     # stretched: |P - A| = l_a + l_b
+    (0.3, 0.1, -0.19757392615428707, 0.031057103921330438),  # folded: |P - A| = l_a - l_b
+])
+def test_pose_on_the_workspace_boundary_where_rounding_leaves_the_acos_domain(la, lb, x, y):
+    """At these points the law of cosines gives cos = 1 + 2.2e-16 in floating point; with the
+    singularity check off (min_sin = 0) the pose is still returned, and the chain closes at P."""
+    d = math.hypot(x, y)
+    assert (d * d + la * la - lb * lb) / (2.0 * la * d) > 1.0
+    g = kin.ChainGeometry(1, 0.0, 0.0, la, lb, 1)
+    qa, qb, *_ = kin.chain_pose(g, x, y, 0.0)
+    assert la * math.cos(qa) + lb * math.cos(qb) == pytest.approx(x, abs=1e-12)
+    assert la * math.sin(qa) + lb * math.sin(qb) == pytest.approx(y, abs=1e-12)
+    assert math.remainder(qa - math.atan2(y, x), 2.0 * math.pi) == pytest.approx(0.0, abs=1e-6)
