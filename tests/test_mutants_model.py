@@ -342,3 +342,22 @@ def test_pose_on_the_workspace_boundary_where_rounding_leaves_the_acos_domain(la
     assert la * math.cos(qa) + lb * math.cos(qb) == pytest.approx(x, abs=1e-12)
     assert la * math.sin(qa) + lb * math.sin(qb) == pytest.approx(y, abs=1e-12)
     assert math.remainder(qa - math.atan2(y, x), 2.0 * math.pi) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_link_values_are_stored_as_floats():
+    from rapm_cosim.model.parameters import Link
+    link = Link(np.int64(2), 1, np.float32(0.5), 3, name="a1")
+    assert (link.m, link.l, link.lc, link.I) == (2.0, 1.0, 0.5, 3.0)
+    assert all(type(v) is float for v in (link.m, link.l, link.lc, link.I))
+
+
+def test_manipulator_params_name_bad_chains():
+    c = PARAMS.chains
+    with pytest.raises(ParameterError, match=_exact(
+            f"chains = {list(c)!r} is invalid: expected a tuple of 3 Chain objects")):
+        ManipulatorParams(chains=list(c))  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=_exact(
+            f"chains = {c[:2]!r} is invalid: expected a tuple of 3 Chain objects")):
+        ManipulatorParams(chains=c[:2])  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=_exact("chains[1] = 'chain' is invalid: expected a Chain")):
+        ManipulatorParams(chains=(c[0], "chain", c[2]))  # type: ignore[arg-type]
