@@ -331,17 +331,20 @@ def test_workspace_messages_name_the_reach():
 @pytest.mark.parametrize(("la", "lb", "x", "y"), [
     (0.2, 0.3, 0.2539736080967859, 0.4306940983926994),     # stretched: |P - A| = l_a + l_b
     (0.3, 0.1, -0.19757392615428707, 0.031057103921330438),  # folded: |P - A| = l_a - l_b
+    (0.244, 0.3, 0.018448436740220328, -0.05287395560994172),  # folded: |P - A| = l_b - l_a, cos = -1 - eps
 ])
 def test_pose_on_the_workspace_boundary_where_rounding_leaves_the_acos_domain(la, lb, x, y):
-    """At these points the law of cosines gives cos = 1 + 2.2e-16 in floating point; with the
+    """At these points the law of cosines gives cos = +-(1 + 2.2e-16) in floating point; with the
     singularity check off (min_sin = 0) the pose is still returned, and the chain closes at P."""
     d = math.hypot(x, y)
-    assert (d * d + la * la - lb * lb) / (2.0 * la * d) > 1.0
+    assert abs((d * d + la * la - lb * lb) / (2.0 * la * d)) > 1.0
     g = kin.ChainGeometry(1, 0.0, 0.0, la, lb, 1)
     qa, qb, *_ = kin.chain_pose(g, x, y, 0.0)
     assert la * math.cos(qa) + lb * math.cos(qb) == pytest.approx(x, abs=1e-12)
     assert la * math.sin(qa) + lb * math.sin(qb) == pytest.approx(y, abs=1e-12)
-    assert math.remainder(qa - math.atan2(y, x), 2.0 * math.pi) == pytest.approx(0.0, abs=1e-6)
+    folded_back = lb > la  # the elbow points away from P
+    want = math.atan2(y, x) + (math.pi if folded_back else 0.0)
+    assert math.remainder(qa - want, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_link_values_are_stored_as_floats():
