@@ -342,7 +342,7 @@ def test_pose_on_the_workspace_boundary_where_rounding_leaves_the_acos_domain(la
     qa, qb, *_ = kin.chain_pose(g, x, y, 0.0)
     assert la * math.cos(qa) + lb * math.cos(qb) == pytest.approx(x, abs=1e-12)
     assert la * math.sin(qa) + lb * math.sin(qb) == pytest.approx(y, abs=1e-12)
-    folded_back = lb > la  # the elbow points away from P
+    folded_back = math.isclose(d, lb - la)  # folded with l_b > l_a: the elbow points away from P
     want = math.atan2(y, x) + (math.pi if folded_back else 0.0)
     assert math.remainder(qa - want, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-6)
 
