@@ -364,3 +364,11 @@ def test_manipulator_params_name_bad_chains():
         ManipulatorParams(chains=c[:2])  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match=_exact("chains[1] = 'chain' is invalid: expected a Chain")):
         ManipulatorParams(chains=(c[0], "chain", c[2]))  # type: ignore[arg-type]
+
+
+def test_chain_values_are_stored_as_floats():
+    from rapm_cosim.model.parameters import Chain
+    a, b = PARAMS.chains[0].a, PARAMS.chains[0].b
+    c = Chain(np.int64(0), 1, a, b, mode=np.int64(-1), fc=np.int64(2), fv=1, index=1)
+    assert (c.base_x, c.base_y, c.fc, c.fv, c.mode) == (0.0, 1.0, 2.0, 1.0, -1)
+    assert all(type(v) is float for v in (c.base_x, c.base_y, c.fc, c.fv)) and type(c.mode) is int
