@@ -372,3 +372,11 @@ def test_chain_values_are_stored_as_floats():
     c = Chain(np.int64(0), 1, a, b, mode=np.int64(-1), fc=np.int64(2), fv=1, index=1)
     assert (c.base_x, c.base_y, c.fc, c.fv, c.mode) == (0.0, 1.0, 2.0, 1.0, -1)
     assert all(type(v) is float for v in (c.base_x, c.base_y, c.fc, c.fv)) and type(c.mode) is int
+
+
+@pytest.mark.parametrize("which", ["a", "b"])
+def test_chain_names_a_link_that_is_not_a_link(which):
+    from rapm_cosim.model.parameters import Chain
+    links = {"a": PARAMS.chains[1].a, "b": PARAMS.chains[1].b, which: "rod"}
+    with pytest.raises(ParameterError, match=_exact(f"chain 2 link {which} = 'rod' is invalid: expected a Link")):
+        Chain(0.4, 0.0, links["a"], links["b"], index=2)
