@@ -380,3 +380,11 @@ def test_chain_names_a_link_that_is_not_a_link(which):
     links = {"a": PARAMS.chains[1].a, "b": PARAMS.chains[1].b, which: "rod"}
     with pytest.raises(ParameterError, match=_exact(f"chain 2 link {which} = 'rod' is invalid: expected a Link")):
         Chain(0.4, 0.0, links["a"], links["b"], index=2)
+
+
+def test_manipulator_params_check_the_chain_order_and_store_the_payload_as_float():
+    c = PARAMS.chains
+    with pytest.raises(ParameterError, match=_exact("chains[1].index = 3 is invalid: expected 2")):
+        ManipulatorParams(chains=(c[0], c[2], c[1]))
+    p = ManipulatorParams(m_payload=np.int64(2))
+    assert p.m_payload == 2.0 and type(p.m_payload) is float
