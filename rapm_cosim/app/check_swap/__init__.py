@@ -47,14 +47,8 @@ A B port that is only *similar* (difflib ratio >= 0.8 of the normalised names, a
 is shown as a suggestion ("did you mean ...? confirm with --rename") but never taken
 automatically, so a missing connected port stays blocking until the user confirms it.
 
-**Units** (:mod:`rapm_cosim.master.units`; FMI notation: ``.`` multiplies, one ``/``, integer exponents after the symbol:
-``N.m.s/rad``, ``m/s2``, ``kg.m2``, ``1/s``). A unit's factor and offset to SI come from the
-FMU's own ``UnitDefinitions/Unit/BaseUnit`` when it declares one, else from a small table:
-the symbols ``m g s A K mol cd rad N Hz J W Pa``, with the prefixes ``n u µ m c d k M G``, plus
-``deg`` (°), ``rev``, ``rpm``, ``min``, ``h``, ``in``, ``ft``, ``lb``, ``lbf`` and the affine
-temperatures ``degC`` (°C) and ``degF``. The angle (rad) is a dimension of its own, as in
-FMI's BaseUnit, so ``rad/s`` does not convert to ``Hz``. Two units convert when their
-dimensions are equal; the conversion along a connection is the SSP
+**Units** are parsed and converted by :mod:`rapm_cosim.master.units` (the notation and the
+unit table are described there). The conversion along a connection is the SSP
 ``LinearTransformation`` ``end = factor * start + offset`` from the start connector's unit
 to the end connector's: a B output ``x`` in ``mm`` feeding an input in ``m`` gets factor
 0.001, an input ``tau`` in ``N.mm`` fed from ``N.m`` gets factor 1000.
