@@ -114,3 +114,71 @@ def test_dask_scheduler_and_worker_subprocesses(tmp_path: Path, fmu_base) -> Non
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def _dask_settings() -> dict:
+    import dask
+
+    from rapm_cosim.study.engine import QUIET_DASK_CONFIG
+
+    return {k: dask.config.get(k) for k in QUIET_DASK_CONFIG}
+
+
+def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monkeypatch) -> None:
+    """The LocalCluster the engine starts hands QUIET_DASK_CONFIG to its worker processes and
+    its scheduler, and the caller's Dask configuration is left as it was (the whole
+    ``distributed`` section included)."""
+    import dask
+
+    from rapm_cosim.study import engine
+    from rapm_cosim.study.execute import InProcessBase
+
+    seen: dict[str, object] = {}
+    real = engine._dask_client
+
+    def spying(workers, scheduler):
+        client, cluster = real(workers, scheduler)
+        seen["workers"] = list(client.run(_dask_settings).values())
+        seen["scheduler"] = client.run_on_scheduler(_dask_settings)
+        return client, cluster
+
+    monkeypatch.setattr(engine, "_dask_client", spying)
+    import distributed  # noqa: F401  (its defaults loaded, as in any caller that used Dask before)
+
+    before = dask.config.get("distributed")
+    st = study_from_dict({"controllers": ["ctc"], "samples": 1, "seed": 1, "stop_time": 0.05})
+    res = run_batch(st, InProcessBase(), tmp_path / "d", executor="dask", workers=1)
+    assert res.failed == 0
+    assert seen["workers"] == [engine.QUIET_DASK_CONFIG]
+    assert seen["scheduler"] == engine.QUIET_DASK_CONFIG
+    assert dask.config.get("distributed") == before
+    assert dask.config.get("distributed.worker.profile.enabled") is True
+
+
+def test_a_dask_worker_killed_mid_batch_loses_no_run(tmp_path: Path) -> None:
+    """SIGKILL one worker process of the engine's LocalCluster after the first run is in: its
+    nanny starts another, the scheduler reschedules the lost tasks, every run completes and
+    the table is the serial one."""
+    import signal
+
+    import psutil
+
+    from rapm_cosim.study.execute import InProcessBase
+
+    st = study_from_dict({"controllers": ["ctc", "rafsmsc"], "samples": 4, "seed": 5, "stop_time": 1.0,
+                          "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0, "hi": 1}}})
+    killed: list[int] = []
+
+    def killer(done: int, failed: int, total: int) -> None:
+        if done >= 1 and not killed:
+            kids = [p for p in psutil.Process().children(recursive=True)
+                    if "spawn_main" in " ".join(p.cmdline())]
+            if kids:
+                killed.append(kids[0].pid)
+                os.kill(kids[0].pid, signal.SIGKILL)
+
+    res = run_batch(st, InProcessBase(), tmp_path / "dask", executor="dask", workers=2, progress=killer)
+    assert killed, "no worker was killed"
+    assert res.failed == 0 and len(res.records) == 8
+    ref = run_batch(st, InProcessBase(), tmp_path / "serial")
+    assert _rows(res.table) == _rows(ref.table)

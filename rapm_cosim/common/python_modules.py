@@ -28,9 +28,21 @@ def forget_modules_under(roots: Iterable[str | os.PathLike[str]], *, names: Iter
         prefixes.add(os.path.join(os.fspath(r), ""))
         prefixes.add(os.path.join(os.path.realpath(r), ""))
     starts = tuple(prefixes)
+    # the resolved form of each file's folder, once per folder: resolving every module's file
+    # (some 2500 in a study worker) cost 40 ms per call, most of the setup of a run with kept
+    # instances (cProfile, benchmarks/bench_studies.py's FMU runs); the folders are a few hundred
+    real_dirs: dict[str, str] = {}
 
     def inside(p: object) -> bool:
-        return isinstance(p, str) and (p.startswith(starts) or os.path.realpath(p).startswith(starts))
+        if not isinstance(p, str):
+            return False
+        if p.startswith(starts):
+            return True
+        folder, name = os.path.split(p)
+        real = real_dirs.get(folder)
+        if real is None:
+            real = real_dirs[folder] = os.path.realpath(folder)
+        return os.path.join(real, name).startswith(starts)
 
     if sys_path:
         sys.path[:] = [p for p in sys.path if not inside(p)]

@@ -543,7 +543,10 @@ def run(
         try:
             return _execute(plan, options, work, path, progress, keep, keep_rows, on_block)
         finally:
-            forget_fmu_modules(work)
+            # ``work`` only holds the FMUs taken out of an .ssp: their extractions (and the
+            # Python modules loaded from them) are in master.extraction's folders, released
+            # with the instances. (Forgetting the modules under ``work`` here cost 14 ms per
+            # run for nothing: cProfile of benchmarks/bench_studies.py's FMU runs.)
             shutil.rmtree(work, ignore_errors=True)
 
 

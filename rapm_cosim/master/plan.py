@@ -28,6 +28,7 @@ from typing import Any
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
+from rapm_cosim.master.model_descriptions import read_validated
 from rapm_cosim.master.ssp import SystemDescription, Value, check_fmu, materialize_fmu
 from rapm_cosim.master.units import UnitCheck, unit_definitions, unit_transformation
 
@@ -267,8 +268,6 @@ class _Planner:
 
     # ---- phase 1: model descriptions
     def read_fmus(self, work_dir: Path) -> None:
-        from fmpy import read_model_description
-
         for comp in self.system.components:
             try:
                 if comp.name in self.options.fmus:
@@ -280,7 +279,7 @@ class _Planner:
                     check_fmu(path)
                 else:
                     path = materialize_fmu(self.system, comp.name, work_dir)
-                md = read_model_description(str(path), validate=True)
+                md = read_validated(path)
             except SspError as exc:
                 self.problems.append(str(exc))
                 continue

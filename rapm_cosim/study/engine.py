@@ -309,6 +309,23 @@ def _run_pool(todo: Iterable[tuple[str, Variation]], base: Base, bundle: Bundle 
         pending.sort(key=lambda kv: kv[1].index)
 
 
+#: Dask settings of the LocalCluster the engine starts (``--workers N --dask``): distributed's
+#: monitors at their default rates (the worker's statistical profiler every 10 ms, the
+#: event-loop tick every 20 ms, the system and memory monitors every 0.5 and 0.1 s) compete
+#: with the runs for the cores. Measured with benchmarks/bench_studies.py on the shipped Monte
+#: Carlo study (150 runs, 2 workers, best of 2): 26.5 % over the process pool with the
+#: defaults, 3.4 % with these settings (docs/benchmarks.md). A batch of runs of a second or
+#: more needs none of them at that rate. For an external cluster (``--scheduler``) the same
+#: keys can be given to ``dask scheduler`` and ``dask worker`` as environment variables
+#: (docs/studies/README.md).
+QUIET_DASK_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "2s",
+}
+
+
 def _dask_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
     try:
         from distributed import Client, LocalCluster
@@ -326,6 +343,21 @@ def _dask_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
 def _run_dask(todo: Sequence[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
               workers: int, scheduler: str | None, keep: bool, reuse: bool,
               accept: Callable[[dict[str, Any], Variation], None]) -> None:
+    import dask
+
+    try:
+        import distributed  # noqa: F401  (its defaults must be in dask.config before the set below,
+        # or leaving the set would remove them with the whole "distributed" section)
+    except ImportError as exc:  # pragma: no cover
+        raise StudyError("the Dask executor needs the 'distributed' package") from exc
+    # the nannies hand this configuration to the worker processes they start
+    with dask.config.set(QUIET_DASK_CONFIG if scheduler is None else {}):
+        _run_dask_tasks(todo, base, bundle, study, workers, scheduler, keep, reuse, accept)
+
+
+def _run_dask_tasks(todo: Sequence[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
+                    workers: int, scheduler: str | None, keep: bool, reuse: bool,
+                    accept: Callable[[dict[str, Any], Variation], None]) -> None:
     from distributed import as_completed
 
     client, cluster = _dask_client(workers, scheduler)

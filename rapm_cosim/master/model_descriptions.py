@@ -1,0 +1,56 @@
+"""Model descriptions read once per FMU file version and process.
+
+fmpy's ``read_model_description(path, validate=True)`` unzips the FMU, parses and validates
+its ``modelDescription.xml``: 7 ms for one of the shipped FMUs, three per run. A batch of
+study runs with kept instances read the same three files at every run (cProfile of
+benchmarks/bench_studies.py's FMU runs: a fifth of their setup). :func:`read_validated`
+keeps the result per file version, keyed by the file's resolved path and its ``stat``
+identity (device, inode, size, modification and change times), so a rewritten or replaced
+FMU is read again.
+
+The :class:`fmpy.model_description.ModelDescription` returned is shared between callers:
+it must be treated as read-only (the master never modifies one).
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import threading
+from pathlib import Path
+from typing import Any
+
+#: how many file versions are kept (least recently used dropped first)
+MAX_ENTRIES = 64
+
+_LOCK = threading.Lock()
+_CACHE: collections.OrderedDict[tuple[Any, ...], Any] = collections.OrderedDict()
+
+
+def _identity(path: str | Path) -> tuple[Any, ...]:
+    st = os.stat(path)
+    return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def read_validated(path: str | Path) -> Any:
+    """``fmpy.read_model_description(path, validate=True)``, read once per file version."""
+    from fmpy import read_model_description
+
+    key = _identity(path)
+    with _LOCK:
+        md = _CACHE.get(key)
+        if md is not None:
+            _CACHE.move_to_end(key)
+            return md
+    md = read_model_description(str(path), validate=True)
+    with _LOCK:
+        _CACHE[key] = md
+        while len(_CACHE) > MAX_ENTRIES:
+            _CACHE.popitem(last=False)
+    return md
+
+
+def clear() -> None:
+    """Forget every model description read."""
+    with _LOCK:
+        _CACHE.clear()
