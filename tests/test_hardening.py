@@ -143,6 +143,54 @@ def test_atomic_write_leaves_no_temp_file(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "m.json").read_text()) == {"a": 1}
 
 
+def test_atomic_writes_take_the_umask_mode(tmp_path: Path) -> None:
+    import os
+    import stat
+
+    old = os.umask(0o027)
+    try:
+        atomic_write_text(tmp_path / "a.json", "{}\n")
+        mode = stat.S_IMODE((tmp_path / "a.json").stat().st_mode)
+    finally:
+        os.umask(old)
+    assert mode == 0o640  # mkstemp alone gives 0o600 (unreadable to the group)
+
+
+def test_a_failed_atomic_write_leaves_the_old_file(tmp_path: Path) -> None:
+    from rapm_cosim.common.files import atomic_output
+
+    target = tmp_path / "table.csv"
+    target.write_text("old\n")
+    with pytest.raises(RuntimeError, match="interrupted"), atomic_output(target) as tmp:
+        tmp.write_text("half of the ne")
+        raise RuntimeError("interrupted")
+    assert target.read_text() == "old\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["table.csv"]
+
+
+def test_an_interrupted_ssp_write_leaves_the_previous_archive(tmp_path: Path, monkeypatch) -> None:
+    from rapm_cosim.master import ssp as ssp_module
+
+    fmu = tmp_path / "A.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.writestr("modelDescription.xml", "<fmiModelDescription/>")
+    system = ssp_module.SystemDescription(name="s", components=(ssp_module.Component(name="a", source="A.fmu"),))
+    target = tmp_path / "s.ssp"
+    target.write_bytes(b"previous archive")
+    real_write = zipfile.ZipFile.write
+
+    def failing_write(self, *args, **kwargs):
+        real_write(self, *args, **kwargs)
+        raise OSError("disk full")
+
+    monkeypatch.setattr(ssp_module, "connectors_from_fmus", lambda system, files: system)
+    monkeypatch.setattr(zipfile.ZipFile, "write", failing_write)
+    with pytest.raises(OSError, match="disk full"):
+        ssp_module.write_ssp(system, {"a": fmu}, target)
+    assert target.read_bytes() == b"previous archive"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["A.fmu", "s.ssp"]
+
+
 # ------------------------------------------------------------------------------ builds
 def _fmus_ok(folder: Path) -> dict[str, bytes]:
     out = {}

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.common.files import atomic_write_text
 from rapm_cosim.study import catalog, plots
 from rapm_cosim.study.engine import BatchResult, Progress, run_batch
 from rapm_cosim.study.execute import Base, Bundle, InProcessBase, bundle_from_system
@@ -68,7 +69,7 @@ class StudyReport:
 def _write(out: Path, name: str, text: str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     p = out / name
-    p.write_text(text, encoding="utf-8")
+    atomic_write_text(p, text)
     return p
 
 
@@ -136,7 +137,7 @@ def run_fair(out: Path, ex: Exec, runs: int = 30, plants: int = 5, stop_time: fl
         figs.append(plots.sweep_figure(rows, out / f"fair_sweep_{kind}.png", label, f"fair comparison, {kind}"))
         tables.append(res.table)
         failed += res.failed
-    (out / "matched_ctc.json").write_text(json.dumps(m.__dict__, indent=2) + "\n")
+    atomic_write_text(out / "matched_ctc.json", json.dumps(m.__dict__, indent=2) + "\n")
     tables.append(_write(out, "summary.md", md))
     return StudyReport(out, md, figs, tables, failed)
 

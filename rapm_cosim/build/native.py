@@ -37,9 +37,9 @@ import zipfile
 from datetime import datetime, timezone
 from pathlib import Path
 
-from rapm_cosim.build.filemode import apply_umask
 from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
 from rapm_cosim.build.sources import c_compiler, slave_dir
+from rapm_cosim.common.files import apply_umask
 from rapm_cosim.fmu.interface import PLANT, FmuInterface
 from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
 

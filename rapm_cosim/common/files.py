@@ -4,9 +4,9 @@
   on ``<dir>/.rapm-cosim.lock``, whose content names the holder (pid, start time,
   command). The kernel releases the lock when its holder dies, so a lock file left by a
   dead process is simply taken over (:attr:`DirLock.stale` then names the dead holder).
-* :func:`atomic_write_text` / :func:`atomic_write_bytes`: a temporary file in the same
-  directory, flushed, then renamed over the target (a reader sees the old or the new
-  file, never half of one).
+* :func:`atomic_output`, :func:`atomic_write_text` / :func:`atomic_write_bytes`: a
+  temporary file in the same directory, flushed, given the umask's mode (:func:`apply_umask`),
+  then renamed over the target (a reader sees the old or the new file, never half of one).
 * :func:`read_bounded` reads a regular file under a byte limit (device files, FIFOs and
   directories are refused); :func:`check_zip` checks an archive's member count, total
   uncompressed size and compression ratio before anything is extracted;
@@ -180,20 +180,48 @@ def read_member(zf: zipfile.ZipFile, name: str, where: str, limit: int | None = 
 
 
 # ------------------------------------------------------------------------------ writing
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same directory + rename."""
+def current_umask() -> int:
+    """The process's umask (read by setting it and setting it back), e.g. ``0o022``."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def apply_umask(path: str | Path) -> Path:
+    """Give ``path`` the mode a plain ``open(path, "w")`` would: ``0o666`` less the umask.
+
+    ``tempfile.mkstemp`` creates its file ``-rw-------`` whatever the umask, so a file
+    written through a temporary file and renamed into place would be unreadable to others
+    in a shared folder."""
+    p = Path(path)
+    os.chmod(p, 0o666 & ~current_umask())
+    return p
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """A temporary path in ``path``'s directory to write to; on success it is flushed to disk,
+    given the umask's mode and renamed over ``path`` (a reader sees the old or the new file,
+    never half of one); on an exception it is removed and ``path`` is left as it was."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
+        yield Path(tmp)
+        with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+        apply_umask(tmp)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through :func:`atomic_output`."""
+    with atomic_output(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

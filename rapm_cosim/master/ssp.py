@@ -45,7 +45,14 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rapm_cosim.common.files import check_zip, check_zip_file, read_bounded, read_member
+from rapm_cosim.common.files import (
+    atomic_output,
+    atomic_write_bytes,
+    check_zip,
+    check_zip_file,
+    read_bounded,
+    read_member,
+)
 from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.units import LinearTransformation, parse_unit
 
@@ -871,7 +878,7 @@ def write_ssd(
     Component sources are written as they are (relative to the new file's directory).
     """
     path = Path(path)
-    path.write_bytes(_ssd_bytes(system, flatten_parameters))
+    atomic_write_bytes(path, _ssd_bytes(system, flatten_parameters))
     return path
 
 
@@ -944,7 +951,7 @@ def write_ssp(
             taken.add(member)
         components.append(dataclasses.replace(comp, source=members[file]))
     system = dataclasses.replace(system, components=tuple(components))
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with atomic_output(path) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(SSD_FILE_NAME, _ssd_bytes(system, flatten_parameters=True))
         for file, member in members.items():
             zf.write(file, member)

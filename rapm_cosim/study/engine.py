@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.common.files import atomic_output
 from rapm_cosim.study.execute import (
     SUMMARY,
     Base,
@@ -157,7 +158,7 @@ def write_table(records: Sequence[dict[str, Any]], path: Path) -> Path:
     params = sorted({k for r in records for k in r.get("params", {})})
     header = [*TABLE_FIXED, *params, *SUMMARY, *TABLE_TAIL]
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with atomic_output(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(header)
         for r in records:
