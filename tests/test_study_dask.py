@@ -182,3 +182,33 @@ def test_a_dask_worker_killed_mid_batch_loses_no_run(tmp_path: Path) -> None:
     assert res.failed == 0 and len(res.records) == 8
     ref = run_batch(st, InProcessBase(), tmp_path / "serial")
     assert _rows(res.table) == _rows(ref.table)
+
+
+def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkeypatch) -> None:
+    """``Exec.session()`` (what ``rapm-cosim study sweep|fair|tune --dask`` use): the batches
+    run inside share one LocalCluster, started with the engine's settings; the results are
+    the serial ones."""
+    import distributed
+
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study import engine
+
+    started: list[object] = []
+    real = distributed.LocalCluster
+
+    class Counting(real):  # type: ignore[misc, valid-type]
+        def __init__(self, *args, **kwargs):
+            started.append(_dask_settings())
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(distributed, "LocalCluster", Counting)
+    st = study_from_dict({"controllers": ["ctc"], "samples": 2, "seed": 1, "stop_time": 0.05})
+    ex = Exec(workers=2, dask=True)
+    with ex.session():
+        assert ex.scheduler is not None and ex.executor() == "dask"
+        first = ex.run(st, tmp_path / "a")
+        second = ex.run(st, tmp_path / "b")
+    assert ex.scheduler is None
+    assert started == [engine.QUIET_DASK_CONFIG]
+    serial = Exec().run(st, tmp_path / "serial")
+    assert _rows(first.table) == _rows(second.table) == _rows(serial.table)

@@ -181,3 +181,21 @@ def test_progress_counts(tmp_path: Path) -> None:
 
     run_batch(small_study(samples=1), InProcessBase(), tmp_path, progress=cb)
     assert seen[0] == (0, 0, 2) and seen[-1] == (2, 0, 2)
+
+
+def test_identical_variations_run_once_and_each_gets_its_row(tmp_path: Path) -> None:
+    """Three samples and no distribution: three identical variations (one key). They ran
+    three times and the table showed the last record three times, with the index of
+    whichever finished last (nondeterministic on a pool)."""
+    st = study_from_dict({"controllers": ["ctc", "rafsmsc"], "samples": 3, "seed": 1, "stop_time": 0.05})
+    serial = run_batch(st, InProcessBase(), tmp_path / "serial")
+    assert serial.executed == 2
+    rows = read_table(serial.table)
+    assert [(r["index"], r["controller"], r["sample"]) for r in rows] == [
+        ("0", "ctc", "0"), ("1", "ctc", "1"), ("2", "ctc", "2"),
+        ("3", "rafsmsc", "0"), ("4", "rafsmsc", "1"), ("5", "rafsmsc", "2")]
+    assert len({r["rms_e"] for r in rows[:3]}) == 1 and rows[0]["rms_e"] != rows[3]["rms_e"]
+    pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2)
+    assert _rows(pool.table) == _rows(serial.table)
+    again = run_batch(st, InProcessBase(), tmp_path / "serial")
+    assert again.executed == 0 and again.resumed == 2 and _rows(again.table) == _rows(serial.table)

@@ -4,8 +4,9 @@ batch engine and write its table, its summary (markdown) and its figures. Nothin
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,22 @@ class Exec:
         if self.scheduler is not None or self.dask:
             return "dask"
         return "serial" if self.workers <= 1 else "pool"
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator[Exec]:
+        """Keep one Dask LocalCluster for every batch run inside (``dask`` without a
+        ``scheduler``); otherwise nothing to keep."""
+        if not (self.dask and self.scheduler is None):
+            yield self
+            return
+        from rapm_cosim.study.engine import local_dask_cluster
+
+        with local_dask_cluster(self.workers) as address:
+            self.scheduler = address
+            try:
+                yield self
+            finally:
+                self.scheduler = None
 
     def run(self, study: Study, out: Path) -> BatchResult:
         base, bundle = self.resolve()

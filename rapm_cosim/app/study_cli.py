@@ -59,7 +59,8 @@ def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
 
     ex, bar = _exec(args, "montecarlo")
     try:
-        rep = run_montecarlo(args.out, ex, args.runs, args.seed, args.controllers, args.stop_time)
+        with ex.session():
+            rep = run_montecarlo(args.out, ex, args.runs, args.seed, args.controllers, args.stop_time)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -70,8 +71,9 @@ def _sweep(args: argparse.Namespace) -> tuple[int, str]:
 
     ex, bar = _exec(args, "sweep")
     try:
-        rep = run_sweep(args.out, ex, args.kind or list(catalog.SWEEPS), args.plants, args.seed,
-                        args.controllers, args.stop_time)
+        with ex.session():
+            rep = run_sweep(args.out, ex, args.kind or list(catalog.SWEEPS), args.plants, args.seed,
+                            args.controllers, args.stop_time)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -82,7 +84,8 @@ def _fair(args: argparse.Namespace) -> tuple[int, str]:
 
     ex, bar = _exec(args, "fair")
     try:
-        rep = run_fair(args.out, ex, args.runs, args.plants, args.stop_time)
+        with ex.session():
+            rep = run_fair(args.out, ex, args.runs, args.plants, args.stop_time)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -93,7 +96,8 @@ def _file(args: argparse.Namespace) -> tuple[int, str]:
 
     ex, bar = _exec(args, "study")
     try:
-        rep = run_file(args.study, args.out, ex)
+        with ex.session():
+            rep = run_file(args.study, args.out, ex)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -107,8 +111,9 @@ def _tune(args: argparse.Namespace) -> tuple[int, str]:
     ex = Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
               dask=args.dask, progress=bar, log=msgs.append)
     try:
-        rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,
-                       args.stop_time)
+        with ex.session():
+            rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,
+                           args.stop_time)
     finally:
         bar.close()
     code, text = _finish(rep, bar)

@@ -19,13 +19,15 @@ their results are bit-identical:
   :class:`~distributed.LocalCluster` of ``workers`` processes; the bundle is scattered to
   every worker (bytes, no shared disk). Dask reschedules the tasks of a worker that dies.
 
-Runs that fail are records with ``status = "failed"`` (component, time, message); the
+Identical variations (the same key: e.g. ``samples`` > 1 without distributions) run once
+and each gets its row. Runs that fail are records with ``status = "failed"`` (component, time, message); the
 batch goes on. A run's ``results.csv`` travels back as bytes and is kept only with
 ``keep_results`` (``out_dir/runs/<index>_<key>/results.csv``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -33,7 +35,7 @@ import math
 import multiprocessing
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -68,7 +70,7 @@ class BatchResult:
     """What a batch produced.
 
     Attributes:
-        records: one per run, in study order (see :data:`TABLE_FIXED` for the fields).
+        records: one per variation, in study order (see :data:`TABLE_FIXED` for the fields).
         table: the CSV written.
         resumed: how many runs were taken from a previous (interrupted) batch.
         executed: how many ran now.
@@ -220,14 +222,18 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
     keyed = [(run_key(base, study, v), v) for v in variations]
     by_key: dict[str, dict[str, Any]] = {}
     todo: list[tuple[str, Variation]] = []
+    queued: set[str] = set()
     for key, v in keyed:
+        if key in by_key or key in queued:
+            continue  # identical to an earlier variation (e.g. samples without distributions): run once
         rec = previous.get(key)
         if rec is not None and (not keep_results or (out / "runs" / f"{v.index:05d}_{key}").exists()):
-            by_key[key] = {**rec, "index": v.index}
+            by_key[key] = rec
         else:
             todo.append((key, v))
+            queued.add(key)
     resumed = len(by_key)
-    total = len(keyed)
+    total = len(by_key) + len(todo)
     failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
     if progress is not None:
         progress(len(by_key), failed, total)
@@ -262,7 +268,8 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
                 _run_pool(todo, base, bundle, study, workers, keep_results, reuse_instances, max_retries, accept)
             else:
                 _run_dask(todo, base, bundle, study, workers, scheduler, keep_results, reuse_instances, accept)
-    records = [by_key[k] for k, _ in keyed]
+    # one row per variation, in study order; identical variations share their run's record
+    records = [{**by_key[k], "index": v.index, "sample": v.sample} for k, v in keyed]
     table = write_table(records, out / table_name)
     return BatchResult(records, table, resumed, len(todo))
 
@@ -325,6 +332,31 @@ QUIET_DASK_CONFIG: dict[str, Any] = {
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "2s",
 }
+
+
+@contextlib.contextmanager
+def local_dask_cluster(workers: int) -> Iterator[str]:
+    """A Dask LocalCluster of ``workers`` processes (with :data:`QUIET_DASK_CONFIG`) kept for
+    several batches: yields its scheduler address, to pass as ``run_batch(scheduler=...)``.
+
+    Each batch of ``executor="dask"`` without a scheduler starts and stops a cluster of its
+    own, about 1.1 s on this project's 2-core machine (docs/benchmarks.md); a command that
+    runs several batches (``study sweep``, ``study fair``, ``tune``) pays it once this way.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("workers", workers, "an integer >= 1")
+    import dask
+
+    try:
+        from distributed import LocalCluster
+    except ImportError as exc:  # pragma: no cover
+        raise StudyError("the Dask executor needs the 'distributed' package") from exc
+    with dask.config.set(QUIET_DASK_CONFIG):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        try:
+            yield str(cluster.scheduler_address)
+        finally:
+            cluster.close()
 
 
 def _dask_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
