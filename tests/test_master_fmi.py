@@ -200,6 +200,47 @@ def test_a_discard_that_logged_an_error_is_a_failure_not_a_terminate_request(tmp
     assert list(info.value.result.time) == [0.0, 0.25]  # type: ignore[attr-defined]
 
 
+@pytest.fixture(scope="module")
+def native_discard(tmp_path_factory) -> Path:
+    """NativeDiscard (tests/fixtures/native_cs, hand-written C): y = t, fmi2DoStep discards
+    past ``discard_at``; fmi2Terminated, a logged error and a failing status inquiry are
+    parameters. pythonfmu cannot show a discard without fmi2Terminated."""
+    from rapm_cosim.build.native import build_native_fixture
+
+    return build_native_fixture(tmp_path_factory.mktemp("native_cs"), FIXTURES / "native_cs", "CoSimulation")
+
+
+def _discard_run(fmu: Path, **params: object):
+    system = SystemDescription("d", (Component("d", str(fmu)),))
+    return run(system, RunOptions(step_size=0.25, stop_time=1.0,
+                                  parameters={"d.discard_at": 0.5, **{f"d.{k}": v for k, v in params.items()}}))
+
+
+@pytest.mark.slow
+def test_a_c_fmus_discard_with_fmi2terminated_is_a_terminate_request(native_discard: Path) -> None:
+    result = _discard_run(native_discard, terminated_flag=True)
+    assert result.terminated and result.end_time == 0.5
+    assert list(result.time) == [0.0, 0.25, 0.5]
+    assert list(result.values["d.y"]) == [0.0, 0.25, 0.5]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("params", "why"), [
+    ({}, "fmi2Terminated false"),
+    ({"terminated_flag": True, "log_error": True}, "an error logged with the discard"),
+    ({"terminated_flag": True, "status_fails": True}, "the fmi2Terminated inquiry fails"),
+])
+def test_a_c_fmus_discard_without_a_clean_terminate_request_is_a_failure(native_discard: Path, params: dict,
+                                                                         why: str) -> None:
+    with pytest.raises(CosimError, match=r"fmi2DoStep.*discard") as info:
+        _discard_run(native_discard, **params)
+    err = info.value
+    assert err.component == "d" and err.time == 0.5, why
+    # the rows before the failing step (as documented for CosimError); the terminate request
+    # above keeps t = 0.5 as its final row instead
+    assert list(err.result.time) == [0.0, 0.25], why  # type: ignore[attr-defined]
+
+
 # --------------------------------------------------------------------- default experiment
 
 

@@ -298,22 +298,31 @@ def build_native_plant(out_dir: Path | str, source: Path | str | None = None, va
 
 def build_model_exchange_fixture(out_dir: Path | str, src_dir: Path | str = ME_FIXTURE_DIR) -> Path:
     """Build the model-exchange-only test FMU of ``tests/fixtures/native_me`` (x' = -x) into
+    ``out_dir/<modelIdentifier>.fmu``; returns its path (:func:`build_native_fixture`)."""
+    return build_native_fixture(out_dir, src_dir, "ModelExchange")
+
+
+def build_native_fixture(out_dir: Path | str, src_dir: Path | str, interface: str) -> Path:
+    """Build a hand-written C test FMU (``src_dir``: its ``modelDescription.xml`` and ``*.c``)
+    that declares ``interface`` (``ModelExchange`` or ``CoSimulation``) only, into
     ``out_dir/<modelIdentifier>.fmu``; returns its path. The GUID and model identifier are
-    read from the fixture's modelDescription.xml and passed to the C code."""
+    read from the modelDescription.xml and passed to the C code (``FIXTURE_GUID``,
+    ``FIXTURE_IDENTIFIER``)."""
     src_dir = Path(src_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md_path = src_dir / "modelDescription.xml"
     root = ET.parse(md_path).getroot()
-    me = root.find("ModelExchange")
-    if me is None or root.find("CoSimulation") is not None:
-        raise NativeBuildError(md_path, ["the fixture must declare ModelExchange only"])
-    ident = str(me.get("modelIdentifier"))
+    other = {"ModelExchange": "CoSimulation", "CoSimulation": "ModelExchange"}[interface]
+    element = root.find(interface)
+    if element is None or root.find(other) is not None:
+        raise NativeBuildError(md_path, [f"the fixture must declare {interface} only"])
+    ident = str(element.get("modelIdentifier"))
     guid = str(root.get("guid"))
     sources = sorted(src_dir.glob("*.c"))
     folder, suffix = _platform()
     fmu = out / f"{ident}.fmu"
-    with tempfile.TemporaryDirectory(prefix="rapm_me_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="rapm_fixture_") as tmp:
         lib = Path(tmp) / f"{ident}{suffix}"
         compile_shared(sources, lib, [src_dir, fmi_headers()],
                        defines={"FIXTURE_GUID": _c_string(guid), "FIXTURE_IDENTIFIER": _c_string(ident)})
