@@ -13,6 +13,9 @@ _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
+from rapm_cosim_bundle import forget_deleted_rapm_cosim  # noqa: E402
+
+forget_deleted_rapm_cosim()  # a copy left by another FMU whose extraction the host deleted
 from rapm_cosim.fmu.components import CtcComponent  # noqa: E402
 from rapm_cosim.fmu.slave import ComponentSlave, keep_module_globals  # noqa: E402
 

@@ -236,3 +236,34 @@ def test_same_version_with_other_files_runs_with_a_warning(clean_python, work, p
     assert c["instantiate"] == "ok" and c["outputs"] == a["outputs"]  # A's code, not C's offset
     warnings = [m for s, m in c["log"] if s == 1]
     assert any("whose files differ" in m and "components.py" in m for m in warnings), c["log"]
+
+
+SIMULATE_ONE_AFTER_THE_OTHER = """
+import json, sys
+import fmpy
+out = []
+for fmu in sys.argv[2:]:
+    r = fmpy.simulate_fmu(fmu, stop_time=0.05)  # extracts into a temporary folder, deletes it after
+    out.append([[float(v) for v in row] for row in r])
+open(sys.argv[1], "w").write(json.dumps(out))
+"""
+
+
+@pytest.mark.parametrize("first,second", [("RapmPlant", "RafsmscController"), ("RoseTrajectory", "CtcController")])
+def test_fmpy_simulate_fmu_runs_two_of_our_fmus_one_after_the_other(clean_python, work, fmu_dir, first, second):
+    """``fmpy.simulate_fmu`` deletes each FMU's extraction after its run. The second FMU then
+    found the first one's rapm_cosim in sys.modules, imported from the deleted folder, and
+    failed at initialisation (RafsmscController: "no shipped fuzzy control surface"); the
+    slave scripts now forget a deleted copy (fmu_src/rapm_cosim_bundle.py). The second FMU's
+    results must be those of a process that runs it alone."""
+    script = work / "simulate_two.py"
+    script.write_text(SIMULATE_ONE_AFTER_THE_OTHER)
+    results = {}
+    for tag, fmus in (("both", [first, second]), ("alone", [second])):
+        out = work / f"{first}_{second}_{tag}.json"
+        proc = subprocess.run([str(clean_python), str(script), str(out), *(str(fmu_dir / f"{m}.fmu") for m in fmus)],
+                              cwd=work, capture_output=True, text=True, timeout=300, env=_clean_env())
+        assert proc.returncode == 0, f"{tag}: exit {proc.returncode}\n{proc.stderr[-3000:]}"
+        results[tag] = json.loads(out.read_text())
+    assert len(results["both"][1]) == 51
+    assert results["both"][1] == results["alone"][0]

@@ -26,6 +26,7 @@ from pathlib import Path
 from rapm_cosim.build.python_loader import install_python_loader
 from rapm_cosim.build.pythonfmu_build import ALWAYS_EXCLUDED, Experiment, build_fmu
 from rapm_cosim.build.sources import PACKAGE, SLAVES, slave_dir
+from rapm_cosim.common.files import apply_umask
 from rapm_cosim.fmu.interface import INTERFACES
 
 #: native FMUs (C, compiled with the system C compiler by :mod:`rapm_cosim.build.native`)
@@ -36,6 +37,8 @@ HOST_REQUIREMENTS = ("Python FMU (pythonfmu 0.7): needs a Python 3.10+ host envi
                      "scipy importable (pip install numpy scipy); the rest is bundled in resources/")
 #: what of ``rapm_cosim`` goes into a Python FMU: the FMU-side layers, nothing else
 BUNDLED = ("__init__.py", "common", "model", "control", "fmu")
+#: bundled beside each slave script: forgets a deleted copy of rapm_cosim before the script imports it
+BUNDLE_PRELUDE = "rapm_cosim_bundle.py"
 
 
 @contextmanager
@@ -99,7 +102,7 @@ def _build_locked(out: Path, models: tuple[str, ...], log: Callable[[str], None]
                 start, stop, step = iface.default_experiment
                 with staged_package() as package:
                     path = build_fmu(
-                        slave_dir() / SLAVES[name], stage, [package],
+                        slave_dir() / SLAVES[name], stage, [package, slave_dir() / BUNDLE_PRELUDE],
                         dependencies={o: list(d) for o, d in iface.dependencies.items()},
                         units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
                         default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
@@ -107,19 +110,13 @@ def _build_locked(out: Path, models: tuple[str, ...], log: Callable[[str], None]
                         description=f"{iface.description}. {HOST_REQUIREMENTS}")
                 install_python_loader(path, name)  # runs in hosts without Python, exits cleanly
             final = out / path.name
-            os.chmod(path, 0o666 & ~_umask())
+            apply_umask(path)
             os.replace(path, final)  # atomic: readers see the old FMU or the new one
             log(f"built {final}")
             built[name] = final
     finally:
         shutil.rmtree(stage_root, ignore_errors=True)
     return built
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def ensure_fmus(fmu_dir: Path, log: Callable[[str], None] = lambda m: None,
