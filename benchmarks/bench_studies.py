@@ -55,21 +55,14 @@ def _verdict(ok: bool) -> str:
 
 
 def _dask_started_before(st: Study, base: InProcessBase, out: Path, startups: list[float]) -> float:
-    """A LocalCluster started (with the engine's settings) before the timed batch, which runs on it
-    through its address, as ``--scheduler`` does."""
-    import dask
-    from distributed import LocalCluster
-
-    from rapm_cosim.study import engine
+    """A LocalCluster started (the engine's, :func:`~rapm_cosim.study.engine.local_dask_cluster`)
+    before the timed batch, which runs on it through its address, as ``--scheduler`` does."""
+    from rapm_cosim.study.engine import local_dask_cluster
 
     t_start = time.perf_counter()
-    with dask.config.set(engine.QUIET_DASK_CONFIG):
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
-    startups.append(time.perf_counter() - t_start)
-    try:
-        return _time(st, base, out, scheduler=cluster.scheduler_address)
-    finally:
-        cluster.close()
+    with local_dask_cluster(2) as address:
+        startups.append(time.perf_counter() - t_start)
+        return _time(st, base, out, scheduler=address)
 
 
 def _dask_default_monitors(st: Study, base: InProcessBase, out: Path) -> float:

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from study_helpers import WorkerKiller, table_rows
 
-from rapm_cosim.study.engine import read_table, run_batch
+from rapm_cosim.study.engine import run_batch
 from rapm_cosim.study.execute import bundle_from_system
 from rapm_cosim.study.spec import study_from_dict
 
@@ -26,11 +27,6 @@ def _study():
                             "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0, "hi": 1}}})
 
 
-def _rows(path: Path) -> list[dict[str, str]]:
-    rows = read_table(path)
-    for r in rows:
-        r.pop("wall_s")
-    return rows
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +62,7 @@ def test_serial_pool_dask_localcluster_identical(tmp_path: Path, fmu_base) -> No
     assert serial.failed == 0
     pool = run_batch(st, base, tmp_path / "pool", bundle=bundle, executor="pool", workers=2)
     dask = run_batch(st, base, tmp_path / "dask", bundle=bundle, executor="dask", workers=2)
-    assert _rows(serial.table) == _rows(pool.table) == _rows(dask.table)
+    assert table_rows(serial.table) == table_rows(pool.table) == table_rows(dask.table)
 
 
 def _free_port() -> int:
@@ -105,7 +101,7 @@ def test_dask_scheduler_and_worker_subprocesses(tmp_path: Path, fmu_base) -> Non
         remote = run_batch(st, base, tmp_path / "remote", bundle=bundle, scheduler=f"tcp://127.0.0.1:{port}")
         serial = run_batch(st, base, tmp_path / "serial", bundle=bundle)
         assert remote.failed == 0
-        assert _rows(remote.table) == _rows(serial.table)
+        assert table_rows(remote.table) == table_rows(serial.table)
     finally:
         for p in (worker, sched):
             p.terminate()
@@ -136,11 +132,11 @@ def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monke
     seen: dict[str, object] = {}
     real = engine._dask_client
 
-    def spying(workers, scheduler):
-        client, cluster = real(workers, scheduler)
+    def spying(scheduler):
+        client = real(scheduler)
         seen["workers"] = list(client.run(_dask_settings).values())
         seen["scheduler"] = client.run_on_scheduler(_dask_settings)
-        return client, cluster
+        return client
 
     monkeypatch.setattr(engine, "_dask_client", spying)
     import distributed  # noqa: F401  (its defaults loaded, as in any caller that used Dask before)
@@ -159,29 +155,16 @@ def test_a_dask_worker_killed_mid_batch_loses_no_run(tmp_path: Path) -> None:
     """SIGKILL one worker process of the engine's LocalCluster after the first run is in: its
     nanny starts another, the scheduler reschedules the lost tasks, every run completes and
     the table is the serial one."""
-    import signal
-
-    import psutil
-
     from rapm_cosim.study.execute import InProcessBase
 
     st = study_from_dict({"controllers": ["ctc", "rafsmsc"], "samples": 4, "seed": 5, "stop_time": 1.0,
                           "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0, "hi": 1}}})
-    killed: list[int] = []
-
-    def killer(done: int, failed: int, total: int) -> None:
-        if done >= 1 and not killed:
-            kids = [p for p in psutil.Process().children(recursive=True)
-                    if "spawn_main" in " ".join(p.cmdline())]
-            if kids:
-                killed.append(kids[0].pid)
-                os.kill(kids[0].pid, signal.SIGKILL)
-
+    killer = WorkerKiller()
     res = run_batch(st, InProcessBase(), tmp_path / "dask", executor="dask", workers=2, progress=killer)
-    assert killed, "no worker was killed"
+    assert killer.killed, "no worker was killed"
     assert res.failed == 0 and len(res.records) == 8
     ref = run_batch(st, InProcessBase(), tmp_path / "serial")
-    assert _rows(res.table) == _rows(ref.table)
+    assert table_rows(res.table) == table_rows(ref.table)
 
 
 def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkeypatch) -> None:
@@ -211,4 +194,4 @@ def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkey
     assert ex.scheduler is None
     assert started == [engine.QUIET_DASK_CONFIG]
     serial = Exec().run(st, tmp_path / "serial")
-    assert _rows(first.table) == _rows(second.table) == _rows(serial.table)
+    assert table_rows(first.table) == table_rows(second.table) == table_rows(serial.table)

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from study_helpers import WorkerKiller, table_rows
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.study.engine import StudyError, read_table, run_batch
@@ -31,11 +32,6 @@ def small_study(samples: int = 3, **extra: object) -> Study:
     return study_from_dict(d)
 
 
-def _rows(path: Path) -> list[dict[str, str]]:
-    rows = read_table(path)
-    for r in rows:
-        r.pop("wall_s")
-    return rows
 
 
 def test_serial_and_pool_give_identical_tables(tmp_path: Path) -> None:
@@ -43,7 +39,7 @@ def test_serial_and_pool_give_identical_tables(tmp_path: Path) -> None:
     a = run_batch(st, InProcessBase(), tmp_path / "serial")
     b = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2)
     assert a.failed == 0 and len(a.records) == 6
-    assert _rows(a.table) == _rows(b.table)
+    assert table_rows(a.table) == table_rows(b.table)
 
 
 def test_params_recorded_and_relative_draws_applied(tmp_path: Path) -> None:
@@ -73,7 +69,7 @@ def test_resume_skips_finished_runs(tmp_path: Path) -> None:
     first = run_batch(st, InProcessBase(), tmp_path)
     again = run_batch(st, InProcessBase(), tmp_path)
     assert first.executed == 6 and again.executed == 0 and again.resumed == 6
-    assert _rows(first.table) == _rows(again.table)
+    assert table_rows(first.table) == table_rows(again.table)
 
 
 def test_keep_results_writes_each_csv(tmp_path: Path) -> None:
@@ -126,24 +122,13 @@ def test_bad_executor_and_workers(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_killed_pool_worker_runs_are_redone(tmp_path: Path) -> None:
-    import psutil
-
     st = small_study(samples=4, stop_time=1.0)
-    killed: list[int] = []
-
-    def killer(done: int, failed: int, total: int) -> None:
-        if done >= 1 and not killed:
-            kids = [p for p in psutil.Process().children(recursive=True)
-                    if "spawn_main" in " ".join(p.cmdline())]
-            if kids:
-                killed.append(kids[0].pid)
-                os.kill(kids[0].pid, signal.SIGKILL)
-
+    killer = WorkerKiller()
     res = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2, progress=killer)
-    assert killed, "no worker was killed"
+    assert killer.killed, "no worker was killed"
     assert res.failed == 0 and len(res.records) == 8
     ref = run_batch(st, InProcessBase(), tmp_path / "serial")
-    assert _rows(res.table) == _rows(ref.table)
+    assert table_rows(res.table) == table_rows(ref.table)
 
 
 @pytest.mark.slow
@@ -168,7 +153,7 @@ def test_resume_after_killing_a_batch_halfway(tmp_path: Path) -> None:
     res = run_batch(load_study(study), InProcessBase(), out)
     assert res.resumed >= 3 and res.resumed + res.executed == 12 and res.failed == 0
     ref = run_batch(load_study(study), InProcessBase(), tmp_path / "ref")
-    assert _rows(res.table) == _rows(ref.table)
+    assert table_rows(res.table) == table_rows(ref.table)
 
 
 def test_progress_counts(tmp_path: Path) -> None:
@@ -196,6 +181,6 @@ def test_identical_variations_run_once_and_each_gets_its_row(tmp_path: Path) -> 
         ("3", "rafsmsc", "0"), ("4", "rafsmsc", "1"), ("5", "rafsmsc", "2")]
     assert len({r["rms_e"] for r in rows[:3]}) == 1 and rows[0]["rms_e"] != rows[3]["rms_e"]
     pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2)
-    assert _rows(pool.table) == _rows(serial.table)
+    assert table_rows(pool.table) == table_rows(serial.table)
     again = run_batch(st, InProcessBase(), tmp_path / "serial")
-    assert again.executed == 0 and again.resumed == 2 and _rows(again.table) == _rows(serial.table)
+    assert again.executed == 0 and again.resumed == 2 and table_rows(again.table) == table_rows(serial.table)

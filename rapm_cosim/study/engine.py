@@ -339,18 +339,21 @@ def local_dask_cluster(workers: int) -> Iterator[str]:
     """A Dask LocalCluster of ``workers`` processes (with :data:`QUIET_DASK_CONFIG`) kept for
     several batches: yields its scheduler address, to pass as ``run_batch(scheduler=...)``.
 
-    Each batch of ``executor="dask"`` without a scheduler starts and stops a cluster of its
-    own, about 1.1 s on this project's 2-core machine (docs/benchmarks.md); a command that
-    runs several batches (``study sweep``, ``study fair``, ``tune``) pays it once this way.
+    Each batch of ``executor="dask"`` without a scheduler starts and stops one of these,
+    about 1.1 s on this project's 2-core machine (docs/benchmarks.md); a command that runs
+    several batches (``study sweep``, ``study fair``, ``tune``) pays it once this way.
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParameterError("workers", workers, "an integer >= 1")
     import dask
 
     try:
+        # imported before the set below: leaving the set would otherwise remove distributed's
+        # defaults with the whole "distributed" section of dask.config
         from distributed import LocalCluster
     except ImportError as exc:  # pragma: no cover
         raise StudyError("the Dask executor needs the 'distributed' package") from exc
+    # the nannies hand this configuration to the worker processes they start
     with dask.config.set(QUIET_DASK_CONFIG):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         try:
@@ -359,41 +362,34 @@ def local_dask_cluster(workers: int) -> Iterator[str]:
             cluster.close()
 
 
-def _dask_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
+def _dask_client(scheduler: str) -> Any:
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError as exc:  # pragma: no cover
         raise StudyError("the Dask executor needs the 'distributed' package") from exc
-    if scheduler is not None:
-        try:
-            return Client(scheduler, timeout="10s"), None
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise StudyError(f"Dask scheduler {scheduler} is unreachable: {exc}") from exc
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-    return Client(cluster), cluster
+    try:
+        return Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise StudyError(f"Dask scheduler {scheduler} is unreachable: {exc}") from exc
 
 
 def _run_dask(todo: Sequence[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
               workers: int, scheduler: str | None, keep: bool, reuse: bool,
               accept: Callable[[dict[str, Any], Variation], None]) -> None:
-    import dask
-
-    try:
-        import distributed  # noqa: F401  (its defaults must be in dask.config before the set below,
-        # or leaving the set would remove them with the whole "distributed" section)
-    except ImportError as exc:  # pragma: no cover
-        raise StudyError("the Dask executor needs the 'distributed' package") from exc
-    # the nannies hand this configuration to the worker processes they start
-    with dask.config.set(QUIET_DASK_CONFIG if scheduler is None else {}):
-        _run_dask_tasks(todo, base, bundle, study, workers, scheduler, keep, reuse, accept)
+    """On ``scheduler``'s workers, or on a LocalCluster of ``workers`` started for this batch."""
+    if scheduler is None:
+        with local_dask_cluster(workers) as address:
+            _run_dask_tasks(todo, base, bundle, study, address, keep, reuse, accept)
+    else:
+        _run_dask_tasks(todo, base, bundle, study, scheduler, keep, reuse, accept)
 
 
 def _run_dask_tasks(todo: Sequence[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
-                    workers: int, scheduler: str | None, keep: bool, reuse: bool,
+                    scheduler: str, keep: bool, reuse: bool,
                     accept: Callable[[dict[str, Any], Variation], None]) -> None:
     from distributed import as_completed
 
-    client, cluster = _dask_client(workers, scheduler)
+    client = _dask_client(scheduler)
     try:
         remote = client.scatter(bundle, broadcast=True) if bundle is not None else None
         futures = {}
@@ -410,5 +406,3 @@ def _run_dask_tasks(todo: Sequence[tuple[str, Variation]], base: Base, bundle: B
             accept(rec, v)
     finally:
         client.close()
-        if cluster is not None:
-            cluster.close()
