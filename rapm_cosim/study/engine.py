@@ -177,11 +177,15 @@ def read_table(path: str | Path) -> list[dict[str, str]]:
 
 
 # ---------------------------------------------------------------------- the batch
+def _check_workers(workers: int) -> None:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("workers", workers, "an integer >= 1")
+
+
 def _check_batch_arguments(base: Base, bundle: Bundle | None, executor: str, workers: int) -> None:
     if executor not in EXECUTORS:
         raise ParameterError("executor", executor, f"one of {', '.join(EXECUTORS)}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError("workers", workers, "an integer >= 1")
+    _check_workers(workers)
     if isinstance(base, FmuBase) and (bundle is None or bundle.digest != base.digest):
         raise ParameterError("bundle", None if bundle is None else bundle.digest, f"the bundle {base.digest}")
 
@@ -343,8 +347,7 @@ def local_dask_cluster(workers: int) -> Iterator[str]:
     about 1.1 s on this project's 2-core machine (docs/benchmarks.md); a command that runs
     several batches (``study sweep``, ``study fair``, ``tune``) pays it once this way.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError("workers", workers, "an integer >= 1")
+    _check_workers(workers)
     import dask
 
     try:
