@@ -10,12 +10,20 @@ The Python API (:mod:`rapm_cosim.app.api`) is reachable from the package itself:
 Importing the package is cheap and side-effect free: the API's names are loaded on first
 attribute access (module ``__getattr__``), so ``import rapm_cosim`` imports neither numpy,
 fmpy nor matplotlib, nor any of its own modules.
+
+The package logs through the standard :mod:`logging` module, under the ``rapm_cosim`` logger
+(what is being built, each run of a comparison, a lock taken over; the FMUs' own messages
+under ``rapm_cosim.master.fmu``). A :class:`logging.NullHandler` on that logger keeps it
+silent unless the application configures logging; the command line shows INFO and above.
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 from typing import Any
+
+logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 __version__ = "0.1.0"
 

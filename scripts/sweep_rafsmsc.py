@@ -41,7 +41,7 @@ def cell(controller: str, scenario: str, gains: dict) -> str:
     try:
         _, m = simulate(controller, scenario, gains=gains)
     except SimulationError as exc:
-        return f"fails at t = {exc.result.columns['time'][-1]:.3f} s"
+        return f"fails at t = {exc.result.time[-1]:.3f} s"
     tv = sum(m[f"tv_rate_tau{i}"] for i in (1, 2, 3))
     return f"{m['rms_e'] * 1e6:.3g} / {m['rms_contour'] * 1e6:.3g} / {tv:.3g}"
 

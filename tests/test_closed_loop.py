@@ -42,7 +42,7 @@ def test_rows_replay_exactly(algorithm):
     """Replaying the recorded rows through a fresh controller and plant reproduces them bit
     for bit: row k holds the state and reference at t_k and the torque applied over
     [t_k, t_k+1) -- computed from row k (Gauss-Seidel) or from row k-1 (Jacobi)."""
-    r = _loop(algorithm=algorithm).columns
+    r = _loop(algorithm=algorithm).as_dict()
     n = len(r["time"])
     assert n == 201
     np.testing.assert_array_equal(r["time"], np.arange(n) * 1e-3)
@@ -69,8 +69,8 @@ def test_rows_replay_exactly(algorithm):
 def test_csv_round_trips_exactly(tmp_path):
     res = _loop(csv=tmp_path / "r.csv", scenario="noise")
     back = read_results(tmp_path / "r.csv")
-    assert list(back) == list(res.columns)
-    for name, col in res.columns.items():
+    assert list(back) == list(res.as_dict())
+    for name, col in res.as_dict().items():
         np.testing.assert_array_equal(back[name], col, err_msg=name)
 
 
@@ -89,9 +89,9 @@ def test_failure_keeps_partial_results(tmp_path):
     with pytest.raises(SimulationError, match="plant failed at t = .* chain") as info:
         run_closed_loop(Shove(1e-3), plant, ROSE, 2.0, 1e-3, csv_path=tmp_path / "r.csv")
     partial = info.value.result
-    assert not partial.completed and 10 < len(partial.columns["time"]) < 2000
+    assert not partial.completed and 10 < len(partial.time) < 2000
     back = read_results(tmp_path / "r.csv")
-    np.testing.assert_array_equal(back["plant.x"], partial.columns["plant.x"])
+    np.testing.assert_array_equal(back["plant.x"], partial["plant.x"])
 
 
 def test_header_names_components():
@@ -109,7 +109,7 @@ def test_simulate_writes_its_files_on_success(tmp_path):
 
 
 def test_rafsmsc_recovers_from_an_initial_offset():
-    r = _loop(stop=2.0).columns
+    r = _loop(stop=2.0).as_dict()
     e = np.hypot(r["trajectory.x_d"] - r["plant.x"], r["trajectory.y_d"] - r["plant.y"])
     assert e[0] > 7e-3 and e[-1] < 2e-4
 

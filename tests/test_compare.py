@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 
 import numpy as np
@@ -24,6 +25,7 @@ def _metrics(rms_e, rms_contour, completed=True, bounded=True, **extra):
          "rms_contour": rms_contour, "max_contour": 3 * rms_contour, "rms_contour_settled": 0.25 * rms_contour,
          "max_tau1": 1.5, "max_tau2": 2.5, "max_tau3": 0.5,
          "tv_rate_tau1": 1.0, "tv_rate_tau2": 2.0, "tv_rate_tau3": 4.0,
+         "max_tau": 2.5, "tv_rate_tau": 7.0,  # the totals over the actuators, as compute_metrics gives them
          "completed": completed, "bounded": bounded}
     m.update(extra)
     return m
@@ -36,8 +38,14 @@ def test_crafted_metrics_have_the_keys_of_compute_metrics():
             "plant.y": 0.25 + 1e-3 + 0 * t}
     for i in (1, 2, 3):
         cols[f"controller.tau_a{i}"] = 0 * t
-    real = compute_metrics(cols)
+    real = compute_metrics(cols).as_dict()
     assert set(_metrics(1.0, 1.0)) - {"completed", "bounded"} <= set(real)
+    cols["controller.tau_a2"] = np.array([0.0, 2.0, -1.0, 0.0, 0.5])
+    cols["controller.tau_a3"] = np.array([0.0, 0.0, 3.0, 0.0, 0.0])
+    real = compute_metrics(cols)
+    assert real.max_tau == 3.0 == max(real.max_tau1, real.max_tau2, real.max_tau3)
+    assert real.tv_tau == 12.5 == real.tv_tau1 + real.tv_tau2 + real.tv_tau3  # 0 + 6.5 + 6
+    assert real.tv_rate_tau == 12.5 / 1.0
 
 
 def test_format_table_rows_and_units():
@@ -107,10 +115,10 @@ def test_comparison_markdown_layout():
                                  "`rapm-cosim paper --out d` (fmpy master, Gauss-Seidel, 1 ms).\n\n| scenario |")
 
 
-def test_run_comparison_writes_the_table_and_the_metrics(tmp_path):
-    logged = []
-    out = run_comparison(tmp_path, controllers=["ctc"], scenarios=["uncertain"], stop_time=0.05,
-                         log=logged.append)
+def test_run_comparison_writes_the_table_and_the_metrics(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="rapm_cosim")
+    out = run_comparison(tmp_path, controllers=["ctc"], scenarios=["uncertain"], stop_time=0.05)
+    logged = [r.getMessage() for r in caplog.records if r.name == "rapm_cosim.app.compare"]
     assert list(out) == ["uncertain"] and list(out["uncertain"]) == ["ctc"]
     m = out["uncertain"]["ctc"]
     assert m["completed"] is True and math.isclose(m["final_time"], 0.05)

@@ -178,11 +178,58 @@ def test_fmu_side_imports_no_host_tooling():
     assert banned_on_fmu_side(external_imports(PACKAGE)) == []
 
 
+#: optional extras (``[project.optional-dependencies]``) that FMU-side code may import lazily,
+#: inside a function an FMU never calls (``Results.to_pandas``)
+LAZY_EXTRAS = {"pandas"}
+
+
+def module_level_externals(root: Path) -> dict[str, set[str]]:
+    """module -> the top-level names of the packages outside ``root`` it imports outside any
+    function (at import time)."""
+    out = {}
+    for p in root.rglob("*.py"):
+        if "__pycache__" in p.parts:
+            continue
+        tree = ast.parse(p.read_text(encoding="utf-8"))
+        def deferred(node: ast.AST) -> bool:  # a function body, or an ``if TYPE_CHECKING:`` block
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                return True
+            return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+
+        nested = {id(n) for f in ast.walk(tree) if deferred(f) for n in ast.walk(f)}
+        names: set[str] = set()
+        for node in ast.walk(tree):
+            if id(node) in nested:
+                continue
+            if isinstance(node, ast.Import):
+                names.update(a.name.split(".")[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                names.add(node.module.split(".")[0])
+        out[module_name(p, root)] = {n for n in names if n != root.name}
+    return out
+
+
 def test_fmu_side_imports_only_numpy_scipy_skfuzzy_and_the_standard_library():
+    """At import time only numpy, scipy, scikit-fuzzy, pythonfmu and the standard library; an
+    optional extra (pandas) only inside a function."""
     allowed = {"numpy", "scipy", "skfuzzy", "pythonfmu", "rapm_cosim"} | set(sys.stdlib_module_names)
     externals = external_imports(PACKAGE)
-    odd = {m: sorted(n - allowed) for m, n in externals.items() if layer(m) in FMU_SIDE and n - allowed}
+    odd = {m: sorted(n - allowed - LAZY_EXTRAS) for m, n in externals.items()
+           if layer(m) in FMU_SIDE and n - allowed - LAZY_EXTRAS}
     assert odd == {}
+    eager = module_level_externals(PACKAGE)
+    odd = {m: sorted(n - allowed) for m, n in eager.items() if layer(m) in FMU_SIDE and n - allowed}
+    assert odd == {}
+
+
+def test_the_module_level_check_sees_an_eager_import(tmp_path):
+    pkg = tmp_path / "rapm_cosim"
+    (pkg / "common").mkdir(parents=True)
+    (pkg / "common" / "lazy.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                                           "    import pandas\ndef f():\n    import pandas\n")
+    (pkg / "common" / "eager.py").write_text("import pandas\n")
+    found = module_level_externals(pkg)
+    assert found["rapm_cosim.common.lazy"] == {"typing"} and found["rapm_cosim.common.eager"] == {"pandas"}
 
 
 def test_the_fmus_bundle_exactly_the_fmu_side():

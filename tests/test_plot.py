@@ -19,8 +19,8 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def runs():
-    return {"CTC": simulate("ctc", "offset", stop_time=0.3)[0].columns,
-            "RAFSMSC": simulate("rafsmsc", "offset", stop_time=0.3)[0].columns}
+    return {"CTC": simulate("ctc", "offset", stop_time=0.3)[0].as_dict(),
+            "RAFSMSC": simulate("rafsmsc", "offset", stop_time=0.3)[0].as_dict()}
 
 
 def _png_size(path):

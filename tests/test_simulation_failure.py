@@ -1,9 +1,10 @@
 """The failure path of ``simulate``: a run that really fails keeps its partial files.
 
 Two real failures: the plant pushed out of its workspace by a 300 N force (a
-scenario added for the test), and a controller that raises part-way. In both,
-SimulationError propagates, results.csv keeps every row up to the failure and
-metrics.json says ``completed: false`` with the error message.
+scenario added for the test), and a controller that raises part-way. In both, the run
+returns its partial result with status ``failed``, results.csv keeps every row up to the
+failure and metrics.json says ``completed: false`` with the error message, which the
+returned document equals.
 """
 
 # one `from rapm_cosim.X import Y` per name, so the imports can be re-pointed with sed
@@ -13,11 +14,11 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 
-from rapm_cosim.sim.closed_loop import SimulationError
 from rapm_cosim.control.registry import make_controller
 from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.common.errors import InputError
@@ -46,19 +47,18 @@ def shove(monkeypatch):
 
 def test_plant_leaving_the_workspace_keeps_rows_up_to_the_failure(tmp_path, shove):
     out = tmp_path / "run"
-    with pytest.raises(SimulationError, match=r"^plant failed at t = 0\.\d+ s: chain \d cannot reach P") as info:
-        simulate("ctc", shove, stop_time=1.0, out_dir=out)
-    partial = info.value.result
-    assert partial.completed is False and partial.error == str(info.value)
+    partial, doc = simulate("ctc", shove, stop_time=1.0, out_dir=out)
+    assert partial.status == "failed" and partial.completed is False
+    assert re.match(r"^plant failed at t = 0\.\d+ s: chain \d cannot reach P", partial.error)
 
     rows = read_results(out / "results.csv")
     n = len(rows["time"])
     assert 100 < n < 1000                                   # failed after the push started, before the end
     np.testing.assert_array_equal(rows["time"], np.arange(n) * H)
-    for name, col in partial.columns.items():
+    for name, col in partial.as_dict().items():
         _same(rows[name], col)
     t_fail = rows["time"][-1]
-    assert str(info.value).startswith(f"plant failed at t = {t_fail:.6g} s")
+    assert partial.error.startswith(f"plant failed at t = {t_fail:.6g} s")
 
     # up to the push the rows are those of the undisturbed run
     ok = read_results(simulate("ctc", "nominal", stop_time=0.1, out_dir=tmp_path / "ok")[0].csv_path)
@@ -72,7 +72,8 @@ def test_plant_leaving_the_workspace_keeps_rows_up_to_the_failure(tmp_path, shov
         plant.step(float(t_fail), H, tau)
 
     m = json.loads((out / "metrics.json").read_text())
-    assert m["completed"] is False and m["error"] == str(info.value)
+    assert m == doc
+    assert m["completed"] is False and m["status"] == "failed" and m["error"] == partial.error
     assert m["controller"] == "ctc" and m["scenario"] == "shove" and m["stop_time"] == 1.0
     assert m["final_time"] == t_fail and m["bounded"] is False
     want = compute_metrics(rows)
@@ -97,8 +98,8 @@ def test_controller_failure_keeps_rows_and_reports_it(tmp_path, monkeypatch):
 
     monkeypatch.setattr("rapm_cosim.sim.runner.make_controller", failing)
     out = tmp_path / "run"
-    with pytest.raises(SimulationError, match=r"^controller failed at t = 0\.05 s: sensor lost$"):
-        simulate("rafsmsc", "offset", stop_time=0.2, out_dir=out)
+    partial, _ = simulate("rafsmsc", "offset", stop_time=0.2, out_dir=out)
+    assert partial.status == "failed" and partial.error == "controller failed at t = 0.05 s: sensor lost"
     rows = read_results(out / "results.csv")
     assert len(rows["time"]) == 51 and rows["time"][-1] == pytest.approx(0.05)
     assert np.all(np.isfinite(rows["controller.tau_a1"][:50])) and math.isnan(rows["controller.tau_a1"][50])

@@ -10,11 +10,13 @@ shipped systems ``rose-ctc.ssd``, ``rose-rafsmsc.ssd`` (nominal parameters) and
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import logging
 from pathlib import Path
 
 from rapm_cosim.app.systems import SYSTEMS, write_shipped_ssd
 from rapm_cosim.sim.scenarios import SCENARIOS
+
+log = logging.getLogger(__name__)
 
 
 def shipped_ssd_paths(fmu_dir: Path | str) -> list[Path]:
@@ -50,15 +52,14 @@ def write_systems(fmu_dir: Path | str) -> list[Path]:
     return [write_shipped_ssd(name, fmu_dir, scen) for name in SYSTEMS for scen in SCENARIOS]
 
 
-def build(fmu_dir: Path | str = "fmus", log: Callable[[str], None] = lambda m: None) -> list[Path]:
-    """Build every FMU into ``fmu_dir`` and write the shipped systems there.
+def build(fmu_dir: Path | str = "fmus") -> list[Path]:
+    """Build every FMU into ``fmu_dir`` and write the shipped systems there (each file logged
+    at INFO).
 
     Parameters
     ----------
     fmu_dir : Path or str, default "fmus"
         The output folder (created).
-    log : Callable[[str], None]
-        Called with a line per file built.
 
     Returns
     -------
@@ -72,25 +73,24 @@ def build(fmu_dir: Path | str = "fmus", log: Callable[[str], None] = lambda m: N
     """
     from rapm_cosim.build.fmus import build_all
 
-    built = list(build_all(fmu_dir, log=log).values())
+    built = list(build_all(fmu_dir).values())
     systems = write_systems(fmu_dir)
     for p in systems:
-        log(f"wrote {p}")
+        log.info("wrote %s", p)
     return built + systems
 
 
-def ensure_built(fmu_dir: Path | str, log: Callable[[str], None] = lambda m: None) -> list[Path]:
-    """Build what is missing of what :func:`build` writes (the FMUs, the ``.ssd`` files).
+def ensure_built(fmu_dir: Path | str) -> list[Path]:
+    """Build what is missing of what :func:`build` writes (the FMUs, the ``.ssd`` files),
+    logging what is built.
 
-    The native plant is skipped with a warning to ``log`` when no C compiler is at hand (the
+    The native plant is skipped with a logged warning when no C compiler is at hand (the
     shipped systems do not need it).
 
     Parameters
     ----------
     fmu_dir : Path or str
         The FMU folder.
-    log : Callable[[str], None]
-        Called with what is being built.
 
     Returns
     -------
@@ -100,9 +100,9 @@ def ensure_built(fmu_dir: Path | str, log: Callable[[str], None] = lambda m: Non
     from rapm_cosim.build.fmus import ensure_fmus
 
     d = Path(fmu_dir)
-    ensure_fmus(d, log=log)
+    ensure_fmus(d)
     if all(p.exists() for p in shipped_ssd_paths(d)):
         return []
     written = write_systems(d)
-    log(f"wrote the shipped systems {', '.join(p.name for p in written)} into {d} (rapm-cosim build)")
+    log.info("wrote the shipped systems %s into %s (rapm-cosim build)", ", ".join(p.name for p in written), d)
     return written

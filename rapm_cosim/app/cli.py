@@ -16,6 +16,7 @@ Every command is a thin layer over the Python API, :mod:`rapm_cosim.app.api`.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -54,7 +55,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     try:
         run = api.simulate(args.controller, args.scenario, args.out, stop_time=args.stop_time, step=args.step,
-                           substeps=args.substeps, check=False, progress=_progress, overwrite=args.overwrite)
+                           substeps=args.substeps, check=False, progress=_progress, overwrite=args.overwrite,
+                           keep_rows=False)
     finally:
         _end_progress()
     if not run.completed:
@@ -68,7 +70,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rapm_cosim.app import api
 
     api.compare(args.out, stop_time=args.stop_time, step=args.step, substeps=args.substeps,
-                log=lambda m: print(m, file=sys.stderr), overwrite=args.overwrite)
+                overwrite=args.overwrite)
     print(f"table written to {Path(args.out) / 'comparison.md'}")
     return 0
 
@@ -80,7 +82,8 @@ def _say(msg: str) -> None:
 def _cmd_build(args: argparse.Namespace) -> int:
     from rapm_cosim.app import api
 
-    api.build(args.out, log=print)
+    written = api.build(args.out)
+    print(f"wrote {len(written)} files into {args.out}")
     return 0
 
 
@@ -121,8 +124,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
                          step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
-                         fmu_dir=args.fmu_dir, check=False, progress=_progress, log=_say,
-                         overwrite=args.overwrite)
+                         fmu_dir=args.fmu_dir, check=False, progress=_progress, overwrite=args.overwrite,
+                         keep_rows=False)
     finally:
         _end_progress()
     return _print_run(report)
@@ -131,12 +134,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_paper(args: argparse.Namespace) -> int:
     from rapm_cosim.app import api
 
-    def log(msg: str) -> None:
-        _end_progress()
-        print(msg, file=sys.stderr, flush=True)
-
     try:
-        report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress, log=log,
+        report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress,
                            overwrite=args.overwrite)
     finally:
         _end_progress()
@@ -162,8 +161,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         from rapm_cosim.study.tune import read_ssv
 
         extra = read_ssv(args.parameter_set)
-    path = api.export(args.system, args.out, scenario=args.scenario, fmu_dir=args.fmu_dir, log=_say,
-                      parameters=extra)
+    path = api.export(args.system, args.out, scenario=args.scenario, fmu_dir=args.fmu_dir, parameters=extra)
     print(f"wrote {path}")
     return 0
 
@@ -355,6 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rapm_cosim.common.errors import Interrupted
 
     interrupts.install()
+    _show_logs()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -391,6 +390,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
+class _StderrLog(logging.Handler):
+    """The package's log records on stderr, one line each (after ending a progress line):
+    INFO as the message, WARNING and above prefixed with the level. The FMUs' own log
+    messages (``rapm_cosim.master.fmu``) are left out."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.name.startswith("rapm_cosim.master.fmu"):
+            return
+        _end_progress()
+        text = record.getMessage()
+        _say(text if record.levelno < logging.WARNING else f"{record.levelname.lower()}: {text}")
+
+
+def _show_logs() -> None:
+    """Route the ``rapm_cosim`` logger's INFO records to stderr (once per process)."""
+    root = logging.getLogger("rapm_cosim")
+    if not any(isinstance(h, _StderrLog) for h in root.handlers):
+        root.addHandler(_StderrLog(logging.INFO))
+    root.setLevel(logging.INFO)
+
+
 def _os_error_text(exc: OSError) -> str:
     """``path: reason`` (both paths of a rename) of an OSError."""
     reason = exc.strerror or str(exc)
@@ -401,5 +421,16 @@ def _os_error_text(exc: OSError) -> str:
     return reason
 
 
+def entry() -> None:
+    """The ``rapm-cosim`` console script: :func:`main`, then exit with its code; signals that
+    arrive once the command is done are ignored, so the interpreter's clean-up (the
+    temporary FMU folders) runs to the end and the exit code is the command's."""
+    from rapm_cosim.common import interrupts
+
+    code = main()
+    interrupts.ignore()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

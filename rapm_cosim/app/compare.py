@@ -15,26 +15,23 @@ table for CommonMark/GFM readers.
 from __future__ import annotations
 
 import json
+import logging
 import math
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 from rapm_cosim.control.registry import CONTROLLERS
-from rapm_cosim.sim.closed_loop import SimulationError
 from rapm_cosim.sim.runner import simulate
 from rapm_cosim.sim.scenarios import SCENARIOS
+
+log = logging.getLogger(__name__)
 
 TABLE_COLUMNS = (
     ("rms_e", "RMS e [mm]", 1e3), ("max_e", "max e [mm]", 1e3), ("rms_e_settled", "RMS e t>0.5 [mm]", 1e3),
     ("rms_contour", "RMS contour [mm]", 1e3), ("max_contour", "max contour [mm]", 1e3),
     ("rms_contour_settled", "RMS contour t>0.5 [mm]", 1e3),
-    ("max_tau", "max \\|tau\\| [N m]", 1.0), ("tv_rate", "TV(tau) [N m/s]", 1.0),
+    ("max_tau", "max \\|tau\\| [N m]", 1.0), ("tv_rate_tau", "TV(tau) [N m/s]", 1.0),
 )
-
-
-def _derived(m: Mapping[str, float]) -> dict[str, float]:
-    return {"max_tau": max(m[f"max_tau{i}"] for i in (1, 2, 3)),
-            "tv_rate": sum(m[f"tv_rate_tau{i}"] for i in (1, 2, 3))}
 
 
 def format_table(all_metrics: Mapping[str, Mapping[str, Mapping]]) -> str:
@@ -43,10 +40,9 @@ def format_table(all_metrics: Mapping[str, Mapping[str, Mapping]]) -> str:
     lines = [head, "|" + "---|" * (len(TABLE_COLUMNS) + 3)]
     for scen, per_ctrl in all_metrics.items():
         for ctrl, m in per_ctrl.items():
-            d = {**m, **_derived(m)}
             cells = []
             for key, _label, scale in TABLE_COLUMNS:
-                v = d.get(key)
+                v = m.get(key)
                 cells.append("n/a" if v is None or not math.isfinite(v) else f"{v * scale:.4g}")
             lines.append(f"| {scen} | {ctrl} | " + " | ".join(cells) + f" | {'yes' if m['completed'] else 'NO'} |")
     return "\n".join(lines)
@@ -85,34 +81,38 @@ def comparison_markdown(title: str, command: str, all_metrics: Mapping[str, Mapp
             + "\n\n## The paper's claim\n\n" + "\n".join(check_claim(all_metrics)) + "\n")
 
 
+def _mm(value: float | None) -> float:
+    """A length [m] of ``metrics.json`` in mm (null: NaN)."""
+    return math.nan if value is None else value * 1e3
+
+
 def run_comparison(out_dir: Path | str, controllers: Iterable[str] = tuple(CONTROLLERS),
                    scenarios: Iterable[str] = tuple(SCENARIOS), stop_time: float = 2 * math.pi,
-                   h: float = 1e-3, substeps: int = 1, log: Callable[[str], None] = lambda m: None,
-                   overwrite: bool = False) -> dict:
+                   h: float = 1e-3, substeps: int = 1, overwrite: bool = False) -> dict:
+    """Run every controller in every scenario in process, write the run folders and the
+    table; returns scenario -> controller -> metrics. Each run's outcome is logged
+    (``rapm_cosim.app.compare``, INFO)."""
     from rapm_cosim.common.files import atomic_write_text, prepare_output_dir
 
     out = Path(out_dir)
     with prepare_output_dir(out, overwrite=overwrite, purpose="compare",
                             files=("comparison.md", "comparison.json")):
-        return _run_comparison(out, out_dir, controllers, scenarios, stop_time, h, substeps, log, overwrite,
+        return _run_comparison(out, out_dir, controllers, scenarios, stop_time, h, substeps, overwrite,
                                atomic_write_text)
 
 
 def _run_comparison(out: Path, out_dir: Path | str, controllers: Iterable[str], scenarios: Iterable[str],
-                    stop_time: float, h: float, substeps: int, log: Callable[[str], None], overwrite: bool,
+                    stop_time: float, h: float, substeps: int, overwrite: bool,
                     write: Callable[[Path, str], None]) -> dict:
     all_metrics: dict[str, dict[str, dict]] = {}
     for scen in scenarios:
         all_metrics[scen] = {}
         for ctrl in controllers:
             run_dir = out / scen / ctrl
-            try:
-                _, m = simulate(ctrl, scen, stop_time, h, substeps, run_dir, overwrite=overwrite)
-            except SimulationError:
-                m = json.loads((run_dir / "metrics.json").read_text())
+            _, m = simulate(ctrl, scen, stop_time, h, substeps, run_dir, overwrite=overwrite)
             all_metrics[scen][ctrl] = m
-            log(f"{scen:12s} {ctrl:16s} RMS e {m['rms_e'] * 1e3:10.4g} mm  RMS contour "
-                f"{m['rms_contour'] * 1e3:10.4g} mm  {'ok' if m['completed'] else 'FAILED: ' + str(m.get('error'))}")
+            log.info("%-12s %-16s RMS e %10.4g mm  RMS contour %10.4g mm  %s", scen, ctrl, _mm(m.get("rms_e")),
+                     _mm(m.get("rms_contour")), "ok" if m["completed"] else "FAILED: " + str(m.get("error")))
     write(out / "comparison.json", json.dumps(all_metrics, indent=1) + "\n")
     cmd = f"rapm-cosim compare --out {out_dir} --stop-time {stop_time:.6g} --step {h:g} --substeps {substeps}"
     write(out / "comparison.md",

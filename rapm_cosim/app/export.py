@@ -10,7 +10,7 @@ own parameters (``scenario`` is then not applied).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +20,6 @@ from rapm_cosim.master.ssp import read_ssd, write_ssp
 
 
 def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scenario: str = "nominal",
-                  log: Callable[[str], None] = lambda m: None,
                   parameters: Mapping[str, Any] | None = None) -> Path:
     """Write ``out`` (an ``.ssp``) for shipped system ``name`` in ``scenario``, or for the ``.ssd`` file ``name``.
 
@@ -35,8 +34,6 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
         The FMUs of the shipped systems.
     scenario : str, default "nominal"
         The scenario bound on a shipped system.
-    log : callable, optional
-        Called with what is being built.
     parameters : mapping, optional
         ``component.variable`` -> value (e.g. an .ssv's), bound after the scenario's.
 
@@ -64,7 +61,7 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
     from rapm_cosim.app.building import ensure_built
 
     fmu_dir = Path(fmu_dir)
-    ensure_built(fmu_dir, log=log)
+    ensure_built(fmu_dir)
     system = shipped_system(name, fmu_dir.resolve(), scenario)
     if parameters:
         system = _bind(system, parameters)

@@ -15,16 +15,18 @@ lists every file written.
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from rapm_cosim.app.compare import comparison_markdown
-from rapm_cosim.app.runs import RunReport, run_system
-from rapm_cosim.common.results_csv import read_results
+from rapm_cosim.app.runs import Run, run_system
 from rapm_cosim.common.units import units_path
 from rapm_cosim.sim.scenarios import SCENARIOS
+
+log = logging.getLogger(__name__)
 
 SYSTEMS = {"rose-ctc": "ctc", "rose-rafsmsc": "rafsmsc"}
 
@@ -33,7 +35,7 @@ SYSTEMS = {"rose-ctc": "ctc", "rose-rafsmsc": "rafsmsc"}
 class PaperReport:
     """What :func:`run_paper` produced: every run, the table and the files written."""
 
-    runs: list[RunReport] = field(default_factory=list)
+    runs: list[Run] = field(default_factory=list)
     table: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
     markdown: str = ""
     files: list[Path] = field(default_factory=list)
@@ -45,20 +47,19 @@ class PaperReport:
 
 def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: float | None = None,
               progress: Callable[[float, float], None] | None = None,
-              log: Callable[[str], None] = lambda m: None, overwrite: bool = False) -> PaperReport:
+              overwrite: bool = False) -> PaperReport:
     """Run the comparison and write its files; raises what :func:`run_system` raises.
     ``out_dir`` is locked for the whole comparison; an earlier comparison in it is refused
-    unless ``overwrite``."""
+    unless ``overwrite``. Each run is logged (``rapm_cosim.app.paper``, INFO) as it starts."""
     from rapm_cosim.common.files import prepare_output_dir
 
     out = Path(out_dir)
     with prepare_output_dir(out, overwrite=overwrite, purpose="paper", files=("comparison.md", "comparison.json")):
-        return _run_paper(out, out_dir, fmu_dir, stop_time, progress, log, overwrite)
+        return _run_paper(out, out_dir, fmu_dir, stop_time, progress, overwrite)
 
 
 def _run_paper(out: Path, out_dir: Path | str, fmu_dir: Path | str, stop_time: float | None,
-               progress: Callable[[float, float], None] | None, log: Callable[[str], None],
-               overwrite: bool) -> PaperReport:
+               progress: Callable[[float, float], None] | None, overwrite: bool) -> PaperReport:
     from rapm_cosim.app.figures import fuzzy_figures, run_figures
     from rapm_cosim.common.files import atomic_write_text
 
@@ -67,14 +68,15 @@ def _run_paper(out: Path, out_dir: Path | str, fmu_dir: Path | str, stop_time: f
         report.table[scen] = {}
         runs = {}
         for system, label in SYSTEMS.items():
-            log(f"{scen} / {system}")
-            run = run_system(system, out / scen / system, scenario=scen, stop_time=stop_time,
-                             fmu_dir=Path(fmu_dir), progress=progress, log=log, overwrite=overwrite)
+            log.info("%s / %s", scen, system)
+            run_dir = out / scen / system
+            run = run_system(system, run_dir, scenario=scen, stop_time=stop_time,
+                             fmu_dir=Path(fmu_dir), progress=progress, overwrite=overwrite)
             report.runs.append(run)
-            report.table[scen][label] = json.loads((run.out_dir / "metrics.json").read_text())
-            runs[label.upper()] = read_results(run.csv_path)
-            report.files += [p for p in (run.csv_path, units_path(run.csv_path), run.out_dir / "metrics.json")
-                             if p.exists()]
+            report.table[scen][label] = dict(run.info)
+            runs[label.upper()] = run.results.as_dict()
+            csv = run_dir / "results.csv"
+            report.files += [p for p in (csv, units_path(csv), run_dir / "metrics.json") if p.exists()]
         report.files += run_figures(runs, out, scen)
     report.files += fuzzy_figures(out)
     atomic_write_text(out / "comparison.json", json.dumps(report.table, indent=1) + "\n")

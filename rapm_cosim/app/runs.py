@@ -1,76 +1,165 @@
-"""One co-simulation run with its files: what ``rapm-cosim run`` does.
+"""One co-simulation run with its files: what ``rapm-cosim run`` does, and the run object
+every command returns.
 
-Resolves the system (a shipped name or an ``.ssd``/``.ssp`` path), binds the
-scenario's parameters, applies ``--param`` overrides and ``--fmu`` swaps, runs
-the fmpy master streaming ``results.csv``, and writes ``metrics.json`` (also
-after a failure, for the rows that were recorded).
-
-:func:`run_system` never prints: it returns a :class:`RunReport` (a run that failed
-after it started is a report with ``completed=False``) and raises
+:func:`run_system` resolves the system (a shipped name or an ``.ssd``/``.ssp`` path), binds
+the scenario's parameters, applies ``--param`` overrides and ``--fmu`` swaps, plans the run
+once (:func:`rapm_cosim.master.planned`: the validation, the column units and the FMUs
+used all come from that one plan), and runs the fmpy master inside a
+:class:`~rapm_cosim.sim.run_folder.RunFolder`, streaming ``results.csv`` while the result is
+built in memory (nothing is read back). It returns a :class:`Run`; a run that failed after
+it started is a :class:`Run` whose status is ``failed``. It never prints, and raises
 :class:`~rapm_cosim.master.SystemValidationError` or
 :class:`~rapm_cosim.common.errors.ParameterError` for a system that cannot start.
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
-import os
 import warnings
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.common.errors import ParameterError
-from rapm_cosim.sim.metrics import StreamingMetrics, compute_metrics, write_metrics
+from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.common.results import Results
+from rapm_cosim.sim.metrics import Metrics, StreamingMetrics
+
+log = logging.getLogger(__name__)
+
+
+class RunFailedError(RapmError):
+    """A run started but did not complete (an FMU failed, the plant left its workspace).
+
+    Attributes
+    ----------
+    run : Run
+        The partial run: its results up to the last good step and its metrics.
+    """
+
+    def __init__(self, run: Run) -> None:
+        self.run = run
+        super().__init__(f"{run.system}: {run.error}")
 
 
 @dataclass(frozen=True)
-class RunReport:
-    """What one run produced.
+class Run:
+    """One run: what was run, its results with units, its metrics, and where its files are.
 
-    Attributes:
-        system: the shipped name or the path that was run.
-        out_dir: the folder holding ``results.csv`` and ``metrics.json``.
-        metrics: the content of ``metrics.json``.
-        warnings: the master's warnings, each once, in order.
+    Attributes
+    ----------
+    system : str
+        The shipped system's name or the ``.ssd``/``.ssp`` path (co-simulation), or the
+        controller's name (in-process loop).
+    scenario : str or None
+        The scenario whose parameters were bound (None: the file's own).
+    algorithm : str
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    runner : str
+        ``"co-simulation (fmpy master)"`` or ``"in-process"``.
+    results : Results
+        The time series with units and how the run ended (up to the last good step when
+        the run failed; the last row only for a run that kept no rows).
+    metrics : Metrics or None
+        None when the system does not have the columns the metrics need.
+    info : Mapping[str, Any]
+        The content of ``metrics.json`` (run facts, metrics, ``units``, ``fmus``), also
+        when no file was written.
+    out_dir : Path or None
+        The folder holding ``results.csv``, ``results.units.json`` and ``metrics.json``
+        (None: the run was asked for no files).
+    warnings : tuple[str, ...]
+        The master's warnings, each once.
     """
 
     system: str
-    out_dir: Path
-    metrics: dict[str, Any]
-    warnings: tuple[str, ...]
-
-    @property
-    def completed(self) -> bool:
-        return bool(self.metrics.get("completed"))
+    scenario: str | None
+    algorithm: str
+    runner: str
+    results: Results
+    metrics: Metrics | None
+    info: Mapping[str, Any]
+    out_dir: Path | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def status(self) -> str:
-        """``completed`` (reached the stop time), ``terminated`` (an FMU ended the run
-        early through fmi2Terminated: a completed run) or ``failed``."""
-        return str(self.metrics.get("status", "completed" if self.completed else "failed"))
+        """``completed``, ``terminated`` (an FMU ended the run early through fmi2Terminated:
+        a completed run), ``failed`` or ``interrupted``."""
+        return str(self.info.get("status", self.results.status))
+
+    @property
+    def completed(self) -> bool:
+        """The run reached its stop time, or an FMU ended it early on purpose."""
+        return bool(self.info.get("completed"))
 
     @property
     def error(self) -> str | None:
-        return self.metrics.get("error")
+        """Why the run stopped early (None: it completed)."""
+        return self.info.get("error")
 
     @property
-    def csv_path(self) -> Path:
-        return self.out_dir / "results.csv"
+    def stop_time(self) -> float | None:
+        """The stop time the run used [s]."""
+        return self.info.get("stop_time")
+
+    @property
+    def last_time(self) -> float | None:
+        """The last communication point reached [s] (the last grid point at or before the stop time)."""
+        return self.info.get("last_time")
+
+    @property
+    def elapsed(self) -> float | None:
+        """Wall-clock time of the run [s]."""
+        return self.info.get("elapsed")
+
+    @property
+    def fmus(self) -> dict[str, str]:
+        """Component -> the FMU file it ran (empty for the in-process loop)."""
+        return dict(self.info.get("fmus") or {})
+
+    @property
+    def csv_path(self) -> Path | None:
+        """``out_dir/results.csv`` (None: no files)."""
+        return self.out_dir / "results.csv" if self.out_dir is not None else None
+
+    def summary(self) -> str:
+        """One line: system, scenario, algorithm, errors [mm], run time [s], output folder."""
+        head = f"{self.system} / {self.scenario or 'file parameters'} / {self.algorithm} ({self.runner})"
+        parts = [head]
+        if self.metrics is not None:
+            parts.append(f"RMS tracking error {self.metrics.rms_e * 1e3:.4g} mm, "
+                         f"RMS contour error {self.metrics.rms_contour * 1e3:.4g} mm")
+        if self.last_time is not None:
+            parts.append(f"t = 0..{self.last_time:.6g} s")
+        if self.elapsed is not None:
+            parts.append(f"run time {self.elapsed:.3g} s")
+        if self.out_dir is not None:
+            parts.append(f"-> {self.out_dir}")
+        return ": ".join(parts[:2]) + (", " if len(parts) > 2 else "") + ", ".join(parts[2:])
+
+    def raise_for_status(self) -> Run:
+        """``self`` if the run completed.
+
+        Raises
+        ------
+        RunFailedError
+            The run stopped early (``.run`` holds it).
+        """
+        if not self.completed:
+            raise RunFailedError(self)
+        return self
 
 
-def resolve_system(system: str, fmu_dir: Path, scenario: str | None,
-                   log: Callable[[str], None] = lambda m: None) -> tuple[Any, dict[str, Any]]:
+def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[Any, dict[str, Any]]:
     """(SystemDescription or path, scenario overrides) for a shipped name or a file."""
     from rapm_cosim.app.systems import SYSTEMS, scenario_parameters, shipped_system
 
     if system in SYSTEMS:
         from rapm_cosim.app.building import ensure_built
 
-        ensure_built(fmu_dir, log=log)
+        ensure_built(fmu_dir)
         return shipped_system(system, fmu_dir.resolve(), scenario or "nominal"), {}
     path = Path(system)
     if not path.exists():
@@ -104,38 +193,37 @@ def resolve_fmus(fmus: Mapping[str, str], fmu_dir: Path) -> dict[str, str]:
     return out
 
 
-def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_time: float | None = None,
-               step: float | None = None, algorithm: str = "gauss-seidel",
-               params: Mapping[str, str] | None = None, fmus: Mapping[str, str] | None = None,
+def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None = None,
+               stop_time: float | None = None, step: float | None = None, algorithm: str = "gauss-seidel",
+               params: Mapping[str, Any] | None = None, fmus: Mapping[str, str] | None = None,
                fmu_dir: Path = Path("fmus"), progress: Callable[[float, float], None] | None = None,
-               log: Callable[[str], None] = lambda m: None, overwrite: bool = False,
-               fmu_log: Callable[[str], None] | None = None) -> RunReport:
-    """Run and write ``out_dir/results.csv``, ``out_dir/results.units.json`` (the column units,
-    from the FMUs' model descriptions) and ``out_dir/metrics.json``.
+               overwrite: bool = False, keep_rows: bool = True) -> Run:
+    """Run ``system`` and, with ``out_dir``, write ``out_dir/results.csv``,
+    ``out_dir/results.units.json`` (the column units, from the FMUs' model descriptions) and
+    ``out_dir/metrics.json``; returns the :class:`Run`, built in memory.
 
-    Before anything is written the system is validated and ``out_dir`` is locked for this
-    run (:class:`~rapm_cosim.common.errors.BusyError` naming the holder if another process
-    has it) and checked for an earlier result (:class:`~rapm_cosim.common.errors.RefusedError`
-    unless ``overwrite``). ``metrics.json`` is written atomically, first with status
-    ``running``, at the end with ``completed``, ``terminated`` (an FMU asked to end the run:
-    ``terminated_at`` [s] and ``termination_reason``), ``failed`` or ``interrupted``, with the
-    wall-clock ``start_time``/``end_time`` and ``elapsed``, the rows of ``results.csv``, the
-    FMUs used, ``stop_time`` as requested and ``last_time`` the last communication point,
-    and the message. A SIGINT/SIGTERM (see :mod:`rapm_cosim.common.interrupts`) is taken
-    between steps: the rows so far are kept, metrics.json says ``interrupted`` and
-    :class:`~rapm_cosim.common.errors.Interrupted` propagates. FMU log messages go to
-    ``fmu_log`` (default: nowhere).
+    The system is validated once, before anything is written; ``out_dir`` is then locked
+    for this run (:class:`~rapm_cosim.common.errors.BusyError` naming the holder if another
+    process has it) and checked for an earlier result
+    (:class:`~rapm_cosim.common.errors.RefusedError` unless ``overwrite``). ``metrics.json``
+    is written atomically, first with status ``running``, at the end with ``completed``,
+    ``terminated`` (an FMU asked to end the run: ``terminated_at`` [s] and
+    ``termination_reason``), ``failed`` or ``interrupted``, with the wall-clock
+    ``start_time``/``end_time`` and ``elapsed``, the rows, the FMUs used, ``stop_time`` the
+    stop time the run used (given, or the system's default experiment), ``last_time`` the
+    last communication point, and the message. A SIGINT/SIGTERM is taken between steps:
+    the rows so far are kept, ``metrics.json`` says ``interrupted`` and
+    :class:`~rapm_cosim.common.errors.Interrupted` propagates. ``keep_rows=False`` keeps
+    only the last row in memory (the metrics are computed as the rows stream by). The
+    FMUs' log messages go to the ``rapm_cosim.master.fmu`` logger.
     """
-    import time
-
-    from rapm_cosim.app.provenance import system_facts
     from rapm_cosim.common import interrupts
-    from rapm_cosim.common.errors import Interrupted, RefusedError
-    from rapm_cosim.common.files import count_rows, now_iso, prepare_output_dir
-    from rapm_cosim.common.units import write_units
-    from rapm_cosim.master import CosimError, CosimWarning, RunOptions, check_system, read_system, run
+    from rapm_cosim.common.errors import StartError
+    from rapm_cosim.master import CosimError, CosimWarning, RunOptions, planned, read_system
+    from rapm_cosim.master import run as run_plan
+    from rapm_cosim.sim.run_folder import RunFolder
 
-    sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario, log)
+    sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))
     if not shipped:
         sys_desc = read_system(sys_desc)
@@ -143,94 +231,53 @@ def run_system(system: str, out_dir: Path, *, scenario: str | None = None, stop_
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
     _check_step(sys_desc, step, overrides)
     check_parameters(sys_desc, overrides, swaps)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise RefusedError(f"--out {out}: exists and is not a directory")
+    scenario_name = scenario or ("nominal" if shipped else None)
+    runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
                          fmus=swaps, skip_unknown_parameters=bool(swaps))
-    csv = out / "results.csv"
-    with warnings.catch_warnings(record=True) as caught, _fmu_messages(fmu_log):
+    with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
-        check_system(sys_desc, options)  # validation before the folder is created or locked
-        facts = system_facts(sys_desc, options)
-        info: dict[str, Any] = {
-            "system": system, "scenario": scenario or ("nominal" if shipped else None), "algorithm": algorithm,
-            "runner": "co-simulation (fmpy master)", "fmus": facts.fmus,
-            "stop_time": stop_time if stop_time is not None else facts.default_stop_time}
-        lock = prepare_output_dir(out, overwrite=overwrite, purpose="run")
-        try:
-            if lock.stale:
-                log(f"note: took over the lock of {out} left by {lock.stale}")
-            write_units(csv, facts.units)
-            started = now_iso()
-            clock = time.perf_counter()
-            write_metrics(out / "metrics.json", {**info, "status": "running", "completed": False,
-                                                 "start_time": started, "pid": os.getpid()})
-
-            def finish(status: str, message: str | None, extra: Mapping[str, Any]) -> dict[str, Any]:
-                m = {**info, "status": status, "completed": status in ("completed", "terminated"),
-                     "error": message, "start_time": started, "end_time": now_iso(),
-                     "elapsed": time.perf_counter() - clock, "rows": count_rows(csv), **extra}
-                if message is None:
-                    del m["error"]
-                write_metrics(out / "metrics.json", m)
-                return m
-
-            def tick(t: float, stop: float) -> None:
-                interrupts.check()
-                if progress is not None:
-                    progress(t, stop)
-
-            acc: list[StreamingMetrics] = []
+        with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
+            info: dict[str, Any] = {"system": system, "scenario": scenario_name, "algorithm": algorithm,
+                                    "runner": runner, "fmus": plan.fmu_sources(), "stop_time": plan.stop_time}
+            streamed = StreamingMetrics(["time", *plan.columns])
             last: list[float] = []
 
             def on_block(block: Any) -> None:  # metrics as the rows stream by: memory stays bounded
-                if not acc:
-                    with csv.open() as f:
-                        acc.append(StreamingMetrics(f.readline().strip().split(",")))
-                acc[0].add(block)
+                streamed.add(block)
                 last[:] = [float(block[-1][0])]
 
-            def streamed() -> dict[str, Any]:
-                found = acc[0].result() if acc and acc[0].usable() else {}
-                return {**({"last_time": last[0]} if last else {}), **found}
+            def so_far() -> dict[str, Any]:
+                return {"last_time": last[0]} if last else {}
 
-            try:
-                with interrupts.deferred():
-                    result = run(sys_desc, options, csv_path=csv, progress=tick, keep_rows=False,
-                                 on_block=on_block)
-            except CosimError as exc:
-                extra: dict[str, Any] = streamed()
-                interrupts.check()
-                message = _without_pythonfmu_noise(exc)
-                metrics = finish("failed", message, extra)
-                if _at_initialisation(exc):
-                    from rapm_cosim.common.errors import StartError
-
-                    raise StartError(exc.component, f"{message} (the run did not start)") from None
-                return RunReport(system, out, metrics, _unique_messages(caught))
-            except Interrupted as exc:
-                name = {2: "SIGINT", 15: "SIGTERM"}.get(exc.signum, f"signal {exc.signum}")
-                finish("interrupted", f"interrupted by {name}; the rows before it are kept", streamed())
-                raise
-            done: dict[str, Any] = {"step": result.step_size, "step_order": list(result.step_order), **streamed(),
-                                    "last_time": float(result.time[-1])}
-            if result.terminated:
-                done.update(terminated_at=result.end_time, termination_reason=result.reason)
-            metrics = finish("terminated" if result.terminated else "completed", None, done)
-            return RunReport(system, out, metrics, _unique_messages(caught))
-        finally:
-            lock.release()
+            with RunFolder(out_dir, info, overwrite=overwrite, purpose="run", progress=progress) as folder:
+                if folder.stale:
+                    log.warning("took over the lock of %s left by %s", out_dir, folder.stale)
+                folder.partial = lambda: (streamed.result(), so_far())
+                folder.write_units(plan.column_units())
+                try:
+                    result = run_plan(plan, csv_path=folder.csv_path, progress=folder.tick, keep_rows=keep_rows,
+                                      on_block=on_block)
+                except CosimError as exc:
+                    interrupts.check()  # a signal that made an FMU fail is reported as the signal
+                    message = _without_pythonfmu_noise(exc)
+                    doc = folder.finish("failed", metrics=streamed.result(), error=message,
+                                        rows=exc.result.rows if exc.result is not None else 0, **so_far())
+                    if exc.phase in ("instantiate", "initialise"):
+                        raise StartError(exc.component, f"{message} (the run did not start)") from None
+                    result = exc.result.with_outcome(error=message)
+                else:
+                    done: dict[str, Any] = {"step": result.step_size, "step_order": list(result.step_order),
+                                            "rows": result.rows, "last_time": result.end_time}
+                    if result.terminated:
+                        done.update(terminated_at=result.end_time, termination_reason=result.reason)
+                    doc = folder.finish(result.status, metrics=streamed.result(), **done)
+    messages = tuple(dict.fromkeys(str(w.message) for w in caught))
+    return Run(system, scenario_name, algorithm, runner, result.with_outcome(warnings=messages),
+               Metrics.from_mapping(doc), doc, Path(out_dir) if out_dir is not None else None, messages)
 
 
-_INIT_CALLS = ("fmi2Instantiate", "fmi2SetReal/Integer/Boolean/String (parameters)", "fmi2SetupExperiment",
-               "fmi2EnterInitializationMode", "fmi2ExitInitializationMode")
 _NOISE = ("Fatal py exception encountered", "unknown error")
-
-
-def _at_initialisation(exc: Any) -> bool:
-    """A failure of the instantiation or initialisation calls (before the first step)."""
-    return any(str(exc.function).startswith(c) for c in _INIT_CALLS) or "initial" in str(exc.function)
 
 
 def _without_pythonfmu_noise(exc: Any) -> str:
@@ -240,31 +287,6 @@ def _without_pythonfmu_noise(exc: Any) -> str:
     parts = [" ".join(ln for ln in p.splitlines() if ln.strip() and ln.strip() not in _NOISE) for p in parts]
     text = " | ".join(p for p in parts if p) or "(the FMU logged no message)"
     return f"component {exc.component!r} failed at t = {exc.time!r} s: {exc.function} returned {exc.status}: {text}"
-
-
-@contextlib.contextmanager
-def _fmu_messages(sink: Callable[[str], None] | None) -> Iterator[None]:
-    """Route the master's FMU log messages to ``sink`` (or nowhere) while running."""
-    logger = logging.getLogger("rapm_cosim.master.fmu")
-    handler: logging.Handler
-    if sink is None:
-        handler = logging.NullHandler()
-    else:
-        forward: Callable[[str], None] = sink
-
-        class _Forward(logging.Handler):
-            def emit(self, record: logging.LogRecord) -> None:
-                forward(record.getMessage())
-
-        handler = _Forward()
-    propagate = logger.propagate
-    logger.addHandler(handler)
-    logger.propagate = False
-    try:
-        yield
-    finally:
-        logger.removeHandler(handler)
-        logger.propagate = propagate
 
 
 def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any]) -> None:
@@ -285,25 +307,6 @@ def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any])
     if not math.isclose(step, h, rel_tol=1e-9, abs_tol=0.0):
         raise ParameterError("--step", step, f"the controller's sample period h = {h!r} s: pass "
                              f"--param controller.h={step!r} with --step {step!r}, or leave --step out")
-
-
-def _shipped() -> tuple[str, ...]:
-    from rapm_cosim.app.systems import SYSTEMS
-
-    return tuple(SYSTEMS)
-
-
-def _unique_messages(caught: list[warnings.WarningMessage]) -> tuple[str, ...]:
-    return tuple(dict.fromkeys(str(w.message) for w in caught))
-
-
-def _metrics_or_empty(columns: Mapping[str, Any]) -> dict[str, Any]:
-    """The metrics when the result has the shipped systems' columns, else nothing."""
-    needed = ("trajectory.x_d", "trajectory.y_d", "trajectory.vx_d", "trajectory.vy_d", "plant.x", "plant.y",
-              "controller.tau_a1", "controller.tau_a2", "controller.tau_a3")
-    if not all(n in columns for n in needed):
-        return {}
-    return compute_metrics(columns)  # NaN becomes null in write_metrics
 
 
 #: FMUs whose parameters can be checked in process before a run (model name -> component model)

@@ -40,7 +40,7 @@ class Exec:
             from rapm_cosim.app.systems import write_shipped_ssd
             from rapm_cosim.build.fmus import ensure_fmus
 
-            ensure_fmus(self.fmu_dir, log=self.log)
+            ensure_fmus(self.fmu_dir)
             path = write_shipped_ssd("rose-rafsmsc", self.fmu_dir)
             return bundle_from_system(path)
         if Path(self.base).is_file():

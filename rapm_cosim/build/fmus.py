@@ -16,10 +16,11 @@ wheel can build FMUs too.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -28,6 +29,8 @@ from rapm_cosim.build.pythonfmu_build import ALWAYS_EXCLUDED, Experiment, build_
 from rapm_cosim.build.sources import PACKAGE, SLAVES, slave_dir
 from rapm_cosim.common.files import apply_umask
 from rapm_cosim.fmu.interface import INTERFACES
+
+log = logging.getLogger(__name__)
 
 #: native FMUs (C, compiled with the system C compiler by :mod:`rapm_cosim.build.native`)
 NATIVE = ("RapmPlantNative",)
@@ -61,20 +64,21 @@ BUILD_WAIT = 600.0
 
 
 def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] = (*SLAVES, *NATIVE),
-              log: Callable[[str], None] = lambda m: None, wait: float | None = BUILD_WAIT) -> dict[str, Path]:
+              wait: float | None = BUILD_WAIT) -> dict[str, Path]:
     """Build the FMUs named in ``models`` into ``out_dir``; returns model name -> .fmu path.
 
     Atomic and concurrency-safe: ``out_dir`` is locked for the build (a concurrent build
     waits up to ``wait`` seconds, then :class:`~rapm_cosim.common.errors.BusyError` names
     the holder), each FMU is built in a temporary folder inside ``out_dir`` and moved into
     place with ``os.replace`` once complete, so a reader never sees a half-written ``.fmu``
-    and an interrupted or failed build leaves the previous FMUs as they were.
+    and an interrupted or failed build leaves the previous FMUs as they were. Each FMU built
+    is logged (``rapm_cosim.build.fmus``, INFO).
     """
     from rapm_cosim.common.files import DirLock
 
     out = _checked_dir(out_dir)
     with DirLock(out, "build", wait=wait):
-        return _build_locked(out, models, log)
+        return _build_locked(out, models)
 
 
 def _checked_dir(out_dir: Path | str) -> Path:
@@ -86,7 +90,7 @@ def _checked_dir(out_dir: Path | str) -> Path:
     return out
 
 
-def _build_locked(out: Path, models: tuple[str, ...], log: Callable[[str], None]) -> dict[str, Path]:
+def _build_locked(out: Path, models: tuple[str, ...], announce: bool = True) -> dict[str, Path]:
     built = {}
     stage_root = Path(tempfile.mkdtemp(prefix=".build-", dir=out))
     try:
@@ -112,17 +116,17 @@ def _build_locked(out: Path, models: tuple[str, ...], log: Callable[[str], None]
             final = out / path.name
             apply_umask(path)
             os.replace(path, final)  # atomic: readers see the old FMU or the new one
-            log(f"built {final}")
+            if announce:
+                log.info("built %s", final)
             built[name] = final
     finally:
         shutil.rmtree(stage_root, ignore_errors=True)
     return built
 
 
-def ensure_fmus(fmu_dir: Path, log: Callable[[str], None] = lambda m: None,
-                wait: float | None = BUILD_WAIT) -> None:
+def ensure_fmus(fmu_dir: Path, wait: float | None = BUILD_WAIT) -> None:
     """Build the Python FMUs the shipped systems use into ``fmu_dir`` unless they are there,
-    and the native plant if it is missing and a C compiler is at hand (else a warning to ``log``).
+    and the native plant if it is missing and a C compiler is at hand (else a logged warning).
 
     Concurrent callers on one folder build once: each takes the folder's build lock (waiting
     for another build to finish) and looks again for what is missing."""
@@ -140,11 +144,11 @@ def ensure_fmus(fmu_dir: Path, log: Callable[[str], None] = lambda m: None,
     with DirLock(out, "build", wait=wait):
         todo = missing(SLAVES)
         if todo:
-            log(f"building {', '.join(todo)} into {fmu_dir} (rapm-cosim build)")
-            _build_locked(out, tuple(todo), log=lambda m: None)
+            log.info("building %s into %s (rapm-cosim build)", ", ".join(todo), fmu_dir)
+            _build_locked(out, tuple(todo), announce=False)
         native = missing(NATIVE)
         if native:
             try:
-                _build_locked(out, tuple(native), log=lambda m: None)
+                _build_locked(out, tuple(native), announce=False)
             except NativeBuildError as exc:
-                log(f"warning: the native plant was not built (the shipped systems do not need it): {exc}")
+                log.warning("the native plant was not built (the shipped systems do not need it): %s", exc)

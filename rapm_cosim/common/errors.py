@@ -79,3 +79,7 @@ class StartError(RefusedError):
     def __init__(self, component: str, message: str) -> None:
         self.component = component
         super().__init__(message)
+
+
+class MissingDependencyError(RapmError, ImportError):
+    """An optional package is needed (``Results.to_pandas`` needs pandas: ``pip install 'rapm-cosim[pandas]'``)."""

@@ -343,7 +343,7 @@ def locked(directory: str | Path, purpose: str = "run", wait: float | None = Non
 
 # ------------------------------------------------------------------------------ outputs
 #: the files whose presence means a folder holds an earlier result
-RESULT_FILES = ("results.csv", "metrics.json", "comparison.md", "paper.md")
+RESULT_FILES = ("results.csv", "metrics.json", "comparison.md")
 
 
 def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpose: str = "run",

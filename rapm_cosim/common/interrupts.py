@@ -17,7 +17,7 @@ from types import FrameType
 
 from rapm_cosim.common.errors import Interrupted
 
-__all__ = ["check", "deferred", "install", "pending"]
+__all__ = ["check", "deferred", "ignore", "install", "pending"]
 
 _state = {"defer": 0, "pending": 0}
 
@@ -36,6 +36,16 @@ def install() -> None:
         return
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _handler)
+
+
+def ignore() -> None:
+    """Ignore SIGINT and SIGTERM from now on: for a process that has finished its work and is
+    exiting (a signal then would interrupt the interpreter's clean-up, the removal of the
+    temporary FMU folders among it, with a traceback). Main thread only; else a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
 
 
 def pending() -> int:

@@ -5,19 +5,22 @@ Modules, one concept each:
 * :mod:`~rapm_cosim.master.ssp` — SSP 1.0 object model, ``.ssd``/``.ssp`` reader and writer;
 * :mod:`~rapm_cosim.master.plan` — a system resolved against its FMUs: validation, data
   flow, Gauss-Seidel step order, :class:`RunOptions`;
-* :mod:`~rapm_cosim.master.cosim` — the fixed-step loop (Gauss-Seidel or Jacobi);
-* :mod:`~rapm_cosim.master.results` — the streamed CSV and :class:`CosimResult`;
+* :mod:`~rapm_cosim.master.cosim` — the fixed-step loop (Gauss-Seidel or Jacobi), and
+  :func:`planned`: a run's plan, made once;
+* :mod:`~rapm_cosim.master.instances` — the FMU instances: loading, per-step calls,
+  lifecycle, log messages, instances kept between runs;
+* :mod:`~rapm_cosim.master.results` — the rows streamed to the CSV and kept as the run's
+  :class:`~rapm_cosim.common.results.Results`;
 * :mod:`~rapm_cosim.master.errors` — exceptions and :class:`CosimWarning`.
 
 This package imports fmpy lazily (when FMUs are read or run); ``import rapm_cosim`` does
 not import it at all.
 """
 
-from rapm_cosim.master.cosim import check_system, run
+from rapm_cosim.master.cosim import check_system, planned, run
 from rapm_cosim.master.dependencies import gauss_seidel_order
-from rapm_cosim.master.errors import CosimError, CosimWarning, SspError, SystemValidationError
+from rapm_cosim.master.errors import PHASES, CosimError, CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions
-from rapm_cosim.master.results import CosimResult, read_csv
 from rapm_cosim.master.ssp import (
     Component,
     Connection,
@@ -40,8 +43,8 @@ __all__ = [
     "Component",
     "Connection",
     "Connector",
+    "PHASES",
     "CosimError",
-    "CosimResult",
     "CosimWarning",
     "DefaultExperiment",
     "LinearTransformation",
@@ -55,7 +58,7 @@ __all__ = [
     "Unit",
     "check_system",
     "gauss_seidel_order",
-    "read_csv",
+    "planned",
     "read_ssd",
     "read_ssp",
     "read_system",

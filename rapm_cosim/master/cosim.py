@@ -49,436 +49,26 @@ point into its temporary directory, so that the next run imports its FMUs afresh
 
 from __future__ import annotations
 
-import collections
-import ctypes
-import itertools
+import contextlib
 import logging
-import operator
-import re
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.common.python_modules import forget_fmu_modules
+from rapm_cosim.common.results import Results
 from rapm_cosim.master.errors import CosimError
-from rapm_cosim.master.extraction import acquire as acquire_extraction
-from rapm_cosim.master.extraction import release as release_extraction
-from rapm_cosim.master.plan import Algorithm, ComponentPlan, Link, Plan, RunOptions, make_plan
-from rapm_cosim.master.results import CosimResult, ResultRecorder
+from rapm_cosim.master.instances import Failure, Instance, InstanceCache, call, status_of
+from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
+from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system
 
-__all__ = ["InstanceCache", "check_system", "run"]
+__all__ = ["InstanceCache", "check_system", "planned", "run"]
 
 log = logging.getLogger("rapm_cosim.master")
-fmu_log = logging.getLogger("rapm_cosim.master.fmu")
-
-_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-_LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
-          logging.INFO)
-_CTYPE: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
-          "Enumeration": ctypes.c_int, "String": ctypes.c_char_p}
-#: the FMI 2.0 types the master connects, records and sets (one fmi2Set/GetXxx each)
-_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
-#: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
-#: LastSuccessfulTime 2, Terminated 3)
-FMI2_TERMINATED = 3
 
 ProgressCallback = Callable[[float, float], None]
-
-
-class _Failure(Exception):
-    """Internal: an FMI call of one instance failed (carries what CosimError needs)."""
-
-    def __init__(
-        self, instance: _Instance, function: str, status: str, detail: str,
-        time: float | None = None,
-    ) -> None:
-        super().__init__(function)
-        self.instance = instance
-        self.function = function
-        self.status = status
-        self.detail = detail
-        self.time = time  # None: during initialization (reported as the start time)
-
-
-class _Instance:
-    """One FMU instance with the buffers of its per-step calls."""
-
-    def __init__(self, plan: ComponentPlan, work_dir: Path) -> None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-        )
-        from fmpy.logging import addLoggerProxy
-
-        self.name = plan.name
-        self.plan = plan
-        self.state = "new"  # new, loaded, instantiated, ok, discard, error, fatal, freed
-        self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
-        self.errors_logged = 0  # messages of status error or fatal
-        md = plan.model_description
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
-        self.unzip_dir = acquire_extraction(plan.fmu, safe)  # once per FMU and process
-        self.released = False
-        self.fmu = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=str(self.unzip_dir),
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=plan.name,
-        )
-        self.env = _register_log_sink(self)
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = _log_dispatcher()
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        callbacks.componentEnvironment = self.env
-        # fmpy's native proxy formats printf-style messages, then calls the one Python
-        # logger registered last (a process-wide variable): ours, which dispatches on
-        # componentEnvironment and passes foreign messages on to fmpy's printLogMessage.
-        addLoggerProxy(ctypes.byref(callbacks))
-        self._callbacks = callbacks
-        self.state = "loaded"
-        self._prepare_buffers()
-
-    # ---------------------------------------------------------------- preparation
-    def _prepare_buffers(self) -> None:
-        fmu = self.fmu
-        plan = self.plan
-        raw_set = {"Real": fmu.fmi2SetReal, "Integer": fmu.fmi2SetInteger,
-                   "Boolean": fmu.fmi2SetBoolean, "Enumeration": fmu.fmi2SetInteger,
-                   "String": fmu.fmi2SetString}
-        raw_get = {"Real": fmu.fmi2GetReal, "Integer": fmu.fmi2GetInteger,
-                   "Boolean": fmu.fmi2GetBoolean, "Enumeration": fmu.fmi2GetInteger,
-                   "String": fmu.fmi2GetString}
-        setters: list[Callable[[list[Any]], None]] = []
-        for vtype in _TYPES:
-            links = [ln for ln in plan.inputs if ln.type == vtype]
-            if links:
-                setters.append(self._make_setter(links, vtype, raw_set[vtype]))
-        getters: list[Callable[[list[Any]], None]] = []
-        for vtype in _TYPES:
-            slots = [s for s in plan.slots if s.type == vtype]
-            if slots:
-                getters.append(self._make_getter([s.index for s in slots],
-                                                 [s.value_reference for s in slots], vtype,
-                                                 raw_get[vtype]))
-        init_setters = [
-            self._make_setter([ln for ln in plan.init_links if ln.type == vtype], vtype,
-                              raw_set[vtype])
-            for vtype in _TYPES
-            if any(ln.type == vtype for ln in plan.init_links)
-        ]
-
-        def _chain(fns: Sequence[Callable[[list[Any]], None]]) -> Callable[[list[Any]], None]:
-            if not fns:
-                return lambda values: None
-            if len(fns) == 1:
-                return fns[0]
-
-            def chained(values: list[Any]) -> None:
-                for f in fns:
-                    f(values)
-
-            return chained
-
-        #: set every input from the value buffer (one fmi2SetXxx per type)
-        self.set_inputs = _chain(setters)
-        #: read every recorded variable into the value buffer (one fmi2GetXxx per type)
-        self.get_outputs = _chain(getters)
-        #: set the parameter connections (initialization mode only)
-        self.set_init_links = _chain(init_setters)
-
-    def _make_setter(
-        self, links: Sequence[Link], vtype: str, raw: Callable[..., int]
-    ) -> Callable[[list[Any]], None]:
-        n = len(links)
-        vr = (ctypes.c_uint * n)(*[ln.value_reference for ln in links])
-        buf = (_CTYPE[vtype] * n)()
-        src = [ln.source for ln in links]
-        fmu = self.fmu
-        transformed = any(ln.factor != 1.0 or ln.offset != 0.0 for ln in links)
-        pick: Callable[[list[Any]], Sequence[Any]]
-        if transformed:
-            coeffs = [(ln.source, ln.factor, ln.offset) for ln in links]
-
-            def pick_transformed(values: list[Any]) -> list[float]:
-                return [f * values[i] + o for i, f, o in coeffs]
-
-            pick = pick_transformed
-        elif n == 1:
-            only = src[0]
-
-            def pick_one(values: list[Any]) -> tuple[Any, ...]:
-                return (values[only],)
-
-            pick = pick_one
-        else:
-            pick = operator.itemgetter(*src)
-
-        if vtype == "Boolean":
-            inner = pick
-
-            def pick_booleans(values: list[Any]) -> list[int]:
-                return [1 if v else 0 for v in inner(values)]
-
-            pick = pick_booleans
-        elif vtype == "String":
-            inner_s = pick
-
-            def pick_strings(values: list[Any]) -> list[bytes]:
-                return [("" if v is None else str(v)).encode("utf-8") for v in inner_s(values)]
-
-            pick = pick_strings
-
-        def set_values(values: list[Any]) -> None:
-            buf[:] = pick(values)
-            raw(fmu.component, vr, n, buf)
-
-        return set_values
-
-    def _make_getter(
-        self, slots: list[int], vrs: list[int], vtype: str, raw: Callable[..., int]
-    ) -> Callable[[list[Any]], None]:
-        n = len(slots)
-        vr = (ctypes.c_uint * n)(*vrs)
-        buf = (_CTYPE[vtype] * n)()
-        fmu = self.fmu
-        first = slots[0]
-        if vtype == "String":
-
-            def get_strings(values: list[Any]) -> None:
-                raw(fmu.component, vr, n, buf)
-                for i, v in zip(slots, buf, strict=True):
-                    values[i] = v.decode("utf-8", "replace") if v is not None else ""
-
-            return get_strings
-        if slots == list(range(first, first + n)):
-            end = first + n
-
-            def get_values(values: list[Any]) -> None:
-                raw(fmu.component, vr, n, buf)
-                values[first:end] = buf
-
-        else:
-
-            def get_values(values: list[Any]) -> None:
-                raw(fmu.component, vr, n, buf)
-                for i, v in zip(slots, buf, strict=True):
-                    values[i] = v
-
-        return get_values
-
-    # ---------------------------------------------------------------- lifecycle
-    def instantiate(self) -> None:
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self.state = "instantiated"
-
-    def set_parameters(self) -> None:
-        fmu = self.fmu
-        groups: dict[str, tuple[list[int], list[Any]]] = {}
-        for vr, vtype, value in self.plan.parameters:
-            vrs, vals = groups.setdefault(vtype, ([], []))
-            vrs.append(vr)
-            vals.append(value)
-        for vtype, (vrs, vals) in groups.items():
-            if vtype == "Real":
-                fmu.setReal(vrs, vals)
-            elif vtype in ("Integer", "Enumeration"):
-                fmu.setInteger(vrs, vals)
-            elif vtype == "Boolean":
-                fmu.setBoolean(vrs, [1 if v else 0 for v in vals])
-            else:
-                fmu.setString(vrs, [str(v) for v in vals])
-
-    def do_step(self, t: float, h: float) -> None:
-        """``fmi2DoStep(t, h)``; replaced by the bound raw call in :meth:`bind_step`."""
-        self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
-
-    def bind_step(self) -> None:
-        raw = self.fmu.fmi2DoStep
-        component = self.fmu.component
-
-        def do_step(t: float, h: float) -> None:
-            raw(component, t, h, 1)
-
-        self.do_step = do_step  # type: ignore[method-assign]
-
-    def on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
-        cat = category.decode("utf-8", "replace") if category else ""
-        self.messages.append((status, cat, text))
-        if status >= 3:
-            self.errors_logged += 1
-        level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
-        fmu_log.log(level, "%s [%s]: %s", self.name, cat, text)
-
-    def requests_termination(self) -> bool:
-        """After a discard from fmi2DoStep: does the FMU ask to end the run?
-
-        True when ``fmi2GetBooleanStatus(fmi2Terminated)`` says so and the FMU logged no
-        message of status error or fatal during the run. pythonfmu sets fmi2Terminated on
-        every discard (``do_step`` returning False), also when the step failed; an FMU whose
-        step failed says so in its log, and that is a failure, not a terminate request.
-        """
-        if self.errors_logged:
-            return False
-        flag = ctypes.c_int(0)
-        try:
-            self.fmu.fmi2GetBooleanStatus(self.fmu.component, FMI2_TERMINATED, ctypes.byref(flag))
-        except Exception:
-            return False  # the FMU does not answer the inquiry: not a terminate request
-        return bool(flag.value)
-
-    def failure_text(self) -> str:
-        bad = [m for s, _, m in self.messages if s >= 2]
-        chosen = bad[-5:] if bad else [m for _, _, m in list(self.messages)[-3:]]
-        text = " | ".join(m.strip() for m in chosen if m.strip())
-        return text or "(the FMU logged no message)"
-
-    def close(self) -> None:
-        """Terminate and free the instance as far as its state allows (never raises)."""
-        fmu = self.fmu
-        try:
-            if self.state in ("ok", "discard"):
-                try:
-                    fmu.terminate()
-                except Exception as exc:
-                    log.warning("%s: fmi2Terminate failed: %s", self.name, exc)
-            if self.state == "fatal":
-                return  # FMI 2.0: no further call, not even fmi2FreeInstance
-            if self.state in ("instantiated", "ok", "discard", "error"):
-                fmu.freeInstance()  # also unloads the library
-            elif self.state == "loaded":
-                fmu.freeLibrary()
-        except Exception as exc:
-            log.warning("%s: freeing the instance failed: %s", self.name, exc)
-        finally:
-            _LOG_SINKS.pop(self.env, None)
-            if self.state != "fatal":
-                self.state = "freed"
-            if not self.released:
-                self.released = True
-                release_extraction(self.unzip_dir)
-
-
-_LOG_SINKS: dict[int, _Instance] = {}
-_ENV_IDS = itertools.count(1)
-_DISPATCHER: Any = None
-
-
-def _register_log_sink(inst: _Instance) -> int:
-    env = next(_ENV_IDS)
-    _LOG_SINKS[env] = inst
-    return env
-
-
-def _dispatch_log(env: int | None, instance: bytes, status: int, category: bytes,
-                  message: bytes) -> None:
-    try:
-        sink = _LOG_SINKS.get(env or 0)
-        if sink is None:
-            from fmpy.fmi1 import printLogMessage
-
-            printLogMessage(env, instance, status, category, message)
-        else:
-            sink.on_log(status, category, message)
-    except Exception:
-        pass
-
-
-def _log_dispatcher() -> Any:
-    """The one ctypes logger callback of the master (kept alive for the process)."""
-    global _DISPATCHER
-    if _DISPATCHER is None:
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
-
-        _DISPATCHER = fmi2CallbackLoggerTYPE(_dispatch_log)
-    return _DISPATCHER
-
-
-def _status_of(exc: BaseException) -> tuple[str, str]:
-    """(function, status) of an exception raised by an fmpy call."""
-    from fmpy.fmi1 import FMICallException
-
-    if isinstance(exc, FMICallException):
-        status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else "illegal status"
-        return exc.function, status
-    return "fmpy call", "exception"
-
-
-def _call(inst: _Instance, function: str, fn: Callable[..., Any], *args: Any) -> Any:
-    """Run one lifecycle call, turning a failure into :class:`_Failure`."""
-    try:
-        return fn(*args)
-    except Exception as exc:
-        name, status = _status_of(exc)
-        if name == "fmpy call":
-            name = function
-        raise _Failure(inst, name, status, str(exc)) from exc
-
-
-class InstanceCache:
-    """FMU instances kept between runs of one process (opt-in, ``run(..., keep=cache)``).
-
-    An instance is keyed by its component name, FMU file and GUID. After a run that
-    completed, :func:`run` terminates it and puts it back; the next run with the same key
-    takes it with ``fmi2Reset`` (back to the instantiated state, start values restored)
-    instead of extracting, loading and instantiating the FMU again. A run that failed frees
-    its instances as usual. :meth:`close` frees every kept instance.
-    """
-
-    def __init__(self) -> None:
-        self.work_dir = Path(tempfile.mkdtemp(prefix="rapm_cosim_keep_"))
-        self._kept: dict[tuple[str, str, str], _Instance] = {}
-        self.loads = 0
-        self.resets = 0
-
-    def take(self, plan: ComponentPlan) -> _Instance:
-        key = (plan.name, str(plan.fmu), str(plan.model_description.guid))
-        inst = self._kept.pop(key, None)
-        if inst is None:
-            self.loads += 1
-            return _Instance(plan, self.work_dir)
-        try:
-            inst.fmu.reset()
-        except Exception:
-            inst.state = "error"
-            inst.close()
-            self.loads += 1
-            return _Instance(plan, self.work_dir)
-        self.resets += 1
-        inst.plan = plan
-        inst.messages.clear()
-        inst.state = "instantiated"
-        _LOG_SINKS[inst.env] = inst
-        inst.__dict__.pop("do_step", None)
-        inst._prepare_buffers()
-        return inst
-
-    def put(self, inst: _Instance) -> None:
-        try:
-            inst.fmu.terminate()
-        except Exception:
-            inst.close()
-            return
-        key = (inst.plan.name, str(inst.plan.fmu), str(inst.plan.model_description.guid))
-        old = self._kept.pop(key, None)
-        if old is not None:
-            old.close()
-        self._kept[key] = inst
-
-    def close(self) -> None:
-        for inst in self._kept.values():
-            inst.state = "instantiated"  # terminated: free without a second fmi2Terminate
-            inst.close()
-        self._kept.clear()
-        forget_fmu_modules(self.work_dir)
-        shutil.rmtree(self.work_dir, ignore_errors=True)
 
 
 # ------------------------------------------------------------------------------------
@@ -489,20 +79,44 @@ class InstanceCache:
 def check_system(
     system: SystemDescription | str | Path, options: RunOptions | None = None
 ) -> Plan:
-    """Validate a system against its FMUs without running it.
+    """Validate a system against its FMUs without running it (the plan's work folder is
+    gone when this returns: to run the plan, use :func:`planned`).
 
     Raises :class:`~rapm_cosim.master.errors.SystemValidationError` listing every problem;
     warnings are issued as :class:`~rapm_cosim.master.errors.CosimWarning`.
     """
+    with planned(system, options) as plan:
+        return plan
+
+
+@contextlib.contextmanager
+def planned(
+    system: SystemDescription | str | Path, options: RunOptions | None = None
+) -> Iterator[Plan]:
+    """The validated plan of one run, made once: pass it to :func:`run` (and read the run's
+    facts from it: :meth:`Plan.column_units`, :meth:`Plan.fmu_sources`, its times).
+
+    The FMUs inside an ``.ssp`` are extracted into a work folder that lives as long as the
+    block. Raises :class:`~rapm_cosim.master.errors.SystemValidationError` listing every
+    problem; warnings are issued as :class:`~rapm_cosim.master.errors.CosimWarning`.
+    """
     if not isinstance(system, SystemDescription):
         system = read_system(system)
     options = options or RunOptions()
-    with tempfile.TemporaryDirectory(prefix="rapm_cosim_check_") as tmp:
-        return make_plan(system, options, Path(tmp))
+    work = Path(tempfile.mkdtemp(prefix="rapm_cosim_"))
+    try:
+        plan = make_plan(system, options, work)
+        yield plan
+    finally:
+        # ``work`` only holds the FMUs taken out of an .ssp: their extractions (and the
+        # Python modules loaded from them) are in master.extraction's folders, released
+        # with the instances, so nothing here needs forgetting (a scan of sys.modules for
+        # this folder cost 14 ms per run: cProfile of benchmarks/bench_studies.py's FMU runs).
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def run(
-    system: SystemDescription | str | Path,
+    system: SystemDescription | str | Path | Plan,
     options: RunOptions | None = None,
     *,
     csv_path: str | Path | None = None,
@@ -510,13 +124,15 @@ def run(
     keep: InstanceCache | None = None,
     keep_rows: bool = True,
     on_block: Callable[[Any], None] | None = None,
-) -> CosimResult:
-    """Run a co-simulation of ``system`` (a description or a ``.ssd``/``.ssp`` path).
+) -> Results:
+    """Run a co-simulation of ``system``: a :class:`Plan` from :func:`planned` (validated
+    already), or a description or ``.ssd``/``.ssp`` path (planned here).
 
     Parameters:
-        system: the system.
+        system: the system or its plan.
         options: step size, stop time, algorithm (Gauss-Seidel by default, or Jacobi),
-            parameter overrides, FMU overrides, extra recorded variables...
+            parameter overrides, FMU overrides, extra recorded variables... (ignored with a
+            plan, which holds its options).
         csv_path: where to stream the results (None: keep them in memory only).
         progress: called as ``progress(t, stop_time)`` every ``options.report_every`` steps.
         keep: optional :class:`InstanceCache`: instances are taken from it (``fmi2Reset``) and
@@ -527,59 +143,52 @@ def run(
             is written.
 
     Returns:
-        The :class:`CosimResult` (time series as numpy arrays, the CSV path).
+        The :class:`~rapm_cosim.common.results.Results` (status ``completed`` or
+        ``terminated``), with the column units and the FMUs of the plan.
 
     Raises:
         SystemValidationError: before running, listing every problem found.
-        CosimError: an FMU failed; the CSV holds the rows before the failing step.
+        CosimError: an FMU failed (``phase`` says when); the CSV holds the rows before the
+            failing step and ``result`` the same rows in memory (status ``failed``).
     """
-    if not isinstance(system, SystemDescription):
-        system = read_system(system)
-    options = options or RunOptions()
     path = None if csv_path is None else Path(csv_path)
-    with tempfile.TemporaryDirectory(prefix="rapm_cosim_") as tmp:
-        work = Path(tmp)
-        plan = make_plan(system, options, work)
-        try:
-            return _execute(plan, options, work, path, progress, keep, keep_rows, on_block)
-        finally:
-            # ``work`` only holds the FMUs taken out of an .ssp: their extractions (and the
-            # Python modules loaded from them) are in master.extraction's folders, released
-            # with the instances. (Forgetting the modules under ``work`` here cost 14 ms per
-            # run for nothing: cProfile of benchmarks/bench_studies.py's FMU runs.)
-            shutil.rmtree(work, ignore_errors=True)
+    if isinstance(system, Plan):
+        return _execute(system, path, progress, keep, keep_rows, on_block)
+    with planned(system, options) as plan:
+        return _execute(plan, path, progress, keep, keep_rows, on_block)
 
 
 def _execute(
     plan: Plan,
-    options: RunOptions,
-    work: Path,
     csv_path: Path | None,
     progress: ProgressCallback | None,
     keep: InstanceCache | None = None,
     keep_rows: bool = True,
     on_block: Callable[[Any], None] | None = None,
-) -> CosimResult:
-    by_name: dict[str, _Instance] = {}
+) -> Results:
+    by_name: dict[str, Instance] = {}
     completed = False
     recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path,
                               types=[s.type for s in plan.slots], keep=keep_rows, on_block=on_block)
-    t0, h, t_stop = plan.start_time, plan.step_size, plan.stop_time
+    t0, h = plan.start_time, plan.step_size
+    facts = {"algorithm": plan.algorithm.value, "step_order": tuple(plan.order), "step_size": h,
+             "warnings": tuple(dict.fromkeys(plan.warnings)), "fmus": plan.fmu_sources()}
+    units = plan.column_units()
     current = t0
     try:
         try:
             for cp in plan.components:
-                by_name[cp.name] = keep.take(cp) if keep is not None else _Instance(cp, work)
+                by_name[cp.name] = keep.take(cp) if keep is not None else Instance(cp)
         except Exception as exc:
-            raise CosimError(cp.name, t0, "loading the FMU", "exception", str(exc)) from exc
+            raise CosimError(cp.name, t0, "loading the FMU", "exception", str(exc), phase="instantiate") from exc
         instances = [by_name[n] for n in (c.name for c in plan.components)]
         order = [by_name[n] for n in plan.order]
         values: list[Any] = ["" if s.type == "String" else 0.0 for s in plan.slots]
         reason: str | None = None
         try:
-            _initialize(instances, order, values, t0, t_stop)
-            current, reason = _loop(plan, order, values, recorder, options, progress)
-        except _Failure as f:
+            _initialize(instances, order, values, t0, plan.stop_time)
+            current, reason = _loop(plan, order, values, recorder, progress)
+        except Failure as f:
             if f.instance.state in ("instantiated", "ok"):
                 f.instance.state = {"fatal": "fatal", "discard": "discard"}.get(f.status, "error")
             recorder.close()
@@ -587,23 +196,15 @@ def _execute(
             if f.status == "exception" and f.detail:
                 message = f"{f.detail} | {message}"
             when = t0 if f.time is None else f.time
-            err = CosimError(f.instance.name, when, f.function, f.status, message)
-            err.result = recorder.result(
-                algorithm=plan.algorithm.value, step_order=tuple(plan.order), step_size=h
-            )
+            err = CosimError(f.instance.name, when, f.function, f.status, message, phase=f.phase)
+            last = float(recorder.data[min(recorder.n_rows, len(recorder.data)) - 1, 0]) if recorder.n_rows else t0
+            err.result = recorder.result(units, status="failed", error=str(err), end_time=last, **facts)
             raise err from f
         recorder.close()
         log.debug("run of %r finished at t = %r", plan.system.name, current)
         completed = True
-        return recorder.result(
-            algorithm=plan.algorithm.value,
-            step_order=tuple(plan.order),
-            step_size=h,
-            warnings=tuple(plan.warnings),
-            terminated=reason is not None,
-            end_time=current,
-            reason=reason,
-        )
+        return recorder.result(units, status="terminated" if reason is not None else "completed",
+                               end_time=current, reason=reason, **facts)
     finally:
         recorder.close()
         for inst in reversed(list(by_name.values())):
@@ -614,57 +215,56 @@ def _execute(
 
 
 def _initialize(
-    instances: list[_Instance], order: list[_Instance], values: list[Any], t0: float,
+    instances: list[Instance], order: list[Instance], values: list[Any], t0: float,
     t_stop: float,
 ) -> None:
     """FMI 2.0 initialization: parameters, setupExperiment, initial exchange."""
     for inst in instances:
         if inst.state != "instantiated":  # a kept instance was reset (InstanceCache)
-            _call(inst, "fmi2Instantiate", inst.instantiate)
+            call(inst, "instantiate", "fmi2Instantiate", inst.instantiate)
     for inst in instances:
-        _call(inst, "fmi2SetReal/Integer/Boolean/String (parameters)", inst.set_parameters)
+        call(inst, "initialise", "fmi2SetReal/Integer/Boolean/String (parameters)", inst.set_parameters)
     for inst in instances:
-        _call(inst, "fmi2SetupExperiment", inst.fmu.setupExperiment, None, t0, t_stop)
+        call(inst, "initialise", "fmi2SetupExperiment", inst.fmu.setupExperiment, None, t0, t_stop)
         inst.state = "ok"
     for inst in instances:
-        _call(inst, "fmi2EnterInitializationMode", inst.fmu.enterInitializationMode)
+        call(inst, "initialise", "fmi2EnterInitializationMode", inst.fmu.enterInitializationMode)
     for inst in instances:
-        _call(inst, "fmi2GetXxx (initial outputs)", inst.get_outputs, values)
+        call(inst, "initialise", "fmi2GetXxx (initial outputs)", inst.get_outputs, values)
     # Propagate the initial outputs along the connections, in the step order, until they
     # settle (an acyclic system settles within len(order) passes).
     for _ in range(len(order) + 1):
         before = list(values)
         for inst in order:
-            _call(inst, "fmi2SetXxx (initial inputs)", inst.set_inputs, values)
-            _call(inst, "fmi2SetXxx (parameter connections)", inst.set_init_links, values)
-            _call(inst, "fmi2GetXxx (initial outputs)", inst.get_outputs, values)
+            call(inst, "initialise", "fmi2SetXxx (initial inputs)", inst.set_inputs, values)
+            call(inst, "initialise", "fmi2SetXxx (parameter connections)", inst.set_init_links, values)
+            call(inst, "initialise", "fmi2GetXxx (initial outputs)", inst.get_outputs, values)
         if values == before:
             break
     for inst in instances:
-        _call(inst, "fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
+        call(inst, "initialise", "fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
     for inst in instances:
-        _call(inst, "fmi2GetXxx (outputs after initialization)", inst.get_outputs, values)
+        call(inst, "initialise", "fmi2GetXxx (outputs after initialization)", inst.get_outputs, values)
         inst.bind_step()
 
 
 def _loop(
     plan: Plan,
-    order: list[_Instance],
+    order: list[Instance],
     values: list[Any],
     recorder: ResultRecorder,
-    options: RunOptions,
     progress: ProgressCallback | None,
 ) -> tuple[float, str | None]:
     """The stepping loop; returns the final time and, if an FMU asked to terminate, why.
-    Raises :class:`_Failure`."""
+    Raises :class:`~rapm_cosim.master.instances.Failure`."""
     t0, h, n_steps, t_stop = plan.start_time, plan.step_size, plan.n_steps, plan.stop_time
-    every = options.report_every
+    every = plan.options.report_every
     gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL
     # row positions (value index + 1) recorded after the step (Gauss-Seidel only)
     after = [s.index for s in plan.slots if s.feedthrough] if gauss_seidel else []
     record = recorder.add
     steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs) for inst in order]
-    inst: _Instance | None = None
+    inst: Instance | None = None
     t = t0
     row: list[Any] = []
     for k0 in range(0, n_steps, every):
@@ -689,7 +289,7 @@ def _loop(
                         get_outputs(values)
                 record(row)
         except Exception as exc:
-            function, status = _status_of(exc)
+            function, status = status_of(exc)
             assert inst is not None
             if function == "fmi2DoStep" and status == "discard" and inst.requests_termination():
                 # t_k is the run's last communication point: its row as the final row at t_N
@@ -705,7 +305,7 @@ def _loop(
             if function == "fmpy call":
                 function = "fmi2SetXxx/fmi2DoStep/fmi2GetXxx"
             detail = str(exc) if status == "exception" else ""
-            raise _Failure(inst, function, status, detail, time=t) from exc
+            raise Failure(inst, function, status, detail, time=t, phase="step") from exc
         recorder.flush()
         if progress is not None:
             progress(t0 + k1 * h, t_stop)

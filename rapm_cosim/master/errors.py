@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from rapm_cosim.common.errors import RapmError
 
-__all__ = ["CosimError", "CosimWarning", "SspError", "SystemValidationError"]
+__all__ = ["PHASES", "CosimError", "CosimWarning", "SspError", "SystemValidationError"]
 
 
 class CosimWarning(UserWarning):
@@ -44,6 +45,10 @@ class SystemValidationError(RapmError, ValueError):
         super().__init__(f"system {system!r} has {len(self.problems)} problem(s):\n{lines}")
 
 
+#: the phases of a run a :class:`CosimError` can happen in, in their order
+PHASES = ("instantiate", "initialise", "step", "terminate")
+
+
 class CosimError(RapmError, RuntimeError):
     """An FMU failed during a co-simulation run.
 
@@ -54,19 +59,27 @@ class CosimError(RapmError, RuntimeError):
         function: the FMI function that failed (e.g. ``fmi2DoStep``).
         status: ``"discard"``, ``"error"``, ``"fatal"``, or ``"exception"`` (raised in fmpy).
         message: the FMU's log messages about it (or the exception text).
-        result: the :class:`~rapm_cosim.master.results.CosimResult` of the rows recorded
+        phase: when it failed, one of :data:`PHASES`: ``"instantiate"`` (loading or
+            instantiating the FMU), ``"initialise"`` (parameters, setupExperiment and
+            initialization mode: the run did not start), ``"step"`` (the stepping loop) or
+            ``"terminate"``.
+        result: the :class:`~rapm_cosim.common.results.Results` of the rows recorded
             before the failure (set by the master), or None.
     """
 
     def __init__(
-        self, component: str, time: float, function: str, status: str, message: str
+        self, component: str, time: float, function: str, status: str, message: str,
+        phase: str = "step",
     ) -> None:
+        if phase not in PHASES:
+            raise ValueError(f"phase {phase!r}: expected one of {', '.join(PHASES)}")
         self.component = component
         self.time = time
         self.function = function
         self.status = status
         self.message = message
-        self.result: object | None = None
+        self.phase = phase
+        self.result: Any = None
         super().__init__(
             f"component {component!r} failed at t = {time!r} s: {function} returned "
             f"{status}: {message}"

@@ -139,11 +139,37 @@ class Plan:
     order: list[str]  # step order (Gauss-Seidel; Jacobi uses the description order)
     slots: list[Slot]
     warnings: list[str] = field(default_factory=list)
+    options: RunOptions = field(default_factory=RunOptions)
+    work_dir: Path | None = None  # where the FMUs of an .ssp were extracted (lives with the plan)
+    sources: dict[str, str] = field(default_factory=dict)  # component -> the FMU file it runs
 
     @property
     def columns(self) -> list[str]:
         """The result columns after ``time``."""
         return [s.column for s in self.slots]
+
+    def column_units(self) -> dict[str, str]:
+        """``time`` and every result column -> its unit, from the FMUs' model descriptions
+        (the variable's unit, else its declared type's; ``""``: none), in column order."""
+        units = {"time": "s"}
+        for cp in self.components:
+            variables = {v.name: v for v in cp.model_description.modelVariables}
+            for slot in cp.slots:
+                units[slot.column] = variable_unit(variables.get(slot.name))
+        return {"time": "s", **{c: units.get(c, "") for c in self.columns}}
+
+    def fmu_sources(self) -> dict[str, str]:
+        """Component -> the FMU file it runs: the resolved path, ``archive.ssp!/resources/X.fmu``
+        for an FMU inside an ``.ssp``."""
+        return dict(self.sources)
+
+
+def variable_unit(variable: Any) -> str:
+    """The unit of a model variable: its own, else its declared type's (``""``: none)."""
+    unit = getattr(variable, "unit", None)
+    if not unit and getattr(variable, "declaredType", None) is not None:
+        unit = getattr(variable.declaredType, "unit", None)
+    return unit or ""
 
 
 # --------------------------------------------------------------------------------------
@@ -219,6 +245,7 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
     for each warning (also returned in ``Plan.warnings``).
     """
     p = _Planner(system, options)
+    p.work_dir = work_dir
     p.read_fmus(work_dir)
     p.check_connectors()
     p.lay_out_slots()
@@ -252,6 +279,8 @@ class _Planner:
                 )
         self.mds: dict[str, Any] = {}
         self.fmu_files: dict[str, Path] = {}
+        self.sources: dict[str, str] = {}
+        self.work_dir: Path | None = None
         self.variables: dict[str, dict[str, Any]] = {}
         self.feedthrough: dict[str, dict[str, bool]] = {}
         self.slots: list[Slot] = []
@@ -292,8 +321,17 @@ class _Planner:
                 continue
             self.mds[comp.name] = md
             self.fmu_files[comp.name] = path
+            self.sources[comp.name] = self._source(comp, path)
         self.variables = {n: {v.name: v for v in md.modelVariables} for n, md in self.mds.items()}
         self.feedthrough = {n: feedthrough(md) for n, md in self.mds.items()}
+
+    def _source(self, comp: Any, path: Path) -> str:
+        """What ``metrics.json``'s ``fmus`` names for ``comp``'s FMU at ``path``."""
+        origin = self.system.origin
+        if comp.name not in self.options.fmus and self.system.archive_dir is not None and origin is not None \
+                and "://" not in comp.source and not comp.source.startswith("file:"):
+            return f"{origin}!/{comp.source}"
+        return str(Path(path).resolve())
 
     # ---- phase 2: declared connectors vs. the FMU
     def check_connectors(self) -> None:
@@ -700,6 +738,9 @@ class _Planner:
             order=order if self.algorithm is Algorithm.GAUSS_SEIDEL else list(self.names),
             slots=self.slots,
             warnings=self.notes,
+            options=self.options,
+            work_dir=self.work_dir,
+            sources=self.sources,
         )
 
 

@@ -1,91 +1,39 @@
-"""Co-simulation results: streamed CSV and the in-memory result object.
+"""Co-simulation results: the rows streamed to the CSV and kept in memory as the run's
+:class:`~rapm_cosim.common.results.Results`.
 
 CSV layout (the one of :mod:`rapm_cosim.common.results_csv`, which writes it for the master
 and ``rapm-cosim simulate``): a header ``time,component.variable,...`` then one row per
 communication point t_k = t0 + k h, k = 0..N. Real values are written as ``repr(float(v))``
 (the shortest text that reads back as the same double); Integer, Boolean and Enumeration
 values as integers (``3``, ``1``); String values as text, CSV-quoted where needed
-(``"a,b"``). In :class:`CosimResult` numeric columns are float arrays and String columns
-object arrays of str. A value that does not
-exist is an empty field and reads back as NaN: in a Gauss-Seidel run, the final row (t_N)
-has no value for the feedthrough outputs, which are only computed when their component
-steps at t_N (see :mod:`rapm_cosim.master.cosim`). A NaN computed by an FMU is written the
-same way.
+(``"a,b"``). In :class:`~rapm_cosim.common.results.Results` numeric columns are float
+arrays and String columns object arrays of str. A value that does not exist is an empty
+field and reads back as NaN: in a Gauss-Seidel run, the final row (t_N) has no value for
+the feedthrough outputs, which are only computed when their component steps at t_N (see
+:mod:`rapm_cosim.master.cosim`). A NaN computed by an FMU is written the same way.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rapm_cosim.common.results_csv import CsvRecorder, read_results
+from rapm_cosim.common.results import Results
+from rapm_cosim.common.results_csv import CsvRecorder
 
-__all__ = ["CosimResult", "ResultRecorder", "read_csv"]
+__all__ = ["ResultRecorder"]
 
 #: CSV column kind of each FMI type
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "integer", "Enumeration": "integer",
          "String": "string"}
 
 
-@dataclass(frozen=True)
-class CosimResult:
-    """The time series of a run.
-
-    Attributes:
-        time: shape (N + 1,), the communication points t_k [s].
-        values: column name (``component.variable``) -> array of shape (N + 1,); NaN where
-            the CSV has an empty field.
-        csv_path: the CSV written while running (None if none was asked for).
-        algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
-        step_order: the order the components stepped in.
-        step_size: h [s].
-        terminated: an FMU asked to end the run (``fmi2Terminated``) before the stop time.
-        end_time: the last communication point of the run [s].
-        reason: why the run ended early (None when it reached the stop time).
-    """
-
-    time: np.ndarray
-    values: Mapping[str, np.ndarray]
-    csv_path: Path | None = None
-    algorithm: str = "gauss-seidel"
-    step_order: tuple[str, ...] = ()
-    step_size: float = math.nan
-    warnings: tuple[str, ...] = field(default=())
-    terminated: bool = False
-    end_time: float = math.nan
-    reason: str | None = None
-
-    @property
-    def columns(self) -> list[str]:
-        """Column names after ``time``."""
-        return list(self.values)
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        if name == "time":
-            return self.time
-        try:
-            return self.values[name]
-        except KeyError:
-            raise KeyError(f"no column {name!r} (columns: {', '.join(self.values)})") from None
-
-
-def read_csv(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Read a results CSV back: ``(time, {column: values})``; empty fields become NaN
-    (the reader of :mod:`rapm_cosim.common.results_csv`, split into time and the other columns)."""
-    cols = read_results(path)
-    if next(iter(cols), None) != "time":
-        raise ValueError(f"{path}: the first column is {next(iter(cols), None)!r}, expected 'time'")
-    time = cols.pop("time")
-    return time, cols
-
-
 class ResultRecorder:
-    """Collects rows ``[t, v_0, v_1, ...]`` for the :class:`CosimResult` and streams them to a
+    """Collects rows ``[t, v_0, v_1, ...]`` for the run's :class:`Results` and streams them to a
     CSV in chunks (through :class:`~rapm_cosim.common.results_csv.CsvRecorder`).
 
     ``add(row)`` appends a list (kept by reference, not copied); ``flush()`` stores the
@@ -159,11 +107,11 @@ class ResultRecorder:
         if self._csv is not None:
             self._csv.close()
 
-    def result(self, **kwargs: object) -> CosimResult:
-        """The rows recorded so far as a :class:`CosimResult`."""
+    def result(self, units: Mapping[str, str], **outcome: Any) -> Results:
+        """The rows recorded so far as :class:`Results` (``units``: column -> unit; ``outcome``:
+        the other fields of :class:`Results`)."""
         data = self.data[: self.n_rows] if self.keep else self.data[: min(self.n_rows, 1)]
         values = {name: (np.array(self.text[j], dtype=object) if j in self.text else data[:, j])
                   for j, name in enumerate(self.columns) if j}
-        return CosimResult(
-            time=data[:, 0], values=values, csv_path=self.path, **kwargs  # type: ignore[arg-type]
-        )
+        return Results(time=data[:, 0], columns=values, units=dict(units), rows=self.n_rows,
+                       csv_path=self.path, **outcome)

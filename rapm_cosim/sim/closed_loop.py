@@ -22,36 +22,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.common.results import Results
 from rapm_cosim.common.results_csv import CsvRecorder
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.control.base import Controller
+from rapm_cosim.fmu.column_units import column_units
 from rapm_cosim.fmu.ports import PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
 from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import ReferencePath
 
 
 class SimulationError(RapmError):
-    """A run stopped early; ``result`` holds everything up to the last good step."""
+    """A run stopped early; ``result`` holds everything up to the last good step (status ``failed``)."""
 
-    def __init__(self, message: str, result: LoopResult) -> None:
+    def __init__(self, message: str, result: Results) -> None:
         super().__init__(message)
         self.result = result
-
-
-@dataclass
-class LoopResult:
-    """Columns (``time`` and ``component.variable`` -> array), and where they were written."""
-
-    columns: dict[str, np.ndarray]
-    csv_path: Path | None = None
-    completed: bool = True
-    error: str | None = None
 
 
 def result_columns(controller: Controller) -> list[str]:
@@ -60,35 +51,74 @@ def result_columns(controller: Controller) -> list[str]:
             + [f"controller.{n}" for n in TORQUES] + [f"controller.{n}" for n in controller.diagnostic_names])
 
 
+#: rows collected before they are handed on as one block (``on_block``) and stored
+_BLOCK_ROWS = 1000
+
+
+class _Rows:
+    """The rows of a run: streamed to the CSV one by one, handed on and kept in blocks."""
+
+    def __init__(self, names: list[str], csv_path: Path | str | None, keep: bool,
+                 on_block: Callable[[np.ndarray], None] | None) -> None:
+        self.names = names
+        self.csv = CsvRecorder(csv_path, names) if csv_path is not None else None
+        self.keep = keep
+        self.on_block = on_block
+        self.kept: list[np.ndarray] = []
+        self.pending: list[list[float]] = []
+        self.count = 0
+
+    def record(self, row: list[float]) -> None:
+        self.pending.append(row)
+        if self.csv is not None:
+            self.csv.write(row)
+        if len(self.pending) >= _BLOCK_ROWS:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.pending:
+            return
+        block = np.array(self.pending, dtype=float).reshape(len(self.pending), len(self.names))
+        self.pending = []
+        self.count += len(block)
+        if self.on_block is not None:
+            self.on_block(block)
+        self.kept = [*self.kept, block] if self.keep else [block[-1:]]
+
+    def close(self) -> np.ndarray:
+        """Flush, close the CSV, and return the rows kept."""
+        self.flush()
+        if self.csv is not None:
+            self.csv.close()
+        return np.concatenate(self.kept) if self.kept else np.empty((0, len(self.names)))
+
+
 def run_closed_loop(controller: Controller, plant: Plant, path: ReferencePath, stop_time: float = 2 * math.pi,
                     h: float | None = None, csv_path: Path | str | None = None,
                     algorithm: str = "gauss-seidel",
-                    progress: Callable[[float, float], None] | None = None) -> LoopResult:
+                    progress: Callable[[float, float], None] | None = None, keep_rows: bool = True,
+                    on_block: Callable[[np.ndarray], None] | None = None) -> Results:
     """Run the loop over [0, stop_time] with communication step h (default: the controller's period).
 
-    Returns the columns; writes them to ``csv_path`` while running when given.
-    Raises SimulationError (carrying the partial result) when the plant or the
-    controller fails (e.g. the plant leaves the workspace).
+    Returns the :class:`~rapm_cosim.common.results.Results` (the units from the FMU
+    interfaces); writes the rows to ``csv_path`` while running when given, and hands them
+    to ``on_block`` in blocks (arrays, columns :func:`result_columns`). ``keep_rows=False``
+    keeps only the last row in memory. Raises SimulationError (carrying the partial result)
+    when the plant or the controller fails (e.g. the plant leaves the workspace).
     """
     h = controller.h if h is None else h
     if algorithm not in ("gauss-seidel", "jacobi"):
         raise ParameterError("algorithm", algorithm, "'gauss-seidel' or 'jacobi'")
     n_steps = communication_steps(0.0, stop_time, h)
     names = result_columns(controller)
-    rows: list[list[float]] = []
-    recorder = CsvRecorder(csv_path, names) if csv_path is not None else None
+    rows = _Rows(names, csv_path, keep_rows, on_block)
+    record = rows.record
     n_diag = len(controller.diagnostic_names)
     empty_ctrl = [math.nan] * (3 + n_diag)
     jacobi = algorithm == "jacobi"
     held = [0.0] * (3 + n_diag)  # Jacobi: the controller's outputs before it steps (initial: zeros)
     error: str | None = None
     every = max(1, n_steps // 100)
-
-    def record(row: list[float]) -> None:
-        rows.append(row)
-        if recorder is not None:
-            recorder.write(row)
-
     try:
         for k in range(n_steps + 1):
             t = k * h
@@ -118,13 +148,12 @@ def run_closed_loop(controller: Controller, plant: Plant, path: ReferencePath, s
             if progress is not None and k % every == 0:
                 progress(t, stop_time)
     finally:
-        if recorder is not None:
-            recorder.close()
-    arr = np.array(rows, dtype=float).reshape(len(rows), len(names))
-    result = LoopResult({n: arr[:, i] for i, n in enumerate(names)},
-                        Path(csv_path) if csv_path is not None else None,
-                        completed=error is None, error=error)
+        arr = rows.close()
+    result = Results(arr[:, 0], {n: arr[:, i] for i, n in enumerate(names) if i}, column_units(names),
+                     status="completed" if error is None else "failed", error=error,
+                     end_time=float(arr[-1, 0]) if len(arr) else math.nan, rows=rows.count, algorithm=algorithm,
+                     step_size=h, step_order=() if jacobi else ("controller", "trajectory", "plant"),
+                     csv_path=Path(csv_path) if csv_path is not None else None)
     if error is not None:
         raise SimulationError(error, result)
     return result
-

@@ -13,7 +13,9 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +26,116 @@ SETTLE_TIME = 0.5
 
 #: a run counts as bounded when the tracking error stays below this [m] (the rose has radius 0.1 m)
 BOUND = 0.05
+
+
+_SETTLED = " after the settling time (t >= 0.5 s)"
+
+
+def _metric(unit: str, doc: str) -> Any:
+    return field(metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """The metrics of a run, in SI: the one definition, each field with its unit and meaning
+    (:meth:`unit_of`, :meth:`units`; ``Metrics.unit_of("rms_e") == "m"``).
+
+    Tracking error e = P_d - P, contour error n . e (normal to the desired path); the
+    ``_settled`` fields leave out t < :data:`SETTLE_TIME`; torques as applied over each step.
+    ``metrics["rms_e"]`` reads a field like ``metrics.rms_e``.
+    """
+
+    rms_e: float = _metric("m", "RMS tracking error norm |P_d - P|")
+    max_e: float = _metric("m", "max tracking error norm")
+    rms_ex: float = _metric("m", "RMS tracking error, x")
+    max_ex: float = _metric("m", "max |tracking error|, x")
+    rms_ey: float = _metric("m", "RMS tracking error, y")
+    max_ey: float = _metric("m", "max |tracking error|, y")
+    rms_contour: float = _metric("m", "RMS contour error n . e")
+    max_contour: float = _metric("m", "max |contour error|")
+    rms_e_settled: float = _metric("m", "RMS tracking error norm |P_d - P|" + _SETTLED)
+    max_e_settled: float = _metric("m", "max tracking error norm" + _SETTLED)
+    rms_ex_settled: float = _metric("m", "RMS tracking error, x" + _SETTLED)
+    max_ex_settled: float = _metric("m", "max |tracking error|, x" + _SETTLED)
+    rms_ey_settled: float = _metric("m", "RMS tracking error, y" + _SETTLED)
+    max_ey_settled: float = _metric("m", "max |tracking error|, y" + _SETTLED)
+    rms_contour_settled: float = _metric("m", "RMS contour error n . e" + _SETTLED)
+    max_contour_settled: float = _metric("m", "max |contour error|" + _SETTLED)
+    rms_tau1: float = _metric("N.m", "RMS torque of actuator 1")
+    max_tau1: float = _metric("N.m", "max |torque| of actuator 1")
+    tv_tau1: float = _metric("N.m", "total variation of torque 1 over the run (chattering)")
+    tv_rate_tau1: float = _metric("N.m/s", "total variation of torque 1 per second")
+    rms_tau2: float = _metric("N.m", "RMS torque of actuator 2")
+    max_tau2: float = _metric("N.m", "max |torque| of actuator 2")
+    tv_tau2: float = _metric("N.m", "total variation of torque 2 over the run (chattering)")
+    tv_rate_tau2: float = _metric("N.m/s", "total variation of torque 2 per second")
+    rms_tau3: float = _metric("N.m", "RMS torque of actuator 3")
+    max_tau3: float = _metric("N.m", "max |torque| of actuator 3")
+    tv_tau3: float = _metric("N.m", "total variation of torque 3 over the run (chattering)")
+    tv_rate_tau3: float = _metric("N.m/s", "total variation of torque 3 per second")
+    max_tau: float = _metric("N.m", "max |torque| over the three actuators")
+    tv_tau: float = _metric("N.m", "total variation of the torques, summed over the three actuators")
+    tv_rate_tau: float = _metric("N.m/s", "total variation of the torques per second, summed over the actuators")
+    final_time: float = _metric("s", "time of the last row")
+    bounded: bool = _metric("", "the tracking error stayed finite and below 0.05 m")
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """Every field, in order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def unit_of(cls, name: str) -> str:
+        """The unit of field ``name`` (``""``: dimensionless).
+
+        Raises
+        ------
+        KeyError
+            No such field.
+        """
+        for f in fields(cls):
+            if f.name == name:
+                return str(f.metadata["unit"])
+        raise KeyError(f"no metric {name!r} (metrics: {', '.join(cls.names())})")
+
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        """Field -> unit, every field."""
+        return {f.name: str(f.metadata["unit"]) for f in fields(cls)}
+
+    @classmethod
+    def from_mapping(cls, m: Mapping[str, Any]) -> Metrics | None:
+        """The metrics in ``m`` (a ``metrics.json`` mapping); None when ``m`` lacks any
+        (a run of a system without the shipped columns). A null (NaN in the file) becomes
+        ``nan``."""
+        names = cls.names()
+        if not all(n in m for n in names):
+            return None
+        values: dict[str, Any] = {n: (math.nan if m[n] is None and n != "bounded" else m[n]) for n in names}
+        values["bounded"] = bool(values["bounded"])
+        return cls(**values)
+
+    def as_dict(self) -> dict[str, float | bool]:
+        """Field -> value."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def __getitem__(self, name: str) -> float | bool:
+        if name not in self.names():
+            raise KeyError(f"no metric {name!r} (metrics: {', '.join(self.names())})")
+        return getattr(self, name)
+
+
+#: the columns the metrics are computed from
+NEEDED_COLUMNS = ("time", "trajectory.x_d", "trajectory.y_d", "trajectory.vx_d", "trajectory.vy_d", "plant.x",
+                  "plant.y", "controller.tau_a1", "controller.tau_a2", "controller.tau_a3")
+
+
+def _with_totals(out: dict[str, Any]) -> Metrics:
+    """The metrics from the per-actuator and error values: the totals over the actuators added."""
+    out["max_tau"] = max(out[f"max_tau{i}"] for i in (1, 2, 3))
+    out["tv_tau"] = sum(out[f"tv_tau{i}"] for i in (1, 2, 3))
+    out["tv_rate_tau"] = sum(out[f"tv_rate_tau{i}"] for i in (1, 2, 3))
+    return Metrics(**out)
 
 
 def _rms(a: np.ndarray) -> float:
@@ -49,10 +161,11 @@ def contour_vector_series(r: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.n
     return -np.sin(theta) * ec, np.cos(theta) * ec
 
 
-def compute_metrics(r: Mapping[str, np.ndarray], settle_time: float = SETTLE_TIME) -> dict[str, float | bool]:
+def compute_metrics(r: Mapping[str, np.ndarray], settle_time: float = SETTLE_TIME) -> Metrics:
     """RMS / max tracking error (norm, x, y), RMS / max contour error, each over the whole run
     and after ``settle_time``; RMS / max torque and total variation of the torque
-    per actuator (chattering measure, [N m] summed over the run and per second)."""
+    per actuator (chattering measure, [N m] summed over the run and per second), and their
+    totals over the actuators. ``r``: column -> values, every one of :data:`NEEDED_COLUMNS`."""
     t = r["time"]
     ex = r["trajectory.x_d"] - r["plant.x"]
     ey = r["trajectory.y_d"] - r["plant.y"]
@@ -79,24 +192,32 @@ def compute_metrics(r: Mapping[str, np.ndarray], settle_time: float = SETTLE_TIM
         out[f"tv_rate_tau{i}"] = tv / duration if duration > 0 else float("nan")
     out["final_time"] = float(t[-1]) if t.size else float("nan")
     out["bounded"] = bool(np.all(np.isfinite(en)) and en.size > 0 and _max(en) < BOUND)
-    return out
+    return _with_totals(out)
 
 
-#: the unit of every metric and run fact in ``metrics.json`` (SI, FMI notation; the files are in SI,
-#: the tables and summary lines in mm, see :mod:`rapm_cosim.app.compare`)
-_UNIT_OF_PREFIX = (("rms_tau", "N.m"), ("max_tau", "N.m"), ("tv_rate_tau", "N.m/s"), ("tv_tau", "N.m"),
-                   ("rms_", "m"), ("max_", "m"))
-RUN_FACT_UNITS = {"final_time": "s", "stop_time": "s", "requested_stop_time": "s", "last_time": "s",
+def metrics_of(r: Mapping[str, np.ndarray]) -> Metrics | None:
+    """:func:`compute_metrics` of ``r``, or None when it lacks a column of :data:`NEEDED_COLUMNS`
+    or a row (a system without the shipped columns, a run that never recorded)."""
+    if not all(n in r for n in NEEDED_COLUMNS) or not len(r["time"]):
+        return None
+    return compute_metrics(r)
+
+
+#: the unit of every run fact of ``metrics.json`` that has one (the metrics' units are
+#: :class:`Metrics`'); the files are in SI, the tables and summary lines in mm
+#: (see :mod:`rapm_cosim.app.compare`)
+RUN_FACT_UNITS = {"stop_time": "s", "requested_stop_time": "s", "last_time": "s", "terminated_at": "s",
                   "start_time": "s", "step": "s", "elapsed": "s", "settle_time": "s", "bound": "m"}
 
 
 def metric_unit(name: str) -> str | None:
-    """The unit of metric ``name`` (``rms_e`` -> ``m``, ``tv_rate_tau1`` -> ``N.m/s``), None if it has none.
+    """The unit of metric or run fact ``name`` (``rms_e`` -> ``m``, ``tv_rate_tau1`` -> ``N.m/s``),
+    None if it has none.
 
     Parameters
     ----------
     name : str
-        A key of :func:`compute_metrics` or a run fact of ``metrics.json`` (``stop_time``, ``step``).
+        A field of :class:`Metrics` or a run fact of ``metrics.json`` (``stop_time``, ``step``).
 
     Returns
     -------
@@ -105,10 +226,10 @@ def metric_unit(name: str) -> str | None:
     """
     if name in RUN_FACT_UNITS:
         return RUN_FACT_UNITS[name]
-    for prefix, unit in _UNIT_OF_PREFIX:
-        if name.startswith(prefix):
-            return unit
-    return None
+    try:
+        return Metrics.unit_of(name) or None
+    except KeyError:
+        return None
 
 
 def metric_units(metrics: Mapping[str, object]) -> dict[str, str]:
@@ -132,13 +253,22 @@ def metric_units(metrics: Mapping[str, object]) -> dict[str, str]:
     return out
 
 
-def write_metrics(path: Path, metrics: Mapping) -> None:
-    """metrics.json: plain JSON, floats at full precision, NaN written as null, and a ``units``
-    entry (:func:`metric_units`) naming the unit of every quantity; written atomically."""
+def metrics_document(metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """The content of ``metrics.json`` for ``metrics`` (run facts and metric values): NaN and
+    infinities as None (null), and a ``units`` entry (:func:`metric_units`) naming the unit
+    of every quantity. What a run returns as its ``info`` is this, so it equals the file."""
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()
              if k != "units"}
     clean["units"] = metric_units(clean)
-    atomic_write_text(path, json.dumps(clean, indent=2, sort_keys=False) + "\n")  # never half-written
+    return clean
+
+
+def write_metrics(path: Path, metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """Write ``metrics.json`` (:func:`metrics_document`: plain JSON, floats at full precision,
+    NaN as null, the units), atomically; returns what was written."""
+    doc = metrics_document(metrics)
+    atomic_write_text(path, json.dumps(doc, indent=2, sort_keys=False) + "\n")  # never half-written
+    return doc
 
 
 class StreamingMetrics:
@@ -153,7 +283,9 @@ class StreamingMetrics:
     _KEYS = ("e", "ex", "ey", "contour")
 
     def __init__(self, names: list[str], settle_time: float = SETTLE_TIME, exact_rows: int = 100_000) -> None:
-        self.index = {n: i for i, n in enumerate(names)}
+        index = {n: i for i, n in enumerate(names)}
+        #: positions of the needed columns in a block (None: some are missing, no metrics)
+        self.positions = [index[n] for n in NEEDED_COLUMNS] if all(n in index for n in NEEDED_COLUMNS) else None
         self.settle = settle_time
         self.exact_rows = exact_rows
         self.kept: list[np.ndarray] | None = []
@@ -169,18 +301,19 @@ class StreamingMetrics:
         self.n = 0
 
     def usable(self) -> bool:
-        needed = ("time", "trajectory.x_d", "trajectory.y_d", "trajectory.vx_d", "trajectory.vy_d", "plant.x",
-                  "plant.y", "controller.tau_a1", "controller.tau_a2", "controller.tau_a3")
-        return all(n in self.index for n in needed)
+        """The columns hold every one of :data:`NEEDED_COLUMNS`."""
+        return self.positions is not None
 
     def _columns(self, block: np.ndarray) -> dict[str, np.ndarray]:
-        return {n: block[:, i] for n, i in self.index.items()}
+        return {n: block[:, i] for i, n in enumerate(NEEDED_COLUMNS)}
 
     def add(self, block: np.ndarray) -> None:
-        if not len(block):
+        """Fold in a block of rows (its columns: the ``names`` given at construction)."""
+        if not len(block) or self.positions is None:
             return
+        block = np.asarray(block, dtype=float)[:, self.positions]  # a copy of the needed columns only
         if self.kept is not None:
-            self.kept.append(np.array(block, dtype=float))
+            self.kept.append(block)
             self.n_kept += len(block)
             if self.n_kept <= self.exact_rows:
                 return
@@ -188,7 +321,7 @@ class StreamingMetrics:
             for b in kept:
                 self._fold(b)
             return
-        self._fold(np.asarray(block, dtype=float))
+        self._fold(block)
 
     def _acc(self, key: str, values: np.ndarray) -> None:
         self.sq[key] = self.sq.get(key, 0.0) + float(np.sum(np.square(values)))
@@ -226,12 +359,13 @@ class StreamingMetrics:
             self.tv[i] += float(np.sum(np.abs(np.diff(seq))))
             self.tau_last[i] = float(tau[-1])
 
-    def result(self) -> dict[str, float | bool]:
+    def result(self) -> Metrics | None:
+        """The metrics of the rows so far (None: no row, or a column missing)."""
         if self.kept is not None:
             if not self.kept:
-                return {}
+                return None
             return compute_metrics(self._columns(np.concatenate(self.kept)), self.settle)
-        out: dict[str, float | bool] = {}
+        out: dict[str, Any] = {}
 
         def rms(key: str) -> float:
             c = self.count.get(key, 0)
@@ -251,4 +385,4 @@ class StreamingMetrics:
         out["final_time"] = self.t_last
         max_e = self.mx.get("e", math.nan)
         out["bounded"] = bool(self.all_finite and self.n > 0 and max_e < BOUND)
-        return out
+        return _with_totals(out)

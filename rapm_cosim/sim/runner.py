@@ -9,20 +9,18 @@ scenario's plant and the controller (with the scenario's sensor noise), run
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-
-from rapm_cosim.common.units import write_units
+from rapm_cosim.common.results import Results
 from rapm_cosim.control.registry import make_controller
-from rapm_cosim.fmu.column_units import column_units
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import RoseCurve
-from rapm_cosim.sim.closed_loop import LoopResult, SimulationError, result_columns, run_closed_loop
-from rapm_cosim.sim.metrics import compute_metrics, write_metrics
+from rapm_cosim.sim.closed_loop import SimulationError, result_columns, run_closed_loop
+from rapm_cosim.sim.metrics import StreamingMetrics, compute_metrics
+from rapm_cosim.sim.run_folder import RunFolder
 from rapm_cosim.sim.scenarios import get_scenario
 
 
@@ -30,20 +28,20 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: 
              h: float = 1e-3, substeps: int = 1, out_dir: Path | str | None = None,
              gains: Mapping[str, float | bool] | None = None, algorithm: str = "gauss-seidel",
              progress: Callable[[float, float], None] | None = None,
-             overwrite: bool = False) -> tuple[LoopResult, dict]:
-    """Run ``controller`` in ``scenario``; returns the result and its metrics.
+             overwrite: bool = False, keep_rows: bool = True) -> tuple[Results, dict[str, Any]]:
+    """Run ``controller`` in ``scenario``; returns the result and the run's ``metrics.json``
+    content (facts, metrics, units), whether or not it was written.
 
-    With ``out_dir``, writes ``out_dir/results.csv``, its units (``results.units.json``,
-    :mod:`rapm_cosim.common.units`) and ``out_dir/metrics.json`` (``stop_time`` the requested
-    stop time, ``last_time`` the last communication point reached); on failure all are still
-    written (metrics of the partial run, with the error) before SimulationError propagates.
-    ``out_dir`` is locked for the run and an earlier result in it is refused unless
-    ``overwrite`` (:func:`rapm_cosim.common.files.prepare_output_dir`); a SIGINT/SIGTERM
-    between steps leaves metrics.json with status ``interrupted``.
+    With ``out_dir``, writes ``out_dir/results.csv`` (streamed), its units
+    (``results.units.json``) and ``out_dir/metrics.json`` (``stop_time`` the requested stop
+    time, ``last_time`` the last communication point reached), through
+    :class:`~rapm_cosim.sim.run_folder.RunFolder`: locked for the run, an earlier result
+    refused unless ``overwrite``, a SIGINT/SIGTERM between steps leaves status
+    ``interrupted``. A run that fails returns its partial result (status ``failed``, the
+    error in both) with the metrics of the rows it produced. ``keep_rows=False`` keeps only
+    the last row in memory (the metrics are computed as the rows stream by).
     """
-    from rapm_cosim.common import interrupts
-    from rapm_cosim.common.errors import Interrupted, ParameterError
-    from rapm_cosim.common.files import count_rows, now_iso, prepare_output_dir
+    from rapm_cosim.common.errors import ParameterError
 
     sc = get_scenario(scenario)
     path = RoseCurve()
@@ -51,48 +49,22 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: 
     plant = Plant(sc.plant, sc.initial_state(path), substeps=substeps, disturbance=sc.disturbance)
     if math.floor(stop_time / h * (1 + 1e-9)) < 2:
         raise ParameterError("--stop-time", stop_time, f"at least 2 steps of h = {h!r} s (a stop time >= {2 * h!r} s)")
-    out = Path(out_dir) if out_dir is not None else None
-    lock = prepare_output_dir(out, overwrite=overwrite, purpose="simulate") if out is not None else None
     info = {"controller": controller, "scenario": scenario, "stop_time": stop_time, "step": h,
-            "substeps": substeps, "algorithm": algorithm, "runner": "in-process", "start_time": now_iso()}
-    csv = out / "results.csv" if out else None
-    if out is not None:
-        write_units(out / "results.csv", column_units(result_columns(ctrl)))
-    started = time.perf_counter()
+            "substeps": substeps, "algorithm": algorithm, "runner": "in-process"}
+    names = result_columns(ctrl)
+    streamed = StreamingMetrics(names) if not keep_rows else None
+    with RunFolder(out_dir, info, overwrite=overwrite, purpose="simulate", progress=progress) as folder:
+        folder.partial = lambda: (streamed.result() if streamed is not None else None, {})
+        from rapm_cosim.fmu.column_units import column_units
 
-    def finish(status: str, extra: dict) -> dict:
-        metrics = {**info, "status": status, "completed": status == "completed", **extra,
-                   "end_time": now_iso(), "rows": count_rows(csv) if csv else 0,
-                   "elapsed": time.perf_counter() - started}
-        if out is not None:
-            write_metrics(out / "metrics.json", metrics)
-        return metrics
-
-    def tick(t: float, stop: float) -> None:
-        interrupts.check()
-        if progress is not None:
-            progress(t, stop)
-
-    try:
-        if out is not None:
-            write_metrics(out / "metrics.json", {**info, "status": "running", "completed": False})
+        folder.write_units(column_units(names))
         try:
-            with interrupts.deferred():
-                result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=csv,
-                                         algorithm=algorithm, progress=tick)
+            result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=folder.csv_path,
+                                     algorithm=algorithm, progress=folder.tick, keep_rows=keep_rows,
+                                     on_block=streamed.add if streamed is not None else None)
         except SimulationError as exc:
-            finish("failed", {"error": str(exc), **_last_time(exc.result.columns),
-                              **compute_metrics(exc.result.columns)})
-            raise
-        except Interrupted as exc:
-            finish("interrupted", {"error": f"interrupted by signal {exc.signum}; the rows before it are kept"})
-            raise
-        return result, finish("completed", {**_last_time(result.columns), **compute_metrics(result.columns)})
-    finally:
-        if lock is not None:
-            lock.release()
-
-
-def _last_time(columns: Mapping[str, np.ndarray]) -> dict[str, float]:
-    t = columns["time"]
-    return {"last_time": float(t[-1]) if len(t) else math.nan}
+            result = exc.result
+        metrics = streamed.result() if streamed is not None else compute_metrics(result.as_dict())
+        doc = folder.finish(result.status, metrics=metrics, error=result.error, rows=result.rows,
+                            last_time=result.end_time)
+    return result, doc

@@ -277,9 +277,9 @@ def _run_inprocess(v: Variation, params: Mapping[str, Value], stop_time: float, 
     try:
         result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=csv)
     except SimulationError as exc:
-        t = exc.result.columns["time"]
-        return exc.result.columns, str(exc), float(t[-1]) if t.size else 0.0
-    return result.columns, None, None
+        t = exc.result.time
+        return exc.result.as_dict(), str(exc), float(t[-1]) if t.size else 0.0
+    return result.as_dict(), None, None
 
 
 def _run_fmu(base: FmuBase, bundle: Bundle, v: Variation, params: Mapping[str, Value], stop_time: float | None,
@@ -308,9 +308,9 @@ def _run_fmu(base: FmuBase, bundle: Bundle, v: Variation, params: Mapping[str, V
         result = run(folder / base.system_file, options, csv_path=csv, keep=st.instances())
     except CosimError as exc:
         partial: Any = exc.result
-        cols = {"time": partial.time, **partial.values} if partial is not None else {}
+        cols = partial.as_dict() if partial is not None else {}
         return cols, exc.message, exc.time, exc.component
-    return {"time": result.time, **result.values}, None, None, None
+    return result.as_dict(), None, None, None
 
 
 def execute(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time: float | None,

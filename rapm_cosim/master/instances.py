@@ -1,0 +1,433 @@
+"""FMU instances of the master: loading, the per-step calls with their buffers, the FMI
+lifecycle, the FMUs' log messages, and the instances kept between runs.
+
+:class:`Instance` wraps fmpy's ``FMU2Slave`` for one component of a :class:`~rapm_cosim.master.plan.Plan`:
+value references and ctypes buffers are prepared once, so each step costs one
+``fmi2SetXxx``, one ``fmi2DoStep`` and one ``fmi2GetXxx`` per type used. :func:`call` runs
+one lifecycle call and turns its failure into :class:`Failure`, which carries the phase of
+the run it happened in (:data:`~rapm_cosim.master.errors.PHASES`). :class:`InstanceCache`
+keeps instances between runs of one process (``fmi2Reset``). The stepping algorithm that
+uses them is :mod:`rapm_cosim.master.cosim`.
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import itertools
+import logging
+import operator
+import re
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rapm_cosim.master.extraction import acquire as acquire_extraction
+from rapm_cosim.master.extraction import release as release_extraction
+from rapm_cosim.master.plan import ComponentPlan, Link
+
+__all__ = ["FMI2_TERMINATED", "Failure", "Instance", "InstanceCache", "call", "status_of"]
+
+log = logging.getLogger("rapm_cosim.master")
+fmu_log = logging.getLogger("rapm_cosim.master.fmu")
+
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+_LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
+          logging.INFO)
+_CTYPE: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
+          "Enumeration": ctypes.c_int, "String": ctypes.c_char_p}
+#: the FMI 2.0 types the master connects, records and sets (one fmi2Set/GetXxx each)
+_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
+#: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
+#: LastSuccessfulTime 2, Terminated 3)
+FMI2_TERMINATED = 3
+
+class Failure(Exception):
+    """An FMI call of one instance failed (carries what :class:`~rapm_cosim.master.errors.CosimError`
+    needs, its phase among them)."""
+
+    def __init__(
+        self, instance: Instance, function: str, status: str, detail: str,
+        time: float | None = None, phase: str = "step",
+    ) -> None:
+        super().__init__(function)
+        self.instance = instance
+        self.function = function
+        self.status = status
+        self.detail = detail
+        self.time = time  # None: during initialization (reported as the start time)
+        self.phase = phase
+
+
+class Instance:
+    """One FMU instance with the buffers of its per-step calls."""
+
+    def __init__(self, plan: ComponentPlan) -> None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        self.name = plan.name
+        self.plan = plan
+        self.state = "new"  # new, loaded, instantiated, ok, discard, error, fatal, freed
+        self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
+        self.errors_logged = 0  # messages of status error or fatal
+        md = plan.model_description
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
+        self.unzip_dir = acquire_extraction(plan.fmu, safe)  # once per FMU and process
+        self.released = False
+        self.fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=str(self.unzip_dir),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=plan.name,
+        )
+        self.env = _register_log_sink(self)
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = _log_dispatcher()
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        callbacks.componentEnvironment = self.env
+        # fmpy's native proxy formats printf-style messages, then calls the one Python
+        # logger registered last (a process-wide variable): ours, which dispatches on
+        # componentEnvironment and passes foreign messages on to fmpy's printLogMessage.
+        addLoggerProxy(ctypes.byref(callbacks))
+        self._callbacks = callbacks
+        self.state = "loaded"
+        self._prepare_buffers()
+
+    # ---------------------------------------------------------------- preparation
+    def _prepare_buffers(self) -> None:
+        fmu = self.fmu
+        plan = self.plan
+        raw_set = {"Real": fmu.fmi2SetReal, "Integer": fmu.fmi2SetInteger,
+                   "Boolean": fmu.fmi2SetBoolean, "Enumeration": fmu.fmi2SetInteger,
+                   "String": fmu.fmi2SetString}
+        raw_get = {"Real": fmu.fmi2GetReal, "Integer": fmu.fmi2GetInteger,
+                   "Boolean": fmu.fmi2GetBoolean, "Enumeration": fmu.fmi2GetInteger,
+                   "String": fmu.fmi2GetString}
+        setters: list[Callable[[list[Any]], None]] = []
+        for vtype in _TYPES:
+            links = [ln for ln in plan.inputs if ln.type == vtype]
+            if links:
+                setters.append(self._make_setter(links, vtype, raw_set[vtype]))
+        getters: list[Callable[[list[Any]], None]] = []
+        for vtype in _TYPES:
+            slots = [s for s in plan.slots if s.type == vtype]
+            if slots:
+                getters.append(self._make_getter([s.index for s in slots],
+                                                 [s.value_reference for s in slots], vtype,
+                                                 raw_get[vtype]))
+        init_setters = [
+            self._make_setter([ln for ln in plan.init_links if ln.type == vtype], vtype,
+                              raw_set[vtype])
+            for vtype in _TYPES
+            if any(ln.type == vtype for ln in plan.init_links)
+        ]
+
+        def _chain(fns: Sequence[Callable[[list[Any]], None]]) -> Callable[[list[Any]], None]:
+            if not fns:
+                return lambda values: None
+            if len(fns) == 1:
+                return fns[0]
+
+            def chained(values: list[Any]) -> None:
+                for f in fns:
+                    f(values)
+
+            return chained
+
+        #: set every input from the value buffer (one fmi2SetXxx per type)
+        self.set_inputs = _chain(setters)
+        #: read every recorded variable into the value buffer (one fmi2GetXxx per type)
+        self.get_outputs = _chain(getters)
+        #: set the parameter connections (initialization mode only)
+        self.set_init_links = _chain(init_setters)
+
+    def _make_setter(
+        self, links: Sequence[Link], vtype: str, raw: Callable[..., int]
+    ) -> Callable[[list[Any]], None]:
+        n = len(links)
+        vr = (ctypes.c_uint * n)(*[ln.value_reference for ln in links])
+        buf = (_CTYPE[vtype] * n)()
+        src = [ln.source for ln in links]
+        fmu = self.fmu
+        transformed = any(ln.factor != 1.0 or ln.offset != 0.0 for ln in links)
+        pick: Callable[[list[Any]], Sequence[Any]]
+        if transformed:
+            coeffs = [(ln.source, ln.factor, ln.offset) for ln in links]
+
+            def pick_transformed(values: list[Any]) -> list[float]:
+                return [f * values[i] + o for i, f, o in coeffs]
+
+            pick = pick_transformed
+        elif n == 1:
+            only = src[0]
+
+            def pick_one(values: list[Any]) -> tuple[Any, ...]:
+                return (values[only],)
+
+            pick = pick_one
+        else:
+            pick = operator.itemgetter(*src)
+
+        if vtype == "Boolean":
+            inner = pick
+
+            def pick_booleans(values: list[Any]) -> list[int]:
+                return [1 if v else 0 for v in inner(values)]
+
+            pick = pick_booleans
+        elif vtype == "String":
+            inner_s = pick
+
+            def pick_strings(values: list[Any]) -> list[bytes]:
+                return [("" if v is None else str(v)).encode("utf-8") for v in inner_s(values)]
+
+            pick = pick_strings
+
+        def set_values(values: list[Any]) -> None:
+            buf[:] = pick(values)
+            raw(fmu.component, vr, n, buf)
+
+        return set_values
+
+    def _make_getter(
+        self, slots: list[int], vrs: list[int], vtype: str, raw: Callable[..., int]
+    ) -> Callable[[list[Any]], None]:
+        n = len(slots)
+        vr = (ctypes.c_uint * n)(*vrs)
+        buf = (_CTYPE[vtype] * n)()
+        fmu = self.fmu
+        first = slots[0]
+        if vtype == "String":
+
+            def get_strings(values: list[Any]) -> None:
+                raw(fmu.component, vr, n, buf)
+                for i, v in zip(slots, buf, strict=True):
+                    values[i] = v.decode("utf-8", "replace") if v is not None else ""
+
+            return get_strings
+        if slots == list(range(first, first + n)):
+            end = first + n
+
+            def get_values(values: list[Any]) -> None:
+                raw(fmu.component, vr, n, buf)
+                values[first:end] = buf
+
+        else:
+
+            def get_values(values: list[Any]) -> None:
+                raw(fmu.component, vr, n, buf)
+                for i, v in zip(slots, buf, strict=True):
+                    values[i] = v
+
+        return get_values
+
+    # ---------------------------------------------------------------- lifecycle
+    def instantiate(self) -> None:
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.state = "instantiated"
+
+    def set_parameters(self) -> None:
+        fmu = self.fmu
+        groups: dict[str, tuple[list[int], list[Any]]] = {}
+        for vr, vtype, value in self.plan.parameters:
+            vrs, vals = groups.setdefault(vtype, ([], []))
+            vrs.append(vr)
+            vals.append(value)
+        for vtype, (vrs, vals) in groups.items():
+            if vtype == "Real":
+                fmu.setReal(vrs, vals)
+            elif vtype in ("Integer", "Enumeration"):
+                fmu.setInteger(vrs, vals)
+            elif vtype == "Boolean":
+                fmu.setBoolean(vrs, [1 if v else 0 for v in vals])
+            else:
+                fmu.setString(vrs, [str(v) for v in vals])
+
+    def do_step(self, t: float, h: float) -> None:
+        """``fmi2DoStep(t, h)``; replaced by the bound raw call in :meth:`bind_step`."""
+        self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
+
+    def bind_step(self) -> None:
+        raw = self.fmu.fmi2DoStep
+        component = self.fmu.component
+
+        def do_step(t: float, h: float) -> None:
+            raw(component, t, h, 1)
+
+        self.do_step = do_step  # type: ignore[method-assign]
+
+    def on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
+        cat = category.decode("utf-8", "replace") if category else ""
+        self.messages.append((status, cat, text))
+        if status >= 3:
+            self.errors_logged += 1
+        level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
+        fmu_log.log(level, "%s [%s]: %s", self.name, cat, text)
+
+    def requests_termination(self) -> bool:
+        """After a discard from fmi2DoStep: does the FMU ask to end the run?
+
+        True when ``fmi2GetBooleanStatus(fmi2Terminated)`` says so and the FMU logged no
+        message of status error or fatal during the run. pythonfmu sets fmi2Terminated on
+        every discard (``do_step`` returning False), also when the step failed; an FMU whose
+        step failed says so in its log, and that is a failure, not a terminate request.
+        """
+        if self.errors_logged:
+            return False
+        flag = ctypes.c_int(0)
+        try:
+            self.fmu.fmi2GetBooleanStatus(self.fmu.component, FMI2_TERMINATED, ctypes.byref(flag))
+        except Exception:
+            return False  # the FMU does not answer the inquiry: not a terminate request
+        return bool(flag.value)
+
+    def failure_text(self) -> str:
+        bad = [m for s, _, m in self.messages if s >= 2]
+        chosen = bad[-5:] if bad else [m for _, _, m in list(self.messages)[-3:]]
+        text = " | ".join(m.strip() for m in chosen if m.strip())
+        return text or "(the FMU logged no message)"
+
+    def close(self) -> None:
+        """Terminate and free the instance as far as its state allows (never raises)."""
+        fmu = self.fmu
+        try:
+            if self.state in ("ok", "discard"):
+                try:
+                    fmu.terminate()
+                except Exception as exc:
+                    log.warning("%s: fmi2Terminate failed: %s", self.name, exc)
+            if self.state == "fatal":
+                return  # FMI 2.0: no further call, not even fmi2FreeInstance
+            if self.state in ("instantiated", "ok", "discard", "error"):
+                fmu.freeInstance()  # also unloads the library
+            elif self.state == "loaded":
+                fmu.freeLibrary()
+        except Exception as exc:
+            log.warning("%s: freeing the instance failed: %s", self.name, exc)
+        finally:
+            _LOG_SINKS.pop(self.env, None)
+            if self.state != "fatal":
+                self.state = "freed"
+            if not self.released:
+                self.released = True
+                release_extraction(self.unzip_dir)
+
+
+_LOG_SINKS: dict[int, Instance] = {}
+_ENV_IDS = itertools.count(1)
+_DISPATCHER: Any = None
+
+
+def _register_log_sink(inst: Instance) -> int:
+    env = next(_ENV_IDS)
+    _LOG_SINKS[env] = inst
+    return env
+
+
+def _dispatch_log(env: int | None, instance: bytes, status: int, category: bytes,
+                  message: bytes) -> None:
+    try:
+        sink = _LOG_SINKS.get(env or 0)
+        if sink is None:
+            from fmpy.fmi1 import printLogMessage
+
+            printLogMessage(env, instance, status, category, message)
+        else:
+            sink.on_log(status, category, message)
+    except Exception:
+        pass
+
+
+def _log_dispatcher() -> Any:
+    """The one ctypes logger callback of the master (kept alive for the process)."""
+    global _DISPATCHER
+    if _DISPATCHER is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        _DISPATCHER = fmi2CallbackLoggerTYPE(_dispatch_log)
+    return _DISPATCHER
+
+
+def status_of(exc: BaseException) -> tuple[str, str]:
+    """(function, status) of an exception raised by an fmpy call."""
+    from fmpy.fmi1 import FMICallException
+
+    if isinstance(exc, FMICallException):
+        status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else "illegal status"
+        return exc.function, status
+    return "fmpy call", "exception"
+
+
+def call(inst: Instance, phase: str, function: str, fn: Callable[..., Any], *args: Any) -> Any:
+    """Run one lifecycle call of ``phase``, turning a failure into :class:`Failure`."""
+    try:
+        return fn(*args)
+    except Exception as exc:
+        name, status = status_of(exc)
+        if name == "fmpy call":
+            name = function
+        raise Failure(inst, name, status, str(exc), phase=phase) from exc
+
+
+class InstanceCache:
+    """FMU instances kept between runs of one process (opt-in, ``run(..., keep=cache)``).
+
+    An instance is keyed by its component name, FMU file and GUID. After a run that
+    completed, :func:`run` terminates it and puts it back; the next run with the same key
+    takes it with ``fmi2Reset`` (back to the instantiated state, start values restored)
+    instead of extracting, loading and instantiating the FMU again. A run that failed frees
+    its instances as usual. :meth:`close` frees every kept instance.
+    """
+
+    def __init__(self) -> None:
+        self._kept: dict[tuple[str, str, str], Instance] = {}
+        self.loads = 0
+        self.resets = 0
+
+    def take(self, plan: ComponentPlan) -> Instance:
+        key = (plan.name, str(plan.fmu), str(plan.model_description.guid))
+        inst = self._kept.pop(key, None)
+        if inst is None:
+            self.loads += 1
+            return Instance(plan)
+        try:
+            inst.fmu.reset()
+        except Exception:
+            inst.state = "error"
+            inst.close()
+            self.loads += 1
+            return Instance(plan)
+        self.resets += 1
+        inst.plan = plan
+        inst.messages.clear()
+        inst.state = "instantiated"
+        _LOG_SINKS[inst.env] = inst
+        inst.__dict__.pop("do_step", None)
+        inst._prepare_buffers()
+        return inst
+
+    def put(self, inst: Instance) -> None:
+        try:
+            inst.fmu.terminate()
+        except Exception:
+            inst.close()
+            return
+        key = (inst.plan.name, str(inst.plan.fmu), str(inst.plan.model_description.guid))
+        old = self._kept.pop(key, None)
+        if old is not None:
+            old.close()
+        self._kept[key] = inst
+
+    def close(self) -> None:
+        for inst in self._kept.values():
+            inst.state = "instantiated"  # terminated: free without a second fmi2Terminate
+            inst.close()
+        self._kept.clear()

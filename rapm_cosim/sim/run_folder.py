@@ -1,0 +1,171 @@
+"""The folder of one run and its protocol, in one place: what ``run``, ``simulate``,
+``paper``, ``compare`` and the studies write.
+
+:class:`RunFolder` is a context manager. On entry it defers SIGINT/SIGTERM
+(:mod:`rapm_cosim.common.interrupts`: a signal sets a flag that :meth:`RunFolder.tick`
+raises between steps), locks the folder (refusing another process's run and, unless
+``overwrite``, an earlier result) and writes ``metrics.json`` with status ``running``.
+:meth:`RunFolder.finish` writes the final ``metrics.json`` (``completed``, ``terminated``,
+``failed`` or ``interrupted``) and returns its content, which is what the run reports as
+its ``info``: the file and the object are one. On exit a run that has no final status yet
+gets one (``interrupted`` for a signal, ``failed`` for any other exception), the lock is
+released, and a signal that arrived after the last step is raised only then, after the
+final status is on disk. Without a folder (``out=None``) nothing is written, and the same
+status document is built in memory.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+from rapm_cosim.common import interrupts
+from rapm_cosim.common.errors import Interrupted, RefusedError
+from rapm_cosim.common.files import RESULT_FILES, DirLock, now_iso, prepare_output_dir
+from rapm_cosim.common.units import write_units
+from rapm_cosim.sim.metrics import Metrics, metrics_document, write_metrics
+
+__all__ = ["RunFolder", "signal_name"]
+
+
+def signal_name(signum: int) -> str:
+    """``SIGINT``, ``SIGTERM`` or ``signal N``."""
+    return {2: "SIGINT", 15: "SIGTERM"}.get(signum, f"signal {signum}")
+
+
+class RunFolder:
+    """One run's files: ``results.csv`` (written by the runner), ``results.units.json`` and
+    ``metrics.json``, with the lock and the signal deferral around them.
+
+    Parameters
+    ----------
+    out : Path, str or None
+        The folder (None: no files; the status document is still built).
+    info : Mapping[str, Any]
+        The run's facts, written into every version of ``metrics.json``.
+    overwrite : bool
+        Replace an earlier result in ``out`` (else :class:`~rapm_cosim.common.errors.RefusedError`).
+    purpose : str
+        Named in the lock (``run``, ``simulate``, a study).
+    progress : callable, optional
+        Called as ``progress(t, stop)`` by :meth:`tick`.
+    """
+
+    def __init__(self, out: Path | str | None, info: Mapping[str, Any], *, overwrite: bool = False,
+                 purpose: str = "run", progress: Callable[[float, float], None] | None = None,
+                 files: tuple[str, ...] = RESULT_FILES) -> None:
+        self.out = Path(out) if out is not None else None
+        self.info = dict(info)
+        self.overwrite = overwrite
+        self.purpose = purpose
+        self.progress = progress
+        self.files = files
+        #: the final ``metrics.json`` content, once :meth:`finish` wrote it
+        self.document: dict[str, Any] | None = None
+        #: for a run that ends without :meth:`finish` (a signal, an exception): what it had,
+        #: as ``(metrics or None, facts)``
+        self.partial: Callable[[], tuple[Metrics | None, dict[str, Any]]] = lambda: (None, {})
+        #: the dead process whose lock was taken over (None: none)
+        self.stale: str | None = None
+        self._lock: DirLock | None = None
+        self._signals = interrupts.deferred()
+        self._clock = 0.0
+        self.start_time = ""
+
+    @property
+    def csv_path(self) -> Path | None:
+        """``out/results.csv`` (None without a folder)."""
+        return self.out / "results.csv" if self.out is not None else None
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> RunFolder:
+        self._signals.__enter__()
+        try:
+            if self.out is not None:
+                if self.out.exists() and not self.out.is_dir():
+                    raise RefusedError(f"{self.out}: exists and is not a directory")
+                self._lock = prepare_output_dir(self.out, overwrite=self.overwrite, purpose=self.purpose,
+                                                files=self.files)
+                self.stale = self._lock.stale
+            self.start_time = now_iso()
+            self._clock = time.perf_counter()
+            if self.out is not None:
+                write_metrics(self.out / "metrics.json", {**self.info, "status": "running", "completed": False,
+                                                          "start_time": self.start_time, "pid": os.getpid()})
+        except BaseException as exc:
+            self._release()
+            self._signals.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> Literal[False]:
+        try:
+            if self.document is None:
+                metrics, facts = self.partial()
+                if isinstance(exc, Interrupted):
+                    self.finish("interrupted", metrics=metrics,
+                                error=f"interrupted by {signal_name(exc.signum)}; the rows before it are kept",
+                                **facts)
+                elif isinstance(exc, KeyboardInterrupt):
+                    self.finish("interrupted", metrics=metrics, error="interrupted; the rows before it are kept",
+                                **facts)
+                elif exc is not None:
+                    self.finish("failed", metrics=metrics, error=str(exc) or type(exc).__name__, **facts)
+                else:
+                    self.finish("failed", metrics=metrics, error="the run ended without a final status", **facts)
+        finally:
+            self._release()
+            # raises a signal that arrived after the last step, now that the status is final
+            self._signals.__exit__(exc_type, exc, tb)
+        return False
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    # ------------------------------------------------------------------ during the run
+    def write_units(self, units: Mapping[str, str]) -> None:
+        """``results.units.json`` beside ``results.csv`` (nothing without a folder)."""
+        if self.csv_path is not None:
+            write_units(self.csv_path, units)
+
+    def tick(self, t: float, stop: float) -> None:
+        """Between steps: raise a deferred signal, report progress."""
+        interrupts.check()
+        if self.progress is not None:
+            self.progress(t, stop)
+
+    def finish(self, status: str, *, metrics: Metrics | None = None, error: str | None = None,
+               **facts: Any) -> dict[str, Any]:
+        """Write the final ``metrics.json`` and return its content.
+
+        Parameters
+        ----------
+        status : str
+            ``completed``, ``terminated``, ``failed`` or ``interrupted``.
+        metrics : Metrics, optional
+            The run's metrics (None: none could be computed).
+        error : str, optional
+            Why it failed or was interrupted.
+        **facts
+            More run facts (``rows``, ``last_time``, ``step``, ...).
+        """
+        doc: dict[str, Any] = {**self.info, "status": status,
+                               "completed": status in ("completed", "terminated")}
+        if error is not None:
+            doc["error"] = error
+        doc.update(start_time=self.start_time, end_time=now_iso(), elapsed=time.perf_counter() - self._clock)
+        doc.update(facts)
+        if metrics is not None:
+            doc.update(metrics.as_dict())
+        if self.out is not None:
+            self.document = write_metrics(self.out / "metrics.json", doc)
+        else:
+            self.document = metrics_document(doc)
+        return self.document
