@@ -122,10 +122,10 @@ def main() -> int:
                 best, med, res = timed(lambda o=opts, d=desc: run(d, o), args.repeat)
                 if ref is None:
                     ref, ref_best = res, best
-                    replay[system] = np.column_stack([res.values[f"controller.tau_a{i}"][:-1] for i in (1, 2, 3)])
+                    replay[system] = np.column_stack([res.columns[f"controller.tau_a{i}"][:-1] for i in (1, 2, 3)])
                     gap = "(reference)"
                 else:
-                    d = max(float(np.max(np.abs(res.values[c] - ref.values[c]))) for c in ("plant.x", "plant.y"))
+                    d = max(float(np.max(np.abs(res.columns[c] - ref.columns[c]))) for c in ("plant.x", "plant.y"))
                     gap = f"{d:.3g} m"
                 print(f"{system:14s} {plant:16s} {best:7.3f}s {med:7.3f}s {STOP_TIME / best:11.1f}x"
                       f" {best / n * 1e6:9.1f} {ref_best / best:8.2f}x {gap:>27s}")

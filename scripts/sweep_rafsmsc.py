@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import sys
 
-from rapm_cosim.sim.closed_loop import SimulationError
 from rapm_cosim.sim.runner import simulate
 
 SCENARIOS = ("uncertain", "disturbance", "offset", "noise")
@@ -38,10 +37,9 @@ VARIANTS: list[tuple[str, str, dict]] = [
 
 
 def cell(controller: str, scenario: str, gains: dict) -> str:
-    try:
-        _, m = simulate(controller, scenario, gains=gains)
-    except SimulationError as exc:
-        return f"fails at t = {exc.result.time[-1]:.3f} s"
+    res, m = simulate(controller, scenario, gains=gains)
+    if res.status == "failed":
+        return f"fails at t = {res.end_time:.3f} s"
     tv = sum(m[f"tv_rate_tau{i}"] for i in (1, 2, 3))
     return f"{m['rms_e'] * 1e6:.3g} / {m['rms_contour'] * 1e6:.3g} / {tv:.3g}"
 

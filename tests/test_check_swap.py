@@ -311,13 +311,13 @@ def test_written_mapping_of_a_renamed_plant_runs_like_the_original(plant, varian
     original = _quiet_run(shipped_system(system, fmu_dir, "offset"))
     assert len(swapped.time) == len(original.time) == 6284
     for a_col, b_col in (("plant.x", "plant.X"), ("plant.y", "plant.y"), ("plant.vx", "plant.v_x")):
-        assert np.max(np.abs(swapped.values[b_col] - original.values[a_col])) <= 1e-9, b_col
+        assert np.max(np.abs(swapped.columns[b_col] - original.columns[a_col])) <= 1e-9, b_col
     # the offset scenario's start (x0, bound under B's name X_0) was applied
     from rapm_cosim.app.systems import scenario_parameters
 
     x0 = scenario_parameters("offset")["plant.x0"]
     assert x0 != scenario_parameters("nominal")["plant.x0"]
-    assert swapped.values["plant.X"][0] == original.values["plant.x"][0] == x0
+    assert swapped.columns["plant.X"][0] == original.columns["plant.x"][0] == x0
 
 
 @pytest.mark.slow

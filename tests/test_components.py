@@ -67,7 +67,7 @@ def test_components_reproduce_the_in_process_loop(ctrl_cls, name, scenario):
     sc = SCENARIOS[scenario]
     path = RoseCurve()
     ref = run_closed_loop(make_controller(name, noise=sc.noise), Plant(sc.plant, sc.initial_state(path),
-                          disturbance=sc.disturbance), path, n * 1e-3, 1e-3).columns
+                          disturbance=sc.disturbance), path, n * 1e-3, 1e-3).as_dict()
     np.testing.assert_allclose([x for x, _, _ in xs], ref["plant.x"][1:], rtol=0, atol=1e-13)
     np.testing.assert_allclose([y for _, y, _ in xs], ref["plant.y"][1:], rtol=0, atol=1e-13)
     np.testing.assert_allclose([t for _, _, t in xs], ref["controller.tau_a1"][:-1], rtol=1e-9, atol=1e-11)

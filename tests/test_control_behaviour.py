@@ -180,7 +180,7 @@ def test_rafsmsc_law_step_by_step_over_a_closed_loop_run():
     ctrl = make_controller("rafsmsc", nominal=nominal, gains=gains)
     sc = SCENARIOS["offset"]
     plant = Plant(replace(nominal.scaled(mass=1.3, inertia=1.3), m_payload=0.5), sc.initial_state(ROSE))
-    r = run_closed_loop(ctrl, plant, ROSE, 0.3, H).columns
+    r = run_closed_loop(ctrl, plant, ROSE, 0.3, H).as_dict()
     ref = _reference_for(gains, nominal)
     n = len(r["time"]) - 1
     assert n == 300
@@ -315,7 +315,7 @@ def _adaptive_run(adapt, gamma, stop=2 * math.pi):
     ctrl = make_controller("rafsmsc", gains={"adapt": adapt, "gamma": gamma})
     ref = ROSE.evaluate(0.0)
     plant = Plant(plant_params, (ref.x, ref.y, ref.vx, ref.vy))
-    r = run_closed_loop(ctrl, plant, ROSE, stop, H).columns
+    r = run_closed_loop(ctrl, plant, ROSE, stop, H).as_dict()
     e = np.hypot(r["trajectory.x_d"] - r["plant.x"], r["trajectory.y_d"] - r["plant.y"])
     theta_hat = np.array(ctrl.get_state()["controller"]["theta_hat"])
     return theta_hat, np.array(plant_params.theta()), float(np.sqrt(np.mean(e ** 2)))

@@ -50,7 +50,7 @@ def test_cosimulation_equals_the_in_process_loop(tmp_path, fmu_dir, system, cont
     code, cosim = run_code(system, tmp_path / "cosim", fmu_dir, scenario=scenario)
     assert code == 0
     result, _ = simulate(controller, scenario, out_dir=tmp_path / "inproc")
-    ref = result.columns
+    ref = result
     assert len(cosim["time"]) == len(ref["time"]) == 6284
     np.testing.assert_array_equal(cosim["time"], ref["time"])
     for name in ("plant.x", "plant.y"):
@@ -67,7 +67,7 @@ def test_jacobi_delays_the_torques_by_one_step(tmp_path, fmu_dir):
     assert code == 0
     result, _ = simulate("ctc", "uncertain", stop_time=0.5, algorithm="jacobi")
     for name in ("plant.x", "plant.y"):
-        assert np.max(np.abs(jac[name] - result.columns[name])) <= 1e-9
+        assert np.max(np.abs(jac[name] - result[name])) <= 1e-9
     assert [jac[f"controller.tau_a{i}"][0] for i in (1, 2, 3)] == [0.0, 0.0, 0.0]
 
 
@@ -108,7 +108,7 @@ def test_master_runs_the_written_ssd(tmp_path, fmu_dir):
     code, res = run_code(str(ssd), tmp_path / "ssd", fmu_dir, stop_time=0.2, scenario="offset")
     assert code == 0
     ref, _ = simulate("rafsmsc", "offset", stop_time=0.2)
-    assert np.max(np.abs(res["plant.x"] - ref.columns["plant.x"])) <= 1e-9
+    assert np.max(np.abs(res["plant.x"] - ref["plant.x"])) <= 1e-9
     assert math.isnan(res["controller.tau_a1"][-1])
 
 

@@ -4,6 +4,7 @@ builds, streamed results, bounded memory, FMU messages kept off the terminal."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -106,8 +107,8 @@ def test_sigint_exits_130_with_the_rows_so_far(fmu_dir: Path, tmp_path: Path) ->
 def test_an_earlier_result_is_refused_then_replaced_with_overwrite(fmu_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     first = run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05)
-    assert first.completed and first.metrics["status"] == "completed"
-    assert first.metrics["scenario"] == "nominal"
+    assert first.completed and first.info["status"] == "completed"
+    assert first.info["scenario"] == "nominal"
     before = (out / "results.csv").read_bytes()
     with pytest.raises(ParameterError, match="plant.m_a1"):  # refused before the folder is looked at
         run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05, params={"plant.m_a1": "-1"})
@@ -250,11 +251,13 @@ def test_a_run_keeps_no_rows_in_memory_and_metrics_match(fmu_dir: Path, tmp_path
     from rapm_cosim.common.results_csv import read_results
     from rapm_cosim.sim.metrics import compute_metrics
 
-    report = run_system("rose-ctc", tmp_path / "o", fmu_dir=fmu_dir, stop_time=0.2)
+    report = run_system("rose-ctc", tmp_path / "o", fmu_dir=fmu_dir, stop_time=0.2, keep_rows=False)
+    assert len(report.results) == 1 and report.results.rows == 201  # the last row only in memory
     exact = compute_metrics(read_results(report.csv_path))
     for k in ("rms_e", "max_e", "rms_contour", "tv_tau1", "final_time"):
-        assert report.metrics[k] == pytest.approx(exact[k], rel=1e-12)
-    assert report.metrics["rows"] == 201
+        assert report.info[k] == pytest.approx(exact[k], rel=1e-12)
+        assert report.metrics is not None and report.metrics[k] == report.info[k]
+    assert report.info["rows"] == 201
 
 
 def test_streaming_metrics_equal_the_exact_ones_past_the_exact_window() -> None:
@@ -273,20 +276,21 @@ def test_streaming_metrics_equal_the_exact_ones_past_the_exact_window() -> None:
     for k in range(0, len(a), 97):
         s.add(a[k:k + 97])
     got = s.result()
-    assert set(got) == set(exact)
-    for key, v in exact.items():
+    assert got is not None
+    for key, v in exact.as_dict().items():
         assert got[key] == pytest.approx(v, rel=1e-9, nan_ok=True), key
 
 
-def test_fmu_messages_go_to_the_callback_not_the_terminal(fmu_dir: Path, tmp_path: Path,
-                                                          capfd: pytest.CaptureFixture[str]) -> None:
-    got: list[str] = []
+def test_fmu_messages_go_to_the_logger_not_the_terminal(fmu_dir: Path, tmp_path: Path,
+                                                        capfd: pytest.CaptureFixture[str],
+                                                        caplog: pytest.LogCaptureFixture) -> None:
     report = run_system("rose-ctc", tmp_path / "a", fmu_dir=fmu_dir, stop_time=0.05, params=FAIL)
     assert not report.completed
     out, err = capfd.readouterr()
     assert "cannot reach" not in out + err
-    report = run_system("rose-ctc", tmp_path / "b", fmu_dir=fmu_dir, stop_time=0.05, params=FAIL, fmu_log=got.append)
-    assert any("cannot reach" in m for m in got)
+    caplog.set_level(logging.DEBUG, logger="rapm_cosim.master.fmu")
+    report = run_system("rose-ctc", tmp_path / "b", fmu_dir=fmu_dir, stop_time=0.05, params=FAIL)
+    assert any("cannot reach" in r.getMessage() for r in caplog.records if r.name == "rapm_cosim.master.fmu")
 
 
 def test_memory_of_many_runs_half_failing(fmu_dir: Path) -> None:

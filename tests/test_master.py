@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rapm_cosim.common.results import Results
 from rapm_cosim.master import (
     Component,
     Connection,
@@ -45,7 +46,6 @@ from rapm_cosim.master import (
     Unit,
     check_system,
     gauss_seidel_order,
-    read_csv,
     read_ssd,
     read_ssp,
     read_system,
@@ -434,7 +434,8 @@ def test_csv_round_trips_to_full_precision_with_the_documented_layout(
     assert [r[2] for r in rows] == [str(k) for k in range(n + 1)]  # Integer count, as an integer
     assert rows[-1][3] == ""  # no feedthrough value at the stop time (Gauss-Seidel)
     assert all(r[3] for r in rows[:-1])
-    time, columns = read_csv(csv)
+    back = Results.read(csv)
+    time, columns = back.time, back.columns
     assert_same(time, list(result.time))
     for name in result.columns:
         assert_same(columns[name], list(result[name]))
@@ -615,7 +616,8 @@ def test_failure_mid_run_names_component_time_and_message(
     assert message in err.message
     assert "'controller'" in str(err) and "0.75" in str(err)
     # the CSV keeps every row before the failing step (t = 0, 0.25, 0.5) and is closed
-    time, columns = read_csv(csv)
+    back = Results.read(csv)
+    time, columns = back.time, back.columns
     assert_same(time, [0.0, 0.25, 0.5])
     exp = expected_loop(0.0, 0.25, 2, offset=0.0, slope=1.0, k1=1.0, k2=-1.0, x0=0.0,
                         jacobi=False)

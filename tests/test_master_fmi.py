@@ -221,7 +221,7 @@ def test_a_c_fmus_discard_with_fmi2terminated_is_a_terminate_request(native_disc
     result = _discard_run(native_discard, terminated_flag=True)
     assert result.terminated and result.end_time == 0.5
     assert list(result.time) == [0.0, 0.25, 0.5]
-    assert list(result.values["d.y"]) == [0.0, 0.25, 0.5]
+    assert list(result.columns["d.y"]) == [0.0, 0.25, 0.5]
 
 
 @pytest.mark.slow

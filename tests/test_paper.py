@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import logging
 
 import pytest
 
@@ -13,11 +14,12 @@ from rapm_cosim.sim.scenarios import SCENARIOS
 pytestmark = pytest.mark.slow
 
 
-def test_run_paper_writes_every_run_the_table_and_the_figures(fmu_dir, tmp_path):
+def test_run_paper_writes_every_run_the_table_and_the_figures(fmu_dir, tmp_path, caplog):
     out = tmp_path / "paper"
-    lines: list[str] = []
-    report = run_paper(out, fmu_dir=fmu_dir, stop_time=0.05, log=lines.append)
+    caplog.set_level(logging.INFO, logger="rapm_cosim")
+    report = run_paper(out, fmu_dir=fmu_dir, stop_time=0.05)
     assert len(report.runs) == len(SCENARIOS) * len(SYSTEMS) and report.all_completed
+    lines = [r.getMessage() for r in caplog.records if r.name == "rapm_cosim.app.paper"]
     assert lines == [f"{s} / {system}" for s in SCENARIOS for system in SYSTEMS]
     for scen in SCENARIOS:
         for system in SYSTEMS:

@@ -51,8 +51,8 @@ def test_reused_instance_is_bit_identical_to_a_fresh_one(fmu_dir: Path) -> None:
         assert cache.resets >= 3
     finally:
         cache.close()
-    for k, v in fresh.values.items():
-        assert np.array_equal(v, reused.values[k], equal_nan=True), k
+    for k, v in fresh.columns.items():
+        assert np.array_equal(v, reused.columns[k], equal_nan=True), k
 
 
 def test_serial_pool_dask_localcluster_identical(tmp_path: Path, fmu_base) -> None:

@@ -4,6 +4,7 @@ the CLI's help pages, file modes, the auto-build, the FMUs' self-description."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 import subprocess
@@ -182,11 +183,12 @@ def test_the_generated_comparison_table_renders():
     assert head == delim == 11 and rows == [11, 11]
 
 
-def test_the_compare_log_has_enough_digits(tmp_path):
+def test_the_compare_log_has_enough_digits(tmp_path, caplog):
     from rapm_cosim.app.compare import run_comparison
 
-    lines: list[str] = []
-    run_comparison(tmp_path, controllers=("rafsmsc",), scenarios=("nominal",), stop_time=0.05, log=lines.append)
+    caplog.set_level(logging.INFO, logger="rapm_cosim")
+    run_comparison(tmp_path, controllers=("rafsmsc",), scenarios=("nominal",), stop_time=0.05)
+    lines = [r.getMessage() for r in caplog.records if r.name == "rapm_cosim.app.compare"]
     assert "0.0000 mm" not in lines[0] and re.search(r"RMS e +\d\.\d+e-\d+ mm", lines[0])
 
 
@@ -238,7 +240,7 @@ def test_the_auto_build_writes_what_build_writes(tmp_path, monkeypatch):
     import rapm_cosim.build.fmus as fmus
     from rapm_cosim.app.building import ensure_built, shipped_ssd_paths
 
-    monkeypatch.setattr(fmus, "ensure_fmus", lambda d, log=None: None)
+    monkeypatch.setattr(fmus, "ensure_fmus", lambda d: None)
     written = ensure_built(tmp_path)
     assert sorted(written) == sorted(shipped_ssd_paths(tmp_path)) and len(written) == 10
     assert all(p.exists() for p in written)

@@ -221,7 +221,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     from rapm_cosim.common.errors import StartError
     from rapm_cosim.master import CosimError, CosimWarning, RunOptions, planned, read_system
     from rapm_cosim.master import run as run_plan
-    from rapm_cosim.sim.run_folder import RunFolder
+    from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
 
     sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))
@@ -241,19 +241,16 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
             info: dict[str, Any] = {"system": system, "scenario": scenario_name, "algorithm": algorithm,
                                     "runner": runner, "fmus": plan.fmu_sources(), "stop_time": plan.stop_time}
             streamed = StreamingMetrics(["time", *plan.columns])
-            last: list[float] = []
+            seen = RowsSeen()
 
             def on_block(block: Any) -> None:  # metrics as the rows stream by: memory stays bounded
                 streamed.add(block)
-                last[:] = [float(block[-1][0])]
-
-            def so_far() -> dict[str, Any]:
-                return {"last_time": last[0]} if last else {}
+                seen.add(block)
 
             with RunFolder(out_dir, info, overwrite=overwrite, purpose="run", progress=progress) as folder:
                 if folder.stale:
                     log.warning("took over the lock of %s left by %s", out_dir, folder.stale)
-                folder.partial = lambda: (streamed.result(), so_far())
+                folder.partial = lambda: (streamed.result(), seen.facts())
                 folder.write_units(plan.column_units())
                 try:
                     result = run_plan(plan, csv_path=folder.csv_path, progress=folder.tick, keep_rows=keep_rows,
@@ -261,8 +258,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                 except CosimError as exc:
                     interrupts.check()  # a signal that made an FMU fail is reported as the signal
                     message = _without_pythonfmu_noise(exc)
-                    doc = folder.finish("failed", metrics=streamed.result(), error=message,
-                                        rows=exc.result.rows if exc.result is not None else 0, **so_far())
+                    doc = folder.finish("failed", metrics=streamed.result(), error=message, **seen.facts())
                     if exc.phase in ("instantiate", "initialise"):
                         raise StartError(exc.component, f"{message} (the run did not start)") from None
                     result = exc.result.with_outcome(error=message)

@@ -29,12 +29,29 @@ from rapm_cosim.common.files import RESULT_FILES, DirLock, now_iso, prepare_outp
 from rapm_cosim.common.units import write_units
 from rapm_cosim.sim.metrics import Metrics, metrics_document, write_metrics
 
-__all__ = ["RunFolder", "signal_name"]
+__all__ = ["RowsSeen", "RunFolder", "signal_name"]
 
 
 def signal_name(signum: int) -> str:
     """``SIGINT``, ``SIGTERM`` or ``signal N``."""
     return {2: "SIGINT", 15: "SIGTERM"}.get(signum, f"signal {signum}")
+
+
+class RowsSeen:
+    """The rows a run has handed on so far (those in ``results.csv``): their count and last time."""
+
+    def __init__(self) -> None:
+        self.rows = 0
+        self.last_time: float | None = None
+
+    def add(self, block: Any) -> None:
+        if len(block):
+            self.rows += len(block)
+            self.last_time = float(block[-1][0])
+
+    def facts(self) -> dict[str, Any]:
+        """``rows`` and, once there is a row, ``last_time``, for ``metrics.json``."""
+        return {"rows": self.rows, **({"last_time": self.last_time} if self.last_time is not None else {})}
 
 
 class RunFolder:

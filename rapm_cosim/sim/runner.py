@@ -13,6 +13,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rapm_cosim.common.results import Results
 from rapm_cosim.control.registry import make_controller
 from rapm_cosim.model.parameters import ManipulatorParams
@@ -20,7 +22,7 @@ from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import RoseCurve
 from rapm_cosim.sim.closed_loop import SimulationError, result_columns, run_closed_loop
 from rapm_cosim.sim.metrics import StreamingMetrics, compute_metrics
-from rapm_cosim.sim.run_folder import RunFolder
+from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
 from rapm_cosim.sim.scenarios import get_scenario
 
 
@@ -52,19 +54,26 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: 
     info = {"controller": controller, "scenario": scenario, "stop_time": stop_time, "step": h,
             "substeps": substeps, "algorithm": algorithm, "runner": "in-process"}
     names = result_columns(ctrl)
-    streamed = StreamingMetrics(names) if not keep_rows else None
+    streamed = StreamingMetrics(names)
+    seen = RowsSeen()
+
+    def on_block(block: np.ndarray) -> None:
+        streamed.add(block)
+        seen.add(block)
+
     with RunFolder(out_dir, info, overwrite=overwrite, purpose="simulate", progress=progress) as folder:
-        folder.partial = lambda: (streamed.result() if streamed is not None else None, {})
+        folder.partial = lambda: (streamed.result(), seen.facts())
         from rapm_cosim.fmu.column_units import column_units
 
         folder.write_units(column_units(names))
         try:
             result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=folder.csv_path,
                                      algorithm=algorithm, progress=folder.tick, keep_rows=keep_rows,
-                                     on_block=streamed.add if streamed is not None else None)
+                                     on_block=on_block)
         except SimulationError as exc:
             result = exc.result
-        metrics = streamed.result() if streamed is not None else compute_metrics(result.as_dict())
+        # the exact metrics of the rows in memory; past its exact window the streamed ones
+        metrics = compute_metrics(result.as_dict()) if keep_rows else streamed.result()
         doc = folder.finish(result.status, metrics=metrics, error=result.error, rows=result.rows,
                             last_time=result.end_time)
     return result, doc
