@@ -170,6 +170,7 @@ def test_a_failed_atomic_write_leaves_the_old_file(tmp_path: Path) -> None:
 
 def test_an_interrupted_ssp_write_leaves_the_previous_archive(tmp_path: Path, monkeypatch) -> None:
     from rapm_cosim.master import ssp as ssp_module
+    from rapm_cosim.master.ssp import writer
 
     fmu = tmp_path / "A.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
@@ -183,7 +184,7 @@ def test_an_interrupted_ssp_write_leaves_the_previous_archive(tmp_path: Path, mo
         real_write(self, *args, **kwargs)
         raise OSError("disk full")
 
-    monkeypatch.setattr(ssp_module, "connectors_from_fmus", lambda system, files: system)
+    monkeypatch.setattr(writer, "connectors_from_fmus", lambda system, files: system)
     monkeypatch.setattr(zipfile.ZipFile, "write", failing_write)
     with pytest.raises(OSError, match="disk full"):
         ssp_module.write_ssp(system, {"a": fmu}, target)

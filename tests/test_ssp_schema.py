@@ -142,6 +142,14 @@ def test_ssv_parameter_sets_are_valid(tmp_path: Path, ssv_schema) -> None:  # ty
         assert_valid(ssv_schema, ET.tostring(pset), "ssv:ParameterSet")
 
 
+def test_write_parameter_values_is_valid(tmp_path: Path, ssv_schema) -> None:  # type: ignore[no-untyped-def]
+    from rapm_cosim.master.ssp import write_parameter_values
+
+    values = {"c.k": 0.5, "c.n": -3, "c.on": True, "c.label": "x<y"}
+    data = write_parameter_values(values, tmp_path / "p.ssv", name="tuned").read_bytes()
+    assert_valid(ssv_schema, data, "write_parameter_values")
+
+
 @pytest.mark.slow
 def test_export_and_check_swap_files_are_valid(fmu_dir: Path, tmp_path: Path, ssd_schema) -> None:  # type: ignore[no-untyped-def]
     from rapm_cosim.app.check_swap import check_swap, write_mapping

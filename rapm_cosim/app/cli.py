@@ -113,9 +113,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     params: dict = {}
     if getattr(args, "parameter_set", None) is not None:
-        from rapm_cosim.study.tune import read_ssv
+        from rapm_cosim.master.ssp import read_parameter_values
 
-        params.update(read_ssv(args.parameter_set))
+        params.update(read_parameter_values(args.parameter_set))
     params.update(_parse_assignments(args.param, "param"))
     fmus = _parse_assignments(args.fmu, "fmu")
     try:
@@ -159,9 +159,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     extra = None
     if getattr(args, "parameter_set", None) is not None:
-        from rapm_cosim.study.tune import read_ssv
+        from rapm_cosim.master.ssp import read_parameter_values
 
-        extra = read_ssv(args.parameter_set)
+        extra = read_parameter_values(args.parameter_set)
     path = api.export(args.system, args.out, scenario=args.scenario, fmu_dir=args.fmu_dir, log=_say,
                       parameters=extra)
     print(f"wrote {path}")

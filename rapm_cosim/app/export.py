@@ -76,7 +76,7 @@ def _bind(system: Any, parameters: Mapping[str, Any]) -> Any:
     """The system with one more parameter binding per component named in ``parameters``."""
     from dataclasses import replace
 
-    from rapm_cosim.master.ssp import Parameter, ParameterBinding
+    from rapm_cosim.master.ssp import ParameterBinding
 
     comps = []
     names = {c.name for c in system.components}
@@ -84,10 +84,9 @@ def _bind(system: Any, parameters: Mapping[str, Any]) -> Any:
         if key.split(".", 1)[0] not in names:
             raise ParameterError("parameter set", key, f"component.variable with component in {', '.join(names)}")
     for c in system.components:
-        mine = [(k.split(".", 1)[1], v) for k, v in parameters.items() if k.split(".", 1)[0] == c.name]
+        mine = {k.split(".", 1)[1]: v for k, v in parameters.items() if k.split(".", 1)[0] == c.name}
         if mine:
-            ps = tuple(Parameter(n, "Boolean" if isinstance(v, bool) else "Integer" if isinstance(v, int) else "Real", v)
-                       for n, v in mine)
-            c = replace(c, parameter_bindings=(*c.parameter_bindings, ParameterBinding(ps, name="parameter-set")))
+            binding = ParameterBinding.from_values(mine, name="parameter-set")
+            c = replace(c, parameter_bindings=(*c.parameter_bindings, binding))
         comps.append(c)
     return replace(system, components=tuple(comps))

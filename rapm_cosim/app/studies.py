@@ -163,7 +163,8 @@ def run_tune(out: Path, ex: Exec, controllers: Sequence[str] = ("ctc", "rafsmsc"
              maxiter: int = 3, plants: int = 3, held_out: int = 10, stop_time: float | None = 3.14159,
              held_out_stop: float | None = None) -> StudyReport:
     """Tune each controller under the same budget; .ssv per controller; held-out comparison."""
-    from rapm_cosim.study.tune import held_out_study, tune, write_ssv
+    from rapm_cosim.master.ssp import write_parameter_values
+    from rapm_cosim.study.tune import held_out_study, tune
 
     base, bundle = ex.resolve()
     specs = []
@@ -178,7 +179,8 @@ def run_tune(out: Path, ex: Exec, controllers: Sequence[str] = ("ctc", "rafsmsc"
     for c in controllers:
         r = tune(c, base, out / "training", popsize=popsize, maxiter=maxiter, plants=plants, stop_time=stop_time,
                  bundle=bundle, executor=ex.executor(), workers=ex.workers, scheduler=ex.scheduler, log=ex.log)
-        tables.append(write_ssv(r.params, out / f"tuned-{c}.ssv", name=f"tuned-{c}"))
+        tables.append(write_parameter_values(dict(sorted(r.params.items())), out / f"tuned-{c}.ssv",
+                                             name=f"tuned-{c}"))
         vals = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in sorted(r.params.items()))
         lines.append(f"| {c} | {r.default_objective:.4g} | {r.objective:.4g} | {r.evaluations} | {vals} |")
         specs += [ControllerSpec(c, c), ControllerSpec(f"{c}-tuned", c, r.params)]

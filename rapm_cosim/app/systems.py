@@ -25,7 +25,6 @@ from rapm_cosim.master.ssp import (
     Connection,
     Connector,
     DefaultExperiment,
-    Parameter,
     ParameterBinding,
     SystemDescription,
     write_ssd,
@@ -47,11 +46,7 @@ def _connectors(model: str) -> tuple[Connector, ...]:
 
 
 def _binding(values: dict) -> ParameterBinding:
-    params = []
-    for name, value in values.items():
-        t = "Boolean" if isinstance(value, bool) else ("Integer" if isinstance(value, int) else "Real")
-        params.append(Parameter(name, t, value))
-    return ParameterBinding(tuple(params))
+    return ParameterBinding.from_values(values)
 
 
 def scenario_parameters(scenario: str) -> dict[str, float | int | bool]:

@@ -2,7 +2,8 @@
 
 Modules, one concept each:
 
-* :mod:`~rapm_cosim.master.ssp` — SSP 1.0 object model, ``.ssd``/``.ssp`` reader and writer;
+* :mod:`~rapm_cosim.master.ssp` — SSP 1.0 object model, ``.ssd``/``.ssp``/``.ssv`` reader and
+  writer, the coercion and type inference of parameter values;
 * :mod:`~rapm_cosim.master.plan` — a system resolved against its FMUs: validation, data
   flow, Gauss-Seidel step order, :class:`RunOptions`;
 * :mod:`~rapm_cosim.master.cosim` — the fixed-step loop (Gauss-Seidel or Jacobi);

@@ -29,7 +29,14 @@ from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.model_descriptions import read_validated
-from rapm_cosim.master.ssp import SystemDescription, Value, check_fmu, materialize_fmu
+from rapm_cosim.master.ssp import (
+    SystemDescription,
+    Value,
+    ValueCoercionError,
+    check_fmu,
+    coerce_value,
+    materialize_fmu,
+)
 from rapm_cosim.master.units import UnitCheck, unit_definitions, unit_transformation
 
 __all__ = [
@@ -160,35 +167,6 @@ def _names(items: Sequence[str], limit: int = 60) -> str:
 def _hint(name: str, candidates: Sequence[str]) -> str:
     close = difflib.get_close_matches(name, candidates, n=3, cutoff=0.5)
     return f" (did you mean {', '.join(sorted(close))}?)" if close else ""
-
-
-def _coerce(value: Any, vtype: str) -> Value:
-    """``value`` as a value of FMI type ``vtype`` (ValueError if it is not one)."""
-    if vtype == "Real":
-        if isinstance(value, bool):
-            raise ValueError("a Boolean is not a Real")
-        return float(value)
-    if vtype in ("Integer", "Enumeration"):
-        if isinstance(value, bool):
-            raise ValueError("a Boolean is not an Integer")
-        if isinstance(value, float):
-            if not value.is_integer():
-                raise ValueError(f"{value!r} is not an integer")
-            return int(value)
-        return int(value)
-    if vtype == "Boolean":
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, int) and value in (0, 1):
-            return bool(value)
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
-            return value.lower() in ("true", "1")
-        raise ValueError(f"{value!r} is not a Boolean")
-    if vtype == "String":
-        if not isinstance(value, str):
-            raise ValueError(f"{value!r} is not a String")
-        return value
-    raise ValueError(f"type {vtype} is not supported")
 
 
 def _enum_name(v: Any) -> str | None:
@@ -568,8 +546,11 @@ class _Planner:
                 )
                 continue
             try:
-                coerced = _coerce(_enum_value(value, v), v.type)
-            except (ValueError, TypeError) as exc:
+                coerced = coerce_value(_enum_value(value, v), v.type)
+            except ValueCoercionError as exc:
+                self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc.reason})")
+                continue
+            except ValueError as exc:  # an Enumeration item name the FMU does not declare
                 self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc})")
                 continue
             self.plans[cname].parameters.append((v.valueReference, v.type, coerced))

@@ -27,7 +27,6 @@ import numpy as np
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.control.registry import default_gain_parameters
-from rapm_cosim.master.ssp import SSV
 from rapm_cosim.study.catalog import HELD_OUT_SEED, TRAIN_SEED, plant_distributions
 from rapm_cosim.study.engine import run_batch
 from rapm_cosim.study.execute import Base, Bundle
@@ -164,48 +163,6 @@ def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 12,
     d_j = evaluate(controller, [dflt], base, out / controller / "default", plants=plants, seed=seed,
                    stop_time=stop_time, bundle=bundle, executor=executor, workers=workers, scheduler=scheduler)[0]
     return TuneResult(controller, best, float(res.fun), d_j, evals[0], history)
-
-
-def write_ssv(params: Mapping[str, Value], path: str | Path, name: str = "tuned") -> Path:
-    """An SSP parameter set (.ssv) with system-level names (``component.variable``)."""
-    import xml.etree.ElementTree as ET
-
-    ET.register_namespace("ssv", SSV)
-    root = ET.Element(f"{{{SSV}}}ParameterSet", {"version": "1.0", "name": name})
-    ps = ET.SubElement(root, f"{{{SSV}}}Parameters")
-    for n in sorted(params):
-        v = params[n]
-        el = ET.SubElement(ps, f"{{{SSV}}}Parameter", {"name": n})
-        if isinstance(v, bool):
-            ET.SubElement(el, f"{{{SSV}}}Boolean", {"value": "true" if v else "false"})
-        elif isinstance(v, int):
-            ET.SubElement(el, f"{{{SSV}}}Integer", {"value": str(v)})
-        else:
-            ET.SubElement(el, f"{{{SSV}}}Real", {"value": repr(float(v))})
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    ET.ElementTree(root).write(p, xml_declaration=True, encoding="UTF-8")
-    return p
-
-
-def read_ssv(path: str | Path) -> dict[str, Value]:
-    """The parameters of an .ssv file (names as written)."""
-    import xml.etree.ElementTree as ET
-
-    from rapm_cosim.master.ssp import _parse_parameter_set
-
-    p = Path(path)
-    if not p.is_file():
-        raise ParameterError("parameter set", str(p), "an existing .ssv file")
-    root = ET.parse(p).getroot()
-    if root.tag != f"{{{SSV}}}ParameterSet":
-        raise ParameterError("parameter set", str(p), "an ssv:ParameterSet document")
-    out: dict[str, Value] = {}
-    for q in _parse_parameter_set(root, str(p)):
-        if isinstance(q.value, str):
-            raise ParameterError(f"parameter set {p}: {q.name}", q.value, "a Real, Integer or Boolean value")
-        out[q.name] = q.value
-    return out
 
 
 def held_out_study(specs: Sequence[ControllerSpec], plants: int, stop_time: float | None = None) -> Study:

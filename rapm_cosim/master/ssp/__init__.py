@@ -1,0 +1,77 @@
+"""SSP 1.0 system descriptions and parameter values: the object model, the reader, the writer.
+
+* :mod:`~rapm_cosim.master.ssp.model` — the frozen dataclasses of a flat, fixed-step system
+  (:class:`SystemDescription`, :class:`Component`, :class:`Connector`, :class:`Connection`,
+  :class:`ParameterBinding`, :class:`Parameter`, :class:`Unit`, :class:`DefaultExperiment`);
+* :mod:`~rapm_cosim.master.ssp.values` — the one coercion of a value to an FMI/SSP type
+  (:func:`coerce_value`) and the one inference of a Python value's SSP type
+  (:func:`ssp_type`);
+* :mod:`~rapm_cosim.master.ssp.reader` — ``.ssd``, ``.ssp`` and ``.ssv`` reading through
+  the bounded reader (:func:`read_system`, :func:`read_ssd`, :func:`read_ssp`,
+  :func:`read_parameter_values`), the FMU of a component (:func:`materialize_fmu`);
+* :mod:`~rapm_cosim.master.ssp.writer` — ``.ssd``, ``.ssp`` and ``.ssv`` writing, atomic
+  (:func:`write_ssd`, :func:`write_ssp`, :func:`write_parameter_values`).
+"""
+
+from rapm_cosim.master.ssp.model import (
+    KINDS,
+    SSC,
+    SSD,
+    SSV,
+    TYPES,
+    Component,
+    Connection,
+    Connector,
+    DefaultExperiment,
+    Parameter,
+    ParameterBinding,
+    SystemDescription,
+    Unit,
+)
+from rapm_cosim.master.ssp.reader import (
+    check_fmu,
+    materialize_fmu,
+    read_parameter_values,
+    read_ssd,
+    read_ssp,
+    read_system,
+)
+from rapm_cosim.master.ssp.values import Value, ValueCoercionError, coerce_value, ssp_type
+from rapm_cosim.master.ssp.writer import (
+    connectors_from_fmus,
+    write_parameter_values,
+    write_ssd,
+    write_ssp,
+)
+from rapm_cosim.master.units import LinearTransformation
+
+__all__ = [
+    "KINDS",
+    "SSC",
+    "SSD",
+    "SSV",
+    "TYPES",
+    "Component",
+    "Connection",
+    "Connector",
+    "DefaultExperiment",
+    "LinearTransformation",
+    "Parameter",
+    "ParameterBinding",
+    "SystemDescription",
+    "Unit",
+    "Value",
+    "ValueCoercionError",
+    "check_fmu",
+    "coerce_value",
+    "connectors_from_fmus",
+    "materialize_fmu",
+    "read_parameter_values",
+    "read_ssd",
+    "read_ssp",
+    "read_system",
+    "ssp_type",
+    "write_parameter_values",
+    "write_ssd",
+    "write_ssp",
+]

@@ -1,0 +1,320 @@
+"""Writing SSP 1.0: ``.ssd`` files, ``.ssp`` archives and ``.ssv`` parameter sets, atomically.
+
+Every file is written through :func:`rapm_cosim.common.files.atomic_output` (a reader sees
+the old or the new file, never half of one). The writer (:func:`write_ssd`,
+:func:`write_ssp`) produces what libcosim (``CosimExecution.from_ssp_file``) loads:
+libcosim reads only component-level parameter bindings and only the first parameter set of
+each component, and requires each connection end to be a declared connector with a type;
+so by default the writer merges every binding that applies to a component (its own, then
+the system's, which take precedence) into one inline ``ssv:ParameterSet`` on the
+component, and :func:`write_ssp` declares the missing connectors from the FMUs' model
+descriptions. A step size is written as the OSP annotation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import xml.etree.ElementTree as ET
+import zipfile
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+from rapm_cosim.common.files import atomic_output, atomic_write_bytes
+from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.ssp.model import (
+    BASE_UNIT_EXPONENTS,
+    FMU_TYPE,
+    KINDS,
+    OSP,
+    SSC,
+    SSD,
+    SSD_FILE_NAME,
+    SSV,
+    TYPES,
+    Component,
+    Connection,
+    Connector,
+    DefaultExperiment,
+    Parameter,
+    ParameterBinding,
+    SystemDescription,
+    Unit,
+)
+from rapm_cosim.master.ssp.reader import materialize_fmu
+from rapm_cosim.master.ssp.values import format_value
+from rapm_cosim.master.units import parse_unit
+
+__all__ = ["connectors_from_fmus", "write_parameter_values", "write_ssd", "write_ssp"]
+
+
+def _sub(parent: ET.Element, tag: str, **attrib: str | None) -> ET.Element:
+    """A child element with the attributes that are not None."""
+    return ET.SubElement(parent, tag, {k: v for k, v in attrib.items() if v is not None})
+
+
+def _parameter_set(parent: ET.Element, name: str, parameters: Iterable[Parameter]) -> None:
+    _fill_parameter_set(_sub(parent, "ssv:ParameterSet", version="1.0", name=name), parameters)
+
+
+def _fill_parameter_set(pset: ET.Element, parameters: Iterable[Parameter]) -> None:
+    params = _sub(pset, "ssv:Parameters")
+    for p in parameters:
+        el = _sub(params, "ssv:Parameter", name=p.name)
+        _sub(el, f"ssv:{p.type}", value=format_value(p.value))
+
+
+def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Element:
+    """The ``ssd:SystemStructureDescription`` element, in the order the SSP 1.0 schema
+    requires: ``ssd:System`` (its ``ssd:ParameterBindings``, then ``ssd:Elements``, then
+    ``ssd:Connections``), ``ssd:Units`` (every unit a connector uses, SSP 1.0 §4.4.2, §5.1),
+    ``ssd:DefaultExperiment``."""
+    root = ET.Element(
+        "ssd:SystemStructureDescription",
+        {
+            "xmlns:ssd": SSD,
+            "xmlns:ssc": SSC,
+            "xmlns:ssv": SSV,
+            "xmlns:osp": OSP,
+            "name": system.description_name or system.name,
+            "version": "1.0",
+        },
+    )
+    sys_el = _sub(root, "ssd:System", name=system.name)
+    if not flatten_parameters and system.parameter_bindings:
+        _write_bindings(sys_el, system.parameter_bindings)  # TElement: before Elements
+    elements = _sub(sys_el, "ssd:Elements")
+    merged = system.parameter_values() if flatten_parameters else {}
+    for comp in system.components:
+        _write_component(elements, comp, merged if flatten_parameters else None)
+    if system.connections:
+        _write_connections(_sub(sys_el, "ssd:Connections"), system.connections)
+    _write_units(root, _units_used(system))
+    if system.default_experiment is not None:
+        _write_default_experiment(root, system.default_experiment)
+    ET.indent(root, space="  ")
+    return root
+
+
+def _write_component(elements: ET.Element, comp: Component,
+                     merged: Mapping[tuple[str, str], Parameter] | None) -> None:
+    """One ``ssd:Component``: its connectors and parameter bindings (``merged``: every
+    parameter value of the system, flattened onto the component, or None to keep the
+    bindings as they are)."""
+    c_el = _sub(elements, "ssd:Component", name=comp.name, source=comp.source, type=FMU_TYPE)
+    if comp.connectors:
+        conns = _sub(c_el, "ssd:Connectors")
+        for con in comp.connectors:
+            con_el = _sub(conns, "ssd:Connector", name=con.name, kind=con.kind)
+            if con.type == "Enumeration":
+                if con.enumeration:  # ssc:Enumeration needs the enumeration's name
+                    _sub(con_el, "ssc:Enumeration", name=con.enumeration)
+            elif con.type is not None:
+                _sub(con_el, f"ssc:{con.type}", unit=con.unit if con.type == "Real" else None)
+    if merged is not None:
+        params = [
+            dataclasses.replace(p, name=var)
+            for (cname, var), p in merged.items()
+            if cname == comp.name
+        ]
+        if params:
+            binding = _sub(_sub(c_el, "ssd:ParameterBindings"), "ssd:ParameterBinding")
+            _parameter_set(_sub(binding, "ssd:ParameterValues"), "parameters", params)
+    elif comp.parameter_bindings:
+        _write_bindings(c_el, comp.parameter_bindings)
+
+
+def _write_connections(conns: ET.Element, connections: Iterable[Connection]) -> None:
+    for c in connections:
+        c_el = _sub(
+            conns,
+            "ssd:Connection",
+            startElement=c.start_element,
+            startConnector=c.start_connector,
+            endElement=c.end_element,
+            endConnector=c.end_connector,
+            suppressUnitConversion="true" if c.suppress_unit_conversion else None,
+        )
+        if c.transformation is not None:
+            _sub(
+                c_el,
+                "ssc:LinearTransformation",
+                factor=repr(float(c.transformation.factor)),
+                offset=repr(float(c.transformation.offset)),
+            )
+
+
+def _write_units(root: ET.Element, units: Sequence[Unit]) -> None:
+    if units:
+        units_el = _sub(root, "ssd:Units")
+        for u in units:
+            u_el = _sub(units_el, "ssc:Unit", name=u.name)
+            attrs = {k: str(e) for k, e in zip(BASE_UNIT_EXPONENTS, u.exponents, strict=True) if e}
+            attrs["factor"] = repr(float(u.factor))
+            if u.offset:
+                attrs["offset"] = repr(float(u.offset))
+            _sub(u_el, "ssc:BaseUnit", **attrs)
+
+
+def _write_default_experiment(root: ET.Element, de: DefaultExperiment) -> None:
+    de_el = _sub(
+        root,
+        "ssd:DefaultExperiment",
+        startTime=repr(float(de.start_time)),
+        stopTime=None if de.stop_time is None else repr(float(de.stop_time)),
+    )
+    if de.step_size is not None:
+        ann = _sub(
+            _sub(de_el, "ssd:Annotations"), "ssc:Annotation", type="com.opensimulationplatform"
+        )
+        _sub(
+            _sub(ann, "osp:Algorithm"),
+            "osp:FixedStepAlgorithm",
+            baseStepSize=repr(float(de.step_size)),
+        )
+
+
+def _units_used(system: SystemDescription) -> list[Unit]:
+    """A definition of every unit the connectors use: the system's own ``units`` where it
+    has one, else from the unit algebra of :func:`rapm_cosim.master.units.parse_unit`.
+    Raises :class:`SspError` for a unit that is neither (the file would be incomplete)."""
+
+    own = {u.name: u for u in system.units}
+    names = list(own)
+    for comp in system.components:
+        for con in comp.connectors:
+            if con.type == "Real" and con.unit and con.unit not in names:
+                names.append(con.unit)
+    out = []
+    for name in names:
+        if name in own:
+            out.append(own[name])
+            continue
+        parsed = parse_unit(name)
+        if parsed is None:
+            raise SspError(
+                system.name, f'unit="{name}"',
+                "is not a unit the writer can define (SSP 1.0 requires an ssd:Units entry for "
+                "every unit used): give its definition in SystemDescription.units",
+            )
+        factor, offset, dims = parsed
+        out.append(Unit(name, tuple(dims), factor, offset))
+    return out
+
+
+def _write_bindings(owner: ET.Element, bindings: Iterable[ParameterBinding]) -> None:
+    container = _sub(owner, "ssd:ParameterBindings")
+    for b in bindings:
+        el = _sub(container, "ssd:ParameterBinding", prefix=b.prefix or None)
+        _parameter_set(_sub(el, "ssd:ParameterValues"), b.name, b.parameters)
+
+
+def _ssd_bytes(system: SystemDescription, flatten_parameters: bool) -> bytes:
+    root = _ssd_tree(system, flatten_parameters=flatten_parameters)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def write_ssd(
+    system: SystemDescription, path: str | Path, *, flatten_parameters: bool = True
+) -> Path:
+    """Write ``system`` as an ``.ssd`` file (parameter sets inline).
+
+    With ``flatten_parameters`` (the default, what libcosim needs) every binding that
+    applies to a component is written as one parameter set on that component; otherwise
+    the bindings are written where they are (system-level bindings are ignored by libcosim).
+    Component sources are written as they are (relative to the new file's directory).
+    """
+    path = Path(path)
+    atomic_write_bytes(path, _ssd_bytes(system, flatten_parameters))
+    return path
+
+
+def write_parameter_values(
+    values: Mapping[str, object], path: str | Path, *, name: str = "parameters"
+) -> Path:
+    """Write ``{name: value}`` as the ``.ssv`` parameter set ``path`` (called ``name``), in
+    the order given; each type is inferred from the Python value (``bool`` Boolean, ``int``
+    Integer, ``float`` Real, ``str`` String, see
+    :meth:`~rapm_cosim.master.ssp.model.ParameterBinding.from_values`). Written atomically;
+    :func:`~rapm_cosim.master.ssp.reader.read_parameter_values` reads it back exactly."""
+    path = Path(path)
+    root = ET.Element("ssv:ParameterSet", {"xmlns:ssv": SSV, "version": "1.0", "name": name})
+    _fill_parameter_set(root, ParameterBinding.from_values(values).parameters)
+    ET.indent(root, space="  ")
+    atomic_write_bytes(path, ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+    return path
+
+
+def connectors_from_fmus(
+    system: SystemDescription, fmu_paths: Mapping[str, str | Path]
+) -> SystemDescription:
+    """A copy where every connection end missing from a component's ``Connectors`` is
+    declared, with kind and type from the FMU's model description."""
+    from fmpy import read_model_description
+
+    used: dict[str, list[str]] = {c.name: [] for c in system.components}
+    for c in system.connections:
+        for elem, conn in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
+            if elem in used and conn not in used[elem]:
+                used[elem].append(conn)
+    new_components = []
+    for comp in system.components:
+        missing = [n for n in used[comp.name] if comp.connector(n) is None]
+        if missing and comp.name in fmu_paths:
+            md = read_model_description(str(fmu_paths[comp.name]), validate=False)
+            by_name = {v.name: v for v in md.modelVariables}
+            added = []
+            for n in missing:
+                v = by_name.get(n)
+                if v is None or v.type not in TYPES:
+                    continue  # the master's validation reports it
+                if v.causality not in KINDS:
+                    continue  # local/independent: no SSP kind matches (the master reports it)
+                enum = getattr(v.declaredType, "name", None) if v.type == "Enumeration" else None
+                added.append(Connector(name=n, kind=v.causality, type=v.type,
+                                       unit=v.unit if v.type == "Real" else None, enumeration=enum))
+            comp = dataclasses.replace(comp, connectors=comp.connectors + tuple(added))
+        new_components.append(comp)
+    return dataclasses.replace(system, components=tuple(new_components))
+
+
+def write_ssp(
+    system: SystemDescription, fmu_paths: Mapping[str, str | Path], path: str | Path
+) -> Path:
+    """Write an ``.ssp`` archive: ``SystemStructure.ssd`` plus every FMU under ``resources/``.
+
+    ``fmu_paths`` maps component names to FMU files (components not in it keep the FMU their
+    source points at, resolved as the master does). Components sharing one FMU file share
+    one archive entry. Connectors missing for connection ends are declared from the FMUs
+    and the parameter bindings are flattened onto the components (see :func:`write_ssd`).
+    """
+    path = Path(path)
+    files: dict[str, Path] = {}
+    for comp in system.components:
+        if comp.name in fmu_paths:
+            files[comp.name] = Path(fmu_paths[comp.name]).resolve()
+        elif system.archive_dir is None:
+            files[comp.name] = materialize_fmu(system, comp.name, path.parent)
+        else:
+            raise SspError(
+                str(system.origin), f'<ssd:Component name="{comp.name}">',
+                "is inside an archive: pass its FMU in fmu_paths",
+            )
+    system = connectors_from_fmus(system, files)
+    members: dict[Path, str] = {}
+    taken: set[str] = set()
+    components = []
+    for comp in system.components:
+        file = files[comp.name]
+        if file not in members:
+            member = f"resources/{file.name}"
+            if member in taken:
+                member = f"resources/{comp.name}_{file.name}"
+            members[file] = member
+            taken.add(member)
+        components.append(dataclasses.replace(comp, source=members[file]))
+    system = dataclasses.replace(system, components=tuple(components))
+    with atomic_output(path) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(SSD_FILE_NAME, _ssd_bytes(system, flatten_parameters=True))
+        for file, member in members.items():
+            zf.write(file, member)
+    return path
