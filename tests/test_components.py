@@ -22,18 +22,17 @@ from rapm_cosim.fmu.interface import INTERFACES
 from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import RoseCurve
 from rapm_cosim.sim.closed_loop import run_closed_loop
-from rapm_cosim.sim.scenarios import SCENARIOS
+from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
 
 CONTROLLER_INPUTS = ("x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
 
 
 def _components(ctrl_cls, scenario):
-    sc = SCENARIOS[scenario]
     traj, ctrl, plant = TrajectoryComponent(), ctrl_cls(), PlantComponent()
-    for k, v in sc.plant_parameters(RoseCurve()).items():
-        plant.set(k, v)
-    for k, v in sc.controller_parameters().items():
-        ctrl.set(k, v)
+    components = {"plant": plant, "controller": ctrl}
+    for key, v in scenario_parameters(scenario).items():
+        comp, name = key.split(".", 1)
+        components[comp].set(name, v)
     for c in (traj, ctrl, plant):
         c.enter_initialization_mode(0.0)
         c.exit_initialization_mode()

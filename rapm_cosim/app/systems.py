@@ -9,7 +9,8 @@ Each system has three components, ``trajectory`` (RoseTrajectory), ``controller`
 
 (the plant's ``f_ext_x``, ``f_ext_y`` are not connected; they are bound to 0 N, and
 the ``disturbance`` scenario uses the plant's built-in force profile). A scenario is a set of
-parameter bindings on ``plant`` and ``controller`` (:mod:`rapm_cosim.sim.scenarios`).
+parameter bindings on ``plant`` and ``controller``
+(:func:`rapm_cosim.sim.scenarios.scenario_parameters`, also importable from here).
 """
 
 from __future__ import annotations
@@ -30,14 +31,15 @@ from rapm_cosim.master.ssp import (
     SystemDescription,
     write_ssd,
 )
-from rapm_cosim.model.trajectory import RoseCurve
-from rapm_cosim.sim.scenarios import get_scenario
+from rapm_cosim.sim.scenarios import scenario_parameters
 
 #: system name -> controller model name
 SYSTEMS = {"rose-ctc": "CtcController", "rose-rafsmsc": "RafsmscController"}
 #: the run of the paper, t in [0, 2 pi] on a 1 ms grid (the last grid point before 2 pi)
 STOP_TIME = STOP
 MEASURED = ("x", "y", "vx", "vy")
+
+__all__ = ["MEASURED", "STOP_TIME", "SYSTEMS", "scenario_parameters", "shipped_system", "write_shipped_ssd"]
 
 
 def _connectors(model: str) -> tuple[Connector, ...]:
@@ -52,17 +54,6 @@ def _binding(values: dict) -> ParameterBinding:
         t = "Boolean" if isinstance(value, bool) else ("Integer" if isinstance(value, int) else "Real")
         params.append(Parameter(name, t, value))
     return ParameterBinding(tuple(params))
-
-
-def scenario_parameters(scenario: str) -> dict[str, float | int | bool]:
-    """The scenario's values as ``component.variable`` overrides."""
-    sc = get_scenario(scenario)
-    out: dict[str, float | int | bool] = {}
-    for k, v in sc.plant_parameters(RoseCurve()).items():
-        out[f"plant.{k}"] = v
-    for k, v in sc.controller_parameters().items():
-        out[f"controller.{k}"] = v
-    return out
 
 
 def shipped_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:

@@ -2,7 +2,7 @@
 
 A component holds its FMI variables in ``values`` (name -> value, initialised
 from :mod:`rapm_cosim.fmu.interface`), builds its library object from its
-parameters when first needed after a parameter changed, and has
+parameters (:mod:`rapm_cosim.fmu.objects`) when first needed after a parameter changed, and has
 
 - ``outputs_at_start()``: the outputs valued at the start time (initialization mode);
 - ``step(t, h)``: one communication step [t, t + h] from the inputs in ``values``;
@@ -21,16 +21,9 @@ from typing import Any
 
 from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.control.base import Controller
-from rapm_cosim.control.registry import make_controller
+from rapm_cosim.fmu import objects
 from rapm_cosim.fmu.interface import CTC, PLANT, RAFSMSC, TRAJECTORY, FmuInterface
 from rapm_cosim.fmu.ports import CONTROLLER_INPUTS, PLANT_OUTPUTS, TORQUES, TRAJECTORY_OUTPUTS
-from rapm_cosim.model.disturbance import ForceProfile
-from rapm_cosim.model.parameters import ManipulatorParams
-from rapm_cosim.model.plant import Plant
-from rapm_cosim.model.sensors import NoiseSpec
-from rapm_cosim.model.trajectory import RoseCurve
-
-_MODEL_NAMES = tuple(ManipulatorParams().to_flat())
 
 #: a ``currentCommunicationPoint`` may differ from the FMU's own time (the end of its last
 #: step, or the start time) by this much relative to max(1 s, |own time|): 1e-9, i.e. 1 ns
@@ -158,19 +151,13 @@ class Component:
         pass
 
 
-def _model_params(values: dict[str, Any]) -> ManipulatorParams:
-    return ManipulatorParams.from_flat({n: values[n] for n in _MODEL_NAMES})
-
-
 class PlantComponent(Component):
     """RapmPlant: integrates the manipulator over each communication step (RK4)."""
 
     interface = PLANT
 
     def _build(self, p: dict[str, Any]) -> None:
-        dist = ForceProfile(**{k[5:]: p[k] for k in p if k.startswith("dist_")})
-        self.plant = Plant(_model_params(p), (p["x0"], p["y0"], p["vx0"], p["vy0"]), substeps=int(p["substeps"]),
-                           disturbance=dist)
+        self.plant = objects.plant(p)
         self._write_outputs()
 
     def _write_outputs(self) -> None:
@@ -204,7 +191,7 @@ class TrajectoryComponent(Component):
     interface = TRAJECTORY
 
     def _build(self, p: dict[str, Any]) -> None:
-        self.path = RoseCurve(p["center_x"], p["center_y"], p["amplitude"], p["petal_factor"], p["omega"])
+        self.path = objects.trajectory(p)
 
     def _write(self, t: float) -> None:
         for name, value in zip(TRAJECTORY_OUTPUTS, self.path.evaluate(t)):
@@ -231,10 +218,7 @@ class ControllerComponent(Component):
     law: str
 
     def _build(self, p: dict[str, Any]) -> None:
-        gains = {k: p[k] for k in p if k not in _MODEL_NAMES and k not in ("h", "noise_pos", "noise_vel", "noise_seed")}
-        noise = NoiseSpec(float(p["noise_pos"]), float(p["noise_vel"]), int(p["noise_seed"]))
-        self.controller: Controller = make_controller(self.law, h=float(p["h"]), nominal=_model_params(p),
-                                                      noise=noise, gains=gains)
+        self.controller: Controller = objects.controller(self.law, p)
 
     def _initial_outputs(self) -> None:
         self.controller.reset()

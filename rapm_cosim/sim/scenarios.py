@@ -12,6 +12,9 @@ The controllers always keep the paper's model (Table 1, no payload, no friction)
 - ``offset``: nominal plant starting 5 mm off in x and in y from the reference, at rest.
 - ``noise``: nominal plant; the controllers see the position with Gaussian noise of
   standard deviation 10 um and the velocity with 1 mm/s (seed 1); starts on the reference.
+
+:func:`scenario_parameters` is the scenario as flat FMU parameters (``plant.*``,
+``controller.*``): what the shipped systems bind, what the studies start from.
 """
 
 from __future__ import annotations
@@ -22,7 +25,9 @@ from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.model.disturbance import ForceProfile
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.sensors import NoiseSpec
-from rapm_cosim.model.trajectory import ReferencePath
+from rapm_cosim.model.trajectory import ReferencePath, RoseCurve
+
+Value = float | int | bool
 
 
 @dataclass(frozen=True)
@@ -42,19 +47,6 @@ class Scenario:
         ref = path.evaluate(0.0)
         vx, vy = (0.0, 0.0) if self.start_at_rest else (ref.vx, ref.vy)
         return ref.x + self.start_offset[0], ref.y + self.start_offset[1], vx, vy
-
-    def plant_parameters(self, path: ReferencePath) -> dict[str, float | int]:
-        """The plant FMU's parameters for this scenario (flat names)."""
-        flat = dict(self.plant.to_flat())
-        x0, y0, vx0, vy0 = self.initial_state(path)
-        flat.update(x0=x0, y0=y0, vx0=vx0, vy0=vy0)
-        for name, value in self.disturbance.__dict__.items():
-            flat[f"dist_{name}"] = value
-        return flat
-
-    def controller_parameters(self) -> dict[str, float | int]:
-        """The controller FMU's parameters for this scenario (flat names)."""
-        return {"noise_pos": self.noise.std_pos, "noise_vel": self.noise.std_vel, "noise_seed": self.noise.seed}
 
 
 _NOMINAL = ManipulatorParams()
@@ -84,3 +76,18 @@ def get_scenario(name: str) -> Scenario:
         return SCENARIOS[name]
     except KeyError:
         raise ParameterError("scenario", name, f"one of {', '.join(SCENARIOS)}") from None
+
+
+def scenario_parameters(scenario: str | Scenario, path: ReferencePath | None = None) -> dict[str, Value]:
+    """The scenario's values as ``component.variable`` FMU parameters: on ``plant`` the
+    mechanism (flat names of :class:`ManipulatorParams`), the initial state ``x0, y0, vx0, vy0``
+    on ``path`` (default: the paper's rose) and the force profile ``dist_*``; on ``controller``
+    the measurement noise ``noise_pos, noise_vel, noise_seed``."""
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    out: dict[str, Value] = {f"plant.{k}": v for k, v in sc.plant.to_flat().items()}
+    x0, y0, vx0, vy0 = sc.initial_state(RoseCurve() if path is None else path)
+    out.update({"plant.x0": x0, "plant.y0": y0, "plant.vx0": vx0, "plant.vy0": vy0})
+    out.update({f"plant.dist_{k}": v for k, v in sc.disturbance.__dict__.items()})
+    out.update({"controller.noise_pos": sc.noise.std_pos, "controller.noise_vel": sc.noise.std_vel,
+                "controller.noise_seed": sc.noise.seed})
+    return out

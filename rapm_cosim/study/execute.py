@@ -26,7 +26,7 @@ import os
 import tempfile
 import time as _time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -34,11 +34,12 @@ import numpy as np
 
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.control.registry import CONTROLLERS, default_gain_parameters
-from rapm_cosim.fmu.interface import STOP_TIME
+from rapm_cosim.fmu import objects
+from rapm_cosim.fmu.interface import CTC, PLANT, RAFSMSC, STOP_TIME, TRAJECTORY
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.trajectory import RoseCurve
 from rapm_cosim.sim.metrics import compute_metrics
-from rapm_cosim.sim.scenarios import get_scenario
+from rapm_cosim.sim.scenarios import scenario_parameters
 from rapm_cosim.study.spec import Value, Variation
 
 #: the per-run metrics kept in the study table (TV(tau) and max |tau| over the three actuators)
@@ -100,6 +101,9 @@ class FmuBase:
 
 
 Base = InProcessBase | FmuBase
+
+#: controller law -> the interface of its FMU (the in-process controller has the same parameters)
+CONTROLLER_INTERFACES = {"ctc": CTC, "rafsmsc": RAFSMSC}
 
 
 def bundle_from_system(path: str | Path) -> tuple[FmuBase, Bundle]:
@@ -200,13 +204,18 @@ def _split(params: Mapping[str, Value]) -> dict[str, dict[str, Value]]:
     return out
 
 
+def _path(params: Mapping[str, Value]) -> RoseCurve:
+    """The reference of the variation's ``trajectory.*`` parameters (the others at their defaults)."""
+    return objects.trajectory({**TRAJECTORY.defaults(), **_split(params)["trajectory"]})
+
+
 def _base_values(v: Variation, path: RoseCurve) -> dict[str, Value]:
     """The value every parameter has before the variation (for relative draws)."""
-    sc = get_scenario(v.scenario)
-    base: dict[str, Value] = {f"plant.{k}": val for k, val in sc.plant_parameters(path).items()}
+    scenario = scenario_parameters(v.scenario, path)
+    base: dict[str, Value] = {k: val for k, val in scenario.items() if k.startswith("plant.")}
     base.update({f"controller.{k}": val for k, val in ManipulatorParams().to_flat().items()})
     base.update({f"controller.{k}": val for k, val in default_gain_parameters(v.controller.controller).items()})
-    base.update({f"controller.{k}": val for k, val in sc.controller_parameters().items()})
+    base.update({k: val for k, val in scenario.items() if k.startswith("controller.")})
     base.update({f"trajectory.{k}": val for k, val in path.__dict__.items()})
     base["run.step"] = 1e-3
     return base
@@ -215,15 +224,35 @@ def _base_values(v: Variation, path: RoseCurve) -> dict[str, Value]:
 def resolved_parameters(v: Variation) -> dict[str, Value]:
     """The variation's parameters with the relative draws applied to their base values."""
     params = dict(v.params)
-    traj = {k.split(".", 1)[1]: val for k, val in params.items() if k.startswith("trajectory.")}
-    path = RoseCurve(**{k: float(x) for k, x in traj.items()})
     if v.relative:
-        base = _base_values(v, path)
+        base = _base_values(v, _path(params))
         for name, factor in v.relative.items():
             if name not in base:
                 raise ParameterError(name, factor, "a parameter with a base value for a relative draw")
             params[name] = float(base[name]) * factor
     return params
+
+
+def _component_parameters(v: Variation, params: Mapping[str, Value], substeps: int) -> dict[str, dict[str, Value]]:
+    """Every FMU parameter of the in-process run's plant, controller and trajectory, as the
+    shipped system in the variation's scenario would have them: the interface defaults
+    (``plant.substeps``: the base's), the scenario's values, the controller's variant, the
+    variation's values; ``run.step`` sets ``controller.h``."""
+    p = _split(params)
+    ctrl_iface = CONTROLLER_INTERFACES[v.controller.law]
+    trajectory = {**TRAJECTORY.defaults(), **p["trajectory"]}
+    scenario = _split(scenario_parameters(v.scenario, objects.trajectory(trajectory)))
+    plant = {**PLANT.defaults(), "substeps": substeps, **scenario["plant"], **p["plant"]}
+    controller = {**ctrl_iface.defaults(), **default_gain_parameters(v.controller.controller),
+                  **scenario["controller"], **p["controller"]}
+    if "step" in p["run"]:
+        controller["h"] = p["run"]["step"]
+    for comp, values, iface in (("plant", plant, PLANT), ("trajectory", trajectory, TRAJECTORY)):
+        known = iface.names("parameter")
+        for name in values:
+            if name not in known:
+                raise ParameterError(f"{comp}.{name}", values[name], f"a parameter of {comp}: one of {', '.join(known)}")
+    return {"plant": plant, "controller": controller, "trajectory": trajectory}
 
 
 # ---------------------------------------------------------------------- one run
@@ -241,39 +270,13 @@ def _summary(columns: Mapping[str, np.ndarray], tau_max: float) -> dict[str, Any
 
 def _run_inprocess(v: Variation, params: Mapping[str, Value], stop_time: float, substeps: int,
                    csv: Path | None) -> tuple[dict[str, np.ndarray], str | None, float | None]:
-    from rapm_cosim.control.registry import make_controller
-    from rapm_cosim.model.disturbance import ForceProfile
-    from rapm_cosim.model.plant import Plant
-    from rapm_cosim.model.sensors import NoiseSpec
     from rapm_cosim.sim.closed_loop import SimulationError, run_closed_loop
 
-    sc = get_scenario(v.scenario)
-    p = _split(params)
-    path = RoseCurve(**{k: float(x) for k, x in p["trajectory"].items()})
-    plant_flat = dict(p["plant"])
-    x0, y0, vx0, vy0 = sc.initial_state(path)
-    x0 = float(plant_flat.pop("x0", x0))
-    y0 = float(plant_flat.pop("y0", y0))
-    vx0 = float(plant_flat.pop("vx0", vx0))
-    vy0 = float(plant_flat.pop("vy0", vy0))
-    substeps = int(plant_flat.pop("substeps", substeps))
-    dist = {k[5:]: float(plant_flat.pop(k)) for k in list(plant_flat) if k.startswith("dist_")}
-    disturbance = replace(sc.disturbance, **dist) if dist else sc.disturbance
-    if not isinstance(disturbance, ForceProfile):  # pragma: no cover
-        raise ParameterError("plant.dist_*", dist, "force profile fields")
-    plant_params = ManipulatorParams.from_flat(plant_flat, base=sc.plant)
-    ctrl_flat = dict(p["controller"])
-    h = float(p["run"].get("step", ctrl_flat.pop("h", 1e-3)))
-    ctrl_flat.pop("h", None)
-    noise = NoiseSpec(std_pos=float(ctrl_flat.pop("noise_pos", sc.noise.std_pos)),
-                      std_vel=float(ctrl_flat.pop("noise_vel", sc.noise.std_vel)),
-                      seed=int(ctrl_flat.pop("noise_seed", sc.noise.seed)))
-    model_names = set(ManipulatorParams().to_flat())
-    nominal = ManipulatorParams.from_flat({k: ctrl_flat.pop(k) for k in list(ctrl_flat) if k in model_names})
-    gains = dict(CONTROLLERS[v.controller.controller][1])
-    gains.update(ctrl_flat)
-    ctrl = make_controller(v.controller.controller, h=h, nominal=nominal, noise=noise, gains=gains)
-    plant = Plant(plant_params, (x0, y0, vx0, vy0), substeps=substeps, disturbance=disturbance)
+    values = _component_parameters(v, params, substeps)
+    path = objects.trajectory(values["trajectory"])
+    ctrl = objects.controller(v.controller.controller, values["controller"])
+    plant = objects.plant(values["plant"])
+    h = float(values["controller"]["h"])
     try:
         result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=csv)
     except SimulationError as exc:
@@ -288,11 +291,7 @@ def _run_fmu(base: FmuBase, bundle: Bundle, v: Variation, params: Mapping[str, V
 
     st = worker_state()
     folder = st.folder(bundle)
-    sc = get_scenario(v.scenario)
-    p = _split(params)
-    path = RoseCurve(**{k: float(x) for k, x in p["trajectory"].items()})
-    overrides: dict[str, Value] = {f"plant.{k}": val for k, val in sc.plant_parameters(path).items()}
-    overrides.update({f"controller.{k}": val for k, val in sc.controller_parameters().items()})
+    overrides: dict[str, Value] = scenario_parameters(v.scenario, _path(params))
     overrides.update({f"controller.{k}": val for k, val in CONTROLLERS[v.controller.controller][1].items()})
     step = params.get("run.step")
     overrides.update({k: val for k, val in params.items() if not k.startswith("run.")})
