@@ -61,13 +61,18 @@ connection's ``LinearTransformation`` to the value it sets
 :mod:`rapm_cosim.master.cosim` sets ``factor * value + offset``).
 
 Modules: :mod:`~rapm_cosim.app.check_swap.fmu_info` (reading an FMU),
-:mod:`~rapm_cosim.app.check_swap.comparison` (the report) and
+:mod:`~rapm_cosim.app.check_swap.report` (the report, its differences and its text),
+:mod:`~rapm_cosim.app.check_swap.ports` (which B port each A port is),
+:mod:`~rapm_cosim.app.check_swap.loops` (output dependencies, algebraic loops, step order),
+:mod:`~rapm_cosim.app.check_swap.comparison` (the check, :func:`check_swap`) and
 :mod:`~rapm_cosim.app.check_swap.mapping` (the mapped system).
 """
 
-from rapm_cosim.app.check_swap.comparison import Difference, PortMapping, SwapReport, check_swap, parse_renames
+from rapm_cosim.app.check_swap.comparison import check_swap
 from rapm_cosim.app.check_swap.fmu_info import FmuInfo, Port, SwapArgumentError, read_fmu
 from rapm_cosim.app.check_swap.mapping import write_mapping
+from rapm_cosim.app.check_swap.ports import parse_renames
+from rapm_cosim.app.check_swap.report import Difference, PortMapping, SwapReport
 from rapm_cosim.master.units import parse_unit, unit_transformation
 
 __all__ = [

@@ -6,8 +6,8 @@ import dataclasses
 import os
 from pathlib import Path
 
-from rapm_cosim.app.check_swap.comparison import SwapReport
 from rapm_cosim.app.check_swap.fmu_info import SwapArgumentError
+from rapm_cosim.app.check_swap.report import SwapReport
 from rapm_cosim.app.systems import shipped_system
 from rapm_cosim.master.ssp import KINDS, TYPES, Connection, Connector, Parameter, write_ssd
 from rapm_cosim.master.units import unit_transformation
