@@ -55,7 +55,7 @@ def _finish(report: Any, bar: _Bar) -> tuple[int, str]:
 
 
 def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_montecarlo
+    from rapm_cosim.study.report import run_montecarlo
 
     ex, bar = _exec(args, "montecarlo")
     try:
@@ -67,7 +67,7 @@ def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _sweep(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_sweep
+    from rapm_cosim.study.report import run_sweep
 
     ex, bar = _exec(args, "sweep")
     try:
@@ -80,7 +80,7 @@ def _sweep(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _fair(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_fair
+    from rapm_cosim.study.report import run_fair
 
     ex, bar = _exec(args, "fair")
     try:
@@ -92,7 +92,7 @@ def _fair(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _file(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_file
+    from rapm_cosim.study.report import run_file
 
     ex, bar = _exec(args, "study")
     try:
@@ -104,7 +104,8 @@ def _file(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _tune(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import Exec, run_tune
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.report import run_tune
 
     bar = _Bar("held-out")
     msgs: list[str] = []

@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.study.catalog import METRICS, break_points, outcome
+from rapm_cosim.study.tables import METRICS, break_points, outcome
 
 
 def _plt() -> Any:

@@ -48,7 +48,7 @@ import numpy as np
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.common.validation import non_negative_int
-from rapm_cosim.control.registry import CONTROLLERS, controller_law, default_gain_parameters
+from rapm_cosim.control.registry import CONTROLLERS, controller_law
 from rapm_cosim.sim.scenarios import SCENARIOS
 
 Value = float | int | bool
@@ -258,11 +258,6 @@ def check_name(name: str, where: str = "parameter") -> None:
         if comp in _KNOWN:
             allowed = f"a parameter of {comp}: one of {', '.join(sorted(_KNOWN[comp]))}"
         raise ParameterError(f"{where}.{name}", name, allowed)
-
-
-def controller_gain_names(controller: str) -> list[str]:
-    """The controller.* gain names of a registry controller."""
-    return [f"controller.{k}" for k in default_gain_parameters(controller)]
 
 
 # ---------------------------------------------------------------------- reading
