@@ -73,7 +73,7 @@ class BatchResult:
         records: one per variation, in study order (see :data:`TABLE_FIXED` for the fields).
         table: the CSV written.
         resumed: how many runs were taken from a previous (interrupted) batch.
-        executed: how many ran now.
+        executed: how many ran in this batch.
     """
 
     records: list[dict[str, Any]]

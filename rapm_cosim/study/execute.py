@@ -2,13 +2,13 @@
 
 Two bases:
 
-- :class:`InProcessBase`: the closed loop of :mod:`rapm_cosim.sim` (no FMI); the
-  ``plant.*``, ``controller.*``, ``trajectory.*`` names map onto the simulation's inputs:
-  the plant's :class:`~rapm_cosim.model.parameters.ManipulatorParams` fields (flat names)
-  and initial state ``x0, y0, vx0, vy0``, the controller's gains, nominal model
-  (``controller.m_a1`` ...), noise (``noise_pos``, ``noise_vel``, ``noise_seed``) and period
-  ``h``, the :class:`~rapm_cosim.model.trajectory.RoseCurve` fields (``omega`` ...), and
-  ``run.step`` = h.
+- :class:`InProcessBase`: the closed loop of :mod:`rapm_cosim.sim` (no FMI). The
+  ``plant.*``, ``controller.*``, ``trajectory.*`` names are the shipped FMUs' parameters:
+  each component gets its FMU's defaults, the scenario's values
+  (:func:`~rapm_cosim.sim.scenarios.scenario_parameters`), the controller variant's gains
+  and the variation's values (``run.step`` sets ``controller.h``), and
+  :mod:`rapm_cosim.fmu.objects` builds the plant, the controller and the reference from
+  them, as the FMUs do.
 - :class:`FmuBase`: an ``.ssd``/``.ssp`` and its FMUs carried as bytes (a
   :class:`Bundle`): each worker writes them once into its own cache folder (no shared
   disk) and runs them with the fmpy master, keeping its FMU instances between runs
