@@ -55,10 +55,10 @@ class InProcessBase:
     kind: str = "inprocess"
 
     def fingerprint(self) -> str:
-        """A hash of the sources the in-process runs depend on (model, control, sim)."""
+        """A hash of the sources the in-process runs depend on (model, control, fmu, sim)."""
         root = Path(__file__).resolve().parents[1]
         h = hashlib.sha256(f"substeps={self.substeps}".encode())
-        for sub in ("model", "control", "sim"):
+        for sub in ("model", "control", "fmu", "sim"):
             for p in sorted((root / sub).rglob("*.py")):
                 h.update(p.read_bytes())
         return "inprocess:" + h.hexdigest()[:16]
