@@ -277,5 +277,7 @@ def _note_extra_ports(report: SwapReport, add: Add) -> None:
         add("extra-port", bn, None, pb.causality, "note", f"B has an extra {pb.causality} {bn!r}{extra}")
 
 
+#: ``Difference``, ``PortMapping``, ``SwapReport`` (:mod:`~rapm_cosim.app.check_swap.report`) and
+#: ``parse_renames``, ``_normalise`` (:mod:`~rapm_cosim.app.check_swap.ports`) are importable from here too
 __all__ = ["COMPONENT_MODELS", "Difference", "PortMapping", "SwapReport", "_normalise", "check_swap",
            "parse_renames"]
