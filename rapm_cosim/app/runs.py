@@ -310,28 +310,13 @@ _CHECKABLE = {"RapmPlant": "RapmPlant", "RapmPlantNative": "RapmPlant", "RoseTra
               "CtcController": "CtcController", "RafsmscController": "RafsmscController"}
 
 
-def _typed(var: Any, raw: Any) -> Any:
-    if var.type == "Real":
-        return float(raw)
-    if var.type == "Integer":
-        if isinstance(raw, str):
-            return int(raw.strip())
-        if isinstance(raw, float) and not raw.is_integer():
-            raise ValueError(raw)
-        return int(raw)
-    if var.type == "Boolean":
-        if isinstance(raw, str):
-            return {"true": True, "1": True, "false": False, "0": False}[raw.strip().lower()]
-        return bool(raw)
-    return raw
-
-
 def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> None:
     """Build each component of this package's FMUs in process with the parameters it will
     get, so that a bad value is refused before the run (ParameterError naming
     ``component.parameter`` as the user typed it, and the value) instead of failing at
     initialisation inside the FMU. Values the master cannot convert are left to it."""
     from rapm_cosim.fmu.components import COMPONENTS
+    from rapm_cosim.master.ssp import ValueCoercionError, coerce_value
 
     bound = sys_desc.parameter_values()
     for comp in sys_desc.components:
@@ -351,8 +336,8 @@ def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[
         values: dict[str, Any] = {}
         for name, raw in given.items():
             try:
-                values[name] = _typed(variables[name], raw)
-            except (TypeError, ValueError, KeyError):
+                values[name] = coerce_value(raw, variables[name].type)
+            except ValueCoercionError:
                 continue  # the master reports the value it cannot convert
         problem = _build_problem(cls, values)
         if problem is None:

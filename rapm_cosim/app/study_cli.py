@@ -55,7 +55,7 @@ def _finish(report: Any, bar: _Bar) -> tuple[int, str]:
 
 
 def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_montecarlo
+    from rapm_cosim.study.report import run_montecarlo
 
     ex, bar = _exec(args, "montecarlo")
     try:
@@ -67,7 +67,7 @@ def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _sweep(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_sweep
+    from rapm_cosim.study.report import run_sweep
 
     ex, bar = _exec(args, "sweep")
     try:
@@ -80,7 +80,7 @@ def _sweep(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _fair(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_fair
+    from rapm_cosim.study.report import run_fair
 
     ex, bar = _exec(args, "fair")
     try:
@@ -92,7 +92,7 @@ def _fair(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _file(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import run_file
+    from rapm_cosim.study.report import run_file
 
     ex, bar = _exec(args, "study")
     try:
@@ -104,20 +104,19 @@ def _file(args: argparse.Namespace) -> tuple[int, str]:
 
 
 def _tune(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.app.studies import Exec, run_tune
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.report import run_tune
 
     bar = _Bar("held-out")
-    msgs: list[str] = []
     ex = Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
-              dask=args.dask, progress=bar, log=msgs.append)
+              dask=args.dask, progress=bar)
     try:
         with ex.session():
             rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,
                            args.stop_time)
     finally:
         bar.close()
-    code, text = _finish(rep, bar)
-    return code, "\n".join(msgs) + "\n" + text
+    return _finish(rep, bar)
 
 
 def _common(p: argparse.ArgumentParser, out_default: str | None = None) -> None:

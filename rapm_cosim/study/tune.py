@@ -17,6 +17,7 @@ never the training ones.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,6 +32,8 @@ from rapm_cosim.study.catalog import HELD_OUT_SEED, TRAIN_SEED, plant_distributi
 from rapm_cosim.study.engine import run_batch
 from rapm_cosim.study.execute import Base, Bundle
 from rapm_cosim.study.spec import ControllerSpec, Study, Value
+
+log = logging.getLogger(__name__)
 
 W_TV = 1.0
 NOISE = {"controller.noise_pos": 1e-5, "controller.noise_vel": 1e-3, "controller.noise_seed": 1}
@@ -121,7 +124,7 @@ def evaluate(controller: str, candidates: Sequence[Mapping[str, Value]], base: B
 def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 12, maxiter: int = 3,
          plants: int = 3, seed: int = TRAIN_SEED, stop_time: float | None = math.pi,
          bundle: Bundle | None = None, executor: str = "serial", workers: int = 1,
-         scheduler: str | None = None, log: Callable[[str], None] = lambda m: None) -> TuneResult:
+         scheduler: str | None = None) -> TuneResult:
     """Differential evolution of ``controller``'s gains over the training set."""
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
@@ -148,7 +151,7 @@ def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 12,
         gen[0] += 1
         evals[0] += len(xs)
         history.append(min(js))
-        log(f"{controller}: batch {gen[0]} ({len(xs)} candidates), best J {min(js):.4g}")
+        log.info("%s: batch %d (%d candidates), best J %.4g", controller, gen[0], len(xs), min(js))
         return js
 
     def never(_x: Any) -> float:  # pragma: no cover - evaluation goes through batch_map
