@@ -42,7 +42,7 @@ from rapm_cosim.sim.metrics import compute_metrics
 from rapm_cosim.sim.scenarios import scenario_parameters
 from rapm_cosim.study.spec import Value, Variation
 
-#: the per-run metrics kept in the study table (TV(tau) and max |tau| over the three actuators)
+#: the per-run metrics kept in the study table: fields of :class:`~rapm_cosim.sim.metrics.Metrics`
 SUMMARY = ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled", "rms_contour_settled",
            "max_tau", "tv_tau", "tv_rate_tau", "final_time")
 
@@ -259,11 +259,8 @@ def _component_parameters(v: Variation, params: Mapping[str, Value], substeps: i
 def _summary(columns: Mapping[str, np.ndarray], tau_max: float) -> dict[str, Any]:
     m = compute_metrics(columns)
     out: dict[str, Any] = {k: m[k] for k in ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled",
-                                            "rms_contour_settled", "final_time")}
-    out["max_tau"] = max(m[f"max_tau{i}"] for i in (1, 2, 3))
-    out["tv_tau"] = sum(m[f"tv_tau{i}"] for i in (1, 2, 3))
-    out["tv_rate_tau"] = sum(m[f"tv_rate_tau{i}"] for i in (1, 2, 3))
-    out["bounded"] = bool(m["bounded"])
+                                            "rms_contour_settled", "final_time", "max_tau", "tv_tau",
+                                            "tv_rate_tau", "bounded")}
     out["saturated"] = bool(math.isfinite(out["max_tau"]) and out["max_tau"] >= tau_max * (1 - 1e-9))
     return out
 
