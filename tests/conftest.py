@@ -1,12 +1,113 @@
-"""Shared fixtures: the project's FMUs and the test fixture FMUs, built once per test session."""
+"""Shared fixtures: the project's FMUs and the test fixture FMUs, built once per test session;
+the fixtures through which tests build FMUs, start processes or use a C compiler; and the rule
+that marks tests ``slow``.
+
+The rule (``pytest_collection_modifyitems``): a test is slow when its fixture closure holds one
+of ``SLOW_FIXTURES``, the fixtures that build FMUs, compile C, start processes or co-simulate
+(and one long in-process computation, ``rafsmsc_sweep``). Nothing else marks a test slow. A
+test that does such work in its body takes the fixture that does it (``build_fmu``,
+``run_process``, ``start_process``, ``worker_processes``, ``c_compiler``, or an FMU fixture).
+
+The guard (``pytest_runtest_protocol``) makes the entry points of that work fail in every test
+that is not slow, so a test the rule misses fails loudly instead of making the fast subset
+slow or needing a C compiler."""
 
 from __future__ import annotations
 
+import subprocess
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 FIXTURES = Path(__file__).parent / "fixtures"
+
+#: Fixtures that build FMUs, compile C, start processes or co-simulate, by name (here and in the
+#: test files). A test whose fixture closure holds one is marked slow; fixtures that depend on
+#: one (``fmu_base``, ``places``, ...) need not be listed, the closure holds both.
+SLOW_FIXTURES = frozenset({
+    # this file
+    "fmu_dir",           # build_all: every FMU of ``rapm-cosim build`` (test_clean_env.py has its own)
+    "rogue_fmu",         # build_fmu
+    "build_fmu",         # the tests that build an FMU themselves
+    "run_process",       # subprocess.run
+    "start_process",     # subprocess.Popen
+    "worker_processes",  # run_batch's process pool or Dask LocalCluster
+    "c_compiler",        # the tests that compile C themselves
+    # test files
+    "fmus",              # test_master.py: build_fmu; test_native_plant.py: fmu_dir
+    "fx",                # test_master_fmi.py: build_fmu
+    "native_discard",    # test_master_fmi.py: compiles tests/fixtures/native_cs
+    "me_fmu",            # test_native_plant.py: compiles tests/fixtures/native_me
+    "host",              # test_c_host.py: compiles the C host
+    "clean_python",      # test_clean_env.py: a venv, pip
+    "ecos",              # test_ecos.py: the Ecos host (processes)
+    "cpu_load",          # test_exit_stress.py: a busy process
+    "wheel",             # test_packaging.py: pip wheel
+    "python_env",        # test_python_loader.py: asks this Python for its libpython (a process)
+    # long computations in process (tens of seconds each)
+    "rafsmsc_sweep",     # test_docs_tables.py: scripts/sweep_rafsmsc.py, about 50 s of closed-loop runs
+})
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Fill matplotlib's font cache before any test: the first import in a fresh cache runs
+    ``fc-list``, which the guard would otherwise charge to whichever fast test imports it first."""
+    import matplotlib.font_manager  # noqa: F401
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark ``slow`` every test whose fixture closure holds one of SLOW_FIXTURES."""
+    for item in items:
+        if SLOW_FIXTURES.intersection(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
+
+def _refuse(what: str) -> Callable[..., Any]:
+    def refuse(*args: Any, **kwargs: Any) -> Any:
+        shown = ""
+        if args and what == "subprocess.Popen":
+            shown = f" {args[1]!r}" if len(args) > 1 else ""
+        raise RuntimeError(f"a test not marked slow called {what}{shown}: take the fixture that does it "
+                           f"(tests/conftest.py, SLOW_FIXTURES) so that the test is marked slow")
+    return refuse
+
+
+def _forbid_slow_work(mp: pytest.MonkeyPatch) -> None:
+    """Make building FMUs, compiling, starting processes and co-simulating fail (undone by ``mp``)."""
+    import multiprocessing.process
+    import os
+
+    import fmpy.fmi1
+    import pythonfmu.builder
+
+    import rapm_cosim.build.fmus
+    import rapm_cosim.build.pythonfmu_build
+    import rapm_cosim.master.cosim
+
+    mp.setattr(subprocess.Popen, "__init__", _refuse("subprocess.Popen"))  # also subprocess.run, the C compiler
+    for name in ("system", "fork", "posix_spawn", "posix_spawnp"):
+        if hasattr(os, name):
+            mp.setattr(os, name, _refuse(f"os.{name}"))
+    mp.setattr(multiprocessing.process.BaseProcess, "start", _refuse("multiprocessing's Process.start"))
+    mp.setattr(rapm_cosim.build.fmus, "_build_locked", _refuse("rapm_cosim.build.fmus.build_all (building)"))
+    mp.setattr(rapm_cosim.build.pythonfmu_build, "build_fmu", _refuse("rapm_cosim.build.pythonfmu_build.build_fmu"))
+    mp.setattr(pythonfmu.builder.FmuBuilder, "build_FMU", staticmethod(_refuse("pythonfmu's FmuBuilder.build_FMU")))
+    mp.setattr(rapm_cosim.master.cosim._Instance, "__init__", _refuse("the co-simulation master (an FMU instance)"))
+    mp.setattr(fmpy.fmi1._FMU, "__init__", _refuse("fmpy (loading an FMU's binary)"))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    """The guard: in a test that is not slow (its setup, including module and session fixtures
+    set up for it, its call and its teardown), the slow work of ``_forbid_slow_work`` fails."""
+    if item.get_closest_marker("slow") is not None:
+        yield
+        return
+    with pytest.MonkeyPatch.context() as mp:
+        _forbid_slow_work(mp)
+        yield
 
 
 @pytest.fixture(scope="session")
@@ -28,3 +129,54 @@ def rogue_fmu(tmp_path_factory):
 
     deps = {f"tau_a{i}": ["x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"] for i in (1, 2, 3)}
     return build_fmu(FIXTURES / "fx_rogue_controller.py", tmp_path_factory.mktemp("rogue"), dependencies=deps)
+
+
+@pytest.fixture
+def build_fmu() -> Callable[..., Path]:
+    """``rapm_cosim.build.pythonfmu_build.build_fmu``, for tests that build an FMU themselves."""
+    from rapm_cosim.build.pythonfmu_build import build_fmu
+
+    return build_fmu
+
+
+@pytest.fixture
+def run_process() -> Callable[..., subprocess.CompletedProcess[Any]]:
+    """``subprocess.run``, for tests that run a process (a script, ``python -c``, the CLI)."""
+    return subprocess.run
+
+
+@pytest.fixture
+def start_process() -> Iterator[Callable[..., subprocess.Popen[Any]]]:
+    """``subprocess.Popen``, for tests that start a process and talk to it or kill it; a process
+    still running when the test ends is killed."""
+    started: list[subprocess.Popen[Any]] = []
+
+    def start(*args: Any, **kwargs: Any) -> subprocess.Popen[Any]:
+        proc = subprocess.Popen(*args, **kwargs)
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.fixture
+def worker_processes() -> int:
+    """The number of worker processes (``run_batch(..., workers=...)``) of the tests that run a
+    batch on the process pool or on Dask."""
+    return 2
+
+
+@pytest.fixture
+def c_compiler() -> list[str]:
+    """The C compiler the build uses (``rapm_cosim.build.sources.c_compiler``), for tests that
+    compile C themselves; fails if there is none."""
+    from rapm_cosim.build.sources import c_compiler as find
+
+    cc = find()
+    if cc is None:
+        pytest.fail("no C compiler ($CC, cc, gcc, clang): the slow tests need one")
+    return cc

@@ -228,7 +228,6 @@ def _quiet_run(system, **kw):
         return run(system, RunOptions(**kw))
 
 
-@pytest.mark.slow
 def test_an_fmu_can_replace_itself(plant, fmu_dir, capsys):
     report = check_swap(plant, plant)
     assert report.ok and report.differences == []
@@ -242,7 +241,6 @@ def test_an_fmu_can_replace_itself(plant, fmu_dir, capsys):
     assert "no differences" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_renamed_ports_in_millimetres_get_a_mapping_with_unit_factors(plant, variants):
     report = check_swap(plant, variants["mm"])
     assert report.ok, report.format()
@@ -262,7 +260,6 @@ def test_renamed_ports_in_millimetres_get_a_mapping_with_unit_factors(plant, var
     assert "plant.tau_a1 -> plant.Tau_A1 (input, factor 1000.0 (N.m -> N.mm)" in text
 
 
-@pytest.mark.slow
 def test_written_mapping_carries_the_transformations_to_the_master(plant, variants, fmu_dir, tmp_path):
     from rapm_cosim.master import check_system
     from rapm_cosim.master.ssp import read_ssd
@@ -297,7 +294,6 @@ def test_written_mapping_carries_the_transformations_to_the_master(plant, varian
     assert links[("controller", "y")] == 1.0
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("system", ["rose-ctc", "rose-rafsmsc"])
 def test_written_mapping_of_a_renamed_plant_runs_like_the_original(plant, variants, fmu_dir, tmp_path, system):
     from rapm_cosim.app.systems import shipped_system
@@ -320,7 +316,6 @@ def test_written_mapping_of_a_renamed_plant_runs_like_the_original(plant, varian
     assert swapped.values["plant.X"][0] == original.values["plant.x"][0] == x0
 
 
-@pytest.mark.slow
 def test_missing_connected_port_blocks_and_is_named(plant, variants, capsys, tmp_path):
     report = check_swap(plant, variants["no_tau"])
     assert not report.ok
@@ -332,7 +327,6 @@ def test_missing_connected_port_blocks_and_is_named(plant, variants, capsys, tmp
     assert "not written" in captured.err and not out.exists()
 
 
-@pytest.mark.slow
 def test_a_similar_name_is_suggested_but_needs_confirming(plant, variants):
     report = check_swap(plant, variants["similar"])
     assert [(d.kind, d.port) for d in report.blocking] == [("missing-port", "tau_a1")]
@@ -342,7 +336,6 @@ def test_a_similar_name_is_suggested_but_needs_confirming(plant, variants):
     assert confirmed.mapping["tau_a1"].reason == "--rename"
 
 
-@pytest.mark.slow
 def test_missing_bound_parameter_is_a_warning_and_left_out_of_the_mapping(plant, variants, fmu_dir, tmp_path):
     from rapm_cosim.master import check_system
 
@@ -364,7 +357,6 @@ def test_missing_bound_parameter_is_a_warning_and_left_out_of_the_mapping(plant,
         check_system(path)  # validates: no binding B does not have
 
 
-@pytest.mark.slow
 def test_causality_type_and_unit_mismatches_block(plant, variants):
     report = check_swap(plant, variants["causality"])
     assert [(d.kind, d.port, d.a, d.b) for d in report.blocking] == [("causality", "tau_a2", "input", "parameter")]
@@ -373,7 +365,6 @@ def test_causality_type_and_unit_mismatches_block(plant, variants):
     assert "other dimensions" in report.blocking[0].message
 
 
-@pytest.mark.slow
 def test_a_new_dependency_blocks_only_when_it_closes_an_algebraic_loop(plant, variants, fmu_dir):
     report = check_swap(plant, variants["loop"])
     [d] = report.blocking
@@ -387,7 +378,6 @@ def test_a_new_dependency_blocks_only_when_it_closes_an_algebraic_loop(plant, va
     assert ("dependency", "tau_a1") in _kinds(ctrl, "note") and ("step-order", None) in _kinds(ctrl, "note")
 
 
-@pytest.mark.slow
 def test_model_exchange_only_fmu_is_refused(plant, variants, capsys):
     report = check_swap(plant, variants["me"])
     assert ("co-simulation", None) in _kinds(report, "blocking")
@@ -395,7 +385,6 @@ def test_model_exchange_only_fmu_is_refused(plant, variants, capsys):
     assert "no co-simulation interface" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_component_found_by_ports_or_given(plant, variants, fmu_dir):
     anon = variants["anonymous"]
     assert check_swap(anon, anon).component == "plant"  # no shipped model name: by its ports
@@ -407,7 +396,6 @@ def test_component_found_by_ports_or_given(plant, variants, fmu_dir):
     assert {d.port for d in wrong.blocking} == {"x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"}
 
 
-@pytest.mark.slow
 def test_cli_exit_codes(plant, variants, fmu_dir, tmp_path, capsys):
     assert main(["check-swap", str(plant), str(variants["renamed"])]) == 0
     assert "plant.x -> plant.X" in capsys.readouterr().out

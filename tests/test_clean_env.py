@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parent.parent
 DRIVER = Path(__file__).with_name("fmi_drive.py")
 PACKAGES = ("numpy", "scipy", "scikit-fuzzy", "networkx", "packaging", "fmpy")

@@ -163,12 +163,11 @@ def test_readme_port_tables_match_the_interfaces():
     assert markdown_tables() in readme, "README port tables are stale: rapm-cosim port-tables --write README.md"
 
 
-def test_fmu_side_modules_import_no_host_tool():
-    import subprocess
+def test_fmu_side_modules_import_no_host_tool(run_process):
     import sys
 
     code = ("import sys, rapm_cosim, rapm_cosim.fmu.components, rapm_cosim.fmu.interface; "
             "bad = [m for m in ('fmpy', 'matplotlib', 'pythonfmu', 'skfuzzy', 'networkx') if m in sys.modules]; "
             "print(', '.join(bad)); sys.exit(1 if bad else 0)")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    proc = run_process([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -13,7 +13,6 @@ from run_helpers import run_code
 
 from rapm_cosim.sim.runner import simulate
 
-pytestmark = pytest.mark.slow
 FIXTURES = Path(__file__).parent / "fixtures"
 
 

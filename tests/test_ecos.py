@@ -22,8 +22,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
-
 PYTHON_FMUS = ("RapmPlant", "RoseTrajectory", "CtcController", "RafsmscController")
 CSV_HALF_ULP = 5e-7 + 1e-12  # 6 decimals, plus the rounding of the subtraction
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import ast
 import math
-import subprocess
 import sys
 from pathlib import Path
 
@@ -518,8 +517,8 @@ def test_module_imports_only_allowed_packages(module):
                 assert name.split(".")[0] in allowed, name
 
 
-def test_run_time_path_does_not_import_skfuzzy():
+def test_run_time_path_does_not_import_skfuzzy(run_process):
     code = ("import sys, rapm_cosim.control.fuzzy.surface as f; g = f.FuzzyGains(); g.evaluate(0.01, 0.1); "
             "print('skfuzzy' in sys.modules, 'networkx' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    out = run_process([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

@@ -28,17 +28,26 @@ def _env(tmp: Path) -> dict[str, str]:
     return env
 
 
-def _cli(args: list[str], tmp: Path) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "rapm_cosim", *args], env=_env(tmp), text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+def _cli(args: list[str], tmp: Path, start: Any = subprocess.Popen) -> subprocess.Popen[str]:
+    return start([sys.executable, "-m", "rapm_cosim", *args], env=_env(tmp), text=True,
+                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_until(condition: Any, what: str, timeout: float = 60.0) -> None:
+    """Poll ``condition()`` until it is true; fail naming ``what`` after ``timeout`` seconds."""
+    end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > end:
+            raise AssertionError(f"{what} after {timeout} s")
+        time.sleep(0.05)
 
 
 def _wait_for(path: Path, timeout: float = 60.0) -> None:
-    end = time.monotonic() + timeout
-    while not path.exists():
-        if time.monotonic() > end:
-            raise AssertionError(f"{path} did not appear")
-        time.sleep(0.05)
+    _wait_until(path.exists, f"{path} did not appear", timeout)
+
+
+def _data_rows(csv: Path) -> int:
+    return max(0, csv.read_text().count("\n") - 1) if csv.exists() else 0
 
 
 # ------------------------------------------------------------------------------ locks
@@ -49,10 +58,10 @@ def test_a_second_holder_is_refused_naming_the_first(tmp_path: Path) -> None:
     DirLock(tmp_path / "d").acquire().release()  # free again
 
 
-def test_a_lock_left_by_a_dead_process_is_taken_over(tmp_path: Path) -> None:
+def test_a_lock_left_by_a_dead_process_is_taken_over(tmp_path: Path, run_process) -> None:
     d = tmp_path / "d"
     d.mkdir()
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = run_process([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     pid = int(dead.stdout)
     (d / LOCK_NAME).write_text(json.dumps({"pid": pid, "started": "2026-01-01T00:00:00+00:00"}))
     with DirLock(d) as lock:
@@ -68,7 +77,7 @@ def test_concurrent_run_is_refused_and_sigterm_interrupts_cleanly(fmu_dir: Path,
         _wait_for(out / "results.csv")
         with pytest.raises(BusyError, match=rf"pid {a.pid}, started"):
             run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.01)
-        time.sleep(0.5)
+        _wait_until(lambda: _data_rows(out / "results.csv") > 0, "no result row")
         a.send_signal(signal.SIGTERM)
         _, err = a.communicate(timeout=60)
     finally:
@@ -89,8 +98,7 @@ def test_sigint_exits_130_with_the_rows_so_far(fmu_dir: Path, tmp_path: Path) ->
     out = tmp_path / "out"
     a = _cli(["simulate", "--out", str(out), "--stop-time", "600"], tmp)
     try:
-        _wait_for(out / "results.csv")
-        time.sleep(0.5)
+        _wait_until(lambda: _data_rows(out / "results.csv") > 0, "no result row")
         a.send_signal(signal.SIGINT)
         _, err = a.communicate(timeout=60)
     finally:
@@ -202,11 +210,11 @@ def _fmus_ok(folder: Path) -> dict[str, bytes]:
     return out
 
 
-def test_concurrent_builds_both_succeed(tmp_path: Path) -> None:
+def test_concurrent_builds_both_succeed(tmp_path: Path, start_process) -> None:
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     out = tmp_path / "F"
-    procs = [_cli(["build", "--out", str(out)], tmp) for _ in range(2)]
+    procs = [_cli(["build", "--out", str(out)], tmp, start_process) for _ in range(2)]
     results = [p.communicate(timeout=600) for p in procs]
     for p, (_, err) in zip(procs, results, strict=True):
         assert p.returncode == 0, err
@@ -224,11 +232,11 @@ def test_an_interrupted_build_keeps_the_previous_fmus(fmu_dir: Path, tmp_path: P
         (out / f.name).write_bytes(f.read_bytes())
     before = _fmus_ok(out)
     p = _cli(["build", "--out", str(out)], tmp)
-    _wait_for(out / LOCK_NAME)
-    time.sleep(0.3)
+    # the build has begun (it stages each FMU in a .build-* folder) and builds for seconds more
+    _wait_until(lambda: any(q.name.startswith(".build-") for q in out.iterdir()), "the build did not start")
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=120)
-    assert p.returncode in (0, 143), err
+    assert p.returncode == 143, err
     assert "Traceback" not in err
     after = _fmus_ok(out)
     assert set(after) == set(before)
@@ -303,10 +311,9 @@ def test_memory_of_many_runs_half_failing(fmu_dir: Path) -> None:
     assert m["growth_mb"] < 4.0, m
 
 
-def test_the_jacobi_loop_warning_does_not_quote_a_step_order(tmp_path: Path) -> None:
+def test_the_jacobi_loop_warning_does_not_quote_a_step_order(tmp_path: Path, build_fmu) -> None:
     import warnings
 
-    from rapm_cosim.build.pythonfmu_build import build_fmu
     from rapm_cosim.master import CosimWarning, RunOptions, check_system
     from rapm_cosim.master.ssp import Component, Connection, SystemDescription
 

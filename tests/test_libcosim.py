@@ -10,8 +10,6 @@ import sys
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
-
 LIBCOSIM_SCRIPT = r'''
 import json, sys
 from libcosimpy.CosimEnums import CosimVariableType

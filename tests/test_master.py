@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import subprocess
 import sys
 import warnings
 import zipfile
@@ -152,14 +151,14 @@ def assert_same(actual: np.ndarray, expected: list[float]) -> None:
 # ------------------------------------------------------------------------------------
 
 
-def test_importing_the_package_does_not_import_fmpy() -> None:
+def test_importing_the_package_does_not_import_fmpy(run_process) -> None:
     code = (
         "import sys, rapm_cosim, rapm_cosim.master, rapm_cosim.build.pythonfmu_build; "
         "bad = [m for m in ('fmpy', 'pythonfmu', 'libcosimpy') if m in sys.modules]; "
         "print(', '.join(bad)); sys.exit(1 if bad else 0)"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=False)
+    proc = run_process([sys.executable, "-c", code], capture_output=True, text=True,
+                       check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
@@ -168,7 +167,6 @@ def test_importing_the_package_does_not_import_fmpy() -> None:
 # ------------------------------------------------------------------------------------
 
 
-@pytest.mark.slow
 def test_built_fmus_pass_fmpy_validation_and_declare_dependencies(fmus: dict[str, Path]) -> None:
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
@@ -188,7 +186,6 @@ def test_built_fmus_pass_fmpy_validation_and_declare_dependencies(fmus: dict[str
     assert (float(de.startTime), float(de.stopTime), float(de.stepSize)) == (0.0, 1.0, 0.1)
 
 
-@pytest.mark.slow
 def test_build_bundles_a_package_without_caches_and_undoes_its_imports(
     fmus: dict[str, Path],
 ) -> None:
@@ -202,7 +199,6 @@ def test_build_bundles_a_package_without_caches_and_undoes_its_imports(
     assert str(FIXTURES) not in sys.path
 
 
-@pytest.mark.slow
 def test_the_slave_imports_the_bundled_package(fmus: dict[str, Path]) -> None:
     seen: list[str] = []
 
@@ -216,9 +212,8 @@ def test_the_slave_imports_the_bundled_package(fmus: dict[str, Path]) -> None:
     assert "fx_helpers" not in sys.modules  # the master forgets the FMUs' modules afterwards
 
 
-@pytest.mark.slow
-def test_build_rejects_unknown_dependency_names(tmp_path: Path) -> None:
-    from rapm_cosim.build.pythonfmu_build import FmuBuildError, build_fmu
+def test_build_rejects_unknown_dependency_names(tmp_path: Path, build_fmu) -> None:
+    from rapm_cosim.build.pythonfmu_build import FmuBuildError
 
     with pytest.raises(FmuBuildError, match=r"FxGain\.fmu: 3 problem\(s\):\n  - dependencies: no output 'z'") as info:
         build_fmu(FIXTURES / "fx_gain.py", tmp_path, dependencies={"z": [], "y": ["u3", "k1"]})
@@ -378,7 +373,6 @@ def test_bad_ssd_errors_name_file_element_and_reason(
 # ------------------------------------------------------------------------------------
 
 
-@pytest.mark.slow
 def test_gauss_seidel_gives_the_hand_computed_sequence(
     fmus: dict[str, Path], tmp_path: Path
 ) -> None:
@@ -403,7 +397,6 @@ def test_gauss_seidel_gives_the_hand_computed_sequence(
     assert result.csv_path == csv
 
 
-@pytest.mark.slow
 def test_jacobi_gives_the_one_step_delayed_sequence(fmus: dict[str, Path]) -> None:
     system = loop_system(fmus, bindings=(ParameterBinding((Parameter("k2", "Real", -1.0),),
                                                           prefix="controller."),))
@@ -417,7 +410,6 @@ def test_jacobi_gives_the_one_step_delayed_sequence(fmus: dict[str, Path]) -> No
     assert result["plant.x"][3] != gs["plant.x"][3]  # the delay matters
 
 
-@pytest.mark.slow
 def test_csv_round_trips_to_full_precision_with_the_documented_layout(
     fmus: dict[str, Path], tmp_path: Path
 ) -> None:
@@ -444,7 +436,6 @@ def test_csv_round_trips_to_full_precision_with_the_documented_layout(
         assert [float(x) for x in r[1:]] == [float(v) for v in values]
 
 
-@pytest.mark.slow
 def test_linear_transformation_parameter_connection_extras_and_progress(
     fmus: dict[str, Path],
 ) -> None:
@@ -481,7 +472,6 @@ def test_linear_transformation_parameter_connection_extras_and_progress(
 # ------------------------------------------------------------------------------------
 
 
-@pytest.mark.slow
 def test_validation_reports_every_problem_at_once(fmus: dict[str, Path]) -> None:
     base = loop_system(fmus)
     system = SystemDescription(
@@ -521,7 +511,6 @@ def test_validation_reports_every_problem_at_once(fmus: dict[str, Path]) -> None
     assert len(problems) == 11, text
 
 
-@pytest.mark.slow
 def test_unconnected_input_warns_and_keeps_its_start_value(fmus: dict[str, Path]) -> None:
     system = SystemDescription(
         name="open",
@@ -532,7 +521,6 @@ def test_unconnected_input_warns_and_keeps_its_start_value(fmus: dict[str, Path]
     assert_same(result["controller.y"], [0.0, 0.0, math.nan])
 
 
-@pytest.mark.slow
 def test_algebraic_loop_warns_naming_the_components(fmus: dict[str, Path]) -> None:
     system = SystemDescription(
         name="ring",
@@ -547,7 +535,6 @@ def test_algebraic_loop_warns_naming_the_components(fmus: dict[str, Path]) -> No
     assert plan.order == ["g1", "g2"]
 
 
-@pytest.mark.slow
 def test_swapped_fmu_unknown_bindings_error_or_skip_with_warning(
     fmus: dict[str, Path],
 ) -> None:
@@ -576,7 +563,6 @@ def test_swapped_fmu_unknown_bindings_error_or_skip_with_warning(
                                         skip_unknown_parameters=True))
 
 
-@pytest.mark.slow
 def test_fmu_override_by_path(fmus: dict[str, Path], tmp_path: Path) -> None:
     copy = tmp_path / "OtherGain.fmu"
     shutil.copy(fmus["gain"], copy)
@@ -593,7 +579,6 @@ def test_fmu_override_by_path(fmus: dict[str, Path], tmp_path: Path) -> None:
 # ------------------------------------------------------------------------------------
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(
     ("mode", "status", "message"),
     [(1, "fatal", "RuntimeError('FxGain deliberate failure at t=0.75')"),
@@ -659,7 +644,6 @@ def ssp_file(fmus: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) ->
                                      "plant": fmus["integrator"]}, path)
 
 
-@pytest.mark.slow
 def test_written_ssp_holds_the_fmus_and_declared_connectors(ssp_file: Path) -> None:
     names = zipfile.ZipFile(ssp_file).namelist()
     assert names[0] == "SystemStructure.ssd"
@@ -672,7 +656,6 @@ def test_written_ssp_holds_the_fmus_and_declared_connectors(ssp_file: Path) -> N
     assert system.parameter_values()[("controller", "k2")].value == -1.0
 
 
-@pytest.mark.slow
 def test_written_ssp_runs_in_our_master(ssp_file: Path) -> None:
     result = run(ssp_file, RunOptions())  # step and stop from the .ssp
     exp = expected_loop(0.0, 0.125, 8, offset=0.0, slope=2.0, k1=1.0, k2=-1.0, x0=1.0,
@@ -683,7 +666,6 @@ def test_written_ssp_runs_in_our_master(ssp_file: Path) -> None:
     assert_same(same["plant.x"], list(result["plant.x"]))
 
 
-@pytest.mark.slow
 def test_written_ssp_runs_in_libcosim_like_our_jacobi(ssp_file: Path) -> None:
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -713,7 +695,6 @@ def test_written_ssp_runs_in_libcosim_like_our_jacobi(ssp_file: Path) -> None:
     assert_same(np.array(y), list(ours["controller.y"][:n]))
 
 
-@pytest.mark.slow
 def test_written_ssd_with_relative_sources_runs(fmus: dict[str, Path]) -> None:
     system = SystemDescription(
         name="loop",
@@ -760,7 +741,6 @@ def test_missing_fmus_are_reported_with_the_other_problems(tmp_path: Path) -> No
     assert len(info.value.problems) == 3
 
 
-@pytest.mark.slow
 def test_pythonfmu_default_state_holds_the_registered_variables(fmus: dict[str, Path]) -> None:
     """What --handle-state gives: get/set FMU state of the registered variables."""
     from fmpy import extract, read_model_description

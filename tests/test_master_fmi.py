@@ -101,7 +101,6 @@ def _types_system(fx: dict[str, Path], **kw: object) -> SystemDescription:
 # ------------------------------------------------------------------------------------ types
 
 
-@pytest.mark.slow
 def test_string_and_enumeration_parameters_connections_and_columns(fx: dict[str, Path], tmp_path: Path) -> None:
     binding = ParameterBinding((Parameter("label", "String", 'x,"y"'), Parameter("mode", "Enumeration", "Fast"),
                                 Parameter("flag", "Boolean", True)))
@@ -136,7 +135,6 @@ def test_string_and_enumeration_parameters_connections_and_columns(fx: dict[str,
     assert list(back["a.n"]) == [0.0, 1.0, 2.0]
 
 
-@pytest.mark.slow
 def test_enumeration_value_must_be_an_item(fx: dict[str, Path]) -> None:
     with pytest.raises(SystemValidationError, match=r"a\.mode.*'Medium'.*not an item of the enumeration "
                                                     r"'Mode' \(items: Slow=1, Fast=2\)"):
@@ -162,7 +160,6 @@ def test_integer_and_string_columns_in_the_one_writer(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------------ terminate
 
 
-@pytest.mark.slow
 def test_terminate_request_ends_the_run_cleanly(fx: dict[str, Path], tmp_path: Path) -> None:
     system = _types_system(fx)
     csv = tmp_path / "results.csv"
@@ -187,11 +184,8 @@ def test_terminate_request_ends_the_run_cleanly(fx: dict[str, Path], tmp_path: P
                  "--param", "b.stop_at=0.5"]) == 0
 
 
-@pytest.mark.slow
-def test_a_discard_that_logged_an_error_is_a_failure_not_a_terminate_request(tmp_path: Path) -> None:
+def test_a_discard_that_logged_an_error_is_a_failure_not_a_terminate_request(tmp_path: Path, build_fmu) -> None:
     # pythonfmu sets fmi2Terminated on every discard; FxGain logs an error when it refuses
-    from rapm_cosim.build.pythonfmu_build import build_fmu
-
     gain = build_fmu(FIXTURES / "fx_gain.py", tmp_path, dependencies={"y": ["u1", "u2"]})
     system = SystemDescription("g", (Component("g", str(gain)),))
     with pytest.raises(CosimError, match=r"fmi2DoStep returned discard.*FxGain refuses to step at t=0.5") as info:
@@ -216,7 +210,6 @@ def _discard_run(fmu: Path, **params: object):
                                   parameters={"d.discard_at": 0.5, **{f"d.{k}": v for k, v in params.items()}}))
 
 
-@pytest.mark.slow
 def test_a_c_fmus_discard_with_fmi2terminated_is_a_terminate_request(native_discard: Path) -> None:
     result = _discard_run(native_discard, terminated_flag=True)
     assert result.terminated and result.end_time == 0.5
@@ -224,7 +217,6 @@ def test_a_c_fmus_discard_with_fmi2terminated_is_a_terminate_request(native_disc
     assert list(result.values["d.y"]) == [0.0, 0.25, 0.5]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(("params", "why"), [
     ({}, "fmi2Terminated false"),
     ({"terminated_flag": True, "log_error": True}, "an error logged with the discard"),
@@ -244,7 +236,6 @@ def test_a_c_fmus_discard_without_a_clean_terminate_request_is_a_failure(native_
 # --------------------------------------------------------------------- default experiment
 
 
-@pytest.mark.slow
 def test_the_fmus_default_experiment_is_used_and_disagreement_named(fx: dict[str, Path]) -> None:
     one = SystemDescription("one", (Component("s", str(fx["source_m"])), Component("g", str(fx["gain_mm"]))),
                             (Connection("s", "y", "g", "u1"),))
@@ -269,7 +260,6 @@ def _unit_system(fx: dict[str, Path], source: str, gain: str, **conn: object) ->
                              (Connection("s", "y", "g", "u1", **conn),))  # type: ignore[arg-type]
 
 
-@pytest.mark.slow
 def test_units_convert_on_connections(fx: dict[str, Path]) -> None:
     opts = RunOptions(step_size=0.25, stop_time=0.5, parameters={"s.slope": 2.0})
     # m -> mm: the gain (k1 = 1) sees 1000 times the source's value
@@ -289,7 +279,6 @@ def test_units_convert_on_connections(fx: dict[str, Path]) -> None:
     assert r["g.y"][1] == pytest.approx(45.0, rel=1e-15)
 
 
-@pytest.mark.slow
 def test_units_that_do_not_convert_are_a_validation_error(fx: dict[str, Path]) -> None:
     with pytest.raises(SystemValidationError, match=r"connection s\.y -> g\.u1: units do not convert, s\.y is in "
                                                     r"'rad' but g\.u1 in 'mm' \(their dimensions differ\)"):
@@ -299,7 +288,6 @@ def test_units_that_do_not_convert_are_a_validation_error(fx: dict[str, Path]) -
                  RunOptions(step_size=0.5, stop_time=1.0))
 
 
-@pytest.mark.slow
 def test_ssd_unit_definitions_make_units_convertible(fx: dict[str, Path]) -> None:
     # "mmx" is no SI unit: undefined it is an error, defined in ssd:Units (1 mmx = 1e-3 m) it converts
     def system(units: tuple[Unit, ...]) -> SystemDescription:

@@ -14,7 +14,6 @@ from rapm_cosim.common.python_modules import forget_modules_under
 from rapm_cosim.master import model_descriptions
 
 
-@pytest.mark.slow
 def test_a_model_description_is_read_once_per_file_version(fmu_dir, tmp_path, monkeypatch):
     import fmpy
 

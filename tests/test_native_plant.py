@@ -173,7 +173,6 @@ def test_generated_header_is_the_interface():
     assert reals == [float(v.start) if v.type == "Real" else 0.0 for v in PLANT.variables]
 
 
-@pytest.mark.slow
 def test_native_fmu_validates_and_declares_the_plant_interface(fmus, native):
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
@@ -206,8 +205,7 @@ def test_native_fmu_validates_and_declares_the_plant_interface(fmus, native):
     assert f'#define RAPM_GUID "{nat.guid}"' in header
 
 
-@pytest.mark.slow
-def test_build_errors_name_the_compiler_command(tmp_path, monkeypatch):
+def test_build_errors_name_the_compiler_command(tmp_path, monkeypatch, c_compiler):
     from rapm_cosim.build.native import NativeBuildError, build_native_plant
 
     bad = tmp_path / "broken.c"
@@ -225,7 +223,6 @@ def test_build_errors_name_the_compiler_command(tmp_path, monkeypatch):
 
 # --------------------------------------------------------------- equality with RapmPlant
 
-@pytest.mark.slow
 @pytest.mark.parametrize("params,amp,force,steps", [
     (UNCERTAIN_DISTURBED, 0.3, 0.2, 3000),
     ({}, 0.05, 0.05, 2000),
@@ -252,7 +249,6 @@ def test_native_equals_python_plant_under_the_same_inputs(fmus, native, params, 
     assert moved > 1e-3  # the inputs did move the plant
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("system", ["rose-ctc", "rose-rafsmsc"])
 @pytest.mark.parametrize("scenario", ["uncertain", "disturbance"])
 def test_native_plant_swapped_into_the_shipped_systems(tmp_path, fmus, native, system, scenario):
@@ -276,7 +272,6 @@ SYSTEM_CONTROLLERS = {"rose-ctc": "CtcController", "rose-rafsmsc": "RafsmscContr
 
 # ---------------------------------------------------------------------------- failures
 
-@pytest.mark.slow
 @pytest.mark.parametrize("tau,step,reason", [
     (5.0, 231, "distance to the base 0.48801 m > l_a + l_b = 0.488 m"),  # an RK4 stage leaves the workspace
     (1.0, 517, "(serial singularity)"),  # only the pose at the end of the step is singular
@@ -309,7 +304,6 @@ def test_leaving_the_workspace_is_an_error_with_the_chain_and_pose(native, tau, 
         s.close()
 
 
-@pytest.mark.slow
 def test_master_reports_the_native_plant_leaving_its_workspace(tmp_path, fmus, native, rogue_fmu):
     code_n, nat = run_code("rose-ctc", tmp_path / "n", fmus, fmus={"controller": str(rogue_fmu), "plant": str(native)},
                        params={"controller.tau": "5.0"})
@@ -326,7 +320,6 @@ def test_master_reports_the_native_plant_leaving_its_workspace(tmp_path, fmus, n
     assert np.max(np.abs(py["plant.x"] - nat["plant.x"])) <= TOL
 
 
-@pytest.mark.slow
 def test_nan_torque_is_an_error_naming_the_input(tmp_path, fmus, native, rogue_fmu):
     out = tmp_path / "nan"
     code, partial = run_code("rose-ctc", out, fmus, fmus={"controller": str(rogue_fmu), "plant": str(native)},
@@ -349,7 +342,6 @@ def test_nan_torque_is_an_error_naming_the_input(tmp_path, fmus, native, rogue_f
         s.close()
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name,value,words", [
     ("mode_1", 0, "mode_1 = 0 is invalid: expected +1 or -1"),
     ("mode_3", 2, "mode_3 = 2"),
@@ -383,7 +375,6 @@ def test_invalid_parameters_fail_at_exit_initialization_naming_the_parameter(nat
         s.close()
 
 
-@pytest.mark.slow
 def test_initial_outputs_follow_the_parameters_in_initialization_mode(fmus, native):
     outs = {}
     for model, path in (("python", fmus / "RapmPlant.fmu"), ("native", native)):
@@ -403,7 +394,6 @@ def test_initial_outputs_follow_the_parameters_in_initialization_mode(fmus, nati
 
 # ------------------------------------------------------------------------------ FMU state
 
-@pytest.mark.slow
 def test_fmu_state_restore_and_serialization_are_bit_identical(native):
     inputs = torques(0.3, 0.2)
     s = Slave(native, "a")
@@ -446,7 +436,6 @@ def test_fmu_state_restore_and_serialization_are_bit_identical(native):
 
 # ---------------------------------------------------- instances and calls out of sequence
 
-@pytest.mark.slow
 def test_instances_reset_and_calls_out_of_sequence_in_a_subprocess(native):
     proc = subprocess.run([sys.executable, str(FIXTURES / "native_calls.py"), str(native)],
                           capture_output=True, text=True, timeout=600, check=False)
@@ -480,7 +469,6 @@ def test_instances_reset_and_calls_out_of_sequence_in_a_subprocess(native):
 
 # ------------------------------------------------------------------ model-exchange FMUs
 
-@pytest.mark.slow
 def test_model_exchange_fixture_is_a_working_me_fmu(me_fmu):
     from fmpy import read_model_description, simulate_fmu
     from fmpy.validation import validate_fmu
@@ -492,7 +480,6 @@ def test_model_exchange_fixture_is_a_working_me_fmu(me_fmu):
     assert res["x"][-1] == pytest.approx(math.exp(-1.0), rel=1e-3)
 
 
-@pytest.mark.slow
 def test_master_refuses_a_model_exchange_fmu_before_starting(tmp_path, fmus, me_fmu):
     from rapm_cosim.app.runs import run_system
     from rapm_cosim.app.systems import shipped_system

@@ -36,7 +36,6 @@ def wheel(tmp_path_factory) -> Path:
     return found
 
 
-@pytest.mark.slow
 def test_the_wheel_carries_the_fmu_sources_and_only_the_package(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     for member in ("rapm_cosim/build/fmu_src/rapm_plant_fmu.py", "rapm_cosim/build/fmu_src/native/rapm_plant_native.c",
@@ -47,7 +46,6 @@ def test_the_wheel_carries_the_fmu_sources_and_only_the_package(wheel):
     assert {t for t in tops if not t.endswith(".dist-info")} == {"rapm_cosim"}
 
 
-@pytest.mark.slow
 def test_an_installed_wheel_builds_and_runs_the_fmus(wheel, tmp_path):
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=False).create(env_dir)

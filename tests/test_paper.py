@@ -5,12 +5,8 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from rapm_cosim.app.paper import SYSTEMS, run_paper
 from rapm_cosim.sim.scenarios import SCENARIOS
-
-pytestmark = pytest.mark.slow
 
 
 def test_run_paper_writes_every_run_the_table_and_the_figures(fmu_dir, tmp_path):

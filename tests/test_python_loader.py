@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import ast
 import shutil
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -39,8 +38,14 @@ def test_module_imports_only_the_standard_library_errors_and_sources():
                 assert alias.name.split(".")[0] in sys.stdlib_module_names, alias.name
 
 
-def test_records_this_python_and_its_libpython():
-    env = python_loader.python_env()
+@pytest.fixture(scope="module")
+def python_env() -> dict[str, str]:
+    """``python_loader.python_env()``: it asks this Python for its libpython in a subprocess."""
+    return python_loader.python_env()
+
+
+def test_records_this_python_and_its_libpython(python_env):
+    env = python_env
     assert env["executable"] == sys.executable
     assert env["version"] == f"{sys.version_info[0]}.{sys.version_info[1]}"
     if env["libpython"]:
@@ -48,23 +53,27 @@ def test_records_this_python_and_its_libpython():
         assert "libpython" in Path(env["libpython"]).name
 
 
-def test_loader_exports_every_pythonfmu_function_and_nothing_else(tmp_path):
+def test_loader_exports_every_pythonfmu_function_and_nothing_else(tmp_path, c_compiler, run_process, python_env):
     nm = shutil.which("nm")
     if not nm:
         pytest.skip("no nm")
     out = tmp_path / "M.so"
-    python_loader.compile_loader("M", out, python_loader.python_env())
-    proc = subprocess.run([nm, "-D", "--defined-only", str(out)], capture_output=True, text=True, check=True)
+    python_loader.compile_loader("M", out, python_env)
+    proc = run_process([nm, "-D", "--defined-only", str(out)], capture_output=True, text=True, check=True)
     exported = {line.split()[-1] for line in proc.stdout.splitlines() if line.strip()}
     exported = {s for s in exported if not s.startswith("_")}  # _init/_fini, if listed
     assert exported == PYTHONFMU_FMI2
+
+
+#: an environment for compile_loader where the compiler is looked for before it is used
+NO_PYTHON_ENV = {"executable": sys.executable, "libpython": "", "version": "3", "prefix": sys.prefix}
 
 
 def test_no_compiler_is_a_clear_build_error(monkeypatch, tmp_path):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(LoaderBuildError, match="no C compiler found"):
-        python_loader.compile_loader("M", tmp_path / "M.so", python_loader.python_env())
+        python_loader.compile_loader("M", tmp_path / "M.so", NO_PYTHON_ENV)
 
 
 def test_not_a_pythonfmu_fmu_is_refused(tmp_path):

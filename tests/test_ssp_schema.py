@@ -142,7 +142,6 @@ def test_ssv_parameter_sets_are_valid(tmp_path: Path, ssv_schema) -> None:  # ty
         assert_valid(ssv_schema, ET.tostring(pset), "ssv:ParameterSet")
 
 
-@pytest.mark.slow
 def test_export_and_check_swap_files_are_valid(fmu_dir: Path, tmp_path: Path, ssd_schema) -> None:  # type: ignore[no-untyped-def]
     from rapm_cosim.app.check_swap import check_swap, write_mapping
     from rapm_cosim.app.export import export_system
@@ -159,10 +158,7 @@ def test_export_and_check_swap_files_are_valid(fmu_dir: Path, tmp_path: Path, ss
     assert_units_defined(path.read_bytes(), path.name)
 
 
-@pytest.mark.slow
-def test_write_ssp_declares_connectors_whose_kind_matches_the_causality(tmp_path: Path, ssd_schema) -> None:  # type: ignore[no-untyped-def]
-    from rapm_cosim.build.pythonfmu_build import build_fmu
-
+def test_write_ssp_declares_connectors_whose_kind_matches_the_causality(tmp_path: Path, ssd_schema, build_fmu) -> None:  # type: ignore[no-untyped-def]
     fixtures = Path(__file__).parent / "fixtures"
     src = build_fmu(fixtures / "fx_source.py", tmp_path, dependencies={"y": [], "count": []}, units={"y": "m"})
     gain = build_fmu(fixtures / "fx_gain.py", tmp_path, dependencies={"y": ["u1", "u2"]})
@@ -198,12 +194,9 @@ def test_a_local_variable_gets_no_connector(tmp_path: Path, monkeypatch: pytest.
 # ----------------------------------------------------------------------------- semantics
 
 
-@pytest.mark.slow
-def test_a_transformation_without_suppress_is_applied_after_the_unit_conversion(tmp_path: Path) -> None:
+def test_a_transformation_without_suppress_is_applied_after_the_unit_conversion(tmp_path: Path, build_fmu) -> None:
     """What a conforming tool does with the mapping check-swap used to write (mm -> m with
     factor 0.001 and no suppressUnitConversion): 1e-6. The mappings now suppress it."""
-    from rapm_cosim.build.pythonfmu_build import build_fmu
-
     fixtures = Path(__file__).parent / "fixtures"
     src = build_fmu(fixtures / "fx_source.py", tmp_path / "s", dependencies={"y": [], "count": []},
                     units={"y": "mm"})

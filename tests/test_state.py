@@ -22,7 +22,6 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.slow
 DRIVER = Path(__file__).with_name("fmi_drive.py")
 MODELS = ["RapmPlant", "RoseTrajectory", "CtcController", "RafsmscController"]
 

@@ -19,7 +19,6 @@ from rapm_cosim.study.execute import bundle_from_system
 from rapm_cosim.study.spec import study_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.slow
 
 
 def _study():
@@ -120,7 +119,7 @@ def _dask_settings() -> dict:
     return {k: dask.config.get(k) for k in QUIET_DASK_CONFIG}
 
 
-def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monkeypatch) -> None:
+def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monkeypatch, worker_processes) -> None:
     """The LocalCluster the engine starts hands QUIET_DASK_CONFIG to its worker processes and
     its scheduler, and the caller's Dask configuration is left as it was (the whole
     ``distributed`` section included)."""
@@ -151,7 +150,7 @@ def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monke
     assert dask.config.get("distributed.worker.profile.enabled") is True
 
 
-def test_a_dask_worker_killed_mid_batch_loses_no_run(tmp_path: Path) -> None:
+def test_a_dask_worker_killed_mid_batch_loses_no_run(tmp_path: Path, worker_processes) -> None:
     """SIGKILL one worker process of the engine's LocalCluster after the first run is in: its
     nanny starts another, the scheduler reschedules the lost tasks, every run completes and
     the table is the serial one."""
@@ -160,14 +159,14 @@ def test_a_dask_worker_killed_mid_batch_loses_no_run(tmp_path: Path) -> None:
     st = study_from_dict({"controllers": ["ctc", "rafsmsc"], "samples": 4, "seed": 5, "stop_time": 1.0,
                           "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0, "hi": 1}}})
     killer = WorkerKiller()
-    res = run_batch(st, InProcessBase(), tmp_path / "dask", executor="dask", workers=2, progress=killer)
+    res = run_batch(st, InProcessBase(), tmp_path / "dask", executor="dask", workers=worker_processes, progress=killer)
     assert killer.killed, "no worker was killed"
     assert res.failed == 0 and len(res.records) == 8
     ref = run_batch(st, InProcessBase(), tmp_path / "serial")
     assert table_rows(res.table) == table_rows(ref.table)
 
 
-def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkeypatch) -> None:
+def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkeypatch, worker_processes) -> None:
     """``Exec.session()`` (what ``rapm-cosim study sweep|fair|tune --dask`` use): the batches
     run inside share one LocalCluster, started with the engine's settings; the results are
     the serial ones."""
@@ -186,7 +185,7 @@ def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkey
 
     monkeypatch.setattr(distributed, "LocalCluster", Counting)
     st = study_from_dict({"controllers": ["ctc"], "samples": 2, "seed": 1, "stop_time": 0.05})
-    ex = Exec(workers=2, dask=True)
+    ex = Exec(workers=worker_processes, dask=True)
     with ex.session():
         assert ex.scheduler is not None and ex.executor() == "dask"
         first = ex.run(st, tmp_path / "a")

@@ -34,10 +34,10 @@ def small_study(samples: int = 3, **extra: object) -> Study:
 
 
 
-def test_serial_and_pool_give_identical_tables(tmp_path: Path) -> None:
+def test_serial_and_pool_give_identical_tables(tmp_path: Path, worker_processes) -> None:
     st = small_study()
     a = run_batch(st, InProcessBase(), tmp_path / "serial")
-    b = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2)
+    b = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=worker_processes)
     assert a.failed == 0 and len(a.records) == 6
     assert table_rows(a.table) == table_rows(b.table)
 
@@ -108,7 +108,11 @@ def test_study_files_toml_and_json(tmp_path: Path) -> None:
         load_study(bad)
 
 
-def test_unreachable_scheduler_is_named(tmp_path: Path) -> None:
+def test_unreachable_scheduler_is_named(tmp_path: Path, monkeypatch) -> None:
+    import distributed
+
+    real = distributed.Client  # the engine waits 10 s for a scheduler; 1 s is enough to find none
+    monkeypatch.setattr(distributed, "Client", lambda address, timeout=None, **kw: real(address, timeout="1s", **kw))
     with pytest.raises(StudyError, match="tcp://127.0.0.1:9"):
         run_batch(small_study(samples=1), InProcessBase(), tmp_path, scheduler="tcp://127.0.0.1:9")
 
@@ -120,26 +124,24 @@ def test_bad_executor_and_workers(tmp_path: Path) -> None:
         run_batch(small_study(), InProcessBase(), tmp_path, executor="pool", workers=0)
 
 
-@pytest.mark.slow
-def test_killed_pool_worker_runs_are_redone(tmp_path: Path) -> None:
+def test_killed_pool_worker_runs_are_redone(tmp_path: Path, worker_processes) -> None:
     st = small_study(samples=4, stop_time=1.0)
     killer = WorkerKiller()
-    res = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2, progress=killer)
+    res = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=worker_processes, progress=killer)
     assert killer.killed, "no worker was killed"
     assert res.failed == 0 and len(res.records) == 8
     ref = run_batch(st, InProcessBase(), tmp_path / "serial")
     assert table_rows(res.table) == table_rows(ref.table)
 
 
-@pytest.mark.slow
-def test_resume_after_killing_a_batch_halfway(tmp_path: Path) -> None:
+def test_resume_after_killing_a_batch_halfway(tmp_path: Path, start_process) -> None:
     study = tmp_path / "s.json"
     study.write_text(json.dumps({"controllers": ["ctc", "rafsmsc"], "samples": 6, "seed": 1, "stop_time": 1.0,
                                  "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0, "hi": 1}}}))
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "rapm_cosim", "study", "run", str(study), "--out", str(out)]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = start_process(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     log = out / "runs.jsonl"
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -168,7 +170,7 @@ def test_progress_counts(tmp_path: Path) -> None:
     assert seen[0] == (0, 0, 2) and seen[-1] == (2, 0, 2)
 
 
-def test_identical_variations_run_once_and_each_gets_its_row(tmp_path: Path) -> None:
+def test_identical_variations_run_once_and_each_gets_its_row(tmp_path: Path, worker_processes) -> None:
     """Three samples and no distribution: three identical variations (one key). They ran
     three times and the table showed the last record three times, with the index of
     whichever finished last (nondeterministic on a pool)."""
@@ -180,7 +182,7 @@ def test_identical_variations_run_once_and_each_gets_its_row(tmp_path: Path) -> 
         ("0", "ctc", "0"), ("1", "ctc", "1"), ("2", "ctc", "2"),
         ("3", "rafsmsc", "0"), ("4", "rafsmsc", "1"), ("5", "rafsmsc", "2")]
     assert len({r["rms_e"] for r in rows[:3]}) == 1 and rows[0]["rms_e"] != rows[3]["rms_e"]
-    pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=2)
+    pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=worker_processes)
     assert table_rows(pool.table) == table_rows(serial.table)
     again = run_batch(st, InProcessBase(), tmp_path / "serial")
     assert again.executed == 0 and again.resumed == 2 and table_rows(again.table) == table_rows(serial.table)

@@ -5,7 +5,6 @@ table's (the example run end to end through the CLI, shortened)."""
 from __future__ import annotations
 
 import re
-import subprocess
 import sys
 from pathlib import Path
 
@@ -42,11 +41,11 @@ def test_the_stated_run_count_is_the_expansion() -> None:
     assert len(study.variations()) == int(stated.group(2))
 
 
-def test_the_example_runs_and_its_table_has_the_documented_columns(tmp_path: Path) -> None:
+def test_the_example_runs_and_its_table_has_the_documented_columns(tmp_path: Path, run_process) -> None:
     out = tmp_path / "example"
     cli = [sys.executable, "-m", "rapm_cosim.app.cli", "study", "run", str(EXAMPLE), "--out", str(out),
            "--stop-time", "0.02"]
-    done = subprocess.run(cli, capture_output=True, text=True, timeout=600)
+    done = run_process(cli, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     rows = read_table(out / "table.csv")
     assert len(rows) == 48 and all(r["status"] == "ok" for r in rows)
@@ -61,6 +60,6 @@ def test_the_example_runs_and_its_table_has_the_documented_columns(tmp_path: Pat
             assert f"`{col}`" in guide or col in ("rms_e_settled", "rms_contour_settled"), col
     assert (out / "runs.jsonl").is_file() and (out / "summary.md").is_file()
     # rerunning skips every run (resume)
-    again = subprocess.run(cli, capture_output=True, text=True, timeout=600)
+    again = run_process(cli, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     assert len((out / "runs.jsonl").read_text().splitlines()) == 48

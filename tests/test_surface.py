@@ -27,12 +27,12 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 # ----------------------------------------------------------------------- the API
 
 
-def test_the_package_gives_the_api_lazily():
+def test_the_package_gives_the_api_lazily(run_process):
     """``import rapm_cosim`` loads none of its modules (nor numpy); the API names appear on use."""
     code = ("import sys, rapm_cosim as rc; "
             "assert not [m for m in sys.modules if m.startswith('rapm_cosim.') or m in ('numpy', 'fmpy')], "
             "sorted(sys.modules); rc.Metrics; assert 'rapm_cosim.app.api' in sys.modules; print(rc.__version__)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    out = run_process([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert out.stdout.strip() == rc.__version__
     assert sorted(rc.API_NAMES) == sorted(api.__all__)
     assert rc.run is api.run
@@ -110,7 +110,6 @@ def _readme_example() -> str:
     return m.group(1)
 
 
-@pytest.mark.slow
 def test_the_readme_example_runs(tmp_path, fmu_dir):
     """The README's Python example, as printed, in a folder whose ./fmus holds the built FMUs.
     In a child process: a Python FMU's library unloaded under a later garbage collection must
@@ -267,7 +266,6 @@ def test_rewritten_fmu_archives_get_the_umask_mode(tmp_path):
         os.umask(old)
 
 
-@pytest.mark.slow
 def test_built_fmus_are_readable_by_others_and_describe_their_host(fmu_dir):
     from fmpy import read_model_description
 
@@ -280,7 +278,6 @@ def test_built_fmus_are_readable_by_others_and_describe_their_host(fmu_dir):
             assert "Python 3.10+" in desc and "numpy" in desc and "scipy" in desc, desc
 
 
-@pytest.mark.slow
 def test_a_controller_fmu_runs_alone_with_its_start_values(fmu_dir, tmp_path):
     """``fmpy simulate CtcController.fmu --output-interval 0.001``: no input given."""
     code = ("import fmpy, sys, numpy as np; "
@@ -292,7 +289,6 @@ def test_a_controller_fmu_runs_alone_with_its_start_values(fmu_dir, tmp_path):
     assert float(out.stdout.strip()) == pytest.approx(6.283)
 
 
-@pytest.mark.slow
 def test_a_run_records_units_fmus_and_both_stop_times(fmu_dir, tmp_path):
     run = rc.run("rose-ctc", tmp_path / "r", fmu_dir=fmu_dir, fmus={"plant": "RapmPlantNative.fmu"}, stop_time=0.2005)
     assert run.fmus["plant"] == str((fmu_dir / "RapmPlantNative.fmu").resolve())
@@ -305,7 +301,6 @@ def test_a_run_records_units_fmus_and_both_stop_times(fmu_dir, tmp_path):
     assert "rose-ctc / nominal / gauss-seidel" in run.summary() and str(tmp_path / "r") in run.summary()
 
 
-@pytest.mark.slow
 def test_export_takes_an_ssd(fmu_dir, tmp_path):
     from rapm_cosim.app.building import write_systems
 
