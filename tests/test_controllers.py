@@ -4,13 +4,22 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 
 from rapm_cosim.common.errors import InputError, ParameterError
+from rapm_cosim.control import registry
 from rapm_cosim.control.ctc import ComputedTorqueController, CtcGains
-from rapm_cosim.control.rafsmsc import RafsmscController, RafsmscGains
+from rapm_cosim.control.flat_gains import (
+    ctc_gains_from_flat,
+    ctc_gains_to_flat,
+    rafsmsc_gains_from_flat,
+    rafsmsc_gains_to_flat,
+)
+from rapm_cosim.control.fuzzy.surface import FuzzyGains, FuzzyScaling
+from rapm_cosim.control.rafsmsc import RafsmscController, RafsmscGains, robust_scale
 from rapm_cosim.control.registry import CONTROLLERS, default_gain_parameters, make_controller
 from rapm_cosim.model.dynamics import Manipulator
 from rapm_cosim.model.parameters import ManipulatorParams
@@ -195,3 +204,182 @@ def test_constant_ablation_has_the_fuzzy_small_signal_gain():
     slope = (sum(fz.evaluate(ds, 0.0)) - sum(fz.evaluate(-ds, 0.0))) / (2 * ds)
     assert g.eps[0] / g.delta[0] + g.k[0] == pytest.approx(slope, rel=0.05)
     assert sum(fz.evaluate(0.0, 0.0)) == pytest.approx(0.0, abs=1e-12)  # eps_scale == k_scale
+
+
+# ------------------------------------------------------------------ mutation-run survivors
+# Moved from tests/test_mutants_control.py: written for the survivors of the mutmut run (docs/testing.md),
+# each against an independent expectation (exact messages, unequal or asymmetric values).
+
+def _exact(message: str) -> str:
+    return "^" + re.escape(message) + "$"
+
+
+def test_ctc_gains_are_normalised():
+    g = CtcGains(kp=[np.float32(1.5), 2], kd=np.array([3.0, 4.0]), tau_max=np.int64(7))
+    assert g.kp == (1.5, 2.0) and g.kd == (3.0, 4.0) and g.tau_max == 7.0
+    assert type(g.kp) is tuple and type(g.kd) is tuple and type(g.tau_max) is float
+    assert all(type(v) is float for v in g.kp + g.kd)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"kp": (0.0, 1.0)}, "kp = (0.0, 1.0) is invalid: expected 2 numbers > 0"),
+    ({"kd": (1.0, -1.0)}, "kd = (1.0, -1.0) is invalid: expected 2 numbers > 0"),
+    ({"kd": (0.0, 1.0)}, "kd = (0.0, 1.0) is invalid: expected 2 numbers > 0"),
+    ({"tau_max": 0.0}, "tau_max = 0.0 is invalid: expected a number > 0"),
+])
+def test_ctc_gains_name_the_bad_field(kwargs, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        CtcGains(**kwargs)
+
+
+def test_rafsmsc_gains_are_normalised():
+    g = RafsmscGains(R=[1, 2], A=np.array([3.0, 4.0]), delta=[np.float32(0.5), 0.25], rho=np.int64(2),
+                     delta_r=np.float32(0.5), gamma=np.float64(0.25), theta_bounds=[0.5, 2], tau_max=np.int64(3),
+                     sdot_filter=np.float32(0.25), eps=[1, 2], k=[3, 4])
+    tuples = {"R": (1.0, 2.0), "A": (3.0, 4.0), "delta": (0.5, 0.25), "gamma": (0.25,) * 9,
+              "theta_bounds": (0.5, 2.0), "eps": (1.0, 2.0), "k": (3.0, 4.0)}
+    for name, want in tuples.items():
+        got = getattr(g, name)
+        assert type(got) is tuple and got == want, name
+        assert all(type(v) is float for v in got), name
+    for name, want in {"rho": 2.0, "delta_r": 0.5, "tau_max": 3.0, "sdot_filter": 0.25}.items():
+        got = getattr(g, name)
+        assert type(got) is float and got == want, name
+    assert len(g.gammas) == 9
+
+
+def test_rafsmsc_gains_accept_one_gamma_per_parameter():
+    gammas = tuple(0.1 * (i + 1) for i in range(9))
+    g = RafsmscGains(gamma=list(gammas))
+    assert g.gamma == g.gammas == gammas and type(g.gamma) is tuple
+    with pytest.raises(ParameterError, match=_exact(f"gamma = {gammas[:8]!r} is invalid: expected shape (9,) but found (8,)")):
+        RafsmscGains(gamma=gammas[:8])
+    with pytest.raises(ParameterError, match=r"^gamma = \(-0\.1, .* is invalid: expected 9 numbers >= 0$"):
+        RafsmscGains(gamma=(-0.1,) + gammas[1:])
+
+
+def test_rafsmsc_gains_boundary_values_accepted():
+    g = RafsmscGains(R=(0.0, 0.0), rho=0.0, delta_r=0.0, gamma=0.0, theta_bounds=(1.0, 1.0), sdot_filter=0.0,
+                     eps=(0.0, 0.0), k=(0.0, 0.0), tau_max=math.inf)
+    assert g.gammas == (0.0,) * 9 and g.tau_max == math.inf
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"R": (-1.0, 0.0)}, "R = (-1.0, 0.0) is invalid: expected 2 numbers >= 0"),
+    ({"A": (0.0, 1.0)}, "A = (0.0, 1.0) is invalid: expected 2 numbers > 0"),
+    ({"delta": (1.0, 0.0)}, "delta = (1.0, 0.0) is invalid: expected 2 numbers > 0"),
+    ({"rho": -1.0}, "rho = -1.0 is invalid: expected a number >= 0"),
+    ({"delta_r": -1.0}, "delta_r = -1.0 is invalid: expected a number >= 0"),
+    ({"gamma": -1.0}, "gamma = -1.0 is invalid: expected a number >= 0"),
+    ({"theta_bounds": (1.5, 3.0)}, "theta_bounds = (1.5, 3.0) is invalid: expected (lo, hi) with 0 < lo <= 1 <= hi"),
+    ({"theta_bounds": (0.5, 0.9)}, "theta_bounds = (0.5, 0.9) is invalid: expected (lo, hi) with 0 < lo <= 1 <= hi"),
+    ({"theta_bounds": (0.0, 2.0)}, "theta_bounds = (0.0, 2.0) is invalid: expected 2 numbers > 0"),
+    ({"tau_max": 0.0}, "tau_max = 0.0 is invalid: expected a number > 0"),
+    ({"sdot_filter": -1.0}, "sdot_filter = -1.0 is invalid: expected a number >= 0"),
+    ({"fuzzy": 1}, "fuzzy = 1 is invalid: expected True or False"),
+    ({"adapt": None}, "adapt = None is invalid: expected True or False"),
+    ({"eps": (-1.0, 0.0)}, "eps = (-1.0, 0.0) is invalid: expected 2 numbers >= 0"),
+    ({"k": (0.0, -1.0)}, "k = (0.0, -1.0) is invalid: expected 2 numbers >= 0"),
+    ({"fuzzy_scaling": None}, "fuzzy_scaling = None is invalid: expected a FuzzyScaling"),
+    ({"fuzzy_scaling": 0.5}, "fuzzy_scaling = 0.5 is invalid: expected a FuzzyScaling"),
+])
+def test_rafsmsc_gains_name_the_bad_field(kwargs, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        RafsmscGains(**kwargs)
+
+
+def test_ctc_flat_round_trip_with_every_gain_different():
+    g = CtcGains(kp=(1.0, 2.0), kd=(3.0, 4.0), tau_max=5.0)
+    flat = ctc_gains_to_flat(g)
+    assert flat == {"kp_x": 1.0, "kp_y": 2.0, "kd_x": 3.0, "kd_y": 4.0, "tau_max": 5.0}
+    assert ctc_gains_from_flat(flat) == g
+
+
+def test_rafsmsc_flat_round_trip_with_every_gain_different():
+    sc = FuzzyScaling(s_scale=0.02, sdot_scale=11.0, eps_scale=6.0, k_scale=7.0)
+    g = RafsmscGains(R=(1.0, 2.0), A=(3.0, 4.0), delta=(0.1, 0.2), rho=5.5, delta_r=6.5, gamma=0.75,
+                     theta_bounds=(0.3, 4.0), tau_max=8.5, sdot_filter=0.01, fuzzy=False, adapt=False,
+                     eps=(9.0, 10.0), k=(11.0, 12.0), fuzzy_scaling=sc)
+    flat = rafsmsc_gains_to_flat(g)
+    assert flat == {
+        "R_x": 1.0, "R_y": 2.0, "A_x": 3.0, "A_y": 4.0, "delta_x": 0.1, "delta_y": 0.2, "rho": 5.5,
+        "delta_r": 6.5, "gamma": 0.75, "theta_lo": 0.3, "theta_hi": 4.0, "tau_max": 8.5, "sdot_filter": 0.01,
+        "fuzzy": False, "adapt": False, "eps_x": 9.0, "eps_y": 10.0, "k_x": 11.0, "k_y": 12.0,
+        "s_scale": 0.02, "sdot_scale": 11.0, "eps_scale": 6.0, "k_scale": 7.0}
+    assert rafsmsc_gains_from_flat(flat) == g
+
+
+def test_per_parameter_gamma_has_no_flat_form():
+    with pytest.raises(ValueError, match=_exact("per-parameter gamma has no flat form; use one value")):
+        rafsmsc_gains_to_flat(RafsmscGains(gamma=tuple(float(i) for i in range(9))))
+
+
+def test_registry_controller_class():
+    assert registry.controller_class("ctc") is ComputedTorqueController
+    for name in ("rafsmsc", "rafsmsc-const", "rafsmsc-noadapt", "rafsmsc-nosync"):
+        assert registry.controller_class(name) is RafsmscController
+    with pytest.raises(ParameterError, match=r"^controller = 'pid' is invalid: expected one of ctc, rafsmsc, "):
+        registry.controller_class("pid")
+
+
+def test_robust_scale_without_boundary_layer_at_zero():
+    """r = rho Y^T s / ||Y^T s||: with delta_r = 0 and Y^T s = 0 the term is 0 (not a division by 0)."""
+    assert robust_scale([0.0, 0.0, 0.0], 5.0, 0.0) == 0.0
+    assert robust_scale([3.0, 4.0], 5.0, 0.0) == 1.0
+    assert robust_scale([3.0, 4.0], 5.0, 5.0) == 0.5
+
+
+def test_default_sample_period_is_one_millisecond():
+    assert RafsmscController().h == 1e-3
+    assert ComputedTorqueController().h == 1e-3
+
+
+def test_fresh_state_is_plain_json_values():
+    ctrl = RafsmscController()
+    state = ctrl.get_state()["controller"]
+    assert state["started"] is False
+    json.dumps(state)
+    ctrl.step(0.0, 0.3, 0.25, 0.0, 0.0, 0.3, 0.25, 0.2, 0.0, 0.0, 0.0)
+    assert ctrl.get_state()["controller"]["started"] is True
+
+
+def test_the_fuzzy_scaling_reaches_the_controller():
+    sc = FuzzyScaling(s_scale=0.02, sdot_scale=5.0, eps_scale=3.0, k_scale=3.0)
+    ctrl = RafsmscController(RafsmscGains(fuzzy_scaling=sc))
+    assert ctrl.fuzzy is not None and ctrl.fuzzy.scaling is sc
+    ref = RoseCurve().evaluate(0.3)
+    out = ctrl.step(0.3, ref.x + 0.002, ref.y - 0.001, ref.vx, ref.vy, ref.x, ref.y, ref.vx, ref.vy, ref.ax, ref.ay)
+    d = out.diagnostics
+    want = FuzzyGains(sc)
+    for axis in ("x", "y"):
+        eps_term, k_term = want.evaluate(d[f"s_{axis}"], d[f"sdot_{axis}"])
+        assert (d[f"eps_term_{axis}"], d[f"k_term_{axis}"]) == (eps_term, k_term)
+    assert (d["eps_term_x"], d["k_term_x"]) != FuzzyGains().evaluate(d["s_x"], d["sdot_x"])
+
+
+def test_constant_sliding_terms_of_both_axes_follow_eq_23():
+    g = RafsmscGains(fuzzy=False, eps=(2.0, 3.0), k=(40.0, 70.0), delta=(0.5, 0.25))
+    ctrl = RafsmscController(g)
+    rose = RoseCurve()
+    for k in range(3):
+        t = 0.2 + k * 1e-3
+        r = rose.evaluate(t)
+        d = ctrl.step(t, r.x - 0.003, r.y + 0.002, r.vx, r.vy, r.x, r.y, r.vx, r.vy, r.ax, r.ay).diagnostics
+        for j, axis in enumerate(("x", "y")):
+            s = d[f"s_{axis}"]
+            assert s != 0.0
+            assert d[f"eps_term_{axis}"] == pytest.approx(g.eps[j] * s / (abs(s) + g.delta[j]), rel=1e-14)
+            assert d[f"k_term_{axis}"] == pytest.approx(g.k[j] * s, rel=1e-14)
+
+
+def test_tracking_error_norm_uses_both_axes():
+    ctrl = ComputedTorqueController()
+    d = ctrl.step(0.0, 0.3, 0.25, 0.0, 0.0, 0.303, 0.254, 0.2, 0.0, 0.0, 0.0).diagnostics
+    assert (d["e_x"], d["e_y"]) == pytest.approx((0.003, 0.004), abs=1e-15)
+    assert d["e_norm"] == pytest.approx(0.005, abs=1e-15)
+
+
+def test_make_controller_names_an_unknown_gain():
+    names = ", ".join(registry.default_gain_parameters("ctc"))
+    with pytest.raises(ParameterError, match=_exact(f"rho = 5.0 is invalid: expected a gain of ctc: one of {names}")):
+        registry.make_controller("ctc", gains={"rho": 5.0})

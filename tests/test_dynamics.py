@@ -13,11 +13,15 @@ bases, modes, friction) out of the parameter object.
 from __future__ import annotations
 
 import itertools
+import math
+import re
 
 import numpy as np
 import pytest
 from scipy.integrate import simpson
 
+from rapm_cosim.common.errors import InputError, ParameterError, SingularityError
+from rapm_cosim.model import kinematics as kin
 from rapm_cosim.model.dynamics import Manipulator, distribute_torque
 from rapm_cosim.model.kinematics import inverse_kinematics
 from rapm_cosim.model.parameters import ManipulatorParams
@@ -449,3 +453,118 @@ def test_velocity_product_form_equals_the_matrix_form():
         fast = model.forward_dynamics(x, y, vx, vy, tau, f)
         slow = model.acceleration(model.evaluate(x, y, vx, vy), tau, f)
         np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
+
+
+# ------------------------------------------------------------------ mutation-run survivors
+# Moved from tests/test_mutants_model.py: written for the survivors of the mutmut run (docs/testing.md),
+# each against an independent expectation (exact messages, unequal or asymmetric values).
+
+PARAMS = ManipulatorParams()
+
+
+def _exact(message: str) -> str:
+    return "^" + re.escape(message) + "$"
+
+
+STRICT = 0.999  # larger than |sin(q_b - q_a)| of every chain at the rose's centre
+
+
+def test_coulomb_friction_is_zero_at_rest_and_opposes_motion():
+    """-(fc sign(w) + fv w) with sign(0) = 0: no friction torque on a joint at rest."""
+    model = Manipulator(PARAMS.with_friction(fc=0.3, fv=0.7))
+    assert model.friction_torques(model.evaluate(0.3, 0.25, 0.0, 0.0)) == (0.0, 0.0, 0.0)
+    st = model.evaluate(0.3, 0.25, 0.05, -0.02)
+    for tau, ch in zip(model.friction_torques(st), st.chains):
+        w = ch.qa_dot
+        assert w != 0.0
+        assert tau == pytest.approx(-(0.3 * math.copysign(1.0, w) + 0.7 * w), rel=1e-15)
+    # at rest the forward dynamics (friction inlined) equal the model without friction
+    free = Manipulator(PARAMS)
+    tau = (0.1, -0.2, 0.05)
+    assert model.forward_dynamics(0.3, 0.25, 0.0, 0.0, tau) == pytest.approx(
+        free.forward_dynamics(0.3, 0.25, 0.0, 0.0, tau), rel=1e-14)
+
+
+def test_manipulator_min_sin_reaches_both_model_paths():
+    model = Manipulator(PARAMS, min_sin=STRICT)
+    with pytest.raises(SingularityError):
+        model.forward_dynamics(0.3, 0.25, 0.0, 0.0, (0.0, 0.0, 0.0))
+    with pytest.raises(SingularityError):
+        model.evaluate(0.3, 0.25, 0.0, 0.0)
+
+
+def test_plant_reset_to_a_new_state_and_back():
+    plant = Plant(PARAMS)
+    plant.step(0.0, 1e-3, (0.5, -0.3, 0.2))
+    assert plant.state != (0.3, 0.25, 0.0, 0.0)
+    plant.reset()
+    assert plant.state == (0.3, 0.25, 0.0, 0.0)
+    plant.reset((0.31, 0.24, 0.01, 0.0))
+    assert plant.state == (0.31, 0.24, 0.01, 0.0)
+    plant.step(0.0, 1e-3, (0.0, 0.0, 0.0))
+    plant.reset()
+    assert plant.state == (0.31, 0.24, 0.01, 0.0)  # the new initial state
+    with pytest.raises(ParameterError, match=_exact("vx0 = nan is invalid: expected a finite number")):
+        plant.reset((0.3, 0.25, math.nan, 0.0))
+
+
+def test_plant_joint_angles_are_the_inverse_kinematics():
+    plant = Plant(PARAMS, state=(0.31, 0.26, 0.0, 0.0))
+    for _ in range(2):  # before any step (computed) and after one (cached)
+        qa, qb = plant.joint_angles()
+        want_a, want_b = kin.inverse_kinematics(PARAMS, plant.state[0], plant.state[1])
+        np.testing.assert_allclose(qa, want_a, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(qb, want_b, rtol=0, atol=1e-15)
+        plant.step(0.0, 1e-3, (0.3, 0.1, -0.2))
+
+
+def test_plant_defaults_to_one_rk4_step_per_period():
+    assert Plant().substeps == 1 and Plant().state == (0.3, 0.25, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.0, True, None, 10001])
+def test_plant_substeps_must_be_a_positive_integer_within_the_cost_bound(bad):
+    with pytest.raises(ParameterError, match=_exact(
+            f"substeps = {bad!r} is invalid: expected an integer from 1 to MAX_SUBSTEPS = 10000 "
+            "(each step costs substeps RK4 steps)")):
+        Plant(substeps=bad)
+
+
+def test_plant_accepts_the_largest_substeps():
+    assert Plant(substeps=10000).substeps == 10000
+
+
+def test_plant_joint_angles_follow_a_reset():
+    """The angles cached by a step are not reused once the state changed (here by reset)."""
+    plant = Plant(PARAMS)
+    plant.step(0.0, 1e-3, (2.0, -1.5, 1.0))
+    plant.step(1e-3, 1e-3, (2.0, -1.5, 1.0))
+    moved = plant.joint_angles()
+    plant.reset()
+    qa, qb = plant.joint_angles()
+    want_a, want_b = kin.inverse_kinematics(PARAMS, 0.3, 0.25)
+    np.testing.assert_allclose(qa, want_a, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(qb, want_b, rtol=0, atol=1e-15)
+    assert moved[0] != qa
+
+
+@pytest.mark.parametrize(("tau", "f_ext", "message"), [
+    ((0.0, math.nan, 0.0), (0.0, 0.0), "tau_a[1] = nan is not finite"),
+    ((0.0, 0.0, 0.0), (math.inf, 0.0), "f_ext[0] = inf is not finite"),
+])
+def test_plant_step_names_a_non_finite_input_and_keeps_its_state(tau, f_ext, message):
+    plant = Plant(PARAMS)
+    with pytest.raises(InputError, match=_exact(message)):
+        plant.step(0.0, 1e-3, tau, f_ext)
+    assert plant.state == (0.3, 0.25, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(("state", "message"), [
+    ((0.3, 0.25, 0.0), "state = (0.3, 0.25, 0.0) is invalid: expected (x, y, vx, vy), shape (4,)"),
+    ((math.nan, 0.25, 0.0, 0.0), "x0 = nan is invalid: expected a finite number"),
+    ((0.3, math.inf, 0.0, 0.0), "y0 = inf is invalid: expected a finite number"),
+    ((0.3, 0.25, 0.0, -math.inf), "vy0 = -inf is invalid: expected a finite number"),
+])
+def test_plant_initial_state_is_checked(state, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        Plant(PARAMS, state=state)

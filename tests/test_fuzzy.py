@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from rapm_cosim.app.cli import main
 from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.control.fuzzy import builder, rules
 from rapm_cosim.control.fuzzy import surface as fsurface
+from rapm_cosim.control.fuzzy.surface import FuzzyGains, FuzzyScaling, FuzzySurface, StaleSurfaceError
 from rapm_cosim.control.rafsmsc import RafsmscGains
 
 N = rules.DEFAULT_GRID_SIZE
@@ -522,3 +524,136 @@ def test_run_time_path_does_not_import_skfuzzy(run_process):
             "print('skfuzzy' in sys.modules, 'networkx' in sys.modules)")
     out = run_process([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+# ------------------------------------------------------------------ mutation-run survivors
+# Moved from tests/test_mutants_control.py: written for the survivors of the mutmut run (docs/testing.md),
+# each against an independent expectation (exact messages, unequal or asymmetric values).
+
+def _exact(message: str) -> str:
+    return "^" + re.escape(message) + "$"
+
+
+def test_check_rules_messages():
+    bad_rows = (("Z",) * 5,) * 2
+    with pytest.raises(ParameterError, match=_exact(f"eps_rules = {bad_rows!r} is invalid: expected 3 rows of 5 terms")):
+        rules.surface_fingerprint(17, eps_rules=bad_rows)
+    short = (("Z",) * 5, ("Z",) * 5, ("Z",) * 4)
+    with pytest.raises(ParameterError, match=r"^k_rules = .* is invalid: expected 3 rows of 5 terms$"):
+        rules.surface_fingerprint(17, k_rules=short)
+    unknown = (("Z",) * 5, ("Z", "Z", "XL", "Z", "Z"), ("Z",) * 5)
+    with pytest.raises(ParameterError, match=_exact("k_rules = 'XL' is invalid: expected one of NB NM NS Z PS PM PB")):
+        rules.surface_fingerprint(17, k_rules=unknown)
+    assert rules.check_rules("x", [list(r) for r in rules.EPS_RULES]) == rules.EPS_RULES
+
+
+def _tables(n=17):
+    axis = rules.grid_axis(n)
+    return np.add.outer(axis, 0.5 * axis), np.subtract.outer(axis, axis)
+
+
+def test_surface_tables_are_read_only_floats_with_a_fingerprint():
+    eps, k = _tables()
+    surf = FuzzySurface(eps.astype(int), k.astype(int))
+    assert surf.eps_table.dtype == float and surf.k_table.dtype == float
+    for t in (surf.eps_table, surf.k_table):
+        with pytest.raises(ValueError, match="read-only"):
+            t[0, 0] = 1.0
+    assert surf.fingerprint == rules.surface_fingerprint(17)
+    assert FuzzySurface(eps, k, "given").fingerprint == "given"
+    bad = k.copy()
+    bad[2, 3] = math.inf
+    with pytest.raises(ParameterError, match=_exact("k_table = 'non-finite entries' is invalid: expected finite values")):
+        FuzzySurface(eps, bad)
+
+
+def test_save_writes_the_documented_entries(tmp_path):
+    eps, k = _tables()
+    surf = FuzzySurface(eps, k)
+    path = tmp_path / "t.npz"
+    surf.save(path, meta={"b": 1, "a": 2})
+    with np.load(path, allow_pickle=False) as data:
+        assert set(data.files) == {"eps", "k", "axis", "grid_size", "fingerprint", "meta"}
+        assert str(data["meta"]) == '{"a": 2, "b": 1}'
+        assert str(data["fingerprint"]) == rules.surface_fingerprint(17)
+        assert int(data["grid_size"]) == 17
+        np.testing.assert_array_equal(data["axis"], rules.grid_axis(17))
+    back = FuzzySurface.from_file(path)
+    np.testing.assert_array_equal(back.eps_table, eps)
+    np.testing.assert_array_equal(back.k_table, k)
+    assert back.fingerprint == surf.fingerprint
+    surf.save(path)
+    with np.load(path, allow_pickle=False) as data:
+        assert str(data["meta"]) == "{}"
+
+
+def _write(path, **entries):
+    eps, k = _tables()
+    full = {"eps": eps, "k": k, "axis": rules.grid_axis(17), "grid_size": np.array(17),
+            "fingerprint": np.array(rules.surface_fingerprint(17)), "meta": np.array("{}")}
+    full.update(entries)
+    np.savez(path, **{key: v for key, v in full.items() if v is not None})
+
+
+def test_from_file_refuses_malformed_tables(tmp_path):
+    path = tmp_path / "t.npz"
+    _write(path, k=None)
+    with pytest.raises(StaleSurfaceError, match=_exact(f"{path}: entry = 'k is not a file in the archive' is invalid: expected present")):
+        FuzzySurface.from_file(path)
+    eps, k = _tables()
+    _write(path, k=k[:9, :9])
+    with pytest.raises(StaleSurfaceError, match=_exact(
+            "table shape = ((17, 17), (9, 9)) is invalid: expected (17, 17)")):
+        FuzzySurface.from_file(path)
+    _write(path, axis=np.linspace(-1.0, 1.0, 17) ** 3)
+    with pytest.raises(StaleSurfaceError, match=_exact(
+            "axis = 'different nodes' is invalid: expected grid_axis(17)")):
+        FuzzySurface.from_file(path)
+    # an object array would need pickle: the loader never unpickles
+    _write(path, eps=np.array([[float(v) for v in row] for row in eps], dtype=object))
+    with pytest.raises(ValueError, match="allow_pickle"):
+        FuzzySurface.from_file(path)
+
+
+def test_fuzzy_gains_keep_their_scaling_and_name_a_bad_one():
+    sc = FuzzyScaling(eps_scale=2.0)
+    assert FuzzyGains(sc).scaling is sc
+    with pytest.raises(ParameterError, match=_exact("scaling = 1.0 is invalid: expected a FuzzyScaling")):
+        FuzzyGains(1.0)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=_exact("surface = 'table' is invalid: expected a FuzzySurface")):
+        FuzzyGains(sc, "table")  # type: ignore[arg-type]
+
+
+GRID_RULE = ("an integer n >= 5 with (n - 1) divisible by 4, so that the grid contains "
+             "every membership peak of s (step 0.5) and sdot (step 1)")
+
+
+@pytest.mark.parametrize("bad", [1, 3, 6, 7, 8, True, 9.0, np.float64(9.0)])
+def test_grid_size_needs_four_intervals_per_unit_and_at_least_5_nodes(bad):
+    with pytest.raises(ParameterError, match=_exact(f"grid_size = {bad!r} is invalid: expected {GRID_RULE}")):
+        rules.check_grid_size(bad)
+
+
+def test_smallest_grid_has_5_nodes():
+    """n = 5: nodes -1, -0.5, 0, 0.5, 1, every peak of s (step 0.5) and of sdot (step 1)."""
+    assert rules.check_grid_size(5) == 5 and rules.check_grid_size(np.int64(9)) == 9
+    np.testing.assert_array_equal(rules.grid_axis(5), [-1.0, -0.5, 0.0, 0.5, 1.0])
+    eps, k = np.arange(25.0).reshape(5, 5), -np.arange(25.0).reshape(5, 5)
+    surf = FuzzySurface(eps, k)
+    assert surf.grid_size == 5 and surf.evaluate(0.5, -1.0) == (15.0, -15.0)
+
+
+@pytest.mark.parametrize(("s_n", "sdot_n", "clipped"), [
+    (-1.5, 0.25, (-1.0, 0.25)), (0.25, -1.5, (0.25, -1.0)), (1.7, -3.0, (1.0, -1.0)),
+    (-2.5, 2.5, (-1.0, 1.0)),
+])
+def test_surface_clips_each_input_to_the_unit_interval(s_n, sdot_n, clipped):
+    """Outside [-1, 1] an input is clipped: the value is the edge value, from a bilinear table
+    f = 3 s + 2 sdot + s sdot that the interpolation reproduces exactly."""
+    axis = rules.grid_axis(17)
+    s, sd = np.meshgrid(axis, axis, indexing="ij")
+    surf = FuzzySurface(3.0 * s + 2.0 * sd + s * sd, -s)
+    cs, cd = clipped
+    eps, k = surf.evaluate(s_n, sdot_n)
+    assert eps == pytest.approx(3.0 * cs + 2.0 * cd + cs * cd, abs=1e-14)
+    assert k == pytest.approx(-cs, abs=1e-14)

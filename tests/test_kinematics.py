@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 
 import numpy as np
 import pytest
 
 from rapm_cosim.common.errors import ParameterError, SingularityError, WorkspaceError
+from rapm_cosim.model import kinematics as kin
 from rapm_cosim.model.dynamics import Manipulator
 from rapm_cosim.model.kinematics import (
     actuated_jacobian,
@@ -272,3 +274,126 @@ def test_transmission_condition_is_cond_of_S():
         P = rose(t)
         qa, qb = inverse_kinematics(params, *P)
         assert transmission_condition(params, *P) == pytest.approx(np.linalg.cond(own_S(qa, qb)), rel=1e-12)
+
+
+# ------------------------------------------------------------------ mutation-run survivors
+# Moved from tests/test_mutants_model.py: written for the survivors of the mutmut run (docs/testing.md),
+# each against an independent expectation (exact messages, unequal or asymmetric values).
+
+PARAMS = ManipulatorParams()
+
+
+def _exact(message: str) -> str:
+    return "^" + re.escape(message) + "$"
+
+
+STRICT = 0.999  # larger than |sin(q_b - q_a)| of every chain at the rose's centre
+
+
+def test_the_callers_min_sin_reaches_the_singularity_check():
+    x, y = 0.3, 0.25
+    sins = [abs(kin.chain_pose(g, x, y, 0.0)[7]) for g in kin.geometries(PARAMS)]
+    assert max(sins) < STRICT  # so each call below must refuse the pose
+    g1 = kin.geometries(PARAMS)[0]
+    calls = [
+        lambda: kin.chain_inverse_kinematics(g1, x, y, STRICT),
+        lambda: kin.inverse_kinematics(PARAMS, x, y, STRICT),
+        lambda: kin.jacobian(PARAMS, x, y, STRICT),
+        lambda: kin.actuated_jacobian(PARAMS, x, y, STRICT),
+        lambda: kin.jacobian_derivative(PARAMS, x, y, 0.1, 0.0, STRICT),
+        lambda: kin.check_pose(PARAMS, x, y, STRICT),
+        lambda: kin.transmission_condition(PARAMS, x, y, STRICT),
+        lambda: kin.forward_kinematics(PARAMS, kin.inverse_kinematics(PARAMS, x, y)[0], min_sin=STRICT),
+    ]
+    for call in calls:
+        with pytest.raises(SingularityError, match=r"serial singularity"):
+            call()
+
+
+def test_a_small_min_sin_accepts_a_pose_near_a_singularity():
+    """A stretched-out chain 1 (|sin| about 5e-3) passes with min_sin = 1e-3, is refused by the default 1e-2."""
+    g1 = kin.geometries(PARAMS)[0]
+    x, y = g1.ax + 0.4879985, g1.ay  # l_a + l_b = 0.488
+    s = abs(kin.chain_pose(g1, x, y, 0.0)[7])
+    assert 1e-3 < s < 1e-2
+    with pytest.raises(SingularityError):
+        kin.check_pose(PARAMS, x, y)
+    with pytest.raises(SingularityError):
+        kin.chain_inverse_kinematics(g1, x, y)
+    kin.chain_inverse_kinematics(g1, x, y, 1e-3)
+
+
+def test_forward_kinematics_with_unequal_distal_links():
+    """Chains with three different l_b: FK(IK(P)) = P (Table 1 has l_b equal for all chains)."""
+    params = ManipulatorParams.from_flat({"l_b1": 0.25, "l_b2": 0.27, "l_b3": 0.23})
+    for x, y in ((0.3, 0.25), (0.33, 0.2), (0.27, 0.3)):
+        qa, _ = kin.inverse_kinematics(params, x, y)
+        assert kin.forward_kinematics(params, qa) == pytest.approx((x, y), abs=1e-12)
+
+
+def test_forward_kinematics_error_messages():
+    with pytest.raises(ParameterError, match=_exact(
+            "qa = [0.1, 0.2] is invalid: expected three actuated angles, shape (3,)")):
+        kin.forward_kinematics(PARAMS, [0.1, 0.2])
+    # elbows on one line: the two circle differences are parallel
+    params = ManipulatorParams.from_flat({"base_x1": 0.0, "base_y1": 0.0, "base_x2": 0.2, "base_y2": 0.0,
+                                          "base_x3": 0.4, "base_y3": 0.0})
+    with pytest.raises(ParameterError, match=_exact(
+            "qa = (0.0, 0.0, 0.0) is invalid: expected angles whose three elbows are not collinear")):
+        kin.forward_kinematics(params, (0.0, 0.0, 0.0))
+
+
+def test_forward_kinematics_names_the_chain_that_misses():
+    qa, _ = kin.inverse_kinematics(PARAMS, 0.3, 0.25)
+    bad = (float(qa[0]), float(qa[1]), float(qa[2]) + 0.05)
+    with pytest.raises(ParameterError) as err:
+        kin.forward_kinematics(PARAMS, bad)
+    k = int(err.value.field[3])
+    assert err.value.field == f"qa[{k}]" and err.value.value == bad[k]
+    assert re.fullmatch(rf"angles consistent with a closed loop \(chain {k + 1} misses P by -?[0-9.e-]+ m\)",
+                        err.value.allowed)
+
+
+def test_forward_kinematics_rejects_the_other_working_mode_near_a_stretched_chain():
+    """Close to stretched, the two elbow solutions of chain 1 differ by 2 acos(...) < 1 rad:
+    the mode check must still see the difference."""
+    x, y = 0.46, 0.25
+    g1 = kin.geometries(PARAMS)[0]
+    d = math.hypot(x - g1.ax, y - g1.ay)
+    half = math.acos((d * d + g1.la ** 2 - g1.lb ** 2) / (2.0 * g1.la * d))
+    assert 2.0 * half < 1.0
+    qa_minus, _ = kin.inverse_kinematics(PARAMS.with_modes((-1, 1, 1)), x, y)
+    assert kin.forward_kinematics(PARAMS.with_modes((-1, 1, 1)), qa_minus) == pytest.approx((x, y), abs=1e-12)
+    with pytest.raises(ParameterError) as err:
+        kin.forward_kinematics(PARAMS, qa_minus)
+    assert str(err.value) == (f"qa[0] = {float(qa_minus[0])!r} is invalid: "
+                              "expected an angle of working mode +1 for chain 1")
+
+
+def test_workspace_messages_name_the_reach():
+    with pytest.raises(WorkspaceError, match=_exact(
+            "chain 1 cannot reach P = (0.6, 0.25) m: distance to the base 0.6 m > l_a + l_b = 0.488 m")):
+        kin.check_pose(PARAMS, 0.6, 0.25)
+    g = kin.ChainGeometry(1, 0.0, 0.0, 0.3, 0.1, 1)  # an annulus 0.2 <= |P - A| <= 0.4
+    with pytest.raises(WorkspaceError, match=_exact(
+            "chain 1 cannot reach P = (0.1, 0) m: distance to the base 0.1 m < |l_a - l_b| = 0.2 m")):
+        kin.chain_pose(g, 0.1, 0.0)
+
+
+@pytest.mark.parametrize(("la", "lb", "x", "y"), [
+    (0.2, 0.3, 0.2539736080967859, 0.4306940983926994),     # stretched: |P - A| = l_a + l_b
+    (0.3, 0.1, -0.19757392615428707, 0.031057103921330438),  # folded: |P - A| = l_a - l_b
+    (0.244, 0.3, 0.018448436740220328, -0.05287395560994172),  # folded: |P - A| = l_b - l_a, cos = -1 - eps
+])
+def test_pose_on_the_workspace_boundary_where_rounding_leaves_the_acos_domain(la, lb, x, y):
+    """At these points the law of cosines gives cos = +-(1 + 2.2e-16) in floating point; with the
+    singularity check off (min_sin = 0) the pose is still returned, and the chain closes at P."""
+    d = math.hypot(x, y)
+    assert abs((d * d + la * la - lb * lb) / (2.0 * la * d)) > 1.0
+    g = kin.ChainGeometry(1, 0.0, 0.0, la, lb, 1)
+    qa, qb, *_ = kin.chain_pose(g, x, y, 0.0)
+    assert la * math.cos(qa) + lb * math.cos(qb) == pytest.approx(x, abs=1e-12)
+    assert la * math.sin(qa) + lb * math.sin(qb) == pytest.approx(y, abs=1e-12)
+    folded_back = math.isclose(d, lb - la)  # folded with l_b > l_a: the elbow points away from P
+    want = math.atan2(y, x) + (math.pi if folded_back else 0.0)
+    assert math.remainder(qa - want, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-6)

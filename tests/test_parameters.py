@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -194,3 +196,86 @@ def test_variants_validate_and_do_not_mutate():
     assert "fc_1" in str(err.value)
     with pytest.raises(ParameterError, match=r"^mode_2 = 0 is invalid: expected \+1 or -1$"):
         p.with_modes((1, 0, 1))
+
+
+# ------------------------------------------------------------------ mutation-run survivors
+# Moved from tests/test_mutants_model.py: written for the survivors of the mutmut run (docs/testing.md),
+# each against an independent expectation (exact messages, unequal or asymmetric values).
+
+PARAMS = ManipulatorParams()
+
+
+def _exact(message: str) -> str:
+    return "^" + re.escape(message) + "$"
+
+
+def test_with_modes_needs_three_values():
+    with pytest.raises(ParameterError, match=_exact("modes = (1, 1) is invalid: expected three values, each +1 or -1")):
+        PARAMS.with_modes((1, 1))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"mass": 0.0}, "mass factor = 0.0 is invalid: expected a finite number > 0"),
+    ({"inertia": -1.0}, "inertia factor = -1.0 is invalid: expected a finite number > 0"),
+])
+def test_scaled_names_the_bad_factor(kwargs, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        PARAMS.scaled(**kwargs)
+
+
+def test_scaled_defaults_leave_the_other_factor_alone():
+    heavier = PARAMS.scaled(mass=2.0)
+    stiffer = PARAMS.scaled(inertia=3.0)
+    assert PARAMS.scaled() == PARAMS
+    for c0, cm, ci in zip(PARAMS.chains, heavier.chains, stiffer.chains):
+        for l0, lm, li in ((c0.a, cm.a, ci.a), (c0.b, cm.b, ci.b)):
+            assert (lm.m, lm.I) == (2.0 * l0.m, l0.I)
+            assert (li.m, li.I) == (l0.m, 3.0 * l0.I)
+
+
+def test_replace_keeps_validation():
+    with pytest.raises(ParameterError, match=_exact("mode_1 = 0 is invalid: expected +1 or -1")):
+        replace(PARAMS.chains[0], mode=0)
+
+
+def test_link_values_are_stored_as_floats():
+    from rapm_cosim.model.parameters import Link
+    link = Link(np.int64(2), 1, np.float32(0.5), 3, name="a1")
+    assert (link.m, link.l, link.lc, link.I) == (2.0, 1.0, 0.5, 3.0)
+    assert all(type(v) is float for v in (link.m, link.l, link.lc, link.I))
+
+
+def test_manipulator_params_name_bad_chains():
+    c = PARAMS.chains
+    with pytest.raises(ParameterError, match=_exact(
+            f"chains = {list(c)!r} is invalid: expected a tuple of 3 Chain objects")):
+        ManipulatorParams(chains=list(c))  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=_exact(
+            f"chains = {c[:2]!r} is invalid: expected a tuple of 3 Chain objects")):
+        ManipulatorParams(chains=c[:2])  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=_exact("chains[1] = 'chain' is invalid: expected a Chain")):
+        ManipulatorParams(chains=(c[0], "chain", c[2]))  # type: ignore[arg-type]
+
+
+def test_chain_values_are_stored_as_floats():
+    from rapm_cosim.model.parameters import Chain
+    a, b = PARAMS.chains[0].a, PARAMS.chains[0].b
+    c = Chain(np.int64(0), 1, a, b, mode=np.int64(-1), fc=np.int64(2), fv=1, index=1)
+    assert (c.base_x, c.base_y, c.fc, c.fv, c.mode) == (0.0, 1.0, 2.0, 1.0, -1)
+    assert all(type(v) is float for v in (c.base_x, c.base_y, c.fc, c.fv)) and type(c.mode) is int
+
+
+@pytest.mark.parametrize("which", ["a", "b"])
+def test_chain_names_a_link_that_is_not_a_link(which):
+    from rapm_cosim.model.parameters import Chain
+    links = {"a": PARAMS.chains[1].a, "b": PARAMS.chains[1].b, which: "rod"}
+    with pytest.raises(ParameterError, match=_exact(f"chain 2 link {which} = 'rod' is invalid: expected a Link")):
+        Chain(0.4, 0.0, links["a"], links["b"], index=2)
+
+
+def test_manipulator_params_check_the_chain_order_and_store_the_payload_as_float():
+    c = PARAMS.chains
+    with pytest.raises(ParameterError, match=_exact("chains[1].index = 3 is invalid: expected 2")):
+        ManipulatorParams(chains=(c[0], c[2], c[1]))
+    p = ManipulatorParams(m_payload=np.int64(2))
+    assert p.m_payload == 2.0 and type(p.m_payload) is float

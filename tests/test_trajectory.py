@@ -7,6 +7,7 @@ central finite differences of the positions and velocities the classes return.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -131,3 +132,56 @@ def test_invalid_parameters_name_the_field(cls, field, value):
         cls(**{field: value})
     assert err.value.field == field
     assert str(err.value).startswith(field) and repr(value) in str(err.value)
+
+
+# ------------------------------------------------------------------ mutation-run survivors
+# Moved from tests/test_mutants_model.py: written for the survivors of the mutmut run (docs/testing.md),
+# each against an independent expectation (exact messages, unequal or asymmetric values).
+
+def _exact(message: str) -> str:
+    return "^" + re.escape(message) + "$"
+
+
+@pytest.mark.parametrize(("make", "message"), [
+    (lambda: Circle(radius=0.0), "radius = 0.0 is invalid: expected a number > 0"),
+    (lambda: Circle(omega=-1.0), "omega = -1.0 is invalid: expected a number > 0"),
+    (lambda: Circle(center_y=math.inf), "center_y = inf is invalid: expected a finite real number"),
+    (lambda: RoseCurve(amplitude=-0.1), "amplitude = -0.1 is invalid: expected a number > 0"),
+])
+def test_path_parameters_name_the_field(make, message):
+    with pytest.raises(ParameterError, match=_exact(message)):
+        make()
+
+
+def test_centres_and_phase_may_be_zero_or_negative():
+    """Only radius, amplitude, petal factor and omega must be positive: a centre or a phase is any number."""
+    c = Circle(center_x=0.0, center_y=-0.5, phase=-1.0)
+    r = c.evaluate(0.0)
+    assert (r.x, r.y) == pytest.approx((0.05 * math.cos(-1.0), -0.5 + 0.05 * math.sin(-1.0)))
+    rose = RoseCurve(center_x=0.0, center_y=-0.25)
+    assert (rose.evaluate(0.0).x, rose.evaluate(0.0).y) == (0.0, -0.25)
+
+
+def test_tangent_angle_reports_the_speed_at_rest():
+    with pytest.raises(ParameterError, match=_exact(
+            "reference speed = 1e-15 is invalid: expected a non-zero speed (the tangent angle is undefined at rest)")):
+        tangent_angle(1e-15, 0.0, 0.0, 0.0)
+
+
+def test_rose_with_another_time_scale_is_eq_25():
+    """omega = 2, petal factor 3 (the paper's omega = 1 hides k w against k / w): positions from
+    eq. 25 typed in, velocity and acceleration from central differences of them."""
+    rose = RoseCurve(center_x=0.3, center_y=0.25, amplitude=0.1, petal_factor=3.0, omega=2.0)
+
+    def pos(t):
+        r = 0.1 * math.sin(3.0 * 2.0 * t)
+        return np.array([0.3 + r * math.cos(2.0 * t), 0.25 + r * math.sin(2.0 * t)])
+
+    h = 1e-4
+    for t in (0.1, 0.7, 1.9):
+        ref = rose.evaluate(t)
+        np.testing.assert_allclose((ref.x, ref.y), pos(t), rtol=0, atol=1e-15)
+        v = (pos(t + h) - pos(t - h)) / (2 * h)
+        a = (pos(t + h) - 2 * pos(t) + pos(t - h)) / h ** 2
+        np.testing.assert_allclose((ref.vx, ref.vy), v, rtol=0, atol=1e-6)
+        np.testing.assert_allclose((ref.ax, ref.ay), a, rtol=0, atol=1e-4)
