@@ -207,7 +207,7 @@ def test_constant_ablation_has_the_fuzzy_small_signal_gain():
 
 
 # ------------------------------------------------------------------ mutation-run survivors
-# Moved from tests/test_mutants_control.py: written for the survivors of the mutmut run (docs/testing.md),
+# Written for the survivors of the mutmut run (docs/testing.md; until now in tests/test_mutants_control.py),
 # each against an independent expectation (exact messages, unequal or asymmetric values).
 
 def _exact(message: str) -> str:

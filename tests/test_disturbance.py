@@ -12,7 +12,7 @@ from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.model.disturbance import ForceProfile
 
 # ------------------------------------------------------------------ mutation-run survivors
-# Moved from tests/test_mutants_model.py: written for the survivors of the mutmut run (docs/testing.md),
+# Written for the survivors of the mutmut run (docs/testing.md; until now in tests/test_mutants_model.py),
 # each against an independent expectation (exact messages, unequal or asymmetric values).
 
 def _exact(message: str) -> str:

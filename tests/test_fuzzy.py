@@ -527,7 +527,7 @@ def test_run_time_path_does_not_import_skfuzzy(run_process):
 
 
 # ------------------------------------------------------------------ mutation-run survivors
-# Moved from tests/test_mutants_control.py: written for the survivors of the mutmut run (docs/testing.md),
+# Written for the survivors of the mutmut run (docs/testing.md; until now in tests/test_mutants_control.py),
 # each against an independent expectation (exact messages, unequal or asymmetric values).
 
 def _exact(message: str) -> str:

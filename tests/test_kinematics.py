@@ -277,7 +277,7 @@ def test_transmission_condition_is_cond_of_S():
 
 
 # ------------------------------------------------------------------ mutation-run survivors
-# Moved from tests/test_mutants_model.py: written for the survivors of the mutmut run (docs/testing.md),
+# Written for the survivors of the mutmut run (docs/testing.md; until now in tests/test_mutants_model.py),
 # each against an independent expectation (exact messages, unequal or asymmetric values).
 
 PARAMS = ManipulatorParams()

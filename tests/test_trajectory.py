@@ -135,7 +135,7 @@ def test_invalid_parameters_name_the_field(cls, field, value):
 
 
 # ------------------------------------------------------------------ mutation-run survivors
-# Moved from tests/test_mutants_model.py: written for the survivors of the mutmut run (docs/testing.md),
+# Written for the survivors of the mutmut run (docs/testing.md; until now in tests/test_mutants_model.py),
 # each against an independent expectation (exact messages, unequal or asymmetric values).
 
 def _exact(message: str) -> str:
