@@ -15,7 +15,7 @@ slow or needing a C compiler."""
 from __future__ import annotations
 
 import subprocess
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -98,16 +98,15 @@ def _forbid_slow_work(mp: pytest.MonkeyPatch) -> None:
     mp.setattr(fmpy.fmi1._FMU, "__init__", _refuse("fmpy (loading an FMU's binary)"))
 
 
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Generator[None, object, object]:
     """The guard: in a test that is not slow (its setup, including module and session fixtures
     set up for it, its call and its teardown), the slow work of ``_forbid_slow_work`` fails."""
     if item.get_closest_marker("slow") is not None:
-        yield
-        return
+        return (yield)
     with pytest.MonkeyPatch.context() as mp:
         _forbid_slow_work(mp)
-        yield
+        return (yield)
 
 
 @pytest.fixture(scope="session")
