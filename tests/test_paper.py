@@ -6,12 +6,8 @@ from __future__ import annotations
 import json
 import logging
 
-import pytest
-
 from rapm_cosim.app.paper import SYSTEMS, run_paper
 from rapm_cosim.sim.scenarios import SCENARIOS
-
-pytestmark = pytest.mark.slow
 
 
 def test_run_paper_writes_every_run_the_table_and_the_figures(fmu_dir, tmp_path, caplog):
