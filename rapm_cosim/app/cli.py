@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rapm_cosim.app.cli_help import MAIN_DESCRIPTION, MAIN_EPILOG, HelpFormatter, subcommand
+from rapm_cosim.app.progress import Progress
 from rapm_cosim.common.errors import ParameterError, RapmError
 
 if TYPE_CHECKING:
@@ -40,14 +41,12 @@ def _positive_float(text: str) -> float:
     return v
 
 
-def _progress(t: float, stop: float) -> None:
-    if sys.stderr.isatty():
-        print(f"\r  t = {t:7.3f} / {stop:.3f} s ({100 * t / stop:5.1f} %)", end="", file=sys.stderr, flush=True)
+#: the progress bar of the run commands (run, simulate, paper)
+_BAR = Progress()
 
 
 def _end_progress() -> None:
-    if sys.stderr.isatty():
-        print(file=sys.stderr)
+    _BAR.close()
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -55,7 +54,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     try:
         run = api.simulate(args.controller, args.scenario, args.out, stop_time=args.stop_time, step=args.step,
-                           substeps=args.substeps, check=False, progress=_progress, overwrite=args.overwrite,
+                           substeps=args.substeps, check=False, progress=_BAR, overwrite=args.overwrite,
                            keep_rows=False)
     finally:
         _end_progress()
@@ -124,7 +123,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
                          step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
-                         fmu_dir=args.fmu_dir, check=False, progress=_progress, overwrite=args.overwrite,
+                         fmu_dir=args.fmu_dir, check=False, progress=_BAR, overwrite=args.overwrite,
                          keep_rows=False)
     finally:
         _end_progress()
@@ -135,7 +134,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     from rapm_cosim.app import api
 
     try:
-        report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_progress,
+        report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_BAR,
                            overwrite=args.overwrite)
     finally:
         _end_progress()
@@ -391,16 +390,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 class _StderrLog(logging.Handler):
-    """The package's log records on stderr, one line each (after ending a progress line):
+    """The package's log records on stderr, one line each (above a progress bar that shows):
     INFO as the message, WARNING and above prefixed with the level. The FMUs' own log
     messages (``rapm_cosim.master.fmu``) are left out."""
 
     def emit(self, record: logging.LogRecord) -> None:
         if record.name.startswith("rapm_cosim.master.fmu"):
             return
-        _end_progress()
         text = record.getMessage()
-        _say(text if record.levelno < logging.WARNING else f"{record.levelname.lower()}: {text}")
+        Progress.write(text if record.levelno < logging.WARNING else f"{record.levelname.lower()}: {text}")
 
 
 def _show_logs() -> None:

@@ -12,43 +12,21 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.app.progress import Progress
 from rapm_cosim.study import catalog
 
 Handler = Callable[[argparse.Namespace], tuple[int, str]]
 
 
-class _Bar:
-    """tqdm progress: done / total, failed and remaining in the postfix, ETA from tqdm."""
-
-    def __init__(self, desc: str) -> None:
-        self.desc = desc
-        self.bar: Any = None
-
-    def __call__(self, done: int, failed: int, total: int) -> None:
-        from tqdm import tqdm
-
-        if self.bar is None or self.bar.total != total:
-            if self.bar is not None:
-                self.bar.close()
-            self.bar = tqdm(total=total, desc=self.desc, unit="run", dynamic_ncols=True)
-        self.bar.n = done
-        self.bar.set_postfix(failed=failed, remaining=total - done, refresh=False)
-        self.bar.refresh()
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _exec(args: argparse.Namespace, desc: str) -> tuple[Any, _Bar]:
+def _exec(args: argparse.Namespace, desc: str) -> tuple[Any, Progress]:
     from rapm_cosim.app.studies import Exec
 
-    bar = _Bar(desc)
+    bar = Progress(desc)
     return Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
-                dask=args.dask, keep_results=getattr(args, "keep_results", False), progress=bar), bar
+                dask=args.dask, keep_results=getattr(args, "keep_results", False), progress=bar.runs), bar
 
 
-def _finish(report: Any, bar: _Bar) -> tuple[int, str]:
+def _finish(report: Any, bar: Progress) -> tuple[int, str]:
     bar.close()
     files = "\n".join(f"wrote {p}" for p in [*report.tables, *report.figures])
     return (1 if report.failed else 0), f"{report.markdown}\n{files}"
@@ -107,9 +85,9 @@ def _tune(args: argparse.Namespace) -> tuple[int, str]:
     from rapm_cosim.app.studies import Exec
     from rapm_cosim.study.report import run_tune
 
-    bar = _Bar("held-out")
+    bar = Progress("held-out")
     ex = Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
-              dask=args.dask, progress=bar)
+              dask=args.dask, progress=bar.runs)
     try:
         with ex.session():
             rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,

@@ -67,20 +67,25 @@ class RunFolder:
     overwrite : bool
         Replace an earlier result in ``out`` (else :class:`~rapm_cosim.common.errors.RefusedError`).
     purpose : str
-        Named in the lock (``run``, ``simulate``, a study).
+        Named in the lock (``run``, ``simulate``, ``study``).
     progress : callable, optional
         Called as ``progress(t, stop)`` by :meth:`tick`.
+    files : tuple[str, ...]
+        The files of an earlier result, refused unless ``overwrite`` (a study resumes: none).
+    status_file : str
+        The status document: ``metrics.json`` for a run, ``study.json`` for a study's batch.
     """
 
     def __init__(self, out: Path | str | None, info: Mapping[str, Any], *, overwrite: bool = False,
                  purpose: str = "run", progress: Callable[[float, float], None] | None = None,
-                 files: tuple[str, ...] = RESULT_FILES) -> None:
+                 files: tuple[str, ...] = RESULT_FILES, status_file: str = "metrics.json") -> None:
         self.out = Path(out) if out is not None else None
         self.info = dict(info)
         self.overwrite = overwrite
         self.purpose = purpose
         self.progress = progress
         self.files = files
+        self.status_file = status_file
         #: the final ``metrics.json`` content, once :meth:`finish` wrote it
         self.document: dict[str, Any] | None = None
         #: for a run that ends without :meth:`finish` (a signal, an exception): what it had,
@@ -111,8 +116,8 @@ class RunFolder:
             self.start_time = now_iso()
             self._clock = time.perf_counter()
             if self.out is not None:
-                write_metrics(self.out / "metrics.json", {**self.info, "status": "running", "completed": False,
-                                                          "start_time": self.start_time, "pid": os.getpid()})
+                write_metrics(self.out / self.status_file, {**self.info, "status": "running", "completed": False,
+                                                            "start_time": self.start_time, "pid": os.getpid()})
         except BaseException as exc:
             self._release()
             self._signals.__exit__(type(exc), exc, exc.__traceback__)
@@ -158,6 +163,11 @@ class RunFolder:
         if self.progress is not None:
             self.progress(t, stop)
 
+    @staticmethod
+    def check() -> None:
+        """Between units of work (the runs of a batch): raise a deferred signal."""
+        interrupts.check()
+
     def finish(self, status: str, *, metrics: Metrics | None = None, error: str | None = None,
                **facts: Any) -> dict[str, Any]:
         """Write the final ``metrics.json`` and return its content.
@@ -182,7 +192,7 @@ class RunFolder:
         if metrics is not None:
             doc.update(metrics.as_dict())
         if self.out is not None:
-            self.document = write_metrics(self.out / "metrics.json", doc)
+            self.document = write_metrics(self.out / self.status_file, doc)
         else:
             self.document = metrics_document(doc)
         return self.document

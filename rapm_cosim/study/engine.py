@@ -4,7 +4,10 @@
 recorded in ``out_dir/runs.jsonl`` (resume: a run is keyed by a hash of its variation, the
 stop time and the base's fingerprint, i.e. the FMUs' bytes or the in-process sources),
 runs the others and appends each record as it arrives, then writes ``out_dir/table.csv``
-(one row per run, in study order: its parameters, outcome and metrics).
+(one row per run, in study order: its parameters, outcome and metrics). The folder is held
+as a run's is (:class:`~rapm_cosim.sim.run_folder.RunFolder`): locked for the batch, its
+status in ``out_dir/study.json`` (``running``, then ``completed``, ``interrupted`` or
+``failed``), and a SIGINT/SIGTERM stops the batch between runs, the records so far kept.
 
 Executors, all running :func:`rapm_cosim.study.execute.execute` on the same inputs, so
 their results are bit-identical:
@@ -44,6 +47,7 @@ from typing import Any
 
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.common.files import atomic_output
+from rapm_cosim.sim.run_folder import RunFolder
 from rapm_cosim.study.execute import (
     SUMMARY,
     Base,
@@ -56,6 +60,10 @@ from rapm_cosim.study.execute import (
 from rapm_cosim.study.spec import Study, Variation
 
 EXECUTORS = ("serial", "pool", "dask")
+
+#: the status document of a batch's folder (``running``, then ``completed``, ``interrupted`` or
+#: ``failed``), written by :class:`~rapm_cosim.sim.run_folder.RunFolder`
+STATUS_FILE = "study.json"
 
 #: progress(done, failed, total): after every finished (or resumed) run
 Progress = Callable[[int, int, int], None]
@@ -239,9 +247,28 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
     resumed = len(by_key)
     total = len(by_key) + len(todo)
     failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
-    if progress is not None:
-        progress(len(by_key), failed, total)
+    info = {"study": study.name, "executor": executor, "runs": total, "resumed": resumed}
+    with RunFolder(out, info, purpose="study", files=(), status_file=STATUS_FILE) as folder:
+        folder.partial = lambda: (None, {"done": len(by_key),
+                                         "failed": sum(1 for r in by_key.values() if r.get("status") != "ok")})
+        if progress is not None:
+            progress(len(by_key), failed, total)
+        _run_todo(todo, log_path, out, base, bundle, study, executor, workers, scheduler, keep_results,
+                  reuse_instances, max_retries, by_key, total, progress, folder)
+        failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
+        # one row per variation, in study order; identical variations share their run's record
+        records = [{**by_key[k], "index": v.index, "sample": v.sample} for k, v in keyed]
+        table = write_table(records, out / table_name)
+        folder.finish("completed", done=len(by_key), failed=failed)
+    return BatchResult(records, table, resumed, len(todo))
 
+
+def _run_todo(todo: list[tuple[str, Variation]], log_path: Path, out: Path, base: Base, bundle: Bundle | None,
+              study: Study, executor: str, workers: int, scheduler: str | None, keep_results: bool,
+              reuse_instances: bool, max_retries: int, by_key: dict[str, dict[str, Any]], total: int,
+              progress: Progress | None, folder: RunFolder) -> None:
+    """Run ``todo`` with ``executor``, appending each record to the resume log as it arrives."""
+    failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
     with log_path.open("a", encoding="utf-8") as log:
 
         def accept(rec: dict[str, Any], v: Variation) -> None:
@@ -259,6 +286,7 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
                 failed += 1
             if progress is not None:
                 progress(len(by_key), failed, total)
+            folder.check()  # a signal stops the batch between runs; the records so far are kept
 
         if todo:
             if executor == "serial":
@@ -272,10 +300,6 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
                 _run_pool(todo, base, bundle, study, workers, keep_results, reuse_instances, max_retries, accept)
             else:
                 _run_dask(todo, base, bundle, study, workers, scheduler, keep_results, reuse_instances, accept)
-    # one row per variation, in study order; identical variations share their run's record
-    records = [{**by_key[k], "index": v.index, "sample": v.sample} for k, v in keyed]
-    table = write_table(records, out / table_name)
-    return BatchResult(records, table, resumed, len(todo))
 
 
 def _lost(v: Variation, key: str, why: str) -> dict[str, Any]:
