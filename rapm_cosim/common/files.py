@@ -199,17 +199,19 @@ def apply_umask(path: str | Path) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | Path) -> Iterator[Path]:
-    """A temporary path in ``path``'s directory to write to; on success it is flushed to disk,
-    given the umask's mode and renamed over ``path`` (a reader sees the old or the new file,
-    never half of one); on an exception it is removed and ``path`` is left as it was."""
+def atomic_output(path: str | Path, durable: bool = True) -> Iterator[Path]:
+    """A temporary path in ``path``'s directory to write to; on success it is flushed to disk
+    (``durable``: fsync, so it survives a power loss too), given the umask's mode and renamed
+    over ``path`` (a reader sees the old or the new file, never half of one); on an
+    exception it is removed and ``path`` is left as it was."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
+        if durable:
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
         apply_umask(tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -218,15 +220,15 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
         raise
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+def atomic_write_bytes(path: str | Path, data: bytes, durable: bool = True) -> None:
     """Write ``data`` to ``path`` through :func:`atomic_output`."""
-    with atomic_output(path) as tmp:
+    with atomic_output(path, durable) as tmp:
         tmp.write_bytes(data)
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
+def atomic_write_text(path: str | Path, text: str, durable: bool = True) -> None:
     """:func:`atomic_write_bytes` of UTF-8 text."""
-    atomic_write_bytes(path, text.encode("utf-8"))
+    atomic_write_bytes(path, text.encode("utf-8"), durable)
 
 
 # ------------------------------------------------------------------------------ locks
@@ -397,13 +399,3 @@ def _describe_result(d: Path, name: str) -> str:
 def now_iso() -> str:
     """The local time, ISO 8601 to the second, with the offset."""
     return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
-
-
-def count_rows(csv_path: str | Path) -> int:
-    """Data rows of a results CSV (lines after the header; 0 if absent)."""
-    try:
-        with open(csv_path, "rb") as f:
-            n = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
-    except OSError:
-        return 0
-    return max(n - 1, 0)

@@ -53,8 +53,8 @@ def forget_modules_under(roots: Iterable[str | os.PathLike[str]], *, names: Iter
     return removed
 
 
-def forget_fmu_modules(root: Path | str) -> None:
-    """Forget what pythonfmu FMUs extracted under ``root`` added to ``sys.path``,
+def forget_fmu_modules(*roots: Path | str) -> None:
+    """Forget what pythonfmu FMUs extracted under ``roots`` added to ``sys.path``,
     ``sys.path_importer_cache`` and ``sys.modules``, and release what pythonfmu 0.7.0 keeps
     alive of their slave scripts (measured by benchmarks/bench_memory.py: memory per run).
 
@@ -63,7 +63,8 @@ def forget_fmu_modules(root: Path | str) -> None:
     the empty dict stays, not its classes; and the ``cls.mro()`` lists its export library
     obtains for each slave class and never releases are emptied (:func:`release_leaked_mro_lists`).
     """
-    prefixes = tuple({os.path.join(os.fspath(root), ""), os.path.join(os.path.realpath(root), "")})
+    prefixes = tuple({p for root in roots
+                      for p in (os.path.join(os.fspath(root), ""), os.path.join(os.path.realpath(root), ""))})
 
     def inside(p: object) -> bool:
         return isinstance(p, str) and p.startswith(prefixes)
@@ -72,7 +73,7 @@ def forget_fmu_modules(root: Path | str) -> None:
         del sys.path_importer_cache[entry]
     slave_scripts = [m for n, m in sys.modules.items() if inside(getattr(m, "__file__", None))
                      and os.path.basename(os.path.dirname(str(m.__file__))) == "resources" and "." not in n]
-    forget_modules_under([root])
+    forget_modules_under(roots)
     classes: list[type] = []
     for module in slave_scripts:
         name = module.__name__

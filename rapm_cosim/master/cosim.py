@@ -59,7 +59,7 @@ from typing import Any
 
 from rapm_cosim.common.results import Results
 from rapm_cosim.master.errors import CosimError
-from rapm_cosim.master.instances import Failure, Instance, InstanceCache, call, status_of
+from rapm_cosim.master.instances import Failure, Instance, InstanceCache, call, release_folders, status_of
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system
@@ -207,11 +207,14 @@ def _execute(
                                end_time=current, reason=reason, **facts)
     finally:
         recorder.close()
+        freed = []
         for inst in reversed(list(by_name.values())):
             if keep is not None and completed:
                 keep.put(inst)
             else:
-                inst.close()
+                inst.close(release=False)
+                freed.append(inst)
+        release_folders(freed)
 
 
 def _initialize(

@@ -1,7 +1,7 @@
 """One extraction per FMU and process: the folders the master loads FMU binaries from.
 
-Every run used to extract its FMUs into a fresh temporary folder. A shared library loaded
-from a new path is a new mapping, and the libraries of pythonfmu FMUs (pythonfmu's export
+Why not a fresh temporary folder per run: a shared library loaded from a new path is a new
+mapping, and the libraries of pythonfmu FMUs (pythonfmu's export
 library has ``STB_GNU_UNIQUE`` symbols, and the C loader in front of it) are never unloaded:
 each run then left about 0.8 MB mapped for good (measured with benchmarks/bench_memory.py:
 +33 MB over 40 runs with the loader, +0.35 MB with one extraction per FMU). So an FMU is
@@ -65,12 +65,17 @@ def acquire(fmu: Path | str, name: str) -> Path:
         return folder
 
 
-def release(folder: Path) -> None:
-    """One user less of ``folder``; the last one forgets the Python modules loaded from it."""
+def release(*folders: Path) -> None:
+    """One user less of each of ``folders``; the Python modules loaded from those that have
+    no user left are forgotten, in one pass for all (the run's FMUs are released together:
+    the pass walks every object the collector tracks, about 3 ms a pass, cProfile of
+    ``rapm-cosim run``)."""
+    unused = []
     with _LOCK:
-        _USERS[folder] -= 1
-        last = _USERS[folder] <= 0
-        if last:
-            del _USERS[folder]
-    if last:
-        forget_fmu_modules(folder)
+        for folder in folders:
+            _USERS[folder] -= 1
+            if _USERS[folder] <= 0:
+                del _USERS[folder]
+                unused.append(folder)
+    if unused:
+        forget_fmu_modules(*unused)

@@ -25,7 +25,7 @@ from rapm_cosim.master.extraction import acquire as acquire_extraction
 from rapm_cosim.master.extraction import release as release_extraction
 from rapm_cosim.master.plan import ComponentPlan, Link
 
-__all__ = ["FMI2_TERMINATED", "Failure", "Instance", "InstanceCache", "call", "status_of"]
+__all__ = ["FMI2_TERMINATED", "Failure", "Instance", "InstanceCache", "call", "release_folders", "status_of"]
 
 log = logging.getLogger("rapm_cosim.master")
 fmu_log = logging.getLogger("rapm_cosim.master.fmu")
@@ -295,8 +295,10 @@ class Instance:
         text = " | ".join(m.strip() for m in chosen if m.strip())
         return text or "(the FMU logged no message)"
 
-    def close(self) -> None:
-        """Terminate and free the instance as far as its state allows (never raises)."""
+    def close(self, release: bool = True) -> None:
+        """Terminate and free the instance as far as its state allows (never raises);
+        ``release=False`` leaves the release of its extraction folder to the caller
+        (:func:`release_folders`, which releases several together)."""
         fmu = self.fmu
         try:
             if self.state in ("ok", "discard"):
@@ -316,9 +318,17 @@ class Instance:
             _LOG_SINKS.pop(self.env, None)
             if self.state != "fatal":
                 self.state = "freed"
-            if not self.released:
-                self.released = True
-                release_extraction(self.unzip_dir)
+            if release:
+                release_folders([self])
+
+
+def release_folders(instances: Sequence[Instance]) -> None:
+    """Release the extraction folders of ``instances`` (each once), in one pass."""
+    folders = [inst.unzip_dir for inst in instances if not inst.released]
+    for inst in instances:
+        inst.released = True
+    if folders:
+        release_extraction(*folders)
 
 
 _LOG_SINKS: dict[int, Instance] = {}

@@ -195,14 +195,6 @@ def compute_metrics(r: Mapping[str, np.ndarray], settle_time: float = SETTLE_TIM
     return _with_totals(out)
 
 
-def metrics_of(r: Mapping[str, np.ndarray]) -> Metrics | None:
-    """:func:`compute_metrics` of ``r``, or None when it lacks a column of :data:`NEEDED_COLUMNS`
-    or a row (a system without the shipped columns, a run that never recorded)."""
-    if not all(n in r for n in NEEDED_COLUMNS) or not len(r["time"]):
-        return None
-    return compute_metrics(r)
-
-
 #: the unit of every run fact of ``metrics.json`` that has one (the metrics' units are
 #: :class:`Metrics`'); the files are in SI, the tables and summary lines in mm
 #: (see :mod:`rapm_cosim.app.compare`)
@@ -263,11 +255,11 @@ def metrics_document(metrics: Mapping[str, Any]) -> dict[str, Any]:
     return clean
 
 
-def write_metrics(path: Path, metrics: Mapping[str, Any]) -> dict[str, Any]:
+def write_metrics(path: Path, metrics: Mapping[str, Any], durable: bool = True) -> dict[str, Any]:
     """Write ``metrics.json`` (:func:`metrics_document`: plain JSON, floats at full precision,
-    NaN as null, the units), atomically; returns what was written."""
+    NaN as null, the units), atomically (``durable``: synced to disk); returns what was written."""
     doc = metrics_document(metrics)
-    atomic_write_text(path, json.dumps(doc, indent=2, sort_keys=False) + "\n")  # never half-written
+    atomic_write_text(path, json.dumps(doc, indent=2, sort_keys=False) + "\n", durable)  # never half-written
     return doc
 
 
@@ -299,10 +291,6 @@ class StreamingMetrics:
         self.t_last = math.nan
         self.all_finite = True
         self.n = 0
-
-    def usable(self) -> bool:
-        """The columns hold every one of :data:`NEEDED_COLUMNS`."""
-        return self.positions is not None
 
     def _columns(self, block: np.ndarray) -> dict[str, np.ndarray]:
         return {n: block[:, i] for i, n in enumerate(NEEDED_COLUMNS)}

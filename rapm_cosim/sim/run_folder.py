@@ -116,8 +116,10 @@ class RunFolder:
             self.start_time = now_iso()
             self._clock = time.perf_counter()
             if self.out is not None:
+                # atomic, not synced: a "running" lost in a power cut says no less than no file
                 write_metrics(self.out / self.status_file, {**self.info, "status": "running", "completed": False,
-                                                            "start_time": self.start_time, "pid": os.getpid()})
+                                                            "start_time": self.start_time, "pid": os.getpid()},
+                              durable=False)
         except BaseException as exc:
             self._release()
             self._signals.__exit__(type(exc), exc, exc.__traceback__)
