@@ -396,6 +396,14 @@ def _describe_result(d: Path, name: str) -> str:
     return f"{name}, status {status}" + (f", ended {ended}" if ended else "")
 
 
+def file_version(path: str | Path) -> tuple[Any, ...]:
+    """The identity of one version of a file: its resolved path and ``stat`` identity
+    (device, inode, size, modification and change times); a rewritten or replaced file
+    has another."""
+    st = os.stat(path)
+    return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
 def now_iso() -> str:
     """The local time, ISO 8601 to the second, with the offset."""
     return datetime.datetime.now().astimezone().isoformat(timespec="seconds")

@@ -54,19 +54,22 @@ def _format_value(v: object, kind: str) -> str:
     return format_string(str(v))
 
 
-def format_rows(rows: Iterable[Sequence[object]], kinds: Sequence[str] | None = None) -> str:
+def format_rows(rows: Iterable[Sequence[object]], kinds: Sequence[str] | None = None,
+                floats: bool = False) -> str:
     """CSV lines (each ending in a newline) of rows: ``repr(float(v))`` for ``"real"``
     columns (the shortest text that reads back as the same double), see the module for the
-    other kinds; NaN or None as an empty field. ``kinds`` None: every column is real."""
+    other kinds; NaN or None as an empty field. ``kinds`` None: every column is real.
+    ``floats``: every value is a Python float already (rows of ``ndarray.tolist()``), so
+    the conversion is skipped (the master's rows: callgrind of ``rapm-cosim run``)."""
     if kinds is not None and any(k != "real" for k in kinds):
         return "".join(",".join(_format_value(v, k) for v, k in zip(row, kinds, strict=True)) + "\n"
                        for row in rows)
     lines = []
     for row in rows:
-        floats = list(map(float, row))  # type: ignore[arg-type]
-        line = ",".join(map(repr, floats))
+        values = row if floats else list(map(float, row))  # type: ignore[arg-type]
+        line = ",".join(map(repr, values))
         if "nan" in line:  # rare: only then pay for the per-value test
-            line = ",".join("" if v != v else repr(v) for v in floats)
+            line = ",".join("" if v != v else repr(v) for v in values)
         lines.append(line + "\n")
     return "".join(lines)
 
@@ -105,11 +108,11 @@ class CsvRecorder:
             raise ValueError(f"row has {len(values)} values, expected {len(self.columns)}")
         self.write_rows([[math.nan if v is None else v for v in values]])
 
-    def write_rows(self, rows: Sequence[Sequence[object]]) -> None:
-        """Several rows (NaN or None: no value)."""
+    def write_rows(self, rows: Sequence[Sequence[object]], floats: bool = False) -> None:
+        """Several rows (NaN or None: no value; ``floats``: see :func:`format_rows`)."""
         if self._file is None:
             raise ValueError(f"{self.path} is closed")
-        self._file.write(format_rows(rows, self.kinds))
+        self._file.write(format_rows(rows, self.kinds, floats=floats and self.kinds is None))
         self.rows += len(rows)
         self._pending += len(rows)
         if self._pending >= self._flush_every:

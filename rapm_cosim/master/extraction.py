@@ -5,8 +5,10 @@ mapping, and the libraries of pythonfmu FMUs (pythonfmu's export
 library has ``STB_GNU_UNIQUE`` symbols, and the C loader in front of it) are never unloaded:
 each run then left about 0.8 MB mapped for good (measured with benchmarks/bench_memory.py:
 +33 MB over 40 runs with the loader, +0.35 MB with one extraction per FMU). So an FMU is
-extracted once per process, into a folder keyed by its content (SHA-256), reused by every
-later run of the same FMU, and removed at process exit.
+extracted once per process and file version (:func:`rapm_cosim.common.files.file_version`:
+its resolved path and stat identity; hashing the content instead cost about 5 ms per run
+for the three shipped FMUs, callgrind of ``rapm-cosim run``), reused by every later run of
+the same FMU file, and removed at process exit.
 
 The Python modules a pythonfmu FMU imported from its folder are forgotten when the last
 instance using the folder is released (:func:`rapm_cosim.common.python_modules.forget_fmu_modules`),
@@ -22,12 +24,14 @@ import shutil
 import tempfile
 import threading
 from pathlib import Path
+from typing import Any
 
+from rapm_cosim.common.files import file_version
 from rapm_cosim.common.python_modules import forget_fmu_modules
 
 _LOCK = threading.Lock()
 _ROOT: Path | None = None
-_BY_DIGEST: dict[str, Path] = {}
+_BY_VERSION: dict[tuple[Any, ...], Path] = {}
 _USERS: collections.Counter[Path] = collections.Counter()
 
 
@@ -39,28 +43,21 @@ def _root() -> Path:
     return _ROOT
 
 
-def _digest(fmu: Path) -> str:
-    h = hashlib.sha256()
-    with fmu.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def acquire(fmu: Path | str, name: str) -> Path:
     """The folder ``fmu`` is extracted in (extracted now if this process has not yet);
     counted as used until :func:`release`."""
     from fmpy import extract
 
     fmu = Path(fmu)
-    digest = _digest(fmu)
+    version = file_version(fmu)
     with _LOCK:
-        folder = _BY_DIGEST.get(digest)
+        folder = _BY_VERSION.get(version)
         if folder is None or not folder.is_dir():
-            folder = _root() / f"{name}_{digest[:16]}"
+            tag = hashlib.sha256(repr(version).encode()).hexdigest()[:16]
+            folder = _root() / f"{name}_{tag}"
             shutil.rmtree(folder, ignore_errors=True)
             folder = Path(extract(str(fmu), unzipdir=str(folder)))
-            _BY_DIGEST[digest] = folder
+            _BY_VERSION[version] = folder
         _USERS[folder] += 1
         return folder
 

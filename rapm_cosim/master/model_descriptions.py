@@ -15,10 +15,11 @@ it must be treated as read-only (the master never modifies one).
 from __future__ import annotations
 
 import collections
-import os
 import threading
 from pathlib import Path
 from typing import Any
+
+from rapm_cosim.common.files import file_version
 
 #: how many file versions are kept (least recently used dropped first)
 MAX_ENTRIES = 64
@@ -27,16 +28,11 @@ _LOCK = threading.Lock()
 _CACHE: collections.OrderedDict[tuple[Any, ...], Any] = collections.OrderedDict()
 
 
-def _identity(path: str | Path) -> tuple[Any, ...]:
-    st = os.stat(path)
-    return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
-
-
 def read_validated(path: str | Path) -> Any:
     """``fmpy.read_model_description(path, validate=True)``, read once per file version."""
     from fmpy import read_model_description
 
-    key = _identity(path)
+    key = file_version(path)
     with _LOCK:
         md = _CACHE.get(key)
         if md is not None:

@@ -98,7 +98,7 @@ class ResultRecorder:
             if self.strings:
                 self._csv.write_rows(rows)
             else:
-                self._csv.write_rows(block.tolist())  # Python floats: repr round-trips
+                self._csv.write_rows(block.tolist(), floats=True)  # Python floats: repr round-trips
             self._csv.flush()
 
     def close(self) -> None:
