@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -61,7 +62,10 @@ def forget_fmu_modules(*roots: Path | str) -> None:
     pythonfmu keeps each slave script's namespace for good (one reference never released per
     module, see :func:`rapm_cosim.fmu.slave.keep_module_globals`): it is emptied, so that only
     the empty dict stays, not its classes; and the ``cls.mro()`` lists its export library
-    obtains for each slave class and never releases are emptied (:func:`release_leaked_mro_lists`).
+    obtains for each slave class and never releases are emptied (:func:`release_leaked_mro_lists`)
+    by :func:`release_pending`, which the master calls before it loads the next FMU: that pass
+    walks every object the garbage collector tracks, work a process that ends after its run
+    (the command line) need not do.
     """
     prefixes = tuple({p for root in roots
                       for p in (os.path.join(os.fspath(root), ""), os.path.join(os.path.realpath(root), ""))})
@@ -79,7 +83,22 @@ def forget_fmu_modules(*roots: Path | str) -> None:
         name = module.__name__
         classes += [v for v in vars(module).values() if isinstance(v, type) and v.__module__ == name]
         module.__dict__.clear()
-    release_leaked_mro_lists(classes)
+    with _PENDING_LOCK:
+        _PENDING.extend(classes)
+
+
+#: slave classes forgotten whose leaked ``mro()`` lists are still to be emptied
+_PENDING: list[type] = []
+_PENDING_LOCK = threading.Lock()
+
+
+def release_pending() -> None:
+    """Empty the leaked ``mro()`` lists of the slave classes forgotten so far
+    (:func:`release_leaked_mro_lists`), in one pass."""
+    with _PENDING_LOCK:
+        classes, _PENDING[:] = list(_PENDING), []
+    if classes:
+        release_leaked_mro_lists(classes)
 
 
 def release_leaked_mro_lists(classes: list[type]) -> None:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.files import file_version
-from rapm_cosim.common.python_modules import forget_fmu_modules
+from rapm_cosim.common.python_modules import forget_fmu_modules, release_pending
 
 _LOCK = threading.Lock()
 _ROOT: Path | None = None
@@ -49,6 +49,7 @@ def acquire(fmu: Path | str, name: str) -> Path:
     from fmpy import extract
 
     fmu = Path(fmu)
+    release_pending()  # what the FMUs of earlier runs leaked, before this one loads
     version = file_version(fmu)
     with _LOCK:
         folder = _BY_VERSION.get(version)
