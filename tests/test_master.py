@@ -600,6 +600,7 @@ def test_failure_mid_run_names_component_time_and_message(
         "controller", 0.75, "fmi2DoStep", status)
     assert message in err.message
     assert "'controller'" in str(err) and "0.75" in str(err)
+    assert err.phase == "step" and err.result.status == "failed"
     # the CSV keeps every row before the failing step (t = 0, 0.25, 0.5) and is closed
     back = Results.read(csv)
     time, columns = back.time, back.columns

@@ -62,3 +62,19 @@ def test_the_in_process_metrics_do_not_depend_on_keeping_the_rows() -> None:
     lean = rc.simulate("rafsmsc", "offset", stop_time=0.3, keep_rows=False)
     assert kept.metrics == lean.metrics and kept.metrics is not None
     assert lean.results.rows == kept.results.rows == 301
+
+
+def test_a_failure_carries_its_phase_as_data(fmu_dir: Path) -> None:
+    from rapm_cosim.app.systems import write_shipped_ssd
+    from rapm_cosim.master import CosimError, RunOptions, run
+
+    ssd = write_shipped_ssd("rose-ctc", fmu_dir)
+    with pytest.raises(CosimError) as info:  # the master runs what the app would refuse before
+        run(ssd, RunOptions(stop_time=0.01, parameters={"plant.m_a1": -1.0}))
+    assert info.value.phase == "initialise" and info.value.component == "plant"
+    assert info.value.result is not None and info.value.result.status == "failed"
+    push = {"plant.dist_pulse_fx": 1e7, "plant.dist_pulse_duration": 1.0, "plant.dist_pulse_start": 0.01}
+    with pytest.raises(CosimError) as info:
+        run(ssd, RunOptions(stop_time=0.1, parameters=push))
+    assert info.value.phase == "step" and info.value.function == "fmi2DoStep"
+    assert info.value.time == 0.01 and info.value.result.rows == len(info.value.result) == 10  # t = 0 .. 0.009
