@@ -23,6 +23,7 @@ from rapm_cosim.master import (
     Connection,
     Connector,
     CosimError,
+    CosimWarning,
     LinearTransformation,
     Parameter,
     ParameterBinding,
@@ -296,9 +297,32 @@ def test_ssd_unit_definitions_make_units_convertible(fx: dict[str, Path]) -> Non
                   Component("g", str(fx["gain_mm"]), connectors=(Connector("u1", "input", "Real", "mmx"),))),
             (Connection("s", "y", "g", "u1"),), units=units)
 
-    with pytest.raises(SystemValidationError, match=r"'m' but g\.u1 in 'mmx' \(a unit is not defined"):
+    with pytest.raises(SystemValidationError, match=r"connector g\.u1 is declared in 'mmx' in the system "
+                       r"description, but its FMU FxGain\.fmu declares the variable in 'mm' \(a unit is not defined"):
         check_system(system(()), RunOptions(step_size=0.5, stop_time=1.0))
     r = run(system((Unit("mmx", (0, 1, 0, 0, 0, 0, 0, 0), 1e-3),)), RunOptions(step_size=0.25, stop_time=0.5))
     assert list(r["g.y"])[:2] == [0.0, 250.0]
+
+
+def test_a_connection_carries_the_units_of_the_fmus_at_its_ends(fx: dict[str, Path]) -> None:
+    # the .ssd connector says m, the FMU's input is in mm: the value is converted to the FMU's unit
+    def system(unit: str) -> SystemDescription:
+        return SystemDescription(
+            "u", (Component("s", str(fx["source_m"])),
+                  Component("g", str(fx["gain_mm"]), connectors=(Connector("u1", "input", "Real", unit),))),
+            (Connection("s", "y", "g", "u1"),))
+
+    opts = RunOptions(step_size=0.25, stop_time=0.5)
+    with pytest.warns(CosimWarning, match=r"connector g\.u1 is declared in 'm' .* FxGain\.fmu declares the "
+                      r"variable in 'mm': the values are in 'mm'"):
+        r = run(system("m"), opts)
+    assert list(r["g.y"])[:2] == [0.0, 250.0]  # 0.25 m = 250 mm, not 0.25
+    with pytest.raises(SystemValidationError, match=r"connector g\.u1 is declared in 's' in the system description, "
+                       r"but its FMU FxGain\.fmu declares the variable in 'mm' \(their dimensions differ\)"):
+        check_system(system("s"), opts)
+    # an FMU override brings its own units: the source in m now feeds the gain in deg
+    with pytest.raises(SystemValidationError, match=r"units do not convert, s\.y is in 'm' but g\.u1 in 'deg'"):
+        check_system(_unit_system(fx, "source_m", "gain_mm"), RunOptions(step_size=0.25, stop_time=0.5,
+                                                                         fmus={"g": fx["gain_deg"]}))
 
 

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
@@ -263,10 +264,13 @@ def _loop(
     t0, h, n_steps, t_stop = plan.start_time, plan.step_size, plan.n_steps, plan.stop_time
     every = plan.options.report_every
     gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL
-    # row positions (value index + 1) recorded after the step (Gauss-Seidel only)
-    after = [s.index for s in plan.slots if s.feedthrough] if gauss_seidel else []
+    # row positions (value index + 1) recorded after the step (Gauss-Seidel only): the
+    # discrete feedthrough outputs, held over [t_k, t_k+1)
+    after = [s.index for s in plan.slots if s.read_after_step] if gauss_seidel else []
     record = recorder.add
-    steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs) for inst in order]
+    # the continuous feedthrough values are read into the row after the inputs are set
+    steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs, inst.get_at_inputs) for inst in order]
+    readers = [(inst, get_now) for inst, _, _, _, get_now in steppers if get_now is not None]
     inst: Instance | None = None
     t = t0
     row: list[Any] = []
@@ -277,33 +281,29 @@ def _loop(
                 t = t0 + k * h
                 row = [t, *values]  # values at t_k, before any component steps
                 if gauss_seidel:
-                    for inst, set_inputs, do_step, get_outputs in steppers:  # noqa: B007  (inst names the failing component)
+                    for inst, set_inputs, do_step, get_outputs, get_now in steppers:  # noqa: B007  (inst names the failing component)
                         set_inputs(values)
+                        if get_now is not None:
+                            get_now(row)
                         do_step(t, h)
                         get_outputs(values)
                     for i in after:
                         row[i + 1] = values[i]
                 else:
-                    for inst, set_inputs, _, _ in steppers:  # noqa: B007
+                    for inst, set_inputs, _, _, _ in steppers:  # noqa: B007
                         set_inputs(values)
-                    for inst, _, do_step, _ in steppers:  # noqa: B007
+                    for inst, get_now in readers:  # noqa: B007
+                        get_now(row)
+                    for inst, _, do_step, _, _ in steppers:  # noqa: B007
                         do_step(t, h)
-                    for inst, _, _, get_outputs in steppers:  # noqa: B007
+                    for inst, _, _, get_outputs, _ in steppers:  # noqa: B007
                         get_outputs(values)
                 record(row)
         except Exception as exc:
             function, status = status_of(exc)
             assert inst is not None
             if function == "fmi2DoStep" and status == "discard" and inst.requests_termination():
-                # t_k is the run's last communication point: its row as the final row at t_N
-                inst.state = "discard"
-                record(row, missing=[i + 1 for i in after])
-                recorder.flush()
-                reason = (f"component {inst.name!r} asked to end the run at t = {t!r} s "
-                          f"(fmi2DoStep returned discard with fmi2Terminated = true): "
-                          f"{inst.failure_text()}")
-                log.info("%s", reason)
-                return t, reason
+                return _terminated(plan, order, inst, values, row, recorder)
             recorder.flush()  # the rows of the steps that completed
             if function == "fmpy call":
                 function = "fmi2SetXxx/fmi2DoStep/fmi2GetXxx"
@@ -313,7 +313,73 @@ def _loop(
         if progress is not None:
             progress(t0 + k1 * h, t_stop)
     t_end = t0 + n_steps * h
-    final = [t_end, *values]
-    record(final, missing=[i + 1 for i in after])
-    recorder.flush()
+    _final_row(t_end, values, readers, recorder, after)
     return t_end, None
+
+
+def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, Any]],
+               recorder: ResultRecorder, after: list[int]) -> None:
+    """Record the row at t_N: every value known there; the continuous feedthrough values
+    read after the inputs of t_N are set."""
+    final = [t_end, *values]
+    inst: Instance | None = None
+    try:
+        for inst, get_now in readers:
+            inst.set_inputs(values)
+            get_now(final)
+    except Exception as exc:
+        recorder.flush()
+        function, status = status_of(exc)
+        assert inst is not None
+        raise Failure(inst, "fmi2SetXxx/fmi2GetXxx (the values at the stop time)" if function == "fmpy call"
+                      else function, status, str(exc) if status == "exception" else "",
+                      time=t_end, phase="step") from exc
+    recorder.add(final, missing=[i + 1 for i in after])
+    recorder.flush()
+
+
+def _terminated(plan: Plan, order: list[Instance], inst: Instance, values: list[Any], row: list[Any],
+                recorder: ResultRecorder) -> tuple[float, str | None]:
+    """An FMU asked to end the run in its step from t_k (``row``): record the row at t_k as
+    far as it is known and, if the FMU reached a later time (``fmi2LastSuccessfulTime``), the
+    row there; returns that time and the reason."""
+    t = float(row[0])
+    h = plan.step_size
+    gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL
+    inst.state = "discard"
+    stepped = order[: order.index(inst)]  # the components whose step from t_k completed
+    if not gauss_seidel:
+        for other in stepped:
+            call(other, "step", "fmi2GetXxx (outputs)", other.get_outputs, values)
+    done = {s.index for other in stepped for s in other.plan.slots}
+    own = {s.index for s in inst.plan.slots}
+    reached = inst.last_successful_time()
+    progressed = reached is not None and t < reached <= t + h * (1 + 1e-9)
+    if progressed:
+        # the terminating FMU's values where it stopped (FMI 2.0 allows fmi2GetXxx after the discard)
+        call(inst, "step", "fmi2GetXxx (outputs at the last successful time)", inst.get_outputs, values)
+    missing: list[int] = []
+    if gauss_seidel:
+        stepped_from_tk = done | own if progressed else done
+        for s in plan.slots:
+            if s.read_after_step and s.index in stepped_from_tk:
+                row[s.index + 1] = values[s.index]
+            elif s.read_after_step or (s.read_at_inputs and s.index not in done | own):
+                missing.append(s.index + 1)
+    recorder.add(row, missing=missing)
+    end = t
+    if progressed:
+        assert reached is not None
+        # the others' values are known there only if it is t_k+1 and they stepped to it; a
+        # discrete feedthrough value held from there on is not (Gauss-Seidel, as at t_N)
+        known = own | done if math.isclose(reached, t + h, rel_tol=1e-12, abs_tol=1e-12 * h) else own
+        recorder.add([reached, *values], missing=[s.index + 1 for s in plan.slots
+                                                  if s.index not in known or (gauss_seidel and s.read_after_step)])
+        end = reached
+    recorder.flush()
+    reason = (f"component {inst.name!r} asked to end the run at t = {end!r} s "
+              f"(fmi2DoStep from t = {t!r} s returned discard with fmi2Terminated = true"
+              + (f", fmi2LastSuccessfulTime = {reached!r} s" if reached is not None else "")
+              + f"): {inst.failure_text()}")
+    log.info("%s", reason)
+    return end, reason

@@ -16,6 +16,7 @@ import collections
 import ctypes
 import itertools
 import logging
+import math
 import operator
 import re
 from collections.abc import Callable, Sequence
@@ -40,6 +41,7 @@ _TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
 #: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
 #: LastSuccessfulTime 2, Terminated 3)
 FMI2_TERMINATED = 3
+FMI2_LAST_SUCCESSFUL_TIME = 2
 
 class Failure(Exception):
     """An FMI call of one instance failed (carries what :class:`~rapm_cosim.master.errors.CosimError`
@@ -122,6 +124,15 @@ class Instance:
                 getters.append(self._make_getter([s.index for s in slots],
                                                  [s.value_reference for s in slots], vtype,
                                                  raw_get[vtype]))
+        # continuous values that depend on an input: read into the row (position index + 1)
+        # after the inputs of t_k are set, before the step
+        at_inputs = [
+            self._make_getter([s.index + 1 for s in plan.slots if s.type == vtype and s.read_at_inputs],
+                              [s.value_reference for s in plan.slots if s.type == vtype and s.read_at_inputs],
+                              vtype, raw_get[vtype])
+            for vtype in _TYPES
+            if any(s.type == vtype and s.read_at_inputs for s in plan.slots)
+        ]
         init_setters = [
             self._make_setter([ln for ln in plan.init_links if ln.type == vtype], vtype,
                               raw_set[vtype])
@@ -145,6 +156,8 @@ class Instance:
         self.set_inputs = _chain(setters)
         #: read every recorded variable into the value buffer (one fmi2GetXxx per type)
         self.get_outputs = _chain(getters)
+        #: read the continuous feedthrough values into a row (None: the component has none)
+        self.get_at_inputs: Callable[[list[Any]], None] | None = _chain(at_inputs) if at_inputs else None
         #: set the parameter connections (initialization mode only)
         self.set_init_links = _chain(init_setters)
 
@@ -288,6 +301,18 @@ class Instance:
         except Exception:
             return False  # the FMU does not answer the inquiry: not a terminate request
         return bool(flag.value)
+
+    def last_successful_time(self) -> float | None:
+        """After a terminate request: ``fmi2GetRealStatus(fmi2LastSuccessfulTime)``, the time
+        the FMU reached (None: the FMU does not answer, or not with a finite number)."""
+        value = ctypes.c_double(math.nan)
+        try:
+            status = self.fmu.fmi2GetRealStatus(self.fmu.component, FMI2_LAST_SUCCESSFUL_TIME, ctypes.byref(value))
+        except Exception:
+            return None
+        if status not in (0, 1) or not math.isfinite(value.value):  # fmi2OK, fmi2Warning
+            return None
+        return float(value.value)
 
     def failure_text(self) -> str:
         bad = [m for s, _, m in self.messages if s >= 2]

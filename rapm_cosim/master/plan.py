@@ -99,12 +99,26 @@ class Slot:
     name: str
     type: str
     value_reference: int
-    feedthrough: bool  # recorded after the component stepped (Gauss-Seidel)
+    feedthrough: bool  # depends on an input of its component (an extra variable: the component feeds through)
+    variability: str = "continuous"  # the FMU's: "continuous" (Real) or "discrete" (sampled; non-Real)
 
     @property
     def column(self) -> str:
         """``component.variable``."""
         return f"{self.component}.{self.name}"
+
+    @property
+    def read_at_inputs(self) -> bool:
+        """Recorded at t_k as read after its component's inputs of t_k are set, before the
+        step: a continuous value that depends on an input (its value at t_k)."""
+        return self.feedthrough and self.variability == "continuous"
+
+    @property
+    def read_after_step(self) -> bool:
+        """Recorded at t_k as read after its component stepped from t_k (Gauss-Seidel): a
+        discrete output that depends on an input, which a sampled component computes in its
+        step (the value held over [t_k, t_k+1))."""
+        return self.feedthrough and self.variability != "continuous"
 
 
 @dataclass(frozen=True)
@@ -169,6 +183,14 @@ class Plan:
         """Component -> the FMU file it runs: the resolved path, ``archive.ssp!/resources/X.fmu``
         for an FMU inside an ``.ssp``."""
         return dict(self.sources)
+
+
+def _variability(v: Any) -> str:
+    """``continuous`` for a Real variable of variability continuous (FMI 2.0's default for a
+    Real), ``discrete`` otherwise (a sampled Real; Integer, Boolean, Enumeration, String)."""
+    if v.type == "Real" and (v.variability or "continuous") == "continuous":
+        return "continuous"
+    return "discrete"
 
 
 def variable_unit(variable: Any) -> str:
@@ -330,17 +352,40 @@ class _Planner:
                         f"type={con.type} in the system description, but the FMU variable has "
                         f"causality={v.causality} type={v.type}"
                     )
+                elif con.unit and v.type == "Real":
+                    self._check_connector_unit(comp.name, con, v)
+
+    def _check_connector_unit(self, comp: str, con: Any, v: Any) -> None:
+        """A system connector's unit against its FMU variable's: the FMU's is what the value is
+        in; a unit that does not convert to it is a problem, one that converts a note."""
+        fmu_unit = self._unit(comp, con.name, v)
+        check = unit_transformation(str(con.unit), fmu_unit, self._unit_defs(comp), self._unit_defs(comp))
+        fmu = self.fmu_files[comp].name
+        if check.status in ("incompatible", "unknown"):
+            why = ("their dimensions differ" if check.status == "incompatible"
+                   else "a unit is not defined (no ssd:Units or FMU UnitDefinitions entry, not a known SI unit)")
+            self.problems.append(
+                f"connector {comp}.{con.name} is declared in {con.unit!r} in the system description, "
+                f"but its FMU {fmu} declares the variable in {fmu_unit!r} ({why}); declare the "
+                "connector in the FMU's unit (or a convertible one)"
+            )
+        elif check.status == "linear":
+            self.notes.append(
+                f"connector {comp}.{con.name} is declared in {con.unit!r} in the system description, "
+                f"but its FMU {fmu} declares the variable in {fmu_unit!r}: the values are in "
+                f"{fmu_unit!r}, and the connections convert from and to it"
+            )
 
     # ---- phase 3: slots, every output, then the extra recorded variables
     def lay_out_slots(self) -> None:
-        by_comp: dict[str, list[tuple[str, str, int, bool]]] = {n: [] for n in self.names}
+        by_comp: dict[str, list[tuple[str, str, int, bool, str]]] = {n: [] for n in self.names}
         for comp in self.system.components:
             if comp.name not in self.mds:
                 continue
             for v in self.mds[comp.name].modelVariables:
                 if v.causality == "output" and v.type in VALUE_TYPES:
                     by_comp[comp.name].append((v.name, v.type, v.valueReference,
-                                               self.feedthrough[comp.name][v.name]))
+                                               self.feedthrough[comp.name][v.name], _variability(v)))
         comp_ft = {n: any(ft.values()) for n, ft in self.feedthrough.items()}
         for qualified in self.options.record:
             recorded = self._recorded(qualified)
@@ -349,12 +394,12 @@ class _Planner:
             cname, v = recorded
             if any(name == v.name for name, *_ in by_comp[cname]):
                 continue  # outputs are recorded anyway
-            by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname]))
+            by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname], _variability(v)))
         # each component's slots contiguous, in description order
         for cname in self.names:
-            for name, vtype, vr, ft in by_comp[cname]:
+            for name, vtype, vr, ft, variability in by_comp[cname]:
                 self.slot_of[(cname, name)] = len(self.slots)
-                self.slots.append(Slot(len(self.slots), cname, name, vtype, vr, ft))
+                self.slots.append(Slot(len(self.slots), cname, name, vtype, vr, ft, variability))
         self.plans = {
             n: ComponentPlan(name=n, fmu=self.fmu_files[n], model_description=self.mds[n],
                              slots=[s for s in self.slots if s.component == n], feedthrough=comp_ft[n])
@@ -489,13 +534,9 @@ class _Planner:
         return not found
 
     def _unit(self, comp: str, connector: str, v: Any) -> str | None:
-        """The unit of a connection end: the system's declared connector's, else the FMU's."""
-        try:
-            con = self.system.component(comp).connector(connector)
-        except KeyError:
-            con = None
-        if con is not None and con.unit:
-            return str(con.unit)
+        """The unit a connection end carries: its FMU variable's (the FMU that runs, the new
+        one after an FMU override); a system connector declaring another unit is checked
+        against it (:meth:`check_connectors`)."""
         unit = v.unit or getattr(v.declaredType, "unit", None)
         return None if unit is None else str(unit)
 
