@@ -55,3 +55,46 @@ def test_contour_error_sign_follows_the_normal():
 
 def test_unbounded_run_is_flagged():
     assert compute_metrics(_series(dx=0.1))["bounded"] is False
+
+
+def _block(r, names):
+    return np.column_stack([r[n] for n in names])
+
+
+def test_torque_metrics_read_whatever_feeds_the_plant_with_its_conversion():
+    from rapm_cosim.sim.metrics import StreamingMetrics
+
+    r = _series(n=11, dx=3e-3, tau=np.linspace(0.0, 1.0, 11))
+    expected = compute_metrics(r)
+    # the controller's torques named tau1..tau3 and in N.mm: the sources name them and convert
+    renamed = {("controller.tau" + n[-1] if "tau_a" in n else n): (v * 1000.0 if "tau_a" in n else v)
+               for n, v in r.items()}
+    names = list(renamed)
+    s = StreamingMetrics(names, sources={f"controller.tau_a{i}": (f"controller.tau{i}", 1e-3, 0.0) for i in (1, 2, 3)})
+    s.add(_block(renamed, names))
+    got = s.result()
+    assert got is not None and not s.missing
+    for name, value in expected.as_dict().items():
+        assert got[name] == pytest.approx(value, rel=1e-12, abs=1e-18), name
+    # without the sources, nothing names the torques: they are missing, the errors are not
+    s = StreamingMetrics(names)
+    s.add(_block(renamed, names))
+    doc = s.available()
+    assert s.result() is None
+    assert doc["rms_e"] == pytest.approx(3e-3) and doc["rms_contour"] == 0.0 and doc["bounded"] is True
+    assert "rms_tau1" not in doc and "max_tau" not in doc
+    assert set(doc["metrics_missing"]) == {n for n in expected.as_dict() if "tau" in n}
+    assert "no column feeds the plant's torque inputs (looked for controller.tau_a1" in doc["metrics_missing"]["tv_tau"]
+
+
+def test_without_the_plant_or_the_trajectory_no_metric_is_computed_and_each_says_why():
+    from rapm_cosim.sim.metrics import Metrics, StreamingMetrics
+
+    r = _series(n=11)
+    names = [n for n in r if n != "plant.y"]
+    s = StreamingMetrics(names)
+    s.add(_block(r, names))
+    doc = s.available()
+    assert s.result() is None and set(doc) == {"metrics_missing"}
+    assert set(doc["metrics_missing"]) == set(Metrics.names())
+    assert doc["metrics_missing"]["rms_e"] == "the run has no column plant.y"

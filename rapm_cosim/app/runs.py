@@ -240,7 +240,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
             info: dict[str, Any] = {"system": system, "scenario": scenario_name, "algorithm": algorithm,
                                     "runner": runner, "fmus": plan.fmu_sources(), "stop_time": plan.stop_time}
-            streamed = StreamingMetrics(["time", *plan.columns])
+            streamed = StreamingMetrics(["time", *plan.columns], sources=metric_sources(plan))
             seen = RowsSeen()
 
             def on_block(block: Any) -> None:  # metrics as the rows stream by: memory stays bounded
@@ -250,7 +250,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
             with RunFolder(out_dir, info, overwrite=overwrite, purpose="run", progress=progress) as folder:
                 if folder.stale:
                     log.warning("took over the lock of %s left by %s", out_dir, folder.stale)
-                folder.partial = lambda: (streamed.result(), seen.facts())
+                folder.partial = lambda: (streamed.result(), {**seen.facts(), **_partial(streamed)})
                 folder.write_units(plan.column_units())
                 try:
                     result = run_plan(plan, csv_path=folder.csv_path, progress=folder.tick, keep_rows=keep_rows,
@@ -258,7 +258,8 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                 except CosimError as exc:
                     interrupts.check()  # a signal that made an FMU fail is reported as the signal
                     message = _without_pythonfmu_noise(exc)
-                    doc = folder.finish("failed", metrics=streamed.result(), error=message, **seen.facts())
+                    doc = folder.finish("failed", metrics=streamed.result(), error=message, **seen.facts(),
+                                        **_partial(streamed))
                     if exc.phase in ("instantiate", "initialise"):
                         raise StartError(exc.component, f"{message} (the run did not start)") from None
                     result = exc.result.with_outcome(error=message)
@@ -267,10 +268,38 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                                             "rows": result.rows, "last_time": result.end_time}
                     if result.terminated:
                         done.update(terminated_at=result.end_time, termination_reason=result.reason)
-                    doc = folder.finish(result.status, metrics=streamed.result(), **done)
+                    doc = folder.finish(result.status, metrics=streamed.result(), **done, **_partial(streamed))
     messages = tuple(dict.fromkeys(str(w.message) for w in caught))
     return Run(system, scenario_name, algorithm, runner, result.with_outcome(warnings=messages),
                Metrics.from_mapping(doc), doc, Path(out_dir) if out_dir is not None else None, messages)
+
+
+def _partial(streamed: StreamingMetrics) -> dict[str, Any]:
+    """The metrics that can be computed and ``metrics_missing`` when some cannot (else nothing:
+    the full :class:`Metrics` are written)."""
+    return streamed.available() if streamed.missing else {}
+
+
+#: the plant's torque inputs, and the metrics columns they stand for
+_PLANT_TORQUES = {f"tau_a{i}": f"controller.tau_a{i}" for i in (1, 2, 3)}
+
+
+def metric_sources(plan: Any) -> dict[str, tuple[str, float, float]]:
+    """The columns the torque metrics read, from the plan's connections: what feeds
+    ``plant.tau_a1..3`` (whatever the source's port names), with the conversion on the way
+    (units, LinearTransformation), as :class:`StreamingMetrics` takes them."""
+    plant = next((c for c in plan.components if c.name == "plant"), None)
+    if plant is None:
+        return {}
+    names = {v.valueReference: v.name for v in plant.model_description.modelVariables if v.causality == "input"}
+    # an unconnected torque input: only the plant's own column of it (if recorded) says what it got
+    out: dict[str, tuple[str, float, float]] = {needed: (f"plant.{port}", 1.0, 0.0)
+                                                for port, needed in _PLANT_TORQUES.items()}
+    for link in plant.inputs:
+        needed = _PLANT_TORQUES.get(names.get(link.value_reference, ""))
+        if needed is not None:
+            out[needed] = (plan.slots[link.source].column, link.factor, link.offset)
+    return out
 
 
 _NOISE = ("Fatal py exception encountered", "unknown error")

@@ -352,7 +352,8 @@ class _Planner:
                         f"type={con.type} in the system description, but the FMU variable has "
                         f"causality={v.causality} type={v.type}"
                     )
-                elif con.unit and v.type == "Real":
+                elif con.unit and v.type == "Real" and comp.name not in self.options.fmus:
+                    # (an FMU override brings its own units: the connectors describe the old FMU)
                     self._check_connector_unit(comp.name, con, v)
 
     def _check_connector_unit(self, comp: str, con: Any, v: Any) -> None:

@@ -125,9 +125,15 @@ class Metrics:
         return getattr(self, name)
 
 
-#: the columns the metrics are computed from
+#: the columns the metrics are computed from (the torques: under these names, or the
+#: columns that feed the plant's torque inputs, :class:`StreamingMetrics`' ``sources``)
 NEEDED_COLUMNS = ("time", "trajectory.x_d", "trajectory.y_d", "trajectory.vx_d", "trajectory.vy_d", "plant.x",
                   "plant.y", "controller.tau_a1", "controller.tau_a2", "controller.tau_a3")
+#: the columns of the tracking and contour errors, and of the torques
+ERROR_COLUMNS = NEEDED_COLUMNS[:7]
+TORQUE_COLUMNS = NEEDED_COLUMNS[7:]
+#: the metrics computed from the torques (all others need only :data:`ERROR_COLUMNS`)
+TORQUE_METRICS = tuple(f.name for f in fields(Metrics) if "tau" in f.name)
 
 
 def _with_totals(out: dict[str, Any]) -> Metrics:
@@ -274,10 +280,31 @@ class StreamingMetrics:
 
     _KEYS = ("e", "ex", "ey", "contour")
 
-    def __init__(self, names: list[str], settle_time: float = SETTLE_TIME, exact_rows: int = 100_000) -> None:
+    def __init__(self, names: list[str], settle_time: float = SETTLE_TIME, exact_rows: int = 100_000,
+                 sources: Mapping[str, tuple[str, float, float]] | None = None) -> None:
+        """``sources``: a needed column (``controller.tau_a1``) -> the column that holds it and
+        the conversion to it (``value = factor * column + offset``), where it is named otherwise
+        (the columns that feed the plant's torque inputs). Without the error columns there are
+        no metrics; without the torque columns the torque metrics are :attr:`missing`."""
         index = {n: i for i, n in enumerate(names)}
-        #: positions of the needed columns in a block (None: some are missing, no metrics)
-        self.positions = [index[n] for n in NEEDED_COLUMNS] if all(n in index for n in NEEDED_COLUMNS) else None
+        where = {n: (sources or {}).get(n, (n, 1.0, 0.0)) for n in NEEDED_COLUMNS}
+        absent = [n for n in NEEDED_COLUMNS if where[n][0] not in index]
+        #: metric -> why it cannot be computed (the columns it needs are not in the run)
+        self.missing: dict[str, str] = {}
+        #: positions of the needed columns in a block (None: an error column is missing, no metrics)
+        self.positions: list[int] | None = [index.get(where[n][0], 0) for n in NEEDED_COLUMNS]
+        #: block positions set to NaN (absent torques), or converted: (position, factor, offset)
+        self.blank = [j for j, n in enumerate(NEEDED_COLUMNS) if n in absent]
+        self.convert = [(j, where[n][1], where[n][2]) for j, n in enumerate(NEEDED_COLUMNS)
+                        if n not in absent and (where[n][1] != 1.0 or where[n][2] != 0.0)]
+        if any(n in ERROR_COLUMNS for n in absent):
+            self.positions = None
+            why = f"the run has no column {', '.join(n for n in absent if n in ERROR_COLUMNS)}"
+            self.missing = dict.fromkeys(Metrics.names(), why)
+        elif absent:
+            why = (f"no column feeds the plant's torque inputs (looked for "
+                   f"{', '.join(where[n][0] for n in absent)})")
+            self.missing = dict.fromkeys(TORQUE_METRICS, why)
         self.settle = settle_time
         self.exact_rows = exact_rows
         self.kept: list[np.ndarray] | None = []
@@ -300,6 +327,10 @@ class StreamingMetrics:
         if not len(block) or self.positions is None:
             return
         block = np.asarray(block, dtype=float)[:, self.positions]  # a copy of the needed columns only
+        for j in self.blank:
+            block[:, j] = math.nan
+        for j, factor, offset in self.convert:
+            block[:, j] = factor * block[:, j] + offset
         if self.kept is not None:
             self.kept.append(block)
             self.n_kept += len(block)
@@ -347,8 +378,27 @@ class StreamingMetrics:
             self.tv[i] += float(np.sum(np.abs(np.diff(seq))))
             self.tau_last[i] = float(tau[-1])
 
+    def available(self) -> dict[str, Any]:
+        """What ``metrics.json`` holds of the metrics: every metric that can be computed and,
+        if some cannot, ``metrics_missing`` (metric -> why); empty without a row."""
+        if self.positions is None:
+            return {"metrics_missing": dict(self.missing)}
+        m = self.result() if not self.missing else self._computed()
+        if m is None:
+            return {}
+        out: dict[str, Any] = {k: v for k, v in m.as_dict().items() if k not in self.missing}
+        if self.missing:
+            out["metrics_missing"] = dict(self.missing)
+        return out
+
     def result(self) -> Metrics | None:
-        """The metrics of the rows so far (None: no row, or a column missing)."""
+        """The metrics of the rows so far (None: no row, or a column a metric needs missing:
+        :meth:`available` has the others)."""
+        if self.missing:
+            return None
+        return self._computed()
+
+    def _computed(self) -> Metrics | None:
         if self.kept is not None:
             if not self.kept:
                 return None
