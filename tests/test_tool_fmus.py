@@ -218,3 +218,21 @@ def test_a_renamed_controller_keeps_the_metrics(fmu_dir: Path, tool_fmus: dict[s
     assert renamed.metrics is not None and si.metrics is not None
     assert renamed.metrics.as_dict() == si.metrics.as_dict()
     assert "metrics_missing" not in renamed.info
+
+
+def test_a_run_without_torques_has_the_error_metrics_and_says_why_the_others_are_absent(
+        fmu_dir: Path, tmp_path: Path) -> None:
+    from rapm_cosim.app.runs import run_system
+
+    # the plant and the reference only: nothing feeds the plant's torque inputs
+    system = SystemDescription("open", (Component("trajectory", str(fmu_dir / "RoseTrajectory.fmu")),
+                                        Component("plant", str(fmu_dir / "RapmPlant.fmu"))))
+    ssd = write_ssd(system, tmp_path / "open.ssd")
+    done = run_system(str(ssd), tmp_path / "run", stop_time=0.1, step=0.001)
+    assert done.completed and done.metrics is None  # not the whole set ...
+    info = done.info
+    assert info["rms_e"] > 0 and info["max_contour"] > 0  # ... but the errors
+    assert "rms_tau1" not in info and "tv_tau" not in info
+    assert info["metrics_missing"]["rms_tau1"] == ("no column feeds the plant's torque inputs "
+                                                   "(looked for plant.tau_a1, plant.tau_a2, plant.tau_a3)")
+    assert "RMS tracking error" in done.summary() and "metrics not computed" in done.summary()

@@ -128,9 +128,12 @@ class Run:
         """One line: system, scenario, algorithm, errors [mm], run time [s], output folder."""
         head = f"{self.system} / {self.scenario or 'file parameters'} / {self.algorithm} ({self.runner})"
         parts = [head]
-        if self.metrics is not None:
-            parts.append(f"RMS tracking error {self.metrics.rms_e * 1e3:.4g} mm, "
-                         f"RMS contour error {self.metrics.rms_contour * 1e3:.4g} mm")
+        rms_e, rms_contour = self.info.get("rms_e"), self.info.get("rms_contour")  # also without the torque metrics
+        if isinstance(rms_e, float) and isinstance(rms_contour, float):
+            parts.append(f"RMS tracking error {rms_e * 1e3:.4g} mm, RMS contour error {rms_contour * 1e3:.4g} mm")
+        missing = self.info.get("metrics_missing")
+        if missing:
+            parts.append(f"{len(missing)} metrics not computed ({'; '.join(dict.fromkeys(missing.values()))})")
         if self.last_time is not None:
             parts.append(f"t = 0..{self.last_time:.6g} s")
         if self.elapsed is not None:
