@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -326,3 +327,44 @@ def test_a_connection_carries_the_units_of_the_fmus_at_its_ends(fx: dict[str, Pa
                                                                          fmus={"g": fx["gain_deg"]}))
 
 
+
+
+# ------------------------------------------------------------------- SSP files we write
+
+
+def test_an_exported_enumeration_connector_refers_to_a_defined_enumeration(fx: dict[str, Path], tmp_path: Path) -> None:
+    import xml.etree.ElementTree as ET
+
+    from rapm_cosim.master import write_ssp
+    from rapm_cosim.master.ssp import SSC, SSD, connectors_from_fmus
+
+    system = dataclasses.replace(_types_system(fx), name="types-run")
+    # write_ssp declares the connectors from the FMUs, and the enumeration they refer to
+    ssp = write_ssp(system, {"a": fx["types"], "b": fx["types"]}, tmp_path / "types.ssp")
+    with zipfile.ZipFile(ssp) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    refs = {e.get("name") for e in root.iter(f"{{{SSC}}}Enumeration") if e.find(f"{{{SSC}}}Item") is None}
+    defined = {e.get("name"): [(i.get("name"), i.get("value")) for i in e.findall(f"{{{SSC}}}Item")]
+               for e in root.findall(f"{{{SSD}}}Enumerations/{{{SSC}}}Enumeration")}
+    assert refs == {"Mode"} and defined == {"Mode": [("Slow", "1"), ("Fast", "2")]}
+    # the order SSP 1.0 requires: System, Enumerations, Units, DefaultExperiment
+    tags = [child.tag.split("}")[1] for child in root]
+    assert tags[:2] == ["System", "Enumerations"]
+    # names we write are identifiers (the system's "types-run" is not)
+    assert root.get("name") == "types_run" and root.find(f"{{{SSD}}}System").get("name") == "types_run"
+    # and the archive runs: the enumeration connection carries its items
+    r = run(ssp, RunOptions(step_size=0.25, stop_time=0.5, parameters={"a.mode": "Fast"}))
+    assert r["a.mode_out"][0] == 2.0 and r["b.mode_out"][-1] == 2.0  # b's m_in gets a's Fast
+    etree = pytest.importorskip("lxml.etree")
+    import fmpy
+
+    schema = etree.XMLSchema(etree.parse(str(Path(fmpy.__file__).parent / "ssp" / "schema" /
+                                             "SystemStructureDescription.xsd")))
+    with zipfile.ZipFile(ssp) as zf:
+        assert schema.validate(etree.fromstring(zf.read("SystemStructure.ssd"))), schema.error_log
+    # a description without the definition writes no dangling reference (the connector's type is the FMU's)
+    declared = connectors_from_fmus(system, {"a": fx["types"], "b": fx["types"]})
+    bare = dataclasses.replace(declared, enumerations=())
+    text = write_ssd(bare, tmp_path / "bare.ssd").read_text()
+    assert "ssc:Enumeration" not in text and "ssd:Enumerations" not in text
+    assert check_system(read_ssd(tmp_path / "bare.ssd"), RunOptions(step_size=0.25, stop_time=0.5))

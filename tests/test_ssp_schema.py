@@ -120,6 +120,29 @@ def test_system_parameter_bindings_come_before_elements(tmp_path: Path) -> None:
     assert [child.tag.split("}")[1] for child in root] == ["System", "Units", "DefaultExperiment"]
 
 
+def assert_names_are_identifiers(data: bytes, where: str) -> None:
+    """The system's and the elements' names are identifiers (OMSimulator's SSP importer
+    refuses "rose-ctc" as "not a valid ident"); the CLI names stay as they are."""
+    import re
+
+    root = ET.fromstring(data)
+    names = [root.get("name"), *(e.get("name") for e in root.iter(f"{{{SSD}}}System")),
+             *(e.get("name") for e in root.iter(f"{{{SSD}}}Component"))]
+    bad = [n for n in names if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", n or "")]
+    assert not bad, f"{where}: names that are not identifiers: {bad}"
+    assert root.get("name") != "rose-ctc"
+
+
+def test_the_writer_makes_system_names_identifiers(tmp_path: Path) -> None:
+    from rapm_cosim.master.ssp.writer import ssp_identifier
+
+    assert [ssp_identifier(n) for n in ("rose-ctc", "rose_ctc", "2-stage", "a.b c", "")] == \
+        ["rose_ctc", "rose_ctc", "_2_stage", "a_b_c", "_"]
+    data = write_ssd(SystemDescription("rose-ctc", _full_system().components), tmp_path / "s.ssd").read_bytes()
+    assert_names_are_identifiers(data, "s.ssd")
+    assert read_ssd(tmp_path / "s.ssd").name == "rose_ctc"
+
+
 def test_build_ssd_files_are_valid(tmp_path: Path, ssd_schema) -> None:  # type: ignore[no-untyped-def]
     from rapm_cosim.app.systems import SYSTEMS, write_shipped_ssd
     from rapm_cosim.sim.scenarios import SCENARIOS
@@ -130,6 +153,7 @@ def test_build_ssd_files_are_valid(tmp_path: Path, ssd_schema) -> None:  # type:
             data = path.read_bytes()
             assert_valid(ssd_schema, data, path.name)
             assert_units_defined(data, path.name)
+            assert_names_are_identifiers(data, path.name)
             assert len(read_ssd(path).units) >= 14
 
 
@@ -160,10 +184,12 @@ def test_export_and_check_swap_files_are_valid(fmu_dir: Path, tmp_path: Path, ss
             data = zf.read("SystemStructure.ssd")
         assert_valid(ssd_schema, data, f"{ssp.name}!/SystemStructure.ssd")
         assert_units_defined(data, ssp.name)
+        assert_names_are_identifiers(data, ssp.name)
     plant = fmu_dir / "RapmPlant.fmu"
     path = write_mapping(check_swap(plant, plant), tmp_path / "mapping.ssd", fmu_dir=fmu_dir)
     assert_valid(ssd_schema, path.read_bytes(), path.name)
     assert_units_defined(path.read_bytes(), path.name)
+    assert_names_are_identifiers(path.read_bytes(), path.name)
 
 
 def test_write_ssp_declares_connectors_whose_kind_matches_the_causality(tmp_path: Path, ssd_schema, build_fmu) -> None:  # type: ignore[no-untyped-def]

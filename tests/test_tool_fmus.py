@@ -236,3 +236,38 @@ def test_a_run_without_torques_has_the_error_metrics_and_says_why_the_others_are
     assert info["metrics_missing"]["rms_tau1"] == ("no column feeds the plant's torque inputs "
                                                    "(looked for plant.tau_a1, plant.tau_a2, plant.tau_a3)")
     assert "RMS tracking error" in done.summary() and "metrics not computed" in done.summary()
+
+
+# ------------------------------------------------------------------ the FMUs' stated needs
+
+_WITHOUT_SCIPY = """
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("scipy", "skfuzzy"):
+            raise ImportError(name + " is not installed in this host")
+sys.meta_path.insert(0, Block())
+import fmpy
+for fmu in sys.argv[1:]:
+    r = fmpy.simulate_fmu(fmu, stop_time=0.01)
+    assert len(r) == 11, fmu
+print(sorted(m for m in ("scipy", "skfuzzy") if m in sys.modules))
+"""
+
+
+def test_the_python_fmus_run_in_a_host_with_numpy_and_no_scipy_as_their_description_says(
+        fmu_dir: Path, run_process) -> None:
+    import sys
+
+    from fmpy import read_model_description
+
+    from rapm_cosim.build.fmus import HOST_REQUIREMENTS
+
+    fmus = [str(fmu_dir / f"{m}.fmu") for m in ("RapmPlant", "RoseTrajectory", "CtcController", "RafsmscController")]
+    for fmu in fmus:
+        description = read_model_description(fmu).description
+        assert HOST_REQUIREMENTS in description and "with numpy importable" in description
+        assert "scipy" not in description.lower()
+    done = run_process([sys.executable, "-c", _WITHOUT_SCIPY, *fmus], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "[]"

@@ -36,8 +36,10 @@ log = logging.getLogger(__name__)
 NATIVE = ("RapmPlantNative",)
 #: what a pythonfmu FMU needs of its host, appended to its modelDescription ``description``
 #: (what ``fmpy info`` prints); the native plant needs nothing
-HOST_REQUIREMENTS = ("Python FMU (pythonfmu 0.7): needs a Python 3.10+ host environment with numpy and "
-                     "scipy importable (pip install numpy scipy); the rest is bundled in resources/")
+#: (what the bundled code imports when it runs: numpy; scipy and scikit-fuzzy only build the
+#: fuzzy table offline, which is bundled; tests/test_tool_fmus.py runs the FMUs in a host without them)
+HOST_REQUIREMENTS = ("Python FMU (pythonfmu 0.7): needs a Python 3.10+ host environment with numpy "
+                     "importable (pip install numpy); the rest is bundled in resources/")
 #: what of ``rapm_cosim`` goes into a Python FMU: the FMU-side layers, nothing else
 BUNDLED = ("__init__.py", "common", "model", "control", "fmu")
 #: bundled beside each slave script: forgets a deleted copy of rapm_cosim before the script imports it

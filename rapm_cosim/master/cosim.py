@@ -25,14 +25,21 @@ Each step of the loop is four named calls per component (``set_inputs``, ``do_st
 buffers are prepared once; each component costs one ``fmi2SetReal``, one ``fmi2DoStep``
 and one ``fmi2GetReal`` per step (plus one per other type used).
 
-Results: row k of the CSV (and of :class:`~rapm_cosim.master.results.CosimResult`) holds
-t_k and the values valid at t_k. An output that depends on no input (a state) is recorded
-as read before its component steps at t_k. In Gauss-Seidel, a feedthrough output (one
-that depends on an input) is recorded as read after its component stepped at t_k (the
-value held over [t_k, t_k+1)); those do not exist yet at t_N, so the final row leaves them
-empty (NaN in the arrays). In Jacobi every value of row k is the one read before the
-components step at t_k, and the final row is complete. Extra recorded variables follow
-their component: after the step if any of its outputs feeds through, before otherwise.
+Results: row k of the CSV (and of the :class:`~rapm_cosim.common.results.Results`) holds
+t_k and the values valued at t_k (docs/cosimulation.md, "What row t_k holds"). An output
+that depends on no input (a state) is recorded as read before its component steps from t_k.
+A ``continuous`` output with direct feedthrough is read after its component's inputs of t_k
+are set and before its step (:meth:`~rapm_cosim.master.plan.Slot.read_at_inputs`), in both
+algorithms. A ``discrete`` output with direct feedthrough (a sampled controller's, computed
+in its step) is, in Gauss-Seidel, recorded as read after its component stepped from t_k
+(the value held over [t_k, t_k+1)); it does not exist at t_N, so the final row leaves it
+empty (NaN in the arrays); in Jacobi it is recorded as read before the step. The final row
+holds every other value at t_N (the continuous feedthrough outputs read after the inputs of
+t_N are set). Extra recorded variables follow their component's feedthrough.
+
+Terminate requests: an FMU whose step from t_k returns discard with fmi2Terminated ends
+the run; the row at t_k is recorded as far as it is known and, when its
+fmi2LastSuccessfulTime is past t_k, the row there (:func:`_terminated`).
 
 Failure: an FMI call returning discard, error or fatal, or an exception in fmpy, stops
 the run; the CSV keeps every row up to t_{k-1} (the rows before the failing step at t_k)

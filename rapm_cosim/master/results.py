@@ -9,8 +9,8 @@ values as integers (``3``, ``1``); String values as text, CSV-quoted where neede
 (``"a,b"``). In :class:`~rapm_cosim.common.results.Results` numeric columns are float
 arrays and String columns object arrays of str. A value that does not exist is an empty
 field and reads back as NaN: in a Gauss-Seidel run, the final row (t_N) has no value for
-the feedthrough outputs, which are only computed when their component steps at t_N (see
-:mod:`rapm_cosim.master.cosim`). A NaN computed by an FMU is written the same way.
+the discrete feedthrough outputs, which are only computed when their component steps from
+t_N (see :mod:`rapm_cosim.master.cosim`). A NaN computed by an FMU is written the same way.
 """
 
 from __future__ import annotations

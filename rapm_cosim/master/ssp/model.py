@@ -72,6 +72,15 @@ class Unit:
 
 
 @dataclass(frozen=True)
+class Enumeration:
+    """An ``ssc:Enumeration`` of ``ssd:Enumerations``: its name and its items ``(name, value)``
+    (what an Enumeration connector's ``ssc:Enumeration/@name`` refers to, SSP 1.0)."""
+
+    name: str
+    items: tuple[tuple[str, int], ...]
+
+
+@dataclass(frozen=True)
 class Parameter:
     """One parameter value of a parameter set; ``type`` is Real/Integer/Boolean/String."""
 
@@ -175,6 +184,8 @@ class SystemDescription:
     description_name: str | None = None
     #: the ``ssd:Units`` of the description (written for every unit the connectors use)
     units: tuple[Unit, ...] = ()
+    #: the ``ssd:Enumerations`` (written for every enumeration the connectors use)
+    enumerations: tuple[Enumeration, ...] = ()
     origin: Path | None = field(default=None, compare=False)
     archive_dir: str | None = field(default=None, compare=False)
 

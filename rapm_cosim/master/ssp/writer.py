@@ -14,6 +14,7 @@ descriptions. A step size is written as the OSP annotation.
 from __future__ import annotations
 
 import dataclasses
+import re
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
@@ -35,6 +36,7 @@ from rapm_cosim.master.ssp.model import (
     Connection,
     Connector,
     DefaultExperiment,
+    Enumeration,
     Parameter,
     ParameterBinding,
     SystemDescription,
@@ -66,8 +68,9 @@ def _fill_parameter_set(pset: ET.Element, parameters: Iterable[Parameter]) -> No
 def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Element:
     """The ``ssd:SystemStructureDescription`` element, in the order the SSP 1.0 schema
     requires: ``ssd:System`` (its ``ssd:ParameterBindings``, then ``ssd:Elements``, then
-    ``ssd:Connections``), ``ssd:Units`` (every unit a connector uses, SSP 1.0 §4.4.2, §5.1),
-    ``ssd:DefaultExperiment``."""
+    ``ssd:Connections``), ``ssd:Enumerations`` (every enumeration a connector refers to),
+    ``ssd:Units`` (every unit a connector uses, SSP 1.0 §4.4.2, §5.1), ``ssd:DefaultExperiment``.
+    The system's names are written as identifiers (:func:`ssp_identifier`)."""
     root = ET.Element(
         "ssd:SystemStructureDescription",
         {
@@ -75,19 +78,21 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
             "xmlns:ssc": SSC,
             "xmlns:ssv": SSV,
             "xmlns:osp": OSP,
-            "name": system.description_name or system.name,
+            "name": ssp_identifier(system.description_name or system.name),
             "version": "1.0",
         },
     )
-    sys_el = _sub(root, "ssd:System", name=system.name)
+    sys_el = _sub(root, "ssd:System", name=ssp_identifier(system.name))
     if not flatten_parameters and system.parameter_bindings:
         _write_bindings(sys_el, system.parameter_bindings)  # TElement: before Elements
     elements = _sub(sys_el, "ssd:Elements")
     merged = system.parameter_values() if flatten_parameters else {}
+    enumerations = _enumerations_used(system)
     for comp in system.components:
-        _write_component(elements, comp, merged if flatten_parameters else None)
+        _write_component(elements, comp, merged if flatten_parameters else None, {e.name for e in enumerations})
     if system.connections:
         _write_connections(_sub(sys_el, "ssd:Connections"), system.connections)
+    _write_enumerations(root, enumerations)
     _write_units(root, _units_used(system))
     if system.default_experiment is not None:
         _write_default_experiment(root, system.default_experiment)
@@ -96,17 +101,18 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
 
 
 def _write_component(elements: ET.Element, comp: Component,
-                     merged: Mapping[tuple[str, str], Parameter] | None) -> None:
+                     merged: Mapping[tuple[str, str], Parameter] | None, enumerations: set[str]) -> None:
     """One ``ssd:Component``: its connectors and parameter bindings (``merged``: every
     parameter value of the system, flattened onto the component, or None to keep the
-    bindings as they are)."""
+    bindings as they are). An Enumeration connector names its enumeration only when the
+    file defines it (``enumerations``); else it is written without a type (the FMU's)."""
     c_el = _sub(elements, "ssd:Component", name=comp.name, source=comp.source, type=FMU_TYPE)
     if comp.connectors:
         conns = _sub(c_el, "ssd:Connectors")
         for con in comp.connectors:
             con_el = _sub(conns, "ssd:Connector", name=con.name, kind=con.kind)
             if con.type == "Enumeration":
-                if con.enumeration:  # ssc:Enumeration needs the enumeration's name
+                if con.enumeration in enumerations:  # a reference into ssd:Enumerations, never dangling
                     _sub(con_el, "ssc:Enumeration", name=con.enumeration)
             elif con.type is not None:
                 _sub(con_el, f"ssc:{con.type}", unit=con.unit if con.type == "Real" else None)
@@ -141,6 +147,30 @@ def _write_connections(conns: ET.Element, connections: Iterable[Connection]) -> 
                 factor=repr(float(c.transformation.factor)),
                 offset=repr(float(c.transformation.offset)),
             )
+
+
+def ssp_identifier(name: str) -> str:
+    """``name`` as an identifier (letters, digits, ``_``; not starting with a digit), what the
+    names of the systems we write are, so that every SSP importer loads them (OMSimulator
+    refuses ``rose-ctc``): ``rose-ctc`` -> ``rose_ctc``."""
+    ident = re.sub(r"[^A-Za-z0-9_]", "_", name) or "_"
+    return "_" + ident if ident[0].isdigit() else ident
+
+
+def _enumerations_used(system: SystemDescription) -> list[Enumeration]:
+    """The system's enumerations that its Enumeration connectors refer to, in their order."""
+    used = {con.enumeration for comp in system.components for con in comp.connectors
+            if con.type == "Enumeration" and con.enumeration}
+    return [e for e in system.enumerations if e.name in used]
+
+
+def _write_enumerations(root: ET.Element, enumerations: Sequence[Enumeration]) -> None:
+    if enumerations:
+        enums_el = _sub(root, "ssd:Enumerations")
+        for e in enumerations:
+            e_el = _sub(enums_el, "ssc:Enumeration", name=e.name)
+            for item, value in e.items:
+                _sub(e_el, "ssc:Item", name=item, value=str(int(value)))
 
 
 def _write_units(root: ET.Element, units: Sequence[Unit]) -> None:
@@ -248,7 +278,8 @@ def connectors_from_fmus(
     system: SystemDescription, fmu_paths: Mapping[str, str | Path]
 ) -> SystemDescription:
     """A copy where every connection end missing from a component's ``Connectors`` is
-    declared, with kind and type from the FMU's model description."""
+    declared, with kind and type from the FMU's model description, and every enumeration an
+    Enumeration connector refers to is defined (``enumerations``, from the FMU's TypeDefinitions)."""
     from fmpy import read_model_description
 
     used: dict[str, list[str]] = {c.name: [] for c in system.components}
@@ -257,9 +288,12 @@ def connectors_from_fmus(
             if elem in used and conn not in used[elem]:
                 used[elem].append(conn)
     new_components = []
+    enumerations = {e.name: e for e in system.enumerations}
     for comp in system.components:
         missing = [n for n in used[comp.name] if comp.connector(n) is None]
-        if missing and comp.name in fmu_paths:
+        undefined = [c.enumeration for c in comp.connectors
+                     if c.type == "Enumeration" and c.enumeration and c.enumeration not in enumerations]
+        if (missing or undefined) and comp.name in fmu_paths:
             md = read_model_description(str(fmu_paths[comp.name]), validate=False)
             by_name = {v.name: v for v in md.modelVariables}
             added = []
@@ -273,8 +307,12 @@ def connectors_from_fmus(
                 added.append(Connector(name=n, kind=v.causality, type=v.type,
                                        unit=v.unit if v.type == "Real" else None, enumeration=enum))
             comp = dataclasses.replace(comp, connectors=comp.connectors + tuple(added))
+            for t in getattr(md, "typeDefinitions", None) or ():  # the FMU's enumeration types its connectors refer to
+                refs = {c.enumeration for c in comp.connectors if c.type == "Enumeration"}
+                if t.name in refs and t.name not in enumerations and getattr(t, "items", None):
+                    enumerations[t.name] = Enumeration(t.name, tuple((i.name, int(i.value)) for i in t.items))
         new_components.append(comp)
-    return dataclasses.replace(system, components=tuple(new_components))
+    return dataclasses.replace(system, components=tuple(new_components), enumerations=tuple(enumerations.values()))
 
 
 def write_ssp(
