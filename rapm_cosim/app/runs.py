@@ -132,7 +132,7 @@ class Run:
         if isinstance(rms_e, float) and isinstance(rms_contour, float):
             parts.append(f"RMS tracking error {rms_e * 1e3:.4g} mm, RMS contour error {rms_contour * 1e3:.4g} mm")
         missing = self.info.get("metrics_missing")
-        if missing:
+        if missing and isinstance(rms_e, float):  # some computed, some not (none: not a manipulator's run)
             parts.append(f"{len(missing)} metrics not computed ({'; '.join(dict.fromkeys(missing.values()))})")
         if self.last_time is not None:
             parts.append(f"t = 0..{self.last_time:.6g} s")
