@@ -153,13 +153,13 @@ def test_interfaces_have_units_and_unique_names():
         assert set(iface.dependencies) == set(iface.names("output"))
 
 
-def test_readme_port_tables_match_the_interfaces():
+def test_the_port_tables_in_docs_reference_match_the_interfaces():
     from pathlib import Path
 
     from rapm_cosim.fmu.port_tables import markdown_tables
 
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
-    assert markdown_tables() in readme, "README port tables are stale: rapm-cosim port-tables --write README.md"
+    doc = (Path(__file__).parent.parent / "docs" / "reference.md").read_text()
+    assert markdown_tables() in doc, "docs/reference.md port tables are stale: rapm-cosim port-tables --write docs/reference.md"
 
 
 def test_fmu_side_modules_import_no_host_tool(run_process):

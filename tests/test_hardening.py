@@ -120,7 +120,7 @@ def test_an_earlier_result_is_refused_then_replaced_with_overwrite(fmu_dir: Path
     before = (out / "results.csv").read_bytes()
     with pytest.raises(ParameterError, match="plant.m_a1"):  # refused before the folder is looked at
         run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05, params={"plant.m_a1": "-1"})
-    with pytest.raises(RefusedError, match="--overwrite"):
+    with pytest.raises(RefusedError, match="overwrite=True"):
         run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05)
     assert (out / "results.csv").read_bytes() == before
     failed = run_system("rose-ctc", out, fmu_dir=fmu_dir, stop_time=0.05, params=FAIL, overwrite=True)

@@ -23,7 +23,7 @@ tables give errors in mm, torques in N m.
 from __future__ import annotations
 
 import json
-import math
+import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 from rapm_cosim.app.runs import Run, RunFailedError
 from rapm_cosim.common.errors import MissingDependencyError
 from rapm_cosim.common.results import Results
+from rapm_cosim.fmu.interface import STOP_TIME
 from rapm_cosim.sim.metrics import Metrics
 
 if TYPE_CHECKING:
@@ -145,10 +146,10 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
 
 
 def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path | str | None = None, *,
-             stop_time: float = 2 * math.pi, step: float = 1e-3, substeps: int = 1,
-             gains: Mapping[str, float | bool] | None = None, algorithm: str = "gauss-seidel",
+             stop_time: float = STOP_TIME, step: float = 1e-3, substeps: int = 1,
+             params: Mapping[str, Any] | None = None, algorithm: str = "gauss-seidel",
              check: bool = True, progress: ProgressCallback | None = None, overwrite: bool = False,
-             keep_rows: bool = True) -> Run:
+             keep_rows: bool = True, gains: Mapping[str, float | bool] | None = None) -> Run:
     """Run the closed loop in process (no FMI): the reference the co-simulation reproduces.
 
     Parameters
@@ -159,14 +160,15 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
         The scenario.
     out : Path or str, optional
         Folder for ``results.csv``, ``results.units.json`` and ``metrics.json`` (None: no files).
-    stop_time : float, default 2 pi
-        [s].
+    stop_time : float, default 6.283
+        [s]; the shipped systems' default experiment, as :func:`run`.
     step : float, default 1e-3
         The control period h [s].
     substeps : int, default 1
         RK4 steps of the plant per control period.
-    gains : Mapping, optional
-        Controller gain overrides.
+    params : Mapping[str, Any], optional
+        ``{"component.name": value}`` overrides, named as in :func:`run`:
+        ``controller.A_x``, ``plant.m_payload``, ``trajectory.omega``, after the scenario's.
     algorithm : {"gauss-seidel", "jacobi"}
         Gauss-Seidel: the plant gets the torques computed at t_k; Jacobi: those of t_(k-1).
     check : bool, default True
@@ -177,6 +179,9 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
         Replace an earlier result in ``out`` (else refused: nothing is silently destroyed).
     keep_rows : bool, default True
         Keep every row in memory; False keeps the last row only.
+    gains : Mapping, optional
+        Deprecated: bare controller names (``{"A_x": 10}``); pass
+        ``params={"controller.A_x": 10}``.
 
     Returns
     -------
@@ -192,7 +197,11 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
     """
     from rapm_cosim.sim.runner import simulate as _simulate
 
-    results, info = _simulate(controller, scenario, stop_time, step, substeps, out, gains=gains,
+    if gains:
+        warnings.warn("simulate(gains={'A_x': ...}) is deprecated: pass params={'controller.A_x': ...}, "
+                      "the names rc.run takes", DeprecationWarning, stacklevel=2)
+        params = {**{f"controller.{k}": v for k, v in gains.items()}, **dict(params or {})}
+    results, info = _simulate(controller, scenario, stop_time, step, substeps, out, params=params,
                               algorithm=algorithm, progress=progress, overwrite=overwrite, keep_rows=keep_rows)
     res = Run(system=controller, scenario=scenario, algorithm=algorithm, runner="in-process", results=results,
               metrics=Metrics.from_mapping(info), info=info, out_dir=Path(out) if out is not None else None)
@@ -218,7 +227,7 @@ def build(fmu_dir: Path | str = "fmus") -> list[Path]:
     return _build(fmu_dir)
 
 
-def compare(out: Path | str, *, stop_time: float = 2 * math.pi, step: float = 1e-3, substeps: int = 1,
+def compare(out: Path | str, *, stop_time: float = STOP_TIME, step: float = 1e-3, substeps: int = 1,
             overwrite: bool = False) -> dict[str, dict[str, dict[str, Any]]]:
     """Every controller and ablation in every scenario, in process (``rapm-cosim compare``);
     each run's outcome is logged at INFO.

@@ -18,8 +18,9 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -41,6 +42,21 @@ def _positive_float(text: str) -> float:
     return v
 
 
+class _Names:
+    """An argparse type: one of ``names``; another name is refused with a "did you mean"."""
+
+    def __init__(self, names: Iterable[str]) -> None:
+        self.names = tuple(names)
+
+    def __call__(self, text: str) -> str:
+        from rapm_cosim.common.validation import did_you_mean
+
+        if text in self.names:
+            return text
+        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(self.names)})"
+                                         f"{did_you_mean(text, self.names)}")
+
+
 #: the progress bar of the run commands (run, simulate, paper)
 _BAR = Progress()
 
@@ -54,8 +70,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     try:
         run = api.simulate(args.controller, args.scenario, args.out, stop_time=args.stop_time, step=args.step,
-                           substeps=args.substeps, check=False, progress=_BAR, overwrite=args.overwrite,
-                           keep_rows=False)
+                           substeps=args.substeps, params=_parse_assignments(args.param, "param"), check=False,
+                           progress=_BAR, overwrite=args.overwrite, keep_rows=False)
     finally:
         _end_progress()
     if not run.completed:
@@ -225,6 +241,7 @@ def _printing(handler: Callable[[argparse.Namespace], tuple[int, str]]) -> Calla
 def build_parser() -> argparse.ArgumentParser:
     from rapm_cosim import __version__
     from rapm_cosim.control.registry import CONTROLLERS
+    from rapm_cosim.fmu.interface import STOP_TIME
     from rapm_cosim.sim.scenarios import SCENARIOS
 
     p = argparse.ArgumentParser(prog="rapm-cosim", description=MAIN_DESCRIPTION, formatter_class=HelpFormatter,
@@ -233,19 +250,22 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     s = sub.add_parser("simulate", **subcommand("simulate"))
-    s.add_argument("--controller", choices=list(CONTROLLERS), default="rafsmsc", help="the control law")
-    s.add_argument("--scenario", choices=list(SCENARIOS), default="nominal", help="the scenario")
+    s.add_argument("--controller", choices=list(CONTROLLERS), type=_Names(CONTROLLERS), default="rafsmsc", help="the control law")
+    s.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default="nominal", help="the scenario")
     s.add_argument("--out", required=True, type=Path, help="output folder (results.csv, results.units.json, "
                    "metrics.json)")
-    s.add_argument("--stop-time", type=_positive_float, default=2 * math.pi, help="[s] (default: 2 pi = %(default)s)")
+    s.add_argument("--stop-time", type=_positive_float, default=STOP_TIME, help="[s], as 'run'")
     s.add_argument("--step", type=_positive_float, default=1e-3, help="control period h [s]")
     s.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per control period")
+    s.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
+                   help="override a parameter, named as in 'run' (controller.A_x, plant.m_payload, "
+                        "trajectory.omega; repeatable)")
     s.set_defaults(func=_cmd_simulate)
 
     c = sub.add_parser("compare", **subcommand("compare"))
     c.add_argument("--out", required=True, type=Path,
                    help="output folder (comparison.md, comparison.json, one folder per scenario and controller)")
-    c.add_argument("--stop-time", type=_positive_float, default=2 * math.pi, help="[s] of every run (default: 2 pi = %(default)s)")
+    c.add_argument("--stop-time", type=_positive_float, default=STOP_TIME, help="[s] of every run, as 'run'")
     c.add_argument("--step", type=_positive_float, default=1e-3, help="control period h [s]")
     c.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per control period")
     c.set_defaults(func=_cmd_compare)
@@ -258,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("system", help="rose-ctc, rose-rafsmsc, or a path to an .ssd/.ssp file")
     r.add_argument("--out", required=True, type=Path, help="output folder (results.csv, results.units.json, "
                    "metrics.json)")
-    r.add_argument("--scenario", choices=list(SCENARIOS), default=None,
+    r.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default=None,
                    help="bind the scenario's parameters (plant.*, controller.*); default: nominal for shipped "
                         "systems, the file's own parameters for a file")
     r.add_argument("--stop-time", type=_positive_float, default=None, help="[s]; default: the system's (6.283 s)")
@@ -288,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("export", **subcommand("export"))
     e.add_argument("system", help="rose-ctc, rose-rafsmsc, or a path to an .ssd file")
-    e.add_argument("--scenario", choices=list(SCENARIOS), default="nominal",
+    e.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default="nominal",
                    help="the parameters bound on a shipped system (an .ssd keeps its own)")
     e.add_argument("--out", required=True, type=Path, help="the .ssp file to write")
     e.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
@@ -300,16 +320,17 @@ def build_parser() -> argparse.ArgumentParser:
     cs = sub.add_parser("check-swap", **subcommand("check-swap"))
     cs.add_argument("a", metavar="A.fmu", help="the FMU in the shipped systems")
     cs.add_argument("b", metavar="B.fmu", help="the candidate replacement")
-    cs.add_argument("--component", choices=["trajectory", "controller", "plant"], default=None,
+    cs.add_argument("--component", choices=["trajectory", "controller", "plant"],
+                    type=_Names(["trajectory", "controller", "plant"]), default=None,
                     help="which component A is; default: from the model names, else from the ports")
     cs.add_argument("--rename", action="append", default=[], metavar="A_PORT=B_PORT",
                     help="A's port is B's port under this name (repeatable; taken before the name heuristic)")
     cs.add_argument("--write-mapping", type=Path, default=None, metavar="FILE.ssd",
                     help="write the shipped system with B in place of A, connections renamed and unit-converted "
                          "(default: nothing written)")
-    cs.add_argument("--system", choices=["rose-ctc", "rose-rafsmsc"], default=None,
+    cs.add_argument("--system", choices=["rose-ctc", "rose-rafsmsc"], type=_Names(["rose-ctc", "rose-rafsmsc"]), default=None,
                     help="the system --write-mapping writes; default: the first holding A")
-    cs.add_argument("--scenario", choices=list(SCENARIOS), default="nominal",
+    cs.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default="nominal",
                     help="the parameters --write-mapping binds")
     cs.add_argument("--fmu-dir", type=Path, default=None,
                     help="the other components' FMUs for --write-mapping; default: A's folder")
@@ -329,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     ft.set_defaults(func=_cmd_fuzzy_table)
 
     pt = sub.add_parser("port-tables", **subcommand("port-tables"))
-    pt.add_argument("--write", type=Path, default=None, metavar="README.md",
+    pt.add_argument("--write", type=Path, default=None, metavar="FILE.md",
                     help="replace the tables in this file (default: print them)")
     pt.set_defaults(func=_cmd_port_tables)
     _add_overwrite(s, c, r, pp)
@@ -339,10 +360,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _subparser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The parser of the subcommand that parsed ``args`` (``study montecarlo``: the inner one)."""
+    found = parser
+    for name in (getattr(args, "command", None), getattr(args, "study_command", None)):
+        subs = [a for a in found._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs or name not in subs[0].choices:
+            break
+        found = subs[0].choices[name]
+    return found
+
+
 def _add_overwrite(*parsers: argparse.ArgumentParser) -> None:
     for q in parsers:
         q.add_argument("--overwrite", action="store_true",
-                       help="replace an earlier result in --out (default: refuse, exit 2)")
+                       help="replace an earlier result in --out (else refused, exit 2)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -355,7 +387,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     _show_logs()
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # the subcommand's usage, not the top-level one
+            _subparser(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
         return int(args.func(args))
     except SystemExit as exc:  # argparse: 0 for --help, 2 for bad arguments
         if exc.code is None or isinstance(exc.code, int):
@@ -373,7 +407,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except RapmError as exc:
         _end_progress()
-        _say(f"error: {exc}")
+        _say(f"error: {cli_terms(exc)}")
         return 2
     except OSError as exc:
         _end_progress()
@@ -407,6 +441,29 @@ def _show_logs() -> None:
     if not any(isinstance(h, _StderrLog) for h in root.handlers):
         root.addHandler(_StderrLog(logging.INFO))
     root.setLevel(logging.INFO)
+
+
+#: the API's words in a message -> the command line's (the API speaks of its keyword arguments)
+_CLI_WORDS = ((re.compile(r"params=\{'([\w.]+)': ([^}]+)\}"), r"--param \1=\2"),
+              (re.compile(r"\boverwrite=True\b"), "--overwrite"),
+              (re.compile(r"\bstep=(\S+)"), r"--step \1"),
+              (re.compile(r"\bdo not pass step\b"), "leave --step out"),
+              (re.compile(r"\banother output folder\b"), "another --out"))
+#: ParameterError fields that are API keyword arguments -> their options
+_CLI_FIELDS = {"stop_time": "--stop-time", "step": "--step", "substeps": "--substeps", "out": "--out",
+               "params": "--param"}
+
+
+def cli_terms(exc: BaseException) -> str:
+    """The message of ``exc`` in the command line's terms: an API keyword argument named as
+    its option (``overwrite=True`` -> ``--overwrite``, field ``stop_time`` -> ``--stop-time``)."""
+    if isinstance(exc, ParameterError) and exc.field in _CLI_FIELDS:
+        text = str(ParameterError(_CLI_FIELDS[exc.field], exc.value, exc.allowed))
+    else:
+        text = str(exc)
+    for pattern, repl in _CLI_WORDS:
+        text = pattern.sub(repl, text)
+    return text
 
 
 def _os_error_text(exc: OSError) -> str:

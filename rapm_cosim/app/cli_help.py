@@ -24,10 +24,11 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefau
         text = action.help or ""
         if "%(default)" in text or action.default is argparse.SUPPRESS or not action.option_strings:
             return text
-        if action.required or action.default is None:
-            return text
-        if isinstance(action.default, list) and not action.default:
-            return text + " (default: none)"
+        if action.required or action.default is None or "default" in text:
+            return text  # nothing to add, or the help says its default itself
+        if isinstance(action.default, list):
+            shown = " ".join(str(v) for v in action.default).replace("%", "%%")
+            return text + f" (default: {shown or 'none'})"
         if action.default is False and action.nargs == 0:
             return text + " (default: off)"
         return text + " (default: %(default)s)"
@@ -85,10 +86,21 @@ PAGES: dict[str, tuple[str, str]] = {
               "  rapm-cosim study run my_study.toml --out out/mine --scheduler tcp://127.0.0.1:8786"),
     "tune": ("tune CTC and/or RAFSMSC with differential evolution (same budget), .ssv, held-out report",
              "  rapm-cosim tune --out out/tune --workers 2\n"
-             "  rapm-cosim run rose-rafsmsc --parameter-set out/tune/rafsmsc.ssv --out out/tuned"),
-    "port-tables": ("(development) the README's FMU port tables, from the interfaces",
+             "  rapm-cosim run rose-rafsmsc --parameter-set out/tune/tuned-rafsmsc.ssv --out out/tuned"),
+    "study montecarlo": ("the paper's claim over sampled plants: CTC, RAFSMSC and the ablations on the same draws",
+                         "  rapm-cosim study montecarlo --out out/montecarlo --workers 2\n"
+                         "  rapm-cosim study montecarlo --out out/mc-quick --runs 5 --controllers ctc rafsmsc"),
+    "study sweep": ("sensitivity sweeps (h, omega, noise, payload): median and p95 bands, where each controller breaks",
+                    "  rapm-cosim study sweep --out out/sweep --workers 2\n"
+                    "  rapm-cosim study sweep --kind h omega --plants 3 --out out/sweep-h-omega"),
+    "study fair": ("RAFSMSC against a CTC with its linearised poles (computed from M_e and the gains)",
+                   "  rapm-cosim study fair --out out/fair --workers 2"),
+    "study run": ("any study file (.toml or .json; docs/studies/README.md): one row per run, summary, figures",
+                  "  rapm-cosim study run docs/studies/example.toml --out out/example\n"
+                  "  rapm-cosim study run my_study.toml --out out/mine --scheduler tcp://127.0.0.1:8786"),
+    "port-tables": ("(development) the FMU port tables of docs/reference.md, from the interfaces",
                     "  rapm-cosim port-tables\n"
-                    "  rapm-cosim port-tables --write README.md"),
+                    "  rapm-cosim port-tables --write docs/reference.md"),
 }
 
 

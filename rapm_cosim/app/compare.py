@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 from rapm_cosim.control.registry import CONTROLLERS
+from rapm_cosim.fmu.interface import STOP_TIME
 from rapm_cosim.sim.runner import simulate
 from rapm_cosim.sim.scenarios import SCENARIOS
 
@@ -87,7 +88,7 @@ def _mm(value: float | None) -> float:
 
 
 def run_comparison(out_dir: Path | str, controllers: Iterable[str] = tuple(CONTROLLERS),
-                   scenarios: Iterable[str] = tuple(SCENARIOS), stop_time: float = 2 * math.pi,
+                   scenarios: Iterable[str] = tuple(SCENARIOS), stop_time: float = STOP_TIME,
                    h: float = 1e-3, substeps: int = 1, overwrite: bool = False) -> dict:
     """Run every controller in every scenario in process, write the run folders and the
     table; returns scenario -> controller -> metrics. Each run's outcome is logged

@@ -49,12 +49,14 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
     """
     out = Path(out)
     if out.suffix != ".ssp":
-        raise ParameterError("--out", str(out), "a file name ending in .ssp")
+        raise ParameterError("out", str(out), "a file name ending in .ssp")
     if name not in SYSTEMS:
         src = Path(name)
         if src.suffix != ".ssd" or not src.is_file():
+            from rapm_cosim.common.validation import did_you_mean
+
             raise ParameterError("system", name, f"a shipped system ({', '.join(SYSTEMS)}) or an existing .ssd file "
-                                 "(an .ssp is already self-contained)")
+                                 f"(an .ssp is already self-contained){did_you_mean(name, SYSTEMS)}")
         system = read_ssd(src)
         out.parent.mkdir(parents=True, exist_ok=True)
         return write_ssp(system, {}, out)

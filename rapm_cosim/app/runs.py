@@ -163,8 +163,10 @@ def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[An
         return shipped_system(system, fmu_dir.resolve(), scenario or "nominal"), {}
     path = Path(system)
     if not path.exists():
+        from rapm_cosim.common.validation import did_you_mean
+
         raise ParameterError("system", system, f"a shipped system ({', '.join(SYSTEMS)}) "
-                             "or an existing .ssd/.ssp file")
+                             f"or an existing .ssd/.ssp file{did_you_mean(system, SYSTEMS)}")
     return path, (scenario_parameters(scenario) if scenario else {})
 
 
@@ -278,9 +280,11 @@ _NOISE = ("Fatal py exception encountered", "unknown error")
 
 def _without_pythonfmu_noise(exc: Any) -> str:
     """The CosimError message without pythonfmu's generic lines ("Fatal py exception ...")."""
-    parts = [p for p in str(exc.message).split(" | ")
-             if p.strip() and not any(p.strip().startswith(n) for n in _NOISE)]
-    parts = [" ".join(ln for ln in p.splitlines() if ln.strip() and ln.strip() not in _NOISE) for p in parts]
+    # pythonfmu's text is "Fatal py exception encountered: [doStep] ...\nValueError('...')": its first
+    # line is noise, the lines after it the Python exception raised in the FMU's code
+    parts = [" ".join(ln.strip() for ln in p.splitlines()
+                      if ln.strip() and not any(ln.strip().startswith(n) for n in _NOISE))
+             for p in str(exc.message).split(" | ")]
     text = " | ".join(p for p in parts if p) or "(the FMU logged no message)"
     return f"component {exc.component!r} failed at t = {exc.time!r} s: {exc.function} returned {exc.status}: {text}"
 
@@ -301,8 +305,8 @@ def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any])
     except (TypeError, ValueError):
         return  # the master names the bad value
     if not math.isclose(step, h, rel_tol=1e-9, abs_tol=0.0):
-        raise ParameterError("--step", step, f"the controller's sample period h = {h!r} s: pass "
-                             f"--param controller.h={step!r} with --step {step!r}, or leave --step out")
+        raise ParameterError("step", step, f"the controller's sample period h = {h!r} s: pass "
+                             f"params={{'controller.h': {step!r}}} with step={step!r}, or do not pass step")
 
 
 #: FMUs whose parameters can be checked in process before a run (model name -> component model)

@@ -97,7 +97,8 @@ def _tune(args: argparse.Namespace) -> tuple[int, str]:
     return _finish(rep, bar)
 
 
-def _common(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
+def _common(p: argparse.ArgumentParser, out_default: str | None = None,
+            stop_help: str = "[s] of every run; default: the study's (the shipped systems' 6.283 s)") -> None:
     p.add_argument("--out", type=Path, required=out_default is None,
                    default=None if out_default is None else Path(out_default),
                    help="output folder: table.csv, runs.jsonl (resume log), summary.md, figures")
@@ -105,57 +106,58 @@ def _common(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
     where.add_argument("--workers", type=int, default=1,
                        help="local processes (a spawn process pool; with --dask a Dask LocalCluster)")
     where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                       help="run on this Dask scheduler's workers (FMUs are shipped as bytes; default: local processes)")
+                       help="run on this Dask scheduler's workers (FMUs are shipped as bytes); default: local "
+                            "processes")
     p.add_argument("--dask", action="store_true", help="with --workers N: a Dask LocalCluster instead of the pool")
     p.add_argument("--base", default="inprocess",
                    help="inprocess (the closed loop, no FMI), fmu (the shipped FMUs, co-simulated) "
                         "or a path to an .ssd/.ssp")
     p.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="the shipped FMUs (built if missing)")
-    p.add_argument("--stop-time", type=float, default=None, help="[s] (default: 2 pi on the 1 ms grid)")
+    p.add_argument("--stop-time", type=float, default=None, help=stop_help)
 
 
 def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Namespace], int]]) -> None:
     """Append ``study`` and ``tune`` to the CLI's subparsers; ``wrap`` prints a handler's text."""
-    fmt = argparse.ArgumentDefaultsHelpFormatter
     from rapm_cosim.app.cli_help import subcommand
 
     st = sub.add_parser("study", **subcommand("study"))
     ss = st.add_subparsers(dest="study_command", required=True)
 
-    mc = ss.add_parser("montecarlo", formatter_class=fmt,
-                       help="the paper's claim over sampled plants: CTC, RAFSMSC and the ablations")
+    mc = ss.add_parser("montecarlo", **subcommand("study montecarlo"))
     _common(mc)
     mc.add_argument("--runs", type=int, default=30, help="sampled plants")
     mc.add_argument("--seed", type=int, default=catalog.MC_SEED, help="seed of the plant draws")
-    mc.add_argument("--controllers", nargs="+", default=list(catalog.MC_CONTROLLERS))
+    mc.add_argument("--controllers", nargs="+", default=list(catalog.MC_CONTROLLERS), metavar="NAME",
+                    help="the controllers compared on the same plants")
     mc.add_argument("--keep-results", action="store_true", help="keep each run's results.csv")
     mc.set_defaults(func=wrap(_montecarlo))
 
-    sw = ss.add_parser("sweep", formatter_class=fmt,
-                       help="sensitivity sweeps (h, omega, noise, payload): median/p95 bands, where each breaks")
+    sw = ss.add_parser("sweep", **subcommand("study sweep"))
     _common(sw)
-    sw.add_argument("--kind", nargs="+", choices=list(catalog.SWEEPS), default=None, help="default: all four")
+    sw.add_argument("--kind", nargs="+", choices=list(catalog.SWEEPS), default=None,
+                    help="the swept quantities; default: all four")
     sw.add_argument("--plants", type=int, default=5, help="sampled plants per swept value")
-    sw.add_argument("--seed", type=int, default=catalog.MC_SEED)
-    sw.add_argument("--controllers", nargs="+", default=["ctc", "rafsmsc"])
+    sw.add_argument("--seed", type=int, default=catalog.MC_SEED, help="seed of the plant draws")
+    sw.add_argument("--controllers", nargs="+", default=["ctc", "rafsmsc"], metavar="NAME",
+                    help="the controllers compared on the same plants")
     sw.set_defaults(func=wrap(_sweep))
 
-    fa = ss.add_parser("fair", formatter_class=fmt,
-                       help="RAFSMSC vs a CTC with its linearised poles (computed from M_e and the gains)")
+    fa = ss.add_parser("fair", **subcommand("study fair"))
     _common(fa)
     fa.add_argument("--runs", type=int, default=30, help="Monte Carlo plants")
     fa.add_argument("--plants", type=int, default=5, help="plants per value in the omega and h sweeps")
     fa.set_defaults(func=wrap(_fair))
 
-    fi = ss.add_parser("run", formatter_class=fmt, help="any study file (.toml or .json)")
+    fi = ss.add_parser("run", **subcommand("study run"))
     fi.add_argument("study", type=Path, help="the study file")
     _common(fi)
     fi.add_argument("--keep-results", action="store_true", help="keep each run's results.csv")
     fi.set_defaults(func=wrap(_file))
 
     tu = sub.add_parser("tune", **subcommand("tune"))
-    _common(tu)
-    tu.add_argument("--controller", nargs="+", choices=["ctc", "rafsmsc"], default=["ctc", "rafsmsc"])
+    _common(tu, stop_help="[s] of every training and held-out run (default: 3.14159, half the rose)")
+    tu.add_argument("--controller", nargs="+", choices=["ctc", "rafsmsc"], default=["ctc", "rafsmsc"],
+                    help="the controllers tuned, each under the same budget")
     tu.add_argument("--popsize", type=int, default=12, help="candidates per generation (both controllers)")
     tu.add_argument("--maxiter", type=int, default=3, help="generations after the initial one")
     tu.add_argument("--plants", type=int, default=3, help="training plants (x no noise / noise)")

@@ -56,7 +56,10 @@ def shipped_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") ->
     try:
         ctrl_model = SYSTEMS[name]
     except KeyError:
-        raise ParameterError("system", name, f"one of {', '.join(SYSTEMS)} or a path to an .ssd/.ssp") from None
+        from rapm_cosim.common.validation import did_you_mean
+
+        raise ParameterError("system", name, f"one of {', '.join(SYSTEMS)} or a path to an .ssd/.ssp"
+                             f"{did_you_mean(name, SYSTEMS)}") from None
     fmu_dir = Path(fmu_dir)
     values = scenario_parameters(scenario)
     per: dict[str, dict[str, float | int | bool]] = {"plant": {}, "controller": {}}

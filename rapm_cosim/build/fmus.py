@@ -86,7 +86,7 @@ def _checked_dir(out_dir: Path | str) -> Path:
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise RefusedError(f"--out {out}: exists and is not a directory")
+        raise RefusedError(f"{out}: exists and is not a directory; choose another output folder")
     return out
 
 

@@ -362,7 +362,7 @@ def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpos
 
     d = Path(directory)
     if d.exists() and not d.is_dir():
-        raise RefusedError(f"--out {d}: exists and is not a directory")
+        raise RefusedError(f"{d}: exists and is not a directory; choose another output folder")
     lock = DirLock(d, purpose).acquire()
     try:
         for name in files:
@@ -370,10 +370,10 @@ def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpos
             if not os.path.lexists(p):
                 continue
             if not p.is_file():
-                raise RefusedError(f"{p}: exists and is not a regular file; remove it or choose another --out")
+                raise RefusedError(f"{p}: exists and is not a regular file; remove it or choose another output folder")
             if not overwrite:
                 raise RefusedError(f"{d} holds an earlier result ({_describe_result(d, name)}); pass "
-                                   "--overwrite to replace it, or choose another --out")
+                                   "overwrite=True to replace it, or choose another output folder")
         if overwrite:
             for name in files:
                 with contextlib.suppress(FileNotFoundError):

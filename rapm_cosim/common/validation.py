@@ -7,9 +7,10 @@ allowed. Booleans are rejected; any ``numbers.Real`` (numpy scalars included) is
 
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 from rapm_cosim.common.errors import ParameterError
 
@@ -79,3 +80,9 @@ def non_negative_int(name: str, value: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
         raise ParameterError(name, value, "an integer >= 0")
     return int(value)
+
+
+def did_you_mean(name: str, candidates: Iterable[str]) -> str:
+    """`` (did you mean a, b?)`` with the candidates close to ``name``, or ``""``."""
+    close = difflib.get_close_matches(str(name), list(candidates), n=3, cutoff=0.5)
+    return f" (did you mean {', '.join(close)}?)" if close else ""

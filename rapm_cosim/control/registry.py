@@ -37,7 +37,10 @@ def controller_law(name: str) -> str:
     try:
         return CONTROLLERS[name][0]
     except KeyError:
-        raise ParameterError("controller", name, f"one of {', '.join(CONTROLLERS)}") from None
+        from rapm_cosim.common.validation import did_you_mean
+
+        raise ParameterError("controller", name,
+                             f"one of {', '.join(CONTROLLERS)}{did_you_mean(name, CONTROLLERS)}") from None
 
 
 def default_gain_parameters(name: str) -> dict[str, float | bool]:

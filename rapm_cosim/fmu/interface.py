@@ -2,7 +2,7 @@
 
 This is the contract users wire against and the single source of truth for the
 slaves in ``fmu_src/``, the modelDescription post-processing (units, output
-dependencies), the README port tables and the native plant. It imports no FMI
+dependencies), the port tables of docs/reference.md and the native plant. It imports no FMI
 library.
 
 Defaults are those of the shipped systems in the ``nominal`` scenario, so an FMU

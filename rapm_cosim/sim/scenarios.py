@@ -75,7 +75,9 @@ def get_scenario(name: str) -> Scenario:
     try:
         return SCENARIOS[name]
     except KeyError:
-        raise ParameterError("scenario", name, f"one of {', '.join(SCENARIOS)}") from None
+        from rapm_cosim.common.validation import did_you_mean
+
+        raise ParameterError("scenario", name, f"one of {', '.join(SCENARIOS)}{did_you_mean(name, SCENARIOS)}") from None
 
 
 def scenario_parameters(scenario: str | Scenario, path: ReferencePath | None = None) -> dict[str, Value]:

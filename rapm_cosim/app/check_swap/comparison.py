@@ -24,7 +24,8 @@ from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
 COMPONENT_MODELS = {"trajectory": ("RoseTrajectory",), "controller": tuple(SYSTEMS.values()),
                     "plant": ("RapmPlant",)}
 _WHY_CAPABILITY = {
-    "needsExecutionTool": "the master starts no execution tool: the tool must already be running",
+    "needsExecutionTool": "the master starts no execution tool; a pythonfmu FMU (built without "
+                          "--no-external-tool) runs in the master's own Python and needs none",
     "canBeInstantiatedOnlyOncePerProcess": "each run instantiates it once, but several runs in one process "
                                            "(rapm-cosim paper) instantiate it again",
     "canHandleVariableCommunicationStepSize": "the master uses a fixed step",

@@ -86,35 +86,79 @@ class SwapReport:
         """B can replace A in the shipped systems."""
         return not self.blocking
 
-    def format(self) -> str:
-        lines = [f"A: {self.a.path} (model {self.a.model_name}, FMI {self.a.fmi_version})",
-                 f"B: {self.b.path} (model {self.b.model_name}, FMI {self.b.fmi_version})",
-                 f"component {self.component!r} of {', '.join(self.systems)}; connected ports of A: "
-                 f"{', '.join(self.connected) or 'none'}"]
+    def lost_scenarios(self) -> dict[str, list[str]]:
+        """Scenario -> the parameters of A it sets (to a value other than the nominal
+        scenario's) that B lacks: with B, that scenario is not what its name says."""
+        from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
+
+        missing = {d.port for d in self.differences if d.kind == "missing-parameter"}
+        nominal = scenario_parameters("nominal")
+        out: dict[str, list[str]] = {}
+        for name in SCENARIOS:
+            lost = [key.partition(".")[2] for key, value in scenario_parameters(name).items()
+                    if key.startswith(self.component + ".") and key.partition(".")[2] in missing
+                    and value != nominal.get(key)]
+            if lost:
+                out[name] = lost
+        return out
+
+    def verdict(self) -> str:
+        """One line: drop-in, usable with the mapping, or what blocks."""
+        where = f"the {self.component} of {', '.join(self.systems)}"
         blocking = self.blocking
         if blocking:
-            lines.append(f"B cannot replace A: {len(blocking)} blocking difference"
-                         f"{'s' if len(blocking) != 1 else ''}")
-        elif not self.differences:
-            lines.append("B can replace A: no differences")
-        else:
-            lines.append("B can replace A; differences that do not block it:")
-        grouped: dict[str, list[str]] = {}
-        for severity in ("blocking", "warning", "note"):
-            for d in self.differences:
-                if d.severity != severity:
-                    continue
-                # unconnected parameters only in A or only in B: one line each
-                if severity == "note" and d.kind in ("missing-port", "extra-port") and "parameter" in (d.a, d.b):
-                    grouped.setdefault(d.kind, []).append(d.port or "")
-                    continue
-                lines.append(f"  {severity}: {d}")
-        for kind, names in grouped.items():
-            who = "A has parameters that B lacks" if kind == "missing-port" else "B has extra parameters"
-            lines.append(f"  note: [{kind}] {who} (not bound by the scenarios): {', '.join(names)}")
+            what = sorted({f"{d.kind} {d.port}" if d.port else d.kind for d in blocking})
+            return (f"verdict: B cannot replace A as {where}: {len(blocking)} blocking difference"
+                    f"{'s' if len(blocking) != 1 else ''} ({', '.join(what)})")
+        if self._mapped():
+            return (f"verdict: B can replace A as {where} with the port mapping below "
+                    "(--write-mapping FILE.ssd writes the system)")
+        unitless = [d.port for d in self.differences if d.kind == "unit" and d.b is None and d.port in self.connected]
+        same = "same connected ports" + ("; B declares no units, A's are assumed" if unitless else " and units")
+        return f"verdict: B can replace A as {where}: a drop-in ({same})"
+
+    def _mapped(self) -> list[PortMapping]:
+        """The mappings a run needs (renamed or unit-converted, connected or bound)."""
         shown = [m for m in self.mapping.values() if m.connected and (m.renamed or m.transformation)]
         shown += [m for m in self.mapping.values() if not m.connected and m.causality == "parameter"
                   and m.a_port in self.bound_parameters and (m.renamed or m.transformation)]
+        return shown
+
+    def format(self) -> str:
+        """The report: the verdict first, the scenarios B loses, then A and B, the blocking
+        differences and warnings one per line, the notes one line per kind."""
+        lines = [self.verdict()]
+        lost = self.lost_scenarios()
+        lost_names = {n for names in lost.values() for n in names}
+        for scenario, names in lost.items():
+            lines.append(f"lost: scenario {scenario!r}: it is set through A's parameters {', '.join(names)}, which "
+                         f"B lacks; with B, --scenario {scenario} runs without them")
+        lines += [f"A: {self.a.path} (model {self.a.model_name}, FMI {self.a.fmi_version})",
+                  f"B: {self.b.path} (model {self.b.model_name}, FMI {self.b.fmi_version})",
+                  f"component {self.component!r} of {', '.join(self.systems)}; connected ports of A: "
+                  f"{', '.join(self.connected) or 'none'}"]
+        if not self.differences:
+            lines.append("no differences")
+        notes: dict[str, list[Difference]] = {}
+        for severity in ("blocking", "warning"):
+            for d in self.differences:
+                if d.severity == severity and not (d.kind == "missing-parameter" and d.port in lost_names):
+                    lines.append(f"  {severity}: {d}")
+        for d in self.differences:
+            if d.severity == "note":
+                notes.setdefault(d.kind, []).append(d)
+        for kind, found in notes.items():
+            params = [d for d in found if kind in ("missing-port", "extra-port") and "parameter" in (d.a, d.b)]
+            others = [d for d in found if d not in params]
+            if others:
+                more = [d.port or d.message.split(":")[0] for d in others[1:]]
+                tail = f" (and {len(more)} more of this kind: {', '.join(more)})" if more else ""
+                lines.append(f"  note: {others[0]}{tail}")
+            if params:
+                who = "A has parameters that B lacks" if kind == "missing-port" else "B has extra parameters"
+                lines.append(f"  note: [{kind}] {who} (not bound by the scenarios): "
+                             f"{', '.join(d.port or '' for d in params)}")
+        shown = self._mapped()
         if shown:
             lines.append("mapping (A port -> B port):")
             for m in shown:
