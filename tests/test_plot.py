@@ -39,25 +39,30 @@ def _distinct_colours(path):
     return len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)), img.shape
 
 
-@pytest.mark.parametrize(("func", "size"), [(plot_paths, (715, 715)), (plot_errors, (1300, 845))])
+@pytest.mark.parametrize(("func", "size"), [(plot_paths, None), (plot_errors, (1144, 902))])
 def test_plot_writes_a_png_of_the_figure_size(tmp_path, runs, func, size):
-    """Figure sizes in inches times 130 dpi: Fig. 4 is 5.5 x 5.5 in, Fig. 5 is 10 x 6.5 in."""
+    """Fig. 5 is 5.2 in per run x 8.2 in at 110 dpi; Fig. 4 (4.6 in per run, cropped to what is
+    drawn, at 130 dpi) is about twice as wide as high for two runs."""
     out = tmp_path / f"{func.__name__}.png"
     assert func(runs, out, "a title") == out
-    assert _png_size(out) == size
+    width, height = _png_size(out)
+    if size is not None:
+        assert (width, height) == size
+    else:
+        assert 1000 < width < 1300 and 500 < height < 800, (width, height)
     n, shape = _distinct_colours(out)
-    assert shape[:2] == (size[1], size[0])
+    assert shape[:2] == (height, width)
     assert n > 10                     # axes, text and one line per run: not a blank canvas
 
 
-def test_each_run_adds_its_own_colour(tmp_path, runs):
+def test_each_run_adds_its_own_panel(tmp_path, runs):
     one, two = tmp_path / "one.png", tmp_path / "two.png"
     plot_paths({"CTC": runs["CTC"]}, one, "t")
     plot_paths(runs, two, "t")
     import matplotlib.image as mpimg
 
     a, b = mpimg.imread(one), mpimg.imread(two)
-    assert a.shape == b.shape and not np.array_equal(a, b)
+    assert b.shape[1] > 1.6 * a.shape[1]  # a second panel beside the first
 
 
 # one `from rapm_cosim.X import Y` per name (see the top of the file)
@@ -109,3 +114,68 @@ def test_the_api_writes_the_figures(tmp_path, runs):
                          tmp_path, "x")
     assert len(files) == 4 and all(p.exists() for p in files)
     assert [p.name for p in rc.plot_fuzzy(tmp_path)] == ["fuzzy_membership.png", "fuzzy_surfaces.png"]
+
+
+# ----------------------------------------------------------------------- every error visible
+
+from rapm_cosim.app.plot import errors_figure  # noqa: E402
+from rapm_cosim.app.plot import paths_figure  # noqa: E402
+from rapm_cosim.app.plot import scaled_unit  # noqa: E402
+
+#: the least an error may span on the figure to be seen [px]
+MIN_PX = 12
+
+
+@pytest.fixture(scope="module")
+def uncertain():
+    """CTC's error is about 20 times RAFSMSC's in this scenario: one scale for both hides one."""
+    return {"CTC": simulate("ctc", "uncertain", stop_time=2.0)[0].as_dict(),
+            "RAFSMSC": simulate("rafsmsc", "uncertain", stop_time=2.0)[0].as_dict()}
+
+
+def _px(ax, x, y):
+    return ax.transData.transform(np.column_stack([x, y]))
+
+
+def test_fig4_shows_every_runs_error_over_a_dozen_pixels(uncertain):
+    """On the rendered figure (Agg), the magnified path of each run departs from the desired
+    path by at least MIN_PX pixels somewhere, with the k its panel states."""
+    plt = pytest.importorskip("matplotlib.pyplot")
+    fig = paths_figure(uncertain, "t")
+    fig.canvas.draw()
+    try:
+        for ax, (label, r) in zip(fig.axes, uncertain.items()):
+            [line] = [ln for ln in ax.get_lines() if ln.get_label().startswith("error x ")]
+            k = float(line.get_label().split()[2].rstrip(","))
+            assert f"{label}: desired + {k:g} x error" == ax.get_title()
+            keep = r["time"] >= 0.5
+            drawn = _px(ax, *line.get_data())
+            desired = _px(ax, r["trajectory.x_d"][keep], r["trajectory.y_d"][keep])
+            gap = np.hypot(*(drawn - desired).T)
+            assert gap.max() >= MIN_PX, (label, k, gap.max())
+            assert np.allclose(line.get_data()[0], r["trajectory.x_d"][keep] + k * (r["plant.x"] - r["trajectory.x_d"])[keep])
+    finally:
+        plt.close(fig)
+
+
+def test_fig5_shows_every_runs_errors_over_a_third_of_their_panel(uncertain):
+    plt = pytest.importorskip("matplotlib.pyplot")
+    fig = errors_figure(uncertain, "t")
+    fig.canvas.draw()
+    try:
+        assert len(fig.axes) == 4 * len(uncertain)
+        for ax in fig.axes:
+            [line] = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2]
+            y = _px(ax, *line.get_data())[:, 1]
+            height = ax.get_window_extent().height
+            assert y.max() - y.min() >= max(MIN_PX, height / 3), (ax.get_title(), y.max() - y.min(), height)
+        units = {ax.get_ylabel() for ax in fig.axes}
+        assert units == {"[mm]", "[µm]"}  # CTC's errors in mm, RAFSMSC's in µm
+    finally:
+        plt.close(fig)
+
+
+def test_units_are_scaled_to_the_values():
+    assert scaled_unit(np.array([0.0, 8e-7])) == (1e6, "µm")
+    assert scaled_unit(np.array([-3e-4, 1e-5])) == (1e3, "mm")
+    assert scaled_unit(np.array([np.nan, 2.0]), "N") == (1.0, "N")

@@ -186,3 +186,79 @@ def test_identical_variations_run_once_and_each_gets_its_row(tmp_path: Path, wor
     assert table_rows(pool.table) == table_rows(serial.table)
     again = run_batch(st, InProcessBase(), tmp_path / "serial")
     assert again.executed == 0 and again.resumed == 2 and table_rows(again.table) == table_rows(serial.table)
+
+
+# ---------------------------------------------------------------------- the folder rules of a run
+
+
+def test_a_folder_of_another_study_is_refused_and_the_same_study_resumes(tmp_path: Path) -> None:
+    from rapm_cosim.common.errors import RefusedError
+
+    first = run_batch(small_study(samples=1), InProcessBase(), tmp_path)
+    doc = json.loads((tmp_path / "study.json").read_text())
+    assert doc["status"] == "completed" and len(doc["fingerprint"]) == 16
+    again = run_batch(small_study(samples=1), InProcessBase(), tmp_path)
+    assert (again.resumed, again.executed) == (2, 0)
+    before = (tmp_path / "table.csv").read_bytes()
+    with pytest.raises(RefusedError, match=r"another study .*pass overwrite=True"):
+        run_batch(small_study(samples=2), InProcessBase(), tmp_path)
+    assert (tmp_path / "table.csv").read_bytes() == before  # nothing touched
+    other = run_batch(small_study(samples=2), InProcessBase(), tmp_path, overwrite=True)
+    assert (other.resumed, other.executed) == (0, 4)  # the other study's runs are not reused
+    assert json.loads((tmp_path / "study.json").read_text())["fingerprint"] != doc["fingerprint"]
+    assert len(first.records) == 2 and len(other.records) == 4
+
+
+def test_results_without_a_study_json_are_refused(tmp_path: Path) -> None:
+    from rapm_cosim.common.errors import RefusedError
+
+    (tmp_path / "table.csv").write_text("index\n")
+    with pytest.raises(RefusedError, match="results without study.json: table.csv"):
+        run_batch(small_study(samples=1), InProcessBase(), tmp_path)
+
+
+def test_study_commands_refuse_another_study_and_report_resumed_runs(tmp_path: Path, capsys) -> None:
+    from rapm_cosim.app.cli import main
+
+    out = tmp_path / "mc"
+    args = ["study", "montecarlo", "--out", str(out), "--stop-time", "0.05", "--controllers", "ctc"]
+    assert main([*args, "--runs", "2"]) == 0
+    first = (out / "summary.md").read_text()
+    capsys.readouterr()
+    assert main([*args, "--runs", "2"]) == 0
+    assert "2 of 2 runs resumed" in capsys.readouterr().err
+    assert main([*args, "--runs", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "another study" in err and "pass --overwrite" in err and "another --out" in err
+    assert (out / "summary.md").read_text() == first
+    # another kind of study into the folder: refused too
+    assert main(["study", "sweep", "--kind", "h", "--plants", "1", "--out", str(out), "--stop-time", "0.05",
+                 "--controllers", "ctc"]) == 2
+    assert main([*args, "--runs", "3", "--overwrite"]) == 0
+    assert (out / "summary.md").read_text().startswith("Monte Carlo: 3 sampled plants")
+
+
+def test_a_grid_study_is_summarised_per_grid_point_with_a_figure(tmp_path: Path) -> None:
+    from rapm_cosim.app.studies import Exec, run_file
+
+    study = tmp_path / "grid.json"
+    study.write_text(json.dumps({"name": "grid", "controllers": ["ctc"], "stop_time": 0.05,
+                                 "grid": {"plant.m_payload": [0.0, 2.0]}}))
+    rep = run_file(study, tmp_path / "out", Exec())
+    rows = [ln for ln in rep.markdown.splitlines() if ln.startswith("| ctc @ ")]
+    assert [r.split(" | ")[0] for r in rows] == ["| ctc @ plant.m_payload = 0.0", "| ctc @ plant.m_payload = 2.0"]
+    assert rep.figures == [tmp_path / "out" / "study.png"] and rep.figures[0].stat().st_size > 1000
+
+
+def test_the_bar_of_a_resumed_batch_counts_only_the_new_runs(monkeypatch) -> None:
+    from rapm_cosim.app.progress import Progress
+
+    monkeypatch.setenv("RAPM_COSIM_PROGRESS", "1")
+    bar = Progress("study")
+    bar.runs(900, 0, 1000)  # 900 resumed at once
+    bar.runs(901, 0, 1000)
+    d = bar.bar.format_dict
+    assert d["initial"] == 900 and d["n"] == 901
+    # one new run in one second is 1 run/s, not the 901 run/s of the resumed ones counted in
+    assert "1.00run/s" in bar.bar.format_meter(**{**d, "elapsed": 1.0, "rate": None})
+    bar.close()

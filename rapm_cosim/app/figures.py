@@ -43,6 +43,12 @@ def _settled_limits(series: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float,
     return lo - pad, hi + pad
 
 
+def _variation(v: np.ndarray) -> float:
+    """The total variation of a trace (its finite values)."""
+    d = np.abs(np.diff(v[np.isfinite(v)]))
+    return float(d.sum()) if d.size else 0.0
+
+
 def _time_figure(runs: Mapping[str, Columns], rows: list[tuple[str, str]], unit: str, path: Path,
                  title: str) -> Path:
     """One row per signal (column name, label); left: the first TRANSIENT s, right: the whole
@@ -50,14 +56,18 @@ def _time_figure(runs: Mapping[str, Columns], rows: list[tuple[str, str]], unit:
     plt = _plt()
     fig, axes = plt.subplots(len(rows), 2, figsize=(11, 2.3 * len(rows) + 0.9), sharex="col",
                              gridspec_kw={"width_ratios": [1, 2.4]}, squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    styles = {label: (colours[i % len(colours)], ("-", "--", "-.", ":")[i % 4]) for i, label in enumerate(runs)}
     for k, (name, words) in enumerate(rows):
         left, right = axes[k]
         series = []
-        for label, r in runs.items():
+        # the most varying trace first, so that a quieter one is drawn over it, not hidden under it
+        for label, r in sorted(runs.items(), key=lambda kv: -_variation(kv[1][name])):
             t, v = r["time"], r[name]
             early = t <= TRANSIENT
-            left.plot(t[early], v[early], lw=0.9, label=label)
-            right.plot(t, v, lw=0.8, label=label)
+            colour, ls = styles[label]
+            left.plot(t[early], v[early], lw=0.9, color=colour, ls=ls, label=label)
+            right.plot(t, v, lw=0.8, color=colour, ls=ls, alpha=0.85, label=label)
             series.append((t, v))
         lim = _settled_limits(series)
         if lim is not None:
@@ -70,7 +80,9 @@ def _time_figure(runs: Mapping[str, Columns], rows: list[tuple[str, str]], unit:
     axes[0][1].set_title(f"whole run (y range of t >= {SETTLED:g} s)", fontsize=10)
     axes[-1][0].set_xlabel("t [s]")
     axes[-1][1].set_xlabel("t [s]")
-    axes[0][1].legend(fontsize=8, loc="upper right")
+    handles, labels = axes[0][1].get_legend_handles_labels()
+    order = [labels.index(label) for label in runs]
+    axes[0][1].legend([handles[i] for i in order], list(runs), fontsize=8, loc="upper right")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -169,6 +181,9 @@ def plot_surfaces(path: Path) -> Path:
         cs = ax.contourf(axis, axis, np.asarray(table).T, levels=21, cmap="RdBu_r", vmin=-0.9, vmax=0.9)
         ax.contour(axis, axis, np.asarray(table).T, levels=[0.0], colors="k", linewidths=0.8)
         fig.colorbar(cs, ax=ax, label="normalised output")
+        ax.set_xticks([-1.0, -0.5, 0.0, 0.5, 1.0])
+        ax.set_yticks([-1.0, -0.5, 0.0, 0.5, 1.0])
+        ax.tick_params(labelsize=9)
         ax.set_xlabel("s / s_scale")
         ax.set_ylabel("sdot / sdot_scale")
         ax.set_title(name, fontsize=10)

@@ -53,62 +53,99 @@ def magnification(runs: Mapping[str, Mapping[str, np.ndarray]], target: float = 
     return float(max(k, 1.0))
 
 
-def plot_paths(runs: Mapping[str, Mapping[str, np.ndarray]], path: Path, title: str) -> Path:
-    """Fig. 4: the desired rose and each controller's path with its error magnified k times
-    (P_d + k (P - P_d), k from :func:`magnification`, stated in the legend and the title), so
-    that errors of a fraction of a millimetre on a 200 mm rose can be seen."""
+def scaled_unit(values: np.ndarray, unit: str = "m") -> tuple[float, str]:
+    """(factor, unit) that shows lengths in metres as mm, or as µm when they stay below 0.1 mm,
+    so that the tick labels read 0.8 µm rather than 0.0008 mm."""
+    finite = np.abs(values[np.isfinite(values)])
+    peak = float(finite.max()) if finite.size else 0.0
+    if unit != "m":
+        return 1.0, unit
+    return (1e6, "µm") if peak < 1e-4 else (1e3, "mm")
+
+
+def _panels(n: int, size: float, plt: Any) -> tuple[Any, list[Any]]:
+    fig, axes = plt.subplots(1, n, figsize=(size * n, size + 0.6), squeeze=False)
+    return fig, list(axes[0])
+
+
+def paths_figure(runs: Mapping[str, Mapping[str, np.ndarray]], title: str) -> Any:
+    """The figure of :func:`plot_paths` (open; the caller saves and closes it)."""
     plt = _plt()
-    k = magnification(runs)
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
-    first = next(iter(runs.values()))
-    xd, yd = first["trajectory.x_d"], first["trajectory.y_d"]
-    settled = ""
-    for label, r in runs.items():
-        # after the start transient (a magnified initial offset would fill the figure)
-        keep = r["time"] >= SETTLED if float(r["time"][-1]) > 2 * SETTLED else np.ones_like(r["time"], bool)
-        settled = f", t >= {SETTLED:g} s" if not keep.all() else settled
-        x = r["trajectory.x_d"] + k * (r["plant.x"] - r["trajectory.x_d"])
-        y = r["trajectory.y_d"] + k * (r["plant.y"] - r["trajectory.y_d"])
-        ax.plot(x[keep], y[keep], lw=1.0, label=f"{label} (error x {k:g})")
-    ax.plot(xd, yd, "k--", lw=1.0, label="desired", zorder=5)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal")
-    ax.set_title(f"{title}\nactual path drawn as desired + {k:g} x error{settled}", fontsize=10)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=3, fontsize=8, frameon=False)
-    ax.grid(alpha=0.3)
+    fig, axes = _panels(len(runs), 4.6, plt)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (ax, (label, r)) in enumerate(zip(axes, runs.items())):
+        k = magnification({label: r})
+        xd, yd = r["trajectory.x_d"], r["trajectory.y_d"]
+        long_run = float(r["time"][-1]) > 2 * SETTLED
+        keep = r["time"] >= SETTLED if long_run else np.ones_like(r["time"], bool)
+        x = xd + k * (r["plant.x"] - xd)
+        y = yd + k * (r["plant.y"] - yd)
+        ax.plot(xd, yd, "k--", lw=0.9, label="desired", zorder=1)
+        colour = colours[i % len(colours)]
+        ax.plot(x[keep], y[keep], lw=1.1, color=colour, zorder=2,
+                label=f"error x {k:g}" + (f", t >= {SETTLED:g} s" if long_run else ""))
+        if long_run:  # the start, at its true size (an initial offset, the transient of the offset scenario)
+            start = ~keep
+            ax.plot(r["plant.x"][start], r["plant.y"][start], lw=1.3, color=colour, ls=":", zorder=3,
+                    label=f"t < {SETTLED:g} s, true size")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal")
+        ax.set_title(f"{label}: desired + {k:g} x error", fontsize=10)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1, fontsize=8, frameon=False)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{title}\n(each run magnified by its own k)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    return fig
+
+
+def plot_paths(runs: Mapping[str, Mapping[str, np.ndarray]], path: Path, title: str) -> Path:
+    """Fig. 4: the desired rose and, one panel per run, its path with its error magnified by its
+    own k (P_d + k (P - P_d), k from :func:`magnification`, in the panel's title) after the
+    first 0.5 s, and the first 0.5 s at true size, so that errors of a fraction of a millimetre
+    on a 200 mm rose, and an initial offset, can be seen for every controller."""
+    fig = paths_figure(runs, title)
+    fig.savefig(path, dpi=130, bbox_inches="tight", pad_inches=0.1)
+    _plt().close(fig)
     return path
 
 
-def plot_errors(runs: Mapping[str, Mapping[str, np.ndarray]], path: Path, title: str) -> Path:
-    """Fig. 5: x and y tracking errors and x and y synchronisation (contour) errors e_s = H e."""
+ERROR_ROWS = (("x tracking error", "ex"), ("y tracking error", "ey"),
+              ("x synchronisation error", "esx"), ("y synchronisation error", "esy"))
+
+
+def errors_figure(runs: Mapping[str, Mapping[str, np.ndarray]], title: str) -> Any:
+    """The figure of :func:`plot_errors` (open; the caller saves and closes it)."""
     from rapm_cosim.sim.metrics import contour_vector_series
 
     plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
-    panels = (("(a) x tracking error", 0), ("(b) y tracking error", 1),
-              ("(c) x synchronisation error", 2), ("(d) y synchronisation error", 3))
-    for label, r in runs.items():
+    n = len(runs)
+    fig, axes = plt.subplots(4, n, figsize=(5.2 * n, 8.2), sharex=True, squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j, (label, r) in enumerate(runs.items()):
         t = r["time"]
-        ex = r["trajectory.x_d"] - r["plant.x"]
-        ey = r["trajectory.y_d"] - r["plant.y"]
         esx, esy = contour_vector_series(r)
-        for (name, k), series in zip(panels, (ex, ey, esx, esy)):
-            ax = axes.flat[k]
-            ax.plot(t, series * 1e3, lw=0.8, label=label)
-            ax.set_title(name, fontsize=10)
-    for ax in axes.flat:
-        ax.set_ylabel("[mm]")
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t [s]")
-    axes.flat[0].legend(fontsize=8)
-    fig.suptitle(title)
+        series = {"ex": r["trajectory.x_d"] - r["plant.x"], "ey": r["trajectory.y_d"] - r["plant.y"],
+                  "esx": esx, "esy": esy}
+        for i, (words, key) in enumerate(ERROR_ROWS):
+            ax = axes[i][j]
+            factor, unit = scaled_unit(series[key])
+            ax.plot(t, series[key] * factor, lw=0.8, color=colours[j % len(colours)])
+            ax.axhline(0.0, color="k", lw=0.5)
+            ax.grid(alpha=0.3)
+            ax.set_ylabel(f"[{unit}]", fontsize=9)
+            ax.set_title(f"({'abcd'[i]}) {label}: {words}", fontsize=9)
+            ax.tick_params(labelsize=8)
+        axes[-1][j].set_xlabel("t [s]")
+    fig.suptitle(f"{title}\n(one column per run, each on its own scale)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    return fig
+
+
+def plot_errors(runs: Mapping[str, Mapping[str, np.ndarray]], path: Path, title: str) -> Path:
+    """Fig. 5: x and y tracking errors and x and y synchronisation (contour) errors e_s = H e
+    over time, one column per run on its own scale (µm or mm, whichever its values need)."""
+    fig = errors_figure(runs, title)
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
     return path

@@ -36,12 +36,14 @@ class Progress:
         self.enabled = _enabled()
         self.bar: Any = None
 
-    def _bar(self, total: float, unit: str) -> Any:
+    def _bar(self, total: float, unit: str, initial: float = 0) -> Any:
         from tqdm import tqdm
 
         if self.bar is None or self.bar.total != total:
             self.close()
-            self.bar = tqdm(total=total, desc=self.desc or None, unit=unit, dynamic_ncols=True, file=sys.stderr,
+            # initial: what was done before (a study's resumed runs), left out of the rate
+            self.bar = tqdm(total=total, initial=initial, desc=self.desc or None, unit=unit, dynamic_ncols=True,
+                            file=sys.stderr,
                             bar_format=None if unit == "run" else "{desc}{percentage:3.0f}%|{bar}| "
                             "t = {n:.3f} / {total:.3f} s [{elapsed}<{remaining}]")
         return self.bar
@@ -58,7 +60,7 @@ class Progress:
         """A batch has ``done`` of ``total`` runs, ``failed`` of them failed."""
         if not self.enabled:
             return
-        bar = self._bar(total, "run")
+        bar = self._bar(total, "run", initial=done)
         bar.n = done
         bar.set_postfix(failed=failed, remaining=total - done, refresh=False)
         bar.refresh()

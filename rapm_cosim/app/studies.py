@@ -29,6 +29,7 @@ class Exec:
     dask: bool = False
     keep_results: bool = False
     progress: Progress | None = None
+    overwrite: bool = False
 
     def resolve(self) -> tuple[Base, Bundle | None]:
         if self.base == "inprocess":
@@ -68,7 +69,8 @@ class Exec:
     def run(self, study: Study, out: Path) -> BatchResult:
         base, bundle = self.resolve()
         return run_batch(study, base, out, bundle=bundle, executor=self.executor(), workers=self.workers,
-                         scheduler=self.scheduler, keep_results=self.keep_results, progress=self.progress)
+                         scheduler=self.scheduler, keep_results=self.keep_results, progress=self.progress,
+                         overwrite=self.overwrite)
 
 
 __all__ = ["Exec", "StudyReport", "run_fair", "run_file", "run_montecarlo", "run_sweep", "run_tune"]

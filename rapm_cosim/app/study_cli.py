@@ -23,7 +23,8 @@ def _exec(args: argparse.Namespace, desc: str) -> tuple[Any, Progress]:
 
     bar = Progress(desc)
     return Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
-                dask=args.dask, keep_results=getattr(args, "keep_results", False), progress=bar.runs), bar
+                dask=args.dask, keep_results=getattr(args, "keep_results", False), progress=bar.runs,
+                overwrite=args.overwrite), bar
 
 
 def _finish(report: Any, bar: Progress) -> tuple[int, str]:
@@ -87,7 +88,7 @@ def _tune(args: argparse.Namespace) -> tuple[int, str]:
 
     bar = Progress("held-out")
     ex = Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
-              dask=args.dask, progress=bar.runs)
+              dask=args.dask, progress=bar.runs, overwrite=args.overwrite)
     try:
         with ex.session():
             rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,
@@ -114,6 +115,8 @@ def _common(p: argparse.ArgumentParser, out_default: str | None = None,
                         "or a path to an .ssd/.ssp")
     p.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="the shipped FMUs (built if missing)")
     p.add_argument("--stop-time", type=float, default=None, help=stop_help)
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace another study's results in --out (else refused, exit 2; the same study resumes)")
 
 
 def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Namespace], int]]) -> None:

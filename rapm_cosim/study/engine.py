@@ -34,6 +34,7 @@ import contextlib
 import csv
 import hashlib
 import json
+import logging
 import math
 import multiprocessing
 import os
@@ -64,6 +65,8 @@ EXECUTORS = ("serial", "pool", "dask")
 #: the status document of a batch's folder (``running``, then ``completed``, ``interrupted`` or
 #: ``failed``), written by :class:`~rapm_cosim.sim.run_folder.RunFolder`
 STATUS_FILE = "study.json"
+
+log = logging.getLogger(__name__)
 
 #: progress(done, failed, total): after every finished (or resumed) run
 Progress = Callable[[int, int, int], None]
@@ -201,7 +204,8 @@ def _check_batch_arguments(base: Base, bundle: Bundle | None, executor: str, wor
 def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle | None = None,
               executor: str = "serial", workers: int = 1, scheduler: str | None = None,
               keep_results: bool = False, reuse_instances: bool = True, max_retries: int = 2,
-              progress: Progress | None = None, table_name: str = "table.csv") -> BatchResult:
+              progress: Progress | None = None, table_name: str = "table.csv",
+              overwrite: bool = False) -> BatchResult:
     """Run every variation of ``study`` on ``base`` (see the module docstring).
 
     Parameters:
@@ -216,9 +220,17 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
         reuse_instances: keep FMU instances between runs in each worker (fmi2Reset).
         max_retries: resubmissions of a run whose pool worker died.
         progress: ``progress(done, failed, total)``.
+        overwrite: replace the results of another study in ``out_dir`` (else refused).
+
+    The folder follows the rules of a run's: ``study.json`` records the study's fingerprint
+    (:func:`study_fingerprint`: its specification and the base); a batch resumes (takes the
+    finished runs from ``runs.jsonl``) only into a folder of the same fingerprint. A folder
+    holding another study's results, or results without a ``study.json``, is refused unless
+    ``overwrite``, which removes them first.
 
     Raises:
         ParameterError: a bad executor, worker count or empty study.
+        RefusedError: ``out_dir`` holds another study's results and not ``overwrite``.
         StudyError: the Dask scheduler cannot be reached.
     """
     if scheduler is not None:
@@ -228,6 +240,8 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
     if not variations:
         raise ParameterError("study", study.name, "at least one variation")
     out = Path(out_dir)
+    fingerprint = study_fingerprint(study, base)
+    claim_folder(out, fingerprint, study.name, overwrite, (STATUS_FILE, "runs.jsonl", table_name, "runs"))
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "runs.jsonl"
     previous = _read_log(log_path)
@@ -247,7 +261,10 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
     resumed = len(by_key)
     total = len(by_key) + len(todo)
     failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
-    info = {"study": study.name, "executor": executor, "runs": total, "resumed": resumed}
+    info = {"study": study.name, "fingerprint": fingerprint, "executor": executor, "runs": total,
+            "resumed": resumed}
+    if resumed:
+        log.info("%s: %d of %d runs resumed from %s", study.name, resumed, total, log_path)
     with RunFolder(out, info, purpose="study", files=(), status_file=STATUS_FILE) as folder:
         folder.partial = lambda: (None, {"done": len(by_key),
                                          "failed": sum(1 for r in by_key.values() if r.get("status") != "ok")})
@@ -261,6 +278,44 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
         table = write_table(records, out / table_name)
         folder.finish("completed", done=len(by_key), failed=failed)
     return BatchResult(records, table, resumed, len(todo))
+
+
+def study_fingerprint(study: Study, base: Base) -> str:
+    """What makes two batches "the same study": the specification and the base."""
+    blob = json.dumps({"study": study.fingerprint(), "base": base.fingerprint()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def claim_folder(out: Path, fingerprint: str, name: str, overwrite: bool, files: Sequence[str],
+                 status_file: str = STATUS_FILE) -> None:
+    """Refuse ``out`` when it holds ``files`` of another study (``status_file`` with another
+    fingerprint, or none), unless ``overwrite``: then remove them. The same study's folder
+    is left as it is (to be resumed)."""
+    import shutil
+
+    from rapm_cosim.common.errors import RefusedError
+
+    present = [f for f in files if os.path.lexists(out / f)]
+    if not present:
+        return
+    try:
+        doc = json.loads((out / status_file).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        doc = {}
+    if isinstance(doc, dict) and doc.get("fingerprint") == fingerprint:
+        return
+    if not overwrite:
+        other = (f"study {doc.get('study') or doc.get('report')!r} (fingerprint {doc.get('fingerprint')})"
+                 if isinstance(doc, dict) and doc.get("fingerprint") else f"results without {status_file}")
+        raise RefusedError(f"{out} holds the results of another {other}: {', '.join(present)}; {name!r} "
+                           f"(fingerprint {fingerprint}) would replace them: pass overwrite=True to replace "
+                           "them, or choose another output folder")
+    for f in present:
+        path = out / f
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
 
 
 def _run_todo(todo: list[tuple[str, Variation]], log_path: Path, out: Path, base: Base, bundle: Bundle | None,

@@ -40,6 +40,11 @@ class Runner(Protocol):
     @property
     def progress(self) -> Progress | None: ...
 
+    @property
+    def overwrite(self) -> bool:
+        """Replace another study's results in the output folders (else refused)."""
+        ...
+
     def resolve(self) -> tuple[Base, Bundle | None]:
         """The base the studies run on, and its bundle (FMU bases)."""
         ...
@@ -65,6 +70,23 @@ class StudyReport:
     failed: int
 
 
+#: a write-up's claim on its folder: what it is and the fingerprint of its arguments
+REPORT_FILE = "report.json"
+
+
+def _claim(out: Path, kind: str, spec: Mapping[str, Any], ex: Runner) -> None:
+    """Refuse ``out`` when it holds another write-up (another kind, or other arguments)
+    unless ``ex.overwrite``; then mark it as this one's (``report.json``)."""
+    import hashlib
+
+    from rapm_cosim.study.engine import claim_folder
+
+    doc = {"report": kind, "base": ex.base, "spec": dict(spec)}
+    fp = hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+    claim_folder(out, fp, kind, ex.overwrite, (REPORT_FILE, "summary.md"), status_file=REPORT_FILE)
+    _write(out, REPORT_FILE, json.dumps({**doc, "fingerprint": fp}, indent=2, sort_keys=True, default=repr) + "\n")
+
+
 def _write(out: Path, name: str, text: str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     p = out / name
@@ -81,6 +103,8 @@ def _breaks(rows: Sequence[Mapping[str, Any]]) -> str:
 def run_montecarlo(out: Path, ex: Runner, runs: int = 30, seed: int = catalog.MC_SEED,
                    controllers: Sequence[str] = catalog.MC_CONTROLLERS, stop_time: float | None = None) -> StudyReport:
     """The Monte Carlo of the paper's claim: table.csv, summary.md, montecarlo.png."""
+    _claim(out, "montecarlo", {"runs": runs, "seed": seed, "controllers": list(controllers), "stop_time": stop_time},
+           ex)
     study = catalog.montecarlo(runs, seed, controllers, stop_time)
     res = ex.run(study, out)
     rows = summarize(res.records)
@@ -94,6 +118,8 @@ def run_sweep(out: Path, ex: Runner, kinds: Sequence[str] = tuple(catalog.SWEEPS
               seed: int = catalog.MC_SEED, controllers: Sequence[str | ControllerSpec] = ("ctc", "rafsmsc"),
               stop_time: float | None = None, values: dict[str, Sequence[Any]] | None = None) -> StudyReport:
     """Sensitivity sweeps (h, omega, noise, payload): per sweep a table, a summary and a figure."""
+    _claim(out, "sweep", {"kinds": list(kinds), "plants": plants, "seed": seed, "controllers": list(controllers),
+                          "stop_time": stop_time, "values": values}, ex)
     parts, figs, tables, failed = [], [], [], 0
     for kind in kinds:
         study = catalog.sweep(kind, plants, seed, controllers, (values or {}).get(kind), stop_time)
@@ -115,6 +141,7 @@ def run_sweep(out: Path, ex: Runner, kinds: Sequence[str] = tuple(catalog.SWEEPS
 def run_fair(out: Path, ex: Runner, runs: int = 30, plants: int = 5, stop_time: float | None = None,
              sweeps: Sequence[str] = ("omega", "h")) -> StudyReport:
     """RAFSMSC vs a CTC with its linearised poles (computed), over the Monte Carlo set and sweeps."""
+    _claim(out, "fair", {"runs": runs, "plants": plants, "stop_time": stop_time, "sweeps": list(sweeps)}, ex)
     m = matched_ctc()
     spec = ControllerSpec("ctc-matched", "ctc", m.ctc_params())
     ctrls = [ControllerSpec("rafsmsc", "rafsmsc"), spec, ControllerSpec("ctc", "ctc")]
@@ -150,6 +177,8 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] = ("ctc", "rafsms
     from rapm_cosim.master.ssp import write_parameter_values
     from rapm_cosim.study.tune import held_out_study, tune
 
+    _claim(out, "tune", {"controllers": list(controllers), "popsize": popsize, "maxiter": maxiter, "plants": plants,
+                         "held_out": held_out, "stop_time": stop_time, "held_out_stop": held_out_stop}, ex)
     base, bundle = ex.resolve()
     specs = []
     lines = [f"Tuning budget per controller: differential evolution, population {popsize}, {maxiter} "
@@ -162,7 +191,8 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] = ("ctc", "rafsms
     tables: list[Path] = []
     for c in controllers:
         r = tune(c, base, out / "training", popsize=popsize, maxiter=maxiter, plants=plants, stop_time=stop_time,
-                 bundle=bundle, executor=ex.executor(), workers=ex.workers, scheduler=ex.scheduler)
+                 bundle=bundle, executor=ex.executor(), workers=ex.workers, scheduler=ex.scheduler,
+                 overwrite=ex.overwrite)
         tables.append(write_parameter_values(dict(sorted(r.params.items())), out / f"tuned-{c}.ssv",
                                              name=f"tuned-{c}"))
         vals = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in sorted(r.params.items()))
@@ -170,7 +200,7 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] = ("ctc", "rafsms
         specs += [ControllerSpec(c, c), ControllerSpec(f"{c}-tuned", c, r.params)]
     study = held_out_study(specs, held_out, held_out_stop)
     res = run_batch(study, base, out / "held-out", bundle=bundle, executor=ex.executor(), workers=ex.workers,
-                    scheduler=ex.scheduler, progress=ex.progress)
+                    scheduler=ex.scheduler, progress=ex.progress, overwrite=ex.overwrite)
     md = ("\n".join(lines) + f"\n\n#### Held-out plants ({held_out} plants, seed {catalog.HELD_OUT_SEED}, "
           "each without and with noise)\n\n" + summary_markdown(summarize(res.records)))
     figs.append(plots.montecarlo_figure(res.records, out / "tuned_held_out.png", "held-out plants"))
@@ -179,10 +209,20 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] = ("ctc", "rafsms
 
 
 def run_file(path: Path, out: Path, ex: Runner) -> StudyReport:
-    """Any study file (TOML/JSON): table and per-controller summary."""
+    """Any study file (TOML/JSON): table, summary per controller (per controller and grid point
+    when the study has a grid) and a figure of the same groups."""
     from rapm_cosim.study.spec import load_study
 
     study = load_study(path)
+    _claim(out, "study", {"study": study.fingerprint()}, ex)
     res = ex.run(study, out)
-    md = summary_markdown(summarize(res.records))
-    return StudyReport(out, md, [], [res.table, _write(out, "summary.md", md)], res.failed)
+    records = res.records
+    by = "controller"
+    if study.grid:
+        by = "controller @ grid point"
+        records = [{**r, by: f"{r['controller']} @ " + ", ".join(
+            f"{name} = {r.get('params', {}).get(name)!r}" for name in study.grid)} for r in records]
+    md = summary_markdown(summarize(records, by=by), by=by)
+    fig = plots.montecarlo_figure([{**r, "controller": r[by]} for r in records], out / "study.png",
+                                  f"{study.name}: {len(records)} runs")
+    return StudyReport(out, md, [fig], [res.table, _write(out, "summary.md", md)], res.failed)

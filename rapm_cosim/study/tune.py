@@ -110,11 +110,12 @@ def candidate_params(controller: str, x: Sequence[float]) -> dict[str, float]:
 
 def evaluate(controller: str, candidates: Sequence[Mapping[str, Value]], base: Base, out_dir: Path, *,
              plants: int, seed: int, stop_time: float | None, bundle: Bundle | None = None,
-             executor: str = "serial", workers: int = 1, scheduler: str | None = None) -> list[float]:
+             executor: str = "serial", workers: int = 1, scheduler: str | None = None,
+             overwrite: bool = False) -> list[float]:
     """J of each candidate (one batch for all of them)."""
     study = training_study(controller, controller, candidates, plants, seed, stop_time)
     res = run_batch(study, base, out_dir, bundle=bundle, executor=executor, workers=workers,
-                    scheduler=scheduler, table_name="table.csv")
+                    scheduler=scheduler, table_name="table.csv", overwrite=overwrite)
     per: dict[str, list[dict[str, Any]]] = {}
     for r in res.records:
         per.setdefault(r["controller"], []).append(r)
@@ -124,7 +125,7 @@ def evaluate(controller: str, candidates: Sequence[Mapping[str, Value]], base: B
 def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 12, maxiter: int = 3,
          plants: int = 3, seed: int = TRAIN_SEED, stop_time: float | None = math.pi,
          bundle: Bundle | None = None, executor: str = "serial", workers: int = 1,
-         scheduler: str | None = None) -> TuneResult:
+         scheduler: str | None = None, overwrite: bool = False) -> TuneResult:
     """Differential evolution of ``controller``'s gains over the training set."""
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
@@ -147,7 +148,8 @@ def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 12,
         xs = [np.asarray(x) for x in xs]
         cands = [candidate_params(controller, x) for x in xs]
         js = evaluate(controller, cands, base, out / controller / f"gen{gen[0]:03d}", plants=plants, seed=seed,
-                      stop_time=stop_time, bundle=bundle, executor=executor, workers=workers, scheduler=scheduler)
+                      stop_time=stop_time, bundle=bundle, executor=executor, workers=workers, scheduler=scheduler,
+                      overwrite=overwrite)
         gen[0] += 1
         evals[0] += len(xs)
         history.append(min(js))
@@ -164,7 +166,8 @@ def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 12,
     dflt = {f"controller.{k}": v for k, v in default.items() if f"controller.{k}" in
             {n for kn in knobs for n in kn.names}}
     d_j = evaluate(controller, [dflt], base, out / controller / "default", plants=plants, seed=seed,
-                   stop_time=stop_time, bundle=bundle, executor=executor, workers=workers, scheduler=scheduler)[0]
+                   stop_time=stop_time, bundle=bundle, executor=executor, workers=workers, scheduler=scheduler,
+                   overwrite=overwrite)[0]
     return TuneResult(controller, best, float(res.fun), d_j, evals[0], history)
 
 
