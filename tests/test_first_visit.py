@@ -101,6 +101,21 @@ def test_api_messages_speak_api_and_the_cli_speaks_options(tmp_path, capsys):
                                "pass --param controller.h=0.002 with --step 0.002, or leave --step out")
 
 
+def test_compare_takes_param_like_every_command_that_runs_a_loop(tmp_path):
+    from rapm_cosim.app.compare import run_comparison
+
+    base = run_comparison(tmp_path / "a", controllers=("ctc",), scenarios=("offset",), stop_time=0.1)
+    capped = run_comparison(tmp_path / "b", controllers=("ctc",), scenarios=("offset",), stop_time=0.1,
+                            params={"controller.tau_max": 2.0})
+    assert base["offset"]["ctc"]["max_tau1"] > 2.0 >= capped["offset"]["ctc"]["max_tau1"]
+    assert "--param controller.tau_max=2.0`" in (tmp_path / "b" / "comparison.md").read_text()
+    parser = build_parser()
+    for command in ("run", "simulate", "compare", "paper"):
+        args = parser.parse_args([command, *(["rose-ctc"] if command == "run" else []), "--out", "x",
+                                  "--param", "controller.kp_x=1"])
+        assert args.param == ["controller.kp_x=1"], command
+
+
 # ----------------------------------------------------------------------- help and names
 
 

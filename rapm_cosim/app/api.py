@@ -228,12 +228,13 @@ def build(fmu_dir: Path | str = "fmus") -> list[Path]:
 
 
 def compare(out: Path | str, *, stop_time: float = STOP_TIME, step: float = 1e-3, substeps: int = 1,
-            overwrite: bool = False) -> dict[str, dict[str, dict[str, Any]]]:
+            overwrite: bool = False, params: Mapping[str, Any] | None = None) -> dict[str, dict[str, dict[str, Any]]]:
     """Every controller and ablation in every scenario, in process (``rapm-cosim compare``);
     each run's outcome is logged at INFO.
 
     Writes ``out/<scenario>/<controller>/`` run folders, ``out/comparison.json`` and
-    ``out/comparison.md``.
+    ``out/comparison.md``. ``params``: ``component.name`` overrides in every run, as
+    :func:`simulate` takes them.
 
     Returns
     -------
@@ -242,13 +243,15 @@ def compare(out: Path | str, *, stop_time: float = STOP_TIME, step: float = 1e-3
     """
     from rapm_cosim.app.compare import run_comparison
 
-    return run_comparison(out, stop_time=stop_time, h=step, substeps=substeps, overwrite=overwrite)
+    return run_comparison(out, stop_time=stop_time, h=step, substeps=substeps, overwrite=overwrite, params=params)
 
 
 def paper(out: Path | str, *, fmu_dir: Path | str = "fmus", stop_time: float | None = None,
-          progress: ProgressCallback | None = None, overwrite: bool = False) -> PaperReport:
+          progress: ProgressCallback | None = None, overwrite: bool = False,
+          params: Mapping[str, Any] | None = None) -> PaperReport:
     """The paper's comparison by co-simulation, with every table and figure (``rapm-cosim paper``);
-    each run is logged at INFO as it starts.
+    each run is logged at INFO as it starts. ``params``: ``component.name`` overrides in
+    every run, as :func:`run` takes them.
 
     Returns
     -------
@@ -257,7 +260,8 @@ def paper(out: Path | str, *, fmu_dir: Path | str = "fmus", stop_time: float | N
     """
     from rapm_cosim.app.paper import run_paper
 
-    return run_paper(out, fmu_dir=fmu_dir, stop_time=stop_time, progress=progress, overwrite=overwrite)
+    return run_paper(out, fmu_dir=fmu_dir, stop_time=stop_time, progress=progress, overwrite=overwrite,
+                     params=params)
 
 
 def export(system: str | Path, out: Path | str, *, scenario: str = "nominal", fmu_dir: Path | str = "fmus",

@@ -85,7 +85,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rapm_cosim.app import api
 
     api.compare(args.out, stop_time=args.stop_time, step=args.step, substeps=args.substeps,
-                overwrite=args.overwrite)
+                overwrite=args.overwrite, params=_parse_assignments(args.param, "param"))
     print(f"table written to {Path(args.out) / 'comparison.md'}")
     return 0
 
@@ -151,7 +151,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
     try:
         report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_BAR,
-                           overwrite=args.overwrite)
+                           overwrite=args.overwrite, params=_parse_assignments(args.param, "param"))
     finally:
         _end_progress()
     worst = 0
@@ -257,9 +257,6 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--stop-time", type=_positive_float, default=STOP_TIME, help="[s], as 'run'")
     s.add_argument("--step", type=_positive_float, default=1e-3, help="control period h [s]")
     s.add_argument("--substeps", type=int, default=1, help="RK4 steps of the plant per control period")
-    s.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
-                   help="override a parameter, named as in 'run' (controller.A_x, plant.m_payload, "
-                        "trajectory.omega; repeatable)")
     s.set_defaults(func=_cmd_simulate)
 
     c = sub.add_parser("compare", **subcommand("compare"))
@@ -353,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--write", type=Path, default=None, metavar="FILE.md",
                     help="replace the tables in this file (default: print them)")
     pt.set_defaults(func=_cmd_port_tables)
+    _add_param(s, c, pp)
     _add_overwrite(s, c, r, pp)
     from rapm_cosim.app.study_cli import add_study_commands
 
@@ -369,6 +367,13 @@ def _subparser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> arg
             break
         found = subs[0].choices[name]
     return found
+
+
+def _add_param(*parsers: argparse.ArgumentParser) -> None:
+    for q in parsers:
+        q.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
+                       help="override a parameter in every run, named as in 'run' (controller.A_x, "
+                            "plant.m_payload, trajectory.omega; repeatable)")
 
 
 def _add_overwrite(*parsers: argparse.ArgumentParser) -> None:

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.app.compare import comparison_markdown
+from rapm_cosim.app.compare import comparison_markdown, param_options
 from rapm_cosim.app.runs import Run, run_system
 from rapm_cosim.common.units import units_path
 from rapm_cosim.sim.scenarios import SCENARIOS
@@ -47,19 +47,21 @@ class PaperReport:
 
 def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: float | None = None,
               progress: Callable[[float, float], None] | None = None,
-              overwrite: bool = False) -> PaperReport:
+              overwrite: bool = False, params: Mapping[str, Any] | None = None) -> PaperReport:
     """Run the comparison and write its files; raises what :func:`run_system` raises.
+    ``params`` (``component.name``) are set in every run, after each scenario's.
     ``out_dir`` is locked for the whole comparison; an earlier comparison in it is refused
     unless ``overwrite``. Each run is logged (``rapm_cosim.app.paper``, INFO) as it starts."""
     from rapm_cosim.common.files import prepare_output_dir
 
     out = Path(out_dir)
     with prepare_output_dir(out, overwrite=overwrite, purpose="paper", files=("comparison.md", "comparison.json")):
-        return _run_paper(out, out_dir, fmu_dir, stop_time, progress, overwrite)
+        return _run_paper(out, out_dir, fmu_dir, stop_time, progress, overwrite, dict(params or {}))
 
 
 def _run_paper(out: Path, out_dir: Path | str, fmu_dir: Path | str, stop_time: float | None,
-               progress: Callable[[float, float], None] | None, overwrite: bool) -> PaperReport:
+               progress: Callable[[float, float], None] | None, overwrite: bool,
+               params: dict[str, Any]) -> PaperReport:
     from rapm_cosim.app.figures import fuzzy_figures, run_figures
     from rapm_cosim.common.files import atomic_write_text
 
@@ -70,7 +72,7 @@ def _run_paper(out: Path, out_dir: Path | str, fmu_dir: Path | str, stop_time: f
         for system, label in SYSTEMS.items():
             log.info("%s / %s", scen, system)
             run_dir = out / scen / system
-            run = run_system(system, run_dir, scenario=scen, stop_time=stop_time,
+            run = run_system(system, run_dir, scenario=scen, stop_time=stop_time, params=params,
                              fmu_dir=Path(fmu_dir), progress=progress, overwrite=overwrite)
             report.runs.append(run)
             report.table[scen][label] = dict(run.info)
@@ -81,7 +83,7 @@ def _run_paper(out: Path, out_dir: Path | str, fmu_dir: Path | str, stop_time: f
     report.files += fuzzy_figures(out)
     atomic_write_text(out / "comparison.json", json.dumps(report.table, indent=1) + "\n")
     report.markdown = comparison_markdown("The paper's comparison by co-simulation",
-                                          f"rapm-cosim paper --out {out_dir}", report.table,
+                                          f"rapm-cosim paper --out {out_dir}" + param_options(params), report.table,
                                           note="(fmpy master, Gauss-Seidel, 1 ms)")
     atomic_write_text(out / "comparison.md", report.markdown)
     report.files += [out / "comparison.json", out / "comparison.md"]
