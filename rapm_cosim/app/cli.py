@@ -451,6 +451,10 @@ def _show_logs() -> None:
 #: the API's words in a message -> the command line's (the API speaks of its keyword arguments)
 _CLI_WORDS = ((re.compile(r"params=\{'([\w.]+)': ([^}]+)\}"), r"--param \1=\2"),
               (re.compile(r"\boverwrite=True\b"), "--overwrite"),
+              (re.compile(r"\brenames=\{'([^']*)': '([^']*)'\}"), r"--rename \1=\2"),
+              (re.compile(r"\brenames:"), "--rename:"),
+              (re.compile(r"\b(component|system|scenario)=NAME\b"), r"--\1 NAME"),
+              (re.compile(r"\b(component|system|scenario)='([^']*)'"), r"--\1 \2"),
               (re.compile(r"\bstep=(\S+)"), r"--step \1"),
               (re.compile(r"\bdo not pass step\b"), "leave --step out"),
               (re.compile(r"\banother output folder\b"), "another --out"))

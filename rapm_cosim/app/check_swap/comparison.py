@@ -60,7 +60,7 @@ def _connected_ports(component: str, systems: Sequence[str]) -> dict[str, list[s
 def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple[str, ...]]:
     if component is not None:
         if component not in COMPONENT_MODELS:
-            raise SwapArgumentError(f"--component {component!r}: expected one of {', '.join(COMPONENT_MODELS)}")
+            raise SwapArgumentError(f"component={component!r}: expected one of {', '.join(COMPONENT_MODELS)}")
         model = a.model_name if a.model_name in COMPONENT_MODELS[component] else b.model_name
         return component, _systems_of(component, model)
     for info in (a, b):
@@ -78,7 +78,7 @@ def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple
     raise SwapArgumentError(
         f"{a.path}: model {a.model_name!r} (and B's {b.model_name!r}) is none of the shipped models ({known}) "
         f"and its ports fit {'no component' if not fits else 'several components: ' + ', '.join(fits)}; "
-        "give --component trajectory|controller|plant")
+        "pass component=NAME (trajectory, controller or plant)")
 
 
 def _bound_parameters(component: str) -> tuple[str, ...]:

@@ -32,10 +32,10 @@ def write_mapping(report: SwapReport, path: str | Path, *, system: str | None = 
                                 f"({len(report.blocking)} blocking differences)")
     system = system or report.systems[0]
     if system not in report.systems:
-        raise SwapArgumentError(f"--system {system!r}: component {report.component!r} with A's model "
+        raise SwapArgumentError(f"system={system!r}: component {report.component!r} with A's model "
                                 f"{report.a.model_name!r} is in {', '.join(report.systems)}")
     if scenario not in SCENARIOS:
-        raise SwapArgumentError(f"--scenario {scenario!r}: expected one of {', '.join(SCENARIOS)}")
+        raise SwapArgumentError(f"scenario={scenario!r}: expected one of {', '.join(SCENARIOS)}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else report.a.path.resolve().parent

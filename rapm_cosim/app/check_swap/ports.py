@@ -69,13 +69,13 @@ def map_ports(report: SwapReport, ref: Mapping[str, Port], renames: dict[str, st
     a, b, connected, bound = report.a, report.b, report.connected, report.bound_parameters
     for an, bn in renames.items():
         if an not in ref:
-            raise SwapArgumentError(f"--rename {an}={bn}: A ({a.path}) has no port {an!r}")
+            raise SwapArgumentError(f"renames={{{an!r}: {bn!r}}}: A ({a.path}) has no port {an!r}")
         if bn not in b.ports:
-            raise SwapArgumentError(f"--rename {an}={bn}: B ({b.path}) has no port {bn!r}")
+            raise SwapArgumentError(f"renames={{{an!r}: {bn!r}}}: B ({b.path}) has no port {bn!r}")
     targets = list(renames.values())
     for bn in set(targets):
         if targets.count(bn) > 1:
-            raise SwapArgumentError(f"--rename: B's port {bn!r} is the target of several renames")
+            raise SwapArgumentError(f"renames: B's port {bn!r} is the target of several renames")
     order = (list(connected) + [n for n in bound if n not in connected]
              + [n for n in ref if n not in connected and n not in bound])
     order = [n for n in order if n in ref]
