@@ -24,7 +24,8 @@ from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
 COMPONENT_MODELS = {"trajectory": ("RoseTrajectory",), "controller": tuple(SYSTEMS.values()),
                     "plant": ("RapmPlant",)}
 _WHY_CAPABILITY = {
-    "needsExecutionTool": "the master starts no execution tool: the tool must already be running",
+    "needsExecutionTool": "the master starts no execution tool; a pythonfmu FMU (built without "
+                          "--no-external-tool) runs in the master's own Python and needs none",
     "canBeInstantiatedOnlyOncePerProcess": "each run instantiates it once, but several runs in one process "
                                            "(rapm-cosim paper) instantiate it again",
     "canHandleVariableCommunicationStepSize": "the master uses a fixed step",
@@ -59,7 +60,7 @@ def _connected_ports(component: str, systems: Sequence[str]) -> dict[str, list[s
 def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple[str, ...]]:
     if component is not None:
         if component not in COMPONENT_MODELS:
-            raise SwapArgumentError(f"--component {component!r}: expected one of {', '.join(COMPONENT_MODELS)}")
+            raise SwapArgumentError(f"component={component!r}: expected one of {', '.join(COMPONENT_MODELS)}")
         model = a.model_name if a.model_name in COMPONENT_MODELS[component] else b.model_name
         return component, _systems_of(component, model)
     for info in (a, b):
@@ -77,7 +78,7 @@ def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple
     raise SwapArgumentError(
         f"{a.path}: model {a.model_name!r} (and B's {b.model_name!r}) is none of the shipped models ({known}) "
         f"and its ports fit {'no component' if not fits else 'several components: ' + ', '.join(fits)}; "
-        "give --component trajectory|controller|plant")
+        "pass component=NAME (trajectory, controller or plant)")
 
 
 def _bound_parameters(component: str) -> tuple[str, ...]:
