@@ -727,7 +727,7 @@ class _Planner:
             listed = ", ".join(f"{n} ({self.fmu_files[n].name}) {attr}={v!r}" for n, v in found.items())
             self.problems.append(
                 f"the system has no DefaultExperiment {attr} and its FMUs' DefaultExperiments "
-                f"disagree: {listed}; give the value for the run (e.g. --stop-time/--step)"
+                f"disagree: {listed}; give the value for the run (RunOptions stop_time/step_size; the command line: --stop-time/--step)"
             )
             return None
         if values:
