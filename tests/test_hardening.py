@@ -332,3 +332,92 @@ def test_the_jacobi_loop_warning_does_not_quote_a_step_order(tmp_path: Path, bui
             check_system(system, RunOptions(step_size=0.5, stop_time=1.0, algorithm=algorithm))
         loop = [str(w.message) for w in caught if issubclass(w.category, CosimWarning) and "loop" in str(w.message)]
         assert loop and expected in loop[0] and absent not in loop[0], loop
+
+
+# ------------------------------------------------------------------------------ issue 17: our own files only
+def test_the_lock_file_is_never_followed_through_a_symbolic_link(tmp_path: Path) -> None:
+    victim = tmp_path / "victim"
+    victim.write_text("ORIGINAL")
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / LOCK_NAME).symlink_to(victim)
+    with pytest.raises(RefusedError, match="symbolic link"):
+        DirLock(tmp_path / "d").acquire()
+    assert victim.read_text() == "ORIGINAL"
+    with pytest.raises(RefusedError, match="symbolic link"):
+        prepare_output_dir(tmp_path / "d")
+    assert victim.read_text() == "ORIGINAL"
+
+
+def test_a_fifo_as_the_lock_file_is_refused_without_blocking(tmp_path: Path) -> None:
+    (tmp_path / "d").mkdir()
+    os.mkfifo(tmp_path / "d" / LOCK_NAME)
+    with pytest.raises(RefusedError, match="not a regular file"):
+        DirLock(tmp_path / "d").acquire()
+
+
+@pytest.mark.parametrize("name", ["results.csv", "metrics.json"])
+def test_a_result_file_that_is_a_link_is_refused_even_with_overwrite(tmp_path: Path, name: str) -> None:
+    victim = tmp_path / "victim"
+    victim.write_text("ORIGINAL")
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / name).symlink_to(victim)
+    with pytest.raises(RefusedError, match="symbolic link"):
+        prepare_output_dir(tmp_path / "d", overwrite=True)
+    assert victim.read_text() == "ORIGINAL"
+    assert not (tmp_path / "d" / LOCK_NAME).exists()
+
+
+def test_the_csv_writer_and_the_units_sidecar_do_not_follow_links(tmp_path: Path) -> None:
+    from rapm_cosim.common.results_csv import CsvRecorder
+    from rapm_cosim.common.units import write_units
+
+    victim = tmp_path / "victim"
+    victim.write_text("ORIGINAL")
+    (tmp_path / "results.csv").symlink_to(victim)
+    with pytest.raises(RefusedError, match="symbolic link"):
+        CsvRecorder(tmp_path / "results.csv", ["time", "x"])
+    (tmp_path / "results.csv").unlink()
+    (tmp_path / "results.units.json").symlink_to(victim)
+    write_units(tmp_path / "results.csv", {"time": "s"})  # replaces the link, not its target
+    assert victim.read_text() == "ORIGINAL"
+    assert not (tmp_path / "results.units.json").is_symlink()
+
+
+def test_an_atomic_write_whose_temporary_file_is_swapped_for_a_link_is_refused(tmp_path: Path) -> None:
+    from rapm_cosim.common.files import atomic_output
+
+    victim = tmp_path / "victim"
+    victim.write_text("ORIGINAL")
+    with pytest.raises(RefusedError, match="replaced"), atomic_output(tmp_path / "out.txt") as tmp:
+        tmp.unlink()
+        tmp.symlink_to(victim)
+    assert victim.read_text() == "ORIGINAL"
+    assert not (tmp_path / "out.txt").exists()
+
+
+def test_limits_are_printed_without_exponent_notation() -> None:
+    from rapm_cosim.common.files import plain_number
+
+    assert plain_number(16 * 2**20) == "16777216"
+    assert plain_number(200.0) == "200"
+    assert plain_number(2.5) == "2.5"
+    assert "e" not in plain_number(1e30) and "e" not in plain_number(1.5e-7)
+
+
+# ------------------------------------------------------------------------------ issue 17: the disk is full
+def test_a_file_size_limit_fails_the_run_with_the_path_and_keeps_complete_rows(fmu_dir: Path, tmp_path: Path,
+                                                                               run_process) -> None:
+    out = tmp_path / "o"
+    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (400_000, 400_000)); "
+            "from rapm_cosim.app.cli import main; sys.exit(main(sys.argv[1:]))")
+    p = run_process([sys.executable, "-c", code, "run", "rose-ctc", "--fmu-dir", str(fmu_dir), "--out", str(out)],
+                    env=_env(tmp_path), capture_output=True, text=True, timeout=300)
+    assert p.returncode == 1, p.stderr
+    assert f"the disk is full: {out / 'results.csv'}" in p.stderr
+    assert "Traceback" not in p.stderr
+    info = json.loads((out / "metrics.json").read_text())
+    assert info["status"] == "failed" and "the disk is full" in info["error"]
+    text = (out / "results.csv").read_text()
+    assert text.endswith("\n")
+    lines = text.splitlines()
+    assert len(lines) > 10 and len({line.count(",") for line in lines}) == 1  # every row complete

@@ -16,6 +16,7 @@ Every command is a thin layer over the Python API, :mod:`rapm_cosim.app.api`.
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
 import math
 import sys
@@ -353,9 +354,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     interrupts.install()
     _show_logs()
+    command = None
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        command = getattr(args, "command", None)
+        _refuse_empty_paths(sys.argv[1:] if argv is None else argv)
         return int(args.func(args))
     except SystemExit as exc:  # argparse: 0 for --help, 2 for bad arguments
         if exc.code is None or isinstance(exc.code, int):
@@ -365,7 +369,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except Interrupted as exc:
         _end_progress()
-        _say(f"interrupted ({'SIGTERM' if exc.signum == 15 else 'SIGINT'}); the rows so far are kept")
+        kept = "; the rows so far are kept" if command in _ROW_COMMANDS else ""
+        _say(f"interrupted ({'SIGTERM' if exc.signum == 15 else 'SIGINT'}){kept}")
         return 128 + exc.signum
     except KeyboardInterrupt:
         _end_progress()
@@ -377,6 +382,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except OSError as exc:
         _end_progress()
+        if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):  # the run failed, the input was fine
+            _say(f"error: the disk is full: {exc.filename or '?'} ({exc.strerror or exc})")
+            return 1
         _say(f"error: {_os_error_text(exc)}")
         return 2
     except MemoryError:
@@ -407,6 +415,20 @@ def _show_logs() -> None:
     if not any(isinstance(h, _StderrLog) for h in root.handlers):
         root.addHandler(_StderrLog(logging.INFO))
     root.setLevel(logging.INFO)
+
+
+#: the commands that write rows as they go (an interrupted one keeps those written)
+_ROW_COMMANDS = frozenset({"simulate", "run", "paper", "compare", "study"})
+
+
+def _refuse_empty_paths(argv: Sequence[str]) -> None:
+    """``--out ''`` is refused (``Path('')`` would be the current folder)."""
+    from rapm_cosim.common.errors import RefusedError
+
+    items = list(argv)
+    for i, item in enumerate(items):
+        if (item == "--out" and i + 1 < len(items) and not items[i + 1].strip()) or item.strip() == "--out=":
+            raise RefusedError("--out '': an empty path; name a folder or file (. for the current folder)")
 
 
 def _os_error_text(exc: OSError) -> str:

@@ -49,10 +49,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from rapm_cosim.common.errors import BusyError, LimitError
+from rapm_cosim.common.errors import BusyError, LimitError, RefusedError
 
-__all__ = ["LOCK_NAME", "DirLock", "Limits", "atomic_write_bytes", "atomic_write_text", "check_zip",
-           "limits", "read_bounded", "read_member"]
+__all__ = ["LOCK_NAME", "DirLock", "ExtractionBudget", "Limits", "atomic_write_bytes", "atomic_write_text",
+           "check_zip", "limits", "open_output", "plain_number", "read_bounded", "read_member"]
 
 LOCK_NAME = ".rapm-cosim.lock"
 _MiB = 1 << 20
@@ -91,9 +91,17 @@ def limits() -> Limits:
     return Limits(**values)
 
 
+def plain_number(value: float) -> str:
+    """``16777216``, ``200``, ``2.5``: a limit as written, never in exponent notation."""
+    v = float(value)
+    if v.is_integer():
+        return str(int(v))
+    return f"{v:f}".rstrip("0").rstrip(".")
+
+
 def _exceeded(limit: str, what: str, found: str, value: float) -> LimitError:
     env = Limits.env_name(limit)
-    return LimitError(limit, env, f"{what}: {found} exceeds the limit {limit} = {value:g} "
+    return LimitError(limit, env, f"{what}: {found} exceeds the limit {limit} = {plain_number(value)} "
                       f"(raise it with the environment variable {env})")
 
 
@@ -128,41 +136,74 @@ def read_bounded(path: str | Path, limit: int | None = None, what: str = "file")
         os.close(fd)
 
 
-def check_zip(zf: zipfile.ZipFile, where: str, lim: Limits | None = None) -> None:
+def check_zip(zf: zipfile.ZipFile, where: str, lim: Limits | None = None) -> int:
     """Refuse an archive whose member count, total uncompressed size or compression ratio
-    exceeds the limits (:class:`LimitError` naming the limit), before anything is read."""
+    (of each member larger than 1 MiB, and of the whole archive once it holds more than
+    1 MiB: many members of 1 MiB each) exceeds the limits, or that holds a member that is
+    neither a regular file nor a folder (a symbolic link, a device: :class:`LimitError`
+    naming the limit), before anything is read. Returns the total uncompressed size."""
     lim = lim or limits()
     infos = zf.infolist()
     if len(infos) > lim.max_archive_members:
         raise _exceeded("max_archive_members", where, f"{len(infos)} members", lim.max_archive_members)
     total = 0
+    packed = 0
     for info in infos:
         total += info.file_size
+        packed += info.compress_size
+        kind = stat.S_IFMT(info.external_attr >> 16) if info.create_system == 3 else 0
+        if kind and kind not in (stat.S_IFREG, stat.S_IFDIR):
+            raise LimitError("regular_file", "", f"{where}!/{info.filename}: not a regular file "
+                             "(a symbolic link or a special file): only regular files are extracted")
         if info.file_size > _MiB:
             ratio = info.file_size / max(info.compress_size, 1)
             if ratio > lim.max_compression_ratio:
                 raise _exceeded("max_compression_ratio", f"{where}!/{info.filename}",
                                 f"{info.file_size} bytes from {info.compress_size} (ratio {ratio:.0f})",
                                 lim.max_compression_ratio)
+    if total > _MiB:
+        ratio = total / max(packed, 1)
+        if ratio > lim.max_compression_ratio:
+            raise _exceeded("max_compression_ratio", where,
+                            f"{total} bytes from {packed} in {len(infos)} members (ratio {ratio:.0f})",
+                            lim.max_compression_ratio)
     if total > lim.max_archive_bytes:
         raise _exceeded("max_archive_bytes", where, f"{total} bytes uncompressed", lim.max_archive_bytes)
+    return total
 
 
-def check_zip_file(path: str | Path, what: str = "archive") -> None:
-    """:func:`check_zip` on the file ``path`` (a regular file; a bad zip is left to the caller)."""
+def check_zip_file(path: str | Path, what: str = "archive") -> int:
+    """:func:`check_zip` on the file ``path`` (a regular file; a bad zip is left to the
+    caller); returns its total uncompressed size (0 if it cannot be opened)."""
     p = Path(path)
     try:
         st = p.stat()
     except OSError:
-        return  # the caller reports a missing file
+        return 0  # the caller reports a missing file
     if not stat.S_ISREG(st.st_mode):
         raise LimitError("regular_file", "", f"{p}: {what} is not a regular file")
     try:
         zf = zipfile.ZipFile(p)
     except (OSError, zipfile.BadZipFile):
-        return
+        return 0
     with zf:
-        check_zip(zf, str(p))
+        return check_zip(zf, str(p))
+
+
+class ExtractionBudget:
+    """The bytes one run may extract in all (its FMUs, those of an ``.ssp`` and the
+    archive members), :attr:`Limits.max_archive_bytes` in total: each archive is under
+    the limit by :func:`check_zip`, and so is their sum."""
+
+    def __init__(self, lim: Limits | None = None) -> None:
+        self.limit = (lim or limits()).max_archive_bytes
+        self.used = 0
+
+    def add(self, nbytes: int, where: str) -> None:
+        self.used += int(nbytes)
+        if self.used > self.limit:
+            raise _exceeded("max_archive_bytes", where, f"{self.used} bytes extracted by this run in all",
+                            self.limit)
 
 
 def read_member(zf: zipfile.ZipFile, name: str, where: str, limit: int | None = None) -> bytes:
@@ -205,18 +246,53 @@ def atomic_output(path: str | Path, durable: bool = True) -> Iterator[Path]:
     over ``path`` (a reader sees the old or the new file, never half of one); on an
     exception it is removed and ``path`` is left as it was."""
     path = Path(path)
+    # mkstemp creates with O_EXCL | O_NOFOLLOW; its descriptor stays open to check, before
+    # the rename, that the path still names the file created (not a link put in its place)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     try:
         yield Path(tmp)
+        if not os.path.samestat(os.fstat(fd), os.lstat(tmp)):
+            raise RefusedError(f"{path}: the temporary file written was replaced by another process")
         if durable:
-            with open(tmp, "rb+") as f:
-                os.fsync(f.fileno())
-        apply_umask(tmp)
+            os.fsync(fd)
+        os.fchmod(fd, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        raise
+    finally:
+        os.close(fd)
+
+
+def _refuse_link(path: Path, exc: OSError) -> None:
+    if exc.errno == errno.ELOOP:
+        raise RefusedError(f"{path}: is a symbolic link; only files this program creates are written "
+                           "(remove it or choose another folder)") from None
+
+
+def open_output(path: str | Path) -> IO[str]:
+    """``path`` opened for writing text (created or truncated), without following a symbolic
+    link (``O_NOFOLLOW``: refused, :class:`RefusedError`) and only if it is a regular file
+    (a FIFO or a device is refused without blocking)."""
+    p = Path(path)
+    flags = (os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+             | getattr(os, "O_NONBLOCK", 0))
+    try:
+        fd = os.open(p, flags, 0o666)
+    except OSError as exc:
+        _refuse_link(p, exc)
+        if exc.errno == errno.ENXIO:  # a FIFO without a reader
+            raise RefusedError(f"{p}: exists and is not a regular file") from None
+        raise
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise RefusedError(f"{p}: exists and is not a regular file")
+        os.set_blocking(fd, True)
+        os.ftruncate(fd, 0)
+        return os.fdopen(fd, "w", newline="")
+    except BaseException:
+        os.close(fd)
         raise
 
 
@@ -272,7 +348,7 @@ class DirLock:
         self.directory.mkdir(parents=True, exist_ok=True)
         deadline = None if self.wait is None else time.monotonic() + self.wait
         while True:
-            f = open(self.path, "a+")  # noqa: SIM115  (kept open while locked)
+            f = self._open()
             try:
                 fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:
@@ -308,6 +384,25 @@ class DirLock:
             f.flush()
             self._file = f
             return self
+
+    def _open(self) -> IO[str]:
+        """The lock file, created if needed, never through a symbolic link (``O_NOFOLLOW``)
+        and only if it is a regular file (:class:`RefusedError` otherwise)."""
+        flags = (os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+                 | getattr(os, "O_NONBLOCK", 0))
+        try:
+            fd = os.open(self.path, flags, 0o666 & ~current_umask())
+        except OSError as exc:
+            _refuse_link(self.path, exc)
+            if exc.errno == errno.ENXIO:
+                raise RefusedError(f"{self.path}: exists and is not a regular file") from None
+            raise
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise RefusedError(f"{self.path}: exists and is not a regular file; remove it or choose "
+                               "another folder")
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "a+")
 
     def release(self) -> None:
         f = self._file
@@ -358,9 +453,9 @@ def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpos
     and, without ``overwrite``, a folder holding one of ``files``. With ``overwrite`` the
     earlier ``metrics.json`` is removed first, so it never describes the new results.
     """
-    from rapm_cosim.common.errors import RefusedError
-
     d = Path(directory)
+    if not str(directory).strip():
+        raise RefusedError("--out '': an empty path; name a folder (. for the current one)")
     if d.exists() and not d.is_dir():
         raise RefusedError(f"--out {d}: exists and is not a directory")
     lock = DirLock(d, purpose).acquire()
@@ -369,8 +464,9 @@ def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpos
             p = d / name
             if not os.path.lexists(p):
                 continue
-            if not p.is_file():
-                raise RefusedError(f"{p}: exists and is not a regular file; remove it or choose another --out")
+            if not stat.S_ISREG(os.lstat(p).st_mode):
+                raise RefusedError(f"{p}: exists and is not a regular file (a symbolic link, a folder or a "
+                                   "special file); remove it or choose another --out")
             if not overwrite:
                 raise RefusedError(f"{d} holds an earlier result ({_describe_result(d, name)}); pass "
                                    "--overwrite to replace it, or choose another --out")

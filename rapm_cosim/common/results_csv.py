@@ -21,13 +21,17 @@ array of strings.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
+import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import IO
 
 import numpy as np
+
+from rapm_cosim.common.files import open_output
 
 KINDS = ("real", "integer", "string")
 _NEEDS_QUOTES = (",", '"', "\r", "\n")
@@ -92,7 +96,7 @@ class CsvRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.columns = tuple(columns)
-        self._file: IO[str] | None = self.path.open("w", newline="")
+        self._file: IO[str] | None = open_output(self.path)  # never through a symbolic link
         self._file.write(",".join(self.columns) + "\n")
         self._file.flush()
         self._flush_every = flush_every
@@ -109,22 +113,55 @@ class CsvRecorder:
         """Several rows (NaN or None: no value)."""
         if self._file is None:
             raise ValueError(f"{self.path} is closed")
-        self._file.write(format_rows(rows, self.kinds))
+        try:
+            self._file.write(format_rows(rows, self.kinds))
+        except OSError as exc:
+            raise self._named(exc) from exc
         self.rows += len(rows)
         self._pending += len(rows)
         if self._pending >= self._flush_every:
             self.flush()
 
+    def _named(self, exc: OSError) -> OSError:
+        """After a failed write (the disk is full, the file-size limit): the file cut back to
+        its last complete row (so the rows written stay readable), closed without writing
+        more, and ``exc`` naming the file (a failed ``write`` names none)."""
+        f, self._file = self._file, None
+        if f is not None:
+            with contextlib.suppress(OSError, ValueError):
+                fd = f.fileno()
+                size = os.fstat(fd).st_size
+                reader = os.open(self.path, os.O_RDONLY | os.O_NOFOLLOW)  # the write end cannot read
+                try:
+                    if os.path.samestat(os.fstat(reader), os.fstat(fd)):
+                        tail = os.pread(reader, min(size, 1 << 20), max(0, size - (1 << 20)))
+                        cut = tail.rfind(b"\n")
+                        if cut >= 0:
+                            os.ftruncate(fd, size - len(tail) + cut + 1)
+                finally:
+                    os.close(reader)
+                null = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(null, fd)  # what is still buffered goes nowhere
+                os.close(null)
+            with contextlib.suppress(OSError, ValueError):
+                f.close()
+        return exc if exc.filename is not None else OSError(exc.errno, exc.strerror, str(self.path))
+
     def flush(self) -> None:
         if self._file is not None:
-            self._file.flush()
+            try:
+                self._file.flush()
+            except OSError as exc:
+                raise self._named(exc) from exc
             self._pending = 0
 
     def close(self) -> None:
-        """Flush and close (idempotent)."""
+        """Flush and close (idempotent; a close that cannot flush still closes)."""
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            self.flush()  # a failed flush cuts the file to its last row and closes it
+            if self._file is not None:
+                self._file.close()
+                self._file = None
 
     def __enter__(self) -> CsvRecorder:
         return self

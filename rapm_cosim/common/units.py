@@ -20,6 +20,8 @@ import json
 from collections.abc import Mapping
 from pathlib import Path
 
+from rapm_cosim.common.files import atomic_write_text
+
 FORMAT = "rapm-cosim units 1"
 
 
@@ -57,7 +59,7 @@ def write_units(csv_path: Path | str, units: Mapping[str, str | None]) -> Path:
     """
     path = units_path(csv_path)
     body = {"format": FORMAT, "csv": Path(csv_path).name, "units": {k: (v or "") for k, v in units.items()}}
-    path.write_text(json.dumps(body, indent=1) + "\n")
+    atomic_write_text(path, json.dumps(body, indent=1) + "\n", durable=False)  # never through a link
     return path
 
 

@@ -50,6 +50,7 @@ point into its temporary directory, so that the next run imports its FMUs afresh
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import shutil
 import tempfile
@@ -179,6 +180,10 @@ def _execute(
         try:
             for cp in plan.components:
                 by_name[cp.name] = keep.take(cp) if keep is not None else Instance(cp)
+        except OSError as exc:
+            if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                raise  # the disk is full, not the component's fault
+            raise CosimError(cp.name, t0, "loading the FMU", "exception", str(exc), phase="instantiate") from exc
         except Exception as exc:
             raise CosimError(cp.name, t0, "loading the FMU", "exception", str(exc), phase="instantiate") from exc
         instances = [by_name[n] for n in (c.name for c in plan.components)]

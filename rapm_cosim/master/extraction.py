@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import atexit
 import collections
+import errno
 import hashlib
 import shutil
 import tempfile
@@ -59,7 +60,13 @@ def acquire(fmu: Path | str, name: str) -> Path:
         if folder is None or not folder.is_dir():
             folder = _root() / f"{name}_{digest[:16]}"
             shutil.rmtree(folder, ignore_errors=True)
-            folder = Path(extract(str(fmu), unzipdir=str(folder)))
+            try:
+                folder = Path(extract(str(fmu), unzipdir=str(folder)))
+            except OSError as exc:
+                shutil.rmtree(folder, ignore_errors=True)  # nothing half-extracted left behind
+                if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT) and exc.filename is None:
+                    raise OSError(exc.errno, exc.strerror, str(folder)) from exc  # name the path
+                raise
             _BY_DIGEST[digest] = folder
         _USERS[folder] += 1
         return folder

@@ -16,6 +16,7 @@ status document is built in memory.
 
 from __future__ import annotations
 
+import errno
 import os
 import time
 from collections.abc import Callable, Mapping
@@ -138,6 +139,9 @@ class RunFolder:
                 elif isinstance(exc, KeyboardInterrupt):
                     self.finish("interrupted", metrics=metrics, error="interrupted; the rows before it are kept",
                                 **facts)
+                elif isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                    self.finish("failed", metrics=metrics, error=f"the disk is full: {exc.filename or '?'} "
+                                f"({exc.strerror or exc}); the complete rows before it are kept", **facts)
                 elif exc is not None:
                     self.finish("failed", metrics=metrics, error=str(exc) or type(exc).__name__, **facts)
                 else:
