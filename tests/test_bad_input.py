@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import zipfile
 from collections.abc import Callable, Iterator
@@ -127,7 +128,48 @@ def data(fmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     (d / "truncated.ssp").write_bytes((d / "good.ssp").read_bytes()[:5000])
     (d / "a_file").write_text("x")
     (d / "csv_is_dir" / "results.csv").mkdir(parents=True)
+    _damaged_fmus(d, fmu_dir)
+    os.mkfifo(d / "fifo.fmu")
     return d
+
+
+def _lie(xml: bytes) -> bytes:
+    """Every value reference moved by 1000 (consistent within the model description, wrong for the binary)."""
+    return re.sub(rb'valueReference="(\d+)"', lambda m: b'valueReference="%d"' % (int(m.group(1)) + 1000), xml)
+
+
+def _damaged_fmus(d: Path, fmu_dir: Path) -> None:
+    """Damaged copies of the shipped FMUs (issue 17): each must be refused with exit 2, no crash."""
+    def copy(name: str, source: str, keep: Callable[[str], bool], md: Callable[[bytes], bytes] = lambda b: b) -> None:
+        with zipfile.ZipFile(fmu_dir / source) as src, zipfile.ZipFile(d / name, "w", zipfile.ZIP_DEFLATED) as out:
+            for info in src.infolist():
+                if keep(info.filename):
+                    data = src.read(info)
+                    out.writestr(info.filename, md(data) if info.filename == "modelDescription.xml" else data)
+
+    copy("no_resources.fmu", "RapmPlant.fmu", lambda n: not n.startswith("resources/"))
+    copy("no_slavemodule.fmu", "RapmPlant.fmu", lambda n: n != "resources/slavemodule.txt")
+    copy("no_slave.fmu", "RapmPlant.fmu", lambda n: n != "resources/rapm_plant_fmu.py")
+    copy("no_binary.fmu", "RapmPlant.fmu", lambda n: not n.startswith("binaries/"))
+    copy("other_platform.fmu", "RapmPlant.fmu", lambda n: not n.startswith("binaries/linux64/"))
+    copy("native_no_binary.fmu", "RapmPlantNative.fmu", lambda n: not n.startswith("binaries/"))
+    copy("lying_vr.fmu", "RapmPlant.fmu", lambda n: True, _lie)
+    copy("native_lying_vr.fmu", "RapmPlantNative.fmu", lambda n: True, _lie)
+    zipfile.ZipFile(d / "empty.fmu", "w").close()
+    (d / "zero.fmu").write_bytes(b"")
+    # many members of 1 MiB each: every member under the per-member ratio check
+    with zipfile.ZipFile(d / "many_mib.fmu", "w", zipfile.ZIP_DEFLATED) as z:
+        for info in zipfile.ZipFile(fmu_dir / "RapmPlant.fmu").infolist():
+            z.writestr(info.filename, zipfile.ZipFile(fmu_dir / "RapmPlant.fmu").read(info))
+        for i in range(400):
+            z.writestr(f"resources/pad{i}.bin", b"\0" * (1 << 20))
+    with zipfile.ZipFile(d / "link_member.fmu", "w") as z:
+        for info in zipfile.ZipFile(fmu_dir / "RapmPlant.fmu").infolist():
+            z.writestr(info.filename, zipfile.ZipFile(fmu_dir / "RapmPlant.fmu").read(info))
+        link = zipfile.ZipInfo("resources/passwd")
+        link.create_system = 3
+        link.external_attr = (0o120777 << 16)
+        z.writestr(link, "/etc/passwd")
 
 
 def _lowered(limit: str, value: str) -> dict[str, str]:
@@ -287,6 +329,39 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
     ("sim-earlier-result", ["simulate", "--out", "{done}"], 2, "--overwrite", {}),
     ("compare-earlier-result", ["compare", "--out", "{done_cmp}"], 2, "--overwrite", {}),
     ("paper-earlier-result", ["paper", "--out", "{done_cmp}", "--fmu-dir", "{fmu}"], 2, "--overwrite", {}),
+    # ---- issue 17: damaged or hostile FMUs swapped in: exit 2, a message, nothing left behind
+    ("fmu-no-resources", [*RUN, "--fmu", "plant={d}/no_resources.fmu"], 2, "has no resources folder", {}),
+    ("fmu-no-slavemodule", [*RUN, "--fmu", "plant={d}/no_slavemodule.fmu"], 2, "resources/slavemodule.txt", {}),
+    ("fmu-no-slave", [*RUN, "--fmu", "plant={d}/no_slave.fmu"], 2, "no resources/rapm_plant_fmu.py", {}),
+    ("fmu-no-binary", [*RUN, "--fmu", "plant={d}/no_binary.fmu"], 2, "it has no binaries", {}),
+    ("fmu-other-platform", [*RUN, "--fmu", "plant={d}/other_platform.fmu"], 2, "it has binaries for win64", {}),
+    ("native-no-binary", [*RUN, "--fmu", "plant={d}/native_no_binary.fmu"], 2, "no binary for this platform", {}),
+    ("fmu-empty-archive", [*RUN, "--fmu", "plant={d}/empty.fmu"], 2, "modelDescription.xml", {}),
+    ("fmu-zero-bytes", [*RUN, "--fmu", "plant={d}/zero.fmu"], 2, "not a zip file", {}),
+    ("fmu-lying-vr", [*RUN, "--fmu", "plant={d}/lying_vr.fmu"], 2, "no variable has value reference 1015", {}),
+    ("native-lying-vr", [*RUN, "--fmu", "plant={d}/native_lying_vr.fmu"], 2, "value reference 1015", {}),
+    ("fmu-fifo", [*RUN, "--fmu", "plant={d}/fifo.fmu"], 2, "not a regular file", {}),
+    ("fmu-many-mib-members", [*RUN, "--fmu", "plant={d}/many_mib.fmu"], 2, "max_compression_ratio", {}),
+    ("fmu-link-member", [*RUN, "--fmu", "plant={d}/link_member.fmu"], 2, "only regular files are extracted", {}),
+    ("fmu-md-over-xml-limit", [*RUN, "--fmu", "plant={fmu}/RapmPlant.fmu"], 2, "modelDescription.xml: ",
+     _lowered("max_xml_bytes", "10000")),
+    ("run-over-extraction-budget", RUN, 2, "extracted by this run in all", _lowered("max_archive_bytes", "3000000")),
+    ("limit-no-exponent", [*RUN, "--fmu", "plant={fmu}/RapmPlant.fmu"], 2, "max_xml_bytes = 10000 ",
+     _lowered("max_xml_bytes", "10000")),
+    ("native-substeps-huge", [*RUN, "--fmu", "plant={fmu}/RapmPlantNative.fmu", *_p("plant.substeps=2000000000")],
+     2, "MAX_SUBSTEPS = 10000", {}),
+    ("native-substeps-zero", [*RUN, "--fmu", "plant={fmu}/RapmPlantNative.fmu", *_p("plant.substeps=0")],
+     2, "plant.substeps = 0", {}),
+    ("native-m_a1-negative", [*RUN, "--fmu", "plant={fmu}/RapmPlantNative.fmu", *_p("plant.m_a1=-1")],
+     2, "plant.m_a1 = -1.0", {}),
+    ("check-swap-dev-zero", ["check-swap", "{fmu}/RapmPlant.fmu", "/dev/zero"], 2, "not a regular file", {}),
+    ("check-swap-fifo", ["check-swap", "{fmu}/RapmPlant.fmu", "{d}/fifo.fmu"], 2, "not a regular file", {}),
+    ("check-swap-many-mib", ["check-swap", "{fmu}/RapmPlant.fmu", "{d}/many_mib.fmu"], 2, "max_compression_ratio",
+     {}),
+    ("check-swap-md-limit", ["check-swap", "{fmu}/RapmPlant.fmu", "{fmu}/CtcController.fmu"], 2,
+     "modelDescription.xml", _lowered("max_xml_bytes", "10000")),
+    ("out-empty", ["run", "rose-ctc", "--fmu-dir", "{fmu}", "--out", ""], 2, "--out '': an empty path", {}),
+    ("out-empty-eq", ["run", "rose-ctc", "--fmu-dir", "{fmu}", "--out="], 2, "--out '': an empty path", {}),
     # ---- runs that start and fail (exit 1): the component, the time and the reason
     ("plant-leaves-workspace", [*RUN, "--stop-time", "0.03",
                                 *_p("plant.dist_pulse_fx=1e7", "plant.dist_pulse_duration=1",

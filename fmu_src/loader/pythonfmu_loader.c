@@ -410,6 +410,74 @@ static int ensure_real(char *err, size_t errsize) {
     return 1;
 }
 
+/* ------------------------------------------------------------------------- inputs */
+
+/* The folder of a file: URI (file:///p, file://localhost/p, file:/p; %XX decoded) into
+   out; 0 if it is not one. */
+static int resource_folder(const char *uri, char *out, size_t n) {
+    const char *p;
+    size_t k = 0;
+    if (uri == NULL || strncmp(uri, "file:", 5) != 0) return 0;
+    p = uri + 5;
+    if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    else if (strncmp(p, "///", 3) == 0) p += 2;
+    else if (strncmp(p, "//", 2) == 0) return 0; /* another host */
+    while (*p && k + 1 < n) {
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            char *end;
+            long v = strtol(hex, &end, 16);
+            if (*end != 0 || v <= 0) return 0;
+            out[k++] = (char)v;
+            p += 3;
+        } else {
+            out[k++] = *p++;
+        }
+    }
+    if (*p) return 0; /* too long */
+    out[k] = 0;
+    return 1;
+}
+
+/* pythonfmu's library reads resources/slavemodule.txt and imports that module from the
+   resources folder, and crashes (SIGSEGV) when either is missing: check both first. */
+static int check_resources(const char *uri, char *err, size_t nerr) {
+    char dir[4096], path[4200], module[256];
+    struct stat st;
+    FILE *f;
+    size_t len;
+    if (!resource_folder(uri, dir, sizeof dir)) {
+        snprintf(err, nerr, "the resource location %s is not a local file: URI", uri ? uri : "(null)");
+        return 0;
+    }
+    if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        snprintf(err, nerr, "the FMU has no resources folder: it is damaged; rebuild it");
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s/slavemodule.txt", dir);
+    if (stat(path, &st) != 0 || !S_ISREG(st.st_mode) || st.st_size <= 0 || st.st_size >= (off_t)sizeof module
+        || (f = fopen(path, "r")) == NULL) {
+        snprintf(err, nerr, "the FMU has no readable resources/slavemodule.txt (the Python module of the "
+                            "slave): it is damaged; rebuild it");
+        return 0;
+    }
+    len = fread(module, 1, sizeof module - 1, f);
+    fclose(f);
+    module[len] = 0;
+    while (len > 0 && (module[len - 1] == '\n' || module[len - 1] == '\r' || module[len - 1] == ' ')) module[--len] = 0;
+    if (len == 0 || strchr(module, '/') != NULL) {
+        snprintf(err, nerr, "resources/slavemodule.txt does not name a Python module: the FMU is damaged");
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s/%s.py", dir, module);
+    if (stat(path, &st) != 0 || !S_ISREG(st.st_mode)) {
+        snprintf(err, nerr, "the FMU has no resources/%s.py (its slave, named by resources/slavemodule.txt): it "
+                            "is damaged; rebuild it", module);
+        return 0;
+    }
+    return 1;
+}
+
 /* ------------------------------------------------------------------------- FMI 2.0 API */
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -420,6 +488,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     char err[MSG_SIZE];
+    if (functions == NULL || functions->logger == NULL) { /* FMI 2.0: both are required */
+        say(functions, instanceName, fmi2Error, "%s: fmi2Instantiate: no callback functions or no logger given",
+            RAPM_MODEL_IDENTIFIER);
+        return NULL;
+    }
+    if (!check_resources(fmuResourceLocation, err, sizeof err)) {
+        say(functions, instanceName, fmi2Error, "%s: fmi2Instantiate failed: %s", RAPM_MODEL_IDENTIFIER, err);
+        return NULL;
+    }
     pthread_mutex_lock(&load_lock);
     /* load_lock is this FMU's; two FMUs instantiated at once from two threads in a process
        without Python must not both start it: stderr's stdio lock is one per process (one

@@ -518,8 +518,10 @@ static int build_model(const Core *c, Model *m, double s0[4], char *err, size_t 
     if (check_non_negative(c, VR_m_payload, err, nerr)) return 1;
     mm.m_payload = c->r[VR_m_payload];
     /* Plant */
-    if (c->iv[VR_substeps] < 1) {
-        snprintf(err, nerr, "parameter substeps = %d is invalid: expected an integer >= 1", c->iv[VR_substeps]);
+    /* the bound of Plant.__init__ (rapm_cosim.model.plant.MAX_SUBSTEPS): a step stays short */
+    if (c->iv[VR_substeps] < 1 || c->iv[VR_substeps] > RAPM_MAX_SUBSTEPS) {
+        snprintf(err, nerr, "parameter substeps = %d is invalid: expected an integer from 1 to MAX_SUBSTEPS = %d",
+                 c->iv[VR_substeps], RAPM_MAX_SUBSTEPS);
         return 1;
     }
     mm.substeps = c->iv[VR_substeps];

@@ -258,9 +258,10 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                 except CosimError as exc:
                     interrupts.check()  # a signal that made an FMU fail is reported as the signal
                     message = _without_pythonfmu_noise(exc)
-                    doc = folder.finish("failed", metrics=streamed.result(), error=message, **seen.facts())
                     if exc.phase in ("instantiate", "initialise"):
+                        folder.discard()  # nothing ran: nothing is left behind
                         raise StartError(exc.component, f"{message} (the run did not start)") from None
+                    doc = folder.finish("failed", metrics=streamed.result(), error=message, **seen.facts())
                     result = exc.result.with_outcome(error=message)
                 else:
                     done: dict[str, Any] = {"step": result.step_size, "step_order": list(result.step_order),
@@ -320,8 +321,8 @@ def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[
 
     bound = sys_desc.parameter_values()
     for comp in sys_desc.components:
-        model = _CHECKABLE.get(Path(str(comp.source)).stem)
-        if model is None or comp.name in fmus:
+        model = _CHECKABLE.get(_model_name(sys_desc, comp, fmus))
+        if model is None:
             continue
         cls = COMPONENTS[model]
         variables = {v.name: v for v in cls.interface.variables if v.causality == "parameter"}
@@ -349,6 +350,31 @@ def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[
                 raise ParameterError(f"{comp.name}.{name}", value, f"a value {comp.name} ({model}) accepts: "
                                      f"{_reason(alone)}") from None
         raise ParameterError(f"{comp.name} parameters", {k: values[k] for k in values}, _reason(problem))
+
+
+def _model_name(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> str:
+    """The model name of ``comp``'s FMU: read from the FMU swapped in, or from the one the
+    system names when it is a local file, else the stem of its source; an FMU that cannot
+    be read is left to the master (which reports it)."""
+    from rapm_cosim.master.model_descriptions import read_validated
+    from rapm_cosim.master.ssp.reader import check_fmu
+
+    path: Path | None = None
+    if comp.name in fmus:
+        path = Path(fmus[comp.name])
+    elif getattr(sys_desc, "archive_dir", None) is None and getattr(sys_desc, "origin", None) is not None \
+            and "://" not in str(comp.source) and not str(comp.source).startswith("file:"):
+        path = Path(sys_desc.origin).parent / str(comp.source)
+    if path is not None:
+        try:
+            if path.is_file():
+                check_fmu(path)
+                return str(read_validated(path).modelName)
+        except Exception:
+            pass
+        if comp.name in fmus:
+            return ""
+    return Path(str(comp.source)).stem
 
 
 def _reason(exc: Exception) -> str:

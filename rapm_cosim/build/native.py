@@ -42,6 +42,7 @@ from rapm_cosim.build.sources import c_compiler, slave_dir
 from rapm_cosim.common.files import apply_umask
 from rapm_cosim.fmu.interface import PLANT, FmuInterface
 from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
+from rapm_cosim.model.plant import MAX_SUBSTEPS
 
 #: the model-exchange test fixture (only in a source checkout)
 ME_FIXTURE_DIR = Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "native_me"
@@ -143,6 +144,7 @@ def generate_header(iface: FmuInterface = PLANT, guid: str = "{GUID}", model_nam
         f"#define RAPM_MODEL_IDENTIFIER {_c_string(model_name)}",
         f"#define RAPM_GUID {_c_string(guid)}",
         f"#define RAPM_DEFAULT_MIN_SIN {_c_double(DEFAULT_MIN_SIN)}",
+        f"#define RAPM_MAX_SUBSTEPS {int(MAX_SUBSTEPS)}",
         f"#define RAPM_NVARS {len(iface.variables)}",
         "",
         "enum { RAPM_REAL = 0, RAPM_INTEGER = 1 };",

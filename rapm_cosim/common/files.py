@@ -174,7 +174,8 @@ def check_zip(zf: zipfile.ZipFile, where: str, lim: Limits | None = None) -> int
 
 def check_zip_file(path: str | Path, what: str = "archive") -> int:
     """:func:`check_zip` on the file ``path`` (a regular file; a bad zip is left to the
-    caller); returns its total uncompressed size (0 if it cannot be opened)."""
+    caller), and its ``modelDescription.xml``, if any, under :attr:`Limits.max_xml_bytes`;
+    returns its total uncompressed size (0 if it cannot be opened)."""
     p = Path(path)
     try:
         st = p.stat()
@@ -187,7 +188,15 @@ def check_zip_file(path: str | Path, what: str = "archive") -> int:
     except (OSError, zipfile.BadZipFile):
         return 0
     with zf:
-        return check_zip(zf, str(p))
+        total = check_zip(zf, str(p))
+        try:
+            info = zf.getinfo("modelDescription.xml")
+        except KeyError:
+            return total
+        lim = limits().max_xml_bytes
+        if info.file_size > lim:  # an FMU's model description is XML like the others
+            raise _exceeded("max_xml_bytes", f"{p}!/modelDescription.xml", f"{info.file_size} bytes", lim)
+        return total
 
 
 class ExtractionBudget:

@@ -50,6 +50,33 @@ def read_validated(path: str | Path) -> Any:
     return md
 
 
+def binary_problem(name: str, path: str | Path, md: Any) -> str | None:
+    """Why the co-simulation FMU ``path`` cannot be loaded on this platform (it has no
+    ``binaries/<platform>/<modelIdentifier><ext>``, or it is not a regular file), or None;
+    checked before a run starts so that a damaged FMU is refused with nothing written."""
+    import zipfile
+
+    from fmpy import platform, sharedLibraryExtension
+
+    identifier = md.coSimulation.modelIdentifier
+    member = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
+    p = Path(path)
+    if p.is_dir():
+        names = {str(f.relative_to(p)).replace(os.sep, "/") for f in p.rglob("*") if f.is_file()}
+    else:
+        try:
+            with zipfile.ZipFile(p) as zf:
+                names = {i.filename for i in zf.infolist() if not i.is_dir()}
+        except (OSError, zipfile.BadZipFile) as exc:
+            return f"component {name!r}: {p.name}: cannot read the archive: {exc}"
+    if member in names:
+        return None
+    platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+    has = f"it has binaries for {', '.join(platforms)}" if platforms else "it has no binaries"
+    return (f"component {name!r}: {p.name} has no binary for this platform ({member}; {has}): the FMU "
+            "cannot be loaded here; rebuild or export it for this platform")
+
+
 def clear() -> None:
     """Forget every model description read."""
     with _LOCK:

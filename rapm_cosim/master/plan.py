@@ -25,10 +25,11 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common.files import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
-from rapm_cosim.master.model_descriptions import read_validated
+from rapm_cosim.master.model_descriptions import binary_problem, read_validated
 from rapm_cosim.master.ssp import (
     SystemDescription,
     Value,
@@ -275,6 +276,7 @@ class _Planner:
 
     # ---- phase 1: model descriptions
     def read_fmus(self, work_dir: Path) -> None:
+        budget = ExtractionBudget()  # what the run extracts in all, under the per-archive limit
         for comp in self.system.components:
             try:
                 if comp.name in self.options.fmus:
@@ -283,9 +285,11 @@ class _Planner:
                         raise SspError(str(path), f"FMU of component {comp.name!r}",
                                        "is a directory, not an .fmu file" if path.is_dir() else
                                        "is not a regular file" if path.exists() else "does not exist")
-                    check_fmu(path)
+                    budget.add(check_fmu(path), str(path))
                 else:
                     path = materialize_fmu(self.system, comp.name, work_dir)
+                    copied = path.stat().st_size if path.is_relative_to(work_dir) else 0
+                    budget.add(check_fmu(path) + copied, str(path))
                 md = read_validated(path)
             except SspError as exc:
                 self.problems.append(str(exc))
@@ -740,4 +744,4 @@ def _interface_problem(name: str, path: Path, md: Any) -> str | None:
             f"(fmiVersion {md.fmiVersion}, co-simulation: {md.coSimulation is not None}); "
             "this master only runs FMI 2.0 co-simulation FMUs"
         )
-    return None
+    return binary_problem(name, path, md)

@@ -16,6 +16,7 @@ status document is built in memory.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import time
@@ -95,6 +96,8 @@ class RunFolder:
         #: the dead process whose lock was taken over (None: none)
         self.stale: str | None = None
         self._lock: DirLock | None = None
+        self._created = False  # the folder did not exist before this run
+        self._discarded = False
         self._signals = interrupts.deferred()
         self._clock = 0.0
         self.start_time = ""
@@ -109,6 +112,7 @@ class RunFolder:
         self._signals.__enter__()
         try:
             if self.out is not None:
+                self._created = not os.path.lexists(self.out)
                 if self.out.exists() and not self.out.is_dir():
                     raise RefusedError(f"{self.out}: exists and is not a directory")
                 self._lock = prepare_output_dir(self.out, overwrite=self.overwrite, purpose=self.purpose,
@@ -130,7 +134,7 @@ class RunFolder:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> Literal[False]:
         try:
-            if self.document is None:
+            if self.document is None and not self._discarded:
                 metrics, facts = self.partial()
                 if isinstance(exc, Interrupted):
                     self.finish("interrupted", metrics=metrics,
@@ -156,6 +160,21 @@ class RunFolder:
         if self._lock is not None:
             self._lock.release()
             self._lock = None
+
+    def discard(self) -> None:
+        """For a run that never started (an FMU that cannot be loaded or initialised): remove
+        what this run wrote (``results.csv``, its units, the status file) and the folder if
+        this run created it and it is empty, so a refused run leaves nothing behind."""
+        self._discarded = True
+        if self.out is None:
+            return
+        for path in (self.csv_path, self.out / "results.units.json", self.out / self.status_file):
+            if path is not None and os.path.lexists(path):
+                os.unlink(path)
+        self._release()
+        if self._created:
+            with contextlib.suppress(OSError):
+                self.out.rmdir()
 
     # ------------------------------------------------------------------ during the run
     def write_units(self, units: Mapping[str, str]) -> None:

@@ -63,9 +63,18 @@ def read_fmu(path: str | Path) -> FmuInfo:
     """Read an FMU's model description (SwapArgumentError naming the file if it cannot)."""
     from fmpy import read_model_description
 
+    from rapm_cosim.common.errors import LimitError
+    from rapm_cosim.common.files import check_zip_file
+
     path = Path(path)
     if not path.exists():
         raise SwapArgumentError(f"{path}: no such file")
+    if not path.is_file():  # a device (/dev/zero), a FIFO or a folder: never opened
+        raise SwapArgumentError(f"{path}: not a regular file (an .fmu archive is expected)")
+    try:
+        check_zip_file(path, "FMU")  # bounded: member count, sizes, ratio, the model description
+    except LimitError as exc:
+        raise SwapArgumentError(str(exc)) from None
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:

@@ -486,7 +486,8 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
     return path
 
 
-def check_fmu(path: str | Path, what: str = "FMU") -> None:
+def check_fmu(path: str | Path, what: str = "FMU") -> int:
     """Refuse an FMU that is not a regular file or whose archive exceeds the reading limits
-    (:class:`~rapm_cosim.common.errors.LimitError` naming the limit), before fmpy opens it."""
-    check_zip_file(path, what)
+    (:class:`~rapm_cosim.common.errors.LimitError` naming the limit), before fmpy opens it;
+    returns its total uncompressed size."""
+    return check_zip_file(path, what)
