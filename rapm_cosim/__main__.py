@@ -1,5 +1,21 @@
-"""``python -m rapm_cosim``: the command line."""
+"""``python -m rapm_cosim``: the command line.
 
-from rapm_cosim.app.cli import entry
+A signal that arrives while the command line is still being imported ends the process
+with the same exit code and no traceback as one that arrives later: 130 (SIGINT), 143
+(SIGTERM); :func:`~rapm_cosim.app.cli.main` then installs the real handlers."""
+
+import signal
+import sys
+
+
+def _early(signum: int, frame: object) -> None:
+    sys.exit(128 + signum)
+
+
+signal.signal(signal.SIGTERM, _early)
+try:
+    from rapm_cosim.app.cli import entry
+except KeyboardInterrupt:
+    sys.exit(130)
 
 entry()

@@ -129,6 +129,13 @@ def data(fmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     (d / "a_file").write_text("x")
     (d / "csv_is_dir" / "results.csv").mkdir(parents=True)
     _damaged_fmus(d, fmu_dir)
+    (d / "passwd_fmu.ssd").write_text(shipped.replace('source="RapmPlant.fmu"', 'source="../../../../etc/passwd"'))
+    (d / "uri_fmu.ssd").write_text(shipped.replace('source="RapmPlant.fmu"',
+                                                   f'source="{(fmu_dir / "RapmPlant.fmu").as_uri()}"'))
+    (d / "malformed.ssv").write_text("<ssv:ParameterSet")
+    _zip(d / "uri_fmu.ssp", {"SystemStructure.ssd": in_ssp.replace(
+        'source="resources/RapmPlant.fmu"', f'source="{(fmu_dir / "RapmPlant.fmu").as_uri()}"').encode(), **fmus},
+        zipfile.ZIP_STORED)
     os.mkfifo(d / "fifo.fmu")
     return d
 
@@ -362,6 +369,20 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
      "modelDescription.xml", _lowered("max_xml_bytes", "10000")),
     ("out-empty", ["run", "rose-ctc", "--fmu-dir", "{fmu}", "--out", ""], 2, "--out '': an empty path", {}),
     ("out-empty-eq", ["run", "rose-ctc", "--fmu-dir", "{fmu}", "--out="], 2, "--out '': an empty path", {}),
+    ("substeps-2-70", [*RUN, *_p(f"plant.substeps={2**70}")], 2, "out of range: an FMI Integer is 32 bits", {}),
+    ("noise-seed-wraps", [*RUN, *_p("controller.noise_seed=4294967301")], 2, "out of range", {}),
+    ("m_a1-underscore", [*RUN, *_p("plant.m_a1=1_0")], 2, "'_' is not allowed in a number", {}),
+    ("export-ssd-outside", ["export", "{d}/passwd_fmu.ssd", "--out", "{out}.ssp"], 2,
+     "is outside the folder of the .ssd", {}),
+    ("export-ssd-uri", ["export", "{d}/uri_fmu.ssd", "--out", "{out}.ssp"], 2, "a URI is not supported", {}),
+    ("run-ssd-uri", ["run", "{d}/uri_fmu.ssd", "--out", "{out}"], 2, "a URI (scheme 'file') is not supported", {}),
+    ("run-ssp-file-uri", ["run", "{d}/uri_fmu.ssp", "--out", "{out}"], 2, "a URI (scheme 'file') is not supported",
+     {}),
+    ("param-set-malformed", [*RUN, "--parameter-set", "{d}/malformed.ssv"], 2, "is not well-formed", {}),
+    ("param-set-dev-zero", [*RUN, "--parameter-set", "/dev/zero"], 2, "a device file", {}),
+    ("param-set-fifo", [*RUN, "--parameter-set", "{d}/fifo.fmu"], 2, "not a regular file", {}),
+    ("param-set-over-limit", [*RUN, "--parameter-set", "{d}/big.ssd"], 2, "max_xml_bytes = 4096 ",
+     _lowered("max_xml_bytes", "4096")),
     # ---- runs that start and fail (exit 1): the component, the time and the reason
     ("plant-leaves-workspace", [*RUN, "--stop-time", "0.03",
                                 *_p("plant.dist_pulse_fx=1e7", "plant.dist_pulse_duration=1",

@@ -421,3 +421,17 @@ def test_a_file_size_limit_fails_the_run_with_the_path_and_keeps_complete_rows(f
     assert text.endswith("\n")
     lines = text.splitlines()
     assert len(lines) > 10 and len({line.count(",") for line in lines}) == 1  # every row complete
+
+
+def test_an_atomic_write_into_an_unwritable_folder_names_the_target(tmp_path: Path, monkeypatch) -> None:
+    import tempfile
+
+    from rapm_cosim.common.files import atomic_output
+
+    def refused(*args: Any, dir: Any = None, **kwargs: Any) -> Any:
+        raise PermissionError(13, "Permission denied", str(Path(dir) / ".x.ssp.abc123.tmp"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    with pytest.raises(PermissionError) as info, atomic_output(tmp_path / "x.ssp"):
+        pass  # pragma: no cover
+    assert info.value.filename == str(tmp_path / "x.ssp")

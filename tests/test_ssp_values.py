@@ -256,3 +256,56 @@ def test_cli_parameter_set_is_read_through_the_bounded_reader(tmp_path: Path,
         assert main([*command, "--parameter-set", "/dev/zero"]) == 2
         assert "only regular files are read" in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and not (tmp_path / "s.ssp").exists()
+
+
+# ------------------------------------------------------------------------------ issue 17
+@pytest.mark.parametrize(("value", "vtype"), [
+    ("1_0", "Real"), ("1_000.5", "Real"), ("1_0", "Integer"), (" 2_147 ", "Integer"),
+])
+def test_underscores_python_accepts_in_numbers_are_refused(value: str, vtype: str) -> None:
+    with pytest.raises(ValueCoercionError, match="'_' is not allowed"):
+        coerce_value(value, vtype)
+
+
+@pytest.mark.parametrize("value", [2**31, -(2**31) - 1, 4294967301, 2**70, str(2**70), "4294967301", 2.0**40])
+def test_integers_outside_32_bits_are_refused_not_wrapped(value: object) -> None:
+    with pytest.raises(ValueCoercionError, match="out of range: an FMI Integer is 32 bits"):
+        coerce_value(value, "Integer")
+
+
+def test_the_32_bit_bounds_themselves_are_integers() -> None:
+    assert coerce_value(str(2**31 - 1), "Integer") == 2**31 - 1
+    assert coerce_value(-(2**31), "Integer") == -(2**31)
+    assert coerce_value("10", "Real") == 10.0
+
+
+def test_a_signal_interrupts_the_parsing_of_a_large_xml_file_promptly() -> None:
+    """XML is parsed in chunks, so a signal's handler runs during a long parse (issue 17:
+    SIGTERM on a 400 MB parameter set acted only once it was parsed). The kernel delivers
+    SIGALRM 0.2 s into a parse that takes seconds; the handler must run within a second."""
+    import signal
+    import time
+
+    from rapm_cosim.master.ssp import reader
+
+    class Stop(Exception):
+        pass
+
+    row = b'<ssv:Parameter name="plant.m_a1"><ssv:Real value="0.4"/></ssv:Parameter>\n'
+    data = (b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">'
+            + row * 600_000 + b"</ssv:ParameterSet>")
+
+    def handler(signum: int, frame: object) -> None:
+        raise Stop
+
+    old = signal.signal(signal.SIGALRM, handler)
+    start = time.monotonic()
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.2)
+        with pytest.raises(Stop):
+            reader._xml(data, "big.ssv")
+            time.sleep(10)  # pragma: no cover  (parsed before the signal: the handler runs here)
+        assert time.monotonic() - start < 1.2
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)

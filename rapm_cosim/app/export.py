@@ -10,6 +10,8 @@ own parameters (``scenario`` is then not applied).
 
 from __future__ import annotations
 
+import os
+import urllib.parse
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -56,8 +58,9 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
             raise ParameterError("system", name, f"a shipped system ({', '.join(SYSTEMS)}) or an existing .ssd file "
                                  "(an .ssp is already self-contained)")
         system = read_ssd(src)
+        fmus = _contained_fmus(system, src)
         out.parent.mkdir(parents=True, exist_ok=True)
-        return write_ssp(system, {}, out)
+        return write_ssp(system, fmus, out)
     from rapm_cosim.app.building import ensure_built
 
     fmu_dir = Path(fmu_dir)
@@ -67,6 +70,38 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
         system = _bind(system, parameters)
     out.parent.mkdir(parents=True, exist_ok=True)
     return write_ssp(system, {c.name: c.source for c in system.components}, out)
+
+
+def _contained_fmus(system: Any, ssd: Path) -> dict[str, Path]:
+    """The FMU files of ``system``'s components, each inside the ``.ssd``'s folder and an FMU
+    archive (a ``modelDescription.xml`` in a zip), or :class:`SspError`: an archive packs
+    only what belongs to the system, never a file from elsewhere (``../../etc/passwd``)."""
+    import zipfile
+
+    from rapm_cosim.master.errors import SspError
+    from rapm_cosim.master.ssp import check_fmu
+
+    base = Path(os.path.normpath(ssd.absolute().parent))
+    out: dict[str, Path] = {}
+    for comp in system.components:
+        where = f'<ssd:Component name="{comp.name}" source="{comp.source}">'
+        if len(urllib.parse.urlsplit(comp.source).scheme) > 1:  # one letter: a Windows drive
+            raise SspError(str(ssd), where, "a URI is not supported: give the path relative to the .ssd")
+        path = Path(os.path.normpath(base / comp.source))
+        if not path.is_relative_to(base):
+            raise SspError(str(ssd), where, f"is outside the folder of the .ssd ({base}): export packs only "
+                           "the FMUs inside it")
+        if not path.is_file():
+            raise SspError(str(ssd), where, f"FMU {path} does not exist or is not a regular file")
+        check_fmu(path)
+        try:
+            with zipfile.ZipFile(path) as zf:
+                zf.getinfo("modelDescription.xml")
+        except (OSError, zipfile.BadZipFile, KeyError):
+            raise SspError(str(ssd), where, f"{path} is not an FMU (no modelDescription.xml in a zip "
+                           "archive)") from None
+        out[comp.name] = path
+    return out
 
 
 def _bind(system: Any, parameters: Mapping[str, Any]) -> Any:

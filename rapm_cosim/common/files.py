@@ -257,7 +257,10 @@ def atomic_output(path: str | Path, durable: bool = True) -> Iterator[Path]:
     path = Path(path)
     # mkstemp creates with O_EXCL | O_NOFOLLOW; its descriptor stays open to check, before
     # the rename, that the path still names the file created (not a link put in its place)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:  # name the target, not a temporary file the user never asked for
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     try:
         yield Path(tmp)
         if not os.path.samestat(os.fstat(fd), os.lstat(tmp)):

@@ -17,8 +17,10 @@ import ctypes
 import itertools
 import logging
 import operator
+import os
 import re
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from rapm_cosim.master.extraction import acquire as acquire_extraction
@@ -58,6 +60,12 @@ class Failure(Exception):
         self.phase = phase
 
 
+def _without_folder(text: str, folder: Path) -> str:
+    """``text`` with the extraction folder's path replaced by ``<FMU>``: a temporary path
+    means nothing to the user."""
+    return text.replace(str(folder), "<FMU>")
+
+
 class Instance:
     """One FMU instance with the buffers of its per-step calls."""
 
@@ -80,12 +88,22 @@ class Instance:
         safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
         self.unzip_dir = acquire_extraction(plan.fmu, safe)  # once per FMU and process
         self.released = False
-        self.fmu = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=str(self.unzip_dir),
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=plan.name,
-        )
+        cwd = os.getcwd()
+        try:
+            self.fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=str(self.unzip_dir),
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=plan.name,
+            )
+        except BaseException as exc:
+            # fmpy changes into the binaries folder to load the library and stays there when
+            # the load fails: every relative path of the run would then point into it
+            os.chdir(cwd)
+            release_extraction(self.unzip_dir)
+            self.released = True
+            raise RuntimeError(f"cannot load the binary of {Path(plan.fmu).name}: "
+                               f"{_without_folder(str(exc), self.unzip_dir)}") from exc
         self.env = _register_log_sink(self)
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _log_dispatcher()

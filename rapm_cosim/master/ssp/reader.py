@@ -24,7 +24,6 @@ import re
 import shutil
 import tempfile
 import urllib.parse
-import urllib.request
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Callable
@@ -111,10 +110,20 @@ def _read_file(path: Path, what: str) -> bytes:
         raise SspError(str(path), "file", f"cannot be read: {exc.strerror or exc}") from exc
 
 
+#: bytes of XML parsed between two chances for a signal's handler to run
+_PARSE_CHUNK = 1 << 20
+
+
 def _xml(data: bytes, file: str) -> ET.Element:
     """The root element of ``data`` (:class:`SspError` naming ``file`` if not well-formed)."""
+    # fed in chunks: a signal's handler runs between them (a large file parses for seconds
+    # inside expat, where Python cannot raise the KeyboardInterrupt or Interrupted)
+    parser = ET.XMLParser()
     try:
-        return ET.fromstring(data)
+        view = memoryview(data)
+        for start in range(0, len(view), _PARSE_CHUNK):
+            parser.feed(view[start:start + _PARSE_CHUNK])
+        return parser.close()
     except ET.ParseError as exc:
         raise SspError(file, "XML", f"is not well-formed: {exc}") from None
 
@@ -428,12 +437,13 @@ def _is_uri(source: str) -> bool:
 
 
 def _local_path(source: str, base_dir: Path) -> Path:
-    """A file-system path for ``source`` relative to ``base_dir`` (or a ``file:`` URI)."""
+    """A file-system path for ``source`` relative to ``base_dir``; a URI (``file:``,
+    ``http:``, ...) is refused (:class:`SspError`)."""
     if _is_uri(source):
+        # file: too: a URI names a file anywhere, outside the archive or the .ssd's folder
         parts = urllib.parse.urlsplit(source)
-        if parts.scheme != "file":
-            raise SspError(source, "source", f"URI scheme {parts.scheme!r} is not supported")
-        return Path(urllib.request.url2pathname(parts.path))
+        raise SspError(source, "source", f"a URI (scheme {parts.scheme!r}) is not supported: give the "
+                       "path relative to the .ssd (or to the archive's SystemStructure.ssd)")
     path = Path(source)
     return path if path.is_absolute() else base_dir / path
 
@@ -448,14 +458,17 @@ def _archive_member(source: str, base: str) -> str:
 def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -> Path:
     """A path on disk to ``component``'s FMU.
 
-    A source in a ``.ssd`` (or a ``file:`` URI) is resolved relative to the ``.ssd``; a
+    A source in a ``.ssd`` is resolved relative to the ``.ssd`` (a URI is refused, ``file:``
+    included, in an ``.ssp`` as in an ``.ssd``); a
     source inside an ``.ssp`` is extracted into a new directory under ``dest_dir`` (keeping
     its file name, which the FMU swap messages show).
     Raises :class:`SspError` if the FMU cannot be found.
     """
     comp = system.component(component)
     origin = system.origin
-    if system.archive_dir is not None and origin is not None and not _is_uri(comp.source):
+    if _is_uri(comp.source):
+        _local_path(comp.source, Path("."))  # refused
+    if system.archive_dir is not None and origin is not None:
         member = _archive_member(comp.source, system.archive_dir)
         safe = re.sub(r"[^A-Za-z0-9_.-]", "_", component)
         target = Path(tempfile.mkdtemp(prefix=f"ssp_{safe}_", dir=dest_dir)) / posixpath.basename(

@@ -15,9 +15,12 @@ from typing import Any
 
 from rapm_cosim.common.errors import RapmError
 
-__all__ = ["Value", "ValueCoercionError", "coerce_value", "format_value", "ssp_type"]
+__all__ = ["INT32_MAX", "INT32_MIN", "Value", "ValueCoercionError", "coerce_value", "format_value", "ssp_type"]
 
 Value = float | int | bool | str
+
+#: the range of an FMI 2.0 Integer (``fmi2Integer`` is a C ``int``: 32 bits)
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
 #: the texts of a Boolean (compared after stripping and lower-casing)
 _BOOLEAN_TEXT = {"true": True, "1": True, "false": False, "0": False}
@@ -37,11 +40,14 @@ def coerce_value(value: Any, vtype: str) -> Value:
     """``value`` as a value of the FMI/SSP type ``vtype``.
 
     * ``Real``: ``float(value)`` — a number or a numeric text (``"1.5"``, ``" 2 "``,
-      ``"1e-3"``, ``"inf"``, ``"nan"``); a ``bool`` is refused;
+      ``"1e-3"``, ``"inf"``, ``"nan"``); a ``bool`` and a text with ``_`` (``"1_0"``,
+      which Python reads as 10) are refused;
     * ``Integer`` and ``Enumeration`` (an item's integer value): an ``int``, a ``float``
-      with an integral value (``2.0``), or an integer text (``"3"``, ``" -1 "``); a
-      ``bool``, ``2.5`` and ``"2.0"`` are refused (give an Enumeration item by name
-      through the FMU's declared type, which the master resolves first);
+      with an integral value (``2.0``), or an integer text (``"3"``, ``" -1 "``), within
+      the 32 bits of ``fmi2Integer`` (:data:`INT32_MIN` to :data:`INT32_MAX`: a larger one
+      would wrap silently in the FMU); a ``bool``, ``2.5``, ``"2.0"`` and ``"1_0"`` are
+      refused (give an Enumeration item by name through the FMU's declared type, which the
+      master resolves first);
     * ``Boolean``: a ``bool``, the ``int`` 0 or 1, or the text ``true``/``false``/``1``/``0``
       (case and surrounding blanks ignored);
     * ``String``: a ``str`` only.
@@ -50,18 +56,14 @@ def coerce_value(value: Any, vtype: str) -> Value:
     :class:`~rapm_cosim.common.errors.RapmError`) naming the value and the type.
     """
     try:
+        if isinstance(value, (str, bytes)) and ("_" in str(value)):
+            raise ValueError("'_' is not allowed in a number")
         if vtype == "Real":
             if isinstance(value, bool):
                 raise ValueError("a Boolean is not a Real")
             return float(value)
         if vtype in ("Integer", "Enumeration"):
-            if isinstance(value, bool):
-                raise ValueError("a Boolean is not an Integer")
-            if isinstance(value, float):
-                if not value.is_integer():
-                    raise ValueError(f"{value!r} is not an integer")
-                return int(value)
-            return int(value)
+            return _integer(value)
         if vtype == "Boolean":
             if isinstance(value, bool):
                 return value
@@ -79,6 +81,18 @@ def coerce_value(value: Any, vtype: str) -> Value:
     except (ValueError, TypeError, OverflowError) as exc:
         raise ValueCoercionError(value, vtype, str(exc)) from None
     raise ValueCoercionError(value, vtype, f"type {vtype} is not supported")
+
+
+def _integer(value: Any) -> int:
+    """``value`` as an ``fmi2Integer`` (ValueError if it is not one or outside 32 bits)."""
+    if isinstance(value, bool):
+        raise ValueError("a Boolean is not an Integer")
+    if isinstance(value, float) and not value.is_integer():
+        raise ValueError(f"{value!r} is not an integer")
+    number = int(value)
+    if not INT32_MIN <= number <= INT32_MAX:
+        raise ValueError(f"out of range: an FMI Integer is 32 bits, from {INT32_MIN} to {INT32_MAX}")
+    return number
 
 
 def ssp_type(value: object) -> str:
