@@ -435,3 +435,31 @@ def test_an_atomic_write_into_an_unwritable_folder_names_the_target(tmp_path: Pa
     with pytest.raises(PermissionError) as info, atomic_output(tmp_path / "x.ssp"):
         pass  # pragma: no cover
     assert info.value.filename == str(tmp_path / "x.ssp")
+
+
+# ------------------------------------------------------------------------------ issue 17: freed after a failed start
+def test_an_fmu_of_ours_failing_at_initialisation_returns_error_and_is_freed(fmu_dir: Path, monkeypatch) -> None:
+    """The C loader returns fmi2Error where pythonfmu returns fmi2Fatal (the instance is
+    intact), so the master frees the instance instead of leaking it (FMI 2.0: no call after
+    fatal, not even fmi2FreeInstance)."""
+    from rapm_cosim.app.systems import shipped_system
+    from rapm_cosim.master import instances
+    from rapm_cosim.master.cosim import run
+    from rapm_cosim.master.errors import CosimError
+    from rapm_cosim.master.plan import RunOptions
+
+    closed: list[tuple[str, str]] = []
+    original = instances.Instance.close
+
+    def close(self: Any, release: bool = True) -> None:
+        before = self.state
+        original(self, release)
+        closed.append((self.name, f"{before}->{self.state}"))
+
+    monkeypatch.setattr(instances.Instance, "close", close)
+    system = shipped_system("rose-ctc", fmu_dir)
+    with pytest.raises(CosimError, match=r"component 'plant' .*returned error") as info:
+        run(system, RunOptions(stop_time=0.01, parameters={"plant.m_a1": -1.0}))
+    assert info.value.phase == "initialise"
+    assert ("plant", "error->freed") in closed, closed
+    assert all(after.endswith("freed") for _, after in closed), closed

@@ -127,7 +127,8 @@ def test_reset_then_rerun_is_identical(tmp_path, fmu_dir, controller):
 
 
 # ---------------------------------------------------------------------------- calling sequences
-#: case -> the statuses fmpy sees, in the driver's order (measured; see docs/cosimulation.md)
+#: case -> the statuses fmpy sees, in the driver's order (measured; see docs/cosimulation.md): the
+#: C loader returns error where pythonfmu returns fatal (the instance stays intact and can be freed)
 OK3, OK4 = ["ok", "ok", "ok"], ["ok", "ok", "ok", "ok"]
 
 
@@ -139,29 +140,29 @@ def _expected(model: str) -> dict[str, dict]:
         "doStep in initialization mode": {"setup+enter": ["ok", "ok"], "doStep": "discard", "exit": "ok"},
         "doStep after terminate": {
             "init": init, "doStep": "ok", "terminate": "ok", "doStep after terminate": "discard",
-            "setReal input after terminate": "fatal" if has_inputs else None,
+            "setReal input after terminate": "error" if has_inputs else None,
             "getFMUstate after terminate": "ok", "terminate again": "ok", "reset": "ok", "init after reset": init},
-        "setReal fixed parameter after initialization": {"init": init, "setReal fixed parameter": "fatal",
+        "setReal fixed parameter after initialization": {"init": init, "setReal fixed parameter": "error",
                                                          "parameter unchanged": True, "doStep": "ok"},
         "setReal parameter in initialization mode (allowed)": {
             "setup+enter": ["ok", "ok"], "setReal parameter in initialization": "ok", "exit": "ok"},
-        "setReal on an output": {"setReal output": "fatal", "init": init},
-        "setInteger on a Real": {"setInteger": "fatal", "init": init},
-        "getReal unknown value reference": {"getReal": "fatal", "init": init},
-        "exitInitializationMode without enter": {"exit": "fatal", "init": init},
-        "enterInitializationMode twice": {"setup+enter": ["ok", "ok"], "enter again": "fatal", "exit": "ok"},
-        "exitInitializationMode twice": {"init": init, "exit again": "fatal"},
-        "setupExperiment after initialization": {"init": init, "setupExperiment": "fatal"},
+        "setReal on an output": {"setReal output": "error", "init": init},
+        "setInteger on a Real": {"setInteger": "error", "init": init},
+        "getReal unknown value reference": {"getReal": "error", "init": init},
+        "exitInitializationMode without enter": {"exit": "error", "init": init},
+        "enterInitializationMode twice": {"setup+enter": ["ok", "ok"], "enter again": "error", "exit": "ok"},
+        "exitInitializationMode twice": {"init": init, "exit again": "error"},
+        "setupExperiment after initialization": {"init": init, "setupExperiment": "error"},
         "terminate before initialization": {"terminate": "ok", "doStep": "discard"},
         "FMU state in odd modes": None,  # checked below
         "FMU state in initialization mode": {
             "setup+enter": ["ok", "ok"], "getFMUstate in initialization mode": "ok", "exit": "ok", "doStep": "ok",
             "setFMUstate (initialization state)": "ok", "doStep in the restored initialization mode": "discard",
             "exit again": "ok", "doStep again": "ok"},
-        "FMU state of another model": {"init": init, "setFMUstate of another model": "fatal"},
+        "FMU state of another model": {"init": init, "setFMUstate of another model": "error"},
         "free right after instantiate": {"freeInstance right after instantiate": "ok"},
         "free in initialization mode": {"setup+enter": ["ok", "ok"], "freeInstance in initialization mode": "ok"},
-        "free after a refused call": {"exit": "fatal", "free": "ok"},
+        "free after a refused call": {"exit": "error", "free": "ok"},
     }
 
 
@@ -178,7 +179,7 @@ def test_calls_out_of_sequence_get_a_non_ok_status_and_never_crash(tmp_path, fmu
                 step = "discard" if label == "terminate before initialization" else "ok"
                 assert got["after"] == [step, "ok", "ok"], f"{model}: {label}"
             # every refusal is explained in the log (status error) before the status is returned
-            refused = [v for v in _flatten(got["calls"]) if v in ("fatal", "discard")]
+            refused = [v for v in _flatten(got["calls"]) if v in ("error", "fatal", "discard")]
             errors = [m for s, m in got["log"] if s == 3]
             assert len(errors) >= len(refused), f"{model}: {label}: {got['log']}"
             assert all("refused" in m or " at t = " in m for m in errors), f"{model}: {label}"
@@ -187,7 +188,7 @@ def test_calls_out_of_sequence_get_a_non_ok_status_and_never_crash(tmp_path, fmu
         assert odd["setFMUstate (instantiated state) while stepping"] == "ok"
         assert odd["doStep after restoring an instantiated state"] == "discard"  # back in instantiated mode
         assert odd["init again"] == _expected(model)["setReal on an output"]["init"]
-        assert odd["setFMUstate garbage"] == "fatal" and odd["doStep after refused state"] == "ok"
+        assert odd["setFMUstate garbage"] == "error" and odd["doStep after refused state"] == "ok"
     # the fixed-parameter refusal names the parameter and keeps its value
     msgs = [m for _, m in r["RapmPlant"]["setReal fixed parameter after initialization"]["log"]]
     assert any("is a fixed parameter" in m and "refused, the value stays" in m for m in msgs)

@@ -523,7 +523,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return c;
 }
 
-#define FORWARD(field, ...) return real.field != NULL ? real.field(__VA_ARGS__) : fmi2Error
+/* pythonfmu returns fmi2Fatal for every exception escaping a slave method: the only non-OK
+   status it offers outside fmi2DoStep. Our slaves (rapm_cosim.fmu.slave.ComponentSlave, the
+   only ones this loader is installed in) keep the instance intact after such an exception
+   (docs/cosimulation.md), which is what fmi2Error means: the call failed, the instance may
+   still be freed (or reset). Returning fmi2Error lets a master that follows FMI 2.0 free the
+   instance instead of leaking it as it must after fmi2Fatal. */
+static fmi2Status as_error(fmi2Status s) { return s == fmi2Fatal ? fmi2Error : s; }
+
+#define FORWARD(field, ...) return real.field != NULL ? as_error(real.field(__VA_ARGS__)) : fmi2Error
 
 void fmi2FreeInstance(fmi2Component c) {
     if (c != NULL && real.FreeInstance != NULL) real.FreeInstance(c);
