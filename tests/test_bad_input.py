@@ -162,6 +162,10 @@ def _damaged_fmus(d: Path, fmu_dir: Path) -> None:
     copy("native_no_binary.fmu", "RapmPlantNative.fmu", lambda n: not n.startswith("binaries/"))
     copy("lying_vr.fmu", "RapmPlant.fmu", lambda n: True, _lie)
     copy("native_lying_vr.fmu", "RapmPlantNative.fmu", lambda n: True, _lie)
+    with zipfile.ZipFile(fmu_dir / "RapmPlant.fmu") as src, zipfile.ZipFile(d / "bad_binary.fmu", "w") as out:
+        for info in src.infolist():
+            bad = info.filename == "binaries/linux64/RapmPlant.so"
+            out.writestr(info.filename, b"not an ELF file" * 100 if bad else src.read(info))
     zipfile.ZipFile(d / "empty.fmu", "w").close()
     (d / "zero.fmu").write_bytes(b"")
     # many members of 1 MiB each: every member under the per-member ratio check
@@ -345,6 +349,8 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
     ("native-no-binary", [*RUN, "--fmu", "plant={d}/native_no_binary.fmu"], 2, "no binary for this platform", {}),
     ("fmu-empty-archive", [*RUN, "--fmu", "plant={d}/empty.fmu"], 2, "modelDescription.xml", {}),
     ("fmu-zero-bytes", [*RUN, "--fmu", "plant={d}/zero.fmu"], 2, "not a zip file", {}),
+    ("fmu-bad-binary", [*RUN, "--fmu", "plant={d}/bad_binary.fmu"], 2, "<FMU>/binaries/linux64/RapmPlant.so: invalid ELF",
+     {}),
     ("fmu-lying-vr", [*RUN, "--fmu", "plant={d}/lying_vr.fmu"], 2, "no variable has value reference 1015", {}),
     ("native-lying-vr", [*RUN, "--fmu", "plant={d}/native_lying_vr.fmu"], 2, "value reference 1015", {}),
     ("fmu-fifo", [*RUN, "--fmu", "plant={d}/fifo.fmu"], 2, "not a regular file", {}),
@@ -547,3 +553,38 @@ def test_fmi_probe(probe: Callable[[], tuple[str, str]], outcome: str, fragment:
     assert got == outcome, text
     assert fragment in text, text
 
+
+
+# ------------------------------------------------------------------------------ issue 17: messages
+@pytest.mark.parametrize(("command", "argv", "kept"), [
+    ("_cmd_build", ["build", "--out", "{tmp}/fmus"], False),
+    ("_cmd_check_swap", ["check-swap", "a.fmu", "b.fmu"], False),
+    ("_cmd_export", ["export", "rose-ctc", "--out", "{tmp}/x.ssp"], False),
+    ("_cmd_run", ["run", "rose-ctc", "--out", "{tmp}/o"], True),
+])
+def test_an_interrupted_command_says_rows_are_kept_only_if_it_writes_rows(cli: Any, monkeypatch: pytest.MonkeyPatch,
+                                                                        tmp_path: Path, command: str,
+                                                                        argv: list[str], kept: bool) -> None:
+    import rapm_cosim.app.cli as cli_module
+    from rapm_cosim.common.errors import Interrupted
+
+    def interrupted(args: Any) -> int:
+        raise Interrupted(signal.SIGTERM)
+
+    monkeypatch.setattr(cli_module, command, interrupted)
+    code, text = cli([a.format(tmp=tmp_path) for a in argv], {})
+    assert code == 143, text
+    assert "interrupted (SIGTERM)" in text
+    assert ("the rows so far are kept" in text) is kept, text
+
+
+def test_a_run_that_never_started_does_not_say_partial_results_are_kept(cli: Any, data: Path, fmu_dir: Path,
+                                                                        tmp_path: Path) -> None:
+    for fmu in ("bad_binary.fmu", "no_resources.fmu", "no_binary.fmu"):
+        out = tmp_path / fmu
+        code, text = cli(["run", "rose-ctc", "--fmu-dir", str(fmu_dir), "--fmu", f"plant={data / fmu}",
+                          "--out", str(out)], {})
+        assert code == 2, text
+        assert "partial results kept" not in text, text
+        assert "rapm_cosim_fmus_" not in text and "/tmp/" not in text.replace(str(tmp_path), ""), text
+        assert not out.exists(), f"{out}: a run that never started left files behind"

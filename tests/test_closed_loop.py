@@ -123,3 +123,26 @@ def test_a_step_ending_out_of_the_workspace_leaves_the_state_unchanged():
             plant.step(k * 1e-3, 1e-3, (-1.0, 0.0, 0.0))
     assert plant.state == before
     plant.joint_angles()  # the kept state is a valid pose
+
+
+def test_a_long_run_reports_progress_and_checks_signals_every_100_steps_at_most() -> None:
+    """The progress callback (RunFolder.tick: where a deferred signal is raised) is called at
+    least every 100 steps, not every 1 % of the run (issue 17: SIGINT on a 1e5 s run took
+    344 s to act)."""
+
+    class Stop(Exception):
+        pass
+
+    seen: list[float] = []
+
+    def progress(t: float, stop: float) -> None:
+        seen.append(t)
+        if len(seen) == 3:
+            raise Stop
+
+    sc = SCENARIOS["nominal"]
+    plant = Plant(sc.plant, sc.initial_state(ROSE))
+    with pytest.raises(Stop):
+        run_closed_loop(make_controller("ctc"), plant, ROSE, 300.0, 1e-3, progress=progress, keep_rows=False)
+    assert seen[0] == 0.0
+    assert max(b - a for a, b in zip(seen, seen[1:])) <= 100 * 1e-3 + 1e-12, seen

@@ -118,7 +118,9 @@ def run_closed_loop(controller: Controller, plant: Plant, path: ReferencePath, s
     jacobi = algorithm == "jacobi"
     held = [0.0] * (3 + n_diag)  # Jacobi: the controller's outputs before it steps (initial: zeros)
     error: str | None = None
-    every = max(1, n_steps // 100)
+    # progress and signal checks at least every 100 steps: a signal acts within a fraction of a
+    # second however long the run (1 % of a 1e5 s run was 344 s)
+    every = max(1, min(n_steps // 100, 100))
     try:
         for k in range(n_steps + 1):
             t = k * h
