@@ -129,6 +129,8 @@ def data(fmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     (d / "a_file").write_text("x")
     (d / "csv_is_dir" / "results.csv").mkdir(parents=True)
     _damaged_fmus(d, fmu_dir)
+    _zip(d / "many_mib.ssp", {"SystemStructure.ssd": in_ssp.encode(), **fmus,
+                              "resources/RapmPlant.fmu": d / "many_mib.fmu"}, zipfile.ZIP_STORED)
     (d / "passwd_fmu.ssd").write_text(shipped.replace('source="RapmPlant.fmu"', 'source="../../../../etc/passwd"'))
     (d / "uri_fmu.ssd").write_text(shipped.replace('source="RapmPlant.fmu"',
                                                    f'source="{(fmu_dir / "RapmPlant.fmu").as_uri()}"'))
@@ -355,6 +357,8 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
     ("native-lying-vr", [*RUN, "--fmu", "plant={d}/native_lying_vr.fmu"], 2, "value reference 1015", {}),
     ("fmu-fifo", [*RUN, "--fmu", "plant={d}/fifo.fmu"], 2, "not a regular file", {}),
     ("fmu-many-mib-members", [*RUN, "--fmu", "plant={d}/many_mib.fmu"], 2, "max_compression_ratio", {}),
+    ("ssp-many-mib-member", ["run", "{d}/many_mib.ssp", "--out", "{out}"], 2,
+     "many_mib.ssp!/resources/RapmPlant.fmu: ", {}),
     ("fmu-link-member", [*RUN, "--fmu", "plant={d}/link_member.fmu"], 2, "only regular files are extracted", {}),
     ("fmu-md-over-xml-limit", [*RUN, "--fmu", "plant={fmu}/RapmPlant.fmu"], 2, "modelDescription.xml: ",
      _lowered("max_xml_bytes", "10000")),

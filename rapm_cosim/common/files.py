@@ -172,30 +172,32 @@ def check_zip(zf: zipfile.ZipFile, where: str, lim: Limits | None = None) -> int
     return total
 
 
-def check_zip_file(path: str | Path, what: str = "archive") -> int:
+def check_zip_file(path: str | Path, what: str = "archive", where: str | None = None) -> int:
     """:func:`check_zip` on the file ``path`` (a regular file; a bad zip is left to the
     caller), and its ``modelDescription.xml``, if any, under :attr:`Limits.max_xml_bytes`;
-    returns its total uncompressed size (0 if it cannot be opened)."""
+    returns its total uncompressed size (0 if it cannot be opened). ``where`` names the
+    file in messages (default: ``path``; e.g. ``x.ssp!/resources/a.fmu`` for a copy)."""
     p = Path(path)
+    name = where or str(p)
     try:
         st = p.stat()
     except OSError:
         return 0  # the caller reports a missing file
     if not stat.S_ISREG(st.st_mode):
-        raise LimitError("regular_file", "", f"{p}: {what} is not a regular file")
+        raise LimitError("regular_file", "", f"{name}: {what} is not a regular file")
     try:
         zf = zipfile.ZipFile(p)
     except (OSError, zipfile.BadZipFile):
         return 0
     with zf:
-        total = check_zip(zf, str(p))
+        total = check_zip(zf, name)
         try:
             info = zf.getinfo("modelDescription.xml")
         except KeyError:
             return total
         lim = limits().max_xml_bytes
         if info.file_size > lim:  # an FMU's model description is XML like the others
-            raise _exceeded("max_xml_bytes", f"{p}!/modelDescription.xml", f"{info.file_size} bytes", lim)
+            raise _exceeded("max_xml_bytes", f"{name}!/modelDescription.xml", f"{info.file_size} bytes", lim)
         return total
 
 

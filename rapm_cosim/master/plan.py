@@ -288,8 +288,9 @@ class _Planner:
                     budget.add(check_fmu(path), str(path))
                 else:
                     path = materialize_fmu(self.system, comp.name, work_dir)
-                    copied = path.stat().st_size if path.is_relative_to(work_dir) else 0
-                    budget.add(check_fmu(path) + copied, str(path))
+                    inside = path.is_relative_to(work_dir)  # copied out of an .ssp
+                    where = f"{self.system.origin}!/{comp.source}" if inside else str(path)
+                    budget.add(check_fmu(path, where=where) + (path.stat().st_size if inside else 0), where)
                 md = read_validated(path)
             except SspError as exc:
                 self.problems.append(str(exc))

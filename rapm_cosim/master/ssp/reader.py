@@ -485,7 +485,7 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
                 f'<ssd:Component name="{component}">',
                 "FMU not in the archive",
             ) from None
-        check_fmu(target)
+        check_fmu(target, where=f"{origin}!/{member}")  # the archive's name, not the copy's
         return target
     base = origin.parent if origin is not None else Path.cwd()
     path = _local_path(comp.source, base)
@@ -499,8 +499,8 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
     return path
 
 
-def check_fmu(path: str | Path, what: str = "FMU") -> int:
+def check_fmu(path: str | Path, what: str = "FMU", where: str | None = None) -> int:
     """Refuse an FMU that is not a regular file or whose archive exceeds the reading limits
-    (:class:`~rapm_cosim.common.errors.LimitError` naming the limit), before fmpy opens it;
-    returns its total uncompressed size."""
-    return check_zip_file(path, what)
+    (:class:`~rapm_cosim.common.errors.LimitError` naming the limit, and the FMU as ``where``,
+    default ``path``), before fmpy opens it; returns its total uncompressed size."""
+    return check_zip_file(path, what, where)
