@@ -418,7 +418,7 @@ def _show_logs() -> None:
 
 
 #: the commands that write rows as they go (an interrupted one keeps those written)
-_ROW_COMMANDS = frozenset({"simulate", "run", "paper", "compare", "study"})
+_ROW_COMMANDS = frozenset({"simulate", "run", "paper", "compare", "study", "tune"})
 
 
 def _refuse_empty_paths(argv: Sequence[str]) -> None:
