@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import atexit
 import collections
+import errno
 import hashlib
 import shutil
 import tempfile
@@ -57,7 +58,13 @@ def acquire(fmu: Path | str, name: str) -> Path:
             tag = hashlib.sha256(repr(version).encode()).hexdigest()[:16]
             folder = _root() / f"{name}_{tag}"
             shutil.rmtree(folder, ignore_errors=True)
-            folder = Path(extract(str(fmu), unzipdir=str(folder)))
+            try:
+                folder = Path(extract(str(fmu), unzipdir=str(folder)))
+            except OSError as exc:
+                shutil.rmtree(folder, ignore_errors=True)  # nothing half-extracted left behind
+                if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT) and exc.filename is None:
+                    raise OSError(exc.errno, exc.strerror, str(folder)) from exc  # name the path
+                raise
             _BY_VERSION[version] = folder
         _USERS[folder] += 1
         return folder
