@@ -277,7 +277,7 @@ def test_built_fmus_are_readable_by_others_and_describe_their_host(fmu_dir):
         if fmu.stem == "RapmPlantNative":
             assert "Python" not in desc
         else:
-            assert "Python 3.10+" in desc and "numpy" in desc and "scipy" in desc, desc
+            assert "Python 3.10+" in desc and "numpy" in desc and "scipy" not in desc, desc  # what the bundled code imports
 
 
 def test_a_controller_fmu_runs_alone_with_its_start_values(fmu_dir, tmp_path):
