@@ -491,7 +491,7 @@ def test_master_refuses_a_model_exchange_fmu_before_starting(tmp_path, fmus, me_
     with pytest.raises(SystemValidationError) as refused:
         run_system("rose-ctc", out, fmu_dir=fmus, fmus={"plant": str(me_fmu)})
     assert "NativeDecay.fmu is a model-exchange FMU" in str(refused.value)
-    assert "only runs FMI 2.0 co-simulation FMUs" in str(refused.value)
+    assert "only runs co-simulation FMUs (FMI 2.0 and 3.0)" in str(refused.value)
     assert not (out / "results.csv").exists()  # refused before starting
     from rapm_cosim.master import RunOptions
 

@@ -69,6 +69,7 @@ from typing import Any
 from rapm_cosim.common.results import Results
 from rapm_cosim.master.errors import CosimError
 from rapm_cosim.master.instances import Failure, Instance, InstanceCache, call, release_folders, status_of
+from rapm_cosim.master.instances3 import open_instance
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system
@@ -187,7 +188,7 @@ def _execute(
     try:
         try:
             for cp in plan.components:
-                by_name[cp.name] = keep.take(cp) if keep is not None else Instance(cp)
+                by_name[cp.name] = keep.take(cp) if keep is not None else open_instance(cp)
         except OSError as exc:
             if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
                 raise  # the disk is full, not the component's fault
@@ -230,6 +231,17 @@ def _execute(
         release_folders(freed)
 
 
+def _fn(inst: Instance, name: str) -> str:
+    """An FMI 2.0 function's name as the instance's FMI version calls it (FMI 3.0:
+    ``fmi3...``, Real as Float64, Integer as Int32; fmi2SetupExperiment's times go to
+    fmi3EnterInitializationMode; fmi2Instantiate is fmi3InstantiateCoSimulation)."""
+    if inst.fmi == "fmi2":
+        return name
+    return (name.replace("fmi2SetupExperiment", "fmi3EnterInitializationMode (times)")
+            .replace("fmi2Instantiate", "fmi3InstantiateCoSimulation").replace("fmi2", "fmi3")
+            .replace("Real", "Float64").replace("Integer", "Int32"))
+
+
 def _initialize(
     instances: list[Instance], order: list[Instance], values: list[Any], t0: float,
     t_stop: float,
@@ -237,30 +249,30 @@ def _initialize(
     """FMI 2.0 initialization: parameters, setupExperiment, initial exchange."""
     for inst in instances:
         if inst.state != "instantiated":  # a kept instance was reset (InstanceCache)
-            call(inst, "instantiate", "fmi2Instantiate", inst.instantiate)
+            call(inst, "instantiate", _fn(inst, "fmi2Instantiate"), inst.instantiate)
     for inst in instances:
-        call(inst, "initialise", "fmi2SetReal/Integer/Boolean/String (parameters)", inst.set_parameters)
+        call(inst, "initialise", _fn(inst, "fmi2SetReal/Integer/Boolean/String (parameters)"), inst.set_parameters)
     for inst in instances:
-        call(inst, "initialise", "fmi2SetupExperiment", inst.fmu.setupExperiment, None, t0, t_stop)
+        call(inst, "initialise", _fn(inst, "fmi2SetupExperiment"), inst.setup_experiment, t0, t_stop)
         inst.state = "ok"
     for inst in instances:
-        call(inst, "initialise", "fmi2EnterInitializationMode", inst.fmu.enterInitializationMode)
+        call(inst, "initialise", _fn(inst, "fmi2EnterInitializationMode"), inst.enter_initialization)
     for inst in instances:
-        call(inst, "initialise", "fmi2GetXxx (initial outputs)", inst.get_outputs, values)
+        call(inst, "initialise", _fn(inst, "fmi2GetXxx (initial outputs)"), inst.get_outputs, values)
     # Propagate the initial outputs along the connections, in the step order, until they
     # settle (an acyclic system settles within len(order) passes).
     for _ in range(len(order) + 1):
         before = list(values)
         for inst in order:
-            call(inst, "initialise", "fmi2SetXxx (initial inputs)", inst.set_inputs, values)
-            call(inst, "initialise", "fmi2SetXxx (parameter connections)", inst.set_init_links, values)
-            call(inst, "initialise", "fmi2GetXxx (initial outputs)", inst.get_outputs, values)
+            call(inst, "initialise", _fn(inst, "fmi2SetXxx (initial inputs)"), inst.set_inputs, values)
+            call(inst, "initialise", _fn(inst, "fmi2SetXxx (parameter connections)"), inst.set_init_links, values)
+            call(inst, "initialise", _fn(inst, "fmi2GetXxx (initial outputs)"), inst.get_outputs, values)
         if values == before:
             break
     for inst in instances:
-        call(inst, "initialise", "fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
+        call(inst, "initialise", _fn(inst, "fmi2ExitInitializationMode"), inst.fmu.exitInitializationMode)
     for inst in instances:
-        call(inst, "initialise", "fmi2GetXxx (outputs after initialization)", inst.get_outputs, values)
+        call(inst, "initialise", _fn(inst, "fmi2GetXxx (outputs after initialization)"), inst.get_outputs, values)
         inst.bind_step()
 
 
@@ -314,11 +326,11 @@ def _loop(
         except Exception as exc:
             function, status = status_of(exc)
             assert inst is not None
-            if function == "fmi2DoStep" and status == "discard" and inst.requests_termination():
+            if inst.is_terminate_request(function, status):
                 return _terminated(plan, order, inst, values, row, recorder)
             recorder.flush()  # the rows of the steps that completed
             if function == "fmpy call":
-                function = "fmi2SetXxx/fmi2DoStep/fmi2GetXxx"
+                function = _fn(inst, "fmi2SetXxx/fmi2DoStep/fmi2GetXxx")
             detail = str(exc) if status == "exception" else ""
             raise Failure(inst, function, status, detail, time=t, phase="step") from exc
         recorder.flush()
@@ -343,7 +355,7 @@ def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, An
         recorder.flush()
         function, status = status_of(exc)
         assert inst is not None
-        raise Failure(inst, "fmi2SetXxx/fmi2GetXxx (the values at the stop time)" if function == "fmpy call"
+        raise Failure(inst, _fn(inst, "fmi2SetXxx/fmi2GetXxx (the values at the stop time)") if function == "fmpy call"
                       else function, status, str(exc) if status == "exception" else "",
                       time=t_end, phase="step") from exc
     recorder.add(final, missing=[i + 1 for i in after])
@@ -362,14 +374,14 @@ def _terminated(plan: Plan, order: list[Instance], inst: Instance, values: list[
     stepped = order[: order.index(inst)]  # the components whose step from t_k completed
     if not gauss_seidel:
         for other in stepped:
-            call(other, "step", "fmi2GetXxx (outputs)", other.get_outputs, values)
+            call(other, "step", _fn(other, "fmi2GetXxx (outputs)"), other.get_outputs, values)
     done = {s.index for other in stepped for s in other.plan.slots}
     own = {s.index for s in inst.plan.slots}
     reached = inst.last_successful_time()
     progressed = reached is not None and t < reached <= t + h * (1 + 1e-9)
     if progressed:
         # the terminating FMU's values where it stopped (FMI 2.0 allows fmi2GetXxx after the discard)
-        call(inst, "step", "fmi2GetXxx (outputs at the last successful time)", inst.get_outputs, values)
+        call(inst, "step", _fn(inst, "fmi2GetXxx (outputs at the last successful time)"), inst.get_outputs, values)
     missing: list[int] = []
     if gauss_seidel:
         stepped_from_tk = done | own if progressed else done
@@ -390,8 +402,6 @@ def _terminated(plan: Plan, order: list[Instance], inst: Instance, values: list[
         end = reached
     recorder.flush()
     reason = (f"component {inst.name!r} asked to end the run at t = {end!r} s "
-              f"(fmi2DoStep from t = {t!r} s returned discard with fmi2Terminated = true"
-              + (f", fmi2LastSuccessfulTime = {reached!r} s" if reached is not None else "")
-              + f"): {inst.failure_text()}")
+              f"({inst.termination_note(t, reached)}): {inst.failure_text()}")
     log.info("%s", reason)
     return end, reason

@@ -69,7 +69,19 @@ def _without_folder(text: str, folder: Path) -> str:
 
 
 class Instance:
-    """One FMU instance with the buffers of its per-step calls."""
+    """One FMU instance with the buffers of its per-step calls (FMI 2.0; FMI 3.0:
+    :class:`rapm_cosim.master.instances3.Instance3`, with the same interface)."""
+
+    #: the prefix of the FMI functions it calls
+    fmi = "fmi2"
+    _ctypes = _CTYPE
+
+    def _init_common(self, plan: ComponentPlan) -> None:
+        self.name = plan.name
+        self.plan = plan
+        self.state = "new"  # new, loaded, instantiated, ok, discard, error, fatal, freed
+        self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
+        self.errors_logged = 0  # messages of status error or fatal
 
     def __init__(self, plan: ComponentPlan) -> None:
         from fmpy import calloc, free
@@ -81,11 +93,7 @@ class Instance:
         )
         from fmpy.logging import addLoggerProxy
 
-        self.name = plan.name
-        self.plan = plan
-        self.state = "new"  # new, loaded, instantiated, ok, discard, error, fatal, freed
-        self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
-        self.errors_logged = 0  # messages of status error or fatal
+        self._init_common(plan)
         md = plan.model_description
         safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
         self.unzip_dir = acquire_extraction(plan.fmu, safe)  # once per FMU and process
@@ -121,15 +129,20 @@ class Instance:
         self._prepare_buffers()
 
     # ---------------------------------------------------------------- preparation
-    def _prepare_buffers(self) -> None:
+    def _raw_functions(self) -> tuple[dict[str, Callable[..., int]], dict[str, Callable[..., int]]]:
+        """The raw fmi2SetXxx and fmi2GetXxx per type, called as ``f(component, vr, n, buf)``."""
         fmu = self.fmu
-        plan = self.plan
         raw_set = {"Real": fmu.fmi2SetReal, "Integer": fmu.fmi2SetInteger,
                    "Boolean": fmu.fmi2SetBoolean, "Enumeration": fmu.fmi2SetInteger,
                    "String": fmu.fmi2SetString}
         raw_get = {"Real": fmu.fmi2GetReal, "Integer": fmu.fmi2GetInteger,
                    "Boolean": fmu.fmi2GetBoolean, "Enumeration": fmu.fmi2GetInteger,
                    "String": fmu.fmi2GetString}
+        return raw_set, raw_get
+
+    def _prepare_buffers(self) -> None:
+        plan = self.plan
+        raw_set, raw_get = self._raw_functions()
         setters: list[Callable[[list[Any]], None]] = []
         for vtype in _TYPES:
             links = [ln for ln in plan.inputs if ln.type == vtype]
@@ -184,7 +197,7 @@ class Instance:
     ) -> Callable[[list[Any]], None]:
         n = len(links)
         vr = (ctypes.c_uint * n)(*[ln.value_reference for ln in links])
-        buf = (_CTYPE[vtype] * n)()
+        buf = (self._ctypes[vtype] * n)()
         src = [ln.source for ln in links]
         fmu = self.fmu
         transformed = any(ln.factor != 1.0 or ln.offset != 0.0 for ln in links)
@@ -232,7 +245,7 @@ class Instance:
     ) -> Callable[[list[Any]], None]:
         n = len(slots)
         vr = (ctypes.c_uint * n)(*vrs)
-        buf = (_CTYPE[vtype] * n)()
+        buf = (self._ctypes[vtype] * n)()
         fmu = self.fmu
         first = slots[0]
         if vtype == "String":
@@ -281,6 +294,14 @@ class Instance:
             else:
                 fmu.setString(vrs, [str(v) for v in vals])
 
+    def setup_experiment(self, t0: float, t_stop: float | None) -> None:
+        """``fmi2SetupExperiment`` (no tolerance)."""
+        self.fmu.setupExperiment(None, t0, t_stop)
+
+    def enter_initialization(self) -> None:
+        """``fmi2EnterInitializationMode``."""
+        self.fmu.enterInitializationMode()
+
     def do_step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)``; replaced by the bound raw call in :meth:`bind_step`."""
         self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
@@ -302,6 +323,16 @@ class Instance:
             self.errors_logged += 1
         level = _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR
         fmu_log.log(level, "%s [%s]: %s", self.name, cat, text)
+
+    def is_terminate_request(self, function: str, status: str) -> bool:
+        """Is the failure ``(function, status)`` of a step a terminate request? (FMI 2.0: a
+        discard from fmi2DoStep, :meth:`requests_termination`.)"""
+        return function == "fmi2DoStep" and status == "discard" and self.requests_termination()
+
+    def termination_note(self, t: float, reached: float | None) -> str:
+        """The terminate request as the FMU made it (for the run's reason)."""
+        return (f"fmi2DoStep from t = {t!r} s returned discard with fmi2Terminated = true"
+                + (f", fmi2LastSuccessfulTime = {reached!r} s" if reached is not None else ""))
 
     def requests_termination(self) -> bool:
         """After a discard from fmi2DoStep: does the FMU ask to end the run?
@@ -430,6 +461,12 @@ def call(inst: Instance, phase: str, function: str, fn: Callable[..., Any], *arg
         raise Failure(inst, name, status, str(exc), phase=phase) from exc
 
 
+def _open(plan: ComponentPlan) -> Instance:
+    from rapm_cosim.master.instances3 import open_instance
+
+    return open_instance(plan)
+
+
 class InstanceCache:
     """FMU instances kept between runs of one process (opt-in, ``run(..., keep=cache)``).
 
@@ -450,14 +487,14 @@ class InstanceCache:
         inst = self._kept.pop(key, None)
         if inst is None:
             self.loads += 1
-            return Instance(plan)
+            return _open(plan)
         try:
             inst.fmu.reset()
         except Exception:
             inst.state = "error"
             inst.close()
             self.loads += 1
-            return Instance(plan)
+            return _open(plan)
         self.resets += 1
         inst.plan = plan
         inst.messages.clear()

@@ -53,10 +53,11 @@ def binary_problem(name: str, path: str | Path, md: Any) -> str | None:
     checked before a run starts so that a damaged FMU is refused with nothing written."""
     import zipfile
 
-    from fmpy import platform, sharedLibraryExtension
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
 
     identifier = md.coSimulation.modelIdentifier
-    member = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
+    folder = platform_tuple if str(md.fmiVersion).startswith("3.") else platform  # FMI 3.0: x86_64-linux
+    member = f"binaries/{folder}/{identifier}{sharedLibraryExtension}"
     p = Path(path)
     if p.is_dir():
         names = {str(f.relative_to(p)).replace(os.sep, "/") for f in p.rglob("*") if f.is_file()}

@@ -27,8 +27,10 @@ from typing import Any
 
 from rapm_cosim.common.files import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
+from rapm_cosim.master import fmi3
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
+from rapm_cosim.master.fmi3 import is_fmi3
 from rapm_cosim.master.model_descriptions import binary_problem, read_validated
 from rapm_cosim.master.ssp import (
     SystemDescription,
@@ -324,6 +326,12 @@ class _Planner:
             if problem:
                 self.problems.append(problem)
                 continue
+            if is_fmi3(md):
+                fmi3_problems = fmi3.interface_problems(comp.name, path, md)
+                if fmi3_problems:
+                    self.problems.extend(fmi3_problems)
+                    continue
+                md = fmi3.master_view(md)
             self.mds[comp.name] = md
             self.fmu_files[comp.name] = path
             self.sources[comp.name] = self._source(comp, path)
@@ -773,18 +781,21 @@ class _Planner:
 
 
 def _interface_problem(name: str, path: Path, md: Any) -> str | None:
-    """Why a model description is not an FMI 2.0 co-simulation FMU, or None."""
+    """Why a model description is not an FMI 2.0 or 3.0 co-simulation FMU (or has no binary
+    here), or None."""
     if md.fmiVersion == "2.0" and md.coSimulation is None and md.modelExchange is not None:
         return (
             f"component {name!r}: {path.name} is a model-exchange FMU (it has no "
-            "CoSimulation interface); this master only runs FMI 2.0 co-simulation FMUs, it does "
+            "CoSimulation interface); this master only runs co-simulation FMUs (FMI 2.0 and 3.0), it does "
             "not integrate model-exchange FMUs itself: export the model as a co-simulation FMU "
             "(with its own solver) instead"
         )
+    if is_fmi3(md) and md.coSimulation is not None:
+        return binary_problem(name, path, md)
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         return (
-            f"component {name!r}: {path.name} is not an FMI 2.0 co-simulation FMU "
+            f"component {name!r}: {path.name} is not an FMI 2.0 or 3.0 co-simulation FMU "
             f"(fmiVersion {md.fmiVersion}, co-simulation: {md.coSimulation is not None}); "
-            "this master only runs FMI 2.0 co-simulation FMUs"
+            "this master only runs FMI 2.0 and FMI 3.0 co-simulation FMUs"
         )
     return binary_problem(name, path, md)

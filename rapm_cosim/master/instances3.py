@@ -1,0 +1,196 @@
+"""FMI 3.0 co-simulation instances of the master, beside the FMI 2.0 ones
+(:mod:`rapm_cosim.master.instances`), with the interface the stepping loop uses.
+
+:class:`Instance3` wraps fmpy's ``FMU3Slave``. It is instantiated with
+``fmi3InstantiateCoSimulation(eventModeUsed = false, earlyReturnAllowed = false)``, no
+intermediate update and the master's log callback (its instance environment names the
+instance, so the messages go to the instance's log as for FMI 2.0). The plan's types are the
+master's names (:mod:`rapm_cosim.master.fmi3`): ``Real`` is set and read with
+``fmi3Set/GetFloat64``, ``Integer`` with ``Int32``, ``Enumeration`` with ``Int64``,
+``Boolean`` and ``String`` with their own functions.
+
+FMI 3.0 has no ``fmi2SetupExperiment``: the start and stop times are given to
+``fmi3EnterInitializationMode``. A terminate request is ``fmi3DoStep``'s
+``terminateSimulation = true`` (with any status below error), the time reached its
+``lastSuccessfulTime``; the loop sees it as the FMI 2.0 one (discard with fmi2Terminated).
+The master does not use FMU states (neither for FMI 2.0).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rapm_cosim.master.extraction import acquire as acquire_extraction
+from rapm_cosim.master.extraction import release as release_extraction
+from rapm_cosim.master.instances import _LOG_SINKS, Instance, _register_log_sink, _without_folder
+from rapm_cosim.master.plan import ComponentPlan
+
+__all__ = ["Instance3", "open_instance"]
+
+_CTYPE3: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool,
+                           "Enumeration": ctypes.c_int64, "String": ctypes.c_char_p}
+_FUNCTION = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Int64",
+             "String": "String"}
+_DISPATCHER3: Any = None
+
+
+def open_instance(plan: ComponentPlan) -> Instance:
+    """The instance of ``plan``'s FMU: :class:`Instance3` for FMI 3.0, else
+    :class:`~rapm_cosim.master.instances.Instance`."""
+    if str(plan.model_description.fmiVersion).startswith("3."):
+        return Instance3(plan)
+    return Instance(plan)
+
+
+def _dispatch_log3(env: int | None, status: int, category: bytes | None, message: bytes | None) -> None:
+    try:
+        sink = _LOG_SINKS.get(env or 0)
+        if sink is not None:
+            sink.on_log(status, category, message)
+    except Exception:
+        pass
+
+
+def _log_dispatcher3() -> Any:
+    """The one ctypes ``fmi3LogMessageCallback`` of the master (kept alive for the process)."""
+    global _DISPATCHER3
+    if _DISPATCHER3 is None:
+        from fmpy.fmi3 import fmi3LogMessageCallback
+
+        _DISPATCHER3 = fmi3LogMessageCallback(_dispatch_log3)
+    return _DISPATCHER3
+
+
+class Instance3(Instance):
+    """One FMI 3.0 co-simulation instance with the buffers of its per-step calls."""
+
+    fmi = "fmi3"
+    _ctypes = _CTYPE3
+
+    def __init__(self, plan: ComponentPlan) -> None:
+        from fmpy.fmi3 import FMU3Slave
+
+        self._init_common(plan)
+        md = plan.model_description
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
+        self.unzip_dir = acquire_extraction(plan.fmu, safe)
+        self.released = False
+        cwd = os.getcwd()
+        try:
+            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(self.unzip_dir),
+                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=plan.name)
+        except BaseException as exc:
+            os.chdir(cwd)
+            release_extraction(self.unzip_dir)
+            self.released = True
+            raise RuntimeError(f"cannot load the binary of {Path(plan.fmu).name}: "
+                               f"{_without_folder(str(exc), self.unzip_dir)}") from exc
+        self.env = _register_log_sink(self)
+        self._terminate = ctypes.c_bool(False)
+        self._event = ctypes.c_bool(False)
+        self._early = ctypes.c_bool(False)
+        self._last = ctypes.c_double(math.nan)
+        self._times: tuple[float, float | None] = (0.0, None)
+        self.state = "loaded"
+        self._prepare_buffers()
+
+    def _raw_functions(self) -> tuple[dict[str, Callable[..., int]], dict[str, Callable[..., int]]]:
+        fmu = self.fmu
+
+        def with_count(f: Callable[..., int]) -> Callable[..., int]:
+            # fmi3Set/GetXxx(instance, vr, nvr, values, nValues): scalars, nValues = nvr
+            def raw(component: Any, vr: Any, n: int, buf: Any) -> int:
+                return f(component, vr, n, buf, n)
+
+            return raw
+
+        setters = {t: with_count(getattr(fmu, f"fmi3Set{f}")) for t, f in _FUNCTION.items()}
+        getters = {t: with_count(getattr(fmu, f"fmi3Get{f}")) for t, f in _FUNCTION.items()}
+        return setters, getters
+
+    # ---------------------------------------------------------------- lifecycle
+    def instantiate(self) -> None:
+        from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3ValueReference
+
+        fmu = self.fmu
+        resources = os.path.join(fmu.unzipDirectory, "resources") + os.path.sep
+        self._intermediate = fmi3IntermediateUpdateCallback()  # NULL: no intermediate update
+        self._required = (fmi3ValueReference * 0)()
+        component = fmu.fmi3InstantiateCoSimulation(
+            fmu.instanceName.encode("utf-8"), fmu.guid.encode("utf-8"), resources.encode("utf-8"),
+            False, True, False, False, self._required, 0, ctypes.c_void_p(self.env),
+            _log_dispatcher3(), self._intermediate)
+        if not component:
+            raise RuntimeError("fmi3InstantiateCoSimulation returned NULL")
+        fmu.component = component
+        self.state = "instantiated"
+
+    def set_parameters(self) -> None:
+        fmu = self.fmu
+        groups: dict[str, tuple[list[int], list[Any]]] = {}
+        for vr, vtype, value in self.plan.parameters:
+            vrs, vals = groups.setdefault(vtype, ([], []))
+            vrs.append(vr)
+            vals.append(value)
+        for vtype, (vrs, vals) in groups.items():
+            if vtype == "Real":
+                fmu.setFloat64(vrs, vals)
+            elif vtype == "Integer":
+                fmu.setInt32(vrs, vals)
+            elif vtype == "Enumeration":
+                fmu.setInt64(vrs, vals)
+            elif vtype == "Boolean":
+                fmu.setBoolean(vrs, [bool(v) for v in vals])
+            else:
+                fmu.setString(vrs, [str(v) for v in vals])
+
+    def setup_experiment(self, t0: float, t_stop: float | None) -> None:
+        """FMI 3.0 has no fmi2SetupExperiment: the times go to fmi3EnterInitializationMode."""
+        self._times = (t0, t_stop)
+
+    def enter_initialization(self) -> None:
+        t0, t_stop = self._times
+        self.fmu.enterInitializationMode(tolerance=None, startTime=t0, stopTime=t_stop)
+
+    def do_step(self, t: float, h: float) -> None:
+        self.bind_step()
+        self.do_step(t, h)
+
+    def bind_step(self) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        raw = self.fmu.fmi3DoStep
+        component = self.fmu.component
+        refs = (ctypes.byref(self._event), ctypes.byref(self._terminate), ctypes.byref(self._early),
+                ctypes.byref(self._last))
+        terminate = self._terminate
+
+        def do_step(t: float, h: float) -> None:
+            status = raw(component, t, h, True, *refs)  # raises FMICallException above warning
+            if terminate.value:
+                raise FMICallException(function="fmi3DoStep", status=status)
+
+        self.do_step = do_step  # type: ignore[method-assign]
+
+    def is_terminate_request(self, function: str, status: str) -> bool:
+        """``fmi3DoStep`` set ``terminateSimulation`` (status ok, warning or discard) and the FMU
+        logged no message of status error or fatal during the run."""
+        return (function == "fmi3DoStep" and status in ("ok", "warning", "discard")
+                and bool(self._terminate.value) and not self.errors_logged)
+
+    def last_successful_time(self) -> float | None:
+        """``fmi3DoStep``'s ``lastSuccessfulTime`` of the step that asked to terminate (None: not
+        a finite number)."""
+        value = float(self._last.value)
+        return value if math.isfinite(value) else None
+
+    def termination_note(self, t: float, reached: float | None) -> str:
+        """The terminate request as the FMU made it (for the run's reason)."""
+        return (f"fmi3DoStep from t = {t!r} s returned terminateSimulation = true"
+                + (f", lastSuccessfulTime = {reached!r} s" if reached is not None else ""))

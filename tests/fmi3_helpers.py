@@ -1,0 +1,39 @@
+"""Building the hand-written FMI 3.0 C test FMUs (tests/fixtures/native3_*): compiled with
+the build's compiler (``rapm_cosim.build.native.compile_shared``) against fmpy's FMI 3.0
+headers, zipped with the binary in ``binaries/<fmpy.platform_tuple>/`` (x86_64-linux) and
+checked with ``fmpy.validation.validate_fmu`` (the FMI 3.0 schema)."""
+
+from __future__ import annotations
+
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+
+def build_fmi3_fixture(out_dir: Path, src_dir: Path) -> Path:
+    """``src_dir``'s modelDescription.xml and ``*.c`` as ``out_dir/<modelIdentifier>.fmu``."""
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    from rapm_cosim.build.native import compile_shared, fmi_headers
+
+    root = ET.parse(src_dir / "modelDescription.xml").getroot()
+    assert root.get("fmiVersion") == "3.0" and root.find("ModelExchange") is None
+    ident = str(root.find("CoSimulation").get("modelIdentifier"))  # type: ignore[union-attr]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu = out_dir / f"{ident}.fmu"
+    sources = sorted(src_dir.glob("*.c"))
+    with tempfile.TemporaryDirectory(prefix="rapm_fmi3_fixture_") as tmp:
+        lib = Path(tmp) / f"{ident}{fmpy.sharedLibraryExtension}"
+        compile_shared(sources, lib, [src_dir, fmi_headers()])
+        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.write(src_dir / "modelDescription.xml", "modelDescription.xml")
+            zf.write(lib, f"binaries/{fmpy.platform_tuple}/{lib.name}")
+            for s in sources:
+                zf.write(s, f"sources/{s.name}")
+    problems = validate_fmu(str(fmu))
+    assert not problems, problems
+    return fmu
