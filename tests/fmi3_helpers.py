@@ -25,10 +25,10 @@ def build_fmi3_fixture(out_dir: Path, src_dir: Path) -> Path:
     ident = str(root.find("CoSimulation").get("modelIdentifier"))  # type: ignore[union-attr]
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{ident}.fmu"
-    sources = sorted(src_dir.glob("*.c"))
+    sources = [*sorted(src_dir.glob("*.c")), FIXTURES / "native_common" / "fmi3_stubs.c"]
     with tempfile.TemporaryDirectory(prefix="rapm_fmi3_fixture_") as tmp:
         lib = Path(tmp) / f"{ident}{fmpy.sharedLibraryExtension}"
-        compile_shared(sources, lib, [src_dir, fmi_headers()])
+        compile_shared(sources, lib, [src_dir, FIXTURES / "native_common", fmi_headers()])
         with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.write(src_dir / "modelDescription.xml", "modelDescription.xml")
             zf.write(lib, f"binaries/{fmpy.platform_tuple}/{lib.name}")

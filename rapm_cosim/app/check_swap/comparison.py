@@ -157,12 +157,15 @@ def _compare_interfaces(a: FmuInfo, b: FmuInfo, add: Add) -> None:
         add("model-exchange", None, a.model_exchange, b.model_exchange, "note",
             f"model-exchange interface: A {'has' if a.model_exchange else 'has none'}, "
             f"B {'has' if b.model_exchange else 'has none'} (the master does not use it)")
-    if b.fmi_version != "2.0":
+    if b.fmi_version not in ("2.0", "3.0"):
         add("fmi-version", None, a.fmi_version, b.fmi_version, "blocking",
-            f"B is FMI {b.fmi_version}: the master runs FMI 2.0 FMUs only")
+            f"B is FMI {b.fmi_version}: the master runs FMI 2.0 and FMI 3.0 FMUs only")
     elif a.fmi_version != b.fmi_version:
         add("fmi-version", None, a.fmi_version, b.fmi_version, "note",
-            f"FMI version {a.fmi_version} (A) vs {b.fmi_version} (B)")
+            f"FMI version {a.fmi_version} (A) vs {b.fmi_version} (B); the ports are compared in the master's "
+            "types (FMI 3.0 Float64 as Real, Int32 as Integer, Boolean, String and Enumeration as themselves)")
+    for problem in b.unsupported:
+        add("fmi3-unsupported", None, None, problem, "blocking", f"B: {problem}")
     if b.validation_error:
         add("model-description", None, a.validation_error, b.validation_error, "blocking",
             f"B's modelDescription.xml does not validate (the master reads it with validation on): "

@@ -7,7 +7,9 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import RapmError
+from rapm_cosim.master import fmi3
 from rapm_cosim.master.dependencies import declared_dependencies
+from rapm_cosim.master.fmi3 import is_fmi3
 from rapm_cosim.master.units import Dims, unit_definitions
 
 #: the CoSimulation flags compared (FMI 2.0)
@@ -49,6 +51,8 @@ class FmuInfo:
     ports: dict[str, Port]
     units: dict[str, tuple[float, float, Dims]]
     validation_error: str | None = None
+    #: what the master cannot run in an FMI 3.0 FMU (clocks, arrays, other types), each naming the variable
+    unsupported: tuple[str, ...] = ()
 
     def inputs(self) -> tuple[str, ...]:
         return tuple(n for n, p in self.ports.items() if p.causality == "input")
@@ -84,6 +88,11 @@ def read_fmu(path: str | Path) -> FmuInfo:
         read_model_description(str(path), validate=True)
     except Exception as exc:
         error = str(exc)
+    unsupported: tuple[str, ...] = ()
+    if is_fmi3(md):
+        # the ports in the master's types (Float64 as Real, Int32 as Integer...), as it runs them
+        unsupported = tuple(fmi3.interface_problems(str(md.modelName), path, md))
+        md = fmi3.master_view(md)
     cs = None
     if md.coSimulation is not None:
         cs = {k: getattr(md.coSimulation, k, None) for k in CAPABILITIES}
@@ -98,4 +107,4 @@ def read_fmu(path: str | Path) -> FmuInfo:
     units = unit_definitions(md)
     return FmuInfo(path=path, fmi_version=str(md.fmiVersion), model_name=str(md.modelName), co_simulation=cs,
                    model_exchange=md.modelExchange is not None, default_experiment=experiment, ports=ports,
-                   units=units, validation_error=error)
+                   units=units, validation_error=error, unsupported=unsupported)
