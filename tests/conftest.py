@@ -39,7 +39,8 @@ SLOW_FIXTURES = frozenset({
     "fmus",              # test_master.py: build_fmu; test_native_plant.py: fmu_dir
     "fx",                # test_master_fmi.py: build_fmu
     "native_discard",    # test_master_fmi.py: compiles tests/fixtures/native_cs
-    "fmi3_fmus",         # test_fmi3.py: compiles tests/fixtures/native3_feedthrough and FMI 2.0 fixtures
+    "fmi3_fmus",         # test_fmi3.py, test_fmi3_swap.py: compile the FMI 3.0 C fixtures and FMI 2.0 ones
+    "reference_fmus3",   # test_fmi3_reference.py: runs the Reference FMUs built for FMI 3.0 (RAPM_REFERENCE_FMUS3)
     "tool_fmus",         # test_tool_fmus.py: compiles the C fixtures of FMUs "from other tools"
     "me_fmu",            # test_native_plant.py: compiles tests/fixtures/native_me
     "host",              # test_c_host.py: compiles the C host
