@@ -172,6 +172,23 @@ def test_an_fmu_error_at_initialisation_is_reported_with_the_fmi3_function_and_t
     assert "mode must be 1 (Slow) or 2 (Fast)" in err.message
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+@pytest.mark.parametrize(("param", "status", "logged"), [
+    ("f.fail_at", "error", "fail_at passed: the step fails"),
+    ("f.discard_at", "discard", "discard_at passed: the step is discarded"),  # no terminate request: a failure
+])
+def test_a_failed_step_is_reported_with_fmi3dostep_the_time_and_the_rows_before(
+        fmi3_fmus: dict[str, Path], algorithm: str, param: str, status: str, logged: str) -> None:
+    with pytest.raises(CosimError) as failed:
+        _alone(fmi3_fmus["f3"], algorithm, **{param: 0.35})
+    err = failed.value
+    assert (err.phase, err.component, err.function, err.status) == ("step", "f", "fmi3DoStep", status)
+    assert err.time == pytest.approx(0.3) and logged in err.message
+    assert err.result is not None and err.result.status == "failed"
+    assert list(err.result.time) == pytest.approx([0.0, 0.1, 0.2])  # the rows of the steps that completed
+    assert err.result["f.z"] == pytest.approx([0.0, 0.05, 0.1])
+
+
 # ------------------------------------------------------------------ termination, kept instances
 
 
