@@ -461,10 +461,19 @@ def call(inst: Instance, phase: str, function: str, fn: Callable[..., Any], *arg
         raise Failure(inst, name, status, str(exc), phase=phase) from exc
 
 
-def _open(plan: ComponentPlan) -> Instance:
-    from rapm_cosim.master.instances3 import open_instance
+#: the FMI 3.0 instance class, registered by :mod:`rapm_cosim.master.instances3` when it is
+#: imported (the master's :mod:`~rapm_cosim.master.cosim` imports it), so that this module
+#: does not import it back
+FMI3_INSTANCE: list[Callable[[ComponentPlan], Instance]] = []
 
-    return open_instance(plan)
+
+def _open(plan: ComponentPlan) -> Instance:
+    """A new instance of ``plan``'s FMU (FMI 3.0: the registered class)."""
+    if str(plan.model_description.fmiVersion).startswith("3."):
+        if not FMI3_INSTANCE:
+            raise RuntimeError("FMI 3.0 FMU: import rapm_cosim.master.instances3 first")
+        return FMI3_INSTANCE[0](plan)
+    return Instance(plan)
 
 
 class InstanceCache:

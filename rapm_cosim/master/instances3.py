@@ -28,7 +28,7 @@ from typing import Any
 
 from rapm_cosim.master.extraction import acquire as acquire_extraction
 from rapm_cosim.master.extraction import release as release_extraction
-from rapm_cosim.master.instances import _LOG_SINKS, Instance, _register_log_sink, _without_folder
+from rapm_cosim.master.instances import _LOG_SINKS, FMI3_INSTANCE, Instance, _register_log_sink, _without_folder
 from rapm_cosim.master.plan import ComponentPlan
 
 __all__ = ["Instance3", "open_instance"]
@@ -194,3 +194,6 @@ class Instance3(Instance):
         """The terminate request as the FMU made it (for the run's reason)."""
         return (f"fmi3DoStep from t = {t!r} s returned terminateSimulation = true"
                 + (f", lastSuccessfulTime = {reached!r} s" if reached is not None else ""))
+
+
+FMI3_INSTANCE[:] = [Instance3]

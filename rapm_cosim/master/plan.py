@@ -27,10 +27,9 @@ from typing import Any
 
 from rapm_cosim.common.files import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
-from rapm_cosim.master import fmi3
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
-from rapm_cosim.master.fmi3 import is_fmi3
+from rapm_cosim.master.fmi3 import interface_problems, is_fmi3, master_view
 from rapm_cosim.master.model_descriptions import binary_problem, read_validated
 from rapm_cosim.master.ssp import (
     SystemDescription,
@@ -327,11 +326,11 @@ class _Planner:
                 self.problems.append(problem)
                 continue
             if is_fmi3(md):
-                fmi3_problems = fmi3.interface_problems(comp.name, path, md)
+                fmi3_problems = interface_problems(comp.name, path, md)
                 if fmi3_problems:
                     self.problems.extend(fmi3_problems)
                     continue
-                md = fmi3.master_view(md)
+                md = master_view(md)
             self.mds[comp.name] = md
             self.fmu_files[comp.name] = path
             self.sources[comp.name] = self._source(comp, path)

@@ -7,9 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import RapmError
-from rapm_cosim.master import fmi3
 from rapm_cosim.master.dependencies import declared_dependencies
-from rapm_cosim.master.fmi3 import is_fmi3
+from rapm_cosim.master.fmi3 import interface_problems, is_fmi3, master_view
 from rapm_cosim.master.units import Dims, unit_definitions
 
 #: the CoSimulation flags compared (FMI 2.0)
@@ -91,8 +90,8 @@ def read_fmu(path: str | Path) -> FmuInfo:
     unsupported: tuple[str, ...] = ()
     if is_fmi3(md):
         # the ports in the master's types (Float64 as Real, Int32 as Integer...), as it runs them
-        unsupported = tuple(fmi3.interface_problems(str(md.modelName), path, md))
-        md = fmi3.master_view(md)
+        unsupported = tuple(interface_problems(str(md.modelName), path, md))
+        md = master_view(md)
     cs = None
     if md.coSimulation is not None:
         cs = {k: getattr(md.coSimulation, k, None) for k in CAPABILITIES}
