@@ -55,7 +55,8 @@ def run_ecos(ecos: tuple[Path, dict[str, str]], path: Path, cwd: Path, stop: flo
     with found.open(newline="") as f:
         reader = csv.reader(f, skipinitialspace=True)
         head = [h.split("[")[0] for h in next(reader)]
-        rows = np.array([[float(x) for x in row] for row in reader])
+        # an empty cell (Ecos writes String columns empty) reads as NaN
+        rows = np.array([[float(x) if x else np.nan for x in row] for row in reader])
     return {name: rows[:, i] for i, name in enumerate(head)}
 
 
@@ -130,3 +131,23 @@ def test_ecos_library_in_python_equals_our_jacobi_master_exactly(ecos, fmu_dir, 
     assert ours["time"][500] == pytest.approx(theirs["time"], abs=1e-12)
     assert theirs["x"] == pytest.approx(ours["plant.x"][500], rel=0, abs=1e-12)
     assert theirs["y"] == pytest.approx(ours["plant.y"][500], rel=0, abs=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore::rapm_cosim.master.CosimWarning")  # its inputs are unconnected
+def test_ecos_runs_an_fmi3_fmu_like_our_master(ecos, tmp_path):
+    """An FMI 3.0 FMU in a host with no Python: Native3Feedthrough (hand-written C,
+    tests/fixtures/native3_feedthrough) alone in Ecos, against the master's run."""
+    from fmi3_helpers import FIXTURES, build_fmi3_fixture
+
+    from rapm_cosim.master import Component, RunOptions, SystemDescription, run
+
+    fmu = build_fmi3_fixture(tmp_path / "fmu", FIXTURES / "native3_feedthrough")
+    data = run_ecos(ecos, fmu, tmp_path / "ecos", 0.05)
+    n = len(data["time"])
+    assert n >= 50
+    ours = run(SystemDescription("f", (Component("instance", str(fmu)),)), RunOptions(step_size=1e-3, stop_time=0.05))
+    np.testing.assert_allclose(data["time"], ours.time[:n], atol=1e-12)
+    for name in ("y", "z", "p", "steps", "n2"):
+        np.testing.assert_allclose(data[f"instance::{name}"], ours[f"instance.{name}"][:n], atol=CSV_HALF_ULP,
+                                   err_msg=name)
+    assert list(data["instance::steps"]) == list(range(n))  # Ecos stepped it once per row
