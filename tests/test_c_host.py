@@ -106,16 +106,94 @@ def test_c_host_many_instances_exit_cleanly(host, fmu_dir, tmp_path):
         assert proc.returncode == 0, proc.stderr[-3000:]
 
 
-def test_missing_interpreter_gives_null_and_a_message(host, fmu_dir, tmp_path):
+def test_missing_override_falls_back_to_the_recorded_python_and_says_so(host, fmu_dir, tmp_path):
     d = unzip(fmu_dir / "RoseTrajectory.fmu", tmp_path / "u")
     spec = tmp_path / "spec.txt"
     write_spec(d, spec, instances=1, steps=2)
     missing = str(tmp_path / "no" / "such" / "python")
     proc = run_host(host, d, spec, tmp_path / "c.txt", env={"RAPM_COSIM_PYTHON": missing})
-    assert proc.returncode == 3, proc.stderr  # fmi2Instantiate returned NULL: no crash
-    assert "fmi2Instantiate returned NULL" in proc.stderr
-    assert missing in proc.stderr and "RAPM_COSIM_PYTHON" in proc.stderr
-    assert "does not exist" in proc.stderr
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"runs in the Python {sys.executable} (recorded at build time)" in proc.stderr
+    assert f"RAPM_COSIM_PYTHON={missing}: it does not exist" in proc.stderr
+
+
+def _venv(where: Path, run_process) -> Path:
+    """A venv without pip nor numpy (of the Python running the tests); its bin/python."""
+    run_process([sys.executable, "-m", "venv", "--without-pip", str(where)], check=True, capture_output=True,
+                timeout=120)
+    return where / "bin" / "python"
+
+
+@pytest.fixture
+def travelled(fmu_dir, tmp_path, c_compiler, run_process) -> Path:
+    """RoseTrajectory.fmu whose loader records a venv that no longer exists (built there, then
+    the venv deleted: the FMU copied to another machine), extracted in a folder of its own."""
+    from rapm_cosim.build.python_loader import install_python_loader
+
+    builder = _venv(tmp_path / "build_venv", run_process)
+    fmu = tmp_path / "copied" / "RoseTrajectory.fmu"
+    fmu.parent.mkdir()
+    shutil.copy2(fmu_dir / "RoseTrajectory.fmu", fmu)
+    install_python_loader(fmu, "RoseTrajectory", executable=str(builder))
+    shutil.rmtree(tmp_path / "build_venv")
+    assert not builder.exists()
+    return unzip(fmu, tmp_path / "elsewhere")
+
+
+def test_a_travelled_fmu_runs_with_the_python3_on_path_and_says_which(host, fmu_dir, travelled, tmp_path):
+    import json
+
+    recorded = json.loads((travelled / "resources" / "python_env.json").read_text())["executable"]
+    spec = tmp_path / "spec.txt"
+    write_spec(travelled, spec, instances=2, steps=STEPS)
+    path_dir = str(Path(sys.executable).parent)  # this venv's bin: python3 with numpy
+    proc = run_host(host, travelled, spec, tmp_path / "c.txt", env={"PATH": path_dir, "RAPM_COSIM_PYTHON": ""})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"runs in the Python {path_dir}/python3 (the first python3 on PATH" in proc.stderr
+    assert f"the Python recorded at build time, {recorded}: it does not exist" in proc.stderr
+    # the same numbers as the FMU as it was built, in fmpy
+    d = unzip(fmu_dir / "RoseTrajectory.fmu", tmp_path / "as_built")
+    run_fmpy(d, spec, tmp_path / "py.txt")
+    lines = (tmp_path / "c.txt").read_text().splitlines()
+    assert len(lines) == 2 * STEPS
+    assert lines == (tmp_path / "py.txt").read_text().splitlines()
+
+
+def test_a_travelled_fmu_without_a_fitting_python_names_what_it_tried(host, travelled, tmp_path, run_process):
+    import json
+
+    recorded = json.loads((travelled / "resources" / "python_env.json").read_text())["executable"]
+    spec = tmp_path / "spec.txt"
+    write_spec(travelled, spec, instances=1, steps=2)
+    bare = _venv(tmp_path / "bare", run_process)  # a python3 without numpy
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    proc = run_host(host, travelled, spec, tmp_path / "c.txt",
+                    env={"PATH": f"{empty}:{bare.parent}", "RAPM_COSIM_PYTHON": ""})
+    assert proc.returncode == 3, proc.stderr[-3000:]
+    err = proc.stderr
+    assert "no Python to run this Python FMU in a process without Python; tried: RAPM_COSIM_PYTHON is not set" in err
+    assert f"the Python recorded at build time, {recorded}: it does not exist" in err
+    assert f"python3 on PATH {bare.parent}/python3: Python 3." in err and "cannot import numpy" in err
+    assert "No module named 'numpy'" in err
+    assert "RAPM_COSIM_PYTHON=/path/to/python" in err and "or put such a python3 first on PATH" in err
+    proc = run_host(host, travelled, spec, tmp_path / "c.txt", env={"PATH": str(empty), "RAPM_COSIM_PYTHON": ""})
+    assert proc.returncode == 3, proc.stderr[-3000:]
+    assert "; no python3 on PATH;" in proc.stderr
+
+
+def test_a_python3_of_an_unsupported_version_is_not_used(host, travelled, tmp_path, run_process):
+    from rapm_cosim.build.python_loader import supported_python_words
+
+    fake = tmp_path / "old" / "python3"  # answers the probe as a Python 3.9 would
+    fake.parent.mkdir()
+    fake.write_text("#!/bin/sh\necho /opt/py39/bin/python3\necho 3.9\nexit 3\n")
+    fake.chmod(0o755)
+    spec = tmp_path / "spec.txt"
+    write_spec(travelled, spec, instances=1, steps=2)
+    proc = run_host(host, travelled, spec, tmp_path / "c.txt", env={"PATH": str(fake.parent), "RAPM_COSIM_PYTHON": ""})
+    assert proc.returncode == 3, proc.stderr[-3000:]
+    assert f"python3 on PATH {fake}: Python 3.9, not a supported version ({supported_python_words()})" in proc.stderr
 
 
 def test_python_without_numpy_gives_null_and_a_message_naming_numpy(host, fmu_dir, tmp_path):

@@ -12,7 +12,11 @@
      the build venv's pyvenv.cfg and site-packages are used) and releases the GIL, under
      stderr's stdio lock so that two FMUs instantiated at once cannot both start it;
      RAPM_COSIM_PYTHON (a python executable) and RAPM_COSIM_LIBPYTHON (its libpython, asked
-     from that python when not given) override the recorded interpreter;
+     from that python when not given) override the recorded interpreter; when neither
+     RAPM_COSIM_PYTHON nor the recorded interpreter exists (an FMU copied to another machine,
+     its build venv deleted), the first python3 on PATH of a supported version that imports
+     numpy is used; the FMU log says which one runs and what was tried before it, and when
+     none fits fmi2Instantiate fails naming every one tried and how to fix it;
    * checks that numpy imports and otherwise returns NULL after logging what is missing;
    * dlopens the real library and forwards every FMI 2.0 function to it (pythonfmu takes
      the GIL with PyGILState_Ensure in every call, so the host may use any thread);
@@ -23,7 +27,8 @@
 
    The configuration header (RAPM_LOADER_CONFIG, generated at build time) defines
    RAPM_MODEL_IDENTIFIER, RAPM_REAL_LIBRARY, RAPM_PY_EXECUTABLE, RAPM_PY_LIBRARY,
-   RAPM_PY_VERSION and RAPM_LIBPYTHON_QUERY. */
+   RAPM_PY_VERSION, RAPM_PY_SUPPORTED (the supported versions, in words), RAPM_LIBPYTHON_QUERY
+   and RAPM_PATH_PROBE. */
 
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -122,16 +127,15 @@ static int python_ready = 0;     /* a usable, initialised interpreter is in the 
 static int python_started = 0;   /* ... and this loader started it */
 static char python_failure[MSG_SIZE];  /* set once initialising failed: never retried */
 static char python_used[PATH_SIZE];    /* the executable the interpreter was started for */
+static char python_origin[256];        /* where it came from (ENV_PYTHON, recorded, PATH) */
+static char python_tried[MSG_SIZE];    /* the ones tried before it, and why they did not fit */
 
 /* --------------------------------------------------------------------------- logging */
 
-static void say(const fmi2CallbackFunctions *f, fmi2String instance, fmi2Status status,
-                const char *fmt, ...) {
+static void vsay(const fmi2CallbackFunctions *f, fmi2String instance, fmi2Status status,
+                 const char *category, const char *fmt, va_list ap) {
     char text[MSG_SIZE], escaped[2 * MSG_SIZE];
-    va_list ap;
-    va_start(ap, fmt);
     vsnprintf(text, sizeof text, fmt, ap);
-    va_end(ap);
     /* the logger's message is a printf format (FMI 2.0, 2.1.5): escape '%' */
     size_t j = 0;
     for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
@@ -140,9 +144,25 @@ static void say(const fmi2CallbackFunctions *f, fmi2String instance, fmi2Status 
     }
     escaped[j] = '\0';
     if (f != NULL && f->logger != NULL)
-        f->logger(f->componentEnvironment, instance ? instance : "", status, "logStatusError", escaped);
+        f->logger(f->componentEnvironment, instance ? instance : "", status, category, escaped);
     else
         fprintf(stderr, "%s: %s\n", instance ? instance : RAPM_MODEL_IDENTIFIER, text);
+}
+
+static void say(const fmi2CallbackFunctions *f, fmi2String instance, fmi2Status status,
+                const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsay(f, instance, status, "logStatusError", fmt, ap);
+    va_end(ap);
+}
+
+static void say_as(const fmi2CallbackFunctions *f, fmi2String instance, fmi2Status status,
+                   const char *category, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsay(f, instance, status, category, fmt, ap);
+    va_end(ap);
 }
 
 /* --------------------------------------------------------------------- finding Python */
@@ -152,11 +172,13 @@ static int is_executable_file(const char *path) {
     return path[0] != '\0' && stat(path, &st) == 0 && S_ISREG(st.st_mode) && access(path, X_OK) == 0;
 }
 
-/* Ask `exe` for its libpython (RAPM_LIBPYTHON_QUERY prints the path); 1 on success. */
-static int query_libpython(const char *exe, char *out, size_t size, char *err, size_t errsize) {
+/* Run `exe -I -c code` and read its standard output into `out` (trailing newlines
+   stripped); 1 when it could be run (its exit status in *status, -1 if killed), else 0 with `err`. */
+static int run_python(const char *exe, const char *code, char *out, size_t size, int *status,
+                      char *err, size_t errsize) {
     int fds[2];
     if (pipe(fds) != 0) {
-        snprintf(err, errsize, "cannot create a pipe to ask %s for its libpython: %s", exe, strerror(errno));
+        snprintf(err, errsize, "cannot create a pipe to run %s: %s", exe, strerror(errno));
         return 0;
     }
     posix_spawn_file_actions_t fa;
@@ -164,14 +186,14 @@ static int query_libpython(const char *exe, char *out, size_t size, char *err, s
     posix_spawn_file_actions_adddup2(&fa, fds[1], 1);
     posix_spawn_file_actions_addclose(&fa, fds[0]);
     posix_spawn_file_actions_addclose(&fa, fds[1]);
-    char *argv[] = {(char *)exe, "-I", "-c", (char *)RAPM_LIBPYTHON_QUERY, NULL};
+    char *argv[] = {(char *)exe, "-I", "-c", (char *)code, NULL};
     pid_t pid;
     int rc = posix_spawn(&pid, exe, &fa, NULL, argv, environ);
     posix_spawn_file_actions_destroy(&fa);
     close(fds[1]);
     if (rc != 0) {
         close(fds[0]);
-        snprintf(err, errsize, "cannot run %s to ask for its libpython: %s", exe, strerror(rc));
+        snprintf(err, errsize, "cannot run %s: %s", exe, strerror(rc));
         return 0;
     }
     size_t n = 0;
@@ -179,16 +201,95 @@ static int query_libpython(const char *exe, char *out, size_t size, char *err, s
     while (n + 1 < size && (got = read(fds[0], out + n, size - 1 - n)) > 0) n += (size_t)got;
     close(fds[0]);
     out[n] = '\0';
-    int status = 0;
-    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
+    int st = 0;
+    while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {}
     while (n > 0 && (out[n - 1] == '\n' || out[n - 1] == '\r')) out[--n] = '\0';
-    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || n == 0) {
+    *status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+    return 1;
+}
+
+/* Ask `exe` for its libpython (RAPM_LIBPYTHON_QUERY prints the path); 1 on success. */
+static int query_libpython(const char *exe, char *out, size_t size, char *err, size_t errsize) {
+    int status = 0;
+    if (!run_python(exe, RAPM_LIBPYTHON_QUERY, out, size, &status, err, errsize)) return 0;
+    if (status != 0 || out[0] == '\0') {
         snprintf(err, errsize, "%s did not name its libpython (exit status %d): it is not a Python built "
                  "with a shared libpython; set " ENV_LIBPYTHON " to the libpython of that Python",
-                 exe, WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+                 exe, status);
         return 0;
     }
     return 1;
+}
+
+/* Probe a python3 found on PATH (RAPM_PATH_PROBE: prints sys.executable, the version and
+   the libpython; exit 3: unsupported version, 4: no numpy, 1: no shared libpython).
+   1 when it fits (its sys.executable in `exe_out`, its libpython in `lib_out`), else 0 with
+   why not in `why`. */
+static int probe_path_python(const char *exe, char *exe_out, char *lib_out, char *version, size_t size,
+                             char *why, size_t whysize) {
+    char out[3 * PATH_SIZE], err[MSG_SIZE];
+    int status = 0;
+    if (!run_python(exe, RAPM_PATH_PROBE, out, sizeof out, &status, err, sizeof err)) {
+        snprintf(why, whysize, "%s", err);
+        return 0;
+    }
+    char *lines[4] = {out, NULL, NULL, NULL};
+    for (int i = 1; i < 4; i++) {
+        char *nl = lines[i - 1] != NULL ? strchr(lines[i - 1], '\n') : NULL;
+        if (nl == NULL) break;
+        *nl = '\0';
+        lines[i] = nl + 1;
+    }
+    snprintf(version, size, "%s", lines[1] != NULL ? lines[1] : "?");
+    if (status == 3) {
+        snprintf(why, whysize, "Python %s, not a supported version (" RAPM_PY_SUPPORTED ")", version);
+    } else if (status == 4) {
+        snprintf(why, whysize, "Python %s cannot import numpy (%s)", version, lines[2] ? lines[2] : "?");
+    } else if (status == 1 && lines[1] != NULL) {
+        snprintf(why, whysize, "Python %s has no shared libpython", version);
+    } else if (status != 0 || lines[2] == NULL || lines[2][0] == '\0') {
+        snprintf(why, whysize, "it did not answer the probe (exit status %d): not a working Python", status);
+    } else {
+        snprintf(exe_out, size, "%s", lines[0][0] ? lines[0] : exe);
+        snprintf(lib_out, size, "%s", lines[2]);
+        return 1;
+    }
+    return 0;
+}
+
+/* The first python3 on PATH that fits (probe_path_python); 1 if found. Every one tried is
+   appended to `tried`. */
+static int python_on_path(char *exe_out, char *lib_out, char *version, size_t size, char *tried,
+                          size_t triedsize) {
+    const char *path = getenv("PATH");
+    size_t used = strlen(tried);
+    if (path == NULL || path[0] == '\0') {
+        snprintf(tried + used, triedsize - used, "; no python3 on PATH (PATH is not set)");
+        return 0;
+    }
+    int seen = 0;
+    const char *p = path;
+    while (*p && seen < 8) {
+        const char *colon = strchr(p, ':');
+        size_t len = colon ? (size_t)(colon - p) : strlen(p);
+        if (len > 0 && len + 9 < PATH_SIZE) {
+            char cand[PATH_SIZE], why[MSG_SIZE];
+            snprintf(cand, sizeof cand, "%.*s/python3", (int)len, p);
+            if (is_executable_file(cand)) {
+                seen++;
+                if (probe_path_python(cand, exe_out, lib_out, version, size, why, sizeof why)) return 1;
+                used = strlen(tried);
+                snprintf(tried + used, triedsize - used, "; python3 on PATH %s: %s", cand, why);
+            }
+        }
+        if (colon == NULL) break;
+        p = colon + 1;
+    }
+    if (seen == 0) {
+        used = strlen(tried);
+        snprintf(tried + used, triedsize - used, "; no python3 on PATH");
+    }
+    return 0;
 }
 
 #define BIND(lib, field, name)                                                  \
@@ -225,9 +326,9 @@ static int bind_init(void *lib, const char *where, char *err, size_t errsize) {
 }
 
 static const char *how_to_override(void) {
-    return "point the FMU at another Python (one with numpy and scipy) with the environment variable "
+    return "point the FMU at a Python " RAPM_PY_SUPPORTED " with numpy with the environment variable "
            ENV_PYTHON "=/path/to/python (its libpython is asked from it, or set " ENV_LIBPYTHON
-           "=/path/to/libpython3.X.so.1.0)";
+           "=/path/to/libpython3.X.so.1.0), or put such a python3 first on PATH";
 }
 
 /* Make sure an initialised interpreter is in the process; 1 if so, else 0 with `err`. */
@@ -244,27 +345,50 @@ static int ensure_python(char *err, size_t errsize) {
         python_ready = 1;
         return 1;
     }
-    const char *exe = RAPM_PY_EXECUTABLE;
-    const char *lib = RAPM_PY_LIBRARY;
-    const char *origin = "recorded at build time";
-    char asked[PATH_SIZE];
+    /* which Python: RAPM_COSIM_PYTHON, else the one recorded at build time, else the first
+       python3 on PATH of a supported version that imports numpy */
+    static char exe_buf[PATH_SIZE], lib_buf[PATH_SIZE], version[PATH_SIZE];
+    char tried[MSG_SIZE] = "";
+    const char *exe = NULL, *lib = NULL, *origin = NULL;
     const char *env_exe = getenv(ENV_PYTHON);
     const char *env_lib = getenv(ENV_LIBPYTHON);
     if (env_exe != NULL && env_exe[0] != '\0') {
-        exe = env_exe;
-        origin = "set by " ENV_PYTHON;
-        lib = NULL;
+        if (is_executable_file(env_exe)) {
+            exe = env_exe;
+            origin = "set by " ENV_PYTHON;
+            lib = env_lib != NULL && env_lib[0] != '\0' ? env_lib : NULL;
+        } else {
+            snprintf(tried, sizeof tried, "; " ENV_PYTHON "=%s: it does not exist or is not executable", env_exe);
+        }
+    } else {
+        snprintf(tried, sizeof tried, "; " ENV_PYTHON " is not set");
     }
-    if (!is_executable_file(exe)) {
+    if (exe == NULL) {
+        size_t used = strlen(tried);
+        if (is_executable_file(RAPM_PY_EXECUTABLE)) {
+            exe = RAPM_PY_EXECUTABLE;
+            origin = "recorded at build time";
+            lib = env_lib != NULL && env_lib[0] != '\0' ? env_lib : RAPM_PY_LIBRARY;
+        } else {
+            snprintf(tried + used, sizeof tried - used, "; the Python recorded at build time, %s: it does not "
+                     "exist or is not executable", RAPM_PY_EXECUTABLE);
+        }
+    }
+    if (exe == NULL && python_on_path(exe_buf, lib_buf, version, sizeof exe_buf, tried, sizeof tried)) {
+        exe = exe_buf;
+        lib = env_lib != NULL && env_lib[0] != '\0' ? env_lib : lib_buf;
+        origin = "the first python3 on PATH of a supported version that imports numpy";
+    }
+    if (exe == NULL) {
         snprintf(python_failure, sizeof python_failure,
-                 "the Python interpreter %s (%s) does not exist or is not executable, so this Python FMU "
-                 "cannot run in a process without Python; %s", exe, origin, how_to_override());
+                 "no Python to run this Python FMU in a process without Python; tried: %s; %s",
+                 tried + 2, how_to_override());
         snprintf(err, errsize, "%s", python_failure);
         return 0;
     }
-    if (env_lib != NULL && env_lib[0] != '\0') {
-        lib = env_lib;
-    } else if (lib == NULL || lib[0] == '\0') {
+    snprintf(python_tried, sizeof python_tried, "%s", tried[0] ? tried + 2 : "");
+    char asked[PATH_SIZE];
+    if (lib == NULL || lib[0] == '\0') {
         if (!query_libpython(exe, asked, sizeof asked, python_failure, sizeof python_failure)) {
             snprintf(err, errsize, "%s; %s", python_failure, how_to_override());
             snprintf(python_failure, sizeof python_failure, "%s", err);
@@ -305,6 +429,7 @@ static int ensure_python(char *err, size_t errsize) {
     }
     py.SaveThread();  /* release the GIL: every later call takes it with PyGILState_Ensure */
     snprintf(python_used, sizeof python_used, "%s", exe);
+    snprintf(python_origin, sizeof python_origin, "%s", origin);
     python_started = 1;
     python_ready = 1;
     return 1;
@@ -325,7 +450,7 @@ static int check_numpy(char *err, size_t errsize) {
         if (text != NULL) why = py.UnicodeAsUTF8(text);
         snprintf(err, errsize, "numpy cannot be imported by the Python %s: %s; %s",
                  python_started ? python_used : "of this process", why ? why : "?",
-                 python_started ? how_to_override() : "install numpy (and scipy) in it");
+                 python_started ? how_to_override() : "install numpy in it");
         if (text != NULL) py.DecRef(text);
         if (type != NULL) py.DecRef(type);
         if (value != NULL) py.DecRef(value);
@@ -514,6 +639,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         say(functions, instanceName, fmi2Fatal, "%s: fmi2Instantiate failed: %s", RAPM_MODEL_IDENTIFIER, err);
         return NULL;
     }
+    if (python_started)
+        say_as(functions, instanceName, fmi2OK, "logAll", "%s: runs in the Python %s (%s)%s%s",
+               RAPM_MODEL_IDENTIFIER, python_used, python_origin, python_tried[0] ? "; not used: " : "",
+               python_tried);
     fmi2Component c = real.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions,
                                        visible, loggingOn);
     if (c == NULL && python_started)

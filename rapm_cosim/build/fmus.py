@@ -39,7 +39,9 @@ NATIVE = ("RapmPlantNative",)
 #: (what the bundled code imports when it runs: numpy; scipy and scikit-fuzzy only build the
 #: fuzzy table offline, which is bundled; tests/test_tool_fmus.py runs the FMUs in a host without them)
 HOST_REQUIREMENTS = ("Python FMU (pythonfmu 0.7): needs a Python 3.10+ host environment with numpy "
-                     "importable (pip install numpy); the rest is bundled in resources/")
+                     "importable (pip install numpy); the rest is bundled in resources/. In a host without "
+                     "Python it starts Python 3.10 to 3.13: RAPM_COSIM_PYTHON, else the Python that built it, "
+                     "else the first python3 on PATH that imports numpy (its log says which)")
 #: what of ``rapm_cosim`` goes into a Python FMU: the FMU-side layers, nothing else
 BUNDLED = ("__init__.py", "common", "model", "control", "fmu")
 #: bundled beside each slave script: forgets a deleted copy of rapm_cosim before the script imports it

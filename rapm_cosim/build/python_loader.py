@@ -28,7 +28,11 @@ fmpy's FMI 2.0 headers) becomes ``binaries/linux64/<modelIdentifier>.so``. The l
   site-packages, numpy and scipy, are used), then releases the GIL; the environment
   variable :data:`ENV_PYTHON` (``RAPM_COSIM_PYTHON``, a python executable) overrides the
   recorded one, and :data:`ENV_LIBPYTHON` (``RAPM_COSIM_LIBPYTHON``) its libpython, which is
-  otherwise asked from that python; the start is serialised across every FMU of the
+  otherwise asked from that python; when neither exists (the FMU copied to another
+  machine, its build venv deleted) the first ``python3`` on ``PATH`` of a supported version
+  (:data:`SUPPORTED_PYTHON`) that imports numpy is used (probed with :data:`PATH_PROBE` in a
+  subprocess before it is started); the FMU log says which one runs and what was tried
+  before it; the start is serialised across every FMU of the
   process (under stderr's stdio lock, the one lock all shared objects share);
 * makes ``fmi2Instantiate`` return NULL, after logging through the host's logger what is
   missing and how to set :data:`ENV_PYTHON`, when that interpreter, its libpython or numpy
@@ -97,6 +101,30 @@ LIBPYTHON_QUERY = (
     " and os.path.isfile(os.path.join(d,n))]\n"
     "print(found[0]) if found else sys.exit(1)\n"
 )
+
+#: the Python versions the loader starts (PyStatus's layout is known from 3.8 to 3.13; the
+#: bundled code needs 3.10+), as (major, minor) bounds
+SUPPORTED_PYTHON = ((3, 10), (3, 13))
+#: Python code probing a python3 found on PATH: prints sys.executable, the version and the
+#: libpython; exit status 3: unsupported version, 4: numpy does not import (its message on
+#: the third line), 1: no shared libpython
+PATH_PROBE = (
+    "import sys\n"
+    "print(sys.executable)\n"
+    "print('%d.%d'%sys.version_info[:2])\n"
+    f"{SUPPORTED_PYTHON[0]!r}<=sys.version_info[:2]<={SUPPORTED_PYTHON[1]!r} or sys.exit(3)\n"
+    "try:\n"
+    " import numpy\n"
+    "except BaseException as e:\n"
+    " print(str(e).replace(chr(10),' ')); sys.exit(4)\n"
+    + LIBPYTHON_QUERY
+)
+
+
+def supported_python_words() -> str:
+    """The supported versions in words (``3.10 to 3.13``), as the loader's messages say them."""
+    (a, b), (c, d) = SUPPORTED_PYTHON
+    return f"{a}.{b} to {c}.{d}"
 
 
 class LoaderBuildError(RapmError, RuntimeError):
@@ -168,6 +196,8 @@ def compile_loader(model_identifier: str, output: Path, env: dict[str, str]) -> 
         f"#define RAPM_PY_LIBRARY {_c_string(env['libpython'])}",
         f"#define RAPM_PY_VERSION {_c_string(env['version'])}",
         f"#define RAPM_LIBPYTHON_QUERY {_c_string(LIBPYTHON_QUERY)}",
+        f"#define RAPM_PATH_PROBE {_c_string(PATH_PROBE)}",
+        f"#define RAPM_PY_SUPPORTED {_c_string(supported_python_words())}",
         ""]), encoding="utf-8")
     cmd = [*_compiler(), *CFLAGS, f"-I{fmi_headers()}", f'-DRAPM_LOADER_CONFIG="{config}"',
            str(source), "-o", str(output), "-ldl", "-pthread"]
