@@ -274,7 +274,7 @@ def test_built_fmus_are_readable_by_others_and_describe_their_host(fmu_dir):
     for fmu in fmu_dir.glob("*.fmu"):
         assert fmu.stat().st_mode & 0o044 == 0o044 or os.umask(os.umask(0)) & 0o044, fmu
         desc = read_model_description(str(fmu)).description
-        if fmu.stem == "RapmPlantNative":
+        if fmu.stem.endswith("Native"):
             assert "Python" not in desc
         else:
             assert "Python 3.10+" in desc and "numpy" in desc and "scipy" not in desc, desc  # what the bundled code imports

@@ -33,7 +33,7 @@ from rapm_cosim.fmu.interface import INTERFACES
 log = logging.getLogger(__name__)
 
 #: native FMUs (C, compiled with the system C compiler by :mod:`rapm_cosim.build.native`)
-NATIVE = ("RapmPlantNative",)
+NATIVE = ("RapmPlantNative", "RoseTrajectoryNative")
 #: what a pythonfmu FMU needs of its host, appended to its modelDescription ``description``
 #: (what ``fmpy info`` prints); the native plant needs nothing
 #: (what the bundled code imports when it runs: numpy; scipy and scikit-fuzzy only build the
@@ -102,9 +102,9 @@ def _build_locked(out: Path, models: tuple[str, ...], announce: bool = True) -> 
             stage = stage_root / name
             stage.mkdir()
             if name in NATIVE:
-                from rapm_cosim.build.native import build_native_plant
+                from rapm_cosim.build.native import build_native
 
-                path = build_native_plant(stage)
+                path = build_native(name, stage)
             else:
                 iface = INTERFACES[name]
                 start, stop, step = iface.default_experiment

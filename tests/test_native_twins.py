@@ -1,0 +1,207 @@
+"""The native twins of the Python FMUs (C, fmu_src/native/) against them: RoseTrajectoryNative
+(and the sources of every native FMU, RapmPlantNative included).
+
+Checks: the modelDescription declares the Python FMU's interface (ports, parameters, defaults,
+units, variability, dependencies, default experiment) and its C sources; ``check-swap`` says the
+twin is a drop-in; the outputs are bit-identical to the Python FMU's (fmpy.simulate_fmu over
+the default experiment, several parameter sets) and so are the shipped systems' results with
+the twin swapped in, in every shipped scenario (the table of max |native - python| is printed);
+bad parameters and refused steps give the Python FMU's checks and words; with ``binaries/``
+deleted, fmpy compiles the FMU from its sources (``fmpy compile``, cmake)
+and the results are the same to the bit.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from run_helpers import run_code
+from test_native_plant import Slave
+
+from rapm_cosim.common.python_modules import forget_fmu_modules
+
+#: native twin -> its Python FMU
+TWINS = {"RoseTrajectoryNative": "RoseTrajectory"}
+#: every native FMU of ``rapm-cosim build``, for the sources tests
+NATIVE = ("RapmPlantNative", "RoseTrajectoryNative")
+ROSES = [{}, {"amplitude": 0.05, "omega": 2.5, "petal_factor": 3.0, "center_x": 0.31, "center_y": -0.2},
+         {"amplitude": 1e-3, "omega": 0.1, "petal_factor": 0.5}]
+
+
+def _key(v):
+    return (v.name, v.valueReference, v.causality, v.variability, v.type, v.unit, v.description,
+            None if v.start is None else float(v.start))
+
+
+@pytest.mark.parametrize("twin", TWINS)
+def test_twin_declares_the_python_fmus_interface_and_its_sources(fmu_dir, twin):
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    path = fmu_dir / f"{twin}.fmu"
+    assert validate_fmu(str(path)) == []
+    nat = read_model_description(str(path))
+    py = read_model_description(str(fmu_dir / f"{TWINS[twin]}.fmu"))
+    assert nat.modelName == nat.coSimulation.modelIdentifier == twin
+    assert [_key(v) for v in nat.modelVariables] == [_key(v) for v in py.modelVariables]
+    deps = lambda md: [(u.variable.name, sorted(d.name for d in (u.dependencies or []))) for u in md.outputs]  # noqa: E731
+    assert deps(nat) == deps(py)
+    de_n, de_p = nat.defaultExperiment, py.defaultExperiment
+    assert (float(de_n.startTime), float(de_n.stopTime), float(de_n.stepSize)) == (
+        float(de_p.startTime), float(de_p.stopTime), float(de_p.stepSize))
+    assert {u.name for u in nat.unitDefinitions} == {u.name for u in py.unitDefinitions}
+    assert nat.coSimulation.canGetAndSetFMUstate and not nat.coSimulation.needsExecutionTool
+
+
+@pytest.mark.parametrize("twin", TWINS)
+def test_check_swap_says_the_twin_is_a_drop_in(fmu_dir, twin, run_process):
+    import sys
+
+    proc = run_process([sys.executable, "-m", "rapm_cosim", "check-swap", str(fmu_dir / f"{TWINS[twin]}.fmu"),
+                        str(fmu_dir / f"{twin}.fmu")], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.startswith("verdict: B can replace A as the trajectory of rose-ctc, rose-rafsmsc: a drop-in")
+
+
+@pytest.mark.parametrize("params", ROSES, ids=["default", "other-rose", "slow-rose"])
+def test_trajectory_twin_is_bit_identical_alone(fmu_dir, params):
+    from fmpy import simulate_fmu
+
+    py = simulate_fmu(str(fmu_dir / "RoseTrajectory.fmu"), start_values=params)
+    nat = simulate_fmu(str(fmu_dir / "RoseTrajectoryNative.fmu"), start_values=params)
+    assert py.dtype.names == nat.dtype.names and len(py) == len(nat) > 700
+    for name in py.dtype.names:
+        assert np.array_equal(py[name], nat[name]), name
+    assert np.ptp(py["x_d"]) > 0.0  # it moved
+
+
+def test_trajectory_twin_in_every_shipped_scenario_is_bit_identical(tmp_path, fmu_dir):
+    from rapm_cosim.sim.scenarios import SCENARIOS
+
+    table = []
+    for system in ("rose-ctc", "rose-rafsmsc"):
+        for scenario in SCENARIOS:
+            code_p, py = run_code(system, tmp_path / f"{system}-{scenario}-py", fmu_dir, scenario=scenario)
+            code_n, nat = run_code(system, tmp_path / f"{system}-{scenario}-nat", fmu_dir, scenario=scenario,
+                                   fmus={"trajectory": str(fmu_dir / "RoseTrajectoryNative.fmu")})
+            assert code_p == code_n == 0, (system, scenario)
+            assert py is not None and nat is not None and list(py) == list(nat)
+            worst = max(float(np.nanmax(np.abs(nat[c] - py[c]))) for c in py if c != "time")
+            table.append((system, scenario, worst))
+            for c in py:  # (the controller's outputs of the last row are NaN: the recording rule)
+                assert np.array_equal(py[c], nat[c], equal_nan=True), (system, scenario, c)
+    print("\nRoseTrajectoryNative against RoseTrajectory, max |native - python| over every column:")
+    for row in table:
+        print(f"  {row[0]:<14} {row[1]:<12} {row[2]:g}")
+
+
+@pytest.mark.parametrize("name,value,words,python_words", [
+    ("amplitude", 0.0, "parameter amplitude = 0 is invalid: expected a number > 0",
+     "amplitude = 0.0 is invalid: expected a number > 0"),
+    ("omega", -1.0, "parameter omega = -1 is invalid: expected a number > 0",
+     "omega = -1.0 is invalid: expected a number > 0"),
+    ("petal_factor", math.inf, "parameter petal_factor = inf is invalid: expected a finite real number",
+     "petal_factor = inf is invalid: expected a finite real number"),
+    ("center_x", math.nan, "parameter center_x = nan is invalid: expected a finite real number",
+     "center_x = nan is invalid: expected a finite real number"),
+])
+def test_bad_rose_parameters_are_refused_naming_them(fmu_dir, name, value, words, python_words):
+    from fmpy.fmi1 import FMICallException
+
+    for model in ("RoseTrajectory", "RoseTrajectoryNative"):
+        s = Slave(fmu_dir / f"{model}.fmu", "trajectory")
+        try:
+            s.set({name: value})
+            s.fmu.setupExperiment(startTime=0.0)
+            with pytest.raises(FMICallException):
+                s.fmu.enterInitializationMode()
+                s.fmu.exitInitializationMode()
+            # the Python FMU says the value as Python's repr (0.0), the native one as %.17g (0)
+            expected = words if model.endswith("Native") else python_words
+            assert expected in s.errors(), (model, s.errors())
+        finally:
+            s.close()
+
+
+@pytest.mark.parametrize("t,h,words", [
+    (0.0, 0.0, "the communication step size 0 s must be finite and > 0"),
+    (0.0, math.nan, "the communication step size nan s must be finite and > 0"),
+    (0.5, 1e-3, "the communication point t = 0.5 s is not the FMU's time 0.001 s"),
+])
+def test_refused_steps_are_discarded_with_the_python_fmus_words(fmu_dir, t, h, words):
+    from fmpy.fmi1 import FMICallException
+
+    outs = ["x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"]
+    got = {}
+    for model in ("RoseTrajectory", "RoseTrajectoryNative"):
+        s = Slave(fmu_dir / f"{model}.fmu", "trajectory")
+        try:
+            s.fmu.setupExperiment(startTime=0.0)
+            s.fmu.enterInitializationMode()
+            s.fmu.exitInitializationMode()
+            s.fmu.doStep(0.0, 1e-3)
+            before = s.fmu.getReal([s.vr[o] for o in outs])
+            with pytest.raises(FMICallException) as exc:
+                s.fmu.doStep(t, h)
+            assert exc.value.status == 2  # fmi2Discard: the instance is unchanged and usable
+            msg = s.errors().replace(".0 s", " s")
+            assert words in msg and "; refused" in msg, (model, msg)
+            assert s.fmu.getReal([s.vr[o] for o in outs]) == before
+            s.fmu.doStep(1e-3, 1e-3)  # the right step still goes
+            got[model] = s.fmu.getReal([s.vr[o] for o in outs])
+        finally:
+            s.close()
+    assert got["RoseTrajectory"] == got["RoseTrajectoryNative"]
+
+
+@pytest.mark.parametrize("model", NATIVE)
+def test_native_fmus_carry_and_declare_their_sources(fmu_dir, model):
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as zf:
+        names = set(zf.namelist())
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    declared = [f.get("name") for f in root.findall("./CoSimulation/SourceFiles/File")]
+    assert declared and all(f"sources/{f}" in names for f in declared)
+    assert {n for n in names if n.startswith("sources/") and n.endswith(".c")} == {f"sources/{f}" for f in declared}
+
+
+@pytest.mark.parametrize("model", NATIVE)
+def test_with_binaries_removed_fmpy_compiles_the_sources_and_gets_the_same_results(fmu_dir, tmp_path, model,
+                                                                                   c_compiler, run_process):
+    import sys
+
+    from fmpy import simulate_fmu
+
+    if shutil.which("cmake") is None:
+        pytest.fail("cmake is needed by fmpy compile")
+    src = tmp_path / f"{model}.fmu"
+    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as zin, zipfile.ZipFile(src, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            if not info.filename.startswith("binaries/"):
+                zout.writestr(info, zin.read(info.filename))
+    with zipfile.ZipFile(src) as zf:
+        assert not [n for n in zf.namelist() if n.startswith("binaries/")]
+    # the command an importer on another platform runs: fmpy compile <fmu> (cmake, the C compiler)
+    proc = run_process([sys.executable, "-m", "fmpy.cli", "compile", str(src)], capture_output=True, text=True,
+                       timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    with zipfile.ZipFile(src) as zf:
+        assert f"binaries/linux64/{model}.so" in zf.namelist()
+    inputs = None
+    if model == "RapmPlantNative":
+        t = np.arange(0.0, 2.0, 1e-3)
+        inputs = np.array(list(zip(t, 0.3 * np.sin(2 * np.pi * t), 0.2 * np.cos(3 * t), 0.1 * np.sin(t))),
+                          dtype=[("time", float), ("tau_a1", float), ("tau_a2", float), ("tau_a3", float)])
+    kw = {"input": inputs, "stop_time": 2.0} if inputs is not None else {}
+    ours = simulate_fmu(str(fmu_dir / f"{model}.fmu"), **kw)
+    theirs = simulate_fmu(str(src), **kw)
+    forget_fmu_modules(Path(tmp_path))
+    assert ours.dtype.names == theirs.dtype.names and len(ours) == len(theirs)
+    for name in ours.dtype.names:
+        assert np.array_equal(ours[name], theirs[name]), name
