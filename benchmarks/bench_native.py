@@ -1,17 +1,24 @@
-"""The shipped loops by co-simulation with the Python plant (RapmPlant) and the native C plant
-(RapmPlantNative), in one run, and the per-step cost of each plant alone.
+"""The shipped loops by co-simulation with the Python FMUs and with the native twins swapped in
+(RapmPlantNative; RapmPlantNative and RoseTrajectoryNative), in one run, as a whole command and as
+the loop only, and the per-step cost of each plant alone.
 
     python benchmarks/bench_native.py [--scenario uncertain] [--repeat 3]
 
-Builds every FMU (``build_all``, RapmPlantNative included) into a temporary folder, then:
+Builds every FMU (``build_all``, the native twins included) into a temporary folder, then:
 
-1. per system (rose-ctc, rose-rafsmsc): the whole co-simulation run (fmpy master, setup and
-   teardown included, no CSV) with each plant swapped in by ``RunOptions(fmus={"plant": ...})``:
-   best and median wall time, real-time factor (6.283 s simulated / best wall time), cost
-   per communication step, and the largest |x|, |y| difference from the RapmPlant run;
+1. per system (rose-ctc, rose-rafsmsc): the co-simulation loop only (fmpy master in this
+   process, setup and teardown included, no CSV) with the twins swapped in by
+   ``RunOptions(fmus={...})``: best and median wall time, real-time factor (6.283 s simulated /
+   best wall time), cost per communication step, and the largest difference of any column
+   from the all-Python run;
 2. each plant alone in a bare fmpy loop (fmi2SetReal of the 3 torques + fmi2DoStep +
    fmi2GetReal of the 10 outputs, ctypes buffers prepared once, as the master does),
-   replaying the torques the controller applied in that system's RapmPlant run.
+   replaying the torques the controller applied in that system's RapmPlant run;
+3. the whole command ``python -m rapm_cosim run <system> --fmu ...`` (interpreter start,
+   imports, CSV and metrics written), best of ``--repeat``.
+
+The controllers have no native twin yet (issue 18): every loop here still runs the Python
+controller FMU.
 """
 
 from __future__ import annotations
@@ -21,6 +28,8 @@ import ctypes
 import platform
 import shutil
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -108,27 +117,30 @@ def main() -> int:
         fmu_dir = Path(tmp)
         built = build_all(fmu_dir)
         plants = {"RapmPlant": built["RapmPlant"], "RapmPlantNative": built["RapmPlantNative"]}
+        configs = {"python": {}, "native plant": {"plant": str(built["RapmPlantNative"])},
+                   "native plant+traj": {"plant": str(built["RapmPlantNative"]),
+                                         "trajectory": str(built["RoseTrajectoryNative"])}}
         params = {k.split(".", 1)[1]: v for k, v in scenario_parameters(args.scenario).items()
                   if k.startswith("plant.")}
-        print("1. co-simulation of the shipped loop (fmpy master, whole run incl. setup, CSV off)")
-        print(f"{'system':14s} {'plant':16s} {'best':>8s} {'median':>8s} {'x real time':>12s} {'us/step':>9s}"
-              f" {'speed-up':>9s} {'max|dx|,|dy| vs RapmPlant':>27s}")
+        print("1. co-simulation of the shipped loop, loop only (fmpy master, whole run incl. setup, CSV off)")
+        print(f"{'system':14s} {'FMUs':18s} {'best':>8s} {'median':>8s} {'x real time':>12s} {'us/step':>9s}"
+              f" {'speed-up':>9s} {'max|diff| vs python':>20s}")
         replay = {}
         for system in ("rose-ctc", "rose-rafsmsc"):
             desc = shipped_system(system, fmu_dir, args.scenario)
             ref, ref_best = None, None
-            for plant, path in plants.items():
-                opts = RunOptions(fmus={"plant": str(path)}, skip_unknown_parameters=True)
+            for label, swaps in configs.items():
+                opts = RunOptions(fmus=swaps, skip_unknown_parameters=True)
                 best, med, res = timed(lambda o=opts, d=desc: run(d, o), args.repeat)
                 if ref is None:
                     ref, ref_best = res, best
                     replay[system] = np.column_stack([res.columns[f"controller.tau_a{i}"][:-1] for i in (1, 2, 3)])
                     gap = "(reference)"
                 else:
-                    d = max(float(np.max(np.abs(res.columns[c] - ref.columns[c]))) for c in ("plant.x", "plant.y"))
-                    gap = f"{d:.3g} m"
-                print(f"{system:14s} {plant:16s} {best:7.3f}s {med:7.3f}s {STOP_TIME / best:11.1f}x"
-                      f" {best / n * 1e6:9.1f} {ref_best / best:8.2f}x {gap:>27s}")
+                    d = max(float(np.nanmax(np.abs(res.columns[c] - ref.columns[c]))) for c in ref.columns)
+                    gap = f"{d:.3g}"
+                print(f"{system:14s} {label:18s} {best:7.3f}s {med:7.3f}s {STOP_TIME / best:11.1f}x"
+                      f" {best / n * 1e6:9.1f} {ref_best / best:8.2f}x {gap:>20s}")
         print("\n2. each plant alone, bare fmpy loop: set 3 torques + doStep + get 10 outputs, us per step"
               "\n   (replaying the torques of the system's RapmPlant run)")
         print(f"{'torques of':14s} {'RapmPlant':>10s} {'RapmPlantNative':>16s} {'ratio':>7s} {'max|dx|,|dy|':>13s}")
@@ -139,7 +151,30 @@ def main() -> int:
             d = float(np.max(np.abs(outs["RapmPlantNative"][:, :2] - outs["RapmPlant"][:, :2])))
             print(f"{system:14s} {cost['RapmPlant'] * 1e6:10.2f} {cost['RapmPlantNative'] * 1e6:16.2f}"
                   f" {cost['RapmPlant'] / cost['RapmPlantNative']:6.1f}x {d:12.3g}m")
+        print("\n3. the whole command: python -m rapm_cosim run <system> --scenario ... --fmu ... (CSV written)")
+        print(f"{'system':14s} {'FMUs':18s} {'best':>8s} {'x real time':>12s}")
+        for system in ("rose-ctc", "rose-rafsmsc"):
+            for label, swaps in configs.items():
+                cmd = [sys.executable, "-m", "rapm_cosim", "run", system, "--scenario", args.scenario,
+                       "--fmu-dir", str(fmu_dir), "--out", str(Path(tmp) / "out"), "--overwrite"]
+                for comp, path in swaps.items():
+                    cmd += ["--fmu", f"{comp}={path}"]
+                best = whole_command(cmd, args.repeat)
+                print(f"{system:14s} {label:18s} {best:7.3f}s {STOP_TIME / best:11.1f}x")
     return 0
+
+
+def whole_command(cmd: list[str], repeat: int) -> float:
+    """Best wall time [s] of ``cmd`` (which must succeed)."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        elapsed = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+        best = min(best, elapsed)
+    return best
 
 
 if __name__ == "__main__":
