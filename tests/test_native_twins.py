@@ -1,5 +1,5 @@
-"""The native twins of the Python FMUs (C, fmu_src/native/) against them: RoseTrajectoryNative
-(and the sources of every native FMU, RapmPlantNative included).
+"""The native twins of the Python FMUs (C, fmu_src/native/) against them: RoseTrajectoryNative,
+CtcControllerNative (and the sources of every native FMU, RapmPlantNative included).
 
 Checks: the modelDescription declares the Python FMU's interface (ports, parameters, defaults,
 units, variability, dependencies, default experiment) and its C sources; ``check-swap`` says the
@@ -26,9 +26,14 @@ from test_native_plant import Slave
 from rapm_cosim.common.python_modules import forget_fmu_modules
 
 #: native twin -> its Python FMU
-TWINS = {"RoseTrajectoryNative": "RoseTrajectory"}
+TWINS = {"RoseTrajectoryNative": "RoseTrajectory", "CtcControllerNative": "CtcController"}
+#: what check-swap says each twin replaces
+ROLES = {"RoseTrajectoryNative": "the trajectory of rose-ctc, rose-rafsmsc", "CtcControllerNative":
+         "the controller of rose-ctc"}
 #: every native FMU of ``rapm-cosim build``, for the sources tests
-NATIVE = ("RapmPlantNative", "RoseTrajectoryNative")
+NATIVE = ("RapmPlantNative", "RoseTrajectoryNative", "CtcControllerNative")
+#: the all-native rose-ctc loop
+ALL_NATIVE = {"trajectory": "RoseTrajectoryNative", "controller": "CtcControllerNative", "plant": "RapmPlantNative"}
 ROSES = [{}, {"amplitude": 0.05, "omega": 2.5, "petal_factor": 3.0, "center_x": 0.31, "center_y": -0.2},
          {"amplitude": 1e-3, "omega": 0.1, "petal_factor": 0.5}]
 
@@ -65,7 +70,7 @@ def test_check_swap_says_the_twin_is_a_drop_in(fmu_dir, twin, run_process):
     proc = run_process([sys.executable, "-m", "rapm_cosim", "check-swap", str(fmu_dir / f"{TWINS[twin]}.fmu"),
                         str(fmu_dir / f"{twin}.fmu")], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert proc.stdout.startswith("verdict: B can replace A as the trajectory of rose-ctc, rose-rafsmsc: a drop-in")
+    assert proc.stdout.startswith(f"verdict: B can replace A as {ROLES[twin]}: a drop-in")
 
 
 @pytest.mark.parametrize("params", ROSES, ids=["default", "other-rose", "slow-rose"])
@@ -98,6 +103,117 @@ def test_trajectory_twin_in_every_shipped_scenario_is_bit_identical(tmp_path, fm
     print("\nRoseTrajectoryNative against RoseTrajectory, max |native - python| over every column:")
     for row in table:
         print(f"  {row[0]:<14} {row[1]:<12} {row[2]:g}")
+
+
+def test_ctc_twin_alone_is_bit_identical(fmu_dir):
+    """fmpy.simulate_fmu of each controller alone, its inputs at their start values."""
+    from fmpy import simulate_fmu
+
+    py = simulate_fmu(str(fmu_dir / "CtcController.fmu"), output_interval=1e-3, stop_time=0.5)
+    nat = simulate_fmu(str(fmu_dir / "CtcControllerNative.fmu"), output_interval=1e-3, stop_time=0.5)
+    assert py.dtype.names == nat.dtype.names and len(py) == len(nat) == 501
+    for name in py.dtype.names:
+        assert np.array_equal(py[name], nat[name]), name
+    assert np.any(py["tau_a1"] != 0.0)
+
+
+def test_the_all_native_rose_ctc_loop_is_bit_identical_in_every_scenario_but_noise(tmp_path, fmu_dir):
+    from rapm_cosim.sim.scenarios import SCENARIOS
+
+    swaps = {comp: str(fmu_dir / f"{model}.fmu") for comp, model in ALL_NATIVE.items()}
+    table = []
+    for scenario in SCENARIOS:
+        if scenario == "noise":
+            continue
+        code_p, py = run_code("rose-ctc", tmp_path / f"{scenario}-py", fmu_dir, scenario=scenario)
+        code_n, nat = run_code("rose-ctc", tmp_path / f"{scenario}-nat", fmu_dir, scenario=scenario, fmus=swaps)
+        assert code_p == code_n == 0, scenario
+        assert py is not None and nat is not None and list(py) == list(nat)
+        table.append((scenario, max(float(np.nanmax(np.abs(nat[c] - py[c]))) for c in py if c != "time")))
+        for c in py:
+            assert np.array_equal(py[c], nat[c], equal_nan=True), (scenario, c)
+    print("\nrose-ctc, all native against all Python, max |native - python| over every column:")
+    for scenario, worst in table:
+        print(f"  {scenario:<12} {worst:g}")
+
+
+def test_the_native_ctc_refuses_measurement_noise_naming_why(tmp_path, fmu_dir):
+    from rapm_cosim.app.runs import run_system
+    from rapm_cosim.common.errors import RapmError
+
+    with pytest.raises(RapmError) as exc:  # refused at initialisation: the run does not start
+        run_system("rose-ctc", tmp_path / "n", fmu_dir=fmu_dir, scenario="noise",
+                   fmus={"controller": str(fmu_dir / "CtcControllerNative.fmu")})
+    err = str(exc.value)
+    assert "parameter noise_pos = 1e-05 is invalid: expected 0: CtcControllerNative has no measurement noise" in err
+    assert "use CtcController.fmu for noisy measurements" in err and "(the run did not start)" in err
+
+
+@pytest.mark.parametrize("name,value,words", [
+    ("kp_x", -1.0, "parameter kp_x = -1 is invalid: expected 2 numbers > 0"),
+    ("kd_y", math.nan, "parameter kd_y = nan is invalid: expected 2 finite numbers"),
+    ("tau_max", 0.0, "parameter tau_max = 0 is invalid: expected a number > 0"),
+    ("tau_max", -math.inf, "parameter tau_max = -inf is invalid: expected a finite number"),
+    ("h", 0.0, "parameter h = 0 is invalid: expected a number > 0"),
+    ("m_a1", 0.0, "parameter m_a1 = 0 is invalid: expected a finite number > 0"),
+    ("mode_2", 0, "parameter mode_2 = 0 is invalid: expected +1 or -1"),
+    ("noise_vel", -1.0, "parameter noise_vel = -1 is invalid: expected a number >= 0"),
+    ("noise_seed", -1, "parameter noise_seed = -1 is invalid: expected an integer >= 0"),
+])
+def test_bad_ctc_parameters_are_refused_naming_them(fmu_dir, name, value, words):
+    from fmpy.fmi1 import FMICallException
+
+    for model in ("CtcController", "CtcControllerNative"):
+        s = Slave(fmu_dir / f"{model}.fmu", "controller")
+        try:
+            s.set({name: value})
+            s.fmu.setupExperiment(startTime=0.0)
+            with pytest.raises(FMICallException):
+                s.fmu.enterInitializationMode()
+                s.fmu.exitInitializationMode()
+            if model.endswith("Native"):
+                assert words in s.errors(), s.errors()
+            else:
+                assert name in s.errors(), s.errors()  # the Python FMU refuses it too
+        finally:
+            s.close()
+
+
+@pytest.mark.parametrize("inputs,h,words", [
+    ({"x": math.nan}, 1e-3, "measurement x = nan is not finite"),
+    ({"ay_d": math.inf}, 1e-3, "reference ay_d = inf is not finite"),
+    ({"x": 5.0}, 1e-3, "chain 1 cannot reach P = (5, "),
+    ({"vx_d": 0.0, "vy_d": 0.0}, 1e-3, "reference speed = 0.0 is invalid: expected a non-zero speed"),
+    ({}, 1.5e-3, "communication step = 0.0015 is invalid: expected an integer multiple of the controller's "
+                 "sample period h = 0.001 s"),
+])
+def test_refused_controller_steps_are_discarded_as_by_the_python_fmu(fmu_dir, inputs, h, words):
+    from fmpy.fmi1 import FMICallException
+
+    outs = ["tau_a1", "tau_a2", "tau_a3", "e_norm"]
+    got = {}
+    for model in ("CtcController", "CtcControllerNative"):
+        s = Slave(fmu_dir / f"{model}.fmu", "controller")
+        try:
+            s.fmu.setupExperiment(startTime=0.0)
+            s.fmu.enterInitializationMode()
+            s.fmu.exitInitializationMode()
+            s.fmu.doStep(0.0, 1e-3)
+            before = s.fmu.getReal([s.vr[o] for o in outs])
+            saved = {n: s.fmu.getReal([s.vr[n]])[0] for n in inputs}
+            s.set(inputs)
+            with pytest.raises(FMICallException) as exc:
+                s.fmu.doStep(1e-3, h)
+            assert exc.value.status == 2, model  # fmi2Discard: nothing changed
+            msg = s.errors().replace("= 0 is invalid", "= 0.0 is invalid")
+            assert words in msg, (model, msg)
+            assert s.fmu.getReal([s.vr[o] for o in outs]) == before
+            s.set(saved)
+            s.fmu.doStep(1e-3, 1e-3)  # the instance goes on
+            got[model] = s.fmu.getReal([s.vr[o] for o in outs])
+        finally:
+            s.close()
+    assert got["CtcController"] == got["CtcControllerNative"]
 
 
 @pytest.mark.parametrize("name,value,words,python_words", [

@@ -45,7 +45,7 @@ from pathlib import Path
 from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
 from rapm_cosim.build.sources import c_compiler, slave_dir
 from rapm_cosim.common.files import apply_umask
-from rapm_cosim.fmu.interface import PLANT, TRAJECTORY, FmuInterface
+from rapm_cosim.fmu.interface import CTC, PLANT, TRAJECTORY, FmuInterface
 from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
 from rapm_cosim.model.plant import MAX_SUBSTEPS
 
@@ -70,6 +70,7 @@ class NativeTwin:
 TWINS: dict[str, NativeTwin] = {t.model_name: t for t in (
     NativeTwin(MODEL_NAME, PLANT, "rapm_plant_native.c", HEADER_NAME),
     NativeTwin("RoseTrajectoryNative", TRAJECTORY, "rose_trajectory_native.c", "rose_trajectory_native_vars.h"),
+    NativeTwin("CtcControllerNative", CTC, "ctc_controller_native.c", "ctc_controller_native_vars.h"),
 )}
 #: compiler flags (besides -I and -o); -ffp-contract=off keeps the compiler from fusing
 #: a * b + c into one rounding (fma), which would break bit-equality with the Python plant
