@@ -321,3 +321,38 @@ def test_with_binaries_removed_fmpy_compiles_the_sources_and_gets_the_same_resul
     assert ours.dtype.names == theirs.dtype.names and len(ours) == len(theirs)
     for name in ours.dtype.names:
         assert np.array_equal(ours[name], theirs[name]), name
+
+
+def test_build_writes_the_all_native_system_and_run_and_export_take_it(tmp_path, fmu_dir):
+    from rapm_cosim.app.building import shipped_ssd_paths, write_systems
+    from rapm_cosim.app.export import export_system
+    from rapm_cosim.app.systems import native_scenarios
+
+    written = write_systems(fmu_dir)
+    names = {p.name for p in written}
+    assert {p.name for p in shipped_ssd_paths(fmu_dir)} == names
+    assert {"rose-ctc-native.ssd", "rose-ctc-native-uncertain.ssd", "rose-ctc-native-disturbance.ssd",
+            "rose-ctc-native-offset.ssd"} <= names
+    assert "rose-ctc-native-noise.ssd" not in names and "noise" not in native_scenarios()
+    text = (fmu_dir / "rose-ctc-native-uncertain.ssd").read_text()
+    for model in ALL_NATIVE.values():
+        assert f'source="{model}.fmu"' in text
+    code_p, py = run_code("rose-ctc", tmp_path / "py", fmu_dir, scenario="uncertain")
+    code_n, nat = run_code(str(fmu_dir / "rose-ctc-native-uncertain.ssd"), tmp_path / "nat")
+    ssp = export_system(str(fmu_dir / "rose-ctc-native-uncertain.ssd"), tmp_path / "native.ssp")
+    code_s, packed = run_code(str(ssp), tmp_path / "ssp")
+    assert code_p == code_n == code_s == 0
+    assert py is not None and nat is not None and packed is not None
+    for c in py:  # (the column names are the components', not the FMUs')
+        assert np.array_equal(py[c], nat[c], equal_nan=True), c
+        assert np.array_equal(py[c], packed[c], equal_nan=True), c
+
+
+def test_a_native_system_in_the_noise_scenario_is_refused_naming_why():
+    from rapm_cosim.app.systems import native_system
+    from rapm_cosim.common.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"scenario = 'noise' is invalid: expected one of nominal, uncertain, "
+                                             r"disturbance, offset for rose-ctc-native \(its native controller has "
+                                             r"no measurement noise\)"):
+        native_system("rose-ctc-native", ".", "noise")

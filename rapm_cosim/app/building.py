@@ -3,9 +3,11 @@ and what the commands that need FMUs (``run``, ``paper``, ``export``) write when
 is incomplete, so the two never differ.
 
 Into one folder: ``RapmPlant.fmu``, ``RoseTrajectory.fmu``, ``CtcController.fmu``,
-``RafsmscController.fmu``, ``RapmPlantNative.fmu`` (when a C compiler is at hand), and the
-shipped systems ``rose-ctc.ssd``, ``rose-rafsmsc.ssd`` (nominal parameters) and
-``rose-ctc-<scenario>.ssd``, ``rose-rafsmsc-<scenario>.ssd`` for the other scenarios.
+``RafsmscController.fmu``, the native twins ``RapmPlantNative.fmu``, ``RoseTrajectoryNative.fmu``,
+``CtcControllerNative.fmu`` (when a C compiler is at hand), the shipped systems ``rose-ctc.ssd``,
+``rose-rafsmsc.ssd`` (nominal parameters) and ``rose-ctc-<scenario>.ssd``,
+``rose-rafsmsc-<scenario>.ssd`` for the other scenarios, and the all-native ``rose-ctc-native.ssd``
+and ``rose-ctc-native-<scenario>.ssd`` (every scenario but ``noise``).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from rapm_cosim.app.systems import SYSTEMS, write_shipped_ssd
+from rapm_cosim.app.systems import NATIVE_SYSTEMS, SYSTEMS, native_scenarios, write_shipped_ssd
 from rapm_cosim.sim.scenarios import SCENARIOS
 
 log = logging.getLogger(__name__)
@@ -33,7 +35,14 @@ def shipped_ssd_paths(fmu_dir: Path | str) -> list[Path]:
         One per shipped system and scenario.
     """
     d = Path(fmu_dir)
-    return [d / (name + ("" if scen == "nominal" else f"-{scen}") + ".ssd") for name in SYSTEMS for scen in SCENARIOS]
+    return [d / (name + ("" if scen == "nominal" else f"-{scen}") + ".ssd") for name, scen in _systems()]
+
+
+def _systems() -> list[tuple[str, str]]:
+    """(system, scenario) of every ``.ssd`` written: the shipped systems in every scenario, the
+    native ones in every scenario they run (:func:`rapm_cosim.app.systems.native_scenarios`)."""
+    return ([(name, scen) for name in SYSTEMS for scen in SCENARIOS]
+            + [(name, scen) for name in NATIVE_SYSTEMS for scen in native_scenarios()])
 
 
 def write_systems(fmu_dir: Path | str) -> list[Path]:
@@ -49,7 +58,7 @@ def write_systems(fmu_dir: Path | str) -> list[Path]:
     list[Path]
         The files written.
     """
-    return [write_shipped_ssd(name, fmu_dir, scen) for name in SYSTEMS for scen in SCENARIOS]
+    return [write_shipped_ssd(name, fmu_dir, scen) for name, scen in _systems()]
 
 
 def build(fmu_dir: Path | str = "fmus") -> list[Path]:

@@ -34,11 +34,20 @@ from rapm_cosim.sim.scenarios import scenario_parameters
 
 #: system name -> controller model name
 SYSTEMS = {"rose-ctc": "CtcController", "rose-rafsmsc": "RafsmscController"}
+#: the all-native variants, written by ``rapm-cosim build`` as ``.ssd`` files beside the FMUs:
+#: name -> (the shipped system it equals, component -> native model)
+NATIVE_SYSTEMS = {"rose-ctc-native": ("rose-ctc", {"trajectory": "RoseTrajectoryNative",
+                                                   "controller": "CtcControllerNative",
+                                                   "plant": "RapmPlantNative"})}
+#: the scenarios a native system is not written for: the native controller has no
+#: measurement noise (it refuses noise_pos, noise_vel other than 0)
+NATIVE_UNSUPPORTED_SCENARIOS = ("noise",)
 #: the run of the paper, t in [0, 2 pi] on a 1 ms grid (the last grid point before 2 pi)
 STOP_TIME = STOP
 MEASURED = ("x", "y", "vx", "vy")
 
-__all__ = ["MEASURED", "STOP_TIME", "SYSTEMS", "scenario_parameters", "shipped_system", "write_shipped_ssd"]
+__all__ = ["MEASURED", "NATIVE_SYSTEMS", "NATIVE_UNSUPPORTED_SCENARIOS", "STOP_TIME", "SYSTEMS", "native_system",
+           "native_scenarios", "scenario_parameters", "shipped_system", "write_shipped_ssd"]
 
 
 def _connectors(model: str) -> tuple[Connector, ...]:
@@ -81,10 +90,35 @@ def shipped_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") ->
                              default_experiment=DefaultExperiment(0.0, STOP_TIME, STEP))
 
 
-def write_shipped_ssd(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> Path:
-    """Write ``fmu_dir/<name>.ssd`` (FMU sources relative to it) and return its path."""
+def native_scenarios() -> tuple[str, ...]:
+    """The scenarios the native systems are written for (every scenario but
+    :data:`NATIVE_UNSUPPORTED_SCENARIOS`)."""
+    from rapm_cosim.sim.scenarios import SCENARIOS
+
+    return tuple(s for s in SCENARIOS if s not in NATIVE_UNSUPPORTED_SCENARIOS)
+
+
+def native_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
+    """The all-native system ``name`` (:data:`NATIVE_SYSTEMS`): its shipped system with each
+    component's FMU replaced by its native twin (the same ports, parameters and bindings)."""
+    base, models = NATIVE_SYSTEMS[name]
+    if scenario in NATIVE_UNSUPPORTED_SCENARIOS:
+        raise ParameterError("scenario", scenario, f"one of {', '.join(native_scenarios())} for {name} (its "
+                             "native controller has no measurement noise)")
+    system = shipped_system(base, fmu_dir, scenario)
     fmu_dir = Path(fmu_dir)
-    system = shipped_system(name, Path("."), scenario)
+    comps = tuple(Component(c.name, str(fmu_dir / f"{models[c.name]}.fmu"), c.connectors, c.parameter_bindings)
+                  for c in system.components)
+    return SystemDescription(name=name, components=comps, connections=system.connections,
+                             default_experiment=system.default_experiment)
+
+
+def write_shipped_ssd(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> Path:
+    """Write ``fmu_dir/<name>.ssd`` (FMU sources relative to it) and return its path; ``name``
+    is a shipped system or a native one (:data:`NATIVE_SYSTEMS`)."""
+    fmu_dir = Path(fmu_dir)
+    system = native_system(name, Path("."), scenario) if name in NATIVE_SYSTEMS else shipped_system(
+        name, Path("."), scenario)
     path = fmu_dir / (name + ("" if scenario == "nominal" else f"-{scenario}") + ".ssd")
     write_ssd(system, path)
     return path
