@@ -1,5 +1,5 @@
 """The shipped loops by co-simulation with the Python FMUs and with the native twins swapped in
-(RapmPlantNative; RapmPlantNative and RoseTrajectoryNative), in one run, as a whole command and as
+(RapmPlantNative; RapmPlantNative and RoseTrajectoryNative; all three, rose-ctc), in one run, as a whole command and as
 the loop only, and the per-step cost of each plant alone.
 
     python benchmarks/bench_native.py [--scenario uncertain] [--repeat 3]
@@ -17,8 +17,8 @@ Builds every FMU (``build_all``, the native twins included) into a temporary fol
 3. the whole command ``python -m rapm_cosim run <system> --fmu ...`` (interpreter start,
    imports, CSV and metrics written), best of ``--repeat``.
 
-The controllers have no native twin yet (issue 18): every loop here still runs the Python
-controller FMU.
+Only the CTC has a native twin (CtcControllerNative): rose-ctc also runs all native (the
+three native FMUs); rose-rafsmsc still runs the Python RafsmscController.
 """
 
 from __future__ import annotations
@@ -120,6 +120,12 @@ def main() -> int:
         configs = {"python": {}, "native plant": {"plant": str(built["RapmPlantNative"])},
                    "native plant+traj": {"plant": str(built["RapmPlantNative"]),
                                          "trajectory": str(built["RoseTrajectoryNative"])}}
+        #: the all-native loop: only rose-ctc's controller has a native twin
+        all_native = {**configs["native plant+traj"], "controller": str(built["CtcControllerNative"])}
+
+        def configs_of(system: str) -> dict[str, dict[str, str]]:
+            return {**configs, "all native": all_native} if system == "rose-ctc" else configs
+
         params = {k.split(".", 1)[1]: v for k, v in scenario_parameters(args.scenario).items()
                   if k.startswith("plant.")}
         print("1. co-simulation of the shipped loop, loop only (fmpy master, whole run incl. setup, CSV off)")
@@ -129,7 +135,7 @@ def main() -> int:
         for system in ("rose-ctc", "rose-rafsmsc"):
             desc = shipped_system(system, fmu_dir, args.scenario)
             ref, ref_best = None, None
-            for label, swaps in configs.items():
+            for label, swaps in configs_of(system).items():
                 opts = RunOptions(fmus=swaps, skip_unknown_parameters=True)
                 best, med, res = timed(lambda o=opts, d=desc: run(d, o), args.repeat)
                 if ref is None:
@@ -154,7 +160,7 @@ def main() -> int:
         print("\n3. the whole command: python -m rapm_cosim run <system> --scenario ... --fmu ... (CSV written)")
         print(f"{'system':14s} {'FMUs':18s} {'best':>8s} {'x real time':>12s}")
         for system in ("rose-ctc", "rose-rafsmsc"):
-            for label, swaps in configs.items():
+            for label, swaps in configs_of(system).items():
                 cmd = [sys.executable, "-m", "rapm_cosim", "run", system, "--scenario", args.scenario,
                        "--fmu-dir", str(fmu_dir), "--out", str(Path(tmp) / "out"), "--overwrite"]
                 for comp, path in swaps.items():
