@@ -241,7 +241,7 @@ def test_the_auto_build_writes_what_build_writes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(fmus, "ensure_fmus", lambda d: None)
     written = ensure_built(tmp_path)
-    assert sorted(written) == sorted(shipped_ssd_paths(tmp_path)) and len(written) == 10
+    assert sorted(written) == sorted(shipped_ssd_paths(tmp_path)) and len(written) == 14  # 2 x 5 shipped, 4 all-native
     assert all(p.exists() for p in written)
     assert ensure_built(tmp_path) == []  # nothing missing: nothing written
 
@@ -274,7 +274,7 @@ def test_built_fmus_are_readable_by_others_and_describe_their_host(fmu_dir):
     for fmu in fmu_dir.glob("*.fmu"):
         assert fmu.stat().st_mode & 0o044 == 0o044 or os.umask(os.umask(0)) & 0o044, fmu
         desc = read_model_description(str(fmu)).description
-        if fmu.stem == "RapmPlantNative":
+        if fmu.stem.endswith("Native"):
             assert "Python" not in desc
         else:
             assert "Python 3.10+" in desc and "numpy" in desc and "scipy" not in desc, desc  # what the bundled code imports

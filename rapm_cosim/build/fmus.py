@@ -33,13 +33,15 @@ from rapm_cosim.fmu.interface import INTERFACES
 log = logging.getLogger(__name__)
 
 #: native FMUs (C, compiled with the system C compiler by :mod:`rapm_cosim.build.native`)
-NATIVE = ("RapmPlantNative",)
+NATIVE = ("RapmPlantNative", "RoseTrajectoryNative", "CtcControllerNative")
 #: what a pythonfmu FMU needs of its host, appended to its modelDescription ``description``
 #: (what ``fmpy info`` prints); the native plant needs nothing
 #: (what the bundled code imports when it runs: numpy; scipy and scikit-fuzzy only build the
 #: fuzzy table offline, which is bundled; tests/test_tool_fmus.py runs the FMUs in a host without them)
 HOST_REQUIREMENTS = ("Python FMU (pythonfmu 0.7): needs a Python 3.10+ host environment with numpy "
-                     "importable (pip install numpy); the rest is bundled in resources/")
+                     "importable (pip install numpy); the rest is bundled in resources/. In a host without "
+                     "Python it starts Python 3.10 to 3.13: RAPM_COSIM_PYTHON, else the Python that built it, "
+                     "else the first python3 on PATH that imports numpy (its log says which)")
 #: what of ``rapm_cosim`` goes into a Python FMU: the FMU-side layers, nothing else
 BUNDLED = ("__init__.py", "common", "model", "control", "fmu")
 #: bundled beside each slave script: forgets a deleted copy of rapm_cosim before the script imports it
@@ -100,9 +102,9 @@ def _build_locked(out: Path, models: tuple[str, ...], announce: bool = True) -> 
             stage = stage_root / name
             stage.mkdir()
             if name in NATIVE:
-                from rapm_cosim.build.native import build_native_plant
+                from rapm_cosim.build.native import build_native
 
-                path = build_native_plant(stage)
+                path = build_native(name, stage)
             else:
                 iface = INTERFACES[name]
                 start, stop, step = iface.default_experiment
