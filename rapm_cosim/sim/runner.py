@@ -18,6 +18,7 @@ import numpy as np
 from rapm_cosim.common.results import Results
 from rapm_cosim.control.base import Controller
 from rapm_cosim.control.registry import make_controller
+from rapm_cosim.fmu.column_units import column_units
 from rapm_cosim.fmu.interface import STOP_TIME
 from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.model.plant import Plant
@@ -75,8 +76,6 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", stop_time: 
 
     with RunFolder(out_dir, info, overwrite=overwrite, purpose="simulate", progress=progress) as folder:
         folder.partial = lambda: (streamed.result(), seen.facts())
-        from rapm_cosim.fmu.column_units import column_units
-
         folder.write_units(column_units(names))
         try:
             result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=folder.csv_path,
