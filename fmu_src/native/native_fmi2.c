@@ -134,35 +134,42 @@ static int allowed(NativeInstance *in, const char *fname, int mask) {
 int native_step_problem(NativeInstance *in, double t, double h) {
     char ts[40], hs[40], own[40], problem[NATIVE_MSG_LEN / 2];
     NativeCore *core = &in->core;
+    /* rapm_cosim.fmu.components.step_problem, its checks and words; the numbers are formatted
+     * only for a message: formatting them at every step was half of the FMUs' instructions
+     * (callgrind of benchmarks/c_loop_host.c on rose-ctc-native: 374 million, 49 % in snprintf) */
+    if (isfinite(h) && h > 0.0 && isfinite(t)
+        && !(fabs(t - core->time) > TIME_TOLERANCE * (fabs(core->time) > 1.0 ? fabs(core->time) : 1.0)))
+        return 0;
     native_fmt_double(ts, sizeof ts, t);
     native_fmt_double(hs, sizeof hs, h);
     native_fmt_double(own, sizeof own, core->time);
-    problem[0] = '\0';
-    /* rapm_cosim.fmu.components.step_problem, its checks and words */
     if (!(isfinite(h) && h > 0.0))
         snprintf(problem, sizeof problem, "the communication step size %s s must be finite and > 0", hs);
     else if (!isfinite(t))
         snprintf(problem, sizeof problem, "the communication point %s s is not finite", ts);
-    else if (fabs(t - core->time) > TIME_TOLERANCE * (fabs(core->time) > 1.0 ? fabs(core->time) : 1.0))
+    else
         snprintf(problem, sizeof problem, "the communication point t = %s s is not the FMU's time %s s (the end "
                  "of its last step; tolerance 1e-09 relative to max(1 s, |t|)): this FMU cannot go back or skip "
                  "time", ts, own);
-    if (problem[0] == '\0') return 0;
     /* as the Python FMU: discarded, the instance unchanged and usable */
     LOG_ERROR(in, "%s: fmi2DoStep(currentCommunicationPoint=%s, communicationStepSize=%s): %s; refused",
               NATIVE_FMU.model_identifier, ts, hs, problem);
     return 1;
 }
 
-fmi2Status native_refuse_step(NativeInstance *in, const char *ts, const char *msg) {
+fmi2Status native_refuse_step(NativeInstance *in, double t, const char *msg) {
+    char ts[40];
+    native_fmt_double(ts, sizeof ts, t);
     LOG_ERROR(in, "%s at t = %s s: %s", NATIVE_FMU.model_identifier, ts, msg);
     return fmi2Discard;
 }
 
-int native_ensure_built(NativeInstance *in, const char *ts) {
+int native_ensure_built(NativeInstance *in, double t) {
     NativeCore *core = &in->core;
+    char ts[40];
     if (!(core->dirty || !core->built)) return 0; /* only after fmi2SetFMUstate of an unusual state */
     if (NATIVE_FMU.outputs_at_start(core, in->msg, sizeof in->msg)) {
+        native_fmt_double(ts, sizeof ts, t);
         LOG_ERROR(in, "%s at t = %s s: %s", NATIVE_FMU.model_identifier, ts, in->msg);
         core->mode = MODE_ERROR;
         return 1;

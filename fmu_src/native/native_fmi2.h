@@ -152,9 +152,9 @@ const char *native_mode_name(int mode);
 /* rapm_cosim.fmu.components.step_problem: 1 (logged, "; refused": return fmi2Discard) or 0 */
 int native_step_problem(NativeInstance *in, double t, double h);
 /* the Python FMU's refusal of a step: "<model> at t = <ts> s: <msg>" logged, fmi2Discard */
-fmi2Status native_refuse_step(NativeInstance *in, const char *ts, const char *msg);
+fmi2Status native_refuse_step(NativeInstance *in, double t, const char *msg);
 /* build a dirty or unbuilt state (after fmi2SetFMUstate of an unusual one): 0, or 1 (logged,
  * the instance in MODE_ERROR: return fmi2Error) */
-int native_ensure_built(NativeInstance *in, const char *ts);
+int native_ensure_built(NativeInstance *in, double t);
 
 #endif

@@ -293,27 +293,13 @@ static int check_scalar_gain(const NativeCore *c, int vr, int positive, int allo
  * it (rapm_cosim.fmu.objects.controller: the nominal ManipulatorParams chain by chain, the
  * noise, the gains, h). Returns 0, or 1 with a message naming the parameter. */
 static int build_model(const NativeCore *c, Model *m, char *err, size_t nerr) {
-    static const int noise_vr[2] = {VR_noise_pos, VR_noise_vel};
     Model mm;
     int k;
     memset(&mm, 0, sizeof mm);
     /* ManipulatorParams (the nominal model) */
     if (build_mechanism(c, &mm.mech, err, nerr)) return 1;
     /* NoiseSpec: >= 0; and this twin has no noise generator */
-    for (k = 0; k < 2; k++) {
-        double v = c->r[noise_vr[k]];
-        if (isnan(v)) return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v, "a real number");
-        if (isinf(v)) return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v, "a finite number");
-        if (v < 0.0) return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v, "a number >= 0");
-        if (v != 0.0)
-            return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v,
-                               "0: " RAPM_MODEL_IDENTIFIER " has no measurement noise (the Python FMU's numpy "
-                               "generator is not reproduced in C); use RafsmscController.fmu for noisy measurements");
-    }
-    if (c->iv[VR_noise_seed] < 0) {
-        snprintf(err, nerr, "parameter noise_seed = %d is invalid: expected an integer >= 0", c->iv[VR_noise_seed]);
-        return 1;
-    }
+    if (check_no_noise(c, VR_noise_pos, VR_noise_vel, VR_noise_seed, "RafsmscController.fmu", err, nerr)) return 1;
     /* FuzzyScaling (built first, as the argument of RafsmscGains): 4 finite numbers > 0 */
     {
         static const int scale_vr[4] = {VR_s_scale, VR_sdot_scale, VR_eps_scale, VR_k_scale};
@@ -432,23 +418,22 @@ static int self_check(char *err, size_t nerr) {
 static fmi2Status do_step(NativeInstance *in, double t, double h) {
     static const int in_vrs[10] = {VR_x, VR_y, VR_vx, VR_vy, VR_x_d, VR_y_d, VR_vx_d, VR_vy_d, VR_ax_d, VR_ay_d};
     double inputs[10], tau[3], diag[16], n;
-    char ts[40], hs[40], vs[40];
+    char hs[40], vs[40];
     NativeCore *core = &in->core;
     Memory mem;
     long i;
     int k;
     if (native_step_problem(in, t, h)) return fmi2Discard;
-    native_fmt_double(ts, sizeof ts, t);
-    native_fmt_double(hs, sizeof hs, h);
-    if (native_ensure_built(in, ts)) return fmi2Error;
+    if (native_ensure_built(in, t)) return fmi2Error;
     /* samples_per_step: the step is n sample periods (Python's round: half to even) */
     n = nearbyint(h / ST(core)->model.h);
     if (n < 1.0 || fabs(n * ST(core)->model.h - h) > SAMPLE_TOLERANCE * h) {
         char ps[40];
+        native_fmt_double(hs, sizeof hs, h);
         native_fmt_double(ps, sizeof ps, ST(core)->model.h);
         snprintf(in->msg, sizeof in->msg, "communication step = %s is invalid: expected an integer multiple of "
                  "the controller's sample period h = %s s (set parameter h, or step by n * h)", hs, ps);
-        return native_refuse_step(in, ts, in->msg);
+        return native_refuse_step(in, t, in->msg);
     }
     /* check_inputs (per sample in the Python FMU: the inputs are held, so once) */
     for (k = 0; k < 10; k++) {
@@ -457,7 +442,7 @@ static fmi2Status do_step(NativeInstance *in, double t, double h) {
             native_fmt_double(vs, sizeof vs, inputs[k]);
             snprintf(in->msg, sizeof in->msg, "%s %s = %s is not finite", k < 4 ? "measurement" : "reference",
                      RAPM_NAMES[in_vrs[k]], vs);
-            return native_refuse_step(in, ts, in->msg);
+            return native_refuse_step(in, t, in->msg);
         }
     }
     /* n samples on the held inputs, the outputs the last one's; on a copy of the memory, kept
@@ -465,7 +450,7 @@ static fmi2Status do_step(NativeInstance *in, double t, double h) {
     mem = ST(core)->mem;
     for (i = 0; i < (long)n; i++)
         if (rafsmsc_law(&ST(core)->model, &mem, inputs, tau, diag, in->msg, sizeof in->msg))
-            return native_refuse_step(in, ts, in->msg);
+            return native_refuse_step(in, t, in->msg);
     ST(core)->mem = mem;
     for (k = 0; k < 3; k++) core->r[RAPM_OUTPUT_VRS[k]] = tau[k];
     for (k = 0; k < 16; k++) core->r[RAPM_OUTPUT_VRS[3 + k]] = diag[k];

@@ -309,6 +309,31 @@ static inline int param_error(char *err, size_t nerr, const char *name, double v
     return 1;
 }
 
+/* NoiseSpec (noise_pos, noise_vel >= 0, noise_seed >= 0) of a controller twin that has no noise
+ * generator: any noise but 0 is refused, naming the Python FMU (`python_fmu`) that has one */
+static inline int check_no_noise(const NativeCore *c, int vr_pos, int vr_vel, int vr_seed, const char *python_fmu,
+                                 char *err, size_t nerr) {
+    const int noise_vr[2] = {vr_pos, vr_vel};
+    char allowed[256];
+    int k;
+    for (k = 0; k < 2; k++) {
+        double v = c->r[noise_vr[k]];
+        if (isnan(v)) return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v, "a real number");
+        if (isinf(v)) return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v, "a finite number");
+        if (v < 0.0) return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v, "a number >= 0");
+        if (v != 0.0) {
+            snprintf(allowed, sizeof allowed, "0: %s has no measurement noise (the Python FMU's numpy generator is "
+                     "not reproduced in C); use %s for noisy measurements", RAPM_MODEL_IDENTIFIER, python_fmu);
+            return param_error(err, nerr, RAPM_NAMES[noise_vr[k]], v, allowed);
+        }
+    }
+    if (c->iv[vr_seed] < 0) {
+        snprintf(err, nerr, "parameter noise_seed = %d is invalid: expected an integer >= 0", c->iv[vr_seed]);
+        return 1;
+    }
+    return 0;
+}
+
 static inline int check_positive(const NativeCore *c, int vr, char *err, size_t nerr) {
     double v = c->r[vr];
     if (!isfinite(v) || v <= 0.0) return param_error(err, nerr, RAPM_NAMES[vr], v, "a finite number > 0");

@@ -332,18 +332,19 @@ static fmi2Status do_step(NativeInstance *in, double t, double h) {
     char ts[40], hs[40], vs[40];
     NativeCore *core = &in->core;
     int k;
-    native_fmt_double(ts, sizeof ts, t);
     if (!isfinite(t) || !isfinite(h) || !(h > 0.0)) {
+        native_fmt_double(ts, sizeof ts, t);
         native_fmt_double(hs, sizeof hs, h);
         LOG_ERROR(in, "%s: fmi2DoStep: invalid communication point %s s or step size %s s (must be finite, "
                       "step > 0)", RAPM_MODEL_IDENTIFIER, ts, hs);
         return fmi2Error;
     }
-    if (native_ensure_built(in, ts)) return fmi2Error;
+    if (native_ensure_built(in, t)) return fmi2Error;
     /* Plant.step: the inputs must be finite */
     for (k = 0; k < 5; k++) {
         double v = core->r[in_vrs[k]];
         if (!isfinite(v)) {
+            native_fmt_double(ts, sizeof ts, t);
             native_fmt_double(vs, sizeof vs, v);
             LOG_ERROR(in, "%s at t = %s s: input %s = %s is not finite", RAPM_MODEL_IDENTIFIER, ts,
                       RAPM_NAMES[in_vrs[k]], vs);
@@ -361,6 +362,7 @@ static fmi2Status do_step(NativeInstance *in, double t, double h) {
      * its end succeed (a failed step keeps the state at its start) */
     if (rk4(&ST(core)->model, ST(core)->s, h, tau, f, next, in->msg, sizeof in->msg)
         || joint_angles(&ST(core)->model, next[0], next[1], q, in->msg, sizeof in->msg)) {
+        native_fmt_double(ts, sizeof ts, t);
         LOG_ERROR(in, "%s at t = %s s: %s", RAPM_MODEL_IDENTIFIER, ts, in->msg);
         core->mode = MODE_ERROR;
         return fmi2Error;

@@ -133,11 +133,9 @@ static int self_check(char *err, size_t nerr) {
 
 /* fmi2DoStep: step_problem, then TrajectoryComponent.step (the reference at t + h) */
 static fmi2Status do_step(NativeInstance *in, double t, double h) {
-    char ts[40];
     NativeCore *core = &in->core;
     if (native_step_problem(in, t, h)) return fmi2Discard;
-    native_fmt_double(ts, sizeof ts, t);
-    if (native_ensure_built(in, ts)) return fmi2Error;
+    if (native_ensure_built(in, t)) return fmi2Error;
     write_outputs(core, t + h);
     core->time = t + h;
     return fmi2OK;
