@@ -42,7 +42,7 @@ def test_the_wheel_carries_the_fmu_sources_and_only_the_package(wheel):
                    "rapm_cosim/build/fmu_src/loader/pythonfmu_loader.c",
                    "rapm_cosim/build/fmu_src/native/native_fmi2.c", "rapm_cosim/build/fmu_src/native/native_fmi2.h",
                    "rapm_cosim/build/fmu_src/native/rapm_model.h",
-                   "rapm_cosim/build/fmu_src/native/rafsmsc_controller_native.c",
+                   "rapm_cosim/build/fmu_src/native/rafsmsc_controller_native.c", "rapm_cosim/master/c_loop.c",
                    "rapm_cosim/control/fuzzy/fuzzy_surface_129.npz", "rapm_cosim/app/check_swap/__init__.py"):
         assert member in names, member
     tops = {n.split("/")[0] for n in names}

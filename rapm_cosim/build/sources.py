@@ -7,10 +7,11 @@ distribution the same files travel as ``rapm_cosim/build/fmu_src`` (see
 
 from __future__ import annotations
 
-import os
-import shlex
-import shutil
 from pathlib import Path
+
+from rapm_cosim.common.compiler import c_compiler
+
+__all__ = ["PACKAGE", "SLAVES", "c_compiler", "slave_dir"]
 
 #: the ``rapm_cosim`` package folder
 PACKAGE = Path(__file__).resolve().parent.parent
@@ -33,16 +34,3 @@ def slave_dir() -> Path:
             return d
     raise FileNotFoundError(f"the FMU sources (fmu_src/) are neither in {PACKAGE.parent} nor in {PACKAGE / 'build'}: "
                             "reinstall rapm-cosim")
-
-
-def c_compiler() -> list[str] | None:
-    """The system C compiler as a command: ``$CC`` (split as a shell would), else the first
-    of cc, gcc, clang on PATH; None if there is none."""
-    cc = os.environ.get("CC")
-    if cc:
-        return shlex.split(cc)
-    for name in ("cc", "gcc", "clang"):
-        found = shutil.which(name)
-        if found:
-            return [found]
-    return None

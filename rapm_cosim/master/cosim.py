@@ -67,8 +67,17 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.results import Results
+from rapm_cosim.master import c_loop
 from rapm_cosim.master.errors import CosimError
-from rapm_cosim.master.instances import Failure, Instance, InstanceCache, call, release_folders, status_of
+from rapm_cosim.master.instances import (
+    Failure,
+    Instance,
+    InstanceCache,
+    call,
+    raise_call_status,
+    release_folders,
+    status_of,
+)
 from rapm_cosim.master.instances3 import open_instance
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
@@ -276,6 +285,24 @@ def _initialize(
         inst.bind_step()
 
 
+#: the steps the C loop takes between two returns to Python (its row buffer: this many rows)
+_C_BLOCK = 512
+
+
+def _c_steps(fast: c_loop.CLoop, gauss_seidel: bool, t0: float, h: float, k0: int, k1: int, values: list[Any],
+             record: Callable[[list[Any]], None]) -> tuple[float, Instance, list[Any], str, int] | None:
+    """Steps k0 .. k1 - 1 through the C loop, their rows recorded; a failed call's (time,
+    instance, row of its step, function, status), or None."""
+    for c0 in range(k0, k1, _C_BLOCK):
+        rows, failed, row = fast.steps(gauss_seidel, t0, h, c0, min(k1, c0 + _C_BLOCK), values)
+        for r in rows:
+            record(r)
+        if failed is not None:
+            k, position, function, status = failed
+            return t0 + k * h, fast.order[position], row, function, status
+    return None
+
+
 def _loop(
     plan: Plan,
     order: list[Instance],
@@ -298,47 +325,61 @@ def _loop(
     inst: Instance | None = None
     t = t0
     row: list[Any] = []
+    fast = c_loop.prepare(order, len(values), after, min(every, _C_BLOCK))
     for k0 in range(0, n_steps, every):
         k1 = min(n_steps, k0 + every)
         try:
-            for k in range(k0, k1):
-                t = t0 + k * h
-                row = [t, *values]  # values at t_k, before any component steps
-                if gauss_seidel:
-                    for inst, set_inputs, do_step, get_outputs, get_now in steppers:  # noqa: B007  (inst names the failing component)
-                        set_inputs(values)
-                        if get_now is not None:
+            if fast is not None:
+                failed = _c_steps(fast, gauss_seidel, t0, h, k0, k1, values, record)
+                if failed is not None:  # raised as the Python loop raises it
+                    t, inst, row, function, status = failed
+                    raise_call_status(function, status)
+            else:
+                for k in range(k0, k1):
+                    t = t0 + k * h
+                    row = [t, *values]  # values at t_k, before any component steps
+                    if gauss_seidel:
+                        for inst, set_inputs, do_step, get_outputs, get_now in steppers:  # noqa: B007  (inst names the failing component)
+                            set_inputs(values)
+                            if get_now is not None:
+                                get_now(row)
+                            do_step(t, h)
+                            get_outputs(values)
+                        for i in after:
+                            row[i + 1] = values[i]
+                    else:
+                        for inst, set_inputs, _, _, _ in steppers:  # noqa: B007
+                            set_inputs(values)
+                        for inst, get_now in readers:  # noqa: B007
                             get_now(row)
-                        do_step(t, h)
-                        get_outputs(values)
-                    for i in after:
-                        row[i + 1] = values[i]
-                else:
-                    for inst, set_inputs, _, _, _ in steppers:  # noqa: B007
-                        set_inputs(values)
-                    for inst, get_now in readers:  # noqa: B007
-                        get_now(row)
-                    for inst, _, do_step, _, _ in steppers:  # noqa: B007
-                        do_step(t, h)
-                    for inst, _, _, get_outputs, _ in steppers:  # noqa: B007
-                        get_outputs(values)
-                record(row)
+                        for inst, _, do_step, _, _ in steppers:  # noqa: B007
+                            do_step(t, h)
+                        for inst, _, _, get_outputs, _ in steppers:  # noqa: B007
+                            get_outputs(values)
+                    record(row)
         except Exception as exc:
-            function, status = status_of(exc)
             assert inst is not None
-            if inst.is_terminate_request(function, status):
-                return _terminated(plan, order, inst, values, row, recorder)
-            recorder.flush()  # the rows of the steps that completed
-            if function == "fmpy call":
-                function = _fn(inst, "fmi2SetXxx/fmi2DoStep/fmi2GetXxx")
-            detail = str(exc) if status == "exception" else ""
-            raise Failure(inst, function, status, detail, time=t, phase="step") from exc
+            return _step_failed(exc, plan, order, inst, values, row, recorder, t)
         recorder.flush()
         if progress is not None:
             progress(t0 + k1 * h, t_stop)
     t_end = t0 + n_steps * h
     _final_row(t_end, values, readers, recorder, after)
     return t_end, None
+
+
+def _step_failed(exc: Exception, plan: Plan, order: list[Instance], inst: Instance, values: list[Any],
+                 row: list[Any], recorder: ResultRecorder, t: float) -> tuple[float, str | None]:
+    """A call of ``inst``'s in the step from ``t`` raised ``exc``: the end of a run the FMU
+    asked to terminate (:func:`_terminated`), or :class:`Failure` raised."""
+    function, status = status_of(exc)
+    if inst.is_terminate_request(function, status):
+        return _terminated(plan, order, inst, values, row, recorder)
+    recorder.flush()  # the rows of the steps that completed
+    if function == "fmpy call":
+        function = _fn(inst, "fmi2SetXxx/fmi2DoStep/fmi2GetXxx")
+    detail = str(exc) if status == "exception" else ""
+    raise Failure(inst, function, status, detail, time=t, phase="step") from exc
 
 
 def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, Any]],

@@ -486,9 +486,14 @@ def _exported(fmu: Any, name: str, argtypes: list[Any] | None = None) -> Any:
 
 def _raise_status(f: Any, status: int) -> None:
     """Raise what fmpy raises for a call that returned ``status`` above warning."""
+    raise_call_status(f.__name__, status)
+
+
+def raise_call_status(function: str, status: int) -> None:
+    """Raise what fmpy raises for a call of ``function`` that returned ``status`` above warning."""
     from fmpy.fmi1 import FMICallException
 
-    raise FMICallException(function=f.__name__, status=status)
+    raise FMICallException(function=function, status=status)
 
 
 def status_of(exc: BaseException) -> tuple[str, str]:
