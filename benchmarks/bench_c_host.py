@@ -11,7 +11,9 @@ same parameters and connections; Real connections only, anything else is refused
 
 - C host: the loop of K steps timed inside the C program (best of ``--repeat`` runs);
 - master, loop only: ``rapm_cosim.master.run`` in this process without a CSV, the time of a
-  run of K steps minus that of a run of K/10 steps, per step (setup and teardown cancel);
+  run of K steps minus that of a run of K/10 steps, per step (setup and teardown cancel), with
+  the master's C loop (``rapm_cosim.master.c_loop``, its default for these systems) and with
+  its Python loop (``RAPM_COSIM_LOOP=python``);
 - the whole command ``python -m rapm_cosim run SYSTEM --out TMP`` (interpreter start, imports,
   CSV and metrics written), best of ``--repeat``, as a real-time factor;
 - the largest difference between the two hosts' values at the stop time (0: the same
@@ -75,9 +77,14 @@ def write_spec(plan, folder: Path, repeat: int) -> Path:
     return spec
 
 
-def master_per_step(system: Path, repeat: int) -> tuple[float, float, object]:
-    """(us per step of the master's loop, the best full run's wall time, its Results)."""
+def master_per_step(system: Path, repeat: int, loop: str = "c") -> tuple[float, float, object]:
+    """(us per step of the master's loop, the best full run's wall time, its Results);
+    ``loop``: the master's C loop (rapm_cosim.master.c_loop) or its Python loop."""
+    import os
+
     from rapm_cosim.master import RunOptions, planned, run
+
+    os.environ["RAPM_COSIM_LOOP"] = loop
 
     with planned(system, RunOptions()) as plan:
         n, t_stop = plan.n_steps, plan.stop_time
@@ -121,10 +128,13 @@ def measure(system: Path, exe: Path, repeat: int, work: Path) -> dict[str, float
     first, *vals = out.read_text(encoding="utf-8").split("\n")
     c_ns = float(first.split()[1])
     c_values = [float(v) for v in vals if v]
-    m_us, m_wall, res = master_per_step(system, repeat)
-    diff = max(abs(float(res.columns[s.column][-1]) - c_values[s.index]) for s in slots)  # type: ignore[attr-defined]
+    p_us, _p_wall, p_res = master_per_step(system, repeat, "python")
+    m_us, m_wall, res = master_per_step(system, repeat, "c")
+    diff = max(max(abs(float(r.columns[s.column][-1]) - c_values[s.index]) for s in slots)  # type: ignore[attr-defined]
+               for r in (res, p_res))
     cmd = whole_command(system, repeat)
-    return {"c_us": c_ns / 1e3, "master_us": m_us, "ratio": m_us / (c_ns / 1e3), "master_wall": m_wall,
+    return {"c_us": c_ns / 1e3, "master_us": m_us, "python_us": p_us, "ratio": m_us / (c_ns / 1e3),
+            "python_ratio": p_us / (c_ns / 1e3), "master_wall": m_wall,
             "loop_rt": simulated / m_wall, "cmd": cmd, "cmd_rt": simulated / cmd,
             "c_rt": simulated / (c_ns * 1e-9 * n_steps), "diff": diff}
 
@@ -145,17 +155,20 @@ def main(argv: list[str]) -> int:
             build(fmus)
         systems = [fmus / s for s in args.system] or sorted(fmus.glob("*-native.ssd"))
         exe = compile_host(work)
-        print(f"{'system':28} {'C host us/step':>14} {'master us/step':>14} {'ratio':>6} {'C x rt':>8} "
+        print(f"{'system':28} {'C host us/step':>14} {'master us/step':>14} {'ratio':>6} "
+              f"{'py loop us/step':>15} {'ratio':>6} {'C x rt':>8} "
               f"{'loop x rt':>9} {'command':>8} {'cmd x rt':>8} {'max|diff|':>9}")
         rows = []
         for system in systems:
             r = measure(system, exe, args.repeat, work)
             rows.append(r)
-            print(f"{system.name:28} {r['c_us']:14.1f} {r['master_us']:14.1f} {r['ratio']:5.2f}x {r['c_rt']:7.0f}x "
+            print(f"{system.name:28} {r['c_us']:14.1f} {r['master_us']:14.1f} {r['ratio']:5.2f}x "
+                  f"{r['python_us']:15.1f} {r['python_ratio']:5.2f}x {r['c_rt']:7.0f}x "
                   f"{r['loop_rt']:8.1f}x {r['cmd']:7.3f}s {r['cmd_rt']:7.1f}x {r['diff']:9.3g}")
         if rows:
             print(f"median master/C per-step ratio {statistics.median(r['ratio'] for r in rows):.2f}x "
-                  f"(best of {args.repeat}; loop x rt: the master's whole in-process run, setup included)")
+                  f"(best of {args.repeat}; master: its C loop, py loop: RAPM_COSIM_LOOP=python; "
+              "loop x rt: the master's whole in-process run with its C loop, setup included)")
     return 0
 
 

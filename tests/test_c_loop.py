@@ -35,7 +35,7 @@ def test_the_c_loop_takes_fmi2_components_that_exchange_real_values_only() -> No
 
 def test_rapm_cosim_loop_python_chooses_the_python_loop(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("RAPM_COSIM_LOOP", "python")
-    assert c_loop.prepare([_fake("a")], 1, [], 8) is None
+    assert c_loop.prepare_c_loop([_fake("a")], 1, [], 8) is None
 
 
 class _Spy:

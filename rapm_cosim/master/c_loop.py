@@ -1,7 +1,7 @@
 """The master's stepping loop in C, for the runs it can take: the same FMI calls as the Python
 loop, in the same order, with the same arithmetic, so the same results to the bit.
 
-:func:`prepare` gives a :class:`CLoop` for a run whose components are all FMI 2.0 FMUs that
+:func:`prepare_c_loop` gives a :class:`CLoop` for a run whose components are all FMI 2.0 FMUs that
 exchange Real values only and record no value read at the inputs (no continuous feedthrough
 read before the step); otherwise None, and the Python loop runs (:mod:`rapm_cosim.master.cosim`).
 The loop (``c_loop.c``, beside this module) is compiled once with the system's C compiler into
@@ -190,7 +190,7 @@ class CLoop:
         return rows, (int(f.step), int(f.component), CALLS[int(f.call)], int(f.status)), flat[done * w:(done + 1) * w]
 
 
-def prepare(order: Sequence[Any], n_values: int, after: Sequence[int], block: int) -> CLoop | None:
+def prepare_c_loop(order: Sequence[Any], n_values: int, after: Sequence[int], block: int) -> CLoop | None:
     """The C loop for these instances (initialized, in the step order), or None (the Python
     loop steps them; the reason is logged at debug level)."""
     if os.environ.get("RAPM_COSIM_LOOP", "").strip().lower() == "python":

@@ -67,7 +67,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.results import Results
-from rapm_cosim.master import c_loop
+from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
 from rapm_cosim.master.errors import CosimError
 from rapm_cosim.master.instances import (
     Failure,
@@ -289,7 +289,7 @@ def _initialize(
 _C_BLOCK = 512
 
 
-def _c_steps(fast: c_loop.CLoop, gauss_seidel: bool, t0: float, h: float, k0: int, k1: int, values: list[Any],
+def _c_steps(fast: CLoop, gauss_seidel: bool, t0: float, h: float, k0: int, k1: int, values: list[Any],
              record: Callable[[list[Any]], None]) -> tuple[float, Instance, list[Any], str, int] | None:
     """Steps k0 .. k1 - 1 through the C loop, their rows recorded; a failed call's (time,
     instance, row of its step, function, status), or None."""
@@ -325,7 +325,7 @@ def _loop(
     inst: Instance | None = None
     t = t0
     row: list[Any] = []
-    fast = c_loop.prepare(order, len(values), after, min(every, _C_BLOCK))
+    fast = prepare_c_loop(order, len(values), after, min(every, _C_BLOCK))
     for k0 in range(0, n_steps, every):
         k1 = min(n_steps, k0 + every)
         try:
