@@ -86,11 +86,21 @@ def systems(fmu_dir: Path) -> Path:
                                     "rose-rafsmsc-native-uncertain.ssd", "rose-ctc-native-disturbance.ssd"])
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_the_c_loop_gives_the_python_loops_results_to_the_bit(systems: Path, monkeypatch: pytest.MonkeyPatch,
-                                                              system: str, algorithm: str) -> None:
+                                                              tmp_path: Path, system: str, algorithm: str) -> None:
     opts = RunOptions(stop_time=1.0, algorithm=algorithm)
-    fast, slow = _both(monkeypatch, lambda: run(systems / system, opts))
+    csvs: list[Path] = []
+
+    def once():
+        csvs.append(tmp_path / f"run{len(csvs)}.csv")
+        return run(systems / system, opts, csv_path=csvs[-1])
+
+    fast, slow = _both(monkeypatch, once)
     _same(fast, slow)
     assert fast.completed and len(fast.time) == 1001
+    assert csvs[0].read_bytes() == csvs[1].read_bytes()
+    # the rows kept in memory only when asked: the last row alone, the same
+    lean, _ = _both(monkeypatch, lambda: run(systems / system, opts, keep_rows=False))
+    assert lean.rows == 1001 and np.array_equal(lean.columns["plant.x"], slow.columns["plant.x"][-1:])
 
 
 @pytest.fixture(scope="module")

@@ -28,6 +28,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rapm_cosim.common.compiler import c_compiler
 
 log = logging.getLogger(__name__)
@@ -162,6 +164,8 @@ class CLoop:
         self._values = (ctypes.c_double * max(1, n_values))()
         self._width = 1 + n_values
         self._rows = (ctypes.c_double * (self._width * max(1, block)))()
+        #: the row buffer as an array of rows (no copy)
+        self._block = np.frombuffer(memoryview(self._rows), dtype=np.float64).reshape(max(1, block), self._width)
         self._after = self._array(ctypes.c_long, list(after))
         self._n_after = len(after)
         self._failure = _Failure()
@@ -172,22 +176,22 @@ class CLoop:
         return ctypes.cast(arr, ctypes.POINTER(ctype))
 
     def steps(self, gauss_seidel: bool, t0: float, h: float, k0: int, k1: int,
-              values: list[Any]) -> tuple[list[list[float]], tuple[int, int, str, int] | None, list[float]]:
+              values: list[Any]) -> tuple[np.ndarray, tuple[int, int, str, int] | None, list[float]]:
         """Steps k0 .. k1 - 1 from ``values`` (updated in place): the rows of the completed
-        steps, the failure (step, position in the order, function, status) or None, and the
-        row of the failed step as far as it was made."""
+        steps (a view of the loop's buffer, valid until the next call), the failure (step,
+        position in the order, function, status) or None, and the row of the failed step as
+        far as it was made."""
         n = self.n_values
         self._values[:n] = values
         done = self._fn(self._comps, len(self.order), 1 if gauss_seidel else 0, t0, h, k0, k1, self._values, n,
                         self._rows, self._after, self._n_after, ctypes.byref(self._failure))
         values[:] = self._values[:n]
         w = self._width
-        flat = self._rows[: (done + 1) * w] if done < k1 - k0 else self._rows[: done * w]
-        rows = [flat[i * w:(i + 1) * w] for i in range(done)]
+        rows = self._block[:done]
         f = self._failure
         if f.call == 0:
             return rows, None, []
-        return rows, (int(f.step), int(f.component), CALLS[int(f.call)], int(f.status)), flat[done * w:(done + 1) * w]
+        return rows, (int(f.step), int(f.component), CALLS[int(f.call)], int(f.status)), self._rows[done * w:(done + 1) * w]
 
 
 def prepare_c_loop(order: Sequence[Any], n_values: int, after: Sequence[int], block: int) -> CLoop | None:

@@ -290,13 +290,12 @@ _C_BLOCK = 512
 
 
 def _c_steps(fast: CLoop, gauss_seidel: bool, t0: float, h: float, k0: int, k1: int, values: list[Any],
-             record: Callable[[list[Any]], None]) -> tuple[float, Instance, list[Any], str, int] | None:
+             recorder: ResultRecorder) -> tuple[float, Instance, list[Any], str, int] | None:
     """Steps k0 .. k1 - 1 through the C loop, their rows recorded; a failed call's (time,
     instance, row of its step, function, status), or None."""
     for c0 in range(k0, k1, _C_BLOCK):
         rows, failed, row = fast.steps(gauss_seidel, t0, h, c0, min(k1, c0 + _C_BLOCK), values)
-        for r in rows:
-            record(r)
+        recorder.add_block(rows)
         if failed is not None:
             k, position, function, status = failed
             return t0 + k * h, fast.order[position], row, function, status
@@ -330,7 +329,7 @@ def _loop(
         k1 = min(n_steps, k0 + every)
         try:
             if fast is not None:
-                failed = _c_steps(fast, gauss_seidel, t0, h, k0, k1, values, record)
+                failed = _c_steps(fast, gauss_seidel, t0, h, k0, k1, values, recorder)
                 if failed is not None:  # raised as the Python loop raises it
                     t, inst, row, function, status = failed
                     raise_call_status(function, status)

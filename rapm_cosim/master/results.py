@@ -67,6 +67,38 @@ class ResultRecorder:
                 row[j] = None if j in self.text else math.nan
         self.pending.append(row)
 
+    def add_block(self, block: np.ndarray) -> None:
+        """Store and write a block of numeric rows (an array of rows of floats, no String
+        column), after the pending rows, then flush the file. ``block`` is copied (its buffer
+        may be reused)."""
+        if self.strings:
+            raise ValueError("add_block takes numeric rows only: this run has String columns")
+        self.flush()
+        n = len(block)
+        if not n:
+            return
+        k = self.n_rows
+        if self.keep:
+            self.data[k : k + n] = block
+            stored = self.data[k : k + n]
+        else:
+            stored = np.array(block, dtype=float)
+            self.data[0] = stored[-1]
+        self.n_rows = k + n
+        self._stored(stored, None)
+
+    def _stored(self, block: np.ndarray, rows: list[list[Any]] | None) -> None:
+        """Pass a block just stored on (``on_block``, the CSV; ``rows``: its rows as added, when
+        they hold String values)."""
+        if self.on_block is not None:
+            self.on_block(block)
+        if self._csv is not None:
+            if rows is not None:
+                self._csv.write_rows(rows)
+            else:
+                self._csv.write_rows(block.tolist(), floats=True)  # Python floats: repr round-trips
+            self._csv.flush()
+
     def flush(self) -> None:
         """Store and write the pending rows, then flush the file."""
         rows = self.pending
@@ -92,14 +124,7 @@ class ResultRecorder:
             block = np.array(numeric, dtype=float)
             self.data[0] = block[-1]
         self.n_rows = k + len(rows)
-        if self.on_block is not None:
-            self.on_block(block)
-        if self._csv is not None:
-            if self.strings:
-                self._csv.write_rows(rows)
-            else:
-                self._csv.write_rows(block.tolist(), floats=True)  # Python floats: repr round-trips
-            self._csv.flush()
+        self._stored(block, rows if self.strings else None)
 
     def close(self) -> None:
         """Flush and close the file (idempotent)."""
