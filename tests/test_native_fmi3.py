@@ -289,11 +289,13 @@ def test_check_swap_says_the_fmi3_build_is_a_drop_in_for_the_fmi2_one(native_fmi
     from rapm_cosim.app.systems import NATIVE_SYSTEMS
 
     role = {m: c for _base, models in NATIVE_SYSTEMS.values() for c, m in models.items()}
-    proc = run_process([sys.executable, "-m", "rapm_cosim", "check-swap", "--component", role[model],
+    # no --component: A's model name is a native twin's, whose systems are the all-native ones
+    holding = ", ".join(name for name, (_base, models) in NATIVE_SYSTEMS.items() if model in models.values())
+    proc = run_process([sys.executable, "-m", "rapm_cosim", "check-swap",
                         str(native_fmi3_fmus / f"{model}.fmu"), str(_fmi3(native_fmi3_fmus, model))],
                        capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert proc.stdout.startswith(f"verdict: B can replace A as the {role[model]} of rose-")
+    assert proc.stdout.startswith(f"verdict: B can replace A as the {role[model]} of {holding}: ")
     assert "a drop-in" in proc.stdout.splitlines()[0] and "FMI version 2.0 (A) vs 3.0 (B)" in proc.stdout
 
 

@@ -241,7 +241,8 @@ def test_the_auto_build_writes_what_build_writes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(fmus, "ensure_fmus", lambda d: None)
     written = ensure_built(tmp_path)
-    assert sorted(written) == sorted(shipped_ssd_paths(tmp_path)) and len(written) == 23  # 2 x 5 shipped, 2 x 4 all-native, 5 rafsmsc-sampled
+    # 2 x 5 shipped, 2 x 4 all-native, 3 x 5 controller variants (rafsmsc-sampled, ctc-integral, ctc-sampled)
+    assert sorted(written) == sorted(shipped_ssd_paths(tmp_path)) and len(written) == 33
     assert all(p.exists() for p in written)
     assert ensure_built(tmp_path) == []  # nothing missing: nothing written
 

@@ -95,8 +95,10 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
     Parameters
     ----------
     system : str or Path
-        ``"rose-ctc"``, ``"rose-rafsmsc"`` (FMUs from ``fmu_dir``, built there if missing) or
-        a path to an ``.ssd``/``.ssp``.
+        A system ``rapm-cosim build`` writes, by name: ``"rose-ctc"``, ``"rose-rafsmsc"``, the
+        variants, the all-native and the FMI 3.0 ones
+        (:func:`rapm_cosim.app.systems.system_names`; FMUs from ``fmu_dir``, the FMI 2.0 ones
+        built there if missing), or a path to an ``.ssd``/``.ssp``.
     out : Path or str, optional
         Folder for ``results.csv``, ``results.units.json`` and ``metrics.json`` (None: no
         files; the run is returned from memory either way).
@@ -135,6 +137,8 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
         The system does not validate (every problem listed); nothing ran.
     ParameterError
         An unknown system, scenario or value.
+    NotBuiltError
+        A system named whose FMUs are not in ``fmu_dir`` (the message names the build command).
     RunFailedError
         With ``check``: the run stopped early.
     """
@@ -309,7 +313,8 @@ def paper(out: Path | str, *, fmu_dir: Path | str = "fmus", stop_time: float | N
 
 def export(system: str | Path, out: Path | str, *, scenario: str = "nominal", fmu_dir: Path | str = "fmus",
            parameters: Mapping[str, Any] | None = None) -> Path:
-    """A self-contained ``.ssp`` of a shipped system (name) or of an ``.ssd`` file (``rapm-cosim export``);
+    """A self-contained ``.ssp`` of a system by name (any of :func:`rapm_cosim.app.systems.system_names`) or of
+    an ``.ssd`` file (``rapm-cosim export``);
     ``parameters`` (``component.variable`` -> value, e.g. a tuned .ssv's) are bound after the scenario's.
 
     Returns

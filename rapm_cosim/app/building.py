@@ -8,7 +8,9 @@ Into one folder: ``RapmPlant.fmu``, ``RoseTrajectory.fmu``, ``CtcController.fmu`
 shipped systems ``rose-ctc.ssd``, ``rose-rafsmsc.ssd`` (nominal parameters) and
 ``rose-ctc-<scenario>.ssd``, ``rose-rafsmsc-<scenario>.ssd`` for the other scenarios, and the
 all-native ``rose-ctc-native.ssd``, ``rose-rafsmsc-native.ssd`` and
-``rose-ctc-native-<scenario>.ssd``, ``rose-rafsmsc-native-<scenario>.ssd`` (every scenario but ``noise``).
+``rose-ctc-native-<scenario>.ssd``, ``rose-rafsmsc-native-<scenario>.ssd`` (every scenario but ``noise``),
+and the controller variants ``rose-rafsmsc-sampled``, ``rose-ctc-integral``, ``rose-ctc-sampled``
+(``[-<scenario>].ssd``, every scenario). Every one runs by name (:func:`built_system`).
 
 ``rapm-cosim build --fmi-version 3`` (:func:`build` with ``fmi_version=3``) writes the FMI 3.0
 builds instead, beside the FMI 2.0 ones and never over them: ``RapmPlant-fmi3.fmu``,
@@ -30,9 +32,14 @@ from rapm_cosim.app.systems import (
     NATIVE_SYSTEMS,
     SYSTEMS,
     VARIANT_SYSTEMS,
+    build_command,
+    named_system,
     native_scenarios,
+    ssd_name,
     write_shipped_ssd,
 )
+from rapm_cosim.common.errors import NotBuiltError
+from rapm_cosim.master.ssp import SystemDescription
 from rapm_cosim.sim.scenarios import SCENARIOS
 
 log = logging.getLogger(__name__)
@@ -52,7 +59,7 @@ def shipped_ssd_paths(fmu_dir: Path | str) -> list[Path]:
         One per shipped system and scenario.
     """
     d = Path(fmu_dir)
-    return [d / (name + ("" if scen == "nominal" else f"-{scen}") + ".ssd") for name, scen in _systems()]
+    return [d / ssd_name(name, scen) for name, scen in _systems()]
 
 
 def _systems() -> list[tuple[str, str]]:
@@ -178,3 +185,41 @@ def build_fmi3_native_fmus_and_systems(fmu_dir: Path | str = "fmus") -> list[Pat
     for p in systems:
         log.info("wrote %s", p)
     return built + systems
+
+
+def built_system(name: str, fmu_dir: Path | str, scenario: str | None = None) -> SystemDescription:
+    """System ``name`` (any of :func:`rapm_cosim.app.systems.system_names`) in ``scenario``
+    (default nominal) with its FMUs in ``fmu_dir``: what ``run``, ``export`` and a study's
+    ``--base NAME`` take by name. The FMI 2.0 systems' missing FMUs are built first, as
+    :func:`ensure_built` does (the native ones when a C compiler is at hand); the FMI 3.0 ones
+    are not built (``rapm-cosim build --fmi-version 3`` does).
+
+    Raises
+    ------
+    ParameterError
+        An unknown name (the known ones listed, with a "did you mean") or a scenario the
+        system is not written for; nothing is built.
+    NotBuiltError
+        An FMU of the system is not in ``fmu_dir``: the message names the files and the
+        build command that writes them.
+    """
+    scenario = scenario or "nominal"
+    named_system(name, Path("."), scenario)  # the name and the scenario, before anything is built
+    d = Path(fmu_dir)
+    command = build_command(name)
+    if command == "rapm-cosim build":
+        ensure_built(d)
+    system = named_system(name, d.resolve(), scenario)
+    missing = tuple(Path(c.source).name for c in system.components if not Path(c.source).is_file())
+    if missing:
+        why = ""
+        if any(m.removesuffix("-fmi3.fmu").removesuffix(".fmu").endswith("Native") for m in missing):
+            from rapm_cosim.build.sources import c_compiler
+
+            why = (" (the native FMUs are compiled with the system C compiler: none found, set CC or put cc, "
+                   "gcc or clang on PATH)" if c_compiler() is None else
+                   " (the native FMUs need a C compiler; the build log says why they were not built)")
+        raise NotBuiltError(name, missing, command,
+                            f"system {name!r} needs {', '.join(missing)} in {d}, which {'is' if len(missing) == 1 else 'are'} "
+                            f"not there: `{command} --out {d}` writes {'it' if len(missing) == 1 else 'them'}{why}")
+    return system

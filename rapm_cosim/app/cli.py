@@ -245,9 +245,14 @@ def _printing(handler: Callable[[argparse.Namespace], tuple[int, str]]) -> Calla
 
 def build_parser() -> argparse.ArgumentParser:
     from rapm_cosim import __version__
+    from rapm_cosim.app.systems import system_names
     from rapm_cosim.control.registry import CONTROLLERS
     from rapm_cosim.fmu.interface import STOP_TIME
     from rapm_cosim.sim.scenarios import SCENARIOS
+
+    #: the systems ``build`` writes, by name (``run``, ``export``, ``check-swap --system``)
+    named = (f"a system 'build' writes, by name ({', '.join(system_names())}; FMUs from --fmu-dir, the FMI 2.0 "
+             "ones built there if missing, the -fmi3 ones by 'build --fmi-version 3')")
 
     p = argparse.ArgumentParser(prog="rapm-cosim", description=MAIN_DESCRIPTION, formatter_class=HelpFormatter,
                                 epilog=MAIN_EPILOG)
@@ -280,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_build)
 
     r = sub.add_parser("run", **subcommand("run"))
-    r.add_argument("system", help="rose-ctc, rose-rafsmsc, or a path to an .ssd/.ssp file")
+    r.add_argument("system", help=f"{named}, or a path to an .ssd/.ssp file")
     r.add_argument("--out", required=True, type=Path, help="output folder (results.csv, results.units.json, "
                    "metrics.json)")
     r.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default=None,
@@ -312,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     pp.set_defaults(func=_cmd_paper)
 
     e = sub.add_parser("export", **subcommand("export"))
-    e.add_argument("system", help="rose-ctc, rose-rafsmsc, or a path to an .ssd file")
+    e.add_argument("system", help=f"{named}, or a path to an .ssd file")
     e.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default="nominal",
                    help="the parameters bound on a shipped system (an .ssd keeps its own)")
     e.add_argument("--out", required=True, type=Path, help="the .ssp file to write")
@@ -334,8 +339,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write the shipped system with B in place of A, connections renamed and unit-converted "
                          "(default: nothing written); FMUs outside the file's folder are linked into "
                          "<stem>_fmus/ beside it; a FILE.ssp packs them")
-    cs.add_argument("--system", choices=["rose-ctc", "rose-rafsmsc"], type=_Names(["rose-ctc", "rose-rafsmsc"]), default=None,
-                    help="the system --write-mapping writes; default: the first holding A")
+    fmi2 = [n for n in system_names() if not n.endswith("-fmi3")]
+    cs.add_argument("--system", choices=fmi2, type=_Names(fmi2), default=None, metavar="SYSTEM",
+                    help=f"the system --write-mapping writes ({', '.join(fmi2)}: one holding A's model); default: "
+                         "the first holding A")
     cs.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default="nominal",
                     help="the parameters --write-mapping binds")
     cs.add_argument("--fmu-dir", type=Path, default=None,

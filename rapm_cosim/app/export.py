@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.app.systems import SYSTEMS, shipped_system
+from rapm_cosim.app.systems import system_names, unknown_system_error
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.master.ssp import read_ssd, write_ssp
 
@@ -26,8 +26,9 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
     Parameters
     ----------
     name : str
-        ``rose-ctc``, ``rose-rafsmsc`` (FMUs from ``fmu_dir``, built there if missing) or a
-        path to an ``.ssd`` file.
+        A system ``rapm-cosim build`` writes, by name (``rose-ctc``, ``rose-rafsmsc``, the
+        variants, the native and FMI 3.0 ones: :func:`rapm_cosim.app.systems.system_names`;
+        FMUs from ``fmu_dir``, the FMI 2.0 ones built there if missing) or a path to an ``.ssd`` file.
     out : Path or str
         The ``.ssp`` to write.
     fmu_dir : Path or str, default "fmus"
@@ -45,27 +46,24 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
     Raises
     ------
     ParameterError
-        ``out`` does not end in ``.ssp``, or ``name`` is neither a shipped system nor an ``.ssd``.
+        ``out`` does not end in ``.ssp``, or ``name`` is neither a system name nor an ``.ssd``.
+    NotBuiltError
+        A system named whose FMUs are not in ``fmu_dir`` (the message says which build writes them).
     """
     out = Path(out)
     if out.suffix != ".ssp":
         raise ParameterError("out", str(out), "a file name ending in .ssp")
-    if name not in SYSTEMS:
+    if name not in system_names():
         src = Path(name)
         if src.suffix != ".ssd" or not src.is_file():
-            from rapm_cosim.common.validation import did_you_mean
-
-            raise ParameterError("system", name, f"a shipped system ({', '.join(SYSTEMS)}) or an existing .ssd file "
-                                 f"(an .ssp is already self-contained){did_you_mean(name, SYSTEMS)}")
+            raise unknown_system_error(name, "an existing .ssd file (an .ssp is already self-contained)")
         system = read_ssd(src)
         fmus = _contained_fmus(system, src)
         out.parent.mkdir(parents=True, exist_ok=True)
         return write_ssp(system, fmus, out)
-    from rapm_cosim.app.building import ensure_built
+    from rapm_cosim.app.building import built_system
 
-    fmu_dir = Path(fmu_dir)
-    ensure_built(fmu_dir)
-    system = shipped_system(name, fmu_dir.resolve(), scenario)
+    system = built_system(name, fmu_dir, scenario)
     if parameters:
         system = _bind(system, parameters)
     out.parent.mkdir(parents=True, exist_ok=True)

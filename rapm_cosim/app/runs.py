@@ -156,20 +156,18 @@ class Run:
 
 
 def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[Any, dict[str, Any]]:
-    """(SystemDescription or path, scenario overrides) for a shipped name or a file."""
-    from rapm_cosim.app.systems import SYSTEMS, scenario_parameters, shipped_system
+    """(SystemDescription or path, scenario overrides) for a system name
+    (:func:`~rapm_cosim.app.systems.system_names`, :func:`~rapm_cosim.app.building.built_system`)
+    or a file."""
+    from rapm_cosim.app.systems import scenario_parameters, system_names, unknown_system_error
 
-    if system in SYSTEMS:
-        from rapm_cosim.app.building import ensure_built
+    if system in system_names():
+        from rapm_cosim.app.building import built_system
 
-        ensure_built(fmu_dir)
-        return shipped_system(system, fmu_dir.resolve(), scenario or "nominal"), {}
+        return built_system(system, fmu_dir, scenario), {}
     path = Path(system)
     if not path.exists():
-        from rapm_cosim.common.validation import did_you_mean
-
-        raise ParameterError("system", system, f"a shipped system ({', '.join(SYSTEMS)}) "
-                             f"or an existing .ssd/.ssp file{did_you_mean(system, SYSTEMS)}")
+        raise unknown_system_error(system, "an existing .ssd/.ssp file")
     return path, (scenario_parameters(scenario) if scenario else {})
 
 

@@ -44,9 +44,21 @@ class Exec:
             ensure_fmus(self.fmu_dir)
             path = write_shipped_ssd("rose-rafsmsc", self.fmu_dir)
             return bundle_from_system(path)
+        from rapm_cosim.app.systems import system_names
+
+        if self.base in system_names():  # a system by name: its .ssd written into fmu_dir, as build does
+            from rapm_cosim.app.building import built_system
+            from rapm_cosim.app.systems import write_shipped_ssd
+
+            built_system(self.base, self.fmu_dir)
+            return bundle_from_system(write_shipped_ssd(self.base, self.fmu_dir))
         if Path(self.base).is_file():
             return bundle_from_system(self.base)
-        raise ParameterError("base", self.base, "inprocess, fmu (the shipped FMUs) or an existing .ssd/.ssp")
+        from rapm_cosim.common.validation import did_you_mean
+
+        raise ParameterError("base", self.base, "inprocess, fmu (the shipped FMUs), a system by name "
+                             f"({', '.join(system_names())}) or an existing .ssd/.ssp"
+                             f"{did_you_mean(self.base, system_names())}")
 
     def executor(self) -> str:
         if self.scheduler is not None or self.dask:

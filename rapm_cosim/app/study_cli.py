@@ -123,7 +123,8 @@ def _common(p: argparse.ArgumentParser, out_default: str | None = None,
                             "processes")
     p.add_argument("--dask", action="store_true", help="with --workers N: a Dask LocalCluster instead of the pool")
     p.add_argument("--base", default="inprocess",
-                   help="inprocess (the closed loop, no FMI), fmu (the shipped FMUs, co-simulated) "
+                   help="inprocess (the closed loop, no FMI), fmu (the shipped FMUs, co-simulated), a system "
+                        "'build' writes, by name (e.g. rose-ctc-native; its .ssd written into --fmu-dir), "
                         "or a path to an .ssd/.ssp")
     p.add_argument("--fmu-dir", type=Path, default=Path("fmus"), help="the shipped FMUs (built if missing)")
     p.add_argument("--stop-time", type=float, default=None, help=stop_help)

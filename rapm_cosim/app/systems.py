@@ -1,4 +1,6 @@
-"""The shipped systems ``rose-ctc`` and ``rose-rafsmsc`` and the scenarios as parameter sets.
+"""The shipped systems ``rose-ctc`` and ``rose-rafsmsc`` and the scenarios as parameter sets;
+the variants, all-native and FMI 3.0 systems built on them; every one by name
+(:func:`system_names`, :func:`named_system`).
 
 Each system has three components, ``trajectory`` (RoseTrajectory), ``controller``
 (CtcController or RafsmscController) and ``plant`` (RapmPlant), wired:
@@ -18,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from rapm_cosim.common.errors import ParameterError
-from rapm_cosim.fmu.interface import INTERFACES, STEP
+from rapm_cosim.fmu.interface import INTERFACES, STEP, FmuInterface
 from rapm_cosim.fmu.interface import STOP_TIME as STOP
 from rapm_cosim.fmu.ports import TORQUES, TRAJECTORY_OUTPUTS
 from rapm_cosim.master.ssp import (
@@ -44,7 +46,9 @@ NATIVE_SYSTEMS = {"rose-ctc-native": ("rose-ctc", {"trajectory": "RoseTrajectory
                                                            "plant": "RapmPlantNative"})}
 #: the variants written by ``rapm-cosim build`` as ``.ssd`` files beside the FMUs, in every scenario:
 #: name -> (the shipped system it is built on, component -> model of the FMU swapped in)
-VARIANT_SYSTEMS = {"rose-rafsmsc-sampled": ("rose-rafsmsc", {"controller": "RafsmscSampledController"})}
+VARIANT_SYSTEMS = {"rose-rafsmsc-sampled": ("rose-rafsmsc", {"controller": "RafsmscSampledController"}),
+                   "rose-ctc-integral": ("rose-ctc", {"controller": "CtcIntegralController"}),
+                   "rose-ctc-sampled": ("rose-ctc", {"controller": "CtcSampledController"})}
 
 #: the FMI 3.0 variants, written by ``rapm-cosim build --fmi-version 3`` beside the FMI 3.0 FMUs:
 #: name -> the shipped system it equals (each FMU ``<model>-fmi3.fmu`` instead of ``<model>.fmu``)
@@ -63,6 +67,8 @@ MEASURED = ("x", "y", "vx", "vy")
 __all__ = ["FMI3_SYSTEMS", "MEASURED", "NATIVE_SYSTEMS", "NATIVE_UNSUPPORTED_SCENARIOS", "STOP_TIME", "SYSTEMS",
            "VARIANT_SYSTEMS", "fmi3_system", "native_system", "native_scenarios", "scenario_parameters",
            "shipped_system", "variant_system", "write_shipped_ssd"]
+__all__ += ["build_command", "named_system", "ssd_name", "system_models", "system_names",
+            "unknown_system_error", "interface_of"]
 
 
 def _connectors(model: str) -> tuple[Connector, ...]:
@@ -158,20 +164,77 @@ def write_shipped_ssd(name: str, fmu_dir: Path | str, scenario: str = "nominal")
     """Write ``fmu_dir/<name>.ssd`` (FMU sources relative to it) and return its path; ``name``
     is a shipped system, a native one (:data:`NATIVE_SYSTEMS`), a variant (:data:`VARIANT_SYSTEMS`)
     or an FMI 3.0 one (:data:`FMI3_SYSTEMS`)."""
-    fmu_dir = Path(fmu_dir)
-    if name in VARIANT_SYSTEMS:
-        system = variant_system(name, Path("."), scenario)
-    elif name in NATIVE_SYSTEMS:
-        system = native_system(name, Path("."), scenario)
-    elif name in FMI3_SYSTEMS:
-        system = fmi3_system(name, Path("."), scenario)
-    elif name in NATIVE_FMI3_SYSTEMS:
-        system = native_fmi3_system(name, Path("."), scenario)
-    else:
-        system = shipped_system(name, Path("."), scenario)
-    path = fmu_dir / (name + ("" if scenario == "nominal" else f"-{scenario}") + ".ssd")
-    write_ssd(system, path)
+    path = Path(fmu_dir) / ssd_name(name, scenario)
+    write_ssd(named_system(name, Path("."), scenario), path)
     return path
+
+
+def system_names() -> tuple[str, ...]:
+    """Every system ``rapm-cosim build`` writes, by name (``<name>[-<scenario>].ssd``): the
+    shipped systems, the variants, the all-native ones, then the FMI 3.0 ones."""
+    return (*SYSTEMS, *VARIANT_SYSTEMS, *NATIVE_SYSTEMS, *FMI3_SYSTEMS, *NATIVE_FMI3_SYSTEMS)
+
+
+def ssd_name(name: str, scenario: str = "nominal") -> str:
+    """The file name of system ``name`` in ``scenario`` as ``rapm-cosim build`` writes it."""
+    return name + ("" if scenario == "nominal" else f"-{scenario}") + ".ssd"
+
+
+def build_command(name: str) -> str:
+    """The command that writes system ``name``'s FMUs and ``.ssd`` files (into ``--out``)."""
+    if name in FMI3_SYSTEMS or name in NATIVE_FMI3_SYSTEMS:
+        return "rapm-cosim build --fmi-version 3"
+    return "rapm-cosim build"
+
+
+def unknown_system_error(name: str, files: str = "a path to an .ssd/.ssp") -> ParameterError:
+    """The refusal of a system name that is none of :func:`system_names`: the names, ``files``
+    (what else is taken), a "did you mean", and for ``<system>-<scenario>`` (an ``.ssd``'s stem)
+    the scenario to pass instead."""
+    from rapm_cosim.common.validation import did_you_mean
+    from rapm_cosim.sim.scenarios import SCENARIOS
+
+    names = system_names()
+    hint = next((f" (did you mean {base} with scenario={scen!r}?)" for base in names for scen in SCENARIOS
+                 if name == f"{base}-{scen}"), "") or did_you_mean(name, names)
+    return ParameterError("system", name, f"a shipped system ({', '.join(names)}) or {files}{hint}")
+
+
+def interface_of(model: str) -> FmuInterface:
+    """The interface of ``model``, a Python FMU's or its native twin's (``<model>Native``: the
+    same ports, units and dependencies)."""
+    return INTERFACES.get(model) or INTERFACES[model.removesuffix("Native")]
+
+
+def system_models(name: str) -> dict[str, str]:
+    """Component -> the model name of its FMU in system ``name`` (the FMI 3.0 builds' models
+    are those of the FMI 2.0 ones)."""
+    from rapm_cosim.build.fmus import FMI3_SUFFIX
+
+    return {c.name: Path(c.source).stem.removesuffix(FMI3_SUFFIX) for c in named_system(name, ".").components}
+
+
+def named_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
+    """System ``name`` (any of :func:`system_names`) with its FMUs taken from ``fmu_dir`` and
+    the scenario's parameters bound: what ``rapm-cosim build`` writes as ``fmu_dir/<name>[-<scenario>].ssd``.
+
+    Raises
+    ------
+    ParameterError
+        An unknown name (the message lists the known ones), or a scenario the system is not
+        written for.
+    """
+    if name in VARIANT_SYSTEMS:
+        return variant_system(name, fmu_dir, scenario)
+    if name in NATIVE_SYSTEMS:
+        return native_system(name, fmu_dir, scenario)
+    if name in FMI3_SYSTEMS:
+        return fmi3_system(name, fmu_dir, scenario)
+    if name in NATIVE_FMI3_SYSTEMS:
+        return native_fmi3_system(name, fmu_dir, scenario)
+    if name in SYSTEMS:
+        return shipped_system(name, fmu_dir, scenario)
+    raise unknown_system_error(name)
 
 
 # ------------------------------------------------------------------ FMI 3.0 native systems
@@ -209,7 +272,7 @@ def write_native_fmi3_systems(fmu_dir: Path | str) -> list[Path]:
     written = []
     for name in NATIVE_FMI3_SYSTEMS:
         for scenario in native_scenarios():
-            path = fmu_dir / (name + ("" if scenario == "nominal" else f"-{scenario}") + ".ssd")
+            path = fmu_dir / ssd_name(name, scenario)
             write_ssd(native_fmi3_system(name, Path("."), scenario), path)
             written.append(path)
     return written

@@ -83,3 +83,14 @@ class StartError(RefusedError):
 
 class MissingDependencyError(RapmError, ImportError):
     """An optional package is needed (``Results.to_pandas`` needs pandas: ``pip install 'rapm-cosim[pandas]'``)."""
+
+
+class NotBuiltError(RefusedError):
+    """A system known by name whose FMUs are not in the FMU folder; ``missing`` lists them and
+    ``command`` is the build command that writes them."""
+
+    def __init__(self, system: str, missing: tuple[str, ...], command: str, message: str) -> None:
+        self.system = system
+        self.missing = missing
+        self.command = command
+        super().__init__(message)

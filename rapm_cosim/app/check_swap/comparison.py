@@ -14,15 +14,19 @@ from rapm_cosim.app.check_swap.fmu_info import CAPABILITIES, FmuInfo, Port, Swap
 from rapm_cosim.app.check_swap.loops import check_dependencies, shipped
 from rapm_cosim.app.check_swap.ports import PortChoice, _normalise, map_ports, parse_renames
 from rapm_cosim.app.check_swap.report import Add, Difference, PortMapping, SwapReport, describe_transformation
-from rapm_cosim.app.systems import SYSTEMS
-from rapm_cosim.fmu.interface import INTERFACES
+from rapm_cosim.app.systems import NATIVE_SYSTEMS, SYSTEMS, VARIANT_SYSTEMS, interface_of, system_models
 from rapm_cosim.master.ssp import LinearTransformation
 from rapm_cosim.master.units import unit_transformation
 from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
 
-#: the component of the shipped systems -> the model name of its FMU (controller: per system)
-COMPONENT_MODELS = {"trajectory": ("RoseTrajectory",), "controller": tuple(SYSTEMS.values()),
-                    "plant": ("RapmPlant",)}
+#: the systems A is looked for in, by model name: the shipped and the all-native ones first, then the
+#: variants (a model in neither group: the shipped systems); the FMI 3.0 systems have the same models
+SYSTEM_GROUPS = ((*SYSTEMS, *NATIVE_SYSTEMS), tuple(VARIANT_SYSTEMS))
+#: system -> component -> the model name of its FMU
+SYSTEM_MODELS = {name: system_models(name) for group in SYSTEM_GROUPS for name in group}
+#: the component of those systems -> the model names of its FMU (Python FMUs, native twins, variants)
+COMPONENT_MODELS = {comp: tuple(dict.fromkeys(m[comp] for m in SYSTEM_MODELS.values()))
+                    for comp in ("trajectory", "controller", "plant")}
 _WHY_CAPABILITY = {
     "needsExecutionTool": "the master starts no execution tool; a pythonfmu FMU (built without "
                           "--no-external-tool) runs in the master's own Python and needs none",
@@ -34,9 +38,12 @@ _WHY_CAPABILITY = {
 }
 
 def _systems_of(component: str, model: str | None) -> tuple[str, ...]:
-    if component == "controller":
-        matching = tuple(s for s, m in SYSTEMS.items() if m == model)
-        return matching or tuple(SYSTEMS)
+    """The systems whose ``component`` is ``model`` (:data:`SYSTEM_GROUPS`: the first group that
+    has one), else the shipped systems."""
+    for group in SYSTEM_GROUPS:
+        matching = tuple(s for s in group if SYSTEM_MODELS[s][component] == model)
+        if matching:
+            return matching
     return tuple(SYSTEMS)
 
 
@@ -67,11 +74,7 @@ def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple
         for comp, models in COMPONENT_MODELS.items():
             if info.model_name in models:
                 return comp, _systems_of(comp, info.model_name)
-    fits = []
-    for comp in COMPONENT_MODELS:
-        ports = _connected_ports(comp, _systems_of(comp, None))
-        if all(p in a.ports for p in ports):
-            fits.append(comp)
+    fits = [comp for comp in COMPONENT_MODELS if _fits(a, comp)]
     if len(fits) == 1:
         return fits[0], _systems_of(fits[0], None)
     known = ", ".join(m for ms in COMPONENT_MODELS.values() for m in ms)
@@ -79,6 +82,17 @@ def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple
         f"{a.path}: model {a.model_name!r} (and B's {b.model_name!r}) is none of the shipped models ({known}) "
         f"and its ports fit {'no component' if not fits else 'several components: ' + ', '.join(fits)}; "
         "pass component=NAME (trajectory, controller or plant)")
+
+
+def _fits(a: FmuInfo, component: str) -> bool:
+    """A has every port the shipped systems connect on ``component``, each with its causality
+    (a controller's input ``x_d`` is no trajectory's output ``x_d``)."""
+    for s in _systems_of(component, None):
+        connected = _connected_ports(component, (s,))
+        for con in shipped(s).component(component).connectors:
+            if con.name in connected and getattr(a.ports.get(con.name), "causality", None) != con.kind:
+                return False
+    return True
 
 
 def _bound_parameters(component: str) -> tuple[str, ...]:
@@ -99,8 +113,7 @@ def _reference_ports(a: FmuInfo, component: str, systems: Sequence[str]) -> dict
         for con in comp.connectors:
             if con.name not in ports and con.kind in ("input", "output"):
                 ports[con.name] = Port(con.name, con.kind, con.type or "Real", None, con.unit, None,
-                                       INTERFACES[Path(comp.source).stem].dependencies.get(con.name)
-                                       if Path(comp.source).stem in INTERFACES else None)
+                                       interface_of(Path(comp.source).stem).dependencies.get(con.name))
     return ports
 
 

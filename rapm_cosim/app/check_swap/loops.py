@@ -8,15 +8,15 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from rapm_cosim.app.check_swap.report import Add, SwapReport
-from rapm_cosim.app.systems import shipped_system
-from rapm_cosim.fmu.interface import INTERFACES
+from rapm_cosim.app.systems import interface_of, named_system
 from rapm_cosim.master.dependencies import gauss_seidel_order, order_edge
 from rapm_cosim.master.ssp import SystemDescription
 
 
 def shipped(system: str) -> SystemDescription:
-    """Shipped ``system`` in the nominal scenario (the FMU sources are only names here)."""
-    return shipped_system(system, Path("."), "nominal")
+    """System ``system`` (a shipped, native or variant one) in the nominal scenario (the FMU
+    sources are only names here)."""
+    return named_system(system, Path("."), "nominal")
 
 
 def _graphs(report: SwapReport, system: str, use_b: bool) -> tuple[dict, dict[str, dict[str, frozenset[str]]],
@@ -32,7 +32,7 @@ def _graphs(report: SwapReport, system: str, use_b: bool) -> tuple[dict, dict[st
             info = report.b if use_b else report.a
             deps[c.name] = {o: info.deps(o) for o, p in info.ports.items() if p.causality == "output"}
         else:
-            iface = INTERFACES[Path(c.source).stem]
+            iface = interface_of(Path(c.source).stem)
             deps[c.name] = {o: frozenset(d) for o, d in iface.dependencies.items()}
     rename = {a: m.b_port for a, m in report.mapping.items()} if use_b else {}
     conns = []

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from rapm_cosim.app.check_swap.fmu_info import SwapArgumentError
 from rapm_cosim.app.check_swap.report import SwapReport
-from rapm_cosim.app.systems import shipped_system
+from rapm_cosim.app.systems import named_system
 from rapm_cosim.master.ssp import KINDS, TYPES, Connection, Connector, Parameter, write_ssd, write_ssp
 from rapm_cosim.master.units import unit_transformation
 from rapm_cosim.sim.scenarios import SCENARIOS
@@ -35,7 +35,7 @@ def write_mapping(report: SwapReport, path: str | Path, *, system: str | None = 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else report.a.path.resolve().parent
-    base = shipped_system(system, fmu_dir.resolve(), scenario)
+    base = named_system(system, fmu_dir.resolve(), scenario)
     comp, b = report.component, report.b
     mapping = report.mapping
     components = []
