@@ -94,3 +94,22 @@ def test_bad_choices_are_refused_with_their_field(kwargs: dict, field: str) -> N
     with pytest.raises(ParameterError) as exc:
         fair.matched_ctc(**kwargs)
     assert exc.value.field == field
+
+
+@pytest.mark.parametrize("command", [["study", "sweep"], ["study", "fair"], ["study", "grid"]])
+def test_every_sweep_of_the_study_commands_runs_30_plants_by_default(command: list[str]) -> None:
+    """Issue 19: the sweeps' statistics over 30 plants per value unless --plants says otherwise, and the
+    shipped tables are made with that default (their commands pass no --plants)."""
+    import inspect
+    import json
+    from pathlib import Path
+
+    from rapm_cosim.app.cli import build_parser
+    from rapm_cosim.study import catalog, report
+
+    args = build_parser().parse_args([*command, "--out", "x"])
+    assert args.plants == catalog.SWEEP_PLANTS == 30
+    for fn in (report.run_sweep, report.run_fair, report.run_grid, catalog.sweep, catalog.grid):
+        assert inspect.signature(fn).parameters["plants"].default == 30, fn
+    fp = json.loads((Path(__file__).resolve().parents[1] / "docs" / "studies" / "fingerprints.json").read_text())
+    assert all("--plants" not in entry["command"] for name, entry in fp.items() if name != "tune")
