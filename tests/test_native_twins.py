@@ -15,6 +15,7 @@ and the results are the same to the bit.
 from __future__ import annotations
 
 import math
+import re
 import shutil
 import zipfile
 from pathlib import Path
@@ -151,132 +152,6 @@ def test_the_native_ctc_refuses_measurement_noise_naming_why(tmp_path, fmu_dir):
     err = str(exc.value)
     assert "parameter noise_pos = 1e-05 is invalid: expected 0: CtcControllerNative has no measurement noise" in err
     assert "use CtcController.fmu for noisy measurements" in err and "(the run did not start)" in err
-
-
-@pytest.mark.parametrize("name,value,words", [
-    ("kp_x", -1.0, "parameter kp_x = -1 is invalid: expected 2 numbers > 0"),
-    ("kd_y", math.nan, "parameter kd_y = nan is invalid: expected 2 finite numbers"),
-    ("tau_max", 0.0, "parameter tau_max = 0 is invalid: expected a number > 0"),
-    ("tau_max", -math.inf, "parameter tau_max = -inf is invalid: expected a finite number"),
-    ("h", 0.0, "parameter h = 0 is invalid: expected a number > 0"),
-    ("m_a1", 0.0, "parameter m_a1 = 0 is invalid: expected a finite number > 0"),
-    ("mode_2", 0, "parameter mode_2 = 0 is invalid: expected +1 or -1"),
-    ("noise_vel", -1.0, "parameter noise_vel = -1 is invalid: expected a number >= 0"),
-    ("noise_seed", -1, "parameter noise_seed = -1 is invalid: expected an integer >= 0"),
-])
-def test_bad_ctc_parameters_are_refused_naming_them(fmu_dir, name, value, words):
-    from fmpy.fmi1 import FMICallException
-
-    for model in ("CtcController", "CtcControllerNative"):
-        s = Slave(fmu_dir / f"{model}.fmu", "controller")
-        try:
-            s.set({name: value})
-            s.fmu.setupExperiment(startTime=0.0)
-            with pytest.raises(FMICallException):
-                s.fmu.enterInitializationMode()
-                s.fmu.exitInitializationMode()
-            if model.endswith("Native"):
-                assert words in s.errors(), s.errors()
-            else:
-                assert name in s.errors(), s.errors()  # the Python FMU refuses it too
-        finally:
-            s.close()
-
-
-@pytest.mark.parametrize("inputs,h,words", [
-    ({"x": math.nan}, 1e-3, "measurement x = nan is not finite"),
-    ({"ay_d": math.inf}, 1e-3, "reference ay_d = inf is not finite"),
-    ({"x": 5.0}, 1e-3, "chain 1 cannot reach P = (5, "),
-    ({"vx_d": 0.0, "vy_d": 0.0}, 1e-3, "reference speed = 0.0 is invalid: expected a non-zero speed"),
-    ({}, 1.5e-3, "communication step = 0.0015 is invalid: expected an integer multiple of the controller's "
-                 "sample period h = 0.001 s"),
-])
-def test_refused_controller_steps_are_discarded_as_by_the_python_fmu(fmu_dir, inputs, h, words):
-    from fmpy.fmi1 import FMICallException
-
-    outs = ["tau_a1", "tau_a2", "tau_a3", "e_norm"]
-    got = {}
-    for model in ("CtcController", "CtcControllerNative"):
-        s = Slave(fmu_dir / f"{model}.fmu", "controller")
-        try:
-            s.fmu.setupExperiment(startTime=0.0)
-            s.fmu.enterInitializationMode()
-            s.fmu.exitInitializationMode()
-            s.fmu.doStep(0.0, 1e-3)
-            before = s.fmu.getReal([s.vr[o] for o in outs])
-            saved = {n: s.fmu.getReal([s.vr[n]])[0] for n in inputs}
-            s.set(inputs)
-            with pytest.raises(FMICallException) as exc:
-                s.fmu.doStep(1e-3, h)
-            assert exc.value.status == 2, model  # fmi2Discard: nothing changed
-            msg = s.errors().replace("= 0 is invalid", "= 0.0 is invalid")
-            assert words in msg, (model, msg)
-            assert s.fmu.getReal([s.vr[o] for o in outs]) == before
-            s.set(saved)
-            s.fmu.doStep(1e-3, 1e-3)  # the instance goes on
-            got[model] = s.fmu.getReal([s.vr[o] for o in outs])
-        finally:
-            s.close()
-    assert got["CtcController"] == got["CtcControllerNative"]
-
-
-@pytest.mark.parametrize("name,value,words,python_words", [
-    ("amplitude", 0.0, "parameter amplitude = 0 is invalid: expected a number > 0",
-     "amplitude = 0.0 is invalid: expected a number > 0"),
-    ("omega", -1.0, "parameter omega = -1 is invalid: expected a number > 0",
-     "omega = -1.0 is invalid: expected a number > 0"),
-    ("petal_factor", math.inf, "parameter petal_factor = inf is invalid: expected a finite real number",
-     "petal_factor = inf is invalid: expected a finite real number"),
-    ("center_x", math.nan, "parameter center_x = nan is invalid: expected a finite real number",
-     "center_x = nan is invalid: expected a finite real number"),
-])
-def test_bad_rose_parameters_are_refused_naming_them(fmu_dir, name, value, words, python_words):
-    from fmpy.fmi1 import FMICallException
-
-    for model in ("RoseTrajectory", "RoseTrajectoryNative"):
-        s = Slave(fmu_dir / f"{model}.fmu", "trajectory")
-        try:
-            s.set({name: value})
-            s.fmu.setupExperiment(startTime=0.0)
-            with pytest.raises(FMICallException):
-                s.fmu.enterInitializationMode()
-                s.fmu.exitInitializationMode()
-            # the Python FMU says the value as Python's repr (0.0), the native one as %.17g (0)
-            expected = words if model.endswith("Native") else python_words
-            assert expected in s.errors(), (model, s.errors())
-        finally:
-            s.close()
-
-
-@pytest.mark.parametrize("t,h,words", [
-    (0.0, 0.0, "the communication step size 0 s must be finite and > 0"),
-    (0.0, math.nan, "the communication step size nan s must be finite and > 0"),
-    (0.5, 1e-3, "the communication point t = 0.5 s is not the FMU's time 0.001 s"),
-])
-def test_refused_steps_are_discarded_with_the_python_fmus_words(fmu_dir, t, h, words):
-    from fmpy.fmi1 import FMICallException
-
-    outs = ["x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d"]
-    got = {}
-    for model in ("RoseTrajectory", "RoseTrajectoryNative"):
-        s = Slave(fmu_dir / f"{model}.fmu", "trajectory")
-        try:
-            s.fmu.setupExperiment(startTime=0.0)
-            s.fmu.enterInitializationMode()
-            s.fmu.exitInitializationMode()
-            s.fmu.doStep(0.0, 1e-3)
-            before = s.fmu.getReal([s.vr[o] for o in outs])
-            with pytest.raises(FMICallException) as exc:
-                s.fmu.doStep(t, h)
-            assert exc.value.status == 2  # fmi2Discard: the instance is unchanged and usable
-            msg = s.errors().replace(".0 s", " s")
-            assert words in msg and "; refused" in msg, (model, msg)
-            assert s.fmu.getReal([s.vr[o] for o in outs]) == before
-            s.fmu.doStep(1e-3, 1e-3)  # the right step still goes
-            got[model] = s.fmu.getReal([s.vr[o] for o in outs])
-        finally:
-            s.close()
-    assert got["RoseTrajectory"] == got["RoseTrajectoryNative"]
 
 
 @pytest.mark.parametrize("model", NATIVE)
@@ -541,89 +416,6 @@ def test_the_native_rafsmsc_refuses_measurement_noise_naming_why(tmp_path, fmu_d
     assert "use RafsmscController.fmu for noisy measurements" in err and "(the run did not start)" in err
 
 
-@pytest.mark.parametrize("name,value,words", [
-    ("R_x", -1.0, "parameter R_x = -1 is invalid: expected 2 numbers >= 0"),
-    ("A_y", 0.0, "parameter A_y = 0 is invalid: expected 2 numbers > 0"),
-    ("delta_x", math.nan, "parameter delta_x = nan is invalid: expected 2 finite numbers"),
-    ("rho", -1.0, "parameter rho = -1 is invalid: expected a number >= 0"),
-    ("delta_r", math.inf, "parameter delta_r = inf is invalid: expected a finite number"),
-    ("gamma", math.nan, "parameter gamma = nan is invalid: expected a real number"),
-    ("theta_lo", 1.5, "parameter theta_lo = 1.5 is invalid: expected (lo, hi) with 0 < lo <= 1 <= hi"),
-    ("theta_hi", 0.5, "parameter theta_hi = 0.5 is invalid: expected (lo, hi) with 0 < lo <= 1 <= hi"),
-    ("theta_lo", 0.0, "parameter theta_lo = 0 is invalid: expected 2 numbers > 0"),
-    ("tau_max", 0.0, "parameter tau_max = 0 is invalid: expected a number > 0"),
-    ("sdot_filter", -1e-3, "parameter sdot_filter = -0.001 is invalid: expected a number >= 0"),
-    ("eps_y", -5.0, "parameter eps_y = -5 is invalid: expected 2 numbers >= 0"),
-    ("k_x", math.inf, "parameter k_x = inf is invalid: expected 2 finite numbers"),
-    ("s_scale", 0.0, "parameter s_scale = 0 is invalid: expected a finite number > 0"),
-    ("k_scale", math.inf, "parameter k_scale = inf is invalid: expected a finite number > 0"),
-    ("h", -1e-3, "parameter h = -0.001 is invalid: expected a number > 0"),
-    ("lc_b2", 1.0, "parameter lc_b2 = 1 is invalid: expected a distance within the link, 0 <= lc <= l = 0.244"),
-    ("noise_pos", -1.0, "parameter noise_pos = -1 is invalid: expected a number >= 0"),
-])
-def test_bad_rafsmsc_parameters_are_refused_naming_them(fmu_dir, name, value, words):
-    from fmpy.fmi1 import FMICallException
-
-    for model in ("RafsmscController", "RafsmscControllerNative"):
-        s = Slave(fmu_dir / f"{model}.fmu", "controller")
-        try:
-            s.set({name: value})
-            s.fmu.setupExperiment(startTime=0.0)
-            with pytest.raises(FMICallException):
-                s.fmu.enterInitializationMode()
-                s.fmu.exitInitializationMode()
-            if model.endswith("Native"):
-                assert words in s.errors(), s.errors()
-            else:  # the Python FMU refuses it too, naming it and with the same allowed values
-                assert f"{name} = " in s.errors() and words.split("expected ")[1] in s.errors(), s.errors()
-        finally:
-            s.close()
-
-
-@pytest.mark.parametrize("inputs,h,words", [
-    ({"y": math.nan}, 1e-3, "measurement y = nan is not finite"),
-    ({"vx_d": -math.inf}, 1e-3, "reference vx_d = -inf is not finite"),
-    ({"x": 5.0}, 1e-3, "chain 1 cannot reach P = (5, "),
-    ({"vx_d": 0.0, "vy_d": 0.0}, 1e-3, "reference speed = 0.0 is invalid: expected a non-zero speed"),
-    ({}, 2.5e-3, "communication step = 0.0025 is invalid: expected an integer multiple of the controller's "
-                 "sample period h = 0.001 s"),
-])
-def test_refused_rafsmsc_steps_are_discarded_and_change_nothing(fmu_dir, inputs, h, words):
-    """Refused with fmi2Discard and the Python FMU's words; the memory (integral, Theta_hat,
-    s, sdot) is unchanged: the next steps equal the Python FMU's."""
-    from fmpy.fmi1 import FMICallException
-
-    outs = ["tau_a1", "tau_a2", "tau_a3", "e_norm", "s_x", "sdot_y", "tau_ex"]
-    got = {}
-    for model in ("RafsmscController", "RafsmscControllerNative"):
-        s = Slave(fmu_dir / f"{model}.fmu", "controller")
-        try:
-            s.set(OFF_REFERENCE)
-            s.fmu.setupExperiment(startTime=0.0)
-            s.fmu.enterInitializationMode()
-            s.fmu.exitInitializationMode()
-            for k in range(5):
-                s.fmu.doStep(k * 1e-3, 1e-3)
-            before = s.fmu.getReal([s.vr[o] for o in outs])
-            saved = {n: s.fmu.getReal([s.vr[n]])[0] for n in inputs}
-            s.set(inputs)
-            with pytest.raises(FMICallException) as exc:
-                s.fmu.doStep(5e-3, h)
-            assert exc.value.status == 2, model  # fmi2Discard
-            msg = s.errors().replace("= 0 is invalid", "= 0.0 is invalid")
-            assert words in msg, (model, msg)
-            assert s.fmu.getReal([s.vr[o] for o in outs]) == before
-            s.set(saved)
-            rows = []
-            for k in range(5, 8):
-                s.fmu.doStep(k * 1e-3, 1e-3)  # the instance goes on
-                rows.append(s.fmu.getReal([s.vr[o] for o in outs]))
-            got[model] = rows
-        finally:
-            s.close()
-    assert got["RafsmscController"] == got["RafsmscControllerNative"]
-
-
 def test_rafsmsc_steps_of_n_sample_periods_run_n_samples_as_the_python_fmu(fmu_dir):
     from fmpy import simulate_fmu
 
@@ -707,3 +499,170 @@ def test_the_sources_compile_with_a_function_prefix_every_fmi_function_prefixed(
     names = [line.split()[-1] for line in proc.stdout.splitlines() if line.strip()]
     assert len([n for n in names if n.startswith(f"{model}_fmi2")]) == 34
     assert [n for n in names if not n.startswith(f"{model}_")] == []  # the glue's own names too
+
+
+# ------------------------------------------------------------------ refusals, every twin
+
+#: bad parameters of each twin's Python FMU, (name, value, the twin's words, what the Python FMU's
+#: message holds); the twin is refused in the Python FMU's checks, both at initialisation
+_CTC_BAD = [
+    ("kp_x", -1.0, "parameter kp_x = -1 is invalid: expected 2 numbers > 0"),
+    ("kd_y", math.nan, "parameter kd_y = nan is invalid: expected 2 finite numbers"),
+    ("tau_max", 0.0, "parameter tau_max = 0 is invalid: expected a number > 0"),
+    ("tau_max", -math.inf, "parameter tau_max = -inf is invalid: expected a finite number"),
+    ("h", 0.0, "parameter h = 0 is invalid: expected a number > 0"),
+    ("m_a1", 0.0, "parameter m_a1 = 0 is invalid: expected a finite number > 0"),
+    ("mode_2", 0, "parameter mode_2 = 0 is invalid: expected +1 or -1"),
+    ("noise_vel", -1.0, "parameter noise_vel = -1 is invalid: expected a number >= 0"),
+    ("noise_seed", -1, "parameter noise_seed = -1 is invalid: expected an integer >= 0"),
+]
+#: the Python FMU says the value as Python's repr (0.0), the native one as %.17g (0)
+_ROSE_BAD = [
+    ("amplitude", 0.0, "parameter amplitude = 0 is invalid: expected a number > 0",
+     "amplitude = 0.0 is invalid: expected a number > 0"),
+    ("omega", -1.0, "parameter omega = -1 is invalid: expected a number > 0",
+     "omega = -1.0 is invalid: expected a number > 0"),
+    ("petal_factor", math.inf, "parameter petal_factor = inf is invalid: expected a finite real number",
+     "petal_factor = inf is invalid: expected a finite real number"),
+    ("center_x", math.nan, "parameter center_x = nan is invalid: expected a finite real number",
+     "center_x = nan is invalid: expected a finite real number"),
+]
+_RAFSMSC_BAD = [
+    ("R_x", -1.0, "parameter R_x = -1 is invalid: expected 2 numbers >= 0"),
+    ("A_y", 0.0, "parameter A_y = 0 is invalid: expected 2 numbers > 0"),
+    ("delta_x", math.nan, "parameter delta_x = nan is invalid: expected 2 finite numbers"),
+    ("rho", -1.0, "parameter rho = -1 is invalid: expected a number >= 0"),
+    ("delta_r", math.inf, "parameter delta_r = inf is invalid: expected a finite number"),
+    ("gamma", math.nan, "parameter gamma = nan is invalid: expected a real number"),
+    ("theta_lo", 1.5, "parameter theta_lo = 1.5 is invalid: expected (lo, hi) with 0 < lo <= 1 <= hi"),
+    ("theta_hi", 0.5, "parameter theta_hi = 0.5 is invalid: expected (lo, hi) with 0 < lo <= 1 <= hi"),
+    ("theta_lo", 0.0, "parameter theta_lo = 0 is invalid: expected 2 numbers > 0"),
+    ("tau_max", 0.0, "parameter tau_max = 0 is invalid: expected a number > 0"),
+    ("sdot_filter", -1e-3, "parameter sdot_filter = -0.001 is invalid: expected a number >= 0"),
+    ("eps_y", -5.0, "parameter eps_y = -5 is invalid: expected 2 numbers >= 0"),
+    ("k_x", math.inf, "parameter k_x = inf is invalid: expected 2 finite numbers"),
+    ("s_scale", 0.0, "parameter s_scale = 0 is invalid: expected a finite number > 0"),
+    ("k_scale", math.inf, "parameter k_scale = inf is invalid: expected a finite number > 0"),
+    ("h", -1e-3, "parameter h = -0.001 is invalid: expected a number > 0"),
+    ("lc_b2", 1.0, "parameter lc_b2 = 1 is invalid: expected a distance within the link, 0 <= lc <= l = 0.244"),
+    ("noise_pos", -1.0, "parameter noise_pos = -1 is invalid: expected a number >= 0"),
+]
+#: (Python FMU, component, name, value, the twin's words, what the Python FMU's message holds)
+BAD_PARAMETERS = (
+    # the Python CTC names the parameter
+    [pytest.param("CtcController", "controller", n, v, w, (n,), id=f"ctc-{n}={v}") for n, v, w in _CTC_BAD]
+    + [pytest.param("RoseTrajectory", "trajectory", n, v, w, (pw,), id=f"rose-{n}={v}") for n, v, w, pw in _ROSE_BAD]
+    # the Python RAFSMSC names it with the same allowed values
+    + [pytest.param("RafsmscController", "controller", n, v, w, (f"{n} = ", w.split("expected ")[1]),
+                    id=f"rafsmsc-{n}={v}") for n, v, w in _RAFSMSC_BAD])
+
+
+@pytest.mark.parametrize("python,component,name,value,words,python_words", BAD_PARAMETERS)
+def test_bad_parameters_are_refused_by_the_twin_as_by_its_python_fmu(fmu_dir, python, component, name, value, words,
+                                                                     python_words):
+    from fmpy.fmi1 import FMICallException
+
+    for model in (python, f"{python}Native"):
+        s = Slave(fmu_dir / f"{model}.fmu", component)
+        try:
+            s.set({name: value})
+            s.fmu.setupExperiment(startTime=0.0)
+            with pytest.raises(FMICallException):
+                s.fmu.enterInitializationMode()
+                s.fmu.exitInitializationMode()
+            expected = (words,) if model.endswith("Native") else python_words
+            assert all(w in s.errors() for w in expected), (model, s.errors())
+        finally:
+            s.close()
+
+
+_CTC_OUTS = ("tau_a1", "tau_a2", "tau_a3", "e_norm")
+_ROSE_OUTS = ("x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
+_RAFSMSC_OUTS = ("tau_a1", "tau_a2", "tau_a3", "e_norm", "s_x", "sdot_y", "tau_ex")
+
+
+def _step_refusal(python, outs, inputs, h, words, *, t=None, start=None, warmup=1, after=1, id):
+    """A refused step: after ``warmup`` steps of 1 ms (``start`` set before initialisation),
+    ``inputs`` set and a step from ``t`` (default: the FMU's time) of ``h``, refused with
+    ``words`` (one or a tuple of fragments); then the inputs restored and ``after`` steps of 1 ms
+    whose ``outs`` are compared."""
+    return pytest.param(python, outs, inputs, h, (words,) if isinstance(words, str) else words, t, start or {},
+                        warmup, after, id=id)
+
+
+REFUSED_STEPS = [
+    _step_refusal("CtcController", _CTC_OUTS, {"x": math.nan}, 1e-3, "measurement x = nan is not finite",
+                  id="ctc-x-nan"),
+    _step_refusal("CtcController", _CTC_OUTS, {"ay_d": math.inf}, 1e-3, "reference ay_d = inf is not finite",
+                  id="ctc-ay_d-inf"),
+    _step_refusal("CtcController", _CTC_OUTS, {"x": 5.0}, 1e-3, "chain 1 cannot reach P = (5, ", id="ctc-unreachable"),
+    _step_refusal("CtcController", _CTC_OUTS, {"vx_d": 0.0, "vy_d": 0.0}, 1e-3,
+                  "reference speed = 0.0 is invalid: expected a non-zero speed", id="ctc-speed-0"),
+    _step_refusal("CtcController", _CTC_OUTS, {}, 1.5e-3, "communication step = 0.0015 is invalid: expected an "
+                  "integer multiple of the controller's sample period h = 0.001 s", id="ctc-step-1.5h"),
+    _step_refusal("RoseTrajectory", _ROSE_OUTS, {}, 0.0, ("the communication step size 0 s must be finite and > 0", "; refused"),
+                  t=0.0, id="rose-h-0"),
+    _step_refusal("RoseTrajectory", _ROSE_OUTS, {}, math.nan,
+                  ("the communication step size nan s must be finite and > 0", "; refused"), t=0.0, id="rose-h-nan"),
+    _step_refusal("RoseTrajectory", _ROSE_OUTS, {}, 1e-3,
+                  ("the communication point t = 0.5 s is not the FMU's time 0.001 s", "; refused"), t=0.5,
+                  id="rose-t-off"),
+    # the RAFSMSC's memory (integral, Theta_hat, s, sdot) is unchanged: the next 3 steps equal the Python FMU's
+    _step_refusal("RafsmscController", _RAFSMSC_OUTS, {"y": math.nan}, 1e-3, "measurement y = nan is not finite",
+                  start=OFF_REFERENCE, warmup=5, after=3, id="rafsmsc-y-nan"),
+    _step_refusal("RafsmscController", _RAFSMSC_OUTS, {"vx_d": -math.inf}, 1e-3,
+                  "reference vx_d = -inf is not finite", start=OFF_REFERENCE, warmup=5, after=3,
+                  id="rafsmsc-vx_d-inf"),
+    _step_refusal("RafsmscController", _RAFSMSC_OUTS, {"x": 5.0}, 1e-3, "chain 1 cannot reach P = (5, ",
+                  start=OFF_REFERENCE, warmup=5, after=3, id="rafsmsc-unreachable"),
+    _step_refusal("RafsmscController", _RAFSMSC_OUTS, {"vx_d": 0.0, "vy_d": 0.0}, 1e-3,
+                  "reference speed = 0.0 is invalid: expected a non-zero speed", start=OFF_REFERENCE, warmup=5,
+                  after=3, id="rafsmsc-speed-0"),
+    _step_refusal("RafsmscController", _RAFSMSC_OUTS, {}, 2.5e-3, "communication step = 0.0025 is invalid: "
+                  "expected an integer multiple of the controller's sample period h = 0.001 s", start=OFF_REFERENCE,
+                  warmup=5, after=3, id="rafsmsc-step-2.5h"),
+]
+
+
+def _plain(text: str) -> str:
+    """``text`` with whole numbers as %.17g writes them (``0.0`` -> ``0``, ``5.0`` -> ``5``): the
+    Python FMUs say a float as its repr, the native twins as %.17g."""
+    return re.sub(r"(?<![\d.])(\d+)\.0(?![\d])", r"\1", text)
+
+
+@pytest.mark.parametrize("python,outs,inputs,h,words,t,start,warmup,after", REFUSED_STEPS)
+def test_refused_steps_are_discarded_by_the_twin_as_by_its_python_fmu(fmu_dir, python, outs, inputs, h, words, t,
+                                                                      start, warmup, after):
+    """Refused with fmi2Discard and the Python FMU's words; the outputs and the memory are
+    unchanged, the instance goes on: the next steps equal the Python FMU's."""
+    from fmpy.fmi1 import FMICallException
+
+    component = "trajectory" if python == "RoseTrajectory" else "controller"
+    got = {}
+    for model in (python, f"{python}Native"):
+        s = Slave(fmu_dir / f"{model}.fmu", component)
+        try:
+            s.set(start)
+            s.fmu.setupExperiment(startTime=0.0)
+            s.fmu.enterInitializationMode()
+            s.fmu.exitInitializationMode()
+            for k in range(warmup):
+                s.fmu.doStep(k * 1e-3, 1e-3)
+            before = s.fmu.getReal([s.vr[o] for o in outs])
+            saved = {n: s.fmu.getReal([s.vr[n]])[0] for n in inputs}
+            s.set(inputs)
+            with pytest.raises(FMICallException) as exc:
+                s.fmu.doStep(warmup * 1e-3 if t is None else t, h)
+            assert exc.value.status == 2, model  # fmi2Discard: nothing changed
+            msg = s.errors()
+            assert all(_plain(w) in _plain(msg) for w in words), (model, msg)
+            assert s.fmu.getReal([s.vr[o] for o in outs]) == before
+            s.set(saved)
+            rows = []
+            for k in range(warmup, warmup + after):
+                s.fmu.doStep(k * 1e-3, 1e-3)  # the instance goes on
+                rows.append(s.fmu.getReal([s.vr[o] for o in outs]))
+            got[model] = rows
+        finally:
+            s.close()
+    assert got[python] == got[f"{python}Native"]
