@@ -3,35 +3,19 @@
    Usage: fmu_host BINARY RESOURCE_URI GUID SPEC OUT
 
    BINARY is an extracted FMU's binaries/linux64/<modelIdentifier>.so, RESOURCE_URI its
-   resources folder as a file:// URI. SPEC is a text file:
-
-       instances N      number of instances (named inst0 .. inst<N-1>)
-       free F           1: fmi2FreeInstance every instance at the end, 0: never
-       threads T        1: each instance is stepped by its own thread, 0: all by the main one
-       state S          1: halfway, get/serialize/deserialize/set/free the FMU state
-       steps K
-       step H
-       inputs n vr_1 .. vr_n
-       outputs m vr_1 .. vr_m
-       K lines of n input values
-
-   For each instance and step k (t_k = k H): set the inputs of line k, get the outputs,
-   fmi2DoStep(t_k, H). OUT gets one line per instance and step, "i k y_1 .. y_m" with %.17g.
+   resources folder as a file:// URI. SPEC and OUT: host_common.h (shared with fmu_host3.c).
    Exit status: 0 when everything succeeded, 3 when fmi2Instantiate returned NULL, 4 on an
    FMI call that failed, 2 on a usage error. The logger prints every message on stderr. */
 
 #define _GNU_SOURCE
-#include <dlfcn.h>
-#include <pthread.h>
 #include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
 
-#define MAXV 64
-#define MAXI 16
+#define HOST_NAME "fmu_host"
+#define HOST_VR fmi2ValueReference
+#include "host_common.h"
 
 static struct {
     fmi2InstantiateTYPE *Instantiate;
@@ -51,13 +35,7 @@ static struct {
     fmi2DeSerializeFMUstateTYPE *DeSerialize;
 } F;
 
-static int n_inst = 1, do_free = 1, threads = 0, with_state = 0, steps = 0, n_in = 0, n_out = 0;
-static double h = 1e-3;
-static fmi2ValueReference vr_in[MAXV], vr_out[MAXV];
-static double *inputs;        /* steps x n_in */
-static double *outputs;       /* n_inst x steps x n_out */
 static fmi2Component comps[MAXI];
-static int failed[MAXI];
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
@@ -69,25 +47,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     fputc('\n', stderr);
     va_end(ap);
 }
-
-static void *load(void *lib, const char *name) {
-    void *p = dlsym(lib, name);
-    if (p == NULL) {
-        fprintf(stderr, "fmu_host: %s not found: %s\n", name, dlerror());
-        exit(2);
-    }
-    return p;
-}
-
-#define CHECK(call, what)                                                              \
-    do {                                                                               \
-        fmi2Status s_ = (call);                                                        \
-        if (s_ > fmi2Warning) {                                                        \
-            fprintf(stderr, "fmu_host: %s returned status %d (instance %d)\n", what,   \
-                    (int)s_, i);                                                       \
-            return 4;                                                                  \
-        }                                                                              \
-    } while (0)
 
 static int state_round_trip(int i) {
     fmi2Component c = comps[i];
@@ -117,44 +76,8 @@ static int run_instance(int i) {
     return 0;
 }
 
-static void *thread_main(void *arg) {
-    int i = (int)(long)arg;
-    failed[i] = run_instance(i);
-    return NULL;
-}
-
-static int read_spec(const char *path) {
-    FILE *f = fopen(path, "r");
-    if (f == NULL) return 0;
-    int ok = fscanf(f, " instances %d free %d threads %d state %d steps %d step %lf inputs %d", &n_inst, &do_free,
-                    &threads, &with_state, &steps, &h, &n_in) == 7;
-    ok = ok && n_inst > 0 && n_inst <= MAXI && n_in >= 0 && n_in <= MAXV && steps > 0;
-    for (int j = 0; ok && j < n_in; j++) ok = fscanf(f, "%u", &vr_in[j]) == 1;
-    ok = ok && fscanf(f, " outputs %d", &n_out) == 1 && n_out > 0 && n_out <= MAXV;
-    for (int j = 0; ok && j < n_out; j++) ok = fscanf(f, "%u", &vr_out[j]) == 1;
-    if (ok) {
-        inputs = calloc((size_t)steps * (n_in ? n_in : 1), sizeof(double));
-        outputs = calloc((size_t)n_inst * steps * n_out, sizeof(double));
-        for (int j = 0; ok && j < steps * n_in; j++) ok = fscanf(f, "%lf", &inputs[j]) == 1;
-    }
-    fclose(f);
-    return ok;
-}
-
 int main(int argc, char **argv) {
-    if (argc != 6) {
-        fprintf(stderr, "usage: fmu_host BINARY RESOURCE_URI GUID SPEC OUT\n");
-        return 2;
-    }
-    if (!read_spec(argv[4])) {
-        fprintf(stderr, "fmu_host: cannot read the spec %s\n", argv[4]);
-        return 2;
-    }
-    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (lib == NULL) {
-        fprintf(stderr, "fmu_host: dlopen failed: %s\n", dlerror());
-        return 2;
-    }
+    void *lib = open_host(argc, argv, "fmu_host BINARY RESOURCE_URI GUID SPEC OUT");
     *(void **)&F.Instantiate = load(lib, "fmi2Instantiate");
     *(void **)&F.FreeInstance = load(lib, "fmi2FreeInstance");
     *(void **)&F.SetupExperiment = load(lib, "fmi2SetupExperiment");
@@ -185,24 +108,9 @@ int main(int argc, char **argv) {
         CHECK(F.EnterInit(c), "fmi2EnterInitializationMode");
         CHECK(F.ExitInit(c), "fmi2ExitInitializationMode");
     }
-    if (threads) {
-        pthread_t tid[MAXI];
-        for (int i = 0; i < n_inst; i++) pthread_create(&tid[i], NULL, thread_main, (void *)(long)i);
-        for (int i = 0; i < n_inst; i++) pthread_join(tid[i], NULL);
-    } else {
-        for (int i = 0; i < n_inst; i++) failed[i] = run_instance(i);
-    }
-    for (int i = 0; i < n_inst; i++)
-        if (failed[i]) return failed[i];
-    FILE *out = fopen(argv[5], "w");
-    if (out == NULL) return 2;
-    for (int i = 0; i < n_inst; i++)
-        for (int k = 0; k < steps; k++) {
-            fprintf(out, "%d %d", i, k);
-            for (int j = 0; j < n_out; j++) fprintf(out, " %.17g", outputs[((size_t)i * steps + k) * n_out + j]);
-            fputc('\n', out);
-        }
-    fclose(out);
+    int status = run_instances();
+    if (status == 0) status = write_outputs(argv[5]);
+    if (status != 0) return status;
     for (int i = 0; i < n_inst; i++) CHECK(F.Terminate(comps[i]), "fmi2Terminate");
     if (do_free)
         for (int i = 0; i < n_inst; i++) F.FreeInstance(comps[i]);

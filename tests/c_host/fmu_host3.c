@@ -1,5 +1,5 @@
 /* fmu_host3.c: a minimal FMI 3.0 co-simulation host in C, with no Python in the process: the
-   FMI 3.0 twin of fmu_host.c (the same SPEC and OUT formats).
+   FMI 3.0 twin of fmu_host.c (the same SPEC and OUT formats, host_common.h).
 
    Usage: fmu_host3 BINARY RESOURCE_PATH TOKEN SPEC OUT
 
@@ -9,17 +9,13 @@
    4 on an FMI call that failed, 2 on a usage error. The logger prints every message on stderr. */
 
 #define _GNU_SOURCE
-#include <dlfcn.h>
-#include <pthread.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
 
-#define MAXV 64
-#define MAXI 16
+#define HOST_NAME "fmu_host3"
+#define HOST_VR fmi3ValueReference
+#include "host_common.h"
 
 static struct {
     fmi3InstantiateCoSimulationTYPE *Instantiate;
@@ -38,37 +34,12 @@ static struct {
     fmi3DeserializeFMUStateTYPE *DeSerialize;
 } F;
 
-static int n_inst = 1, do_free = 1, threads = 0, with_state = 0, steps = 0, n_in = 0, n_out = 0;
-static double h = 1e-3;
-static fmi3ValueReference vr_in[MAXV], vr_out[MAXV];
-static double *inputs;        /* steps x n_in */
-static double *outputs;       /* n_inst x steps x n_out */
 static fmi3Instance comps[MAXI];
-static int failed[MAXI];
 
 static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
     fprintf(stderr, "[%s status=%d %s] %s\n", env ? (const char *)env : "", (int)status, category ? category : "",
             message ? message : "");
 }
-
-static void *load(void *lib, const char *name) {
-    void *p = dlsym(lib, name);
-    if (p == NULL) {
-        fprintf(stderr, "fmu_host: %s not found: %s\n", name, dlerror());
-        exit(2);
-    }
-    return p;
-}
-
-#define CHECK(call, what)                                                              \
-    do {                                                                               \
-        fmi3Status s_ = (call);                                                        \
-        if (s_ > fmi3Warning) {                                                        \
-            fprintf(stderr, "fmu_host: %s returned status %d (instance %d)\n", what,   \
-                    (int)s_, i);                                                       \
-            return 4;                                                                  \
-        }                                                                              \
-    } while (0)
 
 static int state_round_trip(int i) {
     fmi3Instance c = comps[i];
@@ -107,44 +78,8 @@ static int run_instance(int i) {
     return 0;
 }
 
-static void *thread_main(void *arg) {
-    int i = (int)(long)arg;
-    failed[i] = run_instance(i);
-    return NULL;
-}
-
-static int read_spec(const char *path) {
-    FILE *f = fopen(path, "r");
-    if (f == NULL) return 0;
-    int ok = fscanf(f, " instances %d free %d threads %d state %d steps %d step %lf inputs %d", &n_inst, &do_free,
-                    &threads, &with_state, &steps, &h, &n_in) == 7;
-    ok = ok && n_inst > 0 && n_inst <= MAXI && n_in >= 0 && n_in <= MAXV && steps > 0;
-    for (int j = 0; ok && j < n_in; j++) ok = fscanf(f, "%u", &vr_in[j]) == 1;
-    ok = ok && fscanf(f, " outputs %d", &n_out) == 1 && n_out > 0 && n_out <= MAXV;
-    for (int j = 0; ok && j < n_out; j++) ok = fscanf(f, "%u", &vr_out[j]) == 1;
-    if (ok) {
-        inputs = calloc((size_t)steps * (n_in ? n_in : 1), sizeof(double));
-        outputs = calloc((size_t)n_inst * steps * n_out, sizeof(double));
-        for (int j = 0; ok && j < steps * n_in; j++) ok = fscanf(f, "%lf", &inputs[j]) == 1;
-    }
-    fclose(f);
-    return ok;
-}
-
 int main(int argc, char **argv) {
-    if (argc != 6) {
-        fprintf(stderr, "usage: fmu_host3 BINARY RESOURCE_PATH TOKEN SPEC OUT\n");
-        return 2;
-    }
-    if (!read_spec(argv[4])) {
-        fprintf(stderr, "fmu_host: cannot read the spec %s\n", argv[4]);
-        return 2;
-    }
-    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (lib == NULL) {
-        fprintf(stderr, "fmu_host: dlopen failed: %s\n", dlerror());
-        return 2;
-    }
+    void *lib = open_host(argc, argv, "fmu_host3 BINARY RESOURCE_PATH TOKEN SPEC OUT");
     *(void **)&F.Instantiate = load(lib, "fmi3InstantiateCoSimulation");
     *(void **)&F.FreeInstance = load(lib, "fmi3FreeInstance");
     *(void **)&F.EnterInit = load(lib, "fmi3EnterInitializationMode");
@@ -173,24 +108,9 @@ int main(int argc, char **argv) {
         CHECK(F.EnterInit(c, fmi3False, 0.0, 0.0, fmi3False, 0.0), "fmi3EnterInitializationMode");
         CHECK(F.ExitInit(c), "fmi3ExitInitializationMode");
     }
-    if (threads) {
-        pthread_t tid[MAXI];
-        for (int i = 0; i < n_inst; i++) pthread_create(&tid[i], NULL, thread_main, (void *)(long)i);
-        for (int i = 0; i < n_inst; i++) pthread_join(tid[i], NULL);
-    } else {
-        for (int i = 0; i < n_inst; i++) failed[i] = run_instance(i);
-    }
-    for (int i = 0; i < n_inst; i++)
-        if (failed[i]) return failed[i];
-    FILE *out = fopen(argv[5], "w");
-    if (out == NULL) return 2;
-    for (int i = 0; i < n_inst; i++)
-        for (int k = 0; k < steps; k++) {
-            fprintf(out, "%d %d", i, k);
-            for (int j = 0; j < n_out; j++) fprintf(out, " %.17g", outputs[((size_t)i * steps + k) * n_out + j]);
-            fputc('\n', out);
-        }
-    fclose(out);
+    int status = run_instances();
+    if (status == 0) status = write_outputs(argv[5]);
+    if (status != 0) return status;
     for (int i = 0; i < n_inst; i++) CHECK(F.Terminate(comps[i]), "fmi3Terminate");
     if (do_free)
         for (int i = 0; i < n_inst; i++) F.FreeInstance(comps[i]);
