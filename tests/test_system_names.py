@@ -197,3 +197,22 @@ def test_a_ctc_variant_by_name_runs_its_own_controller(fmu_dir: Path, tmp_path: 
     import zipfile
 
     assert "resources/CtcSampledController.fmu" in zipfile.ZipFile(out).namelist()
+
+
+def test_check_swap_says_why_an_unknown_fmu_fits_no_component() -> None:
+    """--component is needed only when the ports fit none or several components: the message
+    says, per component, the port that does not fit."""
+    import dataclasses
+
+    from rapm_cosim.app.check_swap.comparison import _identify
+    from rapm_cosim.app.check_swap.fmu_info import SwapArgumentError
+
+    ctrl = _info("TheirController", "CtcController")
+    # the controller with x_d an output: neither a controller (x_d is an input there) nor anything else
+    odd = dataclasses.replace(ctrl, ports={**ctrl.ports, "x_d": dataclasses.replace(ctrl.ports["x_d"],
+                                                                                     causality="output")})
+    with pytest.raises(SwapArgumentError) as info:
+        _identify(odd, odd, None)
+    text = str(info.value)
+    assert ("its ports fit no component (trajectory: A's 'y_d' is an input, not an output; controller: A's 'x_d' "
+            "is an output, not an input; plant: A's 'tau_a1' is an output, not an input); pass component=NAME") in text

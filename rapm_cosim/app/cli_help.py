@@ -64,6 +64,7 @@ PAGES: dict[str, tuple[str, str]] = {
     "run": ("co-simulate a shipped system or an .ssd/.ssp with the fmpy master",
             "  rapm-cosim run rose-rafsmsc --scenario uncertain --out out/run\n"
             "  rapm-cosim run rose-ctc --fmu plant=RapmPlantNative.fmu --out out/native\n"
+            "  rapm-cosim run rose-rafsmsc-native --scenario offset --out out/all-native   # any system 'build' writes\n"
             "  rapm-cosim run fmus/rose-ctc-offset.ssd --algorithm jacobi --out out/jacobi\n"
             "  rapm-cosim run rose-ctc --param controller.kp_x=400 --stop-time 2 --out out/kp"),
     "paper": ("the paper's comparison by co-simulation: results, table, every figure",

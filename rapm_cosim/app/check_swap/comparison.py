@@ -74,25 +74,37 @@ def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple
         for comp, models in COMPONENT_MODELS.items():
             if info.model_name in models:
                 return comp, _systems_of(comp, info.model_name)
-    fits = [comp for comp in COMPONENT_MODELS if _fits(a, comp)]
+    misfits = {comp: _misfit(a, comp) for comp in COMPONENT_MODELS}
+    fits = [comp for comp, why in misfits.items() if why is None]
     if len(fits) == 1:
         return fits[0], _systems_of(fits[0], None)
     known = ", ".join(m for ms in COMPONENT_MODELS.values() for m in ms)
+    why = ("no component (" + "; ".join(f"{c}: {w}" for c, w in misfits.items()) + ")" if not fits
+           else "several components: " + ", ".join(fits))
     raise SwapArgumentError(
         f"{a.path}: model {a.model_name!r} (and B's {b.model_name!r}) is none of the shipped models ({known}) "
-        f"and its ports fit {'no component' if not fits else 'several components: ' + ', '.join(fits)}; "
-        "pass component=NAME (trajectory, controller or plant)")
+        f"and its ports fit {why}; pass component=NAME (trajectory, controller or plant)")
 
 
-def _fits(a: FmuInfo, component: str) -> bool:
-    """A has every port the shipped systems connect on ``component``, each with its causality
-    (a controller's input ``x_d`` is no trajectory's output ``x_d``)."""
+def _a(word: str) -> str:
+    return ("an " if word[:1] in "aeiou" else "a ") + word
+
+
+def _misfit(a: FmuInfo, component: str) -> str | None:
+    """Why A is not ``component`` by its ports, or None when it has every port the shipped
+    systems connect on it, each with its causality (a controller's input ``x_d`` is no
+    trajectory's output ``x_d``)."""
     for s in _systems_of(component, None):
         connected = _connected_ports(component, (s,))
         for con in shipped(s).component(component).connectors:
-            if con.name in connected and getattr(a.ports.get(con.name), "causality", None) != con.kind:
-                return False
-    return True
+            if con.name not in connected:
+                continue
+            port = a.ports.get(con.name)
+            if port is None:
+                return f"A has no {con.kind} {con.name!r}"
+            if port.causality != con.kind:
+                return f"A's {con.name!r} is {_a(port.causality)}, not {_a(con.kind)}"
+    return None
 
 
 def _bound_parameters(component: str) -> tuple[str, ...]:
