@@ -285,3 +285,20 @@ def test_a_law_the_fmu_base_cannot_run_is_refused_before_any_run(tmp_path: Path)
 
     assert missing_controllers(own, {"ctc", "rafsmsc"}) == []
     assert missing_controllers(own, {"rafsmsc-sampled"}) == ["rafsmsc-sampled"]
+
+
+def test_a_study_file_sweeping_fewer_than_30_plants_says_so(tmp_path: Path) -> None:
+    """Issue 19: sweeps over 30 plants by default; a study file's own ``samples`` stands, and its
+    summary says when a grid point rests on fewer plants."""
+    from rapm_cosim.app.studies import Exec, run_file
+
+    spec = {"name": "few", "controllers": ["ctc"], "stop_time": 0.05, "grid": {"trajectory.omega": [1.0, 2.0]},
+            "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0.0, "hi": 1.0}}, "samples": 2}
+    study = tmp_path / "few.json"
+    study.write_text(json.dumps(spec))
+    md = run_file(study, tmp_path / "out", Exec()).markdown
+    assert md.startswith("2 sampled plants per grid point (`samples = 2`), fewer than the 30 of the study "
+                         "commands' sweeps: each point's median and p95 rest on 2 runs.\n\n")
+    fixed = tmp_path / "fixed.json"
+    fixed.write_text(json.dumps({k: v for k, v in spec.items() if k not in ("distributions", "samples")}))
+    assert "fewer than the 30" not in run_file(fixed, tmp_path / "out2", Exec()).markdown  # no plants drawn

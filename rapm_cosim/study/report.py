@@ -357,6 +357,10 @@ def run_file(path: Path, out: Path, ex: Runner) -> StudyReport:
         records = [{**r, by: f"{r['controller']} @ " + ", ".join(
             f"{name} = {r.get('params', {}).get(name)!r}" for name in study.grid)} for r in records]
     md = summary_markdown(summarize(records, by=by), by=by)
+    if study.grid and study.distributions and study.samples < catalog.SWEEP_PLANTS:
+        md = (f"{study.samples} sampled plant{'s' if study.samples > 1 else ''} per grid point (`samples = "
+              f"{study.samples}`), fewer than the {catalog.SWEEP_PLANTS} of the study commands' sweeps: each "
+              f"point's median and p95 rest on {study.samples} run{'s' if study.samples > 1 else ''}.\n\n" + md)
     fig = plots.montecarlo_figure([{**r, "controller": r[by]} for r in records], out / "study.png",
                                   f"{study.name}: {len(records)} runs")
     return StudyReport(out, md, [fig], [res.table, _write(out, "summary.md", md)], res.failed)
