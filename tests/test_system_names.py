@@ -216,3 +216,16 @@ def test_check_swap_says_why_an_unknown_fmu_fits_no_component() -> None:
     text = str(info.value)
     assert ("its ports fit no component (trajectory: A's 'y_d' is an input, not an output; controller: A's 'x_d' "
             "is an output, not an input; plant: A's 'tau_a1' is an output, not an input); pass component=NAME") in text
+
+
+def test_a_study_base_by_name_is_the_system_build_writes(fmu_dir: Path) -> None:
+    """``--base rose-ctc-native``: the .ssd written into --fmu-dir, its own controller the CTC's
+    native twin (the other laws' native twins beside it), as ``--base fmus/rose-ctc-native.ssd``."""
+    from rapm_cosim.app.studies import Exec
+
+    base, bundle = Exec(base="rose-ctc-native", fmu_dir=fmu_dir).resolve()
+    assert base is not None and bundle is not None
+    assert (fmu_dir / "rose-ctc-native.ssd").is_file()
+    assert base.own_law == "ctc" and base.controller_fmus["rafsmsc"] == "RafsmscControllerNative.fmu"
+    by_path, _ = Exec(base=str(fmu_dir / "rose-ctc-native.ssd")).resolve()
+    assert by_path == base
