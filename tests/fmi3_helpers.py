@@ -37,3 +37,31 @@ def build_fmi3_fixture(out_dir: Path, src_dir: Path) -> Path:
     problems = validate_fmu(str(fmu))
     assert not problems, problems
     return fmu
+
+
+def build_through_adapter(out: Path, source: Path, md: Path, time_vr: int) -> Path:
+    """The hand-written FMI 2.0 C FMU ``source`` (unchanged) built as FMI 3.0 through the adapter,
+    with the hand-written FMI 3.0 modelDescription ``md``, as ``out/<modelIdentifier>-fmi3.fmu``."""
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    from rapm_cosim.build.native import compile_shared, fmi_headers
+    from rapm_cosim.build.native_fmi3 import adapter_source, fmi3_unit
+
+    root = ET.parse(md).getroot()
+    token = str(root.get("instantiationToken"))
+    ident = str(root.find("CoSimulation").get("modelIdentifier"))  # type: ignore[union-attr]
+    out.mkdir(parents=True, exist_ok=True)
+    fmu = out / f"{ident}-fmi3.fmu"
+    with tempfile.TemporaryDirectory() as tmp:
+        unit = Path(tmp) / f"{ident}_fmi3.c"
+        text = fmi3_unit(ident, time_vr, [str(source)], {"FIXTURE_GUID": f'"{token}"',
+                                                         "FIXTURE_IDENTIFIER": f'"{ident}"'})
+        unit.write_text(text.replace('#include "fmi3_over_fmi2.c"', f'#include "{adapter_source()}"'))
+        lib = Path(tmp) / f"{ident}{fmpy.sharedLibraryExtension}"
+        compile_shared([unit], lib, [fmi_headers()])
+        with zipfile.ZipFile(fmu, "w") as zf:
+            zf.write(md, "modelDescription.xml")
+            zf.write(lib, f"binaries/{fmpy.platform_tuple}/{lib.name}")
+    assert validate_fmu(str(fmu)) == []
+    return fmu

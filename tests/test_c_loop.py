@@ -25,9 +25,10 @@ def _fake(name: str, fmi: str = "fmi2", slot_type: str = "Real", input_type: str
     return SimpleNamespace(name=name, fmi=fmi, plan=SimpleNamespace(slots=[slot], inputs=[link]))
 
 
-def test_the_c_loop_takes_fmi2_components_that_exchange_real_values_only() -> None:
+def test_the_c_loop_takes_fmi2_and_fmi3_components_that_exchange_real_values_only() -> None:
     assert c_loop.unsupported([_fake("a"), _fake("b")]) is None
-    assert c_loop.unsupported([_fake("a"), _fake("b", fmi="fmi3")]) == "component 'b' is an FMI 3.0 FMU"
+    assert c_loop.unsupported([_fake("a"), _fake("b", fmi="fmi3")]) is None
+    assert c_loop.unsupported([_fake("a"), _fake("b", fmi="fmi1")]) == "component 'b' is an fmi1 FMU"
     assert "other than Real" in str(c_loop.unsupported([_fake("a", slot_type="Integer")]))
     assert "other than Real" in str(c_loop.unsupported([_fake("a", input_type="Boolean")]))
     assert "read at its inputs" in str(c_loop.unsupported([_fake("a", at_inputs=True)]))
@@ -103,13 +104,34 @@ def test_the_c_loop_gives_the_python_loops_results_to_the_bit(systems: Path, mon
     assert lean.rows == 1001 and np.array_equal(lean.columns["plant.x"], slow.columns["plant.x"][-1:])
 
 
+@pytest.mark.parametrize("system", ["rose-ctc-native", "rose-rafsmsc-native-uncertain"])
+def test_fmi3_fmus_in_the_c_loop_give_the_python_loops_and_the_fmi2_builds_results(
+        systems: Path, monkeypatch: pytest.MonkeyPatch, system: str) -> None:
+    from rapm_cosim.app.building import build_fmi3_native_fmus_and_systems
+
+    if not (systems / "rose-ctc-native-fmi3.ssd").is_file():
+        build_fmi3_native_fmus_and_systems(systems)
+    name = system.replace("-native", "-native-fmi3")
+    fast, slow = _both(monkeypatch, lambda: run(systems / f"{name}.ssd", RunOptions(stop_time=1.0)))
+    _same(fast, slow)
+    fmi2 = run(systems / f"{system}.ssd", RunOptions(stop_time=1.0))
+    _same(fast, fmi2)
+
+
 @pytest.fixture(scope="module")
 def tool_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     from rapm_cosim.build.native import build_native_fixture
 
+    from fmi3_helpers import build_fmi3_fixture, build_through_adapter
+
     out = tmp_path_factory.mktemp("c_loop_fmus")
-    return {k: build_native_fixture(out, FIXTURES / d, "CoSimulation")
+    fmus = {k: build_native_fixture(out, FIXTURES / d, "CoSimulation")
             for k, d in {"pd_mm": "native_pd_mm", "discard": "native_cs"}.items()}
+    # NativeDiscard as FMI 3.0 (its discard with fmi2Terminated becomes terminateSimulation)
+    fmus["discard3"] = build_through_adapter(out / "fmi3", FIXTURES / "native_cs" / "discard_cs.c",
+                                             FIXTURES / "native_cs_fmi3" / "modelDescription.xml", 5)
+    fmus["clock3"] = build_fmi3_fixture(out / "clock3", FIXTURES / "native3_clock")
+    return fmus
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
@@ -150,9 +172,11 @@ def test_a_linear_transformation_with_an_offset_is_factor_times_value_plus_offse
     {"terminated_flag": True, "log_error": True},
     {"terminated_flag": True, "status_fails": True},
 ])
+@pytest.mark.parametrize("fmu", ["discard", "discard3"])
 def test_a_failing_step_ends_the_run_as_in_the_python_loop(tool_fmus: dict[str, Path],
-                                                           monkeypatch: pytest.MonkeyPatch, params: dict) -> None:
-    system = SystemDescription("d", (Component("d", str(tool_fmus["discard"])),))
+                                                           monkeypatch: pytest.MonkeyPatch, params: dict,
+                                                           fmu: str) -> None:
+    system = SystemDescription("d", (Component("d", str(tool_fmus[fmu])),))
     opts = RunOptions(step_size=0.25, stop_time=1.0,
                       parameters={"d.discard_at": 0.5, **{f"d.{k}": v for k, v in params.items()}})
 
@@ -173,6 +197,24 @@ def test_a_failing_step_ends_the_run_as_in_the_python_loop(tool_fmus: dict[str, 
     else:
         _same(fast, slow)
         assert fast.terminated and list(fast.time) == [0.0, 0.25, 0.5]
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("stop_at", [0.5, 0.45, 1e300])
+def test_an_fmi3_terminate_request_with_fmi3ok_ends_the_run_as_in_the_python_loop(
+        tool_fmus: dict[str, Path], monkeypatch: pytest.MonkeyPatch, algorithm: str, stop_at: float) -> None:
+    # Clock3 (tests/fixtures/native3_clock): the step that reaches stop_at completes, returns
+    # fmi3OK and sets terminateSimulation, lastSuccessfulTime = its end; two of them, so the
+    # first one's values at the end are known too
+    system = SystemDescription("c", (Component("a", str(tool_fmus["clock3"])), Component("b", str(tool_fmus["clock3"]))))
+    opts = RunOptions(step_size=0.25, stop_time=1.0, algorithm=algorithm, parameters={"b.stop_at": stop_at})
+    fast, slow = _both(monkeypatch, lambda: run(system, opts))
+    _same(fast, slow)
+    if stop_at > 1:
+        assert fast.status == "completed" and list(fast.time) == [0.0, 0.25, 0.5, 0.75, 1.0]
+    else:
+        assert fast.terminated and fast.end_time == 0.5  # the end of the step that reached it
+        assert fast.reason is not None and "terminateSimulation = true, lastSuccessfulTime = 0.5 s" in fast.reason
 
 
 def test_without_a_compiler_the_python_loop_runs(systems: Path, tmp_path: Path,

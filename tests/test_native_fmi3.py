@@ -20,14 +20,13 @@ from __future__ import annotations
 import ctypes
 import shutil
 import sys
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fmi3_helpers import FIXTURES, build_fmi3_fixture
+from fmi3_helpers import FIXTURES, build_fmi3_fixture, build_through_adapter
 from test_ecos import ecos  # noqa: F401 (the Ecos host fixture)
 
 from rapm_cosim.build.native import TWINS
@@ -484,34 +483,6 @@ def test_instantiation_refusals_are_logged(native_fmi3_fmus: Path, tmp_path: Pat
 # ------------------------------------------- the adapter over an FMU we did not write
 
 
-def _through_adapter(out: Path, source: Path, md: Path, time_vr: int) -> Path:
-    """The hand-written FMI 2.0 C FMU ``source`` (unchanged) built as FMI 3.0 through the adapter,
-    with the hand-written FMI 3.0 modelDescription ``md``, as ``out/<modelIdentifier>-fmi3.fmu``."""
-    import fmpy
-    from fmpy.validation import validate_fmu
-
-    from rapm_cosim.build.native import compile_shared, fmi_headers
-    from rapm_cosim.build.native_fmi3 import adapter_source, fmi3_unit
-
-    root = ET.parse(md).getroot()
-    token = str(root.get("instantiationToken"))
-    ident = str(root.find("CoSimulation").get("modelIdentifier"))  # type: ignore[union-attr]
-    out.mkdir(parents=True, exist_ok=True)
-    fmu = out / f"{ident}-fmi3.fmu"
-    with tempfile.TemporaryDirectory() as tmp:
-        unit = Path(tmp) / f"{ident}_fmi3.c"
-        text = fmi3_unit(ident, time_vr, [str(source)], {"FIXTURE_GUID": f'"{token}"',
-                                                         "FIXTURE_IDENTIFIER": f'"{ident}"'})
-        unit.write_text(text.replace('#include "fmi3_over_fmi2.c"', f'#include "{adapter_source()}"'))
-        lib = Path(tmp) / f"{ident}{fmpy.sharedLibraryExtension}"
-        compile_shared([unit], lib, [fmi_headers()])
-        with zipfile.ZipFile(fmu, "w") as zf:
-            zf.write(md, "modelDescription.xml")
-            zf.write(lib, f"binaries/{fmpy.platform_tuple}/{lib.name}")
-    assert validate_fmu(str(fmu)) == []
-    return fmu
-
-
 @pytest.fixture(scope="module")
 def feedthrough3(tmp_path_factory) -> dict[str, Path]:
     """FMI 2.0 C fixtures we did not write for the adapter, built as FMI 3.0 through it, and
@@ -520,11 +491,11 @@ def feedthrough3(tmp_path_factory) -> dict[str, Path]:
     from rapm_cosim.build.native import build_native_fixture
 
     out = tmp_path_factory.mktemp("feedthrough3")
-    return {"adapted": _through_adapter(out, FIXTURES / "native_feedthrough" / "feedthrough_cs.c",
+    return {"adapted": build_through_adapter(out, FIXTURES / "native_feedthrough" / "feedthrough_cs.c",
                                         FIXTURES / "native_feedthrough_fmi3" / "modelDescription.xml", 8),
             "f3": build_fmi3_fixture(out / "f3", FIXTURES / "native3_feedthrough"),
             "f2": build_native_fixture(out / "f2", FIXTURES / "native_feedthrough", "CoSimulation"),
-            "discard3": _through_adapter(out, FIXTURES / "native_cs" / "discard_cs.c",
+            "discard3": build_through_adapter(out, FIXTURES / "native_cs" / "discard_cs.c",
                                          FIXTURES / "native_cs_fmi3" / "modelDescription.xml", 5),
             "discard2": build_native_fixture(out / "d2", FIXTURES / "native_cs", "CoSimulation")}
 

@@ -1,8 +1,9 @@
 /* The master's stepping loop (rapm_cosim.master.cosim._loop) over one block of steps, in C.
  *
  * rapm_cosim.master.c_loop compiles this file once per user (a cached shared library) and
- * hands it the plan of a run whose components are all FMI 2.0 FMUs exchanging Real values
- * only: the FMUs' own fmi2SetReal, fmi2DoStep and fmi2GetReal, called in the plan's order
+ * hands it the plan of a run whose components are all FMI 2.0 or FMI 3.0 FMUs exchanging Real
+ * (Float64) values only: the FMUs' own fmi2SetReal, fmi2DoStep and fmi2GetReal (fmi3SetFloat64,
+ * fmi3DoStep and fmi3GetFloat64), called in the plan's order
  * with the plan's connections, exactly as the Python loop calls them (same calls, same order,
  * same arithmetic: a converted input is factor * value + offset, compiled without contraction),
  * so the results are the same to the bit. It knows nothing of what the FMUs model.
@@ -12,19 +13,28 @@
  * leaves them, and the master raises what the Python loop raises.
  */
 
+#include <stdbool.h>
 #include <stddef.h>
 #include <string.h>
 
 typedef int (*set_real_fn)(void *, const unsigned int *, size_t, const double *);
 typedef int (*get_real_fn)(void *, const unsigned int *, size_t, double *);
 typedef int (*do_step_fn)(void *, double, double, int);
+typedef int (*set_float64_fn)(void *, const unsigned int *, size_t, const double *, size_t);
+typedef int (*get_float64_fn)(void *, const unsigned int *, size_t, double *, size_t);
+typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
 
 /* one component, in the step order; the layout of rapm_cosim.master.c_loop._Component */
 typedef struct {
     void *component;
-    set_real_fn set_real;
-    get_real_fn get_real;
-    do_step_fn do_step;
+    void *set_real;           /* fmi2SetReal, or fmi3SetFloat64 */
+    void *get_real;           /* fmi2GetReal, or fmi3GetFloat64 */
+    void *do_step;            /* fmi2DoStep, or fmi3DoStep */
+    long fmi3;                /* 0: FMI 2.0, 1: FMI 3.0 */
+    bool *event;              /* FMI 3.0: fmi3DoStep's flags and lastSuccessfulTime, the instance's own */
+    bool *terminate;
+    bool *early;
+    double *last;
     long n_in;
     const unsigned int *in_vr;
     const long *in_src;       /* position in values of each input's source */
@@ -54,16 +64,33 @@ static int set_inputs(const Component *c, const double *values) {
         for (j = 0; j < c->n_in; j++) c->in_buf[j] = c->in_factor[j] * values[c->in_src[j]] + c->in_offset[j];
     else
         for (j = 0; j < c->n_in; j++) c->in_buf[j] = values[c->in_src[j]];
-    return c->set_real(c->component, c->in_vr, (size_t)c->n_in, c->in_buf);
+    if (c->fmi3)
+        return ((set_float64_fn)c->set_real)(c->component, c->in_vr, (size_t)c->n_in, c->in_buf, (size_t)c->n_in);
+    return ((set_real_fn)c->set_real)(c->component, c->in_vr, (size_t)c->n_in, c->in_buf);
 }
 
 static int get_outputs(const Component *c, double *values) {
     long j;
     int status;
     if (c->n_out == 0) return 0;
-    status = c->get_real(c->component, c->out_vr, (size_t)c->n_out, c->out_buf);
+    if (c->fmi3)
+        status = ((get_float64_fn)c->get_real)(c->component, c->out_vr, (size_t)c->n_out, c->out_buf,
+                                               (size_t)c->n_out);
+    else
+        status = ((get_real_fn)c->get_real)(c->component, c->out_vr, (size_t)c->n_out, c->out_buf);
     if (status > 1) return status;
     for (j = 0; j < c->n_out; j++) values[c->out_slot[j]] = c->out_buf[j];
+    return status;
+}
+
+/* the step; FMI 3.0: a step that sets terminateSimulation ends the block as a failure of
+ * fmi3DoStep with its status (the master then asks whether it is a terminate request) */
+static int do_step(const Component *c, double t, double h, int *stop) {
+    int status;
+    *stop = 0;
+    if (!c->fmi3) return ((do_step_fn)c->do_step)(c->component, t, h, 1);
+    status = ((do_step3_fn)c->do_step)(c->component, t, h, true, c->event, c->terminate, c->early, c->last);
+    if (status <= 1 && *c->terminate) *stop = 1;
     return status;
 }
 
@@ -85,7 +112,7 @@ long rapm_cosim_loop(const Component *comps, long n_comps, int gauss_seidel, dou
                      long k1, double *values, long n_values, double *rows, const long *after, long n_after,
                      Failure *failure) {
     long k, i, j, w = 1 + n_values;
-    int status;
+    int status, stop;
     failure->call = CALL_NONE;
     for (k = k0; k < k1; k++) {
         double t = t0 + (double)k * h;
@@ -96,7 +123,7 @@ long rapm_cosim_loop(const Component *comps, long n_comps, int gauss_seidel, dou
             for (i = 0; i < n_comps; i++) {
                 const Component *c = &comps[i];
                 if ((status = set_inputs(c, values)) > 1) FAIL(k, i, CALL_SET, status);
-                if ((status = c->do_step(c->component, t, h, 1)) > 1) FAIL(k, i, CALL_STEP, status);
+                if ((status = do_step(c, t, h, &stop)) > 1 || stop) FAIL(k, i, CALL_STEP, status);
                 if ((status = get_outputs(c, values)) > 1) FAIL(k, i, CALL_GET, status);
             }
             for (j = 0; j < n_after; j++) row[after[j] + 1] = values[after[j]];
@@ -104,7 +131,7 @@ long rapm_cosim_loop(const Component *comps, long n_comps, int gauss_seidel, dou
             for (i = 0; i < n_comps; i++)
                 if ((status = set_inputs(&comps[i], values)) > 1) FAIL(k, i, CALL_SET, status);
             for (i = 0; i < n_comps; i++)
-                if ((status = comps[i].do_step(comps[i].component, t, h, 1)) > 1) FAIL(k, i, CALL_STEP, status);
+                if ((status = do_step(&comps[i], t, h, &stop)) > 1 || stop) FAIL(k, i, CALL_STEP, status);
             for (i = 0; i < n_comps; i++)
                 if ((status = get_outputs(&comps[i], values)) > 1) FAIL(k, i, CALL_GET, status);
         }

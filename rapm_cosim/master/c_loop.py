@@ -1,9 +1,9 @@
 """The master's stepping loop in C, for the runs it can take: the same FMI calls as the Python
 loop, in the same order, with the same arithmetic, so the same results to the bit.
 
-:func:`prepare_c_loop` gives a :class:`CLoop` for a run whose components are all FMI 2.0 FMUs that
-exchange Real values only and record no value read at the inputs (no continuous feedthrough
-read before the step); otherwise None, and the Python loop runs (:mod:`rapm_cosim.master.cosim`).
+:func:`prepare_c_loop` gives a :class:`CLoop` for a run whose components are all FMI 2.0 or
+FMI 3.0 FMUs that exchange Real (Float64) values only and record no value read at the inputs
+(no continuous feedthrough read before the step); otherwise None, and the Python loop runs (:mod:`rapm_cosim.master.cosim`).
 The loop (``c_loop.c``, beside this module) is compiled once with the system's C compiler into
 a per-user cache (``$RAPM_COSIM_CACHE``, else ``$XDG_CACHE_HOME/rapm-cosim``, else
 ``~/.cache/rapm-cosim``), keyed by the source's hash; without a compiler, the Python loop runs.
@@ -11,7 +11,7 @@ a per-user cache (``$RAPM_COSIM_CACHE``, else ``$XDG_CACHE_HOME/rapm-cosim``, el
 
 Why: the Python loop costs the master about 14 us a step of its own (eight ctypes calls and the
 loop), against 2.4 us for the FMUs of the all-native rose-ctc stepped by a C host
-(``benchmarks/bench_c_host.py``); this loop adds well under a microsecond a step.
+(``benchmarks/bench_c_host.py``); this loop adds about a tenth of the FMUs' own cost (instructions, benchmarks/callgrind_per_step.py).
 """
 
 from __future__ import annotations
@@ -35,8 +35,12 @@ from rapm_cosim.common.compiler import c_compiler
 log = logging.getLogger(__name__)
 
 SOURCE = Path(__file__).with_name("c_loop.c")
-#: the calls of a step, by the code the C loop returns (0: none failed)
-CALLS = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
+#: the calls of a step, by the code the C loop returns (0: none failed), per FMI version
+CALLS = {"fmi2": {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"},
+         "fmi3": {1: "fmi3SetFloat64", 2: "fmi3DoStep", 3: "fmi3GetFloat64"}}
+#: the exported functions of a step, per FMI version: set, get, step
+_FUNCTIONS = {"fmi2": ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"),
+              "fmi3": ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")}
 #: compiler flags: -ffp-contract=off keeps factor * value + offset from being fused, as Python
 #: computes it
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra")
@@ -49,7 +53,9 @@ _c_double_p = ctypes.POINTER(ctypes.c_double)
 class _Component(ctypes.Structure):
     _fields_ = [
         ("component", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
-        ("do_step", ctypes.c_void_p),
+        ("do_step", ctypes.c_void_p), ("fmi3", ctypes.c_long),
+        ("event", ctypes.POINTER(ctypes.c_bool)), ("terminate", ctypes.POINTER(ctypes.c_bool)),
+        ("early", ctypes.POINTER(ctypes.c_bool)), ("last", _c_double_p),
         ("n_in", ctypes.c_long), ("in_vr", _c_uint_p), ("in_src", _c_long_p), ("in_factor", _c_double_p),
         ("in_offset", _c_double_p),
         ("n_out", ctypes.c_long), ("out_vr", _c_uint_p), ("out_slot", _c_long_p),
@@ -121,8 +127,8 @@ def library() -> Any:
 def unsupported(order: Sequence[Any]) -> str | None:
     """Why the C loop cannot step these instances (in the step order), or None."""
     for inst in order:
-        if inst.fmi != "fmi2":
-            return f"component {inst.name!r} is an FMI 3.0 FMU"
+        if inst.fmi not in _FUNCTIONS:
+            return f"component {inst.name!r} is an {inst.fmi} FMU"
         cp = inst.plan
         if any(s.type != "Real" for s in cp.slots) or any(ln.type != "Real" for ln in cp.inputs):
             return f"component {inst.name!r} exchanges a value other than Real"
@@ -143,9 +149,18 @@ class CLoop:
             cp = inst.plan
             dll = inst.fmu.dll
             c.component = inst.fmu.component
-            c.set_real = ctypes.cast(dll.fmi2SetReal, ctypes.c_void_p).value
-            c.get_real = ctypes.cast(dll.fmi2GetReal, ctypes.c_void_p).value
-            c.do_step = ctypes.cast(dll.fmi2DoStep, ctypes.c_void_p).value
+            set_name, get_name, step_name = _FUNCTIONS[inst.fmi]
+            c.set_real = ctypes.cast(dll[set_name], ctypes.c_void_p).value
+            c.get_real = ctypes.cast(dll[get_name], ctypes.c_void_p).value
+            c.do_step = ctypes.cast(dll[step_name], ctypes.c_void_p).value
+            if inst.fmi == "fmi3":
+                # fmi3DoStep writes the instance's own flags, which the master reads after a
+                # terminate request (Instance3.is_terminate_request, last_successful_time)
+                c.fmi3 = 1
+                c.event = ctypes.pointer(inst._event)
+                c.terminate = ctypes.pointer(inst._terminate)
+                c.early = ctypes.pointer(inst._early)
+                c.last = ctypes.pointer(inst._last)
             links = list(cp.inputs)
             c.n_in = len(links)
             c.in_vr = self._array(ctypes.c_uint, [ln.value_reference for ln in links])
@@ -191,7 +206,8 @@ class CLoop:
         f = self._failure
         if f.call == 0:
             return rows, None, []
-        return rows, (int(f.step), int(f.component), CALLS[int(f.call)], int(f.status)), self._rows[done * w:(done + 1) * w]
+        calls = CALLS[self.order[int(f.component)].fmi]
+        return rows, (int(f.step), int(f.component), calls[int(f.call)], int(f.status)), self._rows[done * w:(done + 1) * w]
 
 
 def prepare_c_loop(order: Sequence[Any], n_values: int, after: Sequence[int], block: int) -> CLoop | None:
