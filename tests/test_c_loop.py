@@ -120,9 +120,9 @@ def test_fmi3_fmus_in_the_c_loop_give_the_python_loops_and_the_fmi2_builds_resul
 
 @pytest.fixture(scope="module")
 def tool_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    from rapm_cosim.build.native import build_native_fixture
-
     from fmi3_helpers import build_fmi3_fixture, build_through_adapter
+
+    from rapm_cosim.build.native import build_native_fixture
 
     out = tmp_path_factory.mktemp("c_loop_fmus")
     fmus = {k: build_native_fixture(out, FIXTURES / d, "CoSimulation")
