@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from rapm_cosim.common.errors import ParameterError
@@ -81,13 +82,18 @@ def test_tune_shows_one_named_progress_bar_per_batch_and_records_its_convergence
     train = sets(1, 1, 0.05)[0]
     r = tune("ctc", InProcessBase(), tmp_path, popsize=5, maxiter=1, training=train, obj=Objective(w_tv=0.5),
              progress=batches)
-    assert list(calls) == ["tune ctc w_tv 0.5 generation 0/1", "tune ctc w_tv 0.5 generation 1/1",
-                           "tune ctc w_tv 0.5 default gains"]
-    assert calls["tune ctc w_tv 0.5 generation 0/1"][-1] == (10, 0, 10)  # 5 candidates x 1 plant x 2 noises
-    assert calls["tune ctc w_tv 0.5 default gains"][-1] == (2, 0, 2)
+    # the default gains are the first member of the initial population (J default), the last batch the budget's end
+    # (a trial equal to one evaluated before is not run again: the second batch may hold fewer)
+    first, second = calls
+    assert first == "tune generation 0/1: 1 searches, 5 candidates"
+    assert calls[first][-1] == (10, 0, 10)  # 5 x 1 plant x 2 noises
+    n = int(second.removeprefix("tune generation 1/1: 1 searches, ").removesuffix(" candidates"))
+    assert 1 <= n <= 5 and calls[second][-1] == (2 * n, 0, 2 * n)
     assert [h[0] for h in r.history] == [5, 10] and r.evaluations == 10 and r.per_parameter == 5.0
     assert r.history[1][1] <= r.history[0][1] and r.history[-1][1] == pytest.approx(r.objective)
-    assert r.weights.w_tv == 0.5
+    assert r.weights.w_tv == 0.5 and r.status == "budget" and not r.converged and r.generations == 1
+    assert math.isfinite(r.default_objective) and r.objective <= r.default_objective
+    assert r.history[0][1] <= r.default_objective
 
 
 def test_the_cli_progress_starts_a_bar_per_batch_with_its_name(monkeypatch: pytest.MonkeyPatch,
@@ -106,91 +112,208 @@ def test_the_cli_progress_starts_a_bar_per_batch_with_its_name(monkeypatch: pyte
     assert "tune ctc w_tv 1 generation 1/3" in err and "3/12" in err and "failed=1" in err
 
 
+CONDS = [(1e-3, 1.0), (4e-3, 1.0)]
+
+
 def _tiny(out: Path) -> Any:
     from rapm_cosim.app.studies import Exec
     from rapm_cosim.study.report import run_tune
 
-    return run_tune(out, Exec(), ["ctc"], 5, 1, 1, 1, 0.05, weights=(1.0, 0.1))
+    return run_tune(out, Exec(), ["ctc", "ctc-sampled"], 5, 1, 1, 1, 0.05, weights=(1.0, 0.1), conditions=CONDS)
 
 
-def test_the_report_states_objective_budget_sets_and_writes_front_and_curve(tmp_path: Path) -> None:
+def test_the_report_states_objective_budget_sets_and_writes_fronts_per_condition(tmp_path: Path) -> None:
+    from rapm_cosim.study.tune import StopRule
+    from rapm_cosim.study.tune_report import markdown
+
     rep = _tiny(tmp_path)
     md = rep.markdown
-    assert Objective().describe() in md
-    assert "10 evaluations: ctc 5.0 per parameter (2 parameters)" in md
-    assert TRAINING.describe().replace("3 plants", "1 plants").replace("3.14159", "0.05") in md
-    assert {p.name for p in rep.figures} == {"tune_convergence.png", "tune_pareto.png", "tuned_held_out.png"}
+    assert Objective().describe() in md and StopRule(1).describe() in md
+    assert "at most 10 evaluations per search: ctc 5.0 (2 parameters), ctc-sampled 2.5 (4 parameters)" in md
+    assert TRAINING.describe().replace("2 plants", "1 plants").replace("3.14159", "0.05") in md
+    assert {p.name for p in rep.figures} == {"tune_convergence.png", "tune_pareto_h1ms-omega1.png",
+                                            "tune_pareto_h4ms-omega1.png"}
     assert all(p.stat().st_size > 1000 for p in rep.figures)
-    assert (tmp_path / "tuned-ctc.ssv").is_file() and (tmp_path / "tuned-ctc-w_tv0.1.ssv").is_file()
     doc = json.loads((tmp_path / "tune.json").read_text())
-    assert [p["w_tv"] for p in doc["pareto"]] == [None, 1.0, 0.1]
-    assert [r["evaluations"] for r in doc["results"]] == [10, 10]
-    assert set(doc["shipped"]) == {"tuned-ctc.ssv", "tuned-ctc-w_tv0.1.ssv"}
-    assert "| gen 0 | gen 1 |" in md and "(5) | " in md and "(10) | " in md
-    assert "| ctc | default gains |" in md and "| ctc-tuned-w0.1 | 0.1 |" in md  # the front's table
+    assert markdown(doc) == md == (tmp_path / "summary.md").read_text()  # the report is its document's
+    names = {f"tuned-{c}-{t}-w_tv{w}.ssv" for c in ("ctc", "ctc-sampled") for t in ("h1ms-omega1", "h4ms-omega1")
+             for w in ("1", "0.1")}
+    assert {p.name for p in tmp_path.glob("tuned-*.ssv")} == names == {r["file"] for r in doc["reproduce"]}
+    assert len(doc["results"]) == 8 and all(r["status"] in ("converged", "budget") for r in doc["results"])
+    # one point per set (defaults and 2 weights) x controller x condition x noise level
+    assert len(doc["points"]) == 3 * 2 * 2 * 2
+    assert [(a["condition"], a["noise"]) for a in doc["answer"]] == [
+        ("h1ms-omega1", False), ("h1ms-omega1", True), ("h4ms-omega1", False), ("h4ms-omega1", True)]
+    cmd = {r["file"]: r for r in doc["reproduce"]}["tuned-ctc-sampled-h4ms-omega1-w_tv1.ssv"]["command"]
+    assert cmd.startswith("rapm-cosim run rose-ctc --fmu controller=CtcSampledController.fmu --parameter-set "
+                          "tuned-ctc-sampled-h4ms-omega1-w_tv1.ssv --stop-time 0.05 --step 0.004 "
+                          "--param controller.h=0.004 --param trajectory.omega=1")
+    assert "| h4ms-omega1 | ctc-sampled | 0.1 |" in md and "#### h = 4 ms, omega = 1 rad/s" in md
 
 
-def test_a_bad_weight_list_is_refused_before_anything_runs(tmp_path: Path) -> None:
+@pytest.mark.parametrize("kw, field", [({"weights": ()}, "weights"), ({"weights": (1.0, 1.0)}, "weights"),
+                                       ({"weights": (-1.0,)}, "objective.w_tv"),
+                                       ({"controllers": ["ctc", "pid"]}, "controllers"),
+                                       ({"conditions": [(0.0, 1.0)]}, "condition.h"),
+                                       ({"conditions": [(1.0, 1.0)]}, "condition.h"),
+                                       ({"conditions": [(1e-3, -1.0)]}, "condition.omega"),
+                                       ({"conditions": [(1e-3, 1.0), (1e-3, 1.0)]}, "conditions"),
+                                       ({"tol": -0.1}, "tol"), ({"patience": 0}, "patience")])
+def test_bad_input_is_refused_by_name_before_anything_runs(tmp_path: Path, kw: dict[str, Any], field: str) -> None:
     from rapm_cosim.app.studies import Exec
     from rapm_cosim.study.report import run_tune
 
-    for ws in ((), (1.0, 1.0), (-1.0,)):
-        with pytest.raises(ParameterError):
-            run_tune(tmp_path / "x", Exec(), ["ctc"], 5, 0, 1, 1, 0.05, weights=ws)
+    args: dict[str, Any] = {"controllers": ["ctc"], "weights": (1.0,), "conditions": CONDS, **kw}
+    with pytest.raises(ParameterError) as err:
+        run_tune(tmp_path / "x", Exec(), args.pop("controllers"), 5, 0, 1, 1, 0.05, **args)
+    assert err.value.field == field
     assert not (tmp_path / "x").exists()
+
+
+def test_a_bad_controller_name_is_refused_naming_it_and_the_allowed_ones(capsys: pytest.CaptureFixture[str],
+                                                                         tmp_path: Path) -> None:
+    from rapm_cosim.app.cli import main
+    from rapm_cosim.study.tune import TUNABLE, check_controllers
+
+    with pytest.raises(ParameterError, match="rafsmsc-sampld.*one of ctc, rafsmsc, rafsmsc-sampled, ctc-integral, "
+                                             "ctc-sampled.*did you mean"):
+        check_controllers(["ctc", "rafsmsc-sampld"])
+    assert check_controllers(TUNABLE) == ("ctc", "rafsmsc", "rafsmsc-sampled", "ctc-integral", "ctc-sampled")
+    assert main(["tune", "--out", str(tmp_path / "t"), "--controller", "ctc", "pid"]) == 2
+    err = capsys.readouterr().err
+    assert "'pid'" in err and "ctc-integral" in err and "rafsmsc-sampled" in err
+    assert not (tmp_path / "t").exists()
+
+
+def test_every_tunable_controller_has_knobs_whose_bounds_hold_its_defaults() -> None:
+    from rapm_cosim.control.registry import default_gain_parameters, make_controller
+    from rapm_cosim.study.tune import KNOBS, TUNABLE, candidate_params, default_params
+
+    assert set(TUNABLE) == {"ctc", "rafsmsc", "rafsmsc-sampled", "ctc-integral", "ctc-sampled"}
+    for c in TUNABLE:
+        flat = default_gain_parameters(c)
+        for k in KNOBS[c]:
+            for n in k.names:
+                assert n.startswith("controller.") and n.split(".", 1)[1] in flat, (c, n)
+                assert k.lo <= float(flat[n.split(".", 1)[1]]) <= k.hi, (c, n)
+            assert k.lo < k.hi and (not k.log or k.lo > 0)
+        # both corners of the box are gains the controller accepts (at h = 4 ms too)
+        for corner in (0, 1):
+            x = [k.bounds()[corner] for k in KNOBS[c]]
+            make_controller(c, h=4e-3, gains={n.split(".", 1)[1]: v for n, v in candidate_params(c, x).items()})
+        assert set(default_params(c)) == {n for k in KNOBS[c] for n in k.names}
+
+
+def test_the_stop_rule_is_the_stated_one() -> None:
+    from rapm_cosim.study.tune import StopRule
+
+    rule = StopRule(maxiter=5, tol=0.01, patience=2)
+    assert not rule.converged([1.0, 0.999], 1e3)               # not yet 2 generations
+    assert rule.converged([1.0, 0.999, 0.995], 1e3)            # 0.5 % over 2 generations
+    assert not rule.converged([1.0, 0.999, 0.98], 1e3)         # 2 %
+    assert not rule.converged([2.0, 1.0, 0.999, 0.989], 1e3)   # 1.0 -> 0.989: 1.1 %
+    assert rule.converged([2.0, 1.0, 0.995, 0.991], 1e3)
+    assert not rule.converged([1001.0, 1001.0, 1001.0], 1e3)   # penalised: never converged
+    assert "less than 1 % over the last 2 generations" in rule.describe()
+
+
+def test_the_search_minimises_within_its_bounds_and_stops_by_its_rule() -> None:
+    """Differential evolution on a known bowl (no runs): it gets close to the optimum, never
+    leaves the bounds, and stops as soon as the rule says (or at the budget)."""
+    from rapm_cosim.study.tune import Condition, Search, StopRule
+
+    s = Search("ctc-integral", Objective(), Condition(), 10, StopRule(maxiter=60, tol=1e-9, patience=5), seed=3)
+    target = np.array([3.5, 2.0, 4.0])  # log10 Kp, Kd, Ki
+    seen = []
+    while s.running:
+        xs = s.trials.copy()
+        seen.append(xs)
+        assert np.all(xs >= s.lo) and np.all(xs <= s.hi)
+        s.tell([float(np.sum((x - target) ** 2)) for x in xs])
+    assert s.history[-1][1] < 1e-3 and s.history[0][1] > 1e-2
+    best = [h[1] for h in s.history]
+    assert all(b <= a for a, b in zip(best, best[1:]))          # deferred updating keeps the best
+    r = s.result(1.0)
+    assert r.params["controller.kp_x"] == pytest.approx(10 ** 3.5, rel=0.1)
+    assert r.status in ("converged", "budget") and r.evaluations == 10 * len(seen)
+    # a rule that cannot be met stops at the budget, after maxiter generations
+    s2 = Search("ctc", Objective(), Condition(), 5, StopRule(maxiter=3, tol=0.0, patience=1), seed=1)
+    n = 0
+    while s2.running:
+        s2.tell([float(n) - i for i in range(5)])  # every generation better
+        n -= 10
+    assert s2.status == "budget" and len(s2.history) == 4
+    s3 = Search("ctc", Objective(), Condition(), 5, StopRule(maxiter=3), seed=1)
+    while s3.running:
+        s3.tell([1e3 + 2] * 5)
+    assert s3.status == "infeasible"
+
+
+def test_a_candidate_seen_before_is_not_run_again(tmp_path: Path) -> None:
+    """Two weights of one controller share the initial population: its runs happen once."""
+    from rapm_cosim.study.tune import StopRule, Task, tune_all
+
+    calls: dict[str, list[tuple[int, int, int]]] = {}
+
+    def batches(name: str) -> Any:
+        calls[name] = []
+        return lambda done, failed, total: calls[name].append((done, failed, total))
+
+    train = sets(1, 1, 0.05)[0]
+    rs = tune_all([Task("ctc", Objective(w_tv=1.0)), Task("ctc", Objective(w_tv=0.1))], InProcessBase(), tmp_path,
+                  popsize=5, rule=StopRule(0),
+                  training=train, progress=batches)
+    assert list(calls) == ["tune generation 0/0: 2 searches, 5 candidates"]
+    assert calls["tune generation 0/0: 2 searches, 5 candidates"][-1] == (10, 0, 10)  # 5 (default first) x 2 noises
+    assert rs[0].evaluations == rs[1].evaluations == 5
+    assert rs[0].objective != rs[1].objective  # the same runs, two weights
 
 
 def test_the_tuned_ssv_reproduces_its_stated_metric_on_the_shipped_system(tmp_path: Path, fmu_dir: Path,
                                                                           capsys: pytest.CaptureFixture[str]) -> None:
-    """``rapm-cosim run rose-ctc --parameter-set tuned-ctc.ssv`` (co-simulation of the shipped FMUs)
-    gives the RMS tracking error the report states for that file (in process)."""
-    from rapm_cosim.app.cli import main
-
+    """The report's command for each ``.ssv`` (co-simulation of the shipped FMUs, the controller
+    FMU swapped where the report says, at the set's h and omega) gives the RMS tracking error and
+    TV(tau) the report states for that file (in process)."""
     _tiny(tmp_path / "tune")
-    stated = json.loads((tmp_path / "tune" / "tune.json").read_text())["shipped"]
-    for name, fact in stated.items():
-        out = tmp_path / name
-        assert main(["run", f"rose-{fact['controller']}", "--fmu-dir", str(fmu_dir), "--parameter-set",
-                     str(tmp_path / "tune" / name), "--out", str(out)]) == 0
-        got = json.loads((out / "metrics.json").read_text())
-        assert got["status"] == "completed"
-        assert got["rms_e"] == pytest.approx(fact["rms_e"], rel=1e-9), name
-        assert got["tv_tau"] == pytest.approx(fact["tv_tau"], rel=1e-9), name
-    # the two weights gave two different sets: the check is not of one set twice
-    assert stated["tuned-ctc.ssv"]["rms_e"] != stated["tuned-ctc-w_tv0.1.ssv"]["rms_e"]
+    stated = json.loads((tmp_path / "tune" / "tune.json").read_text())["reproduce"]
+    _reproduce(stated, tmp_path / "tune", tmp_path, fmu_dir, rel=1e-9)
+    # the two weights gave different sets: the check is not of one set twice
+    assert len({f["rms_e"] for f in stated}) > 1
     capsys.readouterr()
 
 
-def test_a_set_is_dominated_only_by_a_set_of_its_controller_lower_in_both() -> None:
-    from rapm_cosim.study.tune_report import dominated_by
+def _reproduce(stated: list[dict[str, Any]], folder: Path, tmp: Path, fmu_dir: Path, rel: float) -> None:
+    import shlex
 
-    pts = [{"label": "a", "controller": "ctc", "rms_e": 1.0, "tv_tau": 1.0},
-           {"label": "b", "controller": "ctc", "rms_e": 2.0, "tv_tau": 2.0},
-           {"label": "c", "controller": "ctc", "rms_e": 0.5, "tv_tau": 3.0},
-           {"label": "d", "controller": "rafsmsc", "rms_e": 0.1, "tv_tau": 0.1},
-           {"label": "e", "controller": "ctc", "rms_e": math.nan, "tv_tau": 0.5}]
-    assert dominated_by(pts) == {"a": [], "b": ["a"], "c": [], "d": [], "e": []}
+    from rapm_cosim.app.cli import main
+
+    for fact in stated:
+        name = fact["file"]
+        argv = shlex.split(fact["command"])
+        assert argv[:2] == ["rapm-cosim", "run"]
+        out = tmp / name
+        argv[argv.index("--parameter-set") + 1] = str(folder / name)
+        argv[argv.index("--out") + 1] = str(out)
+        assert main([*argv[1:], "--fmu-dir", str(fmu_dir)]) == 0, fact["command"]
+        got = json.loads((out / "metrics.json").read_text())
+        assert got["status"] == "completed"
+        assert got["rms_e"] == pytest.approx(fact["rms_e"], rel=rel), name
+        assert got["tv_tau"] == pytest.approx(fact["tv_tau"], rel=rel), name
 
 
 def test_the_shipped_tuned_sets_reproduce_the_metrics_docs_studies_tune_md_states(
         tmp_path: Path, fmu_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Every ``docs/studies/tuned-*.ssv`` run on its shipped system gives the RMS tracking error
-    and TV(tau) of its row in docs/studies/tune.md (printed to 6 significant digits)."""
+    """Every ``docs/studies/tuned-*.ssv`` run with its command of docs/studies/tune.md gives the
+    RMS tracking error and TV(tau) of its row (printed to 6 significant digits)."""
     import re
 
-    from rapm_cosim.app.cli import main
-
     docs = Path(__file__).resolve().parents[1] / "docs" / "studies"
-    rows = re.findall(r"^\| (tuned-\S+\.ssv) \| `rapm-cosim run (rose-\w+) .*? \| ok \| (\S+) \| (\S+) \|$",
+    rows = re.findall(r"^\| (tuned-\S+\.ssv) \| `(rapm-cosim run [^`]*)` \| ok \| (\S+) \| (\S+) \|$",
                       (docs / "tune.md").read_text(), re.M)
     assert {r[0] for r in rows} == {p.name for p in docs.glob("tuned-*.ssv")} and len(rows) >= 2
-    for name, system, rms_mm, tv in rows:
-        out = tmp_path / name
-        assert main(["run", system, "--fmu-dir", str(fmu_dir), "--parameter-set", str(docs / name),
-                     "--out", str(out)]) == 0
-        got = json.loads((out / "metrics.json").read_text())
-        assert got["rms_e"] * 1e3 == pytest.approx(float(rms_mm), rel=1e-5), name
-        assert got["tv_tau"] == pytest.approx(float(tv), rel=1e-5), name
+    stated = [{"file": name, "command": cmd, "rms_e": float(rms) * 1e-3, "tv_tau": float(tv)}
+              for name, cmd, rms, tv in rows]
+    _reproduce(stated, docs, tmp_path, fmu_dir, rel=1e-5)
     capsys.readouterr()
 
 
@@ -198,9 +321,49 @@ def test_the_cli_prints_the_objective_and_the_sets(tmp_path: Path, capsys: pytes
     from rapm_cosim.app.cli import main
 
     code = main(["tune", "--out", str(tmp_path / "t"), "--controller", "ctc", "--popsize", "5", "--maxiter", "0",
-                 "--plants", "1", "--held-out", "1", "--stop-time", "0.05", "--weights", "2"])
+                 "--plants", "1", "--held-out", "1", "--stop-time", "0.05", "--weights", "2",
+                 "--condition", "0.002", "1.5"])
     out, err = capsys.readouterr()
     assert code == 0
-    assert Objective(w_tv=2.0).describe() in out and "5 evaluations: ctc 2.5 per parameter" in out
+    assert Objective(w_tv=2.0).describe() in out and "at most 5 evaluations per search: ctc 2.5 (2 parameters)" in out
     assert "tune objective: " + Objective(w_tv=2.0).describe() in err  # before the training starts
-    assert "ctc w_tv 2: batch 1 (5 candidates)" in err
+    assert "ctc w_tv 2 @ h = 2 ms, omega = 1.5 rad/s: generation 0 (5 candidates)" in err
+    assert (tmp_path / "t" / "tuned-ctc-h2ms-omega1.5-w_tv2.ssv").is_file()
+
+
+def _pt(label: str, c: str, rms: float, tv: float, **kw: Any) -> dict[str, Any]:
+    return {"label": label, "controller": c, "rms_e": rms, "tv_tau": tv, "failed": 0, "unbounded": 0,
+            "saturated": 0, **kw}
+
+
+def test_a_front_keeps_the_clean_sets_no_other_set_of_its_controller_beats_in_both() -> None:
+    from rapm_cosim.study.tune_answer import front
+
+    pts = [_pt("a", "ctc", 1.0, 1.0), _pt("b", "ctc", 2.0, 2.0), _pt("c", "ctc", 0.5, 3.0),
+           _pt("d", "ctc", 0.1, 0.1, saturated=1), _pt("e", "ctc", math.nan, 0.5), _pt("f", "ctc", 1.0, 1.5)]
+    assert [p["label"] for p in front(pts)] == ["a", "c"]
+
+
+def test_fronts_are_read_at_equal_tv_by_log_log_interpolation_only_inside_their_range() -> None:
+    from rapm_cosim.study.tune_answer import at_tv, compare, front, loses_sentence, winners_sentence
+
+    ctc = front([_pt("c1", "ctc", 1e-3, 10.0), _pt("c2", "ctc", 1e-5, 1000.0)])
+    assert at_tv(ctc, 100.0) == pytest.approx(1e-4)          # the straight line in log-log
+    assert at_tv(ctc, 10.0) == pytest.approx(1e-3) and at_tv(ctc, 1000.0) == pytest.approx(1e-5)
+    assert at_tv(ctc, 9.99) is None and at_tv(ctc, 1001.0) is None
+    assert at_tv(front([_pt("x", "ctc", 1e-3, 50.0)]), 50.0) == pytest.approx(1e-3)
+    pts = [_pt("c1", "ctc", 1e-3, 10.0), _pt("c2", "ctc", 1e-5, 1000.0),
+           _pt("r1", "rafsmsc", 4e-4, 20.0), _pt("r2", "rafsmsc", 4e-5, 200.0)]
+    cmp = compare(pts, ["ctc", "rafsmsc"])
+    by = {r["tv"]: r for r in cmp["levels"]}
+    assert sorted(by) == [10.0, 15.0, 22.0, 33.0, 47.0, 68.0, 100.0, 150.0, 220.0, 330.0, 470.0, 680.0, 1000.0]
+    assert by[10.0]["rms"]["rafsmsc"] is None and by[10.0]["winner"] == "ctc" and by[10.0]["margin"] is None
+    # at 100 N m: ctc 1e-4, rafsmsc 4e-4 * (100/20)^-1 = 8e-5: rafsmsc wins by 1.25x (its front: 20-200 N m)
+    assert by[100.0]["winner"] == "rafsmsc" and by[100.0]["margin"] == pytest.approx(1.25)
+    assert by[100.0]["rms"]["rafsmsc"] == pytest.approx(8e-5)
+    assert by[220.0]["rms"]["rafsmsc"] is None and by[220.0]["winner"] == "ctc"
+    assert "rafsmsc at 22-150 N m by 1.25x over the next" in winners_sentence(cmp)
+    assert winners_sentence(cmp).startswith("ctc at 10-15 N m (the only front there)")
+    assert loses_sentence(cmp, "rafsmsc") == "rafsmsc wins at 22-150 N m, does not reach 10-15, 220-1000 N m"
+    lost = compare([_pt("c", "ctc", 1e-5, 100.0), _pt("r", "rafsmsc", 3e-5, 100.0)], ["ctc", "rafsmsc"])
+    assert loses_sentence(lost, "rafsmsc") == "rafsmsc loses at 100 N m (3x the winner's RMS)"

@@ -18,6 +18,13 @@ from rapm_cosim.study import catalog
 Handler = Callable[[argparse.Namespace], tuple[int, str]]
 
 
+def _names(names: Any) -> Any:
+    """An argparse type: one of ``names`` (another is refused naming it, the allowed ones and a "did you mean")."""
+    from rapm_cosim.app.cli import _Names
+
+    return _Names(names)
+
+
 def _exec(args: argparse.Namespace, desc: str) -> tuple[Any, Progress]:
     from rapm_cosim.app.studies import Exec
 
@@ -104,7 +111,7 @@ def _tune(args: argparse.Namespace) -> tuple[int, str]:
     try:
         with ex.session():
             rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,
-                           args.stop_time, args.weights)
+                           args.stop_time, args.weights, args.condition, args.tol, args.patience)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -182,13 +189,22 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
 
     tu = sub.add_parser("tune", **subcommand("tune"))
     _common(tu, stop_help="[s] of every training and held-out run (default: 3.14159, half the rose)")
-    tu.add_argument("--controller", nargs="+", choices=["ctc", "rafsmsc"], default=["ctc", "rafsmsc"],
-                    help="the controllers tuned, each under the same budget")
-    tu.add_argument("--popsize", type=int, default=12, help="candidates per generation (both controllers)")
-    tu.add_argument("--maxiter", type=int, default=3, help="generations after the initial one")
-    tu.add_argument("--plants", type=int, default=3, help="training plants (x no noise / noise)")
+    from rapm_cosim.study.tune import CONDITIONS, TUNABLE
+
+    tu.add_argument("--controller", nargs="+", type=_names(TUNABLE), default=list(TUNABLE), metavar="NAME",
+                    help=f"the controllers tuned, each under the same budget: some of {', '.join(TUNABLE)} (default: all)")
+    tu.add_argument("--condition", nargs=2, type=float, action="append", default=None, metavar=("H", "OMEGA"),
+                    help="a condition tuned and judged at: sample period H [s] and rose speed OMEGA [rad/s] "
+                         "(repeatable; default: " + ", ".join(f"{c.h:g} {c.omega:g}" for c in CONDITIONS) + ")")
+    tu.add_argument("--popsize", type=int, default=8, help="candidates per generation (every controller)")
+    tu.add_argument("--maxiter", type=int, default=5, help="the most generations after the initial one")
+    tu.add_argument("--tol", type=float, default=0.01,
+                    help="stop rule: converged when the best J improved by less than this (relative) over the last "
+                         "--patience generations")
+    tu.add_argument("--patience", type=int, default=2, help="generations the stop rule looks back")
+    tu.add_argument("--plants", type=int, default=2, help="training plants (x no noise / noise)")
     tu.add_argument("--held-out", type=int, default=10, help="held-out plants of the report")
-    tu.add_argument("--weights", type=float, nargs="+", default=[1.0, 0.1, 10.0], metavar="W_TV",
-                    help="weights of TV(tau) in the objective, one tuning per weight (a Pareto front); the first "
-                         "gives tuned-<controller>.ssv, the others tuned-<controller>-w_tv<W>.ssv")
+    tu.add_argument("--weights", type=float, nargs="+", default=[0.1, 1.0, 10.0], metavar="W_TV",
+                    help="weights of TV(tau) in the objective, one tuning per weight and condition (a Pareto front); "
+                         "each gives tuned-<controller>-h<H>ms-omega<OMEGA>-w_tv<W>.ssv")
     tu.set_defaults(func=wrap(_tune), stop_time=3.14159)

@@ -329,17 +329,26 @@ def run_grid(out: Path, ex: Runner, plants: int = catalog.SWEEP_PLANTS, seed: in
     return StudyReport(out, md, [], [res.table, _write(out, "summary.md", md)], res.failed)
 
 
-def run_tune(out: Path, ex: Runner, controllers: Sequence[str] = ("ctc", "rafsmsc"), popsize: int = 12,
-             maxiter: int = 3, plants: int = 3, held_out: int = 10, stop_time: float | None = 3.14159,
-             weights: Sequence[float] = (1.0,)) -> StudyReport:
-    """Tune each controller under the same budget (:func:`rapm_cosim.study.tune_report.run_tune`)."""
-    from rapm_cosim.study.tune_report import check_weights
+def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = 8,
+             maxiter: int = 5, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
+             weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
+             tol: float = 0.01, patience: int = 2) -> StudyReport:
+    """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_report.run_tune`;
+    default: the five tunable controllers, the three conditions of :data:`rapm_cosim.study.tune.CONDITIONS`).
+    Bad names, weights, conditions or stop rules are refused before the folder is claimed."""
+    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers
+    from rapm_cosim.study.tune_report import check_conditions, check_weights
     from rapm_cosim.study.tune_report import run_tune as run
 
+    ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
-    _claim(out, "tune", {"controllers": list(controllers), "popsize": popsize, "maxiter": maxiter, "plants": plants,
-                         "held_out": held_out, "stop_time": stop_time, "weights": ws}, ex)
-    return StudyReport(out, *run(out, ex, controllers, popsize, maxiter, plants, held_out, stop_time, ws))
+    conds = check_conditions(CONDITIONS if conditions is None else conditions)
+    StopRule(maxiter, tol, patience)
+    _claim(out, "tune", {"controllers": list(ctrls), "popsize": popsize, "maxiter": maxiter, "plants": plants,
+                         "held_out": held_out, "stop_time": stop_time, "weights": ws,
+                         "conditions": [[c.h, c.omega] for c in conds], "tol": tol, "patience": patience}, ex)
+    return StudyReport(out, *run(out, ex, ctrls, popsize, maxiter, plants, held_out, stop_time, ws, conds, tol,
+                                 patience))
 
 
 def run_file(path: Path, out: Path, ex: Runner) -> StudyReport:

@@ -1,0 +1,158 @@
+"""Who wins at equal TV(tau): the held-out fronts of ``tune`` compared (pure functions of the
+held-out points; :mod:`rapm_cosim.study.tune_report` writes them).
+
+- A point is one parameter set (tuned for one weight, or the default gains) at one condition
+  and noise level: its held-out median RMS tracking and median TV(tau), and its counts of
+  failed, unbounded and saturating runs. Only a point with none of those is *clean*.
+- A controller's front (:func:`front`) is its clean points that no other clean point of it
+  dominates (lower or equal in both, lower in one), in TV order.
+- At a TV(tau) level (:data:`LEVELS`, the E6 series) a front gives RMS tracking by
+  interpolation linear in log TV and log RMS between its two neighbouring points
+  (:func:`at_tv`), only inside the range the front covers (a one-point front covers its own TV
+  only); outside it the level is *not reached*. The winner at a level is the lowest RMS among
+  the fronts that reach it; the margin is the runner-up's RMS over the winner's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+#: the TV(tau) levels compared [N m]: the E6 series (six per decade), 0.1 to 68000 N m
+LEVELS = tuple(round(m * 10.0 ** e, 6) for e in range(-1, 5) for m in (1.0, 1.5, 2.2, 3.3, 4.7, 6.8))
+#: the RAFSMSC variants whose losses the answer states
+RAFSMSC_NAMES = ("rafsmsc", "rafsmsc-sampled")
+
+
+def clean(p: Mapping[str, Any]) -> bool:
+    return (not (p["failed"] or p["unbounded"] or p["saturated"]) and math.isfinite(p["rms_e"])
+            and math.isfinite(p["tv_tau"]) and p["rms_e"] > 0 and p["tv_tau"] > 0)
+
+
+def front(points: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The non-dominated clean points, in increasing TV(tau)."""
+    ps = [p for p in points if clean(p)]
+    out = [p for p in ps if not any(q is not p and q["rms_e"] <= p["rms_e"] and q["tv_tau"] <= p["tv_tau"]
+                                    and (q["rms_e"] < p["rms_e"] or q["tv_tau"] < p["tv_tau"]) for q in ps)]
+    return sorted(out, key=lambda p: (p["tv_tau"], p["rms_e"]))
+
+
+def at_tv(fr: Sequence[Mapping[str, Any]], level: float) -> float | None:
+    """RMS tracking of front ``fr`` at TV(tau) ``level`` (log-log interpolation), None outside its range."""
+    if not fr or level < fr[0]["tv_tau"] or level > fr[-1]["tv_tau"]:
+        return None
+    for a, b in zip(fr, fr[1:]):
+        if a["tv_tau"] <= level <= b["tv_tau"]:
+            if b["tv_tau"] == a["tv_tau"]:
+                return float(min(a["rms_e"], b["rms_e"]))
+            s = (math.log(level) - math.log(a["tv_tau"])) / (math.log(b["tv_tau"]) - math.log(a["tv_tau"]))
+            return float(math.exp(math.log(a["rms_e"]) + s * (math.log(b["rms_e"]) - math.log(a["rms_e"]))))
+    return float(fr[0]["rms_e"])  # a one-point front at exactly its TV
+
+
+def compare(points: Sequence[Mapping[str, Any]], controllers: Sequence[str]) -> dict[str, Any]:
+    """The fronts of one condition and noise level compared at :data:`LEVELS`: per level the
+    RMS of each controller (None: not reached), the winner and the margin."""
+    fronts = {c: front(p for p in points if p["controller"] == c) for c in controllers}
+    rows = []
+    for level in LEVELS:
+        rms = {c: at_tv(fronts[c], level) for c in controllers}
+        reached = sorted((v, c) for c, v in rms.items() if v is not None)
+        if not reached:
+            continue
+        winner = reached[0][1]
+        margin = reached[1][0] / reached[0][0] if len(reached) > 1 else None
+        rows.append({"tv": level, "rms": rms, "winner": winner, "runner_up": reached[1][1] if len(reached) > 1
+                     else None, "margin": margin})
+    return {"fronts": {c: [{"label": p["label"], "rms_e": p["rms_e"], "tv_tau": p["tv_tau"]} for p in fr]
+                       for c, fr in fronts.items()}, "levels": rows}
+
+
+def _span(levels: Sequence[float]) -> str:
+    """Levels as ranges of consecutive :data:`LEVELS`: ``10, 50-200 N m``."""
+    if not levels:
+        return "-"
+    idx = sorted(LEVELS.index(v) for v in levels)
+    groups: list[list[int]] = []
+    for i in idx:
+        if groups and i == groups[-1][-1] + 1:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return ", ".join(f"{LEVELS[g[0]]:g}" if len(g) == 1 else f"{LEVELS[g[0]]:g}-{LEVELS[g[-1]]:g}"
+                     for g in groups) + " N m"
+
+
+def _runs(rows: Sequence[Mapping[str, Any]], key: Any) -> list[list[Mapping[str, Any]]]:
+    """Consecutive rows with the same ``key(row)``, grouped."""
+    groups: list[list[Mapping[str, Any]]] = []
+    for r in rows:
+        if groups and key(groups[-1][-1]) == key(r):
+            groups[-1].append(r)
+        else:
+            groups.append([r])
+    return groups
+
+
+def _ratio(xs: Iterable[float]) -> str:
+    v = sorted(xs)
+    lo, hi = f"{v[0]:.3g}", f"{v[-1]:.3g}"
+    return f"{lo}x" if lo == hi else f"{lo}x-{hi}x"
+
+
+def winners_sentence(cmp: Mapping[str, Any]) -> str:
+    """Who wins where, by how much (the runner-up's RMS over the winner's)."""
+    parts = []
+    for g in _runs(cmp["levels"], lambda r: r["winner"]):
+        margins = [r["margin"] for r in g if r["margin"] is not None]
+        by = f" by {_ratio(margins)} over the next" if margins else " (the only front there)"
+        parts.append(f"{g[0]['winner']} at {_span([r['tv'] for r in g])}{by}")
+    return "; ".join(parts) if parts else "no front reaches any level"
+
+
+def loses_sentence(cmp: Mapping[str, Any], name: str) -> str:
+    """Where ``name`` loses (its RMS over the winner's), wins, or does not reach the level."""
+    rows = cmp["levels"]
+    if name not in cmp["fronts"]:
+        return f"{name}: not tuned"
+    lost = [r for r in rows if r["rms"][name] is not None and r["winner"] != name]
+    won = [r["tv"] for r in rows if r["winner"] == name]
+    missing = [r["tv"] for r in rows if r["rms"][name] is None]
+    out = []
+    if lost:
+        out.append(f"loses at {_span([r['tv'] for r in lost])} ({_ratio(r['rms'][name] / r['rms'][r['winner']] for r in lost)} "
+                   "the winner's RMS)")
+    if won:
+        out.append(f"wins at {_span(won)}")
+    if missing:
+        out.append(f"does not reach {_span(missing)}" if cmp["fronts"][name] else "has no clean held-out set")
+    return f"{name} " + ", ".join(out) if out else f"{name}: no level"
+
+
+def levels_markdown(cmp: Mapping[str, Any], controllers: Sequence[str]) -> list[str]:
+    """The comparison table: RMS tracking [mm] of each front at each level, the winner, the margin."""
+    lines = ["| TV(tau) [N m] | " + " | ".join(controllers) + " | winner | margin |",
+             "|---|" + "---|" * (len(controllers) + 2)]
+    for r in cmp["levels"]:
+        cells = ["not reached" if r["rms"][c] is None else f"{r['rms'][c] * 1e3:.3g}" for c in controllers]
+        margin = "-" if r["margin"] is None else f"{r['margin']:.2f}x over {r['runner_up']}"
+        lines.append(f"| {r['tv']:g} | " + " | ".join(cells) + f" | {r['winner']} | {margin} |")
+    return lines
+
+
+def breaks_sentence(points: Sequence[Mapping[str, Any]], controllers: Sequence[str]) -> str:
+    """Per controller, its sets that are not clean (failed, unbounded or saturating held-out runs)."""
+    parts = []
+    for c in controllers:
+        mine = [p for p in points if p["controller"] == c]
+        bad = [p for p in mine if not clean(p)]
+        if not bad:
+            continue
+        runs = sum(p["n"] for p in bad)
+        sat = sum(p["saturated"] for p in bad)
+        fail = sum(p["failed"] + p["unbounded"] for p in bad)
+        dflt = " (the default gains among them)" if any(p["w_tv"] is None for p in bad) else ""
+        parts.append(f"{c} {len(bad)} of {len(mine)} sets{dflt}: {sat} saturating and {fail} failed or unbounded "
+                     f"of their {runs} runs")
+    return "; ".join(parts) if parts else "none: every set clean on every held-out run"

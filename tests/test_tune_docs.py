@@ -1,0 +1,67 @@
+"""The shipped tuning report (docs/studies/tune.md), its document (tune.json), its parameter
+sets (tuned-*.ssv) and README.md's answer section are one: the markdown is what
+:func:`rapm_cosim.study.tune_report.markdown` writes for the document, the README's section
+is what :func:`~rapm_cosim.study.tune_report.readme_section` writes for it, and every set the
+document names is shipped with its values (docs/studies/fingerprints.json ties tune.md to the
+command that regenerates all of it)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rapm_cosim.study.tune_report import README_BEGIN, README_END, markdown, readme_difference, readme_section
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs" / "studies"
+
+
+@pytest.fixture(scope="module")
+def doc() -> dict:
+    return json.loads((DOCS / "tune.json").read_text())
+
+
+def test_the_documented_report_is_what_the_generator_writes_for_its_document(doc: dict) -> None:
+    assert markdown(doc) == (DOCS / "tune.md").read_text(), "regenerate: rapm-cosim tune --out out/tune --workers 2"
+
+
+def test_the_readme_answer_is_what_the_generator_writes_for_the_shipped_report(doc: dict) -> None:
+    readme = (ROOT / "README.md").read_text()
+    assert readme_difference(readme, doc) is None, readme_difference(readme, doc)
+    assert readme_section(doc) in readme
+
+
+def test_a_readme_whose_answer_differs_is_caught(doc: dict) -> None:
+    readme = (ROOT / "README.md").read_text()
+    section = readme_section(doc)
+    first = doc["answer"][0]["winners"]
+    edited = readme.replace(section, section.replace(first, first + " and more", 1))
+    assert edited != readme and readme_difference(edited, doc) is not None
+    assert readme_difference(readme.replace(README_END, ""), doc) is not None
+    assert readme_difference(readme.replace(section, section.replace("\n", "\n\n", 1)), doc) is not None
+    assert README_BEGIN in section and README_END in section
+
+
+def test_every_set_the_report_names_is_shipped_with_its_values(doc: dict) -> None:
+    from rapm_cosim.master.ssp.reader import read_parameter_values
+
+    files = {r["file"] for r in doc["reproduce"]}
+    assert files == {p.name for p in DOCS.glob("tuned-*.ssv")}
+    assert len(files) == len(doc["results"]) == len(doc["controllers"]) * len(doc["weights"]) * len(doc["conditions"])
+    by_file = {f"tuned-{r['controller']}-{r['condition']}-w_tv{r['w_tv']:g}.ssv": r for r in doc["results"]}
+    for f in files:
+        values = read_parameter_values(DOCS / f)
+        assert {k: float(v) for k, v in values.items()} == pytest.approx(by_file[f]["params"], rel=1e-12), f
+
+
+def test_the_report_answers_for_every_condition_and_noise_level_and_says_where_rafsmsc_loses(doc: dict) -> None:
+    conds = {c["tag"] for c in doc["conditions"]}
+    assert {"h1ms-omega1", "h4ms-omega1", "h1ms-omega2.5"} <= conds
+    assert {(a["condition"], a["noise"]) for a in doc["answer"]} == {(c, n) for c in conds for n in (False, True)}
+    text = (DOCS / "tune.md").read_text()
+    for a in doc["answer"]:
+        assert a["winners"] in text
+        assert any(s.startswith("rafsmsc ") for s in a["rafsmsc"])
+    assert all(r["status"] in ("converged", "budget", "infeasible") for r in doc["results"])
