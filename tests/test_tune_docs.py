@@ -12,7 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from rapm_cosim.study.tune_report import README_BEGIN, README_END, markdown, readme_difference, readme_section
+from rapm_cosim.study.tune_report import (
+    README_BEGIN,
+    README_END,
+    markdown,
+    readme_difference,
+    readme_section,
+    with_readme_section,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs" / "studies"
@@ -42,6 +49,7 @@ def test_a_readme_whose_answer_differs_is_caught(doc: dict) -> None:
     assert readme_difference(readme.replace(README_END, ""), doc) is not None
     assert readme_difference(readme.replace(section, section.replace("\n", "\n\n", 1)), doc) is not None
     assert README_BEGIN in section and README_END in section
+    assert with_readme_section(edited, doc) == readme  # what fixes it
 
 
 def test_every_set_the_report_names_is_shipped_with_its_values(doc: dict) -> None:

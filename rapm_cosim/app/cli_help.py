@@ -85,9 +85,12 @@ PAGES: dict[str, tuple[str, str]] = {
               "  rapm-cosim study sweep --kind h omega --out out/sweep --workers 2\n"
               "  rapm-cosim study fair --out out/fair --workers 2\n"
               "  rapm-cosim study run my_study.toml --out out/mine --scheduler tcp://127.0.0.1:8786"),
-    "tune": ("tune CTC and/or RAFSMSC with differential evolution (same budget), .ssv, held-out report",
+    "tune": ("tune the five controllers with differential evolution (same budget) per condition (h, omega), "
+             ".ssv, held-out fronts, who wins at equal TV(tau)",
              "  rapm-cosim tune --out out/tune --workers 2\n"
-             "  rapm-cosim run rose-rafsmsc --parameter-set out/tune/tuned-rafsmsc.ssv --out out/tuned"),
+             "  rapm-cosim tune --out out/tune-ctc --controller ctc ctc-sampled --condition 0.004 1 --weights 1\n"
+             "  rapm-cosim run rose-rafsmsc --parameter-set out/tune/tuned-rafsmsc-h1ms-omega1-w_tv1.ssv "
+             "--stop-time 3.14159 --out out/tuned"),
     "study montecarlo": ("the paper's claim over sampled plants: CTC, RAFSMSC and the ablations on the same draws",
                          "  rapm-cosim study montecarlo --out out/montecarlo --workers 2\n"
                          "  rapm-cosim study montecarlo --out out/mc-quick --runs 5 --controllers ctc rafsmsc"),

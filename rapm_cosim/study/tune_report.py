@@ -293,8 +293,8 @@ def readme_section(doc: Mapping[str, Any]) -> str:
     """The README's section: the answer of the shipped report, between :data:`README_BEGIN` and
     :data:`README_END` (tests/test_tune_docs.py checks that README.md holds exactly this)."""
     conds = "; ".join(c["describe"] for c in doc["conditions"])
-    head = ("Each controller tuned for 3 weights of TV(tau) at each condition "
-            f"({conds}) and judged on held-out plants: which one tracks best at equal TV(tau) (median RMS "
+    head = (f"Each of {', '.join(doc['controllers'])} tuned for {len(doc['weights'])} weights of TV(tau) at each "
+            f"condition ({conds}) and judged on held-out plants there: which one tracks best at equal TV(tau) (median RMS "
             "tracking, log-log interpolation along each front, only inside the TV range it covers; the margin is "
             "the runner-up's RMS over the winner's). From [docs/studies/tune.md](docs/studies/tune.md), "
             "`rapm-cosim tune --out out/tune --workers 2`:")
@@ -309,7 +309,9 @@ def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
     return [f"Objective (rapm_cosim.study.tune.Objective): {doc['objective']}. Weights of TV(tau) tuned: "
             + "; ".join(f"w_tv = {w:g}" for w in doc["weights"]) + ".\n",
             f"Search: differential evolution (best/1/bin, F dithered in [0.5, 1), crossover 0.7), population "
-            f"{doc['popsize']} from a Latin hypercube, the same for every controller; stop rule: {doc['stop_rule']}. "
+            f"{doc['popsize']} from a Latin hypercube whose first member is the default gains, the same for every "
+            f"controller; stop rule: {doc['stop_rule']} (converged means that this rule held: the best J stalled at "
+            "this population size, which does not show that the optimum was found). "
             f"So at most {n} evaluations per search: {per} at most, per parameter. A candidate already "
             "evaluated (same controller, gains and condition) is not run again and counts once.\n",
             f"Parameters tuned (bounds holding the defaults): {knobs}.\n",
@@ -378,7 +380,15 @@ def markdown(doc: Mapping[str, Any]) -> str:
         lines += [f"#### {cond['describe']} (figure tune_pareto_{cond['tag']}.png)", "",
                   f"Where each breaks (held-out, {doc['held_out'].split(' (')[0]} x 2 noise levels):", "",
                   *_breaks_md(doc, cond["tag"]), "", *_points_md(doc, cond["tag"]), ""]
-    lines += ["#### The searches (figure tune_convergence.png)", "", *_searches_md(doc), "",
+    rs = doc["results"]
+    conv = [r for r in rs if r["status"] == "converged"]
+    notc = [f"{r['controller']} w_tv {r['w_tv']:g} at {r['condition']} ({r['status']})" for r in rs
+            if r["status"] != "converged"]
+    lines += ["#### The searches (figure tune_convergence.png)", "",
+              f"Converged by the stop rule: {len(conv)} of {len(rs)} searches, after "
+              f"{min((r['evaluations'] for r in conv), default=0)} to {max((r['evaluations'] for r in conv), default=0)} "
+              f"evaluations. Not converged within the budget ({doc['popsize'] * (doc['maxiter'] + 1)} evaluations): "
+              + ("; ".join(notc) if notc else "none") + ".", "", *_searches_md(doc), "",
               "#### The tuned sets on the shipped system (nominal plant, no noise, the horizon, at their condition)",
               "", "| file | reproduce with | status | RMS tracking [mm] | TV(tau) [N m] |", "|---|---|---|---|---|"]
     for r in doc["reproduce"]:
@@ -400,3 +410,12 @@ def readme_difference(readme: str, doc: Mapping[str, Any]) -> str | None:
         return ("README.md's tune answer is not what rapm_cosim.study.tune_report.readme_section gives for "
                 f"docs/studies/tune.json; replace it with:\n{want}")
     return None
+
+
+def with_readme_section(readme: str, doc: Mapping[str, Any]) -> str:
+    """``readme`` with its generated section (between the markers) replaced by :func:`readme_section` of ``doc``."""
+    if readme.count(README_BEGIN) != 1 or readme.count(README_END) != 1:
+        raise ParameterError("README.md", "markers", f"{README_BEGIN!r} and {README_END!r} once each")
+    start = readme.index(README_BEGIN)
+    end = readme.index(README_END) + len(README_END) + 1
+    return readme[:start] + readme_section(doc) + readme[end:]
