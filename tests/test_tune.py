@@ -344,26 +344,46 @@ def test_a_front_keeps_the_clean_sets_no_other_set_of_its_controller_beats_in_bo
     assert [p["label"] for p in front(pts)] == ["a", "c"]
 
 
-def test_fronts_are_read_at_equal_tv_by_log_log_interpolation_only_inside_their_range() -> None:
-    from rapm_cosim.study.tune_answer import at_tv, compare, front, loses_sentence, winners_sentence
+def test_fronts_are_read_at_equal_tv_by_log_log_interpolation_and_above_their_range_at_their_end() -> None:
+    from rapm_cosim.study.tune_answer import above, at_tv, compare, front, loses_sentence, winners_sentence
 
     ctc = front([_pt("c1", "ctc", 1e-3, 10.0), _pt("c2", "ctc", 1e-5, 1000.0)])
     assert at_tv(ctc, 100.0) == pytest.approx(1e-4)          # the straight line in log-log
     assert at_tv(ctc, 10.0) == pytest.approx(1e-3) and at_tv(ctc, 1000.0) == pytest.approx(1e-5)
-    assert at_tv(ctc, 9.99) is None and at_tv(ctc, 1001.0) is None
+    assert at_tv(ctc, 9.99) is None                          # below the range: not reached
+    assert at_tv(ctc, 5000.0) == pytest.approx(1e-5) and above(ctc, 5000.0) and not above(ctc, 1000.0)
     assert at_tv(front([_pt("x", "ctc", 1e-3, 50.0)]), 50.0) == pytest.approx(1e-3)
+    assert at_tv([], 50.0) is None
     pts = [_pt("c1", "ctc", 1e-3, 10.0), _pt("c2", "ctc", 1e-5, 1000.0),
            _pt("r1", "rafsmsc", 4e-4, 20.0), _pt("r2", "rafsmsc", 4e-5, 200.0)]
     cmp = compare(pts, ["ctc", "rafsmsc"])
     by = {r["tv"]: r for r in cmp["levels"]}
+    # the levels end at the first at or above every front's end (1000 N m)
     assert sorted(by) == [10.0, 15.0, 22.0, 33.0, 47.0, 68.0, 100.0, 150.0, 220.0, 330.0, 470.0, 680.0, 1000.0]
     assert by[10.0]["rms"]["rafsmsc"] is None and by[10.0]["winner"] == "ctc" and by[10.0]["margin"] is None
-    # at 100 N m: ctc 1e-4, rafsmsc 4e-4 * (100/20)^-1 = 8e-5: rafsmsc wins by 1.25x (its front: 20-200 N m)
+    # at 100 N m: ctc 1e-4, rafsmsc 4e-4 * (100/20)^-1 = 8e-5: rafsmsc wins by 1.25x
     assert by[100.0]["winner"] == "rafsmsc" and by[100.0]["margin"] == pytest.approx(1.25)
-    assert by[100.0]["rms"]["rafsmsc"] == pytest.approx(8e-5)
-    assert by[220.0]["rms"]["rafsmsc"] is None and by[220.0]["winner"] == "ctc"
-    assert "rafsmsc at 22-150 N m by 1.25x over the next" in winners_sentence(cmp)
-    assert winners_sentence(cmp).startswith("ctc at 10-15 N m (the only front there)")
-    assert loses_sentence(cmp, "rafsmsc") == "rafsmsc wins at 22-150 N m, does not reach 10-15, 220-1000 N m"
+    assert by[100.0]["rms"]["rafsmsc"] == pytest.approx(8e-5) and by[100.0]["below"] == []
+    # at 220 N m rafsmsc's front has ended (4e-5 with 200 N m) and still beats ctc's 1e-3 (10/220) = 4.5e-5
+    assert by[220.0]["below"] == ["rafsmsc"] and by[220.0]["rms"]["rafsmsc"] == pytest.approx(4e-5)
+    assert by[220.0]["winner"] == "rafsmsc" and by[220.0]["margin"] == pytest.approx(1e-3 * 10 / 220 / 4e-5)
+    assert by[330.0]["winner"] == "ctc"
+    assert winners_sentence(cmp) == ("ctc at 10-15 N m (the only front there); rafsmsc at 22-220 N m by "
+                                     "1.14x-1.25x over the next; ctc at 330-1000 N m by 1.32x-4x over the next")
+    assert loses_sentence(cmp, "rafsmsc") == ("rafsmsc loses at 330-1000 N m (1.32x-4x the winner's RMS), wins at "
+                                             "22-220 N m, does not reach 10-15 N m")
     lost = compare([_pt("c", "ctc", 1e-5, 100.0), _pt("r", "rafsmsc", 3e-5, 100.0)], ["ctc", "rafsmsc"])
     assert loses_sentence(lost, "rafsmsc") == "rafsmsc loses at 100 N m (3x the winner's RMS)"
+    tie = compare([_pt("c", "ctc", 1e-5, 100.0), _pt("r", "rafsmsc", 1.001e-5, 100.0)], ["ctc", "rafsmsc"])
+    assert loses_sentence(tie, "rafsmsc") == "rafsmsc ties for the lowest at 100 N m"
+    assert winners_sentence(tie) == "ctc at 100 N m (a tie: within 0.5 % of the next)"
+
+
+def test_breaks_name_the_sets_that_are_not_clean() -> None:
+    from rapm_cosim.study.tune_answer import breaks_sentence
+
+    pts = [_pt("a", "ctc", 1e-5, 1.0, n=10, w_tv=None), _pt("b", "rafsmsc", 1e-5, 1.0, n=10, w_tv=None, saturated=10),
+           _pt("c", "rafsmsc", 1e-5, 1.0, n=10, w_tv=1.0, failed=2)]
+    assert breaks_sentence(pts, ["ctc", "rafsmsc"]) == ("rafsmsc 2 of 2 sets (the default gains among them): 10 "
+                                                       "saturating and 2 failed or unbounded of their 20 runs")
+    assert breaks_sentence(pts[:1], ["ctc"]).startswith("none")

@@ -6,11 +6,12 @@ held-out points; :mod:`rapm_cosim.study.tune_report` writes them).
   failed, unbounded and saturating runs. Only a point with none of those is *clean*.
 - A controller's front (:func:`front`) is its clean points that no other clean point of it
   dominates (lower or equal in both, lower in one), in TV order.
-- At a TV(tau) level (:data:`LEVELS`, the E6 series) a front gives RMS tracking by
-  interpolation linear in log TV and log RMS between its two neighbouring points
-  (:func:`at_tv`), only inside the range the front covers (a one-point front covers its own TV
-  only); outside it the level is *not reached*. The winner at a level is the lowest RMS among
-  the fronts that reach it; the margin is the runner-up's RMS over the winner's.
+- At a TV(tau) level L (:data:`LEVELS`, the E6 series) a front gives RMS tracking by
+  interpolation linear in log TV and log RMS between its two neighbouring points where L lies
+  inside the TV range the front covers (:func:`at_tv`); where L lies above that range, the RMS
+  of its last point (that set tracks so with less TV than L: "at most L", flagged); below the
+  range the level is *not reached*. The winner at a level is the lowest RMS among the fronts
+  that reach it; the margin is the runner-up's RMS over the winner's.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from typing import Any
 
 #: the TV(tau) levels compared [N m]: the E6 series (six per decade), 0.1 to 68000 N m
 LEVELS = tuple(round(m * 10.0 ** e, 6) for e in range(-1, 5) for m in (1.0, 1.5, 2.2, 3.3, 4.7, 6.8))
+#: RMS within this fraction of the winner's is a tie (neither wins nor loses)
+TIE = 0.005
 #: the RAFSMSC variants whose losses the answer states
 RAFSMSC_NAMES = ("rafsmsc", "rafsmsc-sampled")
 
@@ -39,32 +42,44 @@ def front(points: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
 
 
 def at_tv(fr: Sequence[Mapping[str, Any]], level: float) -> float | None:
-    """RMS tracking of front ``fr`` at TV(tau) ``level`` (log-log interpolation), None outside its range."""
-    if not fr or level < fr[0]["tv_tau"] or level > fr[-1]["tv_tau"]:
+    """RMS tracking of front ``fr`` at TV(tau) ``level``: log-log interpolation inside its range,
+    its last point's RMS above it (:func:`above`), None below it."""
+    if not fr or level < fr[0]["tv_tau"]:
         return None
+    if level >= fr[-1]["tv_tau"]:
+        return float(fr[-1]["rms_e"])
     for a, b in zip(fr, fr[1:]):
         if a["tv_tau"] <= level <= b["tv_tau"]:
             if b["tv_tau"] == a["tv_tau"]:
                 return float(min(a["rms_e"], b["rms_e"]))
             s = (math.log(level) - math.log(a["tv_tau"])) / (math.log(b["tv_tau"]) - math.log(a["tv_tau"]))
             return float(math.exp(math.log(a["rms_e"]) + s * (math.log(b["rms_e"]) - math.log(a["rms_e"]))))
-    return float(fr[0]["rms_e"])  # a one-point front at exactly its TV
+    raise AssertionError("unreachable: the levels inside the range lie between two points")  # pragma: no cover
+
+
+def above(fr: Sequence[Mapping[str, Any]], level: float) -> bool:
+    """Whether ``level`` lies above the TV range of front ``fr`` (its RMS there is reached with less TV)."""
+    return bool(fr) and level > fr[-1]["tv_tau"]
 
 
 def compare(points: Sequence[Mapping[str, Any]], controllers: Sequence[str]) -> dict[str, Any]:
     """The fronts of one condition and noise level compared at :data:`LEVELS`: per level the
     RMS of each controller (None: not reached), the winner and the margin."""
     fronts = {c: front(p for p in points if p["controller"] == c) for c in controllers}
-    rows = []
-    for level in LEVELS:
+    rows: list[dict[str, Any]] = []
+    ends = [fr[-1]["tv_tau"] for fr in fronts.values() if fr]
+    # the levels up to the first one at or above every front's end (above it nothing changes)
+    top = min((v for v in LEVELS if v >= max(ends)), default=LEVELS[-1]) if ends else -math.inf
+    for level in (v for v in LEVELS if v <= top):
         rms = {c: at_tv(fronts[c], level) for c in controllers}
+        beyond = [c for c in controllers if rms[c] is not None and above(fronts[c], level)]
         reached = sorted((v, c) for c, v in rms.items() if v is not None)
         if not reached:
             continue
         winner = reached[0][1]
         margin = reached[1][0] / reached[0][0] if len(reached) > 1 else None
-        rows.append({"tv": level, "rms": rms, "winner": winner, "runner_up": reached[1][1] if len(reached) > 1
-                     else None, "margin": margin})
+        rows.append({"tv": level, "rms": rms, "below": beyond, "winner": winner,
+                     "runner_up": reached[1][1] if len(reached) > 1 else None, "margin": margin})
     return {"fronts": {c: [{"label": p["label"], "rms_e": p["rms_e"], "tv_tau": p["tv_tau"]} for p in fr]
                        for c, fr in fronts.items()}, "levels": rows}
 
@@ -101,23 +116,33 @@ def _ratio(xs: Iterable[float]) -> str:
     return f"{lo}x" if lo == hi else f"{lo}x-{hi}x"
 
 
+def _by(margins: Sequence[float]) -> str:
+    if not margins:
+        return " (the only front there)"
+    if max(margins) <= 1.0 + TIE:
+        return f" (a tie: within {100 * TIE:g} % of the next)"
+    return f" by {_ratio(margins)} over the next"
+
+
 def winners_sentence(cmp: Mapping[str, Any]) -> str:
     """Who wins where, by how much (the runner-up's RMS over the winner's)."""
     parts = []
     for g in _runs(cmp["levels"], lambda r: r["winner"]):
-        margins = [r["margin"] for r in g if r["margin"] is not None]
-        by = f" by {_ratio(margins)} over the next" if margins else " (the only front there)"
-        parts.append(f"{g[0]['winner']} at {_span([r['tv'] for r in g])}{by}")
+        parts.append(f"{g[0]['winner']} at {_span([r['tv'] for r in g])}"
+                     f"{_by([r['margin'] for r in g if r['margin'] is not None])}")
     return "; ".join(parts) if parts else "no front reaches any level"
 
 
 def loses_sentence(cmp: Mapping[str, Any], name: str) -> str:
-    """Where ``name`` loses (its RMS over the winner's), wins, or does not reach the level."""
+    """Where ``name`` loses (its RMS over the winner's), wins or ties (within :data:`TIE`), or does
+    not reach the level."""
     rows = cmp["levels"]
     if name not in cmp["fronts"]:
         return f"{name}: not tuned"
-    lost = [r for r in rows if r["rms"][name] is not None and r["winner"] != name]
-    won = [r["tv"] for r in rows if r["winner"] == name]
+    mine = [r for r in rows if r["rms"][name] is not None]
+    lost = [r for r in mine if r["rms"][name] > (1.0 + TIE) * r["rms"][r["winner"]]]
+    won = [r["tv"] for r in mine if r["winner"] == name and (r["margin"] is None or r["margin"] > 1.0 + TIE)]
+    tied = [r["tv"] for r in mine if r not in lost and r["tv"] not in won]
     missing = [r["tv"] for r in rows if r["rms"][name] is None]
     out = []
     if lost:
@@ -125,17 +150,21 @@ def loses_sentence(cmp: Mapping[str, Any], name: str) -> str:
                    "the winner's RMS)")
     if won:
         out.append(f"wins at {_span(won)}")
+    if tied:
+        out.append(f"ties for the lowest at {_span(tied)}")
     if missing:
         out.append(f"does not reach {_span(missing)}" if cmp["fronts"][name] else "has no clean held-out set")
     return f"{name} " + ", ".join(out) if out else f"{name}: no level"
 
 
 def levels_markdown(cmp: Mapping[str, Any], controllers: Sequence[str]) -> list[str]:
-    """The comparison table: RMS tracking [mm] of each front at each level, the winner, the margin."""
+    """The comparison table: RMS tracking [mm] of each front at each level (``*``: its last point,
+    at less TV than the level), the winner, the margin."""
     lines = ["| TV(tau) [N m] | " + " | ".join(controllers) + " | winner | margin |",
              "|---|" + "---|" * (len(controllers) + 2)]
     for r in cmp["levels"]:
-        cells = ["not reached" if r["rms"][c] is None else f"{r['rms'][c] * 1e3:.3g}" for c in controllers]
+        cells = ["not reached" if r["rms"][c] is None
+                 else f"{r['rms'][c] * 1e3:.3g}{'*' if c in r['below'] else ''}" for c in controllers]
         margin = "-" if r["margin"] is None else f"{r['margin']:.2f}x over {r['runner_up']}"
         lines.append(f"| {r['tv']:g} | " + " | ".join(cells) + f" | {r['winner']} | {margin} |")
     return lines

@@ -240,19 +240,27 @@ def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc")
     return md, figs, tables, res.failed + sh.failed
 
 
+def answers(points: Sequence[Mapping[str, Any]], conds: Sequence[tuple[str, str]],
+            ctrls: Sequence[str]) -> list[dict[str, Any]]:
+    """Per condition (tag, description) and noise level: the fronts compared, who wins, where
+    the RAFSMSC variants lose, where each breaks (:mod:`rapm_cosim.study.tune_answer`)."""
+    out = []
+    for tag, describe in conds:
+        for noise in (False, True):
+            here = [p for p in points if p["condition"] == tag and p["noise"] == noise]
+            cmp = ta.compare(here, ctrls)
+            out.append({"condition": tag, "describe": describe, "noise": noise, **cmp,
+                        "winners": ta.winners_sentence(cmp), "breaks": ta.breaks_sentence(here, ctrls),
+                        "rafsmsc": [ta.loses_sentence(cmp, n) for n in ta.RAFSMSC_NAMES if n in ctrls]})
+    return out
+
+
 def _document(results: Sequence[TuneResult], ws: Sequence[float], popsize: int, rule: StopRule, train: Any,
               hold: Any, conds: Sequence[Condition], ctrls: Sequence[str], points: Sequence[Mapping[str, Any]],
               shipped: Sequence[Mapping[str, Any]], files: Mapping[str, str],
               meaning: Mapping[str, tuple[str, Condition, float | None]], base: str) -> dict[str, Any]:
     """Everything the report states, as data (``tune.json``)."""
-    answer = []
-    for cond in conds:
-        for noise in (False, True):
-            here = [p for p in points if p["condition"] == cond.tag and p["noise"] == noise]
-            cmp = ta.compare(here, ctrls)
-            answer.append({"condition": cond.tag, "describe": cond.describe(), "noise": noise, **cmp,
-                           "winners": ta.winners_sentence(cmp), "breaks": ta.breaks_sentence(here, ctrls),
-                           "rafsmsc": [ta.loses_sentence(cmp, n) for n in ta.RAFSMSC_NAMES if n in ctrls]})
+    answer = answers(points, [(c.tag, c.describe()) for c in conds], ctrls)
     ship = {r["controller"]: r for r in shipped}
     reproduce = []
     for lab, f in files.items():
@@ -290,15 +298,25 @@ def answer_markdown(doc: Mapping[str, Any]) -> list[str]:
 
 
 def readme_section(doc: Mapping[str, Any]) -> str:
-    """The README's section: the answer of the shipped report, between :data:`README_BEGIN` and
-    :data:`README_END` (tests/test_tune_docs.py checks that README.md holds exactly this)."""
+    """The README's section: the answer of the shipped report, one line per condition (both noise
+    levels), between :data:`README_BEGIN` and :data:`README_END` (tests/test_tune_docs.py checks
+    that README.md holds exactly this)."""
     conds = "; ".join(c["describe"] for c in doc["conditions"])
-    head = (f"Each of {', '.join(doc['controllers'])} tuned for {len(doc['weights'])} weights of TV(tau) at each "
-            f"condition ({conds}) and judged on held-out plants there: which one tracks best at equal TV(tau) (median RMS "
-            "tracking, log-log interpolation along each front, only inside the TV range it covers; the margin is "
-            "the runner-up's RMS over the winner's). From [docs/studies/tune.md](docs/studies/tune.md), "
-            "`rapm-cosim tune --out out/tune --workers 2`:")
-    return "\n".join([README_BEGIN, head, "", *answer_markdown(doc), README_END]) + "\n"
+    head = (f"**Tuned, who wins at equal TV(tau).** Each of {', '.join(doc['controllers'])} tuned for "
+            f"{len(doc['weights'])} weights of TV(tau) at each condition ({conds}) and judged on held-out plants "
+            "there: which one tracks best at equal TV(tau) (median RMS tracking; log-log interpolation along each "
+            "front inside the TV range it covers, above it the front's last point, which needs less TV; below it "
+            "not reached; the margin is the runner-up's RMS over the winner's). From "
+            "[docs/studies/tune.md](docs/studies/tune.md), `rapm-cosim tune --out out/tune --workers 2`:")
+    lines = []
+    for c in doc["conditions"]:
+        parts = []
+        for a in (a for a in doc["answer"] if a["condition"] == c["tag"]):
+            raf = "; ".join(a["rafsmsc"])
+            parts.append(f"{NOISE[a['noise']]}: {a['winners']}" + (f"; RAFSMSC: {raf}" if raf else "")
+                         + f"; breaks: {a['breaks']}.")
+        lines.append(f"- **{c['describe']}**: " + " With ".join(parts))
+    return "\n".join([README_BEGIN, head, "", *lines, README_END]) + "\n"
 
 
 def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
@@ -322,7 +340,8 @@ def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
 def _searches_md(doc: Mapping[str, Any]) -> list[str]:
     lines = ["| condition | controller | w_tv | J default | J tuned | converged | evaluations | per parameter "
              "| best J by generation | tuned values |", "|---|---|---|---|---|---|---|---|---|---|"]
-    said = {"converged": "yes", "budget": "no (budget)", "infeasible": "no (every candidate penalised)"}
+    said = {"converged": "yes (the rule: best J stalled)", "budget": "no (budget)",
+            "infeasible": "no (every candidate penalised)"}
     for r in doc["results"]:
         vals = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in sorted(r["params"].items()))
         hist = ", ".join(f"{h[1]:.4g}" for h in r["history"])
@@ -368,9 +387,10 @@ def markdown(doc: Mapping[str, Any]) -> str:
     lines = [*_budget_lines(doc), "#### The answer: who wins at equal TV(tau)", "",
              "Per condition and noise level, each controller's held-out front (its clean sets, tuned or default, "
              "that no other of its sets beats in both medians) is read at the TV(tau) levels of the E6 series (1, 1.5, 2.2, 3.3, 4.7, 6.8 per decade) "
-             "by interpolation linear in log TV and log RMS between neighbouring points, only inside the TV range "
-             "the front covers (outside: not reached). Winner: the lowest RMS tracking; margin: the runner-up's "
-             "RMS over the winner's. A set is clean when none of its held-out runs saturates, fails or leaves the "
+             "by interpolation linear in log TV and log RMS between neighbouring points where the level lies inside "
+             "the TV range the front covers; above that range, the RMS of the front's last point (marked *: that set "
+             "tracks so with less TV than the level); below it: not reached. Winner: the lowest RMS tracking; margin: "
+             "the runner-up's RMS over the winner's. A set is clean when none of its held-out runs saturates, fails or leaves the "
              "bound; sets that are not are listed under \"where each breaks\". For the default gains on 30 plants "
              "at each grid point see [grid.md](grid.md).", "", *answer_markdown(doc), ""]
     for a in doc["answer"]:
