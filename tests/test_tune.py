@@ -124,7 +124,7 @@ def _tiny(out: Path) -> Any:
 
 def test_the_report_states_objective_budget_sets_and_writes_fronts_per_condition(tmp_path: Path) -> None:
     from rapm_cosim.study.tune import StopRule
-    from rapm_cosim.study.tune_report import markdown
+    from rapm_cosim.study.tune_report import markdown, readme_section
 
     rep = _tiny(tmp_path)
     md = rep.markdown
@@ -136,6 +136,7 @@ def test_the_report_states_objective_budget_sets_and_writes_fronts_per_condition
     assert all(p.stat().st_size > 1000 for p in rep.figures)
     doc = json.loads((tmp_path / "tune.json").read_text())
     assert markdown(doc) == md == (tmp_path / "summary.md").read_text()  # the report is its document's
+    assert (tmp_path / "readme_section.md").read_text() == readme_section(doc)
     names = {f"tuned-{c}-{t}-w_tv{w}.ssv" for c in ("ctc", "ctc-sampled") for t in ("h1ms-omega1", "h4ms-omega1")
              for w in ("1", "0.1")}
     assert {p.name for p in tmp_path.glob("tuned-*.ssv")} == names == {r["file"] for r in doc["reproduce"]}

@@ -15,6 +15,7 @@ import pytest
 from rapm_cosim.study.tune_report import (
     README_BEGIN,
     README_END,
+    README_SECTION,
     markdown,
     readme_difference,
     readme_section,
@@ -38,6 +39,10 @@ def test_the_readme_answer_is_what_the_generator_writes_for_the_shipped_report(d
     readme = (ROOT / "README.md").read_text()
     assert readme_difference(readme, doc) is None, readme_difference(readme, doc)
     assert readme_section(doc) in readme
+    # after `rapm-cosim tune --out out/tune`, the section it wrote is the README's
+    produced = ROOT / "out" / "tune" / README_SECTION
+    if produced.exists():
+        assert produced.read_text() in readme, "copy out/tune/readme_section.md into README.md"
 
 
 def test_a_readme_whose_answer_differs_is_caught(doc: dict) -> None:
