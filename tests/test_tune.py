@@ -112,7 +112,8 @@ def test_the_cli_progress_starts_a_bar_per_batch_with_its_name(monkeypatch: pyte
     assert "tune ctc w_tv 1 generation 1/3" in err and "3/12" in err and "failed=1" in err
 
 
-CONDS = [(1e-3, 1.0), (4e-3, 1.0)]
+#: the paper's condition and one with another h and omega (the run must bind the plant's start velocity)
+CONDS = [(1e-3, 1.0), (4e-3, 2.5)]
 
 
 def _tiny(out: Path) -> Any:
@@ -132,24 +133,27 @@ def test_the_report_states_objective_budget_sets_and_writes_fronts_per_condition
     assert "at most 10 evaluations per search: ctc 5.0 (2 parameters), ctc-sampled 2.5 (4 parameters)" in md
     assert TRAINING.describe().replace("2 plants", "1 plants").replace("3.14159", "0.05") in md
     assert {p.name for p in rep.figures} == {"tune_convergence.png", "tune_pareto_h1ms-omega1.png",
-                                            "tune_pareto_h4ms-omega1.png"}
+                                            "tune_pareto_h4ms-omega2.5.png"}
     assert all(p.stat().st_size > 1000 for p in rep.figures)
     doc = json.loads((tmp_path / "tune.json").read_text())
     assert markdown(doc) == md == (tmp_path / "summary.md").read_text()  # the report is its document's
     assert (tmp_path / "readme_section.md").read_text() == readme_section(doc)
-    names = {f"tuned-{c}-{t}-w_tv{w}.ssv" for c in ("ctc", "ctc-sampled") for t in ("h1ms-omega1", "h4ms-omega1")
+    names = {f"tuned-{c}-{t}-w_tv{w}.ssv" for c in ("ctc", "ctc-sampled") for t in ("h1ms-omega1", "h4ms-omega2.5")
              for w in ("1", "0.1")}
     assert {p.name for p in tmp_path.glob("tuned-*.ssv")} == names == {r["file"] for r in doc["reproduce"]}
     assert len(doc["results"]) == 8 and all(r["status"] in ("converged", "budget") for r in doc["results"])
     # one point per set (defaults and 2 weights) x controller x condition x noise level
     assert len(doc["points"]) == 3 * 2 * 2 * 2
     assert [(a["condition"], a["noise"]) for a in doc["answer"]] == [
-        ("h1ms-omega1", False), ("h1ms-omega1", True), ("h4ms-omega1", False), ("h4ms-omega1", True)]
-    cmd = {r["file"]: r for r in doc["reproduce"]}["tuned-ctc-sampled-h4ms-omega1-w_tv1.ssv"]["command"]
-    assert cmd.startswith("rapm-cosim run rose-ctc --fmu controller=CtcSampledController.fmu --parameter-set "
-                          "tuned-ctc-sampled-h4ms-omega1-w_tv1.ssv --stop-time 0.05 --step 0.004 "
-                          "--param controller.h=0.004 --param trajectory.omega=1")
-    assert "| h4ms-omega1 | ctc-sampled | 0.1 |" in md and "#### h = 4 ms, omega = 1 rad/s" in md
+        ("h1ms-omega1", False), ("h1ms-omega1", True), ("h4ms-omega2.5", False), ("h4ms-omega2.5", True)]
+    cmds = {r["file"]: r["command"] for r in doc["reproduce"]}
+    assert cmds["tuned-ctc-sampled-h4ms-omega2.5-w_tv1.ssv"] == (
+        "rapm-cosim run rose-ctc --fmu controller=CtcSampledController.fmu --parameter-set "
+        "tuned-ctc-sampled-h4ms-omega2.5-w_tv1.ssv --stop-time 0.05 --step 0.004 --param controller.h=0.004 "
+        "--param trajectory.omega=2.5 --param plant.vx0=0.5 --param plant.vy0=0.0 "
+        "--out out/tuned-ctc-sampled-h4ms-omega2.5-w_tv1")
+    assert "plant.vx0" not in cmds["tuned-ctc-h1ms-omega1-w_tv1.ssv"]  # the shipped system's rose
+    assert "| h4ms-omega2.5 | ctc-sampled | 0.1 |" in md and "#### h = 4 ms, omega = 2.5 rad/s" in md
 
 
 @pytest.mark.parametrize("kw, field", [({"weights": ()}, "weights"), ({"weights": (1.0, 1.0)}, "weights"),

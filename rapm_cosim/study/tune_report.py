@@ -161,14 +161,34 @@ def _write(out: Path, name: str, text: str) -> Path:
     return out / name
 
 
+def initial_velocity(condition: Condition) -> dict[str, float]:
+    """The plant's initial velocity (``plant.vx0``, ``plant.vy0``) the study gives a run at
+    ``condition`` (on the rose of its omega, as :func:`rapm_cosim.study.execute` does), when it
+    differs from the shipped system's (omega = 1): a ``run`` at that omega must bind it too."""
+    from rapm_cosim.fmu import objects
+    from rapm_cosim.fmu.interface import TRAJECTORY
+    from rapm_cosim.sim.scenarios import scenario_parameters
+
+    def velocity(omega: float) -> dict[str, float]:
+        path = objects.trajectory({**TRAJECTORY.defaults(), "omega": omega})
+        sc = scenario_parameters("nominal", path)
+        return {k: float(sc[k]) for k in ("plant.vx0", "plant.vy0")}
+
+    here, shipped = velocity(condition.omega), velocity(float(TRAJECTORY.defaults()["omega"]))
+    return {} if here == shipped else here
+
+
 def reproduce_command(controller: str, condition: Condition, file: str, stop_time: float | None, out: str) -> str:
-    """The ``rapm-cosim run`` command of a tuned set on the shipped system at its condition."""
+    """The ``rapm-cosim run`` command of a tuned set on the shipped system at its condition: the
+    controller FMU swapped in for a baseline, the step and the controller's h, the rose's omega
+    and the plant's initial velocity on that rose."""
     system = "rose-ctc" if controller.startswith("ctc") else "rose-rafsmsc"
     model = LAW_INTERFACES[controller].model_name
     swap = "" if model in ("CtcController", "RafsmscController") else f" --fmu controller={model}.fmu"
     stop = "" if stop_time is None else f" --stop-time {stop_time:g}"
+    v0 = "".join(f" --param {k}={v!r}" for k, v in initial_velocity(condition).items())
     return (f"rapm-cosim run {system}{swap} --parameter-set {file}{stop} --step {condition.h:g} "
-            f"--param controller.h={condition.h:g} --param trajectory.omega={condition.omega:g} --out {out}")
+            f"--param controller.h={condition.h:g} --param trajectory.omega={condition.omega:g}{v0} --out {out}")
 
 
 def _points(records: Sequence[Mapping[str, Any]], specs: Mapping[str, tuple[str, Condition, float | None]]
