@@ -18,13 +18,6 @@ from rapm_cosim.study import catalog
 Handler = Callable[[argparse.Namespace], tuple[int, str]]
 
 
-def _names(names: Any) -> Any:
-    """An argparse type: one of ``names`` (another is refused naming it, the allowed ones and a "did you mean")."""
-    from rapm_cosim.app.cli import _Names
-
-    return _Names(names)
-
-
 def _exec(args: argparse.Namespace, desc: str) -> tuple[Any, Progress]:
     from rapm_cosim.app.studies import Exec
 
@@ -191,7 +184,7 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     _common(tu, stop_help="[s] of every training and held-out run (default: 3.14159, half the rose)")
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE
 
-    tu.add_argument("--controller", nargs="+", type=_names(TUNABLE), default=list(TUNABLE), metavar="NAME",
+    tu.add_argument("--controller", nargs="+", choices=list(TUNABLE), default=list(TUNABLE), metavar="NAME",
                     help=f"the controllers tuned, each under the same budget: some of {', '.join(TUNABLE)} (default: all)")
     tu.add_argument("--condition", nargs=2, type=float, action="append", default=None, metavar=("H", "OMEGA"),
                     help="a condition tuned and judged at: sample period H [s] and rose speed OMEGA [rad/s] "
