@@ -104,17 +104,29 @@ def test_the_c_loop_gives_the_python_loops_results_to_the_bit(systems: Path, mon
     assert lean.rows == 1001 and np.array_equal(lean.columns["plant.x"], slow.columns["plant.x"][-1:])
 
 
+@pytest.fixture(scope="module")
+def fmi3_systems(fmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder of its own (the shared FMU folder holds FMI 2.0 builds only) with the FMI 2.0
+    native FMUs and systems and their FMI 3.0 builds and systems."""
+    import shutil
+
+    from rapm_cosim.app.building import build_fmi3_native_fmus_and_systems, write_systems
+
+    own = tmp_path_factory.mktemp("c_loop_fmi3")
+    for fmu in fmu_dir.glob("*.fmu"):
+        shutil.copy2(fmu, own / fmu.name)
+    write_systems(own)
+    build_fmi3_native_fmus_and_systems(own)
+    return own
+
+
 @pytest.mark.parametrize("system", ["rose-ctc-native", "rose-rafsmsc-native-uncertain"])
 def test_fmi3_fmus_in_the_c_loop_give_the_python_loops_and_the_fmi2_builds_results(
-        systems: Path, monkeypatch: pytest.MonkeyPatch, system: str) -> None:
-    from rapm_cosim.app.building import build_fmi3_native_fmus_and_systems
-
-    if not (systems / "rose-ctc-native-fmi3.ssd").is_file():
-        build_fmi3_native_fmus_and_systems(systems)
+        fmi3_systems: Path, monkeypatch: pytest.MonkeyPatch, system: str) -> None:
     name = system.replace("-native", "-native-fmi3")
-    fast, slow = _both(monkeypatch, lambda: run(systems / f"{name}.ssd", RunOptions(stop_time=1.0)))
+    fast, slow = _both(monkeypatch, lambda: run(fmi3_systems / f"{name}.ssd", RunOptions(stop_time=1.0)))
     _same(fast, slow)
-    fmi2 = run(systems / f"{system}.ssd", RunOptions(stop_time=1.0))
+    fmi2 = run(fmi3_systems / f"{system}.ssd", RunOptions(stop_time=1.0))
     _same(fast, fmi2)
 
 

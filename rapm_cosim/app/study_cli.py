@@ -191,7 +191,7 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
                     help="a condition tuned and judged at: sample period H [s] and rose speed OMEGA [rad/s] "
                          "(repeatable; default: " + ", ".join(f"{c.h:g} {c.omega:g}" for c in CONDITIONS) + ")")
     tu.add_argument("--popsize", type=int, default=8, help="candidates per generation (every controller)")
-    tu.add_argument("--maxiter", type=int, default=5, help="the most generations after the initial one")
+    tu.add_argument("--maxiter", type=int, default=15, help="the most generations after the initial one")
     tu.add_argument("--tol", type=float, default=0.01,
                     help="stop rule: converged when the best J improved by less than this (relative) over the last "
                          "--patience generations")

@@ -327,9 +327,11 @@ def _loop(
     fast = prepare_c_loop(order, len(values), after, min(every, _C_BLOCK))
     for k0 in range(0, n_steps, every):
         k1 = min(n_steps, k0 + every)
+        # the C loop's rows are stored and written here, outside the handling of the FMUs'
+        # failures (a full disk is not a component's failure: it is raised as it is)
+        failed = _c_steps(fast, gauss_seidel, t0, h, k0, k1, values, recorder) if fast is not None else None
         try:
             if fast is not None:
-                failed = _c_steps(fast, gauss_seidel, t0, h, k0, k1, values, recorder)
                 if failed is not None:  # raised as the Python loop raises it
                     t, inst, row, function, status = failed
                     raise_call_status(function, status)

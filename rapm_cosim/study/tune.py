@@ -245,7 +245,7 @@ class StopRule:
     ``patience`` generations and is not penalised (converged); else after ``maxiter``
     generations after the initial population (the budget)."""
 
-    maxiter: int = 5
+    maxiter: int = 15
     tol: float = 0.01
     patience: int = 2
 
@@ -522,7 +522,7 @@ def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize:
             for s in searches]
 
 
-def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 8, maxiter: int = 5,
+def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 8, maxiter: int = 15,
          training: RunSet = TRAINING, obj: Objective = OBJECTIVE, bundle: Bundle | None = None,
          executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
          progress: BatchProgress | None = None, condition: Condition = Condition(), tol: float = 0.01,
