@@ -30,11 +30,43 @@ from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
 def handlers() -> Iterator[None]:
     """SIGINT/SIGTERM routed to Interrupted (as the CLI does), restored afterwards."""
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    hook = sys.unraisablehook
     interrupts.install()
     yield
     for s, h in saved.items():
         signal.signal(s, h)
+    sys.unraisablehook = hook
     interrupts.forget()  # a signal raised at once is also left pending (a lost raise acts later)
+
+
+def test_a_signal_raised_where_it_cannot_be_is_not_printed_and_stays_pending(handlers: None) -> None:
+    """A signal that lands in a weakref callback (importlib's module-lock callback, a WeakSet's)
+    raises Interrupted where the interpreter can only report it as unraisable ("Exception
+    ignored in ...", with a traceback, seen by tests/test_fuzz.py): it is not reported, and
+    check() raises it; any other unraisable exception still goes to the hook that was there."""
+    import weakref
+
+    class Thing:
+        pass
+
+    seen: list[object] = []
+    before = interrupts._previous_hook[0]
+    interrupts._previous_hook[0] = seen.append  # stands for the interpreter's printing hook
+    try:
+        thing = Thing()
+        ref = weakref.ref(thing, lambda _r: interrupts._handler(signal.SIGTERM, None))
+        del thing  # the callback runs here; its Interrupted cannot propagate
+        assert ref() is None and seen == []
+        assert interrupts.pending() == signal.SIGTERM
+        with pytest.raises(Interrupted):
+            interrupts.check()
+        other = Thing()
+        keep = weakref.ref(other, lambda _r: 1 / 0)
+        del other
+        assert keep() is None and len(seen) == 1
+        assert isinstance(seen[0].exc_value, ZeroDivisionError)
+    finally:
+        interrupts._previous_hook[0] = before
 
 
 def _status(out: Path, name: str = "metrics.json") -> dict:

@@ -299,9 +299,10 @@ def test_a_signal_interrupts_the_parsing_of_a_large_xml_file_promptly() -> None:
     where: dict[str, object] = {}
 
     def handler(signum: int, frame: Any) -> None:
-        if frame.f_code.co_filename.endswith("weakref.py"):
-            # a weakref callback that the parse's garbage runs: an exception raised there is
-            # only printed ("Exception ignored in ..."), so ask again a millisecond later
+        if frame.f_code.co_name != "_xml":
+            # elsewhere, e.g. in a weakref callback that the parse's garbage runs (an exception
+            # raised there is only printed, "Exception ignored in ..."): ask again a millisecond
+            # later; an unchunked parse never lands in _xml before it ends, and fails below
             signal.setitimer(signal.ITIMER_REAL, 0.001)
             return
         where.update(function=frame.f_code.co_name, fed=frame.f_locals.get("start"))

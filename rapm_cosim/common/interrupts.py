@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from types import FrameType
+from typing import Any
 
 from rapm_cosim.common.errors import Interrupted
 
@@ -33,6 +35,19 @@ def _handler(signum: int, frame: FrameType | None) -> None:
     raise Interrupted(signum)
 
 
+def _unraisable(unraisable: Any) -> None:
+    """``sys.unraisablehook`` while :func:`install`'s handlers are set: an ``Interrupted`` that
+    the interpreter could not raise (the signal landed in a weakref callback or a ``__del__``,
+    e.g. importlib's module-lock callback) is not printed: the signal is still pending, and
+    :func:`check` raises it. Anything else goes to the hook that was there before."""
+    if isinstance(getattr(unraisable, "exc_value", None), Interrupted) and _state["pending"]:
+        return
+    _previous_hook[0](unraisable)
+
+
+_previous_hook: list[Any] = [sys.unraisablehook]
+
+
 def install() -> None:
     """Route SIGINT and SIGTERM to :class:`Interrupted` (main thread only; else a no-op)."""
     if threading.current_thread() is not threading.main_thread():
@@ -40,6 +55,9 @@ def install() -> None:
     _state["received"] = _state["pending"] = 0
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _handler)
+    if sys.unraisablehook is not _unraisable:
+        _previous_hook[0] = sys.unraisablehook
+        sys.unraisablehook = _unraisable
 
 
 def forget() -> None:
