@@ -65,6 +65,12 @@ def test_a_signal_raised_where_it_cannot_be_is_not_printed_and_stays_pending(han
         del other
         assert keep() is None and len(seen) == 1
         assert isinstance(seen[0].exc_value, ZeroDivisionError)
+        # once the command is done (forget), nothing would raise it later: it is reported
+        interrupts.forget()
+        late = Thing()
+        gone = weakref.ref(late, lambda _r: interrupts._handler(signal.SIGTERM, None))
+        del late
+        assert gone() is None and len(seen) == 2 and isinstance(seen[1].exc_value, Interrupted)
     finally:
         interrupts._previous_hook[0] = before
 

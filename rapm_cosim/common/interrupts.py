@@ -21,7 +21,7 @@ from rapm_cosim.common.errors import Interrupted
 
 __all__ = ["check", "deferred", "forget", "ignore", "install", "pending", "received"]
 
-_state = {"defer": 0, "pending": 0, "received": 0}
+_state = {"defer": 0, "pending": 0, "received": 0, "active": 0}
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
@@ -39,9 +39,11 @@ def _unraisable(unraisable: Any) -> None:
     """``sys.unraisablehook`` while :func:`install`'s handlers are set: an ``Interrupted`` that
     the interpreter could not raise (the signal landed in a weakref callback or a ``__del__``,
     e.g. importlib's module-lock callback) is not printed: the signal is still pending, and
-    :func:`check` raises it. Anything else goes to the hook that was there before."""
-    if isinstance(getattr(unraisable, "exc_value", None), Interrupted) and _state["pending"]:
-        return
+    :func:`check` raises it. Only while a command runs (from :func:`install` to :func:`forget`
+    or :func:`ignore`): after it, nothing would raise it. Anything else goes to the hook that
+    was there before."""
+    if isinstance(getattr(unraisable, "exc_value", None), Interrupted) and _state["pending"] and _state["active"]:
+        return  # while a command runs (install .. forget): the next check raises it
     _previous_hook[0](unraisable)
 
 
@@ -53,6 +55,7 @@ def install() -> None:
     if threading.current_thread() is not threading.main_thread():
         return
     _state["received"] = _state["pending"] = 0
+    _state["active"] = 1
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _handler)
     if sys.unraisablehook is not _unraisable:
@@ -63,7 +66,7 @@ def install() -> None:
 def forget() -> None:
     """Forget the signals received so far (:func:`pending`, :func:`received`): the command
     that took them is done."""
-    _state["received"] = _state["pending"] = 0
+    _state["received"] = _state["pending"] = _state["active"] = 0
 
 
 def received() -> int:
@@ -79,6 +82,7 @@ def ignore() -> None:
     temporary FMU folders among it, with a traceback). Main thread only; else a no-op."""
     if threading.current_thread() is not threading.main_thread():
         return
+    _state["active"] = 0
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
 
