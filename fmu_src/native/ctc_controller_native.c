@@ -43,9 +43,6 @@
 #include "native_fmi2.h"
 #include "rapm_model.h"
 
-/* SAMPLE_TOLERANCE of rapm_cosim.fmu.components */
-#define SAMPLE_TOLERANCE 1e-9
-
 /* ------------------------------------------------------------------------ types */
 
 typedef struct {
@@ -166,55 +163,17 @@ static int self_check(char *err, size_t nerr) {
     static const int outs[11] = {VR_tau_a1, VR_tau_a2, VR_tau_a3, VR_e_x, VR_e_y, VR_e_norm, VR_es_x, VR_es_y,
                                  VR_e_contour, VR_tau_ex, VR_tau_ey};
     static const int ints[] = {VR_mode_1, VR_mode_2, VR_mode_3, VR_noise_seed};
-    size_t k;
-    if (RAPM_N_OUTPUTS != 11 || RAPM_N_INPUTS != 10) {
-        snprintf(err, nerr, "variable table: %d outputs and %d inputs, expected 11 and 10", RAPM_N_OUTPUTS,
-                 RAPM_N_INPUTS);
-        return 1;
-    }
-    for (k = 0; k < 11; k++)
-        if (RAPM_OUTPUT_VRS[k] != outs[k]) {
-            snprintf(err, nerr, "variable table: output %lu is %s, expected %s", (unsigned long)k,
-                     RAPM_NAMES[RAPM_OUTPUT_VRS[k]], RAPM_NAMES[outs[k]]);
-            return 1;
-        }
-    for (k = 0; k < sizeof ints / sizeof ints[0]; k++)
-        if (RAPM_TYPES[ints[k]] != RAPM_INTEGER) {
-            snprintf(err, nerr, "variable table: %s is not Integer", RAPM_NAMES[ints[k]]);
-            return 1;
-        }
-    return 0;
+    return check_controller_table(outs, 11, ints, sizeof ints / sizeof ints[0], NULL, 0, err, nerr);
 }
 
 /* fmi2DoStep: step_problem, then ControllerComponent.step */
 static fmi2Status do_step(NativeInstance *in, double t, double h) {
     static const int in_vrs[10] = {VR_x, VR_y, VR_vx, VR_vy, VR_x_d, VR_y_d, VR_vx_d, VR_vy_d, VR_ax_d, VR_ay_d};
     double inputs[10], tau[3], diag[8], n;
-    char hs[40], vs[40];
     NativeCore *core = &in->core;
+    fmi2Status refused;
     int k;
-    if (native_step_problem(in, t, h)) return fmi2Discard;
-    if (native_ensure_built(in, t)) return fmi2Error;
-    /* samples_per_step: the step is n sample periods (Python's round: half to even) */
-    n = nearbyint(h / ST(core)->model.h);
-    if (n < 1.0 || fabs(n * ST(core)->model.h - h) > SAMPLE_TOLERANCE * h) {
-        char ps[40];
-        native_fmt_double(hs, sizeof hs, h);
-        native_fmt_double(ps, sizeof ps, ST(core)->model.h);
-        snprintf(in->msg, sizeof in->msg, "communication step = %s is invalid: expected an integer multiple of "
-                 "the controller's sample period h = %s s (set parameter h, or step by n * h)", hs, ps);
-        return native_refuse_step(in, t, in->msg);
-    }
-    /* check_inputs */
-    for (k = 0; k < 10; k++) {
-        inputs[k] = core->r[in_vrs[k]];
-        if (!isfinite(inputs[k])) {
-            native_fmt_double(vs, sizeof vs, inputs[k]);
-            snprintf(in->msg, sizeof in->msg, "%s %s = %s is not finite", k < 4 ? "measurement" : "reference",
-                     RAPM_NAMES[in_vrs[k]], vs);
-            return native_refuse_step(in, t, in->msg);
-        }
-    }
+    if (controller_step_start(in, t, h, ST(core)->model.h, in_vrs, inputs, &n, &refused)) return refused;
     /* the law has no memory: the n samples on the held inputs all give the same outputs */
     if (ctc_law(&ST(core)->model, inputs, tau, diag, in->msg, sizeof in->msg))
         return native_refuse_step(in, t, in->msg);

@@ -59,9 +59,6 @@
 #error "rafsmsc_fuzzy_surface.h is stale: its fingerprint is not that of the fuzzy system of rapm_cosim.control.fuzzy.rules (regenerate the table with rapm-cosim fuzzy-table --regenerate, then rebuild)"
 #endif
 
-/* TIME_TOLERANCE and SAMPLE_TOLERANCE of rapm_cosim.fmu.components */
-#define SAMPLE_TOLERANCE 1e-9
-
 /* ------------------------------------------------------------------------ types */
 
 typedef struct {
@@ -389,62 +386,20 @@ static int self_check(char *err, size_t nerr) {
                                  VR_eps_term_y, VR_k_term_x, VR_k_term_y, VR_tau_ex, VR_tau_ey};
     static const int ints[] = {VR_mode_1, VR_mode_2, VR_mode_3, VR_noise_seed};
     static const int bools[] = {VR_fuzzy, VR_adapt};
-    size_t k;
-    if (RAPM_N_OUTPUTS != 19 || RAPM_N_INPUTS != 10) {
-        snprintf(err, nerr, "variable table: %d outputs and %d inputs, expected 19 and 10", RAPM_N_OUTPUTS,
-                 RAPM_N_INPUTS);
-        return 1;
-    }
-    for (k = 0; k < 19; k++)
-        if (RAPM_OUTPUT_VRS[k] != outs[k]) {
-            snprintf(err, nerr, "variable table: output %lu is %s, expected %s", (unsigned long)k,
-                     RAPM_NAMES[RAPM_OUTPUT_VRS[k]], RAPM_NAMES[outs[k]]);
-            return 1;
-        }
-    for (k = 0; k < sizeof ints / sizeof ints[0]; k++)
-        if (RAPM_TYPES[ints[k]] != RAPM_INTEGER) {
-            snprintf(err, nerr, "variable table: %s is not Integer", RAPM_NAMES[ints[k]]);
-            return 1;
-        }
-    for (k = 0; k < sizeof bools / sizeof bools[0]; k++)
-        if (RAPM_TYPES[bools[k]] != RAPM_BOOLEAN) {
-            snprintf(err, nerr, "variable table: %s is not Boolean", RAPM_NAMES[bools[k]]);
-            return 1;
-        }
-    return 0;
+    return check_controller_table(outs, 19, ints, sizeof ints / sizeof ints[0], bools, sizeof bools / sizeof bools[0],
+                                  err, nerr);
 }
 
 /* fmi2DoStep: step_problem, then ControllerComponent.step (n samples of the law) */
 static fmi2Status do_step(NativeInstance *in, double t, double h) {
     static const int in_vrs[10] = {VR_x, VR_y, VR_vx, VR_vy, VR_x_d, VR_y_d, VR_vx_d, VR_vy_d, VR_ax_d, VR_ay_d};
     double inputs[10], tau[3], diag[16], n;
-    char hs[40], vs[40];
     NativeCore *core = &in->core;
+    fmi2Status refused;
     Memory mem;
     long i;
     int k;
-    if (native_step_problem(in, t, h)) return fmi2Discard;
-    if (native_ensure_built(in, t)) return fmi2Error;
-    /* samples_per_step: the step is n sample periods (Python's round: half to even) */
-    n = nearbyint(h / ST(core)->model.h);
-    if (n < 1.0 || fabs(n * ST(core)->model.h - h) > SAMPLE_TOLERANCE * h) {
-        char ps[40];
-        native_fmt_double(hs, sizeof hs, h);
-        native_fmt_double(ps, sizeof ps, ST(core)->model.h);
-        snprintf(in->msg, sizeof in->msg, "communication step = %s is invalid: expected an integer multiple of "
-                 "the controller's sample period h = %s s (set parameter h, or step by n * h)", hs, ps);
-        return native_refuse_step(in, t, in->msg);
-    }
-    /* check_inputs (per sample in the Python FMU: the inputs are held, so once) */
-    for (k = 0; k < 10; k++) {
-        inputs[k] = core->r[in_vrs[k]];
-        if (!isfinite(inputs[k])) {
-            native_fmt_double(vs, sizeof vs, inputs[k]);
-            snprintf(in->msg, sizeof in->msg, "%s %s = %s is not finite", k < 4 ? "measurement" : "reference",
-                     RAPM_NAMES[in_vrs[k]], vs);
-            return native_refuse_step(in, t, in->msg);
-        }
-    }
+    if (controller_step_start(in, t, h, ST(core)->model.h, in_vrs, inputs, &n, &refused)) return refused;
     /* n samples on the held inputs, the outputs the last one's; on a copy of the memory, kept
      * only when every sample succeeds (a refused step changes nothing) */
     mem = ST(core)->mem;

@@ -309,6 +309,77 @@ static inline int param_error(char *err, size_t nerr, const char *name, double v
     return 1;
 }
 
+/* SAMPLE_TOLERANCE of rapm_cosim.fmu.components */
+#define RAPM_SAMPLE_TOLERANCE 1e-9
+
+/* A controller twin's check of its generated variable table against what its code relies on:
+ * `n_outs` outputs in the order `outs` and 10 inputs, the variables `ints` Integer and `bools`
+ * Boolean. 0, or 1 with the message in err. */
+static inline int check_controller_table(const int *outs, int n_outs, const int *ints, size_t n_ints,
+                                         const int *bools, size_t n_bools, char *err, size_t nerr) {
+    size_t k;
+    if (RAPM_N_OUTPUTS != n_outs || RAPM_N_INPUTS != 10) {
+        snprintf(err, nerr, "variable table: %d outputs and %d inputs, expected %d and 10", RAPM_N_OUTPUTS,
+                 RAPM_N_INPUTS, n_outs);
+        return 1;
+    }
+    for (k = 0; k < (size_t)n_outs; k++)
+        if (RAPM_OUTPUT_VRS[k] != outs[k]) {
+            snprintf(err, nerr, "variable table: output %lu is %s, expected %s", (unsigned long)k,
+                     RAPM_NAMES[RAPM_OUTPUT_VRS[k]], RAPM_NAMES[outs[k]]);
+            return 1;
+        }
+    for (k = 0; k < n_ints; k++)
+        if (RAPM_TYPES[ints[k]] != RAPM_INTEGER) {
+            snprintf(err, nerr, "variable table: %s is not Integer", RAPM_NAMES[ints[k]]);
+            return 1;
+        }
+    for (k = 0; k < n_bools; k++)
+        if (RAPM_TYPES[bools[k]] != RAPM_BOOLEAN) {
+            snprintf(err, nerr, "variable table: %s is not Boolean", RAPM_NAMES[bools[k]]);
+            return 1;
+        }
+    return 0;
+}
+
+/* A controller twin's fmi2DoStep up to its law (ControllerComponent.step's checks and words):
+ * step_problem, the state built, the step n sample periods `period` (samples_per_step: Python's
+ * round, half to even), and check_inputs: the 10 inputs `in_vrs` (4 measurements, then 6
+ * references) finite, read into `inputs` (per sample in the Python FMU: they are held, so
+ * once). 0 with *n set, or 1 with *status what fmi2DoStep returns (logged). */
+static inline int controller_step_start(NativeInstance *in, double t, double h, double period, const int in_vrs[10],
+                                        double inputs[10], double *n, fmi2Status *status) {
+    NativeCore *core = &in->core;
+    char hs[40], ps[40], vs[40];
+    int k;
+    *status = fmi2Discard;
+    if (native_step_problem(in, t, h)) return 1;
+    if (native_ensure_built(in, t)) {
+        *status = fmi2Error;
+        return 1;
+    }
+    *n = nearbyint(h / period);
+    if (*n < 1.0 || fabs(*n * period - h) > RAPM_SAMPLE_TOLERANCE * h) {
+        native_fmt_double(hs, sizeof hs, h);
+        native_fmt_double(ps, sizeof ps, period);
+        snprintf(in->msg, sizeof in->msg, "communication step = %s is invalid: expected an integer multiple of "
+                 "the controller's sample period h = %s s (set parameter h, or step by n * h)", hs, ps);
+        *status = native_refuse_step(in, t, in->msg);
+        return 1;
+    }
+    for (k = 0; k < 10; k++) {
+        inputs[k] = core->r[in_vrs[k]];
+        if (!isfinite(inputs[k])) {
+            native_fmt_double(vs, sizeof vs, inputs[k]);
+            snprintf(in->msg, sizeof in->msg, "%s %s = %s is not finite", k < 4 ? "measurement" : "reference",
+                     RAPM_NAMES[in_vrs[k]], vs);
+            *status = native_refuse_step(in, t, in->msg);
+            return 1;
+        }
+    }
+    return 0;
+}
+
 /* NoiseSpec (noise_pos, noise_vel >= 0, noise_seed >= 0) of a controller twin that has no noise
  * generator: any noise but 0 is refused, naming the Python FMU (`python_fmu`) that has one */
 static inline int check_no_noise(const NativeCore *c, int vr_pos, int vr_vel, int vr_seed, const char *python_fmu,
