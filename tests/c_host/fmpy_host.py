@@ -30,63 +30,41 @@ def main(unzipdir: str, spec_path: str, out_path: str) -> int:
     steps, h = int(spec["steps"]), float(spec["step"])
     rows = [[float(next(it)) for _ in vr_in] for _ in range(steps)]
     md = read_model_description(unzipdir)
-    if md.fmiVersion == "3.0":
-        return _fmi3(md, unzipdir, spec, vr_in, vr_out, rows, out_path)
+    fmi3 = md.fmiVersion == "3.0"
+    if fmi3:
+        from fmpy.fmi3 import FMU3Slave as Slave
+    else:
+        Slave = FMU2Slave
     lines = []
     slaves = []
     for i in range(int(spec["instances"])):
-        s = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=f"inst{i}")
+        s = Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=f"inst{i}")
         s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
+        if fmi3:
+            s.enterInitializationMode(startTime=0.0)
+        else:
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
         s.exitInitializationMode()
         slaves.append(s)
+    # the calls that differ between the two versions only in their names
+    get_state, set_state, free_state, serialize, deserialize, set_real, get_real = (
+        ("getFMUState", "setFMUState", "freeFMUState", "serializeFMUState", "deserializeFMUState", "setFloat64",
+         "getFloat64") if fmi3 else
+        ("getFMUstate", "setFMUstate", "freeFMUstate", "serializeFMUstate", "deSerializeFMUstate", "setReal",
+         "getReal"))
     for i, s in enumerate(slaves):
         for k in range(steps):
             if spec["state"] and k == steps // 2:
-                st = s.getFMUstate()
-                back = s.deSerializeFMUstate(s.serializeFMUstate(st))
-                s.setFMUstate(back)
-                s.freeFMUstate(back)
-                s.freeFMUstate(st)
+                st = getattr(s, get_state)()
+                back = getattr(s, deserialize)(getattr(s, serialize)(st))
+                getattr(s, set_state)(back)
+                getattr(s, free_state)(back)
+                getattr(s, free_state)(st)
             if vr_in:
-                s.setReal(vr_in, rows[k])
-            y = s.getReal(vr_out)
-            lines.append(f"{i} {k} " + " ".join(f"{v:.17g}" for v in y))
-            s.doStep(k * h, h)
-    Path(out_path).write_text("\n".join(lines) + "\n")
-    for s in slaves:
-        s.terminate()
-        if spec["free"]:
-            s.freeInstance()
-    return 0
-
-
-def _fmi3(md, unzipdir: str, spec: dict[str, int | float], vr_in: list[int], vr_out: list[int],
-          rows: list[list[float]], out_path: str) -> int:
-    from fmpy.fmi3 import FMU3Slave
-
-    steps, h = int(spec["steps"]), float(spec["step"])
-    lines, slaves = [], []
-    for i in range(int(spec["instances"])):
-        s = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=f"inst{i}")
-        s.instantiate()
-        s.enterInitializationMode(startTime=0.0)
-        s.exitInitializationMode()
-        slaves.append(s)
-    for i, s in enumerate(slaves):
-        for k in range(steps):
-            if spec["state"] and k == steps // 2:
-                st = s.getFMUState()
-                back = s.deserializeFMUState(s.serializeFMUState(st))
-                s.setFMUState(back)
-                s.freeFMUState(back)
-                s.freeFMUState(st)
-            if vr_in:
-                s.setFloat64(vr_in, rows[k])
-            y = s.getFloat64(vr_out)
+                getattr(s, set_real)(vr_in, rows[k])
+            y = getattr(s, get_real)(vr_out)
             lines.append(f"{i} {k} " + " ".join(f"{v:.17g}" for v in y))
             s.doStep(k * h, h)
     Path(out_path).write_text("\n".join(lines) + "\n")
