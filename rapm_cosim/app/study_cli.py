@@ -33,53 +33,42 @@ def _finish(report: Any, bar: Progress) -> tuple[int, str]:
     return (1 if report.failed else 0), f"{report.markdown}\n{files}"
 
 
-def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
-    from rapm_cosim.study.report import run_montecarlo
-
-    ex, bar = _exec(args, "montecarlo")
+def _shipped(args: argparse.Namespace, name: str, run: Callable[[Any], Any]) -> tuple[int, str]:
+    """A shipped study: ``run(executor)`` in the executor's session, its bar closed whatever happens."""
+    ex, bar = _exec(args, name)
     try:
         with ex.session():
-            rep = run_montecarlo(args.out, ex, args.runs, args.seed, args.controllers, args.stop_time)
+            rep = run(ex)
     finally:
         bar.close()
     return _finish(rep, bar)
+
+
+def _montecarlo(args: argparse.Namespace) -> tuple[int, str]:
+    from rapm_cosim.study.report import run_montecarlo
+
+    return _shipped(args, "montecarlo", lambda ex: run_montecarlo(args.out, ex, args.runs, args.seed,
+                                                                   args.controllers, args.stop_time))
 
 
 def _sweep(args: argparse.Namespace) -> tuple[int, str]:
     from rapm_cosim.study.report import run_sweep
 
-    ex, bar = _exec(args, "sweep")
-    try:
-        with ex.session():
-            rep = run_sweep(args.out, ex, args.kind or list(catalog.SWEEPS), args.plants, args.seed,
-                            args.controllers, args.stop_time)
-    finally:
-        bar.close()
-    return _finish(rep, bar)
+    return _shipped(args, "sweep", lambda ex: run_sweep(args.out, ex, args.kind or list(catalog.SWEEPS), args.plants,
+                                                         args.seed, args.controllers, args.stop_time))
 
 
 def _fair(args: argparse.Namespace) -> tuple[int, str]:
     from rapm_cosim.study.report import run_fair
 
-    ex, bar = _exec(args, "fair")
-    try:
-        with ex.session():
-            rep = run_fair(args.out, ex, args.runs, args.plants, args.stop_time)
-    finally:
-        bar.close()
-    return _finish(rep, bar)
+    return _shipped(args, "fair", lambda ex: run_fair(args.out, ex, args.runs, args.plants, args.stop_time))
 
 
 def _grid(args: argparse.Namespace) -> tuple[int, str]:
     from rapm_cosim.study.report import run_grid
 
-    ex, bar = _exec(args, "grid")
-    try:
-        with ex.session():
-            rep = run_grid(args.out, ex, args.plants, args.seed, args.controllers, args.stop_time)
-    finally:
-        bar.close()
-    return _finish(rep, bar)
+    return _shipped(args, "grid", lambda ex: run_grid(args.out, ex, args.plants, args.seed, args.controllers,
+                                                       args.stop_time))
 
 
 def _file(args: argparse.Namespace) -> tuple[int, str]:
