@@ -47,7 +47,7 @@ typedef struct {
     double *out_buf;          /* n_out values */
 } Component;
 
-/* the call that failed (rapm_cosim.master.c_loop.CALLS) */
+/* the call that failed (rapm_cosim.master.c_loop.CALLS: set, step, get) */
 enum { CALL_NONE = 0, CALL_SET = 1, CALL_STEP = 2, CALL_GET = 3 };
 
 typedef struct {

@@ -31,16 +31,16 @@ from typing import Any
 import numpy as np
 
 from rapm_cosim.common.compiler import c_compiler
+from rapm_cosim.master.instances import converts
 
 log = logging.getLogger(__name__)
 
 SOURCE = Path(__file__).with_name("c_loop.c")
-#: the calls of a step, by the code the C loop returns (0: none failed), per FMI version
-CALLS = {"fmi2": {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"},
-         "fmi3": {1: "fmi3SetFloat64", 2: "fmi3DoStep", 3: "fmi3GetFloat64"}}
-#: the exported functions of a step, per FMI version: set, get, step
-_FUNCTIONS = {"fmi2": ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"),
-              "fmi3": ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")}
+#: the exported functions of a step, per FMI version
+_FUNCTIONS = {"fmi2": {"set": "fmi2SetReal", "step": "fmi2DoStep", "get": "fmi2GetReal"},
+              "fmi3": {"set": "fmi3SetFloat64", "step": "fmi3DoStep", "get": "fmi3GetFloat64"}}
+#: the call that failed, by the code the C loop returns (0: none failed)
+CALLS = {1: "set", 2: "step", 3: "get"}
 #: compiler flags: -ffp-contract=off keeps factor * value + offset from being fused, as Python
 #: computes it
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra")
@@ -149,23 +149,20 @@ class CLoop:
             cp = inst.plan
             dll = inst.fmu.dll
             c.component = inst.fmu.component
-            set_name, get_name, step_name = _FUNCTIONS[inst.fmi]
-            c.set_real = ctypes.cast(dll[set_name], ctypes.c_void_p).value
-            c.get_real = ctypes.cast(dll[get_name], ctypes.c_void_p).value
-            c.do_step = ctypes.cast(dll[step_name], ctypes.c_void_p).value
+            names = _FUNCTIONS[inst.fmi]
+            c.set_real = ctypes.cast(dll[names["set"]], ctypes.c_void_p).value
+            c.get_real = ctypes.cast(dll[names["get"]], ctypes.c_void_p).value
+            c.do_step = ctypes.cast(dll[names["step"]], ctypes.c_void_p).value
             if inst.fmi == "fmi3":
                 # fmi3DoStep writes the instance's own flags, which the master reads after a
                 # terminate request (Instance3.is_terminate_request, last_successful_time)
                 c.fmi3 = 1
-                c.event = ctypes.pointer(inst._event)
-                c.terminate = ctypes.pointer(inst._terminate)
-                c.early = ctypes.pointer(inst._early)
-                c.last = ctypes.pointer(inst._last)
+                c.event, c.terminate, c.early, c.last = (ctypes.pointer(f) for f in inst.step_flags())
             links = list(cp.inputs)
             c.n_in = len(links)
             c.in_vr = self._array(ctypes.c_uint, [ln.value_reference for ln in links])
             c.in_src = self._array(ctypes.c_long, [ln.source for ln in links])
-            if any(ln.factor != 1.0 or ln.offset != 0.0 for ln in links):  # as Instance._make_setter
+            if converts(links):  # as Instance._make_setter
                 c.in_factor = self._array(ctypes.c_double, [ln.factor for ln in links])
                 c.in_offset = self._array(ctypes.c_double, [ln.offset for ln in links])
             c.in_buf = self._array(ctypes.c_double, [0.0] * len(links))
@@ -206,8 +203,8 @@ class CLoop:
         f = self._failure
         if f.call == 0:
             return rows, None, []
-        calls = CALLS[self.order[int(f.component)].fmi]
-        return rows, (int(f.step), int(f.component), calls[int(f.call)], int(f.status)), self._rows[done * w:(done + 1) * w]
+        function = _FUNCTIONS[self.order[int(f.component)].fmi][CALLS[int(f.call)]]
+        return rows, (int(f.step), int(f.component), function, int(f.status)), self._rows[done * w:(done + 1) * w]
 
 
 def prepare_c_loop(order: Sequence[Any], n_values: int, after: Sequence[int], block: int) -> CLoop | None:

@@ -331,11 +331,10 @@ def _loop(
         # failures (a full disk is not a component's failure: it is raised as it is)
         failed = _c_steps(fast, gauss_seidel, t0, h, k0, k1, values, recorder) if fast is not None else None
         try:
-            if fast is not None:
-                if failed is not None:  # raised as the Python loop raises it
-                    t, inst, row, function, status = failed
-                    raise_call_status(function, status)
-            else:
+            if failed is not None:  # raised as the Python loop raises it
+                t, inst, row, function, status = failed
+                raise_call_status(function, status)
+            if fast is None:
                 for k in range(k0, k1):
                     t = t0 + k * h
                     row = [t, *values]  # values at t_k, before any component steps

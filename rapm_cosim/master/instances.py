@@ -208,7 +208,7 @@ class Instance:
         vr = (ctypes.c_uint * n)(*[ln.value_reference for ln in links])
         buf = (self._ctypes[vtype] * n)()
         src = [ln.source for ln in links]
-        transformed = any(ln.factor != 1.0 or ln.offset != 0.0 for ln in links)
+        transformed = converts(links)
         pick: Callable[[list[Any]], Sequence[Any]]
         if transformed:
             coeffs = [(ln.source, ln.factor, ln.offset) for ln in links]
@@ -482,6 +482,12 @@ def _exported(fmu: Any, name: str, argtypes: list[Any] | None = None) -> Any:
         f.argtypes = argtypes
     f.restype = ctypes.c_int
     return f
+
+
+def converts(links: Sequence[Link]) -> bool:
+    """Does any of these connections convert its value (``factor * value + offset`` with
+    factor not 1 or offset not 0)? Else the values are passed as they are."""
+    return any(ln.factor != 1.0 or ln.offset != 0.0 for ln in links)
 
 
 def _raise_status(f: Any, status: int) -> None:

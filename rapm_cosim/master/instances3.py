@@ -168,8 +168,7 @@ class Instance3(Instance):
 
         raw = self.fmu.fmi3DoStep
         component = self.fmu.component
-        refs = (ctypes.byref(self._event), ctypes.byref(self._terminate), ctypes.byref(self._early),
-                ctypes.byref(self._last))
+        refs = tuple(ctypes.byref(flag) for flag in self.step_flags())
         terminate = self._terminate
 
         def do_step(t: float, h: float) -> None:
@@ -178,6 +177,13 @@ class Instance3(Instance):
                 raise FMICallException(function="fmi3DoStep", status=status)
 
         self.do_step = do_step  # type: ignore[method-assign]
+
+    def step_flags(self) -> tuple[Any, Any, Any, Any]:
+        """What ``fmi3DoStep`` writes, in its order: eventHandlingNeeded, terminateSimulation,
+        earlyReturn, lastSuccessfulTime (the instance's own ctypes objects, which
+        :meth:`is_terminate_request` and :meth:`last_successful_time` read; the master's C loop
+        passes them too)."""
+        return self._event, self._terminate, self._early, self._last
 
     def is_terminate_request(self, function: str, status: str) -> bool:
         """``fmi3DoStep`` set ``terminateSimulation`` (status ok, warning or discard) and the FMU
