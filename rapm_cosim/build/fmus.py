@@ -139,20 +139,28 @@ def _build_native3(name: str, stage: Path) -> Path:
     return Path(build(name, stage, fmi_version=3))
 
 
-def _build_python3(name: str, stage: Path) -> Path:
-    """The Python FMU ``name`` as FMI 3.0 (pythonfmu3), from the same slave script and interface."""
-    from rapm_cosim.build.pythonfmu3_build import build_fmu3
-
+def _build_python(name: str, stage: Path, fmi_version: int = 2) -> Path:
+    """The Python FMU ``name`` from its slave script and interface: FMI 2.0 (pythonfmu) or
+    FMI 3.0 (pythonfmu3, whose units come from the slave's variables), with the C loader that
+    runs it in hosts without Python and exits cleanly."""
     iface = INTERFACES[name]
     start, stop, step = iface.default_experiment
+    deps = {o: list(d) for o, d in iface.dependencies.items()}
+    experiment = Experiment(start_time=start, stop_time=stop, step_size=step)
     with staged_package() as package:
-        path = build_fmu3(
-            slave_dir() / SLAVES[name], stage, [package, slave_dir() / BUNDLE_PRELUDE],
-            dependencies={o: list(d) for o, d in iface.dependencies.items()},
-            default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
-            handle_state=True, serialize_state=True,
-            description=f"{iface.description}. {HOST_REQUIREMENTS3}")
-    install_python_loader(path, name, fmi_version=3)  # runs in hosts without Python, exits cleanly
+        files = [package, slave_dir() / BUNDLE_PRELUDE]
+        if fmi_version == 3:
+            from rapm_cosim.build.pythonfmu3_build import build_fmu3
+
+            path = build_fmu3(slave_dir() / SLAVES[name], stage, files, dependencies=deps,
+                              default_experiment=experiment, handle_state=True, serialize_state=True,
+                              description=f"{iface.description}. {HOST_REQUIREMENTS3}")
+        else:
+            path = build_fmu(slave_dir() / SLAVES[name], stage, files, dependencies=deps,
+                             default_experiment=experiment, handle_state=True, serialize_state=True,
+                             units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
+                             description=f"{iface.description}. {HOST_REQUIREMENTS}")
+    install_python_loader(path, name, fmi_version=fmi_version)
     return path
 
 
@@ -164,24 +172,14 @@ def _build_locked(out: Path, models: tuple[str, ...], announce: bool = True,
         for name in models:
             stage = stage_root / name
             stage.mkdir()
-            if fmi_version == 3:
-                path = _build_native3(name, stage) if name in NATIVE else _build_python3(name, stage)
-            elif name in NATIVE:
+            if name not in NATIVE:
+                path = _build_python(name, stage, fmi_version)
+            elif fmi_version == 3:
+                path = _build_native3(name, stage)
+            else:
                 from rapm_cosim.build.native import build_native
 
                 path = build_native(name, stage)
-            else:
-                iface = INTERFACES[name]
-                start, stop, step = iface.default_experiment
-                with staged_package() as package:
-                    path = build_fmu(
-                        slave_dir() / SLAVES[name], stage, [package, slave_dir() / BUNDLE_PRELUDE],
-                        dependencies={o: list(d) for o, d in iface.dependencies.items()},
-                        units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
-                        default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
-                        handle_state=True, serialize_state=True,
-                        description=f"{iface.description}. {HOST_REQUIREMENTS}")
-                install_python_loader(path, name)  # runs in hosts without Python, exits cleanly
             final = out / fmu_file_name(name, fmi_version)
             apply_umask(path)
             os.replace(path, final)  # atomic: readers see the old FMU or the new one
