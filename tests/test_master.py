@@ -337,11 +337,11 @@ def test_ssv_source_and_prefix(tmp_path: Path) -> None:
         ("<S><ssd:System name='s'><ssd:Elements><ssd:Component name='a'/></ssd:Elements>"
          "</ssd:System></S>", '<ssd:Component name="a">', "'source' is missing"),
         ("<S><ssd:System name='s'><ssd:Elements><ssd:System name='inner'/></ssd:Elements>"
-         "</ssd:System></S>", '<ssd:System name="inner">', "nested systems"),
+         "</ssd:System></S>", '<ssd:System name="s">', "has no ssd:Component"),
         ("<S><ssd:System name='s'><ssd:Elements><ssd:Component name='a' source='a.fmu'/>"
          "</ssd:Elements><ssd:Connections><ssd:Connection startConnector='y' endElement='a' "
          "endConnector='u'/></ssd:Connections></ssd:System></S>",
-         "<ssd:Connection", "system's own connectors"),
+         "<ssd:Connection", "the system has no connector 'y'"),
         ("<S><ssd:System name='s'><ssd:Elements><ssd:Component name='a' source='a.fmu'>"
          "<ssd:ParameterBindings><ssd:ParameterBinding source='missing.ssv'/>"
          "</ssd:ParameterBindings></ssd:Component></ssd:Elements></ssd:System></S>",

@@ -32,11 +32,13 @@ from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationErr
 from rapm_cosim.master.fmi3 import interface_problems, is_fmi3, master_view
 from rapm_cosim.master.model_descriptions import binary_problem, read_validated
 from rapm_cosim.master.ssp import (
+    Parameter,
     SystemDescription,
     Value,
     ValueCoercionError,
     check_fmu,
     coerce_value,
+    fmu_where,
     materialize_fmu,
 )
 from rapm_cosim.master.units import UnitCheck, unit_definitions, unit_transformation
@@ -317,7 +319,7 @@ class _Planner:
                 else:
                     path = materialize_fmu(self.system, comp.name, work_dir)
                     inside = path.is_relative_to(work_dir)  # copied out of an .ssp
-                    where = f"{self.system.origin}!/{comp.source}" if inside else str(path)
+                    where = (fmu_where(self.system, comp) or str(path)) if inside else str(path)
                     declared = check_fmu(path, where=where)
                     self.extract_bytes[comp.name] = declared or None
                     budget.add(declared + (path.stat().st_size if inside else 0), where)
@@ -346,10 +348,9 @@ class _Planner:
 
     def _source(self, comp: Any, path: Path) -> str:
         """What ``metrics.json``'s ``fmus`` names for ``comp``'s FMU at ``path``."""
-        origin = self.system.origin
-        if comp.name not in self.options.fmus and self.system.archive_dir is not None and origin is not None \
-                and "://" not in comp.source and not comp.source.startswith("file:"):
-            return f"{origin}!/{comp.source}"
+        where = fmu_where(self.system, comp)
+        if comp.name not in self.options.fmus and where is not None:
+            return where
         return str(Path(path).resolve())
 
     # ---- phase 2: declared connectors vs. the FMU
@@ -606,6 +607,7 @@ class _Planner:
     def bind_parameters(self) -> None:
         system, options = self.system, self.options
         values: dict[tuple[str, str], tuple[Value, str]] = {}
+        bound: dict[tuple[str, str], Parameter] = {}  # the binding's parameter: its unit and transformation
         for name in system.unresolved_system_parameters():
             self.problems.append(
                 f"system parameter binding {name!r}: expected component.variable with a "
@@ -613,6 +615,7 @@ class _Planner:
             )
         for (cname, var), p in system.parameter_values().items():
             values[(cname, var)] = (p.value, f"parameter binding {cname}.{var}")
+            bound[(cname, var)] = p
         for qualified, value in options.parameters.items():
             split = system.split_name(qualified)
             if split is None:
@@ -622,6 +625,7 @@ class _Planner:
                 )
                 continue
             values[split] = (value, f"parameter override {qualified}")
+            bound.pop(split, None)
         self._note_unconnected(values)
         overridden = {system.split_name(q) for q in options.parameters}
         skipped: dict[str, list[str]] = {}
@@ -653,12 +657,45 @@ class _Planner:
             except ValueError as exc:  # an Enumeration item name the FMU does not declare
                 self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc})")
                 continue
+            param = bound.get((cname, var))
+            if param is not None and param.transformation is not None and v.type != "Real":
+                self.problems.append(f"{what}: a LinearTransformation needs a Real variable, {cname}.{var} is {v.type}")
+                continue
+            if param is not None and v.type == "Real" and isinstance(coerced, float):
+                converted = self._in_fmu_unit(cname, var, v, param, coerced, what)
+                if converted is None:
+                    continue
+                coerced = converted
             self.plans[cname].parameters.append((v.valueReference, v.type, coerced))
         for cname, vars_ in skipped.items():
             self.notes.append(
                 f"skipping parameter bindings that the FMU {self.fmu_files[cname].name} of {cname!r} "
                 f"does not have: {_names(vars_)}"
             )
+
+    def _in_fmu_unit(self, cname: str, var: str, v: Any, param: Parameter, value: float, what: str) -> float | None:
+        """A bound Real value in its FMU variable's unit: converted from the unit the binding
+        gives (``ssv:Real/@unit``, or its system connector's), unless the binding suppresses the
+        conversion, then its transformation applied (SSP: the conversion first); None and a
+        problem naming both units where they do not convert."""
+        if param.unit and not param.suppress_unit_conversion:
+            fmu_unit = self._unit(cname, var, v)
+            check = unit_transformation(param.unit, fmu_unit, self._unit_defs(cname), self._unit_defs(cname))
+            if check.status in ("incompatible", "unknown"):
+                why = ("their dimensions differ" if check.status == "incompatible"
+                       else "a unit is not defined (no ssd:Units, ssv:Units or FMU UnitDefinitions entry, "
+                       "not a known SI unit)")
+                self.problems.append(f"{what}: the value {value!r} is in {param.unit!r} but {cname}.{var} of the FMU "
+                                     f"{self.fmu_files[cname].name} in {fmu_unit!r}, and they do not convert ({why})")
+                return None
+            if check.status == "unspecified":
+                self.notes.append(f"{what}: the value {value!r} in {param.unit!r} is bound as given: the FMU "
+                                  f"{self.fmu_files[cname].name} declares no unit for {cname}.{var}")
+            elif check.transformation is not None:
+                value = check.transformation.factor * value + check.transformation.offset
+        if param.transformation is not None:
+            value = param.transformation.factor * value + param.transformation.offset
+        return value
 
     def _note_unconnected(self, values: Mapping[tuple[str, str], object]) -> None:
         """An unconnected input keeps its start value: a warning, unless the system or the

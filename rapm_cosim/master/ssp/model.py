@@ -38,9 +38,13 @@ __all__ = [
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+#: a component that is the system of another .ssd / .ssp
+SSD_TYPE = "application/x-ssp-definition"
+SSP_TYPE = "application/x-ssp-package"
 KINDS = ("input", "output", "inout", "parameter", "calculatedParameter")
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 #: the exponent attributes of ssc:BaseUnit, in the schema's order
@@ -82,11 +86,20 @@ class Enumeration:
 
 @dataclass(frozen=True)
 class Parameter:
-    """One parameter value of a parameter set; ``type`` is Real/Integer/Boolean/String."""
+    """One parameter value of a parameter set; ``type`` is Real/Integer/Boolean/String/Enumeration.
+
+    ``unit`` is the unit the value is in (``ssv:Real/@unit``, or the unit of the system
+    connector it was bound through; None: the FMU variable's); the master converts it to the
+    FMU variable's unit, then applies ``transformation`` (a parameter mapping's or the
+    connections' through system connectors), unless ``suppress_unit_conversion``.
+    """
 
     name: str
     type: str
     value: Value
+    unit: str | None = None
+    transformation: LinearTransformation | None = None
+    suppress_unit_conversion: bool = False
 
 
 @dataclass(frozen=True)
@@ -124,12 +137,20 @@ class ParameterBinding:
 
 @dataclass(frozen=True)
 class Component:
-    """An FMU instance of the system; ``source`` is relative to the system description."""
+    """An FMU instance of the system; ``source`` is relative to the system description.
+
+    A component of a nested system read from another ``.ssd`` or ``.ssp`` has the path of
+    its systems as its name (``Sub.Component``) and names the file its source is relative
+    to in ``origin`` and ``archive_dir`` (as :class:`SystemDescription`'s; None: the
+    system's own).
+    """
 
     name: str
     source: str
     connectors: tuple[Connector, ...] = ()
     parameter_bindings: tuple[ParameterBinding, ...] = ()
+    origin: Path | None = field(default=None, compare=False)
+    archive_dir: str | None = field(default=None, compare=False)
 
     def connector(self, name: str) -> Connector | None:
         """The declared connector called ``name``, or None."""
@@ -169,8 +190,13 @@ class DefaultExperiment:
 
 @dataclass(frozen=True)
 class SystemDescription:
-    """A flat SSP system.
+    """A flat SSP system (a hierarchical one as the reader flattens it).
 
+    The components of nested ``ssd:System`` s are named by their path below the top-level
+    system (``Sub.Component``; the top-level system's own components keep their names, so
+    result columns are ``Sub.Component.variable``); connections through system connectors
+    join the components' connectors directly; parameter bindings of nested systems are
+    system-level bindings named by path.
     ``origin`` is the ``.ssd`` file or ``.ssp`` archive it was read from (None if built in
     code; then component sources are relative to the current directory or absolute);
     ``archive_dir`` is the directory of the ``.ssd`` inside the archive (``""``: its root).

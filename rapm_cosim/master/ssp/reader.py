@@ -26,7 +26,7 @@ import tempfile
 import urllib.parse
 import xml.etree.ElementTree as ET
 import zipfile
-from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from rapm_cosim.common.files import (
@@ -40,6 +40,7 @@ from rapm_cosim.common.files import (
     read_member,
 )
 from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.ssp.hierarchy import SystemNode, flatten
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
@@ -48,6 +49,9 @@ from rapm_cosim.master.ssp.model import (
     SSC,
     SSD,
     SSD_FILE_NAME,
+    SSD_TYPE,
+    SSM,
+    SSP_TYPE,
     SSV,
     TYPES,
     Component,
@@ -63,7 +67,10 @@ from rapm_cosim.master.ssp.values import Value, coerce_value
 from rapm_cosim.master.units import LinearTransformation
 
 __all__ = [
+    "SspProblems",
     "check_fmu",
+    "component_origin",
+    "fmu_where",
     "contained_source",
     "materialize_fmu",
     "read_parameter_values",
@@ -72,7 +79,7 @@ __all__ = [
     "read_system",
 ]
 
-_PREFIX = {SSD: "ssd", SSC: "ssc", SSV: "ssv", OSP: "osp"}
+_PREFIX = {SSD: "ssd", SSC: "ssc", SSV: "ssv", SSM: "ssm", OSP: "osp"}
 
 
 def read_system(path: str | Path) -> SystemDescription:
@@ -85,17 +92,77 @@ def read_system(path: str | Path) -> SystemDescription:
     return read_ssd(path)
 
 
+class SspProblems(SspError):
+    """Every problem of a system description that cannot be read (``problems``, each an
+    :class:`SspError` naming its file and element), in one report."""
+
+    def __init__(self, file: str, problems: list[SspError]) -> None:
+        self.problems = list(problems)
+        lines = "\n".join(f"  {i}. {p}" for i, p in enumerate(self.problems, 1))
+        super().__init__(file, "the system description", f"{len(self.problems)} problems:\n{lines}")
+
+
+class _Report:
+    """The problems found while reading, raised together by :meth:`check`."""
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+        self.problems: list[SspError] = []
+
+    def add(self, problem: SspError) -> None:
+        self.problems.append(problem)
+
+    def check(self) -> None:
+        if len(self.problems) == 1:
+            raise self.problems[0]
+        if self.problems:
+            raise SspProblems(self.file, self.problems)
+
+
+class _Place:
+    """Where a system description was read from: how its sources load, and what its
+    components' ``origin``/``archive_dir`` are."""
+
+    def __init__(self, file: str, origin: Path, archive_dir: str | None, zf: zipfile.ZipFile | None,
+                 chain: tuple[str, ...] = ()) -> None:
+        self.file = file
+        self.origin = origin
+        self.archive_dir = archive_dir
+        self.zf = zf
+        self.chain = chain + (file,)  # the descriptions that led here (a loop is refused)
+
+    def load(self, source: str, element: str, what: str = "parameter file") -> tuple[str, bytes]:
+        """``(where, bytes)`` of the file ``source`` names, relative to this description."""
+        if self.zf is None:
+            file = contained_source(source, self.origin.parent, self.file, element)
+            return str(file), _read_file(file, what)
+        _refuse_uri(source, self.file, element)
+        member = _archive_member(source, self.archive_dir or "")
+        where = f"{self.origin}!/{member}"
+        try:
+            return where, read_member(self.zf, member, where)
+        except KeyError:
+            raise SspError(where, "file", "not in the archive") from None
+
+    def nested(self, source: str, element: str) -> _Place:
+        """The place of the ``.ssd`` ``source`` names (a component of type x-ssp-definition)."""
+        if self.zf is None:
+            file = contained_source(source, self.origin.parent, self.file, element)
+            return _Place(str(file), file, None, None, self.chain)
+        _refuse_uri(source, self.file, element)
+        member = _archive_member(source, self.archive_dir or "")
+        return _Place(f"{self.origin}!/{member}", self.origin, posixpath.dirname(member), self.zf, self.chain)
+
+
 def read_ssd(path: str | Path) -> SystemDescription:
-    """Read an ``.ssd`` file; ``.ssv`` sources are read relative to it."""
+    """Read an ``.ssd`` file; ``.ssv``, ``.ssm``, nested ``.ssd`` and ``.ssp`` sources are read
+    relative to it. Every problem found is reported at once (:class:`SspProblems` for more
+    than one)."""
     path = Path(path)
     data = _read_file(path, "system description")
-    folder = path.resolve().parent  # an .ssd that is a link: the sources are beside its target
-
-    def load(source: str) -> tuple[str, bytes]:
-        file = contained_source(source, folder, str(path), f'<ssd:ParameterBinding source="{source}">')
-        return str(file), _read_file(file, "parameter file")
-
-    system = _parse_ssd(data, str(path), load)
+    # an .ssd that is a link: the sources are beside its target
+    place = _Place(str(path), path.resolve(), None, None)
+    system = _read_description(data, place)
     return dataclasses.replace(system, origin=path.resolve(), archive_dir=None)
 
 
@@ -153,7 +220,8 @@ def _check_parameter_set(set_el: ET.Element, file: str) -> ET.Element:
 
 
 def read_ssp(path: str | Path, ssd_name: str = SSD_FILE_NAME) -> SystemDescription:
-    """Read the ``.ssd`` (by default ``SystemStructure.ssd`` at the root) of an ``.ssp``."""
+    """Read the ``.ssd`` (by default ``SystemStructure.ssd`` at the root) of an ``.ssp``; its
+    sources are members of the archive (none outside it)."""
     path = Path(path)
     try:
         zf = zipfile.ZipFile(path)
@@ -169,16 +237,7 @@ def read_ssp(path: str | Path, ssd_name: str = SSD_FILE_NAME) -> SystemDescripti
             raise SspError(
                 str(path), ssd_name, f"not in the archive (.ssd files: {', '.join(ssds) or 'none'})"
             ) from None
-
-        def load(source: str) -> tuple[str, bytes]:
-            member = _archive_member(source, base)
-            where = f"{path}!/{member}"
-            try:
-                return where, read_member(zf, member, where)
-            except KeyError:
-                raise SspError(where, "file", "not in the archive") from None
-
-        system = _parse_ssd(data, f"{path}!/{ssd_name}", load)
+        system = _read_description(data, _Place(f"{path}!/{ssd_name}", path.resolve(), base, zf))
     return dataclasses.replace(system, origin=path.resolve(), archive_dir=base)
 
 
@@ -220,107 +279,238 @@ def _float(el: ET.Element, attr: str, file: str, default: float | None = None) -
         ) from None
 
 
-def _parse_ssd(
-    data: bytes, file: str, load: Callable[[str], tuple[str, bytes]]
-) -> SystemDescription:
-    root = _xml(data, file)
-    if root.tag != _qn(SSD, "SystemStructureDescription"):
-        raise SspError(
-            file,
-            f"<{_short(root.tag)}>",
-            f"the root element must be ssd:SystemStructureDescription (namespace {SSD})",
-        )
-    systems = root.findall(_qn(SSD, "System"))
-    if len(systems) != 1:
-        raise SspError(file, _describe(root), f"must hold one ssd:System, found {len(systems)}")
-    system_el = systems[0]
-    system_name = _required(system_el, "name", file)
-
-    components: list[Component] = []
-    elements = system_el.find(_qn(SSD, "Elements"))
-    for el in elements if elements is not None else ():
-        if el.tag == _qn(SSD, "Component"):
-            components.append(_parse_component(el, file, load))
-        elif el.tag == _qn(SSD, "System"):
-            raise SspError(file, _describe(el), "nested systems are not supported")
-        elif el.tag == _qn(SSD, "SignalDictionaryReference"):
-            raise SspError(file, _describe(el), "signal dictionaries are not supported")
-        else:
-            raise SspError(file, _describe(el), "unknown element in ssd:Elements")
-    if not components:
-        raise SspError(file, _describe(system_el), "has no ssd:Component")
-    names = [c.name for c in components]
-    duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
-        raise SspError(file, _describe(system_el), f"duplicate component names {duplicates}")
-
-    connections: list[Connection] = []
-    conns = system_el.find(_qn(SSD, "Connections"))
-    for el in conns.findall(_qn(SSD, "Connection")) if conns is not None else ():
-        connections.append(_parse_connection(el, file))
-
-    bindings = _parse_bindings(system_el, file, load)
+def _read_description(data: bytes, place: _Place) -> SystemDescription:
+    """The flat system of the description ``data`` read at ``place`` (every problem at once)."""
+    report = _Report(place.file)
+    units: dict[str, Unit] = {}
+    root, node = _parse_description(data, place, report, units, name=None)
+    if root is None or node is None:
+        report.check()
+        raise AssertionError("unreachable")  # pragma: no cover
+    components, connections, bindings = flatten(node, report.add)
+    if not components and not report.problems:
+        report.add(SspError(place.file, f'<ssd:System name="{node.name}">', "has no ssd:Component"))
+    report.check()
 
     experiment = None
     de = root.find(_qn(SSD, "DefaultExperiment"))
     if de is not None:
         step = None
         for alg in de.iter(_qn(OSP, "FixedStepAlgorithm")):
-            step = _float(alg, "baseStepSize", file)
-        start = _float(de, "startTime", file, 0.0)
+            step = _float(alg, "baseStepSize", place.file)
+        start = _float(de, "startTime", place.file, 0.0)
         experiment = DefaultExperiment(
             start_time=0.0 if start is None else start,
-            stop_time=_float(de, "stopTime", file),
+            stop_time=_float(de, "stopTime", place.file),
             step_size=step,
         )
-
     return SystemDescription(
-        name=system_name,
-        components=tuple(components),
-        connections=tuple(connections),
+        name=node.name,
+        components=components,
+        connections=connections,
         parameter_bindings=bindings,
         default_experiment=experiment,
         description_name=root.get("name"),
-        units=_parse_units(root.find(_qn(SSD, "Units")), file),
+        units=tuple(units.values()),
     )
 
 
-def _parse_units(units_el: ET.Element | None, file: str) -> tuple[Unit, ...]:
-    """The ``ssc:Unit`` definitions of an ``ssd:Units`` element."""
+#: nested descriptions (x-ssp-definition, x-ssp-package) read at most this deep
+MAX_DEPTH = 32
+
+
+def _parse_description(data: bytes, place: _Place, report: _Report, units: dict[str, Unit],
+                       name: str | None) -> tuple[ET.Element | None, SystemNode | None]:
+    """The root element and the system of a description; ``name`` renames the system (the
+    component that references it)."""
+    file = place.file
+    try:
+        root = _xml(data, file)
+    except SspError as exc:
+        report.add(exc)
+        return None, None
+    if root.tag != _qn(SSD, "SystemStructureDescription"):
+        report.add(SspError(
+            file,
+            f"<{_short(root.tag)}>",
+            f"the root element must be ssd:SystemStructureDescription (namespace {SSD})",
+        ))
+        return None, None
+    systems = root.findall(_qn(SSD, "System"))
+    if len(systems) != 1:
+        report.add(SspError(file, _describe(root), f"must hold one ssd:System, found {len(systems)}"))
+        return None, None
+    _merge_units(_parse_units(root.find(_qn(SSD, "Units")), file, report), units, file, report)
+    _refuse_signal_dictionaries(root, file, report)
+    node = _parse_system(systems[0], place, report, units)
+    if name is not None:
+        node.name = name
+    return root, node
+
+
+def _refuse_signal_dictionaries(owner: ET.Element, file: str, report: _Report) -> None:
+    found = owner.find(_qn(SSD, "SignalDictionaries"))
+    if found is not None:
+        names = ", ".join(str(d.get("name")) for d in found.findall(_qn(SSD, "SignalDictionary")))
+        report.add(SspError(file, f"<ssd:SignalDictionaries> ({names or 'empty'})",
+                            "signal dictionaries are not supported: connect the components' connectors "
+                            "directly (ssd:Connection)"))
+
+
+def _merge_units(found: tuple[Unit, ...], units: dict[str, Unit], file: str, report: _Report) -> None:
+    """Add ``found`` to the system's ``units``; one name defined twice differently is a problem."""
+    for u in found:
+        known = units.get(u.name)
+        if known is not None and known != u:
+            report.add(SspError(file, f'<ssc:Unit name="{u.name}">',
+                                f"is defined differently elsewhere in the system ({known} and {u})"))
+        units.setdefault(u.name, u)
+
+
+def _parse_system(system_el: ET.Element, place: _Place, report: _Report, units: dict[str, Unit]) -> SystemNode:
+    file = place.file
+    try:
+        system_name = _required(system_el, "name", file)
+    except SspError as exc:
+        report.add(exc)
+        system_name = "?"
+    node = SystemNode(system_name, file, connectors=_parse_connectors(system_el, file, report))
+    _refuse_signal_dictionaries(system_el, file, report)
+    elements = system_el.find(_qn(SSD, "Elements"))
+    for el in elements if elements is not None else ():
+        try:
+            if el.tag == _qn(SSD, "Component"):
+                node.elements.append(_parse_component(el, place, report, units))
+            elif el.tag == _qn(SSD, "System"):
+                node.elements.append(_parse_system(el, place, report, units))
+            elif el.tag == _qn(SSD, "SignalDictionaryReference"):
+                raise SspError(file, _describe(el), "signal dictionaries are not supported: connect the "
+                               "components' connectors directly (ssd:Connection)")
+            else:
+                raise SspError(file, _describe(el), "unknown element in ssd:Elements")
+        except SspError as exc:
+            report.add(exc)
+    names = [e.name for e in node.elements]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        report.add(SspError(file, _describe(system_el), f"duplicate element names {duplicates}"))
+
+    conns = system_el.find(_qn(SSD, "Connections"))
+    for el in conns.findall(_qn(SSD, "Connection")) if conns is not None else ():
+        try:
+            node.connections.append(_parse_connection(el, file))
+        except SspError as exc:
+            report.add(exc)
+    node.bindings = list(_parse_bindings(system_el, place, report, units))
+    return node
+
+
+def _parse_units(units_el: ET.Element | None, file: str, report: _Report) -> tuple[Unit, ...]:
+    """The ``ssc:Unit`` definitions of an ``ssd:Units`` or ``ssv:Units`` element."""
     units = []
     for el in units_el.findall(_qn(SSC, "Unit")) if units_el is not None else ():
-        name = _required(el, "name", file)
-        base = el.find(_qn(SSC, "BaseUnit"))
-        if base is None:
-            raise SspError(file, _describe(el), "has no ssc:BaseUnit")
         try:
-            exps = tuple(int(base.get(k, "0")) for k in BASE_UNIT_EXPONENTS)
-        except ValueError:
-            raise SspError(file, _describe(el), "an ssc:BaseUnit exponent is not an integer") from None
-        factor = _float(base, "factor", file, 1.0)
-        offset = _float(base, "offset", file, 0.0)
+            name = _required(el, "name", file)
+            base = el.find(_qn(SSC, "BaseUnit"))
+            if base is None:
+                raise SspError(file, _describe(el), "has no ssc:BaseUnit")
+            try:
+                exps = tuple(int(base.get(k, "0")) for k in BASE_UNIT_EXPONENTS)
+            except ValueError:
+                raise SspError(file, _describe(el), "an ssc:BaseUnit exponent is not an integer") from None
+            factor = _float(base, "factor", file, 1.0)
+            offset = _float(base, "offset", file, 0.0)
+        except SspError as exc:
+            report.add(exc)
+            continue
         units.append(Unit(name, exps, 1.0 if factor is None else factor, 0.0 if offset is None else offset))
     return tuple(units)
 
 
 def _parse_component(
-    el: ET.Element, file: str, load: Callable[[str], tuple[str, bytes]]
-) -> Component:
+    el: ET.Element, place: _Place, report: _Report, units: dict[str, Unit]
+) -> Component | SystemNode:
+    """A component: an FMU, or the system of another ``.ssd`` (``application/x-ssp-definition``)
+    or ``.ssp`` (``application/x-ssp-package``) named by the component."""
+    file = place.file
     name = _required(el, "name", file)
     source = _required(el, "source", file)
     ctype = el.get("type", FMU_TYPE)
+    if ctype not in (FMU_TYPE, SSD_TYPE, SSP_TYPE):
+        raise SspError(file, _describe(el), f"type {ctype!r} is not supported (only {FMU_TYPE}, "
+                       f"{SSD_TYPE} and {SSP_TYPE})")
     if ctype != FMU_TYPE:
-        raise SspError(file, _describe(el), f"type {ctype!r} is not supported (only {FMU_TYPE})")
-    connectors = []
-    conns = el.find(_qn(SSD, "Connectors"))
-    for c in conns.findall(_qn(SSD, "Connector")) if conns is not None else ():
-        connectors.append(_parse_connector(c, file))
+        return _nested_system(el, name, source, ctype, place, report, units)
+    connectors = _parse_connectors(el, file, report)
+    root = place.chain[0] == file  # the top-level description: sources relative to the system's origin
     return Component(
         name=name,
         source=source,
-        connectors=tuple(connectors),
-        parameter_bindings=_parse_bindings(el, file, load),
+        connectors=connectors,
+        parameter_bindings=_parse_bindings(el, place, report, units),
+        origin=None if root else place.origin,
+        archive_dir=None if root else place.archive_dir,
     )
+
+
+def _nested_system(el: ET.Element, name: str, source: str, ctype: str, place: _Place, report: _Report,
+                   units: dict[str, Unit]) -> SystemNode:
+    """The system of the ``.ssd``/``.ssp`` a component names, called by the component's name,
+    with the component's connectors (if it declares any) and bindings."""
+    element = _describe(el)
+    if "#" in source:
+        raise SspError(place.file, element, "source fragments ('#...') are not supported")
+    if len(place.chain) >= MAX_DEPTH:
+        raise SspError(place.file, element, f"nested deeper than {MAX_DEPTH} descriptions")
+    if ctype == SSD_TYPE:
+        inner = place.nested(source, element)
+        if inner.file in place.chain:
+            raise SspError(place.file, element, f"refers back to {inner.file}: the descriptions form a loop")
+        where, data = place.load(source, element, "system description")
+        node = _parse_nested(data, inner, report, units, name)
+    else:
+        if place.zf is not None:
+            raise SspError(place.file, element, "an .ssp inside an .ssp archive is not supported: put the "
+                           "inner system's .ssd and FMUs into the outer archive (type application/x-ssp-definition)")
+        path = contained_source(source, place.origin.parent, place.file, element)
+        try:
+            zf = zipfile.ZipFile(path)
+        except (OSError, zipfile.BadZipFile) as exc:
+            raise SspError(str(path), "archive", f"is not a readable zip file: {exc}") from exc
+        with zf:
+            check_zip(zf, str(path))
+            where = f"{path}!/{SSD_FILE_NAME}"
+            if str(path) in place.chain or where in place.chain:
+                raise SspError(place.file, element, f"refers back to {path}: the descriptions form a loop")
+            try:
+                data = read_member(zf, SSD_FILE_NAME, where)
+            except KeyError:
+                raise SspError(str(path), SSD_FILE_NAME, "not in the archive") from None
+            node = _parse_nested(data, _Place(where, path, "", zf, place.chain), report, units, name)
+    if node is None:
+        return SystemNode(name, place.file)
+    declared = _parse_connectors(el, place.file, report)
+    if declared:
+        node.connectors = declared
+    node.bindings += _parse_bindings(el, place, report, units)  # the referencing element's: applied after
+    return node
+
+
+def _parse_nested(data: bytes, place: _Place, report: _Report, units: dict[str, Unit],
+                  name: str) -> SystemNode | None:
+    _root, node = _parse_description(data, place, report, units, name)
+    return node
+
+
+def _parse_connectors(owner: ET.Element, file: str, report: _Report) -> tuple[Connector, ...]:
+    connectors = []
+    conns = owner.find(_qn(SSD, "Connectors"))
+    for c in conns.findall(_qn(SSD, "Connector")) if conns is not None else ():
+        try:
+            connectors.append(_parse_connector(c, file))
+        except SspError as exc:
+            report.add(exc)
+    return tuple(connectors)
 
 
 def _parse_connector(el: ET.Element, file: str) -> Connector:
@@ -344,76 +534,201 @@ def _parse_connector(el: ET.Element, file: str) -> Connector:
 
 
 def _parse_connection(el: ET.Element, file: str) -> Connection:
-    for attr in ("startElement", "endElement"):
-        if not el.get(attr):
-            raise SspError(
-                file,
-                _describe(el),
-                f"attribute {attr!r} is missing: connections to the system's own connectors "
-                "are not supported",
-            )
+    """A connection; an absent ``startElement``/``endElement`` names the system's own connector."""
     transformation = None
     for child in el:
         local = _short(child.tag)
         if child.tag == _qn(SSC, "LinearTransformation"):
-            factor = _float(child, "factor", file, 1.0)
-            offset = _float(child, "offset", file, 0.0)
-            transformation = LinearTransformation(
-                factor=1.0 if factor is None else factor, offset=0.0 if offset is None else offset
-            )
+            transformation = _linear(child, file)
         elif local.endswith("Transformation"):
-            raise SspError(file, _describe(el), f"{local} is not supported")
+            raise SspError(file, _describe(el), f"{local} is not supported on a connection (only "
+                           "ssc:LinearTransformation)")
     return Connection(
-        start_element=_required(el, "startElement", file),
+        start_element=el.get("startElement", ""),
         start_connector=_required(el, "startConnector", file),
-        end_element=_required(el, "endElement", file),
+        end_element=el.get("endElement", ""),
         end_connector=_required(el, "endConnector", file),
         transformation=transformation,
-        suppress_unit_conversion=el.get("suppressUnitConversion", "false").strip() in ("true", "1"),
+        suppress_unit_conversion=_boolean_attr(el, "suppressUnitConversion"),
     )
 
 
+def _linear(el: ET.Element, file: str) -> LinearTransformation:
+    factor = _float(el, "factor", file, 1.0)
+    offset = _float(el, "offset", file, 0.0)
+    return LinearTransformation(factor=1.0 if factor is None else factor, offset=0.0 if offset is None else offset)
+
+
+def _boolean_attr(el: ET.Element, attr: str) -> bool:
+    return el.get(attr, "false").strip() in ("true", "1")
+
+
 def _parse_bindings(
-    owner: ET.Element, file: str, load: Callable[[str], tuple[str, bytes]]
+    owner: ET.Element, place: _Place, report: _Report, units: dict[str, Unit]
 ) -> tuple[ParameterBinding, ...]:
     container = owner.find(_qn(SSD, "ParameterBindings"))
     if container is None:
         return ()
     bindings = []
     for el in container.findall(_qn(SSD, "ParameterBinding")):
-        btype = el.get("type", "application/x-ssp-parameter-set")
-        if btype != "application/x-ssp-parameter-set":
-            raise SspError(file, _describe(el), f"type {btype!r} is not supported")
-        if el.find(_qn(SSD, "ParameterMapping")) is not None:
-            raise SspError(file, _describe(el), "ssd:ParameterMapping is not supported")
-        prefix = el.get("prefix", "")
-        source = el.get("source")
-        inline = el.find(_qn(SSD, "ParameterValues"))
-        if source is not None and inline is not None:
-            raise SspError(file, _describe(el), "has both a source and inline ssd:ParameterValues")
-        if source is not None:
-            if "#" in source:
-                raise SspError(file, _describe(el), "source fragments ('#...') are not supported")
-            where, data = load(source)
-            set_el = _xml(data, where)
-        elif inline is not None:
-            found = inline.find(_qn(SSV, "ParameterSet"))
-            where = file
-            if found is None:
-                raise SspError(file, _describe(inline), "holds no ssv:ParameterSet")
-            set_el = found
-        else:
-            raise SspError(file, _describe(el), "has neither a source nor ssd:ParameterValues")
-        _check_parameter_set(set_el, where)
-        bindings.append(
-            ParameterBinding(
-                parameters=_parse_parameter_set(set_el, where),
-                prefix=prefix,
-                source=source,
-                name=set_el.get("name", "parameters"),
-            )
-        )
+        try:
+            binding = _parse_binding(el, place, report, units)
+        except SspError as exc:
+            report.add(exc)
+            continue
+        bindings.append(binding)
     return tuple(bindings)
+
+
+def _parse_binding(el: ET.Element, place: _Place, report: _Report, units: dict[str, Unit]) -> ParameterBinding:
+    file = place.file
+    btype = el.get("type", "application/x-ssp-parameter-set")
+    if btype != "application/x-ssp-parameter-set":
+        raise SspError(file, _describe(el), f"type {btype!r} is not supported")
+    prefix = el.get("prefix", "")
+    source = el.get("source")
+    inline = el.find(_qn(SSD, "ParameterValues"))
+    if source is not None and inline is not None:
+        raise SspError(file, _describe(el), "has both a source and inline ssd:ParameterValues")
+    if source is not None:
+        if "#" in source:
+            raise SspError(file, _describe(el), "source fragments ('#...') are not supported")
+        where, data = place.load(source, f'<ssd:ParameterBinding source="{source}">')
+        set_el = _xml(data, where)
+    elif inline is not None:
+        found = inline.find(_qn(SSV, "ParameterSet"))
+        where = file
+        if found is None:
+            raise SspError(file, _describe(inline), "holds no ssv:ParameterSet")
+        set_el = found
+    else:
+        raise SspError(file, _describe(el), "has neither a source nor ssd:ParameterValues")
+    _check_parameter_set(set_el, where)
+    _merge_units(_parse_units(set_el.find(_qn(SSV, "Units")), where, report), units, where, report)
+    parameters = _parse_parameter_set(set_el, where)
+    mapping_el = el.find(_qn(SSD, "ParameterMapping"))
+    if mapping_el is not None:
+        entries = _parse_mapping(mapping_el, place, report)
+        return ParameterBinding(parameters=_mapped(parameters, prefix, entries, where, report),
+                                prefix="", source=source, name=set_el.get("name", "parameters"))
+    return ParameterBinding(parameters=parameters, prefix=prefix, source=source,
+                            name=set_el.get("name", "parameters"))
+
+
+@dataclass(frozen=True)
+class _MappingEntry:
+    """An ``ssm:MappingEntry``: the parameter ``source`` of the set binds ``target``,
+    transformed by a ``linear`` transformation or a ``table`` (Boolean, Integer or
+    Enumeration ``ssc:MapEntry`` s: ``kind`` names which)."""
+
+    source: str
+    target: str
+    suppress_unit_conversion: bool
+    linear: LinearTransformation | None = None
+    kind: str | None = None
+    table: tuple[tuple[Value, Value], ...] = ()
+    element: str = ""
+
+
+#: the table transformations of a mapping entry and the SSP type their values have
+_TABLES = {"BooleanMappingTransformation": "Boolean", "IntegerMappingTransformation": "Integer",
+           "EnumerationMappingTransformation": "Enumeration"}
+
+
+def _parse_mapping(el: ET.Element, place: _Place, report: _Report) -> tuple[_MappingEntry, ...]:
+    """The entries of an ``ssd:ParameterMapping`` (inline ``ssm:ParameterMapping`` or an ``.ssm``)."""
+    file = place.file
+    mtype = el.get("type", "application/x-ssp-parameter-mapping")
+    if mtype != "application/x-ssp-parameter-mapping":
+        raise SspError(file, _describe(el), f"type {mtype!r} is not supported (only "
+                       "application/x-ssp-parameter-mapping)")
+    source = el.get("source")
+    inline = el.find(_qn(SSM, "ParameterMapping"))
+    if source is not None and inline is not None:
+        raise SspError(file, _describe(el), "has both a source and an inline ssm:ParameterMapping")
+    if source is not None:
+        if "#" in source:
+            raise SspError(file, _describe(el), "source fragments ('#...') are not supported")
+        where, data = place.load(source, f'<ssd:ParameterMapping source="{source}">', "parameter mapping")
+        mapping = _xml(data, where)
+    elif inline is not None:
+        where, mapping = file, inline
+    else:
+        raise SspError(file, _describe(el), "has neither a source nor an inline ssm:ParameterMapping")
+    if mapping.tag != _qn(SSM, "ParameterMapping"):
+        raise SspError(where, f"<{_short(mapping.tag)}>", f"expected ssm:ParameterMapping (namespace {SSM})")
+    entries = []
+    for entry in mapping.findall(_qn(SSM, "MappingEntry")):
+        try:
+            entries.append(_parse_entry(entry, where))
+        except SspError as exc:
+            report.add(exc)
+    return tuple(entries)
+
+
+def _parse_entry(el: ET.Element, file: str) -> _MappingEntry:
+    element = _describe(el)
+    entry = _MappingEntry(_required(el, "source", file), _required(el, "target", file),
+                          _boolean_attr(el, "suppressUnitConversion"), element=element)
+    for child in el:
+        local = _short(child.tag).removeprefix("ssc:")
+        if child.tag == _qn(SSC, "LinearTransformation"):
+            entry = dataclasses.replace(entry, linear=_linear(child, file))
+        elif child.tag.startswith("{" + SSC + "}") and local in _TABLES:
+            vtype = _TABLES[local]
+            table = []
+            for m in child.findall(_qn(SSC, "MapEntry")):
+                pair: list[Value] = []
+                for attr in ("source", "target"):
+                    raw = _required(m, attr, file)
+                    try:
+                        pair.append(raw.strip() if vtype == "Enumeration" else coerce_value(raw, vtype))
+                    except ValueError:
+                        raise SspError(file, f"{element} <ssc:MapEntry>",
+                                       f"{attr}={raw!r} is not a valid {vtype}") from None
+                table.append((pair[0], pair[1]))
+            entry = dataclasses.replace(entry, kind=vtype, table=tuple(table))
+        elif local.endswith("Transformation"):
+            raise SspError(file, element, f"{_short(child.tag)} is not supported")
+    return entry
+
+
+def _mapped(parameters: tuple[Parameter, ...], prefix: str, entries: tuple[_MappingEntry, ...], file: str,
+            report: _Report) -> tuple[Parameter, ...]:
+    """The parameters of a set with a mapping applied: a parameter an entry names (by its name
+    in the set, or with the binding's prefix) binds the entry's target, transformed; the others
+    bind their own (prefixed) names."""
+    by_source = {e.source: e for e in entries}
+    names = {p.name for p in parameters} | {prefix + p.name for p in parameters}
+    for e in entries:
+        if e.source not in names:
+            report.add(SspError(file, e.element, f"the parameter set has no parameter {e.source!r} "
+                                f"(its parameters: {', '.join(p.name for p in parameters) or 'none'})"))
+    mapped = []
+    for p in parameters:
+        entry = by_source.get(prefix + p.name) or by_source.get(p.name)
+        if entry is None:
+            mapped.append(dataclasses.replace(p, name=prefix + p.name))
+            continue
+        value: Value = p.value
+        if entry.linear is not None and p.type != "Real":
+            report.add(SspError(file, entry.element, f"a LinearTransformation needs a Real parameter, "
+                                f"{p.name!r} is {p.type}"))
+            continue
+        if entry.kind is not None:
+            if entry.kind != p.type:
+                report.add(SspError(file, entry.element, f"ssc:{entry.kind}MappingTransformation on the {p.type} "
+                                    f"parameter {p.name!r}"))
+                continue
+            table = dict(entry.table)
+            if value not in table:
+                report.add(SspError(file, entry.element, f"the value {value!r} of {p.name!r} is not a source of "
+                                    f"the map (sources: {', '.join(repr(k) for k in table)})"))
+                continue
+            value = table[value]
+        mapped.append(dataclasses.replace(p, name=entry.target, value=value, transformation=entry.linear,
+                                          suppress_unit_conversion=entry.suppress_unit_conversion))
+    return tuple(mapped)
 
 
 def _parse_parameter_set(set_el: ET.Element, file: str) -> tuple[Parameter, ...]:
@@ -438,7 +753,8 @@ def _parse_parameter_set(set_el: ET.Element, file: str) -> tuple[Parameter, ...]
             raise SspError(
                 file, _describe(el), f"value {raw!r} is not a valid {local}"
             ) from None
-        params.append(Parameter(name=name, type=local, value=value))
+        unit = t.get("unit") if local == "Real" else None
+        params.append(Parameter(name=name, type=local, value=value, unit=unit or None))
     return tuple(params)
 
 
@@ -482,6 +798,25 @@ def _archive_member(source: str, base: str) -> str:
     return member
 
 
+def component_origin(system: SystemDescription, comp: Component) -> tuple[Path | None, str | None]:
+    """``(origin, archive_dir)`` that ``comp``'s source is relative to: the component's own
+    (a component of a nested ``.ssd``/``.ssp``), else the system's."""
+    if comp.origin is not None:
+        return comp.origin, comp.archive_dir
+    return system.origin, system.archive_dir
+
+
+def fmu_where(system: SystemDescription, comp: Component) -> str | None:
+    """``archive.ssp!/member`` for a component whose FMU is inside an ``.ssp`` (None otherwise):
+    how messages and ``metrics.json`` name it."""
+    origin, archive_dir = component_origin(system, comp)
+    if origin is None or archive_dir is None or _is_uri(comp.source):
+        return None
+    if comp.origin is None:  # the top-level description's: the source as written
+        return f"{origin}!/{comp.source}"
+    return f"{origin}!/{posixpath.normpath(posixpath.join(archive_dir, comp.source))}"
+
+
 def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -> Path:
     """A path on disk to ``component``'s FMU.
 
@@ -493,11 +828,11 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
     Raises :class:`SspError` if the FMU cannot be found.
     """
     comp = system.component(component)
-    origin = system.origin
+    origin, archive_dir = component_origin(system, comp)
     element = f'<ssd:Component name="{component}" source="{comp.source}">'
     _refuse_uri(comp.source, str(origin or "<system>"), element)
-    if system.archive_dir is not None and origin is not None:
-        member = _archive_member(comp.source, system.archive_dir)
+    if archive_dir is not None and origin is not None:
+        member = _archive_member(comp.source, archive_dir)
         safe = re.sub(r"[^A-Za-z0-9_.-]", "_", component)
         target = Path(tempfile.mkdtemp(prefix=f"ssp_{safe}_", dir=dest_dir)) / posixpath.basename(
             member
