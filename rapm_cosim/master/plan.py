@@ -658,10 +658,7 @@ class _Planner:
                 self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc})")
                 continue
             param = bound.get((cname, var))
-            if param is not None and param.transformation is not None and v.type != "Real":
-                self.problems.append(f"{what}: a LinearTransformation needs a Real variable, {cname}.{var} is {v.type}")
-                continue
-            if param is not None and v.type == "Real" and isinstance(coerced, float):
+            if param is not None:
                 converted = self._in_fmu_unit(cname, var, v, param, coerced, what)
                 if converted is None:
                     continue
@@ -673,11 +670,17 @@ class _Planner:
                 f"does not have: {_names(vars_)}"
             )
 
-    def _in_fmu_unit(self, cname: str, var: str, v: Any, param: Parameter, value: float, what: str) -> float | None:
+    def _in_fmu_unit(self, cname: str, var: str, v: Any, param: Parameter, value: Value, what: str) -> Value | None:
         """A bound Real value in its FMU variable's unit: converted from the unit the binding
         gives (``ssv:Real/@unit``, or its system connector's), unless the binding suppresses the
         conversion, then its transformation applied (SSP: the conversion first); None and a
-        problem naming both units where they do not convert."""
+        problem naming both units where they do not convert (or a transformation of a value
+        that is not Real)."""
+        if not isinstance(value, float) or v.type != "Real":
+            if param.transformation is not None:
+                self.problems.append(f"{what}: a LinearTransformation needs a Real variable, {cname}.{var} is {v.type}")
+                return None
+            return value
         if param.unit and not param.suppress_unit_conversion:
             fmu_unit = self._unit(cname, var, v)
             check = unit_transformation(param.unit, fmu_unit, self._unit_defs(cname), self._unit_defs(cname))

@@ -3,7 +3,7 @@
 (FMI notation: ``.`` multiplies, one ``/``, integer exponents after the symbol:
 ``N.m.s/rad``, ``m/s2``, ``kg.m2``, ``1/s``). A unit's factor and offset to SI come from the
 FMU's own ``UnitDefinitions/Unit/BaseUnit`` when it declares one, else from a small table:
-the symbols ``m g s A K mol cd rad N Hz J W Pa``, with the prefixes ``n u µ m c d k M G``, plus
+the symbols ``m g s A K mol cd rad N Hz J W Pa C V Ohm F H Wb T``, with the prefixes ``n u µ m c d k M G``, plus
 ``deg`` (°), ``rev``, ``rpm``, ``min``, ``h``, ``in``, ``ft``, ``lb``, ``lbf`` and the affine
 temperatures ``degC`` (°C) and ``degF``. The angle (rad) is a dimension of its own, as in
 FMI's BaseUnit, so ``rad/s`` does not convert to ``Hz``. Two units convert when their
@@ -48,13 +48,16 @@ _SYMBOLS: dict[str, tuple[float, Dims]] = {
     "K": (1.0, _d(K=1)), "mol": (1.0, _d(mol=1)), "cd": (1.0, _d(cd=1)), "rad": (1.0, _d(rad=1)),
     "N": (1.0, _d(kg=1, m=1, s=-2)), "Hz": (1.0, _d(s=-1)), "J": (1.0, _d(kg=1, m=2, s=-2)),
     "W": (1.0, _d(kg=1, m=2, s=-3)), "Pa": (1.0, _d(kg=1, m=-1, s=-2)),
+    "C": (1.0, _d(A=1, s=1)), "V": (1.0, _d(kg=1, m=2, s=-3, A=-1)), "Ohm": (1.0, _d(kg=1, m=2, s=-3, A=-2)),
+    "F": (1.0, _d(kg=-1, m=-2, s=4, A=2)), "H": (1.0, _d(kg=1, m=2, s=-2, A=-2)),
+    "Wb": (1.0, _d(kg=1, m=2, s=-2, A=-1)), "T": (1.0, _d(kg=1, s=-2, A=-1)),
     "deg": (math.pi / 180, _d(rad=1)), "°": (math.pi / 180, _d(rad=1)), "rev": (2 * math.pi, _d(rad=1)),
     "rpm": (2 * math.pi / 60, _d(rad=1, s=-1)), "min": (60.0, _d(s=1)), "h": (3600.0, _d(s=1)),
     "in": (0.0254, _d(m=1)), "ft": (0.3048, _d(m=1)), "lb": (0.45359237, _d(kg=1)),
     "lbf": (4.4482216152605, _d(kg=1, m=1, s=-2)),
 }
 _PREFIXES = {"n": 1e-9, "u": 1e-6, "µ": 1e-6, "m": 1e-3, "c": 1e-2, "d": 1e-1, "k": 1e3, "M": 1e6, "G": 1e9}
-_PREFIXABLE = ("m", "g", "s", "A", "K", "mol", "rad", "N", "Hz", "J", "W", "Pa")
+_PREFIXABLE = ("m", "g", "s", "A", "K", "mol", "rad", "N", "Hz", "J", "W", "Pa", "C", "V", "Ohm", "F", "H", "Wb", "T")
 #: units with an offset (value_SI = factor * value + offset), only on their own
 _AFFINE = {"degC": (1.0, 273.15), "°C": (1.0, 273.15), "degF": (5 / 9, 273.15 - 32 * 5 / 9)}
 _TOKEN = re.compile(r"([^\d^\-+]+)\^?([-+]?\d+)?")

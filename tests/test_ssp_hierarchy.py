@@ -1,0 +1,304 @@
+"""Hierarchical SSP systems, parameter mappings and units in parameter sets (issue 28).
+
+Each fixture system of ``tests/fixtures/ssp_hierarchy`` is read by the master and run against
+the same system flattened by hand (built here in Python): the same columns and the same
+values, bit for bit, and the same parameters set into the FMUs. The fast tests read the
+fixtures without FMUs (what the reader flattens, what it refuses, every problem at once).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rapm_cosim.master import (
+    Component,
+    Connection,
+    LinearTransformation,
+    Parameter,
+    ParameterBinding,
+    RunOptions,
+    SspError,
+    SystemDescription,
+    SystemValidationError,
+    check_system,
+    read_ssd,
+    read_system,
+    run,
+)
+from rapm_cosim.master.ssp import SspProblems
+
+FIXTURES = Path(__file__).parent / "fixtures"
+SYSTEMS = FIXTURES / "ssp_hierarchy"
+OPTIONS = RunOptions(step_size=0.25, stop_time=1.0)
+pytestmark = pytest.mark.filterwarnings("ignore::rapm_cosim.master.CosimWarning")
+
+
+def _make_enumeration(fmu: Path, names: tuple[str, ...]) -> None:
+    """Declare the Integer variables ``names`` of ``fmu`` Enumerations of type ``Mode``
+    {Slow=1, Fast=2} (pythonfmu has no Enumeration; its Integer calls serve them)."""
+    with zipfile.ZipFile(fmu) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    md = members["modelDescription.xml"].decode("utf-8")
+    for name in names:
+        pattern = re.compile(rf'(<ScalarVariable name="{re.escape(name)}"[^>]*>\s*)<Integer')
+        md, count = pattern.subn(r'\1<Enumeration declaredType="Mode"', md)
+        assert count == 1, name
+    types = ('<TypeDefinitions><SimpleType name="Mode"><Enumeration><Item name="Slow" value="1"/>'
+             '<Item name="Fast" value="2"/></Enumeration></SimpleType></TypeDefinitions>')
+    anchor = md.index("<ModelVariables")
+    for tag in ("<LogCategories", "<DefaultExperiment", "<VendorAnnotations"):
+        if tag in md[:anchor]:
+            anchor = md.index(tag)
+    members["modelDescription.xml"] = (md[:anchor] + types + md[anchor:]).encode("utf-8")
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        for n, data in members.items():
+            zf.writestr(n, data)
+
+
+@pytest.fixture(scope="module")
+def hierarchy_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The fixture systems with their FMUs built into ``resources/``."""
+    from rapm_cosim.build.pythonfmu_build import build_fmu
+
+    out = tmp_path_factory.mktemp("ssp_hierarchy")
+    shutil.copytree(SYSTEMS, out / "sys")
+    res = out / "sys" / "resources"
+    res.mkdir()
+    gain_deps = {"y": ["u1", "u2"]}
+    built = {
+        "Source": build_fmu(FIXTURES / "fx_source.py", out / "src", dependencies={"y": [], "count": []},
+                            units={"y": "m"}),
+        "Gain": build_fmu(FIXTURES / "fx_gain.py", out / "gain", dependencies=gain_deps),
+        "GainMm": build_fmu(FIXTURES / "fx_gain.py", out / "gain_mm", dependencies=gain_deps, units={"u1": "mm"}),
+        "GainH": build_fmu(FIXTURES / "fx_gain.py", out / "gain_h", dependencies=gain_deps,
+                           units={"k1": "H", "k2": "H"}),
+    }
+    types_deps = {"y": [], "n": [], "odd": [], "text": [], "mode_out": []}
+    built["Types"] = build_fmu(FIXTURES / "fx_types.py", out / "types", dependencies=types_deps)
+    shutil.copy(built["Types"], out / "types_enum.fmu")
+    built["TypesEnum"] = out / "types_enum.fmu"
+    _make_enumeration(built["TypesEnum"], ("mode", "mode_out"))
+    for name, fmu in built.items():
+        shutil.copy(fmu, res / f"{name}.fmu")
+    return out / "sys"
+
+
+def _same_run(read: SystemDescription | Path, by_hand: SystemDescription, options: RunOptions = OPTIONS) -> None:
+    """The system as read and as flattened by hand: the same parameters set, the same
+    columns, the same values bit for bit."""
+    a, b = check_system(read, options), check_system(by_hand, options)
+    assert [(c.name, sorted(c.parameters), c.inputs) for c in a.components] == \
+           [(c.name, sorted(c.parameters), c.inputs) for c in b.components]
+    ra, rb = run(read, options), run(by_hand, options)
+    assert list(ra.columns) == list(rb.columns)
+    for col in rb.columns:
+        a_col, b_col = ra.columns[col], rb.columns[col]
+        assert np.array_equal(a_col, b_col, equal_nan=a_col.dtype.kind == "f"), col
+
+
+def _binding(**values: object) -> tuple[ParameterBinding, ...]:
+    return (ParameterBinding.from_values(values),)
+
+
+# ------------------------------------------------------------------------ two levels
+def _two_level_by_hand(folder: Path) -> SystemDescription:
+    res = folder / "resources"
+    return SystemDescription(
+        "Top",
+        (Component("src", str(res / "Source.fmu"), parameter_bindings=_binding(slope=2.0)),
+         Component("Sub.g", str(res / "GainMm.fmu")),
+         Component("Sub.h", str(res / "Gain.fmu")),
+         Component("sink", str(res / "Gain.fmu"))),
+        (Connection("src", "y", "Sub.g", "u1"),
+         Connection("Sub.g", "y", "Sub.h", "u1", transformation=LinearTransformation(2.0, 1.0)),
+         Connection("Sub.h", "y", "sink", "u1")),
+        # Sub's gain connector -> g.k1; h.k1 from the top level (it overrides Sub's 0.5)
+        _binding(**{"Sub.g.k1": 3.0, "Sub.h.k1": 0.25, "Sub.h.k2": 7.0}),
+    )
+
+
+def test_a_two_level_system_is_flattened_with_names_by_path() -> None:
+    system = read_ssd(SYSTEMS / "two_level.ssd")
+    assert system.component_names == ("src", "Sub.g", "Sub.h", "sink")
+    assert set(system.connections) == {
+        Connection("src", "y", "Sub.g", "u1"),
+        Connection("Sub.g", "y", "Sub.h", "u1", transformation=LinearTransformation(2.0, 1.0)),
+        Connection("Sub.h", "y", "sink", "u1"),
+    }
+    values = {k: p.value for k, p in system.parameter_values().items()}
+    assert values == {("src", "slope"): 2.0, ("Sub.g", "k1"): 3.0, ("Sub.h", "k1"): 0.25, ("Sub.h", "k2"): 7.0}
+    # the same system with Sub in its own .ssd
+    ref = read_ssd(SYSTEMS / "two_level_ref.ssd")
+    assert ref.component_names == system.component_names
+    assert set(ref.connections) == set(system.connections)
+    assert {k: p.value for k, p in ref.parameter_values().items()} == values
+
+
+def test_a_flat_system_reads_as_before() -> None:
+    # the top-level system's own components keep their names and its bindings their form
+    system = read_ssd(SYSTEMS / "units.ssd")
+    assert system.component_names == ("src", "coil", "coil2")
+    assert system.connections == (Connection("src", "y", "coil", "u1"), Connection("src", "y", "coil2", "u1"))
+    assert system.component("coil").parameter_bindings[0].parameters == (
+        Parameter("k1", "Real", 1.0, unit="mH"),)
+
+
+def test_two_level_runs_as_flattened_by_hand(hierarchy_dir: Path) -> None:
+    by_hand = _two_level_by_hand(hierarchy_dir)
+    _same_run(hierarchy_dir / "two_level.ssd", by_hand)
+    _same_run(hierarchy_dir / "two_level_ref.ssd", by_hand)
+    r = run(hierarchy_dir / "two_level.ssd", OPTIONS)
+    # src.y = 2 t [m] -> g.u1 in mm; g.y = 3 * 2000 t held a step; h.u1 = 2 g.y + 1
+    assert list(r.columns["src.y"]) == [0.0, 0.5, 1.0, 1.5, 2.0]
+    assert list(r.columns["Sub.g.y"])[:4] == [0.0, 1500.0, 3000.0, 4500.0]
+    assert list(r.columns["Sub.h.y"])[1] == 0.25 * (2 * 1500.0 + 1)
+
+
+def test_nested_packages_and_archives_run_as_flattened_by_hand(hierarchy_dir: Path, tmp_path: Path) -> None:
+    by_hand = _two_level_by_hand(hierarchy_dir)
+    # Sub as an .ssp beside the .ssd (application/x-ssp-package)
+    with zipfile.ZipFile(tmp_path / "sub.ssp", "w") as zf:
+        zf.write(hierarchy_dir / "sub.ssd", "SystemStructure.ssd")
+        for fmu in (hierarchy_dir / "resources").glob("*.fmu"):
+            zf.write(fmu, f"resources/{fmu.name}")
+    shutil.copytree(hierarchy_dir / "resources", tmp_path / "resources")
+    text = (hierarchy_dir / "two_level_ref.ssd").read_text()
+    (tmp_path / "pkg.ssd").write_text(text.replace('source="sub.ssd" type="application/x-ssp-definition"',
+                                                   'source="sub.ssp" type="application/x-ssp-package"'))
+    _same_run(tmp_path / "pkg.ssd", by_hand)
+    # the whole as one .ssp: the nested .ssd a member beside the top-level one
+    with zipfile.ZipFile(tmp_path / "all.ssp", "w") as zf:
+        zf.write(hierarchy_dir / "two_level_ref.ssd", "SystemStructure.ssd")
+        zf.write(hierarchy_dir / "sub.ssd", "sub.ssd")
+        for fmu in (hierarchy_dir / "resources").glob("*.fmu"):
+            zf.write(fmu, f"resources/{fmu.name}")
+    system = read_system(tmp_path / "all.ssp")
+    assert system.component_names == ("src", "Sub.g", "Sub.h", "sink")
+    _same_run(system, by_hand)
+    plan = check_system(system, OPTIONS)
+    assert plan.fmu_sources()["Sub.g"] == f"{(tmp_path / 'all.ssp').resolve()}!/resources/GainMm.fmu"
+
+
+# ------------------------------------------------------------------ parameter mapping
+def test_a_parameter_mapping_applies_each_transformation(hierarchy_dir: Path) -> None:
+    system = read_ssd(SYSTEMS / "mapping.ssd")
+    values = {k: (p.value, p.transformation) for k, p in system.parameter_values().items()}
+    assert values == {
+        ("gain", "fail_at"): (3.0, LinearTransformation(100.0, 0.0)),  # inline mapping
+        ("gain", "k1"): (1.5, LinearTransformation(2.0, 1.0)),
+        ("types", "flag"): (False, None),   # Boolean map true -> false
+        ("types", "mode"): (2, None),       # Integer map 5 -> 2
+        ("modes", "mode"): ("Fast", None),  # Enumeration map Slow -> Fast
+        ("gain", "k2"): (0.125, None),      # not in the mapping: by its own name
+    }
+
+
+def test_mapping_runs_as_flattened_by_hand(hierarchy_dir: Path) -> None:
+    res = hierarchy_dir / "resources"
+    by_hand = SystemDescription(
+        "mapping",
+        (Component("src", str(res / "Source.fmu")),
+         Component("gain", str(res / "Gain.fmu"), parameter_bindings=_binding(fail_at=300.0)),
+         Component("types", str(res / "Types.fmu")),
+         Component("modes", str(res / "TypesEnum.fmu"))),
+        (Connection("src", "y", "gain", "u1"),),
+        (ParameterBinding((Parameter("gain.k1", "Real", 4.0), Parameter("types.flag", "Boolean", False),
+                           Parameter("types.mode", "Integer", 2), Parameter("modes.mode", "Enumeration", "Fast"),
+                           Parameter("gain.k2", "Real", 0.125))),),
+    )
+    _same_run(hierarchy_dir / "mapping.ssd", by_hand)
+    r = run(hierarchy_dir / "mapping.ssd", OPTIONS)
+    assert r.columns["types.mode_out"][-1] == 2 and r.columns["modes.mode_out"][-1] == 2
+    assert r.columns["gain.y"][1] == 4.0 * 0.25
+
+
+# ---------------------------------------------------------------- units in parameter sets
+def test_ssv_values_are_converted_to_the_fmus_unit(hierarchy_dir: Path) -> None:
+    res = hierarchy_dir / "resources"
+    by_hand = SystemDescription(
+        "units",
+        (Component("src", str(res / "Source.fmu")),
+         Component("coil", str(res / "GainH.fmu"), parameter_bindings=_binding(k1=0.001)),
+         Component("coil2", str(res / "GainH.fmu"), parameter_bindings=_binding(k1=250e-6, k2=2000.0))),
+        (Connection("src", "y", "coil", "u1"), Connection("src", "y", "coil2", "u1")),
+    )
+    _same_run(hierarchy_dir / "units.ssd", by_hand)
+    r = run(hierarchy_dir / "units.ssd", OPTIONS)
+    assert r.columns["coil.y"][3] == 0.001 * 0.75  # 1 mH is 0.001 H, not 1 H
+
+
+def test_an_ssv_unit_that_does_not_convert_is_refused_naming_both(hierarchy_dir: Path, tmp_path: Path) -> None:
+    shutil.copytree(hierarchy_dir / "resources", tmp_path / "resources")
+    text = (hierarchy_dir / "units.ssd").read_text().replace('value="1" unit="mH"', 'value="1" unit="mm"')
+    (tmp_path / "bad.ssd").write_text(text)
+    with pytest.raises(SystemValidationError, match=r"parameter binding coil\.k1: the value 1\.0 is in 'mm' but "
+                                                    r"coil\.k1 of the FMU GainH\.fmu in 'H', and they do not convert"):
+        check_system(tmp_path / "bad.ssd", OPTIONS)
+
+
+# ------------------------------------------------------------- refusals, in one report
+def test_a_signal_dictionary_is_refused_naming_the_element() -> None:
+    with pytest.raises(SspProblems) as info:
+        read_ssd(SYSTEMS / "signal_dictionary.ssd")
+    message = str(info.value)
+    assert '<ssd:SignalDictionaryReference name="busref">: signal dictionaries are not supported' in message
+    assert "<ssd:SignalDictionaries> (signals): signal dictionaries are not supported" in message
+
+
+def test_every_reading_problem_comes_in_one_report(tmp_path: Path) -> None:
+    text = (SYSTEMS / "two_level.ssd").read_text()
+    text = text.replace('endElement="h" endConnector="u1">', 'endElement="nothere" endConnector="u1">')
+    text = text.replace('<ssd:Connector name="u1" kind="input">', '<ssd:Connector name="u1" kind="sideways">')
+    text = text.replace('<ssv:Real value="7"/>', '<ssv:Real value="seven"/>')
+    text = text.replace('startElement="src" startConnector="y" endElement="Sub" endConnector="u"',
+                        'startElement="src" startConnector="y" endElement="Sub" endConnector="v"')
+    (tmp_path / "bad.ssd").write_text(text)
+    with pytest.raises(SspProblems) as info:
+        read_ssd(tmp_path / "bad.ssd")
+    reasons = [p.reason for p in info.value.problems]
+    assert any("kind 'sideways'" in r for r in reasons)
+    assert any("value 'seven' is not a valid Real" in r for r in reasons)
+    assert any("no element 'nothere'" in r for r in reasons)
+    assert any("the system 'Sub' has no connector 'v'" in r for r in reasons)
+    assert isinstance(info.value, SspError) and len(info.value.problems) == 4
+
+
+def test_a_description_that_includes_itself_is_refused(tmp_path: Path) -> None:
+    text = (SYSTEMS / "two_level_ref.ssd").read_text().replace('source="sub.ssd"', 'source="loop.ssd"')
+    (tmp_path / "loop.ssd").write_text(text)
+    with pytest.raises(SspError, match="the descriptions form a loop"):
+        read_ssd(tmp_path / "loop.ssd")
+
+
+def test_a_transformation_through_connectors_of_different_units_is_refused(tmp_path: Path) -> None:
+    # src.y (m) -> Sub.u (km), scaled by 2 -> g.u1 (mm): the km -> mm conversion would come after the
+    # scaling, which the master's one conversion-then-transformation of a connection cannot express
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssd:Connection startElement="src" startConnector="y" endElement="Sub" endConnector="u"/>',
+        '<ssd:Connection startElement="src" startConnector="y" endElement="Sub" endConnector="u">'
+        '<ssc:LinearTransformation factor="2"/></ssd:Connection>').replace(
+        '<ssd:Connector name="u" kind="input"><ssc:Real unit="m"/>', '<ssd:Connector name="u" kind="input"><ssc:Real unit="km"/>')
+    (tmp_path / "t.ssd").write_text(text)
+    with pytest.raises(SspError, match=r"the unit changes from 'km' to 'mm' after a LinearTransformation"):
+        read_ssd(tmp_path / "t.ssd")
+
+
+def test_transformations_along_a_chain_compose_in_order(tmp_path: Path) -> None:
+    # src.y -> Sub.u scaled by 2, then Sub.u -> g.u1 by 3 x + 1: 3 (2 x) + 1 (connectors without units)
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssd:Connection startElement="src" startConnector="y" endElement="Sub" endConnector="u"/>',
+        '<ssd:Connection startElement="src" startConnector="y" endElement="Sub" endConnector="u">'
+        '<ssc:LinearTransformation factor="2"/></ssd:Connection>').replace(
+        '<ssd:Connection startConnector="u" endElement="g" endConnector="u1"/>',
+        '<ssd:Connection startConnector="u" endElement="g" endConnector="u1">'
+        '<ssc:LinearTransformation factor="3" offset="1"/></ssd:Connection>').replace(
+        ' unit="m"', "").replace(' unit="mm"', "")
+    (tmp_path / "t.ssd").write_text(text)
+    system = read_ssd(tmp_path / "t.ssd")
+    assert Connection("src", "y", "Sub.g", "u1", transformation=LinearTransformation(6.0, 1.0)) in system.connections
