@@ -291,7 +291,7 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
     ("limit-env-negative", ["run", "{d}/big.ssd", "--out", "{out}"], 2, "must be > 0",
      _lowered("max_xml_bytes", "-1")),
     ("ssd-dev-zero", ["run", "/dev/zero", "--out", "{out}"], 2, "device file", {}),
-    ("ssv-dev-zero", ["run", "{d}/dev_zero_ssv.ssd", "--out", "{out}"], 2, "outside the .ssd's folder", {}),
+    ("ssv-dev-zero", ["run", "{d}/dev_zero_ssv.ssd", "--out", "{out}"], 2, "'/dev/zero' is an absolute path", {}),
     ("ssv-fifo", ["run", "{d}/fifo_ssv.ssd", "--out", "{out}"], 2, "not a regular file", {}),
     ("ssv-directory", ["run", "{d}/dir_ssv.ssd", "--out", "{out}"], 2, "directory", {}),
     ("ssv-missing", ["run", "{d}/missing_ssv.ssd", "--out", "{out}"], 2, "cannot be read", {}),
@@ -397,13 +397,12 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
      "outside the .ssd's folder", {}),
     ("export-ssd-uri", ["export", "{d}/uri_fmu.ssd", "--out", "{out}.ssp"], 2, "a URI (scheme 'file') is not supported",
      {}),
-    # every reader takes only files inside the .ssd's folder, links resolved
-    ("run-ssd-parent", ["run", "{d}/parent_fmu.ssd", "--out", "{out}"], 2,
-     'source="../', {}),
-    ("run-ssd-absolute", ["run", "{d}/absolute_fmu.ssd", "--out", "{out}"], 2, "outside the .ssd's folder", {}),
-    ("run-ssd-symlink", ["run", "{d}/symlink_fmu.ssd", "--out", "{out}"], 2,
-     "through a symbolic link, outside the .ssd's folder", {}),
-    ("run-ssd-parent-ssv", ["run", "{d}/parent_ssv.ssd", "--out", "{out}"], 2, "outside the .ssd's folder", {}),
+    # the master reads a system on disk relative to it as written (../ and links: SSP's relative
+    # URIs), never an absolute path; export packs only files inside the .ssd's folder
+    ("run-ssd-parent", ["run", "{d}/parent_fmu.ssd", "--out", "{out}", "--stop-time", "0.01"], 0, "", {}),
+    ("run-ssd-absolute", ["run", "{d}/absolute_fmu.ssd", "--out", "{out}"], 2, "is an absolute path", {}),
+    ("run-ssd-symlink", ["run", "{d}/symlink_fmu.ssd", "--out", "{out}", "--stop-time", "0.01"], 0, "", {}),
+    ("run-ssd-parent-ssv", ["run", "{d}/parent_ssv.ssd", "--out", "{out}"], 2, "outside.ssv: file: cannot be read", {}),
     ("export-ssd-symlink", ["export", "{d}/symlink_fmu.ssd", "--out", "{out}.ssp"], 2,
      "through a symbolic link, outside the .ssd's folder", {}),
     ("export-ssd-parent", ["export", "{d}/parent_fmu.ssd", "--out", "{out}.ssp"], 2, "outside the .ssd's folder", {}),

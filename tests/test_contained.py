@@ -1,5 +1,5 @@
-"""Issue 17's last gaps: a system names only files inside its folder (links resolved), for
-every reader; what an extraction writes is counted as it streams, whatever the archive's
+"""Issue 17's last gaps: what copies or packs a system's files takes only files inside its folder
+(links resolved), the master reads a system on disk relative to it as written (issue 28); what an extraction writes is counted as it streams, whatever the archive's
 headers declare."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import pytest
 from rapm_cosim.common.errors import LimitError
 from rapm_cosim.common.files import extract_bounded
 from rapm_cosim.master.errors import SspError
-from rapm_cosim.master.ssp import Component, SystemDescription, contained_source, read_ssd, write_ssd
+from rapm_cosim.master.ssp import Component, SystemDescription, contained_source, read_ssd, relative_source, write_ssd
 from rapm_cosim.master.ssp.writer import linked_fmu_dir
 
 _MiB = 1 << 20
@@ -61,7 +61,23 @@ def test_a_source_outside_the_folder_is_refused_naming_it(tree: dict[str, Path],
         assert str(tree["sys"].resolve()) in str(info.value) and "B.fmu" in str(info.value)
 
 
-def test_parameter_files_follow_the_same_rule(tree: dict[str, Path]) -> None:
+@pytest.mark.parametrize("source", ["../outside/B.fmu", "sub/../../outside/B.fmu", "out_link.fmu", "out_dir/B.fmu"])
+def test_the_master_reads_a_system_on_disk_relative_as_written(tree: dict[str, Path], source: str) -> None:
+    got = relative_source(source, tree["sys"], "s.ssd", "<c>")
+    assert got == (tree["outside"] / "B.fmu").resolve() and got.read_bytes() == b"outside"
+
+
+@pytest.mark.parametrize(("source", "says"), [
+    ("{outside}/B.fmu", "is an absolute path: give the path relative to the .ssd's folder"),
+    ("file:///etc/passwd", "a URI (scheme 'file') is not supported"),
+])
+def test_the_master_refuses_uris_and_absolute_paths(tree: dict[str, Path], source: str, says: str) -> None:
+    with pytest.raises(SspError, match="^s.ssd: <c>: ") as info:
+        relative_source(source.format(outside=tree["outside"]), tree["sys"], "s.ssd", "<c>")
+    assert says in str(info.value)
+
+
+def test_parameter_files_are_read_relative_as_written(tree: dict[str, Path]) -> None:
     (tree["outside"] / "p.ssv").write_text('<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/'
                                            'SystemStructureParameterValues" version="1.0" name="p"/>')
     ssd = tree["sys"] / "s.ssd"
@@ -69,8 +85,7 @@ def test_parameter_files_follow_the_same_rule(tree: dict[str, Path]) -> None:
     text = ssd.read_text().replace("<ssd:Elements>", '<ssd:ParameterBindings><ssd:ParameterBinding '
                                    'source="../outside/p.ssv"/></ssd:ParameterBindings><ssd:Elements>')
     ssd.write_text(text)
-    with pytest.raises(SspError, match=r"source=\"../outside/p.ssv\">: resolves to .*outside the .ssd's folder"):
-        read_ssd(ssd)
+    assert read_ssd(ssd).parameter_bindings[0].source == "../outside/p.ssv"
 
 
 def test_write_ssd_refuses_a_source_the_reader_would_refuse(tree: dict[str, Path]) -> None:

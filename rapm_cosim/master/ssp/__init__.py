@@ -40,6 +40,7 @@ from rapm_cosim.master.ssp.reader import (
     read_ssd,
     read_ssp,
     read_system,
+    relative_source,
 )
 from rapm_cosim.master.ssp.values import Value, ValueCoercionError, coerce_value, ssp_type
 from rapm_cosim.master.ssp.writer import (
@@ -80,6 +81,7 @@ __all__ = [
     "read_ssd",
     "read_ssp",
     "read_system",
+    "relative_source",
     "ssp_type",
     "write_parameter_values",
     "write_ssd",

@@ -134,7 +134,7 @@ class _Place:
     def load(self, source: str, element: str, what: str = "parameter file") -> tuple[str, bytes]:
         """``(where, bytes)`` of the file ``source`` names, relative to this description."""
         if self.zf is None:
-            file = contained_source(source, self.origin.parent, self.file, element)
+            file = relative_source(source, self.origin.parent, self.file, element)
             return str(file), _read_file(file, what)
         _refuse_uri(source, self.file, element)
         member = _archive_member(source, self.archive_dir or "")
@@ -147,7 +147,7 @@ class _Place:
     def nested(self, source: str, element: str) -> _Place:
         """The place of the ``.ssd`` ``source`` names (a component of type x-ssp-definition)."""
         if self.zf is None:
-            file = contained_source(source, self.origin.parent, self.file, element)
+            file = relative_source(source, self.origin.parent, self.file, element)
             return _Place(str(file), file, None, None, self.chain)
         _refuse_uri(source, self.file, element)
         member = _archive_member(source, self.archive_dir or "")
@@ -472,7 +472,7 @@ def _nested_system(el: ET.Element, name: str, source: str, ctype: str, place: _P
         if place.zf is not None:
             raise SspError(place.file, element, "an .ssp inside an .ssp archive is not supported: put the "
                            "inner system's .ssd and FMUs into the outer archive (type application/x-ssp-definition)")
-        path = contained_source(source, place.origin.parent, place.file, element)
+        path = relative_source(source, place.origin.parent, place.file, element)
         try:
             zf = zipfile.ZipFile(path)
         except (OSError, zipfile.BadZipFile) as exc:
@@ -771,14 +771,29 @@ def _refuse_uri(source: str, file: str, element: str) -> None:
                        "path relative to the .ssd (or to the archive's SystemStructure.ssd)")
 
 
+def relative_source(source: str, folder: Path, file: str, element: str) -> Path:
+    """The file ``source`` names relative to ``folder`` (the ``.ssd``'s) as written, ``../``
+    and symbolic links included (SSP's relative URIs), resolved: what the master reads of a
+    system on disk (its FMUs, ``.ssv``, ``.ssm``, nested ``.ssd`` and ``.ssp`` files). A URI
+    (``file:`` included) or an absolute path raises :class:`SspError` naming ``file``,
+    ``element`` and the rule. (An ``.ssp`` stays closed: :func:`materialize_fmu` reads only
+    its members.)"""
+    _refuse_uri(source, file, element)
+    if Path(source).is_absolute() or source.startswith("/"):
+        raise SspError(file, element, f"{source!r} is an absolute path: give the path relative to the "
+                       ".ssd's folder (../ is allowed)")
+    return (folder.resolve() / source).resolve()
+
+
 def contained_source(source: str, folder: Path, file: str, element: str) -> Path:
     """The file ``source`` names, relative to ``folder`` (the ``.ssd``'s), resolved (symbolic
     links followed) and inside ``folder``; a URI (``file:`` included) or a path that resolves
     outside the folder (``../x.fmu``, an absolute path elsewhere, a link inside the folder to
     a file outside it) raises :class:`SspError` naming ``file``, ``element`` and the rule.
 
-    Every reader of a system on disk (run, export, check-swap's systems, the studies) takes
-    its sources through here: a system names only the files it is shipped with."""
+    What copies or packs a system's files (export, the studies) takes its sources through
+    here: it copies only the files the system is shipped with. (The master itself reads a
+    system on disk through :func:`relative_source`, ``../`` included.)"""
     _refuse_uri(source, file, element)
     base = folder.resolve()
     target = (base / source).resolve()  # an absolute source replaces base
@@ -820,9 +835,9 @@ def fmu_where(system: SystemDescription, comp: Component) -> str | None:
 def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -> Path:
     """A path on disk to ``component``'s FMU.
 
-    A source in a ``.ssd`` is resolved relative to the ``.ssd`` and must be inside its folder
-    (:func:`contained_source`; a URI is refused, ``file:`` included, in an ``.ssp`` as in an
-    ``.ssd``); a system made in Python (no ``origin``) names its FMUs as it likes; a
+    A source in a ``.ssd`` is resolved relative to the ``.ssd`` as written, ``../`` included
+    (:func:`relative_source`; a URI is refused, ``file:`` included, in an ``.ssp`` as in an
+    ``.ssd``, and an absolute path); a system made in Python (no ``origin``) names its FMUs as it likes; a
     source inside an ``.ssp`` is extracted into a new directory under ``dest_dir`` (keeping
     its file name, which the FMU swap messages show).
     Raises :class:`SspError` if the FMU cannot be found.
@@ -855,8 +870,8 @@ def materialize_fmu(system: SystemDescription, component: str, dest_dir: Path) -
             ) from None
         check_fmu(target, where=f"{origin}!/{member}")  # the archive's name, not the copy's
         return target
-    if origin is not None:  # a file on disk: its folder's files only
-        path = contained_source(comp.source, origin.parent, str(origin), element)
+    if origin is not None:  # a file on disk: relative to it, as written
+        path = relative_source(comp.source, origin.parent, str(origin), element)
     else:  # a system made in Python (the shipped systems): its paths as given
         path = Path(comp.source)
     if not path.is_file():
