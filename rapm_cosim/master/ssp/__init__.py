@@ -6,9 +6,12 @@
 * :mod:`~rapm_cosim.master.ssp.values` — the one coercion of a value to an FMI/SSP type
   (:func:`coerce_value`) and the one inference of a Python value's SSP type
   (:func:`ssp_type`);
-* :mod:`~rapm_cosim.master.ssp.reader` — ``.ssd``, ``.ssp`` and ``.ssv`` reading through
-  the bounded reader (:func:`read_system`, :func:`read_ssd`, :func:`read_ssp`,
-  :func:`read_parameter_values`), the FMU of a component (:func:`materialize_fmu`);
+* :mod:`~rapm_cosim.master.ssp.reader` — ``.ssd``, ``.ssp``, ``.ssv`` and ``.ssm`` reading
+  through the bounded reader (:func:`read_system`, :func:`read_ssd`, :func:`read_ssp`,
+  :func:`read_parameter_values`), every problem in one report (:class:`SspProblems`), the
+  FMU of a component (:func:`materialize_fmu`);
+* :mod:`~rapm_cosim.master.ssp.hierarchy` — nested systems and system connectors flattened
+  into one :class:`SystemDescription` (components named by path);
 * :mod:`~rapm_cosim.master.ssp.writer` — ``.ssd``, ``.ssp`` and ``.ssv`` writing, atomic
   (:func:`write_ssd`, :func:`write_ssp`, :func:`write_parameter_values`).
 """

@@ -6,14 +6,26 @@ regular files only, at most ``max_xml_bytes``) and every archive is checked
 be read raises :class:`~rapm_cosim.master.errors.SspError` naming the file, the element
 and what is wrong (a limit hit: :class:`~rapm_cosim.common.errors.LimitError`).
 
-Supported: one ``ssd:System`` of ``ssd:Component`` s (FMUs) with ``ssd:Connectors``,
-``ssd:Connections`` (optionally with an ``ssc:LinearTransformation``),
-``ssd:ParameterBindings`` on the system (names ``component.variable``) and on components
-(variable names), inline or from an ``.ssv`` file, with an optional ``prefix``;
-``ssd:Units``; ``ssd:DefaultExperiment`` (a step size from the Open Simulation Platform
-annotation ``osp:FixedStepAlgorithm/@baseStepSize``). Not supported (refused, naming the
-element): nested systems, connections to the system's own connectors, signal dictionaries,
-parameter mappings, non-linear transformations, the Binary type.
+Supported: an ``ssd:System`` of ``ssd:Component`` s (FMUs) and nested ``ssd:System`` s at
+any depth, components of type ``application/x-ssp-definition`` (another ``.ssd``) and
+``application/x-ssp-package`` (another ``.ssp``, beside an ``.ssd`` on disk), with
+``ssd:Connectors`` (on components and systems), ``ssd:Connections`` (to the system's own
+connectors too, optionally with an ``ssc:LinearTransformation``), ``ssd:ParameterBindings``
+on any system (names relative to it: its connectors, ``component.variable``,
+``Sub.component.variable``) and component (variable names), inline or from an ``.ssv`` file,
+with an optional ``prefix`` and an ``ssd:ParameterMapping`` (inline or an ``.ssm`` file;
+``ssm:MappingEntry`` with a linear, Boolean, Integer or Enumeration mapping transformation);
+``ssv:Real/@unit`` with ``ssd:Units`` and ``ssv:Units`` (the master converts the value to the
+FMU's unit); ``ssd:DefaultExperiment`` (a step size from the Open Simulation Platform
+annotation ``osp:FixedStepAlgorithm/@baseStepSize``). :mod:`~rapm_cosim.master.ssp.hierarchy`
+flattens the systems into one :class:`SystemDescription` (components named by path). Not
+supported (refused, naming the element): signal dictionaries, mapping transformations on
+connections, non-linear transformations, the Binary type, an ``.ssp`` inside an ``.ssp``.
+Every problem found is reported at once (:class:`SspProblems`).
+
+Paths: an ``.ssd`` on disk names its files relative to it as written, ``../`` and links
+included (:func:`relative_source`; URIs and absolute paths refused); an ``.ssp`` names only
+its own members.
 """
 
 from __future__ import annotations
@@ -288,6 +300,11 @@ def _read_description(data: bytes, place: _Place) -> SystemDescription:
         report.check()
         raise AssertionError("unreachable")  # pragma: no cover
     components, connections, bindings = flatten(node, report.add)
+    flat_names = [c.name for c in components]
+    clashes = sorted({n for n in flat_names if flat_names.count(n) > 1})
+    if clashes:  # a component called "Sub.g" beside a system Sub holding a component g
+        report.add(SspError(place.file, f'<ssd:System name="{node.name}">',
+                            f"components of different systems have the same path {clashes}"))
     if not components and not report.problems:
         report.add(SspError(place.file, f'<ssd:System name="{node.name}">', "has no ssd:Component"))
     report.check()
