@@ -243,12 +243,38 @@ def test_an_ssv_unit_that_does_not_convert_is_refused_naming_both(hierarchy_dir:
 
 
 # ------------------------------------------------------------- refusals, in one report
-def test_a_signal_dictionary_is_refused_naming_the_element() -> None:
-    with pytest.raises(SspProblems) as info:
-        read_ssd(SYSTEMS / "signal_dictionary.ssd")
-    message = str(info.value)
-    assert '<ssd:SignalDictionaryReference name="busref">: signal dictionaries are not supported' in message
-    assert "<ssd:SignalDictionaries> (signals): signal dictionaries are not supported" in message
+def test_a_signal_dictionary_joins_the_references_of_its_entries() -> None:
+    # src.y -> busout.y (an entry of "signals", defined at the top) ; Sub's busin.y -> g.u1
+    system = read_ssd(SYSTEMS / "signal_dictionary.ssd")
+    assert system.component_names == ("src", "Sub.g")
+    assert system.connections == (Connection("src", "y", "Sub.g", "u1"),)
+
+
+def test_signal_dictionary_runs_as_connected_by_hand(hierarchy_dir: Path) -> None:
+    res = hierarchy_dir / "resources"
+    by_hand = SystemDescription("bus", (Component("src", str(res / "Source.fmu")),
+                                        Component("Sub.g", str(res / "GainMm.fmu"))),
+                                (Connection("src", "y", "Sub.g", "u1"),))
+    _same_run(hierarchy_dir / "signal_dictionary.ssd", by_hand)
+
+
+@pytest.mark.parametrize(("old", "new", "says"), [
+    ('dictionary="signals">\n            <ssd:Connectors>', 'dictionary="other">\n            <ssd:Connectors>',
+     "the signal dictionary 'other' of the reference 'busin' is defined neither in its system nor in an enclosing one"),
+    ('startElement="busin" startConnector="y"', 'startElement="busin" startConnector="z"',
+     "the signal dictionary 'signals' has no entry 'z' (its entries: y)"),
+    ('<ssd:SignalDictionary name="signals" source="signals.ssb"/>',
+     '<ssd:SignalDictionary name="signals" source="signals.ssb" type="text/other"/>',
+     "type 'text/other' is not supported"),
+])
+def test_signal_dictionary_problems_name_the_element(tmp_path: Path, old: str, new: str, says: str) -> None:
+    shutil.copy(SYSTEMS / "signals.ssb", tmp_path)
+    text = (SYSTEMS / "signal_dictionary.ssd").read_text()
+    assert old in text
+    (tmp_path / "d.ssd").write_text(text.replace(old, new))
+    with pytest.raises(SspError) as info:
+        read_ssd(tmp_path / "d.ssd")
+    assert says in str(info.value)
 
 
 def test_every_reading_problem_comes_in_one_report(tmp_path: Path) -> None:

@@ -15,6 +15,10 @@ The reader parses every ``ssd:System`` (nested in ``ssd:Elements``, or read from
   conversion between its two FMUs (the conversions through the system connectors' units
   compose to it); a chain with one needs every unit declared along it to be the same
   (refused otherwise: the master knows the FMUs' units only at the ends);
+* **signal dictionaries**: the connectors of every ``ssd:SignalDictionaryReference`` to one
+  dictionary (defined in the reference's system or an enclosing one) are that dictionary's
+  entries, one signal each: an output connected to an entry feeds every input connected to it
+  through any reference (at most one source per entry);
 * **parameter bindings** on a system name the system's connectors (``x``: the value
   flows along the connections from it, transformed as a connection's), or its elements'
   (``Component.variable``, ``Sub.x``, at any depth), after the binding's ``prefix``; they
@@ -32,7 +36,17 @@ from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.ssp.model import Component, Connection, Connector, Parameter, ParameterBinding
 from rapm_cosim.master.units import LinearTransformation, unit_transformation
 
-__all__ = ["SystemNode", "compose", "flatten"]
+__all__ = ["DictionaryReference", "SystemNode", "compose", "flatten"]
+
+
+@dataclass
+class DictionaryReference:
+    """An ``ssd:SignalDictionaryReference``: its connectors are the entries of the signal
+    dictionary ``dictionary`` (looked up in its system, then in the enclosing ones)."""
+
+    name: str
+    dictionary: str
+    connectors: tuple[Connector, ...] = ()
 
 
 @dataclass
@@ -44,9 +58,11 @@ class SystemNode:
     name: str
     file: str
     connectors: tuple[Connector, ...] = ()
-    elements: list[Component | SystemNode] = field(default_factory=list)
+    elements: list[Component | SystemNode | DictionaryReference] = field(default_factory=list)
     connections: list[Connection] = field(default_factory=list)
     bindings: list[ParameterBinding] = field(default_factory=list)
+    #: the ``ssd:SignalDictionaries``: name -> {entry: unit or None}
+    dictionaries: dict[str, dict[str, str | None]] = field(default_factory=dict)
 
     def connector(self, name: str) -> Connector | None:
         for c in self.connectors:
@@ -54,7 +70,7 @@ class SystemNode:
                 return c
         return None
 
-    def element(self, name: str) -> Component | SystemNode | None:
+    def element(self, name: str) -> Component | SystemNode | DictionaryReference | None:
         for e in self.elements:
             if e.name == name:
                 return e
@@ -63,7 +79,7 @@ class SystemNode:
     def is_flat(self) -> bool:
         """No nested system, no connection to the system's own connectors, no binding naming
         one: the system as the flat reader took it."""
-        if any(isinstance(e, SystemNode) for e in self.elements):
+        if any(not isinstance(e, Component) for e in self.elements):
             return False
         if any(not c.start_element or not c.end_element for c in self.connections):
             return False
@@ -107,6 +123,7 @@ class _Flattener:
         self.incoming: dict[_Key, list[_Edge]] = {}
         self.outgoing: dict[_Key, list[_Edge]] = {}
         self.levels: list[tuple[int, ParameterBinding]] = []
+        self.entry_units: dict[_Key, str | None] = {}  # the signal dictionaries' entries
 
     # ---- the tree
     def walk(self, node: SystemNode, path: tuple[str, ...]) -> None:
@@ -115,7 +132,7 @@ class _Flattener:
             sub = path + (e.name,)
             if isinstance(e, SystemNode):
                 self.walk(e, sub)
-            else:
+            elif isinstance(e, Component):
                 flat = dataclasses.replace(e, name=_dotted(sub)) if path else e
                 self.components.append(flat)
                 self.comp_of[sub] = e
@@ -142,6 +159,8 @@ class _Flattener:
             self.problem(SspError(node.file, where, f"no element {element!r} in the system (elements: "
                                   f"{', '.join(x.name for x in node.elements) or 'none'})"))
             return None
+        if isinstance(e, DictionaryReference):
+            return self._entry(node, path, e, connector, where)
         if isinstance(e, SystemNode):
             if e.connector(connector) is None:
                 self.problem(SspError(node.file, where, f"the system {element!r} has no connector {connector!r} "
@@ -150,7 +169,29 @@ class _Flattener:
             return path + (element,), True, connector
         return path + (element,), False, connector
 
+    def _entry(self, node: SystemNode, path: tuple[str, ...], ref: DictionaryReference, connector: str,
+               where: str) -> _Key | None:
+        """The dictionary entry a reference's connector names: one node for every reference
+        to the dictionary (a signal bus), keyed below the system that defines it."""
+        for depth in range(len(path), -1, -1):
+            owner = self.systems[path[:depth]]
+            entries = owner.dictionaries.get(ref.dictionary)
+            if entries is None:
+                continue
+            if connector not in entries:
+                self.problem(SspError(node.file, where, f"the signal dictionary {ref.dictionary!r} has no entry "
+                                      f"{connector!r} (its entries: {', '.join(entries) or 'none'})"))
+                return None
+            key: _Key = (path[:depth] + (f"[{ref.dictionary}]",), True, connector)
+            self.entry_units[key] = entries[connector]
+            return key
+        self.problem(SspError(node.file, where, f"the signal dictionary {ref.dictionary!r} of the reference "
+                              f"{ref.name!r} is defined neither in its system nor in an enclosing one"))
+        return None
+
     def _unit(self, key: _Key) -> str | None:
+        if key in self.entry_units:
+            return self.entry_units[key]
         path, is_system, name = key
         con = self.systems[path].connector(name) if is_system else self.comp_of[path].connector(name)
         return None if con is None else con.unit
@@ -259,7 +300,7 @@ class _Flattener:
             key: _Key = (path, True, name)
             unit = p.unit or node.connector(name).unit  # type: ignore[union-attr]
             return [self._through(p, chain, unit) for chain in self._forward(key, [], {key})]
-        best = None
+        best: Component | SystemNode | DictionaryReference | None = None
         for e in node.elements:
             if name.startswith(e.name + ".") and (best is None or len(e.name) > len(best.name)):
                 best = e

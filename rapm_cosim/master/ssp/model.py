@@ -39,6 +39,7 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
+SSB = "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 
 FMU_TYPE = "application/x-fmu-sharedlibrary"

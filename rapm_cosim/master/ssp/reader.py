@@ -18,9 +18,11 @@ with an optional ``prefix`` and an ``ssd:ParameterMapping`` (inline or an ``.ssm
 ``ssv:Real/@unit`` with ``ssd:Units`` and ``ssv:Units`` (the master converts the value to the
 FMU's unit); ``ssd:DefaultExperiment`` (a step size from the Open Simulation Platform
 annotation ``osp:FixedStepAlgorithm/@baseStepSize``). :mod:`~rapm_cosim.master.ssp.hierarchy`
-flattens the systems into one :class:`SystemDescription` (components named by path). Not
-supported (refused, naming the element): signal dictionaries, mapping transformations on
-connections, non-linear transformations, the Binary type, an ``.ssp`` inside an ``.ssp``.
+flattens the systems into one :class:`SystemDescription` (components named by path);
+``ssd:SignalDictionaries`` (inline or ``.ssb``) and ``ssd:SignalDictionaryReference`` s (a
+signal bus: one signal per entry). Not supported (refused, naming the element): mapping
+transformations on connections, non-linear transformations, the Binary type, an ``.ssp``
+inside an ``.ssp``.
 Every problem found is reported at once (:class:`SspProblems`).
 
 Paths: an ``.ssd`` on disk names its files relative to it as written, ``../`` and links
@@ -52,12 +54,13 @@ from rapm_cosim.common.files import (
     read_member,
 )
 from rapm_cosim.master.errors import SspError
-from rapm_cosim.master.ssp.hierarchy import SystemNode, flatten
+from rapm_cosim.master.ssp.hierarchy import DictionaryReference, SystemNode, flatten
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
     KINDS,
     OSP,
+    SSB,
     SSC,
     SSD,
     SSD_FILE_NAME,
@@ -91,7 +94,7 @@ __all__ = [
     "read_system",
 ]
 
-_PREFIX = {SSD: "ssd", SSC: "ssc", SSV: "ssv", SSM: "ssm", OSP: "osp"}
+_PREFIX = {SSD: "ssd", SSC: "ssc", SSV: "ssv", SSM: "ssm", SSB: "ssb", OSP: "osp"}
 
 
 def read_system(path: str | Path) -> SystemDescription:
@@ -358,20 +361,49 @@ def _parse_description(data: bytes, place: _Place, report: _Report, units: dict[
         report.add(SspError(file, _describe(root), f"must hold one ssd:System, found {len(systems)}"))
         return None, None
     _merge_units(_parse_units(root.find(_qn(SSD, "Units")), file, report), units, file, report)
-    _refuse_signal_dictionaries(root, file, report)
     node = _parse_system(systems[0], place, report, units)
     if name is not None:
         node.name = name
     return root, node
 
 
-def _refuse_signal_dictionaries(owner: ET.Element, file: str, report: _Report) -> None:
-    found = owner.find(_qn(SSD, "SignalDictionaries"))
-    if found is not None:
-        names = ", ".join(str(d.get("name")) for d in found.findall(_qn(SSD, "SignalDictionary")))
-        report.add(SspError(file, f"<ssd:SignalDictionaries> ({names or 'empty'})",
-                            "signal dictionaries are not supported: connect the components' connectors "
-                            "directly (ssd:Connection)"))
+def _parse_dictionaries(system_el: ET.Element, place: _Place, report: _Report,
+                        units: dict[str, Unit]) -> dict[str, dict[str, str | None]]:
+    """The ``ssd:SignalDictionaries`` of a system: name -> {entry: unit}, each inline
+    (``ssb:SignalDictionary``) or from an ``.ssb`` file."""
+    found: dict[str, dict[str, str | None]] = {}
+    container = system_el.find(_qn(SSD, "SignalDictionaries"))
+    for el in container.findall(_qn(SSD, "SignalDictionary")) if container is not None else ():
+        try:
+            name = _required(el, "name", place.file)
+            dtype = el.get("type", "application/x-ssp-signal-dictionary")
+            if dtype != "application/x-ssp-signal-dictionary":
+                raise SspError(place.file, _describe(el), f"type {dtype!r} is not supported (only "
+                               "application/x-ssp-signal-dictionary)")
+            source = el.get("source")
+            if source is not None:
+                if "#" in source:
+                    raise SspError(place.file, _describe(el), "source fragments ('#...') are not supported")
+                where, data = place.load(source, f'<ssd:SignalDictionary source="{source}">', "signal dictionary")
+                dictionary = _xml(data, where)
+            else:
+                where = place.file
+                inline = el.find(_qn(SSB, "SignalDictionary"))
+                if inline is None:
+                    raise SspError(place.file, _describe(el), "has neither a source nor an inline ssb:SignalDictionary")
+                dictionary = inline
+            if dictionary.tag != _qn(SSB, "SignalDictionary"):
+                raise SspError(where, f"<{_short(dictionary.tag)}>", f"expected ssb:SignalDictionary (namespace {SSB})")
+            _merge_units(_parse_units(dictionary.find(_qn(SSB, "Units")), where, report), units, where, report)
+            entries: dict[str, str | None] = {}
+            for entry in dictionary.findall(_qn(SSB, "DictionaryEntry")):
+                typed = [c for c in entry if c.tag.startswith("{" + SSC + "}") and c.tag.split("}", 1)[1] in TYPES]
+                entries[_required(entry, "name", where)] = typed[0].get("unit") if typed else None
+        except SspError as exc:
+            report.add(exc)
+            continue
+        found[name] = entries
+    return found
 
 
 def _merge_units(found: tuple[Unit, ...], units: dict[str, Unit], file: str, report: _Report) -> None:
@@ -391,8 +423,8 @@ def _parse_system(system_el: ET.Element, place: _Place, report: _Report, units: 
     except SspError as exc:
         report.add(exc)
         system_name = "?"
-    node = SystemNode(system_name, file, connectors=_parse_connectors(system_el, file, report))
-    _refuse_signal_dictionaries(system_el, file, report)
+    node = SystemNode(system_name, file, connectors=_parse_connectors(system_el, file, report),
+                      dictionaries=_parse_dictionaries(system_el, place, report, units))
     elements = system_el.find(_qn(SSD, "Elements"))
     for el in elements if elements is not None else ():
         try:
@@ -401,8 +433,8 @@ def _parse_system(system_el: ET.Element, place: _Place, report: _Report, units: 
             elif el.tag == _qn(SSD, "System"):
                 node.elements.append(_parse_system(el, place, report, units))
             elif el.tag == _qn(SSD, "SignalDictionaryReference"):
-                raise SspError(file, _describe(el), "signal dictionaries are not supported: connect the "
-                               "components' connectors directly (ssd:Connection)")
+                node.elements.append(DictionaryReference(_required(el, "name", file), _required(el, "dictionary", file),
+                                                         _parse_connectors(el, file, report)))
             else:
                 raise SspError(file, _describe(el), "unknown element in ssd:Elements")
         except SspError as exc:
