@@ -328,3 +328,16 @@ def test_transformations_along_a_chain_compose_in_order(tmp_path: Path) -> None:
     (tmp_path / "t.ssd").write_text(text)
     system = read_ssd(tmp_path / "t.ssd")
     assert Connection("src", "y", "Sub.g", "u1", transformation=LinearTransformation(6.0, 1.0)) in system.connections
+
+
+def test_a_parameter_sets_units_are_its_own(hierarchy_dir: Path, tmp_path: Path) -> None:
+    # ssd:Units defines "microhenry" otherwise (OMSimulator's ParkerSimPack defines "bar" twice):
+    # the set's values are in the set's unit, the system's definition is the connections'
+    shutil.copytree(hierarchy_dir / "resources", tmp_path / "resources")
+    text = (hierarchy_dir / "units.ssd").read_text().replace(
+        "</ssd:Units>", '<ssc:Unit name="microhenry"><ssc:BaseUnit kg="1" m="2" s="-2" A="-2" factor="1e-3"/>'
+        "</ssc:Unit></ssd:Units>")
+    (tmp_path / "scoped.ssd").write_text(text)
+    plan = check_system(tmp_path / "scoped.ssd", OPTIONS)
+    coil2 = next(c for c in plan.components if c.name == "coil2")
+    assert sorted(value for _, _, value in coil2.parameters) == [250e-6, 2000.0]

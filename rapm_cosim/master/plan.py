@@ -683,7 +683,9 @@ class _Planner:
             return value
         if param.unit and not param.suppress_unit_conversion:
             fmu_unit = self._unit(cname, var, v)
-            check = unit_transformation(param.unit, fmu_unit, self._unit_defs(cname), self._unit_defs(cname))
+            own = param.unit_definition
+            source_defs = self._unit_defs(cname) | ({} if own is None else {own.name: (own.factor, own.offset, own.exponents)})
+            check = unit_transformation(param.unit, fmu_unit, source_defs, self._unit_defs(cname))
             if check.status in ("incompatible", "unknown"):
                 why = ("their dimensions differ" if check.status == "incompatible"
                        else "a unit is not defined (no ssd:Units, ssv:Units or FMU UnitDefinitions entry, "

@@ -101,6 +101,8 @@ class Parameter:
     unit: str | None = None
     transformation: LinearTransformation | None = None
     suppress_unit_conversion: bool = False
+    #: the unit's definition in the parameter set's own ``ssv:Units`` (None: the system's)
+    unit_definition: Unit | None = None
 
 
 @dataclass(frozen=True)

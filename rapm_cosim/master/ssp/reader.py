@@ -653,8 +653,10 @@ def _parse_binding(el: ET.Element, place: _Place, report: _Report, units: dict[s
     else:
         raise SspError(file, _describe(el), "has neither a source nor ssd:ParameterValues")
     _check_parameter_set(set_el, where)
-    _merge_units(_parse_units(set_el.find(_qn(SSV, "Units")), where, report), units, where, report)
-    parameters = _parse_parameter_set(set_el, where)
+    # the set's own units define its values' units (they are scoped to the set, SSP 1.0)
+    own_units = {u.name: u for u in _parse_units(set_el.find(_qn(SSV, "Units")), where, report)}
+    parameters = tuple(dataclasses.replace(p, unit_definition=own_units[p.unit]) if p.unit in own_units else p
+                       for p in _parse_parameter_set(set_el, where))
     mapping_el = el.find(_qn(SSD, "ParameterMapping"))
     if mapping_el is not None:
         entries = _parse_mapping(mapping_el, place, report)
