@@ -341,3 +341,15 @@ def test_a_parameter_sets_units_are_its_own(hierarchy_dir: Path, tmp_path: Path)
     plan = check_system(tmp_path / "scoped.ssd", OPTIONS)
     coil2 = next(c for c in plan.components if c.name == "coil2")
     assert sorted(value for _, _, value in coil2.parameters) == [250e-6, 2000.0]
+
+
+def test_a_file_using_the_ssp_prefixes_undeclared_is_read_with_a_warning() -> None:
+    from rapm_cosim.master import CosimWarning
+    from rapm_cosim.master.ssp import read_parameter_values
+
+    with pytest.warns(CosimWarning, match=r"undeclared_prefix\.ssv: uses the SSP namespace prefixes without "
+                                          "declaring them"):
+        assert read_parameter_values(SYSTEMS / "undeclared_prefix.ssv") == {"k1": 400.0}
+    # another XML error is still one
+    with pytest.raises(SspError, match="is not well-formed"):
+        read_parameter_values(SYSTEMS / "README.md")

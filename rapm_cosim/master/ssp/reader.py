@@ -38,6 +38,7 @@ import posixpath
 import re
 import tempfile
 import urllib.parse
+import warnings
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
@@ -53,7 +54,7 @@ from rapm_cosim.common.files import (
     read_bounded,
     read_member,
 )
-from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.errors import CosimWarning, SspError
 from rapm_cosim.master.ssp.hierarchy import DictionaryReference, SystemNode, flatten
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
@@ -207,8 +208,12 @@ def _read_file(path: Path, what: str) -> bytes:
 _PARSE_CHUNK = 1 << 20
 
 
-def _xml(data: bytes, file: str) -> ET.Element:
-    """The root element of ``data`` (:class:`SspError` naming ``file`` if not well-formed)."""
+def _xml(data: bytes, file: str, retried: bool = False) -> ET.Element:
+    """The root element of ``data`` (:class:`SspError` naming ``file`` if not well-formed).
+
+    A document that uses the SSP prefixes (``ssd``, ``ssc``, ``ssv``, ``ssm``, ``ssb``)
+    without declaring them (Ecos's quarter_truck ``.ssv`` files) is read as if its root
+    declared them, with a :class:`~rapm_cosim.master.errors.CosimWarning` naming the file."""
     # fed in chunks: a signal's handler runs between them (a large file parses for seconds
     # inside expat, where Python cannot raise the KeyboardInterrupt or Interrupted)
     parser = ET.XMLParser()
@@ -218,7 +223,33 @@ def _xml(data: bytes, file: str) -> ET.Element:
             parser.feed(view[start:start + _PARSE_CHUNK])
         return parser.close()
     except ET.ParseError as exc:
+        declared = None if retried or "unbound prefix" not in str(exc) else _declare_prefixes(data)
+        if declared is not None:
+            try:
+                root = _xml(declared, file, retried=True)
+            except SspError:
+                pass
+            else:
+                warnings.warn(f"{file}: uses the SSP namespace prefixes without declaring them: read with the "
+                              "SSP 1.0 namespaces", CosimWarning, stacklevel=2)
+                return root
         raise SspError(file, "XML", f"is not well-formed: {exc}") from None
+
+
+#: the root element's start tag (after the XML declaration, comments and a doctype)
+_ROOT_TAG = re.compile(rb"<(?![?!])([^\s/>]+)([^>]*)>")
+
+
+def _declare_prefixes(data: bytes) -> bytes | None:
+    """``data`` with the SSP prefixes it does not declare declared on its root element, or None."""
+    m = _ROOT_TAG.search(data)
+    if m is None:
+        return None
+    missing = [f' xmlns:{prefix}="{ns}"'.encode() for ns, prefix in _PREFIX.items()
+               if prefix != "osp" and f"xmlns:{prefix}=".encode() not in m.group(2)]
+    if not missing:
+        return None
+    return data[:m.end(1)] + b"".join(missing) + data[m.end(1):]
 
 
 def _parameter_set_document(data: bytes, file: str) -> ET.Element:
