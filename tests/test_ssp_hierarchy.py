@@ -353,3 +353,47 @@ def test_a_file_using_the_ssp_prefixes_undeclared_is_read_with_a_warning() -> No
     # another XML error is still one
     with pytest.raises(SspError, match="is not well-formed"):
         read_parameter_values(SYSTEMS / "README.md")
+
+
+def test_a_binding_of_a_system_connector_follows_its_connections_transformed(tmp_path: Path) -> None:
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssd:Connection startConnector="gain" endElement="g" endConnector="k1"/>',
+        '<ssd:Connection startConnector="gain" endElement="g" endConnector="k1">'
+        '<ssc:LinearTransformation factor="2" offset="0.5"/></ssd:Connection>').replace(
+        '<ssd:Connector name="gain" kind="parameter"><ssc:Real/>', '<ssd:Connector name="gain" kind="parameter"><ssc:Real unit="mm"/>')
+    (tmp_path / "t.ssd").write_text(text)
+    p = read_ssd(tmp_path / "t.ssd").parameter_values()[("Sub.g", "k1")]
+    # the value 3 in the connector's unit, then the connection's transformation (the master converts first)
+    assert (p.value, p.unit, p.transformation) == (3.0, "mm", LinearTransformation(2.0, 0.5))
+
+
+@pytest.mark.parametrize(("old", "new", "says"), [
+    ('<ssc:MapEntry source="5" target="2"/>', '<ssc:MapEntry source="4" target="2"/>',
+     "the value 5 of 'level' is not a source of the map (sources: 4, 6)"),
+    ('<ssm:MappingEntry source="k" target="gain.k1">', '<ssm:MappingEntry source="kk" target="gain.k1">',
+     "the parameter set has no parameter 'kk'"),
+    ('<ssm:MappingEntry source="on" target="types.flag">\n    <ssc:BooleanMappingTransformation>',
+     '<ssm:MappingEntry source="on" target="types.flag">\n    <ssc:LinearTransformation factor="2"/>'
+     '<ssc:BooleanMappingTransformation>', "a LinearTransformation needs a Real parameter, 'on' is Boolean"),
+    ('<ssc:IntegerMappingTransformation>\n      <ssc:MapEntry source="5" target="2"/>',
+     '<ssc:IntegerMappingTransformation>\n      <ssc:MapEntry source="5" target="two"/>', "target='two' is not a valid Integer"),
+])
+def test_mapping_problems_name_the_entry(tmp_path: Path, old: str, new: str, says: str) -> None:
+    for name in ("mapping.ssd", "mapping.ssv"):
+        shutil.copy(SYSTEMS / name, tmp_path)
+    text = (SYSTEMS / "mapping.ssm").read_text()
+    assert old in text
+    (tmp_path / "mapping.ssm").write_text(text.replace(old, new))
+    with pytest.raises(SspError) as info:
+        read_ssd(tmp_path / "mapping.ssd")
+    assert says in str(info.value) and "mapping.ssm" in str(info.value)
+
+
+def test_an_ssp_inside_an_ssp_is_refused(tmp_path: Path) -> None:
+    text = (SYSTEMS / "two_level_ref.ssd").read_text().replace(
+        'source="sub.ssd" type="application/x-ssp-definition"', 'source="sub.ssp" type="application/x-ssp-package"')
+    with zipfile.ZipFile(tmp_path / "outer.ssp", "w") as zf:
+        zf.writestr("SystemStructure.ssd", text)
+        zf.writestr("sub.ssp", b"")
+    with pytest.raises(SspError, match="an .ssp inside an .ssp archive is not supported"):
+        read_system(tmp_path / "outer.ssp")

@@ -691,7 +691,7 @@ def _parse_binding(el: ET.Element, place: _Place, report: _Report, units: dict[s
     mapping_el = el.find(_qn(SSD, "ParameterMapping"))
     if mapping_el is not None:
         entries = _parse_mapping(mapping_el, place, report)
-        return ParameterBinding(parameters=_mapped(parameters, prefix, entries, where, report),
+        return ParameterBinding(parameters=_mapped(parameters, prefix, entries, report),
                                 prefix="", source=source, name=set_el.get("name", "parameters"))
     return ParameterBinding(parameters=parameters, prefix=prefix, source=source,
                             name=set_el.get("name", "parameters"))
@@ -710,6 +710,7 @@ class _MappingEntry:
     kind: str | None = None
     table: tuple[tuple[Value, Value], ...] = ()
     element: str = ""
+    file: str = ""  # the mapping it is read from (an .ssm, or the .ssd)
 
 
 #: the table transformations of a mapping entry and the SSP type their values have
@@ -751,7 +752,7 @@ def _parse_mapping(el: ET.Element, place: _Place, report: _Report) -> tuple[_Map
 def _parse_entry(el: ET.Element, file: str) -> _MappingEntry:
     element = _describe(el)
     entry = _MappingEntry(_required(el, "source", file), _required(el, "target", file),
-                          _boolean_attr(el, "suppressUnitConversion"), element=element)
+                          _boolean_attr(el, "suppressUnitConversion"), element=element, file=file)
     for child in el:
         local = _short(child.tag).removeprefix("ssc:")
         if child.tag == _qn(SSC, "LinearTransformation"):
@@ -775,7 +776,7 @@ def _parse_entry(el: ET.Element, file: str) -> _MappingEntry:
     return entry
 
 
-def _mapped(parameters: tuple[Parameter, ...], prefix: str, entries: tuple[_MappingEntry, ...], file: str,
+def _mapped(parameters: tuple[Parameter, ...], prefix: str, entries: tuple[_MappingEntry, ...],
             report: _Report) -> tuple[Parameter, ...]:
     """The parameters of a set with a mapping applied: a parameter an entry names (by its name
     in the set, or with the binding's prefix) binds the entry's target, transformed; the others
@@ -784,7 +785,7 @@ def _mapped(parameters: tuple[Parameter, ...], prefix: str, entries: tuple[_Mapp
     names = {p.name for p in parameters} | {prefix + p.name for p in parameters}
     for e in entries:
         if e.source not in names:
-            report.add(SspError(file, e.element, f"the parameter set has no parameter {e.source!r} "
+            report.add(SspError(e.file, e.element, f"the parameter set has no parameter {e.source!r} "
                                 f"(its parameters: {', '.join(p.name for p in parameters) or 'none'})"))
     mapped = []
     for p in parameters:
@@ -794,17 +795,17 @@ def _mapped(parameters: tuple[Parameter, ...], prefix: str, entries: tuple[_Mapp
             continue
         value: Value = p.value
         if entry.linear is not None and p.type != "Real":
-            report.add(SspError(file, entry.element, f"a LinearTransformation needs a Real parameter, "
+            report.add(SspError(entry.file, entry.element, f"a LinearTransformation needs a Real parameter, "
                                 f"{p.name!r} is {p.type}"))
             continue
         if entry.kind is not None:
             if entry.kind != p.type:
-                report.add(SspError(file, entry.element, f"ssc:{entry.kind}MappingTransformation on the {p.type} "
+                report.add(SspError(entry.file, entry.element, f"ssc:{entry.kind}MappingTransformation on the {p.type} "
                                     f"parameter {p.name!r}"))
                 continue
             table = dict(entry.table)
             if value not in table:
-                report.add(SspError(file, entry.element, f"the value {value!r} of {p.name!r} is not a source of "
+                report.add(SspError(entry.file, entry.element, f"the value {value!r} of {p.name!r} is not a source of "
                                     f"the map (sources: {', '.join(repr(k) for k in table)})"))
                 continue
             value = table[value]
