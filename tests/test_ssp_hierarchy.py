@@ -397,3 +397,30 @@ def test_an_ssp_inside_an_ssp_is_refused(tmp_path: Path) -> None:
         zf.writestr("sub.ssp", b"")
     with pytest.raises(SspError, match="an .ssp inside an .ssp archive is not supported"):
         read_system(tmp_path / "outer.ssp")
+
+
+def test_systems_nested_too_deep_are_refused(tmp_path: Path) -> None:
+    ns = 'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"'
+    inner = '<ssd:Component name="c" source="c.fmu"/>'
+    for level in range(100):
+        inner = f'<ssd:System name="s{level}"><ssd:Elements>{inner}</ssd:Elements></ssd:System>'
+    (tmp_path / "deep.ssd").write_text(f'<ssd:SystemStructureDescription {ns} name="d" version="1.0">'
+                                       f'{inner}</ssd:SystemStructureDescription>')
+    with pytest.raises(SspError, match="systems nested deeper than 32 levels"):
+        read_ssd(tmp_path / "deep.ssd")
+
+
+def test_a_system_connector_with_two_sources_is_one_problem(tmp_path: Path) -> None:
+    # Sub.u fed by src.y and by sink.y; it feeds g.u1 (and, added here, h.u2): one problem
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssd:Connection startElement="Sub" startConnector="out"',
+        '<ssd:Connection startElement="sink" startConnector="y" endElement="Sub" endConnector="u"/>'
+        '<ssd:Connection startElement="Sub" startConnector="out"').replace(
+        '<ssd:Connection startConnector="u" endElement="g" endConnector="u1"/>',
+        '<ssd:Connection startConnector="u" endElement="g" endConnector="u1"/>'
+        '<ssd:Connection startConnector="u" endElement="h" endConnector="u2"/>')
+    (tmp_path / "t.ssd").write_text(text)
+    with pytest.raises(SspError) as info:
+        read_ssd(tmp_path / "t.ssd")
+    assert not isinstance(info.value, SspProblems)
+    assert "system connector Sub.u: has 2 sources (src.y -> Sub.u, sink.y -> Sub.u)" in str(info.value)

@@ -124,6 +124,7 @@ class _Flattener:
         self.outgoing: dict[_Key, list[_Edge]] = {}
         self.levels: list[tuple[int, ParameterBinding]] = []
         self.entry_units: dict[_Key, str | None] = {}  # the signal dictionaries' entries
+        self.reported: set[_Key] = set()  # connectors whose problem is reported (once)
 
     # ---- the tree
     def walk(self, node: SystemNode, path: tuple[str, ...]) -> None:
@@ -215,6 +216,9 @@ class _Flattener:
         key = edge.start
         while key[1]:
             if key in seen:
+                if key in self.reported:
+                    return None
+                self.reported.add(key)
                 self.problem(SspError(self.root.file, f"system connector {_dotted(key[0] + (key[2],))}",
                                       "is part of a loop of connections through system connectors"))
                 return None
@@ -223,6 +227,9 @@ class _Flattener:
             if not feeding:
                 return None  # a system connector nothing feeds: the input keeps its start value
             if len(feeding) > 1:
+                if key in self.reported:
+                    return None
+                self.reported.add(key)
                 self.problem(SspError(self.root.file, f"system connector {_dotted(key[0] + (key[2],)) or key[2]}",
                                       f"has {len(feeding)} sources ({', '.join(str(e.connection) for e in feeding)}); "
                                       "a connector takes at most one"))

@@ -366,7 +366,8 @@ def _read_description(data: bytes, place: _Place) -> SystemDescription:
     )
 
 
-#: nested descriptions (x-ssp-definition, x-ssp-package) read at most this deep
+#: systems nested at most this deep (in one description), and descriptions (x-ssp-definition,
+#: x-ssp-package) at most this deep
 MAX_DEPTH = 32
 
 
@@ -447,8 +448,11 @@ def _merge_units(found: tuple[Unit, ...], units: dict[str, Unit], file: str, rep
         units.setdefault(u.name, u)
 
 
-def _parse_system(system_el: ET.Element, place: _Place, report: _Report, units: dict[str, Unit]) -> SystemNode:
+def _parse_system(system_el: ET.Element, place: _Place, report: _Report, units: dict[str, Unit],
+                  depth: int = 0) -> SystemNode:
     file = place.file
+    if depth > MAX_DEPTH:
+        raise SspError(file, _describe(system_el), f"systems nested deeper than {MAX_DEPTH} levels")
     try:
         system_name = _required(system_el, "name", file)
     except SspError as exc:
@@ -462,7 +466,7 @@ def _parse_system(system_el: ET.Element, place: _Place, report: _Report, units: 
             if el.tag == _qn(SSD, "Component"):
                 node.elements.append(_parse_component(el, place, report, units))
             elif el.tag == _qn(SSD, "System"):
-                node.elements.append(_parse_system(el, place, report, units))
+                node.elements.append(_parse_system(el, place, report, units, depth + 1))
             elif el.tag == _qn(SSD, "SignalDictionaryReference"):
                 node.elements.append(DictionaryReference(_required(el, "name", file), _required(el, "dictionary", file),
                                                          _parse_connectors(el, file, report)))
