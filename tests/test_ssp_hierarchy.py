@@ -424,3 +424,39 @@ def test_a_system_connector_with_two_sources_is_one_problem(tmp_path: Path) -> N
         read_ssd(tmp_path / "t.ssd")
     assert not isinstance(info.value, SspProblems)
     assert "system connector Sub.u: has 2 sources (src.y -> Sub.u, sink.y -> Sub.u)" in str(info.value)
+
+
+@pytest.mark.parametrize("flatten", [True, False])
+def test_written_parameter_sets_keep_their_units_and_mapped_values(tmp_path: Path, flatten: bool) -> None:
+    import fmpy
+    from lxml import etree
+
+    from rapm_cosim.master.ssp import write_ssd
+
+    schema = etree.XMLSchema(etree.parse(str(Path(fmpy.__file__).parent / "ssp" / "schema" /
+                                             "SystemStructureDescription.xsd")))
+    for name in ("units", "mapping"):
+        system = read_ssd(SYSTEMS / f"{name}.ssd")
+        written = write_ssd(system, tmp_path / f"{name}.ssd", flatten_parameters=flatten)
+        assert schema.validate(etree.parse(str(written))), schema.error_log
+        back = read_ssd(written)
+
+        def bound(s: SystemDescription) -> dict[tuple[str, str], tuple[object, str | None, float | None]]:
+            out = {}
+            for key, p in s.parameter_values().items():
+                w = p.written()
+                defined = None if w.unit_definition is None else w.unit_definition.factor
+                out[key] = (w.value, w.unit, defined)
+            return out
+
+        assert bound(back) == bound(system)
+    assert bound(back)[("gain", "k1")] == (4.0, None, None)  # 2 * 1.5 + 1: the mapping applied
+
+
+def test_a_value_converted_before_its_transformation_is_not_written_as_one_value(tmp_path: Path) -> None:
+    from rapm_cosim.master.ssp import write_ssd
+
+    p = Parameter("k1", "Real", 1.0, unit="mH", transformation=LinearTransformation(2.0, 0.0))
+    system = SystemDescription("s", (Component("c", "c.fmu", parameter_bindings=(ParameterBinding((p,)),)),))
+    with pytest.raises(SspError, match=r"<ssv:Parameter name=\"k1\">: the value 1.0 in 'mH' is converted"):
+        write_ssd(system, tmp_path / "s.ssd")

@@ -104,6 +104,21 @@ class Parameter:
     #: the unit's definition in the parameter set's own ``ssv:Units`` (None: the system's)
     unit_definition: Unit | None = None
 
+    def written(self) -> Parameter:
+        """This value as one ``ssv`` value can hold it (what the writer writes): the
+        transformation applied where no unit conversion comes before it (no unit, or the
+        conversion suppressed: then the value is the FMU unit's, written without a unit).
+        ValueError where the conversion to the FMU's unit, not known here, comes first."""
+        if self.transformation is None and not self.suppress_unit_conversion:
+            return self
+        if self.unit and not self.suppress_unit_conversion:
+            raise ValueError(f"the value {self.value!r} in {self.unit!r} is converted to its FMU variable's unit "
+                             "before its LinearTransformation: no single ssv value holds that")
+        value = self.value
+        if self.transformation is not None:
+            value = self.transformation.factor * float(value) + self.transformation.offset
+        return Parameter(self.name, self.type, value)
+
 
 @dataclass(frozen=True)
 class ParameterBinding:

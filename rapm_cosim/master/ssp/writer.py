@@ -66,9 +66,17 @@ def _parameter_set(parent: ET.Element, name: str, parameters: Iterable[Parameter
 
 def _fill_parameter_set(pset: ET.Element, parameters: Iterable[Parameter]) -> None:
     params = _sub(pset, "ssv:Parameters")
+    own: dict[str, Unit] = {}  # the set's own ssv:Units
     for p in parameters:
+        try:
+            p = p.written()  # a mapping's transformation applied; its unit kept
+        except ValueError as exc:
+            raise SspError("parameter set", f'<ssv:Parameter name="{p.name}">', str(exc)) from None
         el = _sub(params, "ssv:Parameter", name=p.name)
-        _sub(el, f"ssv:{p.type}", value=format_value(p.value))
+        _sub(el, f"ssv:{p.type}", value=format_value(p.value), unit=p.unit if p.type == "Real" else None)
+        if p.unit and p.unit_definition is not None:
+            own[p.unit] = p.unit_definition
+    _write_units(pset, list(own.values()), "ssv:Units")
 
 
 def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Element:
@@ -179,9 +187,9 @@ def _write_enumerations(root: ET.Element, enumerations: Sequence[Enumeration]) -
                 _sub(e_el, "ssc:Item", name=item, value=str(int(value)))
 
 
-def _write_units(root: ET.Element, units: Sequence[Unit]) -> None:
+def _write_units(root: ET.Element, units: Sequence[Unit], tag: str = "ssd:Units") -> None:
     if units:
-        units_el = _sub(root, "ssd:Units")
+        units_el = _sub(root, tag)
         for u in units:
             u_el = _sub(units_el, "ssc:Unit", name=u.name)
             attrs = {k: str(e) for k, e in zip(BASE_UNIT_EXPONENTS, u.exponents, strict=True) if e}
@@ -220,6 +228,10 @@ def _units_used(system: SystemDescription) -> list[Unit]:
         for con in comp.connectors:
             if con.type == "Real" and con.unit and con.unit not in names:
                 names.append(con.unit)
+    for binding in (*system.parameter_bindings, *(b for c in system.components for b in c.parameter_bindings)):
+        for p in binding.parameters:  # a value's unit, unless its set defines it (ssv:Units)
+            if p.unit and p.unit_definition is None and p.unit not in names:
+                names.append(p.unit)
     out = []
     for name in names:
         if name in own:
