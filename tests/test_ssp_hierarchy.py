@@ -460,3 +460,19 @@ def test_a_value_converted_before_its_transformation_is_not_written_as_one_value
     system = SystemDescription("s", (Component("c", "c.fmu", parameter_bindings=(ParameterBinding((p,)),)),))
     with pytest.raises(SspError, match=r"<ssv:Parameter name=\"k1\">: the value 1.0 in 'mH' is converted"):
         write_ssd(system, tmp_path / "s.ssd")
+
+
+def test_a_nested_descriptions_sources_are_written_as_the_files_they_name(tmp_path: Path) -> None:
+    from rapm_cosim.master.ssp import write_ssd
+
+    # Sub's .ssd in a folder of its own: its sources are relative to it, not to the top-level .ssd
+    (tmp_path / "sub" / "resources").mkdir(parents=True)
+    for name in ("GainMm.fmu", "Gain.fmu"):
+        (tmp_path / "sub" / "resources" / name).write_bytes(b"sub's")
+    shutil.copy(SYSTEMS / "sub.ssd", tmp_path / "sub" / "sub.ssd")
+    (tmp_path / "top.ssd").write_text((SYSTEMS / "two_level_ref.ssd").read_text().replace(
+        'source="sub.ssd"', 'source="sub/sub.ssd"'))
+    system = read_ssd(tmp_path / "top.ssd")
+    back = read_ssd(write_ssd(system, tmp_path / "flat.ssd"))
+    assert back.component("Sub.g").source == "sub/resources/GainMm.fmu"
+    assert back.component("src").source == "resources/Source.fmu"

@@ -304,7 +304,9 @@ def _sources_inside(system: SystemDescription, path: Path, link: bool) -> System
         element = f'<ssd:Component name="{comp.name}" source="{comp.source}">'
         if _is_uri(comp.source):
             raise SspError(str(path), element, "a URI is not supported: an .ssd names files relative to its folder")
-        named = Path(os.path.normpath(folder / comp.source))  # what the written file would name
+        # what the written file would name (a nested .ssd's component: the file its .ssd names)
+        base = comp.origin.parent if comp.origin is not None and comp.archive_dir is None else folder
+        named = Path(os.path.normpath(base / comp.source))
         target = named.resolve()
         if target.is_relative_to(folder):
             source = Path(os.path.relpath(named, folder)).as_posix()
@@ -316,7 +318,7 @@ def _sources_inside(system: SystemDescription, path: Path, link: bool) -> System
             source = linked.get(target) or _link_fmu(target, linked_fmu_dir(path), comp.name, set(linked.values()),
                                                      str(path), element)
             linked[target] = source
-        components.append(dataclasses.replace(comp, source=source))
+        components.append(dataclasses.replace(comp, source=source, origin=None, archive_dir=None))
     if linked:
         log.debug("%s: %d FMU(s) from outside its folder linked into %s", path, len(linked), linked_fmu_dir(path))
     return dataclasses.replace(system, components=tuple(components))
