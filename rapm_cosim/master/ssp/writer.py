@@ -304,6 +304,9 @@ def _sources_inside(system: SystemDescription, path: Path, link: bool) -> System
         element = f'<ssd:Component name="{comp.name}" source="{comp.source}">'
         if _is_uri(comp.source):
             raise SspError(str(path), element, "a URI is not supported: an .ssd names files relative to its folder")
+        if comp.origin is not None and comp.archive_dir is not None:
+            raise SspError(str(path), element, f"is a member of the archive {comp.origin}: an .ssd cannot name it "
+                           "(write an .ssp, which packs it)")
         # what the written file would name (a nested .ssd's component: the file its .ssd names)
         base = comp.origin.parent if comp.origin is not None and comp.archive_dir is None else folder
         named = Path(os.path.normpath(base / comp.source))
