@@ -183,6 +183,11 @@ def test_nested_packages_and_archives_run_as_flattened_by_hand(hierarchy_dir: Pa
     _same_run(system, by_hand)
     plan = check_system(system, OPTIONS)
     assert plan.fmu_sources()["Sub.g"] == f"{(tmp_path / 'all.ssp').resolve()}!/resources/GainMm.fmu"
+    # written back as one flat .ssp (write_ssp extracts each FMU where its description names it)
+    from rapm_cosim.master.ssp import write_ssp
+
+    for read in (read_ssd(hierarchy_dir / "two_level_ref.ssd"), read_ssd(tmp_path / "pkg.ssd")):
+        _same_run(write_ssp(read, {}, tmp_path / "flat.ssp"), by_hand)
 
 
 # ------------------------------------------------------------------ parameter mapping
