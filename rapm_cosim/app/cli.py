@@ -118,7 +118,8 @@ def _print_run(report: Run) -> int:
     for w in report.warnings:
         _say(f"warning: {w}")
     if not report.completed:
-        _say(f"error: {report.error}\npartial results kept in {report.out_dir}/results.csv")
+        kept = f"\npartial results kept in {report.out_dir}/results.csv" if report.info.get("rows") else ""
+        _say(f"error: {report.error}{kept}")
         return 1
     if report.info.get("status") == "terminated":
         _say(f"note: the run ended early at t = {report.info.get('terminated_at')!r} s: "
@@ -141,7 +142,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
                          step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
                          fmu_dir=args.fmu_dir, check=False, progress=_BAR, overwrite=args.overwrite,
-                         keep_rows=False)
+                         keep_rows=False, refuse_ignored_values=args.refuse_ignored_values)
     finally:
         _end_progress()
     return _print_run(report)
@@ -305,6 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the shipped systems' FMUs are (built there if missing, as 'build' does)")
     r.add_argument("--parameter-set", type=Path, default=None, metavar="FILE.ssv",
                    help="bind an SSP parameter set (component.variable names, e.g. from 'tune'); --param wins (default: none)")
+    r.add_argument("--refuse-ignored-values", action="store_true",
+                   help="refuse the run (exit 1 before the first step) when an FMU reports, after its "
+                        "initialization, another value than one the run set (a binding, --param, --parameter-set); "
+                        "default: a warning naming component.variable, the value set and the value read")
     r.set_defaults(func=_cmd_run)
 
     pp = sub.add_parser("paper", **subcommand("paper"))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -200,7 +200,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                stop_time: float | None = None, step: float | None = None, algorithm: str = "gauss-seidel",
                params: Mapping[str, Any] | None = None, fmus: Mapping[str, str] | None = None,
                fmu_dir: Path = Path("fmus"), progress: Callable[[float, float], None] | None = None,
-               overwrite: bool = False, keep_rows: bool = True) -> Run:
+               overwrite: bool = False, keep_rows: bool = True, refuse_ignored_values: bool = False) -> Run:
     """Run ``system`` and, with ``out_dir``, write ``out_dir/results.csv``,
     ``out_dir/results.units.json`` (the column units, from the FMUs' model descriptions) and
     ``out_dir/metrics.json``; returns the :class:`Run`, built in memory.
@@ -218,7 +218,9 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     the rows so far are kept, ``metrics.json`` says ``interrupted`` and
     :class:`~rapm_cosim.common.errors.Interrupted` propagates. ``keep_rows=False`` keeps
     only the last row in memory (the metrics are computed as the rows stream by). The
-    FMUs' log messages go to the ``rapm_cosim.master.fmu`` logger.
+    FMUs' log messages go to the ``rapm_cosim.master.fmu`` logger. The master's warnings
+    are ``warnings`` in ``metrics.json``; a value an FMU did not keep is one of them, or, with
+    ``refuse_ignored_values``, fails the run before its first step (status ``failed``, no rows).
     """
     from rapm_cosim.common import interrupts
     from rapm_cosim.common.errors import StartError
@@ -237,7 +239,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
-                         fmus=swaps, skip_unknown_parameters=bool(swaps))
+                         fmus=swaps, skip_unknown_parameters=bool(swaps), refuse_ignored_values=refuse_ignored_values)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
@@ -261,21 +263,27 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                 except CosimError as exc:
                     interrupts.check()  # a signal that made an FMU fail is reported as the signal
                     message = _without_pythonfmu_noise(exc)
-                    if exc.phase in ("instantiate", "initialise"):
+                    if exc.phase in ("instantiate", "initialise") and exc.status != "refused":
                         folder.discard()  # nothing ran: nothing is left behind
                         raise StartError(exc.component, f"{message} (the run did not start)") from None
                     doc = folder.finish("failed", metrics=streamed.result(), error=message, **seen.facts(),
-                                        **_partial(streamed))
+                                        warnings=_warnings(caught), **_partial(streamed))
                     result = exc.result.with_outcome(error=message)
                 else:
                     done: dict[str, Any] = {"step": result.step_size, "step_order": list(result.step_order),
                                             "rows": result.rows, "last_time": result.end_time}
                     if result.terminated:
                         done.update(terminated_at=result.end_time, termination_reason=result.reason)
+                    done["warnings"] = _warnings(caught)
                     doc = folder.finish(result.status, metrics=streamed.result(), **done, **_partial(streamed))
-    messages = tuple(dict.fromkeys(str(w.message) for w in caught))
+    messages = tuple(_warnings(caught))
     return Run(system, scenario_name, algorithm, runner, result.with_outcome(warnings=messages),
                Metrics.from_mapping(doc), doc, Path(out_dir) if out_dir is not None else None, messages)
+
+
+def _warnings(caught: Sequence[warnings.WarningMessage]) -> list[str]:
+    """The warnings caught so far, each once, in their order."""
+    return list(dict.fromkeys(str(w.message) for w in caught))
 
 
 def _partial(streamed: StreamingMetrics) -> dict[str, Any]:

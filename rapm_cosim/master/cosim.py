@@ -1,11 +1,14 @@
 """A fixed-step FMI 2.0 co-simulation master on fmpy's ``FMU2Slave``.
 
-:func:`run` instantiates every component of a system description, sets the parameters
-(the system's bindings, then the per-run overrides) after instantiation, calls
-``setupExperiment`` and ``enterInitializationMode``, propagates the initial outputs along
-the connections in initialization mode (in the step order, repeated until nothing
-changes), calls ``exitInitializationMode``, and then steps all components from the
-communication points t_k = t0 + k h (k an integer step counter) up to t_N = stop time.
+:func:`run` instantiates every component of a system description, calls
+``setupExperiment``, sets the parameters and start values (the system's bindings, then the
+per-run overrides), calls ``enterInitializationMode`` (the inputs' values are set there),
+propagates the initial outputs along the connections in initialization mode (in the step
+order, repeated until nothing changes), calls ``exitInitializationMode``, reads back the
+values it set (:func:`ignored_values`: a warning, or a refusal with
+``RunOptions.refuse_ignored_values``), and then steps all components from the
+communication points t_k = t0 + k h (k an integer step counter) up to t_N = stop time. The
+order is fmpy's and libcosim's (docs/cosimulation.md, "Initialization").
 
 Algorithms (``RunOptions.algorithm``):
 
@@ -62,13 +65,16 @@ import logging
 import math
 import shutil
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rapm_cosim.common.results import Results
 from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
-from rapm_cosim.master.errors import CosimError
+from rapm_cosim.master.errors import CosimError, CosimWarning
 from rapm_cosim.master.instances import (
     Failure,
     Instance,
@@ -190,7 +196,7 @@ def _execute(
     recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path,
                               types=[s.type for s in plan.slots], keep=keep_rows, on_block=on_block)
     t0, h = plan.start_time, plan.step_size
-    facts = {"algorithm": plan.algorithm.value, "step_order": tuple(plan.order), "step_size": h,
+    facts: dict[str, Any] = {"algorithm": plan.algorithm.value, "step_order": tuple(plan.order), "step_size": h,
              "warnings": tuple(dict.fromkeys(plan.warnings)), "fmus": plan.fmu_sources()}
     units = plan.column_units()
     current = t0
@@ -210,6 +216,19 @@ def _execute(
         reason: str | None = None
         try:
             _initialize(instances, order, values, t0, plan.stop_time)
+            found = {inst.name: ignored_values(inst) for inst in instances}
+            ignored = [w for ws in found.values() for w in ws]
+            if ignored and plan.options.refuse_ignored_values:
+                recorder.close()
+                err = CosimError(next(n for n, ws in found.items() if ws), t0, "the read-back of the values set", "refused",
+                                 "; ".join(ignored) + " (refused: refuse_ignored_values; the run did not start)",
+                                 phase="initialise")
+                err.result = recorder.result(units, status="failed", error=str(err), end_time=t0,
+                                             **{**facts, "warnings": (*facts["warnings"], *ignored)})
+                raise err
+            for w in ignored:
+                warnings.warn(w, CosimWarning, stacklevel=3)
+            facts["warnings"] = tuple(dict.fromkeys((*facts["warnings"], *ignored)))
             current, reason = _loop(plan, order, values, recorder, progress)
         except Failure as f:
             if f.instance.state in ("instantiated", "ok"):
@@ -255,17 +274,23 @@ def _initialize(
     instances: list[Instance], order: list[Instance], values: list[Any], t0: float,
     t_stop: float,
 ) -> None:
-    """FMI 2.0 initialization: parameters, setupExperiment, initial exchange."""
+    """FMI 2.0 initialization in the mainstream hosts' order (fmpy's ``simulate_fmu``,
+    libcosim): instantiate, setupExperiment, the parameters and start values, then
+    initialization mode (the inputs' values set there), the initial exchange, exit."""
     for inst in instances:
         if inst.state != "instantiated":  # a kept instance was reset (InstanceCache)
             call(inst, "instantiate", _fn(inst, "fmi2Instantiate"), inst.instantiate)
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2SetReal/Integer/Boolean/String (parameters)"), inst.set_parameters)
-    for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2SetupExperiment"), inst.setup_experiment, t0, t_stop)
         inst.state = "ok"
     for inst in instances:
+        call(inst, "initialise", _fn(inst, "fmi2SetReal/Integer/Boolean/String (parameters)"), inst.set_parameters)
+    for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2EnterInitializationMode"), inst.enter_initialization)
+    for inst in instances:
+        if inst.plan.input_values:
+            call(inst, "initialise", _fn(inst, "fmi2SetXxx (input start values)"), inst.set_parameters,
+                 inst.plan.input_values)
     for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2GetXxx (initial outputs)"), inst.get_outputs, values)
     # Propagate the initial outputs along the connections, in the step order, until they
@@ -283,6 +308,46 @@ def _initialize(
     for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2GetXxx (outputs after initialization)"), inst.get_outputs, values)
         inst.bind_step()
+
+
+def same_value(vtype: str, given: Any, read: Any) -> bool:
+    """Whether an FMU's value ``read`` back is the value ``given`` of type ``vtype`` it was set.
+
+    Integer, Enumeration, Boolean and String: equal. Real: the same number (bit equality,
+    NaN equal to NaN: what an FMU that keeps a double gives), or the value rounded to the
+    nearest float32 when that is finite (an FMU that stores its variable in single precision
+    gives that and nothing else). Any other difference, however small, is a value the FMU
+    did not keep.
+    """
+    if vtype == "Real":
+        g, r = float(given), float(read)
+        if g == r or (math.isnan(g) and math.isnan(r)):
+            return True
+        with np.errstate(over="ignore"):
+            single = float(np.float32(g))
+        return single == r and math.isfinite(single)  # out of float32's range is no rounding
+    if vtype == "Boolean":
+        return bool(given) == bool(read)
+    if vtype in ("Integer", "Enumeration"):
+        return int(given) == int(read)
+    return str(given) == str(read)
+
+
+def ignored_values(inst: Instance) -> list[str]:
+    """The values the run set on ``inst`` (parameters and start values) that it reports
+    otherwise after its initialization, each as a sentence naming component.variable, the
+    value set and the value read. Inputs and parameters fed by a connection are left out
+    (the connection gives them their value)."""
+    cp = inst.plan
+    fed = {(link.value_reference, link.type) for link in (*cp.inputs, *cp.init_links)}
+    given = [(vr, vtype, value) for vr, vtype, value in (*cp.parameters, *cp.input_values) if (vr, vtype) not in fed]
+    if not given:
+        return []
+    read = call(inst, "initialise", _fn(inst, "fmi2GetXxx (the values set, read back)"), inst.read_values,
+                [(vr, vtype) for vr, vtype, _ in given])
+    return [f"{inst.name}.{cp.set_names.get((vr, vtype), f'#{vr}')}: the run set {value!r}, the FMU reports "
+            f"{got!r} after its initialization (it ignored or reset the value)"
+            for (vr, vtype, value), got in zip(given, read, strict=True) if not same_value(vtype, value, got)]
 
 
 #: the steps the C loop takes between two returns to Python (its row buffer: this many rows)

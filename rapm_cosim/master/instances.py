@@ -298,10 +298,11 @@ class Instance:
         self._carg.value = self.fmu.component
         self.state = "instantiated"
 
-    def set_parameters(self) -> None:
+    def set_parameters(self, values: Sequence[tuple[int, str, Any]] | None = None) -> None:
+        """Set the plan's parameters and start values (``values``: those (vr, type, value) instead)."""
         fmu = self.fmu
         groups: dict[str, tuple[list[int], list[Any]]] = {}
-        for vr, vtype, value in self.plan.parameters:
+        for vr, vtype, value in self.plan.parameters if values is None else values:
             vrs, vals = groups.setdefault(vtype, ([], []))
             vrs.append(vr)
             vals.append(value)
@@ -314,6 +315,14 @@ class Instance:
                 fmu.setBoolean(vrs, [1 if v else 0 for v in vals])
             else:
                 fmu.setString(vrs, [str(v) for v in vals])
+
+    def read_values(self, refs: Sequence[tuple[int, str]]) -> list[Any]:
+        """The FMU's values of the variables ``refs`` (vr, type), in their order (the
+        read-back of the values the run set: fmi2GetXxx, one call per type)."""
+        fmu = self.fmu
+        getters = {"Real": fmu.getReal, "Integer": fmu.getInteger, "Enumeration": fmu.getInteger,
+                   "Boolean": fmu.getBoolean, "String": fmu.getString}
+        return _read_grouped(refs, getters)
 
     def setup_experiment(self, t0: float, t_stop: float | None) -> None:
         """``fmi2SetupExperiment`` (no tolerance)."""
@@ -441,6 +450,19 @@ def release_folders(instances: Sequence[Instance]) -> None:
 _LOG_SINKS: dict[int, Instance] = {}
 _ENV_IDS = itertools.count(1)
 _DISPATCHER: Any = None
+
+
+def _read_grouped(refs: Sequence[tuple[int, str]], getters: dict[str, Callable[[list[int]], Any]]) -> list[Any]:
+    """``refs``' values read with one getter call per type, in the order of ``refs``."""
+    out: list[Any] = [None] * len(refs)
+    by_type: dict[str, list[int]] = {}
+    for i, (_, vtype) in enumerate(refs):
+        by_type.setdefault(vtype, []).append(i)
+    for vtype, positions in by_type.items():
+        got = getters[vtype]([refs[i][0] for i in positions])
+        for i, v in zip(positions, got, strict=True):
+            out[i] = v.decode("utf-8", "replace") if isinstance(v, bytes) else v
+    return out
 
 
 def _register_log_sink(inst: Instance) -> int:

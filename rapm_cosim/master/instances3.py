@@ -22,13 +22,20 @@ import ctypes
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from rapm_cosim.master.extraction import acquire as acquire_extraction
 from rapm_cosim.master.extraction import release as release_extraction
-from rapm_cosim.master.instances import _LOG_SINKS, FMI3_INSTANCE, Instance, _register_log_sink, _without_folder
+from rapm_cosim.master.instances import (
+    _LOG_SINKS,
+    FMI3_INSTANCE,
+    Instance,
+    _read_grouped,
+    _register_log_sink,
+    _without_folder,
+)
 from rapm_cosim.master.plan import ComponentPlan
 
 __all__ = ["Instance3", "open_instance"]
@@ -132,10 +139,10 @@ class Instance3(Instance):
         self._carg.value = component
         self.state = "instantiated"
 
-    def set_parameters(self) -> None:
+    def set_parameters(self, values: Sequence[tuple[int, str, Any]] | None = None) -> None:
         fmu = self.fmu
         groups: dict[str, tuple[list[int], list[Any]]] = {}
-        for vr, vtype, value in self.plan.parameters:
+        for vr, vtype, value in self.plan.parameters if values is None else values:
             vrs, vals = groups.setdefault(vtype, ([], []))
             vrs.append(vr)
             vals.append(value)
@@ -150,6 +157,12 @@ class Instance3(Instance):
                 fmu.setBoolean(vrs, [bool(v) for v in vals])
             else:
                 fmu.setString(vrs, [str(v) for v in vals])
+
+    def read_values(self, refs: Sequence[tuple[int, str]]) -> list[Any]:
+        fmu = self.fmu
+        getters = {"Real": fmu.getFloat64, "Integer": fmu.getInt32, "Enumeration": fmu.getInt64,
+                   "Boolean": fmu.getBoolean, "String": fmu.getString}
+        return _read_grouped(refs, getters)
 
     def setup_experiment(self, t0: float, t_stop: float | None) -> None:
         """FMI 3.0 has no fmi2SetupExperiment: the times go to fmi3EnterInitializationMode."""

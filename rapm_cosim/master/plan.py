@@ -79,6 +79,10 @@ class RunOptions:
         skip_unknown_parameters: a system parameter binding naming a variable its FMU does
             not have is skipped with a warning instead of being a problem (for swapped FMUs).
         report_every: steps between CSV flushes and progress callbacks.
+        refuse_ignored_values: a value the run set (a parameter binding, an override, a
+            parameter set) that an FMU reports otherwise after its initialization refuses the
+            run before the first step (:class:`~rapm_cosim.master.errors.CosimError`, status
+            ``refused``) instead of a warning (docs/cosimulation.md, "Initialization").
     """
 
     step_size: float | None = None
@@ -90,6 +94,7 @@ class RunOptions:
     record: Sequence[str] = ()
     skip_unknown_parameters: bool = False
     report_every: int = 100
+    refuse_ignored_values: bool = False
 
 
 @dataclass(frozen=True)
@@ -145,6 +150,10 @@ class ComponentPlan:
     init_links: list[Link] = field(default_factory=list)  # parameter connections
     slots: list[Slot] = field(default_factory=list)  # outputs, then extra recorded variables
     parameters: list[tuple[int, str, Value]] = field(default_factory=list)  # (vr, type, value)
+    #: the values set on inputs (an input may be set in initialization mode, FMI 2.0 and 3.0)
+    input_values: list[tuple[int, str, Value]] = field(default_factory=list)  # (vr, type, value)
+    #: the variable name of each value set, by (vr, type) (what the read-back guard names)
+    set_names: dict[tuple[int, str], str] = field(default_factory=dict)
     feedthrough: bool = False  # any output depends on an input
     extract_bytes: int | None = None  # the uncompressed bytes the run's budget counted for it (the extraction's cap)
     where: str = ""  # the FMU as messages name it (x.ssp!/resources/a.fmu for a copy out of an .ssp)
@@ -653,7 +662,9 @@ class _Planner:
             except ValueError as exc:  # an Enumeration item name the FMU does not declare
                 self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc})")
                 continue
-            self.plans[cname].parameters.append((v.valueReference, v.type, coerced))
+            cp = self.plans[cname]
+            (cp.input_values if v.causality == "input" else cp.parameters).append((v.valueReference, v.type, coerced))
+            cp.set_names[(v.valueReference, v.type)] = var
         for cname, vars_ in skipped.items():
             self.notes.append(
                 f"skipping parameter bindings that the FMU {self.fmu_files[cname].name} of {cname!r} "

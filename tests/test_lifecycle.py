@@ -1,0 +1,143 @@
+"""The master's initialization as other tools' FMUs need it (issue 27): the mainstream hosts'
+call order (fmi2SetupExperiment before the parameters and start values) and the read-back
+guard (a value the run set that an FMU reports otherwise after its initialization is named
+in a warning, or refuses the run with ``--refuse-ignored-values``).
+
+Two hand-written C fixtures stand for the quirks (tests/fixtures):
+
+* NativeSetupResets resets every variable in fmi2SetupExperiment (as 20-sim's FMUs do);
+  x = x0 + k t.
+* NativeIgnoresSet keeps k's start value 1 when k is set (fmi2OK); y = c + k t.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rapm_cosim.common.results_csv import read_results
+from rapm_cosim.master import Component, CosimError, RunOptions, SystemDescription, run, write_ssd
+from rapm_cosim.master.cosim import same_value
+
+FIXTURES = Path(__file__).parent / "fixtures"
+H = 0.1
+T = np.arange(11) * H
+
+
+@pytest.fixture(scope="module")
+def lifecycle_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The C fixtures, compiled (rapm_cosim.build.native.build_native_fixture)."""
+    from rapm_cosim.build.native import build_native_fixture
+
+    out = tmp_path_factory.mktemp("lifecycle_fmus")
+    names = {"resets": "native_setup_resets", "ignores": "native_ignores_set"}
+    return {k: build_native_fixture(out, FIXTURES / d, "CoSimulation") for k, d in names.items()}
+
+
+def _alone(fmu: Path, name: str = "a") -> SystemDescription:
+    return SystemDescription(name, (Component(name, str(fmu)),))
+
+
+# ---------------------------------------------------------------------------- the order
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_values_set_after_setup_experiment_survive_an_fmu_that_resets_there(
+        lifecycle_fmus: dict[str, Path], algorithm: str) -> None:
+    import fmpy
+
+    fmu = lifecycle_fmus["resets"]
+    ours = run(_alone(fmu), RunOptions(step_size=H, stop_time=1.0, algorithm=algorithm,
+                                       parameters={"a.k": 3.0, "a.x0": 2.0}))
+    # x = x0 + k t with the values set (the old order, set then fmi2SetupExperiment, gave x = t)
+    assert ours["a.x"] == pytest.approx(2.0 + 3.0 * T, rel=1e-12, abs=1e-15)
+    assert not [w for w in ours.warnings if "a.k" in w or "a.x0" in w]
+    theirs = fmpy.simulate_fmu(str(fmu), step_size=H, stop_time=1.0, start_values={"k": 3.0, "x0": 2.0},
+                               output=["x"])
+    assert list(ours.time) == pytest.approx(list(theirs["time"]), abs=1e-12)
+    assert ours["a.x"] == pytest.approx(theirs["x"], rel=1e-12, abs=1e-15)
+
+
+# ---------------------------------------------------------------------------- read-back
+
+
+def test_a_value_the_fmu_ignores_is_named_in_a_warning(lifecycle_fmus: dict[str, Path]) -> None:
+    import fmpy
+
+    fmu = lifecycle_fmus["ignores"]
+    with pytest.warns(UserWarning, match=r"a\.k: the run set 3\.0, the FMU reports 1\.0"):
+        ours = run(_alone(fmu), RunOptions(step_size=H, stop_time=1.0, parameters={"a.k": 3.0, "a.c": 2.0}))
+    ignored = [w for w in ours.warnings if "the FMU reports" in w]
+    assert ignored == ["a.k: the run set 3.0, the FMU reports 1.0 after its initialization "
+                       "(it ignored or reset the value)"]  # c was kept: not named
+    # what the FMU computes with its own k: y = c + 1 t, as fmpy gives it
+    assert ours["a.y"] == pytest.approx(2.0 + T, rel=1e-12, abs=1e-15)
+    theirs = fmpy.simulate_fmu(str(fmu), step_size=H, stop_time=1.0, start_values={"k": 3.0, "c": 2.0},
+                               output=["y"])
+    assert ours["a.y"] == pytest.approx(theirs["y"], rel=1e-12, abs=1e-15)
+
+
+def test_refuse_ignored_values_refuses_before_the_first_step(lifecycle_fmus: dict[str, Path]) -> None:
+    with pytest.raises(CosimError) as info:
+        run(_alone(lifecycle_fmus["ignores"]),
+            RunOptions(step_size=H, stop_time=1.0, parameters={"a.k": 3.0}, refuse_ignored_values=True))
+    err = info.value
+    assert err.status == "refused" and err.phase == "initialise" and err.component == "a"
+    assert "a.k: the run set 3.0, the FMU reports 1.0" in str(err)
+    assert err.result is not None and err.result.rows == 0
+    # a value the FMU keeps is not refused
+    kept = run(_alone(lifecycle_fmus["ignores"]),
+               RunOptions(step_size=H, stop_time=1.0, parameters={"a.c": 2.0}, refuse_ignored_values=True))
+    assert kept.status == "completed" and kept["a.y"] == pytest.approx(2.0 + T)
+
+
+def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "rapm_cosim", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_the_cli_warns_and_writes_the_warning_into_metrics_json(
+        lifecycle_fmus: dict[str, Path], tmp_path: Path, run_process: object) -> None:
+    ssd = write_ssd(_alone(lifecycle_fmus["ignores"]), tmp_path / "alone.ssd", link_fmus=True)
+    proc = _cli(["run", str(ssd), "--out", str(tmp_path / "out"), "--step", "0.1", "--stop-time", "1",
+                 "--param", "a.k=3", "--param", "a.c=2"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "warning: a.k: the run set 3.0, the FMU reports 1.0" in proc.stderr
+    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert doc["status"] == "completed"
+    assert any(w.startswith("a.k: the run set 3.0, the FMU reports 1.0") for w in doc["warnings"])
+
+
+def test_the_cli_refuses_with_refuse_ignored_values(
+        lifecycle_fmus: dict[str, Path], tmp_path: Path, run_process: object) -> None:
+    ssd = write_ssd(_alone(lifecycle_fmus["ignores"]), tmp_path / "alone.ssd", link_fmus=True)
+    out = tmp_path / "out"
+    proc = _cli(["run", str(ssd), "--out", str(out), "--step", "0.1", "--stop-time", "1",
+                 "--param", "a.k=3", "--refuse-ignored-values"], tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    assert "a.k: the run set 3.0, the FMU reports 1.0" in proc.stderr and "refused" in proc.stderr
+    assert "partial results" not in proc.stderr
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["status"] == "failed" and doc["rows"] == 0 and "a.k: the run set 3.0" in doc["error"]
+    assert len(read_results(out / "results.csv")["time"]) == 0  # no first step
+
+
+# ------------------------------------------------------------------- the comparison rule
+
+
+def test_same_value_rules() -> None:
+    assert same_value("Real", 0.1, 0.1)
+    assert same_value("Real", 0.1, float(np.float32(0.1)))  # stored in single precision
+    assert not same_value("Real", 0.1, 0.1 + 2**-56)  # any other difference, however small
+    assert not same_value("Real", 3.0, 1.0)
+    assert same_value("Real", float("nan"), float("nan"))
+    assert same_value("Real", 1e300, 1e300) and not same_value("Real", 1e300, float("inf"))
+    assert same_value("Integer", 3, 3) and not same_value("Integer", 3, 4)
+    assert same_value("Enumeration", 2, 2) and not same_value("Enumeration", 2, 1)
+    assert same_value("Boolean", True, 1) and not same_value("Boolean", True, 0)
+    assert same_value("String", "a", "a") and not same_value("String", "a", "b")
