@@ -1,7 +1,8 @@
-"""The master's initialization as other tools' FMUs need it (issue 27): the mainstream hosts'
-call order (fmi2SetupExperiment before the parameters and start values) and the read-back
+"""The master and the CLI with FMUs as other tools export them (issue 27): the mainstream hosts'
+call order (fmi2SetupExperiment before the parameters and start values), the read-back
 guard (a value the run set that an FMU reports otherwise after its initialization is named
-in a warning, or refuses the run with ``--refuse-ignored-values``).
+in a warning, or refuses the run with ``--refuse-ignored-values``), ``run X.fmu`` (one FMU
+alone) and the ``controller.h`` step rule for swapped-in controllers without ``h``.
 
 Two hand-written C fixtures stand for the quirks (tests/fixtures):
 
@@ -35,7 +36,8 @@ def lifecycle_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     from rapm_cosim.build.native import build_native_fixture
 
     out = tmp_path_factory.mktemp("lifecycle_fmus")
-    names = {"resets": "native_setup_resets", "ignores": "native_ignores_set"}
+    names = {"resets": "native_setup_resets", "ignores": "native_ignores_set", "feedthrough": "native_feedthrough",
+             "pd": "native_pd_si"}
     return {k: build_native_fixture(out, FIXTURES / d, "CoSimulation") for k, d in names.items()}
 
 
@@ -141,3 +143,52 @@ def test_same_value_rules() -> None:
     assert same_value("Enumeration", 2, 2) and not same_value("Enumeration", 2, 1)
     assert same_value("Boolean", True, 1) and not same_value("Boolean", True, 0)
     assert same_value("String", "a", "a") and not same_value("String", "a", "b")
+
+
+# ------------------------------------------------------------------------------ the CLI
+
+
+def test_run_one_fmu_alone_with_its_default_experiment(
+        lifecycle_fmus: dict[str, Path], tmp_path: Path, run_process: object) -> None:
+    fmu = lifecycle_fmus["feedthrough"]  # NativeFeedthrough: DefaultExperiment 0..1 s, 0.1 s
+    proc = _cli(["run", str(fmu), "--out", str(tmp_path / "out")], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    r = read_results(tmp_path / "out" / "results.csv")
+    assert list(r["time"]) == pytest.approx(list(T), abs=1e-12)
+    # every output recorded; the input u at its start value 0: y = u + time = t, z = 0
+    assert {"NativeFeedthrough.y", "NativeFeedthrough.z", "NativeFeedthrough.p", "NativeFeedthrough.q"} <= set(r)
+    assert r["NativeFeedthrough.y"] == pytest.approx(T, abs=1e-15)
+    assert r["NativeFeedthrough.z"] == pytest.approx(np.zeros(11), abs=0)
+    # --param on the component named after the file
+    proc = _cli(["run", str(fmu), "--out", str(tmp_path / "half"), "--param", "NativeFeedthrough.u=0.5"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    r = read_results(tmp_path / "half" / "results.csv")
+    assert r["NativeFeedthrough.y"] == pytest.approx(0.5 + T, rel=1e-12)
+
+
+def test_run_of_a_file_that_is_no_fmu_says_so(tmp_path: Path, run_process: object) -> None:
+    bad = tmp_path / "broken.fmu"
+    bad.write_text("not a zip")
+    proc = _cli(["run", str(bad), "--out", str(tmp_path / "out")], tmp_path)
+    assert proc.returncode == 2
+    assert "component 'broken': cannot read the FMU" in proc.stderr
+    assert "XML" not in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_the_step_rule_applies_only_to_a_controller_that_declares_h(
+        fmu_dir: Path, lifecycle_fmus: dict[str, Path], tmp_path: Path) -> None:
+    common = ["--fmu-dir", str(fmu_dir), "--stop-time", "0.02", "--step", "0.002"]
+    # the shipped controller has h = 1 ms: another step is refused, naming controller.h
+    proc = _cli(["run", "rose-ctc", "--out", str(tmp_path / "shipped"), *common], tmp_path)
+    assert proc.returncode == 2 and "controller.h" in proc.stderr
+    # a swapped-in controller without h (PdSi) runs at any step
+    proc = _cli(["run", "rose-ctc", "--out", str(tmp_path / "pd"), "--fmu", f"controller={lifecycle_fmus['pd']}",
+                 *common], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    r = read_results(tmp_path / "pd" / "results.csv")
+    assert r["time"][1] == pytest.approx(0.002) and len(r["time"]) == 11
+
+
+def test_the_fmu_option_names_fmi_3(run_process: object, tmp_path: Path) -> None:
+    proc = _cli(["run", "--help"], tmp_path)
+    assert proc.returncode == 0 and "FMI 2.0 or FMI 3.0" in " ".join(proc.stdout.split())

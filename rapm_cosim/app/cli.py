@@ -286,7 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_build)
 
     r = sub.add_parser("run", **subcommand("run"))
-    r.add_argument("system", help=f"{named}, or a path to an .ssd/.ssp file")
+    r.add_argument("system", help=f"{named}, a path to an .ssd/.ssp file, or an .fmu run alone (its "
+                                  "DefaultExperiment, its inputs at their start values, every output recorded; the "
+                                  "component is named after the file's stem)")
     r.add_argument("--out", required=True, type=Path, help="output folder (results.csv, results.units.json, "
                    "metrics.json)")
     r.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default=None,
@@ -300,8 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter (repeatable)")
     r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",
-                   help="replace a component's FMU by any FMI 2.0 co-simulation FMU (repeatable); a PATH that "
-                        "does not exist is looked up in --fmu-dir")
+                   help="replace a component's FMU by any FMI 2.0 or FMI 3.0 co-simulation FMU (repeatable); a "
+                        "PATH that does not exist is looked up in --fmu-dir")
     r.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
                    help="where the shipped systems' FMUs are (built there if missing, as 'build' does)")
     r.add_argument("--parameter-set", type=Path, default=None, metavar="FILE.ssv",

@@ -167,7 +167,7 @@ def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[An
         return built_system(system, fmu_dir, scenario), {}
     path = Path(system)
     if not path.exists():
-        raise unknown_system_error(system, "an existing .ssd/.ssp file")
+        raise unknown_system_error(system, "an existing .ssd/.ssp file or an .fmu")
     return path, (scenario_parameters(scenario) if scenario else {})
 
 
@@ -224,17 +224,17 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     """
     from rapm_cosim.common import interrupts
     from rapm_cosim.common.errors import StartError
-    from rapm_cosim.master import CosimError, CosimWarning, RunOptions, planned, read_system
+    from rapm_cosim.master import CosimError, CosimWarning, RunOptions, load_system, planned
     from rapm_cosim.master import run as run_plan
     from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
 
     sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))
     if not shipped:
-        sys_desc = read_system(sys_desc)
+        sys_desc = load_system(sys_desc)
     overrides = {**overrides, **(params or {})}
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
-    _check_step(sys_desc, step, overrides)
+    _check_step(sys_desc, step, overrides, swaps)
     check_parameters(sys_desc, overrides, swaps)
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
@@ -328,9 +328,14 @@ def _without_pythonfmu_noise(exc: Any) -> str:
     return f"component {exc.component!r} failed at t = {exc.time!r} s: {exc.function} returned {exc.status}: {text}"
 
 
-def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any]) -> None:
-    """``--step`` must equal the controller's sample period h of a shipped system."""
+def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any],
+                fmus: Mapping[str, str]) -> None:
+    """``--step`` must equal the sample period h of the component ``controller``, when its FMU
+    (the one swapped in, or the system's) declares a parameter ``h``: an FMU without one
+    (another tool's controller) runs at any step."""
     if step is None or "controller" not in sys_desc.component_names:
+        return
+    if not _declares(sys_desc, sys_desc.component("controller"), fmus, "h"):
         return
     from rapm_cosim.fmu.interface import STEP
 
@@ -398,10 +403,10 @@ def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[
         raise ParameterError(f"{comp.name} parameters", {k: values[k] for k in values}, _reason(problem))
 
 
-def _model_name(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> str:
-    """The model name of ``comp``'s FMU: read from the FMU swapped in, or from the one the
-    system names when it is a local file, else the stem of its source; an FMU that cannot
-    be read is left to the master (which reports it)."""
+def _model_description(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> tuple[Any, bool]:
+    """(the model description of ``comp``'s FMU or None, whether an FMU was named to read):
+    the FMU swapped in, or the one the system names when it is a local file; an FMU that
+    cannot be read gives None (the master reports it)."""
     from rapm_cosim.master.model_descriptions import read_validated
     from rapm_cosim.master.ssp.reader import check_fmu
 
@@ -420,12 +425,29 @@ def _model_name(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> str:
         try:
             if path.is_file():
                 check_fmu(path)
-                return str(read_validated(path).modelName)
+                return read_validated(path), True
         except Exception:
             pass
-        if comp.name in fmus:
-            return ""
-    return Path(str(comp.source)).stem
+    return None, comp.name in fmus
+
+
+def _declares(sys_desc: Any, comp: Any, fmus: Mapping[str, str], variable: str) -> bool:
+    """Whether ``comp``'s FMU has ``variable``; an FMU that is not read (a shipped system's:
+    its controllers all have ``h``) or cannot be read (the master reports it): whether the
+    component is not swapped."""
+    md, swapped = _model_description(sys_desc, comp, fmus)
+    if md is None:
+        return not swapped
+    return any(v.name == variable for v in md.modelVariables)
+
+
+def _model_name(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> str:
+    """The model name of ``comp``'s FMU (:func:`_model_description`), else the stem of its
+    source ("" for a swapped FMU that cannot be read: the master reports it)."""
+    md, swapped = _model_description(sys_desc, comp, fmus)
+    if md is not None:
+        return str(md.modelName)
+    return "" if swapped else Path(str(comp.source)).stem
 
 
 def _reason(exc: Exception) -> str:

@@ -18,7 +18,7 @@ This package imports fmpy lazily (when FMUs are read or run); ``import rapm_cosi
 not import it at all.
 """
 
-from rapm_cosim.master.cosim import check_system, planned, run
+from rapm_cosim.master.cosim import check_system, fmu_alone, load_system, planned, run
 from rapm_cosim.master.dependencies import gauss_seidel_order
 from rapm_cosim.master.errors import PHASES, CosimError, CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions
@@ -60,7 +60,9 @@ __all__ = [
     "Enumeration",
     "Unit",
     "check_system",
+    "fmu_alone",
     "gauss_seidel_order",
+    "load_system",
     "planned",
     "read_ssd",
     "read_ssp",

@@ -63,6 +63,7 @@ import contextlib
 import errno
 import logging
 import math
+import re
 import shutil
 import tempfile
 import warnings
@@ -87,9 +88,9 @@ from rapm_cosim.master.instances import (
 from rapm_cosim.master.instances3 import open_instance
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
-from rapm_cosim.master.ssp import SystemDescription, read_system
+from rapm_cosim.master.ssp import Component, SystemDescription, read_system
 
-__all__ = ["InstanceCache", "check_system", "planned", "run"]
+__all__ = ["InstanceCache", "check_system", "fmu_alone", "load_system", "planned", "run"]
 
 log = logging.getLogger("rapm_cosim.master")
 
@@ -99,6 +100,26 @@ ProgressCallback = Callable[[float, float], None]
 # ------------------------------------------------------------------------------------
 # public API
 # ------------------------------------------------------------------------------------
+
+
+def fmu_alone(fmu: str | Path) -> SystemDescription:
+    """The system of one FMU alone: one component named after the file's stem (characters
+    other than letters, digits and ``_`` replaced by ``_``), no connection, no binding; the run
+    takes the FMU's DefaultExperiment, its inputs keep their start values and every output is
+    recorded."""
+    path = Path(fmu)
+    name = re.sub(r"\W", "_", path.stem, flags=re.ASCII) or "fmu"
+    if name[0].isdigit():
+        name = f"_{name}"
+    return SystemDescription(name, (Component(name, str(path.resolve())),))
+
+
+def load_system(path: str | Path) -> SystemDescription:
+    """The system of ``path``: an ``.ssd`` or ``.ssp`` (:func:`~rapm_cosim.master.ssp.read_system`),
+    or an ``.fmu`` alone (:func:`fmu_alone`)."""
+    if Path(path).suffix.lower() == ".fmu":
+        return fmu_alone(path)
+    return read_system(path)
 
 
 def check_system(
@@ -126,7 +147,7 @@ def planned(
     problem; warnings are issued as :class:`~rapm_cosim.master.errors.CosimWarning`.
     """
     if not isinstance(system, SystemDescription):
-        system = read_system(system)
+        system = load_system(system)
     options = options or RunOptions()
     work = Path(tempfile.mkdtemp(prefix="rapm_cosim_"))
     try:
