@@ -108,9 +108,10 @@ def test_the_fmi3_twin_gives_the_fmi2_columns_bit_for_bit_in_a_mixed_system(
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_an_fmi3_fmu_feeds_an_fmi2_one(fmi3_fmus: dict[str, Path], algorithm: str) -> None:
-    # a.y = 0.5 + time (FMI 3.0) -> b.u (FMI 2.0), b.y = b.u + time. Gauss-Seidel: a steps first
-    # (a.y feeds through), so b's input at t_k is a.y after a's step, 0.5 + t_k + h; Jacobi:
-    # a.y at t_k. The same as with the FMI 2.0 twin as a, bit for bit.
+    # a.y = 0.5 + time (FMI 3.0) -> b.u (FMI 2.0), b.y = b.u + time. Row t_k holds b.y of a.y at
+    # t_k in both algorithms (0.5 + 2 t_k); what b integrates: Gauss-Seidel, a steps first (a.y
+    # feeds through), so b's input in its step from t_k is a.y after a's step, 0.5 + t_k + h;
+    # Jacobi: a.y at t_k. The same as with the FMI 2.0 twin as a, bit for bit.
     def mixed(a: Path):
         system = SystemDescription("mixed", (Component("a", str(a)), Component("b", str(fmi3_fmus["f2"]))),
                                    (Connection("a", "y", "b", "u"),))
@@ -120,8 +121,7 @@ def test_an_fmi3_fmu_feeds_an_fmi2_one(fmi3_fmus: dict[str, Path], algorithm: st
     t = r.time
     lead = H if algorithm == "gauss-seidel" else 0.0
     assert r.step_order == ("a", "b")
-    assert r["b.y"][:-1] == pytest.approx(0.5 + lead + 2 * t[:-1], rel=1e-12, abs=1e-15)
-    assert r["b.y"][-1] == pytest.approx(2.5)  # at t_N no step: b's input is a.y there, 1.5
+    assert r["b.y"] == pytest.approx(0.5 + 2 * t, rel=1e-12, abs=1e-15)  # the last row too (2.5)
     assert r["b.z"] == pytest.approx(np.concatenate(([0.0], np.cumsum((0.5 + lead + t[:-1]) * H))), rel=1e-12)
     for col in ("time", "a.y", "a.z", "b.y", "b.z", "b.p", "b.q"):
         assert np.array_equal(np.asarray(r[col]), np.asarray(twin[col]), equal_nan=True), col

@@ -2,7 +2,9 @@
 call order (fmi2SetupExperiment before the parameters and start values), the read-back
 guard (a value the run set that an FMU reports otherwise after its initialization is named
 in a warning, or refuses the run with ``--refuse-ignored-values``), ``run X.fmu`` (one FMU
-alone) and the ``controller.h`` step rule for swapped-in controllers without ``h``.
+alone), the ``controller.h`` step rule for swapped-in controllers without ``h``, and the rows
+at t_k of an algebraic loop (NativeLoopMass and NativeLoopSpring: F = k (xs - x) - d v feeds a
+mass whose outputs are declared to depend on F).
 
 Two hand-written C fixtures stand for the quirks (tests/fixtures):
 
@@ -22,12 +24,13 @@ import numpy as np
 import pytest
 
 from rapm_cosim.common.results_csv import read_results
-from rapm_cosim.master import Component, CosimError, RunOptions, SystemDescription, run, write_ssd
+from rapm_cosim.master import Component, Connection, CosimError, RunOptions, SystemDescription, run, write_ssd
 from rapm_cosim.master.cosim import same_value
 
 FIXTURES = Path(__file__).parent / "fixtures"
 H = 0.1
 T = np.arange(11) * H
+pytestmark = pytest.mark.filterwarnings("ignore::rapm_cosim.master.CosimWarning")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +40,7 @@ def lifecycle_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
     out = tmp_path_factory.mktemp("lifecycle_fmus")
     names = {"resets": "native_setup_resets", "ignores": "native_ignores_set", "feedthrough": "native_feedthrough",
-             "pd": "native_pd_si"}
+             "pd": "native_pd_si", "mass": "native_loop_mass", "spring": "native_loop_spring"}
     return {k: build_native_fixture(out, FIXTURES / d, "CoSimulation") for k, d in names.items()}
 
 
@@ -192,3 +195,32 @@ def test_the_step_rule_applies_only_to_a_controller_that_declares_h(
 def test_the_fmu_option_names_fmi_3(run_process: object, tmp_path: Path) -> None:
     proc = _cli(["run", "--help"], tmp_path)
     assert proc.returncode == 0 and "FMI 2.0 or FMI 3.0" in " ".join(proc.stdout.split())
+
+
+# ------------------------------------------------------------------ rows at t_k in a loop
+
+
+def _oscillator(fmus: dict[str, Path]) -> SystemDescription:
+    """The mass a first: the loop a -> b -> a is broken at a (it steps first in Gauss-Seidel)."""
+    return SystemDescription("oscillator", (Component("a", str(fmus["mass"])), Component("b", str(fmus["spring"]))),
+                             (Connection("a", "x", "b", "x"), Connection("a", "v", "b", "v"),
+                              Connection("b", "F", "a", "F")))
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_every_row_of_an_algebraic_loop_holds_values_of_t_k(lifecycle_fmus: dict[str, Path], algorithm: str) -> None:
+    r = run(_oscillator(lifecycle_fmus), RunOptions(step_size=0.01, stop_time=0.5, algorithm=algorithm,
+                                                    parameters={"b.d": 0.5, "a.v0": 0.2}))
+    # the first row is the initial value: x0 = -1, v0 = 0.2, F = 5 (0 + 1) - 0.5 0.2 = 4.9
+    assert r["a.x"][0] == -1.0 and r["a.v"][0] == 0.2 and r["b.F"][0] == 5.0 * (0.0 - -1.0) - 0.5 * 0.2
+    # every row: the force from the mass's x and v of the same row (not of the row after)
+    assert r["b.F"] == pytest.approx(5.0 * (0.0 - r["a.x"]) - 0.5 * r["a.v"], rel=1e-15, abs=1e-15)
+    assert np.ptp(r["a.x"]) > 0.1  # it moves
+
+
+def test_gauss_seidel_and_jacobi_give_the_same_first_row_of_a_loop(lifecycle_fmus: dict[str, Path]) -> None:
+    rows = [run(_oscillator(lifecycle_fmus), RunOptions(step_size=0.01, stop_time=0.1, algorithm=a))
+            for a in ("gauss-seidel", "jacobi")]
+    for name in ("a.x", "a.v", "b.F"):
+        assert rows[0][name][0] == rows[1][name][0], name
+    assert rows[0]["b.F"][0] == 5.0

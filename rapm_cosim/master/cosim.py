@@ -32,8 +32,10 @@ Results: row k of the CSV (and of the :class:`~rapm_cosim.common.results.Results
 t_k and the values valued at t_k (docs/cosimulation.md, "What row t_k holds"). An output
 that depends on no input (a state) is recorded as read before its component steps from t_k.
 A ``continuous`` output with direct feedthrough is read after its component's inputs of t_k
-are set and before its step (:meth:`~rapm_cosim.master.plan.Slot.read_at_inputs`), in both
-algorithms. A ``discrete`` output with direct feedthrough (a sampled controller's, computed
+are set and before any component steps from t_k (:meth:`~rapm_cosim.master.plan.Slot.read_at_inputs`),
+in both algorithms; in Gauss-Seidel those inputs come from the row itself, in the step order
+(so a broken algebraic loop is recorded with values of t_k only), in Jacobi from the values
+read after the previous step. A ``discrete`` output with direct feedthrough (a sampled controller's, computed
 in its step) is, in Gauss-Seidel, recorded as read after its component stepped from t_k
 (the value held over [t_k, t_k+1)); it does not exist at t_N, so the final row leaves it
 empty (NaN in the arrays); in Jacobi it is recorded as read before the step. The final row
@@ -425,10 +427,14 @@ def _loop(
                     t = t0 + k * h
                     row = [t, *values]  # values at t_k, before any component steps
                     if gauss_seidel:
-                        for inst, set_inputs, do_step, get_outputs, get_now in steppers:  # noqa: B007  (inst names the failing component)
+                        # the row's continuous feedthrough values first, each component's
+                        # inputs taken from the row (t_k's values: an algebraic loop is broken
+                        # with the values read after the step to t_k), then the steps
+                        for inst, get_now in readers:  # (inst names the failing component)
+                            inst.set_inputs(row[1:])
+                            get_now(row)
+                        for inst, set_inputs, do_step, get_outputs, _ in steppers:  # noqa: B007  (inst names the failing component)
                             set_inputs(values)
-                            if get_now is not None:
-                                get_now(row)
                             do_step(t, h)
                             get_outputs(values)
                         for i in after:
@@ -450,7 +456,7 @@ def _loop(
         if progress is not None:
             progress(t0 + k1 * h, t_stop)
     t_end = t0 + n_steps * h
-    _final_row(t_end, values, readers, recorder, after)
+    _final_row(t_end, values, readers, recorder, after, gauss_seidel)
     return t_end, None
 
 
@@ -469,14 +475,14 @@ def _step_failed(exc: Exception, plan: Plan, order: list[Instance], inst: Instan
 
 
 def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, Any]],
-               recorder: ResultRecorder, after: list[int]) -> None:
+               recorder: ResultRecorder, after: list[int], gauss_seidel: bool) -> None:
     """Record the row at t_N: every value known there; the continuous feedthrough values
-    read after the inputs of t_N are set."""
+    read after the inputs of t_N are set (Gauss-Seidel: from the row, as at every t_k)."""
     final = [t_end, *values]
     inst: Instance | None = None
     try:
         for inst, get_now in readers:
-            inst.set_inputs(values)
+            inst.set_inputs(final[1:] if gauss_seidel else values)
             get_now(final)
     except Exception as exc:
         recorder.flush()
@@ -515,7 +521,7 @@ def _terminated(plan: Plan, order: list[Instance], inst: Instance, values: list[
         for s in plan.slots:
             if s.read_after_step and s.index in stepped_from_tk:
                 row[s.index + 1] = values[s.index]
-            elif s.read_after_step or (s.read_at_inputs and s.index not in done | own):
+            elif s.read_after_step:  # the continuous feedthrough values were read before any step
                 missing.append(s.index + 1)
     recorder.add(row, missing=missing)
     end = t
