@@ -4,7 +4,9 @@ guard (a value the run set that an FMU reports otherwise after its initializatio
 in a warning, or refuses the run with ``--refuse-ignored-values``), ``run X.fmu`` (one FMU
 alone), the ``controller.h`` step rule for swapped-in controllers without ``h``, and the rows
 at t_k of an algebraic loop (NativeLoopMass and NativeLoopSpring: F = k (xs - x) - d v feeds a
-mass whose outputs are declared to depend on F).
+mass whose outputs are declared to depend on F), and lenient reading (NativeEnumInput: an
+Enumeration input without variability, which fails fmpy's strict validation; ``--strict``
+refuses it).
 
 Two hand-written C fixtures stand for the quirks (tests/fixtures):
 
@@ -41,7 +43,10 @@ def lifecycle_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("lifecycle_fmus")
     names = {"resets": "native_setup_resets", "ignores": "native_ignores_set", "feedthrough": "native_feedthrough",
              "pd": "native_pd_si", "mass": "native_loop_mass", "spring": "native_loop_spring"}
-    return {k: build_native_fixture(out, FIXTURES / d, "CoSimulation") for k, d in names.items()}
+    fmus = {k: build_native_fixture(out, FIXTURES / d, "CoSimulation") for k, d in names.items()}
+    # a Simulink export's quirk: fmpy's strict validation fails (built without validating)
+    fmus["enum"] = build_native_fixture(out, FIXTURES / "native_enum_input", "CoSimulation", validate=False)
+    return fmus
 
 
 def _alone(fmu: Path, name: str = "a") -> SystemDescription:
@@ -224,3 +229,60 @@ def test_gauss_seidel_and_jacobi_give_the_same_first_row_of_a_loop(lifecycle_fmu
     for name in ("a.x", "a.v", "b.F"):
         assert rows[0][name][0] == rows[1][name][0], name
     assert rows[0]["b.F"][0] == 5.0
+
+
+# -------------------------------------------------------------------------- lenient reading
+
+
+def test_a_harmless_validation_problem_runs_with_a_warning(lifecycle_fmus: dict[str, Path]) -> None:
+    import fmpy
+
+    fmu = lifecycle_fmus["enum"]
+    with pytest.raises(Exception, match="must have variability"):
+        fmpy.read_model_description(str(fmu), validate=True)  # the quirk
+    with pytest.warns(UserWarning, match=r'fails strict validation, run anyway: The variable "mode" .* is of type '
+                                         r'Enumeration and must have variability != "continuous"'):
+        ours = run(_alone(fmu), RunOptions(parameters={"a.mode": "high"}))
+    # y = k mode + time with mode = high (2), k = 1.5; the DefaultExperiment's 0.1 s steps
+    assert ours["a.y"] == pytest.approx(3.0 + T, rel=1e-12)
+    theirs = fmpy.simulate_fmu(str(fmu), validate=False, step_size=H, stop_time=1.0, start_values={"mode": 2},
+                               output=["y"])
+    assert ours["a.y"] == pytest.approx(theirs["y"], rel=1e-12)
+
+
+def test_strict_refuses_a_harmless_validation_problem(lifecycle_fmus: dict[str, Path]) -> None:
+    from rapm_cosim.master import SystemValidationError
+
+    with pytest.raises(SystemValidationError, match="must have variability"):
+        run(_alone(lifecycle_fmus["enum"]), RunOptions(strict=True))
+
+
+def test_a_harmful_validation_problem_is_refused_without_strict(tmp_path: Path, lifecycle_fmus: dict[str, Path]) -> None:
+    import zipfile
+
+    from rapm_cosim.master import SystemValidationError
+
+    # the same FMU with an output in a unit it does not define (the master converts by units):
+    # refused in any case
+    bad = tmp_path / "Dup.fmu"
+    with zipfile.ZipFile(lifecycle_fmus["enum"]) as src, zipfile.ZipFile(bad, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'<Real/>', b'<Real unit="mm"/>', 1)
+            dst.writestr(item, data)
+    with pytest.raises(SystemValidationError, match='The unit "mm" of variable "y"') as info:
+        run(_alone(bad), RunOptions())
+    assert "must have variability" in str(info.value)  # every problem named
+
+
+def test_the_cli_runs_the_quirk_and_refuses_it_with_strict(
+        lifecycle_fmus: dict[str, Path], tmp_path: Path, run_process: object) -> None:
+    fmu = str(lifecycle_fmus["enum"])
+    proc = _cli(["run", fmu, "--out", str(tmp_path / "lenient")], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "fails strict validation, run anyway" in proc.stderr and "--strict" in proc.stderr
+    proc = _cli(["run", fmu, "--out", str(tmp_path / "strict"), "--strict"], tmp_path)
+    assert proc.returncode == 2
+    assert 'The variable "mode"' in proc.stderr and "must have variability" in proc.stderr
+    assert not (tmp_path / "strict").exists()

@@ -89,7 +89,8 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
         stop_time: float | None = None, step: float | None = None, algorithm: str = "gauss-seidel",
         params: Mapping[str, Any] | None = None, fmus: Mapping[str, str | Path] | None = None,
         fmu_dir: Path | str = "fmus", check: bool = True, progress: ProgressCallback | None = None,
-        overwrite: bool = False, keep_rows: bool = True, refuse_ignored_values: bool = False) -> Run:
+        overwrite: bool = False, keep_rows: bool = True, refuse_ignored_values: bool = False,
+        strict: bool = False) -> Run:
     """Co-simulate a shipped system or an ``.ssd``/``.ssp`` file with the fmpy master.
 
     Parameters
@@ -130,6 +131,9 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
         initialization fails the run before the first step (status ``failed``, the message
         naming component.variable, the value set and the value read) instead of a warning
         (``run.warnings`` and ``metrics.json``'s ``warnings``).
+    strict : bool, default False
+        Refuse an FMU whose modelDescription fails fmpy's strict validation even when no
+        problem affects the run (by default it runs, with a warning naming each problem).
 
     Returns
     -------
@@ -153,7 +157,7 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
                         algorithm=algorithm, params=dict(params or {}),
                         fmus={k: str(v) for k, v in (fmus or {}).items()}, fmu_dir=Path(fmu_dir),
                         progress=progress, overwrite=overwrite, keep_rows=keep_rows,
-                        refuse_ignored_values=refuse_ignored_values)
+                        refuse_ignored_values=refuse_ignored_values, strict=strict)
     return result.raise_for_status() if check else result
 
 

@@ -142,7 +142,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
                          step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
                          fmu_dir=args.fmu_dir, check=False, progress=_BAR, overwrite=args.overwrite,
-                         keep_rows=False, refuse_ignored_values=args.refuse_ignored_values)
+                         keep_rows=False, refuse_ignored_values=args.refuse_ignored_values,
+                         strict=args.strict)
     finally:
         _end_progress()
     return _print_run(report)
@@ -312,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="refuse the run (exit 1 before the first step) when an FMU reports, after its "
                         "initialization, another value than one the run set (a binding, --param, --parameter-set); "
                         "default: a warning naming component.variable, the value set and the value read")
+    r.add_argument("--strict", action="store_true",
+                   help="refuse an FMU whose modelDescription fails strict validation (fmpy's) even for a problem "
+                        "that does not affect the run (default: it runs, with a warning naming the problem)")
     r.set_defaults(func=_cmd_run)
 
     pp = sub.add_parser("paper", **subcommand("paper"))

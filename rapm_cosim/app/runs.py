@@ -200,7 +200,8 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                stop_time: float | None = None, step: float | None = None, algorithm: str = "gauss-seidel",
                params: Mapping[str, Any] | None = None, fmus: Mapping[str, str] | None = None,
                fmu_dir: Path = Path("fmus"), progress: Callable[[float, float], None] | None = None,
-               overwrite: bool = False, keep_rows: bool = True, refuse_ignored_values: bool = False) -> Run:
+               overwrite: bool = False, keep_rows: bool = True, refuse_ignored_values: bool = False,
+               strict: bool = False) -> Run:
     """Run ``system`` and, with ``out_dir``, write ``out_dir/results.csv``,
     ``out_dir/results.units.json`` (the column units, from the FMUs' model descriptions) and
     ``out_dir/metrics.json``; returns the :class:`Run`, built in memory.
@@ -221,6 +222,8 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     FMUs' log messages go to the ``rapm_cosim.master.fmu`` logger. The master's warnings
     are ``warnings`` in ``metrics.json``; a value an FMU did not keep is one of them, or, with
     ``refuse_ignored_values``, fails the run before its first step (status ``failed``, no rows).
+    ``strict`` refuses an FMU whose modelDescription fails strict validation for a harmless
+    reason (by default a warning).
     """
     from rapm_cosim.common import interrupts
     from rapm_cosim.common.errors import StartError
@@ -239,7 +242,8 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
-                         fmus=swaps, skip_unknown_parameters=bool(swaps), refuse_ignored_values=refuse_ignored_values)
+                         fmus=swaps, skip_unknown_parameters=bool(swaps), refuse_ignored_values=refuse_ignored_values,
+                         strict=strict)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched

@@ -442,12 +442,13 @@ def build_model_exchange_fixture(out_dir: Path | str, src_dir: Path | str = ME_F
     return build_native_fixture(out_dir, src_dir, "ModelExchange")
 
 
-def build_native_fixture(out_dir: Path | str, src_dir: Path | str, interface: str) -> Path:
+def build_native_fixture(out_dir: Path | str, src_dir: Path | str, interface: str, validate: bool = True) -> Path:
     """Build a hand-written C test FMU (``src_dir``: its ``modelDescription.xml`` and ``*.c``)
     that declares ``interface`` (``ModelExchange`` or ``CoSimulation``) only, into
     ``out_dir/<modelIdentifier>.fmu``; returns its path. The GUID and model identifier are
     read from the modelDescription.xml and passed to the C code (``FIXTURE_GUID``,
-    ``FIXTURE_IDENTIFIER``)."""
+    ``FIXTURE_IDENTIFIER``). ``validate=False``: no ``fmpy.validate_fmu`` (a fixture that
+    reproduces a tool's invalid modelDescription)."""
     src_dir = Path(src_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -471,7 +472,8 @@ def build_native_fixture(out_dir: Path | str, src_dir: Path | str, interface: st
         for s in sources:
             members[f"sources/{s.name}"] = s
         _zip(fmu, members)
-    _validate(fmu)
+    if validate:
+        _validate(fmu)
     return fmu
 
 

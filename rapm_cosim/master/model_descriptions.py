@@ -10,12 +10,20 @@ FMU is read again.
 
 The :class:`fmpy.model_description.ModelDescription` returned is shared between callers:
 it must be treated as read-only (the master never modifies one).
+
+Lenient reading (:func:`read_lenient`): a modelDescription that fails fmpy's strict
+validation only for problems that cannot change what the master does with it
+(:data:`HARMLESS`, docs/cosimulation.md "Lenient reading") is read without validation and
+its problems returned, for the caller to warn about; any other problem (the XML schema, a
+duplicate name or value reference, a missing start value, an undefined unit, ...) is raised
+as fmpy raises it.
 """
 
 from __future__ import annotations
 
 import collections
 import os
+import re
 import threading
 from pathlib import Path
 from typing import Any
@@ -45,6 +53,56 @@ def read_validated(path: str | Path) -> Any:
         while len(_CACHE) > MAX_ENTRIES:
             _CACHE.popitem(last=False)
     return md
+
+
+#: fmpy's validation problems the master can run with, and why each is harmless: (pattern of
+#: fmpy's message, the reason given in the warning)
+HARMLESS: tuple[tuple[re.Pattern[str], str], ...] = (
+    (re.compile(r'^The variable ".*" \(line \d+\) is of type (Integer|Boolean|Enumeration|String) and must have '
+                r'variability != "continuous"\.$'),
+     "the master treats every variable that is not Real as discrete, as FMI requires"),
+    (re.compile(r'^The display unit ".*" of (variable|the variable alias) ".*" .*is not defined\.$'),
+     "the master does not use display units"),
+    (re.compile(r'^The variable ".*" \(line \d+\) has initial="calculated" but provides a start value\.$'),
+     "the master neither sets nor reads the start value of a calculated variable"),
+)
+
+
+def harmless_reason(problem: str) -> str | None:
+    """Why the validation problem ``problem`` (fmpy's message) does not affect a run, or None."""
+    for pattern, reason in HARMLESS:
+        if pattern.match(problem):
+            return reason
+    return None
+
+
+def read_lenient(path: str | Path) -> tuple[Any, tuple[str, ...]]:
+    """(the model description, the harmless problems of strict validation, each with why it is
+    harmless): :func:`read_validated` when it validates; else, when every problem is harmless
+    (:data:`HARMLESS`), the description read without validation (once per file version);
+    else fmpy's ``ValidationError`` is raised."""
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+
+    try:
+        return read_validated(path), ()
+    except ValidationError as exc:
+        reasons = [(p, harmless_reason(p)) for p in exc.problems]
+        if not reasons or any(r is None for _, r in reasons):
+            raise
+        notes = tuple(f"{p} ({r})" for p, r in reasons)
+    key = ("lenient", *file_version(path))
+    with _LOCK:
+        md = _CACHE.get(key)
+        if md is not None:
+            _CACHE.move_to_end(key)
+            return md, notes
+    md = read_model_description(str(path), validate=False)
+    with _LOCK:
+        _CACHE[key] = md
+        while len(_CACHE) > MAX_ENTRIES:
+            _CACHE.popitem(last=False)
+    return md, notes
 
 
 def binary_problem(name: str, path: str | Path, md: Any) -> str | None:

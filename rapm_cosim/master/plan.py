@@ -30,7 +30,7 @@ from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.fmi3 import interface_problems, is_fmi3, master_view
-from rapm_cosim.master.model_descriptions import binary_problem, read_validated
+from rapm_cosim.master.model_descriptions import binary_problem, read_lenient, read_validated
 from rapm_cosim.master.ssp import (
     SystemDescription,
     Value,
@@ -83,6 +83,9 @@ class RunOptions:
             parameter set) that an FMU reports otherwise after its initialization refuses the
             run before the first step (:class:`~rapm_cosim.master.errors.CosimError`, status
             ``refused``) instead of a warning (docs/cosimulation.md, "Initialization").
+        strict: an FMU whose modelDescription fails fmpy's strict validation is refused even
+            when every problem is harmless to the run (by default such an FMU runs, with a
+            warning naming each problem; docs/cosimulation.md, "Lenient reading").
     """
 
     step_size: float | None = None
@@ -95,6 +98,7 @@ class RunOptions:
     skip_unknown_parameters: bool = False
     report_every: int = 100
     refuse_ignored_values: bool = False
+    strict: bool = False
 
 
 @dataclass(frozen=True)
@@ -330,7 +334,13 @@ class _Planner:
                     declared = check_fmu(path, where=where)
                     self.extract_bytes[comp.name] = declared or None
                     budget.add(declared + (path.stat().st_size if inside else 0), where)
-                md = read_validated(path)
+                if self.options.strict:
+                    md = read_validated(path)
+                else:
+                    md, harmless = read_lenient(path)
+                    self.notes.extend(
+                        f"component {comp.name!r}: the modelDescription of {path.name} fails strict validation, "
+                        f"run anyway: {p}; strict=True (--strict) refuses it" for p in harmless)
             except SspError as exc:
                 self.problems.append(str(exc))
                 continue
