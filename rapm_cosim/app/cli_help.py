@@ -61,12 +61,13 @@ PAGES: dict[str, tuple[str, str]] = {
               "  rapm-cosim build\n"
               "  rapm-cosim build --out /shared/fmus\n"
               "  rapm-cosim build --fmi-version 3   # the FMI 3.0 builds, <model>-fmi3.fmu, beside them"),
-    "run": ("co-simulate a shipped system or an .ssd/.ssp with the fmpy master",
+    "run": ("co-simulate a shipped system, an .ssd/.ssp or one .fmu alone with the fmpy master",
             "  rapm-cosim run rose-rafsmsc --scenario uncertain --out out/run\n"
             "  rapm-cosim run rose-ctc --fmu plant=RapmPlantNative.fmu --out out/native\n"
             "  rapm-cosim run rose-rafsmsc-native --scenario offset --out out/all-native   # any system 'build' writes\n"
             "  rapm-cosim run fmus/rose-ctc-offset.ssd --algorithm jacobi --out out/jacobi\n"
-            "  rapm-cosim run rose-ctc --param controller.kp_x=400 --stop-time 2 --out out/kp"),
+            "  rapm-cosim run rose-ctc --param controller.kp_x=400 --stop-time 2 --out out/kp\n"
+            "  rapm-cosim run fmus/RoseTrajectory.fmu --out out/alone   # one FMU, its DefaultExperiment"),
     "paper": ("the paper's comparison by co-simulation: results, table, every figure",
               "  rapm-cosim paper --out out/paper\n"
               "  rapm-cosim paper --out out/paper-short --stop-time 1"),
