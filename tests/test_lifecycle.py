@@ -286,3 +286,21 @@ def test_the_cli_runs_the_quirk_and_refuses_it_with_strict(
     assert proc.returncode == 2
     assert 'The variable "mode"' in proc.stderr and "must have variability" in proc.stderr
     assert not (tmp_path / "strict").exists()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_feedthrough_value_after_a_sampled_source_agrees_with_the_row(
+        lifecycle_fmus: dict[str, Path], algorithm: str) -> None:
+    # a.q samples a.u = 0.5 in its step (discrete, start 0), b.y = b.u + time with b.u = a.q: in
+    # every row b.y is the row's a.q plus t (Gauss-Seidel: a.q held from t_k, 0.5 from row 0)
+    fmu = str(lifecycle_fmus["feedthrough"])
+    system = SystemDescription("sampled", (Component("a", fmu), Component("b", fmu)), (Connection("a", "q", "b", "u"),))
+    r = run(system, RunOptions(step_size=H, stop_time=1.0, algorithm=algorithm, parameters={"a.u": 0.5}))
+    q, y = r["a.q"], r["b.y"]
+    if algorithm == "gauss-seidel":
+        assert q[0] == 0.5 and np.isnan(q[-1])
+        q, y, t = q[:-1], y[:-1], T[:-1]
+    else:
+        assert q[0] == 0.0 and q[1] == 0.5
+        t = T
+    assert y == pytest.approx(q + t, rel=1e-12, abs=1e-15)

@@ -409,6 +409,15 @@ def _loop(
     # the continuous feedthrough values are read into the row after the inputs are set
     steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs, inst.get_at_inputs) for inst in order]
     readers = [(inst, get_now) for inst, _, _, _, get_now in steppers if get_now is not None]
+    # Gauss-Seidel: row t_k holds values of t_k only. A component's continuous feedthrough
+    # values are read with its inputs taken from the row as it stands when the component's
+    # turn comes (the states of t_k, the feedthrough values of t_k of the components before
+    # it, their discrete values held from t_k; an algebraic loop is broken with the values
+    # read after the step to t_k), then its step gets its inputs as before (``values``)
+    held_after = set(after)
+    gs_steps = [(inst, set_inputs, do_step, get_outputs, get_now,
+                 [s.index for s in inst.plan.slots if s.index in held_after])
+                for inst, set_inputs, do_step, get_outputs, get_now in steppers]
     inst: Instance | None = None
     t = t0
     row: list[Any] = []
@@ -427,18 +436,15 @@ def _loop(
                     t = t0 + k * h
                     row = [t, *values]  # values at t_k, before any component steps
                     if gauss_seidel:
-                        # the row's continuous feedthrough values first, each component's
-                        # inputs taken from the row (t_k's values: an algebraic loop is broken
-                        # with the values read after the step to t_k), then the steps
-                        for inst, get_now in readers:  # (inst names the failing component)
-                            inst.set_inputs(row[1:])
-                            get_now(row)
-                        for inst, set_inputs, do_step, get_outputs, _ in steppers:  # noqa: B007  (inst names the failing component)
+                        for inst, set_inputs, do_step, get_outputs, get_now, held in gs_steps:  # (inst names the failing component)
+                            if get_now is not None:  # its row values: its inputs from the row
+                                inst.set_inputs(row[1:])
+                                get_now(row)
                             set_inputs(values)
                             do_step(t, h)
                             get_outputs(values)
-                        for i in after:
-                            row[i + 1] = values[i]
+                            for i in held:
+                                row[i + 1] = values[i]
                     else:
                         for inst, set_inputs, _, _, _ in steppers:  # noqa: B007
                             set_inputs(values)
@@ -521,7 +527,7 @@ def _terminated(plan: Plan, order: list[Instance], inst: Instance, values: list[
         for s in plan.slots:
             if s.read_after_step and s.index in stepped_from_tk:
                 row[s.index + 1] = values[s.index]
-            elif s.read_after_step:  # the continuous feedthrough values were read before any step
+            elif s.read_after_step or (s.read_at_inputs and s.index not in done | own):
                 missing.append(s.index + 1)
     recorder.add(row, missing=missing)
     end = t
