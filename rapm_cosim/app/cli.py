@@ -118,7 +118,8 @@ def _print_run(report: Run) -> int:
     for w in report.warnings:
         _say(f"warning: {w}")
     if not report.completed:
-        _say(f"error: {report.error}\npartial results kept in {report.out_dir}/results.csv")
+        kept = f"\npartial results kept in {report.out_dir}/results.csv" if report.info.get("rows") else ""
+        _say(f"error: {report.error}{kept}")
         return 1
     if report.info.get("status") == "terminated":
         _say(f"note: the run ended early at t = {report.info.get('terminated_at')!r} s: "
@@ -141,7 +142,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
                          step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
                          fmu_dir=args.fmu_dir, check=False, progress=_BAR, overwrite=args.overwrite,
-                         keep_rows=False)
+                         keep_rows=False, refuse_ignored_values=args.refuse_ignored_values,
+                         strict=args.strict)
     finally:
         _end_progress()
     return _print_run(report)
@@ -285,7 +287,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_build)
 
     r = sub.add_parser("run", **subcommand("run"))
-    r.add_argument("system", help=f"{named}, or a path to an .ssd/.ssp file")
+    r.add_argument("system", help=f"{named}, a path to an .ssd/.ssp file, or an .fmu run alone (its "
+                                  "DefaultExperiment, its inputs at their start values, every output recorded; the "
+                                  "component is named after the file's stem)")
     r.add_argument("--out", required=True, type=Path, help="output folder (results.csv, results.units.json, "
                    "metrics.json)")
     r.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default=None,
@@ -299,12 +303,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter (repeatable)")
     r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",
-                   help="replace a component's FMU by any FMI 2.0 co-simulation FMU (repeatable); a PATH that "
-                        "does not exist is looked up in --fmu-dir")
+                   help="replace a component's FMU by any FMI 2.0 or FMI 3.0 co-simulation FMU (repeatable); a "
+                        "PATH that does not exist is looked up in --fmu-dir")
     r.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
                    help="where the shipped systems' FMUs are (built there if missing, as 'build' does)")
     r.add_argument("--parameter-set", type=Path, default=None, metavar="FILE.ssv",
                    help="bind an SSP parameter set (component.variable names, e.g. from 'tune'); --param wins (default: none)")
+    r.add_argument("--refuse-ignored-values", action="store_true",
+                   help="refuse the run (exit 1 before the first step) when an FMU reports, after its "
+                        "initialization, another value than one the run set (a binding, --param, --parameter-set); "
+                        "default: a warning naming component.variable, the value set and the value read")
+    r.add_argument("--strict", action="store_true",
+                   help="refuse an FMU whose modelDescription fails strict validation (fmpy's) even for a problem "
+                        "that does not affect the run (default: it runs, with a warning naming the problem)")
     r.set_defaults(func=_cmd_run)
 
     pp = sub.add_parser("paper", **subcommand("paper"))

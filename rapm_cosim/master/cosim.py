@@ -1,11 +1,14 @@
 """A fixed-step FMI 2.0 co-simulation master on fmpy's ``FMU2Slave``.
 
-:func:`run` instantiates every component of a system description, sets the parameters
-(the system's bindings, then the per-run overrides) after instantiation, calls
-``setupExperiment`` and ``enterInitializationMode``, propagates the initial outputs along
-the connections in initialization mode (in the step order, repeated until nothing
-changes), calls ``exitInitializationMode``, and then steps all components from the
-communication points t_k = t0 + k h (k an integer step counter) up to t_N = stop time.
+:func:`run` instantiates every component of a system description, calls
+``setupExperiment``, sets the parameters and start values (the system's bindings, then the
+per-run overrides), calls ``enterInitializationMode`` (the inputs' values are set there),
+propagates the initial outputs along the connections in initialization mode (in the step
+order, repeated until nothing changes), calls ``exitInitializationMode``, reads back the
+values it set (:func:`ignored_values`: a warning, or a refusal with
+``RunOptions.refuse_ignored_values``), and then steps all components from the
+communication points t_k = t0 + k h (k an integer step counter) up to t_N = stop time. The
+order is fmpy's and libcosim's (docs/cosimulation.md, "Initialization").
 
 Algorithms (``RunOptions.algorithm``):
 
@@ -29,8 +32,10 @@ Results: row k of the CSV (and of the :class:`~rapm_cosim.common.results.Results
 t_k and the values valued at t_k (docs/cosimulation.md, "What row t_k holds"). An output
 that depends on no input (a state) is recorded as read before its component steps from t_k.
 A ``continuous`` output with direct feedthrough is read after its component's inputs of t_k
-are set and before its step (:meth:`~rapm_cosim.master.plan.Slot.read_at_inputs`), in both
-algorithms. A ``discrete`` output with direct feedthrough (a sampled controller's, computed
+are set and before any component steps from t_k (:meth:`~rapm_cosim.master.plan.Slot.read_at_inputs`),
+in both algorithms; in Gauss-Seidel those inputs come from the row itself, in the step order
+(so a broken algebraic loop is recorded with values of t_k only), in Jacobi from the values
+read after the previous step. A ``discrete`` output with direct feedthrough (a sampled controller's, computed
 in its step) is, in Gauss-Seidel, recorded as read after its component stepped from t_k
 (the value held over [t_k, t_k+1)); it does not exist at t_N, so the final row leaves it
 empty (NaN in the arrays); in Jacobi it is recorded as read before the step. The final row
@@ -60,15 +65,19 @@ import contextlib
 import errno
 import logging
 import math
+import re
 import shutil
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rapm_cosim.common.results import Results
 from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
-from rapm_cosim.master.errors import CosimError
+from rapm_cosim.master.errors import CosimError, CosimWarning
 from rapm_cosim.master.instances import (
     Failure,
     Instance,
@@ -81,9 +90,9 @@ from rapm_cosim.master.instances import (
 from rapm_cosim.master.instances3 import open_instance
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
-from rapm_cosim.master.ssp import SystemDescription, read_system
+from rapm_cosim.master.ssp import Component, SystemDescription, read_system
 
-__all__ = ["InstanceCache", "check_system", "planned", "run"]
+__all__ = ["InstanceCache", "check_system", "fmu_alone", "load_system", "planned", "run"]
 
 log = logging.getLogger("rapm_cosim.master")
 
@@ -93,6 +102,26 @@ ProgressCallback = Callable[[float, float], None]
 # ------------------------------------------------------------------------------------
 # public API
 # ------------------------------------------------------------------------------------
+
+
+def fmu_alone(fmu: str | Path) -> SystemDescription:
+    """The system of one FMU alone: one component named after the file's stem (characters
+    other than letters, digits and ``_`` replaced by ``_``), no connection, no binding; the run
+    takes the FMU's DefaultExperiment, its inputs keep their start values and every output is
+    recorded."""
+    path = Path(fmu)
+    name = re.sub(r"\W", "_", path.stem, flags=re.ASCII) or "fmu"
+    if name[0].isdigit():
+        name = f"_{name}"
+    return SystemDescription(name, (Component(name, str(path.resolve())),))
+
+
+def load_system(path: str | Path) -> SystemDescription:
+    """The system of ``path``: an ``.ssd`` or ``.ssp`` (:func:`~rapm_cosim.master.ssp.read_system`),
+    or an ``.fmu`` alone (:func:`fmu_alone`)."""
+    if Path(path).suffix.lower() == ".fmu":
+        return fmu_alone(path)
+    return read_system(path)
 
 
 def check_system(
@@ -120,7 +149,7 @@ def planned(
     problem; warnings are issued as :class:`~rapm_cosim.master.errors.CosimWarning`.
     """
     if not isinstance(system, SystemDescription):
-        system = read_system(system)
+        system = load_system(system)
     options = options or RunOptions()
     work = Path(tempfile.mkdtemp(prefix="rapm_cosim_"))
     try:
@@ -190,7 +219,7 @@ def _execute(
     recorder = ResultRecorder(plan.columns, plan.n_steps + 1, csv_path,
                               types=[s.type for s in plan.slots], keep=keep_rows, on_block=on_block)
     t0, h = plan.start_time, plan.step_size
-    facts = {"algorithm": plan.algorithm.value, "step_order": tuple(plan.order), "step_size": h,
+    facts: dict[str, Any] = {"algorithm": plan.algorithm.value, "step_order": tuple(plan.order), "step_size": h,
              "warnings": tuple(dict.fromkeys(plan.warnings)), "fmus": plan.fmu_sources()}
     units = plan.column_units()
     current = t0
@@ -210,6 +239,19 @@ def _execute(
         reason: str | None = None
         try:
             _initialize(instances, order, values, t0, plan.stop_time)
+            found = {inst.name: ignored_values(inst) for inst in instances}
+            ignored = [w for ws in found.values() for w in ws]
+            if ignored and plan.options.refuse_ignored_values:
+                recorder.close()
+                err = CosimError(next(n for n, ws in found.items() if ws), t0, "the read-back of the values set", "refused",
+                                 "; ".join(ignored) + " (refused: refuse_ignored_values; the run did not start)",
+                                 phase="initialise")
+                err.result = recorder.result(units, status="failed", error=str(err), end_time=t0,
+                                             **{**facts, "warnings": (*facts["warnings"], *ignored)})
+                raise err
+            for w in ignored:
+                warnings.warn(w, CosimWarning, stacklevel=3)
+            facts["warnings"] = tuple(dict.fromkeys((*facts["warnings"], *ignored)))
             current, reason = _loop(plan, order, values, recorder, progress)
         except Failure as f:
             if f.instance.state in ("instantiated", "ok"):
@@ -255,17 +297,23 @@ def _initialize(
     instances: list[Instance], order: list[Instance], values: list[Any], t0: float,
     t_stop: float,
 ) -> None:
-    """FMI 2.0 initialization: parameters, setupExperiment, initial exchange."""
+    """FMI 2.0 initialization in the mainstream hosts' order (fmpy's ``simulate_fmu``,
+    libcosim): instantiate, setupExperiment, the parameters and start values, then
+    initialization mode (the inputs' values set there), the initial exchange, exit."""
     for inst in instances:
         if inst.state != "instantiated":  # a kept instance was reset (InstanceCache)
             call(inst, "instantiate", _fn(inst, "fmi2Instantiate"), inst.instantiate)
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2SetReal/Integer/Boolean/String (parameters)"), inst.set_parameters)
-    for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2SetupExperiment"), inst.setup_experiment, t0, t_stop)
         inst.state = "ok"
     for inst in instances:
+        call(inst, "initialise", _fn(inst, "fmi2SetReal/Integer/Boolean/String (parameters)"), inst.set_parameters)
+    for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2EnterInitializationMode"), inst.enter_initialization)
+    for inst in instances:
+        if inst.plan.input_values:
+            call(inst, "initialise", _fn(inst, "fmi2SetXxx (input start values)"), inst.set_parameters,
+                 inst.plan.input_values)
     for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2GetXxx (initial outputs)"), inst.get_outputs, values)
     # Propagate the initial outputs along the connections, in the step order, until they
@@ -283,6 +331,46 @@ def _initialize(
     for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2GetXxx (outputs after initialization)"), inst.get_outputs, values)
         inst.bind_step()
+
+
+def same_value(vtype: str, given: Any, read: Any) -> bool:
+    """Whether an FMU's value ``read`` back is the value ``given`` of type ``vtype`` it was set.
+
+    Integer, Enumeration, Boolean and String: equal. Real: the same number (bit equality,
+    NaN equal to NaN: what an FMU that keeps a double gives), or the value rounded to the
+    nearest float32 when that is finite (an FMU that stores its variable in single precision
+    gives that and nothing else). Any other difference, however small, is a value the FMU
+    did not keep.
+    """
+    if vtype == "Real":
+        g, r = float(given), float(read)
+        if g == r or (math.isnan(g) and math.isnan(r)):
+            return True
+        with np.errstate(over="ignore"):
+            single = float(np.float32(g))
+        return single == r and math.isfinite(single)  # out of float32's range is no rounding
+    if vtype == "Boolean":
+        return bool(given) == bool(read)
+    if vtype in ("Integer", "Enumeration"):
+        return int(given) == int(read)
+    return str(given) == str(read)
+
+
+def ignored_values(inst: Instance) -> list[str]:
+    """The values the run set on ``inst`` (parameters and start values) that it reports
+    otherwise after its initialization, each as a sentence naming component.variable, the
+    value set and the value read. Inputs and parameters fed by a connection are left out
+    (the connection gives them their value)."""
+    cp = inst.plan
+    fed = {(link.value_reference, link.type) for link in (*cp.inputs, *cp.init_links)}
+    given = [(vr, vtype, value) for vr, vtype, value in (*cp.parameters, *cp.input_values) if (vr, vtype) not in fed]
+    if not given:
+        return []
+    read = call(inst, "initialise", _fn(inst, "fmi2GetXxx (the values set, read back)"), inst.read_values,
+                [(vr, vtype) for vr, vtype, _ in given])
+    return [f"{inst.name}.{cp.set_names.get((vr, vtype), f'#{vr}')}: the run set {value!r}, the FMU reports "
+            f"{got!r} after its initialization (it ignored or reset the value)"
+            for (vr, vtype, value), got in zip(given, read, strict=True) if not same_value(vtype, value, got)]
 
 
 #: the steps the C loop takes between two returns to Python (its row buffer: this many rows)
@@ -321,6 +409,15 @@ def _loop(
     # the continuous feedthrough values are read into the row after the inputs are set
     steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs, inst.get_at_inputs) for inst in order]
     readers = [(inst, get_now) for inst, _, _, _, get_now in steppers if get_now is not None]
+    # Gauss-Seidel: row t_k holds values of t_k only. A component's continuous feedthrough
+    # values are read with its inputs taken from the row as it stands when the component's
+    # turn comes (the states of t_k, the feedthrough values of t_k of the components before
+    # it, their discrete values held from t_k; an algebraic loop is broken with the values
+    # read after the step to t_k), then its step gets its inputs as before (``values``)
+    held_after = set(after)
+    gs_steps = [(inst, set_inputs, do_step, get_outputs, get_now,
+                 [s.index for s in inst.plan.slots if s.index in held_after])
+                for inst, set_inputs, do_step, get_outputs, get_now in steppers]
     inst: Instance | None = None
     t = t0
     row: list[Any] = []
@@ -339,14 +436,15 @@ def _loop(
                     t = t0 + k * h
                     row = [t, *values]  # values at t_k, before any component steps
                     if gauss_seidel:
-                        for inst, set_inputs, do_step, get_outputs, get_now in steppers:  # noqa: B007  (inst names the failing component)
-                            set_inputs(values)
-                            if get_now is not None:
+                        for inst, set_inputs, do_step, get_outputs, get_now, held in gs_steps:  # (inst names the failing component)
+                            if get_now is not None:  # its row values: its inputs from the row
+                                inst.set_inputs(row[1:])
                                 get_now(row)
+                            set_inputs(values)
                             do_step(t, h)
                             get_outputs(values)
-                        for i in after:
-                            row[i + 1] = values[i]
+                            for i in held:
+                                row[i + 1] = values[i]
                     else:
                         for inst, set_inputs, _, _, _ in steppers:  # noqa: B007
                             set_inputs(values)
@@ -364,7 +462,7 @@ def _loop(
         if progress is not None:
             progress(t0 + k1 * h, t_stop)
     t_end = t0 + n_steps * h
-    _final_row(t_end, values, readers, recorder, after)
+    _final_row(t_end, values, readers, recorder, after, gauss_seidel)
     return t_end, None
 
 
@@ -383,14 +481,14 @@ def _step_failed(exc: Exception, plan: Plan, order: list[Instance], inst: Instan
 
 
 def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, Any]],
-               recorder: ResultRecorder, after: list[int]) -> None:
+               recorder: ResultRecorder, after: list[int], gauss_seidel: bool) -> None:
     """Record the row at t_N: every value known there; the continuous feedthrough values
-    read after the inputs of t_N are set."""
+    read after the inputs of t_N are set (Gauss-Seidel: from the row, as at every t_k)."""
     final = [t_end, *values]
     inst: Instance | None = None
     try:
         for inst, get_now in readers:
-            inst.set_inputs(values)
+            inst.set_inputs(final[1:] if gauss_seidel else values)
             get_now(final)
     except Exception as exc:
         recorder.flush()

@@ -30,7 +30,7 @@ from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.fmi3 import interface_problems, is_fmi3, master_view
-from rapm_cosim.master.model_descriptions import binary_problem, read_validated
+from rapm_cosim.master.model_descriptions import binary_problem, read_lenient, read_validated
 from rapm_cosim.master.ssp import (
     Parameter,
     SystemDescription,
@@ -81,6 +81,13 @@ class RunOptions:
         skip_unknown_parameters: a system parameter binding naming a variable its FMU does
             not have is skipped with a warning instead of being a problem (for swapped FMUs).
         report_every: steps between CSV flushes and progress callbacks.
+        refuse_ignored_values: a value the run set (a parameter binding, an override, a
+            parameter set) that an FMU reports otherwise after its initialization refuses the
+            run before the first step (:class:`~rapm_cosim.master.errors.CosimError`, status
+            ``refused``) instead of a warning (docs/cosimulation.md, "Initialization").
+        strict: an FMU whose modelDescription fails fmpy's strict validation is refused even
+            when every problem is harmless to the run (by default such an FMU runs, with a
+            warning naming each problem; docs/cosimulation.md, "Lenient reading").
     """
 
     step_size: float | None = None
@@ -92,6 +99,8 @@ class RunOptions:
     record: Sequence[str] = ()
     skip_unknown_parameters: bool = False
     report_every: int = 100
+    refuse_ignored_values: bool = False
+    strict: bool = False
 
 
 @dataclass(frozen=True)
@@ -147,6 +156,10 @@ class ComponentPlan:
     init_links: list[Link] = field(default_factory=list)  # parameter connections
     slots: list[Slot] = field(default_factory=list)  # outputs, then extra recorded variables
     parameters: list[tuple[int, str, Value]] = field(default_factory=list)  # (vr, type, value)
+    #: the values set on inputs (an input may be set in initialization mode, FMI 2.0 and 3.0)
+    input_values: list[tuple[int, str, Value]] = field(default_factory=list)  # (vr, type, value)
+    #: the variable name of each value set, by (vr, type) (what the read-back guard names)
+    set_names: dict[tuple[int, str], str] = field(default_factory=dict)
     feedthrough: bool = False  # any output depends on an input
     extract_bytes: int | None = None  # the uncompressed bytes the run's budget counted for it (the extraction's cap)
     where: str = ""  # the FMU as messages name it (x.ssp!/resources/a.fmu for a copy out of an .ssp)
@@ -323,7 +336,13 @@ class _Planner:
                     declared = check_fmu(path, where=where)
                     self.extract_bytes[comp.name] = declared or None
                     budget.add(declared + (path.stat().st_size if inside else 0), where)
-                md = read_validated(path)
+                if self.options.strict:
+                    md = read_validated(path)
+                else:
+                    md, harmless = read_lenient(path)
+                    self.notes.extend(
+                        f"component {comp.name!r}: the modelDescription of {path.name} fails strict validation, "
+                        f"run anyway: {p}; strict=True (--strict) refuses it" for p in harmless)
             except SspError as exc:
                 self.problems.append(str(exc))
                 continue
@@ -663,7 +682,9 @@ class _Planner:
                 if converted is None:
                     continue
                 coerced = converted
-            self.plans[cname].parameters.append((v.valueReference, v.type, coerced))
+            cp = self.plans[cname]
+            (cp.input_values if v.causality == "input" else cp.parameters).append((v.valueReference, v.type, coerced))
+            cp.set_names[(v.valueReference, v.type)] = var
         for cname, vars_ in skipped.items():
             self.notes.append(
                 f"skipping parameter bindings that the FMU {self.fmu_files[cname].name} of {cname!r} "
