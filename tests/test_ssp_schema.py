@@ -116,7 +116,9 @@ def test_system_parameter_bindings_come_before_elements(tmp_path: Path) -> None:
     root = ET.parse(write_ssd(_full_system(), tmp_path / "s.ssd", flatten_parameters=False)).getroot()
     system = root.find(f"{{{SSD}}}System")
     assert system is not None
-    assert [child.tag.split("}")[1] for child in system] == ["ParameterBindings", "Elements", "Connections"]
+    # ssd:Annotations last (TSystem's order): the OpenModelica annotation of the step
+    assert [child.tag.split("}")[1] for child in system] == ["ParameterBindings", "Elements", "Connections",
+                                                             "Annotations"]
     assert [child.tag.split("}")[1] for child in root] == ["System", "Units", "DefaultExperiment"]
 
 

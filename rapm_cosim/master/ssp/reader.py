@@ -10,8 +10,8 @@ Supported: one ``ssd:System`` of ``ssd:Component`` s (FMUs) with ``ssd:Connector
 ``ssd:Connections`` (optionally with an ``ssc:LinearTransformation``),
 ``ssd:ParameterBindings`` on the system (names ``component.variable``) and on components
 (variable names), inline or from an ``.ssv`` file, with an optional ``prefix``;
-``ssd:Units``; ``ssd:DefaultExperiment`` (a step size from the Open Simulation Platform
-annotation ``osp:FixedStepAlgorithm/@baseStepSize``). Not supported (refused, naming the
+``ssd:Units``; ``ssd:DefaultExperiment`` (the step size from the OSP or OpenModelica
+annotation: :mod:`~rapm_cosim.master.ssp.annotations`). Not supported (refused, naming the
 element): nested systems, connections to the system's own connectors, signal dictionaries,
 parameter mappings, non-linear transformations, the Binary type.
 """
@@ -40,6 +40,7 @@ from rapm_cosim.common.files import (
     read_member,
 )
 from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.ssp.annotations import read_experiment
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
@@ -53,7 +54,6 @@ from rapm_cosim.master.ssp.model import (
     Component,
     Connection,
     Connector,
-    DefaultExperiment,
     Parameter,
     ParameterBinding,
     SystemDescription,
@@ -261,18 +261,7 @@ def _parse_ssd(
 
     bindings = _parse_bindings(system_el, file, load)
 
-    experiment = None
-    de = root.find(_qn(SSD, "DefaultExperiment"))
-    if de is not None:
-        step = None
-        for alg in de.iter(_qn(OSP, "FixedStepAlgorithm")):
-            step = _float(alg, "baseStepSize", file)
-        start = _float(de, "startTime", file, 0.0)
-        experiment = DefaultExperiment(
-            start_time=0.0 if start is None else start,
-            stop_time=_float(de, "stopTime", file),
-            step_size=step,
-        )
+    experiment = read_experiment(root, file)  # ssd:DefaultExperiment and the vendor annotations of the step
 
     return SystemDescription(
         name=system_name,

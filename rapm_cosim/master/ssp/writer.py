@@ -8,7 +8,8 @@ each component, and requires each connection end to be a declared connector with
 so by default the writer merges every binding that applies to a component (its own, then
 the system's, which take precedence) into one inline ``ssv:ParameterSet`` on the
 component, and :func:`write_ssp` declares the missing connectors from the FMUs' model
-descriptions. A step size is written as the OSP annotation.
+descriptions. A step size is written as the OSP and the OpenModelica annotation
+(:func:`~rapm_cosim.master.ssp.annotations.write_experiment`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 
 from rapm_cosim.common.files import atomic_output, atomic_write_bytes
 from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.ssp.annotations import write_experiment
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
@@ -39,7 +41,6 @@ from rapm_cosim.master.ssp.model import (
     Component,
     Connection,
     Connector,
-    DefaultExperiment,
     Enumeration,
     Parameter,
     ParameterBinding,
@@ -101,7 +102,7 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
     _write_enumerations(root, enumerations)
     _write_units(root, _units_used(system))
     if system.default_experiment is not None:
-        _write_default_experiment(root, system.default_experiment)
+        write_experiment(root, sys_el, system.default_experiment)
     ET.indent(root, space="  ")
     return root
 
@@ -189,24 +190,6 @@ def _write_units(root: ET.Element, units: Sequence[Unit]) -> None:
             if u.offset:
                 attrs["offset"] = repr(float(u.offset))
             _sub(u_el, "ssc:BaseUnit", **attrs)
-
-
-def _write_default_experiment(root: ET.Element, de: DefaultExperiment) -> None:
-    de_el = _sub(
-        root,
-        "ssd:DefaultExperiment",
-        startTime=repr(float(de.start_time)),
-        stopTime=None if de.stop_time is None else repr(float(de.stop_time)),
-    )
-    if de.step_size is not None:
-        ann = _sub(
-            _sub(de_el, "ssd:Annotations"), "ssc:Annotation", type="com.opensimulationplatform"
-        )
-        _sub(
-            _sub(ann, "osp:Algorithm"),
-            "osp:FixedStepAlgorithm",
-            baseStepSize=repr(float(de.step_size)),
-        )
 
 
 def _units_used(system: SystemDescription) -> list[Unit]:
