@@ -393,8 +393,10 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
     ("substeps-2-70", [*RUN, *_p(f"plant.substeps={2**70}")], 2, "out of range: an FMI Integer is 32 bits", {}),
     ("noise-seed-wraps", [*RUN, *_p("controller.noise_seed=4294967301")], 2, "out of range", {}),
     ("m_a1-underscore", [*RUN, *_p("plant.m_a1=1_0")], 2, "'_' is not allowed in a number", {}),
+    # export packs every FMU a system names (../ and links included: tests/test_export.py), FMUs only
     ("export-ssd-outside", ["export", "{d}/passwd_fmu.ssd", "--out", "{out}.ssp"], 2,
-     "outside the .ssd's folder", {}),
+     "/etc/passwd is not an FMU", {}),
+    ("export-ssd-text", ["export", "{d}/text_fmu.ssd", "--out", "{out}.ssp"], 2, "text.fmu is not an FMU", {}),
     ("export-ssd-uri", ["export", "{d}/uri_fmu.ssd", "--out", "{out}.ssp"], 2, "a URI (scheme 'file') is not supported",
      {}),
     # every reader takes only files inside the .ssd's folder, links resolved
@@ -404,9 +406,6 @@ CLI_PROBES: list[tuple[str, list[str], int, str, dict[str, str]]] = [
     ("run-ssd-symlink", ["run", "{d}/symlink_fmu.ssd", "--out", "{out}"], 2,
      "through a symbolic link, outside the .ssd's folder", {}),
     ("run-ssd-parent-ssv", ["run", "{d}/parent_ssv.ssd", "--out", "{out}"], 2, "outside the .ssd's folder", {}),
-    ("export-ssd-symlink", ["export", "{d}/symlink_fmu.ssd", "--out", "{out}.ssp"], 2,
-     "through a symbolic link, outside the .ssd's folder", {}),
-    ("export-ssd-parent", ["export", "{d}/parent_fmu.ssd", "--out", "{out}.ssp"], 2, "outside the .ssd's folder", {}),
     ("run-ssd-uri", ["run", "{d}/uri_fmu.ssd", "--out", "{out}"], 2, "a URI (scheme 'file') is not supported", {}),
     ("run-ssp-file-uri", ["run", "{d}/uri_fmu.ssp", "--out", "{out}"], 2, "a URI (scheme 'file') is not supported",
      {}),

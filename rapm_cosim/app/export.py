@@ -2,10 +2,13 @@
 
 The archive holds ``SystemStructure.ssd`` (the system with the scenario's
 parameters bound inline on the components, the flat subset libcosim reads, and
-the OSP fixed-step annotation) and the FMUs under ``resources/``. libcosim loads
+the fixed-step annotations) and the FMUs under ``resources/``. libcosim loads
 it with ``CosimExecution.from_ssp_file``; the project's master runs it as well.
-An ``.ssd`` file is packed with the FMUs its components name (relative to it), with its
-own parameters (``scenario`` is then not applied).
+An ``.ssd`` file is packed with every FMU its components name (relative to it, ``../``
+included; a file that is not an FMU is refused), the sources rewritten to the archive's
+``resources/``, with its own parameters (``scenario`` is then not applied). The step size is
+written for libcosim and Ecos (the OSP annotation) and for OMSimulator (the OpenModelica
+annotation on the root system, which its SSP importer requires).
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
         if src.suffix != ".ssd" or not src.is_file():
             raise unknown_system_error(name, "an existing .ssd file (an .ssp is already self-contained)")
         system = read_ssd(src)
-        fmus = _contained_fmus(system, src)
+        fmus = _system_fmus(system, src)
         out.parent.mkdir(parents=True, exist_ok=True)
         return write_ssp(system, fmus, out)
     from rapm_cosim.app.building import built_system
@@ -70,29 +73,36 @@ def export_system(name: str, out: Path | str, fmu_dir: Path | str = "fmus", scen
     return write_ssp(system, {c.name: c.source for c in system.components}, out)
 
 
-def _contained_fmus(system: Any, ssd: Path) -> dict[str, Path]:
-    """The FMU files of ``system``'s components, each inside the ``.ssd``'s folder and an FMU
-    archive (a ``modelDescription.xml`` in a zip), or :class:`SspError`: an archive packs
-    only what belongs to the system, never a file from elsewhere (``../../etc/passwd``)."""
+def _system_fmus(system: Any, ssd: Path) -> dict[str, Path]:
+    """The FMU file of each of ``system``'s components: its source as written, relative to the
+    ``.ssd``'s folder (``../`` and absolute paths included, links followed), for the archive to
+    pack under ``resources/``. A URI, a missing file and a file that is not an FMU archive (no
+    ``modelDescription.xml`` in a zip, or over the reading limits) raise :class:`SspError`
+    naming the component: an archive packs FMUs, never another file (``../../etc/passwd``)."""
+    import urllib.parse
     import zipfile
 
     from rapm_cosim.master.errors import SspError
-    from rapm_cosim.master.ssp import check_fmu, contained_source
+    from rapm_cosim.master.ssp import check_fmu
 
+    folder = ssd.resolve().parent  # as the reader takes it: an .ssd that is a link names files beside its target
     out: dict[str, Path] = {}
     for comp in system.components:
         where = f'<ssd:Component name="{comp.name}" source="{comp.source}">'
-        # inside the .ssd's folder once links are resolved, as for every reader
-        path = contained_source(comp.source, ssd.resolve().parent, str(ssd), where)
+        scheme = urllib.parse.urlsplit(comp.source).scheme
+        if len(scheme) > 1:  # one letter: a Windows drive
+            raise SspError(str(ssd), where, f"a URI (scheme {scheme!r}) is not supported: give the FMU's path "
+                           "relative to the .ssd")
+        path = (folder / comp.source).resolve()
         if not path.is_file():
             raise SspError(str(ssd), where, f"FMU {path} does not exist or is not a regular file")
-        check_fmu(path)
         try:
             with zipfile.ZipFile(path) as zf:
                 zf.getinfo("modelDescription.xml")
         except (OSError, zipfile.BadZipFile, KeyError):
             raise SspError(str(ssd), where, f"{path} is not an FMU (no modelDescription.xml in a zip "
-                           "archive)") from None
+                           "archive): only FMUs are packed") from None
+        check_fmu(path)  # the reading limits, as for every FMU
         out[comp.name] = path
     return out
 

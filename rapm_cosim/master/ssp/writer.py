@@ -41,6 +41,7 @@ from rapm_cosim.master.ssp.model import (
     Component,
     Connection,
     Connector,
+    DefaultExperiment,
     Enumeration,
     Parameter,
     ParameterBinding,
@@ -381,6 +382,36 @@ def connectors_from_fmus(
     return dataclasses.replace(system, components=tuple(new_components), enumerations=tuple(enumerations.values()))
 
 
+def _experiment_from_fmus(system: SystemDescription, fmu_paths: Mapping[str, Path]) -> SystemDescription:
+    """``system`` with the stop time and step size it does not give taken from its FMUs'
+    ``DefaultExperiment`` where they agree (those without one left out), the values the master
+    runs it with: the archive then states its experiment for every engine (OMSimulator's
+    importer refuses a system without a step). Where they disagree or none gives one, left
+    unset (the master then asks for the value)."""
+    from fmpy import read_model_description
+
+    de = system.default_experiment
+    if de is not None and de.stop_time is not None and de.step_size is not None:
+        return system
+    found: dict[str, set[float]] = {"startTime": set(), "stopTime": set(), "stepSize": set()}
+    for path in dict.fromkeys(fmu_paths.values()):
+        fmu_de = read_model_description(str(path), validate=False).defaultExperiment
+        for attr, values in found.items():
+            raw = getattr(fmu_de, attr, None) if fmu_de is not None else None
+            with contextlib.suppress(TypeError, ValueError):
+                values.add(float(raw))  # type: ignore[arg-type]  # None or not a number: left out
+
+    def agreed(given: float | None, attr: str) -> float | None:
+        return given if given is not None or len(found[attr]) != 1 else next(iter(found[attr]))
+
+    # the master takes the start time from the FMUs only when the system has no DefaultExperiment
+    start = de.start_time if de is not None else agreed(None, "startTime")
+    given = de or DefaultExperiment(stop_time=None, step_size=None)
+    new = DefaultExperiment(0.0 if start is None else start, agreed(given.stop_time, "stopTime"),
+                            agreed(given.step_size, "stepSize"))
+    return system if new == de else dataclasses.replace(system, default_experiment=new)
+
+
 def write_ssp(
     system: SystemDescription, fmu_paths: Mapping[str, str | Path], path: str | Path
 ) -> Path:
@@ -389,7 +420,8 @@ def write_ssp(
     ``fmu_paths`` maps component names to FMU files (components not in it keep the FMU their
     source points at, resolved as the master does). Components sharing one FMU file share
     one archive entry. Connectors missing for connection ends are declared from the FMUs
-    and the parameter bindings are flattened onto the components (see :func:`write_ssd`).
+    and the parameter bindings are flattened onto the components (see :func:`write_ssd`); a
+    stop time or step size the system does not give is the FMUs' (:func:`_experiment_from_fmus`).
     """
     path = Path(path)
     files: dict[str, Path] = {}
@@ -403,7 +435,7 @@ def write_ssp(
                 str(system.origin), f'<ssd:Component name="{comp.name}">',
                 "is inside an archive: pass its FMU in fmu_paths",
             )
-    system = connectors_from_fmus(system, files)
+    system = _experiment_from_fmus(connectors_from_fmus(system, files), files)
     members: dict[Path, str] = {}
     taken: set[str] = set()
     components = []
