@@ -48,6 +48,7 @@ SLOW_FIXTURES = frozenset({
     "feedthrough3",      # test_native_fmi3.py: compiles NativeFeedthrough through the FMI 3.0 adapter
     "clean_python",      # test_clean_env.py: a venv, pip
     "ecos",              # test_ecos.py: the Ecos host (processes)
+    "omsimulator",       # test_omsimulator.py: OMSimulator's command line and C API (processes; skips without it)
     "cpu_load",          # test_exit_stress.py: a busy process
     "wheel",             # test_packaging.py: pip wheel
     "python_env",        # test_python_loader.py: asks this Python for its libpython (a process)
