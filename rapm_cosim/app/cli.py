@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     pp.set_defaults(func=_cmd_paper)
 
     e = sub.add_parser("export", **subcommand("export"))
-    e.add_argument("system", help=f"{named}, or a path to an .ssd file")
+    e.add_argument("system", help=f"{named}, or a path to an .ssd file (every FMU it names is packed)")
     e.add_argument("--scenario", choices=list(SCENARIOS), type=_Names(SCENARIOS), default="nominal",
                    help="the parameters bound on a shipped system (an .ssd keeps its own)")
     e.add_argument("--out", required=True, type=Path, help="the .ssp file to write")

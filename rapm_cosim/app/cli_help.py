@@ -70,7 +70,8 @@ PAGES: dict[str, tuple[str, str]] = {
     "paper": ("the paper's comparison by co-simulation: results, table, every figure",
               "  rapm-cosim paper --out out/paper\n"
               "  rapm-cosim paper --out out/paper-short --stop-time 1"),
-    "export": ("write a self-contained .ssp (system, scenario parameters, FMUs)",
+    "export": ("write a self-contained .ssp (system, scenario parameters, FMUs, the step for libcosim, Ecos and "
+               "OMSimulator)",
                "  rapm-cosim export rose-rafsmsc --scenario disturbance --out out/rose-rafsmsc-disturbance.ssp\n"
                "  rapm-cosim export fmus/rose-ctc-offset.ssd --out out/rose-ctc-offset.ssp"),
     "check-swap": ("can B.fmu replace A.fmu in the shipped systems? "
