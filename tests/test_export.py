@@ -66,3 +66,18 @@ def test_an_export_states_the_experiment_the_fmus_give(fmu_dir: Path, tmp_path: 
     assert read_system(ssp).default_experiment == DefaultExperiment(0.0, 6.283, 0.001)
     assert b'<oms:FixedStepMaster description="oms-ma" stepSize="0.001"' in \
         zipfile.ZipFile(ssp).read("SystemStructure.ssd")
+
+
+def test_a_run_reports_the_annotations_the_master_does_not_read(fmu_dir: Path, tmp_path: Path) -> None:
+    """The reader's note is one of the run's warnings (the CLI prints it as ``warning: ...``)."""
+    from rapm_cosim.app.runs import run_system
+
+    text = write_shipped_ssd("rose-ctc", fmu_dir).read_text()
+    vendor = ('<ssd:Annotations><ssc:Annotation type="com.example.layout"><Position x="1"/></ssc:Annotation>'
+              '</ssd:Annotations></ssd:Component>')
+    marked = fmu_dir / "rose-ctc-vendor-annotation.ssd"  # beside the FMUs it names
+    marked.write_text(text.replace("</ssd:Component>", vendor, 1))
+    run = run_system(str(marked), tmp_path / "out", stop_time=0.01)
+    assert run.completed
+    (note,) = [w for w in run.warnings if "annotations the master does not read" in w]
+    assert "com.example.layout on ssd:Component 'trajectory'" in note

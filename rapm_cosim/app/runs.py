@@ -228,8 +228,10 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
 
     sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))
-    if not shipped:
-        sys_desc = read_system(sys_desc)
+    with warnings.catch_warnings(record=True) as read_notes:  # the reader's notes are the run's warnings too
+        warnings.simplefilter("always", CosimWarning)
+        if not shipped:
+            sys_desc = read_system(sys_desc)
     overrides = {**overrides, **(params or {})}
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
     _check_step(sys_desc, step, overrides)
@@ -273,7 +275,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                     if result.terminated:
                         done.update(terminated_at=result.end_time, termination_reason=result.reason)
                     doc = folder.finish(result.status, metrics=streamed.result(), **done, **_partial(streamed))
-    messages = tuple(dict.fromkeys(str(w.message) for w in caught))
+    messages = tuple(dict.fromkeys(str(w.message) for w in (*read_notes, *caught)))
     return Run(system, scenario_name, algorithm, runner, result.with_outcome(warnings=messages),
                Metrics.from_mapping(doc), doc, Path(out_dir) if out_dir is not None else None, messages)
 
