@@ -137,3 +137,27 @@ def test_omsimulators_command_line_runs_the_exported_ssp_like_our_jacobi_master(
         np.testing.assert_allclose(values, mine, rtol=1e-10, atol=1e-11, err_msg=name)  # its 12 digits
         compared += 1
     assert compared >= 20  # the plant's, the controller's and the trajectory's variables
+
+
+def test_the_corpus_script_reads_omsimulators_results(omsimulator, fmu_dir, tmp_path):
+    """scripts/ssp_corpus.py with OMSimulator as the engine: our exported archive agrees."""
+    import argparse
+    import importlib.util
+
+    from rapm_cosim.app.export import export_system
+
+    spec = importlib.util.spec_from_file_location("ssp_corpus", Path(__file__).parent.parent / "scripts" /
+                                                  "ssp_corpus.py")
+    assert spec is not None and spec.loader is not None
+    corpus = importlib.util.module_from_spec(spec)
+    sys.modules["ssp_corpus"] = corpus  # its dataclasses look their module up
+    try:
+        spec.loader.exec_module(corpus)
+        folder = tmp_path / "corpus"
+        folder.mkdir()
+        ssp = export_system("rose-rafsmsc", folder / "rose-rafsmsc.ssp", fmu_dir)
+        row = corpus.run_file(ssp, folder, argparse.Namespace(timeout=600.0, max_stop_time=0.2), None, omsimulator)
+    finally:
+        sys.modules.pop("ssp_corpus", None)
+    assert (row.engine.engine, row.verdict) == ("OMSimulator", "agree")
+    assert row.compared >= 20 and row.max_diff <= 1e-9
