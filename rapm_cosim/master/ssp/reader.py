@@ -17,7 +17,7 @@ with an optional ``prefix`` and an ``ssd:ParameterMapping`` (inline or an ``.ssm
 ``ssm:MappingEntry`` with a linear, Boolean, Integer or Enumeration mapping transformation);
 ``ssv:Real/@unit`` with ``ssd:Units`` and ``ssv:Units`` (the master converts the value to the
 FMU's unit); ``ssd:DefaultExperiment`` (a step size from the Open Simulation Platform
-annotation ``osp:FixedStepAlgorithm/@baseStepSize``). :mod:`~rapm_cosim.master.ssp.hierarchy`
+or OpenModelica annotation: :mod:`~rapm_cosim.master.ssp.annotations`). :mod:`~rapm_cosim.master.ssp.hierarchy`
 flattens the systems into one :class:`SystemDescription` (components named by path);
 ``ssd:SignalDictionaries`` (inline or ``.ssb``) and ``ssd:SignalDictionaryReference`` s (a
 signal bus: one signal per entry). Not supported (refused, naming the element): mapping
@@ -55,6 +55,7 @@ from rapm_cosim.common.files import (
     read_member,
 )
 from rapm_cosim.master.errors import CosimWarning, SspError
+from rapm_cosim.master.ssp.annotations import read_experiment
 from rapm_cosim.master.ssp.hierarchy import DictionaryReference, SystemNode, flatten
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
@@ -73,7 +74,6 @@ from rapm_cosim.master.ssp.model import (
     Component,
     Connection,
     Connector,
-    DefaultExperiment,
     Parameter,
     ParameterBinding,
     SystemDescription,
@@ -343,18 +343,7 @@ def _read_description(data: bytes, place: _Place) -> SystemDescription:
         report.add(SspError(place.file, f'<ssd:System name="{node.name}">', "has no ssd:Component"))
     report.check()
 
-    experiment = None
-    de = root.find(_qn(SSD, "DefaultExperiment"))
-    if de is not None:
-        step = None
-        for alg in de.iter(_qn(OSP, "FixedStepAlgorithm")):
-            step = _float(alg, "baseStepSize", place.file)
-        start = _float(de, "startTime", place.file, 0.0)
-        experiment = DefaultExperiment(
-            start_time=0.0 if start is None else start,
-            stop_time=_float(de, "stopTime", place.file),
-            step_size=step,
-        )
+    experiment = read_experiment(root, place.file)  # ssd:DefaultExperiment and the vendor annotations of the step
     return SystemDescription(
         name=node.name,
         components=components,

@@ -8,7 +8,8 @@ each component, and requires each connection end to be a declared connector with
 so by default the writer merges every binding that applies to a component (its own, then
 the system's, which take precedence) into one inline ``ssv:ParameterSet`` on the
 component, and :func:`write_ssp` declares the missing connectors from the FMUs' model
-descriptions. A step size is written as the OSP annotation.
+descriptions. A step size is written as the OSP and the OpenModelica annotation
+(:func:`~rapm_cosim.master.ssp.annotations.write_experiment`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 
 from rapm_cosim.common.files import atomic_output, atomic_write_bytes
 from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.ssp.annotations import write_experiment
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
@@ -109,7 +111,7 @@ def _ssd_tree(system: SystemDescription, *, flatten_parameters: bool) -> ET.Elem
     _write_enumerations(root, enumerations)
     _write_units(root, _units_used(system))
     if system.default_experiment is not None:
-        _write_default_experiment(root, system.default_experiment)
+        write_experiment(root, sys_el, system.default_experiment)
     ET.indent(root, space="  ")
     return root
 
@@ -197,24 +199,6 @@ def _write_units(root: ET.Element, units: Sequence[Unit], tag: str = "ssd:Units"
             if u.offset:
                 attrs["offset"] = repr(float(u.offset))
             _sub(u_el, "ssc:BaseUnit", **attrs)
-
-
-def _write_default_experiment(root: ET.Element, de: DefaultExperiment) -> None:
-    de_el = _sub(
-        root,
-        "ssd:DefaultExperiment",
-        startTime=repr(float(de.start_time)),
-        stopTime=None if de.stop_time is None else repr(float(de.stop_time)),
-    )
-    if de.step_size is not None:
-        ann = _sub(
-            _sub(de_el, "ssd:Annotations"), "ssc:Annotation", type="com.opensimulationplatform"
-        )
-        _sub(
-            _sub(ann, "osp:Algorithm"),
-            "osp:FixedStepAlgorithm",
-            baseStepSize=repr(float(de.step_size)),
-        )
 
 
 def _units_used(system: SystemDescription) -> list[Unit]:
@@ -415,6 +399,36 @@ def connectors_from_fmus(
     return dataclasses.replace(system, components=tuple(new_components), enumerations=tuple(enumerations.values()))
 
 
+def _experiment_from_fmus(system: SystemDescription, fmu_paths: Mapping[str, Path]) -> SystemDescription:
+    """``system`` with the stop time and step size it does not give taken from its FMUs'
+    ``DefaultExperiment`` where they agree (those without one left out), the values the master
+    runs it with: the archive then states its experiment for every engine (OMSimulator's
+    importer refuses a system without a step). Where they disagree or none gives one, left
+    unset (the master then asks for the value)."""
+    from fmpy import read_model_description
+
+    de = system.default_experiment
+    if de is not None and de.stop_time is not None and de.step_size is not None:
+        return system
+    found: dict[str, set[float]] = {"startTime": set(), "stopTime": set(), "stepSize": set()}
+    for path in dict.fromkeys(fmu_paths.values()):
+        fmu_de = read_model_description(str(path), validate=False).defaultExperiment
+        for attr, values in found.items():
+            raw = getattr(fmu_de, attr, None) if fmu_de is not None else None
+            with contextlib.suppress(TypeError, ValueError):
+                values.add(float(raw))  # type: ignore[arg-type]  # None or not a number: left out
+
+    def agreed(given: float | None, attr: str) -> float | None:
+        return given if given is not None or len(found[attr]) != 1 else next(iter(found[attr]))
+
+    # the master takes the start time from the FMUs only when the system has no DefaultExperiment
+    start = de.start_time if de is not None else agreed(None, "startTime")
+    given = de or DefaultExperiment(stop_time=None, step_size=None)
+    new = DefaultExperiment(0.0 if start is None else start, agreed(given.stop_time, "stopTime"),
+                            agreed(given.step_size, "stepSize"))
+    return system if new == de else dataclasses.replace(system, default_experiment=new)
+
+
 def write_ssp(
     system: SystemDescription, fmu_paths: Mapping[str, str | Path], path: str | Path
 ) -> Path:
@@ -423,7 +437,8 @@ def write_ssp(
     ``fmu_paths`` maps component names to FMU files (components not in it keep the FMU their
     source points at, resolved as the master does). Components sharing one FMU file share
     one archive entry. Connectors missing for connection ends are declared from the FMUs
-    and the parameter bindings are flattened onto the components (see :func:`write_ssd`).
+    and the parameter bindings are flattened onto the components (see :func:`write_ssd`); a
+    stop time or step size the system does not give is the FMUs' (:func:`_experiment_from_fmus`).
     """
     path = Path(path)
     files: dict[str, Path] = {}
@@ -437,7 +452,7 @@ def write_ssp(
                 str(system.origin), f'<ssd:Component name="{comp.name}">',
                 "is inside an archive: pass its FMU in fmu_paths",
             )
-    system = connectors_from_fmus(system, files)
+    system = _experiment_from_fmus(connectors_from_fmus(system, files), files)
     members: dict[Path, str] = {}
     taken: set[str] = set()
     components = []
