@@ -241,14 +241,9 @@ def _execute(
 
 
 def _fn(inst: Instance, name: str) -> str:
-    """An FMI 2.0 function's name as the instance's FMI version calls it (FMI 3.0:
-    ``fmi3...``, Real as Float64, Integer as Int32; fmi2SetupExperiment's times go to
-    fmi3EnterInitializationMode; fmi2Instantiate is fmi3InstantiateCoSimulation)."""
-    if inst.fmi == "fmi2":
-        return name
-    return (name.replace("fmi2SetupExperiment", "fmi3EnterInitializationMode (times)")
-            .replace("fmi2Instantiate", "fmi3InstantiateCoSimulation").replace("fmi2", "fmi3")
-            .replace("Real", "Float64").replace("Integer", "Int32"))
+    """An FMI 2.0 function's name as the instance's binding calls it
+    (:meth:`~rapm_cosim.master.instances.Instance.function_name`)."""
+    return inst.function_name(name)
 
 
 def _initialize(
@@ -279,7 +274,7 @@ def _initialize(
         if values == before:
             break
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2ExitInitializationMode"), inst.fmu.exitInitializationMode)
+        call(inst, "initialise", _fn(inst, "fmi2ExitInitializationMode"), inst.exit_initialization)
     for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2GetXxx (outputs after initialization)"), inst.get_outputs, values)
         inst.bind_step()

@@ -58,9 +58,6 @@ def interface_problems(name: str, path: Path, md: Any) -> list[str]:
     """What in the FMI 3.0 model description ``md`` the master cannot run, each naming the
     variable (empty: none)."""
     where = f"component {name!r}: {path.name}"
-    if md.coSimulation is None:
-        return [f"{where} is an FMI 3.0 FMU without a CoSimulation interface; this master runs "
-                "co-simulation FMUs only (export the model as an FMI 3.0 or 2.0 co-simulation FMU)"]
     problems = []
     for v in md.modelVariables:
         if v.type == "Clock" or v.clocks:

@@ -70,12 +70,28 @@ def _without_folder(text: str, folder: Path) -> str:
 
 
 class Instance:
-    """One FMU instance with the buffers of its per-step calls (FMI 2.0; FMI 3.0:
-    :class:`rapm_cosim.master.instances3.Instance3`, with the same interface)."""
+    """One FMU instance with the buffers of its per-step calls.
+
+    This class is the instance of every FMI version and interface, and its binding to FMI
+    2.0 co-simulation; a binding to another version or interface subclasses it, as fmpy's
+    classes share one base, and gives its own fmpy class, ctypes types, function names and
+    lifecycle: :class:`rapm_cosim.master.instances1.Instance1` (FMI 1.0 co-simulation),
+    :class:`rapm_cosim.master.instances3.Instance3` (FMI 3.0 co-simulation) and the
+    model-exchange instances of :mod:`rapm_cosim.master.model_exchange` (FMI 1.0, 2.0, 3.0).
+    The stepping loop (:mod:`rapm_cosim.master.cosim`) calls the same methods of each:
+    ``instantiate``, ``set_parameters``, ``setup_experiment``, ``enter_initialization``,
+    ``exit_initialization``, ``set_inputs``, ``do_step`` (``bind_step``), ``get_outputs``,
+    ``close``.
+    """
 
     #: the prefix of the FMI functions it calls
     fmi = "fmi2"
+    #: the FMI interface it runs: ``CoSimulation`` or ``ModelExchange``
+    kind = "CoSimulation"
     _ctypes = _CTYPE
+    #: the binding's own name of each FMI 2.0 function the loop names in its messages
+    #: (:meth:`function_name`; FMI 2.0 co-simulation: the names themselves)
+    FUNCTION_NAMES: dict[str, str] = {}
 
     def _init_common(self, plan: ComponentPlan) -> None:
         self.name = plan.name
@@ -84,29 +100,18 @@ class Instance:
         self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
         self.errors_logged = 0  # messages of status error or fatal
 
-    def __init__(self, plan: ComponentPlan) -> None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-        )
-        from fmpy.logging import addLoggerProxy
-
+    def _load(self, plan: ComponentPlan, fmpy_class: Any) -> None:
+        """Extract the FMU (once per FMU and process) and load its binary with ``fmpy_class``
+        (fmpy's FMU1Slave, FMU2Model, FMU3Slave, ...) into ``self.fmu``."""
         self._init_common(plan)
-        md = plan.model_description
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
-        self.unzip_dir = acquire_extraction(plan.fmu, safe, plan.extract_bytes, plan.where or None)  # once per FMU and process
+        identifier = plan.identifier
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", identifier)
+        self.unzip_dir = acquire_extraction(plan.fmu, safe, plan.extract_bytes, plan.where or None)
         self.released = False
         cwd = os.getcwd()
         try:
-            self.fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=str(self.unzip_dir),
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=plan.name,
-            )
+            self.fmu = fmpy_class(guid=plan.model_description.guid, unzipDirectory=str(self.unzip_dir),
+                                  modelIdentifier=identifier, instanceName=plan.name)
         except BaseException as exc:
             # fmpy changes into the binaries folder to load the library and stays there when
             # the load fails: every relative path of the run would then point into it
@@ -116,16 +121,19 @@ class Instance:
             raise RuntimeError(f"cannot load the binary of {Path(plan.fmu).name}: "
                                f"{_without_folder(str(exc), self.unzip_dir)}") from exc
         self.env = _register_log_sink(self)
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = _log_dispatcher()
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        callbacks.componentEnvironment = self.env
-        # fmpy's native proxy formats printf-style messages, then calls the one Python
-        # logger registered last (a process-wide variable): ours, which dispatches on
-        # componentEnvironment and passes foreign messages on to fmpy's printLogMessage.
-        addLoggerProxy(ctypes.byref(callbacks))
-        self._callbacks = callbacks
+
+    def __init__(self, plan: ComponentPlan) -> None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+        )
+
+        self._load(plan, FMU2Slave)
+        self._callbacks = _fmi2_callbacks(self.env, fmi2CallbackFunctions, fmi2CallbackAllocateMemoryTYPE,
+                                          fmi2CallbackFreeMemoryTYPE, calloc, free)
         self.state = "loaded"
         self._prepare_buffers()
 
@@ -323,6 +331,23 @@ class Instance:
         """``fmi2EnterInitializationMode``."""
         self.fmu.enterInitializationMode()
 
+    def exit_initialization(self) -> None:
+        """``fmi2ExitInitializationMode``."""
+        self.fmu.exitInitializationMode()
+
+    def reset(self) -> None:
+        """Back to the state after instantiation (``fmi2Reset``), for a kept instance's next run."""
+        self.fmu.reset()
+
+    def function_name(self, name: str) -> str:
+        """``name``, a text naming FMI 2.0 functions (``fmi2SetReal/Integer (parameters)``), with
+        each function named as this binding calls it (:attr:`FUNCTION_NAMES`)."""
+        table = self.FUNCTION_NAMES
+        if not table:
+            return name
+        pattern = "|".join(re.escape(k) for k in sorted(table, key=len, reverse=True))
+        return re.sub(pattern, lambda m: table[m.group(0)], name)
+
     def do_step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)``; replaced by the bound raw call in :meth:`bind_step`."""
         self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
@@ -423,6 +448,8 @@ class Instance:
             log.warning("%s: freeing the instance failed: %s", self.name, exc)
         finally:
             _LOG_SINKS.pop(self.env, None)
+            if _LOG_SINKS_BY_NAME.get(self.name.encode("utf-8")) is self:
+                del _LOG_SINKS_BY_NAME[self.name.encode("utf-8")]
             if self.state != "fatal":
                 self.state = "freed"
             if release:
@@ -449,10 +476,32 @@ def _register_log_sink(inst: Instance) -> int:
     return env
 
 
+def _fmi2_callbacks(env: int, struct: Any, allocate_type: Any, free_type: Any, calloc: Any, free: Any) -> Any:
+    """The FMI 2.0 callback functions of one instance: the master's logger, whose
+    ``componentEnvironment`` ``env`` names the instance."""
+    from fmpy.logging import addLoggerProxy
+
+    callbacks = struct()
+    callbacks.logger = _log_dispatcher()
+    callbacks.allocateMemory = allocate_type(calloc)
+    callbacks.freeMemory = free_type(free)
+    callbacks.componentEnvironment = env
+    # fmpy's native proxy formats printf-style messages, then calls the one Python logger
+    # registered last (a process-wide variable): ours, which dispatches on
+    # componentEnvironment and passes foreign messages on to fmpy's printLogMessage.
+    addLoggerProxy(ctypes.byref(callbacks))
+    return callbacks
+
+
+#: FMI 1.0 instances by instance name, while they are instantiated (FMI 1.0's logger gets the
+#: component, not an environment; the component is known once fmiInstantiateXxx returns)
+_LOG_SINKS_BY_NAME: dict[bytes, Instance] = {}
+
+
 def _dispatch_log(env: int | None, instance: bytes, status: int, category: bytes,
                   message: bytes) -> None:
     try:
-        sink = _LOG_SINKS.get(env or 0)
+        sink = _LOG_SINKS.get(env or 0) or _LOG_SINKS_BY_NAME.get(instance or b"")
         if sink is None:
             from fmpy.fmi1 import printLogMessage
 
@@ -523,19 +572,11 @@ def call(inst: Instance, phase: str, function: str, fn: Callable[..., Any], *arg
         raise Failure(inst, name, status, str(exc), phase=phase) from exc
 
 
-#: the FMI 3.0 instance class, registered by :mod:`rapm_cosim.master.instances3` when it is
-#: imported (the master's :mod:`~rapm_cosim.master.cosim` imports it), so that this module
-#: does not import it back
-FMI3_INSTANCE: list[Callable[[ComponentPlan], Instance]] = []
-
-
 def _open(plan: ComponentPlan) -> Instance:
-    """A new instance of ``plan``'s FMU (FMI 3.0: the registered class)."""
-    if str(plan.model_description.fmiVersion).startswith("3."):
-        if not FMI3_INSTANCE:
-            raise RuntimeError("FMI 3.0 FMU: import rapm_cosim.master.instances3 first")
-        return FMI3_INSTANCE[0](plan)
-    return Instance(plan)
+    """A new instance of ``plan``'s FMU, of the binding of its FMI version and interface."""
+    from rapm_cosim.master.bindings import open_instance
+
+    return open_instance(plan)
 
 
 class InstanceCache:
@@ -560,7 +601,7 @@ class InstanceCache:
             self.loads += 1
             return _open(plan)
         try:
-            inst.fmu.reset()
+            inst.reset()
         except Exception:
             inst.state = "error"
             inst.close()

@@ -21,14 +21,10 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-import re
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
-from rapm_cosim.master.extraction import acquire as acquire_extraction
-from rapm_cosim.master.extraction import release as release_extraction
-from rapm_cosim.master.instances import _LOG_SINKS, FMI3_INSTANCE, Instance, _register_log_sink, _without_folder
+from rapm_cosim.master.instances import _LOG_SINKS, Instance
 from rapm_cosim.master.plan import ComponentPlan
 
 __all__ = ["Instance3", "open_instance"]
@@ -41,11 +37,11 @@ _DISPATCHER3: Any = None
 
 
 def open_instance(plan: ComponentPlan) -> Instance:
-    """The instance of ``plan``'s FMU: :class:`Instance3` for FMI 3.0, else
-    :class:`~rapm_cosim.master.instances.Instance`."""
-    if str(plan.model_description.fmiVersion).startswith("3."):
-        return Instance3(plan)
-    return Instance(plan)
+    """The instance of ``plan``'s FMU, of the binding of its FMI version and interface
+    (:func:`rapm_cosim.master.bindings.open_instance`)."""
+    from rapm_cosim.master.bindings import open_instance as open_binding
+
+    return open_binding(plan)
 
 
 def _dispatch_log3(env: int | None, status: int, category: bytes | None, message: bytes | None) -> None:
@@ -72,33 +68,29 @@ class Instance3(Instance):
 
     fmi = "fmi3"
     _ctypes = _CTYPE3
+    FUNCTION_NAMES = {
+        "fmi2Instantiate": "fmi3InstantiateCoSimulation",
+        "fmi2SetupExperiment": "fmi3EnterInitializationMode (times)",
+        "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+        "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
+        "fmi2SetReal/Integer/Boolean/String": "fmi3SetFloat64/Int32/Boolean/String",
+        "fmi2SetXxx": "fmi3SetXxx", "fmi2GetXxx": "fmi3GetXxx", "fmi2DoStep": "fmi3DoStep",
+    }
 
     def __init__(self, plan: ComponentPlan) -> None:
         from fmpy.fmi3 import FMU3Slave
 
-        self._init_common(plan)
-        md = plan.model_description
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
-        self.unzip_dir = acquire_extraction(plan.fmu, safe, plan.extract_bytes, plan.where or None)
-        self.released = False
-        cwd = os.getcwd()
-        try:
-            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(self.unzip_dir),
-                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=plan.name)
-        except BaseException as exc:
-            os.chdir(cwd)
-            release_extraction(self.unzip_dir)
-            self.released = True
-            raise RuntimeError(f"cannot load the binary of {Path(plan.fmu).name}: "
-                               f"{_without_folder(str(exc), self.unzip_dir)}") from exc
-        self.env = _register_log_sink(self)
+        self._load(plan, FMU3Slave)
+        self._init_fmi3()
+        self.state = "loaded"
+        self._prepare_buffers()
+
+    def _init_fmi3(self) -> None:
         self._terminate = ctypes.c_bool(False)
         self._event = ctypes.c_bool(False)
         self._early = ctypes.c_bool(False)
         self._last = ctypes.c_double(math.nan)
         self._times: tuple[float, float | None] = (0.0, None)
-        self.state = "loaded"
-        self._prepare_buffers()
 
     def _raw_functions(self) -> tuple[dict[str, Callable[..., int]], dict[str, Callable[..., int]]]:
         fmu = self.fmu
@@ -203,4 +195,3 @@ class Instance3(Instance):
                 + (f", lastSuccessfulTime = {reached!r} s" if reached is not None else ""))
 
 
-FMI3_INSTANCE[:] = [Instance3]

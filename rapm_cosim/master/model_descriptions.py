@@ -47,15 +47,17 @@ def read_validated(path: str | Path) -> Any:
     return md
 
 
-def binary_problem(name: str, path: str | Path, md: Any) -> str | None:
-    """Why the co-simulation FMU ``path`` cannot be loaded on this platform (it has no
-    ``binaries/<platform>/<modelIdentifier><ext>``, or it is not a regular file), or None;
-    checked before a run starts so that a damaged FMU is refused with nothing written."""
+def binary_problem(name: str, path: str | Path, md: Any, identifier: str | None = None) -> str | None:
+    """Why the FMU ``path`` cannot be loaded on this platform (it has no
+    ``binaries/<platform>/<identifier><ext>``, or it is not a regular file), or None;
+    checked before a run starts so that a damaged FMU is refused with nothing written.
+    ``identifier``: the model identifier of the interface that runs (default: co-simulation's)."""
     import zipfile
 
     from fmpy import platform, platform_tuple, sharedLibraryExtension
 
-    identifier = md.coSimulation.modelIdentifier
+    if identifier is None:
+        identifier = md.coSimulation.modelIdentifier
     folder = platform_tuple if str(md.fmiVersion).startswith("3.") else platform  # FMI 3.0: x86_64-linux
     member = f"binaries/{folder}/{identifier}{sharedLibraryExtension}"
     p = Path(path)

@@ -79,6 +79,12 @@ class RunOptions:
         skip_unknown_parameters: a system parameter binding naming a variable its FMU does
             not have is skipped with a warning instead of being a problem (for swapped FMUs).
         report_every: steps between CSV flushes and progress callbacks.
+        solver: how the master integrates a model-exchange FMU inside each communication
+            step: ``cvode`` (fmpy's CVode wrapper, variable step, state events located) or
+            ``euler`` (forward Euler with the fixed step ``solver_step``).
+        tolerance: CVode's relative tolerance (also given to the FMU); None: the FMU's
+            DefaultExperiment tolerance, else 1e-6.
+        solver_step: Euler's step, CVode's largest step [s]; None: the communication step.
     """
 
     step_size: float | None = None
@@ -90,6 +96,26 @@ class RunOptions:
     record: Sequence[str] = ()
     skip_unknown_parameters: bool = False
     report_every: int = 100
+    solver: str = "cvode"
+    tolerance: float | None = None
+    solver_step: float | None = None
+
+
+#: the integration methods of model-exchange FMUs (``RunOptions.solver``)
+SOLVERS = ("cvode", "euler")
+#: CVode's relative tolerance where neither the run nor the FMU gives one
+DEFAULT_TOLERANCE = 1e-6
+#: the FMI interfaces a component can run (``ssd:Component implementation``; ``any``: either)
+IMPLEMENTATIONS = ("any", "CoSimulation", "ModelExchange")
+
+
+@dataclass(frozen=True)
+class Integration:
+    """How the master integrates a model-exchange component (:mod:`rapm_cosim.master.model_exchange`)."""
+
+    method: str = "cvode"
+    tolerance: float = DEFAULT_TOLERANCE
+    step: float = math.inf  # Euler's step, CVode's largest step
 
 
 @dataclass(frozen=True)
@@ -148,6 +174,14 @@ class ComponentPlan:
     feedthrough: bool = False  # any output depends on an input
     extract_bytes: int | None = None  # the uncompressed bytes the run's budget counted for it (the extraction's cap)
     where: str = ""  # the FMU as messages name it (x.ssp!/resources/a.fmu for a copy out of an .ssp)
+    kind: str = "CoSimulation"  # the FMI interface it runs: CoSimulation or ModelExchange
+    integration: Integration = field(default_factory=Integration)  # model exchange only
+
+    @property
+    def identifier(self) -> str:
+        """The model identifier of the interface it runs (the binary's name)."""
+        md = self.model_description
+        return str((md.modelExchange if self.kind == "ModelExchange" else md.coSimulation).modelIdentifier)
 
 
 @dataclass
@@ -284,6 +318,7 @@ class _Planner:
         self.mds: dict[str, Any] = {}
         self.fmu_files: dict[str, Path] = {}
         self.extract_bytes: dict[str, int | None] = {}  # component -> declared uncompressed size
+        self.kinds: dict[str, str] = {}  # component -> the FMI interface it runs
         self.sources: dict[str, str] = {}
         self.work_dir: Path | None = None
         self.variables: dict[str, dict[str, Any]] = {}
@@ -328,10 +363,11 @@ class _Planner:
             except Exception as exc:
                 self.problems.append(f"component {comp.name!r}: cannot read the FMU: {exc}")
                 continue
-            problem = _interface_problem(comp.name, path, md)
+            kind, problem = _interface(comp.name, path, md, comp.implementation)
             if problem:
                 self.problems.append(problem)
                 continue
+            self.kinds[comp.name] = kind
             if is_fmi3(md):
                 fmi3_problems = interface_problems(comp.name, path, md)
                 if fmi3_problems:
@@ -423,7 +459,8 @@ class _Planner:
         self.plans = {
             n: ComponentPlan(name=n, fmu=self.fmu_files[n], model_description=self.mds[n],
                              slots=[s for s in self.slots if s.component == n], feedthrough=comp_ft[n],
-                             extract_bytes=self.extract_bytes.get(n), where=self.sources.get(n, ""))
+                             extract_bytes=self.extract_bytes.get(n), where=self.sources.get(n, ""),
+                             kind=self.kinds.get(n, "CoSimulation"))
             for n in self.names
             if n in self.mds
         }
@@ -705,6 +742,41 @@ class _Planner:
         if self.options.report_every < 1:
             self.problems.append(f"report_every = {self.options.report_every!r} must be >= 1")
         self.start, self.stop, self.step = start, stop, step
+        self._integration(step if step_ok else None)
+
+    def _integration(self, step: float | None) -> None:
+        """The solver options (every problem with them noted) and each model-exchange
+        component's :class:`Integration`."""
+        o = self.options
+        ok = True
+        if o.solver not in SOLVERS:
+            self.problems.append(f"solver {o.solver!r} is not one of {', '.join(SOLVERS)}")
+            ok = False
+        for what, value in (("tolerance", o.tolerance), ("solver_step", o.solver_step)):
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                self.problems.append(f"{what} {value!r} must be a finite number > 0")
+                ok = False
+        if not ok or step is None:
+            return
+        for name, cp in self.plans.items():
+            if cp.kind != "ModelExchange":
+                continue
+            tolerance = o.tolerance
+            if tolerance is None:
+                de = cp.model_description.defaultExperiment
+                raw = getattr(de, "tolerance", None) if de is not None else None
+                try:
+                    tolerance = float(raw) if raw is not None else DEFAULT_TOLERANCE
+                except ValueError:
+                    self.problems.append(f"component {name!r}: DefaultExperiment tolerance={raw!r} is not a number")
+                    continue
+            solver_step = step if o.solver_step is None else min(o.solver_step, step)
+            if o.solver == "euler" and not math.isclose(round(step / solver_step) * solver_step, step,
+                                                        rel_tol=1e-9):
+                self.problems.append(f"solver_step {o.solver_step!r}: Euler's step must divide the "
+                                     f"communication step {step!r} s")
+                continue
+            cp.integration = Integration(o.solver, float(tolerance), float(solver_step))
 
     def _experiment_value(self, given: float | None, system_attr: str, fmu_attr: str,
                           default: float | None = None) -> float | None:
@@ -787,22 +859,29 @@ class _Planner:
         )
 
 
-def _interface_problem(name: str, path: Path, md: Any) -> str | None:
-    """Why a model description is not an FMI 2.0 or 3.0 co-simulation FMU (or has no binary
-    here), or None."""
-    if md.fmiVersion == "2.0" and md.coSimulation is None and md.modelExchange is not None:
-        return (
-            f"component {name!r}: {path.name} is a model-exchange FMU (it has no "
-            "CoSimulation interface); this master only runs co-simulation FMUs (FMI 2.0 and 3.0), it does "
-            "not integrate model-exchange FMUs itself: export the model as a co-simulation FMU "
-            "(with its own solver) instead"
-        )
-    if is_fmi3(md) and md.coSimulation is not None:
-        return binary_problem(name, path, md)
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        return (
-            f"component {name!r}: {path.name} is not an FMI 2.0 or 3.0 co-simulation FMU "
-            f"(fmiVersion {md.fmiVersion}, co-simulation: {md.coSimulation is not None}); "
-            "this master only runs FMI 2.0 and FMI 3.0 co-simulation FMUs"
-        )
-    return binary_problem(name, path, md)
+def _interface(name: str, path: Path, md: Any, implementation: str = "any") -> tuple[str, str | None]:
+    """The FMI interface the component runs (``CoSimulation`` or ``ModelExchange``: the one
+    ``implementation`` asks for, else co-simulation where the FMU has it) and why it cannot
+    (None: it can)."""
+    version = str(md.fmiVersion)
+    if version not in ("1.0", "2.0") and not is_fmi3(md):
+        return "CoSimulation", (f"component {name!r}: {path.name} has fmiVersion {version!r}; this master runs "
+                                "FMI 1.0, 2.0 and 3.0 FMUs")
+    offered = [k for k, interface in (("CoSimulation", md.coSimulation), ("ModelExchange", md.modelExchange))
+               if interface is not None]
+    if implementation not in IMPLEMENTATIONS:
+        return "CoSimulation", (f"component {name!r}: implementation {implementation!r} is not one of "
+                                f"{', '.join(IMPLEMENTATIONS)}")
+    if implementation == "any":
+        if not offered:
+            return "CoSimulation", (f"component {name!r}: {path.name} declares neither a CoSimulation nor a "
+                                    "ModelExchange interface")
+        kind = offered[0]  # co-simulation first
+    else:
+        kind = implementation
+        if kind not in offered:
+            return kind, (f"component {name!r}: the system asks for implementation=\"{kind}\" but {path.name} "
+                          f"(FMI {version}) offers {' and '.join(offered) or 'no interface'}; set implementation "
+                          f"to {' or '.join(repr(k) for k in offered) or 'another value'} (or \"any\")")
+    identifier = (md.modelExchange if kind == "ModelExchange" else md.coSimulation).modelIdentifier
+    return kind, binary_problem(name, path, md, identifier=identifier)

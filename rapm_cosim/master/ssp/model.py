@@ -130,6 +130,9 @@ class Component:
     source: str
     connectors: tuple[Connector, ...] = ()
     parameter_bindings: tuple[ParameterBinding, ...] = ()
+    #: SSP ``implementation``: the FMI interface to run, ``any`` (co-simulation where the FMU
+    #: has it), ``CoSimulation`` or ``ModelExchange``
+    implementation: str = "any"
 
     def connector(self, name: str) -> Connector | None:
         """The declared connector called ``name``, or None."""

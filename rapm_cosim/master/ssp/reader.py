@@ -315,11 +315,16 @@ def _parse_component(
     conns = el.find(_qn(SSD, "Connectors"))
     for c in conns.findall(_qn(SSD, "Connector")) if conns is not None else ():
         connectors.append(_parse_connector(c, file))
+    implementation = el.get("implementation", "any")
+    if implementation not in ("any", "CoSimulation", "ModelExchange"):
+        raise SspError(file, _describe(el), f"implementation {implementation!r} is not one of any, "
+                       "CoSimulation, ModelExchange")
     return Component(
         name=name,
         source=source,
         connectors=tuple(connectors),
         parameter_bindings=_parse_bindings(el, file, load),
+        implementation=implementation,
     )
 
 
