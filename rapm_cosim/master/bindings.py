@@ -4,15 +4,18 @@ the plan chose for it (``ComponentPlan.kind``: ``CoSimulation`` or ``ModelExchan
 =========  ============================================  ==================================================
 FMI        co-simulation                                 model exchange (integrated by the master)
 =========  ============================================  ==================================================
-1.0        :class:`~rapm_cosim.master.instances1.Instance1`  :class:`~rapm_cosim.master.model_exchange.ModelExchange1`
-2.0        :class:`~rapm_cosim.master.instances.Instance`    :class:`~rapm_cosim.master.model_exchange.ModelExchange2`
-3.0        :class:`~rapm_cosim.master.instances3.Instance3`  :class:`~rapm_cosim.master.model_exchange.ModelExchange3`
+1.0        :class:`~rapm_cosim.master.instances1.Instance1`  :class:`~rapm_cosim.master.ModelExchange1`
+2.0        :class:`~rapm_cosim.master.instances.Instance`    :class:`~rapm_cosim.master.ModelExchange2`
+3.0        :class:`~rapm_cosim.master.instances3.Instance3`  :class:`~rapm_cosim.master.ModelExchange3`
 =========  ============================================  ==================================================
 """
 
 from __future__ import annotations
 
-from rapm_cosim.master.instances import Instance
+from rapm_cosim.master.instances import OPEN_INSTANCE, Instance
+from rapm_cosim.master.instances1 import Instance1
+from rapm_cosim.master.instances3 import Instance3
+from rapm_cosim.master.model_exchange import ModelExchange1, ModelExchange2, ModelExchange3
 from rapm_cosim.master.plan import ComponentPlan
 
 __all__ = ["open_instance"]
@@ -22,19 +25,16 @@ def open_instance(plan: ComponentPlan) -> Instance:
     """A new instance of ``plan``'s FMU, of the binding of its FMI version and interface."""
     version = str(plan.model_description.fmiVersion)
     if plan.kind == "ModelExchange":
-        from rapm_cosim.master import model_exchange
-
         if version.startswith("3."):
-            return model_exchange.ModelExchange3(plan)
+            return ModelExchange3(plan)
         if version == "1.0":
-            return model_exchange.ModelExchange1(plan)
-        return model_exchange.ModelExchange2(plan)
+            return ModelExchange1(plan)
+        return ModelExchange2(plan)
     if version.startswith("3."):
-        from rapm_cosim.master.instances3 import Instance3
-
         return Instance3(plan)
     if version == "1.0":
-        from rapm_cosim.master.instances1 import Instance1
-
         return Instance1(plan)
     return Instance(plan)
+
+
+OPEN_INSTANCE[:] = [open_instance]

@@ -127,8 +127,10 @@ def library() -> Any:
 def unsupported(order: Sequence[Any]) -> str | None:
     """Why the C loop cannot step these instances (in the step order), or None."""
     for inst in order:
-        if inst.fmi not in _FUNCTIONS or inst.kind != "CoSimulation":
-            return f"component {inst.name!r} is an {inst.fmi} {inst.kind} FMU"
+        if inst.fmi not in _FUNCTIONS:
+            return f"component {inst.name!r} is an {inst.fmi} FMU"
+        if getattr(inst, "kind", "CoSimulation") != "CoSimulation":  # integrated by the master
+            return f"component {inst.name!r} is a model-exchange FMU"
         cp = inst.plan
         if any(s.type != "Real" for s in cp.slots) or any(ln.type != "Real" for ln in cp.inputs):
             return f"component {inst.name!r} exchanges a value other than Real"

@@ -67,6 +67,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.results import Results
+from rapm_cosim.master.bindings import open_instance
 from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
 from rapm_cosim.master.errors import CosimError
 from rapm_cosim.master.instances import (
@@ -78,7 +79,6 @@ from rapm_cosim.master.instances import (
     release_folders,
     status_of,
 )
-from rapm_cosim.master.instances3 import open_instance
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system

@@ -572,11 +572,17 @@ def call(inst: Instance, phase: str, function: str, fn: Callable[..., Any], *arg
         raise Failure(inst, name, status, str(exc), phase=phase) from exc
 
 
-def _open(plan: ComponentPlan) -> Instance:
-    """A new instance of ``plan``'s FMU, of the binding of its FMI version and interface."""
-    from rapm_cosim.master.bindings import open_instance
+#: the function that opens an instance of the binding of a plan's FMI version and interface,
+#: registered by :mod:`rapm_cosim.master.bindings` when it is imported (the master's
+#: :mod:`~rapm_cosim.master.cosim` imports it), so that this module does not import the bindings back
+OPEN_INSTANCE: list[Callable[[ComponentPlan], Instance]] = []
 
-    return open_instance(plan)
+
+def _open(plan: ComponentPlan) -> Instance:
+    """A new instance of ``plan``'s FMU (:func:`rapm_cosim.master.bindings.open_instance`)."""
+    if not OPEN_INSTANCE:
+        raise RuntimeError("import rapm_cosim.master.bindings first")
+    return OPEN_INSTANCE[0](plan)
 
 
 class InstanceCache:

@@ -27,21 +27,13 @@ from typing import Any
 from rapm_cosim.master.instances import _LOG_SINKS, Instance
 from rapm_cosim.master.plan import ComponentPlan
 
-__all__ = ["Instance3", "open_instance"]
+__all__ = ["Instance3"]
 
 _CTYPE3: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool,
                            "Enumeration": ctypes.c_int64, "String": ctypes.c_char_p}
 _FUNCTION = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Int64",
              "String": "String"}
 _DISPATCHER3: Any = None
-
-
-def open_instance(plan: ComponentPlan) -> Instance:
-    """The instance of ``plan``'s FMU, of the binding of its FMI version and interface
-    (:func:`rapm_cosim.master.bindings.open_instance`)."""
-    from rapm_cosim.master.bindings import open_instance as open_binding
-
-    return open_binding(plan)
 
 
 def _dispatch_log3(env: int | None, status: int, category: bytes | None, message: bytes | None) -> None:
