@@ -53,6 +53,8 @@ SLOW_FIXTURES = frozenset({
     "python_env",        # test_python_loader.py: asks this Python for its libpython (a process)
     "py_fmi3_dir",       # test_fmi3_python.py: build --fmi-version 3 (pythonfmu3) into fmu_dir
     "host3",             # test_fmi3_python.py: compiles the FMI 3.0 C host
+    "fmi1_fmus",         # test_fmu_kinds.py: compiles the FMI 1.0 C fixture (tests/fixtures/native1_cs)
+    "me_event_fmus",     # test_fmu_kinds.py: compiles the model-exchange C fixture with events (native_me_events)
     # long computations in process (tens of seconds each)
     "rafsmsc_sweep",     # test_docs_tables.py: scripts/sweep_rafsmsc.py, about 50 s of closed-loop runs
 })

@@ -7,7 +7,7 @@ the same outputs as RapmPlant to 1e-10 m under the same inputs, alone and swappe
 the shipped systems; failures (workspace, NaN input, invalid parameters) reported with
 fmi2Error and a message; FMU state save/restore and (de)serialization bit-identical;
 instances, reset and calls out of sequence (in a subprocess: a crash fails the test);
-and that the master refuses a model-exchange FMU before starting, saying so.
+and that the master checks a swapped-in model-exchange FMU as any other.
 """
 
 from __future__ import annotations
@@ -484,19 +484,15 @@ def test_model_exchange_fixture_is_a_working_me_fmu(me_fmu):
     assert res["x"][-1] == pytest.approx(math.exp(-1.0), rel=1e-3)
 
 
-def test_master_refuses_a_model_exchange_fmu_before_starting(tmp_path, fmus, me_fmu):
+def test_master_takes_a_model_exchange_fmu_and_checks_it_as_any_other(tmp_path, fmus, me_fmu):
+    """A model-exchange FMU is integrated by the master (tests/test_fmu_kinds.py): swapped in
+    for the plant, it is refused for the variables it lacks, before starting, not for its kind."""
     from rapm_cosim.app.runs import run_system
-    from rapm_cosim.app.systems import shipped_system
-    from rapm_cosim.master import SystemValidationError, check_system
+    from rapm_cosim.master import SystemValidationError
 
     out = tmp_path / "me"
     with pytest.raises(SystemValidationError) as refused:
         run_system("rose-ctc", out, fmu_dir=fmus, fmus={"plant": str(me_fmu)})
-    assert "NativeDecay.fmu is a model-exchange FMU" in str(refused.value)
-    assert "only runs co-simulation FMUs (FMI 2.0 and 3.0)" in str(refused.value)
+    assert "model-exchange" not in str(refused.value)
+    assert "plant has no variable" in str(refused.value)
     assert not (out / "results.csv").exists()  # refused before starting
-    from rapm_cosim.master import RunOptions
-
-    with pytest.raises(SystemValidationError, match="model-exchange FMU"):
-        check_system(shipped_system("rose-ctc", fmus), RunOptions(fmus={"plant": str(me_fmu)},
-                                                                   skip_unknown_parameters=True))
