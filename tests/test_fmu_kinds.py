@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from fmi1_helpers import build_fmi1_fixture
+
 from rapm_cosim.master import (
     Component,
     Connection,
