@@ -89,7 +89,8 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
         stop_time: float | None = None, step: float | None = None, algorithm: str = "gauss-seidel",
         params: Mapping[str, Any] | None = None, fmus: Mapping[str, str | Path] | None = None,
         fmu_dir: Path | str = "fmus", check: bool = True, progress: ProgressCallback | None = None,
-        overwrite: bool = False, keep_rows: bool = True) -> Run:
+        overwrite: bool = False, keep_rows: bool = True, solver: str = "cvode",
+        tolerance: float | None = None) -> Run:
     """Co-simulate a shipped system or an ``.ssd``/``.ssp`` file with the fmpy master.
 
     Parameters
@@ -125,6 +126,11 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
     keep_rows : bool, default True
         Keep every row in memory (``run.results``); False keeps the last row only, so a run
         of any length needs bounded memory (the metrics and the files are the same).
+    solver : {"cvode", "euler"}, default "cvode"
+        How the master integrates a model-exchange FMU inside each communication step
+        (:class:`rapm_cosim.master.RunOptions`; Euler's step is the communication step).
+    tolerance : float, optional
+        CVode's relative tolerance; default the FMU's DefaultExperiment tolerance, else 1e-6.
 
     Returns
     -------
@@ -147,7 +153,8 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
     result = run_system(str(system), out, scenario=scenario, stop_time=stop_time, step=step,
                         algorithm=algorithm, params=dict(params or {}),
                         fmus={k: str(v) for k, v in (fmus or {}).items()}, fmu_dir=Path(fmu_dir),
-                        progress=progress, overwrite=overwrite, keep_rows=keep_rows)
+                        progress=progress, overwrite=overwrite, keep_rows=keep_rows, solver=solver,
+                        tolerance=tolerance)
     return result.raise_for_status() if check else result
 
 

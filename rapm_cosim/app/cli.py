@@ -141,7 +141,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
                          step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
                          fmu_dir=args.fmu_dir, check=False, progress=_BAR, overwrite=args.overwrite,
-                         keep_rows=False)
+                         keep_rows=False, solver=args.solver, tolerance=args.tolerance)
     finally:
         _end_progress()
     return _print_run(report)
@@ -296,6 +296,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="communication step [s]; default: the system's (1 ms)")
     r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                    help="the master algorithm")
+    r.add_argument("--solver", choices=["cvode", "euler"], default="cvode",
+                   help="how the master integrates a model-exchange FMU inside each communication step: "
+                        "CVode (variable step, state events located) or forward Euler (one step per "
+                        "communication step)")
+    r.add_argument("--tolerance", type=_positive_float, default=None,
+                   help="CVode's relative tolerance for model-exchange FMUs; default: the FMU's "
+                        "DefaultExperiment tolerance, else 1e-6")
     r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter (repeatable)")
     r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",

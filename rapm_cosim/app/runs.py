@@ -200,7 +200,8 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                stop_time: float | None = None, step: float | None = None, algorithm: str = "gauss-seidel",
                params: Mapping[str, Any] | None = None, fmus: Mapping[str, str] | None = None,
                fmu_dir: Path = Path("fmus"), progress: Callable[[float, float], None] | None = None,
-               overwrite: bool = False, keep_rows: bool = True) -> Run:
+               overwrite: bool = False, keep_rows: bool = True, solver: str = "cvode",
+               tolerance: float | None = None) -> Run:
     """Run ``system`` and, with ``out_dir``, write ``out_dir/results.csv``,
     ``out_dir/results.units.json`` (the column units, from the FMUs' model descriptions) and
     ``out_dir/metrics.json``; returns the :class:`Run`, built in memory.
@@ -237,7 +238,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
-                         fmus=swaps, skip_unknown_parameters=bool(swaps))
+                         fmus=swaps, skip_unknown_parameters=bool(swaps), solver=solver, tolerance=tolerance)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
