@@ -54,6 +54,7 @@ SLOW_FIXTURES = frozenset({
     "py_fmi3_dir",       # test_fmi3_python.py: build --fmi-version 3 (pythonfmu3) into fmu_dir
     "host3",             # test_fmi3_python.py: compiles the FMI 3.0 C host
     "fmi1_fmus",         # test_fmu_kinds.py: compiles the FMI 1.0 C fixture (tests/fixtures/native1_cs)
+    "types3_fmu",        # test_fmi3_types.py: compiles the FMI 3.0 every-type C fixture (native3_types)
     "me_event_fmus",     # test_fmu_kinds.py: compiles the model-exchange C fixture with events (native_me_events)
     # long computations in process (tens of seconds each)
     "rafsmsc_sweep",     # test_docs_tables.py: scripts/sweep_rafsmsc.py, about 50 s of closed-loop runs

@@ -25,7 +25,9 @@ def build_fmi3_fixture(out_dir: Path, src_dir: Path) -> Path:
     ident = str(root.find("CoSimulation").get("modelIdentifier"))  # type: ignore[union-attr]
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{ident}.fmu"
-    sources = [*sorted(src_dir.glob("*.c")), FIXTURES / "native_common" / "fmi3_stubs.c"]
+    own = sorted(src_dir.glob("*.c"))
+    # a fixture with its own stubs (stubs3.c: it implements functions the shared stubs stub)
+    sources = own if any(s.name == "stubs3.c" for s in own) else [*own, FIXTURES / "native_common" / "fmi3_stubs.c"]
     with tempfile.TemporaryDirectory(prefix="rapm_fmi3_fixture_") as tmp:
         lib = Path(tmp) / f"{ident}{fmpy.sharedLibraryExtension}"
         compile_shared(sources, lib, [src_dir, FIXTURES / "native_common", fmi_headers()])

@@ -4,9 +4,9 @@ Native3Feedthrough (tests/fixtures/native3_feedthrough, hand-written C against f
 3.0 headers, an FMU "from another tool") is the FMI 3.0 twin of NativeFeedthrough
 (tests/fixtures/native_feedthrough, FMI 2.0): the same arithmetic, so a system with one gives
 the same columns, bit for bit, as with the other. Each run is also checked against an
-analytic result or ``fmpy.simulate_fmu``. The FMI 3.0 types the master handles (Float64,
-Int32, Boolean, String, Enumeration) are connected, set and recorded; what it does not
-handle (clocks, arrays, Float32, Binary...) is refused before the run, naming the variable.
+analytic result or ``fmpy.simulate_fmu``. Float64, Int32, Boolean, String and Enumeration are
+connected, set and recorded here (the other FMI 3.0 types and arrays: tests/test_fmi3_types.py);
+a clock is refused where a binding uses it, never where nothing does.
 """
 
 from __future__ import annotations
@@ -263,32 +263,22 @@ def _variant(fmu: Path, out: Path, kind: str) -> Path:
     return target
 
 
-@pytest.mark.parametrize(("kind", "expected"), [
-    ("clock", "variable 'tick' is a clock: this master runs no clocks"),
-    ("array", "output 'vec' is an array of Float64 (1 dimension(s)): this master connects and records "
-              "Float64, Int32, Boolean, String and Enumeration scalars only"),
-    ("float32", "output 'f32' is of type Float32"),
-    ("binary", "input 'blob' is of type Binary"),
-])
-def test_what_the_master_does_not_run_is_refused_naming_the_variable(
-        fmi3_fmus: dict[str, Path], tmp_path: Path, kind: str, expected: str) -> None:
-    fmu = _variant(fmi3_fmus["f3"], tmp_path, kind)
+def test_an_unconnected_port_the_master_does_not_run_does_not_refuse_the_fmu(
+        fmi3_fmus: dict[str, Path], tmp_path: Path) -> None:
+    """An input clock and a Float32 parameter nothing uses: the FMU runs (its other ports as
+    without them); a binding on the clock is refused before the run, naming it."""
+    for kind in ("clock", "parameter"):
+        fmu = _variant(fmi3_fmus["f3"], tmp_path, kind)
+        system = SystemDescription("f", (Component("f", str(fmu)),))
+        r = run(system, RunOptions(step_size=H, stop_time=1.0, parameters={"f.u": 0.5}))
+        assert r.status == "completed" and r["f.z"][-1] == pytest.approx(0.5)
+    fmu = _variant(fmi3_fmus["f3"], tmp_path, "clock")
     csv = tmp_path / "out.csv"
     with pytest.raises(SystemValidationError) as refused:
-        run(SystemDescription("f", (Component("f", str(fmu)),)), RunOptions(step_size=H, stop_time=1.0),
-            csv_path=csv)
-    assert expected in str(refused.value) and f"component 'f': {kind}.fmu" in str(refused.value)
+        run(SystemDescription("f", (Component("f", str(fmu)),)),
+            RunOptions(step_size=H, stop_time=1.0, parameters={"f.tick": True}), csv_path=csv)
+    assert "parameter override f.tick: 'tick' is a clock: this master runs no clocks" in str(refused.value)
     assert not csv.exists()
-
-
-def test_a_parameter_of_a_type_the_master_does_not_handle_is_refused_when_set(
-        fmi3_fmus: dict[str, Path], tmp_path: Path) -> None:
-    fmu = _variant(fmi3_fmus["f3"], tmp_path, "parameter")
-    system = SystemDescription("f", (Component("f", str(fmu)),))
-    assert run(system, RunOptions(step_size=H, stop_time=0.2)).status == "completed"  # unset: its start value
-    with pytest.raises(SystemValidationError) as refused:
-        run(system, RunOptions(step_size=H, stop_time=0.2, parameters={"f.g32": 2.0}))
-    assert "parameter override f.g32: 2.0 is not a valid Float32 (not supported by the master) value" in str(refused.value)
 
 
 def test_an_fmi3_fmu_without_a_binary_for_this_platform_is_refused(fmi3_fmus: dict[str, Path], tmp_path: Path) -> None:

@@ -46,18 +46,17 @@ def test_check_swap_compares_an_fmi2_and_an_fmi3_fmu_with_the_types_mapped(fmi3_
 
 def test_check_swap_blocks_what_the_master_cannot_run_in_an_fmi3_fmu(
         fmi3_fmus: dict[str, Path], tmp_path: Path) -> None:
-    bad = tmp_path / "Pd3Array.fmu"
+    bad = tmp_path / "Pd3Clock.fmu"
     with zipfile.ZipFile(fmi3_fmus["pd3"]) as src, zipfile.ZipFile(bad, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
             if item.filename == "modelDescription.xml":
-                data = data.replace(b"  </ModelVariables>", b'    <Float64 name="gains" valueReference="30" '
-                                    b'causality="output"><Dimension start="2"/></Float64>\n  </ModelVariables>')
-                data = data.replace(b"  </ModelStructure>", b'    <Output valueReference="30"/>\n  </ModelStructure>')
+                data = data.replace(b"  </ModelVariables>", b'    <Clock name="tick" valueReference="30" '
+                                    b'causality="input" intervalVariability="triggered"/>\n  </ModelVariables>')
             dst.writestr(item, data)
     report = check_swap(fmi3_fmus["pd2"], bad, component="controller")
     assert not report.ok
-    assert any("output 'gains' is an array of Float64" in m for m in _blocking(report))
+    assert any("variable 'tick' is a clock" in m for m in _blocking(report))
 
 
 def test_check_swap_accepts_the_fmi3_controller_for_the_shipped_one(fmu_dir: Path, fmi3_fmus: dict[str, Path]) -> None:

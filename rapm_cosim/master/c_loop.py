@@ -134,6 +134,8 @@ def unsupported(order: Sequence[Any]) -> str | None:
         cp = inst.plan
         if any(s.type != "Real" for s in cp.slots) or any(ln.type != "Real" for ln in cp.inputs):
             return f"component {inst.name!r} exchanges a value other than Real"
+        if any(getattr(x, "element", -1) >= 0 for x in (*cp.slots, *cp.inputs)):
+            return f"component {inst.name!r} exchanges an array"
         if any(s.read_at_inputs for s in cp.slots):
             return f"component {inst.name!r} has an output read at its inputs (continuous feedthrough)"
     return None

@@ -1,38 +1,52 @@
-"""FMI 3.0 co-simulation FMUs in the master's terms.
+"""FMI 3.0 FMUs in the master's terms: the type names, arrays, and the values of the types
+SSP 1.0 does not have.
 
 The master plans with the FMI 2.0 type names, which are also SSP 1.0's connector types
-(``Real``, ``Integer``, ``Boolean``, ``String``, ``Enumeration``). An FMI 3.0 model
-description is taken as a copy whose scalar variables of the FMI 3.0 types the master
-handles carry those names (:data:`TYPE_NAMES`: ``Float64`` as ``Real``, ``Int32`` as
-``Integer``); the instance (:mod:`rapm_cosim.master.instances3`) calls the FMI 3.0 function
-of the variable's own type (``fmi3SetFloat64``, ``fmi3GetInt32``, ``fmi3GetInt64`` for an
-Enumeration...).
+(``Real``, ``Integer``, ``Boolean``, ``String``, ``Enumeration``), and with the FMI 3.0 names
+for the FMI 3.0 types that have no FMI 2.0 counterpart (:data:`FMI3_ONLY`: ``Float32``, the 8-,
+16- and 64-bit and the unsigned integers, ``Binary``). An FMI 3.0 model description is taken as
+a copy whose variables carry those names (:data:`TYPE_NAMES`: ``Float64`` as ``Real``,
+``Int32`` as ``Integer``); the instance (:mod:`rapm_cosim.master.instances3`) calls the FMI 3.0
+function of the variable's own type (``fmi3SetFloat64``, ``fmi3GetInt8``, ``fmi3GetInt64`` for
+an Enumeration...).
 
-What the master does not run is refused before the run, naming the variable
-(:func:`interface_problems`): clocks and clocked variables (they need event mode, which the
-master does not use: it instantiates with ``eventModeUsed = false`` and
-``earlyReturnAllowed = false`` and no intermediate update), arrays (variables with
-dimensions), and the types other than those of :data:`TYPE_NAMES` (Float32, the 8-, 16- and
-64-bit and unsigned integers, Binary) as inputs or outputs; a parameter of such a type or
-an array parameter is refused when a binding sets it (:data:`UNSUPPORTED_MARK`).
+Arrays (variables with ``Dimension`` elements of fixed ``start``) are one value per element,
+row-major as FMI 3.0 passes them: a connection joins two arrays of the same shape element by
+element, a binding gives every element (a sequence, or a text of values separated by blanks),
+and the results have one column per element, ``component.variable[i][j]`` with 1-based indices
+(:func:`element_names`).
+
+What the master does not run is refused where a connection, a binding or a recorded variable
+uses it, naming it, never for an unconnected port: clocks and clocked variables (they need
+event mode, which the master does not use: it instantiates with ``eventModeUsed = false`` and
+``earlyReturnAllowed = false`` and no intermediate update; :data:`UNSUPPORTED_MARK`) and arrays
+whose dimensions are structural parameters (:func:`fixed_shape`).
 """
 
 from __future__ import annotations
 
 import copy
-from pathlib import Path
+import math
+import re
 from typing import Any
 
-__all__ = ["TYPE_NAMES", "fmi3_type", "interface_problems", "is_fmi3", "master_view"]
+__all__ = ["FMI3_ONLY", "INTEGER_RANGES", "TYPE_NAMES", "coerce_fmi3", "element_names", "fixed_shape",
+           "fmi3_type", "interface_problems", "is_fmi3", "master_view", "unsupported_reason"]
 
-#: FMI 3.0 type -> the master's (FMI 2.0 and SSP 1.0) type name
+#: the FMI 3.0 types with no FMI 2.0 counterpart: the master names them as FMI 3.0 does
+FMI3_ONLY = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64", "Binary")
+#: FMI 3.0 type -> the master's type name
 TYPE_NAMES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String",
-              "Enumeration": "Enumeration"}
+              "Enumeration": "Enumeration", **{t: t for t in FMI3_ONLY}}
 _FMI3_OF = {v: k for k, v in TYPE_NAMES.items()}
-#: the type name given in the master's view to a variable it does not handle (an array, or
-#: a type outside :data:`TYPE_NAMES`): no check accepts it, every message names it
+#: the range of each integer type (the master's names)
+INTEGER_RANGES = {"Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1), "Int16": (-2**15, 2**15 - 1),
+                  "UInt16": (0, 2**16 - 1), "Integer": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
+                  "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1)}
+#: the type name given in the master's view to a variable it does not run (a clock or a
+#: clocked variable): no check accepts it, every message names it
 UNSUPPORTED_MARK = " (not supported by the master)"
-SUPPORTED = "Float64, Int32, Boolean, String and Enumeration scalars"
+_FLOAT32_MAX = 3.4028234663852886e38
 
 
 def is_fmi3(md: Any) -> bool:
@@ -45,44 +59,88 @@ def fmi3_type(master_type: str) -> str:
     return _FMI3_OF.get(master_type, master_type)
 
 
-def _unsupported(v: Any) -> str | None:
-    """Why the master cannot handle the variable ``v`` as a value, or None."""
-    if v.dimensions:
-        return f"an array of {v.type} ({len(v.dimensions)} dimension(s))"
-    if v.type not in TYPE_NAMES:
-        return f"of type {v.type}"
+def unsupported_reason(v: Any) -> str | None:
+    """Why the master cannot run the variable ``v`` (of an FMI 3.0 model description, or of
+    the master's view of it), or None."""
+    if v.type.startswith("Clock") or getattr(v, "clocks", None):
+        what = "a clock" if v.type.startswith("Clock") else "a clocked variable"
+        return f"{v.name!r} is {what}: this master runs no clocks (no event mode, no scheduled execution)"
+    if getattr(v, "dimensions", None) and fixed_shape(v) is None:
+        return (f"{v.name!r} is an array whose dimensions are structural parameters: this master runs "
+                "arrays of fixed dimensions only")
     return None
 
 
-def interface_problems(name: str, path: Path, md: Any) -> list[str]:
+def fixed_shape(v: Any) -> tuple[int, ...] | None:
+    """The shape of an array variable of fixed dimensions (``()``: a scalar; None: a dimension
+    is a structural parameter's value)."""
+    dims = getattr(v, "dimensions", None) or []
+    if any(d.start is None or d.valueReference is not None for d in dims):
+        return None
+    return tuple(int(d.start) for d in dims)
+
+
+def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
+    """The names of an array's elements in row-major order: ``name[1][1]``, ``name[1][2]``, ...
+    (1-based, one bracket per dimension, no comma: a CSV header field needs no quoting; a
+    scalar: ``[name]``)."""
+    names = [name]
+    for n in shape:
+        names = [f"{p}[{i}]" for p in names for i in range(1, n + 1)]
+    return names
+
+
+def coerce_fmi3(value: Any, vtype: str) -> Any:
+    """``value`` as a value of the FMI 3.0-only type ``vtype`` (:data:`FMI3_ONLY`): a float for
+    Float32 (within its range), an int within the integer type's range (an integral float or
+    an integer text accepted), lowercase hexadecimal text for Binary (from bytes or hex text).
+    Raises ValueError saying why not."""
+    if isinstance(value, bool):
+        raise ValueError(f"a Boolean is not a {vtype}")
+    if vtype == "Float32":
+        number = float(value)
+        if math.isfinite(number) and abs(number) > _FLOAT32_MAX:
+            raise ValueError(f"out of range: a Float32 is at most {_FLOAT32_MAX!r} in magnitude")
+        return number
+    if vtype in INTEGER_RANGES:
+        if isinstance(value, float) and not value.is_integer():
+            raise ValueError(f"{value!r} is not an integer")
+        if isinstance(value, str) and "_" in value:
+            raise ValueError("'_' is not allowed in a number")
+        number = int(value)
+        lo, hi = INTEGER_RANGES[vtype]
+        if not lo <= number <= hi:
+            raise ValueError(f"out of range: {vtype} is from {lo} to {hi}")
+        return number
+    if vtype == "Binary":
+        if isinstance(value, (bytes, bytearray)):
+            return bytes(value).hex()
+        text = str(value).strip()
+        if len(text) % 2 or not re.fullmatch(r"[0-9A-Fa-f]*", text):
+            raise ValueError(f"{value!r} is not hexadecimal text (two digits per byte)")
+        return text.lower()
+    raise ValueError(f"type {vtype} is not an FMI 3.0-only type")
+
+
+def interface_problems(name: str, path: Any, md: Any) -> list[str]:
     """What in the FMI 3.0 model description ``md`` the master cannot run, each naming the
-    variable (empty: none)."""
-    where = f"component {name!r}: {path.name}"
-    problems = []
-    for v in md.modelVariables:
-        if v.type == "Clock" or v.clocks:
-            what = "a clock" if v.type == "Clock" else "a clocked variable"
-            problems.append(f"{where}: variable {v.name!r} is {what}: this master runs no clocks "
-                            "(no event mode, no scheduled execution)")
-            continue
-        why = _unsupported(v)
-        if why and v.causality in ("input", "output"):
-            problems.append(f"{where}: {v.causality} {v.name!r} is {why}: this master connects and "
-                            f"records {SUPPORTED} only")
-    return problems
+    variable (empty: none). The master refuses these only where a connection, a binding or a
+    recorded variable uses them (``rapm-cosim check-swap`` lists them)."""
+    where = f"component {name!r}: {getattr(path, 'name', path)}"
+    return [f"{where}: variable {why}" for v in md.modelVariables if (why := unsupported_reason(v))]
 
 
 def master_view(md: Any) -> Any:
     """A copy of the FMI 3.0 model description ``md`` whose variables carry the master's type
     names (``md`` itself is not modified: it is shared, see
-    :mod:`rapm_cosim.master.model_descriptions`). The mapping is one to one
-    (:func:`fmi3_type` gives the FMI 3.0 type back)."""
+    :mod:`rapm_cosim.master.model_descriptions`); a variable the master cannot run has its
+    type marked (:data:`UNSUPPORTED_MARK`). The mapping is one to one (:func:`fmi3_type`
+    gives the FMI 3.0 type back)."""
     view = copy.copy(md)
     copies: dict[int, Any] = {}
     for v in md.modelVariables:
         c = copy.copy(v)
-        why = _unsupported(v)
-        c.type = v.type + UNSUPPORTED_MARK if why else TYPE_NAMES[v.type]
+        c.type = v.type + UNSUPPORTED_MARK if unsupported_reason(v) or v.type not in TYPE_NAMES else TYPE_NAMES[v.type]
         copies[id(v)] = c
     view.modelVariables = [copies[id(v)] for v in md.modelVariables]
 

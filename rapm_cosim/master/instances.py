@@ -39,8 +39,6 @@ _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, loggin
           logging.INFO)
 _CTYPE: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
           "Enumeration": ctypes.c_int, "String": ctypes.c_char_p}
-#: the FMI 2.0 types the master connects, records and sets (one fmi2Set/GetXxx each)
-_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
 #: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
 #: LastSuccessfulTime 2, Terminated 3)
 FMI2_TERMINATED = 3
@@ -150,8 +148,8 @@ class Instance:
         """
         name = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Enumeration": "Integer",
                 "String": "String"}
-        raw_set = {t: _exported(self.fmu, f"fmi2Set{name[t]}") for t in _TYPES}
-        raw_get = {t: _exported(self.fmu, f"fmi2Get{name[t]}") for t in _TYPES}
+        raw_set = {t: _exported(self.fmu, f"fmi2Set{name[t]}") for t in self._ctypes}
+        raw_get = {t: _exported(self.fmu, f"fmi2Get{name[t]}") for t in self._ctypes}
         return raw_set, raw_get
 
     def _prepare_buffers(self) -> None:
@@ -160,31 +158,31 @@ class Instance:
         #: instance prepared again for its next run keeps its instance)
         self._carg = ctypes.c_void_p(getattr(self.fmu, "component", None))
         raw_set, raw_get = self._raw_functions()
+        types = list(self._ctypes)  # the binding's types, one fmiXSet/GetXxx each
         setters: list[Callable[[list[Any]], None]] = []
-        for vtype in _TYPES:
+        for vtype in types:
             links = [ln for ln in plan.inputs if ln.type == vtype]
             if links:
                 setters.append(self._make_setter(links, vtype, raw_set[vtype]))
         getters: list[Callable[[list[Any]], None]] = []
-        for vtype in _TYPES:
+        for vtype in types:
             slots = [s for s in plan.slots if s.type == vtype]
             if slots:
-                getters.append(self._make_getter([s.index for s in slots],
-                                                 [s.value_reference for s in slots], vtype,
+                getters.append(self._make_getter([s.index for s in slots], _value_references(slots), vtype,
                                                  raw_get[vtype]))
         # continuous values that depend on an input: read into the row (position index + 1)
         # after the inputs of t_k are set, before the step
         at_inputs = [
             self._make_getter([s.index + 1 for s in plan.slots if s.type == vtype and s.read_at_inputs],
-                              [s.value_reference for s in plan.slots if s.type == vtype and s.read_at_inputs],
+                              _value_references([s for s in plan.slots if s.type == vtype and s.read_at_inputs]),
                               vtype, raw_get[vtype])
-            for vtype in _TYPES
+            for vtype in types
             if any(s.type == vtype and s.read_at_inputs for s in plan.slots)
         ]
         init_setters = [
             self._make_setter([ln for ln in plan.init_links if ln.type == vtype], vtype,
                               raw_set[vtype])
-            for vtype in _TYPES
+            for vtype in types
             if any(ln.type == vtype for ln in plan.init_links)
         ]
 
@@ -213,7 +211,8 @@ class Instance:
         self, links: Sequence[Link], vtype: str, raw: Callable[..., int]
     ) -> Callable[[list[Any]], None]:
         n = len(links)
-        vr = (ctypes.c_uint * n)(*[ln.value_reference for ln in links])
+        vrs = _value_references(links)
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
         buf = (self._ctypes[vtype] * n)()
         src = [ln.source for ln in links]
         transformed = converts(links)
@@ -250,7 +249,7 @@ class Instance:
 
             pick = pick_strings
 
-        carg, count = self._carg, ctypes.c_size_t(n)
+        carg, count = self._carg, ctypes.c_size_t(len(vrs))
 
         def set_values(values: list[Any]) -> None:
             buf[:] = pick(values)
@@ -263,10 +262,10 @@ class Instance:
     def _make_getter(
         self, slots: list[int], vrs: list[int], vtype: str, raw: Callable[..., int]
     ) -> Callable[[list[Any]], None]:
-        n = len(slots)
-        vr = (ctypes.c_uint * n)(*vrs)
+        n = len(slots)  # values (an array's elements each); vrs: one per variable
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
         buf = (self._ctypes[vtype] * n)()
-        carg, count = self._carg, ctypes.c_size_t(n)
+        carg, count = self._carg, ctypes.c_size_t(len(vrs))
         first = slots[0]
         if vtype == "String":
 
@@ -454,6 +453,12 @@ class Instance:
                 self.state = "freed"
             if release:
                 release_folders([self])
+
+
+def _value_references(items: Sequence[Any]) -> list[int]:
+    """The value references of slots or links, one per variable: an array's elements share
+    theirs, given once (its first element), as fmi3Set/GetXxx take them."""
+    return [x.value_reference for x in items if x.element <= 0]
 
 
 def release_folders(instances: Sequence[Instance]) -> None:

@@ -30,9 +30,14 @@ from rapm_cosim.master.plan import ComponentPlan
 __all__ = ["Instance3"]
 
 _CTYPE3: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool,
-                           "Enumeration": ctypes.c_int64, "String": ctypes.c_char_p}
+                           "Enumeration": ctypes.c_int64, "String": ctypes.c_char_p,
+                           "Float32": ctypes.c_float, "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8,
+                           "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16, "UInt32": ctypes.c_uint32,
+                           "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64, "Binary": ctypes.c_void_p}
+#: the master's type -> the FMI 3.0 functions' type name (fmi3SetFloat64, ...)
 _FUNCTION = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Int64",
-             "String": "String"}
+             "String": "String", **{t: t for t in ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32",
+                                                    "Int64", "UInt64", "Binary")}}
 _DISPATCHER3: Any = None
 
 
@@ -88,15 +93,61 @@ class Instance3(Instance):
         fmu = self.fmu
 
         def with_count(f: Callable[..., int]) -> Callable[..., int]:
-            # fmi3Set/GetXxx(instance, vr, nvr, values, nValues): scalars, nValues = nvr
+            # fmi3Set/GetXxx(instance, vr, nvr, values, nValues): nValues the buffer's length
+            # (an array's elements each)
             def raw(component: Any, vr: Any, n: int, buf: Any) -> int:
-                return f(component, vr, n, buf, n)
+                return f(component, vr, n, buf, len(buf))
 
             return raw
 
-        setters = {t: with_count(getattr(fmu, f"fmi3Set{f}")) for t, f in _FUNCTION.items()}
-        getters = {t: with_count(getattr(fmu, f"fmi3Get{f}")) for t, f in _FUNCTION.items()}
+        setters = {t: with_count(getattr(fmu, f"fmi3Set{f}")) for t, f in _FUNCTION.items() if t != "Binary"}
+        getters = {t: with_count(getattr(fmu, f"fmi3Get{f}")) for t, f in _FUNCTION.items() if t != "Binary"}
+        setters["Binary"], getters["Binary"] = fmu.fmi3SetBinary, fmu.fmi3GetBinary
         return setters, getters
+
+    def _make_setter(self, links: Any, vtype: str, raw: Callable[..., int]) -> Callable[[list[Any]], None]:
+        if vtype != "Binary":
+            return super()._make_setter(links, vtype, raw)
+        # fmi3SetBinary(instance, vr, nvr, valueSizes, values, nValues): the values are hex text
+        from rapm_cosim.master.instances import _value_references
+
+        vrs = _value_references(links)
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
+        n = len(links)
+        sizes = (ctypes.c_size_t * n)()
+        pointers = (ctypes.POINTER(ctypes.c_uint8) * n)()
+        sources = [ln.source for ln in links]
+        component = self._carg
+        keep: list[Any] = []
+
+        def set_binary(values: list[Any]) -> None:
+            keep.clear()
+            for k, i in enumerate(sources):
+                data = bytes.fromhex(values[i]) if isinstance(values[i], str) else b""
+                buf = (ctypes.c_uint8 * max(1, len(data))).from_buffer_copy(data.ljust(1, b"\0"))
+                keep.append(buf)
+                sizes[k] = len(data)
+                pointers[k] = ctypes.cast(buf, ctypes.POINTER(ctypes.c_uint8))
+            raw(component, vr, len(vrs), sizes, pointers, n)  # fmpy raises above warning
+
+        return set_binary
+
+    def _make_getter(self, slots: list[int], vrs: list[int], vtype: str,
+                     raw: Callable[..., int]) -> Callable[[list[Any]], None]:
+        if vtype != "Binary":
+            return super()._make_getter(slots, vrs, vtype, raw)
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
+        n = len(slots)
+        sizes = (ctypes.c_size_t * n)()
+        pointers = (ctypes.POINTER(ctypes.c_uint8) * n)()
+        component = self._carg
+
+        def get_binary(values: list[Any]) -> None:
+            raw(component, vr, len(vrs), sizes, pointers, n)  # fmpy raises above warning
+            for k, i in enumerate(slots):
+                values[i] = ctypes.string_at(pointers[k], sizes[k]).hex() if sizes[k] else ""
+
+        return get_binary
 
     # ---------------------------------------------------------------- lifecycle
     def instantiate(self) -> None:
@@ -124,16 +175,15 @@ class Instance3(Instance):
             vrs.append(vr)
             vals.append(value)
         for vtype, (vrs, vals) in groups.items():
-            if vtype == "Real":
-                fmu.setFloat64(vrs, vals)
-            elif vtype == "Integer":
-                fmu.setInt32(vrs, vals)
-            elif vtype == "Enumeration":
-                fmu.setInt64(vrs, vals)
-            elif vtype == "Boolean":
-                fmu.setBoolean(vrs, [bool(v) for v in vals])
-            else:
-                fmu.setString(vrs, [str(v) for v in vals])
+            # an array's value is the list of its elements: one value reference, all of them
+            flat = [x for v in vals for x in (v if isinstance(v, list) else [v])]
+            if vtype == "Boolean":
+                flat = [bool(v) for v in flat]
+            elif vtype == "String":
+                flat = [str(v) for v in flat]
+            elif vtype == "Binary":
+                flat = [bytes.fromhex(v) for v in flat]
+            getattr(fmu, f"set{_FUNCTION[vtype]}")(vrs, flat)
 
     def setup_experiment(self, t0: float, t_stop: float | None) -> None:
         """FMI 3.0 has no fmi2SetupExperiment: the times go to fmi3EnterInitializationMode."""

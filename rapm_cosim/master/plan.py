@@ -29,7 +29,16 @@ from rapm_cosim.common.files import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
-from rapm_cosim.master.fmi3 import interface_problems, is_fmi3, master_view
+from rapm_cosim.master.fmi3 import (
+    FMI3_ONLY,
+    INTEGER_RANGES,
+    coerce_fmi3,
+    element_names,
+    fixed_shape,
+    is_fmi3,
+    master_view,
+    unsupported_reason,
+)
 from rapm_cosim.master.model_descriptions import binary_problem, read_validated
 from rapm_cosim.master.ssp import (
     SystemDescription,
@@ -52,8 +61,11 @@ __all__ = [
 ]
 
 SETTABLE = ("parameter", "input")
-#: the FMI 2.0 types the master connects, records and sets
-VALUE_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
+#: the types the master connects, records and sets: FMI 2.0's (and SSP 1.0's) and FMI 3.0's
+#: others (:mod:`rapm_cosim.master.fmi3`)
+VALUE_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String", *FMI3_ONLY)
+#: the floating-point types (units and LinearTransformations apply to them)
+FLOAT_TYPES = ("Real", "Float32")
 
 
 class Algorithm(str, Enum):
@@ -129,6 +141,10 @@ class Slot:
     value_reference: int
     feedthrough: bool  # depends on an input of its component (an extra variable: the component feeds through)
     variability: str = "continuous"  # the FMU's: "continuous" (Real) or "discrete" (sampled; non-Real)
+    #: an array's element: its position in the array's row-major values (-1: a scalar); the
+    #: name is then ``variable[i][j]`` (:func:`rapm_cosim.master.fmi3.element_names`)
+    element: int = -1
+    variable: str = ""  # the FMU variable (an array's name; "": the name itself)
 
     @property
     def column(self) -> str:
@@ -158,6 +174,7 @@ class Link:
     type: str
     factor: float = 1.0
     offset: float = 0.0
+    element: int = -1  # an array's element, as Slot.element
 
 
 @dataclass
@@ -214,7 +231,7 @@ class Plan:
         for cp in self.components:
             variables = {v.name: v for v in cp.model_description.modelVariables}
             for slot in cp.slots:
-                units[slot.column] = variable_unit(variables.get(slot.name))
+                units[slot.column] = variable_unit(variables.get(slot.variable or slot.name))
         return {"time": "s", **{c: units.get(c, "") for c in self.columns}}
 
     def fmu_sources(self) -> dict[str, str]:
@@ -226,7 +243,7 @@ class Plan:
 def _variability(v: Any) -> str:
     """``continuous`` for a Real variable of variability continuous (FMI 2.0's default for a
     Real), ``discrete`` otherwise (a sampled Real; Integer, Boolean, Enumeration, String)."""
-    if v.type == "Real" and (v.variability or "continuous") == "continuous":
+    if v.type in FLOAT_TYPES and (v.variability or "continuous") == "continuous":
         return "continuous"
     return "discrete"
 
@@ -273,6 +290,30 @@ def _enum_value(value: Any, v: Any) -> Any:
     except ValueError:
         names = ", ".join(f"{i.name}={i.value}" for i in items) or "none declared"
         raise ValueError(f"not an item of the enumeration {_enum_name(v)!r} (items: {names})") from None
+
+
+#: an SSP 1.0 connector type and the FMI 3.0 variable types it declares (SSP 1.0 has no
+#: Float32 or sized integers)
+_SSP_FAMILY = {("Real", "Float32"), *(("Integer", t) for t in INTEGER_RANGES if t != "Integer")}
+
+
+def _coerce(value: Any, v: Any) -> Any:
+    """``value`` as a value of the variable ``v``: its elements (a sequence, or a text of values
+    separated by blanks) for an array, each coerced to ``v``'s type."""
+    shape = fixed_shape(v) or ()
+    if not shape:
+        return _coerce_scalar(value, v)
+    items = value.split() if isinstance(value, str) else list(value)
+    n = math.prod(shape)
+    if len(items) != n:
+        raise ValueError(f"{v.name} is an array of {n} values (dimensions {list(shape)}); {len(items)} given")
+    return [_coerce_scalar(item, v) for item in items]
+
+
+def _coerce_scalar(value: Any, v: Any) -> Any:
+    if v.type in FMI3_ONLY:
+        return coerce_fmi3(value, v.type)
+    return coerce_value(_enum_value(value, v), v.type)
 
 
 def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) -> Plan:
@@ -369,10 +410,6 @@ class _Planner:
                 continue
             self.kinds[comp.name] = kind
             if is_fmi3(md):
-                fmi3_problems = interface_problems(comp.name, path, md)
-                if fmi3_problems:
-                    self.problems.extend(fmi3_problems)
-                    continue
                 md = master_view(md)
             self.mds[comp.name] = md
             self.fmu_files[comp.name] = path
@@ -400,14 +437,14 @@ class _Planner:
                 kind_ok = con.kind == v.causality or (
                     con.kind == "inout" and v.causality in ("input", "output")
                 )
-                type_ok = con.type is None or con.type == v.type
+                type_ok = con.type is None or con.type == v.type or (con.type, v.type) in _SSP_FAMILY
                 if not (kind_ok and type_ok):
                     self.problems.append(
                         f"connector {comp.name}.{con.name} is declared kind={con.kind} "
                         f"type={con.type} in the system description, but the FMU variable has "
                         f"causality={v.causality} type={v.type}"
                     )
-                elif con.unit and v.type == "Real" and comp.name not in self.options.fmus:
+                elif con.unit and v.type in FLOAT_TYPES and comp.name not in self.options.fmus:
                     # (an FMU override brings its own units: the connectors describe the old FMU)
                     self._check_connector_unit(comp.name, con, v)
 
@@ -438,10 +475,16 @@ class _Planner:
         for comp in self.system.components:
             if comp.name not in self.mds:
                 continue
+            skipped = []
             for v in self.mds[comp.name].modelVariables:
-                if v.causality == "output" and v.type in VALUE_TYPES:
+                if v.causality == "output" and v.type in VALUE_TYPES and fixed_shape(v) is not None:
                     by_comp[comp.name].append((v.name, v.type, v.valueReference,
                                                self.feedthrough[comp.name][v.name], _variability(v)))
+                elif v.causality == "output":
+                    skipped.append(v.name)
+            if skipped:
+                self.notes.append(f"outputs of {comp.name!r} the master does not run are not recorded: "
+                                  f"{_names(skipped)}")
         comp_ft = {n: any(ft.values()) for n, ft in self.feedthrough.items()}
         for qualified in self.options.record:
             recorded = self._recorded(qualified)
@@ -451,11 +494,15 @@ class _Planner:
             if any(name == v.name for name, *_ in by_comp[cname]):
                 continue  # outputs are recorded anyway
             by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname], _variability(v)))
-        # each component's slots contiguous, in description order
+        # each component's slots contiguous, in description order; an array's elements
+        # contiguous, in its row-major order (the order fmi3GetXxx gives them)
         for cname in self.names:
             for name, vtype, vr, ft, variability in by_comp[cname]:
                 self.slot_of[(cname, name)] = len(self.slots)
-                self.slots.append(Slot(len(self.slots), cname, name, vtype, vr, ft, variability))
+                shape = fixed_shape(self.variables[cname][name]) or ()
+                for element, element_name in enumerate(element_names(name, shape)):
+                    self.slots.append(Slot(len(self.slots), cname, element_name, vtype, vr, ft, variability,
+                                           element if shape else -1, name if shape else ""))
         self.plans = {
             n: ComponentPlan(name=n, fmu=self.fmu_files[n], model_description=self.mds[n],
                              slots=[s for s in self.slots if s.component == n], feedthrough=comp_ft[n],
@@ -484,8 +531,10 @@ class _Planner:
                 f"{_hint(var, list(self.variables[cname]))}"
             )
             return None
-        if v.type not in VALUE_TYPES:
-            self.problems.append(f"recorded variable {qualified!r}: type {v.type} cannot be recorded")
+        why = unsupported_reason(v)
+        if why or v.type not in VALUE_TYPES:
+            self.problems.append(f"recorded variable {qualified!r}: "
+                                 + (why or f"type {v.type} cannot be recorded"))
             return None
         return cname, v
 
@@ -559,7 +608,18 @@ class _Planner:
                 f"connection {c}: the end {c.end_element}.{c.end_connector} is a parameter "
                 f"with variability {ev.variability!r}; it cannot be set"
             )
-        if sv.type != ev.type:
+        unrunnable = [f"connection {c}: {end} {why.split(' ', 1)[1]}"
+                      for end, v in ((f"{c.start_element}.{c.start_connector}", sv),
+                                     (f"{c.end_element}.{c.end_connector}", ev))
+                      if (why := unsupported_reason(v))]
+        found += unrunnable
+        if unrunnable:
+            pass  # a clock's type and shape are not compared: the master runs neither end
+        elif fixed_shape(sv) != fixed_shape(ev):
+            found.append(f"connection {c}: {c.start_element}.{c.start_connector} has the shape "
+                         f"{list(fixed_shape(sv) or ())} but {c.end_element}.{c.end_connector} "
+                         f"{list(fixed_shape(ev) or ())}; an array connects to an array of the same dimensions")
+        elif sv.type != ev.type:
             found.append(
                 f"connection {c}: type mismatch, {c.start_element}.{c.start_connector} is "
                 f"{sv.type} but {c.end_element}.{c.end_connector} is {ev.type}"
@@ -571,11 +631,11 @@ class _Planner:
                 f"connection {c}: {c.start_element}.{c.start_connector} is an Enumeration of type "
                 f"{_enum_name(sv)!r} but {c.end_element}.{c.end_connector} one of type {_enum_name(ev)!r}"
             )
-        if c.transformation is not None and sv.type != "Real":
+        if c.transformation is not None and sv.type not in FLOAT_TYPES:
             found.append(
                 f"connection {c}: a LinearTransformation needs Real ends, not {sv.type}"
             )
-        if not found and sv.type == "Real" and not c.suppress_unit_conversion:
+        if not found and sv.type in FLOAT_TYPES and not c.suppress_unit_conversion:
             check = self._unit_check(c, sv, ev)
             if check.status in ("incompatible", "unknown"):
                 su, eu = self._unit(c.start_element, c.start_connector, sv), self._unit(
@@ -614,23 +674,20 @@ class _Planner:
         tr = c.transformation
         factor = 1.0 if tr is None else tr.factor
         offset = 0.0 if tr is None else tr.offset
-        if ev.type == "Real" and not c.suppress_unit_conversion:
+        if ev.type in FLOAT_TYPES and not c.suppress_unit_conversion:
             # SSP: the unit conversion first, then the LinearTransformation on the converted value
             sv = self.variables[c.start_element][c.start_connector]
             conv = self._unit_check(c, sv, ev).transformation
             if conv is not None:
                 factor, offset = factor * conv.factor, factor * conv.offset + offset
-        link = Link(
-            source=self.slot_of[(c.start_element, c.start_connector)],
-            value_reference=ev.valueReference,
-            type=ev.type,
-            factor=factor,
-            offset=offset,
-        )
+        shape = fixed_shape(ev) or ()
+        first = self.slot_of[(c.start_element, c.start_connector)]
+        links = [Link(source=first + k, value_reference=ev.valueReference, type=ev.type, factor=factor,
+                      offset=offset, element=k if shape else -1) for k in range(math.prod(shape))]
         if ev.causality == "parameter":
-            self.plans[c.end_element].init_links.append(link)
+            self.plans[c.end_element].init_links.extend(links)
             return
-        self.plans[c.end_element].inputs.append(link)
+        self.plans[c.end_element].inputs.extend(links)
         a, b = c.start_element, c.end_element
         ft = self.feedthrough[a].get(c.start_connector, False)
         if a == b:
@@ -682,8 +739,12 @@ class _Planner:
                     f"{v.variability!r}; only parameters and inputs can be set"
                 )
                 continue
+            why = unsupported_reason(v)
+            if why:
+                self.problems.append(f"{what}: {why}")
+                continue
             try:
-                coerced = coerce_value(_enum_value(value, v), v.type)
+                coerced = _coerce(value, v)
             except ValueCoercionError as exc:
                 self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc.reason})")
                 continue

@@ -6,7 +6,10 @@ and ``rapm-cosim simulate``): a header ``time,component.variable,...`` then one 
 communication point t_k = t0 + k h, k = 0..N. Real values are written as ``repr(float(v))``
 (the shortest text that reads back as the same double); Integer, Boolean and Enumeration
 values as integers (``3``, ``1``); String values as text, CSV-quoted where needed
-(``"a,b"``). In :class:`~rapm_cosim.common.results.Results` numeric columns are float
+(``"a,b"``). FMI 3.0's: Float32 as Real, the integers of up to 32 bits as integers, Int64 and
+UInt64 as their digits (kept as Python ints in a text column: exact, where a double would
+round above 2^53), Binary as hexadecimal text. An FMI 3.0 array has one column per element,
+``component.variable[i][j]`` (1-based, row-major). In :class:`~rapm_cosim.common.results.Results` numeric columns are float
 arrays and String columns object arrays of str. A value that does not exist is an empty
 field and reads back as NaN: in a Gauss-Seidel run, the final row (t_N) has no value for
 the discrete feedthrough outputs, which are only computed when their component steps from
@@ -27,9 +30,12 @@ from rapm_cosim.common.results_csv import CsvRecorder
 
 __all__ = ["ResultRecorder"]
 
-#: CSV column kind of each FMI type
+#: CSV column kind of each type (FMI 3.0's: Float32 real, the integers of up to 32 bits
+#: integer; the 64-bit integers text, which keeps every digit, where a double would round
+#: above 2^53; Binary its bytes as hexadecimal text)
 _KIND = {"Real": "real", "Integer": "integer", "Boolean": "integer", "Enumeration": "integer",
-         "String": "string"}
+         "String": "string", "Float32": "real", "Int8": "integer", "UInt8": "integer", "Int16": "integer",
+         "UInt16": "integer", "UInt32": "integer", "Int64": "string", "UInt64": "string", "Binary": "string"}
 
 
 class ResultRecorder:
