@@ -6,8 +6,8 @@ Their source is not part of this project and not fetched by the tests: set
 ``Stair.fmu``, ``VanDerPol.fmu`` and ``Feedthrough.fmu`` to run these tests (they are skipped
 otherwise). Each FMU runs alone over its DefaultExperiment; every output the master records is
 compared with fmpy's result at the same communication points. Feedthrough, whose inputs and
-outputs include Float32, 8- to 64-bit integers, Binary and arrays, is refused before the run,
-naming them.
+outputs include Float32, 8- to 64-bit integers, String, Binary and an Enumeration, passes every
+value set on its inputs to its outputs.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rapm_cosim.master import Component, RunOptions, SystemDescription, SystemValidationError, run
+from rapm_cosim.master import Component, RunOptions, SystemDescription, run
 
 pytestmark = pytest.mark.filterwarnings("ignore::rapm_cosim.master.CosimWarning")
 RUNS = ("BouncingBall", "Dahlquist", "Stair", "VanDerPol")
@@ -60,11 +60,21 @@ def test_a_reference_fmu_through_the_master_agrees_with_fmpy(reference_fmus3: Pa
         assert a[known] == pytest.approx(b[known], rel=1e-9, abs=1e-12), out
 
 
-def test_the_reference_feedthrough_is_refused_naming_what_the_master_does_not_handle(reference_fmus3: Path) -> None:
-    with pytest.raises(SystemValidationError) as refused:
-        run(SystemDescription("f", (Component("f", str(reference_fmus3 / "Feedthrough.fmu")),)),
-            RunOptions(step_size=0.1, stop_time=1.0))
-    text = str(refused.value)
-    for expected in ("input 'Float32_continuous_input' is of type Float32", "is of type Int8",
-                     "is of type UInt64", "is of type Binary"):
-        assert expected in text, expected
+#: values for the Reference Feedthrough's inputs (its outputs are its inputs)
+FEEDTHROUGH = {"Float32_continuous_input": 0.25, "Float32_discrete_input": -1.5, "Float64_continuous_input": 3.5,
+               "Int8_input": -128, "UInt8_input": 255, "Int16_input": -32768, "UInt16_input": 65535,
+               "Int32_input": -(2**31), "UInt32_input": 2**32 - 1, "Int64_input": -(2**63) + 1,
+               "UInt64_input": 2**64 - 1, "Boolean_input": True, "String_input": "a,b", "Binary_input": "00ff10",
+               "Enumeration_input": 2}
+
+
+def test_the_reference_feedthrough_runs_with_every_fmi3_type(reference_fmus3: Path) -> None:
+    """Its inputs of every FMI 3.0 type, set by bindings, come back unchanged as its outputs."""
+    r = run(SystemDescription("f", (Component("f", str(reference_fmus3 / "Feedthrough.fmu")),)),
+            RunOptions(step_size=0.1, stop_time=1.0, parameters={f"f.{k}": v for k, v in FEEDTHROUGH.items()}))
+    assert r.status == "completed"
+    for name, value in FEEDTHROUGH.items():
+        out = r[f"f.{name.replace('_input', '_output')}"]
+        known = [v for v in out if v is not None and not (isinstance(v, float) and np.isnan(v))]
+        assert len(known) >= len(out) - 1
+        assert known == [float(value) if isinstance(value, bool) else value] * len(known), name
