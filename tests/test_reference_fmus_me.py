@@ -96,3 +96,15 @@ def test_model_exchange_with_cvode_agrees_with_fmpy(reference_fmus: Path, versio
         known = ~np.isnan(a) & ~np.isnan(b)
         assert known.sum() >= len(a) - 1
         assert a[known] == pytest.approx(b[known], rel=0, abs=1e-5), col
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_an_fmu_with_both_interfaces_runs_co_simulation_unless_the_system_says_model_exchange(
+        reference_fmus: Path, version: str) -> None:
+    from rapm_cosim.master import check_system
+
+    fmu, _ = _builds(reference_fmus, version, "Dahlquist")
+    kinds = [check_system(SystemDescription("ref", (Component("m", str(fmu), implementation=i),)),
+                          RunOptions(step_size=0.1, stop_time=1.0)).components[0].kind
+             for i in ("any", "CoSimulation", "ModelExchange")]
+    assert kinds == ["CoSimulation", "CoSimulation", "ModelExchange"]
