@@ -56,7 +56,7 @@ SLOW_FIXTURES = frozenset({
     "fmi1_fmus",         # test_fmu_kinds.py: compiles the FMI 1.0 C fixture (tests/fixtures/native1_cs)
     "types3_fmu",        # test_fmi3_types.py: compiles the FMI 3.0 every-type C fixture (native3_types)
     "reference_fmus",    # test_reference_fmus_me.py: runs the Reference FMUs, FMI 1.0/2.0/3.0 (RAPM_REFERENCE_FMUS)
-    "me_event_fmus",     # test_fmu_kinds.py: compiles the model-exchange C fixture with events (native_me_events)
+    "me_event_fmus",     # test_fmu_kinds.py: compiles the model-exchange C fixtures with events (native_me_events, native3_me_events)
     # long computations in process (tens of seconds each)
     "rafsmsc_sweep",     # test_docs_tables.py: scripts/sweep_rafsmsc.py, about 50 s of closed-loop runs
 })

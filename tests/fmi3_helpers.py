@@ -21,8 +21,10 @@ def build_fmi3_fixture(out_dir: Path, src_dir: Path) -> Path:
     from rapm_cosim.build.native import compile_shared, fmi_headers
 
     root = ET.parse(src_dir / "modelDescription.xml").getroot()
-    assert root.get("fmiVersion") == "3.0" and root.find("ModelExchange") is None
-    ident = str(root.find("CoSimulation").get("modelIdentifier"))  # type: ignore[union-attr]
+    assert root.get("fmiVersion") == "3.0"
+    interfaces = [e for e in (root.find("CoSimulation"), root.find("ModelExchange")) if e is not None]
+    assert len(interfaces) == 1, "a fixture declares one interface"
+    ident = str(interfaces[0].get("modelIdentifier"))
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{ident}.fmu"
     own = sorted(src_dir.glob("*.c"))

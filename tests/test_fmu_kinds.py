@@ -4,7 +4,8 @@ fixture that behaves like another tool's export, checked against analytic values
 
 * Fmi1Integrator (tests/fixtures/native1_cs, FMI 1.0 co-simulation): y' = k u, exact over each
   step with u held; n counts the steps (Integer), active = (u != 0) (Boolean, FMI 1.0's char).
-* NativeSawtooth (tests/fixtures/native_me_events, FMI 2.0 model exchange only): x' = rate,
+* NativeSawtooth (tests/fixtures/native_me_events, FMI 2.0 model exchange only; its FMI 3.0 twin
+  Native3Sawtooth, tests/fixtures/native3_me_events): x' = rate,
   x' = rate (1 + late), reset to 0 where x reaches the threshold 0.37 (a state event), late = 1
   from t = 0.5 on (a time event, which doubles the slope). The reference (:func:`_sawtooth`)
   integrates it exactly, event by event.
@@ -46,12 +47,16 @@ def fmi1_fmus(tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def me_event_fmus(tmp_path_factory) -> dict[str, Path]:
-    """NativeSawtooth and NativeDecay (x' = -x, tests/fixtures/native_me) compiled
-    (rapm_cosim.build.native.build_native_fixture)."""
+    """NativeSawtooth, its FMI 3.0 twin Native3Sawtooth (tests/fixtures/native3_me_events) and
+    NativeDecay (x' = -x, tests/fixtures/native_me) compiled
+    (rapm_cosim.build.native.build_native_fixture, tests/fmi3_helpers.py)."""
+    from fmi3_helpers import build_fmi3_fixture
+
     from rapm_cosim.build.native import build_model_exchange_fixture, build_native_fixture
 
     out = tmp_path_factory.mktemp("me_events")
     return {"sawtooth": build_native_fixture(out, FIXTURES / "native_me_events", "ModelExchange"),
+            "sawtooth3": build_fmi3_fixture(out, FIXTURES / "native3_me_events"),
             "decay": build_model_exchange_fixture(out)}
 
 
@@ -142,8 +147,10 @@ def _sawtooth(h: float, n: int, rates: list[float] | None = None) -> tuple[list[
     return xs, counts
 
 
-def test_a_model_exchange_fmu_is_integrated_with_its_state_and_time_events(me_event_fmus: dict[str, Path]) -> None:
-    fmu = me_event_fmus["sawtooth"]
+@pytest.mark.parametrize("sawtooth", ["sawtooth", "sawtooth3"])
+def test_a_model_exchange_fmu_is_integrated_with_its_state_and_time_events(me_event_fmus: dict[str, Path],
+                                                                           sawtooth: str) -> None:
+    fmu = me_event_fmus[sawtooth]
     r = run(_alone(fmu), RunOptions(step_size=H, stop_time=1.0))  # CVode, the FMU's tolerance 1e-8
     t = r.time
     x, count = _sawtooth(H, 10)
@@ -155,9 +162,10 @@ def test_a_model_exchange_fmu_is_integrated_with_its_state_and_time_events(me_ev
     assert r["c.count"] == pytest.approx(ref["count"]) and r["c.late"] == pytest.approx(ref["late"])
 
 
-def test_a_time_event_between_communication_points(me_event_fmus: dict[str, Path]) -> None:
+@pytest.mark.parametrize("sawtooth", ["sawtooth", "sawtooth3"])
+def test_a_time_event_between_communication_points(me_event_fmus: dict[str, Path], sawtooth: str) -> None:
     """With h = 0.15 the time event t = 0.5 falls inside a step: integrated up to it exactly."""
-    r = run(_alone(me_event_fmus["sawtooth"]), RunOptions(step_size=0.15, stop_time=1.5))
+    r = run(_alone(me_event_fmus[sawtooth]), RunOptions(step_size=0.15, stop_time=1.5))
     x, count = _sawtooth(0.15, 10)
     assert r["c.count"] == pytest.approx(count)
     assert r["c.x"] == pytest.approx(x, abs=1e-7)
@@ -172,8 +180,9 @@ def test_the_tolerance_reaches_cvode(me_event_fmus: dict[str, Path]) -> None:
     assert errors[1] < 1e-8 and errors[0] > 100 * errors[1]
 
 
-def test_euler_sees_a_state_event_at_the_end_of_its_step(me_event_fmus: dict[str, Path]) -> None:
-    r = run(_alone(me_event_fmus["sawtooth"]), RunOptions(step_size=H, stop_time=1.0, solver="euler",
+@pytest.mark.parametrize("sawtooth", ["sawtooth", "sawtooth3"])
+def test_euler_sees_a_state_event_at_the_end_of_its_step(me_event_fmus: dict[str, Path], sawtooth: str) -> None:
+    r = run(_alone(me_event_fmus[sawtooth]), RunOptions(step_size=H, stop_time=1.0, solver="euler",
                                                          solver_step=0.001))
     x, count = _sawtooth(H, 10)
     assert r["c.count"] == pytest.approx(count)
@@ -184,12 +193,13 @@ def test_euler_sees_a_state_event_at_the_end_of_its_step(me_event_fmus: dict[str
     assert np.max(np.array(x) - r["c.x"]) > 1e-4  # it is Euler's event detection, not CVode's
 
 
-def test_a_model_exchange_fmu_with_a_connected_input(fmi1_fmus: dict[str, Path],
-                                                      me_event_fmus: dict[str, Path]) -> None:
+@pytest.mark.parametrize("sawtooth", ["sawtooth", "sawtooth3"])
+def test_a_model_exchange_fmu_with_a_connected_input(fmi1_fmus: dict[str, Path], me_event_fmus: dict[str, Path],
+                                                      sawtooth: str) -> None:
     """The FMI 1.0 integrator (y = t) drives the rate: held over each step at y(t_k+1)
     (Gauss-Seidel, the integrator steps first), reset where x reaches the threshold inside a step."""
     system = SystemDescription("driven", (Component("i", str(fmi1_fmus["integrator"])),
-                                          Component("s", str(me_event_fmus["sawtooth"]))),
+                                          Component("s", str(me_event_fmus[sawtooth]))),
                                (Connection("i", "y", "s", "rate"),))
     r = run(system, RunOptions(step_size=H, stop_time=2.0, tolerance=1e-10))
     xs, counts = _sawtooth(H, 20, [(k + 1) * H for k in range(20)])
