@@ -11,8 +11,8 @@ fixed-step forward Euler (``fmpy.simulation.ForwardEuler``, ``solver="euler"``, 
 * **state events**: a zero crossing of an event indicator (CVode locates it; Euler sees it at
   the end of the sub-step where the sign changed);
 * **step events**: ``completedIntegratorStep`` asking for event mode (called after each
-  integration step when the FMU declares ``needsCompletedIntegratorStep`` or, FMI 2.0/3.0,
-  does not declare ``completedIntegratorStepNotNeeded``);
+  integration step: always for FMI 1.0, for FMI 2.0 unless the FMU declares
+  ``completedIntegratorStepNotNeeded``, for FMI 3.0 if it declares ``needsCompletedIntegratorStep``);
 * **time events**: the ``nextEventTime`` of the last event iteration, integrated up to exactly.
 
 At an event: event mode (FMI 2.0/3.0), the event iteration (``fmi2NewDiscreteStates`` /
@@ -83,9 +83,10 @@ class ModelExchange(Instance):
         self.nx = int(md.numberOfContinuousStates)
         self.nz = int(md.numberOfEventIndicators)
         me = md.modelExchange
-        # FMI 1.0 always calls fmiCompletedIntegratorStep; FMI 2.0/3.0 unless not needed
-        self._completed_needed = bool(getattr(me, "needsCompletedIntegratorStep", False)) or (
-            self.fmi != "fmi1" and not bool(getattr(me, "completedIntegratorStepNotNeeded", False)))
+        # completedIntegratorStep after each integration step: always for FMI 1.0 (it has no
+        # flag); FMI 2.0 and 3.0 when needed (fmpy reads FMI 2.0's completedIntegratorStepNotNeeded
+        # into needsCompletedIntegratorStep, its negation)
+        self._completed_needed = self.fmi == "fmi1" or bool(getattr(me, "needsCompletedIntegratorStep", False))
         self.solver: Any = None
         self._time = 0.0
         self._next_event: float | None = None
