@@ -53,7 +53,7 @@ SLOW_FIXTURES = frozenset({
     "python_env",        # test_python_loader.py: asks this Python for its libpython (a process)
     "py_fmi3_dir",       # test_fmi3_python.py: build --fmi-version 3 (pythonfmu3) into fmu_dir
     "host3",             # test_fmi3_python.py: compiles the FMI 3.0 C host
-    "fmi1_fmus",         # test_fmu_kinds.py: compiles the FMI 1.0 C fixture (tests/fixtures/native1_cs)
+    "fmi1_fmus",         # test_fmu_kinds.py: compiles the FMI 1.0 C fixtures (tests/fixtures/native1_cs, native1_me)
     "types3_fmu",        # test_fmi3_types.py: compiles the FMI 3.0 every-type C fixture (native3_types)
     "reference_fmus",    # test_reference_fmus_me.py: runs the Reference FMUs, FMI 1.0/2.0/3.0 (RAPM_REFERENCE_FMUS)
     "me_event_fmus",     # test_fmu_kinds.py: compiles the model-exchange C fixtures with events (native_me_events, native3_me_events)

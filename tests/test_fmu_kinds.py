@@ -40,9 +40,11 @@ pytestmark = pytest.mark.filterwarnings("ignore::rapm_cosim.master.CosimWarning"
 
 @pytest.fixture(scope="module")
 def fmi1_fmus(tmp_path_factory) -> dict[str, Path]:
-    """Fmi1Integrator compiled (tests/fmi1_helpers.py)."""
+    """Fmi1Integrator and Fmi1Sawtooth (the FMI 1.0 model-exchange twin of NativeSawtooth,
+    tests/fixtures/native1_me) compiled (tests/fmi1_helpers.py)."""
     out = tmp_path_factory.mktemp("fmi1")
-    return {"integrator": build_fmi1_fixture(out, FIXTURES / "native1_cs")}
+    return {"integrator": build_fmi1_fixture(out, FIXTURES / "native1_cs"),
+            "sawtooth": build_fmi1_fixture(out, FIXTURES / "native1_me")}
 
 
 @pytest.fixture(scope="module")
@@ -205,6 +207,22 @@ def test_a_model_exchange_fmu_with_a_connected_input(fmi1_fmus: dict[str, Path],
     xs, counts = _sawtooth(H, 20, [(k + 1) * H for k in range(20)])
     assert r["s.count"] == pytest.approx(counts)
     assert r["s.x"] == pytest.approx(xs, abs=1e-8)
+
+
+def test_an_fmi1_model_exchange_fmu_is_integrated_with_its_events(
+        fmi1_fmus: dict[str, Path], caplog: pytest.LogCaptureFixture) -> None:
+    """FMI 1.0 declares no output dependencies: count and late, discrete, may depend on the
+    input, so row t_k holds their value after the step from t_k (Gauss-Seidel), none at t_N."""
+    caplog.set_level(logging.DEBUG, logger="rapm_cosim.master.fmu")
+    fmu = fmi1_fmus["sawtooth"]
+    r = run(_alone(fmu), RunOptions(step_size=H, stop_time=1.0))
+    x, count = _sawtooth(H, 10)
+    assert r["c.x"] == pytest.approx(x, abs=1e-7)
+    assert r["c.count"][:-1] == pytest.approx(count[1:]) and np.isnan(r["c.count"][-1])
+    assert r["c.x"] == pytest.approx(_fmpy_at(fmu, r.time, relative_tolerance=1e-8)["x"], abs=1e-7)
+    # FMI 1.0 has no flag for it: fmiCompletedIntegratorStep after every integration step
+    calls = [m for m in caplog.messages if "fmiCompletedIntegratorStep called" in m]
+    assert calls and int(calls[-1].split("called ")[1].split()[0]) >= 10
 
 
 def test_the_implementation_attribute_is_honoured(fmi1_fmus: dict[str, Path], me_event_fmus: dict[str, Path]) -> None:
