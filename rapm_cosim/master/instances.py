@@ -1,8 +1,10 @@
 """FMU instances of the master: loading, the per-step calls with their buffers, the FMI
 lifecycle, the FMUs' log messages, and the instances kept between runs.
 
-:class:`Instance` wraps fmpy's ``FMU2Slave`` for one component of a :class:`~rapm_cosim.master.plan.Plan`:
-value references and ctypes buffers are prepared once, so each step costs one
+:class:`Instance` is the instance of one component of a :class:`~rapm_cosim.master.plan.Plan`,
+whatever its FMI version and interface, and the binding to FMI 2.0 co-simulation (fmpy's
+``FMU2Slave``); the other bindings subclass it (:mod:`rapm_cosim.master.bindings` chooses).
+Value references and ctypes buffers are prepared once, so each step costs one
 ``fmi2SetXxx``, one ``fmi2DoStep`` and one ``fmi2GetXxx`` per type used. :func:`call` runs
 one lifecycle call and turns its failure into :class:`Failure`, which carries the phase of
 the run it happened in (:data:`~rapm_cosim.master.errors.PHASES`). :class:`InstanceCache`

@@ -6,8 +6,11 @@
 intermediate update and the master's log callback (its instance environment names the
 instance, so the messages go to the instance's log as for FMI 2.0). The plan's types are the
 master's names (:mod:`rapm_cosim.master.fmi3`): ``Real`` is set and read with
-``fmi3Set/GetFloat64``, ``Integer`` with ``Int32``, ``Enumeration`` with ``Int64``,
-``Boolean`` and ``String`` with their own functions.
+``fmi3Set/GetFloat64``, ``Integer`` with ``Int32``, ``Enumeration`` with ``Int64``, the others
+(Boolean, String, Float32, Int8 ... UInt64, Binary) with their own functions; an array's
+elements are one value reference with nValues the elements (row-major). Binary values are
+hexadecimal text in the master's value buffer, bytes for the FMU (``fmi3Set/GetBinary`` with
+their sizes).
 
 FMI 3.0 has no ``fmi2SetupExperiment``: the start and stop times are given to
 ``fmi3EnterInitializationMode``. A terminate request is ``fmi3DoStep``'s

@@ -149,23 +149,22 @@ class ModelExchange(Instance):
         time = t
         if self._has_inputs:
             solver.reset(time)
-        euler = self.plan.integration.method == "euler"
-        sub = self.plan.integration.step
-        n_sub = max(1, round(h / sub)) if euler else 1
+        # Euler: n fixed sub-steps of h / n; CVode: one call to t_end (it chooses its own steps)
+        n_sub = max(1, round(h / self.plan.integration.step)) if self.plan.integration.method == "euler" else 1
         k = 0
         while time < t_end and not _close(time, t_end):
-            target = t + (k + 1) * h / n_sub if euler else t_end
-            if k + 1 >= n_sub:
-                target = t_end
-            time_event = False
-            if self._next_event is not None and self._next_event <= target + 1e-12 * max(1.0, abs(target)):
-                time_event = True
-                target = max(self._next_event, time)
+            sub_end = t_end if k + 1 >= n_sub else t + (k + 1) * h / n_sub
+            target = sub_end
+            # a time event up to the target, and not one the last event iteration handled
+            time_event = (self._next_event is not None and self._next_event > time and not _close(self._next_event, time)
+                          and (self._next_event < target or _close(self._next_event, target)))
+            if time_event:
+                assert self._next_event is not None
+                target = self._next_event
             state_event, _roots, reached = solver.step(time, target)
-            reached = float(reached)
-            if euler and not time_event and _close(reached, target):
+            time = float(reached)
+            if _close(time, sub_end):
                 k += 1
-            time = reached
             fmu.setTime(time)
             step_event = False
             if self._completed_needed:
