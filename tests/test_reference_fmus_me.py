@@ -64,6 +64,9 @@ def test_model_exchange_with_euler_equals_the_co_simulation_build(reference_fmus
     h, stop, fixed = MODELS[name]
     ours = _run(me, "ModelExchange", h, stop, solver="euler", solver_step=fixed)
     theirs = _run(cs, "CoSimulation", h, stop)
+    if name == "Stair":  # it asks to end the run at 9 s, in an event iteration (model exchange)
+        assert (ours.status, ours.end_time) == ("terminated", 9.0)
+        assert "returned terminateSimulation = true" in str(ours.reason)
     n = min(len(ours.time), len(theirs.time))  # FMI 1.0 co-simulation has no terminate request (Stair)
     assert n >= 0.9 * round(stop / h)
     assert list(ours.columns) == list(theirs.columns) and ours.columns

@@ -558,11 +558,23 @@ def raise_call_status(function: str, status: int) -> None:
     raise FMICallException(function=function, status=status)
 
 
+class TerminateRequest(Exception):
+    """A model-exchange FMU asked to end the run (``terminateSimulation``) in ``function`` at
+    ``time`` (:mod:`rapm_cosim.master.model_exchange`): raised as fmpy raises a call's failure,
+    with status ok, so that the loop asks the instance's ``is_terminate_request``."""
+
+    def __init__(self, function: str, time: float) -> None:
+        super().__init__(function)
+        self.function = function
+        self.status = 0
+        self.time = time
+
+
 def status_of(exc: BaseException) -> tuple[str, str]:
-    """(function, status) of an exception raised by an fmpy call."""
+    """(function, status) of an exception raised by an fmpy call (or a terminate request)."""
     from fmpy.fmi1 import FMICallException
 
-    if isinstance(exc, FMICallException):
+    if isinstance(exc, (FMICallException, TerminateRequest)):
         status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else "illegal status"
         return exc.function, status
     return "fmpy call", "exception"

@@ -33,9 +33,7 @@ import ctypes
 import math
 from typing import Any
 
-from fmpy.fmi1 import FMICallException
-
-from rapm_cosim.master.instances import Instance
+from rapm_cosim.master.instances import Instance, TerminateRequest
 from rapm_cosim.master.instances1 import Instance1, fmi1_callbacks
 from rapm_cosim.master.instances3 import Instance3, _log_dispatcher3
 from rapm_cosim.master.plan import ComponentPlan
@@ -59,15 +57,6 @@ class _HeldInputs:
 
 def _close(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-14)
-
-
-class TerminateRequest(FMICallException):
-    """The FMU asked to end the run (``terminateSimulation``) at ``time`` (raised as fmpy
-    raises a call's failure, with status ok: the loop asks :meth:`ModelExchange.is_terminate_request`)."""
-
-    def __init__(self, function: str, time: float) -> None:
-        super().__init__(function=function, status=0)
-        self.time = time
 
 
 class ModelExchange(Instance):
