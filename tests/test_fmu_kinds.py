@@ -249,3 +249,22 @@ def test_solver_options_are_checked(me_event_fmus: dict[str, Path]) -> None:
         check_system(_alone(me_event_fmus["sawtooth"]),
                      RunOptions(step_size=H, stop_time=1.0, solver="euler", solver_step=0.03))
     assert math.isfinite(H)
+
+
+def test_the_command_line_chooses_the_solver_and_the_tolerance(me_event_fmus: dict[str, Path],
+                                                               tmp_path: Path) -> None:
+    from rapm_cosim.app.cli import main
+    from rapm_cosim.common.results_csv import read_results
+    from rapm_cosim.master import write_ssd
+
+    ssd = write_ssd(_alone(me_event_fmus["decay"]), tmp_path / "decay.ssd", link_fmus=True)
+    errors = {}
+    for name, options in (("cvode", ["--tolerance", "1e-10"]), ("loose", ["--tolerance", "1e-3"]),
+                          ("euler", ["--solver", "euler"])):
+        out = tmp_path / name
+        assert main(["run", str(ssd), "--out", str(out), "--stop-time", "1", "--step", "0.1", *options]) == 0
+        cols = read_results(out / "results.csv")
+        errors[name] = float(np.max(np.abs(cols["c.x"] - np.exp(-cols["time"]))))
+    # Euler with one step of 0.1 per communication step: x_k = 0.9^k
+    assert errors["cvode"] < 1e-8 < errors["loose"] and errors["euler"] == pytest.approx(math.exp(-1) - 0.9**10, rel=1e-9)
+    assert main(["run", str(ssd), "--out", str(tmp_path / "bad"), "--solver", "rk4"]) == 2
