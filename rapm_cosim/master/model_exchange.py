@@ -80,7 +80,7 @@ class ModelExchange(Instance):
         self._time = 0.0
         self._next_event: float | None = None
         self._terminated: TerminateRequest | None = None
-        self._has_inputs = bool(self.plan.inputs)
+        self._has_inputs = False
 
     # ---- per version
     def _event_iteration(self) -> tuple[bool, float | None]:
@@ -116,6 +116,7 @@ class ModelExchange(Instance):
         """After initialization (the FMU in continuous-time mode): the integrator."""
         fmu = self.fmu
         integration = self.plan.integration
+        self._has_inputs = bool(self.plan.inputs)  # this run's plan (a kept instance gets a new one)
         args = {"nx": self.nx, "nz": self.nz, "get_x": fmu.getContinuousStates, "set_x": fmu.setContinuousStates,
                 "get_dx": self._get_dx(), "get_z": fmu.getEventIndicators, "input": _HeldInputs()}
         if integration.method == "euler":
