@@ -268,3 +268,20 @@ def test_the_command_line_chooses_the_solver_and_the_tolerance(me_event_fmus: di
     # Euler with one step of 0.1 per communication step: x_k = 0.9^k
     assert errors["cvode"] < 1e-8 < errors["loose"] and errors["euler"] == pytest.approx(math.exp(-1) - 0.9**10, rel=1e-9)
     assert main(["run", str(ssd), "--out", str(tmp_path / "bad"), "--solver", "rk4"]) == 2
+
+
+@pytest.mark.parametrize("sawtooth", ["sawtooth", "sawtooth3"])
+def test_a_kept_model_exchange_instance_runs_again_from_its_reset(me_event_fmus: dict[str, Path],
+                                                                  sawtooth: str) -> None:
+    cache = InstanceCache()
+    options = RunOptions(step_size=H, stop_time=1.0, parameters={"c.rate": 1.3})
+    try:
+        first = run(_alone(me_event_fmus[sawtooth]), options, keep=cache)
+        second = run(_alone(me_event_fmus[sawtooth]), options, keep=cache)
+    finally:
+        cache.close()
+    assert cache.resets == 1
+    for col in first.columns:
+        assert np.array_equal(first[col], second[col]), col
+    x, _ = _sawtooth(H, 10, [1.3] * 10)
+    assert second["c.x"] == pytest.approx(x, abs=1e-7)
