@@ -78,3 +78,15 @@ def test_the_reference_feedthrough_runs_with_every_fmi3_type(reference_fmus3: Pa
         known = [v for v in out if v is not None and not (isinstance(v, float) and np.isnan(v))]
         assert len(known) >= len(out) - 1
         assert known == [float(value) if isinstance(value, bool) else value] * len(known), name
+
+
+def test_one_float64_connection_between_two_feedthroughs_runs(reference_fmus3: Path) -> None:
+    """Their other ports, of every FMI 3.0 type, are unconnected: nothing to refuse."""
+    from rapm_cosim.master import Connection
+
+    fmu = str(reference_fmus3 / "Feedthrough.fmu")
+    system = SystemDescription("ff", (Component("a", fmu), Component("b", fmu)),
+                               (Connection("a", "Float64_continuous_output", "b", "Float64_continuous_input"),))
+    r = run(system, RunOptions(step_size=0.1, stop_time=1.0, parameters={"a.Float64_continuous_input": 2.5}))
+    assert r.status == "completed"
+    assert list(r["b.Float64_continuous_output"]) == [2.5] * 11
