@@ -57,3 +57,12 @@ def test_fmi3_values_are_coerced_to_their_type(value: object, vtype: str, expect
 def test_fmi3_values_out_of_their_type_are_refused(value: object, vtype: str, reason: str) -> None:
     with pytest.raises(ValueError, match=reason):
         coerce_fmi3(value, vtype)
+
+
+def test_the_implementation_attribute_is_written_back(tmp_path: Path) -> None:
+    from rapm_cosim.master import Component, SystemDescription, write_ssd
+
+    system = SystemDescription("s", (Component("a", "a.fmu", implementation="ModelExchange"), Component("b", "b.fmu")))
+    path = write_ssd(system, tmp_path / "s.ssd")
+    assert 'implementation="ModelExchange"' in path.read_text() and path.read_text().count("implementation") == 1
+    assert [c.implementation for c in read_ssd(path).components] == ["ModelExchange", "any"]

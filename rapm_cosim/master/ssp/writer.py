@@ -112,7 +112,8 @@ def _write_component(elements: ET.Element, comp: Component,
     parameter value of the system, flattened onto the component, or None to keep the
     bindings as they are). An Enumeration connector names its enumeration only when the
     file defines it (``enumerations``); else it is written without a type (the FMU's)."""
-    c_el = _sub(elements, "ssd:Component", name=comp.name, source=comp.source, type=FMU_TYPE)
+    c_el = _sub(elements, "ssd:Component", name=comp.name, source=comp.source, type=FMU_TYPE,
+                implementation=None if comp.implementation == "any" else comp.implementation)
     if comp.connectors:
         conns = _sub(c_el, "ssd:Connectors")
         for con in comp.connectors:
