@@ -285,3 +285,17 @@ def test_a_kept_model_exchange_instance_runs_again_from_its_reset(me_event_fmus:
         assert np.array_equal(first[col], second[col]), col
     x, _ = _sawtooth(H, 10, [1.3] * 10)
     assert second["c.x"] == pytest.approx(x, abs=1e-7)
+
+
+def test_an_fmi1_failure_names_the_fmi1_function_and_the_fmus_message(fmi1_fmus: dict[str, Path]) -> None:
+    """FMI 1.0 has no initialization mode: a parameter connection is set in the initial
+    exchange, after fmiInitializeSlave, which Fmi1Integrator refuses (loudly, not silently)."""
+    from rapm_cosim.master import CosimError
+
+    fmu = str(fmi1_fmus["integrator"])
+    system = SystemDescription("p", (Component("a", fmu), Component("b", fmu)), (Connection("a", "y", "b", "k"),))
+    with pytest.raises(CosimError) as failed:
+        run(system, RunOptions(step_size=H, stop_time=1.0))
+    text = str(failed.value)
+    assert "fmiSetReal" in text and "Fmi1Integrator_" not in text
+    assert "only u, and k before fmiInitializeSlave" in text

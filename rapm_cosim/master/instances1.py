@@ -91,9 +91,15 @@ class Instance1(Instance):
         """The exported name of the FMI 1.0 function ``fmiXxx``."""
         return f"{self.plan.identifier}_{name}"
 
+    def _raw(self, name: str, argtypes: list[Any] | None = None) -> Any:
+        """The exported ``<modelIdentifier>_<name>``, named ``name`` in failures."""
+        f = _exported(self.fmu, self._function(name), argtypes)
+        f.__name__ = name
+        return f
+
     def _raw_functions(self) -> tuple[dict[str, Callable[..., int]], dict[str, Callable[..., int]]]:
-        raw_set = {t: _exported(self.fmu, self._function(f"fmiSet{f}")) for t, f in _FUNCTION1.items()}
-        raw_get = {t: _exported(self.fmu, self._function(f"fmiGet{f}")) for t, f in _FUNCTION1.items()}
+        raw_set = {t: self._raw(f"fmiSet{f}") for t, f in _FUNCTION1.items()}
+        raw_get = {t: self._raw(f"fmiGet{f}") for t, f in _FUNCTION1.items()}
         return raw_set, raw_get
 
     # ---------------------------------------------------------------- lifecycle
@@ -147,7 +153,7 @@ class Instance1(Instance):
     def bind_step(self) -> None:
         from fmpy.fmi1 import fmi1Boolean, fmi1Component, fmi1Real
 
-        raw = _exported(self.fmu, self._function("fmiDoStep"), [fmi1Component, fmi1Real, fmi1Real, fmi1Boolean])
+        raw = self._raw("fmiDoStep", [fmi1Component, fmi1Real, fmi1Real, fmi1Boolean])
         component = self.fmu.component
 
         def do_step(t: float, h: float) -> None:
