@@ -125,6 +125,8 @@ def test_bindings_out_of_range_or_of_the_wrong_size_are_refused(types3_fmu: Path
     assert "t.u64_in: -1 is not a valid UInt64 value" in text
     assert "a_in is an array of 6 values (dimensions [2, 3]); 3 given" in text
     assert "'abc' is not hexadecimal text" in text and "a Float32 is at most" in text
+    with pytest.raises(SystemValidationError, match="a_in is an array .dimensions .2, 3..: give every element"):
+        run(system, RunOptions(step_size=H, stop_time=0.3, parameters={"t.a_in": 2.0}))
 
 
 def test_a_type_or_shape_mismatch_is_refused(types3_fmu: Path) -> None:

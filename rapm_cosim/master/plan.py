@@ -303,7 +303,11 @@ def _coerce(value: Any, v: Any) -> Any:
     shape = fixed_shape(v) or ()
     if not shape:
         return _coerce_scalar(value, v)
-    items = value.split() if isinstance(value, str) else list(value)
+    try:
+        items = value.split() if isinstance(value, str) else list(value)
+    except TypeError:
+        raise ValueError(f"{v.name} is an array (dimensions {list(shape)}): give every element, as a sequence "
+                         "or a text of values separated by blanks") from None
     n = math.prod(shape)
     if len(items) != n:
         raise ValueError(f"{v.name} is an array of {n} values (dimensions {list(shape)}); {len(items)} given")
