@@ -111,3 +111,29 @@ def test_an_fmu_with_both_interfaces_runs_co_simulation_unless_the_system_says_m
                           RunOptions(step_size=0.1, stop_time=1.0)).components[0].kind
              for i in ("any", "CoSimulation", "ModelExchange")]
     assert kinds == ["CoSimulation", "CoSimulation", "ModelExchange"]
+
+
+@pytest.mark.parametrize("implementation", ["CoSimulation", "ModelExchange"])
+def test_the_state_space_arrays_agree_with_fmpy(reference_fmus: Path, implementation: str) -> None:
+    """StateSpace (FMI 3.0): arrays whose dimensions are structural parameters (m = n = r = 3, their
+    start values): y has one column per element, equal to fmpy's y[i] (its co-simulation build:
+    bit for bit; model exchange: the CVode tolerance)."""
+    import fmpy
+
+    fmu = reference_fmus / "3.0" / "StateSpace.fmu"
+    if not fmu.is_file():
+        pytest.skip(f"no {fmu}")
+    ours = _run(fmu, implementation, 0.1, 10.0, tolerance=1e-8)
+    assert list(ours.columns) == ["m.y[1]", "m.y[2]", "m.y[3]"]
+    theirs = fmpy.simulate_fmu(str(fmu), stop_time=10.0, output_interval=0.1, relative_tolerance=1e-8,
+                               fmi_type=implementation)
+    rows = [np.flatnonzero(np.isclose(theirs["time"], t, rtol=0, atol=1e-9))[-1] for t in ours.time]
+    for i in range(3):
+        a, b = np.asarray(ours[f"m.y[{i + 1}]"]), theirs["y"][rows, i]
+        if implementation == "CoSimulation":
+            assert np.array_equal(a, b)
+        else:
+            assert a == pytest.approx(b, rel=1e-6)
+    # the arrays set by bindings: A = 0, so x' = B u, x(1) = u, y = C x + D u = 2 u
+    bound = _run(fmu, implementation, 0.1, 1.0, parameters={"m.u": "1 -2 0.5", "m.A": [0.0] * 9})
+    assert [bound[f"m.y[{i}]"][-1] for i in (1, 2, 3)] == pytest.approx([2.0, -4.0, 1.0], rel=1e-6)

@@ -10,7 +10,8 @@ a copy whose variables carry those names (:data:`TYPE_NAMES`: ``Float64`` as ``R
 function of the variable's own type (``fmi3SetFloat64``, ``fmi3GetInt8``, ``fmi3GetInt64`` for
 an Enumeration...).
 
-Arrays (variables with ``Dimension`` elements of fixed ``start``) are one value per element,
+Arrays (variables with ``Dimension`` elements: a ``start``, or a structural parameter's start
+value, which the master never changes) are one value per element,
 row-major as FMI 3.0 passes them: a connection joins two arrays of the same shape element by
 element, a binding gives every element (a sequence, or a text of values separated by blanks),
 and the results have one column per element, ``component.variable[i][j]`` with 1-based indices
@@ -20,7 +21,7 @@ What the master does not run is refused where a connection, a binding or a recor
 uses it, naming it, never for an unconnected port: clocks and clocked variables (they need
 event mode, which the master does not use: it instantiates with ``eventModeUsed = false`` and
 ``earlyReturnAllowed = false`` and no intermediate update; :data:`UNSUPPORTED_MARK`) and arrays
-whose dimensions are structural parameters (:func:`fixed_shape`).
+with a dimension of no known size (:func:`fixed_shape`).
 """
 
 from __future__ import annotations
@@ -66,18 +67,29 @@ def unsupported_reason(v: Any) -> str | None:
         what = "a clock" if v.type.startswith("Clock") else "a clocked variable"
         return f"{v.name!r} is {what}: this master runs no clocks (no event mode, no scheduled execution)"
     if getattr(v, "dimensions", None) and fixed_shape(v) is None:
-        return (f"{v.name!r} is an array whose dimensions are structural parameters: this master runs "
-                "arrays of fixed dimensions only")
+        return (f"{v.name!r} is an array with a dimension of no known size: this master runs arrays whose "
+                "dimensions are fixed (a start, or a structural parameter's start value)")
     return None
 
 
 def fixed_shape(v: Any) -> tuple[int, ...] | None:
-    """The shape of an array variable of fixed dimensions (``()``: a scalar; None: a dimension
-    is a structural parameter's value)."""
-    dims = getattr(v, "dimensions", None) or []
-    if any(d.start is None or d.valueReference is not None for d in dims):
-        return None
-    return tuple(int(d.start) for d in dims)
+    """The shape of an array variable (``()``: a scalar): each dimension its ``start``, or the
+    start value of the structural parameter it names (the master never sets one: it uses no
+    configuration mode, and a binding on a structural parameter is refused); None: a
+    dimension whose size is not known before the run."""
+    shape = []
+    for d in getattr(v, "dimensions", None) or []:
+        size = d.start
+        if size is None and d.valueReference is not None:
+            par = getattr(d, "variable", None)
+            if par is None or par.causality != "structuralParameter" or par.start is None:
+                return None
+            size = par.start
+        try:
+            shape.append(int(size))
+        except (TypeError, ValueError):
+            return None
+    return tuple(shape)
 
 
 def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
