@@ -137,3 +137,14 @@ def test_the_state_space_arrays_agree_with_fmpy(reference_fmus: Path, implementa
     # the arrays set by bindings: A = 0, so x' = B u, x(1) = u, y = C x + D u = 2 u
     bound = _run(fmu, implementation, 0.1, 1.0, parameters={"m.u": "1 -2 0.5", "m.A": [0.0] * 9})
     assert [bound[f"m.y[{i}]"][-1] for i in (1, 2, 3)] == pytest.approx([2.0, -4.0, 1.0], rel=1e-6)
+
+
+def test_a_structural_parameter_is_not_set(reference_fmus: Path) -> None:
+    """The arrays' sizes are the structural parameters' start values: a binding on one is refused."""
+    from rapm_cosim.master import SystemValidationError
+
+    fmu = reference_fmus / "3.0" / "StateSpace.fmu"
+    if not fmu.is_file():
+        pytest.skip(f"no {fmu}")
+    with pytest.raises(SystemValidationError, match="m.n has causality 'structuralParameter'"):
+        _run(fmu, "any", 0.1, 1.0, parameters={"m.n": 2})
