@@ -90,7 +90,7 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
         params: Mapping[str, Any] | None = None, fmus: Mapping[str, str | Path] | None = None,
         fmu_dir: Path | str = "fmus", check: bool = True, progress: ProgressCallback | None = None,
         overwrite: bool = False, keep_rows: bool = True, refuse_ignored_values: bool = False,
-        strict: bool = False) -> Run:
+        strict: bool = False, solver: str = "cvode", tolerance: float | None = None) -> Run:
     """Co-simulate a shipped system or an ``.ssd``/``.ssp`` file with the fmpy master.
 
     Parameters
@@ -134,6 +134,11 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
     strict : bool, default False
         Refuse an FMU whose modelDescription fails fmpy's strict validation even when no
         problem affects the run (by default it runs, with a warning naming each problem).
+    solver : {"cvode", "euler"}, default "cvode"
+        How the master integrates a model-exchange FMU inside each communication step
+        (:class:`rapm_cosim.master.RunOptions`; Euler's step is the communication step).
+    tolerance : float, optional
+        CVode's relative tolerance; default the FMU's DefaultExperiment tolerance, else 1e-6.
 
     Returns
     -------
@@ -157,7 +162,8 @@ def run(system: str | Path, out: Path | str | None = None, *, scenario: str | No
                         algorithm=algorithm, params=dict(params or {}),
                         fmus={k: str(v) for k, v in (fmus or {}).items()}, fmu_dir=Path(fmu_dir),
                         progress=progress, overwrite=overwrite, keep_rows=keep_rows,
-                        refuse_ignored_values=refuse_ignored_values, strict=strict)
+                        refuse_ignored_values=refuse_ignored_values, strict=strict, solver=solver,
+                        tolerance=tolerance)
     return result.raise_for_status() if check else result
 
 

@@ -143,7 +143,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                          step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
                          fmu_dir=args.fmu_dir, check=False, progress=_BAR, overwrite=args.overwrite,
                          keep_rows=False, refuse_ignored_values=args.refuse_ignored_values,
-                         strict=args.strict)
+                         strict=args.strict, solver=args.solver, tolerance=args.tolerance)
     finally:
         _end_progress()
     return _print_run(report)
@@ -300,6 +300,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="communication step [s]; default: the system's (1 ms)")
     r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                    help="the master algorithm")
+    r.add_argument("--solver", choices=["cvode", "euler"], default="cvode",
+                   help="how the master integrates a model-exchange FMU inside each communication step: "
+                        "CVode (variable step, state events located) or forward Euler (one step per "
+                        "communication step)")
+    r.add_argument("--tolerance", type=_positive_float, default=None,
+                   help="CVode's relative tolerance for model-exchange FMUs; default: the FMU's "
+                        "DefaultExperiment tolerance, else 1e-6")
     r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter (repeatable)")
     r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",

@@ -201,7 +201,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
                params: Mapping[str, Any] | None = None, fmus: Mapping[str, str] | None = None,
                fmu_dir: Path = Path("fmus"), progress: Callable[[float, float], None] | None = None,
                overwrite: bool = False, keep_rows: bool = True, refuse_ignored_values: bool = False,
-               strict: bool = False) -> Run:
+               strict: bool = False, solver: str = "cvode", tolerance: float | None = None) -> Run:
     """Run ``system`` and, with ``out_dir``, write ``out_dir/results.csv``,
     ``out_dir/results.units.json`` (the column units, from the FMUs' model descriptions) and
     ``out_dir/metrics.json``; returns the :class:`Run`, built in memory.
@@ -245,7 +245,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
                          fmus=swaps, skip_unknown_parameters=bool(swaps), refuse_ignored_values=refuse_ignored_values,
-                         strict=strict)
+                         strict=strict, solver=solver, tolerance=tolerance)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched

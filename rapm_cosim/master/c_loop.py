@@ -129,9 +129,13 @@ def unsupported(order: Sequence[Any]) -> str | None:
     for inst in order:
         if inst.fmi not in _FUNCTIONS:
             return f"component {inst.name!r} is an {inst.fmi} FMU"
+        if getattr(inst, "kind", "CoSimulation") != "CoSimulation":  # integrated by the master
+            return f"component {inst.name!r} is a model-exchange FMU"
         cp = inst.plan
         if any(s.type != "Real" for s in cp.slots) or any(ln.type != "Real" for ln in cp.inputs):
             return f"component {inst.name!r} exchanges a value other than Real"
+        if any(getattr(x, "element", -1) >= 0 for x in (*cp.slots, *cp.inputs)):
+            return f"component {inst.name!r} exchanges an array"
         if any(s.read_at_inputs for s in cp.slots):
             return f"component {inst.name!r} has an output read at its inputs (continuous feedthrough)"
     return None

@@ -76,6 +76,7 @@ from typing import Any
 import numpy as np
 
 from rapm_cosim.common.results import Results
+from rapm_cosim.master.bindings import open_instance
 from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
 from rapm_cosim.master.errors import CosimError, CosimWarning
 from rapm_cosim.master.instances import (
@@ -87,7 +88,6 @@ from rapm_cosim.master.instances import (
     release_folders,
     status_of,
 )
-from rapm_cosim.master.instances3 import open_instance
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import Component, SystemDescription, read_system
@@ -283,14 +283,9 @@ def _execute(
 
 
 def _fn(inst: Instance, name: str) -> str:
-    """An FMI 2.0 function's name as the instance's FMI version calls it (FMI 3.0:
-    ``fmi3...``, Real as Float64, Integer as Int32; fmi2SetupExperiment's times go to
-    fmi3EnterInitializationMode; fmi2Instantiate is fmi3InstantiateCoSimulation)."""
-    if inst.fmi == "fmi2":
-        return name
-    return (name.replace("fmi2SetupExperiment", "fmi3EnterInitializationMode (times)")
-            .replace("fmi2Instantiate", "fmi3InstantiateCoSimulation").replace("fmi2", "fmi3")
-            .replace("Real", "Float64").replace("Integer", "Int32"))
+    """An FMI 2.0 function's name as the instance's binding calls it
+    (:meth:`~rapm_cosim.master.instances.Instance.function_name`)."""
+    return inst.function_name(name)
 
 
 def _initialize(
@@ -327,7 +322,7 @@ def _initialize(
         if values == before:
             break
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2ExitInitializationMode"), inst.fmu.exitInitializationMode)
+        call(inst, "initialise", _fn(inst, "fmi2ExitInitializationMode"), inst.exit_initialization)
     for inst in instances:
         call(inst, "initialise", _fn(inst, "fmi2GetXxx (outputs after initialization)"), inst.get_outputs, values)
         inst.bind_step()
@@ -336,13 +331,17 @@ def _initialize(
 def same_value(vtype: str, given: Any, read: Any) -> bool:
     """Whether an FMU's value ``read`` back is the value ``given`` of type ``vtype`` it was set.
 
-    Integer, Enumeration, Boolean and String: equal. Real: the same number (bit equality,
+    Integers, Enumeration, Boolean, String and Binary (hexadecimal text): equal; an array element
+    by element. Real and Float32: the same number (bit equality,
     NaN equal to NaN: what an FMU that keeps a double gives), or the value rounded to the
     nearest float32 when that is finite (an FMU that stores its variable in single precision
     gives that and nothing else). Any other difference, however small, is a value the FMU
     did not keep.
     """
-    if vtype == "Real":
+    if isinstance(given, list):  # an FMI 3.0 array: element by element
+        return isinstance(read, list) and len(read) == len(given) and all(
+            same_value(vtype, g, r) for g, r in zip(given, read, strict=True))
+    if vtype in ("Real", "Float32"):
         g, r = float(given), float(read)
         if g == r or (math.isnan(g) and math.isnan(r)):
             return True
@@ -351,7 +350,7 @@ def same_value(vtype: str, given: Any, read: Any) -> bool:
         return single == r and math.isfinite(single)  # out of float32's range is no rounding
     if vtype == "Boolean":
         return bool(given) == bool(read)
-    if vtype in ("Integer", "Enumeration"):
+    if vtype in ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64"):
         return int(given) == int(read)
     return str(given) == str(read)
 
@@ -366,8 +365,10 @@ def ignored_values(inst: Instance) -> list[str]:
     given = [(vr, vtype, value) for vr, vtype, value in (*cp.parameters, *cp.input_values) if (vr, vtype) not in fed]
     if not given:
         return []
+    refs = [(vr, vtype) for vr, vtype, _ in given]
+    sizes = [len(value) if isinstance(value, list) else None for _, _, value in given]
     read = call(inst, "initialise", _fn(inst, "fmi2GetXxx (the values set, read back)"), inst.read_values,
-                [(vr, vtype) for vr, vtype, _ in given])
+                refs, *([sizes] if any(s is not None for s in sizes) else []))
     return [f"{inst.name}.{cp.set_names.get((vr, vtype), f'#{vr}')}: the run set {value!r}, the FMU reports "
             f"{got!r} after its initialization (it ignored or reset the value)"
             for (vr, vtype, value), got in zip(given, read, strict=True) if not same_value(vtype, value, got)]

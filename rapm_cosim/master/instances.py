@@ -1,8 +1,10 @@
 """FMU instances of the master: loading, the per-step calls with their buffers, the FMI
 lifecycle, the FMUs' log messages, and the instances kept between runs.
 
-:class:`Instance` wraps fmpy's ``FMU2Slave`` for one component of a :class:`~rapm_cosim.master.plan.Plan`:
-value references and ctypes buffers are prepared once, so each step costs one
+:class:`Instance` is the instance of one component of a :class:`~rapm_cosim.master.plan.Plan`,
+whatever its FMI version and interface, and the binding to FMI 2.0 co-simulation (fmpy's
+``FMU2Slave``); the other bindings subclass it (:mod:`rapm_cosim.master.bindings` chooses).
+Value references and ctypes buffers are prepared once, so each step costs one
 ``fmi2SetXxx``, one ``fmi2DoStep`` and one ``fmi2GetXxx`` per type used. :func:`call` runs
 one lifecycle call and turns its failure into :class:`Failure`, which carries the phase of
 the run it happened in (:data:`~rapm_cosim.master.errors.PHASES`). :class:`InstanceCache`
@@ -39,8 +41,6 @@ _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, loggin
           logging.INFO)
 _CTYPE: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
           "Enumeration": ctypes.c_int, "String": ctypes.c_char_p}
-#: the FMI 2.0 types the master connects, records and sets (one fmi2Set/GetXxx each)
-_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
 #: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
 #: LastSuccessfulTime 2, Terminated 3)
 FMI2_TERMINATED = 3
@@ -70,12 +70,28 @@ def _without_folder(text: str, folder: Path) -> str:
 
 
 class Instance:
-    """One FMU instance with the buffers of its per-step calls (FMI 2.0; FMI 3.0:
-    :class:`rapm_cosim.master.instances3.Instance3`, with the same interface)."""
+    """One FMU instance with the buffers of its per-step calls.
+
+    This class is the instance of every FMI version and interface, and its binding to FMI
+    2.0 co-simulation; a binding to another version or interface subclasses it, as fmpy's
+    classes share one base, and gives its own fmpy class, ctypes types, function names and
+    lifecycle: :class:`rapm_cosim.master.instances1.Instance1` (FMI 1.0 co-simulation),
+    :class:`rapm_cosim.master.instances3.Instance3` (FMI 3.0 co-simulation) and the
+    model-exchange instances of :mod:`rapm_cosim.master.model_exchange` (FMI 1.0, 2.0, 3.0).
+    The stepping loop (:mod:`rapm_cosim.master.cosim`) calls the same methods of each:
+    ``instantiate``, ``set_parameters``, ``setup_experiment``, ``enter_initialization``,
+    ``exit_initialization``, ``set_inputs``, ``do_step`` (``bind_step``), ``get_outputs``,
+    ``close``.
+    """
 
     #: the prefix of the FMI functions it calls
     fmi = "fmi2"
+    #: the FMI interface it runs: ``CoSimulation`` or ``ModelExchange``
+    kind = "CoSimulation"
     _ctypes = _CTYPE
+    #: the binding's own name of each FMI 2.0 function the loop names in its messages
+    #: (:meth:`function_name`; FMI 2.0 co-simulation: the names themselves)
+    FUNCTION_NAMES: dict[str, str] = {}
 
     def _init_common(self, plan: ComponentPlan) -> None:
         self.name = plan.name
@@ -84,29 +100,18 @@ class Instance:
         self.messages: collections.deque[tuple[int, str, str]] = collections.deque(maxlen=50)
         self.errors_logged = 0  # messages of status error or fatal
 
-    def __init__(self, plan: ComponentPlan) -> None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-        )
-        from fmpy.logging import addLoggerProxy
-
+    def _load(self, plan: ComponentPlan, fmpy_class: Any) -> None:
+        """Extract the FMU (once per FMU and process) and load its binary with ``fmpy_class``
+        (fmpy's FMU1Slave, FMU2Model, FMU3Slave, ...) into ``self.fmu``."""
         self._init_common(plan)
-        md = plan.model_description
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
-        self.unzip_dir = acquire_extraction(plan.fmu, safe, plan.extract_bytes, plan.where or None)  # once per FMU and process
+        identifier = plan.identifier
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", identifier)
+        self.unzip_dir = acquire_extraction(plan.fmu, safe, plan.extract_bytes, plan.where or None)
         self.released = False
         cwd = os.getcwd()
         try:
-            self.fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=str(self.unzip_dir),
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=plan.name,
-            )
+            self.fmu = fmpy_class(guid=plan.model_description.guid, unzipDirectory=str(self.unzip_dir),
+                                  modelIdentifier=identifier, instanceName=plan.name)
         except BaseException as exc:
             # fmpy changes into the binaries folder to load the library and stays there when
             # the load fails: every relative path of the run would then point into it
@@ -116,16 +121,19 @@ class Instance:
             raise RuntimeError(f"cannot load the binary of {Path(plan.fmu).name}: "
                                f"{_without_folder(str(exc), self.unzip_dir)}") from exc
         self.env = _register_log_sink(self)
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = _log_dispatcher()
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        callbacks.componentEnvironment = self.env
-        # fmpy's native proxy formats printf-style messages, then calls the one Python
-        # logger registered last (a process-wide variable): ours, which dispatches on
-        # componentEnvironment and passes foreign messages on to fmpy's printLogMessage.
-        addLoggerProxy(ctypes.byref(callbacks))
-        self._callbacks = callbacks
+
+    def __init__(self, plan: ComponentPlan) -> None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+        )
+
+        self._load(plan, FMU2Slave)
+        self._callbacks = _fmi2_callbacks(self.env, fmi2CallbackFunctions, fmi2CallbackAllocateMemoryTYPE,
+                                          fmi2CallbackFreeMemoryTYPE, calloc, free)
         self.state = "loaded"
         self._prepare_buffers()
 
@@ -142,8 +150,8 @@ class Instance:
         """
         name = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Enumeration": "Integer",
                 "String": "String"}
-        raw_set = {t: _exported(self.fmu, f"fmi2Set{name[t]}") for t in _TYPES}
-        raw_get = {t: _exported(self.fmu, f"fmi2Get{name[t]}") for t in _TYPES}
+        raw_set = {t: _exported(self.fmu, f"fmi2Set{name[t]}") for t in self._ctypes}
+        raw_get = {t: _exported(self.fmu, f"fmi2Get{name[t]}") for t in self._ctypes}
         return raw_set, raw_get
 
     def _prepare_buffers(self) -> None:
@@ -152,31 +160,31 @@ class Instance:
         #: instance prepared again for its next run keeps its instance)
         self._carg = ctypes.c_void_p(getattr(self.fmu, "component", None))
         raw_set, raw_get = self._raw_functions()
+        types = list(self._ctypes)  # the binding's types, one fmiXSet/GetXxx each
         setters: list[Callable[[list[Any]], None]] = []
-        for vtype in _TYPES:
+        for vtype in types:
             links = [ln for ln in plan.inputs if ln.type == vtype]
             if links:
                 setters.append(self._make_setter(links, vtype, raw_set[vtype]))
         getters: list[Callable[[list[Any]], None]] = []
-        for vtype in _TYPES:
+        for vtype in types:
             slots = [s for s in plan.slots if s.type == vtype]
             if slots:
-                getters.append(self._make_getter([s.index for s in slots],
-                                                 [s.value_reference for s in slots], vtype,
+                getters.append(self._make_getter([s.index for s in slots], _value_references(slots), vtype,
                                                  raw_get[vtype]))
         # continuous values that depend on an input: read into the row (position index + 1)
         # after the inputs of t_k are set, before the step
         at_inputs = [
             self._make_getter([s.index + 1 for s in plan.slots if s.type == vtype and s.read_at_inputs],
-                              [s.value_reference for s in plan.slots if s.type == vtype and s.read_at_inputs],
+                              _value_references([s for s in plan.slots if s.type == vtype and s.read_at_inputs]),
                               vtype, raw_get[vtype])
-            for vtype in _TYPES
+            for vtype in types
             if any(s.type == vtype and s.read_at_inputs for s in plan.slots)
         ]
         init_setters = [
             self._make_setter([ln for ln in plan.init_links if ln.type == vtype], vtype,
                               raw_set[vtype])
-            for vtype in _TYPES
+            for vtype in types
             if any(ln.type == vtype for ln in plan.init_links)
         ]
 
@@ -205,7 +213,8 @@ class Instance:
         self, links: Sequence[Link], vtype: str, raw: Callable[..., int]
     ) -> Callable[[list[Any]], None]:
         n = len(links)
-        vr = (ctypes.c_uint * n)(*[ln.value_reference for ln in links])
+        vrs = _value_references(links)
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
         buf = (self._ctypes[vtype] * n)()
         src = [ln.source for ln in links]
         transformed = converts(links)
@@ -242,7 +251,7 @@ class Instance:
 
             pick = pick_strings
 
-        carg, count = self._carg, ctypes.c_size_t(n)
+        carg, count = self._carg, ctypes.c_size_t(len(vrs))
 
         def set_values(values: list[Any]) -> None:
             buf[:] = pick(values)
@@ -255,10 +264,10 @@ class Instance:
     def _make_getter(
         self, slots: list[int], vrs: list[int], vtype: str, raw: Callable[..., int]
     ) -> Callable[[list[Any]], None]:
-        n = len(slots)
-        vr = (ctypes.c_uint * n)(*vrs)
+        n = len(slots)  # values (an array's elements each); vrs: one per variable
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
         buf = (self._ctypes[vtype] * n)()
-        carg, count = self._carg, ctypes.c_size_t(n)
+        carg, count = self._carg, ctypes.c_size_t(len(vrs))
         first = slots[0]
         if vtype == "String":
 
@@ -331,6 +340,23 @@ class Instance:
     def enter_initialization(self) -> None:
         """``fmi2EnterInitializationMode``."""
         self.fmu.enterInitializationMode()
+
+    def exit_initialization(self) -> None:
+        """``fmi2ExitInitializationMode``."""
+        self.fmu.exitInitializationMode()
+
+    def reset(self) -> None:
+        """Back to the state after instantiation (``fmi2Reset``), for a kept instance's next run."""
+        self.fmu.reset()
+
+    def function_name(self, name: str) -> str:
+        """``name``, a text naming FMI 2.0 functions (``fmi2SetReal/Integer (parameters)``), with
+        each function named as this binding calls it (:attr:`FUNCTION_NAMES`)."""
+        table = self.FUNCTION_NAMES
+        if not table:
+            return name
+        pattern = "|".join(re.escape(k) for k in sorted(table, key=len, reverse=True))
+        return re.sub(pattern, lambda m: table[m.group(0)], name)
 
     def do_step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)``; replaced by the bound raw call in :meth:`bind_step`."""
@@ -432,10 +458,18 @@ class Instance:
             log.warning("%s: freeing the instance failed: %s", self.name, exc)
         finally:
             _LOG_SINKS.pop(self.env, None)
+            if _LOG_SINKS_BY_NAME.get(self.name.encode("utf-8")) is self:
+                del _LOG_SINKS_BY_NAME[self.name.encode("utf-8")]
             if self.state != "fatal":
                 self.state = "freed"
             if release:
                 release_folders([self])
+
+
+def _value_references(items: Sequence[Any]) -> list[int]:
+    """The value references of slots or links, one per variable: an array's elements share
+    theirs, given once (its first element), as fmi3Set/GetXxx take them."""
+    return [x.value_reference for x in items if x.element <= 0]
 
 
 def release_folders(instances: Sequence[Instance]) -> None:
@@ -471,10 +505,32 @@ def _register_log_sink(inst: Instance) -> int:
     return env
 
 
+def _fmi2_callbacks(env: int, struct: Any, allocate_type: Any, free_type: Any, calloc: Any, free: Any) -> Any:
+    """The FMI 2.0 callback functions of one instance: the master's logger, whose
+    ``componentEnvironment`` ``env`` names the instance."""
+    from fmpy.logging import addLoggerProxy
+
+    callbacks = struct()
+    callbacks.logger = _log_dispatcher()
+    callbacks.allocateMemory = allocate_type(calloc)
+    callbacks.freeMemory = free_type(free)
+    callbacks.componentEnvironment = env
+    # fmpy's native proxy formats printf-style messages, then calls the one Python logger
+    # registered last (a process-wide variable): ours, which dispatches on
+    # componentEnvironment and passes foreign messages on to fmpy's printLogMessage.
+    addLoggerProxy(ctypes.byref(callbacks))
+    return callbacks
+
+
+#: FMI 1.0 instances by instance name, while they are instantiated (FMI 1.0's logger gets the
+#: component, not an environment; the component is known once fmiInstantiateXxx returns)
+_LOG_SINKS_BY_NAME: dict[bytes, Instance] = {}
+
+
 def _dispatch_log(env: int | None, instance: bytes, status: int, category: bytes,
                   message: bytes) -> None:
     try:
-        sink = _LOG_SINKS.get(env or 0)
+        sink = _LOG_SINKS.get(env or 0) or _LOG_SINKS_BY_NAME.get(instance or b"")
         if sink is None:
             from fmpy.fmi1 import printLogMessage
 
@@ -524,11 +580,23 @@ def raise_call_status(function: str, status: int) -> None:
     raise FMICallException(function=function, status=status)
 
 
+class TerminateRequest(Exception):
+    """A model-exchange FMU asked to end the run (``terminateSimulation``) in ``function`` at
+    ``time`` (:mod:`rapm_cosim.master.model_exchange`): raised as fmpy raises a call's failure,
+    with status ok, so that the loop asks the instance's ``is_terminate_request``."""
+
+    def __init__(self, function: str, time: float) -> None:
+        super().__init__(function)
+        self.function = function
+        self.status = 0
+        self.time = time
+
+
 def status_of(exc: BaseException) -> tuple[str, str]:
-    """(function, status) of an exception raised by an fmpy call."""
+    """(function, status) of an exception raised by an fmpy call (or a terminate request)."""
     from fmpy.fmi1 import FMICallException
 
-    if isinstance(exc, FMICallException):
+    if isinstance(exc, (FMICallException, TerminateRequest)):
         status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else "illegal status"
         return exc.function, status
     return "fmpy call", "exception"
@@ -545,19 +613,17 @@ def call(inst: Instance, phase: str, function: str, fn: Callable[..., Any], *arg
         raise Failure(inst, name, status, str(exc), phase=phase) from exc
 
 
-#: the FMI 3.0 instance class, registered by :mod:`rapm_cosim.master.instances3` when it is
-#: imported (the master's :mod:`~rapm_cosim.master.cosim` imports it), so that this module
-#: does not import it back
-FMI3_INSTANCE: list[Callable[[ComponentPlan], Instance]] = []
+#: the function that opens an instance of the binding of a plan's FMI version and interface,
+#: registered by :mod:`rapm_cosim.master.bindings` when it is imported (the master's
+#: :mod:`~rapm_cosim.master.cosim` imports it), so that this module does not import the bindings back
+OPEN_INSTANCE: list[Callable[[ComponentPlan], Instance]] = []
 
 
 def _open(plan: ComponentPlan) -> Instance:
-    """A new instance of ``plan``'s FMU (FMI 3.0: the registered class)."""
-    if str(plan.model_description.fmiVersion).startswith("3."):
-        if not FMI3_INSTANCE:
-            raise RuntimeError("FMI 3.0 FMU: import rapm_cosim.master.instances3 first")
-        return FMI3_INSTANCE[0](plan)
-    return Instance(plan)
+    """A new instance of ``plan``'s FMU (:func:`rapm_cosim.master.bindings.open_instance`)."""
+    if not OPEN_INSTANCE:
+        raise RuntimeError("import rapm_cosim.master.bindings first")
+    return OPEN_INSTANCE[0](plan)
 
 
 class InstanceCache:
@@ -582,7 +648,7 @@ class InstanceCache:
             self.loads += 1
             return _open(plan)
         try:
-            inst.fmu.reset()
+            inst.reset()
         except Exception:
             inst.state = "error"
             inst.close()

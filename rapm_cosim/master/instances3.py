@@ -6,8 +6,11 @@
 intermediate update and the master's log callback (its instance environment names the
 instance, so the messages go to the instance's log as for FMI 2.0). The plan's types are the
 master's names (:mod:`rapm_cosim.master.fmi3`): ``Real`` is set and read with
-``fmi3Set/GetFloat64``, ``Integer`` with ``Int32``, ``Enumeration`` with ``Int64``,
-``Boolean`` and ``String`` with their own functions.
+``fmi3Set/GetFloat64``, ``Integer`` with ``Int32``, ``Enumeration`` with ``Int64``, the others
+(Boolean, String, Float32, Int8 ... UInt64, Binary) with their own functions; an array's
+elements are one value reference with nValues the elements (row-major). Binary values are
+hexadecimal text in the master's value buffer, bytes for the FMU (``fmi3Set/GetBinary`` with
+their sizes).
 
 FMI 3.0 has no ``fmi2SetupExperiment``: the start and stop times are given to
 ``fmi3EnterInitializationMode``. A terminate request is ``fmi3DoStep``'s
@@ -21,38 +24,24 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-import re
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
-from rapm_cosim.master.extraction import acquire as acquire_extraction
-from rapm_cosim.master.extraction import release as release_extraction
-from rapm_cosim.master.instances import (
-    _LOG_SINKS,
-    FMI3_INSTANCE,
-    Instance,
-    _read_grouped,
-    _register_log_sink,
-    _without_folder,
-)
+from rapm_cosim.master.instances import _LOG_SINKS, Instance
 from rapm_cosim.master.plan import ComponentPlan
 
-__all__ = ["Instance3", "open_instance"]
+__all__ = ["Instance3"]
 
 _CTYPE3: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool,
-                           "Enumeration": ctypes.c_int64, "String": ctypes.c_char_p}
+                           "Enumeration": ctypes.c_int64, "String": ctypes.c_char_p,
+                           "Float32": ctypes.c_float, "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8,
+                           "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16, "UInt32": ctypes.c_uint32,
+                           "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64, "Binary": ctypes.c_void_p}
+#: the master's type -> the FMI 3.0 functions' type name (fmi3SetFloat64, ...)
 _FUNCTION = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Int64",
-             "String": "String"}
+             "String": "String", **{t: t for t in ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32",
+                                                    "Int64", "UInt64", "Binary")}}
 _DISPATCHER3: Any = None
-
-
-def open_instance(plan: ComponentPlan) -> Instance:
-    """The instance of ``plan``'s FMU: :class:`Instance3` for FMI 3.0, else
-    :class:`~rapm_cosim.master.instances.Instance`."""
-    if str(plan.model_description.fmiVersion).startswith("3."):
-        return Instance3(plan)
-    return Instance(plan)
 
 
 def _dispatch_log3(env: int | None, status: int, category: bytes | None, message: bytes | None) -> None:
@@ -79,47 +68,89 @@ class Instance3(Instance):
 
     fmi = "fmi3"
     _ctypes = _CTYPE3
+    FUNCTION_NAMES = {
+        "fmi2Instantiate": "fmi3InstantiateCoSimulation",
+        "fmi2SetupExperiment": "fmi3EnterInitializationMode (times)",
+        "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+        "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
+        "fmi2SetReal/Integer/Boolean/String": "fmi3SetFloat64/Int32/Boolean/String",
+        "fmi2SetXxx": "fmi3SetXxx", "fmi2GetXxx": "fmi3GetXxx", "fmi2DoStep": "fmi3DoStep",
+    }
 
     def __init__(self, plan: ComponentPlan) -> None:
         from fmpy.fmi3 import FMU3Slave
 
-        self._init_common(plan)
-        md = plan.model_description
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", md.coSimulation.modelIdentifier)
-        self.unzip_dir = acquire_extraction(plan.fmu, safe, plan.extract_bytes, plan.where or None)
-        self.released = False
-        cwd = os.getcwd()
-        try:
-            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(self.unzip_dir),
-                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=plan.name)
-        except BaseException as exc:
-            os.chdir(cwd)
-            release_extraction(self.unzip_dir)
-            self.released = True
-            raise RuntimeError(f"cannot load the binary of {Path(plan.fmu).name}: "
-                               f"{_without_folder(str(exc), self.unzip_dir)}") from exc
-        self.env = _register_log_sink(self)
+        self._load(plan, FMU3Slave)
+        self._init_fmi3()
+        self.state = "loaded"
+        self._prepare_buffers()
+
+    def _init_fmi3(self) -> None:
         self._terminate = ctypes.c_bool(False)
         self._event = ctypes.c_bool(False)
         self._early = ctypes.c_bool(False)
         self._last = ctypes.c_double(math.nan)
         self._times: tuple[float, float | None] = (0.0, None)
-        self.state = "loaded"
-        self._prepare_buffers()
 
     def _raw_functions(self) -> tuple[dict[str, Callable[..., int]], dict[str, Callable[..., int]]]:
         fmu = self.fmu
 
         def with_count(f: Callable[..., int]) -> Callable[..., int]:
-            # fmi3Set/GetXxx(instance, vr, nvr, values, nValues): scalars, nValues = nvr
+            # fmi3Set/GetXxx(instance, vr, nvr, values, nValues): nValues the buffer's length
+            # (an array's elements each)
             def raw(component: Any, vr: Any, n: int, buf: Any) -> int:
-                return f(component, vr, n, buf, n)
+                return f(component, vr, n, buf, len(buf))
 
             return raw
 
-        setters = {t: with_count(getattr(fmu, f"fmi3Set{f}")) for t, f in _FUNCTION.items()}
-        getters = {t: with_count(getattr(fmu, f"fmi3Get{f}")) for t, f in _FUNCTION.items()}
+        setters = {t: with_count(getattr(fmu, f"fmi3Set{f}")) for t, f in _FUNCTION.items() if t != "Binary"}
+        getters = {t: with_count(getattr(fmu, f"fmi3Get{f}")) for t, f in _FUNCTION.items() if t != "Binary"}
+        setters["Binary"], getters["Binary"] = fmu.fmi3SetBinary, fmu.fmi3GetBinary
         return setters, getters
+
+    def _make_setter(self, links: Any, vtype: str, raw: Callable[..., int]) -> Callable[[list[Any]], None]:
+        if vtype != "Binary":
+            return super()._make_setter(links, vtype, raw)
+        # fmi3SetBinary(instance, vr, nvr, valueSizes, values, nValues): the values are hex text
+        from rapm_cosim.master.instances import _value_references
+
+        vrs = _value_references(links)
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
+        n = len(links)
+        sizes = (ctypes.c_size_t * n)()
+        pointers = (ctypes.POINTER(ctypes.c_uint8) * n)()
+        sources = [ln.source for ln in links]
+        component = self._carg
+        keep: list[Any] = []
+
+        def set_binary(values: list[Any]) -> None:
+            keep.clear()
+            for k, i in enumerate(sources):
+                data = bytes.fromhex(values[i]) if isinstance(values[i], str) else b""
+                buf = (ctypes.c_uint8 * max(1, len(data))).from_buffer_copy(data.ljust(1, b"\0"))
+                keep.append(buf)
+                sizes[k] = len(data)
+                pointers[k] = ctypes.cast(buf, ctypes.POINTER(ctypes.c_uint8))
+            raw(component, vr, len(vrs), sizes, pointers, n)  # fmpy raises above warning
+
+        return set_binary
+
+    def _make_getter(self, slots: list[int], vrs: list[int], vtype: str,
+                     raw: Callable[..., int]) -> Callable[[list[Any]], None]:
+        if vtype != "Binary":
+            return super()._make_getter(slots, vrs, vtype, raw)
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
+        n = len(slots)
+        sizes = (ctypes.c_size_t * n)()
+        pointers = (ctypes.POINTER(ctypes.c_uint8) * n)()
+        component = self._carg
+
+        def get_binary(values: list[Any]) -> None:
+            raw(component, vr, len(vrs), sizes, pointers, n)  # fmpy raises above warning
+            for k, i in enumerate(slots):
+                values[i] = ctypes.string_at(pointers[k], sizes[k]).hex() if sizes[k] else ""
+
+        return get_binary
 
     # ---------------------------------------------------------------- lifecycle
     def instantiate(self) -> None:
@@ -147,22 +178,29 @@ class Instance3(Instance):
             vrs.append(vr)
             vals.append(value)
         for vtype, (vrs, vals) in groups.items():
-            if vtype == "Real":
-                fmu.setFloat64(vrs, vals)
-            elif vtype == "Integer":
-                fmu.setInt32(vrs, vals)
-            elif vtype == "Enumeration":
-                fmu.setInt64(vrs, vals)
-            elif vtype == "Boolean":
-                fmu.setBoolean(vrs, [bool(v) for v in vals])
-            else:
-                fmu.setString(vrs, [str(v) for v in vals])
+            # an array's value is the list of its elements: one value reference, all of them
+            flat = [x for v in vals for x in (v if isinstance(v, list) else [v])]
+            if vtype == "Boolean":
+                flat = [bool(v) for v in flat]
+            elif vtype == "String":
+                flat = [str(v) for v in flat]
+            elif vtype == "Binary":
+                flat = [bytes.fromhex(v) for v in flat]
+            getattr(fmu, f"set{_FUNCTION[vtype]}")(vrs, flat)
 
-    def read_values(self, refs: Sequence[tuple[int, str]]) -> list[Any]:
+    def read_values(self, refs: Sequence[tuple[int, str]], sizes: Sequence[int | None] | None = None) -> list[Any]:
+        """The values of ``refs`` ((value reference, type) each), one get a reference: an array's
+        (``sizes``: its element count, None for a scalar) as the list of its elements, a Binary
+        value as hexadecimal text, as the master's value buffer holds them."""
         fmu = self.fmu
-        getters = {"Real": fmu.getFloat64, "Integer": fmu.getInt32, "Enumeration": fmu.getInt64,
-                   "Boolean": fmu.getBoolean, "String": fmu.getString}
-        return _read_grouped(refs, getters)
+        out: list[Any] = []
+        for k, (vr, vtype) in enumerate(refs):
+            n = None if sizes is None else sizes[k]
+            got = getattr(fmu, f"get{_FUNCTION[vtype]}")([vr], nValues=1 if n is None else n)
+            got = [g.hex() if isinstance(g, bytes) and vtype == "Binary" else g for g in got]
+            got = [g.decode("utf-8", "replace") if isinstance(g, bytes) else g for g in got]
+            out.append(got[0] if n is None else list(got))
+        return out
 
     def setup_experiment(self, t0: float, t_stop: float | None) -> None:
         """FMI 3.0 has no fmi2SetupExperiment: the times go to fmi3EnterInitializationMode."""
@@ -216,4 +254,3 @@ class Instance3(Instance):
                 + (f", lastSuccessfulTime = {reached!r} s" if reached is not None else ""))
 
 
-FMI3_INSTANCE[:] = [Instance3]

@@ -29,7 +29,16 @@ from rapm_cosim.common.files import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
-from rapm_cosim.master.fmi3 import interface_problems, is_fmi3, master_view
+from rapm_cosim.master.fmi3 import (
+    FMI3_ONLY,
+    INTEGER_RANGES,
+    coerce_fmi3,
+    element_names,
+    fixed_shape,
+    is_fmi3,
+    master_view,
+    unsupported_reason,
+)
 from rapm_cosim.master.model_descriptions import binary_problem, read_lenient, read_validated
 from rapm_cosim.master.ssp import (
     Parameter,
@@ -54,8 +63,11 @@ __all__ = [
 ]
 
 SETTABLE = ("parameter", "input")
-#: the FMI 2.0 types the master connects, records and sets
-VALUE_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String")
+#: the types the master connects, records and sets: FMI 2.0's (and SSP 1.0's) and FMI 3.0's
+#: others (:mod:`rapm_cosim.master.fmi3`)
+VALUE_TYPES = ("Real", "Integer", "Boolean", "Enumeration", "String", *FMI3_ONLY)
+#: the floating-point types (units and LinearTransformations apply to them)
+FLOAT_TYPES = ("Real", "Float32")
 
 
 class Algorithm(str, Enum):
@@ -88,6 +100,12 @@ class RunOptions:
         strict: an FMU whose modelDescription fails fmpy's strict validation is refused even
             when every problem is harmless to the run (by default such an FMU runs, with a
             warning naming each problem; docs/cosimulation.md, "Lenient reading").
+        solver: how the master integrates a model-exchange FMU inside each communication
+            step: ``cvode`` (fmpy's CVode wrapper, variable step, state events located) or
+            ``euler`` (forward Euler with the fixed step ``solver_step``).
+        tolerance: CVode's relative tolerance (also given to the FMU); None: the FMU's
+            DefaultExperiment tolerance, else 1e-6.
+        solver_step: Euler's step, CVode's largest step [s]; None: the communication step.
     """
 
     step_size: float | None = None
@@ -101,6 +119,26 @@ class RunOptions:
     report_every: int = 100
     refuse_ignored_values: bool = False
     strict: bool = False
+    solver: str = "cvode"
+    tolerance: float | None = None
+    solver_step: float | None = None
+
+
+#: the integration methods of model-exchange FMUs (``RunOptions.solver``)
+SOLVERS = ("cvode", "euler")
+#: CVode's relative tolerance where neither the run nor the FMU gives one
+DEFAULT_TOLERANCE = 1e-6
+#: the FMI interfaces a component can run (``ssd:Component implementation``; ``any``: either)
+IMPLEMENTATIONS = ("any", "CoSimulation", "ModelExchange")
+
+
+@dataclass(frozen=True)
+class Integration:
+    """How the master integrates a model-exchange component (:mod:`rapm_cosim.master.model_exchange`)."""
+
+    method: str = "cvode"
+    tolerance: float = DEFAULT_TOLERANCE
+    step: float = math.inf  # Euler's step, CVode's largest step
 
 
 @dataclass(frozen=True)
@@ -114,6 +152,10 @@ class Slot:
     value_reference: int
     feedthrough: bool  # depends on an input of its component (an extra variable: the component feeds through)
     variability: str = "continuous"  # the FMU's: "continuous" (Real) or "discrete" (sampled; non-Real)
+    #: an array's element: its position in the array's row-major values (-1: a scalar); the
+    #: name is then ``variable[i][j]`` (:func:`rapm_cosim.master.fmi3.element_names`)
+    element: int = -1
+    variable: str = ""  # the FMU variable (an array's name; "": the name itself)
 
     @property
     def column(self) -> str:
@@ -143,6 +185,7 @@ class Link:
     type: str
     factor: float = 1.0
     offset: float = 0.0
+    element: int = -1  # an array's element, as Slot.element
 
 
 @dataclass
@@ -163,6 +206,14 @@ class ComponentPlan:
     feedthrough: bool = False  # any output depends on an input
     extract_bytes: int | None = None  # the uncompressed bytes the run's budget counted for it (the extraction's cap)
     where: str = ""  # the FMU as messages name it (x.ssp!/resources/a.fmu for a copy out of an .ssp)
+    kind: str = "CoSimulation"  # the FMI interface it runs: CoSimulation or ModelExchange
+    integration: Integration = field(default_factory=Integration)  # model exchange only
+
+    @property
+    def identifier(self) -> str:
+        """The model identifier of the interface it runs (the binary's name)."""
+        md = self.model_description
+        return str((md.modelExchange if self.kind == "ModelExchange" else md.coSimulation).modelIdentifier)
 
 
 @dataclass
@@ -195,7 +246,7 @@ class Plan:
         for cp in self.components:
             variables = {v.name: v for v in cp.model_description.modelVariables}
             for slot in cp.slots:
-                units[slot.column] = variable_unit(variables.get(slot.name))
+                units[slot.column] = variable_unit(variables.get(slot.variable or slot.name))
         return {"time": "s", **{c: units.get(c, "") for c in self.columns}}
 
     def fmu_sources(self) -> dict[str, str]:
@@ -207,7 +258,7 @@ class Plan:
 def _variability(v: Any) -> str:
     """``continuous`` for a Real variable of variability continuous (FMI 2.0's default for a
     Real), ``discrete`` otherwise (a sampled Real; Integer, Boolean, Enumeration, String)."""
-    if v.type == "Real" and (v.variability or "continuous") == "continuous":
+    if v.type in FLOAT_TYPES and (v.variability or "continuous") == "continuous":
         return "continuous"
     return "discrete"
 
@@ -256,6 +307,34 @@ def _enum_value(value: Any, v: Any) -> Any:
         raise ValueError(f"not an item of the enumeration {_enum_name(v)!r} (items: {names})") from None
 
 
+#: an SSP 1.0 connector type and the FMI 3.0 variable types it declares (SSP 1.0 has no
+#: Float32 or sized integers)
+_SSP_FAMILY = {("Real", "Float32"), *(("Integer", t) for t in INTEGER_RANGES if t != "Integer")}
+
+
+def _coerce(value: Any, v: Any) -> Any:
+    """``value`` as a value of the variable ``v``: its elements (a sequence, or a text of values
+    separated by blanks) for an array, each coerced to ``v``'s type."""
+    shape = fixed_shape(v) or ()
+    if not shape:
+        return _coerce_scalar(value, v)
+    try:
+        items = value.split() if isinstance(value, str) else list(value)
+    except TypeError:
+        raise ValueError(f"{v.name} is an array (dimensions {list(shape)}): give every element, as a sequence "
+                         "or a text of values separated by blanks") from None
+    n = math.prod(shape)
+    if len(items) != n:
+        raise ValueError(f"{v.name} is an array of {n} values (dimensions {list(shape)}); {len(items)} given")
+    return [_coerce_scalar(item, v) for item in items]
+
+
+def _coerce_scalar(value: Any, v: Any) -> Any:
+    if v.type in FMI3_ONLY:
+        return coerce_fmi3(value, v.type)
+    return coerce_value(_enum_value(value, v), v.type)
+
+
 def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) -> Plan:
     """Validate ``system`` with ``options`` against its FMUs and return the run plan.
 
@@ -299,6 +378,7 @@ class _Planner:
         self.mds: dict[str, Any] = {}
         self.fmu_files: dict[str, Path] = {}
         self.extract_bytes: dict[str, int | None] = {}  # component -> declared uncompressed size
+        self.kinds: dict[str, str] = {}  # component -> the FMI interface it runs
         self.sources: dict[str, str] = {}
         self.work_dir: Path | None = None
         self.variables: dict[str, dict[str, Any]] = {}
@@ -349,15 +429,12 @@ class _Planner:
             except Exception as exc:
                 self.problems.append(f"component {comp.name!r}: cannot read the FMU: {exc}")
                 continue
-            problem = _interface_problem(comp.name, path, md)
+            kind, problem = _interface(comp.name, path, md, comp.implementation)
             if problem:
                 self.problems.append(problem)
                 continue
+            self.kinds[comp.name] = kind
             if is_fmi3(md):
-                fmi3_problems = interface_problems(comp.name, path, md)
-                if fmi3_problems:
-                    self.problems.extend(fmi3_problems)
-                    continue
                 md = master_view(md)
             self.mds[comp.name] = md
             self.fmu_files[comp.name] = path
@@ -384,14 +461,14 @@ class _Planner:
                 kind_ok = con.kind == v.causality or (
                     con.kind == "inout" and v.causality in ("input", "output")
                 )
-                type_ok = con.type is None or con.type == v.type
+                type_ok = con.type is None or con.type == v.type or (con.type, v.type) in _SSP_FAMILY
                 if not (kind_ok and type_ok):
                     self.problems.append(
                         f"connector {comp.name}.{con.name} is declared kind={con.kind} "
                         f"type={con.type} in the system description, but the FMU variable has "
                         f"causality={v.causality} type={v.type}"
                     )
-                elif con.unit and v.type == "Real" and comp.name not in self.options.fmus:
+                elif con.unit and v.type in FLOAT_TYPES and comp.name not in self.options.fmus:
                     # (an FMU override brings its own units: the connectors describe the old FMU)
                     self._check_connector_unit(comp.name, con, v)
 
@@ -422,10 +499,16 @@ class _Planner:
         for comp in self.system.components:
             if comp.name not in self.mds:
                 continue
+            skipped = []
             for v in self.mds[comp.name].modelVariables:
-                if v.causality == "output" and v.type in VALUE_TYPES:
+                if v.causality == "output" and v.type in VALUE_TYPES and fixed_shape(v) is not None:
                     by_comp[comp.name].append((v.name, v.type, v.valueReference,
                                                self.feedthrough[comp.name][v.name], _variability(v)))
+                elif v.causality == "output":
+                    skipped.append(v.name)
+            if skipped:
+                self.notes.append(f"outputs of {comp.name!r} the master does not run are not recorded: "
+                                  f"{_names(skipped)}")
         comp_ft = {n: any(ft.values()) for n, ft in self.feedthrough.items()}
         for qualified in self.options.record:
             recorded = self._recorded(qualified)
@@ -435,15 +518,20 @@ class _Planner:
             if any(name == v.name for name, *_ in by_comp[cname]):
                 continue  # outputs are recorded anyway
             by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname], _variability(v)))
-        # each component's slots contiguous, in description order
+        # each component's slots contiguous, in description order; an array's elements
+        # contiguous, in its row-major order (the order fmi3GetXxx gives them)
         for cname in self.names:
             for name, vtype, vr, ft, variability in by_comp[cname]:
                 self.slot_of[(cname, name)] = len(self.slots)
-                self.slots.append(Slot(len(self.slots), cname, name, vtype, vr, ft, variability))
+                shape = fixed_shape(self.variables[cname][name]) or ()
+                for element, element_name in enumerate(element_names(name, shape)):
+                    self.slots.append(Slot(len(self.slots), cname, element_name, vtype, vr, ft, variability,
+                                           element if shape else -1, name if shape else ""))
         self.plans = {
             n: ComponentPlan(name=n, fmu=self.fmu_files[n], model_description=self.mds[n],
                              slots=[s for s in self.slots if s.component == n], feedthrough=comp_ft[n],
-                             extract_bytes=self.extract_bytes.get(n), where=self.sources.get(n, ""))
+                             extract_bytes=self.extract_bytes.get(n), where=self.sources.get(n, ""),
+                             kind=self.kinds.get(n, "CoSimulation"))
             for n in self.names
             if n in self.mds
         }
@@ -467,8 +555,10 @@ class _Planner:
                 f"{_hint(var, list(self.variables[cname]))}"
             )
             return None
-        if v.type not in VALUE_TYPES:
-            self.problems.append(f"recorded variable {qualified!r}: type {v.type} cannot be recorded")
+        why = unsupported_reason(v)
+        if why or v.type not in VALUE_TYPES:
+            self.problems.append(f"recorded variable {qualified!r}: "
+                                 + (why or f"type {v.type} cannot be recorded"))
             return None
         return cname, v
 
@@ -542,7 +632,18 @@ class _Planner:
                 f"connection {c}: the end {c.end_element}.{c.end_connector} is a parameter "
                 f"with variability {ev.variability!r}; it cannot be set"
             )
-        if sv.type != ev.type:
+        unrunnable = [f"connection {c}: {end} {why.split(' ', 1)[1]}"
+                      for end, v in ((f"{c.start_element}.{c.start_connector}", sv),
+                                     (f"{c.end_element}.{c.end_connector}", ev))
+                      if (why := unsupported_reason(v))]
+        found += unrunnable
+        if unrunnable:
+            pass  # a clock's type and shape are not compared: the master runs neither end
+        elif fixed_shape(sv) != fixed_shape(ev):
+            found.append(f"connection {c}: {c.start_element}.{c.start_connector} has the shape "
+                         f"{list(fixed_shape(sv) or ())} but {c.end_element}.{c.end_connector} "
+                         f"{list(fixed_shape(ev) or ())}; an array connects to an array of the same dimensions")
+        elif sv.type != ev.type:
             found.append(
                 f"connection {c}: type mismatch, {c.start_element}.{c.start_connector} is "
                 f"{sv.type} but {c.end_element}.{c.end_connector} is {ev.type}"
@@ -554,11 +655,11 @@ class _Planner:
                 f"connection {c}: {c.start_element}.{c.start_connector} is an Enumeration of type "
                 f"{_enum_name(sv)!r} but {c.end_element}.{c.end_connector} one of type {_enum_name(ev)!r}"
             )
-        if c.transformation is not None and sv.type != "Real":
+        if c.transformation is not None and sv.type not in FLOAT_TYPES:
             found.append(
                 f"connection {c}: a LinearTransformation needs Real ends, not {sv.type}"
             )
-        if not found and sv.type == "Real" and not c.suppress_unit_conversion:
+        if not found and sv.type in FLOAT_TYPES and not c.suppress_unit_conversion:
             check = self._unit_check(c, sv, ev)
             if check.status in ("incompatible", "unknown"):
                 su, eu = self._unit(c.start_element, c.start_connector, sv), self._unit(
@@ -597,23 +698,20 @@ class _Planner:
         tr = c.transformation
         factor = 1.0 if tr is None else tr.factor
         offset = 0.0 if tr is None else tr.offset
-        if ev.type == "Real" and not c.suppress_unit_conversion:
+        if ev.type in FLOAT_TYPES and not c.suppress_unit_conversion:
             # SSP: the unit conversion first, then the LinearTransformation on the converted value
             sv = self.variables[c.start_element][c.start_connector]
             conv = self._unit_check(c, sv, ev).transformation
             if conv is not None:
                 factor, offset = factor * conv.factor, factor * conv.offset + offset
-        link = Link(
-            source=self.slot_of[(c.start_element, c.start_connector)],
-            value_reference=ev.valueReference,
-            type=ev.type,
-            factor=factor,
-            offset=offset,
-        )
+        shape = fixed_shape(ev) or ()
+        first = self.slot_of[(c.start_element, c.start_connector)]
+        links = [Link(source=first + k, value_reference=ev.valueReference, type=ev.type, factor=factor,
+                      offset=offset, element=k if shape else -1) for k in range(math.prod(shape))]
         if ev.causality == "parameter":
-            self.plans[c.end_element].init_links.append(link)
+            self.plans[c.end_element].init_links.extend(links)
             return
-        self.plans[c.end_element].inputs.append(link)
+        self.plans[c.end_element].inputs.extend(links)
         a, b = c.start_element, c.end_element
         ft = self.feedthrough[a].get(c.start_connector, False)
         if a == b:
@@ -662,26 +760,9 @@ class _Planner:
                     f"{var!r}{_hint(var, settable)}"
                 )
                 continue
-            if v.causality not in SETTABLE or v.variability == "constant":
-                self.problems.append(
-                    f"{what}: {cname}.{var} has causality {v.causality!r} and variability "
-                    f"{v.variability!r}; only parameters and inputs can be set"
-                )
+            coerced = self._bound_value(cname, var, v, value, what, bound.get((cname, var)))
+            if coerced is None:
                 continue
-            try:
-                coerced = coerce_value(_enum_value(value, v), v.type)
-            except ValueCoercionError as exc:
-                self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc.reason})")
-                continue
-            except ValueError as exc:  # an Enumeration item name the FMU does not declare
-                self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc})")
-                continue
-            param = bound.get((cname, var))
-            if param is not None:
-                converted = self._in_fmu_unit(cname, var, v, param, coerced, what)
-                if converted is None:
-                    continue
-                coerced = converted
             cp = self.plans[cname]
             (cp.input_values if v.causality == "input" else cp.parameters).append((v.valueReference, v.type, coerced))
             cp.set_names[(v.valueReference, v.type)] = var
@@ -690,6 +771,35 @@ class _Planner:
                 f"skipping parameter bindings that the FMU {self.fmu_files[cname].name} of {cname!r} "
                 f"does not have: {_names(vars_)}"
             )
+
+    def _bound_value(self, cname: str, var: str, v: Any, value: Value, what: str,
+                     param: Parameter | None) -> Value | None:
+        """The value ``value`` bound to the FMU variable ``v`` (``cname.var``), coerced to its
+        type and, for a binding (``param``), in its unit; None and a problem where it cannot be set."""
+        if v.causality not in SETTABLE or v.variability == "constant":
+            self.problems.append(
+                f"{what}: {cname}.{var} has causality {v.causality!r} and variability "
+                f"{v.variability!r}; only parameters and inputs can be set"
+            )
+            return None
+        why = unsupported_reason(v)
+        if why:
+            self.problems.append(f"{what}: {why}")
+            return None
+        try:
+            coerced = _coerce(value, v)
+        except ValueCoercionError as exc:
+            self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc.reason})")
+            return None
+        except ValueError as exc:  # an Enumeration item name the FMU does not declare
+            self.problems.append(f"{what}: {value!r} is not a valid {v.type} value ({exc})")
+            return None
+        if param is not None:
+            converted = self._in_fmu_unit(cname, var, v, param, coerced, what)
+            if converted is None:
+                return None
+            coerced = converted
+        return coerced
 
     def _in_fmu_unit(self, cname: str, var: str, v: Any, param: Parameter, value: Value, what: str) -> Value | None:
         """A bound Real value in its FMU variable's unit: converted from the unit the binding
@@ -768,6 +878,41 @@ class _Planner:
         if self.options.report_every < 1:
             self.problems.append(f"report_every = {self.options.report_every!r} must be >= 1")
         self.start, self.stop, self.step = start, stop, step
+        self._integration(step if step_ok else None)
+
+    def _integration(self, step: float | None) -> None:
+        """The solver options (every problem with them noted) and each model-exchange
+        component's :class:`Integration`."""
+        o = self.options
+        ok = True
+        if o.solver not in SOLVERS:
+            self.problems.append(f"solver {o.solver!r} is not one of {', '.join(SOLVERS)}")
+            ok = False
+        for what, value in (("tolerance", o.tolerance), ("solver_step", o.solver_step)):
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                self.problems.append(f"{what} {value!r} must be a finite number > 0")
+                ok = False
+        if not ok or step is None:
+            return
+        for name, cp in self.plans.items():
+            if cp.kind != "ModelExchange":
+                continue
+            tolerance = o.tolerance
+            if tolerance is None:
+                de = cp.model_description.defaultExperiment
+                raw = getattr(de, "tolerance", None) if de is not None else None
+                try:
+                    tolerance = float(raw) if raw is not None else DEFAULT_TOLERANCE
+                except ValueError:
+                    self.problems.append(f"component {name!r}: DefaultExperiment tolerance={raw!r} is not a number")
+                    continue
+            solver_step = step if o.solver_step is None else min(o.solver_step, step)
+            if o.solver == "euler" and not math.isclose(round(step / solver_step) * solver_step, step,
+                                                        rel_tol=1e-9):
+                self.problems.append(f"solver_step {o.solver_step!r}: Euler's step must divide the "
+                                     f"communication step {step!r} s")
+                continue
+            cp.integration = Integration(o.solver, float(tolerance), float(solver_step))
 
     def _experiment_value(self, given: float | None, system_attr: str, fmu_attr: str,
                           default: float | None = None) -> float | None:
@@ -850,22 +995,29 @@ class _Planner:
         )
 
 
-def _interface_problem(name: str, path: Path, md: Any) -> str | None:
-    """Why a model description is not an FMI 2.0 or 3.0 co-simulation FMU (or has no binary
-    here), or None."""
-    if md.fmiVersion == "2.0" and md.coSimulation is None and md.modelExchange is not None:
-        return (
-            f"component {name!r}: {path.name} is a model-exchange FMU (it has no "
-            "CoSimulation interface); this master only runs co-simulation FMUs (FMI 2.0 and 3.0), it does "
-            "not integrate model-exchange FMUs itself: export the model as a co-simulation FMU "
-            "(with its own solver) instead"
-        )
-    if is_fmi3(md) and md.coSimulation is not None:
-        return binary_problem(name, path, md)
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        return (
-            f"component {name!r}: {path.name} is not an FMI 2.0 or 3.0 co-simulation FMU "
-            f"(fmiVersion {md.fmiVersion}, co-simulation: {md.coSimulation is not None}); "
-            "this master only runs FMI 2.0 and FMI 3.0 co-simulation FMUs"
-        )
-    return binary_problem(name, path, md)
+def _interface(name: str, path: Path, md: Any, implementation: str = "any") -> tuple[str, str | None]:
+    """The FMI interface the component runs (``CoSimulation`` or ``ModelExchange``: the one
+    ``implementation`` asks for, else co-simulation where the FMU has it) and why it cannot
+    (None: it can)."""
+    version = str(md.fmiVersion)
+    if version not in ("1.0", "2.0") and not is_fmi3(md):
+        return "CoSimulation", (f"component {name!r}: {path.name} has fmiVersion {version!r}; this master runs "
+                                "FMI 1.0, 2.0 and 3.0 FMUs")
+    offered = [k for k, interface in (("CoSimulation", md.coSimulation), ("ModelExchange", md.modelExchange))
+               if interface is not None]
+    if implementation not in IMPLEMENTATIONS:
+        return "CoSimulation", (f"component {name!r}: implementation {implementation!r} is not one of "
+                                f"{', '.join(IMPLEMENTATIONS)}")
+    if implementation == "any":
+        if not offered:
+            return "CoSimulation", (f"component {name!r}: {path.name} declares neither a CoSimulation nor a "
+                                    "ModelExchange interface")
+        kind = offered[0]  # co-simulation first
+    else:
+        kind = implementation
+        if kind not in offered:
+            return kind, (f"component {name!r}: the system asks for implementation=\"{kind}\" but {path.name} "
+                          f"(FMI {version}) offers {' and '.join(offered) or 'no interface'}; set implementation "
+                          f"to {' or '.join(repr(k) for k in offered) or 'another value'} (or \"any\")")
+    identifier = (md.modelExchange if kind == "ModelExchange" else md.coSimulation).modelIdentifier
+    return kind, binary_problem(name, path, md, identifier=identifier)

@@ -169,6 +169,9 @@ class Component:
     parameter_bindings: tuple[ParameterBinding, ...] = ()
     origin: Path | None = field(default=None, compare=False)
     archive_dir: str | None = field(default=None, compare=False)
+    #: SSP ``implementation``: the FMI interface to run, ``any`` (co-simulation where the FMU
+    #: has it), ``CoSimulation`` or ``ModelExchange``
+    implementation: str = "any"
 
     def connector(self, name: str) -> Connector | None:
         """The declared connector called ``name``, or None."""

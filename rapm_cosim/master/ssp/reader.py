@@ -515,6 +515,10 @@ def _parse_component(
     if ctype != FMU_TYPE:
         return _nested_system(el, name, source, ctype, place, report, units)
     connectors = _parse_connectors(el, file, report)
+    implementation = el.get("implementation", "any")
+    if implementation not in ("any", "CoSimulation", "ModelExchange"):
+        raise SspError(file, _describe(el), f"implementation {implementation!r} is not one of any, "
+                       "CoSimulation, ModelExchange")
     root = place.chain[0] == file  # the top-level description: sources relative to the system's origin
     return Component(
         name=name,
@@ -523,6 +527,7 @@ def _parse_component(
         parameter_bindings=_parse_bindings(el, place, report, units),
         origin=None if root else place.origin,
         archive_dir=None if root else place.archive_dir,
+        implementation=implementation,
     )
 
 
