@@ -481,3 +481,76 @@ def test_a_nested_descriptions_sources_are_written_as_the_files_they_name(tmp_pa
     back = read_ssd(write_ssd(system, tmp_path / "flat.ssd"))
     assert back.component("Sub.g").source == "sub/resources/GainMm.fmu"
     assert back.component("src").source == "resources/Source.fmu"
+
+
+# ------------------------------------------------------------------------ one report
+def _broken_two_level(folder: Path) -> Path:
+    """two_level.ssd with two reading problems, a component that cannot be read (and what
+    names it), and two planning problems."""
+    text = (folder / "two_level.ssd").read_text()
+    # reading: a connector kind, a value, a component without a source (connected, bound)
+    text = text.replace('<ssd:Connector name="u1" kind="input">', '<ssd:Connector name="u1" kind="sideways">')
+    text = text.replace('<ssv:Real value="7"/>', '<ssv:Real value="seven"/>')
+    text = text.replace('<ssd:Component name="sink" source="resources/Gain.fmu"/>',
+                        '<ssd:Component name="sink" source="resources/Gain.fmu"/><ssd:Component name="lost"/>')
+    text = text.replace('<ssd:Connection startElement="Sub" startConnector="out"',
+                        '<ssd:Connection startElement="src" startConnector="y" endElement="lost" endConnector="u"/>'
+                        '<ssd:Connection startElement="Sub" startConnector="out"')
+    # planning: a variable the FMU does not have (bound), an output that is not there (connected)
+    text = text.replace('<ssv:Parameter name="slope">', '<ssv:Parameter name="slpoe">')
+    text = text.replace('startElement="Sub" startConnector="out" endElement="sink" endConnector="u1"',
+                        'startElement="Sub" startConnector="out" endElement="sink" endConnector="u9"')
+    (folder / "broken.ssd").write_text(text)
+    return folder / "broken.ssd"
+
+
+READING = ["kind 'sideways' is not one of", "value 'seven' is not a valid Real", "attribute 'source' is missing"]
+PLANNING = ["has no variable 'slpoe'", "has no variable 'u9'"]
+
+
+def test_reading_and_planning_problems_come_in_one_refusal(hierarchy_dir: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from rapm_cosim.app.cli import main
+
+    broken = _broken_two_level(hierarchy_dir)
+    try:
+        with pytest.raises(SystemValidationError) as info:
+            check_system(broken, OPTIONS)
+        assert len(info.value.problems) == len(READING) + len(PLANNING), info.value.problems
+        for says in READING + PLANNING:
+            assert sum(says in p for p in info.value.problems) == 1, (says, info.value.problems)
+        capsys.readouterr()
+        code = main(["run", str(broken), "--stop-time", "1", "--step", "0.25", "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2
+        for says in READING + PLANNING:
+            assert err.count(says) == 1, (says, err)
+        assert "lost" not in err.replace("<ssd:Component name=\"lost\">", "")  # named once: its own problem
+        assert not (tmp_path / "out").exists()
+    finally:
+        broken.unlink()
+
+
+def test_reading_problems_alone_are_raised_as_the_reader_raises_them(hierarchy_dir: Path) -> None:
+    text = (hierarchy_dir / "two_level.ssd").read_text().replace('<ssv:Real value="7"/>', '<ssv:Real value="seven"/>')
+    broken = hierarchy_dir / "only_reading.ssd"
+    broken.write_text(text)
+    try:
+        with pytest.raises(SspError) as info:
+            check_system(broken, OPTIONS)
+        assert "value 'seven' is not a valid Real" in str(info.value)
+        assert not isinstance(info.value, SystemValidationError)
+    finally:
+        broken.unlink()
+
+
+def test_a_collected_reading_keeps_what_could_be_read(tmp_path: Path) -> None:
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssd:Component name="sink" source="resources/Gain.fmu"/>', '<ssd:Component name="sink"/>')
+    (tmp_path / "t.ssd").write_text(text)
+    with pytest.raises(SspError):
+        read_ssd(tmp_path / "t.ssd")
+    system = read_system(tmp_path / "t.ssd", collect=True)
+    assert system.component_names == ("src", "Sub.g", "Sub.h")
+    assert [p.reason for p in system.reading_problems] == ["attribute 'source' is missing"]
+    assert system.unread("sink") and system.unread("sink.u1") and not system.unread("src")

@@ -77,13 +77,15 @@ def _contained_fmus(system: Any, ssd: Path) -> dict[str, Path]:
     import zipfile
 
     from rapm_cosim.master.errors import SspError
-    from rapm_cosim.master.ssp import check_fmu, contained_source
+    from rapm_cosim.master.ssp import check_fmu, fmu_file
 
     out: dict[str, Path] = {}
     for comp in system.components:
         where = f'<ssd:Component name="{comp.name}" source="{comp.source}">'
-        # inside the .ssd's folder once links are resolved, as for every reader
-        path = contained_source(comp.source, ssd.resolve().parent, str(ssd), where)
+        # where its own .ssd names it, inside the top .ssd's folder once links are resolved
+        path = fmu_file(system, comp, within=ssd.resolve().parent)
+        if path is None:
+            continue  # inside a nested .ssp: write_ssp takes it from there
         if not path.is_file():
             raise SspError(str(ssd), where, f"FMU {path} does not exist or is not a regular file")
         check_fmu(path)

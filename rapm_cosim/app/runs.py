@@ -228,12 +228,13 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
 
     sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))
-    if not shipped:
-        sys_desc = read_system(sys_desc)
+    if not shipped:  # its reading problems are reported with the planner's, in one report
+        sys_desc = read_system(sys_desc, collect=True)
     overrides = {**overrides, **(params or {})}
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
     _check_step(sys_desc, step, overrides)
-    check_parameters(sys_desc, overrides, swaps)
+    if not sys_desc.reading_problems:
+        check_parameters(sys_desc, overrides, swaps)
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
@@ -395,19 +396,13 @@ def _model_name(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> str:
     system names when it is a local file, else the stem of its source; an FMU that cannot
     be read is left to the master (which reports it)."""
     from rapm_cosim.master.model_descriptions import read_validated
-    from rapm_cosim.master.ssp.reader import check_fmu
+    from rapm_cosim.master.ssp.reader import check_fmu, fmu_file
 
     path: Path | None = None
     if comp.name in fmus:
         path = Path(fmus[comp.name])
-    elif getattr(sys_desc, "archive_dir", None) is None and getattr(sys_desc, "origin", None) is not None:
-        from rapm_cosim.master.errors import SspError
-        from rapm_cosim.master.ssp.reader import contained_source
-
-        try:  # only a file inside the .ssd's folder is read (the master refuses the others)
-            path = contained_source(str(comp.source), Path(sys_desc.origin).parent, str(sys_desc.origin), "source")
-        except SspError:
-            path = None
+    elif getattr(sys_desc, "origin", None) is not None:
+        path = fmu_file(sys_desc, comp)  # where the master reads it (a nested .ssd's own folder)
     if path is not None:
         try:
             if path.is_file():

@@ -120,7 +120,7 @@ def planned(
     problem; warnings are issued as :class:`~rapm_cosim.master.errors.CosimWarning`.
     """
     if not isinstance(system, SystemDescription):
-        system = read_system(system)
+        system = read_system(system, collect=True)  # its problems in the planner's report
     options = options or RunOptions()
     work = Path(tempfile.mkdtemp(prefix="rapm_cosim_"))
     try:

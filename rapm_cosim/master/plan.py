@@ -40,6 +40,7 @@ from rapm_cosim.master.ssp import (
     coerce_value,
     fmu_where,
     materialize_fmu,
+    raise_problems,
 )
 from rapm_cosim.master.units import UnitCheck, unit_definitions, unit_transformation
 
@@ -247,8 +248,11 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
     """Validate ``system`` with ``options`` against its FMUs and return the run plan.
 
     FMUs inside an ``.ssp`` are extracted into ``work_dir``. Raises
-    :class:`SystemValidationError` listing every problem; issues a :class:`CosimWarning`
-    for each warning (also returned in ``Plan.warnings``).
+    :class:`SystemValidationError` listing every problem, the system's ``reading_problems``
+    first (a system read with ``collect=True``; those alone are raised as the reader raises
+    them, :class:`SspError`); issues a :class:`CosimWarning` for each warning (also returned
+    in ``Plan.warnings``). What names a component that could not be read is no problem of
+    its own (its reading problem says it).
     """
     p = _Planner(system, options)
     p.work_dir = work_dir
@@ -279,7 +283,7 @@ class _Planner:
             )
             self.algorithm = Algorithm.GAUSS_SEIDEL
         for comp in options.fmus:
-            if comp not in self.names:
+            if comp not in self.names and not system.unread(comp):
                 self.problems.append(
                     f"FMU override for {comp!r}: no such component (components: {_names(self.names)})"
                 )
@@ -433,6 +437,8 @@ class _Planner:
         """(component, variable) of an extra recorded variable, or None (a problem noted)."""
         split = self.system.split_name(qualified)
         if split is None:
+            if self.system.unread(qualified):
+                return None
             self.problems.append(
                 f"recorded variable {qualified!r}: expected component.variable with a "
                 f"component among {_names(self.names)}"
@@ -477,6 +483,9 @@ class _Planner:
         ok = True
         for elem in (c.start_element, c.end_element):
             if elem not in self.names:
+                ok = False
+                if self.system.unread(elem):
+                    continue
                 self.problems.append(
                     f"connection {c}: no component {elem!r} (components: {_names(self.names)})"
                 )
@@ -799,8 +808,11 @@ class _Planner:
 
     # ---- the plan, or every problem at once
     def finish(self) -> Plan:
+        reading = list(self.system.reading_problems)
+        if reading and not self.problems:
+            raise_problems(str(self.system.origin or self.system.name), reading)
         if self.problems:
-            raise SystemValidationError(self.system.name, self.problems)
+            raise SystemValidationError(self.system.name, [str(p) for p in reading] + self.problems)
         order, loop_note = gauss_seidel_order(list(self.plans), self.edges)
         if loop_note:
             if self.algorithm is not Algorithm.GAUSS_SEIDEL:  # Jacobi: no step order breaks the loop

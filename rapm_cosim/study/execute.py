@@ -114,7 +114,7 @@ CONTROLLER_INTERFACES = LAW_INTERFACES
 def bundle_from_system(path: str | Path) -> tuple[FmuBase, Bundle]:
     """Read a system file and every FMU it references (and the controller FMUs beside it)."""
     from rapm_cosim.master.errors import SspError
-    from rapm_cosim.master.ssp import contained_source, read_system
+    from rapm_cosim.master.ssp import fmu_file, read_system
 
     p = Path(path)
     if not p.is_file():
@@ -127,11 +127,18 @@ def bundle_from_system(path: str | Path) -> tuple[FmuBase, Bundle]:
         system = read_system(p)
         for comp in system.components:
             folder = p.resolve().parent
-            try:  # the rule of every reader: inside the .ssd's folder, links resolved
-                src = contained_source(comp.source, folder, str(p), f"component {comp.name}")
+            try:  # where its own .ssd names it, inside the system file's folder, links resolved
+                src = fmu_file(system, comp, within=folder)
             except SspError:
+                src = None
+            nested = comp.origin  # a nested .ssd/.ssp: shipped too, at its place
+            if nested is not None and nested.is_relative_to(folder):
+                files.setdefault(os.path.relpath(nested, folder), nested.read_bytes())
+            if src is None and nested is not None and comp.archive_dir is not None:
+                continue  # inside a nested .ssp
+            if src is None:
                 raise ParameterError(f"component {comp.name} source", comp.source,
-                                     "an FMU in the system file's folder or below it") from None
+                                     "an FMU in the system file's folder or below it")
             files[os.path.relpath(src, folder)] = src.read_bytes()
             if comp.name == "controller":
                 own, native = _law_of(src)

@@ -63,6 +63,17 @@ class SystemNode:
     bindings: list[ParameterBinding] = field(default_factory=list)
     #: the ``ssd:SignalDictionaries``: name -> {entry: unit or None}
     dictionaries: dict[str, dict[str, str | None]] = field(default_factory=dict)
+    #: the elements that could not be read (their problems reported; ``""``: this system's
+    #: own description): what names them is not a problem of its own
+    unread: set[str] = field(default_factory=set)
+
+    def unread_paths(self, path: tuple[str, ...] = ()) -> list[str]:
+        """The dotted paths of the unread elements of this system and the systems in it."""
+        found = [_dotted(path + ((n,) if n else ())) for n in sorted(self.unread)]
+        for e in self.elements:
+            if isinstance(e, SystemNode):
+                found += e.unread_paths(path + (e.name,))
+        return found
 
     def connector(self, name: str) -> Connector | None:
         for c in self.connectors:
@@ -151,12 +162,16 @@ class _Flattener:
         where = f"<ssd:Connection {c}> of system {_dotted(path) or node.name!r}"
         if not element:
             if node.connector(connector) is None:
+                if "" in node.unread:
+                    return None
                 self.problem(SspError(node.file, where, f"the system has no connector {connector!r} "
                                       f"(its connectors: {', '.join(x.name for x in node.connectors) or 'none'})"))
                 return None
             return path, True, connector
         e = node.element(element)
         if e is None:
+            if element in node.unread:
+                return None
             self.problem(SspError(node.file, where, f"no element {element!r} in the system (elements: "
                                   f"{', '.join(x.name for x in node.elements) or 'none'})"))
             return None
@@ -164,6 +179,8 @@ class _Flattener:
             return self._entry(node, path, e, connector, where)
         if isinstance(e, SystemNode):
             if e.connector(connector) is None:
+                if "" in e.unread:
+                    return None
                 self.problem(SspError(node.file, where, f"the system {element!r} has no connector {connector!r} "
                                       f"(its connectors: {', '.join(x.name for x in e.connectors) or 'none'})"))
                 return None

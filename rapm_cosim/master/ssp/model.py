@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.ssp.values import Value, coerce_value, ssp_type
 from rapm_cosim.master.units import LinearTransformation
 
@@ -232,6 +233,16 @@ class SystemDescription:
     enumerations: tuple[Enumeration, ...] = ()
     origin: Path | None = field(default=None, compare=False)
     archive_dir: str | None = field(default=None, compare=False)
+    #: the problems of reading it, kept by ``read_system(..., collect=True)`` for the planner
+    #: to report with its own (empty: read whole)
+    reading_problems: tuple[SspError, ...] = field(default=(), compare=False)
+    #: the paths of the components (or systems) that could not be read: what names them
+    #: is not a problem of its own
+    unread_components: frozenset[str] = field(default=frozenset(), compare=False)
+
+    def unread(self, name: str) -> bool:
+        """``name`` (a component, or ``component.variable``) is of a component that could not be read."""
+        return any(name == u or name.startswith(u + ".") for u in self.unread_components)
 
     @property
     def component_names(self) -> tuple[str, ...]:
@@ -280,10 +291,11 @@ class SystemDescription:
         return values
 
     def unresolved_system_parameters(self) -> list[str]:
-        """System-level parameter names whose prefix names no component."""
+        """System-level parameter names whose prefix names no component (nor one that could
+        not be read: its reading problem says it)."""
         return [
             name
             for b in self.parameter_bindings
             for name in b.names()
-            if self.split_name(name) is None
+            if self.split_name(name) is None and not self.unread(name)
         ]

@@ -86,8 +86,10 @@ __all__ = [
     "SspProblems",
     "check_fmu",
     "component_origin",
+    "fmu_file",
     "fmu_where",
     "contained_source",
+    "raise_problems",
     "materialize_fmu",
     "read_parameter_values",
     "read_ssd",
@@ -98,14 +100,19 @@ __all__ = [
 _PREFIX = {SSD: "ssd", SSC: "ssc", SSV: "ssv", SSM: "ssm", SSB: "ssb", OSP: "osp"}
 
 
-def read_system(path: str | Path) -> SystemDescription:
-    """Read a ``.ssd`` file, a ``.ssp`` archive, or a directory holding ``SystemStructure.ssd``."""
+def read_system(path: str | Path, *, collect: bool = False) -> SystemDescription:
+    """Read a ``.ssd`` file, a ``.ssp`` archive, or a directory holding ``SystemStructure.ssd``.
+
+    ``collect=True``: the problems of a description that parses are not raised but kept in
+    the system's ``reading_problems`` (what could be read is kept), for the planner to report
+    with its own in one report (:func:`rapm_cosim.master.planned`); a system with reading
+    problems is for that only."""
     path = Path(path)
     if path.is_dir():
-        return read_ssd(path / SSD_FILE_NAME)
+        return read_ssd(path / SSD_FILE_NAME, collect=collect)
     if path.suffix.lower() == ".ssp":
-        return read_ssp(path)
-    return read_ssd(path)
+        return read_ssp(path, collect=collect)
+    return read_ssd(path, collect=collect)
 
 
 class SspProblems(SspError):
@@ -129,10 +136,15 @@ class _Report:
         self.problems.append(problem)
 
     def check(self) -> None:
-        if len(self.problems) == 1:
-            raise self.problems[0]
-        if self.problems:
-            raise SspProblems(self.file, self.problems)
+        raise_problems(self.file, self.problems)
+
+
+def raise_problems(file: str, problems: list[SspError]) -> None:
+    """Raise ``problems`` (one :class:`SspError`, or :class:`SspProblems` for several), if any."""
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        raise SspProblems(file, problems)
 
 
 class _Place:
@@ -170,15 +182,15 @@ class _Place:
         return _Place(f"{self.origin}!/{member}", self.origin, posixpath.dirname(member), self.zf, self.chain)
 
 
-def read_ssd(path: str | Path) -> SystemDescription:
+def read_ssd(path: str | Path, *, collect: bool = False) -> SystemDescription:
     """Read an ``.ssd`` file; ``.ssv``, ``.ssm``, nested ``.ssd`` and ``.ssp`` sources are read
     relative to it. Every problem found is reported at once (:class:`SspProblems` for more
-    than one)."""
+    than one; ``collect``: see :func:`read_system`)."""
     path = Path(path)
     data = _read_file(path, "system description")
     # an .ssd that is a link: the sources are beside its target
     place = _Place(str(path), path.resolve(), None, None)
-    system = _read_description(data, place)
+    system = _read_description(data, place, collect)
     return dataclasses.replace(system, origin=path.resolve(), archive_dir=None)
 
 
@@ -265,9 +277,9 @@ def _check_parameter_set(set_el: ET.Element, file: str) -> ET.Element:
     return set_el
 
 
-def read_ssp(path: str | Path, ssd_name: str = SSD_FILE_NAME) -> SystemDescription:
+def read_ssp(path: str | Path, ssd_name: str = SSD_FILE_NAME, *, collect: bool = False) -> SystemDescription:
     """Read the ``.ssd`` (by default ``SystemStructure.ssd`` at the root) of an ``.ssp``; its
-    sources are members of the archive (none outside it)."""
+    sources are members of the archive (none outside it; ``collect``: see :func:`read_system`)."""
     path = Path(path)
     try:
         zf = zipfile.ZipFile(path)
@@ -283,7 +295,7 @@ def read_ssp(path: str | Path, ssd_name: str = SSD_FILE_NAME) -> SystemDescripti
             raise SspError(
                 str(path), ssd_name, f"not in the archive (.ssd files: {', '.join(ssds) or 'none'})"
             ) from None
-        system = _read_description(data, _Place(f"{path}!/{ssd_name}", path.resolve(), base, zf))
+        system = _read_description(data, _Place(f"{path}!/{ssd_name}", path.resolve(), base, zf), collect)
     return dataclasses.replace(system, origin=path.resolve(), archive_dir=base)
 
 
@@ -325,8 +337,9 @@ def _float(el: ET.Element, attr: str, file: str, default: float | None = None) -
         ) from None
 
 
-def _read_description(data: bytes, place: _Place) -> SystemDescription:
-    """The flat system of the description ``data`` read at ``place`` (every problem at once)."""
+def _read_description(data: bytes, place: _Place, collect: bool = False) -> SystemDescription:
+    """The flat system of the description ``data`` read at ``place`` (every problem at once:
+    raised, or with ``collect`` kept in ``reading_problems`` where the system parses)."""
     report = _Report(place.file)
     units: dict[str, Unit] = {}
     root, node = _parse_description(data, place, report, units, name=None)
@@ -341,20 +354,13 @@ def _read_description(data: bytes, place: _Place) -> SystemDescription:
                             f"components of different systems have the same path {clashes}"))
     if not components and not report.problems:
         report.add(SspError(place.file, f'<ssd:System name="{node.name}">', "has no ssd:Component"))
-    report.check()
-
     experiment = None
-    de = root.find(_qn(SSD, "DefaultExperiment"))
-    if de is not None:
-        step = None
-        for alg in de.iter(_qn(OSP, "FixedStepAlgorithm")):
-            step = _float(alg, "baseStepSize", place.file)
-        start = _float(de, "startTime", place.file, 0.0)
-        experiment = DefaultExperiment(
-            start_time=0.0 if start is None else start,
-            stop_time=_float(de, "stopTime", place.file),
-            step_size=step,
-        )
+    try:
+        experiment = _experiment(root, place.file)
+    except SspError as exc:
+        report.add(exc)
+    if not collect or not components:
+        report.check()
     return SystemDescription(
         name=node.name,
         components=components,
@@ -363,7 +369,21 @@ def _read_description(data: bytes, place: _Place) -> SystemDescription:
         default_experiment=experiment,
         description_name=root.get("name"),
         units=tuple(units.values()),
+        reading_problems=tuple(report.problems),
+        unread_components=frozenset(node.unread_paths()),
     )
+
+
+def _experiment(root: ET.Element, file: str) -> DefaultExperiment | None:
+    de = root.find(_qn(SSD, "DefaultExperiment"))
+    if de is None:
+        return None
+    step = None
+    for alg in de.iter(_qn(OSP, "FixedStepAlgorithm")):
+        step = _float(alg, "baseStepSize", file)
+    start = _float(de, "startTime", file, 0.0)
+    return DefaultExperiment(start_time=0.0 if start is None else start, stop_time=_float(de, "stopTime", file),
+                             step_size=step)
 
 
 #: systems nested at most this deep (in one description), and descriptions (x-ssp-definition,
@@ -474,6 +494,8 @@ def _parse_system(system_el: ET.Element, place: _Place, report: _Report, units: 
                 raise SspError(file, _describe(el), "unknown element in ssd:Elements")
         except SspError as exc:
             report.add(exc)
+            if el.get("name"):
+                node.unread.add(el.get("name", ""))
     names = [e.name for e in node.elements]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
@@ -571,8 +593,8 @@ def _nested_system(el: ET.Element, name: str, source: str, ctype: str, place: _P
             except KeyError:
                 raise SspError(str(path), SSD_FILE_NAME, "not in the archive") from None
             node = _parse_nested(data, _Place(where, path, "", zf, place.chain), report, units, name)
-    if node is None:
-        return SystemNode(name, place.file)
+    if node is None:  # its problems are reported: nothing is said of what it would have held
+        return SystemNode(name, place.file, unread={""})
     declared = _parse_connectors(el, place.file, report)
     if declared:
         node.connectors = declared
@@ -906,6 +928,29 @@ def component_origin(system: SystemDescription, comp: Component) -> tuple[Path |
     if comp.origin is not None:
         return comp.origin, comp.archive_dir
     return system.origin, system.archive_dir
+
+
+def fmu_file(system: SystemDescription, comp: Component, within: Path | None = None) -> Path | None:
+    """The file on disk ``comp``'s source names, resolved as the master resolves it (relative
+    to the description that holds the component, a nested ``.ssd``'s own, ``../`` included; a
+    system made in Python: the path as given), or None: inside an ``.ssp`` (see
+    :func:`fmu_where`), or a source the master refuses (a URI, an absolute path in an ``.ssd``).
+
+    ``within`` (what copies or packs a system's files): the file must be inside that folder
+    once links are resolved (:func:`contained_source`'s rule; :class:`SspError` otherwise)."""
+    origin, archive_dir = component_origin(system, comp)
+    if archive_dir is not None:
+        return None
+    if origin is None:
+        return Path(comp.source)
+    element = f'<ssd:Component name="{comp.name}" source="{comp.source}">'
+    if within is not None:
+        found = relative_source(comp.source, origin.parent, str(origin), element)
+        return contained_source(str(found), within, str(origin), element)
+    try:
+        return relative_source(comp.source, origin.parent, str(origin), element)
+    except SspError:
+        return None
 
 
 def fmu_where(system: SystemDescription, comp: Component) -> str | None:
