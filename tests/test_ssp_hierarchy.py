@@ -153,6 +153,8 @@ def test_two_level_runs_as_flattened_by_hand(hierarchy_dir: Path) -> None:
     by_hand = _two_level_by_hand(hierarchy_dir)
     _same_run(hierarchy_dir / "two_level.ssd", by_hand)
     _same_run(hierarchy_dir / "two_level_ref.ssd", by_hand)
+    # every component connector declared, OpenModelica's annotation (for engines that need both)
+    _same_run(hierarchy_dir / "two_level_declared.ssd", by_hand)
     r = run(hierarchy_dir / "two_level.ssd", OPTIONS)
     # src.y = 2 t [m] -> g.u1 in mm; g.y = 3 * 2000 t held a step; h.u1 = 2 g.y + 1
     assert list(r.columns["src.y"]) == [0.0, 0.5, 1.0, 1.5, 2.0]
@@ -554,3 +556,33 @@ def test_a_collected_reading_keeps_what_could_be_read(tmp_path: Path) -> None:
     assert system.component_names == ("src", "Sub.g", "Sub.h")
     assert [p.reason for p in system.reading_problems] == ["attribute 'source' is missing"]
     assert system.unread("sink") and system.unread("sink.u1") and not system.unread("src")
+
+
+@pytest.mark.parametrize("transformation", ["BooleanMappingTransformation", "IntegerMappingTransformation",
+                                            "EnumerationMappingTransformation"])
+def test_a_mapping_transformation_on_a_connection_is_refused_naming_it(tmp_path: Path, transformation: str) -> None:
+    # the master's connections carry a factor and an offset only: a map would be dropped
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssc:LinearTransformation factor="2" offset="1"/>',
+        f'<ssc:{transformation}><ssc:MapEntry source="1" target="2"/></ssc:{transformation}>')
+    (tmp_path / "t.ssd").write_text(text)
+    with pytest.raises(SspError) as info:
+        read_ssd(tmp_path / "t.ssd")
+    assert f"ssc:{transformation} is not supported on a connection" in str(info.value)
+    assert 'startElement="g" startConnector="y" endElement="h" endConnector="u1"' in str(info.value)
+
+
+def test_a_nested_descriptions_fmus_are_where_its_own_folder_names_them(tmp_path: Path) -> None:
+    from rapm_cosim.master.ssp import fmu_file
+
+    (tmp_path / "inner").mkdir()
+    shutil.copy(SYSTEMS / "sub.ssd", tmp_path / "inner" / "sub.ssd")
+    text = (SYSTEMS / "two_level_ref.ssd").read_text().replace('source="sub.ssd"', 'source="inner/sub.ssd"')
+    (tmp_path / "top.ssd").write_text(text)
+    system = read_ssd(tmp_path / "top.ssd")
+    assert fmu_file(system, system.component("Sub.g")) == (tmp_path / "inner/resources/GainMm.fmu").resolve()
+    assert fmu_file(system, system.component("src")) == (tmp_path / "resources/Source.fmu").resolve()
+    # what copies a system's files takes only those inside the top .ssd's folder
+    assert fmu_file(system, system.component("Sub.g"), within=tmp_path) is not None
+    with pytest.raises(SspError, match="outside the .ssd's folder"):
+        fmu_file(system, system.component("Sub.g"), within=tmp_path / "inner" / "resources" / "x")
