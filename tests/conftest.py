@@ -39,6 +39,7 @@ SLOW_FIXTURES = frozenset({
     "fmus",              # test_master.py: build_fmu; test_native_plant.py: fmu_dir
     "fx",                # test_master_fmi.py: build_fmu
     "hierarchy_dir",     # test_ssp_hierarchy.py: builds the fixture FMUs of tests/fixtures/ssp_hierarchy
+    "omsimulator",       # test_ssp_hierarchy.py: runs OMSimulator (RAPM_OMSIMULATOR) on two_level_oms.ssd
     "native_discard",    # test_master_fmi.py: compiles tests/fixtures/native_cs
     "fmi3_fmus",         # test_fmi3.py, test_fmi3_swap.py: compile the FMI 3.0 C fixtures and FMI 2.0 ones
     "reference_fmus3",   # test_fmi3_reference.py: runs the Reference FMUs built for FMI 3.0 (RAPM_REFERENCE_FMUS3)

@@ -586,3 +586,78 @@ def test_a_nested_descriptions_fmus_are_where_its_own_folder_names_them(tmp_path
     assert fmu_file(system, system.component("Sub.g"), within=tmp_path) is not None
     with pytest.raises(SspError, match="outside the .ssd's folder"):
         fmu_file(system, system.component("Sub.g"), within=tmp_path / "inner" / "resources" / "x")
+
+
+# ------------------------------------------------------------------------ an independent engine
+@pytest.fixture(scope="module")
+def omsimulator() -> tuple[Path, Path]:
+    """OMSimulator's executable (``RAPM_OMSIMULATOR``: its install folder, else ``OMSimulator``
+    on PATH) and the Reference FMUs' ``Dahlquist.fmu`` built for FMI 2.0 with its
+    model-exchange interface (``RAPM_REFERENCE_FMUS2``: their folder)."""
+    import os
+
+    folder = os.environ.get("RAPM_OMSIMULATOR")
+    exe = Path(folder) / "bin" / "OMSimulator" if folder else shutil.which("OMSimulator")
+    if exe is None:
+        pytest.skip("OMSimulator is not installed (RAPM_OMSIMULATOR=<its install folder>, or OMSimulator on PATH)")
+    if not Path(exe).is_file():
+        pytest.fail(f"RAPM_OMSIMULATOR={folder}: no {exe}")
+    refs = os.environ.get("RAPM_REFERENCE_FMUS2")
+    if not refs:
+        pytest.skip("RAPM_REFERENCE_FMUS2 is not set (the Reference FMUs built for FMI 2.0: OMSimulator runs a "
+                    "nested system only as model-exchange FMUs, and ours are co-simulation only)")
+    if not (Path(refs) / "Dahlquist.fmu").is_file():
+        pytest.fail(f"RAPM_REFERENCE_FMUS2={refs}: no Dahlquist.fmu")
+    return Path(exe), Path(refs) / "Dahlquist.fmu"
+
+
+def test_a_two_level_system_runs_in_omsimulator_as_in_the_master(omsimulator: tuple[Path, Path],
+                                                                 hierarchy_dir: Path, tmp_path: Path) -> None:
+    """``two_level_oms.ssd``: ``Sub`` (a strongly coupled system to OMSimulator, the Dahlquist
+    FMU in it as model exchange, explicit Euler at 0.1 s: what its co-simulation interface
+    does in the master) with a system output connector and a binding of its component's
+    parameter, beside co-simulation components at the top level. OMSimulator's master
+    exchanges at t_k the values of t_k, as the master's Jacobi does."""
+    import csv
+    import os
+    import subprocess
+    import sysconfig
+
+    exe, dahlquist = omsimulator
+    folder = tmp_path / "sys"
+    (folder / "resources").mkdir(parents=True)
+    shutil.copy(hierarchy_dir / "two_level_oms.ssd", folder / "SystemStructure.ssd")
+    for name in ("Source", "Gain"):
+        shutil.copy(hierarchy_dir / "resources" / f"{name}.fmu", folder / "resources")
+    shutil.copy(dahlquist, folder / "resources")
+    ssp = tmp_path / "two_level_oms.ssp"
+    with zipfile.ZipFile(ssp, "w") as zf:
+        for f in sorted(folder.rglob("*")):
+            if f.is_file():
+                zf.write(f, f.relative_to(folder).as_posix())
+    # our Python FMUs need libpython's symbols, which the OMSimulator executable does not load
+    libpython = Path(str(sysconfig.get_config_var("LIBDIR"))) / str(sysconfig.get_config_var("LDLIBRARY"))
+    env = {**os.environ, "LD_PRELOAD": str(libpython)}
+    proc = subprocess.run([str(exe), "--stopTime=1", "--stepSize=0.1", "--resultFile=oms.csv", str(ssp)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    with open(tmp_path / "oms.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    header = [h.strip().strip('"') for h in rows[0]]
+    theirs: dict[float, list[float]] = {}
+    for row in rows[1:]:  # each communication point is written more than once: its first row
+        theirs.setdefault(float(row[0]), [float(x) for x in row])
+    ours = run(folder / "SystemStructure.ssd", RunOptions(step_size=0.1, stop_time=1.0, algorithm="jacobi"))
+    times = list(ours.time)
+    assert [round(t, 9) for t in times] == [round(t, 9) for t in theirs]
+    for column in ("src.y", "Sub.d.x", "sink.y"):
+        at = header.index(f"two_level_oms.Top.{column}")
+        expected = [theirs[t][at] for t in theirs]
+        # (OMSimulator's row at t_0 holds the sampled sink.y as before its input was set, 0;
+        # the master's, after initialization, k1 x0 = 1: compared from t_1 on)
+        first = 1 if column == "sink.y" else 0
+        np.testing.assert_allclose(ours.columns[column][first:], expected[first:], rtol=1e-9, atol=1e-12,
+                                   err_msg=column)
+    assert theirs[0.0][header.index("two_level_oms.Top.sink.y")] == 0.0 and ours.columns["sink.y"][0] == 1.0
+    # the binding on Sub reached the FMU in both: x = (1 - 0.1 k)^n with k = 2
+    assert ours.columns["Sub.d.x"][1] == pytest.approx(0.8)
