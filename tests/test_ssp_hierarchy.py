@@ -661,3 +661,38 @@ def test_a_two_level_system_runs_in_omsimulator_as_in_the_master(omsimulator: tu
     assert theirs[0.0][header.index("two_level_oms.Top.sink.y")] == 0.0 and ours.columns["sink.y"][0] == 1.0
     # the binding on Sub reached the FMU in both: x = (1 - 0.1 k)^n with k = 2
     assert ours.columns["Sub.d.x"][1] == pytest.approx(0.8)
+
+
+def test_a_nested_ssd_in_its_own_folder_exports_runs_and_ships_with_its_fmus(hierarchy_dir: Path,
+                                                                            tmp_path: Path) -> None:
+    # sub.ssd in inner/ names inner/resources/GainMm.fmu as resources/GainMm.fmu: the top
+    # folder's resources/ has no GainMm.fmu, so a consumer resolving against it fails
+    from rapm_cosim.app.cli import main
+    from rapm_cosim.study.execute import bundle_from_system
+
+    (tmp_path / "inner" / "resources").mkdir(parents=True)
+    (tmp_path / "resources").mkdir()
+    for name in ("Source", "Gain"):
+        shutil.copy(hierarchy_dir / "resources" / f"{name}.fmu", tmp_path / "resources")
+    for name in ("GainMm", "Gain"):
+        shutil.copy(hierarchy_dir / "resources" / f"{name}.fmu", tmp_path / "inner" / "resources")
+    shutil.copy(SYSTEMS / "sub.ssd", tmp_path / "inner" / "sub.ssd")
+    text = (SYSTEMS / "two_level_ref.ssd").read_text().replace('source="sub.ssd"', 'source="inner/sub.ssd"')
+    (tmp_path / "top.ssd").write_text(text)
+    assert main(["export", str(tmp_path / "top.ssd"), "--out", str(tmp_path / "flat.ssp")]) == 0
+    by_hand = _two_level_by_hand(hierarchy_dir)
+    _same_run(tmp_path / "top.ssd", by_hand)
+    _same_run(tmp_path / "flat.ssp", by_hand)
+    _base, bundle = bundle_from_system(tmp_path / "top.ssd")
+    assert {"top.ssd", "inner/sub.ssd", "inner/resources/GainMm.fmu", "resources/Source.fmu"} <= set(bundle.files)
+
+
+def test_a_nested_description_that_cannot_be_read_is_one_problem(tmp_path: Path) -> None:
+    # what the top level says of Sub (its connectors in connections, Sub.h.k1 bound) adds none
+    shutil.copy(SYSTEMS / "two_level_ref.ssd", tmp_path / "top.ssd")
+    (tmp_path / "sub.ssd").write_text("<ssd:SystemStructureDescription")
+    system = read_system(tmp_path / "top.ssd", collect=True)
+    assert len(system.reading_problems) == 1, system.reading_problems
+    assert "is not well-formed" in str(system.reading_problems[0])
+    assert system.component_names == ("src", "sink")
+    assert system.unread("Sub.h.k1") and system.unresolved_system_parameters() == []
