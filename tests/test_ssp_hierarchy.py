@@ -153,6 +153,8 @@ def test_two_level_runs_as_flattened_by_hand(hierarchy_dir: Path) -> None:
     by_hand = _two_level_by_hand(hierarchy_dir)
     _same_run(hierarchy_dir / "two_level.ssd", by_hand)
     _same_run(hierarchy_dir / "two_level_ref.ssd", by_hand)
+    # every component connector declared, OpenModelica's annotation (for engines that need both)
+    _same_run(hierarchy_dir / "two_level_declared.ssd", by_hand)
     r = run(hierarchy_dir / "two_level.ssd", OPTIONS)
     # src.y = 2 t [m] -> g.u1 in mm; g.y = 3 * 2000 t held a step; h.u1 = 2 g.y + 1
     assert list(r.columns["src.y"]) == [0.0, 0.5, 1.0, 1.5, 2.0]
@@ -481,3 +483,216 @@ def test_a_nested_descriptions_sources_are_written_as_the_files_they_name(tmp_pa
     back = read_ssd(write_ssd(system, tmp_path / "flat.ssd"))
     assert back.component("Sub.g").source == "sub/resources/GainMm.fmu"
     assert back.component("src").source == "resources/Source.fmu"
+
+
+# ------------------------------------------------------------------------ one report
+def _broken_two_level(folder: Path) -> Path:
+    """two_level.ssd with two reading problems, a component that cannot be read (and what
+    names it), and two planning problems."""
+    text = (folder / "two_level.ssd").read_text()
+    # reading: a connector kind, a value, a component without a source (connected, bound)
+    text = text.replace('<ssd:Connector name="u1" kind="input">', '<ssd:Connector name="u1" kind="sideways">')
+    text = text.replace('<ssv:Real value="7"/>', '<ssv:Real value="seven"/>')
+    text = text.replace('<ssd:Component name="sink" source="resources/Gain.fmu"/>',
+                        '<ssd:Component name="sink" source="resources/Gain.fmu"/><ssd:Component name="lost"/>')
+    text = text.replace('<ssd:Connection startElement="Sub" startConnector="out"',
+                        '<ssd:Connection startElement="src" startConnector="y" endElement="lost" endConnector="u"/>'
+                        '<ssd:Connection startElement="Sub" startConnector="out"')
+    # planning: a variable the FMU does not have (bound), an output that is not there (connected)
+    text = text.replace('<ssv:Parameter name="slope">', '<ssv:Parameter name="slpoe">')
+    text = text.replace('startElement="Sub" startConnector="out" endElement="sink" endConnector="u1"',
+                        'startElement="Sub" startConnector="out" endElement="sink" endConnector="u9"')
+    (folder / "broken.ssd").write_text(text)
+    return folder / "broken.ssd"
+
+
+READING = ["kind 'sideways' is not one of", "value 'seven' is not a valid Real", "attribute 'source' is missing"]
+PLANNING = ["has no variable 'slpoe'", "has no variable 'u9'"]
+
+
+def test_reading_and_planning_problems_come_in_one_refusal(hierarchy_dir: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from rapm_cosim.app.cli import main
+
+    broken = _broken_two_level(hierarchy_dir)
+    try:
+        with pytest.raises(SystemValidationError) as info:
+            check_system(broken, OPTIONS)
+        assert len(info.value.problems) == len(READING) + len(PLANNING), info.value.problems
+        for says in READING + PLANNING:
+            assert sum(says in p for p in info.value.problems) == 1, (says, info.value.problems)
+        capsys.readouterr()
+        code = main(["run", str(broken), "--stop-time", "1", "--step", "0.25", "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2
+        for says in READING + PLANNING:
+            assert err.count(says) == 1, (says, err)
+        assert "lost" not in err.replace("<ssd:Component name=\"lost\">", "")  # named once: its own problem
+        assert not (tmp_path / "out").exists()
+    finally:
+        broken.unlink()
+
+
+def test_reading_problems_alone_are_raised_as_the_reader_raises_them(hierarchy_dir: Path) -> None:
+    text = (hierarchy_dir / "two_level.ssd").read_text().replace('<ssv:Real value="7"/>', '<ssv:Real value="seven"/>')
+    broken = hierarchy_dir / "only_reading.ssd"
+    broken.write_text(text)
+    try:
+        with pytest.raises(SspError) as info:
+            check_system(broken, OPTIONS)
+        assert "value 'seven' is not a valid Real" in str(info.value)
+        assert not isinstance(info.value, SystemValidationError)
+    finally:
+        broken.unlink()
+
+
+def test_a_collected_reading_keeps_what_could_be_read(tmp_path: Path) -> None:
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssd:Component name="sink" source="resources/Gain.fmu"/>', '<ssd:Component name="sink"/>')
+    (tmp_path / "t.ssd").write_text(text)
+    with pytest.raises(SspError):
+        read_ssd(tmp_path / "t.ssd")
+    system = read_system(tmp_path / "t.ssd", collect=True)
+    assert system.component_names == ("src", "Sub.g", "Sub.h")
+    assert [p.reason for p in system.reading_problems] == ["attribute 'source' is missing"]
+    assert system.unread("sink") and system.unread("sink.u1") and not system.unread("src")
+
+
+@pytest.mark.parametrize("transformation", ["BooleanMappingTransformation", "IntegerMappingTransformation",
+                                            "EnumerationMappingTransformation"])
+def test_a_mapping_transformation_on_a_connection_is_refused_naming_it(tmp_path: Path, transformation: str) -> None:
+    # the master's connections carry a factor and an offset only: a map would be dropped
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssc:LinearTransformation factor="2" offset="1"/>',
+        f'<ssc:{transformation}><ssc:MapEntry source="1" target="2"/></ssc:{transformation}>')
+    (tmp_path / "t.ssd").write_text(text)
+    with pytest.raises(SspError) as info:
+        read_ssd(tmp_path / "t.ssd")
+    assert f"ssc:{transformation} is not supported on a connection" in str(info.value)
+    assert 'startElement="g" startConnector="y" endElement="h" endConnector="u1"' in str(info.value)
+
+
+def test_a_nested_descriptions_fmus_are_where_its_own_folder_names_them(tmp_path: Path) -> None:
+    from rapm_cosim.master.ssp import fmu_file
+
+    (tmp_path / "inner").mkdir()
+    shutil.copy(SYSTEMS / "sub.ssd", tmp_path / "inner" / "sub.ssd")
+    text = (SYSTEMS / "two_level_ref.ssd").read_text().replace('source="sub.ssd"', 'source="inner/sub.ssd"')
+    (tmp_path / "top.ssd").write_text(text)
+    system = read_ssd(tmp_path / "top.ssd")
+    assert fmu_file(system, system.component("Sub.g")) == (tmp_path / "inner/resources/GainMm.fmu").resolve()
+    assert fmu_file(system, system.component("src")) == (tmp_path / "resources/Source.fmu").resolve()
+    # what copies a system's files takes only those inside the top .ssd's folder
+    assert fmu_file(system, system.component("Sub.g"), within=tmp_path) is not None
+    with pytest.raises(SspError, match="outside the .ssd's folder"):
+        fmu_file(system, system.component("Sub.g"), within=tmp_path / "inner" / "resources" / "x")
+
+
+# ------------------------------------------------------------------------ an independent engine
+@pytest.fixture(scope="module")
+def omsimulator() -> tuple[Path, Path]:
+    """OMSimulator's executable (``RAPM_OMSIMULATOR``: its install folder, else ``OMSimulator``
+    on PATH) and the Reference FMUs' ``Dahlquist.fmu`` built for FMI 2.0 with its
+    model-exchange interface (``RAPM_REFERENCE_FMUS2``: their folder)."""
+    import os
+
+    folder = os.environ.get("RAPM_OMSIMULATOR")
+    exe = Path(folder) / "bin" / "OMSimulator" if folder else shutil.which("OMSimulator")
+    if exe is None:
+        pytest.skip("OMSimulator is not installed (RAPM_OMSIMULATOR=<its install folder>, or OMSimulator on PATH)")
+    if not Path(exe).is_file():
+        pytest.fail(f"RAPM_OMSIMULATOR={folder}: no {exe}")
+    refs = os.environ.get("RAPM_REFERENCE_FMUS2")
+    if not refs:
+        pytest.skip("RAPM_REFERENCE_FMUS2 is not set (the Reference FMUs built for FMI 2.0: OMSimulator runs a "
+                    "nested system only as model-exchange FMUs, and ours are co-simulation only)")
+    if not (Path(refs) / "Dahlquist.fmu").is_file():
+        pytest.fail(f"RAPM_REFERENCE_FMUS2={refs}: no Dahlquist.fmu")
+    return Path(exe), Path(refs) / "Dahlquist.fmu"
+
+
+def test_a_two_level_system_runs_in_omsimulator_as_in_the_master(omsimulator: tuple[Path, Path],
+                                                                 hierarchy_dir: Path, tmp_path: Path) -> None:
+    """``two_level_oms.ssd``: ``Sub`` (a strongly coupled system to OMSimulator, the Dahlquist
+    FMU in it as model exchange, explicit Euler at 0.1 s: what its co-simulation interface
+    does in the master) with a system output connector and a binding of its component's
+    parameter, beside co-simulation components at the top level. OMSimulator's master
+    exchanges at t_k the values of t_k, as the master's Jacobi does."""
+    import csv
+    import os
+    import subprocess
+    import sysconfig
+
+    exe, dahlquist = omsimulator
+    folder = tmp_path / "sys"
+    (folder / "resources").mkdir(parents=True)
+    shutil.copy(hierarchy_dir / "two_level_oms.ssd", folder / "SystemStructure.ssd")
+    for name in ("Source", "Gain"):
+        shutil.copy(hierarchy_dir / "resources" / f"{name}.fmu", folder / "resources")
+    shutil.copy(dahlquist, folder / "resources")
+    ssp = tmp_path / "two_level_oms.ssp"
+    with zipfile.ZipFile(ssp, "w") as zf:
+        for f in sorted(folder.rglob("*")):
+            if f.is_file():
+                zf.write(f, f.relative_to(folder).as_posix())
+    # our Python FMUs need libpython's symbols, which the OMSimulator executable does not load
+    libpython = Path(str(sysconfig.get_config_var("LIBDIR"))) / str(sysconfig.get_config_var("LDLIBRARY"))
+    env = {**os.environ, "LD_PRELOAD": str(libpython)}
+    proc = subprocess.run([str(exe), "--stopTime=1", "--stepSize=0.1", "--resultFile=oms.csv", str(ssp)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    with open(tmp_path / "oms.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    header = [h.strip().strip('"') for h in rows[0]]
+    theirs: dict[float, list[float]] = {}
+    for row in rows[1:]:  # each communication point is written more than once: its first row
+        theirs.setdefault(float(row[0]), [float(x) for x in row])
+    ours = run(folder / "SystemStructure.ssd", RunOptions(step_size=0.1, stop_time=1.0, algorithm="jacobi"))
+    times = list(ours.time)
+    assert [round(t, 9) for t in times] == [round(t, 9) for t in theirs]
+    for column in ("src.y", "Sub.d.x", "sink.y"):
+        at = header.index(f"two_level_oms.Top.{column}")
+        expected = [theirs[t][at] for t in theirs]
+        # (OMSimulator's row at t_0 holds the sampled sink.y as before its input was set, 0;
+        # the master's, after initialization, k1 x0 = 1: compared from t_1 on)
+        first = 1 if column == "sink.y" else 0
+        np.testing.assert_allclose(ours.columns[column][first:], expected[first:], rtol=1e-9, atol=1e-12,
+                                   err_msg=column)
+    assert theirs[0.0][header.index("two_level_oms.Top.sink.y")] == 0.0 and ours.columns["sink.y"][0] == 1.0
+    # the binding on Sub reached the FMU in both: x = (1 - 0.1 k)^n with k = 2
+    assert ours.columns["Sub.d.x"][1] == pytest.approx(0.8)
+
+
+def test_a_nested_ssd_in_its_own_folder_exports_runs_and_ships_with_its_fmus(hierarchy_dir: Path,
+                                                                            tmp_path: Path) -> None:
+    # sub.ssd in inner/ names inner/resources/GainMm.fmu as resources/GainMm.fmu: the top
+    # folder's resources/ has no GainMm.fmu, so a consumer resolving against it fails
+    from rapm_cosim.app.cli import main
+    from rapm_cosim.study.execute import bundle_from_system
+
+    (tmp_path / "inner" / "resources").mkdir(parents=True)
+    (tmp_path / "resources").mkdir()
+    for name in ("Source", "Gain"):
+        shutil.copy(hierarchy_dir / "resources" / f"{name}.fmu", tmp_path / "resources")
+    for name in ("GainMm", "Gain"):
+        shutil.copy(hierarchy_dir / "resources" / f"{name}.fmu", tmp_path / "inner" / "resources")
+    shutil.copy(SYSTEMS / "sub.ssd", tmp_path / "inner" / "sub.ssd")
+    text = (SYSTEMS / "two_level_ref.ssd").read_text().replace('source="sub.ssd"', 'source="inner/sub.ssd"')
+    (tmp_path / "top.ssd").write_text(text)
+    assert main(["export", str(tmp_path / "top.ssd"), "--out", str(tmp_path / "flat.ssp")]) == 0
+    by_hand = _two_level_by_hand(hierarchy_dir)
+    _same_run(tmp_path / "top.ssd", by_hand)
+    _same_run(tmp_path / "flat.ssp", by_hand)
+    _base, bundle = bundle_from_system(tmp_path / "top.ssd")
+    assert {"top.ssd", "inner/sub.ssd", "inner/resources/GainMm.fmu", "resources/Source.fmu"} <= set(bundle.files)
+
+
+def test_a_nested_description_that_cannot_be_read_is_one_problem(tmp_path: Path) -> None:
+    # what the top level says of Sub (its connectors in connections, Sub.h.k1 bound) adds none
+    shutil.copy(SYSTEMS / "two_level_ref.ssd", tmp_path / "top.ssd")
+    (tmp_path / "sub.ssd").write_text("<ssd:SystemStructureDescription")
+    system = read_system(tmp_path / "top.ssd", collect=True)
+    assert len(system.reading_problems) == 1, system.reading_problems
+    assert "is not well-formed" in str(system.reading_problems[0])
+    assert system.component_names == ("src", "sink")
+    assert system.unread("Sub.h.k1") and system.unresolved_system_parameters() == []

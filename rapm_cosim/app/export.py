@@ -83,7 +83,8 @@ def _system_fmus(system: Any, ssd: Path) -> dict[str, Path]:
     import zipfile
 
     from rapm_cosim.master.errors import SspError
-    from rapm_cosim.master.ssp import check_fmu
+    from rapm_cosim.master.ssp import check_fmu, fmu_file
+    from rapm_cosim.master.ssp.reader import component_origin
 
     folder = ssd.resolve().parent  # as the reader takes it: an .ssd that is a link names files beside its target
     out: dict[str, Path] = {}
@@ -93,7 +94,11 @@ def _system_fmus(system: Any, ssd: Path) -> dict[str, Path]:
         if len(scheme) > 1:  # one letter: a Windows drive
             raise SspError(str(ssd), where, f"a URI (scheme {scheme!r}) is not supported: give the FMU's path "
                            "relative to the .ssd")
-        path = (folder / comp.source).resolve()
+        path = fmu_file(system, comp)  # where its own .ssd names it, ../ and links included
+        if path is None:
+            if component_origin(system, comp)[1] is not None:
+                continue  # inside a nested .ssp: write_ssp takes it from there
+            path = (folder / comp.source).resolve()  # an absolute path: packed as well
         if not path.is_file():
             raise SspError(str(ssd), where, f"FMU {path} does not exist or is not a regular file")
         try:

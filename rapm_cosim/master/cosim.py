@@ -116,12 +116,12 @@ def fmu_alone(fmu: str | Path) -> SystemDescription:
     return SystemDescription(name, (Component(name, str(path.resolve())),))
 
 
-def load_system(path: str | Path) -> SystemDescription:
-    """The system of ``path``: an ``.ssd`` or ``.ssp`` (:func:`~rapm_cosim.master.ssp.read_system`),
-    or an ``.fmu`` alone (:func:`fmu_alone`)."""
+def load_system(path: str | Path, collect: bool = False) -> SystemDescription:
+    """The system of ``path``: an ``.ssd`` or ``.ssp`` (:func:`~rapm_cosim.master.ssp.read_system`,
+    ``collect`` passed on), or an ``.fmu`` alone (:func:`fmu_alone`)."""
     if Path(path).suffix.lower() == ".fmu":
         return fmu_alone(path)
-    return read_system(path)
+    return read_system(path, collect=collect)
 
 
 def check_system(
@@ -149,7 +149,7 @@ def planned(
     problem; warnings are issued as :class:`~rapm_cosim.master.errors.CosimWarning`.
     """
     if not isinstance(system, SystemDescription):
-        system = load_system(system)
+        system = load_system(system, collect=True)  # its problems in the planner's report
     options = options or RunOptions()
     work = Path(tempfile.mkdtemp(prefix="rapm_cosim_"))
     try:
