@@ -184,7 +184,8 @@ def test_an_interrupted_ssp_write_leaves_the_previous_archive(tmp_path: Path, mo
     fmu = tmp_path / "A.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
         zf.writestr("modelDescription.xml", "<fmiModelDescription/>")
-    system = ssp_module.SystemDescription(name="s", components=(ssp_module.Component(name="a", source="A.fmu"),))
+    system = ssp_module.SystemDescription(name="s", components=(ssp_module.Component(name="a", source="A.fmu"),),
+                                          default_experiment=ssp_module.DefaultExperiment(0.0, 1.0, 0.1))
     target = tmp_path / "s.ssp"
     target.write_bytes(b"previous archive")
     real_write = zipfile.ZipFile.write

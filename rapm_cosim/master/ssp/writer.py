@@ -413,7 +413,10 @@ def _experiment_from_fmus(system: SystemDescription, fmu_paths: Mapping[str, Pat
         return system
     found: dict[str, set[float]] = {"startTime": set(), "stopTime": set(), "stepSize": set()}
     for path in dict.fromkeys(fmu_paths.values()):
-        fmu_de = read_model_description(str(path), validate=False).defaultExperiment
+        try:
+            fmu_de = read_model_description(str(path), validate=False).defaultExperiment
+        except Exception as exc:  # fmpy raises what its parser meets (AttributeError on no fmiVersion)
+            raise SspError(str(path), "modelDescription.xml", f"cannot be read ({type(exc).__name__}: {exc})") from None
         for attr, values in found.items():
             raw = getattr(fmu_de, attr, None) if fmu_de is not None else None
             with contextlib.suppress(TypeError, ValueError):
