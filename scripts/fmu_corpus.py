@@ -284,7 +284,7 @@ def work_ecos(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
 
     with found[0].open(newline="") as f:
         reader = csv.reader(f, skipinitialspace=True)
-        head = [re.sub(r"\[(REAL|INTEGER|BOOLEAN|STRING)\]$", "", h.strip()) for h in next(reader)]
+        head = [re.sub(r"\[[A-Z0-9]+\]$", "", h.strip()) for h in next(reader)]
         rows = [row for row in reader if row]
     data: dict[str, list[float]] = {}
     for i, name in enumerate(head):
@@ -600,7 +600,7 @@ def summary(rows: Sequence[Row], engines: Sequence[str]) -> list[str]:
             text += (f"; compared with fmpy {len(compared)}: agree {agree}, different {sum(causes.values())}"
                      + (" (" + ", ".join(f"{k} {n}" for k, n in sorted(causes.items())) + ")" if causes else ""))
         lines.append(f"- {engine}: {text}.")
-    silent = [r.info.path.name for r in rows if r.silently_different()]
+    silent = [f"{r.info.path.parent.name}/{r.info.path.stem}" for r in rows if r.silently_different()]
     lines.append(f"- master silently different (completed, beyond the tolerance, not ill-conditioning): {len(silent)}"
                  + (f" ({', '.join(silent)})" if silent else "") + ".")
     return lines
@@ -623,14 +623,38 @@ def tolerance_text() -> str:
     return "; ".join(f"{e} {k}: {a:g} + {r:g}·max(1, max\\|fmpy\\|)" for (e, k), (a, r) in TOLERANCES.items())
 
 
+def unsupported_line(rows: Sequence[Row]) -> list[str]:
+    """A line saying the table predates FMI 1.0 / model exchange in the master, while it refuses them."""
+    def refused(r: Row) -> bool:
+        return r.outcomes.get("master") is not None and r.outcomes["master"].status == "refused"
+
+    fmi1 = [r for r in rows if r.info.fmi_version.startswith("1")]
+    me = [r for r in rows if r.info.experiment is not None and r.info.experiment.kind == "ME"]
+    what = [f"{sum(map(refused, group))} of the {len(group)} {name} FMUs"
+            for group, name in ((fmi1, "FMI 1.0"), (me, "model-exchange-only")) if any(map(refused, group))]
+    if not what:
+        return []
+    return ["", "Made before the master ran FMI 1.0 and model exchange: it refuses " + " and ".join(what) + "."]
+
+
 def report(rows: Sequence[Row], engines: Sequence[str], folder: Path, command: str) -> str:
     today = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     return "\n".join([
+        "# FMUs exported by other tools: the master, fmpy, libcosim and Ecos",
+        "",
         f"Made by `{command}` on {today}.",
+        *unsupported_line(rows),
+        "",
+        "Each FMU runs alone in each engine, in its own process: the experiment of its DefaultExperiment "
+        f"(no step size: at most {DEFAULT_STEP:g} s; at most the steps shown), inputs at their start values, "
+        "every output recorded; co-simulation where the FMU offers it. fmpy's `simulate_fmu` is the reference. "
+        "The FMU column is `<tool>/<origin>/<model>`, origin = `<owner>_<repository>__<folder>` of the public "
+        "test data it came from (fetched, never committed).",
         "",
         "Engine cells: `ran, ok D` / `ran, **differs** D`: completed, and D = max |engine - fmpy| over all "
         "outputs at the common time points; `refused`, `failed`, `timeout`, `crashed`: see the notes; `n/a`: "
-        "the engine cannot run this kind. Tolerance (atol + rtol·scale per output): " + tolerance_text() + ".",
+        "the engine cannot run this kind. Tolerance (atol + rtol·scale per output): " + tolerance_text() + ". "
+        "A difference is explained where it can be: " + "; ".join(f"*{k}*: {v}" for k, v in CAUSES.items()) + ".",
         "",
         "Summary:",
         "",

@@ -42,6 +42,7 @@ SLOW_FIXTURES = frozenset({
     "fmi3_fmus",         # test_fmi3.py, test_fmi3_swap.py: compile the FMI 3.0 C fixtures and FMI 2.0 ones
     "reference_fmus3",   # test_fmi3_reference.py: runs the Reference FMUs built for FMI 3.0 (RAPM_REFERENCE_FMUS3)
     "tool_fmus",         # test_tool_fmus.py: compiles the C fixtures of FMUs "from other tools"
+    "corpus_quirk_fmus", # test_corpus_quirks.py: compiles the C fixtures that behave like corpus FMUs
     "me_fmu",            # test_native_plant.py: compiles tests/fixtures/native_me
     "host",              # test_c_host.py: compiles the C host
     "native_fmi3_fmus",  # test_native_fmi3.py: builds the native FMUs as FMI 2.0 and FMI 3.0

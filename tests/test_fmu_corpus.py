@@ -113,5 +113,13 @@ def test_the_table_marks_refusals_and_silent_differences_and_counts_them(fc):
     assert "- 4 FMUs from 3 tools: A 1, B 2, C 1." in text
     assert "- master: completed 3, refused 1; compared with fmpy 3: agree 1, different 2 " \
            "(ill-conditioned 1, unexplained 1)." in text
-    assert "not ill-conditioning): 1 (Bad.fmu)." in text
-    assert text.startswith("Made by `python scripts/fmu_corpus.py /corpus` on ")
+    assert "not ill-conditioning): 1 (x/Bad)." in text
+    assert "\nMade by `python scripts/fmu_corpus.py /corpus` on " in text
+
+
+def test_the_report_says_it_predates_fmi1_while_the_master_refuses_fmi1(fc):
+    rows = rows_for_table(fc)
+    assert "Made before the master ran FMI 1.0" not in fc.report(rows, ["master", "fmpy"], Path("/corpus"), "c")
+    rows[1].info.fmi_version = "1.0"  # the refused one
+    text = fc.report(rows, ["master", "fmpy"], Path("/corpus"), "c")
+    assert "Made before the master ran FMI 1.0 and model exchange: it refuses 1 of the 1 FMI 1.0 FMUs." in text
