@@ -676,6 +676,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--max-steps", type=int, default=2000, help="communication steps at most (default 2000)")
     parser.add_argument("--engines", default=",".join(ENGINES), help=f"comma-separated subset of {','.join(ENGINES)}")
     parser.add_argument("--match", default="", help="only FMUs whose path relative to FOLDER contains this")
+    parser.add_argument("--jobs", type=int, default=1, help="FMUs run at once (default 1; the machine may be shared)")
     args = parser.parse_args(args_in)
     engines = [e for e in args.engines.split(",") if e]
     unknown = sorted(set(engines) - set(ENGINES))
@@ -685,13 +686,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     paths = sorted(p for p in folder.rglob("*.fmu") if args.match in str(p.relative_to(folder)))
     if not paths:
         parser.error(f"no .fmu under {folder}")
-    rows = []
-    for i, path in enumerate(paths, 1):
-        info = describe(path, folder, args.max_steps)
-        row = run_fmu(info, engines, args.timeout)
-        rows.append(row)
-        print(f"[{i}/{len(paths)}] {path.relative_to(folder)}: "
-              + ", ".join(f"{e} {engine_cell(row, e)}" for e in engines), file=sys.stderr, flush=True)
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(path: Path) -> Row:
+        row = run_fmu(describe(path, folder, args.max_steps), engines, args.timeout)
+        print(f"{path.relative_to(folder)}: " + ", ".join(f"{e} {engine_cell(row, e)}" for e in engines),
+              file=sys.stderr, flush=True)
+        return row
+
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:  # each FMU's runs are processes
+        rows = list(pool.map(one, paths))
     command = "python scripts/fmu_corpus.py " + " ".join(args_in)
     text = report(rows, engines, folder, command)
     if args.out:
