@@ -22,6 +22,13 @@ same way gives the same numbers, so rounding only; model exchange: two integrato
 CSV's 6 decimals). A master run that completes and is different is *silently different*, the
 defect this table exists to find; a refusal carries its message.
 
+The engine ``system`` is the master again, the FMU in a small system: each of its Real inputs
+fed by a connection from a constant source FMU of our own (``tests/fixtures/fx_source.py``, built
+once per table, bound to the input's start value), so the connection path (slots, the initial
+exchange, the per-step setters) carries what the lone run leaves at the start values; its
+results must equal the lone run's, and are compared with fmpy's like the master's. An FMU with
+no Real input with a start value has nothing to feed (``n/a``).
+
 Engines: the master (``rapm_cosim.master.run`` on a one-component system), fmpy 0.3.32
 (``simulate_fmu``), libcosim (PyPI ``libcosimpy``; co-simulation only, FMI 1.0 and 2.0), Ecos
 (PyPI ``ecospy``'s ``ecos`` command line, which needs PyPI ``tbb``); the last two are skipped
@@ -51,7 +58,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-ENGINES = ("master", "fmpy", "libcosim", "ecos")
+ENGINES = ("master", "system", "fmpy", "libcosim", "ecos")
+#: the constant source of the ``system`` engine (built by :func:`source_fmu`)
+SOURCE_SCRIPT = Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "fx_source.py"
 #: (atol, rtol) of the comparison with fmpy, by engine and interface
 TOLERANCES: dict[tuple[str, str], tuple[float, float]] = {
     ("master", "CS"): (1e-12, 1e-9),
@@ -155,10 +164,40 @@ def _numeric(values: Any) -> list[float] | None:
 
 
 def work_master(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
-    from rapm_cosim.master import Component, CosimError, RunOptions, SystemDescription, SystemValidationError, run
+    from rapm_cosim.master import Component, RunOptions, SystemDescription
 
     system = SystemDescription(name="corpus", components=(Component(name=COMPONENT, source=str(fmu)),))
-    options = RunOptions(step_size=spec["step"], stop_time=spec["stop"], start_time=spec["start"])
+    return _master_run(system, RunOptions(step_size=spec["step"], stop_time=spec["stop"], start_time=spec["start"]))
+
+
+def work_system(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
+    """The FMU with each Real input that has a start value fed by a constant source at it."""
+    from fmpy import read_model_description
+
+    from rapm_cosim.master import Component, Connection, RunOptions, SystemDescription
+
+    md = read_model_description(str(fmu), validate=False)
+    inputs = [(v.name, float(v.start)) for v in md.modelVariables
+              if v.causality == "input" and v.type in ("Real", "Float64") and v.start not in (None, "")
+              and not getattr(v, "dimensions", None)]
+    if not inputs:
+        return {"status": "n/a", "message": "no Real input with a start value to feed"}
+    sources = [Component(name=f"src{k}", source=spec["source_fmu"]) for k in range(len(inputs))]
+    connections = tuple(Connection(f"src{k}", "y", COMPONENT, name) for k, (name, _) in enumerate(inputs))
+    system = SystemDescription(name="corpus", components=(Component(name=COMPONENT, source=str(fmu)), *sources),
+                               connections=connections)
+    params: dict[str, Any] = {}
+    for k, (_, start) in enumerate(inputs):
+        params[f"src{k}.offset"], params[f"src{k}.slope"] = start, 0.0
+    options = RunOptions(step_size=spec["step"], stop_time=spec["stop"], start_time=spec["start"], parameters=params)
+    outcome = _master_run(system, options)
+    outcome.setdefault("notes", []).insert(0, f"{len(inputs)} input(s) fed by a constant source")
+    return outcome
+
+
+def _master_run(system: Any, options: Any) -> dict[str, Any]:
+    from rapm_cosim.master import CosimError, SystemValidationError, run
+
     try:
         result = run(system, options)
     except SystemValidationError as exc:
@@ -298,7 +337,7 @@ def work_ecos(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
     return {"status": "completed", "time": data.get("time", []), "columns": columns}
 
 
-WORKERS = {"master": work_master, "fmpy": work_fmpy, "libcosim": work_libcosim, "ecos": work_ecos}
+WORKERS = {"master": work_master, "system": work_system, "fmpy": work_fmpy, "libcosim": work_libcosim, "ecos": work_ecos}
 
 
 def worker_main(engine: str, fmu: str, spec_json: str, out: str) -> int:
@@ -336,7 +375,8 @@ def run_engine(engine: str, info: FmuInfo, timeout: float, variant: str = "") ->
     exp = info.experiment
     assert exp is not None
     spec = {"kind": exp.kind, "start": exp.start, "step": exp.step, "steps": exp.steps, "stop": exp.stop,
-            "fmi_version": info.fmi_version, "outputs": list(info.outputs), "variant": variant}
+            "fmi_version": info.fmi_version, "outputs": list(info.outputs), "variant": variant,
+            "source_fmu": str(SOURCE_FMU[0]) if SOURCE_FMU else ""}
     with tempfile.TemporaryDirectory(prefix="fmu-corpus-") as tmp:
         out = Path(tmp) / "outcome.json"
         proc = subprocess.Popen([sys.executable, __file__, "--worker", engine, str(info.path.resolve()),
@@ -459,13 +499,25 @@ class Row:
         return bool(c is not None and o is not None and o.has_results and c.exceeded)
 
     def silently_different(self) -> bool:
-        """The master completed and disagrees with fmpy beyond the tolerance, other than by the
-        FMU's own ill-conditioning (which no two hosts can agree through)."""
-        return self.different("master") and self.causes.get("master") != "ill-conditioned"
+        """The master (alone or in a system) completed and disagrees with fmpy beyond the
+        tolerance, other than by the FMU's own ill-conditioning (which no two hosts can agree
+        through)."""
+        return any(self.different(e) and self.causes.get(e) != "ill-conditioned" for e in ("master", "system"))
 
 
 def tolerance(engine: str, kind: str) -> tuple[float, float]:
     return TOLERANCES.get((engine, kind), TOLERANCES[("master", kind)])
+
+
+#: the built constant source of the ``system`` engine (one a table)
+SOURCE_FMU: list[Path] = []
+
+
+def source_fmu(into: Path) -> Path:
+    """Build :data:`SOURCE_SCRIPT` (FxSource: y = offset + slope t, no input) into ``into``."""
+    from rapm_cosim.build.pythonfmu_build import build_fmu
+
+    return build_fmu(SOURCE_SCRIPT, into, dependencies={"y": [], "count": []})
 
 
 def run_fmu(info: FmuInfo, engines: Sequence[str], timeout: float) -> Row:
@@ -572,12 +624,12 @@ def notes_cell(row: Row) -> str:
             cause = row.causes.get(engine)
             parts.append(f"{engine} differs in {len(c.exceeded)} of {c.columns} outputs (worst {c.worst}: "
                          f"{number(c.max_abs)})" + (f": {CAUSES[cause]}" if cause else ""))
-        if c is not None and c.missing and engine == "master":
-            parts.append(f"master lacks {len(c.missing)} output(s): {', '.join(c.missing[:3])}")
-        if c is not None and c.gaps and engine == "master":
-            parts.append(f"master: {c.gaps} value(s) NaN where fmpy has one (or the reverse)")
+        if c is not None and c.missing and engine in ("master", "system"):
+            parts.append(f"{engine} lacks {len(c.missing)} output(s): {', '.join(c.missing[:3])}")
+        if c is not None and c.gaps and engine in ("master", "system"):
+            parts.append(f"{engine}: {c.gaps} value(s) NaN where fmpy has one (or the reverse)")
         for n in o.notes:
-            if engine in ("fmpy", "master") and not n.startswith(EXPECTED_WARNINGS):
+            if engine in ("fmpy", "master", "system") and not n.startswith(EXPECTED_WARNINGS):
                 parts.append(f"{engine}: {one_line(n, 160)}")
     if row.silently_different():
         parts.insert(0, "**SILENTLY DIFFERENT**")
@@ -645,7 +697,9 @@ def report(rows: Sequence[Row], engines: Sequence[str], folder: Path, command: s
         f"Made by `{command}` on {today}.",
         *unsupported_line(rows),
         "",
-        "Each FMU runs alone in each engine, in its own process: the experiment of its DefaultExperiment "
+        "Each FMU runs alone in each engine, in its own process (the column `system`: the master again, each "
+        "Real input fed by a connection from a constant source FMU of ours at the input's start value): the "
+        "experiment of its DefaultExperiment "
         f"(no step size: at most {DEFAULT_STEP:g} s; at most the steps shown), inputs at their start values, "
         "every output recorded; co-simulation where the FMU offers it. fmpy's `simulate_fmu` is the reference. "
         "The FMU column is `<tool>/<origin>/<model>`, origin = `<owner>_<repository>__<folder>` of the public "
@@ -694,8 +748,11 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr, flush=True)
         return row
 
-    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:  # each FMU's runs are processes
-        rows = list(pool.map(one, paths))
+    with tempfile.TemporaryDirectory(prefix="fmu-corpus-source-") as tmp:
+        if "system" in engines:
+            SOURCE_FMU[:] = [source_fmu(Path(tmp))]
+        with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:  # each FMU's runs are processes
+            rows = list(pool.map(one, paths))
     command = "python scripts/fmu_corpus.py " + " ".join(args_in)
     text = report(rows, engines, folder, command)
     if args.out:

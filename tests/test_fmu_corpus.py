@@ -123,3 +123,18 @@ def test_the_report_says_it_predates_fmi1_while_the_master_refuses_fmi1(fc):
     rows[1].info.fmi_version = "1.0"  # the refused one
     text = fc.report(rows, ["master", "fmpy"], Path("/corpus"), "c")
     assert "Made before the master ran FMI 1.0 and model exchange: it refuses 1 of the 1 FMI 1.0 FMUs." in text
+
+
+def test_the_master_in_a_system_that_differs_is_silently_different_too(fc):
+    """A completed run of the ``system`` engine (the FMU fed by constant sources) that differs
+    from fmpy flags the row, as the lone master's does; ill-conditioning does not."""
+    ref = outcome(fc, "fmpy", [0, 0.5, 1.0], y=[1.0, 2.0, 3.0])
+    alone = outcome(fc, "master", [0, 0.5, 1.0], y=[1.0, 2.0, 3.0])
+    fed = outcome(fc, "system", [0, 0.5, 1.0], y=[1.0, 2.0, 3.5])
+    row = fc.Row(info(fc), {"fmpy": ref, "master": alone, "system": fed},
+                 {e: fc.compare(ref, o, *fc.tolerance(e, "CS")) for e, o in (("master", alone), ("system", fed))})
+    assert not row.different("master") and row.different("system")
+    assert row.silently_different()
+    assert "**SILENTLY DIFFERENT**" in fc.notes_cell(row)
+    row.causes["system"] = "ill-conditioned"
+    assert not row.silently_different()
