@@ -302,3 +302,55 @@ def test_a_study_file_sweeping_fewer_than_30_plants_says_so(tmp_path: Path) -> N
     fixed = tmp_path / "fixed.json"
     fixed.write_text(json.dumps({k: v for k, v in spec.items() if k not in ("distributions", "samples")}))
     assert "fewer than the 30" not in run_file(fixed, tmp_path / "out2", Exec()).markdown  # no plants drawn
+
+
+def test_a_busy_folder_is_refused_before_anything_is_removed_or_resumed(tmp_path: Path, caplog) -> None:
+    """A second batch into a folder whose lock another holder has: refused (BusyError) with the
+    resume log, the status and the table as they were, even with overwrite (it used to remove
+    runs.jsonl and study.json before taking the lock), and without saying it resumed runs."""
+    import logging
+
+    from rapm_cosim.common.errors import BusyError
+    from rapm_cosim.common.files import locked
+
+    run_batch(small_study(samples=1), InProcessBase(), tmp_path)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    with locked(tmp_path, "study"):
+        for study, overwrite in ((small_study(samples=2), True), (small_study(samples=1), False)):
+            with caplog.at_level(logging.INFO, logger="rapm_cosim.study.engine"), \
+                    pytest.raises(BusyError, match="in use by another study"):
+                run_batch(study, InProcessBase(), tmp_path, overwrite=overwrite)
+            assert "resumed" not in caplog.text
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+
+
+def test_a_pool_worker_imports_this_package_whatever_sys_path_holds(tmp_path: Path, worker_processes,
+                                                                   monkeypatch) -> None:
+    """sys.path led by a folder holding a lean rapm_cosim (what a Python FMU run in process
+    left: its resources/ folder): the pool's workers import this package all the same (the
+    batch used to hang: the worker died with "No module named 'rapm_cosim.study'" before
+    reading its start-up data), and sys.path is left as it was."""
+    lean = tmp_path / "resources"
+    (lean / "rapm_cosim").mkdir(parents=True)
+    (lean / "rapm_cosim" / "__init__.py").write_text("")
+    monkeypatch.syspath_prepend(str(lean))
+    path = list(sys.path)
+    st = small_study(samples=1)
+    pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=1)
+    assert sys.path == path
+    assert pool.failed == 0
+    assert table_rows(pool.table) == table_rows(run_batch(st, InProcessBase(), tmp_path / "serial").table)
+
+
+def test_a_pool_worker_that_cannot_start_ends_the_batch_naming_the_cause(tmp_path: Path, worker_processes,
+                                                                         monkeypatch) -> None:
+    """A worker whose start fails (here a broken numpy in front of sys.path: the worker dies
+    importing the engine) ends the batch with StudyError at once, not a hang nor retries;
+    the status says failed."""
+    broken = tmp_path / "broken"
+    (broken / "numpy").mkdir(parents=True)
+    (broken / "numpy" / "__init__.py").write_text("raise ImportError('a numpy that cannot be imported')\n")
+    monkeypatch.syspath_prepend(str(broken))
+    with pytest.raises(StudyError, match="a pool worker could not start: .*exited before it ran any code"):
+        run_batch(small_study(samples=1), InProcessBase(), tmp_path / "pool", executor="pool", workers=1)
+    assert json.loads((tmp_path / "pool" / "study.json").read_text())["status"] == "failed"

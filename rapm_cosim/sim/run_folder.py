@@ -76,11 +76,18 @@ class RunFolder:
         The files of an earlier result, refused unless ``overwrite`` (a study resumes: none).
     status_file : str
         The status document: ``metrics.json`` for a run, ``study.json`` for a study's batch.
+    claim : callable, optional
+        Called once the folder is locked, before anything is written or removed there: it
+        may refuse the folder (raise), remove what the new run replaces, and returns more
+        facts for the status document (a study: its runs, those resumed). What is decided
+        on the folder's content is decided under the lock, so nothing is removed while
+        another process holds it.
     """
 
     def __init__(self, out: Path | str | None, info: Mapping[str, Any], *, overwrite: bool = False,
                  purpose: str = "run", progress: Callable[[float, float], None] | None = None,
-                 files: tuple[str, ...] = RESULT_FILES, status_file: str = "metrics.json") -> None:
+                 files: tuple[str, ...] = RESULT_FILES, status_file: str = "metrics.json",
+                 claim: Callable[[], Mapping[str, Any]] | None = None) -> None:
         self.out = Path(out) if out is not None else None
         self.info = dict(info)
         self.overwrite = overwrite
@@ -88,6 +95,7 @@ class RunFolder:
         self.progress = progress
         self.files = files
         self.status_file = status_file
+        self.claim = claim
         #: the final ``metrics.json`` content, once :meth:`finish` wrote it
         self.document: dict[str, Any] | None = None
         #: for a run that ends without :meth:`finish` (a signal, an exception): what it had,
@@ -118,6 +126,8 @@ class RunFolder:
                 self._lock = prepare_output_dir(self.out, overwrite=self.overwrite, purpose=self.purpose,
                                                 files=self.files)
                 self.stale = self._lock.stale
+            if self.claim is not None:
+                self.info.update(self.claim())
             self.start_time = now_iso()
             self._clock = time.perf_counter()
             if self.out is not None:

@@ -14,10 +14,14 @@ their results are bit-identical:
 
 - ``serial``: in this process.
 - ``pool``: a :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` context;
-  each worker receives the FMU bundle once (initializer), writes it to its own folder and
-  keeps its FMU instances between runs. A worker that dies breaks the pool: the runs
-  that had not returned are resubmitted to a new pool (at most ``max_retries`` times each,
-  then recorded as failed).
+  the batch writes the FMU bundle to a temporary folder once, each worker reads it there
+  (initializer), writes it to its own folder and keeps its FMU instances between runs. The
+  workers are spawned with ``sys.path`` cleared of other copies of ``rapm_cosim`` (a Python
+  FMU's bundled package) and check that they import this one. A worker that cannot start
+  ends the batch with :class:`StudyError` naming the cause; a worker that dies in a run
+  breaks the pool: the runs that had not returned are resubmitted to a new pool (at most
+  ``max_retries`` times each, then recorded as failed). A signal cancels the queued runs
+  and ends the workers at once (the records so far are kept).
 - ``dask``: ``distributed``: a scheduler address (``tcp://host:port``) or a
   :class:`~distributed.LocalCluster` of ``workers`` processes; the bundle is scattered to
   every worker (bytes, no shared disk). Dask reschedules the tasks of a worker that dies.
@@ -38,6 +42,8 @@ import logging
 import math
 import multiprocessing
 import os
+import signal
+import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -46,6 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common import interrupts
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.common.files import atomic_output
 from rapm_cosim.fmu.interface import LAW_INTERFACES
@@ -113,15 +120,88 @@ def run_key(base: Base, study: Study, v: Variation) -> str:
 # ---------------------------------------------------------------------- worker entry points
 _BUNDLE: Bundle | None = None
 
+#: the package this process runs (a spawned worker must import the same one)
+_PACKAGE = Path(__file__).resolve().parents[1]
 
-def _init_worker(bundle: Bundle | None, reuse: bool, tmp: str | None = None) -> None:
+
+def _foreign_entries(path: Sequence[str]) -> list[str]:
+    """The entries of ``path`` (a ``sys.path``) that hold another copy of ``rapm_cosim`` than
+    this process runs: e.g. the ``resources/`` folder of a Python FMU that was run in this
+    process and left its bundled (lean) package importable."""
+    foreign = []
+    for entry in path:
+        init = Path(entry or ".") / "rapm_cosim" / "__init__.py"
+        try:
+            if init.is_file() and init.resolve().parent != _PACKAGE:
+                foreign.append(entry)
+        except OSError:
+            continue
+    return foreign
+
+
+@contextlib.contextmanager
+def _spawn_path() -> Iterator[None]:
+    """For the processes spawned in the block: ``sys.path`` without :func:`_foreign_entries`.
+    A ``spawn`` child starts with its parent's ``sys.path`` and imports this module (the
+    pool's initializer) before any code of ours runs in it, so a lean copy in front would
+    end it with ``No module named 'rapm_cosim.study'``."""
+    saved = sys.path[:]
+    foreign = set(_foreign_entries(saved))
+    if foreign:
+        log.warning("workers started without %d sys.path entries that hold another rapm_cosim: %s",
+                    len(foreign), ", ".join(sorted(foreign)[:3]) + (" ..." if len(foreign) > 3 else ""))
+        sys.path[:] = [e for e in saved if e not in foreign]
+    try:
+        yield
+    finally:
+        if foreign:
+            sys.path[:] = saved
+
+
+#: the marker files a pool worker writes in its temporary folder (``<name>-<pid>``)
+_STARTED, _FAILED = "worker-started", "worker-failed"
+
+
+def _setup_worker(bundle: Bundle | None, reuse: bool, tmp: str | None = None) -> None:
     """A worker's setup; ``tmp``: its temporary folder (all of this process's temporary
-    files: the bundle, the FMUs' extraction), which the batch removes after the worker."""
+    files: the FMUs' extraction), which the batch removes after the worker."""
     global _BUNDLE
     if tmp is not None:
         tempfile.tempdir = tmp
     _BUNDLE = bundle
     set_instance_reuse(reuse)
+
+
+def _start_pool_worker(bundle_dir: str | None, digest: str | None, reuse: bool, tmp: str, package: str) -> None:
+    """A pool worker's initializer: this package (never an FMU's copy), the bundle read from
+    ``bundle_dir``, SIGINT left to the batch (which ends its workers). Writes
+    ``<tmp>/worker-started-<pid>``, or ``<tmp>/worker-failed-<pid>`` with the cause (then
+    raises: the pool breaks and the batch names the cause)."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        sys.path[:] = [e for e in sys.path if e not in set(_foreign_entries(sys.path))]
+        if str(_PACKAGE) != package:
+            raise StudyError(f"the worker imported rapm_cosim from {_PACKAGE}, not {package} as the batch")
+        bundle = Bundle.read(bundle_dir, digest or "") if bundle_dir is not None else None
+        _setup_worker(bundle, reuse, tmp)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            Path(tmp, f"{_FAILED}-{os.getpid()}").write_text(f"{type(exc).__name__}: {exc}", encoding="utf-8")
+        raise
+    Path(tmp, f"{_STARTED}-{os.getpid()}").touch()
+
+
+def _start_failure(tmp: str) -> str | None:
+    """Why the workers of the pool whose temporary folder is ``tmp`` could not start (None:
+    one started, so the pool broke in a run)."""
+    folder = Path(tmp)
+    failed = sorted(folder.glob(f"{_FAILED}-*"))
+    if failed:
+        return failed[0].read_text(encoding="utf-8", errors="replace")
+    if not any(folder.glob(f"{_STARTED}-*")):
+        return ("the worker process exited before it ran any code of rapm_cosim (an import at its start "
+                "failed: its error is printed above)")
+    return None
 
 
 def _task(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time: float | None,
@@ -255,31 +335,36 @@ def run_batch(study: Study, base: Base, out_dir: str | Path, *, bundle: Bundle |
                                  "rapm-cosim build writes them) or the law of the system's own controller")
     out = Path(out_dir)
     fingerprint = study_fingerprint(study, base)
-    claim_folder(out, fingerprint, study.name, overwrite, (STATUS_FILE, "runs.jsonl", table_name, "runs"))
-    out.mkdir(parents=True, exist_ok=True)
     log_path = out / "runs.jsonl"
-    previous = _read_log(log_path)
     keyed = [(run_key(base, study, v), v) for v in variations]
     by_key: dict[str, dict[str, Any]] = {}
     todo: list[tuple[str, Variation]] = []
-    queued: set[str] = set()
-    for key, v in keyed:
-        if key in by_key or key in queued:
-            continue  # identical to an earlier variation (e.g. samples without distributions): run once
-        rec = previous.get(key)
-        if rec is not None and (not keep_results or (out / "runs" / f"{v.index:05d}_{key}").exists()):
-            by_key[key] = rec
-        else:
-            todo.append((key, v))
-            queued.add(key)
-    resumed = len(by_key)
-    total = len(by_key) + len(todo)
-    failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
-    info = {"study": study.name, "fingerprint": fingerprint, "executor": executor, "runs": total,
-            "resumed": resumed}
-    if resumed:
-        log.info("%s: %d of %d runs resumed from %s", study.name, resumed, total, log_path)
-    with RunFolder(out, info, purpose="study", files=(), status_file=STATUS_FILE) as folder:
+
+    def claim() -> dict[str, Any]:
+        """Under the folder's lock: refuse or clear another study's results, then take this
+        study's finished runs from the resume log."""
+        claim_folder(out, fingerprint, study.name, overwrite, (STATUS_FILE, "runs.jsonl", table_name, "runs"))
+        previous = _read_log(log_path)
+        queued: set[str] = set()
+        for key, v in keyed:
+            if key in by_key or key in queued:
+                continue  # identical to an earlier variation (e.g. samples without distributions): run once
+            rec = previous.get(key)
+            if rec is not None and (not keep_results or (out / "runs" / f"{v.index:05d}_{key}").exists()):
+                by_key[key] = rec
+            else:
+                todo.append((key, v))
+                queued.add(key)
+        if by_key:
+            log.info("%s: %d of %d runs resumed from %s", study.name, len(by_key), len(by_key) + len(todo),
+                     log_path)
+        return {"runs": len(by_key) + len(todo), "resumed": len(by_key)}
+
+    info = {"study": study.name, "fingerprint": fingerprint, "executor": executor}
+    with RunFolder(out, info, purpose="study", files=(), status_file=STATUS_FILE, claim=claim) as folder:
+        resumed = len(by_key)
+        total = len(by_key) + len(todo)
+        failed = sum(1 for r in by_key.values() if r.get("status") != "ok")
         folder.partial = lambda: (None, {"done": len(by_key),
                                          "failed": sum(1 for r in by_key.values() if r.get("status") != "ok")})
         if progress is not None:
@@ -359,7 +444,7 @@ def _run_todo(todo: list[tuple[str, Variation]], log_path: Path, out: Path, base
 
         if todo:
             if executor == "serial":
-                _init_worker(bundle, reuse_instances)
+                _setup_worker(bundle, reuse_instances)
                 try:
                     for key, v in todo:
                         accept(_task(base, bundle, v, key, study.stop_time, keep_results), v)
@@ -380,40 +465,86 @@ def _lost(v: Variation, key: str, why: str) -> dict[str, Any]:
 def _run_pool(todo: Iterable[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
               workers: int, keep: bool, reuse: bool, max_retries: int,
               accept: Callable[[dict[str, Any], Variation], None]) -> None:
+    """The runs of ``todo`` in a pool of ``workers`` spawned processes.
+
+    The bundle goes to the workers as files (their initializer reads it). A pool whose
+    workers could not start raises :class:`StudyError` naming the cause; a pool broken by a
+    worker that died in a run is replaced and the runs it had not returned resubmitted. A
+    signal (or any exception) cancels the queued runs and ends the workers at once: the
+    records accepted so far are kept, the runs in progress are not recorded (a resume runs them).
+    """
     ctx = multiprocessing.get_context("spawn")
     pending = list(todo)
     attempts: dict[str, int] = {}
-    while pending:
-        # the workers' temporary files go into a folder the batch removes, a killed worker's too
-        with tempfile.TemporaryDirectory(prefix="rapm_study_pool_") as tmp, \
-                ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                                    initargs=(bundle, reuse, tmp)) as pool:
-            futures: dict[Future[dict[str, Any]], tuple[str, Variation]] = {
-                pool.submit(_pool_task, base, v, key, study.stop_time, keep): (key, v) for key, v in pending}
-            pending = []
-            remaining = set(futures)
-            broken = False
-            while remaining:
-                done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    key, v = futures[fut]
-                    try:
-                        rec = fut.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        attempts[key] = attempts.get(key, 0) + 1
-                        if attempts[key] > max_retries:
-                            accept(_lost(v, key, f"its worker process died {attempts[key]} times"), v)
-                        else:
-                            pending.append((key, v))
-                        continue
-                    except Exception as exc:  # an unpicklable result or similar: record, go on
-                        accept(_lost(v, key, f"{type(exc).__name__}: {exc}"), v)
-                        continue
-                    accept(rec, v)
-            if broken:
-                pool.shutdown(wait=True, cancel_futures=True)
-        pending.sort(key=lambda kv: kv[1].index)
+    with tempfile.TemporaryDirectory(prefix="rapm_study_bundle_") as shared:
+        bundle_dir = str(bundle.write(Path(shared) / "bundle")) if bundle is not None else None
+        digest = bundle.digest if bundle is not None else None
+        while pending:
+            interrupts.check()
+            # the workers' temporary files go into a folder the batch removes, a killed worker's too
+            with tempfile.TemporaryDirectory(prefix="rapm_study_pool_") as tmp:
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_start_pool_worker,
+                                           initargs=(bundle_dir, digest, reuse, tmp, str(_PACKAGE)))
+                try:
+                    broken = _pool_round(pool, pending, base, study, keep, max_retries, attempts, accept)
+                except BaseException:
+                    _end_pool(pool)
+                    raise
+                if broken:
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    cause = _start_failure(tmp)
+                    if cause is not None:
+                        raise StudyError(f"a pool worker could not start: {cause}")
+                else:
+                    pool.shutdown(wait=True)
+            pending.sort(key=lambda kv: kv[1].index)
+
+
+def _pool_round(pool: ProcessPoolExecutor, pending: list[tuple[str, Variation]], base: Base, study: Study,
+                keep: bool, max_retries: int, attempts: dict[str, int],
+                accept: Callable[[dict[str, Any], Variation], None]) -> bool:
+    """Submit ``pending`` (emptied; the runs to resubmit are put back) and accept the
+    results as they come; True if the pool broke."""
+    with _spawn_path():  # the workers are spawned by submit
+        futures: dict[Future[dict[str, Any]], tuple[str, Variation]] = {
+            pool.submit(_pool_task, base, v, key, study.stop_time, keep): (key, v) for key, v in pending}
+    pending.clear()
+    remaining = set(futures)
+    broken = False
+    while remaining:
+        # a timeout, so that a signal is taken while the runs in progress go on
+        done, remaining = wait(remaining, timeout=0.2, return_when=FIRST_COMPLETED)
+        interrupts.check()
+        for fut in done:
+            key, v = futures[fut]
+            try:
+                rec = fut.result()
+            except BrokenProcessPool:
+                broken = True
+                attempts[key] = attempts.get(key, 0) + 1
+                if attempts[key] > max_retries:
+                    accept(_lost(v, key, f"its worker process died {attempts[key]} times"), v)
+                else:
+                    pending.append((key, v))
+                continue
+            except Exception as exc:  # an unpicklable result or similar: record, go on
+                accept(_lost(v, key, f"{type(exc).__name__}: {exc}"), v)
+                continue
+            accept(rec, v)
+    return broken
+
+
+def _end_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued runs and end the workers now (their runs in progress are lost)."""
+    # the executor has no public way to end a running task; its workers are in _processes
+    processes = list(getattr(pool, "_processes", None) or {}.values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in processes:
+        with contextlib.suppress(Exception):
+            p.join(5)
 
 
 #: Dask settings of the LocalCluster the engine starts (``--workers N --dask``): distributed's
@@ -455,8 +586,9 @@ def local_dask_cluster(workers: int) -> Iterator[str]:
     # the workers' temporary files (FMU bundles and extractions) and the cluster's scratch
     # space go into a folder removed after the cluster, a killed worker's too
     with dask.config.set(QUIET_DASK_CONFIG), tempfile.TemporaryDirectory(prefix="rapm_study_dask_") as tmp:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               env={"TMPDIR": tmp}, local_directory=tmp)
+        with _spawn_path():  # the nannies spawn their workers while the cluster starts
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   env={"TMPDIR": tmp}, local_directory=tmp)
         try:
             yield str(cluster.scheduler_address)
         finally:

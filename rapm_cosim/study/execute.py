@@ -80,6 +80,30 @@ class Bundle:
                 h.update(name.encode() + b"\0" + hashlib.sha256(self.files[name]).digest())
             object.__setattr__(self, "digest", h.hexdigest()[:16])
 
+    def write(self, folder: str | Path) -> Path:
+        """The files under ``folder`` (created), for other processes to :meth:`read`: the
+        bundle goes to pool workers through the disk, not through the pipe that starts them
+        (a process that dies before reading a large start-up argument leaves its parent
+        blocked in the write)."""
+        root = Path(folder)
+        for name, data in self.files.items():
+            target = root / name
+            if Path(name).is_absolute() or ".." in Path(name).parts:
+                raise ParameterError("bundle file", name, "a relative path inside the bundle")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        return root
+
+    @classmethod
+    def read(cls, folder: str | Path, digest: str) -> Bundle:
+        """The bundle :meth:`write` put in ``folder``; its content must have ``digest``."""
+        root = Path(folder)
+        files = {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+        bundle = cls(files)
+        if bundle.digest != digest:
+            raise ParameterError(f"bundle in {root}", f"digest {bundle.digest}", f"the bundle written, digest {digest}")
+        return bundle
+
 
 @dataclass(frozen=True)
 class FmuBase:

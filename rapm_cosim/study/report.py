@@ -94,15 +94,19 @@ REPORT_FILE = "report.json"
 
 def _claim(out: Path, kind: str, spec: Mapping[str, Any], ex: Runner) -> None:
     """Refuse ``out`` when it holds another write-up (another kind, or other arguments)
-    unless ``ex.overwrite``; then mark it as this one's (``report.json``)."""
+    unless ``ex.overwrite``; then mark it as this one's (``report.json``). Decided under the
+    folder's lock: nothing is removed while another process (a batch in it) holds it."""
     import hashlib
 
+    from rapm_cosim.common.files import locked
     from rapm_cosim.study.engine import claim_folder
 
     doc = {"report": kind, "base": ex.base, "spec": dict(spec)}
     fp = hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()[:16]
-    claim_folder(out, fp, kind, ex.overwrite, (REPORT_FILE, "summary.md"), status_file=REPORT_FILE)
-    _write(out, REPORT_FILE, json.dumps({**doc, "fingerprint": fp}, indent=2, sort_keys=True, default=repr) + "\n")
+    with locked(out, "study"):
+        claim_folder(out, fp, kind, ex.overwrite, (REPORT_FILE, "summary.md"), status_file=REPORT_FILE)
+        _write(out, REPORT_FILE, json.dumps({**doc, "fingerprint": fp}, indent=2, sort_keys=True, default=repr)
+               + "\n")
 
 
 def _write(out: Path, name: str, text: str) -> Path:
