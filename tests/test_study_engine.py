@@ -354,3 +354,48 @@ def test_a_pool_worker_that_cannot_start_ends_the_batch_naming_the_cause(tmp_pat
     with pytest.raises(StudyError, match="a pool worker could not start: .*exited before it ran any code"):
         run_batch(small_study(samples=1), InProcessBase(), tmp_path / "pool", executor="pool", workers=1)
     assert json.loads((tmp_path / "pool" / "study.json").read_text())["status"] == "failed"
+
+
+def test_a_signal_cancels_the_queued_runs_and_keeps_the_finished_records(tmp_path: Path, start_process) -> None:
+    """SIGINT to a process running a pool batch: it ends with 130 and ``interrupted`` (the
+    runs finished so far in runs.jsonl and counted in study.json), its workers are ended
+    instead of running the queued runs (the batch used to wait for all of them, then drop
+    their records), and a resume runs only the rest."""
+    import psutil
+
+    spec = {"controllers": ["ctc"], "samples": 40, "seed": 1, "stop_time": 0.5,
+            "distributions": {"plant.fv_1": {"kind": "uniform", "lo": 0.0, "hi": 0.05}}}
+    study = tmp_path / "s.json"
+    study.write_text(json.dumps(spec))
+    out = tmp_path / "out"
+    code = ("import sys\n"
+            "from rapm_cosim.common import interrupts\n"
+            "from rapm_cosim.common.errors import Interrupted\n"
+            "from rapm_cosim.study.engine import run_batch\n"
+            "from rapm_cosim.study.execute import InProcessBase\n"
+            "from rapm_cosim.study.spec import load_study\n"
+            "interrupts.install()\n"
+            "try:\n"
+            f"    run_batch(load_study({str(study)!r}), InProcessBase(), {str(out)!r}, executor='pool', workers=1)\n"
+            "except Interrupted as exc:\n"
+            "    sys.exit(128 + exc.signum)\n")
+    err = tmp_path / "stderr.txt"
+    with err.open("w") as f:
+        proc = start_process([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=f)
+    log = out / "runs.jsonl"
+    while not (log.exists() and log.read_text().strip()) and proc.poll() is None:
+        time.sleep(0.05)
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    signalled = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=120) == 130, err.read_text()
+    ended = time.monotonic() - signalled
+    done = [json.loads(line) for line in log.read_text().splitlines()]
+    # not a speed test: the queued runs, at the pace the first ones ran, would take far longer
+    queued = (40 - len(done)) * min(r["wall_s"] for r in done)
+    assert ended < queued / 2, f"{ended:.1f} s after the signal; the queued runs take about {queued:.1f} s"
+    doc = json.loads((out / "study.json").read_text())
+    assert doc["status"] == "interrupted" and doc["done"] == len(done) and 1 <= len(done) < 40
+    assert workers and not [p for p in workers if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+    res = run_batch(load_study(study), InProcessBase(), out)
+    assert res.resumed == len(done) and res.executed == 40 - len(done)
