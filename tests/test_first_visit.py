@@ -26,8 +26,9 @@ def test_the_readme_is_short_and_its_quick_start_is_what_ci_runs():
     assert len(README.splitlines()) <= 170
     # .ci/run greps this line from the README and runs it
     [test_cmd] = [ln for ln in README.splitlines() if re.match(r"python3 -m venv \.venv && .*pytest", ln)]
-    assert test_cmd == "python3 -m venv .venv && .venv/bin/pip install -e '.[test]' && .venv/bin/python -m pytest -q"
-    assert "python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/rapm-cosim paper --out out/paper" in README
+    # both install as users do (not editable), and pytest's own script tests that installed copy
+    assert test_cmd == "python3 -m venv .venv && .venv/bin/pip install '.[test]' && .venv/bin/pytest -q"
+    assert "python3 -m venv .venv && .venv/bin/pip install . && .venv/bin/rapm-cosim paper --out out/paper" in README
     assert '-m "not slow"' in README and "C compiler" in README
 
 
