@@ -100,8 +100,11 @@ class CsvRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.columns = tuple(columns)
         self._file: IO[str] | None = open_output(self.path)  # never through a symbolic link
-        self._file.write(",".join(self.columns) + "\n")
-        self._file.flush()
+        try:  # the names quoted as RFC 4180 says, as the strings (a name with a comma or a quote)
+            self._file.write(",".join(map(format_string, self.columns)) + "\n")
+            self._file.flush()
+        except OSError as exc:  # the disk is full already: the file named
+            raise self._named(exc) from exc
         self._flush_every = flush_every
         self._pending = 0
         self.rows = 0

@@ -79,6 +79,7 @@ from rapm_cosim.master.instances import (
     status_of,
 )
 from rapm_cosim.master.instances3 import open_instance
+from rapm_cosim.master.names import check_system_names
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import SystemDescription, read_system
@@ -121,6 +122,7 @@ def planned(
     """
     if not isinstance(system, SystemDescription):
         system = read_system(system)
+    check_system_names(system)  # a system built in code: the reader's rule for names
     options = options or RunOptions()
     work = Path(tempfile.mkdtemp(prefix="rapm_cosim_"))
     try:

@@ -40,6 +40,7 @@ from rapm_cosim.common.files import (
     read_member,
 )
 from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.names import check_component_name, check_connector_name
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
@@ -306,7 +307,7 @@ def _parse_units(units_el: ET.Element | None, file: str) -> tuple[Unit, ...]:
 def _parse_component(
     el: ET.Element, file: str, load: Callable[[str], tuple[str, bytes]]
 ) -> Component:
-    name = _required(el, "name", file)
+    name = check_component_name(_required(el, "name", file), file, _describe(el))
     source = _required(el, "source", file)
     ctype = el.get("type", FMU_TYPE)
     if ctype != FMU_TYPE:
@@ -324,7 +325,7 @@ def _parse_component(
 
 
 def _parse_connector(el: ET.Element, file: str) -> Connector:
-    name = _required(el, "name", file)
+    name = check_connector_name(_required(el, "name", file), file, _describe(el))
     kind = _required(el, "kind", file)
     if kind not in KINDS:
         raise SspError(file, _describe(el), f"kind {kind!r} is not one of {', '.join(KINDS)}")

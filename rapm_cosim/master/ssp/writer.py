@@ -26,6 +26,7 @@ from pathlib import Path
 
 from rapm_cosim.common.files import atomic_output, atomic_write_bytes
 from rapm_cosim.master.errors import SspError
+from rapm_cosim.master.names import check_system_names
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
@@ -267,6 +268,7 @@ def write_ssd(
     file and named from there: the written ``.ssd`` then runs, and keeps running when the
     originals are rebuilt or moved.
     """
+    check_system_names(system)  # before anything is linked or written
     path = Path(path)
     system = _sources_inside(system, path, link_fmus)
     atomic_write_bytes(path, _ssd_bytes(system, flatten_parameters))
@@ -408,6 +410,7 @@ def write_ssp(
     one archive entry. Connectors missing for connection ends are declared from the FMUs
     and the parameter bindings are flattened onto the components (see :func:`write_ssd`).
     """
+    check_system_names(system)
     path = Path(path)
     files: dict[str, Path] = {}
     for comp in system.components:
