@@ -199,3 +199,51 @@ def test_a_signal_during_interpreter_exit_changes_nothing(fmu_dir: Path, tmp_pat
         assert list(tmp.iterdir()) == [], "temporary folders left behind"
     else:
         assert "Traceback" in done.stderr and "Interrupted" in done.stderr, "the control case shows the harm"
+
+
+def _disk_full(*args: object, **kwargs: object) -> None:
+    """What a write on a full disk raises: ENOSPC naming no file."""
+    import errno
+
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def test_a_full_disk_names_the_file_and_the_final_status_replaces_running(tmp_path: Path, monkeypatch) -> None:
+    """The disk fills during the run (results.csv named) and metrics.json cannot be written
+    atomically any more (no space for its temporary file): the final status is written over
+    the ``running`` one, in the space that file holds, instead of leaving ``running``."""
+    import errno
+
+    import rapm_cosim.common.files as files
+
+    out = tmp_path / "o"
+    with pytest.raises(OSError) as info, RunFolder(out, {"system": "s"}):
+        monkeypatch.setattr(files.Path, "write_bytes", _disk_full)  # the temporary file of every atomic write
+        raise OSError(errno.ENOSPC, "No space left on device", str(out / "results.csv"))
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["status"] == "failed" and doc["system"] == "s"
+    assert doc["error"].startswith(f"the disk is full: {out / 'results.csv'} (No space left on device)")
+    assert info.value.filename == str(out / "results.csv")
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]  # no temporary file left
+
+
+def test_an_atomic_write_that_fills_the_disk_names_the_target(tmp_path: Path) -> None:
+    import errno
+
+    from rapm_cosim.common.files import atomic_output
+
+    with pytest.raises(OSError) as info, atomic_output(tmp_path / "metrics.json"):
+        _disk_full()
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "metrics.json")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_rewrite_in_place_only_within_the_space_the_file_holds(tmp_path: Path) -> None:
+    from rapm_cosim.common.files import rewrite_in_place
+
+    p = tmp_path / "m.json"
+    p.write_text("x" * 100)
+    assert rewrite_in_place(p, b"short") and p.read_bytes() == b"short"
+    assert not rewrite_in_place(p, b"y" * (os.stat(p).st_blocks * 512 + 1)) and p.read_bytes() == b"short"
+    (tmp_path / "link").symlink_to(p)
+    assert not rewrite_in_place(tmp_path / "link", b"z") and p.read_bytes() == b"short"

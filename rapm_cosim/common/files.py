@@ -344,10 +344,41 @@ def atomic_output(path: str | Path, durable: bool = True) -> Iterator[Path]:
             os.fsync(fd)
         os.fchmod(fd, 0o666 & ~current_umask())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            # a failed write names no file (the disk is full): name the target
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
+    finally:
+        os.close(fd)
+
+
+#: the errors of a full disk or of the file-size limit
+DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+
+
+def rewrite_in_place(path: str | Path, data: bytes) -> bool:
+    """Overwrite the regular file ``path`` with ``data`` in the space it already holds: for a
+    status that must replace an earlier one when the disk is full and :func:`atomic_output`
+    cannot create its temporary file. Only when ``data`` fits in the blocks the file has (so
+    the write needs no new space and cannot stop half-way); never through a link. True if
+    written, False if it does not fit or ``path`` is not such a file."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))
+    except OSError:
+        return False
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or len(data) > st.st_blocks * 512:
+            return False
+        os.pwrite(fd, data, 0)
+        os.ftruncate(fd, len(data))
+        os.fsync(fd)
+        return True
+    except OSError:
+        return False
     finally:
         os.close(fd)
 

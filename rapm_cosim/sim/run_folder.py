@@ -17,7 +17,7 @@ status document is built in memory.
 from __future__ import annotations
 
 import contextlib
-import errno
+import json
 import os
 import time
 from collections.abc import Callable, Mapping
@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 from rapm_cosim.common import interrupts
 from rapm_cosim.common.errors import Interrupted, RefusedError
-from rapm_cosim.common.files import RESULT_FILES, DirLock, now_iso, prepare_output_dir
+from rapm_cosim.common.files import DISK_FULL, RESULT_FILES, DirLock, now_iso, prepare_output_dir, rewrite_in_place
 from rapm_cosim.common.units import write_units
 from rapm_cosim.sim.metrics import Metrics, metrics_document, write_metrics
 
@@ -153,7 +153,7 @@ class RunFolder:
                 elif isinstance(exc, KeyboardInterrupt):
                     self.finish("interrupted", metrics=metrics, error="interrupted; the rows before it are kept",
                                 **facts)
-                elif isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                elif isinstance(exc, OSError) and exc.errno in DISK_FULL:
                     self.finish("failed", metrics=metrics, error=f"the disk is full: {exc.filename or '?'} "
                                 f"({exc.strerror or exc}); the complete rows before it are kept", **facts)
                 elif exc is not None:
@@ -227,7 +227,14 @@ class RunFolder:
         if metrics is not None:
             doc.update(metrics.as_dict())
         if self.out is not None:
-            self.document = write_metrics(self.out / self.status_file, doc)
+            try:
+                self.document = write_metrics(self.out / self.status_file, doc)
+            except OSError as exc:
+                # the disk is full: the final status over the "running" one, in the space it holds
+                self.document = metrics_document(doc)
+                text = json.dumps(self.document, indent=2) + "\n"
+                if exc.errno not in DISK_FULL or not rewrite_in_place(self.out / self.status_file, text.encode()):
+                    raise
         else:
             self.document = metrics_document(doc)
         return self.document
