@@ -39,12 +39,57 @@ def read_validated(path: str | Path) -> Any:
         if md is not None:
             _CACHE.move_to_end(key)
             return md
+    problem = identity_problem(path)
+    if problem is not None:
+        raise ValueError(problem)
     md = read_model_description(str(path), validate=True)
     with _LOCK:
         _CACHE[key] = md
         while len(_CACHE) > MAX_ENTRIES:
             _CACHE.popitem(last=False)
     return md
+
+
+#: the ``fmiVersion`` values of the standards this master implements
+FMI_VERSIONS = ("1.0", "2.0", "3.0")
+
+
+def identity_problem(path: str | Path) -> str | None:
+    """What fmpy's reading lets through or reports without a name, in ``modelDescription.xml``
+    of the FMU ``path`` (an archive or an extracted folder): an ``fmiVersion`` other than
+    :data:`FMI_VERSIONS` (a 3.1 would be run as 3.0), and in FMI 3.0 a ``valueReference``
+    held by two variables (fmpy failed with a bare ``1``; FMI 3.0 has no aliases). None: none."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from rapm_cosim.common.files import read_bounded, read_member
+
+    p = Path(path)
+    where = f"{p.name}/modelDescription.xml"
+    try:
+        if p.is_dir():
+            data = read_bounded(p / "modelDescription.xml", what="modelDescription.xml")
+        else:
+            with zipfile.ZipFile(p) as zf:
+                data = read_member(zf, "modelDescription.xml", where)
+        root = ET.fromstring(data)
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return None  # fmpy's reading names these
+    version = root.get("fmiVersion")
+    if version not in FMI_VERSIONS:
+        return f"{where}: fmiVersion {version!r} is not one of {', '.join(FMI_VERSIONS)}"
+    if version == "3.0":
+        seen: dict[str, str] = {}
+        variables = root.find("ModelVariables")
+        for var in variables if variables is not None else ():
+            vr, name = var.get("valueReference"), str(var.get("name"))
+            if vr is None:
+                continue
+            if vr in seen:
+                return (f"{where}: valueReference {vr} is held by both {seen[vr]!r} and {name!r} "
+                        "(FMI 3.0: one variable per valueReference)")
+            seen[vr] = name
+    return None
 
 
 def binary_problem(name: str, path: str | Path, md: Any) -> str | None:
