@@ -92,3 +92,34 @@ def test_a_column_name_with_a_comma_or_a_quote_reads_back(tmp_path: Path) -> Non
     back = read_results(tmp_path / "r.csv")
     assert list(back) == columns
     np.testing.assert_array_equal(back["plant.'a,b'"], [1.0])
+
+
+def test_a_parameter_set_twice_in_an_ssv_is_refused_naming_it(tmp_path: Path) -> None:
+    from rapm_cosim.master.ssp import read_parameter_values
+
+    ssv = tmp_path / "p.ssv"
+    body = "".join(f'<ssv:Parameter name="{n}"><ssv:Real value="{v}"/></ssv:Parameter>'
+                   for n, v in (("plant.m_a1", 1.0), ("plant.m_a2", 2.0), ("plant.m_a1", 3.0)))
+    ssv.write_text('<?xml version="1.0"?><ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/'
+                   f'SystemStructureParameterValues" version="1.0" name="p"><ssv:Parameters>{body}'
+                   "</ssv:Parameters></ssv:ParameterSet>")
+    with pytest.raises(SspError, match=r"p\.ssv: .*parameter 'plant\.m_a1' is set twice"):
+        read_parameter_values(ssv)
+    ssv.write_text(ssv.read_text().replace('name="plant.m_a1"><ssv:Real value="3.0"', 'name="plant.m_a3"><ssv:Real value="3.0"'))
+    assert read_parameter_values(ssv) == {"plant.m_a1": 1.0, "plant.m_a2": 2.0, "plant.m_a3": 3.0}
+
+
+def test_a_system_with_many_problems_lists_the_first_and_counts_the_rest() -> None:
+    """100000 unknown names printed 12 MB; the message lists 50 and says how many more, the
+    exception keeps them all."""
+    from rapm_cosim.master.errors import MAX_PROBLEMS_SHOWN
+
+    problems = [f"unknown parameter 'plant.p{i}'" for i in range(100_000)]
+    exc = SystemValidationError("s", problems)
+    text = str(exc)
+    assert text.startswith("system 's' has 100000 problem(s):")
+    assert f"{MAX_PROBLEMS_SHOWN}. unknown parameter 'plant.p{MAX_PROBLEMS_SHOWN - 1}'" in text
+    assert "plant.p50'" not in text and f"... and {100_000 - MAX_PROBLEMS_SHOWN} more" in text
+    assert len(text) < 100 * MAX_PROBLEMS_SHOWN and exc.problems == problems
+    few = str(SystemValidationError("s", problems[:3]))
+    assert "more" not in few and few.count("\n") == 3

@@ -88,6 +88,8 @@ def test_keep_results_writes_each_csv(tmp_path: Path) -> None:
     ({"controllers": ["pid"]}, "controllers[0]"),
     ({"scenarios": ["mars"]}, "scenarios"),
     ({"samples": 0}, "samples"),
+    ({"samples": 100_000_000}, "samples"),  # ran out of memory making the variations
+    ({"samples": 400_000, "controllers": ["ctc", "rafsmsc"], "grid": {"trajectory.omega": [1.0, 2.0]}}, "runs"),
 ])
 def test_bad_study_names_the_field(data: dict, field: str) -> None:
     with pytest.raises(ParameterError, match="invalid") as info:

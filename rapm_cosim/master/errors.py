@@ -32,6 +32,11 @@ class SspError(RapmError, ValueError):
         super().__init__(f"{file}: {element}: {reason}")
 
 
+#: the problems a :class:`SystemValidationError`'s message lists (100000 unknown parameter
+#: names printed 12 MB); the exception's ``problems`` holds them all
+MAX_PROBLEMS_SHOWN = 50
+
+
 class SystemValidationError(RapmError, ValueError):
     """A system whose connections or parameters do not match its FMUs.
 
@@ -41,7 +46,10 @@ class SystemValidationError(RapmError, ValueError):
     def __init__(self, system: str, problems: Sequence[str]) -> None:
         self.system = system
         self.problems = list(problems)
-        lines = "\n".join(f"  {i}. {p}" for i, p in enumerate(self.problems, 1))
+        lines = "\n".join(f"  {i}. {p}" for i, p in enumerate(self.problems[:MAX_PROBLEMS_SHOWN], 1))
+        more = len(self.problems) - MAX_PROBLEMS_SHOWN
+        if more > 0:
+            lines += f"\n  ... and {more} more (the first {MAX_PROBLEMS_SHOWN} shown; all in .problems)"
         super().__init__(f"system {system!r} has {len(self.problems)} problem(s):\n{lines}")
 
 

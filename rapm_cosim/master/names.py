@@ -17,11 +17,15 @@ comma or a quote, as RFC 4180 says, and reads it back (:mod:`rapm_cosim.common.r
 from __future__ import annotations
 
 import unicodedata
+from collections.abc import Sequence
+from typing import TypeVar
 
 from rapm_cosim.master.errors import SspError, SystemValidationError
 
+_Named = TypeVar("_Named")
+
 __all__ = ["COMPONENT_RULE", "CONNECTOR_RULE", "check_component_name", "check_connector_name",
-           "check_system_names", "component_name_problem", "connector_name_problem", "system_name_problems"]
+           "check_parameter_names", "check_system_names", "component_name_problem", "connector_name_problem", "system_name_problems"]
 
 #: the characters a component name cannot hold besides control characters
 _COMPONENT_FORBIDDEN = ".,\"'="
@@ -91,3 +95,18 @@ def check_system_names(system: object) -> None:
     problems = system_name_problems(system)
     if problems:
         raise SystemValidationError(str(getattr(system, "name", "?")), problems)
+
+
+def check_parameter_names(parameters: Sequence[_Named], file: str, element: str) -> Sequence[_Named]:
+    """``parameters`` (each with a ``name``) if no name is given twice, else :class:`SspError`
+    (``file``, ``element``, the name): one parameter set (an ``.ssv`` file, an inline
+    ``ssd:ParameterValues``) sets each parameter once; which of two values would win is
+    nowhere said."""
+    seen: set[str] = set()
+    for p in parameters:
+        name = str(getattr(p, "name", p))
+        if name in seen:
+            raise SspError(file, element, f"parameter {name!r} is set twice; a parameter set names each "
+                           "parameter once")
+        seen.add(name)
+    return parameters

@@ -145,6 +145,12 @@ class Variation:
                 "relative": {k: self.relative[k] for k in sorted(self.relative)}}
 
 
+#: the most runs a study may have: its variations are made at once and held in memory with
+#: their records (a variation of two distributions: 0.6 KiB, 0.8 KiB at the peak, tracemalloc
+#: over 100000 of them), and at a second a run 1e6 runs are 12 days on one core
+MAX_RUNS = 1_000_000
+
+
 @dataclass(frozen=True)
 class Study:
     """A table of variations (see the module docstring for the file format)."""
@@ -187,6 +193,19 @@ class Study:
         for where, names in (("fixed", self.fixed), ("grid", self.grid), ("distributions", self.distributions)):
             for n in names:
                 check_name(n, where)
+        self._check_size()
+
+    def _check_size(self) -> None:
+        runs = self.run_count()
+        if runs > MAX_RUNS:
+            field_name, value = ("samples", self.samples) if self.samples > MAX_RUNS else ("runs", runs)
+            raise ParameterError(field_name, value, f"at most {MAX_RUNS} runs in all (controllers x scenarios x "
+                                 f"cases x grid points x samples = {runs}); split the study")
+
+    def run_count(self) -> int:
+        """How many runs :meth:`variations` gives (computed without making them)."""
+        return (len(self.controllers) * len(self.scenarios) * max(1, len(self.cases))
+                * math.prod(len(v) for v in self.grid.values()) * self.samples)
 
     # ------------------------------------------------------------------ expansion
     def variations(self) -> list[Variation]:

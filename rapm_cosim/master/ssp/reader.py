@@ -40,7 +40,7 @@ from rapm_cosim.common.files import (
     read_member,
 )
 from rapm_cosim.master.errors import SspError
-from rapm_cosim.master.names import check_component_name, check_connector_name
+from rapm_cosim.master.names import check_component_name, check_connector_name, check_parameter_names
 from rapm_cosim.master.ssp.model import (
     BASE_UNIT_EXPONENTS,
     FMU_TYPE,
@@ -440,7 +440,7 @@ def _parse_parameter_set(set_el: ET.Element, file: str) -> tuple[Parameter, ...]
                 file, _describe(el), f"value {raw!r} is not a valid {local}"
             ) from None
         params.append(Parameter(name=name, type=local, value=value))
-    return tuple(params)
+    return tuple(check_parameter_names(params, file, _describe(set_el)))
 
 
 def _is_uri(source: str) -> bool:
