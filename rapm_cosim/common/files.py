@@ -39,6 +39,7 @@ import dataclasses
 import datetime
 import errno
 import fcntl
+import glob
 import json
 import os
 import stat
@@ -434,6 +435,29 @@ def _pid_alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def pid_temporary_prefix(stem: str) -> str:
+    """``.<stem>.<pid>.``: the prefix of a temporary file of this process (for ``mkstemp``)
+    that :func:`remove_dead_temporaries` can tell from a live process's."""
+    return f".{stem}.{os.getpid()}."
+
+
+def remove_dead_temporaries(folder: str | Path, stem: str) -> list[Path]:
+    """Remove the regular files ``.<stem>.<pid>.*`` (:func:`pid_temporary_prefix`) in
+    ``folder`` whose process is gone: what a process killed by SIGKILL in the middle of a
+    compile or a write left. Returns those removed."""
+    removed = []
+    start = f".{stem}."
+    for p in Path(folder).glob(glob.escape(start) + "*"):
+        pid = p.name[len(start):].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _pid_alive(int(pid)):
+            continue
+        with contextlib.suppress(OSError):
+            if stat.S_ISREG(os.lstat(p).st_mode):
+                os.unlink(p)
+                removed.append(p)
+    return removed
 
 
 def _describe_holder(info: dict[str, Any]) -> str:

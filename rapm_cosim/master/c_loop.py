@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from rapm_cosim.common.compiler import c_compiler
+from rapm_cosim.common.files import pid_temporary_prefix, remove_dead_temporaries
 from rapm_cosim.master.instances import converts
 
 log = logging.getLogger(__name__)
@@ -89,7 +90,8 @@ def _library(folder: str) -> Any:
             return None
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=target.stem + ".", suffix=".so", dir=target.parent)
+            remove_dead_temporaries(target.parent, target.stem)  # of a compile killed by SIGKILL
+            fd, tmp = tempfile.mkstemp(prefix=pid_temporary_prefix(target.stem), suffix=".so", dir=target.parent)
             os.close(fd)
             try:
                 done = subprocess.run([*cc, *CFLAGS, str(SOURCE), "-o", tmp], capture_output=True, text=True,
