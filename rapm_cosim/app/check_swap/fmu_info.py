@@ -68,6 +68,7 @@ def read_fmu(path: str | Path) -> FmuInfo:
 
     from rapm_cosim.common.errors import LimitError
     from rapm_cosim.common.files import check_zip_file
+    from rapm_cosim.master.model_descriptions import identity_problem
 
     path = Path(path)
     if not path.exists():
@@ -78,6 +79,9 @@ def read_fmu(path: str | Path) -> FmuInfo:
         check_zip_file(path, "FMU")  # bounded: member count, sizes, ratio, the model description
     except LimitError as exc:
         raise SwapArgumentError(str(exc)) from None
+    problem = identity_problem(path)  # an unknown fmiVersion, an FMI 3.0 valueReference held twice
+    if problem is not None:
+        raise SwapArgumentError(f"{path}: {problem}")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:
