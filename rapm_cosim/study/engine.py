@@ -620,22 +620,33 @@ def _run_dask(todo: Sequence[tuple[str, Variation]], base: Base, bundle: Bundle 
 def _run_dask_tasks(todo: Sequence[tuple[str, Variation]], base: Base, bundle: Bundle | None, study: Study,
                     scheduler: str, keep: bool, reuse: bool,
                     accept: Callable[[dict[str, Any], Variation], None]) -> None:
-    from distributed import as_completed
+    from distributed import wait as dask_wait
 
     client = _dask_client(scheduler)
+    futures: dict[Any, tuple[str, Variation]] = {}
     try:
         remote = client.scatter(bundle, broadcast=True) if bundle is not None else None
-        futures = {}
         for key, v in todo:
             f = client.submit(_dask_task, base, remote, v, key, study.stop_time, keep, reuse,
                               key=f"rapm-run-{key}-{v.index}", pure=False, retries=1)
             futures[f] = (key, v)
-        for f in as_completed(list(futures)):
-            key, v = futures[f]
-            try:
-                rec = f.result()
-            except Exception as exc:  # KilledWorker after the retries, a cancelled task...
-                rec = _lost(v, key, f"{type(exc).__name__}: {exc}")
-            accept(rec, v)
+        pending = set(futures)
+        while pending:
+            try:  # a timeout, so that a signal is taken while the runs go on
+                done, pending = dask_wait(pending, timeout=0.2, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            interrupts.check()
+            for f in sorted(done, key=lambda f: futures[f][1].index):
+                key, v = futures[f]
+                try:
+                    rec = f.result()
+                except Exception as exc:  # KilledWorker after the retries, a cancelled task...
+                    rec = _lost(v, key, f"{type(exc).__name__}: {exc}")
+                accept(rec, v)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            client.cancel(list(futures))  # the queued runs (a signal, an error): not run
+        raise
     finally:
         client.close()
