@@ -327,21 +327,31 @@ def test_a_busy_folder_is_refused_before_anything_is_removed_or_resumed(tmp_path
 
 
 def test_a_pool_worker_imports_this_package_whatever_sys_path_holds(tmp_path: Path, worker_processes,
-                                                                   monkeypatch) -> None:
+                                                                   monkeypatch, caplog) -> None:
     """sys.path led by a folder holding a lean rapm_cosim (what a Python FMU run in process
     left: its resources/ folder): the pool's workers import this package all the same (the
     batch used to hang: the worker died with "No module named 'rapm_cosim.study'" before
-    reading its start-up data), and sys.path is left as it was."""
-    lean = tmp_path / "resources"
-    (lean / "rapm_cosim").mkdir(parents=True)
-    (lean / "rapm_cosim" / "__init__.py").write_text("")
+    reading its start-up data), and sys.path is left as it was. A copy after this package's
+    entry shadows nothing and stays (a checkout run beside a wheel install: that entry is
+    site-packages, where numpy is)."""
+    import logging
+
+    lean, late = tmp_path / "resources", tmp_path / "site-packages"
+    for folder in (lean, late):
+        (folder / "rapm_cosim").mkdir(parents=True)
+        (folder / "rapm_cosim" / "__init__.py").write_text("")
     monkeypatch.syspath_prepend(str(lean))
+    monkeypatch.setattr(sys, "path", [*sys.path, str(late)])
     path = list(sys.path)
     st = small_study(samples=1)
-    pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=1)
+    with caplog.at_level(logging.INFO, logger="rapm_cosim.study.engine"):
+        pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=1)
     assert sys.path == path
     assert pool.failed == 0
     assert table_rows(pool.table) == table_rows(run_batch(st, InProcessBase(), tmp_path / "serial").table)
+    # an editable install's meta path finder provides the package before any entry: none shadowed
+    if any(Path(e or ".", "rapm_cosim", "__init__.py").is_file() for e in path[1:-1]):
+        assert f"hold another rapm_cosim first: {lean}" in caplog.text and str(late) not in caplog.text
 
 
 def test_a_pool_worker_that_cannot_start_ends_the_batch_naming_the_cause(tmp_path: Path, worker_processes,
@@ -398,6 +408,13 @@ def test_a_signal_cancels_the_queued_runs_and_keeps_the_finished_records(tmp_pat
     assert ended < queued / 2, f"{ended:.1f} s after the signal; the queued runs take about {queued:.1f} s"
     doc = json.loads((out / "study.json").read_text())
     assert doc["status"] == "interrupted" and doc["done"] == len(done) and 1 <= len(done) < 40
-    assert workers and not [p for p in workers if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+
+    def alive(p: psutil.Process) -> bool:
+        try:
+            return p.is_running() and p.status() != psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return False
+
+    assert workers and not [p for p in workers if alive(p)]
     res = run_batch(load_study(study), InProcessBase(), out)
     assert res.resumed == len(done) and res.executed == 40 - len(done)

@@ -125,18 +125,24 @@ _PACKAGE = Path(__file__).resolve().parents[1]
 
 
 def _foreign_entries(path: Sequence[str]) -> list[str]:
-    """The entries of ``path`` (a ``sys.path``) that hold another copy of ``rapm_cosim`` than
-    this process runs: e.g. the ``resources/`` folder of a Python FMU that was run in this
-    process and left its bundled (lean) package importable."""
-    foreign = []
+    """The entries of ``path`` (a ``sys.path``) that shadow the ``rapm_cosim`` this process
+    runs: those before the entry that holds it which hold another copy (e.g. the
+    ``resources/`` folder of a Python FMU run in this process, with its bundled lean package).
+    Entries after it are never reached for ``rapm_cosim`` (and may hold what a worker needs:
+    a checkout run with a wheel installed too); none when no entry holds it (a meta path
+    finder, as an editable install's, provides it first)."""
+    shadowing: list[str] = []
     for entry in path:
         init = Path(entry or ".") / "rapm_cosim" / "__init__.py"
         try:
-            if init.is_file() and init.resolve().parent != _PACKAGE:
-                foreign.append(entry)
+            if not init.is_file():
+                continue
+            if init.resolve().parent == _PACKAGE:
+                return shadowing
         except OSError:
             continue
-    return foreign
+        shadowing.append(entry)
+    return []
 
 
 @contextlib.contextmanager
@@ -148,7 +154,7 @@ def _spawn_path() -> Iterator[None]:
     saved = sys.path[:]
     foreign = set(_foreign_entries(saved))
     if foreign:
-        log.warning("workers started without %d sys.path entries that hold another rapm_cosim: %s",
+        log.info("workers started without %d sys.path entries that hold another rapm_cosim first: %s",
                     len(foreign), ", ".join(sorted(foreign)[:3]) + (" ..." if len(foreign) > 3 else ""))
         sys.path[:] = [e for e in saved if e not in foreign]
     try:
