@@ -88,6 +88,8 @@ def test_keep_results_writes_each_csv(tmp_path: Path) -> None:
     ({"controllers": ["pid"]}, "controllers[0]"),
     ({"scenarios": ["mars"]}, "scenarios"),
     ({"samples": 0}, "samples"),
+    ({"samples": 100_000_000}, "samples"),  # ran out of memory making the variations
+    ({"samples": 400_000, "controllers": ["ctc", "rafsmsc"], "grid": {"trajectory.omega": [1.0, 2.0]}}, "runs"),
 ])
 def test_bad_study_names_the_field(data: dict, field: str) -> None:
     with pytest.raises(ParameterError, match="invalid") as info:
@@ -302,3 +304,117 @@ def test_a_study_file_sweeping_fewer_than_30_plants_says_so(tmp_path: Path) -> N
     fixed = tmp_path / "fixed.json"
     fixed.write_text(json.dumps({k: v for k, v in spec.items() if k not in ("distributions", "samples")}))
     assert "fewer than the 30" not in run_file(fixed, tmp_path / "out2", Exec()).markdown  # no plants drawn
+
+
+def test_a_busy_folder_is_refused_before_anything_is_removed_or_resumed(tmp_path: Path, caplog) -> None:
+    """A second batch into a folder whose lock another holder has: refused (BusyError) with the
+    resume log, the status and the table as they were, even with overwrite (it used to remove
+    runs.jsonl and study.json before taking the lock), and without saying it resumed runs."""
+    import logging
+
+    from rapm_cosim.common.errors import BusyError
+    from rapm_cosim.common.files import locked
+
+    run_batch(small_study(samples=1), InProcessBase(), tmp_path)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    with locked(tmp_path, "study"):
+        for study, overwrite in ((small_study(samples=2), True), (small_study(samples=1), False)):
+            with caplog.at_level(logging.INFO, logger="rapm_cosim.study.engine"), \
+                    pytest.raises(BusyError, match="in use by another study"):
+                run_batch(study, InProcessBase(), tmp_path, overwrite=overwrite)
+            assert "resumed" not in caplog.text
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+
+
+def test_a_pool_worker_imports_this_package_whatever_sys_path_holds(tmp_path: Path, worker_processes,
+                                                                   monkeypatch, caplog) -> None:
+    """sys.path led by a folder holding a lean rapm_cosim (what a Python FMU run in process
+    left: its resources/ folder): the pool's workers import this package all the same (the
+    batch used to hang: the worker died with "No module named 'rapm_cosim.study'" before
+    reading its start-up data), and sys.path is left as it was. A copy after this package's
+    entry shadows nothing and stays (a checkout run beside a wheel install: that entry is
+    site-packages, where numpy is)."""
+    import logging
+
+    lean, late = tmp_path / "resources", tmp_path / "site-packages"
+    for folder in (lean, late):
+        (folder / "rapm_cosim").mkdir(parents=True)
+        (folder / "rapm_cosim" / "__init__.py").write_text("")
+    monkeypatch.syspath_prepend(str(lean))
+    monkeypatch.setattr(sys, "path", [*sys.path, str(late)])
+    path = list(sys.path)
+    st = small_study(samples=1)
+    with caplog.at_level(logging.INFO, logger="rapm_cosim.study.engine"):
+        pool = run_batch(st, InProcessBase(), tmp_path / "pool", executor="pool", workers=1)
+    assert sys.path == path
+    assert pool.failed == 0
+    assert table_rows(pool.table) == table_rows(run_batch(st, InProcessBase(), tmp_path / "serial").table)
+    # an editable install's meta path finder provides the package before any entry: none shadowed
+    if any(Path(e or ".", "rapm_cosim", "__init__.py").is_file() for e in path[1:-1]):
+        assert f"hold another rapm_cosim first: {lean}" in caplog.text and str(late) not in caplog.text
+
+
+def test_a_pool_worker_that_cannot_start_ends_the_batch_naming_the_cause(tmp_path: Path, worker_processes,
+                                                                         monkeypatch) -> None:
+    """A worker whose start fails (here a broken numpy in front of sys.path: the worker dies
+    importing the engine) ends the batch with StudyError at once, not a hang nor retries;
+    the status says failed."""
+    broken = tmp_path / "broken"
+    (broken / "numpy").mkdir(parents=True)
+    (broken / "numpy" / "__init__.py").write_text("raise ImportError('a numpy that cannot be imported')\n")
+    monkeypatch.syspath_prepend(str(broken))
+    with pytest.raises(StudyError, match="a pool worker could not start: .*exited before it ran any code"):
+        run_batch(small_study(samples=1), InProcessBase(), tmp_path / "pool", executor="pool", workers=1)
+    assert json.loads((tmp_path / "pool" / "study.json").read_text())["status"] == "failed"
+
+
+def test_a_signal_cancels_the_queued_runs_and_keeps_the_finished_records(tmp_path: Path, start_process) -> None:
+    """SIGINT to a process running a pool batch: it ends with 130 and ``interrupted`` (the
+    runs finished so far in runs.jsonl and counted in study.json), its workers are ended
+    instead of running the queued runs (the batch used to wait for all of them, then drop
+    their records), and a resume runs only the rest."""
+    import psutil
+
+    spec = {"controllers": ["ctc"], "samples": 40, "seed": 1, "stop_time": 0.5,
+            "distributions": {"plant.fv_1": {"kind": "uniform", "lo": 0.0, "hi": 0.05}}}
+    study = tmp_path / "s.json"
+    study.write_text(json.dumps(spec))
+    out = tmp_path / "out"
+    code = ("import sys\n"
+            "from rapm_cosim.common import interrupts\n"
+            "from rapm_cosim.common.errors import Interrupted\n"
+            "from rapm_cosim.study.engine import run_batch\n"
+            "from rapm_cosim.study.execute import InProcessBase\n"
+            "from rapm_cosim.study.spec import load_study\n"
+            "interrupts.install()\n"
+            "try:\n"
+            f"    run_batch(load_study({str(study)!r}), InProcessBase(), {str(out)!r}, executor='pool', workers=1)\n"
+            "except Interrupted as exc:\n"
+            "    sys.exit(128 + exc.signum)\n")
+    err = tmp_path / "stderr.txt"
+    with err.open("w") as f:
+        proc = start_process([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=f)
+    log = out / "runs.jsonl"
+    while not (log.exists() and log.read_text().strip()) and proc.poll() is None:
+        time.sleep(0.05)
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    signalled = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=120) == 130, err.read_text()
+    ended = time.monotonic() - signalled
+    done = [json.loads(line) for line in log.read_text().splitlines()]
+    # not a speed test: the queued runs, at the pace the first ones ran, would take far longer
+    queued = (40 - len(done)) * min(r["wall_s"] for r in done)
+    assert ended < queued / 2, f"{ended:.1f} s after the signal; the queued runs take about {queued:.1f} s"
+    doc = json.loads((out / "study.json").read_text())
+    assert doc["status"] == "interrupted" and doc["done"] == len(done) and 1 <= len(done) < 40
+
+    def alive(p: psutil.Process) -> bool:
+        try:
+            return p.is_running() and p.status() != psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return False
+
+    assert workers and not [p for p in workers if alive(p)]
+    res = run_batch(load_study(study), InProcessBase(), out)
+    assert res.resumed == len(done) and res.executed == 40 - len(done)

@@ -39,6 +39,7 @@ import dataclasses
 import datetime
 import errno
 import fcntl
+import glob
 import json
 import os
 import stat
@@ -344,10 +345,41 @@ def atomic_output(path: str | Path, durable: bool = True) -> Iterator[Path]:
             os.fsync(fd)
         os.fchmod(fd, 0o666 & ~current_umask())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            # a failed write names no file (the disk is full): name the target
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
+    finally:
+        os.close(fd)
+
+
+#: the errors of a full disk or of the file-size limit
+DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+
+
+def rewrite_in_place(path: str | Path, data: bytes) -> bool:
+    """Overwrite the regular file ``path`` with ``data`` in the space it already holds: for a
+    status that must replace an earlier one when the disk is full and :func:`atomic_output`
+    cannot create its temporary file. Only when ``data`` fits in the blocks the file has (so
+    the write needs no new space and cannot stop half-way); never through a link. True if
+    written, False if it does not fit or ``path`` is not such a file."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))
+    except OSError:
+        return False
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or len(data) > st.st_blocks * 512:
+            return False
+        os.pwrite(fd, data, 0)
+        os.ftruncate(fd, len(data))
+        os.fsync(fd)
+        return True
+    except OSError:
+        return False
     finally:
         os.close(fd)
 
@@ -403,6 +435,29 @@ def _pid_alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def pid_temporary_prefix(stem: str) -> str:
+    """``.<stem>.<pid>.``: the prefix of a temporary file of this process (for ``mkstemp``)
+    that :func:`remove_dead_temporaries` can tell from a live process's."""
+    return f".{stem}.{os.getpid()}."
+
+
+def remove_dead_temporaries(folder: str | Path, stem: str) -> list[Path]:
+    """Remove the regular files ``.<stem>.<pid>.*`` (:func:`pid_temporary_prefix`) in
+    ``folder`` whose process is gone: what a process killed by SIGKILL in the middle of a
+    compile or a write left. Returns those removed."""
+    removed = []
+    start = f".{stem}."
+    for p in Path(folder).glob(glob.escape(start) + "*"):
+        pid = p.name[len(start):].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _pid_alive(int(pid)):
+            continue
+        with contextlib.suppress(OSError):
+            if stat.S_ISREG(os.lstat(p).st_mode):
+                os.unlink(p)
+                removed.append(p)
+    return removed
 
 
 def _describe_holder(info: dict[str, Any]) -> str:

@@ -88,6 +88,7 @@ from rapm_cosim.master.instances import (
     release_folders,
     status_of,
 )
+from rapm_cosim.master.names import check_system_names
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import Component, SystemDescription, read_system
@@ -150,6 +151,7 @@ def planned(
     """
     if not isinstance(system, SystemDescription):
         system = load_system(system, collect=True)  # its problems in the planner's report
+    check_system_names(system)  # a system built in code: the reader's rule for names
     options = options or RunOptions()
     work = Path(tempfile.mkdtemp(prefix="rapm_cosim_"))
     try:

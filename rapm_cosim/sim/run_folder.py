@@ -17,7 +17,7 @@ status document is built in memory.
 from __future__ import annotations
 
 import contextlib
-import errno
+import json
 import os
 import time
 from collections.abc import Callable, Mapping
@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 from rapm_cosim.common import interrupts
 from rapm_cosim.common.errors import Interrupted, RefusedError
-from rapm_cosim.common.files import RESULT_FILES, DirLock, now_iso, prepare_output_dir
+from rapm_cosim.common.files import DISK_FULL, RESULT_FILES, DirLock, now_iso, prepare_output_dir, rewrite_in_place
 from rapm_cosim.common.units import write_units
 from rapm_cosim.sim.metrics import Metrics, metrics_document, write_metrics
 
@@ -76,11 +76,18 @@ class RunFolder:
         The files of an earlier result, refused unless ``overwrite`` (a study resumes: none).
     status_file : str
         The status document: ``metrics.json`` for a run, ``study.json`` for a study's batch.
+    claim : callable, optional
+        Called once the folder is locked, before anything is written or removed there: it
+        may refuse the folder (raise), remove what the new run replaces, and returns more
+        facts for the status document (a study: its runs, those resumed). What is decided
+        on the folder's content is decided under the lock, so nothing is removed while
+        another process holds it.
     """
 
     def __init__(self, out: Path | str | None, info: Mapping[str, Any], *, overwrite: bool = False,
                  purpose: str = "run", progress: Callable[[float, float], None] | None = None,
-                 files: tuple[str, ...] = RESULT_FILES, status_file: str = "metrics.json") -> None:
+                 files: tuple[str, ...] = RESULT_FILES, status_file: str = "metrics.json",
+                 claim: Callable[[], Mapping[str, Any]] | None = None) -> None:
         self.out = Path(out) if out is not None else None
         self.info = dict(info)
         self.overwrite = overwrite
@@ -88,6 +95,7 @@ class RunFolder:
         self.progress = progress
         self.files = files
         self.status_file = status_file
+        self.claim = claim
         #: the final ``metrics.json`` content, once :meth:`finish` wrote it
         self.document: dict[str, Any] | None = None
         #: for a run that ends without :meth:`finish` (a signal, an exception): what it had,
@@ -118,6 +126,8 @@ class RunFolder:
                 self._lock = prepare_output_dir(self.out, overwrite=self.overwrite, purpose=self.purpose,
                                                 files=self.files)
                 self.stale = self._lock.stale
+            if self.claim is not None:
+                self.info.update(self.claim())
             self.start_time = now_iso()
             self._clock = time.perf_counter()
             if self.out is not None:
@@ -143,7 +153,7 @@ class RunFolder:
                 elif isinstance(exc, KeyboardInterrupt):
                     self.finish("interrupted", metrics=metrics, error="interrupted; the rows before it are kept",
                                 **facts)
-                elif isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                elif isinstance(exc, OSError) and exc.errno in DISK_FULL:
                     self.finish("failed", metrics=metrics, error=f"the disk is full: {exc.filename or '?'} "
                                 f"({exc.strerror or exc}); the complete rows before it are kept", **facts)
                 elif exc is not None:
@@ -217,7 +227,14 @@ class RunFolder:
         if metrics is not None:
             doc.update(metrics.as_dict())
         if self.out is not None:
-            self.document = write_metrics(self.out / self.status_file, doc)
+            try:
+                self.document = write_metrics(self.out / self.status_file, doc)
+            except OSError as exc:
+                # the disk is full: the final status over the "running" one, in the space it holds
+                self.document = metrics_document(doc)
+                text = json.dumps(self.document, indent=2) + "\n"
+                if exc.errno not in DISK_FULL or not rewrite_in_place(self.out / self.status_file, text.encode()):
+                    raise
         else:
             self.document = metrics_document(doc)
         return self.document

@@ -55,6 +55,7 @@ from rapm_cosim.common.files import (
     read_member,
 )
 from rapm_cosim.master.errors import CosimWarning, SspError
+from rapm_cosim.master.names import check_component_name, check_connector_name, check_parameter_names
 from rapm_cosim.master.ssp.annotations import read_experiment
 from rapm_cosim.master.ssp.hierarchy import DictionaryReference, SystemNode, flatten
 from rapm_cosim.master.ssp.model import (
@@ -527,7 +528,7 @@ def _parse_component(
     """A component: an FMU, or the system of another ``.ssd`` (``application/x-ssp-definition``)
     or ``.ssp`` (``application/x-ssp-package``) named by the component."""
     file = place.file
-    name = _required(el, "name", file)
+    name = check_component_name(_required(el, "name", file), file, _describe(el))
     source = _required(el, "source", file)
     ctype = el.get("type", FMU_TYPE)
     if ctype not in (FMU_TYPE, SSD_TYPE, SSP_TYPE):
@@ -613,7 +614,7 @@ def _parse_connectors(owner: ET.Element, file: str, report: _Report) -> tuple[Co
 
 
 def _parse_connector(el: ET.Element, file: str) -> Connector:
-    name = _required(el, "name", file)
+    name = check_connector_name(_required(el, "name", file), file, _describe(el))
     kind = _required(el, "kind", file)
     if kind not in KINDS:
         raise SspError(file, _describe(el), f"kind {kind!r} is not one of {', '.join(KINDS)}")
@@ -857,7 +858,7 @@ def _parse_parameter_set(set_el: ET.Element, file: str) -> tuple[Parameter, ...]
             ) from None
         unit = t.get("unit") if local == "Real" else None
         params.append(Parameter(name=name, type=local, value=value, unit=unit or None))
-    return tuple(params)
+    return tuple(check_parameter_names(params, file, _describe(set_el)))
 
 
 def _is_uri(source: str) -> bool:
