@@ -47,7 +47,7 @@ def _written(tmp_path: Path) -> Path:
     return write_ssd(_system(), tmp_path / "s.ssd")
 
 
-@pytest.mark.parametrize("name", ["plant.x", "pl,ant\nx"])
+@pytest.mark.parametrize("name", ["plant=x", "pl,ant\nx", "plant..x"])
 def test_the_reader_refuses_a_component_name_naming_the_file_and_element(tmp_path: Path, name: str) -> None:
     ssd = _written(tmp_path)
     text = ssd.read_text(encoding="utf-8").replace('name="plant"', f'name="{name.replace(chr(10), "&#10;")}"')
@@ -68,9 +68,9 @@ def test_a_system_built_in_code_is_checked_before_any_fmu_is_read(tmp_path: Path
     """check_system (and run) on a SystemDescription: every name problem listed, though the
     FMUs do not exist (the names are checked first)."""
     with pytest.raises(SystemValidationError) as info:
-        check_system(_system("plant.x", "y\nz"))
+        check_system(_system("plant,x", "y\nz"))
     assert len(info.value.problems) == 2
-    assert "component name 'plant.x'" in str(info.value) and "connector name 'y\\nz'" in str(info.value)
+    assert "component name 'plant,x'" in str(info.value) and "connector name 'y\\nz'" in str(info.value)
 
 
 def test_write_ssd_and_write_ssp_refuse_a_bad_name_and_write_nothing(tmp_path: Path) -> None:
@@ -78,8 +78,8 @@ def test_write_ssd_and_write_ssp_refuse_a_bad_name_and_write_nothing(tmp_path: P
         (tmp_path / f).write_bytes(b"")
     with pytest.raises(SystemValidationError, match="component name 'a,b'"):
         write_ssd(_system("a,b"), tmp_path / "bad.ssd", link_fmus=True)
-    with pytest.raises(SystemValidationError, match="component name 'a.b'"):
-        write_ssp(_system("a.b"), {}, tmp_path / "bad.ssp")
+    with pytest.raises(SystemValidationError, match="component name 'a=b'"):
+        write_ssp(_system("a=b"), {}, tmp_path / "bad.ssp")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.fmu", "p.fmu"]
 
 
@@ -123,3 +123,15 @@ def test_a_system_with_many_problems_lists_the_first_and_counts_the_rest() -> No
     assert len(text) < 100 * MAX_PROBLEMS_SHOWN and exc.problems == problems
     few = str(SystemValidationError("s", problems[:3]))
     assert "more" not in few and few.count("\n") == 3
+
+
+def test_a_dotted_name_is_a_path_and_one_that_would_name_two_variables_is_refused(tmp_path: Path) -> None:
+    """A component named ``plant.x`` is the path of a nested component (what a flattened system
+    has, and writes flat): read, checked and written like any name; beside a component ``plant``
+    its ``plant.x.y`` would also be plant's ``x.y``, so the pair is refused naming both."""
+    ssd = _written(tmp_path)
+    ssd.write_text(ssd.read_text(encoding="utf-8").replace('name="plant"', 'name="plant.x"'), encoding="utf-8")
+    assert read_system(ssd).component("plant.x") is not None
+    both = SystemDescription("s", (Component("plant", "p.fmu"), Component("plant.x", "p.fmu")))
+    with pytest.raises(SystemValidationError, match="'plant' names another component"):
+        check_system(both)

@@ -103,6 +103,14 @@ def system_name_problems(system: object) -> list[str]:
             problems.append(problem)
         problems.extend(p for c in comp.connectors if (p := connector_name_problem(c.name, comp.name)))
     problems.extend(p for c in getattr(system, "connectors", ()) if (p := connector_name_problem(c.name)))
+    names = {comp.name for comp in getattr(system, "components", ())}
+    for name in sorted(names):
+        parts = name.split(".")
+        for k in range(1, len(parts)):
+            if ".".join(parts[:k]) in names:
+                problems.append(f"component {name!r}: {'.'.join(parts[:k])!r} names another component, so "
+                                f"'{name}.variable' would name two variables; rename one of them")
+                break
     return problems
 
 
