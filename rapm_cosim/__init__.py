@@ -45,11 +45,10 @@ if (_sys.argv[:1] == ["-m"] and any(a == "-m" and b.split(".")[0] == "rapm_cosim
     _signal.signal(_signal.SIGINT, _early_exit)
     _signal.signal(_signal.SIGTERM, _early_exit)
 
-import importlib
-import logging
-from typing import Any
+import importlib as _importlib
+import logging as _logging
 
-logging.getLogger(__name__).addHandler(logging.NullHandler())
+_logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
 __version__ = "0.1.0"
 
@@ -62,13 +61,14 @@ API_NAMES = (
 __all__ = ["__version__", *API_NAMES]
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name in API_NAMES:
-        value = getattr(importlib.import_module("rapm_cosim.app.api"), name)
+        value = getattr(_importlib.import_module("rapm_cosim.app.api"), name)
         globals()[name] = value
         return value
     raise AttributeError(f"module 'rapm_cosim' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *API_NAMES})
+    """The package's public names and its dunders: not the modules and helpers it imports."""
+    return sorted({*(n for n in globals() if n.startswith("__")), *__all__, "API_NAMES"})

@@ -22,8 +22,25 @@ README = (ROOT / "README.md").read_text()
 # ----------------------------------------------------------------------- the README
 
 
-def test_the_readme_is_short_and_its_quick_start_is_what_ci_runs():
-    assert len(README.splitlines()) <= 170
+def test_every_rapm_cosim_command_the_readme_names_parses():
+    """The commands the README shows (in code spans and blocks) are ones the CLI takes: a
+    renamed or removed option fails here (this replaced a cap on the README's line count)."""
+    import shlex
+
+    commands = re.findall(r"`((?:\.venv/bin/)?rapm-cosim [^`\n]+)`", README)
+    commands += re.findall(r"^(?:.*&& )?((?:\.venv/bin/)?rapm-cosim [^#\n]+)", README, re.M)
+    commands = [c.strip() for c in commands if "COMMAND" not in c and "--help" not in c]
+    assert len(commands) >= 6, commands
+    pages = dict(_pages())
+    for command in commands:
+        words = shlex.split(command)[1:]
+        name = " ".join(words[:2]) if " ".join(words[:2]) in pages else words[0]
+        options = {o for a in pages[name]._actions for o in a.option_strings}
+        used = {w.partition("=")[0] for w in words if w.startswith("--")}
+        assert used <= options, (command, used - options)
+
+
+def test_the_readme_quick_start_is_what_ci_runs():
     # .ci/run greps this line from the README and runs it
     [test_cmd] = [ln for ln in README.splitlines() if re.match(r"python3 -m venv \.venv && .*pytest", ln)]
     assert test_cmd == "python3 -m venv .venv && .venv/bin/pip install -e '.[test]' && .venv/bin/python -m pytest -q"

@@ -22,7 +22,6 @@ tables give errors in mm, torques in N m.
 
 from __future__ import annotations
 
-import json
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -74,15 +73,9 @@ def read_run(out_dir: Path | str) -> Run:
     Run
         The run as :func:`run` or :func:`simulate` returned it (without the warnings).
     """
-    out = Path(out_dir)
-    info = json.loads((out / "metrics.json").read_text())
-    system = info.get("system") or info.get("controller") or str(out)
-    results = Results.read(out / "results.csv").with_outcome(
-        status=info.get("status", "completed"), error=info.get("error"), reason=info.get("termination_reason"),
-        algorithm=info.get("algorithm", "gauss-seidel"), fmus=dict(info.get("fmus") or {}))
-    return Run(system=str(system), scenario=info.get("scenario"), algorithm=info.get("algorithm", "gauss-seidel"),
-               runner=info.get("runner", ""), results=results, metrics=Metrics.from_mapping(info), info=info,
-               out_dir=out)
+    from rapm_cosim.app.runs import read_run as _read
+
+    return _read(out_dir)
 
 
 def run(system: str | Path, out: Path | str | None = None, *, scenario: str | None = None,
@@ -214,6 +207,11 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
         warnings.warn("simulate(gains={'A_x': ...}) is deprecated: pass params={'controller.A_x': ...}, "
                       "the names rc.run takes", DeprecationWarning, stacklevel=2)
         params = {**{f"controller.{k}": v for k, v in gains.items()}, **dict(params or {})}
+    if params:
+        from rapm_cosim.app.describe import shipped_port_finder, with_units
+        from rapm_cosim.control.registry import CONTROLLERS
+
+        params = with_units(params, shipped_port_finder([c for c in (controller,) if c in CONTROLLERS]))
     results, info = _simulate(controller, scenario, stop_time, step, substeps, out, params=params,
                               algorithm=algorithm, progress=progress, overwrite=overwrite, keep_rows=keep_rows,
                               plant=plant)
@@ -289,16 +287,21 @@ def compare(out: Path | str, *, stop_time: float = STOP_TIME, step: float = 1e-3
         scenario -> controller -> metrics.
     """
     from rapm_cosim.app.compare import run_comparison
+    from rapm_cosim.app.describe import shipped_port_finder, with_units
+    from rapm_cosim.control.registry import CONTROLLERS
 
+    params = with_units(params or {}, shipped_port_finder(CONTROLLERS)) or None
     return run_comparison(out, stop_time=stop_time, h=step, substeps=substeps, overwrite=overwrite, params=params)
 
 
 def paper(out: Path | str, *, fmu_dir: Path | str = "fmus", stop_time: float | None = None,
           progress: ProgressCallback | None = None, overwrite: bool = False,
-          params: Mapping[str, Any] | None = None) -> PaperReport:
+          params: Mapping[str, Any] | None = None, scale: str = "own") -> PaperReport:
     """The paper's comparison by co-simulation, with every table and figure (``rapm-cosim paper``);
     each run is logged at INFO as it starts. ``params``: ``component.name`` overrides in
-    every run, as :func:`run` takes them.
+    every run, as :func:`run` takes them. ``scale``: the figures' (:func:`plot_runs`). A
+    second call on an interrupted comparison's folder resumes it: the runs it finished with
+    the same FMUs, stop time and parameters are read back, not run again.
 
     Returns
     -------
@@ -308,7 +311,7 @@ def paper(out: Path | str, *, fmu_dir: Path | str = "fmus", stop_time: float | N
     from rapm_cosim.app.paper import run_paper
 
     return run_paper(out, fmu_dir=fmu_dir, stop_time=stop_time, progress=progress, overwrite=overwrite,
-                     params=params)
+                     params=params, scale=scale)
 
 
 def export(system: str | Path, out: Path | str, *, scenario: str = "nominal", fmu_dir: Path | str = "fmus",
@@ -341,7 +344,8 @@ def check_swap(a: Path | str, b: Path | str, *, component: str | None = None,
     return _check(a, b, component=component, renames=dict(renames or {}))
 
 
-def plot_runs(runs: Mapping[str, Run | Results], out_dir: Path | str, scenario: str = "") -> list[Path]:
+def plot_runs(runs: Mapping[str, Run | Results], out_dir: Path | str, scenario: str = "",
+              scale: str = "own") -> list[Path]:
     """The run figures: Fig. 4 (paths, with the error magnified), Fig. 5 (errors over time),
     torques over time, and RAFSMSC's eps and K terms over time (when a run has them).
 
@@ -353,6 +357,8 @@ def plot_runs(runs: Mapping[str, Run | Results], out_dir: Path | str, scenario: 
         Folder for the PNGs (``fig4_<scenario>.png``, ``fig5_...``, ``torques_...``, ``sliding_terms_...``).
     scenario : str
         Named in the titles and the file names.
+    scale : str
+        ``"own"`` (each run's magnification and unit) or ``"shared"`` (one for all).
 
     Returns
     -------
@@ -362,7 +368,7 @@ def plot_runs(runs: Mapping[str, Run | Results], out_dir: Path | str, scenario: 
     from rapm_cosim.app.figures import run_figures
 
     cols = {k: (r.results if isinstance(r, Run) else r).as_dict() for k, r in runs.items()}
-    return run_figures(cols, Path(out_dir), scenario)
+    return run_figures(cols, Path(out_dir), scenario, scale)
 
 
 def plot_fuzzy(out_dir: Path | str) -> list[Path]:

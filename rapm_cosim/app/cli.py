@@ -9,6 +9,7 @@ Subcommands:
 - ``paper``: the paper's comparison by co-simulation, with figures.
 - ``export``: write a self-contained ``.ssp`` of a shipped system and scenario, or of an ``.ssd``.
 - ``check-swap``: can one FMU replace another in the shipped systems (and the SSP mapping).
+- ``describe``: a component's (or any FMU's) ports and parameters with units, defaults, ranges.
 
 Every command is a thin layer over the Python API, :mod:`rapm_cosim.app.api`.
 """
@@ -23,7 +24,7 @@ import re
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from rapm_cosim.app.cli_help import MAIN_DESCRIPTION, MAIN_EPILOG, HelpFormatter, subcommand
 from rapm_cosim.app.progress import Progress
@@ -56,6 +57,30 @@ class _Names:
             return text
         raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(self.names)})"
                                          f"{did_you_mean(text, self.names)}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with a "did you mean" for a misspelt option or subcommand; every
+    subcommand's parser is one of these (``add_subparsers`` makes them of the parent's class)."""
+
+    def error(self, message: str) -> NoReturn:
+        from rapm_cosim.common.validation import did_you_mean
+
+        unknown = re.fullmatch(r"unrecognized arguments: (.*)", message, re.S)
+        if unknown is not None:
+            options = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+            hints = [f"{word}{did_you_mean(word.partition('=')[0], options)}"
+                     for word in unknown.group(1).split() if word.startswith("--")]
+            message += "".join(f"; {h}" for h in hints if "did you mean" in h)
+        choice = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)$", message, re.S)
+        if choice is not None and "did you mean" not in message:
+            message += did_you_mean(choice.group(1), re.findall(r"'([^']*)'", choice.group(2)))
+        super().error(message)
+
+
+#: what --param says of its values
+PARAM_VALUES = ("values are SI, or a number and a unit, converted to the parameter's "
+                "('plant.m_payload=500 g'; 'rapm-cosim describe plant' lists the units)")
 
 
 #: the progress bar of the run commands (run, simulate, paper)
@@ -152,7 +177,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
     try:
         report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_BAR,
-                           overwrite=args.overwrite, params=_parse_assignments(args.param, "param"))
+                           overwrite=args.overwrite, params=_parse_assignments(args.param, "param"),
+                           scale=args.scale)
     finally:
         _end_progress()
     worst = 0
@@ -203,6 +229,13 @@ def _cmd_check_swap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_describe(args: argparse.Namespace) -> int:
+    from rapm_cosim.app.describe import describe_text
+
+    print(describe_text(args.target))
+    return 0
+
+
 def _cmd_fuzzy_table(args: argparse.Namespace) -> int:
     from rapm_cosim.control.fuzzy.builder import check_table, regenerate_table
 
@@ -245,6 +278,7 @@ def _printing(handler: Callable[[argparse.Namespace], tuple[int, str]]) -> Calla
 
 def build_parser() -> argparse.ArgumentParser:
     from rapm_cosim import __version__
+    from rapm_cosim.app.plot import SCALES
     from rapm_cosim.app.systems import system_names
     from rapm_cosim.control.registry import CONTROLLERS
     from rapm_cosim.fmu.interface import STOP_TIME
@@ -254,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     named = (f"a system 'build' writes, by name ({', '.join(system_names())}; FMUs from --fmu-dir, the FMI 2.0 "
              "ones built there if missing, the -fmi3 ones by 'build --fmi-version 3')")
 
-    p = argparse.ArgumentParser(prog="rapm-cosim", description=MAIN_DESCRIPTION, formatter_class=HelpFormatter,
+    p = _Parser(prog="rapm-cosim", description=MAIN_DESCRIPTION, formatter_class=HelpFormatter,
                                 epilog=MAIN_EPILOG)
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -297,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                    help="the master algorithm")
     r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
-                   help="override a parameter (repeatable)")
+                   help=f"override a parameter (repeatable); {PARAM_VALUES}")
     r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",
                    help="replace a component's FMU by any FMI 2.0 co-simulation FMU (repeatable); a PATH that "
                         "does not exist is looked up in --fmu-dir")
@@ -314,6 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="where the FMUs are (built there if missing, as 'build' does)")
     pp.add_argument("--stop-time", type=_positive_float, default=None,
                     help="[s] of every run; default: the systems' (6.283 s)")
+    pp.add_argument("--scale", choices=SCALES, type=_Names(SCALES), default="own",
+                    help="the figures' error scale: own (each run's magnification k and unit, so every shape "
+                         "shows) or shared (one for all runs, so the sizes compare); the captions say which")
     pp.set_defaults(func=_cmd_paper)
 
     e = sub.add_parser("export", **subcommand("export"))
@@ -348,6 +385,11 @@ def build_parser() -> argparse.ArgumentParser:
     cs.add_argument("--fmu-dir", type=Path, default=None,
                     help="the other components' FMUs for --write-mapping; default: A's folder")
     cs.set_defaults(func=_cmd_check_swap)
+
+    d = sub.add_parser("describe", **subcommand("describe"))
+    d.add_argument("target", metavar="COMPONENT|FMU",
+                   help="plant, trajectory, a controller's name (ctc, rafsmsc, rafsmsc-sampled, ...) or an .fmu file")
+    d.set_defaults(func=_cmd_describe)
 
     ft = sub.add_parser("fuzzy-table", **subcommand("fuzzy-table"))
     act = ft.add_mutually_exclusive_group(required=True)
@@ -387,15 +429,18 @@ def _subparser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> arg
 
 def _add_param(*parsers: argparse.ArgumentParser) -> None:
     for q in parsers:
+        runs = "the run" if q.prog.endswith(" simulate") else "every run"
         q.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
-                       help="override a parameter in every run, named as in 'run' (controller.A_x, "
-                            "plant.m_payload, trajectory.omega; repeatable)")
+                       help=f"override a parameter in {runs}, named as in 'run' (controller.A_x, "
+                            f"plant.m_payload, trajectory.omega; repeatable); {PARAM_VALUES}")
 
 
 def _add_overwrite(*parsers: argparse.ArgumentParser) -> None:
     for q in parsers:
+        resumes = ("; an unfinished comparison in --out resumes without it: the runs it finished are read back"
+                   if q.prog.endswith(" paper") else "")
         q.add_argument("--overwrite", action="store_true",
-                       help="replace an earlier result in --out (else refused, exit 2)")
+                       help=f"replace an earlier result in --out (else refused, exit 2){resumes}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -423,6 +468,8 @@ def _main(argv: Sequence[str] | None) -> int:
             _subparser(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
         command = getattr(args, "command", None)
         _refuse_empty_paths(sys.argv[1:] if argv is None else argv)
+        if isinstance(getattr(args, "out", None), Path):
+            _refuse_unwritable(args.out)
         return int(args.func(args))
     except SystemExit as exc:  # argparse: 0 for --help, 2 for bad arguments
         if exc.code is None or isinstance(exc.code, int):
@@ -527,6 +574,29 @@ def _refuse_empty_paths(argv: Sequence[str]) -> None:
     for i, item in enumerate(items):
         if (item == "--out" and i + 1 < len(items) and not items[i + 1].strip()) or item.strip() == "--out=":
             raise RefusedError("--out '': an empty path; name a folder or file (. for the current folder)")
+
+
+def _refuse_unwritable(out: Path) -> None:
+    """``--out`` where nothing can be written is refused before any work, naming the folder
+    that refuses and why (``--out /proc/x``: /proc takes no new folder)."""
+    import os
+    import tempfile
+
+    from rapm_cosim.common.errors import RefusedError
+
+    probe = out.absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        if probe != out.absolute():  # a file on the way: out cannot be made under it
+            raise RefusedError(f"--out {out}: {probe} is a file, not a folder; choose another --out")
+        probe = probe.parent  # a file the command replaces (export's .ssp)
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".rapm-write-test-", dir=probe))
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise RefusedError(f"--out {out}: cannot write there: creating a folder in {probe} fails ({reason}); "
+                           "choose a writable place") from None
 
 
 def _os_error_text(exc: OSError) -> str:

@@ -76,8 +76,12 @@ PAGES: dict[str, tuple[str, str]] = {
     "check-swap": ("can B.fmu replace A.fmu in the shipped systems? "
                    "(exit 0 yes, 1 no: every blocking difference listed, 2 bad arguments)",
                    "  rapm-cosim check-swap fmus/RapmPlant.fmu fmus/RapmPlantNative.fmu\n"
-                   "  rapm-cosim check-swap fmus/RapmPlant.fmu Their.fmu --rename tau1=tau_a1 "
+                   "  rapm-cosim check-swap fmus/RapmPlant.fmu Their.fmu --rename tau_a1=tau1 "
                    "--write-mapping out/their.ssd"),
+    "describe": ("a component's ports and parameters: units, defaults, ranges (values are SI)",
+                 "  rapm-cosim describe plant\n"
+                 "  rapm-cosim describe rafsmsc-sampled\n"
+                 "  rapm-cosim describe fmus/RapmPlantNative.fmu"),
     "fuzzy-table": ("(development) build or check the shipped fuzzy control surface",
                     "  rapm-cosim fuzzy-table --check\n"
                     "  rapm-cosim fuzzy-table --regenerate --output /tmp/surface.npz"),

@@ -32,7 +32,7 @@ TABLE_COLUMNS = (
     ("rms_e", "RMS e [mm]", 1e3), ("max_e", "max e [mm]", 1e3), ("rms_e_settled", "RMS e t>0.5 [mm]", 1e3),
     ("rms_contour", "RMS contour [mm]", 1e3), ("max_contour", "max contour [mm]", 1e3),
     ("rms_contour_settled", "RMS contour t>0.5 [mm]", 1e3),
-    ("max_tau", "max \\|tau\\| [N m]", 1.0), ("tv_rate_tau", "TV(tau) [N m/s]", 1.0),
+    ("max_tau", "max \\|tau\\| [N m]", 1.0), ("tv_rate_tau", "TV(tau) rate [N m/s]", 1.0),
 )
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from rapm_cosim.app.plot import _plt, plot_errors, plot_paths
+from rapm_cosim.study.plots import controller_colour
 
 Columns = Mapping[str, np.ndarray]
 SLIDING_TERMS = (("eps_term_x", "(a) eps theta(s), x"), ("eps_term_y", "(b) eps theta(s), y"),
@@ -56,8 +57,7 @@ def _time_figure(runs: Mapping[str, Columns], rows: list[tuple[str, str]], unit:
     plt = _plt()
     fig, axes = plt.subplots(len(rows), 2, figsize=(11, 2.3 * len(rows) + 0.9), sharex="col",
                              gridspec_kw={"width_ratios": [1, 2.4]}, squeeze=False)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    styles = {label: (colours[i % len(colours)], ("-", "--", "-.", ":")[i % 4]) for i, label in enumerate(runs)}
+    styles = {label: (controller_colour(label), ("-", "--", "-.", ":")[i % 4]) for i, label in enumerate(runs)}
     for k, (name, words) in enumerate(rows):
         left, right = axes[k]
         series = []
@@ -195,7 +195,7 @@ def plot_surfaces(path: Path) -> Path:
     return path
 
 
-def run_figures(runs: Mapping[str, Columns], out_dir: Path, scenario: str = "") -> list[Path]:
+def run_figures(runs: Mapping[str, Columns], out_dir: Path, scenario: str = "", scale: str = "own") -> list[Path]:
     """Fig. 4, Fig. 5, the torques and (for runs that have them) the sliding terms.
 
     Parameters
@@ -206,6 +206,9 @@ def run_figures(runs: Mapping[str, Columns], out_dir: Path, scenario: str = "") 
         Folder of the PNGs (created).
     scenario : str
         In the titles and file names (``fig4_<scenario>.png``...).
+    scale : str
+        Fig. 4's magnification and Fig. 5's unit: ``own`` (each run's) or ``shared`` (one
+        for all runs); :data:`rapm_cosim.app.plot.SCALES`.
 
     Returns
     -------
@@ -214,8 +217,9 @@ def run_figures(runs: Mapping[str, Columns], out_dir: Path, scenario: str = "") 
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     sfx = _suffix(scenario)
-    files = [plot_paths(runs, out_dir / f"fig4{sfx}.png", _title("Desired and actual paths", scenario)),
-             plot_errors(runs, out_dir / f"fig5{sfx}.png", _title("Tracking and synchronisation errors", scenario)),
+    files = [plot_paths(runs, out_dir / f"fig4{sfx}.png", _title("Desired paths and tracking errors", scenario), scale),
+             plot_errors(runs, out_dir / f"fig5{sfx}.png", _title("Tracking and synchronisation errors", scenario),
+                         scale),
              plot_torques(runs, out_dir / f"torques{sfx}.png", _title("Actuator torques", scenario))]
     sliding = plot_sliding_terms(runs, out_dir / f"sliding_terms{sfx}.png",
                                  _title("RAFSMSC sliding-mode terms", scenario))

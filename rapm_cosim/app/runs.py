@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.app.describe import CHECKABLE, component_fmu
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.common.results import Results
 from rapm_cosim.sim.metrics import Metrics, StreamingMetrics
@@ -125,8 +126,12 @@ class Run:
         return self.out_dir / "results.csv" if self.out_dir is not None else None
 
     def summary(self) -> str:
-        """One line: system, scenario, algorithm, errors [mm], run time [s], output folder."""
+        """One line: system, scenario, algorithm, every FMU swapped in (``with plant =
+        RapmPlantNative.fmu``), errors [mm], run time [s], output folder."""
         head = f"{self.system} / {self.scenario or 'file parameters'} / {self.algorithm} ({self.runner})"
+        swapped = self.info.get("swapped") or {}
+        if swapped:
+            head += " with " + ", ".join(f"{c} = {Path(str(p)).name}" for c, p in swapped.items())
         parts = [head]
         rms_e, rms_contour = self.info.get("rms_e"), self.info.get("rms_contour")  # also without the torque metrics
         if isinstance(rms_e, float) and isinstance(rms_contour, float):
@@ -153,6 +158,22 @@ class Run:
         if not self.completed:
             raise RunFailedError(self)
         return self
+
+
+def read_run(out_dir: Path | str) -> Run:
+    """The run whose files are in ``out_dir`` (``results.csv``, ``results.units.json``,
+    ``metrics.json``), as :func:`run_system` returned it (without the warnings)."""
+    import json
+
+    out = Path(out_dir)
+    info = json.loads((out / "metrics.json").read_text())
+    system = info.get("system") or info.get("controller") or str(out)
+    results = Results.read(out / "results.csv").with_outcome(
+        status=info.get("status", "completed"), error=info.get("error"), reason=info.get("termination_reason"),
+        algorithm=info.get("algorithm", "gauss-seidel"), fmus=dict(info.get("fmus") or {}))
+    return Run(system=str(system), scenario=info.get("scenario"), algorithm=info.get("algorithm", "gauss-seidel"),
+               runner=info.get("runner", ""), results=results, metrics=Metrics.from_mapping(info), info=info,
+               out_dir=out)
 
 
 def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[Any, dict[str, Any]]:
@@ -220,6 +241,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     only the last row in memory (the metrics are computed as the rows stream by). The
     FMUs' log messages go to the ``rapm_cosim.master.fmu`` logger.
     """
+    from rapm_cosim.app.describe import check_plan_ranges, system_port_finder, with_units
     from rapm_cosim.common import interrupts
     from rapm_cosim.common.errors import StartError
     from rapm_cosim.master import CosimError, CosimWarning, RunOptions, planned, read_system
@@ -230,8 +252,9 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     shipped = not isinstance(sys_desc, (str, Path))
     if not shipped:
         sys_desc = read_system(sys_desc)
-    overrides = {**overrides, **(params or {})}
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
+    overrides = {**overrides, **with_units(params or {}, system_port_finder(sys_desc, swaps))}
+    sys_desc = _without_default_bindings(sys_desc, swaps)
     _check_step(sys_desc, step, overrides)
     check_parameters(sys_desc, overrides, swaps)
     scenario_name = scenario or ("nominal" if shipped else None)
@@ -241,8 +264,12 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
+            check_plan_ranges(plan)
+            _check_sample_period(plan)
             info: dict[str, Any] = {"system": system, "scenario": scenario_name, "algorithm": algorithm,
                                     "runner": runner, "fmus": plan.fmu_sources(), "stop_time": plan.stop_time}
+            if swaps:  # the components run by another FMU than the system's (--fmu)
+                info["swapped"] = {c: plan.fmu_sources().get(c, p) for c, p in swaps.items()}
             streamed = StreamingMetrics(["time", *plan.columns], sources=metric_sources(plan))
             seen = RowsSeen()
 
@@ -340,13 +367,80 @@ def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any])
                              f"params={{'controller.h': {step!r}}} with step={step!r}, or do not pass step")
 
 
-#: FMUs whose parameters can be checked in process before a run (model name -> component model)
-_CHECKABLE = {"RapmPlant": "RapmPlant", "RapmPlantNative": "RapmPlant", "RoseTrajectory": "RoseTrajectory",
-              "RoseTrajectoryNative": "RoseTrajectory", "CtcControllerNative": "CtcController",
-              "CtcController": "CtcController", "RafsmscController": "RafsmscController",
-              "CtcIntegralController": "CtcIntegralController", "CtcSampledController": "CtcSampledController",
-              "RafsmscSampledController": "RafsmscSampledController",
-              "RafsmscControllerNative": "RafsmscController"}
+def _same_value(a: Any, b: Any) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b or a == b
+    try:
+        return float(a) == float(b)
+    except (TypeError, ValueError):
+        return a == b
+
+
+def _without_default_bindings(sys_desc: Any, swaps: Mapping[str, str]) -> Any:
+    """``sys_desc`` without the bindings of a swapped-in FMU that it lacks and that bind the
+    default of the FMU it replaces (the scenarios bind ``noise_pos = 0``: "no noise", what a
+    controller without noise parameters does anyway). What is left of those the master
+    skips with a warning: only a binding that asks for something the swapped FMU cannot do
+    (``--scenario noise`` on a controller without noise)."""
+    import dataclasses
+
+    from rapm_cosim.app.describe import fmu_ports, system_port_finder
+
+    if not swaps:
+        return sys_desc
+    own = system_port_finder(sys_desc, {})
+    drop: set[tuple[str, str]] = set()
+    bound = sys_desc.parameter_values()
+    for comp, path in swaps.items():
+        try:
+            has = {p.name for p in fmu_ports(path)}
+        except Exception:  # not an FMU fmpy reads: the master reports it
+            continue
+        for (c, var), p in bound.items():
+            port = own(f"{c}.{var}") if c == comp and var not in has else None
+            if port is not None and _same_value(p.value, port.start):
+                drop.add((c, var))
+    if not drop:
+        return sys_desc
+
+    def kept(binding: Any, component: str | None) -> Any:
+        """``binding`` without the dropped names (``component``: its component; None: the system's)."""
+        def name_of(n: str) -> tuple[str, str] | None:
+            return (component, n) if component is not None else sys_desc.split_name(n)
+
+        params = tuple(q for q in binding.parameters if name_of(binding.prefix + q.name) not in drop)
+        return dataclasses.replace(binding, parameters=params)
+
+    components = tuple(dataclasses.replace(c, parameter_bindings=tuple(kept(b, c.name) for b in c.parameter_bindings))
+                       for c in sys_desc.components)
+    system = tuple(kept(b, None) for b in sys_desc.parameter_bindings)
+    return dataclasses.replace(sys_desc, components=components, parameter_bindings=system)
+
+
+def _check_sample_period(plan: Any) -> None:
+    """A controller of this package runs n >= 1 samples of its period h per communication
+    step: an h that does not divide the run's step is refused before the run (it would
+    fail at t = 0)."""
+    from rapm_cosim.fmu.components import samples_per_step
+
+    for comp in plan.components:
+        md = comp.model_description
+        if not CHECKABLE.get(str(md.modelName), "").endswith("Controller"):
+            continue
+        v = next((x for x in md.modelVariables if x.name == "h"), None)
+        if v is None:
+            continue
+        given = [value for vr, _t, value in comp.parameters if vr == v.valueReference]
+        try:
+            h = float(given[-1] if given else v.start)
+        except (TypeError, ValueError):
+            continue
+        if not (math.isfinite(h) and h > 0):
+            raise ParameterError(f"{comp.name}.h", h, "a sample period > 0 [s]")
+        if samples_per_step(plan.step_size, h) is None:
+            raise ParameterError(f"{comp.name}.h", h, f"a sample period [s] that divides the communication step "
+                                 f"{plan.step_size!r} s (step = n h, n = 1, 2, ...): set both, e.g. "
+                                 f"params={{'{comp.name}.h': {plan.step_size!r}}}, or a step of n h")
 
 
 def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> None:
@@ -359,7 +453,7 @@ def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[
 
     bound = sys_desc.parameter_values()
     for comp in sys_desc.components:
-        model = _CHECKABLE.get(_model_name(sys_desc, comp, fmus))
+        model = CHECKABLE.get(_model_name(sys_desc, comp, fmus))
         if model is None:
             continue
         cls = COMPONENTS[model]
@@ -397,26 +491,15 @@ def _model_name(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> str:
     from rapm_cosim.master.model_descriptions import read_validated
     from rapm_cosim.master.ssp.reader import check_fmu
 
-    path: Path | None = None
-    if comp.name in fmus:
-        path = Path(fmus[comp.name])
-    elif getattr(sys_desc, "archive_dir", None) is None and getattr(sys_desc, "origin", None) is not None:
-        from rapm_cosim.master.errors import SspError
-        from rapm_cosim.master.ssp.reader import contained_source
-
-        try:  # only a file inside the .ssd's folder is read (the master refuses the others)
-            path = contained_source(str(comp.source), Path(sys_desc.origin).parent, str(sys_desc.origin), "source")
-        except SspError:
-            path = None
+    path = component_fmu(sys_desc, comp, fmus, built=False)
     if path is not None:
         try:
-            if path.is_file():
-                check_fmu(path)
-                return str(read_validated(path).modelName)
+            check_fmu(path)
+            return str(read_validated(path).modelName)
         except Exception:
             pass
-        if comp.name in fmus:
-            return ""
+    if comp.name in fmus:
+        return ""
     return Path(str(comp.source)).stem
 
 

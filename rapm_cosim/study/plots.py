@@ -19,6 +19,27 @@ def _plt() -> Any:
     return plt
 
 
+#: matplotlib's default cycle, one colour per controller name (index into it)
+_CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+          "#17becf")
+
+
+def controller_colour(name: str) -> str:
+    """The one colour of controller ``name`` in every figure (case-insensitive: ``CTC`` is
+    ``ctc``): its place in the registry, so that ``rafsmsc`` has the same colour in a figure
+    where it is drawn alone; another name gets the colours after the registry's."""
+    import zlib
+
+    from rapm_cosim.control.registry import CONTROLLERS
+
+    names = [n.lower() for n in CONTROLLERS]
+    key = str(name).lower()
+    if key in names:
+        return _CYCLE[names.index(key) % len(_CYCLE)]
+    spare = _CYCLE[len(names) % len(_CYCLE):] or _CYCLE
+    return spare[zlib.crc32(key.encode()) % len(spare)]
+
+
 def montecarlo_figure(records: Sequence[Mapping[str, Any]], path: Path, title: str = "Monte Carlo") -> Path:
     """Box plots of the four metrics per controller (completed runs); failed / saturating counts in the labels."""
     plt = _plt()
@@ -63,7 +84,7 @@ def sweep_figure(rows: Sequence[Mapping[str, Any]], path: Path, label: str, titl
         x = [r["value"] for r in rs]
         med = [r["rms_e_median"] * 1e3 for r in rs]
         p95 = [r["rms_e_p95"] * 1e3 for r in rs]
-        color = f"C{i}"
+        color = controller_colour(c)
         ax.plot(x, med, "-o", color=color, label=f"{c} median")
         ax.fill_between(x, med, p95, color=color, alpha=0.2, label=f"{c} median..p95")
         sat = [(r["value"], r["rms_e_median"] * 1e3) for r in rs if r["saturated"] > 0 and math.isfinite(r["rms_e_median"])]
