@@ -144,6 +144,12 @@ def test_the_report_states_objective_budget_sets_and_writes_fronts_per_condition
     assert len(doc["results"]) == 8 and all(r["status"] in ("converged", "budget") for r in doc["results"])
     # one point per set (defaults and 2 weights) x controller x condition x noise level
     assert len(doc["points"]) == 3 * 2 * 2 * 2
+    # each point keeps its held-out runs plant by plant: what the paired comparisons read
+    for p in doc["points"]:
+        assert [r["sample"] for r in p["runs"]] == list(range(p["n"]))
+        assert sorted(r["rms_e"] for r in p["runs"] if r["status"] == "ok")[len(p["runs"]) // 2] > 0
+    assert "#### Paired on the same held-out plants" in md and "predates the per-plant records" not in md
+    assert "no per-plant runs" not in md and "n/a (1 plants paired, fewer than 2)" in md  # 1 held-out plant
     assert [(a["condition"], a["noise"]) for a in doc["answer"]] == [
         ("h1ms-omega1", False), ("h1ms-omega1", True), ("h4ms-omega2.5", False), ("h4ms-omega2.5", True)]
     cmds = {r["file"]: r["command"] for r in doc["reproduce"]}

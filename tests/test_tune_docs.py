@@ -48,8 +48,8 @@ def test_the_readme_answer_is_what_the_generator_writes_for_the_shipped_report(d
 def test_a_readme_whose_answer_differs_is_caught(doc: dict) -> None:
     readme = (ROOT / "README.md").read_text()
     section = readme_section(doc)
-    first = doc["answer"][0]["winners"]
-    edited = readme.replace(section, section.replace(first, first + " and more", 1))
+    first = section.splitlines()[5]  # the table's first row: condition, noise, winner, margin, ...
+    edited = readme.replace(section, section.replace(first, first.replace(" | ", " | and more ", 1), 1))
     assert edited != readme and readme_difference(edited, doc) is not None
     assert readme_difference(readme.replace(README_END, ""), doc) is not None
     assert readme_difference(readme.replace(section, section.replace("\n", "\n\n", 1)), doc) is not None

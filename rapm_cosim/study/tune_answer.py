@@ -185,3 +185,94 @@ def breaks_sentence(points: Sequence[Mapping[str, Any]], controllers: Sequence[s
         parts.append(f"{c} {len(bad)} of {len(mine)} sets{dflt}: {sat} saturating and {fail} failed or unbounded "
                      f"of their {runs} runs")
     return "; ".join(parts) if parts else "none: every set clean on every held-out run"
+
+
+# ----------------------------------------------------------------------- paired on the same plants
+
+#: a set "at equal TV" to another uses at most this much more TV(tau) (median)
+TV_SLACK = 0.10
+#: TV(tau) that varies less than this across every clean set: the comparison ranks RMS at fixed TV
+FIXED_TV = 0.10
+
+
+def paired_answer(points: Sequence[Mapping[str, Any]], controllers: Sequence[str]) -> dict[str, Any]:
+    """One condition and noise level, on the same held-out plants (each point's ``runs``:
+    per plant ``sample``, ``rms_e``, ``tv_tau``, ``status``, ``saturated``).
+
+    The winner is the clean set with the lowest median RMS tracking; every other controller
+    is represented by its clean set of lowest median RMS among those using at most
+    :data:`TV_SLACK` more median TV(tau) than the winner's (none: it "needs more TV"). Each
+    is compared with the winner plant by plant (:func:`rapm_cosim.study.paired.paired`:
+    wins, median ratio, bootstrap interval; an interval including 1 is a tie). The
+    runner-up is the closest of them. ``fixed_tv``: TV(tau) varies by less than
+    :data:`FIXED_TV` across every clean set, so this ranks RMS at (about) fixed TV.
+    Without per-plant runs (a ``tune.json`` written before they were recorded) every margin
+    is ``n/a``."""
+    from rapm_cosim.study.paired import count_text, paired, tv_spread
+
+    ok = [p for p in points if clean(p)]
+    out: dict[str, Any] = {"winner": None, "others": {}, "runner_up": None, "fixed_tv": False,
+                           "tv_spread": math.nan, "paired": all("runs" in p for p in points)}
+    if not ok:
+        return out
+    win = min(ok, key=lambda p: p["rms_e"])
+    spread = tv_spread([p["tv_tau"] for p in ok])
+    n_runs = len(win.get("runs", ())) or win["n"]
+    out.update(winner={"controller": win["controller"], "label": win["label"], "w_tv": win["w_tv"],
+                       "rms_e": win["rms_e"], "tv_tau": win["tv_tau"],
+                       "saturated": count_text(int(win["saturated"]), int(n_runs))},
+               tv_spread=spread, fixed_tv=bool(math.isfinite(spread) and spread < FIXED_TV))
+    for c in controllers:
+        if c == win["controller"]:
+            continue
+        mine = [p for p in ok if p["controller"] == c and p["tv_tau"] <= (1 + TV_SLACK) * win["tv_tau"]]
+        sat_all = [p for p in points if p["controller"] == c]
+        if not mine:
+            out["others"][c] = {"label": None, "margin": "needs more TV(tau)", "verdict": "n/a", "ratio": math.nan,
+                                "ci": [math.nan, math.nan], "wins": 0, "n": 0,
+                                "saturated": saturation(sat_all)}
+            continue
+        best = min(mine, key=lambda p: p["rms_e"])
+        pr = paired(win.get("runs", ()), best.get("runs", ()), win["label"], best["label"])
+        # a = the winner, b = this set: ratio = RMS_this / RMS_winner (> 1: the winner tracks better)
+        verdict = {"a": "loses", "b": "beats the winner", "tie": "ties", "n/a": "n/a"}[pr.verdict]
+        margin = (("n/a (no per-plant runs)" if not out["paired"] else f"n/a ({pr.n} plants paired, fewer than 2)")
+                  if pr.verdict == "n/a" else
+                  f"{pr.ratio:.3g}x [{pr.ci[0]:.3g}, {pr.ci[1]:.3g}], winner better on {pr.wins_a} of {pr.n}")
+        out["others"][c] = {"label": best["label"], "w_tv": best["w_tv"], "tv_tau": best["tv_tau"],
+                            "rms_e": best["rms_e"], "ratio": pr.ratio, "ci": list(pr.ci), "wins": pr.wins_a,
+                            "n": pr.n, "left_out": pr.left_out, "verdict": verdict, "margin": margin,
+                            "saturated": saturation(sat_all)}
+    ranked = [c for c, o in out["others"].items() if math.isfinite(o["ratio"])]
+    if ranked:
+        out["runner_up"] = min(ranked, key=lambda c: out["others"][c]["ratio"])
+    elif out["others"]:
+        out["runner_up"] = min(out["others"], key=lambda c: out["others"][c].get("rms_e", math.inf))
+    return out
+
+
+def saturation(points: Sequence[Mapping[str, Any]]) -> str:
+    """The saturating held-out runs of a controller's sets, with the interval of each nonzero count."""
+    from rapm_cosim.study.paired import count_text
+
+    bad = [p for p in points if p["saturated"]]
+    if not bad:
+        return "none"
+    return "; ".join(f"{'default' if p['w_tv'] is None else 'w_tv ' + format(p['w_tv'], 'g')}: "
+                     f"{count_text(int(p['saturated']), int(p['n']))}" for p in bad)
+
+
+def paired_sentence(pa: Mapping[str, Any]) -> str:
+    """The winner and its margin over the runner-up, in words (a tie said as one)."""
+    w = pa.get("winner")
+    if not w:
+        return "no clean set"
+    ru = pa.get("runner_up")
+    fixed = (f" (TV(tau) varies by {pa['tv_spread']:.0%} across the sets: RMS at fixed TV)"
+             if pa.get("fixed_tv") else "")
+    if ru is None:
+        return f"{w['label']} (no other controller's set to compare){fixed}"
+    o = pa["others"][ru]
+    if o["verdict"] == "ties":
+        return f"{w['label']} and {o['label']} tie ({o['margin']}){fixed}"
+    return f"{w['label']} over {o['label'] or ru}: {o['margin']}{fixed}"

@@ -23,7 +23,7 @@ from rapm_cosim.fmu.interface import LAW_INTERFACES
 from rapm_cosim.study import tune_answer as ta
 from rapm_cosim.study.engine import Progress, run_batch
 from rapm_cosim.study.spec import ControllerSpec, Study
-from rapm_cosim.study.tables import summarize
+from rapm_cosim.study.tables import CONFIDENCE, summarize
 from rapm_cosim.study.tune import (
     CONDITIONS,
     KNOBS,
@@ -193,16 +193,23 @@ def reproduce_command(controller: str, condition: Condition, file: str, stop_tim
 
 def _points(records: Sequence[Mapping[str, Any]], specs: Mapping[str, tuple[str, Condition, float | None]]
             ) -> list[dict[str, Any]]:
-    """The held-out point of every set and noise level (median over its clean runs)."""
+    """The held-out point of every set and noise level (median over its clean runs), with its
+    runs plant by plant (``runs``: ``sample``, ``rms_e``, ``tv_tau``, ``status`` ok / failed /
+    unbounded, ``saturated``), what the paired comparisons read."""
+    from rapm_cosim.study.tables import outcome
+
     out = []
     for noise in (False, True):
         rs = [r for r in records if (float(r["params"].get("controller.noise_pos", 0.0)) > 0) == noise]
         for row in summarize(rs):
             c, cond, w = specs[row["controller"]]
+            mine = sorted((r for r in rs if r["controller"] == row["controller"]), key=lambda r: int(r["sample"]))
+            runs = [{"sample": int(r["sample"]), "rms_e": r.get("rms_e"), "tv_tau": r.get("tv_tau"),
+                     "status": outcome(r), "saturated": bool(r.get("saturated"))} for r in mine]
             out.append({"label": row["controller"], "controller": c, "condition": cond.tag, "w_tv": w,
                         "noise": noise, "n": row["n"], "failed": row["failed"], "unbounded": row["unbounded"],
                         "saturated": row["saturated"], "rms_e": row["rms_e_median"], "rms_e_p95": row["rms_e_p95"],
-                        "tv_tau": row["tv_tau_median"]})
+                        "tv_tau": row["tv_tau_median"], "runs": runs})
     return out
 
 
@@ -320,26 +327,87 @@ def answer_markdown(doc: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def paired_answers(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Per condition and noise level (the order of ``doc["answer"]``): the paired comparison of
+    :func:`rapm_cosim.study.tune_answer.paired_answer` on ``doc["points"]``."""
+    out = []
+    for a in doc["answer"]:
+        here = [p for p in doc["points"] if p["condition"] == a["condition"] and p["noise"] == a["noise"]]
+        out.append({"condition": a["condition"], "describe": a["describe"], "noise": a["noise"],
+                    **ta.paired_answer(here, doc["controllers"])})
+    return out
+
+
+def _cell(pa: Mapping[str, Any], name: str) -> str:
+    w = pa.get("winner")
+    if not w:
+        return "no clean set"
+    if w["controller"] == name:
+        return "**wins**"
+    o = pa["others"].get(name)
+    if o is None:
+        return "not tuned"
+    if o["label"] is None:
+        return o["margin"]
+    return f"{o['verdict']}: {o['margin']}" if o["verdict"] != "n/a" else o["margin"]
+
+
+def paired_table(doc: Mapping[str, Any]) -> list[str]:
+    """The answer as a table, one row per condition and noise level: the winner, its margin
+    over the runner-up, where rafsmsc and rafsmsc-sampled stand (all paired on the same
+    held-out plants)."""
+    shown = [n for n in ta.RAFSMSC_NAMES if n in doc["controllers"]]
+    lines = ["| condition | noise | winner (median TV(tau) [N m]) | margin over the runner-up |"
+             + "".join(f" {n} |" for n in shown), "|---" * (4 + len(shown)) + "|"]
+    for pa in paired_answers(doc):
+        w = pa.get("winner")
+        if not w:
+            lines.append(f"| {pa['describe']} | {NOISE[pa['noise']]} | no clean set | |" + " |" * len(shown))
+            continue
+        ru = pa.get("runner_up")
+        fixed = " (TV(tau) within {:.0%}: RMS at fixed TV)".format(pa["tv_spread"]) if pa["fixed_tv"] else ""
+        if ru is None:
+            margin = "no other set"
+        else:
+            o = pa["others"][ru]
+            margin = f"{o['label'] or ru}: " + (f"{o['verdict']}, {o['margin']}" if o["verdict"] == "ties"
+                                                else o["margin"])
+        lines.append(f"| {pa['describe']} | {NOISE[pa['noise']]} | {w['label']} ({w['tv_tau']:.3g}){fixed} | "
+                     f"{margin} |" + "".join(f" {_cell(pa, n)} |" for n in shown))
+    return lines
+
+
+def _paired_note(doc: Mapping[str, Any]) -> str:
+    if all("runs" in p for p in doc["points"]):
+        return ""
+    return (" This tune.json predates the per-plant records, so no margin can be paired: rerun "
+            "`rapm-cosim tune` to fill them in.")
+
+
 def readme_section(doc: Mapping[str, Any]) -> str:
-    """The README's section: the answer of the shipped report, one line per condition (both noise
-    levels), between :data:`README_BEGIN` and :data:`README_END` (tests/test_tune_docs.py checks
-    that README.md holds exactly this)."""
-    conds = "; ".join(c["describe"] for c in doc["conditions"])
+    """The README's section: one sentence and :func:`paired_table` of the shipped report,
+    between :data:`README_BEGIN` and :data:`README_END` (tests/test_tune_docs.py checks that
+    README.md holds exactly this)."""
     head = (f"**Tuned, who wins at equal TV(tau).** Each of {', '.join(doc['controllers'])} tuned for "
-            f"{len(doc['weights'])} weights of TV(tau) at each condition ({conds}) and judged on held-out plants "
-            "there: which one tracks best at equal TV(tau) (median RMS tracking; log-log interpolation along each "
-            "front inside the TV range it covers, above it the front's last point, which needs less TV; below it "
-            "not reached; the margin is the runner-up's RMS over the winner's). From "
-            "[docs/studies/tune.md](docs/studies/tune.md), `rapm-cosim tune --out out/tune --workers 2`:")
+            f"{len(doc['weights'])} weights of TV(tau) per condition; on {doc['held_out'].split(' (')[0]} held out, "
+            "the set with the lowest median RMS tracking against each other controller's best set using at most "
+            f"{ta.TV_SLACK:.0%} more TV(tau), paired plant by plant (median ratio of RMS tracking, {CONFIDENCE:.0%} "
+            "bootstrap interval, plants won; an interval including 1 is a tie), from "
+            "[docs/studies/tune.md](docs/studies/tune.md), `rapm-cosim tune --out out/tune --workers 2`."
+            + _paired_note(doc))
+    return "\n".join([README_BEGIN, head, "", *paired_table(doc), README_END]) + "\n"
+
+
+def _saturation_md(doc: Mapping[str, Any]) -> list[str]:
+    """The saturating held-out runs of each controller's sets, with their exact 95 % intervals."""
     lines = []
-    for c in doc["conditions"]:
-        parts = []
-        for a in (a for a in doc["answer"] if a["condition"] == c["tag"]):
-            raf = "; ".join(a["rafsmsc"])
-            parts.append(f"{NOISE[a['noise']]}: {a['winners']}" + (f"; RAFSMSC: {raf}" if raf else "")
-                         + f"; breaks: {a['breaks']}.")
-        lines.append(f"- **{c['describe']}**: " + " With ".join(parts))
-    return "\n".join([README_BEGIN, head, "", *lines, README_END]) + "\n"
+    for pa in paired_answers(doc):
+        here = [p for p in doc["points"] if p["condition"] == pa["condition"] and p["noise"] == pa["noise"]]
+        parts = [f"{c}: {ta.saturation([p for p in here if p['controller'] == c])}" for c in doc["controllers"]]
+        parts = [x for x in parts if not x.endswith(": none")]
+        if parts:
+            lines.append(f"- Saturating runs, {pa['describe']}, {NOISE[pa['noise']]}: " + "; ".join(parts) + ".")
+    return lines
 
 
 def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
@@ -415,7 +483,16 @@ def markdown(doc: Mapping[str, Any]) -> str:
              "tracks so with less TV than the level); below it: not reached. Winner: the lowest RMS tracking; margin: "
              "the runner-up's RMS over the winner's. A set is clean when none of its held-out runs saturates, fails or leaves the "
              "bound; sets that are not are listed under \"where each breaks\". For the default gains on 30 plants "
-             "at each grid point see [grid.md](grid.md).", "", *answer_markdown(doc), ""]
+             "at each grid point see [grid.md](grid.md).", "", *answer_markdown(doc), "",
+             "#### Paired on the same held-out plants", "",
+             "Per condition and noise level, the clean set with the lowest median RMS tracking (the winner) against "
+             f"each other controller's clean set of lowest median RMS among those using at most {ta.TV_SLACK:.0%} more "
+             "median TV(tau) than the winner's, plant by plant on the same held-out plants: the median over the "
+             f"plants of RMS_other / RMS_winner with its {CONFIDENCE:.0%} percentile-bootstrap interval, and the plants "
+             "the winner tracks better on; an interval including 1 is a tie; plants where either run is not clean "
+             "are left out and counted. Where TV(tau) varies by less than "
+             f"{ta.FIXED_TV:.0%} across the sets, this ranks RMS at fixed TV, not the trade-off."
+             + _paired_note(doc), "", *paired_table(doc), "", *_saturation_md(doc), ""]
     for a in doc["answer"]:
         lines += [f"##### {a['describe']}, {NOISE[a['noise']]}: RMS tracking [mm] at equal TV(tau)", "",
                   *ta.levels_markdown(a, ctrls), ""]
