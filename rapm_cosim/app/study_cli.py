@@ -99,6 +99,23 @@ def _tune(args: argparse.Namespace) -> tuple[int, str]:
     return _finish(rep, bar)
 
 
+def _tune_check(args: argparse.Namespace) -> tuple[int, str]:
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.report import run_tune_check
+
+    bar = Progress("tune check")
+    ex = Exec(base=args.base, fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler,
+              dask=args.dask, progress=bar.runs, overwrite=args.overwrite, batches=bar.batch)
+    try:
+        with ex.session():
+            rep = run_tune_check(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants,
+                                 args.stop_time, args.weights, args.condition, args.tol, args.patience,
+                                 args.grid_points, args.restarts)
+    finally:
+        bar.close()
+    return _finish(rep, bar)
+
+
 def _common(p: argparse.ArgumentParser, out_default: str | None = None,
             stop_help: str = "[s] of every run; default: the study's (the shipped systems' 6.283 s)") -> None:
     p.add_argument("--out", type=Path, required=out_default is None,
@@ -191,3 +208,13 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
                     help="weights of TV(tau) in the objective, one tuning per weight and condition (a Pareto front); "
                          "each gives tuned-<controller>-h<H>ms-omega<OMEGA>-w_tv<W>.ssv")
     tu.set_defaults(func=wrap(_tune), stop_time=3.14159)
+
+    tc = sub.add_parser("tune-check", **subcommand("tune-check"))
+    _common(tc, stop_help="[s] of every training run (default: 3.14159, as tune)")
+    for action in tu._actions:  # the tuner's own budget options, with its defaults
+        if action.dest in ("controller", "condition", "popsize", "maxiter", "tol", "patience", "plants", "weights"):
+            tc._add_action(action)
+    tc.add_argument("--grid-points", type=int, default=None,
+                    help="grid points per tuned parameter of the CTC family (default: 9 for 2 parameters, 6 for 3)")
+    tc.add_argument("--restarts", type=int, default=3, help="seeds per search of the other controllers")
+    tc.set_defaults(func=wrap(_tune_check), stop_time=3.14159)

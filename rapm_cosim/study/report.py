@@ -351,6 +351,51 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
                                  patience))
 
 
+def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = 8,
+                   maxiter: int = 15, plants: int = 2, stop_time: float | None = 3.14159,
+                   weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
+                   tol: float = 0.01, patience: int = 2, grid_points: int | None = None,
+                   restarts: int | None = None) -> StudyReport:
+    """The checks of the tuner's answer (:mod:`rapm_cosim.study.tune_check`) with ``tune``'s
+    budget and training set: the grid reference for the CTC family, restarts for the others;
+    ``check.md`` in ``out``. The most training runs it needs is logged first."""
+    import logging
+
+    from rapm_cosim.common.errors import ParameterError
+    from rapm_cosim.study import tune_check as tc
+    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers, sets
+    from rapm_cosim.study.tune_report import check_conditions, check_weights
+
+    ctrls = check_controllers(TUNABLE if controllers is None else controllers)
+    ws = check_weights(weights)
+    conds = check_conditions(CONDITIONS if conditions is None else conditions)
+    rule = StopRule(maxiter, tol, patience)
+    n_restarts = tc.RESTARTS if restarts is None else restarts
+    if not (isinstance(n_restarts, int) and n_restarts >= 2):
+        raise ParameterError("restarts", n_restarts, "an integer >= 2")
+    if grid_points is not None and not (isinstance(grid_points, int) and grid_points >= 2):
+        raise ParameterError("grid_points", grid_points, "an integer >= 2")
+    train, _hold = sets(plants, 1, stop_time)
+    _claim(out, "tune-check", {"controllers": list(ctrls), "popsize": popsize, "maxiter": maxiter, "plants": plants,
+                               "stop_time": stop_time, "weights": ws, "conditions": [[c.h, c.omega] for c in conds],
+                               "tol": tol, "patience": patience, "grid_points": grid_points,
+                               "restarts": n_restarts}, ex)
+    most = tc.cost(ctrls, conds, ws, popsize=popsize, maxiter=maxiter, training=train, restarts=n_restarts)
+    logging.getLogger(__name__).info("tune check: at most %d training runs beyond the tuner's own (grid %d, "
+                                     "restarts %d)", most["runs"], most["grid_runs"], most["restart_runs"])
+    base, bundle = ex.resolve()
+    check = tc.check_tuning(ctrls, conds, ws, base, out, popsize=popsize, rule=rule, training=train,
+                            grid_points=grid_points, restarts=n_restarts, bundle=bundle, executor=ex.executor(),
+                            workers=ex.workers, scheduler=ex.scheduler, overwrite=ex.overwrite)
+    md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; budget: popsize "
+                    f"{popsize}, {rule.describe()}.", "", *check.markdown()]) + "\n"
+    path = out / "check.md"
+    from rapm_cosim.common.files import atomic_write_text
+
+    atomic_write_text(path, md)
+    return StudyReport(out, md, [], [path], 0)
+
+
 def run_file(path: Path, out: Path, ex: Runner) -> StudyReport:
     """Any study file (TOML/JSON): table, summary per controller (per controller and grid point
     when the study has a grid) and a figure of the same groups."""

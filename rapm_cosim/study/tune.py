@@ -442,6 +442,8 @@ class Task:
     controller: str
     obj: Objective = OBJECTIVE
     condition: Condition = Condition()
+    #: the search's seed (its initial population and its draws); None: the training set's seed
+    seed: int | None = None
 
 
 def _key(controller: str, condition: Condition, params: Mapping[str, float]) -> tuple[Any, ...]:
@@ -493,17 +495,20 @@ class _Runner:
 def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize: int = 8,
              rule: StopRule = StopRule(), training: RunSet = TRAINING, bundle: Bundle | None = None,
              executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
-             progress: BatchProgress | None = None) -> list[TuneResult]:
+             progress: BatchProgress | None = None, runner: _Runner | None = None) -> list[TuneResult]:
     """Every task's search, in lockstep (one batch per generation for all running searches;
     the default gains of each controller and condition in the first); ``progress(name)``
-    gives the progress callback of each batch."""
+    gives the progress callback of each batch. ``runner``: the evaluations' store, to share
+    them with other batches (:mod:`rapm_cosim.study.tune_check`); None: a new one."""
     for t in tasks:
         check_controllers([t.controller])
     if len(set(tasks)) != len(tasks):
         raise ParameterError("tasks", [f"{t.controller} w_tv {t.obj.w_tv:g} @ {t.condition.describe()}"
                                        for t in tasks], "distinct tasks")
-    searches = [Search(t.controller, t.obj, t.condition, popsize, rule, training.seed) for t in tasks]
-    runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
+    searches = [Search(t.controller, t.obj, t.condition, popsize, rule, training.seed if t.seed is None else t.seed)
+                for t in tasks]
+    if runner is None:
+        runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
     defaults = {(t.controller, t.condition): default_params(t.controller) for t in tasks}
     gen = 0
     while any(s.running for s in searches):

@@ -1,0 +1,225 @@
+"""Is the tuner's answer the best there is? Two checks of :mod:`rapm_cosim.study.tune`.
+
+- **A grid reference** for every controller with at most :data:`GRID_MAX_KNOBS` tuned
+  parameters (the CTC family: ``ctc``, ``ctc-integral``): a dense grid over the search's own
+  bounds (each knob's search coordinate, log10 where the search is), every point run on the
+  training set. Both the grid and the tuned sets (one per weight of TV(tau)) are read as
+  (mean RMS tracking, mean TV(tau)) over their training runs, the grid's front and the tuned
+  front compared at the E6 TV(tau) levels both cover (:mod:`rapm_cosim.study.tune_answer`'s
+  log-log reading): the tuned front must lie within :data:`AGREE` of the grid's best RMS at
+  each level, else that level is *not converged*.
+- **Restarts** for the others: each search is run again with :data:`RESTARTS` - 1 other
+  seeds (its initial population and its draws); the best J of the restarts must agree within
+  :data:`AGREE` (max / min - 1), else the search *disagrees* with itself.
+
+Every evaluation goes through one store (the tuner's own, :class:`rapm_cosim.study.tune._Runner`):
+a candidate already run is not run again. :func:`cost` counts the runs a check needs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rapm_cosim.study import tune_answer as ta
+from rapm_cosim.study.tables import outcome
+from rapm_cosim.study.tune import (
+    KNOBS,
+    TRAINING,
+    BatchProgress,
+    Condition,
+    Objective,
+    RunSet,
+    StopRule,
+    Task,
+    _key,
+    _Runner,
+    candidate_params,
+    tune_all,
+)
+
+#: controllers with at most this many knobs get the grid reference; the others restarts
+GRID_MAX_KNOBS = 3
+#: grid points per knob, by the number of knobs (2 knobs: 9 x 9 = 81 points; 3: 6^3 = 216)
+GRID_POINTS = {1: 33, 2: 9, 3: 6}
+#: searches run per task for the restart check (the tuner's seed and RESTARTS - 1 others)
+RESTARTS = 3
+#: the agreement asked of both checks (5 %)
+AGREE = 0.05
+#: the seeds of the restarts after the first: training seed + k * SEED_STEP
+SEED_STEP = 7919
+
+
+def grid_axes(controller: str, per_knob: int | None = None) -> list[np.ndarray]:
+    """The grid's coordinates per knob of ``controller`` (its search bounds, ends included)."""
+    knobs = KNOBS[controller]
+    n = per_knob or GRID_POINTS[len(knobs)]
+    return [np.linspace(*k.bounds(), n) for k in knobs]
+
+
+def grid_candidates(controller: str, per_knob: int | None = None) -> list[dict[str, float]]:
+    """Every grid point's gains."""
+    return [candidate_params(controller, list(x)) for x in itertools.product(*grid_axes(controller, per_knob))]
+
+
+def training_point(records: Sequence[Mapping[str, Any]], label: str = "") -> dict[str, Any]:
+    """A candidate's training runs as a point of :mod:`rapm_cosim.study.tune_answer`: mean RMS
+    tracking and mean TV(tau) over its runs (the objective's means), its counts of failed,
+    unbounded and saturating runs."""
+    oc = [outcome(r) for r in records]
+    ok = [r for r, o in zip(records, oc) if o == "ok"]
+    def mean(m: str) -> float:
+        return float(np.mean([float(r[m]) for r in ok])) if ok else math.nan
+
+    return {"label": label, "n": len(records), "failed": oc.count("failed"), "unbounded": oc.count("unbounded"),
+            "saturated": oc.count("saturated"), "rms_e": mean("rms_e"), "tv_tau": mean("tv_tau")}
+
+
+@dataclass
+class GridCheck:
+    """The tuned front of one controller at one condition against the grid's."""
+
+    controller: str
+    condition: Condition
+    grid: list[dict[str, Any]]
+    tuned: list[dict[str, Any]]
+    #: per TV(tau) level both fronts cover: (level, tuned RMS, grid RMS, within AGREE)
+    levels: list[tuple[float, float, float, bool]] = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        """``converged`` (within :data:`AGREE` at every level), ``not converged at L1, L2 N m``,
+        or ``no common TV(tau) level``."""
+        if not self.levels:
+            return "no common TV(tau) level"
+        bad = [f"{lv:g}" for lv, _t, _g, ok in self.levels if not ok]
+        return "converged" if not bad else f"not converged at {', '.join(bad)} N m"
+
+
+def compare_fronts(tuned: Sequence[Mapping[str, Any]], grid: Sequence[Mapping[str, Any]]
+                   ) -> list[tuple[float, float, float, bool]]:
+    """(level, tuned RMS, grid RMS, tuned <= (1 + AGREE) grid) at each E6 level inside both
+    fronts' TV(tau) ranges."""
+    tf, gf = ta.front(tuned), ta.front(grid)
+    if not tf or not gf:
+        return []
+    lo = max(tf[0]["tv_tau"], gf[0]["tv_tau"])
+    hi = min(tf[-1]["tv_tau"], gf[-1]["tv_tau"])
+    out = []
+    for level in ta.LEVELS:
+        if lo <= level <= hi:
+            t, g = ta.at_tv(tf, level), ta.at_tv(gf, level)
+            if t is not None and g is not None:
+                out.append((level, t, g, t <= (1 + AGREE) * g))
+    if not out and tf and gf:  # both fronts inside one E6 interval: compare at the shared TV range's ends
+        for level in sorted({lo, hi}):
+            t, g = ta.at_tv(tf, level), ta.at_tv(gf, level)
+            if t is not None and g is not None:
+                out.append((level, t, g, t <= (1 + AGREE) * g))
+    return out
+
+
+@dataclass(frozen=True)
+class RestartCheck:
+    """One task's searches from different seeds."""
+
+    controller: str
+    condition: Condition
+    w_tv: float
+    seeds: tuple[int, ...]
+    objectives: tuple[float, ...]
+
+    @property
+    def spread(self) -> float:
+        js = [j for j in self.objectives if math.isfinite(j)]
+        return max(js) / min(js) - 1.0 if js and min(js) > 0 else math.inf
+
+    @property
+    def status(self) -> str:
+        return "agree" if self.spread <= AGREE else f"disagree ({self.spread:.1%} apart)"
+
+
+@dataclass
+class TuneCheck:
+    grids: list[GridCheck]
+    restarts: list[RestartCheck]
+    runs: int
+
+    def markdown(self) -> list[str]:
+        lines = [f"Grid reference (controllers with at most {GRID_MAX_KNOBS} tuned parameters; a dense grid over "
+                 "the search bounds, every point on the training set; mean RMS tracking against mean TV(tau) "
+                 f"over the training runs; the tuned front within {AGREE:.0%} of the grid's at each TV(tau) level):",
+                 "", "| controller | condition | grid points | TV(tau) [N m] | tuned RMS [mm] | grid RMS [mm] | "
+                 "within 5 % |", "|---|---|---|---|---|---|---|"]
+        for g in self.grids:
+            if not g.levels:
+                lines.append(f"| {g.controller} | {g.condition.describe()} | {len(g.grid)} | - | - | - | "
+                             f"{g.status} |")
+            for lv, t, gr, ok in g.levels:
+                lines.append(f"| {g.controller} | {g.condition.describe()} | {len(g.grid)} | {lv:.3g} | "
+                             f"{t * 1e3:.4g} | {gr * 1e3:.4g} | {'yes' if ok else 'not converged'} |")
+        lines += ["", f"Restarts (the others: {RESTARTS} seeds per search; best J within {AGREE:.0%}):", "",
+                  "| controller | condition | w_tv | seeds | best J | verdict |", "|---|---|---|---|---|---|"]
+        for r in self.restarts:
+            lines.append(f"| {r.controller} | {r.condition.describe()} | {r.w_tv:g} | "
+                         f"{', '.join(str(s) for s in r.seeds)} | {', '.join(f'{j:.4g}' for j in r.objectives)} | "
+                         f"{r.status} |")
+        lines += ["", f"Training runs of the check: {self.runs}."]
+        return lines
+
+
+def cost(controllers: Sequence[str], conditions: Sequence[Condition], weights: Sequence[float], *, popsize: int,
+         maxiter: int, training: RunSet = TRAINING, restarts: int = RESTARTS) -> dict[str, int]:
+    """The most training runs the check needs (each search at its full budget; the store
+    makes the real count lower): grid points and restarted searches, times the runs per
+    candidate (the training set's plants x 2 noise levels)."""
+    per = training.plants * 2
+    grid = sum(len(grid_candidates(c)) for c in controllers if len(KNOBS[c]) <= GRID_MAX_KNOBS) * len(conditions)
+    searches = sum(1 for c in controllers if len(KNOBS[c]) > GRID_MAX_KNOBS) * len(conditions) * len(weights)
+    extra = searches * (restarts - 1) * popsize * (maxiter + 1)
+    return {"grid_runs": grid * per, "restart_runs": extra * per, "runs": (grid + extra) * per}
+
+
+def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], weights: Sequence[float], base: Any,
+                 out_dir: str | Path, *, popsize: int = 8, rule: StopRule | None = None, training: RunSet = TRAINING,
+                 grid_points: int | None = None, restarts: int = RESTARTS, bundle: Any = None,
+                 executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
+                 progress: BatchProgress | None = None) -> TuneCheck:
+    """Both checks for ``controllers`` at ``conditions`` and ``weights`` (the tuner's searches
+    are run again through one store: the first seed's are the tuner's own)."""
+    rule = StopRule() if rule is None else rule
+    runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
+    tasks = [Task(c, Objective(w_tv=w), cond, training.seed + k * SEED_STEP) for cond in conditions
+             for c in controllers for w in weights
+             for k in range(1 if len(KNOBS[c]) <= GRID_MAX_KNOBS else restarts)]
+    results = tune_all(tasks, base, out_dir, popsize=popsize, rule=rule, training=training, runner=runner)
+    grids: list[GridCheck] = []
+    for cond in conditions:
+        for c in controllers:
+            if len(KNOBS[c]) > GRID_MAX_KNOBS:
+                continue
+            cands = grid_candidates(c, grid_points)
+            runner.run(f"grid-{c}-{cond.tag}", f"grid {c} @ {cond.describe()}: {len(cands)} points",
+                       [(c, cond, p) for p in cands])
+            grid = [training_point(runner.records[_key(c, cond, p)], f"grid#{i}") for i, p in enumerate(cands)]
+            tuned = [training_point(runner.records[_key(c, cond, r.params)], f"w_tv {r.weights.w_tv:g}")
+                     for r in results if r.controller == c and r.condition == cond]
+            grids.append(GridCheck(c, cond, grid, tuned, compare_fronts(tuned, grid)))
+    restarts_out: list[RestartCheck] = []
+    for cond in conditions:
+        for c in controllers:
+            if len(KNOBS[c]) <= GRID_MAX_KNOBS:
+                continue
+            for w in weights:
+                mine = [(t, r) for t, r in zip(tasks, results)
+                        if t.controller == c and t.condition == cond and t.obj.w_tv == w]
+                restarts_out.append(RestartCheck(c, cond, w, tuple(int(t.seed or 0) for t, _ in mine),
+                                                 tuple(r.objective for _, r in mine)))
+    runs = sum(len(v) for v in runner.records.values())
+    return TuneCheck(grids, restarts_out, runs)

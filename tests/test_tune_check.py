@@ -1,0 +1,88 @@
+"""The tuner's answer checked (rapm_cosim.study.tune_check): a dense grid for the CTC family,
+restarts from other seeds for the others; run on a tiny budget (0.05 s runs, in process)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rapm_cosim.study import tune_check as tc
+from rapm_cosim.study.tune import KNOBS, TRAINING, Condition, StopRule
+
+TINY = TRAINING.__class__("training", 1, TRAINING.seed, TRAINING.noise_seed, 0.05)
+
+
+def test_the_grid_covers_the_search_bounds_in_the_search_coordinates():
+    axes = tc.grid_axes("ctc")
+    assert [len(a) for a in axes] == [9, 9] and len(tc.grid_candidates("ctc")) == 81
+    kp, kd = KNOBS["ctc"]
+    values = sorted({p["controller.kp_x"] for p in tc.grid_candidates("ctc")})
+    assert values[0] == pytest.approx(kp.lo) and values[-1] == pytest.approx(kp.hi)
+    assert np.allclose(np.diff(np.log10(values)), np.log10(kp.hi / kp.lo) / 8)  # log-spaced like the search
+    assert len(tc.grid_candidates("ctc-integral")) == 6 ** 3
+    assert len(KNOBS["ctc-sampled"]) > tc.GRID_MAX_KNOBS  # restarts, not a grid
+
+
+def _pt(rms, tv):
+    return {"label": "", "n": 4, "failed": 0, "unbounded": 0, "saturated": 0, "rms_e": rms, "tv_tau": tv}
+
+
+def test_a_tuned_front_worse_than_the_grid_is_not_converged_at_those_levels():
+    grid = [_pt(1.0, 1.0), _pt(0.5, 10.0)]
+    assert all(ok for *_x, ok in tc.compare_fronts([_pt(1.02, 1.0), _pt(0.51, 10.0)], grid))
+    levels = tc.compare_fronts([_pt(1.0, 1.0), _pt(0.8, 10.0)], grid)
+    assert levels and not levels[-1][3] and levels[0][3]
+    check = tc.GridCheck("ctc", Condition(), grid, [], levels)
+    assert check.status.startswith("not converged at ") and "6.8" in check.status
+
+
+def test_restarts_agree_within_five_percent_or_say_how_far_apart():
+    assert tc.RestartCheck("rafsmsc", Condition(), 1.0, (1, 2, 3), (1.0, 1.04, 1.02)).status == "agree"
+    far = tc.RestartCheck("rafsmsc", Condition(), 1.0, (1, 2, 3), (1.0, 1.3, 1.02))
+    assert far.status == "disagree (30.0% apart)"
+
+
+def test_the_cost_counts_grid_points_and_restarted_searches():
+    c = tc.cost(["ctc", "ctc-integral", "rafsmsc"], [Condition()], [0.1, 1.0], popsize=8, maxiter=15)
+    assert c["grid_runs"] == (81 + 216) * 4 and c["restart_runs"] == 2 * 2 * 8 * 16 * 4
+    assert c["runs"] == c["grid_runs"] + c["restart_runs"]
+
+
+def test_the_check_runs_on_a_tiny_budget(tmp_path: Path):
+    from rapm_cosim.study.execute import InProcessBase
+
+    check = tc.check_tuning(["ctc", "ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path,
+                            popsize=5, rule=StopRule(1), training=TINY, grid_points=3)
+    [grid] = check.grids
+    assert grid.controller == "ctc" and len(grid.grid) == 9 and len(grid.tuned) == 1
+    assert all(math.isfinite(p["rms_e"]) for p in grid.grid)
+    [restart] = check.restarts
+    assert restart.controller == "ctc-sampled" and len(set(restart.seeds)) == 3 and len(restart.objectives) == 3
+    assert restart.seeds[0] == TINY.seed  # the first is the tuner's own search
+    text = "\n".join(check.markdown())
+    assert "| ctc | h = 1 ms, omega = 1 rad/s | 9 |" in text and "| ctc-sampled |" in text
+    # every grid point and every candidate of the 1 + 3 searches ran on 1 plant x 2 noise levels, once each
+    assert 2 * (9 + 5) <= check.runs <= 2 * (9 + 5 * 2 + 3 * 5 * 2 + 2)
+
+
+def test_the_command_refuses_a_bad_budget_before_anything_runs(tmp_path: Path, capsys):
+    from rapm_cosim.app.cli import main
+
+    assert main(["tune-check", "--out", str(tmp_path / "c"), "--restarts", "1"]) == 2
+    assert "restarts = 1 is invalid: expected an integer >= 2" in capsys.readouterr().err
+    assert main(["tune-check", "--out", str(tmp_path / "c"), "--controller", "ctc", "--grid-points", "1"]) == 2
+    assert "grid_points = 1 is invalid" in capsys.readouterr().err
+    assert not (tmp_path / "c" / "check.md").exists()
+
+
+def test_the_command_writes_its_check(tmp_path: Path, capsys):
+    from rapm_cosim.app.cli import main
+
+    out = tmp_path / "c"
+    assert main(["tune-check", "--out", str(out), "--controller", "ctc", "--condition", "0.001", "1", "--weights", "1",
+                 "--popsize", "5", "--maxiter", "0", "--plants", "1", "--grid-points", "2", "--stop-time", "0.05"]) == 0
+    text = (out / "check.md").read_text()
+    assert "| ctc | h = 1 ms, omega = 1 rad/s | 4 |" in text and text in capsys.readouterr().out
