@@ -398,3 +398,23 @@ def test_breaks_name_the_sets_that_are_not_clean() -> None:
     assert breaks_sentence(pts, ["ctc", "rafsmsc"]) == ("rafsmsc 2 of 2 sets (the default gains among them): 10 "
                                                        "saturating and 2 failed or unbounded of their 20 runs")
     assert breaks_sentence(pts[:1], ["ctc"]).startswith("none")
+
+
+def test_the_sets_judged_again_give_the_same_medians_and_keep_the_runs(tmp_path: Path) -> None:
+    """rejudge (scripts/tune_rejudge.py): a document's sets run again on its held-out plants give
+    its medians bit for bit, now with each plant's run; more plants extend the same draws."""
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.tune_report import markdown, rejudge
+
+    _tiny(tmp_path / "tune")
+    doc = json.loads((tmp_path / "tune" / "tune.json").read_text())
+    for p in doc["points"]:
+        del p["runs"]  # a document written before the runs were kept
+    new, diff = rejudge(doc, tmp_path / "again", Exec(), stop_time=0.05)
+    assert diff == 0.0 and [p["rms_e"] for p in new["points"]] == [p["rms_e"] for p in doc["points"]]
+    assert all(len(p["runs"]) == p["n"] for p in new["points"])
+    assert "no per-plant runs" in markdown(doc) and "no per-plant runs" not in markdown(new)
+    more, _ = rejudge(doc, tmp_path / "more", Exec(), held_out=2, stop_time=0.05)
+    assert more["held_out"].startswith("2 plants") and all(len(p["runs"]) == 2 for p in more["points"])
+    first = {(p["label"], p["noise"]): p["runs"][0] for p in new["points"]}
+    assert all(p["runs"][0] == first[(p["label"], p["noise"])] for p in more["points"])

@@ -213,6 +213,59 @@ def _points(records: Sequence[Mapping[str, Any]], specs: Mapping[str, tuple[str,
     return out
 
 
+def held_out_specs(ctrls: Sequence[str], conds: Sequence[Condition],
+                   tuned: Sequence[tuple[str, Condition, float, Mapping[str, float]]]
+                   ) -> tuple[list[ControllerSpec], dict[str, tuple[str, Condition, float | None]]]:
+    """The sets the held-out runs judge: each controller's default gains at each condition,
+    then each tuned set (controller, condition, w_tv, gains); and what each label means."""
+    specs: list[ControllerSpec] = []
+    meaning: dict[str, tuple[str, Condition, float | None]] = {}
+    for cond in conds:
+        for c in ctrls:
+            specs.append(ControllerSpec(label(c, cond, None), c, cond.params()))
+            meaning[label(c, cond, None)] = (c, cond, None)
+    for c, cond, w, params in tuned:
+        lab = label(c, cond, w)
+        specs.append(ControllerSpec(lab, c, {**params, **cond.params()}))
+        meaning[lab] = (c, cond, w)
+    return specs, meaning
+
+
+def rejudge(doc: Mapping[str, Any], out: Path, ex: Any, held_out: int | None = None,
+            stop_time: float | None = STOP_TIME) -> tuple[dict[str, Any], float]:
+    """``doc``'s sets (its default gains and tuned sets, unchanged) judged again on held-out
+    plants, each point with its runs plant by plant: the document with the new points and
+    answer, and the largest relative difference of a median (RMS tracking, TV(tau)) from the
+    document's own points on the plants both hold (0.0: the same runs, bit for bit). With
+    ``held_out`` plants other than the document's, the new set is the first ``held_out``
+    draws of the same seed. ``ex``: a :class:`rapm_cosim.study.report.Runner`."""
+    ctrls = list(doc["controllers"])
+    conds = [Condition(c["h"], c["omega"]) for c in doc["conditions"]]
+    by_tag = {c.tag: c for c in conds}
+    n = int(doc["held_out"].split(" plants")[0]) if held_out is None else held_out
+    _train, hold = sets(1, n, stop_time)
+    if held_out is None and hold.describe() != doc["held_out"]:
+        raise ParameterError("held-out set", hold.describe(), f"the document's: {doc['held_out']}")
+    specs, meaning = held_out_specs(ctrls, conds, [(r["controller"], by_tag[r["condition"]], r["w_tv"], r["params"])
+                                                   for r in doc["results"]])
+    base, bundle = ex.resolve()
+    res = run_batch(held_out_study(specs, hold), base, out / "held-out", bundle=bundle, executor=ex.executor(),
+                    workers=ex.workers, scheduler=ex.scheduler, progress=_named(ex, "tune held-out"),
+                    overwrite=ex.overwrite)
+    points = _points(res.records, meaning)
+    old = {(p["label"], p["noise"]): p for p in doc["points"]}
+    diff = 0.0
+    if n == int(doc["held_out"].split(" plants")[0]):
+        for p in points:
+            q = old.get((p["label"], p["noise"]))
+            for m in ("rms_e", "tv_tau"):
+                if q is not None and math.isfinite(q[m]) and q[m] != 0:
+                    diff = max(diff, abs(p[m] / q[m] - 1.0))
+    new = {**doc, "points": points, "held_out": hold.describe(),
+           "answer": answers(points, [(c.tag, c.describe()) for c in conds], ctrls)}
+    return new, diff
+
+
 def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc"), popsize: int = 8,
              maxiter: int = 5, plants: int = 2, held_out: int = 10, stop_time: float | None = STOP_TIME,
              weights: Sequence[float] = WEIGHTS, conditions: Sequence[Condition | tuple[float, float]] = CONDITIONS,
@@ -237,21 +290,15 @@ def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc")
     results = tune_all(tasks, base, out / "training", popsize=popsize, rule=rule, training=train, bundle=bundle,
                        executor=ex.executor(), workers=ex.workers, scheduler=ex.scheduler, overwrite=ex.overwrite,
                        progress=lambda n: _named(ex, n))
-    specs: list[ControllerSpec] = []
-    meaning: dict[str, tuple[str, Condition, float | None]] = {}
+    specs, meaning = held_out_specs(ctrls, conds, [(r.controller, r.condition, r.weights.w_tv, r.params)
+                                                   for r in results])
     files: dict[str, str] = {}
     tables: list[Path] = []
-    for cond in conds:
-        for c in ctrls:
-            specs.append(ControllerSpec(label(c, cond, None), c, cond.params()))
-            meaning[label(c, cond, None)] = (c, cond, None)
     for r in results:
         lab, name = label(r.controller, r.condition, r.weights.w_tv), ssv_name(r.controller, r.condition,
                                                                               r.weights.w_tv)
         tables.append(write_parameter_values(dict(sorted(r.params.items())), out / name, name=name.removesuffix(".ssv")))
         files[lab] = name
-        specs.append(ControllerSpec(lab, r.controller, {**r.params, **r.condition.params()}))
-        meaning[lab] = (r.controller, r.condition, r.weights.w_tv)
     res = run_batch(held_out_study(specs, hold), base, out / "held-out", bundle=bundle, executor=ex.executor(),
                     workers=ex.workers, scheduler=ex.scheduler, progress=_named(ex, "tune held-out"),
                     overwrite=ex.overwrite)
