@@ -237,3 +237,49 @@ def test_an_interrupted_paper_resumes_the_runs_it_finished(fmu_dir, tmp_path, ca
     (out / "comparison.json").unlink()
     assert main([*base[:-4], "--stop-time", "0.03", "--out", str(out)]) == 2
     assert "holds an earlier result" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------- figures
+
+
+@pytest.fixture(scope="module")
+def two_runs():
+    from rapm_cosim.sim.runner import simulate
+
+    return {"CTC": simulate("ctc", "uncertain", stop_time=1.2)[0].as_dict(),
+            "RAFSMSC": simulate("rafsmsc", "uncertain", stop_time=1.2)[0].as_dict()}
+
+
+def test_one_colour_per_controller_in_every_figure(two_runs):
+    from matplotlib.colors import to_hex
+
+    from rapm_cosim.app.plot import errors_figure, paths_figure
+    from rapm_cosim.study.plots import controller_colour
+
+    assert controller_colour("CTC") == controller_colour("ctc") != controller_colour("RAFSMSC")
+    assert len({controller_colour(n) for n in ("ctc", "rafsmsc", "rafsmsc-sampled", "ctc-integral", "ctc-sampled")}) == 5
+    for runs in (two_runs, {"RAFSMSC": two_runs["RAFSMSC"]}):  # alone (sliding terms), it keeps its colour
+        for fig in (paths_figure(runs, "t"), errors_figure(runs, "t")):
+            labels = [*runs] * (len(fig.axes) // len(runs))  # Fig. 5's axes row by row, one column per run
+            assert len(labels) == len(fig.axes) >= len(runs)
+            for ax, label in zip(fig.axes, labels):
+                coloured = {to_hex(line.get_color()) for line in ax.lines if to_hex(line.get_color()) != "#000000"}
+                assert coloured == {controller_colour(label)}, (label, coloured)
+            fig.clf()
+
+
+def test_the_figures_scale_is_shared_on_request_and_the_caption_says_which(two_runs):
+    from rapm_cosim.app.plot import errors_figure, magnification, paths_figure
+
+    own, shared = paths_figure(two_runs, "t", "own"), paths_figure(two_runs, "t", "shared")
+    k_ctc, k_raf = magnification({"CTC": two_runs["CTC"]}), magnification({"RAFSMSC": two_runs["RAFSMSC"]})
+    assert k_ctc != k_raf  # each its own by default ...
+    assert [ax.get_title() for ax in own.axes] == [f"CTC: desired + {k_ctc:g} x error",
+                                                  f"RAFSMSC: desired + {k_raf:g} x error"]
+    k = magnification(two_runs)  # ... one for both when shared
+    assert [ax.get_title() for ax in shared.axes] == [f"CTC: desired + {k:g} x error", f"RAFSMSC: desired + {k:g} x error"]
+    assert "each run its own scale" in own._suptitle.get_text() and "the default" in own._suptitle.get_text()
+    assert "all runs on one scale" in shared._suptitle.get_text()
+    fig = errors_figure(two_runs, "t", "shared")
+    assert len({ax.get_ylabel() for ax in fig.axes[:2]}) == 1 and fig.axes[0].get_ylim() == fig.axes[1].get_ylim()
+    assert main(["paper", "--out", "x", "--scale", "big"]) == 2
