@@ -283,3 +283,11 @@ def test_the_figures_scale_is_shared_on_request_and_the_caption_says_which(two_r
     fig = errors_figure(two_runs, "t", "shared")
     assert len({ax.get_ylabel() for ax in fig.axes[:2]}) == 1 and fig.axes[0].get_ylim() == fig.axes[1].get_ylim()
     assert main(["paper", "--out", "x", "--scale", "big"]) == 2
+
+
+def test_describe_checks_an_fmu_against_the_reading_limits_first(tmp_path, capsys):
+    bomb = tmp_path / "bomb.fmu"
+    with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("modelDescription.xml", b"\0" * (8 << 20))  # 8 MiB of zeros: ratio ~1000
+    assert main(["describe", str(bomb)]) == 2
+    assert "max_compression_ratio" in capsys.readouterr().err

@@ -96,10 +96,10 @@ def _bound(text: Any) -> float | None:
 
 def fmu_ports(path: Path | str) -> list[Port]:
     """The inputs, outputs and parameters of an FMU file (FMI 2.0 or 3.0), from its model
-    description: unit and range its own or its declared type's."""
-    from fmpy import read_model_description
-
-    md = read_model_description(str(path), validate=False)
+    description: unit and range its own or its declared type's. The archive is checked
+    against the reading limits first (:func:`rapm_cosim.master.ssp.reader.check_fmu`:
+    :class:`~rapm_cosim.common.errors.LimitError` for a zip bomb), as the master does."""
+    md = _model_description(path)
     out = []
     for v in md.modelVariables:
         if v.causality not in ("input", "output", "parameter", "structuralParameter"):
@@ -114,6 +114,15 @@ def fmu_ports(path: Path | str) -> list[Port]:
         out.append(Port(v.name, "parameter" if v.causality == "structuralParameter" else v.causality, vtype,
                         own("unit") or None, v.start, _bound(own("min")), _bound(own("max")), v.description or ""))
     return out
+
+
+def _model_description(path: Path | str) -> Any:
+    from fmpy import read_model_description
+
+    from rapm_cosim.master.ssp.reader import check_fmu
+
+    check_fmu(path)
+    return read_model_description(str(path), validate=False)
 
 
 def component_ports(target: str) -> tuple[str, list[Port]]:
@@ -141,9 +150,7 @@ def component_ports(target: str) -> tuple[str, list[Port]]:
     if path.suffix.lower() == ".fmu":
         if not path.is_file():
             raise ParameterError("FMU", target, "an existing .fmu file")
-        from fmpy import read_model_description
-
-        md = read_model_description(str(path), validate=False)
+        md = _model_description(path)
         return f"{path}: {md.modelName} (FMI {md.fmiVersion}){': ' + md.description if md.description else ''}", \
             fmu_ports(path)
     names = [*SHIPPED, *CONTROLLERS]

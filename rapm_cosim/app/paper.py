@@ -78,7 +78,11 @@ def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: floa
 
 def _digest(path: str) -> str | None:
     try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        return h.hexdigest()
     except OSError:
         return None
 
