@@ -61,12 +61,14 @@ class Paired:
         return "tie"
 
     def margin(self) -> str:
-        """``1.27x [1.10, 1.45], 27 of 30 plants`` (``n/a`` without a sample)."""
+        """``1.270x [1.100, 1.450], better on 27 of 30 plants`` (``n/a`` without a sample)."""
         if self.verdict == "n/a":
             return "n/a"
         left = f", {self.left_out} left out" if self.left_out else ""
-        return (f"{self.ratio:.3g}x [{self.ci[0]:.3g}, {self.ci[1]:.3g}], better on {self.wins_a} of "
-                f"{self.n} plants{left}")
+        def x(r: float) -> str:
+            return f"{r:.3f}" if abs(r) < 10 else f"{r:.3g}"
+
+        return f"{x(self.ratio)}x [{x(self.ci[0])}, {x(self.ci[1])}], better on {self.wins_a} of {self.n} plants{left}"
 
 
 def _clean(run: Mapping[str, Any]) -> bool:

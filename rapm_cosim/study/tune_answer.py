@@ -238,7 +238,7 @@ def paired_answer(points: Sequence[Mapping[str, Any]], controllers: Sequence[str
         verdict = {"a": "loses", "b": "beats the winner", "tie": "ties", "n/a": "n/a"}[pr.verdict]
         margin = (("n/a (no per-plant runs)" if not out["paired"] else f"n/a ({pr.n} plants paired, fewer than 2)")
                   if pr.verdict == "n/a" else
-                  f"{pr.ratio:.3g}x [{pr.ci[0]:.3g}, {pr.ci[1]:.3g}], winner better on {pr.wins_a} of {pr.n}")
+                  f"{_x(pr.ratio)}x [{_x(pr.ci[0])}, {_x(pr.ci[1])}], winner better on {pr.wins_a} of {pr.n}")
         out["others"][c] = {"label": best["label"], "w_tv": best["w_tv"], "tv_tau": best["tv_tau"],
                             "rms_e": best["rms_e"], "ratio": pr.ratio, "ci": list(pr.ci), "wins": pr.wins_a,
                             "n": pr.n, "left_out": pr.left_out, "verdict": verdict, "margin": margin,
@@ -249,6 +249,11 @@ def paired_answer(points: Sequence[Mapping[str, Any]], controllers: Sequence[str
     elif out["others"]:
         out["runner_up"] = min(out["others"], key=lambda c: out["others"][c].get("rms_e", math.inf))
     return out
+
+
+def _x(ratio: float) -> str:
+    """A ratio with the digits that tell it from 1 (1.003, 0.539, 36.9)."""
+    return f"{ratio:.3f}" if abs(ratio) < 10 else f"{ratio:.3g}"
 
 
 def saturation(points: Sequence[Mapping[str, Any]]) -> str:

@@ -390,7 +390,8 @@ def _cell(pa: Mapping[str, Any], name: str) -> str:
     if not w:
         return "no clean set"
     if w["controller"] == name:
-        return "**wins**"
+        ru = pa.get("runner_up")
+        return "**lowest median**, a tie" if ru is not None and pa["others"][ru]["verdict"] == "ties" else "**wins**"
     o = pa["others"].get(name)
     if o is None:
         return "not tuned"
@@ -404,7 +405,7 @@ def paired_table(doc: Mapping[str, Any]) -> list[str]:
     over the runner-up, where rafsmsc and rafsmsc-sampled stand (all paired on the same
     held-out plants)."""
     shown = [n for n in ta.RAFSMSC_NAMES if n in doc["controllers"]]
-    lines = ["| condition | noise | winner (median TV(tau) [N m]) | margin over the runner-up |"
+    lines = ["| condition | noise | lowest median RMS (its median TV(tau) [N m]) | margin over the runner-up |"
              + "".join(f" {n} |" for n in shown), "|---" * (4 + len(shown)) + "|"]
     for pa in paired_answers(doc):
         w = pa.get("winner")
@@ -419,7 +420,9 @@ def paired_table(doc: Mapping[str, Any]) -> list[str]:
             o = pa["others"][ru]
             margin = f"{o['label'] or ru}: " + (f"{o['verdict']}, {o['margin']}" if o["verdict"] == "ties"
                                                 else o["margin"])
-        lines.append(f"| {pa['describe']} | {NOISE[pa['noise']]} | {w['label']} ({w['tv_tau']:.3g}){fixed} | "
+        tie = ru is not None and pa["others"][ru]["verdict"] == "ties"
+        who = f"a tie: {w['label']} and {pa['others'][ru]['label']}" if tie else w["label"]
+        lines.append(f"| {pa['describe']} | {NOISE[pa['noise']]} | {who} ({w['tv_tau']:.3g}){fixed} | "
                      f"{margin} |" + "".join(f" {_cell(pa, n)} |" for n in shown))
     return lines
 
