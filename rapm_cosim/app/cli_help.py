@@ -78,8 +78,12 @@ PAGES: dict[str, tuple[str, str]] = {
     "check-swap": ("can B.fmu replace A.fmu in the shipped systems? "
                    "(exit 0 yes, 1 no: every blocking difference listed, 2 bad arguments)",
                    "  rapm-cosim check-swap fmus/RapmPlant.fmu fmus/RapmPlantNative.fmu\n"
-                   "  rapm-cosim check-swap fmus/RapmPlant.fmu Their.fmu --rename tau1=tau_a1 "
+                   "  rapm-cosim check-swap fmus/RapmPlant.fmu Their.fmu --rename tau_a1=tau1 "
                    "--write-mapping out/their.ssd"),
+    "describe": ("a component's ports and parameters: units, defaults, ranges (values are SI)",
+                 "  rapm-cosim describe plant\n"
+                 "  rapm-cosim describe rafsmsc-sampled\n"
+                 "  rapm-cosim describe fmus/RapmPlantNative.fmu"),
     "fuzzy-table": ("(development) build or check the shipped fuzzy control surface",
                     "  rapm-cosim fuzzy-table --check\n"
                     "  rapm-cosim fuzzy-table --regenerate --output /tmp/surface.npz"),
@@ -94,6 +98,11 @@ PAGES: dict[str, tuple[str, str]] = {
              "  rapm-cosim tune --out out/tune-ctc --controller ctc ctc-sampled --condition 0.004 1 --weights 1\n"
              "  rapm-cosim run rose-rafsmsc --parameter-set out/tune/tuned-rafsmsc-h1ms-omega1-w_tv1.ssv "
              "--stop-time 3.14159 --out out/tuned"),
+    "tune-check": ("check the tuner's answer: a dense grid for the CTC family, restarts from other seeds for the "
+                   "others (within 5 %, or the report says not converged)",
+                   "  rapm-cosim tune-check --out out/tune-check --workers 2\n"
+                   "  rapm-cosim tune-check --out out/check-ctc --controller ctc --condition 0.001 1 --weights 1 "
+                   "--grid-points 5"),
     "study montecarlo": ("the paper's claim over sampled plants: CTC, RAFSMSC and the ablations on the same draws",
                          "  rapm-cosim study montecarlo --out out/montecarlo --workers 2\n"
                          "  rapm-cosim study montecarlo --out out/mc-quick --runs 5 --controllers ctc rafsmsc"),

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.app.describe import CHECKABLE
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.common.results import Results
 from rapm_cosim.sim.metrics import Metrics, StreamingMetrics
@@ -125,8 +126,12 @@ class Run:
         return self.out_dir / "results.csv" if self.out_dir is not None else None
 
     def summary(self) -> str:
-        """One line: system, scenario, algorithm, errors [mm], run time [s], output folder."""
+        """One line: system, scenario, algorithm, every FMU swapped in (``with plant =
+        RapmPlantNative.fmu``), errors [mm], run time [s], output folder."""
         head = f"{self.system} / {self.scenario or 'file parameters'} / {self.algorithm} ({self.runner})"
+        swapped = self.info.get("swapped") or {}
+        if swapped:
+            head += " with " + ", ".join(f"{c} = {Path(str(p)).name}" for c, p in swapped.items())
         parts = [head]
         rms_e, rms_contour = self.info.get("rms_e"), self.info.get("rms_contour")  # also without the torque metrics
         if isinstance(rms_e, float) and isinstance(rms_contour, float):
@@ -153,6 +158,22 @@ class Run:
         if not self.completed:
             raise RunFailedError(self)
         return self
+
+
+def read_run(out_dir: Path | str) -> Run:
+    """The run whose files are in ``out_dir`` (``results.csv``, ``results.units.json``,
+    ``metrics.json``), as :func:`run_system` returned it (without the warnings)."""
+    import json
+
+    out = Path(out_dir)
+    info = json.loads((out / "metrics.json").read_text())
+    system = info.get("system") or info.get("controller") or str(out)
+    results = Results.read(out / "results.csv").with_outcome(
+        status=info.get("status", "completed"), error=info.get("error"), reason=info.get("termination_reason"),
+        algorithm=info.get("algorithm", "gauss-seidel"), fmus=dict(info.get("fmus") or {}))
+    return Run(system=str(system), scenario=info.get("scenario"), algorithm=info.get("algorithm", "gauss-seidel"),
+               runner=info.get("runner", ""), results=results, metrics=Metrics.from_mapping(info), info=info,
+               out_dir=out)
 
 
 def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[Any, dict[str, Any]]:
@@ -225,6 +246,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     ``strict`` refuses an FMU whose modelDescription fails strict validation for a harmless
     reason (by default a warning).
     """
+    from rapm_cosim.app.describe import check_plan_ranges, system_port_finder, with_units
     from rapm_cosim.common import interrupts
     from rapm_cosim.common.errors import StartError
     from rapm_cosim.master import CosimError, CosimWarning, RunOptions, load_system, planned
@@ -237,8 +259,9 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
         warnings.simplefilter("always", CosimWarning)
         if not shipped:  # its reading problems are reported with the planner's, in one report
             sys_desc = load_system(sys_desc, collect=True)
-    overrides = {**overrides, **(params or {})}
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
+    overrides = {**overrides, **with_units(params or {}, system_port_finder(sys_desc, swaps))}
+    sys_desc = _without_default_bindings(sys_desc, swaps)
     _check_step(sys_desc, step, overrides, swaps)
     if not sys_desc.reading_problems:
         check_parameters(sys_desc, overrides, swaps)
@@ -250,8 +273,12 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
+            check_plan_ranges(plan)
+            _check_sample_period(plan)
             info: dict[str, Any] = {"system": system, "scenario": scenario_name, "algorithm": algorithm,
                                     "runner": runner, "fmus": plan.fmu_sources(), "stop_time": plan.stop_time}
+            if swaps:  # the components run by another FMU than the system's (--fmu)
+                info["swapped"] = {c: plan.fmu_sources().get(c, p) for c, p in swaps.items()}
             streamed = StreamingMetrics(["time", *plan.columns], sources=metric_sources(plan))
             seen = RowsSeen()
 
@@ -360,13 +387,80 @@ def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any],
                              f"params={{'controller.h': {step!r}}} with step={step!r}, or do not pass step")
 
 
-#: FMUs whose parameters can be checked in process before a run (model name -> component model)
-_CHECKABLE = {"RapmPlant": "RapmPlant", "RapmPlantNative": "RapmPlant", "RoseTrajectory": "RoseTrajectory",
-              "RoseTrajectoryNative": "RoseTrajectory", "CtcControllerNative": "CtcController",
-              "CtcController": "CtcController", "RafsmscController": "RafsmscController",
-              "CtcIntegralController": "CtcIntegralController", "CtcSampledController": "CtcSampledController",
-              "RafsmscSampledController": "RafsmscSampledController",
-              "RafsmscControllerNative": "RafsmscController"}
+def _same_value(a: Any, b: Any) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b or a == b
+    try:
+        return float(a) == float(b)
+    except (TypeError, ValueError):
+        return a == b
+
+
+def _without_default_bindings(sys_desc: Any, swaps: Mapping[str, str]) -> Any:
+    """``sys_desc`` without the bindings of a swapped-in FMU that it lacks and that bind the
+    default of the FMU it replaces (the scenarios bind ``noise_pos = 0``: "no noise", what a
+    controller without noise parameters does anyway). What is left of those the master
+    skips with a warning: only a binding that asks for something the swapped FMU cannot do
+    (``--scenario noise`` on a controller without noise)."""
+    import dataclasses
+
+    from rapm_cosim.app.describe import fmu_ports, system_port_finder
+
+    if not swaps:
+        return sys_desc
+    own = system_port_finder(sys_desc, {})
+    drop: set[tuple[str, str]] = set()
+    bound = sys_desc.parameter_values()
+    for comp, path in swaps.items():
+        try:
+            has = {p.name for p in fmu_ports(path)}
+        except Exception:  # not an FMU fmpy reads: the master reports it
+            continue
+        for (c, var), p in bound.items():
+            port = own(f"{c}.{var}") if c == comp and var not in has else None
+            if port is not None and _same_value(p.value, port.start):
+                drop.add((c, var))
+    if not drop:
+        return sys_desc
+
+    def kept(binding: Any, component: str | None) -> Any:
+        """``binding`` without the dropped names (``component``: its component; None: the system's)."""
+        def name_of(n: str) -> tuple[str, str] | None:
+            return (component, n) if component is not None else sys_desc.split_name(n)
+
+        params = tuple(q for q in binding.parameters if name_of(binding.prefix + q.name) not in drop)
+        return dataclasses.replace(binding, parameters=params)
+
+    components = tuple(dataclasses.replace(c, parameter_bindings=tuple(kept(b, c.name) for b in c.parameter_bindings))
+                       for c in sys_desc.components)
+    system = tuple(kept(b, None) for b in sys_desc.parameter_bindings)
+    return dataclasses.replace(sys_desc, components=components, parameter_bindings=system)
+
+
+def _check_sample_period(plan: Any) -> None:
+    """A controller of this package runs n >= 1 samples of its period h per communication
+    step: an h that does not divide the run's step is refused before the run (it would
+    fail at t = 0)."""
+    from rapm_cosim.fmu.components import samples_per_step
+
+    for comp in plan.components:
+        md = comp.model_description
+        if not CHECKABLE.get(str(md.modelName), "").endswith("Controller"):
+            continue
+        v = next((x for x in md.modelVariables if x.name == "h"), None)
+        if v is None:
+            continue
+        given = [value for vr, _t, value in comp.parameters if vr == v.valueReference]
+        try:
+            h = float(given[-1] if given else v.start)
+        except (TypeError, ValueError):
+            continue
+        if not (math.isfinite(h) and h > 0):
+            raise ParameterError(f"{comp.name}.h", h, "a sample period > 0 [s]")
+        if samples_per_step(plan.step_size, h) is None:
+            raise ParameterError(f"{comp.name}.h", h, f"a sample period [s] that divides the communication step "
+                                 f"{plan.step_size!r} s (step = n h, n = 1, 2, ...): set both, e.g. "
+                                 f"params={{'{comp.name}.h': {plan.step_size!r}}}, or a step of n h")
 
 
 def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> None:
@@ -379,7 +473,7 @@ def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[
 
     bound = sys_desc.parameter_values()
     for comp in sys_desc.components:
-        model = _CHECKABLE.get(_model_name(sys_desc, comp, fmus))
+        model = CHECKABLE.get(_model_name(sys_desc, comp, fmus))
         if model is None:
             continue
         cls = COMPONENTS[model]
