@@ -84,6 +84,9 @@ def hierarchy_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     shutil.copy(built["Types"], out / "types_enum.fmu")
     built["TypesEnum"] = out / "types_enum.fmu"
     _make_enumeration(built["TypesEnum"], ("mode", "mode_out"))
+    shutil.copy(built["Types"], out / "types_enum_in.fmu")
+    built["TypesEnumIn"] = out / "types_enum_in.fmu"
+    _make_enumeration(built["TypesEnumIn"], ("mode", "m_in", "mode_out"))
     for name, fmu in built.items():
         shutil.copy(fmu, res / f"{name}.fmu")
     return out / "sys"
@@ -558,18 +561,113 @@ def test_a_collected_reading_keeps_what_could_be_read(tmp_path: Path) -> None:
     assert system.unread("sink") and system.unread("sink.u1") and not system.unread("src")
 
 
-@pytest.mark.parametrize("transformation", ["BooleanMappingTransformation", "IntegerMappingTransformation",
-                                            "EnumerationMappingTransformation"])
-def test_a_mapping_transformation_on_a_connection_is_refused_naming_it(tmp_path: Path, transformation: str) -> None:
-    # the master's connections carry a factor and an offset only: a map would be dropped
-    text = (SYSTEMS / "two_level.ssd").read_text().replace(
-        '<ssc:LinearTransformation factor="2" offset="1"/>',
-        f'<ssc:{transformation}><ssc:MapEntry source="1" target="2"/></ssc:{transformation}>')
+# ------------------------------------------------------------------------ mapping transformations on connections
+MAP_N = {0: 2, 1: 1, 2: 2, 3: 1, 4: 2}  # a.n -> e.m_in (Mode), as connection_mapping.ssd
+MAP_MODE = {1: 10, 2: 20}  # e.mode_out (Mode) -> f.m_in (Integer)
+MAP_NAMES = {1: 2, 2: 1}  # e.mode_out -> g.m_in by item names, Slow <-> Fast
+MAPPED_OPTIONS = RunOptions(step_size=0.25, stop_time=1.0, record=("g.flag",))
+
+
+def _mapping_by_hand(folder: Path) -> SystemDescription:
+    """connection_mapping.ssd without its maps: Integer ports throughout (``mode`` 0, so that
+    ``mode_out`` is ``m_in``); the test applies the maps to its columns."""
+    res = folder / "resources"
+    return SystemDescription(
+        name="connection_mapping",
+        components=tuple(Component(n, str(res / "Types.fmu")) for n in "aefg"),
+        connections=(Connection("a", "n", "e", "m_in"), Connection("e", "mode_out", "f", "m_in"),
+                     Connection("e", "mode_out", "g", "m_in"), Connection("a", "odd", "g", "flag")),
+        parameter_bindings=_binding(**{"e.mode": 0, "f.mode": 0, "g.mode": 0}))
+
+
+def test_mapping_transformations_on_connections_map_every_value(hierarchy_dir: Path) -> None:
+    mapped = run(hierarchy_dir / "connection_mapping.ssd", MAPPED_OPTIONS)
+    plain = run(_mapping_by_hand(hierarchy_dir), MAPPED_OPTIONS)
+    assert list(mapped.columns) == list(plain.columns)
+    by_hand = {
+        "e.mode_out": [MAP_N[v] for v in plain.columns["e.mode_out"]],
+        "f.mode_out": [MAP_MODE[MAP_N[v]] for v in plain.columns["f.mode_out"]],
+        "g.mode_out": [MAP_NAMES[MAP_N[v]] for v in plain.columns["g.mode_out"]],
+        "g.flag": [not v for v in plain.columns["g.flag"]],
+    }
+    assert set(plain.columns["e.mode_out"]) == {0, 1, 2, 3}  # every source but 4 is used
+    for col, values in by_hand.items():
+        assert [type(v)(x) for v, x in zip(values, mapped.columns[col], strict=True)] == values, col
+    for col in ("a.n", "a.odd", "a.y"):  # the rest as without the maps
+        assert np.array_equal(mapped.columns[col], plain.columns[col]), col
+
+
+def test_a_value_a_connections_map_does_not_list_fails_the_run_naming_both(hierarchy_dir: Path,
+                                                                          tmp_path: Path) -> None:
+    from rapm_cosim.master import CosimError
+
+    text = (hierarchy_dir / "connection_mapping.ssd").read_text().replace(
+        '<ssc:MapEntry source="3" target="1"/>', "")
+    (tmp_path / "resources").symlink_to(hierarchy_dir / "resources")
     (tmp_path / "t.ssd").write_text(text)
-    with pytest.raises(SspError) as info:
-        read_ssd(tmp_path / "t.ssd")
-    assert f"ssc:{transformation} is not supported on a connection" in str(info.value)
-    assert 'startElement="g" startConnector="y" endElement="h" endConnector="u1"' in str(info.value)
+    with pytest.raises(CosimError) as info:
+        run(tmp_path / "t.ssd", MAPPED_OPTIONS)
+    message = str(info.value)
+    assert "connection a.n -> e.m_in: the value 3 is not a source of its ssc:IntegerMappingTransformation" in message
+    assert "t = 0.75" in message or "0.75" in message
+
+
+@pytest.mark.parametrize(("old", "new", "problem"), [
+    ('source="Slow" target="Fast"', 'source="Slow" target="Medium"',
+     "ssc:EnumerationMappingTransformation: 'Medium' is not an item of g.m_in's enumeration 'Mode' (items: Slow, Fast)"),
+    ('source="1" target="10"', 'source="1" target="3"', None),  # f.m_in is Integer: 3 is fine
+    ('source="3" target="1"', 'source="3" target="3"',
+     "ssc:IntegerMappingTransformation: 3 is not a value of e.m_in's enumeration 'Mode' (values: Slow=1, Fast=2)"),
+    ('<ssc:BooleanMappingTransformation>\n          <ssc:MapEntry source="false" target="true"/>\n'
+     '          <ssc:MapEntry source="true" target="false"/>\n        </ssc:BooleanMappingTransformation>',
+     '<ssc:IntegerMappingTransformation><ssc:MapEntry source="0" target="1"/></ssc:IntegerMappingTransformation>',
+     "ssc:IntegerMappingTransformation maps"),
+])
+def test_a_connections_map_is_checked_against_both_ends(hierarchy_dir: Path, tmp_path: Path, old: str, new: str,
+                                                        problem: str | None) -> None:
+    text = (hierarchy_dir / "connection_mapping.ssd").read_text()
+    assert old in text
+    (tmp_path / "resources").symlink_to(hierarchy_dir / "resources")
+    (tmp_path / "t.ssd").write_text(text.replace(old, new))
+    if problem is None:
+        check_system(tmp_path / "t.ssd", MAPPED_OPTIONS)
+        return
+    with pytest.raises(SystemValidationError) as info:
+        check_system(tmp_path / "t.ssd", MAPPED_OPTIONS)
+    assert problem in str(info.value)
+
+
+def test_a_connection_without_its_map_is_a_type_mismatch(hierarchy_dir: Path, tmp_path: Path) -> None:
+    text = re.sub(r"<ssc:IntegerMappingTransformation>.*?</ssc:IntegerMappingTransformation>", "",
+                  (hierarchy_dir / "connection_mapping.ssd").read_text(), count=1, flags=re.S)
+    (tmp_path / "resources").symlink_to(hierarchy_dir / "resources")
+    (tmp_path / "t.ssd").write_text(text)
+    with pytest.raises(SystemValidationError, match="type mismatch, a.n is Integer but e.m_in is Enumeration"):
+        check_system(tmp_path / "t.ssd", MAPPED_OPTIONS)
+
+
+def test_a_connections_map_is_read_written_and_refused_where_it_cannot_be_one(tmp_path: Path) -> None:
+    from rapm_cosim.master import write_ssd
+    from rapm_cosim.master.ssp import ValueMapping
+
+    system = read_ssd(SYSTEMS / "connection_mapping.ssd")
+    maps = {str(c): c.mapping for c in system.connections}
+    assert maps["a.n -> e.m_in"] == ValueMapping("Integer", ((0, 2), (1, 1), (2, 2), (3, 1), (4, 2)))
+    assert maps["e.mode_out -> g.m_in"] == ValueMapping("Enumeration", (("Slow", "Fast"), ("Fast", "Slow")))
+    assert maps["a.odd -> g.flag"] == ValueMapping("Boolean", ((False, True), (True, False)))
+    write_ssd(system, tmp_path / "w.ssd")
+    assert [c.mapping for c in read_ssd(tmp_path / "w.ssd").connections] == [c.mapping for c in system.connections]
+    text = (SYSTEMS / "connection_mapping.ssd").read_text()
+    for old, new, problem in [
+        ('<ssc:MapEntry source="4" target="2"/>', '<ssc:MapEntry source="3" target="2"/>', "the source 3 is listed twice"),
+        ('<ssc:MapEntry source="4" target="2"/>', '<ssc:MapEntry source="four" target="2"/>',
+         "source='four' is not a valid Integer"),
+        ("</ssc:BooleanMappingTransformation>", '</ssc:BooleanMappingTransformation><ssc:LinearTransformation/>',
+         "has more than one transformation"),
+    ]:
+        (tmp_path / "t.ssd").write_text(text.replace(old, new))
+        with pytest.raises(SspError, match=problem):
+            read_ssd(tmp_path / "t.ssd")
 
 
 def test_a_nested_descriptions_fmus_are_where_its_own_folder_names_them(tmp_path: Path) -> None:

@@ -132,6 +132,8 @@ def unsupported(order: Sequence[Any]) -> str | None:
         if getattr(inst, "kind", "CoSimulation") != "CoSimulation":  # integrated by the master
             return f"component {inst.name!r} is a model-exchange FMU"
         cp = inst.plan
+        if any(getattr(ln, "mapping", None) is not None for ln in cp.inputs):  # applied by Instance._make_setter
+            return f"component {inst.name!r} has an input fed through a mapping transformation"
         if any(s.type != "Real" for s in cp.slots) or any(ln.type != "Real" for ln in cp.inputs):
             return f"component {inst.name!r} exchanges a value other than Real"
         if any(getattr(x, "element", -1) >= 0 for x in (*cp.slots, *cp.inputs)):

@@ -219,7 +219,14 @@ class Instance:
         src = [ln.source for ln in links]
         transformed = converts(links)
         pick: Callable[[list[Any]], Sequence[Any]]
-        if transformed:
+        if any(ln.mapping is not None for ln in links):  # a connection's mapping transformation
+            mapped = [(ln.source, ln.mapping) for ln in links]
+
+            def pick_mapped(values: list[Any]) -> list[Any]:
+                return [values[i] if m is None else m(values[i]) for i, m in mapped]
+
+            pick = pick_mapped
+        elif transformed:
             coeffs = [(ln.source, ln.factor, ln.offset) for ln in links]
 
             def pick_transformed(values: list[Any]) -> list[float]:

@@ -177,9 +177,44 @@ class Slot:
         return self.feedthrough and self.variability != "continuous"
 
 
+class UnmappedValue(ValueError):
+    """A connection's mapping transformation met a value its table does not list."""
+
+
+@dataclass(frozen=True)
+class LinkMapping:
+    """A connection's Boolean, Integer or Enumeration mapping transformation as the master
+    applies it: ``table`` maps the start's value to the end's (Booleans, integers: an
+    Enumeration's item values); ``connection`` and ``element`` name it, ``names`` the
+    Enumeration items of the start's values (for the message)."""
+
+    connection: str
+    element: str
+    table: tuple[tuple[Any, Any], ...]
+    names: tuple[tuple[int, str], ...] = ()
+    _lookup: dict[Any, Any] = field(default_factory=dict, compare=False, hash=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._lookup.update(self.table)
+
+    def __call__(self, value: Any) -> Any:
+        """The mapped value; :class:`UnmappedValue` naming the connection and the value where the
+        table lists none (a value passed through would be a silently wrong one)."""
+        try:
+            return self._lookup[value]
+        except (KeyError, TypeError):
+            pass
+        named = dict(self.names)
+        shown = f"{value!r} ({named[value]!r})" if value in named else repr(value)
+        sources = ", ".join(f"{s!r} ({named[s]!r})" if s in named else repr(s) for s, _ in self.table)
+        raise UnmappedValue(f"connection {self.connection}: the value {shown} is not a source of its "
+                            f"{self.element} (sources: {sources or 'none'})") from None
+
+
 @dataclass(frozen=True)
 class Link:
-    """An input (or parameter) of a component fed by a slot."""
+    """An input (or parameter) of a component fed by a slot: the slot's value, converted
+    (``factor * value + offset``) or mapped (``mapping``)."""
 
     source: int  # slot index
     value_reference: int
@@ -187,6 +222,7 @@ class Link:
     factor: float = 1.0
     offset: float = 0.0
     element: int = -1  # an array's element, as Slot.element
+    mapping: LinkMapping | None = None
 
 
 @dataclass
@@ -652,6 +688,8 @@ class _Planner:
             found.append(f"connection {c}: {c.start_element}.{c.start_connector} has the shape "
                          f"{list(fixed_shape(sv) or ())} but {c.end_element}.{c.end_connector} "
                          f"{list(fixed_shape(ev) or ())}; an array connects to an array of the same dimensions")
+        elif c.mapping is not None:
+            found += self._mapping_problems(c, sv, ev)
         elif sv.type != ev.type:
             found.append(
                 f"connection {c}: type mismatch, {c.start_element}.{c.start_connector} is "
@@ -684,6 +722,57 @@ class _Planner:
         self.problems += found
         return not found
 
+    def _mapping_problems(self, c: Any, sv: Any, ev: Any) -> list[str]:
+        """What makes connection ``c``'s mapping transformation unusable between ``sv`` and ``ev``:
+        Boolean maps Boolean ends, Integer maps Integer and Enumeration ends (an Enumeration by
+        its item values), Enumeration maps Enumeration ends by item names; every value it maps
+        to must be one the end takes."""
+        m = c.mapping
+        allowed = {"Boolean": ("Boolean",), "Integer": (*INTEGER_RANGES, "Enumeration"),
+                   "Enumeration": ("Enumeration",)}[m.kind]
+        bad = [f"{end} is {v.type}" for end, v in ((f"{c.start_element}.{c.start_connector}", sv),
+                                                  (f"{c.end_element}.{c.end_connector}", ev))
+               if v.type not in allowed]
+        if bad:
+            return [f"connection {c}: {m.element} maps {' or '.join(allowed)} values, but {' and '.join(bad)}"]
+        try:
+            self._link_mapping(c, sv, ev)
+        except ValueError as exc:
+            return [f"connection {c}: {m.element}: {exc}"]
+        return []
+
+    def _link_mapping(self, c: Any, sv: Any, ev: Any) -> LinkMapping:
+        """Connection ``c``'s mapping in the FMUs' values (ValueError naming a value that the end
+        it belongs to does not take)."""
+        m = c.mapping
+
+        def items(v: Any) -> dict[str, int]:
+            return {str(i.name): int(i.value) for i in getattr(v.declaredType, "items", None) or []}
+
+        def fmu_value(value: Any, v: Any, end: str) -> Any:
+            if m.kind == "Boolean":
+                return bool(value)
+            declared = items(v)
+            if m.kind == "Enumeration":
+                if value not in declared:
+                    raise ValueError(f"{value!r} is not an item of {end}'s enumeration {_enum_name(v)!r} "
+                                     f"(items: {', '.join(declared) or 'none declared'})")
+                return declared[value]
+            if v.type == "Enumeration":
+                if value not in declared.values():
+                    raise ValueError(f"{value!r} is not a value of {end}'s enumeration {_enum_name(v)!r} "
+                                     f"(values: {', '.join(f'{k}={n}' for k, n in declared.items()) or 'none'})")
+            else:
+                low, high = INTEGER_RANGES[v.type]
+                if not low <= int(value) <= high:
+                    raise ValueError(f"{value!r} is out of the range of {end}, {v.type} [{low}, {high}]")
+            return int(value)
+
+        start, end = f"{c.start_element}.{c.start_connector}", f"{c.end_element}.{c.end_connector}"
+        table = tuple((fmu_value(s, sv, start), fmu_value(t, ev, end)) for s, t in m.table)
+        names = tuple((n, name) for name, n in items(sv).items()) if sv.type == "Enumeration" else ()
+        return LinkMapping(str(c), m.element, table, names)
+
     def _unit(self, comp: str, connector: str, v: Any) -> str | None:
         """The unit a connection end carries: its FMU variable's (the FMU that runs, the new
         one after an FMU override); a system connector declaring another unit is checked
@@ -715,8 +804,10 @@ class _Planner:
                 factor, offset = factor * conv.factor, factor * conv.offset + offset
         shape = fixed_shape(ev) or ()
         first = self.slot_of[(c.start_element, c.start_connector)]
+        mapping = None if c.mapping is None else self._link_mapping(
+            c, self.variables[c.start_element][c.start_connector], ev)
         links = [Link(source=first + k, value_reference=ev.valueReference, type=ev.type, factor=factor,
-                      offset=offset, element=k if shape else -1) for k in range(math.prod(shape))]
+                      offset=offset, element=k if shape else -1, mapping=mapping) for k in range(math.prod(shape))]
         if ev.causality == "parameter":
             self.plans[c.end_element].init_links.extend(links)
             return

@@ -76,7 +76,8 @@ def write_mapping(report: SwapReport, path: str | Path, *, system: str | None = 
                                  b.units if conn.end_element == comp else None)
         # the transformation does the unit conversion: a conforming tool must not convert again
         connections.append(Connection(conn.start_element, s, conn.end_element, e, uc.transformation,
-                                      suppress_unit_conversion=uc.transformation is not None))
+                                      suppress_unit_conversion=uc.transformation is not None,
+                                      mapping=conn.mapping))
     new = dataclasses.replace(base, components=tuple(components), connections=tuple(connections))
     if path.suffix.lower() == ".ssp":
         return write_ssp(new, {c.name: c.source for c in new.components}, path)

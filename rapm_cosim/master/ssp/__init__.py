@@ -31,6 +31,7 @@ from rapm_cosim.master.ssp.model import (
     ParameterBinding,
     SystemDescription,
     Unit,
+    ValueMapping,
 )
 from rapm_cosim.master.ssp.reader import (
     SspProblems,
@@ -74,6 +75,7 @@ __all__ = [
     "Unit",
     "Value",
     "ValueCoercionError",
+    "ValueMapping",
     "SspProblems",
     "check_fmu",
     "coerce_value",

@@ -14,7 +14,9 @@ The reader parses every ``ssd:System`` (nested in ``ssd:Elements``, or read from
   composed (the first applied first); a chain without transformations keeps the unit
   conversion between its two FMUs (the conversions through the system connectors' units
   compose to it); a chain with one needs every unit declared along it to be the same
-  (refused otherwise: the master knows the FMUs' units only at the ends);
+  (refused otherwise: the master knows the FMUs' units only at the ends); a mapping
+  transformation (Boolean, Integer, Enumeration) is carried to the joined connection where it
+  is the chain's only transformation (refused otherwise);
 * **signal dictionaries**: the connectors of every ``ssd:SignalDictionaryReference`` to one
   dictionary (defined in the reference's system or an enclosing one) are that dictionary's
   entries, one signal each: an output connected to an entry feeds every input connected to it
@@ -277,9 +279,15 @@ class _Flattener:
         for e in chain:
             transformation = compose(transformation, e.connection.transformation)
         suppress = any(e.connection.suppress_unit_conversion for e in chain)
-        self._check_steps(self._steps(chain), " -> ".join(f"{e.connection} (in {e.where})" for e in chain))
+        what = " -> ".join(f"{e.connection} (in {e.where})" for e in chain)
+        self._check_steps(self._steps(chain), what)
+        mappings = [e.connection.mapping for e in chain if e.connection.mapping is not None]
+        if mappings and (len(mappings) > 1 or transformation is not None):
+            self.problem(SspError(self.root.file, what, "a mapping transformation with another transformation "
+                                  "along the chain of connections is not supported (one transformation per chain)"))
         return Connection(_dotted(start[0]), start[2], _dotted(end[0]), end[2],
-                          transformation=transformation, suppress_unit_conversion=suppress)
+                          transformation=transformation, suppress_unit_conversion=suppress,
+                          mapping=mappings[0] if len(mappings) == 1 and transformation is None else None)
 
     def _check_steps(self, steps: list[tuple[str, str, bool, bool]], what: str) -> None:
         """The master applies one unit conversion, between the units at the two ends, then one
@@ -351,10 +359,19 @@ class _Flattener:
         what = f"parameter {p.name!r} bound through " + " -> ".join(f"{e.connection} (in {e.where})" for e in chain)
         if transformation is not None and p.type != "Real":
             self.problem(SspError(self.root.file, what, f"a LinearTransformation needs a Real value, not {p.type}"))
+        value = p.value
+        for m in (e.connection.mapping for e in chain if e.connection.mapping is not None):
+            table = dict(m.table)
+            if m.kind != p.type or value not in table:
+                why = (f"the {p.type} value {value!r}" if m.kind != p.type else
+                       f"the value {value!r} is not a source of the map (sources: {', '.join(repr(k) for k in table)})")
+                self.problem(SspError(self.root.file, what, f"{m.element}: {why}"))
+                break
+            value = table[value]
         first = (p.unit or "", self._unit(chain[0].start) or "", p.transformation is not None,
                  p.suppress_unit_conversion)
         self._check_steps([first, *self._steps(chain)], what)
-        return dataclasses.replace(p, name=f"{_dotted(end[0])}.{end[2]}", unit=unit,
+        return dataclasses.replace(p, name=f"{_dotted(end[0])}.{end[2]}", unit=unit, value=value,
                                    transformation=transformation, suppress_unit_conversion=suppress)
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "ParameterBinding",
     "SystemDescription",
     "Unit",
+    "ValueMapping",
 ]
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -183,8 +184,26 @@ class Component:
 
 
 @dataclass(frozen=True)
+class ValueMapping:
+    """An ``ssc:BooleanMappingTransformation``, ``ssc:IntegerMappingTransformation`` or
+    ``ssc:EnumerationMappingTransformation`` (``kind``: Boolean, Integer, Enumeration): its
+    ``ssc:MapEntry`` s as ``(source, target)`` pairs of Booleans, integers or enumeration item
+    names. A value that is no source of the table has no target (SSP gives none)."""
+
+    kind: str
+    table: tuple[tuple[Value, Value], ...]
+
+    @property
+    def element(self) -> str:
+        """The element as SSP names it (``ssc:IntegerMappingTransformation``)."""
+        return f"ssc:{self.kind}MappingTransformation"
+
+
+@dataclass(frozen=True)
 class Connection:
-    """``start_element.start_connector -> end_element.end_connector``."""
+    """``start_element.start_connector -> end_element.end_connector``, its value transformed
+    by a ``transformation`` (Real ends) or a ``mapping`` (Boolean, Integer and Enumeration
+    ends; at most one of them)."""
 
     start_element: str
     start_connector: str
@@ -193,6 +212,7 @@ class Connection:
     transformation: LinearTransformation | None = None
     #: SSP ``suppressUnitConversion``: no unit conversion; the transformation (if any) alone
     suppress_unit_conversion: bool = False
+    mapping: ValueMapping | None = None
 
     def __str__(self) -> str:
         return (

@@ -10,7 +10,9 @@ Supported: an ``ssd:System`` of ``ssd:Component`` s (FMUs) and nested ``ssd:Syst
 any depth, components of type ``application/x-ssp-definition`` (another ``.ssd``) and
 ``application/x-ssp-package`` (another ``.ssp``, beside an ``.ssd`` on disk), with
 ``ssd:Connectors`` (on components and systems), ``ssd:Connections`` (to the system's own
-connectors too, optionally with an ``ssc:LinearTransformation``), ``ssd:ParameterBindings``
+connectors too, optionally with an ``ssc:LinearTransformation`` or a Boolean, Integer or
+Enumeration mapping transformation: the value mapped through its ``ssc:MapEntry`` table, a
+value the table does not list failing the run then), ``ssd:ParameterBindings``
 on any system (names relative to it: its connectors, ``component.variable``,
 ``Sub.component.variable``) and component (variable names), inline or from an ``.ssv`` file,
 with an optional ``prefix`` and an ``ssd:ParameterMapping`` (inline or an ``.ssm`` file;
@@ -20,8 +22,7 @@ FMU's unit); ``ssd:DefaultExperiment`` (a step size from the Open Simulation Pla
 or OpenModelica annotation: :mod:`~rapm_cosim.master.ssp.annotations`). :mod:`~rapm_cosim.master.ssp.hierarchy`
 flattens the systems into one :class:`SystemDescription` (components named by path);
 ``ssd:SignalDictionaries`` (inline or ``.ssb``) and ``ssd:SignalDictionaryReference`` s (a
-signal bus: one signal per entry). Not supported (refused, naming the element): mapping
-transformations on connections, non-linear transformations, the Binary type, an ``.ssp``
+signal bus: one signal per entry). Not supported (refused, naming the element): non-linear transformations, the Binary type, an ``.ssp``
 inside an ``.ssp``.
 Every problem found is reported at once (:class:`SspProblems`).
 
@@ -78,6 +79,7 @@ from rapm_cosim.master.ssp.model import (
     ParameterBinding,
     SystemDescription,
     Unit,
+    ValueMapping,
 )
 from rapm_cosim.master.ssp.values import Value, coerce_value
 from rapm_cosim.master.units import LinearTransformation
@@ -635,13 +637,19 @@ def _parse_connector(el: ET.Element, file: str) -> Connector:
 def _parse_connection(el: ET.Element, file: str) -> Connection:
     """A connection; an absent ``startElement``/``endElement`` names the system's own connector."""
     transformation = None
+    mapping = None
     for child in el:
         local = _short(child.tag)
+        if (transformation is not None or mapping is not None) and local.endswith("Transformation"):
+            raise SspError(file, _describe(el), f"has more than one transformation ({local} after another)")
         if child.tag == _qn(SSC, "LinearTransformation"):
             transformation = _linear(child, file)
+        elif child.tag.startswith("{" + SSC + "}") and local.removeprefix("ssc:") in _TABLES:
+            mapping = _value_mapping(child, file, _describe(el))
         elif local.endswith("Transformation"):
             raise SspError(file, _describe(el), f"{local} is not supported on a connection (only "
-                           "ssc:LinearTransformation)")
+                           "ssc:LinearTransformation and the Boolean, Integer and Enumeration mapping "
+                           "transformations)")
     return Connection(
         start_element=el.get("startElement", ""),
         start_connector=_required(el, "startConnector", file),
@@ -649,7 +657,28 @@ def _parse_connection(el: ET.Element, file: str) -> Connection:
         end_connector=_required(el, "endConnector", file),
         transformation=transformation,
         suppress_unit_conversion=_boolean_attr(el, "suppressUnitConversion"),
+        mapping=mapping,
     )
+
+
+def _value_mapping(el: ET.Element, file: str, owner: str) -> ValueMapping:
+    """A Boolean, Integer or Enumeration mapping transformation (``el``) of ``owner`` (the
+    element it transforms): its ``ssc:MapEntry`` s, each value of the transformation's type (an
+    Enumeration's: item names), a source listed once."""
+    vtype = _TABLES[_short(el.tag).removeprefix("ssc:")]
+    table: list[tuple[Value, Value]] = []
+    for m in el.findall(_qn(SSC, "MapEntry")):
+        pair: list[Value] = []
+        for attr in ("source", "target"):
+            raw = _required(m, attr, file)
+            try:
+                pair.append(raw.strip() if vtype == "Enumeration" else coerce_value(raw, vtype))
+            except ValueError:
+                raise SspError(file, f"{owner} <ssc:MapEntry>", f"{attr}={raw!r} is not a valid {vtype}") from None
+        if any(pair[0] == source for source, _ in table):
+            raise SspError(file, f"{owner} <ssc:MapEntry>", f"the source {pair[0]!r} is listed twice")
+        table.append((pair[0], pair[1]))
+    return ValueMapping(vtype, tuple(table))
 
 
 def _linear(el: ET.Element, file: str) -> LinearTransformation:
@@ -719,20 +748,19 @@ def _parse_binding(el: ET.Element, place: _Place, report: _Report, units: dict[s
 @dataclass(frozen=True)
 class _MappingEntry:
     """An ``ssm:MappingEntry``: the parameter ``source`` of the set binds ``target``,
-    transformed by a ``linear`` transformation or a ``table`` (Boolean, Integer or
-    Enumeration ``ssc:MapEntry`` s: ``kind`` names which)."""
+    transformed by a ``linear`` transformation or a ``mapping`` (a Boolean, Integer or
+    Enumeration table)."""
 
     source: str
     target: str
     suppress_unit_conversion: bool
     linear: LinearTransformation | None = None
-    kind: str | None = None
-    table: tuple[tuple[Value, Value], ...] = ()
+    mapping: ValueMapping | None = None
     element: str = ""
     file: str = ""  # the mapping it is read from (an .ssm, or the .ssd)
 
 
-#: the table transformations of a mapping entry and the SSP type their values have
+#: the table transformations of a mapping entry or a connection and the SSP type their values have
 _TABLES = {"BooleanMappingTransformation": "Boolean", "IntegerMappingTransformation": "Integer",
            "EnumerationMappingTransformation": "Enumeration"}
 
@@ -777,19 +805,7 @@ def _parse_entry(el: ET.Element, file: str) -> _MappingEntry:
         if child.tag == _qn(SSC, "LinearTransformation"):
             entry = dataclasses.replace(entry, linear=_linear(child, file))
         elif child.tag.startswith("{" + SSC + "}") and local in _TABLES:
-            vtype = _TABLES[local]
-            table = []
-            for m in child.findall(_qn(SSC, "MapEntry")):
-                pair: list[Value] = []
-                for attr in ("source", "target"):
-                    raw = _required(m, attr, file)
-                    try:
-                        pair.append(raw.strip() if vtype == "Enumeration" else coerce_value(raw, vtype))
-                    except ValueError:
-                        raise SspError(file, f"{element} <ssc:MapEntry>",
-                                       f"{attr}={raw!r} is not a valid {vtype}") from None
-                table.append((pair[0], pair[1]))
-            entry = dataclasses.replace(entry, kind=vtype, table=tuple(table))
+            entry = dataclasses.replace(entry, mapping=_value_mapping(child, file, element))
         elif local.endswith("Transformation"):
             raise SspError(file, element, f"{_short(child.tag)} is not supported")
     return entry
@@ -817,12 +833,12 @@ def _mapped(parameters: tuple[Parameter, ...], prefix: str, entries: tuple[_Mapp
             report.add(SspError(entry.file, entry.element, f"a LinearTransformation needs a Real parameter, "
                                 f"{p.name!r} is {p.type}"))
             continue
-        if entry.kind is not None:
-            if entry.kind != p.type:
-                report.add(SspError(entry.file, entry.element, f"ssc:{entry.kind}MappingTransformation on the {p.type} "
+        if entry.mapping is not None:
+            if entry.mapping.kind != p.type:
+                report.add(SspError(entry.file, entry.element, f"{entry.mapping.element} on the {p.type} "
                                     f"parameter {p.name!r}"))
                 continue
-            table = dict(entry.table)
+            table = dict(entry.mapping.table)
             if value not in table:
                 report.add(SspError(entry.file, entry.element, f"the value {value!r} of {p.name!r} is not a source of "
                                     f"the map (sources: {', '.join(repr(k) for k in table)})"))

@@ -164,6 +164,15 @@ def _write_connections(conns: ET.Element, connections: Iterable[Connection]) -> 
                 factor=repr(float(c.transformation.factor)),
                 offset=repr(float(c.transformation.offset)),
             )
+        if c.mapping is not None:
+            m_el = _sub(c_el, c.mapping.element)
+            for source, target in c.mapping.table:
+                _sub(m_el, "ssc:MapEntry", source=_map_value(source), target=_map_value(target))
+
+
+def _map_value(value: object) -> str:
+    """A map entry's value as SSP writes it (Booleans ``true``/``false``)."""
+    return ("true" if value else "false") if isinstance(value, bool) else str(value)
 
 
 def ssp_identifier(name: str) -> str:
