@@ -83,6 +83,7 @@ from rapm_cosim.master.instances import (
     Failure,
     Instance,
     InstanceCache,
+    Step,
     call,
     raise_call_status,
     release_folders,
@@ -282,12 +283,6 @@ def _execute(
         release_folders(freed)
 
 
-def _fn(inst: Instance, name: str) -> str:
-    """An FMI 2.0 function's name as the instance's binding calls it
-    (:meth:`~rapm_cosim.master.instances.Instance.function_name`)."""
-    return inst.function_name(name)
-
-
 def _initialize(
     instances: list[Instance], order: list[Instance], values: list[Any], t0: float,
     t_stop: float,
@@ -297,34 +292,34 @@ def _initialize(
     initialization mode (the inputs' values set there), the initial exchange, exit."""
     for inst in instances:
         if inst.state != "instantiated":  # a kept instance was reset (InstanceCache)
-            call(inst, "instantiate", _fn(inst, "fmi2Instantiate"), inst.instantiate)
+            call(inst, "instantiate", inst.step_name(Step.INSTANTIATE), inst.instantiate)
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2SetupExperiment"), inst.setup_experiment, t0, t_stop)
+        call(inst, "initialise", inst.step_name(Step.SETUP), inst.setup_experiment, t0, t_stop)
         inst.state = "ok"
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2SetReal/Integer/Boolean/String (parameters)"), inst.set_parameters)
+        call(inst, "initialise", inst.step_name(Step.SET_PARAMETERS), inst.set_parameters)
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2EnterInitializationMode"), inst.enter_initialization)
+        call(inst, "initialise", inst.step_name(Step.ENTER_INIT), inst.enter_initialization)
     for inst in instances:
         if inst.plan.input_values:
-            call(inst, "initialise", _fn(inst, "fmi2SetXxx (input start values)"), inst.set_parameters,
+            call(inst, "initialise", inst.step_name(Step.SET_INPUT_STARTS), inst.set_parameters,
                  inst.plan.input_values)
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2GetXxx (initial outputs)"), inst.get_outputs, values)
+        call(inst, "initialise", inst.step_name(Step.GET_INITIAL_OUTPUTS), inst.get_outputs, values)
     # Propagate the initial outputs along the connections, in the step order, until they
     # settle (an acyclic system settles within len(order) passes).
     for _ in range(len(order) + 1):
         before = list(values)
         for inst in order:
-            call(inst, "initialise", _fn(inst, "fmi2SetXxx (initial inputs)"), inst.set_inputs, values)
-            call(inst, "initialise", _fn(inst, "fmi2SetXxx (parameter connections)"), inst.set_init_links, values)
-            call(inst, "initialise", _fn(inst, "fmi2GetXxx (initial outputs)"), inst.get_outputs, values)
+            call(inst, "initialise", inst.step_name(Step.SET_INITIAL_INPUTS), inst.set_inputs, values)
+            call(inst, "initialise", inst.step_name(Step.SET_PARAMETER_LINKS), inst.set_init_links, values)
+            call(inst, "initialise", inst.step_name(Step.GET_INITIAL_OUTPUTS), inst.get_outputs, values)
         if values == before:
             break
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2ExitInitializationMode"), inst.exit_initialization)
+        call(inst, "initialise", inst.step_name(Step.EXIT_INIT), inst.exit_initialization)
     for inst in instances:
-        call(inst, "initialise", _fn(inst, "fmi2GetXxx (outputs after initialization)"), inst.get_outputs, values)
+        call(inst, "initialise", inst.step_name(Step.GET_OUTPUTS_AFTER_INIT), inst.get_outputs, values)
         inst.bind_step()
 
 
@@ -367,7 +362,7 @@ def ignored_values(inst: Instance) -> list[str]:
         return []
     refs = [(vr, vtype) for vr, vtype, _ in given]
     sizes = [len(value) if isinstance(value, list) else None for _, _, value in given]
-    read = call(inst, "initialise", _fn(inst, "fmi2GetXxx (the values set, read back)"), inst.read_values,
+    read = call(inst, "initialise", inst.step_name(Step.READ_BACK), inst.read_values,
                 refs, *([sizes] if any(s is not None for s in sizes) else []))
     return [f"{inst.name}.{cp.set_names.get((vr, vtype), f'#{vr}')}: the run set {value!r}, the FMU reports "
             f"{got!r} after its initialization (it ignored or reset the value)"
@@ -476,7 +471,7 @@ def _step_failed(exc: Exception, plan: Plan, order: list[Instance], inst: Instan
         return _terminated(plan, order, inst, values, row, recorder)
     recorder.flush()  # the rows of the steps that completed
     if function == "fmpy call":
-        function = _fn(inst, "fmi2SetXxx/fmi2DoStep/fmi2GetXxx")
+        function = inst.step_name(Step.DO_STEP)
     detail = str(exc) if status == "exception" else ""
     raise Failure(inst, function, status, detail, time=t, phase="step") from exc
 
@@ -495,7 +490,7 @@ def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, An
         recorder.flush()
         function, status = status_of(exc)
         assert inst is not None
-        raise Failure(inst, _fn(inst, "fmi2SetXxx/fmi2GetXxx (the values at the stop time)") if function == "fmpy call"
+        raise Failure(inst, inst.step_name(Step.FINAL_VALUES) if function == "fmpy call"
                       else function, status, str(exc) if status == "exception" else "",
                       time=t_end, phase="step") from exc
     recorder.add(final, missing=[i + 1 for i in after])
@@ -514,14 +509,14 @@ def _terminated(plan: Plan, order: list[Instance], inst: Instance, values: list[
     stepped = order[: order.index(inst)]  # the components whose step from t_k completed
     if not gauss_seidel:
         for other in stepped:
-            call(other, "step", _fn(other, "fmi2GetXxx (outputs)"), other.get_outputs, values)
+            call(other, "step", other.step_name(Step.GET_OUTPUTS), other.get_outputs, values)
     done = {s.index for other in stepped for s in other.plan.slots}
     own = {s.index for s in inst.plan.slots}
     reached = inst.last_successful_time()
     progressed = reached is not None and t < reached <= t + h * (1 + 1e-9)
     if progressed:
         # the terminating FMU's values where it stopped (FMI 2.0 allows fmi2GetXxx after the discard)
-        call(inst, "step", _fn(inst, "fmi2GetXxx (outputs at the last successful time)"), inst.get_outputs, values)
+        call(inst, "step", inst.step_name(Step.GET_OUTPUTS_AT_LAST), inst.get_outputs, values)
     missing: list[int] = []
     if gauss_seidel:
         stepped_from_tk = done | own if progressed else done

@@ -24,6 +24,7 @@ import operator
 import os
 import re
 from collections.abc import Callable, Sequence
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,8 @@ from rapm_cosim.master.extraction import acquire as acquire_extraction
 from rapm_cosim.master.extraction import release as release_extraction
 from rapm_cosim.master.plan import ComponentPlan, Link
 
-__all__ = ["FMI2_TERMINATED", "Failure", "Instance", "InstanceCache", "call", "release_folders", "status_of"]
+__all__ = ["FMI2_TERMINATED", "Call", "Failure", "Instance", "InstanceCache", "Step", "call", "release_folders",
+           "status_of"]
 
 log = logging.getLogger("rapm_cosim.master")
 fmu_log = logging.getLogger("rapm_cosim.master.fmu")
@@ -45,6 +47,46 @@ _CTYPE: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boo
 #: LastSuccessfulTime 2, Terminated 3)
 FMI2_TERMINATED = 3
 FMI2_LAST_SUCCESSFUL_TIME = 2
+
+class Call(Enum):
+    """An FMI function (or family of functions) of the lifecycle, which each binding names as
+    its FMI version and interface call it (:attr:`Instance.FUNCTIONS`)."""
+
+    INSTANTIATE = "instantiate"
+    SETUP = "setup"  # the experiment's times (FMI 2.0's fmi2SetupExperiment)
+    SET_TYPED = "set, each type's"  # the setter of every type (the parameters)
+    SET = "set"
+    GET = "get"
+    ENTER_INIT = "enter initialization"
+    EXIT_INIT = "exit initialization"
+    DO_STEP = "step"  # a communication step (model exchange: the integration over it)
+    COMPLETED_INTEGRATOR_STEP = "completed integrator step"  # model exchange only
+
+
+class Step(Enum):
+    """A step of the lifecycle as the loop names it in a failure: the calls it makes
+    (:class:`Call`) and what they are for (empty: the call says it)."""
+
+    INSTANTIATE = ((Call.INSTANTIATE,), "")
+    SETUP = ((Call.SETUP,), "")
+    SET_PARAMETERS = ((Call.SET_TYPED,), "parameters")
+    ENTER_INIT = ((Call.ENTER_INIT,), "")
+    SET_INPUT_STARTS = ((Call.SET,), "input start values")
+    GET_INITIAL_OUTPUTS = ((Call.GET,), "initial outputs")
+    SET_INITIAL_INPUTS = ((Call.SET,), "initial inputs")
+    SET_PARAMETER_LINKS = ((Call.SET,), "parameter connections")
+    EXIT_INIT = ((Call.EXIT_INIT,), "")
+    GET_OUTPUTS_AFTER_INIT = ((Call.GET,), "outputs after initialization")
+    READ_BACK = ((Call.GET,), "the values set, read back")
+    DO_STEP = ((Call.SET, Call.DO_STEP, Call.GET), "")
+    FINAL_VALUES = ((Call.SET, Call.GET), "the values at the stop time")
+    GET_OUTPUTS = ((Call.GET,), "outputs")
+    GET_OUTPUTS_AT_LAST = ((Call.GET,), "outputs at the last successful time")
+
+    def __init__(self, calls: tuple[Call, ...], purpose: str) -> None:
+        self.calls = calls
+        self.purpose = purpose
+
 
 class Failure(Exception):
     """An FMI call of one instance failed (carries what :class:`~rapm_cosim.master.errors.CosimError`
@@ -89,9 +131,13 @@ class Instance:
     #: the FMI interface it runs: ``CoSimulation`` or ``ModelExchange``
     kind = "CoSimulation"
     _ctypes = _CTYPE
-    #: the binding's own name of each FMI 2.0 function the loop names in its messages
-    #: (:meth:`function_name`; FMI 2.0 co-simulation: the names themselves)
-    FUNCTION_NAMES: dict[str, str] = {}
+    #: the binding's own name of each function of the lifecycle (:meth:`step_name`)
+    FUNCTIONS: dict[Call, str] = {
+        Call.INSTANTIATE: "fmi2Instantiate", Call.SETUP: "fmi2SetupExperiment",
+        Call.SET_TYPED: "fmi2SetReal/Integer/Boolean/String", Call.SET: "fmi2SetXxx", Call.GET: "fmi2GetXxx",
+        Call.ENTER_INIT: "fmi2EnterInitializationMode", Call.EXIT_INIT: "fmi2ExitInitializationMode",
+        Call.DO_STEP: "fmi2DoStep",
+    }
 
     def _init_common(self, plan: ComponentPlan) -> None:
         self.name = plan.name
@@ -356,14 +402,11 @@ class Instance:
         """Back to the state after instantiation (``fmi2Reset``), for a kept instance's next run."""
         self.fmu.reset()
 
-    def function_name(self, name: str) -> str:
-        """``name``, a text naming FMI 2.0 functions (``fmi2SetReal/Integer (parameters)``), with
-        each function named as this binding calls it (:attr:`FUNCTION_NAMES`)."""
-        table = self.FUNCTION_NAMES
-        if not table:
-            return name
-        pattern = "|".join(re.escape(k) for k in sorted(table, key=len, reverse=True))
-        return re.sub(pattern, lambda m: table[m.group(0)], name)
+    def step_name(self, step: Step) -> str:
+        """The lifecycle ``step`` as a failure names it: the functions this binding calls
+        (:attr:`FUNCTIONS`), then what for (``fmi2SetXxx (initial inputs)``)."""
+        names = "/".join(self.FUNCTIONS[c] for c in step.calls)
+        return f"{names} ({step.purpose})" if step.purpose else names
 
     def do_step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)``; replaced by the bound raw call in :meth:`bind_step`."""

@@ -23,6 +23,7 @@ from typing import Any
 from rapm_cosim.master.instances import (
     _LOG_SINKS,
     _LOG_SINKS_BY_NAME,
+    Call,
     Instance,
     _exported,
     _log_dispatcher,
@@ -70,13 +71,12 @@ class Instance1(Instance):
 
     fmi = "fmi1"
     _ctypes = _CTYPE1
-    FUNCTION_NAMES = {
-        "fmi2Instantiate": "fmiInstantiateSlave",
-        "fmi2SetupExperiment": "fmiInitializeSlave (times)",
-        "fmi2EnterInitializationMode": "fmiInitializeSlave",
-        "fmi2ExitInitializationMode": "(FMI 1.0: no initialization mode to exit)",
-        "fmi2SetReal/Integer/Boolean/String": "fmiSetReal/Integer/Boolean/String",
-        "fmi2SetXxx": "fmiSetXxx", "fmi2GetXxx": "fmiGetXxx", "fmi2DoStep": "fmiDoStep",
+    FUNCTIONS = {
+        Call.INSTANTIATE: "fmiInstantiateSlave",
+        Call.SETUP: "fmiInitializeSlave (times)",  # FMI 1.0 passes them there
+        Call.SET_TYPED: "fmiSetReal/Integer/Boolean/String", Call.SET: "fmiSetXxx", Call.GET: "fmiGetXxx",
+        Call.ENTER_INIT: "fmiInitializeSlave", Call.EXIT_INIT: "(FMI 1.0: no initialization mode to exit)",
+        Call.DO_STEP: "fmiDoStep",
     }
 
     def __init__(self, plan: ComponentPlan) -> None:

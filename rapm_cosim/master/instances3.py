@@ -27,7 +27,7 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from rapm_cosim.master.instances import _LOG_SINKS, Instance
+from rapm_cosim.master.instances import _LOG_SINKS, Call, Instance
 from rapm_cosim.master.plan import ComponentPlan
 
 __all__ = ["Instance3"]
@@ -68,13 +68,12 @@ class Instance3(Instance):
 
     fmi = "fmi3"
     _ctypes = _CTYPE3
-    FUNCTION_NAMES = {
-        "fmi2Instantiate": "fmi3InstantiateCoSimulation",
-        "fmi2SetupExperiment": "fmi3EnterInitializationMode (times)",
-        "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
-        "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
-        "fmi2SetReal/Integer/Boolean/String": "fmi3SetFloat64/Int32/Boolean/String",
-        "fmi2SetXxx": "fmi3SetXxx", "fmi2GetXxx": "fmi3GetXxx", "fmi2DoStep": "fmi3DoStep",
+    FUNCTIONS = {
+        Call.INSTANTIATE: "fmi3InstantiateCoSimulation",
+        Call.SETUP: "fmi3EnterInitializationMode (times)",  # FMI 3.0 passes them there
+        Call.SET_TYPED: "fmi3SetFloat64/Int32/Boolean/String", Call.SET: "fmi3SetXxx", Call.GET: "fmi3GetXxx",
+        Call.ENTER_INIT: "fmi3EnterInitializationMode", Call.EXIT_INIT: "fmi3ExitInitializationMode",
+        Call.DO_STEP: "fmi3DoStep",
     }
 
     def __init__(self, plan: ComponentPlan) -> None:

@@ -33,7 +33,7 @@ import ctypes
 import math
 from typing import Any
 
-from rapm_cosim.master.instances import Instance, TerminateRequest
+from rapm_cosim.master.instances import Call, Instance, TerminateRequest
 from rapm_cosim.master.instances1 import Instance1, fmi1_callbacks
 from rapm_cosim.master.instances3 import Instance3, _log_dispatcher3
 from rapm_cosim.master.plan import ComponentPlan
@@ -160,7 +160,7 @@ class ModelExchange(Instance):
             if self._completed_needed:
                 step_event, terminate = self._completed_integrator_step()
                 if terminate:
-                    self._terminated = TerminateRequest("completedIntegratorStep", time)
+                    self._terminated = TerminateRequest(self.FUNCTIONS[Call.COMPLETED_INTEGRATOR_STEP], time)
                     raise self._terminated
             if state_event or step_event or (time_event and _close(time, target)):
                 self._enter_event_mode()
@@ -181,7 +181,7 @@ class ModelExchange(Instance):
 
     def termination_note(self, t: float, reached: float | None) -> str:
         assert self._terminated is not None
-        return f"{self.function_name(self._terminated.function)} returned terminateSimulation = true at t = {reached!r} s"
+        return f"{self._terminated.function} returned terminateSimulation = true at t = {reached!r} s"
 
     def requests_termination(self) -> bool:
         return self._terminated is not None
@@ -196,8 +196,9 @@ class ModelExchange(Instance):
 class ModelExchange2(ModelExchange):
     """An FMI 2.0 model-exchange instance (fmpy's ``FMU2Model``)."""
 
-    FUNCTION_NAMES = {"fmi2DoStep": "the integration (fmi2SetTime/SetContinuousStates/GetDerivatives/...)",
-                      "completedIntegratorStep": "fmi2CompletedIntegratorStep"}
+    FUNCTIONS = {**Instance.FUNCTIONS,
+                 Call.DO_STEP: "the integration (fmi2SetTime/SetContinuousStates/GetDerivatives/...)",
+                 Call.COMPLETED_INTEGRATOR_STEP: "fmi2CompletedIntegratorStep"}
 
     def __init__(self, plan: ComponentPlan) -> None:
         from fmpy import calloc, free
@@ -239,10 +240,10 @@ class ModelExchange3(ModelExchange, Instance3):
     """An FMI 3.0 model-exchange instance (fmpy's ``FMU3Model``)."""
 
     _update_function = "fmi3UpdateDiscreteStates"
-    FUNCTION_NAMES = {**Instance3.FUNCTION_NAMES,
-                      "fmi2Instantiate": "fmi3InstantiateModelExchange",
-                      "fmi2DoStep": "the integration (fmi3SetTime/SetContinuousStates/GetContinuousStateDerivatives/...)",
-                      "completedIntegratorStep": "fmi3CompletedIntegratorStep"}
+    FUNCTIONS = {**Instance3.FUNCTIONS,
+                 Call.INSTANTIATE: "fmi3InstantiateModelExchange",
+                 Call.DO_STEP: "the integration (fmi3SetTime/SetContinuousStates/GetContinuousStateDerivatives/...)",
+                 Call.COMPLETED_INTEGRATOR_STEP: "fmi3CompletedIntegratorStep"}
 
     def __init__(self, plan: ComponentPlan) -> None:
         from fmpy.fmi3 import FMU3Model
@@ -311,12 +312,12 @@ class ModelExchange1(ModelExchange, Instance1):
 
     fmi = "fmi1"
     _update_function = "fmiEventUpdate"
-    FUNCTION_NAMES = {**Instance1.FUNCTION_NAMES,
-                      "fmi2Instantiate": "fmiInstantiateModel",
-                      "fmi2SetupExperiment": "fmiSetTime",
-                      "fmi2EnterInitializationMode": "fmiInitialize",
-                      "fmi2DoStep": "the integration (fmiSetTime/SetContinuousStates/GetDerivatives/...)",
-                      "completedIntegratorStep": "fmiCompletedIntegratorStep"}
+    FUNCTIONS = {**Instance1.FUNCTIONS,
+                 Call.INSTANTIATE: "fmiInstantiateModel",
+                 Call.SETUP: "fmiSetTime",
+                 Call.ENTER_INIT: "fmiInitialize",
+                 Call.DO_STEP: "the integration (fmiSetTime/SetContinuousStates/GetDerivatives/...)",
+                 Call.COMPLETED_INTEGRATOR_STEP: "fmiCompletedIntegratorStep"}
 
     def __init__(self, plan: ComponentPlan) -> None:
         from fmpy.fmi1 import FMU1Model
