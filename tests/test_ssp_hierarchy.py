@@ -8,6 +8,7 @@ fixtures without FMUs (what the reader flattens, what it refuses, every problem 
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 import zipfile
@@ -580,9 +581,11 @@ def _mapping_by_hand(folder: Path) -> SystemDescription:
         parameter_bindings=_binding(**{"e.mode": 0, "f.mode": 0, "g.mode": 0}))
 
 
-def test_mapping_transformations_on_connections_map_every_value(hierarchy_dir: Path) -> None:
-    mapped = run(hierarchy_dir / "connection_mapping.ssd", MAPPED_OPTIONS)
-    plain = run(_mapping_by_hand(hierarchy_dir), MAPPED_OPTIONS)
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_mapping_transformations_on_connections_map_every_value(hierarchy_dir: Path, algorithm: str) -> None:
+    options = dataclasses.replace(MAPPED_OPTIONS, algorithm=algorithm)
+    mapped = run(hierarchy_dir / "connection_mapping.ssd", options)
+    plain = run(_mapping_by_hand(hierarchy_dir), options)
     assert list(mapped.columns) == list(plain.columns)
     by_hand = {
         "e.mode_out": [MAP_N[v] for v in plain.columns["e.mode_out"]],
@@ -597,19 +600,88 @@ def test_mapping_transformations_on_connections_map_every_value(hierarchy_dir: P
         assert np.array_equal(mapped.columns[col], plain.columns[col]), col
 
 
-def test_a_value_a_connections_map_does_not_list_fails_the_run_naming_both(hierarchy_dir: Path,
-                                                                          tmp_path: Path) -> None:
+@pytest.mark.parametrize(("source", "time", "phase", "rows"), [("3", 0.75, "step", 3), ("0", 0.0, "initialise", 0)])
+def test_a_value_a_connections_map_does_not_list_fails_the_run_naming_both(
+        hierarchy_dir: Path, tmp_path: Path, source: str, time: float, phase: str, rows: int) -> None:
     from rapm_cosim.master import CosimError
 
-    text = (hierarchy_dir / "connection_mapping.ssd").read_text().replace(
-        '<ssc:MapEntry source="3" target="1"/>', "")
+    entry = f'<ssc:MapEntry source="{source}" target="{MAP_N[int(source)]}"/>'
+    text = (hierarchy_dir / "connection_mapping.ssd").read_text()
+    assert entry in text
+    text = text.replace(entry, "")
     (tmp_path / "resources").symlink_to(hierarchy_dir / "resources")
     (tmp_path / "t.ssd").write_text(text)
     with pytest.raises(CosimError) as info:
         run(tmp_path / "t.ssd", MAPPED_OPTIONS)
-    message = str(info.value)
-    assert "connection a.n -> e.m_in: the value 3 is not a source of its ssc:IntegerMappingTransformation" in message
-    assert "t = 0.75" in message or "0.75" in message
+    sources = ", ".join(str(k) for k in MAP_N if str(k) != source)
+    assert str(info.value) == (
+        f"component 'e' failed at t = {time!r} s: the mapping transformation of a connection returned refused: "
+        f"connection a.n -> e.m_in: the value {source} is not a source of its ssc:IntegerMappingTransformation "
+        f"(sources: {sources})")
+    assert info.value.phase == phase
+    assert len(info.value.result.time) == rows  # the rows before it
+
+
+NESTED_MAPPING = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" name="nested" version="1.0">
+  <ssd:System name="Top">
+    <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
+      <ssv:ParameterSet version="1.0" name="top"><ssv:Parameters>
+        <ssv:Parameter name="Sub.p"><ssv:Integer value="5"/></ssv:Parameter>
+      </ssv:Parameters></ssv:ParameterSet>
+    </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
+    <ssd:Elements>
+      <ssd:Component name="a" source="resources/Types.fmu"/>
+      <ssd:System name="Sub">
+        <ssd:Connectors>
+          <ssd:Connector name="m" kind="input"><ssc:Integer/></ssd:Connector>
+          <ssd:Connector name="p" kind="parameter"><ssc:Integer/></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:Elements><ssd:Component name="e" source="resources/TypesEnumIn.fmu"/></ssd:Elements>
+        <ssd:Connections>
+          <ssd:Connection startConnector="m" endElement="e" endConnector="m_in"/>
+          <ssd:Connection startConnector="p" endElement="e" endConnector="mode">
+            <ssc:IntegerMappingTransformation><ssc:MapEntry source="5" target="2"/></ssc:IntegerMappingTransformation>
+          </ssd:Connection>
+        </ssd:Connections>
+      </ssd:System>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="a" startConnector="n" endElement="Sub" endConnector="m">
+        <ssc:IntegerMappingTransformation>
+          <ssc:MapEntry source="0" target="2"/><ssc:MapEntry source="1" target="1"/>
+          <ssc:MapEntry source="2" target="2"/><ssc:MapEntry source="3" target="1"/>
+          <ssc:MapEntry source="4" target="2"/>
+        </ssc:IntegerMappingTransformation>
+      </ssd:Connection>
+    </ssd:Connections>
+  </ssd:System>
+</ssd:SystemStructureDescription>
+"""
+
+
+def test_a_connections_map_is_carried_through_system_connectors(hierarchy_dir: Path, tmp_path: Path) -> None:
+    (tmp_path / "resources").symlink_to(hierarchy_dir / "resources")
+    (tmp_path / "nested.ssd").write_text(NESTED_MAPPING)
+    options = RunOptions(step_size=0.25, stop_time=1.0, record=("Sub.e.mode",))
+    nested = run(tmp_path / "nested.ssd", options)
+    flat = run(hierarchy_dir / "connection_mapping.ssd", MAPPED_OPTIONS)
+    for col in ("a.n", "e.mode_out"):
+        assert np.array_equal(nested.columns[col.replace("e.", "Sub.e.")], flat.columns[col]), col
+    assert set(nested.columns["Sub.e.mode"]) == {2}  # the bound 5, mapped
+    # a second map along the chain, and a bound value the map does not list, are refused
+    twice = NESTED_MAPPING.replace(
+        '<ssd:Connection startConnector="m" endElement="e" endConnector="m_in"/>',
+        '<ssd:Connection startConnector="m" endElement="e" endConnector="m_in"><ssc:IntegerMappingTransformation>'
+        '<ssc:MapEntry source="1" target="1"/></ssc:IntegerMappingTransformation></ssd:Connection>')
+    (tmp_path / "twice.ssd").write_text(twice)
+    with pytest.raises(SspError, match="a mapping transformation with another transformation along the chain"):
+        read_ssd(tmp_path / "twice.ssd")
+    (tmp_path / "unlisted.ssd").write_text(NESTED_MAPPING.replace('<ssv:Integer value="5"/>', '<ssv:Integer value="6"/>'))
+    with pytest.raises(SspError, match=r"ssc:IntegerMappingTransformation: the value 6 is not a source of the map"):
+        read_ssd(tmp_path / "unlisted.ssd")
 
 
 @pytest.mark.parametrize(("old", "new", "problem"), [

@@ -259,7 +259,9 @@ def _execute(
                 f.instance.state = {"fatal": "fatal", "discard": "discard"}.get(f.status, "error")
             recorder.close()
             message = f.instance.failure_text()
-            if f.status == "exception" and f.detail:
+            if f.status == "refused":  # the master's refusal (no FMU call failed): its reason alone
+                message = f.detail
+            elif f.status == "exception" and f.detail:
                 message = f"{f.detail} | {message}"
             when = t0 if f.time is None else f.time
             err = CosimError(f.instance.name, when, f.function, f.status, message, phase=f.phase)
@@ -472,7 +474,7 @@ def _step_failed(exc: Exception, plan: Plan, order: list[Instance], inst: Instan
     recorder.flush()  # the rows of the steps that completed
     if function == "fmpy call":
         function = inst.step_name(Step.DO_STEP)
-    detail = str(exc) if status == "exception" else ""
+    detail = str(exc) if status in ("exception", "refused") else ""
     raise Failure(inst, function, status, detail, time=t, phase="step") from exc
 
 
@@ -491,7 +493,7 @@ def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, An
         function, status = status_of(exc)
         assert inst is not None
         raise Failure(inst, inst.step_name(Step.FINAL_VALUES) if function == "fmpy call"
-                      else function, status, str(exc) if status == "exception" else "",
+                      else function, status, str(exc) if status in ("exception", "refused") else "",
                       time=t_end, phase="step") from exc
     recorder.add(final, missing=[i + 1 for i in after])
     recorder.flush()

@@ -57,7 +57,8 @@ class CosimError(RapmError, RuntimeError):
         time: the communication point [s] of the failing call (the start time for a failure
             during initialization).
         function: the FMI function that failed (e.g. ``fmi2DoStep``).
-        status: ``"discard"``, ``"error"``, ``"fatal"``, or ``"exception"`` (raised in fmpy).
+        status: ``"discard"``, ``"error"``, ``"fatal"``, ``"exception"`` (raised in fmpy), or
+            ``"refused"`` (the master refused a value: the read-back, a connection's mapping).
         message: the FMU's log messages about it (or the exception text).
         phase: when it failed, one of :data:`PHASES`: ``"instantiate"`` (loading or
             instantiating the FMU), ``"initialise"`` (parameters, setupExperiment and

@@ -30,7 +30,7 @@ from typing import Any
 
 from rapm_cosim.master.extraction import acquire as acquire_extraction
 from rapm_cosim.master.extraction import release as release_extraction
-from rapm_cosim.master.plan import ComponentPlan, Link
+from rapm_cosim.master.plan import ComponentPlan, Link, UnmappedValue
 
 __all__ = ["FMI2_TERMINATED", "Call", "Failure", "Instance", "InstanceCache", "Step", "call", "release_folders",
            "status_of"]
@@ -642,10 +642,18 @@ class TerminateRequest(Exception):
         self.time = time
 
 
+#: what a failure names when a connection's mapping transformation has no target for a value
+#: (:class:`~rapm_cosim.master.plan.UnmappedValue`: the master refuses it, no FMU is called)
+MAPPING = "the mapping transformation of a connection"
+
+
 def status_of(exc: BaseException) -> tuple[str, str]:
-    """(function, status) of an exception raised by an fmpy call (or a terminate request)."""
+    """(function, status) of an exception raised by an fmpy call (or a terminate request, or
+    the master's refusal of a value a connection's mapping does not list: status ``refused``)."""
     from fmpy.fmi1 import FMICallException
 
+    if isinstance(exc, UnmappedValue):
+        return MAPPING, "refused"
     if isinstance(exc, (FMICallException, TerminateRequest)):
         status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else "illegal status"
         return exc.function, status
