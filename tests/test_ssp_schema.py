@@ -32,7 +32,7 @@ from rapm_cosim.master import (
     read_ssd,
     write_ssd,
 )
-from rapm_cosim.master.ssp import SSC, SSD, connectors_from_fmus, write_ssp
+from rapm_cosim.master.ssp import SSC, SSD, ValueMapping, connectors_from_fmus, write_ssp
 from rapm_cosim.master.units import parse_unit
 
 etree = pytest.importorskip("lxml.etree")
@@ -86,14 +86,20 @@ def _full_system() -> SystemDescription:
             Component("a", "A.fmu",
                       connectors=(Connector("y", "output", "Real", "mm"), Connector("n", "output", "Integer"),
                                   Connector("s", "output", "String"), Connector("p", "parameter", "Real", "rad"),
-                                  Connector("e", "output", "Enumeration", enumeration="Mode")),
+                                  Connector("e", "output", "Enumeration", enumeration="Mode"),
+                                  Connector("o", "output", "Boolean")),
                       parameter_bindings=(ParameterBinding((Parameter("k", "Real", 0.1),
                                                             Parameter("on", "Boolean", True),
                                                             Parameter("e", "Enumeration", "Fast"),
                                                             Parameter("label", "String", "x<y")), prefix="p."),)),
-            Component("b", "B.fmu", connectors=(Connector("u", "input", "Real", "m"),)),
+            Component("b", "B.fmu", connectors=(Connector("u", "input", "Real", "m"), Connector("m", "input", "Integer"),
+                                                Connector("f", "input", "Enumeration", enumeration="Mode"),
+                                                Connector("i", "input", "Boolean"))),
         ),
-        connections=(Connection("a", "y", "b", "u", LinearTransformation(0.001), suppress_unit_conversion=True),),
+        connections=(Connection("a", "y", "b", "u", LinearTransformation(0.001), suppress_unit_conversion=True),
+                     Connection("a", "n", "b", "m", mapping=ValueMapping("Integer", ((1, 2), (2, 1)))),
+                     Connection("a", "e", "b", "f", mapping=ValueMapping("Enumeration", (("Fast", "Slow"),))),
+                     Connection("a", "o", "b", "i", mapping=ValueMapping("Boolean", ((True, False), (False, True))))),
         parameter_bindings=(ParameterBinding((Parameter("b.g", "Real", 1e-17),)),),
         default_experiment=DefaultExperiment(0.0, 2.0, 1e-3),
     )
@@ -110,6 +116,7 @@ def test_write_ssd_is_valid_and_defines_its_units(tmp_path: Path, ssd_schema, fl
     back = read_ssd(tmp_path / "s.ssd")
     assert {u.name for u in back.units} == {"mm", "m", "rad"}
     assert back.connections[0].suppress_unit_conversion
+    assert back.connections[1:] == _full_system().connections[1:]  # the mapping transformations
 
 
 def test_system_parameter_bindings_come_before_elements(tmp_path: Path) -> None:
