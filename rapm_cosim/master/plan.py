@@ -186,12 +186,14 @@ class LinkMapping:
     """A connection's Boolean, Integer or Enumeration mapping transformation as the master
     applies it: ``table`` maps the start's value to the end's (Booleans, integers: an
     Enumeration's item values); ``connection`` and ``element`` name it, ``names`` the
-    Enumeration items of the start's values (for the message)."""
+    Enumeration items of the start's values (for the message); ``boolean``: the start's value
+    is taken as a Boolean (an FMI 2.0 FMU may give any non-zero integer for true)."""
 
     connection: str
     element: str
     table: tuple[tuple[Any, Any], ...]
     names: tuple[tuple[int, str], ...] = ()
+    boolean: bool = False
     _lookup: dict[Any, Any] = field(default_factory=dict, compare=False, hash=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -200,6 +202,8 @@ class LinkMapping:
     def __call__(self, value: Any) -> Any:
         """The mapped value; :class:`UnmappedValue` naming the connection and the value where the
         table lists none (a value passed through would be a silently wrong one)."""
+        if self.boolean:
+            value = bool(value)
         try:
             return self._lookup[value]
         except (KeyError, TypeError):
@@ -771,7 +775,7 @@ class _Planner:
         start, end = f"{c.start_element}.{c.start_connector}", f"{c.end_element}.{c.end_connector}"
         table = tuple((fmu_value(s, sv, start), fmu_value(t, ev, end)) for s, t in m.table)
         names = tuple((n, name) for name, n in items(sv).items()) if sv.type == "Enumeration" else ()
-        return LinkMapping(str(c), m.element, table, names)
+        return LinkMapping(str(c), m.element, table, names, boolean=m.kind == "Boolean")
 
     def _unit(self, comp: str, connector: str, v: Any) -> str | None:
         """The unit a connection end carries: its FMU variable's (the FMU that runs, the new
