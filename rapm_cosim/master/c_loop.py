@@ -9,6 +9,17 @@ a per-user cache (``$RAPM_COSIM_CACHE``, else ``$XDG_CACHE_HOME/rapm-cosim``, el
 ``~/.cache/rapm-cosim``), keyed by the source's hash; without a compiler, the Python loop runs.
 ``RAPM_COSIM_LOOP=python`` chooses the Python loop whatever the run.
 
+Only what this process compiled or verified is loaded: the cache folder must be a directory (not
+a link) owned by this user and writable by no one else, the library a regular file in it opened
+without following links (same owner and mode rules), and its bytes must have the SHA-256 that
+the sidecar ``<library>.sha256`` (``sha256sum``'s format, written atomically after the library)
+recorded when it was compiled; else it is compiled again. A folder that fails those rules is not
+touched: the loop is compiled for this process only (in a private temporary folder; a warning
+names the folder and why). The bytes checked are the bytes loaded: they are copied into a sealed
+memory file (``memfd_create``) that ctypes loads through ``/proc/self/fd``, so a cached file
+changed or truncated afterwards can neither be loaded nor fault the process. What the loop
+returns is checked as well (:class:`CLoopError`).
+
 Why: the Python loop costs the master about 14 us a step of its own (eight ctypes calls and the
 loop), against 2.4 us for the FMUs of the all-native rose-ctc stepped by a C host
 (``benchmarks/bench_c_host.py``); this loop adds about a tenth of the FMUs' own cost (instructions, benchmarks/callgrind_per_step.py).
@@ -16,11 +27,14 @@ loop), against 2.4 us for the FMUs of the all-native rose-ctc stepped by a C hos
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import errno
 import functools
 import hashlib
 import logging
 import os
+import stat
 import subprocess
 import sys
 import tempfile
@@ -76,41 +90,187 @@ def cache_dir() -> Path:
     return Path(base) / "rapm-cosim"
 
 
+class CLoopError(RuntimeError):
+    """The C loop's library returned what the loop in ``c_loop.c`` cannot return (more or
+    fewer steps than asked without a failure, a failure it cannot report): the run stops."""
+
+
+#: the largest library the cache holds (the loop compiles to about 16 kB)
+_MAX_LIBRARY = 1 << 24
+_OPEN = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+
+
+def _private(st: os.stat_result) -> str | None:
+    """Why a file or folder of the cache cannot be trusted (None: owned by this user,
+    writable by no one else)."""
+    if st.st_uid != os.geteuid():
+        return f"owned by uid {st.st_uid}, not this user ({os.geteuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"writable by others (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _open_folder(folder: Path) -> tuple[int | None, str | None]:
+    """A descriptor of the cache folder (created private if missing) when what it holds can
+    be trusted, else (None, why): it must be a directory, not a link, owned by this user and
+    writable by no one else."""
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        fd = os.open(folder, _OPEN | os.O_DIRECTORY)
+    except OSError as exc:
+        if exc.errno in (errno.ELOOP, errno.ENOTDIR):
+            return None, "a link or not a directory"
+        return None, f"cannot be opened ({exc.strerror or exc})"
+    why = _private(os.fstat(fd))
+    if why is not None:
+        os.close(fd)
+        return None, why
+    return fd, None
+
+
+def _read(name: str, folder_fd: int, limit: int) -> bytes | None:
+    """The content of the regular file ``name`` in the folder (not followed if a link, owned
+    by this user, writable by no one else, at most ``limit`` bytes), else None."""
+    try:
+        fd = os.open(name, _OPEN, dir_fd=folder_fd)
+    except OSError:
+        return None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or _private(st) is not None or st.st_size > limit:
+            return None
+        with os.fdopen(os.dup(fd), "rb") as f:
+            return f.read(limit + 1)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def _write(name: str, folder_fd: int, data: bytes) -> None:
+    """``name`` in the folder replaced atomically by ``data`` (a private temporary file of
+    this process, renamed)."""
+    tmp = f".{name}.{os.getpid()}.tmp"
+    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    fd = os.open(tmp, flags, 0o600, dir_fd=folder_fd)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, name, src_dir_fd=folder_fd, dst_dir_fd=folder_fd)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp, dir_fd=folder_fd)
+        raise
+
+
+def _remove_stale(folder_fd: int) -> None:
+    """Remove the temporary files of processes that no longer exist (killed while writing)."""
+    for entry in os.listdir(folder_fd):
+        parts = entry.rsplit(".", 2)
+        if not (entry.startswith(".c_loop-") and len(parts) == 3 and parts[2] == "tmp" and parts[1].isdigit()):
+            continue
+        try:
+            os.kill(int(parts[1]), 0)
+        except ProcessLookupError:
+            with contextlib.suppress(OSError):
+                os.unlink(entry, dir_fd=folder_fd)
+        except OSError:
+            pass  # alive (another user's pid cannot be here: the folder is private)
+
+
+def _digest_line(name: str, data: bytes) -> bytes:
+    """The sidecar's content: ``sha256sum``'s line for the library."""
+    return f"{hashlib.sha256(data).hexdigest()}  {name}\n".encode()
+
+
+def _compile(cc: Sequence[str]) -> bytes | None:
+    """The loop compiled in a private temporary folder, or None (logged)."""
+    with tempfile.TemporaryDirectory(prefix="rapm-cosim-c-loop-") as tmp:
+        out = Path(tmp) / "c_loop.so"
+        try:
+            done = subprocess.run([*cc, *CFLAGS, str(SOURCE), "-o", str(out)], capture_output=True, text=True,
+                                  timeout=120, check=False)
+        except (OSError, subprocess.SubprocessError) as exc:
+            log.warning("the master's C loop could not be compiled (%s): the master steps in Python", exc)
+            return None
+        if done.returncode != 0:
+            log.warning("compiling the master's C loop failed (%s): the master steps in Python",
+                        done.stderr.strip()[-500:])
+            return None
+        return out.read_bytes()
+
+
+def _load(data: bytes) -> Any:
+    """The library of exactly these bytes: written to a sealed memory file (Linux; else a
+    file in a private temporary folder) and loaded from it, so nothing can change them
+    between the check and the load, and a cached file truncated later cannot fault."""
+    if hasattr(os, "memfd_create"):
+        import fcntl
+
+        fd = os.memfd_create("rapm-cosim-c-loop", os.MFD_CLOEXEC | os.MFD_ALLOW_SEALING)
+        try:
+            with os.fdopen(os.dup(fd), "wb") as f:
+                f.write(data)
+            fcntl.fcntl(fd, fcntl.F_ADD_SEALS,
+                        fcntl.F_SEAL_SHRINK | fcntl.F_SEAL_GROW | fcntl.F_SEAL_WRITE | fcntl.F_SEAL_SEAL)
+            return ctypes.CDLL(f"/proc/self/fd/{fd}")
+        finally:
+            os.close(fd)
+    with tempfile.TemporaryDirectory(prefix="rapm-cosim-c-loop-") as tmp:
+        path = Path(tmp) / "c_loop.so"
+        path.write_bytes(data)
+        return ctypes.CDLL(str(path))
+
+
 @functools.cache
 def _library(folder: str) -> Any:
-    """The loaded loop library (compiled into ``folder`` first if it is not there), or None."""
+    """The loaded loop function, or None. A library is loaded only if this process compiled
+    it, or found it in a private cache folder (:func:`_open_folder`) with the digest its
+    sidecar ``<name>.sha256`` recorded when it was compiled; otherwise it is compiled (and
+    cached when the folder is private; else kept for this process only, with a warning)."""
     source = SOURCE.read_bytes()
     key = hashlib.sha256(source + " ".join(CFLAGS).encode() + sys.platform.encode()).hexdigest()[:16]
-    target = Path(folder) / f"c_loop-{key}.so"
-    if not target.is_file():
-        cc = c_compiler()
-        if cc is None:
-            log.debug("no C compiler ($CC, cc, gcc, clang): the master steps in Python")
-            return None
-        try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=target.stem + ".", suffix=".so", dir=target.parent)
-            os.close(fd)
-            try:
-                done = subprocess.run([*cc, *CFLAGS, str(SOURCE), "-o", tmp], capture_output=True, text=True,
-                                      timeout=120, check=False)
-                if done.returncode != 0:
-                    log.warning("compiling the master's C loop failed (%s): the master steps in Python",
-                                done.stderr.strip()[-500:])
-                    return None
-                os.replace(tmp, target)  # atomic: a concurrent run sees the whole library or none
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-        except (OSError, subprocess.SubprocessError) as exc:
-            log.warning("the master's C loop could not be built in %s (%s): the master steps in Python",
-                        target.parent, exc)
-            return None
+    name = f"c_loop-{key}.so"
+    path = Path(folder)
+    folder_fd: int | None = None
+    why: str | None = "missing"
+    if path.exists() or os.path.islink(path):  # created below only when there is a compiler
+        folder_fd, why = _open_folder(path)
     try:
-        lib = ctypes.CDLL(str(target))
-    except OSError as exc:
-        log.warning("the master's C loop %s does not load (%s): the master steps in Python", target, exc)
-        return None
+        data = None
+        if folder_fd is not None:
+            data = _read(name, folder_fd, _MAX_LIBRARY)
+            if data is not None and _read(name + ".sha256", folder_fd, 4096) != _digest_line(name, data):
+                log.info("the cached C loop %s does not match its recorded digest: compiled again", path / name)
+                data = None
+        if data is None:
+            cc = c_compiler()
+            if cc is None:
+                log.debug("no C compiler ($CC, cc, gcc, clang): the master steps in Python")
+                return None
+            if folder_fd is None and why == "missing":
+                folder_fd, why = _open_folder(path)
+            if folder_fd is None:
+                log.warning("the C loop cache %s cannot be trusted (%s): the loop is compiled for this process only "
+                            "(make it a private folder of yours, or set RAPM_COSIM_CACHE)", path, why)
+            data = _compile(cc)
+            if data is None:
+                return None
+            if folder_fd is not None:
+                try:
+                    _remove_stale(folder_fd)
+                    _write(name, folder_fd, data)  # the library first: a sidecar always follows it
+                    _write(name + ".sha256", folder_fd, _digest_line(name, data))
+                except OSError as exc:
+                    log.warning("the master's C loop could not be cached in %s (%s)", path, exc)
+        try:
+            lib = _load(data)
+        except OSError as exc:
+            log.warning("the master's C loop does not load (%s): the master steps in Python", exc)
+            return None
+    finally:
+        if folder_fd is not None:
+            os.close(folder_fd)
     fn = lib.rapm_cosim_loop
     fn.restype = ctypes.c_long
     fn.argtypes = [ctypes.POINTER(_Component), ctypes.c_long, ctypes.c_int, ctypes.c_double, ctypes.c_double,
@@ -199,8 +359,16 @@ class CLoop:
                         self._rows, self._after, self._n_after, ctypes.byref(self._failure))
         values[:] = self._values[:n]
         w = self._width
-        rows = self._block[:done]
         f = self._failure
+        asked = k1 - k0
+        # what c_loop.c returns: every step and no failure, or the steps before the failed one
+        if not (0 <= done <= asked and (done == asked if f.call == 0 else
+                                        (f.call in CALLS and done == f.step - k0 and done < asked
+                                         and 0 <= f.component < len(self.order)))):
+            raise CLoopError(f"the master's C loop returned {done} steps of the {asked} asked from step {k0} "
+                             f"(failed call code {f.call}): its library is not the loop compiled from "
+                             f"{SOURCE.name}; the run is stopped (RAPM_COSIM_LOOP=python runs the Python loop)")
+        rows = self._block[:done]
         if f.call == 0:
             return rows, None, []
         function = _FUNCTIONS[self.order[int(f.component)].fmi][CALLS[int(f.call)]]

@@ -1,0 +1,191 @@
+"""Issue 29, the C side: the C loop's cache loads only what this process compiled or verified
+(a private folder, no links followed, the digest recorded when it was compiled), and the
+master checks what the loop returns (planted, truncated, symlinked, world-writable caches)."""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from rapm_cosim.master import c_loop
+
+ROOT = Path(__file__).resolve().parents[1]
+#: a loop that "completes" every block in one step: what a planted library could do
+PLANTED = """
+typedef struct { long step, component, call, status; } Failure;
+long rapm_cosim_loop(void *c, long n, int gs, double t0, double h, long k0, long k1, double *v, long nv,
+                     double *rows, const long *after, long na, Failure *failure) {
+    failure->call = 0;
+    return 1;
+}
+"""
+
+
+@pytest.fixture
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """``$RAPM_COSIM_CACHE`` in a fresh folder, the loaded library forgotten before and after."""
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("RAPM_COSIM_CACHE", str(folder))
+    c_loop._library.cache_clear()
+    yield folder
+    c_loop._library.cache_clear()
+
+
+@pytest.fixture
+def no_compiler(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    monkeypatch.delenv("CC", raising=False)
+
+
+@pytest.fixture
+def loads(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The libraries ctypes is asked to load (each still loaded)."""
+    seen: list[str] = []
+    real = ctypes.CDLL
+
+    def spy(name: str, *args: object, **kw: object) -> ctypes.CDLL:
+        seen.append(name)
+        return real(name, *args, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(ctypes, "CDLL", spy)
+    return seen
+
+
+def _name() -> str:
+    """The cache's file name of the loop of this source (as the cache names it)."""
+    import hashlib
+
+    key = hashlib.sha256(c_loop.SOURCE.read_bytes() + " ".join(c_loop.CFLAGS).encode()
+                         + sys.platform.encode()).hexdigest()[:16]
+    return f"c_loop-{key}.so"
+
+
+def _plant(folder: Path, data: bytes, *, digest: bool = True, mode: int = 0o700) -> Path:
+    """``data`` as the cached library (with a matching sidecar when ``digest``)."""
+    import hashlib
+
+    folder.mkdir(mode=mode, exist_ok=True)
+    os.chmod(folder, mode)
+    lib = folder / _name()
+    lib.write_bytes(data)
+    if digest:
+        (folder / f"{lib.name}.sha256").write_text(f"{hashlib.sha256(data).hexdigest()}  {lib.name}\n")
+    return lib
+
+
+# ------------------------------------------------------------------------------ the cache, no compiler
+def test_a_library_in_a_world_writable_cache_is_never_loaded(cache: Path, no_compiler: None, loads: list[str],
+                                                             caplog: pytest.LogCaptureFixture) -> None:
+    _plant(cache, b"\x7fELF planted", mode=0o777)
+    with caplog.at_level(logging.DEBUG, logger="rapm_cosim.master.c_loop"):
+        assert c_loop.library() is None  # nothing trusted, nothing to compile with: the Python loop
+    assert loads == []
+
+
+def test_a_cache_folder_that_is_a_link_is_never_read(cache: Path, tmp_path: Path, no_compiler: None,
+                                                     loads: list[str]) -> None:
+    elsewhere = tmp_path / "elsewhere"
+    _plant(elsewhere, b"\x7fELF planted")
+    cache.symlink_to(elsewhere)
+    assert c_loop.library() is None
+    assert loads == []
+
+
+def test_a_library_that_is_a_link_is_never_followed(cache: Path, tmp_path: Path, no_compiler: None,
+                                                    loads: list[str]) -> None:
+    real = _plant(tmp_path / "elsewhere", b"\x7fELF planted")
+    cache.mkdir(mode=0o700)
+    (cache / real.name).symlink_to(real)
+    (cache / f"{real.name}.sha256").write_bytes((real.parent / f"{real.name}.sha256").read_bytes())
+    assert c_loop.library() is None
+    assert loads == []
+
+
+@pytest.mark.parametrize("damage", ["truncated", "no-digest", "other-digest"])
+def test_a_library_that_does_not_match_its_recorded_digest_is_never_loaded(cache: Path, no_compiler: None,
+                                                                           loads: list[str], damage: str) -> None:
+    lib = _plant(cache, b"\x7fELF" + bytes(range(256)) * 40, digest=damage != "no-digest")
+    if damage == "truncated":
+        os.truncate(lib, 1000)
+    elif damage == "other-digest":
+        (cache / f"{lib.name}.sha256").write_text(f"{'0' * 64}  {lib.name}\n")
+    assert c_loop.library() is None
+    assert loads == []
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a folder to another user needs root")
+def test_a_cache_owned_by_another_user_is_never_read(cache: Path, no_compiler: None, loads: list[str]) -> None:
+    lib = _plant(cache, b"\x7fELF planted")
+    for path in (cache, lib, cache / f"{lib.name}.sha256"):
+        os.chown(path, 12345, 12345)
+    assert c_loop.library() is None
+    assert loads == []
+
+
+def test_a_verified_library_that_does_not_load_is_reported_without_a_crash(cache: Path, no_compiler: None,
+                                                                            loads: list[str],
+                                                                            caplog: pytest.LogCaptureFixture) -> None:
+    _plant(cache, b"not a shared library at all")  # the digest matches: checked, then refused by the loader
+    with caplog.at_level(logging.WARNING, logger="rapm_cosim.master.c_loop"):
+        assert c_loop.library() is None
+    assert len(loads) == 1 and not loads[0].startswith(str(cache))  # a private copy, not the cached path
+    assert "does not load" in caplog.text
+
+
+# ------------------------------------------------------------------------------ the cache, compiled
+def test_a_compiled_loop_is_cached_with_its_digest_and_reused(cache: Path, c_compiler: list[str],
+                                                              loads: list[str]) -> None:
+    assert c_loop.library() is not None
+    lib = cache / _name()
+    assert (os.stat(cache).st_mode & 0o077) == 0 and lib.is_file()
+    digest = subprocess.run(["sha256sum", "-c", f"{lib.name}.sha256"], cwd=cache, capture_output=True, text=True)
+    assert digest.returncode == 0, digest.stdout + digest.stderr
+    stamp = os.stat(lib).st_mtime_ns
+    c_loop._library.cache_clear()
+    assert c_loop.library() is not None
+    assert os.stat(lib).st_mtime_ns == stamp  # read, not compiled again
+    assert len(loads) == 2 and all(not name.startswith(str(cache)) for name in loads)
+
+
+def test_a_truncated_cached_library_is_compiled_again(cache: Path, c_compiler: list[str]) -> None:
+    assert c_loop.library() is not None
+    lib = cache / _name()
+    whole = lib.read_bytes()
+    os.truncate(lib, len(whole) // 3)
+    c_loop._library.cache_clear()
+    assert c_loop.library() is not None
+    assert lib.read_bytes() == whole  # the same compiler, the same bytes
+
+
+def test_a_world_writable_cache_is_left_alone_and_the_loop_compiled_for_the_process(
+        cache: Path, c_compiler: list[str], caplog: pytest.LogCaptureFixture) -> None:
+    _plant(cache, b"\x7fELF planted", mode=0o777)
+    with caplog.at_level(logging.WARNING, logger="rapm_cosim.master.c_loop"):
+        assert c_loop.library() is not None
+    assert f"the C loop cache {cache} cannot be trusted (writable by others (mode 777))" in caplog.text
+    assert (cache / _name()).read_bytes() == b"\x7fELF planted"  # not written to, not loaded
+
+
+def test_a_loop_that_returns_fewer_steps_than_asked_stops_the_run(cache: Path, c_compiler: list[str],
+                                                                  tmp_path: Path, fmu_dir: Path) -> None:
+    """The planted loop, loaded as if verified (its own digest beside it): the master sees
+    that it returned 1 step of the block asked and stops, instead of 'completing' the run."""
+    src = tmp_path / "planted.c"
+    src.write_text(PLANTED)
+    out = tmp_path / "planted.so"
+    subprocess.run([*c_compiler, "-shared", "-fPIC", str(src), "-o", str(out)], check=True)
+    _plant(cache, out.read_bytes())
+    env = dict(os.environ, PYTHONPATH=str(ROOT), RAPM_COSIM_CACHE=str(cache))
+    done = subprocess.run([sys.executable, "-m", "rapm_cosim", "run", "rose-ctc-native", "--fmu-dir", str(fmu_dir),
+                           "--stop-time", "0.5", "--out", str(tmp_path / "run")], env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "the master's C loop returned 1 steps of the" in done.stderr
+    assert '"status": "failed"' in (tmp_path / "run" / "metrics.json").read_text()
