@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import math
 import os
 import subprocess
 import sys
@@ -189,3 +190,53 @@ def test_a_loop_that_returns_fewer_steps_than_asked_stops_the_run(cache: Path, c
     assert done.returncode == 1, done.stdout + done.stderr
     assert "the master's C loop returned 1 steps of the" in done.stderr
     assert '"status": "failed"' in (tmp_path / "run" / "metrics.json").read_text()
+
+
+# ------------------------------------------------------------------------------ bounded samples per step
+def test_a_controller_refuses_a_sample_period_below_the_floor() -> None:
+    from rapm_cosim.common.errors import ParameterError
+    from rapm_cosim.fmu.components import COMPONENTS
+
+    for model in ("CtcController", "RafsmscController", "CtcSampledController", "RafsmscSampledController"):
+        comp = COMPONENTS[model]()
+        comp.set("h", 1e-300)  # (long)(1e-3 / 1e-300) overflowed in the native twins
+        with pytest.raises(ParameterError, match=r"h = 1e-300 is invalid: expected a sample period >= "
+                                                 r"MIN_SAMPLE_PERIOD = 1e-06 s"):
+            comp.outputs_at_start()
+        comp.set("h", 1e-6)
+        comp.outputs_at_start()  # the floor itself is allowed
+
+
+@pytest.mark.parametrize("h", [10.001, 1e300, math.inf])
+def test_a_controller_refuses_more_samples_per_step_than_the_bound_before_the_first(h: float) -> None:
+    from rapm_cosim.common.errors import ParameterError
+    from rapm_cosim.fmu.components import COMPONENTS, MAX_SAMPLES_PER_STEP
+
+    comp = COMPONENTS["CtcController"]()
+    comp.enter_initialization_mode(0.0)
+    comp.values.update(x=0.3, y=0.25, x_d=0.3, y_d=0.25, vx_d=0.1)
+    comp.exit_initialization_mode()
+    assert MAX_SAMPLES_PER_STEP == 10_000
+    with pytest.raises(ParameterError, match=r"communication step = .* is invalid: expected at most "
+                                             r"MAX_SAMPLES_PER_STEP = 10000 sample periods of the controller's "
+                                             r"h = 0.001 s"):
+        comp.step(0.0, h)
+    comp.step(0.0, 1e-3 * 3)  # 3 samples: accepted
+
+
+def test_too_many_samples_per_step_are_refused_before_the_run(fmu_dir: Path, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """A system whose step is 50 000 controller periods: exit 2 before anything is written."""
+    from rapm_cosim.app.building import write_systems
+    from rapm_cosim.app.cli import main
+
+    write_systems(fmu_dir)
+    ssd = fmu_dir / "rose-ctc-native-coarse.ssd"
+    ssd.write_text((fmu_dir / "rose-ctc-native.ssd").read_text().replace('baseStepSize="0.001"',
+                                                                          'baseStepSize="0.05"'))
+    out = tmp_path / "run"
+    code = main(["run", str(ssd), "--param", "controller.h=1e-6", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "communication step = 0.05 is invalid: expected at most MAX_SAMPLES_PER_STEP = 10000" in err
+    assert not out.exists()

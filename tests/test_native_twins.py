@@ -511,6 +511,8 @@ _CTC_BAD = [
     ("tau_max", 0.0, "parameter tau_max = 0 is invalid: expected a number > 0"),
     ("tau_max", -math.inf, "parameter tau_max = -inf is invalid: expected a finite number"),
     ("h", 0.0, "parameter h = 0 is invalid: expected a number > 0"),
+    ("h", 1e-300, "parameter h = 1e-300 is invalid: expected a sample period >= MIN_SAMPLE_PERIOD = "
+     "1e-06 s"),
     ("m_a1", 0.0, "parameter m_a1 = 0 is invalid: expected a finite number > 0"),
     ("mode_2", 0, "parameter mode_2 = 0 is invalid: expected +1 or -1"),
     ("noise_vel", -1.0, "parameter noise_vel = -1 is invalid: expected a number >= 0"),
@@ -544,6 +546,8 @@ _RAFSMSC_BAD = [
     ("s_scale", 0.0, "parameter s_scale = 0 is invalid: expected a finite number > 0"),
     ("k_scale", math.inf, "parameter k_scale = inf is invalid: expected a finite number > 0"),
     ("h", -1e-3, "parameter h = -0.001 is invalid: expected a number > 0"),
+    ("h", 9e-7, "parameter h = 9e-07 is invalid: expected a sample period >= MIN_SAMPLE_PERIOD = "
+     "1e-06 s"),
     ("lc_b2", 1.0, "parameter lc_b2 = 1 is invalid: expected a distance within the link, 0 <= lc <= l = 0.244"),
     ("noise_pos", -1.0, "parameter noise_pos = -1 is invalid: expected a number >= 0"),
 ]
@@ -600,6 +604,10 @@ REFUSED_STEPS = [
                   "reference speed = 0.0 is invalid: expected a non-zero speed", id="ctc-speed-0"),
     _step_refusal("CtcController", _CTC_OUTS, {}, 1.5e-3, "communication step = 0.0015 is invalid: expected an "
                   "integer multiple of the controller's sample period h = 0.001 s", id="ctc-step-1.5h"),
+    # MAX_SAMPLES_PER_STEP: 10001 samples are refused before one of them runs
+    _step_refusal("CtcController", _CTC_OUTS, {}, 10.001, "communication step = 10.001 is invalid: "
+                  "expected at most MAX_SAMPLES_PER_STEP = 10000 sample periods of the controller's h = 0.001 s",
+                  id="ctc-step-10001h"),
     _step_refusal("RoseTrajectory", _ROSE_OUTS, {}, 0.0, ("the communication step size 0 s must be finite and > 0", "; refused"),
                   t=0.0, id="rose-h-0"),
     _step_refusal("RoseTrajectory", _ROSE_OUTS, {}, math.nan,
@@ -621,6 +629,9 @@ REFUSED_STEPS = [
     _step_refusal("RafsmscController", _RAFSMSC_OUTS, {}, 2.5e-3, "communication step = 0.0025 is invalid: "
                   "expected an integer multiple of the controller's sample period h = 0.001 s", start=OFF_REFERENCE,
                   warmup=5, after=3, id="rafsmsc-step-2.5h"),
+    _step_refusal("RafsmscController", _RAFSMSC_OUTS, {}, 1e300, "communication step = 1e+300 is "
+                  "invalid: expected at most MAX_SAMPLES_PER_STEP = 10000 sample periods of the controller's h = "
+                  "0.001 s", start=OFF_REFERENCE, warmup=5, after=3, id="rafsmsc-step-1e300"),
 ]
 
 

@@ -135,7 +135,7 @@ static int build_model(const NativeCore *c, Model *m, char *err, size_t nerr) {
     mm.kd[1] = c->r[VR_kd_y];
     mm.tau_max = c->r[VR_tau_max];
     /* Controller: h */
-    if (check_gain(c, VR_h, 0, err, nerr)) return 1;
+    if (check_sample_period(c, VR_h, err, nerr)) return 1;
     mm.h = c->r[VR_h];
     *m = mm;
     return 0;

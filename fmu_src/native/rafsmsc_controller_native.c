@@ -348,7 +348,7 @@ static int build_model(const NativeCore *c, Model *m, char *err, size_t nerr) {
         mm.hi[k] = c->r[VR_theta_hi] * mm.theta_nominal[k];
     }
     /* Controller: h */
-    if (check_gain(c, VR_h, 0, err, nerr)) return 1;
+    if (check_sample_period(c, VR_h, err, nerr)) return 1;
     mm.h = c->r[VR_h];
     *m = mm;
     return 0;

@@ -309,8 +309,22 @@ static inline int param_error(char *err, size_t nerr, const char *name, double v
     return 1;
 }
 
-/* SAMPLE_TOLERANCE of rapm_cosim.fmu.components */
+/* SAMPLE_TOLERANCE and MAX_SAMPLES_PER_STEP of rapm_cosim.fmu.components, MIN_SAMPLE_PERIOD of
+ * rapm_cosim.control.base */
 #define RAPM_SAMPLE_TOLERANCE 1e-9
+#define RAPM_MAX_SAMPLES_PER_STEP 10000
+#define RAPM_MIN_SAMPLE_PERIOD 1e-6
+
+/* Controller.__init__'s check of the sample period h (vr): finite, > 0 and >= MIN_SAMPLE_PERIOD */
+static inline int check_sample_period(const NativeCore *c, int vr, char *err, size_t nerr) {
+    double v = c->r[vr];
+    if (isnan(v)) return param_error(err, nerr, RAPM_NAMES[vr], v, "a real number");
+    if (isinf(v)) return param_error(err, nerr, RAPM_NAMES[vr], v, "a finite number");
+    if (v <= 0.0) return param_error(err, nerr, RAPM_NAMES[vr], v, "a number > 0");
+    if (v < RAPM_MIN_SAMPLE_PERIOD)
+        return param_error(err, nerr, RAPM_NAMES[vr], v, "a sample period >= MIN_SAMPLE_PERIOD = 1e-06 s");
+    return 0;
+}
 
 /* A controller twin's check of its generated variable table against what its code relies on:
  * `n_outs` outputs in the order `outs` and 10 inputs, the variables `ints` Integer and `bools`
@@ -356,6 +370,15 @@ static inline int controller_step_start(NativeInstance *in, double t, double h, 
     if (native_step_problem(in, t, h)) return 1;
     if (native_ensure_built(in, t)) {
         *status = fmi2Error;
+        return 1;
+    }
+    if (h / period > RAPM_MAX_SAMPLES_PER_STEP + 0.5) { /* check_samples_per_step: before the count is cast */
+        native_fmt_double(hs, sizeof hs, h);
+        native_fmt_double(ps, sizeof ps, period);
+        snprintf(in->msg, sizeof in->msg, "communication step = %s is invalid: expected at most "
+                 "MAX_SAMPLES_PER_STEP = %d sample periods of the controller's h = %s s (set parameter h, or step "
+                 "by a shorter step)", hs, RAPM_MAX_SAMPLES_PER_STEP, ps);
+        *status = native_refuse_step(in, t, in->msg);
         return 1;
     }
     *n = nearbyint(h / period);

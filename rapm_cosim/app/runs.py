@@ -234,6 +234,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
     _check_step(sys_desc, step, overrides)
     check_parameters(sys_desc, overrides, swaps)
+    _check_samples(sys_desc, step, overrides)
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
@@ -320,10 +321,11 @@ def _without_pythonfmu_noise(exc: Any) -> str:
     return f"component {exc.component!r} failed at t = {exc.time!r} s: {exc.function} returned {exc.status}: {text}"
 
 
-def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any]) -> None:
-    """``--step`` must equal the controller's sample period h of a shipped system."""
-    if step is None or "controller" not in sys_desc.component_names:
-        return
+def _controller_period(sys_desc: Any, overrides: Mapping[str, Any]) -> float | None:
+    """The sample period h of the component ``controller`` (None: no such component, or a
+    value the master reports)."""
+    if "controller" not in sys_desc.component_names:
+        return None
     from rapm_cosim.fmu.interface import STEP
 
     if "controller.h" in overrides:
@@ -332,9 +334,34 @@ def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any])
         bound = sys_desc.parameter_values().get(("controller", "h"))
         raw = bound.value if bound is not None else STEP
     try:
-        h = float(raw)
+        return float(raw)
     except (TypeError, ValueError):
-        return  # the master names the bad value
+        return None  # the master names the bad value
+
+
+def _check_samples(sys_desc: Any, step: float | None, overrides: Mapping[str, Any]) -> None:
+    """The run's communication step (``step``, else the system's default experiment) must be
+    n sample periods of the controller, 1 <= n <= MAX_SAMPLES_PER_STEP (ParameterError before
+    the run, as the controller FMUs refuse the step)."""
+    from rapm_cosim.control.base import MIN_SAMPLE_PERIOD
+    from rapm_cosim.fmu.components import check_samples_per_step
+
+    experiment = getattr(sys_desc, "default_experiment", None)
+    run_step = step if step is not None else getattr(experiment, "step_size", None)
+    h = _controller_period(sys_desc, overrides)
+    if run_step is None or h is None or not (math.isfinite(h) and h >= MIN_SAMPLE_PERIOD):
+        return  # no step known here, or an h that check_parameters refuses
+    if math.isfinite(run_step) and run_step > 0:
+        check_samples_per_step(run_step, h)
+
+
+def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any]) -> None:
+    """``--step`` must equal the controller's sample period h of a shipped system."""
+    if step is None:
+        return
+    h = _controller_period(sys_desc, overrides)
+    if h is None:
+        return
     if not math.isclose(step, h, rel_tol=1e-9, abs_tol=0.0):
         raise ParameterError("step", step, f"the controller's sample period h = {h!r} s: pass "
                              f"params={{'controller.h': {step!r}}} with step={step!r}, or do not pass step")

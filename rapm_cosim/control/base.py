@@ -23,11 +23,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
-from rapm_cosim.common.errors import InputError
+from rapm_cosim.common.errors import InputError, ParameterError
 from rapm_cosim.common.validation import check_scalar
 from rapm_cosim.control.contour import contour_error, contour_matrix, normal_distance
 from rapm_cosim.model.sensors import NoiseSpec, SensorNoise
 from rapm_cosim.model.trajectory import tangent_angle
+
+#: the shortest sample period [s] a controller accepts (RAPM_MIN_SAMPLE_PERIOD in
+#: fmu_src/native/rapm_model.h): far below any real controller's, and far above the periods whose
+#: sample count per step would overflow or never end
+MIN_SAMPLE_PERIOD = 1e-6
 
 INPUT_NAMES = ("x", "y", "vx", "vy", "x_d", "y_d", "vx_d", "vy_d", "ax_d", "ay_d")
 
@@ -38,6 +43,15 @@ class ControlOutput:
 
     tau: tuple[float, float, float]
     diagnostics: dict[str, float]
+
+
+def check_sample_period(h: float) -> float:
+    """``h`` as a float if it is a sample period a controller accepts (a finite number >=
+    :data:`MIN_SAMPLE_PERIOD`), else ParameterError naming ``h``."""
+    h = check_scalar("h", h, positive=True)
+    if h < MIN_SAMPLE_PERIOD:
+        raise ParameterError("h", h, "a sample period >= MIN_SAMPLE_PERIOD = 1e-06 s")
+    return h
 
 
 def check_inputs(values: Sequence[float]) -> None:
@@ -73,7 +87,7 @@ class Controller(ABC):
     diagnostic_names: ClassVar[tuple[str, ...]] = ("e_x", "e_y", "e_norm", "es_x", "es_y", "e_contour")
 
     def __init__(self, h: float, noise: NoiseSpec | None = None) -> None:
-        self.h = check_scalar("h", h, positive=True)
+        self.h = check_sample_period(h)
         self.noise = SensorNoise(noise)
 
     def reset(self) -> None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rapm_cosim.common.validation import check_scalar, check_vector
-from rapm_cosim.control.base import ControlOutput
+from rapm_cosim.control.base import ControlOutput, check_sample_period
 from rapm_cosim.control.ctc import ComputedTorqueController, CtcGains
 from rapm_cosim.control.sampling import ctc_sampled_gains
 from rapm_cosim.model.parameters import ManipulatorParams
@@ -101,7 +101,7 @@ class CtcSampledController(ComputedTorqueController):
     def __init__(self, gains: CtcSampledGains | None = None, nominal: ManipulatorParams | None = None,
                  h: float = 1e-3, noise: NoiseSpec | None = None) -> None:
         targets = gains or CtcSampledGains()
-        h = check_scalar("h", h, positive=True)
+        h = check_sample_period(h)
         eff = [ctc_sampled_gains(kp, kd, h, targets.kp_h2, targets.kd_h) for kp, kd in zip(targets.kp, targets.kd)]
         super().__init__(CtcGains(kp=(eff[0][0], eff[1][0]), kd=(eff[0][1], eff[1][1]), tau_max=targets.tau_max),
                          nominal, h, noise)

@@ -67,6 +67,12 @@ def step_problem(t: float, h: float, own_time: float | None) -> str | None:
 _INF = math.inf
 
 
+#: the most sample periods a controller runs in one communication step: a step costs that many
+#: samples of the law, and a stop request is taken between steps (RAPM_MAX_SAMPLES_PER_STEP in
+#: fmu_src/native/rapm_model.h)
+MAX_SAMPLES_PER_STEP = 10_000
+
+
 def samples_per_step(h: float, period: float) -> int | None:
     """The number n of sample periods in a communication step ``h = n * period``, or None
     when ``h`` is not an integer multiple of ``period`` (within :data:`SAMPLE_TOLERANCE`)."""
@@ -74,6 +80,21 @@ def samples_per_step(h: float, period: float) -> int | None:
     if n < 1 or abs(n * period - h) > SAMPLE_TOLERANCE * h:
         return None
     return int(n)
+
+
+def check_samples_per_step(h: float, period: float) -> int:
+    """The number n of sample periods in a communication step ``h`` (see
+    :func:`samples_per_step`), or ParameterError when ``h`` is not n * ``period`` with
+    1 <= n <= :data:`MAX_SAMPLES_PER_STEP`."""
+    if h / period > MAX_SAMPLES_PER_STEP + 0.5:  # before round(): h / period can be huge
+        raise ParameterError("communication step", h, f"at most MAX_SAMPLES_PER_STEP = {MAX_SAMPLES_PER_STEP} "
+                             f"sample periods of the controller's h = {period!r} s (set parameter h, or step "
+                             "by a shorter step)")
+    n = samples_per_step(h, period)
+    if n is None:
+        raise ParameterError("communication step", h, f"an integer multiple of the controller's sample period "
+                             f"h = {period!r} s (set parameter h, or step by n * h)")
+    return n
 
 
 class Component:
@@ -238,7 +259,7 @@ class ControllerComponent(Component):
     def _build(self, p: dict[str, Any]) -> None:
         self.controller: Controller = objects.controller(self.law, p)
         self._samples_key: tuple[float, float] | None = None
-        self._samples: int | None = None
+        self._samples = 0
 
     def _initial_outputs(self) -> None:
         self.controller.reset()
@@ -249,11 +270,9 @@ class ControllerComponent(Component):
         self._ensure_built()
         period = self.controller.h
         if (h, period) != self._samples_key:  # the same step every time in a fixed-step run
-            self._samples_key, self._samples = (h, period), samples_per_step(h, period)
+            self._samples = check_samples_per_step(h, period)
+            self._samples_key = (h, period)
         n = self._samples
-        if n is None:
-            raise ParameterError("communication step", h, f"an integer multiple of the controller's sample period "
-                                 f"h = {period!r} s (set parameter h, or step by n * h)")
         v = self.values
         try:
             inputs = [float(v[name]) for name in CONTROLLER_INPUTS]
@@ -309,5 +328,6 @@ COMPONENTS: dict[str, type[Component]] = {
 
 __all__ = ["COMPONENTS", "Component", "CtcComponent", "CtcIntegralComponent", "CtcSampledComponent",
            "PlantComponent", "RafsmscComponent", "RafsmscSampledComponent",
-           "TrajectoryComponent", "PLANT_OUTPUTS", "SAMPLE_TOLERANCE", "TIME_TOLERANCE", "samples_per_step",
+           "TrajectoryComponent", "PLANT_OUTPUTS", "MAX_SAMPLES_PER_STEP", "SAMPLE_TOLERANCE", "TIME_TOLERANCE",
+           "check_samples_per_step", "samples_per_step",
            "step_problem"]
