@@ -197,6 +197,49 @@ def test_a_python3_of_an_unsupported_version_is_not_used(host, travelled, tmp_pa
     assert f"python3 on PATH {fake}: Python 3.9, not a supported version ({supported_python_words()})" in proc.stderr
 
 
+def test_a_hanging_python_is_given_up_after_the_probe_timeout_and_every_candidate_is_a_warning(
+        host, travelled, tmp_path):
+    """A python3 on PATH (or RAPM_COSIM_PYTHON) that never answers is killed after 10 s
+    (PROBE_TIMEOUT_S of fmu_src/loader/pythonfmu_loader.c): the next candidate runs, and the
+    FMU log names every candidate tried, as a warning."""
+    hang = tmp_path / "hang" / "python3"
+    hang.parent.mkdir()
+    hang.write_text(f"#!/bin/sh\nexec {shutil.which('sleep')} 600\n")
+    hang.chmod(0o755)
+    spec = tmp_path / "spec.txt"
+    write_spec(travelled, spec, instances=1, steps=2)
+    path_dir = str(Path(sys.executable).parent)
+    proc = run_host(host, travelled, spec, tmp_path / "c.txt",
+                    env={"PATH": f"{hang.parent}:{path_dir}", "RAPM_COSIM_PYTHON": ""})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"python3 on PATH {hang}: {hang} did not answer within 10 s (killed)" in proc.stderr
+    assert f"runs in the Python {path_dir}/python3 (the first python3 on PATH" in proc.stderr
+    runs = [ln for ln in proc.stderr.splitlines() if "runs in the Python" in ln]
+    assert runs and all("status=1 logStatusWarning]" in ln for ln in runs), runs  # fmi2Warning
+    proc = run_host(host, travelled, spec, tmp_path / "c.txt", env={"RAPM_COSIM_PYTHON": str(hang)})
+    assert proc.returncode == 3, proc.stderr[-3000:]
+    assert f"{hang} did not answer within 10 s (killed)" in proc.stderr
+
+
+def test_a_relative_path_entry_is_never_probed(host, travelled, tmp_path):
+    here = tmp_path / "here"
+    here.mkdir()
+    marker = tmp_path / "probed"
+    wrapper = here / "python3"  # a working python3 that leaves a mark when run
+    wrapper.write_text(f"#!/bin/sh\ntouch {marker}\nexec {sys.executable} \"$@\"\n")
+    wrapper.chmod(0o755)
+    relative = os.path.relpath(here)
+    spec = tmp_path / "spec.txt"
+    write_spec(travelled, spec, instances=1, steps=2)
+    path_dir = str(Path(sys.executable).parent)
+    proc = run_host(host, travelled, spec, tmp_path / "c.txt",
+                    env={"PATH": f"{relative}:{path_dir}", "RAPM_COSIM_PYTHON": ""})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"PATH entry {relative}: ignored (not an absolute path)" in proc.stderr
+    assert "status=1 logStatusWarning] RoseTrajectory: runs in the Python" in proc.stderr
+    assert not marker.exists()
+
+
 def test_python_without_numpy_gives_null_and_a_message_naming_numpy(host, fmu_dir, tmp_path):
     bare = tmp_path / "bare"
     subprocess.run([shutil.which("python3") or sys.executable, "-m", "venv", "--without-pip", str(bare)],

@@ -274,7 +274,8 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         return NULL;
     }
     if (python_started)
-        say3(logMessage, instanceEnvironment, fmi3OK, "logAll", "%s: runs in the Python %s (%s)%s%s",
+        say3(logMessage, instanceEnvironment, python_rejected ? fmi3Warning : fmi3OK,
+             python_rejected ? "logStatusWarning" : "logAll", "%s: runs in the Python %s (%s)%s%s",
              RAPM_MODEL_IDENTIFIER, python_used, python_origin, python_tried[0] ? "; not used: " : "", python_tried);
     fmi3Instance c = real.InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, loggingOn,
                                                   eventModeUsed, earlyReturnAllowed, requiredIntermediateVariables,

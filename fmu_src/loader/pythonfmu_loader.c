@@ -15,8 +15,10 @@
      from that python when not given) override the recorded interpreter; when neither
      RAPM_COSIM_PYTHON nor the recorded interpreter exists (an FMU copied to another machine,
      its build venv deleted), the first python3 on PATH of a supported version that imports
-     numpy is used; the FMU log says which one runs and what was tried before it, and when
-     none fits fmi2Instantiate fails naming every one tried and how to fix it;
+     numpy is used (relative PATH entries ignored; a python that does not answer the probe
+     within PROBE_TIMEOUT_S is killed); the FMU log says which one runs and what was tried
+     before it (a warning when one before it did not fit), and when none fits
+     fmi2Instantiate fails naming every one tried and how to fix it;
    * checks that numpy imports and otherwise returns NULL after logging what is missing;
    * dlopens the real library and forwards every FMI 2.0 function to it (pythonfmu takes
      the GIL with PyGILState_Ensure in every call, so the host may use any thread);
@@ -37,13 +39,16 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <errno.h>
+#include <poll.h>
 #include <pthread.h>
+#include <signal.h>
 #include <spawn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -57,6 +62,9 @@
 #define ENV_LIBPYTHON "RAPM_COSIM_LIBPYTHON"
 #define MSG_SIZE 8192
 #define PATH_SIZE 4096
+/* the longest a python asked for its libpython or probed on PATH may take to answer [s]: then it
+   is killed (with its process group) and counts as not working */
+#define PROBE_TIMEOUT_S 10
 
 extern char **environ;
 
@@ -139,6 +147,7 @@ static char python_failure[MSG_SIZE];  /* set once initialising failed: never re
 static char python_used[PATH_SIZE];    /* the executable the interpreter was started for */
 static char python_origin[256];        /* where it came from (ENV_PYTHON, recorded, PATH) */
 static char python_tried[MSG_SIZE];    /* the ones tried before it, and why they did not fit */
+static int python_rejected;            /* a candidate was tried and did not fit (logged as a warning) */
 
 /* --------------------------------------------------------------------------- logging */
 #ifndef RAPM_LOADER_FMI3 /* FMI 2.0 only */
@@ -183,8 +192,16 @@ static int is_executable_file(const char *path) {
     return path[0] != '\0' && stat(path, &st) == 0 && S_ISREG(st.st_mode) && access(path, X_OK) == 0;
 }
 
-/* Run `exe -I -c code` and read its standard output into `out` (trailing newlines
-   stripped); 1 when it could be run (its exit status in *status, -1 if killed), else 0 with `err`. */
+static double monotonic_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Run `exe -I -c code` (in a process group of its own) and read its standard output into `out`
+   (trailing newlines stripped); 1 when it could be run and answered within PROBE_TIMEOUT_S (its
+   exit status in *status, -1 if killed by a signal), else 0 with `err` (not run, or killed with
+   its process group when it did not answer in time). */
 static int run_python(const char *exe, const char *code, char *out, size_t size, int *status,
                       char *err, size_t errsize) {
     int fds[2];
@@ -197,10 +214,15 @@ static int run_python(const char *exe, const char *code, char *out, size_t size,
     posix_spawn_file_actions_adddup2(&fa, fds[1], 1);
     posix_spawn_file_actions_addclose(&fa, fds[0]);
     posix_spawn_file_actions_addclose(&fa, fds[1]);
+    posix_spawnattr_t attr;
+    posix_spawnattr_init(&attr);
+    posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETPGROUP);
+    posix_spawnattr_setpgroup(&attr, 0);
     char *argv[] = {(char *)exe, "-I", "-c", (char *)code, NULL};
     pid_t pid;
-    int rc = posix_spawn(&pid, exe, &fa, NULL, argv, environ);
+    int rc = posix_spawn(&pid, exe, &fa, &attr, argv, environ);
     posix_spawn_file_actions_destroy(&fa);
+    posix_spawnattr_destroy(&attr);
     close(fds[1]);
     if (rc != 0) {
         close(fds[0]);
@@ -208,12 +230,35 @@ static int run_python(const char *exe, const char *code, char *out, size_t size,
         return 0;
     }
     size_t n = 0;
-    ssize_t got;
-    while (n + 1 < size && (got = read(fds[0], out + n, size - 1 - n)) > 0) n += (size_t)got;
+    ssize_t got = 1;
+    int timed_out = 0;
+    double deadline = monotonic_s() + PROBE_TIMEOUT_S;
+    while (n + 1 < size && got != 0) {
+        double left = deadline - monotonic_s();
+        struct pollfd pfd = {fds[0], POLLIN, 0};
+        int ready = left > 0 ? poll(&pfd, 1, (int)(left * 1000.0) + 1) : 0;
+        if (ready < 0 && errno == EINTR) continue;
+        if (ready <= 0) {
+            timed_out = ready == 0;
+            break;
+        }
+        got = read(fds[0], out + n, size - 1 - n);
+        if (got < 0 && errno == EINTR) continue;
+        if (got < 0) break;
+        n += (size_t)got;
+    }
     close(fds[0]);
     out[n] = '\0';
     int st = 0;
+    if (timed_out) {
+        kill(-pid, SIGKILL);
+        kill(pid, SIGKILL);
+    }
     while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {}
+    if (timed_out) {
+        snprintf(err, errsize, "%s did not answer within %d s (killed)", exe, PROBE_TIMEOUT_S);
+        return 0;
+    }
     while (n > 0 && (out[n - 1] == '\n' || out[n - 1] == '\r')) out[--n] = '\0';
     *status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
     return 1;
@@ -283,13 +328,19 @@ static int python_on_path(char *exe_out, char *lib_out, char *version, size_t si
     while (*p && seen < 8) {
         const char *colon = strchr(p, ':');
         size_t len = colon ? (size_t)(colon - p) : strlen(p);
-        if (len > 0 && len + 9 < PATH_SIZE) {
+        if (len > 0 && p[0] != '/') { /* a relative entry ("." or "bin") names a file wherever the host runs */
+            used = strlen(tried);
+            python_rejected = 1;
+            snprintf(tried + used, triedsize - used, "; PATH entry %.*s: ignored (not an absolute path)",
+                     (int)(len < 256 ? len : 256), p);
+        } else if (len > 0 && len + 9 < PATH_SIZE) {
             char cand[PATH_SIZE], why[MSG_SIZE];
             snprintf(cand, sizeof cand, "%.*s/python3", (int)len, p);
             if (is_executable_file(cand)) {
                 seen++;
                 if (probe_path_python(cand, exe_out, lib_out, version, size, why, sizeof why)) return 1;
                 used = strlen(tried);
+                python_rejected = 1;
                 snprintf(tried + used, triedsize - used, "; python3 on PATH %s: %s", cand, why);
             }
         }
@@ -369,6 +420,7 @@ static int ensure_python(char *err, size_t errsize) {
             origin = "set by " ENV_PYTHON;
             lib = env_lib != NULL && env_lib[0] != '\0' ? env_lib : NULL;
         } else {
+            python_rejected = 1;
             snprintf(tried, sizeof tried, "; " ENV_PYTHON "=%s: it does not exist or is not executable", env_exe);
         }
     } else {
@@ -381,6 +433,7 @@ static int ensure_python(char *err, size_t errsize) {
             origin = "recorded at build time";
             lib = env_lib != NULL && env_lib[0] != '\0' ? env_lib : RAPM_PY_LIBRARY;
         } else {
+            python_rejected = 1;
             snprintf(tried + used, sizeof tried - used, "; the Python recorded at build time, %s: it does not "
                      "exist or is not executable", RAPM_PY_EXECUTABLE);
         }
@@ -665,8 +718,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         say(functions, instanceName, fmi2Fatal, "%s: fmi2Instantiate failed: %s", RAPM_MODEL_IDENTIFIER, err);
         return NULL;
     }
-    if (python_started)
-        say_as(functions, instanceName, fmi2OK, "logAll", "%s: runs in the Python %s (%s)%s%s",
+    if (python_started) /* a warning when a candidate before it did not fit: each one tried, and why */
+        say_as(functions, instanceName, python_rejected ? fmi2Warning : fmi2OK,
+               python_rejected ? "logStatusWarning" : "logAll", "%s: runs in the Python %s (%s)%s%s",
                RAPM_MODEL_IDENTIFIER, python_used, python_origin, python_tried[0] ? "; not used: " : "",
                python_tried);
     fmi2Component c = real.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions,

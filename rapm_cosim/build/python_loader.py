@@ -31,8 +31,11 @@ fmpy's FMI 2.0 headers) becomes ``binaries/linux64/<modelIdentifier>.so``. The l
   otherwise asked from that python; when neither exists (the FMU copied to another
   machine, its build venv deleted) the first ``python3`` on ``PATH`` of a supported version
   (:data:`SUPPORTED_PYTHON`) that imports numpy is used (probed with :data:`PATH_PROBE` in a
-  subprocess before it is started); the FMU log says which one runs and what was tried
-  before it; the start is serialised across every FMU of the
+  subprocess before it is started; relative ``PATH`` entries such as ``.`` are ignored, and a
+  probe or libpython query that does not answer within 10 s, ``PROBE_TIMEOUT_S`` of the
+  loader, is killed with its process group and counts as not working); the FMU log says which
+  one runs and what was tried before it, as a warning when a candidate before it did not fit
+  (each one named with why); the start is serialised across every FMU of the
   process (under stderr's stdio lock, the one lock all shared objects share);
 * makes ``fmi2Instantiate`` return NULL, after logging through the host's logger what is
   missing and how to set :data:`ENV_PYTHON`, when that interpreter, its libpython or numpy
