@@ -10,12 +10,11 @@ import sys
 from pathlib import Path
 
 _HERE = str(Path(__file__).resolve().parent)
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
+sys.path.insert(0, _HERE)  # for the prelude beside this script: import_rapm_cosim takes it out again
 
-from rapm_cosim_bundle import forget_deleted_rapm_cosim  # noqa: E402
+from rapm_cosim_bundle import import_rapm_cosim  # noqa: E402
 
-forget_deleted_rapm_cosim()  # a copy left by another FMU whose extraction the host deleted
+import_rapm_cosim(_HERE)  # the host's rapm_cosim if it has one, else this FMU's; sys.path as it was
 from rapm_cosim.fmu.components import CtcSampledComponent  # noqa: E402
 from rapm_cosim.fmu.slave import ComponentSlave, keep_module_globals  # noqa: E402
 

@@ -1,17 +1,30 @@
 """Bundled next to each Python FMU's slave script (in ``resources/``), imported by the script
-before it imports ``rapm_cosim``.
+before it imports ``rapm_cosim``: :func:`import_rapm_cosim` chooses which ``rapm_cosim`` the
+FMU runs and leaves the host's ``sys.path`` as it was.
 
 pythonfmu runs every Python FMU of a process in one interpreter, so a slave script's
-``import rapm_cosim`` gets the copy already in ``sys.modules`` if there is one. When that
-copy came from another FMU's extraction folder which the host has since deleted (as
-``fmpy.simulate_fmu`` does after each run), its modules that were not loaded yet and its
-data files (the fuzzy surface table) are gone: the FMU failed at initialisation
-("no shipped fuzzy control surface ..."). :func:`forget_deleted_rapm_cosim` forgets such a
-copy, so that this FMU imports its own from ``resources/``. A copy that still exists (the
-host's own, or a live FMU's) is left alone: the version check of
-``rapm_cosim.fmu.slave`` deals with those.
+``import rapm_cosim`` gets the copy already in ``sys.modules`` if there is one. Which one:
+
+* a copy already imported (the host's, or another FMU's), unless the folder it came from no
+  longer exists: when that copy came from another FMU's extraction folder which the host has
+  since deleted (as ``fmpy.simulate_fmu`` does after each run), its modules that were not
+  loaded yet and its data files (the fuzzy surface table) are gone (the FMU failed at
+  initialisation, "no shipped fuzzy control surface ..."), so it is forgotten
+  (:func:`forget_deleted_rapm_cosim`);
+* else the host's own package, when the host's ``sys.path`` (without this FMU's resources)
+  finds one (an installed ``rapm_cosim``): the host and every FMU then run that one, and the
+  host's later ``import rapm_cosim.study`` finds the whole package, not this FMU's lean copy;
+* else this FMU's bundle, from ``resources/``.
+
+The version check of ``rapm_cosim.fmu.slave`` deals with a copy of another version. This
+FMU's resources folder is taken off ``sys.path`` again once ``rapm_cosim`` is imported (the
+package's submodules are found through its own ``__path__``), here for the entry the script
+added and by the slave's instantiation for the one pythonfmu adds, so a process the host
+spawns later (a multiprocessing worker inherits ``sys.path``) never imports an FMU's copy.
 """
 
+import importlib
+import importlib.machinery
 import os
 import sys
 
@@ -26,3 +39,33 @@ def forget_deleted_rapm_cosim() -> bool:
     for name in [n for n in sys.modules if n == "rapm_cosim" or n.startswith("rapm_cosim.")]:
         del sys.modules[name]
     return True
+
+
+def _same(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a or ".", b)
+    except OSError:
+        return False
+
+
+def import_rapm_cosim(here: str) -> None:
+    """Import ``rapm_cosim`` for the slave script in the folder ``here`` (the module
+    docstring says which copy), then take ``here`` off ``sys.path`` (the first entry, the
+    one the script added)."""
+    try:
+        forget_deleted_rapm_cosim()
+        if "rapm_cosim" not in sys.modules:
+            host = [p for p in sys.path if not (isinstance(p, str) and _same(p, here))]
+            if importlib.machinery.PathFinder.find_spec("rapm_cosim", host) is not None:
+                saved = sys.path[:]
+                sys.path[:] = host
+                try:
+                    importlib.import_module("rapm_cosim")
+                finally:
+                    sys.path[:] = saved
+            else:
+                importlib.import_module("rapm_cosim")
+    finally:
+        if here in sys.path:
+            sys.path.remove(here)
+

@@ -240,3 +240,55 @@ def test_too_many_samples_per_step_are_refused_before_the_run(fmu_dir: Path, tmp
     assert code == 2, err
     assert "communication step = 0.05 is invalid: expected at most MAX_SAMPLES_PER_STEP = 10000" in err
     assert not out.exists()
+
+
+# ------------------------------------------------------------------------------ Python FMUs and the host
+HOST_SCRIPT = """
+import importlib.util, json, multiprocessing, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+
+def main():
+    before = list(sys.path)
+    had = "rapm_cosim" in sys.modules
+    for fmu in sys.argv[1:]:
+        md = read_model_description(fmu)
+        where = extract(fmu)
+        for i in range(2):  # pythonfmu adds the resources folder at every instantiation
+            s = FMU2Slave(guid=md.guid, unzipDirectory=where, modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName=f"i{i}")
+            s.instantiate()
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            s.exitInitializationMode()
+            s.terminate()
+            s.freeInstance()
+    import rapm_cosim
+    import rapm_cosim.study  # the host's whole package, not an FMU's lean copy
+    with multiprocessing.get_context("spawn").Pool(1) as pool:  # a spawned worker inherits sys.path
+        worker = pool.apply(importlib.util.find_spec, ("rapm_cosim.study",)) is not None
+    print(json.dumps({"had": had, "same_path": sys.path == before, "added": [p for p in sys.path if p not in before],
+                      "file": rapm_cosim.__file__, "worker": worker}))
+
+
+if __name__ == "__main__":
+    main()
+"""
+
+
+def test_python_fmus_leave_the_hosts_sys_path_and_run_its_installed_package(fmu_dir: Path, tmp_path: Path) -> None:
+    import json
+
+    script = tmp_path / "host.py"
+    script.write_text(HOST_SCRIPT)
+    fmus = [str(fmu_dir / f"{m}.fmu") for m in ("RoseTrajectory", "CtcController", "RapmPlant")]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    done = subprocess.run([sys.executable, str(script), *fmus], env=env, capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert not seen["had"]  # rapm_cosim was first imported by the FMUs
+    assert seen["same_path"], seen["added"]
+    assert Path(seen["file"]).resolve() == (ROOT / "rapm_cosim" / "__init__.py").resolve()  # the installed one
+    assert seen["worker"]

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import re
+import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -202,6 +203,13 @@ class ComponentSlaveCore:
         raise NotImplementedError
 
     def _setup_component(self) -> None:
+        # pythonfmu put this FMU's resources folder first on sys.path to import the slave script
+        # (once per instantiation) and never takes it out: the host's sys.path is left as it was
+        # (the slave script's prelude, fmu_src/rapm_cosim_bundle.py, says which rapm_cosim runs).
+        # Not in pythonfmu's build, which instantiates the class as "dummyInstance" and takes
+        # out its own entry.
+        if self.resources and self.resources in sys.path and getattr(self, "instance_name", None) != "dummyInstance":
+            sys.path.remove(self.resources)
         self.mode = INSTANTIATED
         self._built = False  # the component has been built (EnterInitializationMode succeeded)
         self._time: float | None = None  # the FMU's time once stepping: the end of its last step
