@@ -46,6 +46,7 @@ SLOW_FIXTURES = frozenset({
     "host",              # test_c_host.py: compiles the C host
     "native_fmi3_fmus",  # test_native_fmi3.py: builds the native FMUs as FMI 2.0 and FMI 3.0
     "feedthrough3",      # test_native_fmi3.py: compiles NativeFeedthrough through the FMI 3.0 adapter
+    "slow_system",       # test_hardening_native.py: compiles tests/fixtures/native_slow (a long step)
     "clean_python",      # test_clean_env.py: a venv, pip
     "ecos",              # test_ecos.py: the Ecos host (processes)
     "cpu_load",          # test_exit_stress.py: a busy process

@@ -8,6 +8,7 @@ import ctypes
 import logging
 import math
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -292,3 +293,107 @@ def test_python_fmus_leave_the_hosts_sys_path_and_run_its_installed_package(fmu_
     assert seen["same_path"], seen["added"]
     assert Path(seen["file"]).resolve() == (ROOT / "rapm_cosim" / "__init__.py").resolve()  # the installed one
     assert seen["worker"]
+
+
+# ------------------------------------------------------------------------------ signals during a long step
+SLOW_SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" version="1.0" name="slow">
+  <ssd:System name="slow">
+    <ssd:Elements>
+      <ssd:Component name="slow" source="NativeSlow.fmu" type="application/x-fmu-sharedlibrary">
+        <ssd:Connectors><ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector></ssd:Connectors>
+      </ssd:Component>
+    </ssd:Elements>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0.0" stopTime="1.0"/>
+</ssd:SystemStructureDescription>
+"""
+
+
+@pytest.fixture(scope="module")
+def slow_system(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An .ssd of NativeSlow (tests/fixtures/native_slow, hand-written C): y = t, each step from
+    ``block_at`` on takes ``block_for`` seconds of wall clock and never looks at signals."""
+    from rapm_cosim.build.native import build_native_fixture
+
+    where = tmp_path_factory.mktemp("slow")
+    build_native_fixture(where, ROOT / "tests" / "fixtures" / "native_slow", "CoSimulation")
+    (where / "slow.ssd").write_text(SLOW_SSD)
+    return where / "slow.ssd"
+
+
+def _slow_run(slow_system: Path, tmp_path: Path, out: Path, block_for: float, loop: str) -> subprocess.Popen[str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp_path), RAPM_COSIM_LOOP=loop,
+               NATIVE_SLOW_MARK=str(out.with_suffix(".mark")))
+    return subprocess.Popen([sys.executable, "-m", "rapm_cosim", "run", str(slow_system), "--step", "0.01",
+                             "--param", "slow.block_at=0.5", "--param", f"slow.block_for={block_for}",
+                             "--out", str(out)], env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _inside_the_slow_step(proc: subprocess.Popen[str], mark: Path) -> None:
+    """Wait until the FMU's slow step began (it creates ``mark``)."""
+    import time
+
+    end = time.monotonic() + 120
+    while not mark.exists():
+        if proc.poll() is not None or time.monotonic() > end:
+            raise AssertionError(f"no slow step began: exit {proc.poll()}")
+        time.sleep(0.02)
+
+
+def _final(out: Path) -> dict:
+    import json
+
+    return json.loads((out / "metrics.json").read_text())
+
+
+@pytest.mark.parametrize("loop", ["c", "python"])
+def test_a_second_signal_during_a_step_that_does_not_return_ends_the_run_at_once(
+        slow_system: Path, tmp_path: Path, loop: str) -> None:
+    """Two signals while an FMU's step runs for a minute: the process ends within a few
+    seconds (the watcher, interrupts.GRACE), metrics.json says interrupted, results.csv
+    ends with a complete row, no lock and no temporary folder are left."""
+    import random
+
+    from rapm_cosim.common.files import LOCK_NAME
+
+    rng = random.Random(29 + len(loop))
+    for i in range(2):
+        sig = rng.choice((signal.SIGINT, signal.SIGTERM))
+        out = tmp_path / f"run{i}"
+        proc = _slow_run(slow_system, tmp_path, out, 60.0, loop)
+        _inside_the_slow_step(proc, out.with_suffix(".mark"))
+        proc.send_signal(sig)
+        # a second one once the first was delivered (two sent at once merge into one pending
+        # signal): sent again every 0.25 s while the process lives, for at most 30 s
+        for _ in range(120):
+            try:
+                proc.wait(timeout=0.25)
+                break
+            except subprocess.TimeoutExpired:
+                proc.send_signal(sig)
+        _, err = proc.communicate(timeout=30)  # the step alone would take 60 s
+        case = f"{loop} {signal.Signals(sig).name}: exit {proc.returncode}: {err[-2000:]}"
+        assert proc.returncode == 128 + sig, case
+        doc = _final(out)
+        assert doc["status"] == "interrupted" and "twice during a step that did not return" in doc["error"], doc
+        assert out.joinpath("results.csv").read_bytes().endswith(b"\n"), case
+        assert not (out / LOCK_NAME).exists(), case
+        assert not [p for p in tmp_path.iterdir() if p.name.startswith("rapm_cosim_fmus_")], case
+        assert "Traceback" not in err, case
+
+
+def test_a_first_signal_during_a_long_step_of_the_c_loop_is_taken_after_that_step(slow_system: Path,
+                                                                                 tmp_path: Path) -> None:
+    """The C loop polls the stop request after each step: a SIGTERM during the slow step ends
+    the run after it (not after the C loop's block of up to 512 steps), with its rows."""
+    out = tmp_path / "run"
+    proc = _slow_run(slow_system, tmp_path, out, 2.0, "c")
+    _inside_the_slow_step(proc, out.with_suffix(".mark"))
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)  # all 50 slow steps would take 100 s
+    assert proc.returncode == 143, err[-2000:]
+    doc = _final(out)
+    assert doc["status"] == "interrupted" and doc["error"].startswith("interrupted by SIGTERM"), doc
+    assert 51 <= doc["rows"] <= 54, doc  # the 50 fast steps, the slow one it was in, the final row

@@ -5,27 +5,48 @@ main thread. Inside :func:`deferred` (a run's stepping loop, where the signal co
 otherwise land inside an FMU's Python code and be reported as that FMU's failure) a
 signal only sets a flag, and :func:`check`, called between steps, raises it; a second
 signal inside :func:`deferred` raises at once.
+
+A signal's Python handler runs only when the main thread runs Python code: while it is inside
+a long call into an FMU's C code, neither the first signal nor the second one would act. So
+while the outermost :func:`deferred` block runs (in a process where :func:`install` set the
+handlers), a watcher thread reads the signal numbers that CPython's C-level handler writes at
+once to a wakeup pipe (``signal.set_wakeup_fd``): it sets :data:`stop_flag` at the first one
+(a C loop polls it between steps) and, at the second one, if the main thread has not taken it
+within :data:`GRACE` seconds, calls the block's ``on_end`` (the run folder writes its final
+status) and ends the process with ``128 + signum``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import Any
 
 from rapm_cosim.common.errors import Interrupted
 
-__all__ = ["check", "deferred", "forget", "ignore", "install", "pending", "received"]
+__all__ = ["GRACE", "check", "deferred", "forget", "ignore", "install", "pending", "received", "remove_at_end", "stop_flag"]
 
-_state = {"defer": 0, "pending": 0, "received": 0, "active": 0}
+_state = {"defer": 0, "pending": 0, "received": 0, "active": 0, "taken": 0, "seen": 0}
+#: how long the main thread has to take a second signal itself before the watcher ends the
+#: process [s] (the main thread takes one within microseconds when it runs Python code)
+GRACE = 0.5
+#: set to 1 by the watcher at a signal inside :func:`deferred` (and back to 0 when the block
+#: ends): a loop in C polls it between steps and returns, so that the signal is taken
+stop_flag = ctypes.c_int(0)
+#: the watcher's pipe and the ``on_end`` callbacks of the :func:`deferred` blocks running
+_watch: dict[str, Any] = {"write": -1, "previous": -1, "ends": []}
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
     _state["received"] = signum
+    _state["taken"] += 1
     if _state["defer"] and not _state["pending"]:
         _state["pending"] = signum
         return
@@ -100,12 +121,100 @@ def check() -> None:
         raise Interrupted(signum)
 
 
+#: temporary folders removed when a second signal ends the process (:func:`remove_at_end`)
+_folders: set[str] = set()
+
+
+def remove_at_end(folder: str | os.PathLike[str], keep: bool = False) -> None:
+    """Remove ``folder`` (a temporary folder of this process) if a second signal ends the
+    process at once (its atexit clean-up does not run then); ``keep``: no longer."""
+    (_folders.discard if keep else _folders.add)(os.fspath(folder))
+
+
+def _end_at_once(signum: int) -> None:
+    """The second signal, not taken by the main thread: each running block's ``on_end``
+    (innermost first), the temporary folders removed, then the end of the process."""
+    import shutil
+
+    for on_end in reversed(_watch["ends"]):
+        with contextlib.suppress(BaseException):
+            on_end(signum)
+    for folder in list(_folders):
+        shutil.rmtree(folder, ignore_errors=True)  # an FMU's library stays mapped until the exit
+    os._exit(128 + signum)
+
+
+def _watcher(fd: int) -> None:
+    """The watcher thread (module docstring): reads the wakeup pipe until it is closed."""
+    try:
+        while True:
+            data = os.read(fd, 64)
+            if not data:
+                return
+            for signum in data:
+                if signum not in (signal.SIGINT, signal.SIGTERM) or not _state["defer"]:
+                    continue
+                stop_flag.value = 1
+                _state["seen"] += 1
+                if _state["seen"] < 2:
+                    continue
+                end = time.monotonic() + GRACE
+                while time.monotonic() < end and _state["defer"] and _state["taken"] < _state["seen"]:
+                    time.sleep(0.01)
+                if _state["defer"] and _state["taken"] < _state["seen"]:
+                    _end_at_once(signum)
+    except OSError:
+        return
+    finally:
+        os.close(fd)
+
+
+def _watch_start() -> None:
+    """The wakeup pipe and its watcher, for the outermost :func:`deferred` block (main thread,
+    handlers installed)."""
+    if not _state["active"] or threading.current_thread() is not threading.main_thread():
+        return
+    read, write = os.pipe()
+    os.set_blocking(write, False)
+    try:
+        _watch["previous"] = signal.set_wakeup_fd(write, warn_on_full_buffer=False)
+    except (ValueError, OSError):
+        os.close(read)
+        os.close(write)
+        return
+    _watch["write"] = write
+    threading.Thread(target=_watcher, args=(read,), name="rapm-cosim-signals", daemon=True).start()
+
+
+def _watch_stop() -> None:
+    if _watch["write"] < 0:
+        return
+    with contextlib.suppress(ValueError, OSError):
+        signal.set_wakeup_fd(_watch["previous"])
+    os.close(_watch["write"])  # the watcher reads the end of the pipe and stops
+    _watch["write"] = -1
+
+
 @contextlib.contextmanager
-def deferred() -> Iterator[None]:
-    """Signals inside the block set a flag for :func:`check`; the block's end checks it."""
+def deferred(on_end: Callable[[int], None] | None = None) -> Iterator[None]:
+    """Signals inside the block set a flag for :func:`check`; the block's end checks it.
+    ``on_end(signum)`` is called when a second signal ends the process during the block
+    (from the watcher thread, while the main thread is inside a call that does not return:
+    it must only write what is already known, e.g. the final status)."""
+    if _state["defer"] == 0:
+        _state["taken"] = _state["seen"] = 0
+        stop_flag.value = 0
+        _watch_start()
     _state["defer"] += 1
+    if on_end is not None:
+        _watch["ends"].append(on_end)
     try:
         yield
     finally:
+        if on_end is not None:
+            _watch["ends"].remove(on_end)
         _state["defer"] -= 1
+        if _state["defer"] == 0:
+            _watch_stop()
+            stop_flag.value = 0
     check()

@@ -107,10 +107,11 @@ static int do_step(const Component *c, double t, double h, int *stop) {
  * t_k0 and is updated in place; `rows` receives one row (1 + n_values: t_k, then the values at
  * t_k, the `after` positions overwritten by their values after the step, Gauss-Seidel only) per
  * completed step, and the row of a failed step as far as it was made. Returns the number of
- * completed steps; failure->call is CALL_NONE when all completed. */
+ * completed steps; failure->call is CALL_NONE when all completed, or when `*stop_request` became
+ * non-zero (a stop request: a signal) after at least one step, which ends the block early. */
 long rapm_cosim_loop(const Component *comps, long n_comps, int gauss_seidel, double t0, double h, long k0,
                      long k1, double *values, long n_values, double *rows, const long *after, long n_after,
-                     Failure *failure) {
+                     Failure *failure, const volatile int *stop_request) {
     long k, i, j, w = 1 + n_values;
     int status, stop;
     failure->call = CALL_NONE;
@@ -135,6 +136,7 @@ long rapm_cosim_loop(const Component *comps, long n_comps, int gauss_seidel, dou
             for (i = 0; i < n_comps; i++)
                 if ((status = get_outputs(&comps[i], values)) > 1) FAIL(k, i, CALL_GET, status);
         }
+        if (*stop_request) return k + 1 - k0;
     }
     (void)j;
     return k1 - k0;

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from rapm_cosim.common import interrupts
 from rapm_cosim.common.compiler import c_compiler
 from rapm_cosim.master.instances import converts
 
@@ -275,7 +276,7 @@ def _library(folder: str) -> Any:
     fn.restype = ctypes.c_long
     fn.argtypes = [ctypes.POINTER(_Component), ctypes.c_long, ctypes.c_int, ctypes.c_double, ctypes.c_double,
                    ctypes.c_long, ctypes.c_long, _c_double_p, ctypes.c_long, _c_double_p, _c_long_p,
-                   ctypes.c_long, ctypes.POINTER(_Failure)]
+                   ctypes.c_long, ctypes.POINTER(_Failure), ctypes.POINTER(ctypes.c_int)]
     return fn
 
 
@@ -347,22 +348,31 @@ class CLoop:
         self._keep.append(arr)
         return ctypes.cast(arr, ctypes.POINTER(ctype))
 
+    @staticmethod
+    def take_signal() -> None:
+        """After a block that a stop request ended early: raise the signal that asked for it
+        (:func:`interrupts.check`); without one the master steps on."""
+        interrupts.check()
+
     def steps(self, gauss_seidel: bool, t0: float, h: float, k0: int, k1: int,
               values: list[Any]) -> tuple[np.ndarray, tuple[int, int, str, int] | None, list[float]]:
         """Steps k0 .. k1 - 1 from ``values`` (updated in place): the rows of the completed
-        steps (a view of the loop's buffer, valid until the next call), the failure (step,
-        position in the order, function, status) or None, and the row of the failed step as
-        far as it was made."""
+        steps (a view of the loop's buffer, valid until the next call; fewer than asked, and no
+        failure, when a stop request, :data:`interrupts.stop_flag`, ended the block early), the
+        failure (step, position in the order, function, status) or None, and the row of the
+        failed step as far as it was made."""
         n = self.n_values
         self._values[:n] = values
         done = self._fn(self._comps, len(self.order), 1 if gauss_seidel else 0, t0, h, k0, k1, self._values, n,
-                        self._rows, self._after, self._n_after, ctypes.byref(self._failure))
+                        self._rows, self._after, self._n_after, ctypes.byref(self._failure),
+                        ctypes.byref(interrupts.stop_flag))
         values[:] = self._values[:n]
         w = self._width
         f = self._failure
         asked = k1 - k0
-        # what c_loop.c returns: every step and no failure, or the steps before the failed one
-        if not (0 <= done <= asked and (done == asked if f.call == 0 else
+        # what c_loop.c returns: every step and no failure (or at least one when a stop request
+        # ended the block early), or the steps before the failed one
+        if not (0 <= done <= asked and ((done == asked or done > 0 and interrupts.stop_flag.value) if f.call == 0 else
                                         (f.call in CALLS and done == f.step - k0 and done < asked
                                          and 0 <= f.component < len(self.order)))):
             raise CLoopError(f"the master's C loop returned {done} steps of the {asked} asked from step {k0} "

@@ -293,12 +293,17 @@ def _c_steps(fast: CLoop, gauss_seidel: bool, t0: float, h: float, k0: int, k1: 
              recorder: ResultRecorder) -> tuple[float, Instance, list[Any], str, int] | None:
     """Steps k0 .. k1 - 1 through the C loop, their rows recorded; a failed call's (time,
     instance, row of its step, function, status), or None."""
-    for c0 in range(k0, k1, _C_BLOCK):
-        rows, failed, row = fast.steps(gauss_seidel, t0, h, c0, min(k1, c0 + _C_BLOCK), values)
+    c0 = k0
+    while c0 < k1:
+        c1 = min(k1, c0 + _C_BLOCK)
+        rows, failed, row = fast.steps(gauss_seidel, t0, h, c0, c1, values)
         recorder.add_block(rows)
         if failed is not None:
             k, position, function, status = failed
             return t0 + k * h, fast.order[position], row, function, status
+        c0 += len(rows)
+        if c0 < c1:  # a stop request (a signal) ended the block early: taken now, else stepped on
+            fast.take_signal()
     return None
 
 

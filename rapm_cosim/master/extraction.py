@@ -27,6 +27,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common import interrupts
 from rapm_cosim.common.files import extract_bounded, file_version
 from rapm_cosim.common.python_modules import forget_fmu_modules, release_pending
 
@@ -41,6 +42,7 @@ def _root() -> Path:
     if _ROOT is None:
         _ROOT = Path(tempfile.mkdtemp(prefix="rapm_cosim_fmus_"))
         atexit.register(shutil.rmtree, _ROOT, True)
+        interrupts.remove_at_end(_ROOT)  # and when a second signal ends the process at once
     return _ROOT
 
 

@@ -98,7 +98,7 @@ class RunFolder:
         self._lock: DirLock | None = None
         self._created = False  # the folder did not exist before this run
         self._discarded = False
-        self._signals = interrupts.deferred()
+        self._signals = interrupts.deferred(on_end=self._ended_at_once)
         self._clock = 0.0
         self.start_time = ""
 
@@ -155,6 +155,29 @@ class RunFolder:
             # raises a signal that arrived after the last step, now that the status is final
             self._signals.__exit__(exc_type, exc, tb)
         return False
+
+    def _ended_at_once(self, signum: int) -> None:
+        """A second signal during a call that did not return (a long FMU step): called from
+        the signal watcher just before the process ends (:func:`interrupts.deferred`).
+        ``results.csv`` is cut back to its last complete row (what was still buffered is
+        lost), the final status written, the lock released."""
+        if self.document is not None or self._discarded or self.out is None:
+            return
+        csv = self.csv_path
+        if csv is not None and os.path.isfile(csv):
+            with contextlib.suppress(OSError):
+                fd = os.open(csv, os.O_RDWR | os.O_NOFOLLOW)
+                try:
+                    size = os.fstat(fd).st_size
+                    tail = os.pread(fd, min(size, 1 << 20), max(0, size - (1 << 20)))
+                    cut = tail.rfind(b"\n")
+                    if cut >= 0 and cut + 1 < len(tail):
+                        os.ftruncate(fd, size - len(tail) + cut + 1)
+                finally:
+                    os.close(fd)
+        self.finish("interrupted", error=f"interrupted by {signal_name(signum)} twice during a step that did not "
+                    "return: the second signal ended the process at once; the complete rows before it are kept")
+        self._release()
 
     def _release(self) -> None:
         if self._lock is not None:
