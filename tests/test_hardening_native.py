@@ -348,9 +348,20 @@ def _final(out: Path) -> dict:
     return json.loads((out / "metrics.json").read_text())
 
 
+@pytest.fixture
+def slow_runs() -> Iterator[list[subprocess.Popen[str]]]:
+    """The runs a test starts, killed if a failed test left one alive (a slow step lasts a minute)."""
+    procs: list[subprocess.Popen[str]] = []
+    yield procs
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
 @pytest.mark.parametrize("loop", ["c", "python"])
 def test_a_second_signal_during_a_step_that_does_not_return_ends_the_run_at_once(
-        slow_system: Path, tmp_path: Path, loop: str) -> None:
+        slow_system: Path, tmp_path: Path, loop: str, slow_runs: list[subprocess.Popen[str]]) -> None:
     """Two signals while an FMU's step runs for a minute: the process ends within a few
     seconds (the watcher, interrupts.GRACE), metrics.json says interrupted, results.csv
     ends with a complete row, no lock and no temporary folder are left."""
@@ -363,6 +374,7 @@ def test_a_second_signal_during_a_step_that_does_not_return_ends_the_run_at_once
         sig = rng.choice((signal.SIGINT, signal.SIGTERM))
         out = tmp_path / f"run{i}"
         proc = _slow_run(slow_system, tmp_path, out, 60.0, loop)
+        slow_runs.append(proc)
         _inside_the_slow_step(proc, out.with_suffix(".mark"))
         proc.send_signal(sig)
         # a second one once the first was delivered (two sent at once merge into one pending
@@ -384,12 +396,13 @@ def test_a_second_signal_during_a_step_that_does_not_return_ends_the_run_at_once
         assert "Traceback" not in err, case
 
 
-def test_a_first_signal_during_a_long_step_of_the_c_loop_is_taken_after_that_step(slow_system: Path,
-                                                                                 tmp_path: Path) -> None:
+def test_a_first_signal_during_a_long_step_of_the_c_loop_is_taken_after_that_step(
+        slow_system: Path, tmp_path: Path, slow_runs: list[subprocess.Popen[str]]) -> None:
     """The C loop polls the stop request after each step: a SIGTERM during the slow step ends
     the run after it (not after the C loop's block of up to 512 steps), with its rows."""
     out = tmp_path / "run"
     proc = _slow_run(slow_system, tmp_path, out, 2.0, "c")
+    slow_runs.append(proc)
     _inside_the_slow_step(proc, out.with_suffix(".mark"))
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)  # all 50 slow steps would take 100 s
