@@ -4,6 +4,10 @@ each checked against ``fmpy.simulate_fmu`` and analytic values.
 * NativeLateStart (tests/fixtures/native_late_start), like Hopsan 2.23's stimulus FMUs: a
   DefaultExperiment with startTime = 20 s and no stopTime (fmpy stops at start + 1 s); y = time,
   a step stimulus s = 1 at the start, 100 after it, and t_start, the start time it was given.
+* NativeTolerance (tests/fixtures/native_tolerance), like Dymola's co-simulation FMUs: it
+  integrates x' = -x with the tolerance fmi2SetupExperiment gives (Euler substeps of at most
+  100 tol; one per step without a tolerance), so a host that passes the DefaultExperiment
+  tolerance (fmpy, the master) and one that passes none differ.
 """
 
 from __future__ import annotations
@@ -24,7 +28,12 @@ def corpus_quirk_fmus(tmp_path_factory) -> dict[str, Path]:
     from rapm_cosim.build.native import build_native_fixture
 
     out = tmp_path_factory.mktemp("corpus_quirks")
-    return {"late_start": build_native_fixture(out, FIXTURES / "native_late_start", "CoSimulation")}
+    return {name: build_native_fixture(out, FIXTURES / folder, "CoSimulation")
+            for name, folder in (("late_start", "native_late_start"), ("tolerance", "native_tolerance"))}
+
+
+def _alone(fmu: Path) -> SystemDescription:
+    return SystemDescription(name="alone", components=(Component(name="c", source=str(fmu)),))
 
 
 def test_fmpy_runs_the_late_start_fmu_from_its_default_experiment(corpus_quirk_fmus):
@@ -50,3 +59,25 @@ def test_the_master_started_at_20_s_gives_fmpys_rows(corpus_quirk_fmus):
     theirs = simulate_fmu(str(fmu), start_time=20.0, stop_time=21.0, output_interval=0.1)
     for name in ("y", "s", "t_start"):
         np.testing.assert_allclose(ours.columns[f"stim.{name}"], theirs[name], rtol=0, atol=1e-12)
+
+
+def _euler_decay(h: float, tolerance: float | None, n_steps: int) -> np.ndarray:
+    """NativeTolerance's x(t_k): forward Euler of x' = -x in substeps of at most 100 tol."""
+    n = 1 if tolerance is None else int(np.ceil(h / (100 * tolerance) - 1e-9))
+    return (1 - h / n) ** (n * np.arange(n_steps + 1))
+
+
+@pytest.mark.parametrize("tolerance", [None, 1e-6])
+def test_the_fmu_gets_the_runs_tolerance_else_its_default_experiments_as_from_fmpy(corpus_quirk_fmus, tolerance):
+    from fmpy import simulate_fmu
+
+    fmu = corpus_quirk_fmus["tolerance"]
+    ours = run(_alone(fmu), RunOptions(stop_time=1.0, step_size=0.1, tolerance=tolerance))
+    assert ours.status == "completed"
+    given = 1e-4 if tolerance is None else tolerance  # the DefaultExperiment's, else the run's
+    assert set(ours.columns["c.tolerance"]) == {given}
+    np.testing.assert_allclose(ours.columns["c.x"], _euler_decay(0.1, given, 10), rtol=1e-11, atol=0)
+    theirs = simulate_fmu(str(fmu), output_interval=0.1, relative_tolerance=tolerance)
+    np.testing.assert_allclose(ours.columns["c.x"], theirs["x"], rtol=0, atol=1e-14)
+    # a host that passes no tolerance (libcosim, Ecos) gets one substep per step: visibly other values
+    assert np.max(np.abs(ours.columns["c.x"] - _euler_decay(0.1, None, 10))) > 1e-3

@@ -305,8 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "CVode (variable step, state events located) or forward Euler (one step per "
                         "communication step)")
     r.add_argument("--tolerance", type=_positive_float, default=None,
-                   help="CVode's relative tolerance for model-exchange FMUs; default: the FMU's "
-                        "DefaultExperiment tolerance, else 1e-6")
+                   help="the relative tolerance given to every FMU (fmi2SetupExperiment, "
+                        "fmi3EnterInitializationMode; as fmpy) and CVode's for model-exchange FMUs; "
+                        "default: each FMU's DefaultExperiment tolerance, else none (CVode: 1e-6)")
     r.add_argument("--param", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="override a parameter (repeatable)")
     r.add_argument("--fmu", action="append", default=[], metavar="COMPONENT=PATH",

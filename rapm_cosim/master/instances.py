@@ -334,8 +334,8 @@ class Instance:
         return _read_grouped(refs, getters)
 
     def setup_experiment(self, t0: float, t_stop: float | None) -> None:
-        """``fmi2SetupExperiment`` (no tolerance)."""
-        self.fmu.setupExperiment(None, t0, t_stop)
+        """``fmi2SetupExperiment`` with the run's tolerance (:attr:`ComponentPlan.tolerance`)."""
+        self.fmu.setupExperiment(self.plan.tolerance, t0, t_stop)
 
     def enter_initialization(self) -> None:
         """``fmi2EnterInitializationMode``."""

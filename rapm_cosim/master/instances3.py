@@ -208,7 +208,7 @@ class Instance3(Instance):
 
     def enter_initialization(self) -> None:
         t0, t_stop = self._times
-        self.fmu.enterInitializationMode(tolerance=None, startTime=t0, stopTime=t_stop)
+        self.fmu.enterInitializationMode(tolerance=self.plan.tolerance, startTime=t0, stopTime=t_stop)
 
     def do_step(self, t: float, h: float) -> None:
         self.bind_step()

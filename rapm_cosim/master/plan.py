@@ -104,8 +104,11 @@ class RunOptions:
         solver: how the master integrates a model-exchange FMU inside each communication
             step: ``cvode`` (fmpy's CVode wrapper, variable step, state events located) or
             ``euler`` (forward Euler with the fixed step ``solver_step``).
-        tolerance: CVode's relative tolerance (also given to the FMU); None: the FMU's
-            DefaultExperiment tolerance, else 1e-6.
+        tolerance: the relative tolerance given to every FMU (``fmi2SetupExperiment``,
+            ``fmi3EnterInitializationMode``, FMI 1.0 model exchange's ``fmiInitialize``; FMI 1.0
+            co-simulation's ``fmiInitializeSlave`` takes none) and CVode's; None: each FMU's
+            DefaultExperiment tolerance, else none for a co-simulation FMU (as fmpy) and 1e-6
+            for CVode.
         solver_step: Euler's step, CVode's largest step [s]; None: the communication step.
     """
 
@@ -209,6 +212,9 @@ class ComponentPlan:
     where: str = ""  # the FMU as messages name it (x.ssp!/resources/a.fmu for a copy out of an .ssp)
     kind: str = "CoSimulation"  # the FMI interface it runs: CoSimulation or ModelExchange
     integration: Integration = field(default_factory=Integration)  # model exchange only
+    #: the relative tolerance given to a co-simulation FMU (the run's, else its DefaultExperiment's;
+    #: None: none, toleranceDefined = false); a model-exchange FMU gets ``integration.tolerance``
+    tolerance: float | None = None
 
     @property
     def identifier(self) -> str:
@@ -904,17 +910,24 @@ class _Planner:
         if not ok or step is None:
             return
         for name, cp in self.plans.items():
-            if cp.kind != "ModelExchange":
-                continue
             tolerance = o.tolerance
             if tolerance is None:
                 de = cp.model_description.defaultExperiment
                 raw = getattr(de, "tolerance", None) if de is not None else None
                 try:
-                    tolerance = float(raw) if raw is not None else DEFAULT_TOLERANCE
+                    tolerance = float(raw) if raw is not None else None
                 except ValueError:
                     self.problems.append(f"component {name!r}: DefaultExperiment tolerance={raw!r} is not a number")
                     continue
+                if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
+                    self.problems.append(f"component {name!r}: DefaultExperiment tolerance={raw!r} must be "
+                                         "a finite number > 0")
+                    continue
+            if cp.kind != "ModelExchange":
+                cp.tolerance = tolerance
+                continue
+            if tolerance is None:
+                tolerance = DEFAULT_TOLERANCE
             solver_step = step if o.solver_step is None else min(o.solver_step, step)
             if o.solver == "euler" and not math.isclose(round(step / solver_step) * solver_step, step,
                                                         rel_tol=1e-9):
