@@ -8,6 +8,9 @@ each checked against ``fmpy.simulate_fmu`` and analytic values.
   integrates x' = -x with the tolerance fmi2SetupExperiment gives (Euler substeps of at most
   100 tol; one per step without a tolerance), so a host that passes the DefaultExperiment
   tolerance (fmpy, the master) and one that passes none differ.
+* NativeDiscreteNoDeps (tests/fixtures/native_discrete_nodeps), like OSP's quarter-truck Wheel:
+  a continuous model (x' = u, f = 3 x + u) whose outputs are declared discrete with no
+  dependencies attribute; row t_k holds the values of t_k as fmpy records them.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 import pytest
 
 from rapm_cosim.master import Component, RunOptions, SystemDescription, run
+from rapm_cosim.master.errors import CosimWarning
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -29,7 +33,8 @@ def corpus_quirk_fmus(tmp_path_factory) -> dict[str, Path]:
 
     out = tmp_path_factory.mktemp("corpus_quirks")
     return {name: build_native_fixture(out, FIXTURES / folder, "CoSimulation")
-            for name, folder in (("late_start", "native_late_start"), ("tolerance", "native_tolerance"))}
+            for name, folder in (("late_start", "native_late_start"), ("tolerance", "native_tolerance"),
+                                 ("discrete_nodeps", "native_discrete_nodeps"))}
 
 
 def _alone(fmu: Path) -> SystemDescription:
@@ -81,3 +86,21 @@ def test_the_fmu_gets_the_runs_tolerance_else_its_default_experiments_as_from_fm
     np.testing.assert_allclose(ours.columns["c.x"], theirs["x"], rtol=0, atol=1e-14)
     # a host that passes no tolerance (libcosim, Ecos) gets one substep per step: visibly other values
     assert np.max(np.abs(ours.columns["c.x"] - _euler_decay(0.1, None, 10))) > 1e-3
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_discrete_outputs_without_dependencies_are_recorded_at_t_k_as_fmpy_records_them(corpus_quirk_fmus,
+                                                                                        algorithm):
+    from fmpy import simulate_fmu
+
+    fmu = corpus_quirk_fmus["discrete_nodeps"]
+    with pytest.warns(CosimWarning, match="unconnected inputs of 'c' keep their start values: u"):
+        ours = run(_alone(fmu), RunOptions(stop_time=1.0, step_size=0.1, algorithm=algorithm))
+    assert ours.status == "completed"
+    t = 0.1 * np.arange(11)
+    np.testing.assert_allclose(ours.time, t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours.columns["c.x"], 1 + 2 * t, rtol=0, atol=1e-12)  # x(0) = 1, x' = u = 2
+    np.testing.assert_allclose(ours.columns["c.f"], 3 * (1 + 2 * t) + 2, rtol=0, atol=1e-12)
+    theirs = simulate_fmu(str(fmu), output_interval=0.1)
+    for name in ("x", "f"):
+        np.testing.assert_allclose(ours.columns[f"c.{name}"], theirs[name], rtol=0, atol=1e-12)

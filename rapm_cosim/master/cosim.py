@@ -35,8 +35,9 @@ A ``continuous`` output with direct feedthrough is read after its component's in
 are set and before any component steps from t_k (:meth:`~rapm_cosim.master.plan.Slot.read_at_inputs`),
 in both algorithms; in Gauss-Seidel those inputs come from the row itself, in the step order
 (so a broken algebraic loop is recorded with values of t_k only), in Jacobi from the values
-read after the previous step. A ``discrete`` output with direct feedthrough (a sampled controller's, computed
-in its step) is, in Gauss-Seidel, recorded as read after its component stepped from t_k
+read after the previous step (so is a ``discrete`` output without a ``dependencies``
+attribute). A ``discrete`` output whose declared dependencies name an input (a sampled
+controller's, computed in its step; :meth:`~rapm_cosim.master.plan.Slot.read_after_step`) is, in Gauss-Seidel, recorded as read after its component stepped from t_k
 (the value held over [t_k, t_k+1)); it does not exist at t_N, so the final row leaves it
 empty (NaN in the arrays); in Jacobi it is recorded as read before the step. The final row
 holds every other value at t_N (the continuous feedthrough outputs read after the inputs of

@@ -27,7 +27,7 @@ from typing import Any
 
 from rapm_cosim.common.files import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
-from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
+from rapm_cosim.master.dependencies import declared_dependencies, feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.fmi3 import (
     FMI3_ONLY,
@@ -160,6 +160,10 @@ class Slot:
     #: name is then ``variable[i][j]`` (:func:`rapm_cosim.master.fmi3.element_names`)
     element: int = -1
     variable: str = ""  # the FMU variable (an array's name; "": the name itself)
+    #: its ModelStructure declares ``dependencies`` (the attribute present) naming an input (an
+    #: extra variable: an output of its component does); without it, a discrete output is
+    #: recorded as a continuous one (FMI's default "every input" says nothing of sampling)
+    declares_inputs: bool = True
 
     @property
     def column(self) -> str:
@@ -169,15 +173,16 @@ class Slot:
     @property
     def read_at_inputs(self) -> bool:
         """Recorded at t_k as read after its component's inputs of t_k are set, before the
-        step: a continuous value that depends on an input (its value at t_k)."""
-        return self.feedthrough and self.variability == "continuous"
+        step: a value that depends on an input (its value at t_k), continuous or without
+        declared dependencies (what fmpy, libcosim and Ecos record at t_k)."""
+        return self.feedthrough and (self.variability == "continuous" or not self.declares_inputs)
 
     @property
     def read_after_step(self) -> bool:
         """Recorded at t_k as read after its component stepped from t_k (Gauss-Seidel): a
-        discrete output that depends on an input, which a sampled component computes in its
-        step (the value held over [t_k, t_k+1))."""
-        return self.feedthrough and self.variability != "continuous"
+        discrete output whose declared dependencies name an input, which a sampled component
+        computes in its step (the value held over [t_k, t_k+1))."""
+        return self.feedthrough and self.variability != "continuous" and self.declares_inputs
 
 
 @dataclass(frozen=True)
@@ -505,21 +510,24 @@ class _Planner:
 
     # ---- phase 3: slots, every output, then the extra recorded variables
     def lay_out_slots(self) -> None:
-        by_comp: dict[str, list[tuple[str, str, int, bool, str]]] = {n: [] for n in self.names}
+        by_comp: dict[str, list[tuple[str, str, int, bool, str, bool]]] = {n: [] for n in self.names}
         for comp in self.system.components:
             if comp.name not in self.mds:
                 continue
             skipped = []
+            declared = declared_dependencies(self.mds[comp.name])
             for v in self.mds[comp.name].modelVariables:
                 if v.causality == "output" and v.type in VALUE_TYPES and fixed_shape(v) is not None:
                     by_comp[comp.name].append((v.name, v.type, v.valueReference,
-                                               self.feedthrough[comp.name][v.name], _variability(v)))
+                                               self.feedthrough[comp.name][v.name], _variability(v),
+                                               bool(declared.get(v.name))))
                 elif v.causality == "output":
                     skipped.append(v.name)
             if skipped:
                 self.notes.append(f"outputs of {comp.name!r} the master does not run are not recorded: "
                                   f"{_names(skipped)}")
         comp_ft = {n: any(ft.values()) for n, ft in self.feedthrough.items()}
+        comp_declares = {n: any(bool(d) for d in declared_dependencies(md).values()) for n, md in self.mds.items()}
         for qualified in self.options.record:
             recorded = self._recorded(qualified)
             if recorded is None:
@@ -527,16 +535,17 @@ class _Planner:
             cname, v = recorded
             if any(name == v.name for name, *_ in by_comp[cname]):
                 continue  # outputs are recorded anyway
-            by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname], _variability(v)))
+            by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname], _variability(v),
+                                   comp_declares[cname]))
         # each component's slots contiguous, in description order; an array's elements
         # contiguous, in its row-major order (the order fmi3GetXxx gives them)
         for cname in self.names:
-            for name, vtype, vr, ft, variability in by_comp[cname]:
+            for name, vtype, vr, ft, variability, declares in by_comp[cname]:
                 self.slot_of[(cname, name)] = len(self.slots)
                 shape = fixed_shape(self.variables[cname][name]) or ()
                 for element, element_name in enumerate(element_names(name, shape)):
                     self.slots.append(Slot(len(self.slots), cname, element_name, vtype, vr, ft, variability,
-                                           element if shape else -1, name if shape else ""))
+                                           element if shape else -1, name if shape else "", declares))
         self.plans = {
             n: ComponentPlan(name=n, fmu=self.fmu_files[n], model_description=self.mds[n],
                              slots=[s for s in self.slots if s.component == n], feedthrough=comp_ft[n],
