@@ -11,6 +11,10 @@ each checked against ``fmpy.simulate_fmu`` and analytic values.
 * NativeDiscreteNoDeps (tests/fixtures/native_discrete_nodeps), like OSP's quarter-truck Wheel:
   a continuous model (x' = u, f = 3 x + u) whose outputs are declared discrete with no
   dependencies attribute; row t_k holds the values of t_k as fmpy records them.
+* NativeDuplicateNames (tests/fixtures/native_duplicate_names), like OSP's FMI 1.0 DPController:
+  two names declared twice with different value references (e, internal: 10 t and 20 t; p, a
+  parameter: 1 and 2); y = k + t, z = t + p + 10 p. It runs with a warning naming them while
+  the run neither sets, connects nor records them; a run that does is refused naming them.
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rapm_cosim.master import Component, RunOptions, SystemDescription, run
-from rapm_cosim.master.errors import CosimWarning
+from rapm_cosim.master import Component, Connection, RunOptions, SystemDescription, run
+from rapm_cosim.master.errors import CosimWarning, SystemValidationError
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -32,9 +36,13 @@ def corpus_quirk_fmus(tmp_path_factory) -> dict[str, Path]:
     from rapm_cosim.build.native import build_native_fixture
 
     out = tmp_path_factory.mktemp("corpus_quirks")
-    return {name: build_native_fixture(out, FIXTURES / folder, "CoSimulation")
+    fmus = {name: build_native_fixture(out, FIXTURES / folder, "CoSimulation")
             for name, folder in (("late_start", "native_late_start"), ("tolerance", "native_tolerance"),
                                  ("discrete_nodeps", "native_discrete_nodeps"))}
+    # fmpy's validation refuses its modelDescription (the duplicate names): built unvalidated
+    fmus["duplicates"] = build_native_fixture(out, FIXTURES / "native_duplicate_names", "CoSimulation",
+                                              validate=False)
+    return fmus
 
 
 def _alone(fmu: Path) -> SystemDescription:
@@ -104,3 +112,49 @@ def test_discrete_outputs_without_dependencies_are_recorded_at_t_k_as_fmpy_recor
     theirs = simulate_fmu(str(fmu), output_interval=0.1)
     for name in ("x", "f"):
         np.testing.assert_allclose(ours.columns[f"c.{name}"], theirs[name], rtol=0, atol=1e-12)
+
+
+def test_duplicate_names_the_run_does_not_use_run_with_a_warning_naming_them(corpus_quirk_fmus):
+    from fmpy import simulate_fmu
+
+    fmu = corpus_quirk_fmus["duplicates"]
+    with pytest.warns(CosimWarning) as caught:
+        ours = run(_alone(fmu), RunOptions(stop_time=1.0, step_size=0.1))
+    messages = [str(w.message) for w in caught]
+    for name in ("e", "p"):
+        assert any(f'The variable name "{name}"' in m and "is not unique" in m and "--strict" in m
+                   for m in messages), messages
+    assert ours.status == "completed"
+    t = 0.1 * np.arange(11)
+    np.testing.assert_allclose(ours.columns["c.y"], 1 + t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours.columns["c.z"], t + 1 + 10 * 2, rtol=0, atol=1e-12)
+    theirs = simulate_fmu(str(fmu), output_interval=0.1, validate=False)
+    for name in ("y", "z"):
+        np.testing.assert_allclose(ours.columns[f"c.{name}"], theirs[name], rtol=0, atol=1e-12)
+
+
+def test_strict_refuses_duplicate_names(corpus_quirk_fmus):
+    with pytest.raises(SystemValidationError, match='The variable name "e" .*is not unique'):
+        run(_alone(corpus_quirk_fmus["duplicates"]), RunOptions(stop_time=1.0, step_size=0.1, strict=True))
+
+
+@pytest.mark.parametrize(("options", "what", "name", "refs"), [
+    ({"record": ["c.e"]}, "records", "e", "3, 4"),
+    ({"parameters": {"c.p": 5.0}}, "sets", "p", "5, 6"),
+])
+def test_a_duplicate_name_the_run_records_or_sets_is_refused_naming_it(corpus_quirk_fmus, options, what, name, refs):
+    with pytest.raises(SystemValidationError) as exc:
+        run(_alone(corpus_quirk_fmus["duplicates"]), RunOptions(stop_time=1.0, step_size=0.1, **options))
+    assert (f"component 'c': the run {what} {name!r}, which NativeDuplicateNames.fmu declares 2 times "
+            f"(value references {refs}): which one is meant is ambiguous") in str(exc.value)
+
+
+def test_a_duplicate_name_the_run_connects_is_refused_naming_it(corpus_quirk_fmus):
+    fmu = str(corpus_quirk_fmus["duplicates"])
+    system = SystemDescription(name="two", components=(Component(name="a", source=fmu), Component(name="b", source=fmu)),
+                               connections=(Connection("a", "y", "b", "p"),))
+    with pytest.raises(SystemValidationError) as exc:
+        run(system, RunOptions(stop_time=1.0, step_size=0.1))
+    assert exc.value.problems == ["component 'b': the run connects 'p', which NativeDuplicateNames.fmu declares 2 "
+                                  "times (value references 5, 6): which one is meant is ambiguous; leave it out of "
+                                  "the run or give the FMU unique names"]

@@ -15,8 +15,9 @@ Lenient reading (:func:`read_lenient`): a modelDescription that fails fmpy's str
 validation only for problems that cannot change what the master does with it
 (:data:`HARMLESS`, docs/cosimulation.md "Lenient reading") is read without validation and
 its problems returned, for the caller to warn about; any other problem (the XML schema, a
-duplicate name or value reference, a missing start value, an undefined unit, ...) is raised
-as fmpy raises it.
+duplicate value reference, a missing start value, an undefined unit, ...) is raised as fmpy
+raises it. A variable name declared twice is harmless only while the run neither sets,
+connects nor records it: the caller refuses a run that does (:func:`duplicate_names`).
 """
 
 from __future__ import annotations
@@ -65,6 +66,9 @@ HARMLESS: tuple[tuple[re.Pattern[str], str], ...] = (
      "the master does not use display units"),
     (re.compile(r'^The variable ".*" \(line \d+\) has initial="calculated" but provides a start value\.$'),
      "the master neither sets nor reads the start value of a calculated variable"),
+    (re.compile(r'^The variable name ".*" \(line \d+\) is not unique\.$'),
+     "the run neither sets, connects nor records it; a run that does is refused, since which of its "
+     "value references is meant is ambiguous"),
 )
 
 
@@ -103,6 +107,15 @@ def read_lenient(path: str | Path) -> tuple[Any, tuple[str, ...]]:
         while len(_CACHE) > MAX_ENTRIES:
             _CACHE.popitem(last=False)
     return md, notes
+
+
+def duplicate_names(md: Any) -> dict[str, list[int]]:
+    """Each variable name the model description declares more than once -> the value references
+    of its declarations, in their order (a description read leniently, :func:`read_lenient`)."""
+    refs: dict[str, list[int]] = {}
+    for v in md.modelVariables:
+        refs.setdefault(v.name, []).append(v.valueReference)
+    return {name: vrs for name, vrs in refs.items() if len(vrs) > 1}
 
 
 def binary_problem(name: str, path: str | Path, md: Any, identifier: str | None = None) -> str | None:

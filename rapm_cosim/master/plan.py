@@ -39,7 +39,7 @@ from rapm_cosim.master.fmi3 import (
     master_view,
     unsupported_reason,
 )
-from rapm_cosim.master.model_descriptions import binary_problem, read_lenient, read_validated
+from rapm_cosim.master.model_descriptions import binary_problem, duplicate_names, read_lenient, read_validated
 from rapm_cosim.master.ssp import (
     Parameter,
     SystemDescription,
@@ -364,6 +364,7 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
     p.lay_out_slots()
     p.connect()
     p.bind_parameters()
+    p.check_duplicate_names()
     p.experiment()
     return p.finish()
 
@@ -870,6 +871,30 @@ class _Planner:
                 self.notes.append(
                     f"unconnected inputs of {n!r} keep their start values: {_names(unconnected)}"
                 )
+
+    def check_duplicate_names(self) -> None:
+        """A variable name declared more than once (a description read leniently) that the run
+        records, connects or sets is a problem: which declaration is meant is ambiguous."""
+        for cname, md in self.mds.items():
+            duplicates = duplicate_names(md)
+            if not duplicates or cname not in self.plans:
+                continue
+            uses: dict[str, list[str]] = {}
+            for s in self.plans[cname].slots:
+                uses.setdefault(s.variable or s.name, []).append("records")
+            for c in self.system.connections:
+                for element, connector in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
+                    if element == cname:
+                        uses.setdefault(connector, []).append("connects")
+            for name in self.plans[cname].set_names.values():
+                uses.setdefault(name, []).append("sets")
+            for name, vrs in duplicates.items():
+                if name in uses:
+                    what = " and ".join(dict.fromkeys(uses[name]))
+                    self.problems.append(
+                        f"component {cname!r}: the run {what} {name!r}, which {self.fmu_files[cname].name} "
+                        f"declares {len(vrs)} times (value references {', '.join(map(str, vrs))}): which one "
+                        "is meant is ambiguous; leave it out of the run or give the FMU unique names")
 
     # ---- phase 6: experiment
     def experiment(self) -> None:
