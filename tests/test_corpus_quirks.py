@@ -158,3 +158,23 @@ def test_a_duplicate_name_the_run_connects_is_refused_naming_it(corpus_quirk_fmu
     assert exc.value.problems == ["component 'b': the run connects 'p', which NativeDuplicateNames.fmu declares 2 "
                                   "times (value references 5, 6): which one is meant is ambiguous; leave it out of "
                                   "the run or give the FMU unique names"]
+
+
+def test_run_fmu_without_a_stop_time_is_refused_asking_for_it_and_runs_from_the_start_given_it(
+        corpus_quirk_fmus, tmp_path, capsys):
+    from rapm_cosim.app.cli import main
+    from rapm_cosim.common.results_csv import read_results
+
+    fmu = str(corpus_quirk_fmus["late_start"])  # DefaultExperiment startTime="20", no stopTime, no stepSize
+    assert main(["run", fmu, "--out", str(tmp_path / "refused")]) == 2
+    err = capsys.readouterr().err
+    assert "no stop time: give one (RunOptions.stop_time; the command line: --stop-time)" in err
+    assert "(the run starts at 20.0 s)" in err and "fmpy.simulate_fmu stops at start + 1 s" in err
+    assert "no step size: give one (RunOptions.step_size; the command line: --step)" in err
+    assert not (tmp_path / "refused" / "results.csv").exists()
+    # given the stop time and the step: from the DefaultExperiment's start, as fmpy's rows
+    assert main(["run", fmu, "--out", str(tmp_path / "ran"), "--stop-time", "21", "--step", "0.1"]) == 0
+    cols = read_results(tmp_path / "ran" / "results.csv")
+    np.testing.assert_allclose(cols["time"], 20.0 + 0.1 * np.arange(11), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(cols["NativeLateStart.y"], cols["time"], rtol=0, atol=1e-12)
+    assert set(cols["NativeLateStart.t_start"]) == {20.0}

@@ -907,16 +907,19 @@ class _Planner:
         step_ok = stop_ok = False
         if step is None:
             if "stepSize" not in self._experiment_conflict:
-                self.problems.append("no step size: give one (the system has no OSP FixedStepAlgorithm "
-                                     "and no FMU a DefaultExperiment stepSize)")
+                self.problems.append("no step size: give one (RunOptions.step_size; the command line: --step): "
+                                     "the system has no OSP FixedStepAlgorithm and no FMU a DefaultExperiment "
+                                     "stepSize")
         elif not (math.isfinite(step) and step > 0):
             self.problems.append(f"step size {step!r} must be finite and > 0")
         else:
             step_ok = True
         if stop is None:
             if "stopTime" not in self._experiment_conflict:
-                self.problems.append("no stop time: give one (neither the system's DefaultExperiment "
-                                     "nor any FMU's has one)")
+                self.problems.append(f"no stop time: give one (RunOptions.stop_time; the command line: "
+                                     f"--stop-time): neither the system's DefaultExperiment nor any FMU's has "
+                                     f"one (the run starts at {start!r} s); the master does not guess one, "
+                                     "where fmpy.simulate_fmu stops at start + 1 s")
         elif not (math.isfinite(stop) and math.isfinite(start) and stop > start):
             self.problems.append(f"stop time {stop!r} must be finite and after the start time {start!r}")
         else:
