@@ -98,7 +98,7 @@ class FmuInfo:
     experiment: Experiment | None
     inputs_csv: bool = False
     problem: str | None = None  # why it cannot be run at all (unreadable)
-    tolerance: float | None = None  # the DefaultExperiment's (fmpy passes it to the FMU; the master does not)
+    tolerance: float | None = None  # the DefaultExperiment's (fmpy and the master pass it to the FMU; libcosim and Ecos do not)
 
 
 def experiment_for(kinds: Sequence[str], start: float | None, stop: float | None, step: float | None,
@@ -185,7 +185,11 @@ def work_fmpy(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
     variant = spec.get("variant", "")
     step = math.nextafter(spec["step"], math.inf) if "ulp" in variant else spec["step"]
     kwargs: dict[str, Any] = {"start_time": spec["start"], "stop_time": spec["stop"], "output_interval": step,
-                                  "fmi_type": "CoSimulation" if spec["kind"] == "CS" else "ModelExchange"}
+                                  "fmi_type": "CoSimulation" if spec["kind"] == "CS" else "ModelExchange",
+                                  # model exchange: one row per output point, an event there recorded
+                                  # after its iteration (the right limit), as the master's rows; with
+                                  # events recorded fmpy also has the left limit at the same time
+                                  "record_events": False}
     notes = []
     try:
         md = read_model_description(str(fmu), validate=True)
@@ -194,7 +198,7 @@ def work_fmpy(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
         kwargs["validate"] = False
         md = read_model_description(str(fmu), validate=False)
     if "no-tolerance" in variant and md.defaultExperiment is not None:
-        md.defaultExperiment.tolerance = None  # as the master: fmi2SetupExperiment without a tolerance
+        md.defaultExperiment.tolerance = None  # as libcosim and Ecos: fmi2SetupExperiment without a tolerance
     result = simulate_fmu(str(fmu), model_description=md, **kwargs)
     outputs = set(spec["outputs"])
     columns = {}
@@ -434,6 +438,9 @@ def within_spread(c: Comparison, spread: Comparison, atol: float) -> bool:
         c.per_column[n] <= SPREAD_FACTOR * spread.per_column.get(n, 0.0) + atol for n in c.exceeded)
 
 
+#: the engines that pass the DefaultExperiment tolerance to the FMU, as fmpy (the others pass none)
+PASS_TOLERANCE = frozenset({"master"})
+
 #: why an engine's result differs from fmpy's, as :func:`explain` finds it
 CAUSES = {
     "tolerance": "equals fmpy's run without the DefaultExperiment tolerance (fmpy passes it to the FMU, "
@@ -505,7 +512,7 @@ def explain(row: Row, timeout: float) -> None:
         atol, rtol = tolerance(engine, exp.kind)
         other = row.outcomes[engine]
         base, prefix = ref, ""
-        if info.tolerance is not None and exp.kind == "CS":
+        if info.tolerance is not None and exp.kind == "CS" and engine not in PASS_TOLERANCE:
             untolerant = probe("no-tolerance")
             if untolerant.has_results:
                 if compare(untolerant, other, atol, rtol).agrees:
