@@ -86,10 +86,11 @@ def test_an_fmi1_co_simulation_fmu_runs_as_fmpy_runs_it(fmi1_fmus: dict[str, Pat
     assert r["c.y"] == pytest.approx(0.5 * 2.0 * t, rel=1e-12, abs=1e-15)  # k u t
     ref = _fmpy_at(fmu, t)
     assert r["c.y"] == pytest.approx(ref["y"], rel=1e-12, abs=1e-15)
-    # n and active are discrete outputs that (FMI 1.0 declares no dependencies) depend on u:
-    # row t_k holds the value after the step from t_k (held over [t_k, t_k+1)), none at t_N
-    assert r["c.n"][:-1] == pytest.approx(np.arange(1, 11)) and np.isnan(r["c.n"][-1])
-    assert (r["c.active"][:-1] == 1.0).all()
+    # n and active are discrete outputs without declared dependencies (FMI 1.0 has none): row
+    # t_k holds them as read before the step from t_k (docs/cosimulation.md, "What row t_k
+    # holds"), the steps done by t_k, as fmpy records them
+    assert r["c.n"] == pytest.approx(np.arange(11)) and r["c.n"] == pytest.approx(ref["n"])
+    np.testing.assert_array_equal(r["c.active"], ref["active"].astype(float))
 
 
 def test_an_fmi1_parameter_is_set_before_fmiinitializeslave(fmi1_fmus: dict[str, Path]) -> None:
@@ -211,15 +212,17 @@ def test_a_model_exchange_fmu_with_a_connected_input(fmi1_fmus: dict[str, Path],
 
 def test_an_fmi1_model_exchange_fmu_is_integrated_with_its_events(
         fmi1_fmus: dict[str, Path], caplog: pytest.LogCaptureFixture) -> None:
-    """FMI 1.0 declares no output dependencies: count and late, discrete, may depend on the
-    input, so row t_k holds their value after the step from t_k (Gauss-Seidel), none at t_N."""
+    """FMI 1.0 declares no output dependencies: count and late, discrete, are recorded at t_k
+    as read before the step from t_k (docs/cosimulation.md, "What row t_k holds"), as fmpy."""
     caplog.set_level(logging.DEBUG, logger="rapm_cosim.master.fmu")
     fmu = fmi1_fmus["sawtooth"]
     r = run(_alone(fmu), RunOptions(step_size=H, stop_time=1.0))
     x, count = _sawtooth(H, 10)
     assert r["c.x"] == pytest.approx(x, abs=1e-7)
-    assert r["c.count"][:-1] == pytest.approx(count[1:]) and np.isnan(r["c.count"][-1])
-    assert r["c.x"] == pytest.approx(_fmpy_at(fmu, r.time, relative_tolerance=1e-8)["x"], abs=1e-7)
+    assert r["c.count"] == pytest.approx(count)
+    ref = _fmpy_at(fmu, r.time, relative_tolerance=1e-8)
+    assert r["c.x"] == pytest.approx(ref["x"], abs=1e-7)
+    assert r["c.count"] == pytest.approx(ref["count"])
     # FMI 1.0 has no flag for it: fmiCompletedIntegratorStep after every integration step
     calls = [m for m in caplog.messages if "fmiCompletedIntegratorStep called" in m]
     assert calls and int(calls[-1].split("called ")[1].split()[0]) >= 10
