@@ -15,6 +15,8 @@ each checked against ``fmpy.simulate_fmu`` and analytic values.
   two names declared twice with different value references (e, internal: 10 t and 20 t; p, a
   parameter: 1 and 2); y = k + t, z = t + p + 10 p. It runs with a warning naming them while
   the run neither sets, connects nor records them; a run that does is refused naming them.
+* NativeStrictStop (tests/fixtures/native_strict_stop), like 20-sim 4.7.0's FMI 1.0 FMUs: a step
+  that ends after the stop time it was given, by any amount, is an error.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ def corpus_quirk_fmus(tmp_path_factory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("corpus_quirks")
     fmus = {name: build_native_fixture(out, FIXTURES / folder, "CoSimulation")
             for name, folder in (("late_start", "native_late_start"), ("tolerance", "native_tolerance"),
-                                 ("discrete_nodeps", "native_discrete_nodeps"))}
+                                 ("discrete_nodeps", "native_discrete_nodeps"), ("strict_stop", "native_strict_stop"))}
     # fmpy's validation refuses its modelDescription (the duplicate names): built unvalidated
     fmus["duplicates"] = build_native_fixture(out, FIXTURES / "native_duplicate_names", "CoSimulation",
                                               validate=False)
@@ -178,3 +180,15 @@ def test_run_fmu_without_a_stop_time_is_refused_asking_for_it_and_runs_from_the_
     np.testing.assert_allclose(cols["time"], 20.0 + 0.1 * np.arange(11), rtol=0, atol=1e-12)
     np.testing.assert_allclose(cols["NativeLateStart.y"], cols["time"], rtol=0, atol=1e-12)
     assert set(cols["NativeLateStart.t_start"]) == {20.0}
+
+
+def test_the_stop_time_given_covers_the_last_step_where_the_grid_rounds_past_it(corpus_quirk_fmus):
+    from fmpy import simulate_fmu
+
+    fmu = corpus_quirk_fmus["strict_stop"]
+    assert 1999 * 0.01 + 0.01 > 20.0  # the master's last step, t0 + (N-1) h + h, ends past 20 s
+    ours = run(_alone(fmu), RunOptions(stop_time=20.0, step_size=0.01))
+    assert ours.status == "completed" and len(ours.time) == 2001
+    np.testing.assert_allclose(ours.columns["c.y"], 0.01 * np.arange(2001), rtol=0, atol=1e-9)
+    theirs = simulate_fmu(str(fmu), output_interval=0.01)
+    np.testing.assert_allclose(ours.columns["c.y"], theirs["y"], rtol=0, atol=1e-9)

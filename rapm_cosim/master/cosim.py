@@ -239,7 +239,10 @@ def _execute(
         values: list[Any] = ["" if s.type == "String" else 0.0 for s in plan.slots]
         reason: str | None = None
         try:
-            _initialize(instances, order, values, t0, plan.stop_time)
+            # the FMUs' stop time: where the last step ends, t_N-1 + h, which the grid's rounding
+            # can put a few ulps past the stop time (19.990000000000002 + 0.01 > 20)
+            t_last = t0 + (plan.n_steps - 1) * plan.step_size + plan.step_size
+            _initialize(instances, order, values, t0, max(plan.stop_time, t_last))
             found = {inst.name: ignored_values(inst) for inst in instances}
             ignored = [w for ws in found.values() for w in ws]
             if ignored and plan.options.refuse_ignored_values:
