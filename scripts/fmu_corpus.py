@@ -158,7 +158,8 @@ def work_master(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
     from rapm_cosim.master import Component, CosimError, RunOptions, SystemDescription, SystemValidationError, run
 
     system = SystemDescription(name="corpus", components=(Component(name=COMPONENT, source=str(fmu)),))
-    options = RunOptions(step_size=spec["step"], stop_time=spec["stop"], start_time=spec["start"])
+    step = math.nextafter(spec["step"], math.inf) if "ulp" in spec.get("variant", "") else spec["step"]
+    options = RunOptions(step_size=step, stop_time=spec["stop"], start_time=spec["start"])
     try:
         result = run(system, options)
     except SystemValidationError as exc:
@@ -334,9 +335,9 @@ class Outcome:
 
 
 def run_engine(engine: str, info: FmuInfo, timeout: float, variant: str = "") -> Outcome:
-    """One engine on one FMU in its own process group (killed whole on timeout); ``variant``
-    (fmpy only): ``no-tolerance`` and/or ``ulp`` (the step one ulp longer), the probes that
-    explain a difference."""
+    """One engine on one FMU in its own process group (killed whole on timeout); ``variant``:
+    ``no-tolerance`` (fmpy only) and/or ``ulp`` (the step one ulp longer; fmpy and the master),
+    the probes that explain a difference."""
     exp = info.experiment
     assert exp is not None
     spec = {"kind": exp.kind, "start": exp.start, "step": exp.step, "steps": exp.steps, "stop": exp.stop,
@@ -432,14 +433,18 @@ def one_step_later(outcome: Outcome) -> Outcome:
                    {n: v[1:] for n, v in outcome.columns.items()})
 
 
-def within_spread(c: Comparison, spread: Comparison, atol: float) -> bool:
-    """Every output beyond the tolerance stays within SPREAD_FACTOR times fmpy's own spread."""
+def within_spread(c: Comparison, spreads: Sequence[Comparison], atol: float) -> bool:
+    """Every output beyond the tolerance stays within SPREAD_FACTOR times the largest one-ulp
+    spread of ``spreads`` (fmpy's own; the engine's own where it can be probed)."""
     return bool(c.exceeded) and all(
-        c.per_column[n] <= SPREAD_FACTOR * spread.per_column.get(n, 0.0) + atol for n in c.exceeded)
+        c.per_column[n] <= SPREAD_FACTOR * max(s.per_column.get(n, 0.0) for s in spreads) + atol
+        for n in c.exceeded)
 
 
 #: the engines that pass the DefaultExperiment tolerance to the FMU, as fmpy (the others pass none)
 PASS_TOLERANCE = frozenset({"master"})
+#: the engines whose own one-ulp spread is probed too (``ulp``), besides fmpy's
+OWN_SPREAD = frozenset({"master"})
 
 #: why an engine's result differs from fmpy's, as :func:`explain` finds it
 CAUSES = {
@@ -447,7 +452,7 @@ CAUSES = {
                  "this engine does not)",
     "one step early": "row t_k holds fmpy's row t_k+1 (the outputs recorded after the step from t_k)",
     "ill-conditioned": f"within {SPREAD_FACTOR:g} times fmpy's own spread (its change when the step "
-                       "size changes by one ulp)",
+                       "size changes by one ulp) or, for the master, its own",
     "tolerance, ill-conditioned": "without the DefaultExperiment tolerance fmpy comes within "
                                   f"{SPREAD_FACTOR:g} times its own one-ulp spread",
 }
@@ -523,7 +528,12 @@ def explain(row: Row, timeout: float) -> None:
             row.causes[engine] = "one step early"
             continue
         wiggled = probe((prefix and "no-tolerance,") + "ulp")
-        if wiggled.has_results and within_spread(compare(base, other, atol, rtol), compare(base, wiggled, 0, 0), atol):
+        spreads = [compare(base, wiggled, 0, 0)] if wiggled.has_results else []
+        if engine in OWN_SPREAD and spreads:
+            own = run_engine(engine, info, timeout, "ulp")
+            if own.has_results:
+                spreads.append(compare(other, own, 0, 0))
+        if spreads and within_spread(compare(base, other, atol, rtol), spreads, atol):
             row.causes[engine] = prefix + "ill-conditioned"
             continue
         row.causes[engine] = ""

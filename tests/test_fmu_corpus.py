@@ -84,8 +84,13 @@ def test_a_difference_within_fmpys_own_spread_is_ill_conditioning(fc):
     near = fc.compare(ref, outcome(fc, "master", [0, 1], y=[0.0, 1.05]), 0.0, 1e-9)
     far = fc.compare(ref, outcome(fc, "master", [0, 1], y=[0.0, 1.5]), 0.0, 1e-9)
     spread = fc.compare(ref, wiggled, 0.0, 0.0)
-    assert fc.within_spread(near, spread, 0.0)
-    assert not fc.within_spread(far, spread, 0.0)
+    assert fc.within_spread(near, [spread], 0.0)
+    assert not fc.within_spread(far, [spread], 0.0)
+    # the engine's own one-ulp spread counts too (the largest of the spreads given)
+    own = fc.compare(outcome(fc, "master", [0, 1], y=[0.0, 1.5]), outcome(fc, "master", [0, 1], y=[0.0, 1.45]),
+                     0.0, 0.0)
+    assert fc.within_spread(far, [spread, own], 0.0)
+    assert not fc.within_spread(far, [spread, fc.compare(ref, ref, 0.0, 0.0)], 0.0)
 
 
 def rows_for_table(fc):
