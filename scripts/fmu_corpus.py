@@ -107,7 +107,7 @@ class FmuInfo:
     experiment: Experiment | None
     inputs_csv: bool = False
     problem: str | None = None  # why it cannot be run at all (unreadable)
-    tolerance: float | None = None  # the DefaultExperiment's (fmpy passes it to the FMU; the master does not)
+    tolerance: float | None = None  # the DefaultExperiment's (fmpy and the master pass it to the FMU; libcosim and Ecos do not)
 
 
 def experiment_for(kinds: Sequence[str], start: float | None, stop: float | None, step: float | None,
@@ -167,7 +167,12 @@ def work_master(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
     from rapm_cosim.master import Component, RunOptions, SystemDescription
 
     system = SystemDescription(name="corpus", components=(Component(name=COMPONENT, source=str(fmu)),))
-    return _master_run(system, RunOptions(step_size=spec["step"], stop_time=spec["stop"], start_time=spec["start"]))
+    return _master_run(system, RunOptions(step_size=_step(spec), stop_time=spec["stop"], start_time=spec["start"]))
+
+
+def _step(spec: Mapping[str, Any]) -> float:
+    """The communication step, one ulp longer for the ``ulp`` probe (the FMU's own spread)."""
+    return math.nextafter(spec["step"], math.inf) if "ulp" in spec.get("variant", "") else spec["step"]
 
 
 def work_system(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
@@ -189,7 +194,7 @@ def work_system(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
     params: dict[str, Any] = {}
     for k, (_, start) in enumerate(inputs):
         params[f"src{k}.offset"], params[f"src{k}.slope"] = start, 0.0
-    options = RunOptions(step_size=spec["step"], stop_time=spec["stop"], start_time=spec["start"], parameters=params)
+    options = RunOptions(step_size=_step(spec), stop_time=spec["stop"], start_time=spec["start"], parameters=params)
     outcome = _master_run(system, options)
     outcome.setdefault("notes", []).insert(0, f"{len(inputs)} input(s) fed by a constant source")
     return outcome
@@ -224,7 +229,11 @@ def work_fmpy(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
     variant = spec.get("variant", "")
     step = math.nextafter(spec["step"], math.inf) if "ulp" in variant else spec["step"]
     kwargs: dict[str, Any] = {"start_time": spec["start"], "stop_time": spec["stop"], "output_interval": step,
-                                  "fmi_type": "CoSimulation" if spec["kind"] == "CS" else "ModelExchange"}
+                                  "fmi_type": "CoSimulation" if spec["kind"] == "CS" else "ModelExchange",
+                                  # model exchange: one row per output point, an event there recorded
+                                  # after its iteration (the right limit), as the master's rows; with
+                                  # events recorded fmpy also has the left limit at the same time
+                                  "record_events": False}
     notes = []
     try:
         md = read_model_description(str(fmu), validate=True)
@@ -233,7 +242,7 @@ def work_fmpy(fmu: Path, spec: Mapping[str, Any]) -> dict[str, Any]:
         kwargs["validate"] = False
         md = read_model_description(str(fmu), validate=False)
     if "no-tolerance" in variant and md.defaultExperiment is not None:
-        md.defaultExperiment.tolerance = None  # as the master: fmi2SetupExperiment without a tolerance
+        md.defaultExperiment.tolerance = None  # as libcosim and Ecos: fmi2SetupExperiment without a tolerance
     result = simulate_fmu(str(fmu), model_description=md, **kwargs)
     outputs = set(spec["outputs"])
     columns = {}
@@ -369,9 +378,9 @@ class Outcome:
 
 
 def run_engine(engine: str, info: FmuInfo, timeout: float, variant: str = "") -> Outcome:
-    """One engine on one FMU in its own process group (killed whole on timeout); ``variant``
-    (fmpy only): ``no-tolerance`` and/or ``ulp`` (the step one ulp longer), the probes that
-    explain a difference."""
+    """One engine on one FMU in its own process group (killed whole on timeout); ``variant``:
+    ``no-tolerance`` (fmpy only) and/or ``ulp`` (the step one ulp longer; fmpy and the master),
+    the probes that explain a difference."""
     exp = info.experiment
     assert exp is not None
     spec = {"kind": exp.kind, "start": exp.start, "step": exp.step, "steps": exp.steps, "stop": exp.stop,
@@ -468,11 +477,18 @@ def one_step_later(outcome: Outcome) -> Outcome:
                    {n: v[1:] for n, v in outcome.columns.items()})
 
 
-def within_spread(c: Comparison, spread: Comparison, atol: float) -> bool:
-    """Every output beyond the tolerance stays within SPREAD_FACTOR times fmpy's own spread."""
+def within_spread(c: Comparison, spreads: Sequence[Comparison], atol: float) -> bool:
+    """Every output beyond the tolerance stays within SPREAD_FACTOR times the largest one-ulp
+    spread of ``spreads`` (fmpy's own; the engine's own where it can be probed)."""
     return bool(c.exceeded) and all(
-        c.per_column[n] <= SPREAD_FACTOR * spread.per_column.get(n, 0.0) + atol for n in c.exceeded)
+        c.per_column[n] <= SPREAD_FACTOR * max(s.per_column.get(n, 0.0) for s in spreads) + atol
+        for n in c.exceeded)
 
+
+#: the engines that pass the DefaultExperiment tolerance to the FMU, as fmpy (the others pass none)
+PASS_TOLERANCE = frozenset({"master", "system"})
+#: the engines whose own one-ulp spread is probed too (``ulp``), besides fmpy's
+OWN_SPREAD = frozenset({"master", "system"})
 
 #: why an engine's result differs from fmpy's, as :func:`explain` finds it
 CAUSES = {
@@ -480,7 +496,7 @@ CAUSES = {
                  "this engine does not)",
     "one step early": "row t_k holds fmpy's row t_k+1 (the outputs recorded after the step from t_k)",
     "ill-conditioned": f"within {SPREAD_FACTOR:g} times fmpy's own spread (its change when the step "
-                       "size changes by one ulp)",
+                       "size changes by one ulp) or, for the master, its own",
     "tolerance, ill-conditioned": "without the DefaultExperiment tolerance fmpy comes within "
                                   f"{SPREAD_FACTOR:g} times its own one-ulp spread",
 }
@@ -557,7 +573,7 @@ def explain(row: Row, timeout: float) -> None:
         atol, rtol = tolerance(engine, exp.kind)
         other = row.outcomes[engine]
         base, prefix = ref, ""
-        if info.tolerance is not None and exp.kind == "CS":
+        if info.tolerance is not None and exp.kind == "CS" and engine not in PASS_TOLERANCE:
             untolerant = probe("no-tolerance")
             if untolerant.has_results:
                 if compare(untolerant, other, atol, rtol).agrees:
@@ -568,7 +584,12 @@ def explain(row: Row, timeout: float) -> None:
             row.causes[engine] = "one step early"
             continue
         wiggled = probe((prefix and "no-tolerance,") + "ulp")
-        if wiggled.has_results and within_spread(compare(base, other, atol, rtol), compare(base, wiggled, 0, 0), atol):
+        spreads = [compare(base, wiggled, 0, 0)] if wiggled.has_results else []
+        if engine in OWN_SPREAD and spreads:
+            own = run_engine(engine, info, timeout, "ulp")
+            if own.has_results:
+                spreads.append(compare(other, own, 0, 0))
+        if spreads and within_spread(compare(base, other, atol, rtol), spreads, atol):
             row.causes[engine] = prefix + "ill-conditioned"
             continue
         row.causes[engine] = ""

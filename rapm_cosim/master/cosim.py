@@ -35,8 +35,9 @@ A ``continuous`` output with direct feedthrough is read after its component's in
 are set and before any component steps from t_k (:meth:`~rapm_cosim.master.plan.Slot.read_at_inputs`),
 in both algorithms; in Gauss-Seidel those inputs come from the row itself, in the step order
 (so a broken algebraic loop is recorded with values of t_k only), in Jacobi from the values
-read after the previous step. A ``discrete`` output with direct feedthrough (a sampled controller's, computed
-in its step) is, in Gauss-Seidel, recorded as read after its component stepped from t_k
+read after the previous step (so is a ``discrete`` output without a ``dependencies``
+attribute). A ``discrete`` output whose declared dependencies name an input (a sampled
+controller's, computed in its step; :meth:`~rapm_cosim.master.plan.Slot.read_after_step`) is, in Gauss-Seidel, recorded as read after its component stepped from t_k
 (the value held over [t_k, t_k+1)); it does not exist at t_N, so the final row leaves it
 empty (NaN in the arrays); in Jacobi it is recorded as read before the step. The final row
 holds every other value at t_N (the continuous feedthrough outputs read after the inputs of
@@ -241,7 +242,10 @@ def _execute(
         values: list[Any] = ["" if s.type == "String" else 0.0 for s in plan.slots]
         reason: str | None = None
         try:
-            _initialize(instances, order, values, t0, plan.stop_time)
+            # the FMUs' stop time: where the last step ends, t_N-1 + h, which the grid's rounding
+            # can put a few ulps past the stop time (19.990000000000002 + 0.01 > 20)
+            t_last = t0 + (plan.n_steps - 1) * plan.step_size + plan.step_size
+            _initialize(instances, order, values, t0, max(plan.stop_time, t_last))
             found = {inst.name: ignored_values(inst) for inst in instances}
             ignored = [w for ws in found.values() for w in ws]
             if ignored and plan.options.refuse_ignored_values:

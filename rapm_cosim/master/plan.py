@@ -27,7 +27,7 @@ from typing import Any
 
 from rapm_cosim.common.files import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
-from rapm_cosim.master.dependencies import feedthrough, gauss_seidel_order, order_edge
+from rapm_cosim.master.dependencies import declared_dependencies, feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError
 from rapm_cosim.master.fmi3 import (
     FMI3_ONLY,
@@ -39,7 +39,7 @@ from rapm_cosim.master.fmi3 import (
     master_view,
     unsupported_reason,
 )
-from rapm_cosim.master.model_descriptions import binary_problem, read_lenient, read_validated
+from rapm_cosim.master.model_descriptions import binary_problem, duplicate_names, read_lenient, read_validated
 from rapm_cosim.master.ssp import (
     Parameter,
     SystemDescription,
@@ -104,8 +104,11 @@ class RunOptions:
         solver: how the master integrates a model-exchange FMU inside each communication
             step: ``cvode`` (fmpy's CVode wrapper, variable step, state events located) or
             ``euler`` (forward Euler with the fixed step ``solver_step``).
-        tolerance: CVode's relative tolerance (also given to the FMU); None: the FMU's
-            DefaultExperiment tolerance, else 1e-6.
+        tolerance: the relative tolerance given to every FMU (``fmi2SetupExperiment``,
+            ``fmi3EnterInitializationMode``, FMI 1.0 model exchange's ``fmiInitialize``; FMI 1.0
+            co-simulation's ``fmiInitializeSlave`` takes none) and CVode's; None: each FMU's
+            DefaultExperiment tolerance, else none for a co-simulation FMU (as fmpy) and 1e-6
+            for CVode.
         solver_step: Euler's step, CVode's largest step [s]; None: the communication step.
     """
 
@@ -157,6 +160,10 @@ class Slot:
     #: name is then ``variable[i][j]`` (:func:`rapm_cosim.master.fmi3.element_names`)
     element: int = -1
     variable: str = ""  # the FMU variable (an array's name; "": the name itself)
+    #: its ModelStructure declares ``dependencies`` (the attribute present) naming an input (an
+    #: extra variable: an output of its component does); without it, a discrete output is
+    #: recorded as a continuous one (FMI's default "every input" says nothing of sampling)
+    declares_inputs: bool = True
 
     @property
     def column(self) -> str:
@@ -166,15 +173,16 @@ class Slot:
     @property
     def read_at_inputs(self) -> bool:
         """Recorded at t_k as read after its component's inputs of t_k are set, before the
-        step: a continuous value that depends on an input (its value at t_k)."""
-        return self.feedthrough and self.variability == "continuous"
+        step: a value that depends on an input (its value at t_k), continuous or without
+        declared dependencies (what fmpy, libcosim and Ecos record at t_k)."""
+        return self.feedthrough and (self.variability == "continuous" or not self.declares_inputs)
 
     @property
     def read_after_step(self) -> bool:
         """Recorded at t_k as read after its component stepped from t_k (Gauss-Seidel): a
-        discrete output that depends on an input, which a sampled component computes in its
-        step (the value held over [t_k, t_k+1))."""
-        return self.feedthrough and self.variability != "continuous"
+        discrete output whose declared dependencies name an input, which a sampled component
+        computes in its step (the value held over [t_k, t_k+1))."""
+        return self.feedthrough and self.variability != "continuous" and self.declares_inputs
 
 
 class UnmappedValue(ValueError):
@@ -249,6 +257,9 @@ class ComponentPlan:
     where: str = ""  # the FMU as messages name it (x.ssp!/resources/a.fmu for a copy out of an .ssp)
     kind: str = "CoSimulation"  # the FMI interface it runs: CoSimulation or ModelExchange
     integration: Integration = field(default_factory=Integration)  # model exchange only
+    #: the relative tolerance given to a co-simulation FMU (the run's, else its DefaultExperiment's;
+    #: None: none, toleranceDefined = false); a model-exchange FMU gets ``integration.tolerance``
+    tolerance: float | None = None
 
     @property
     def identifier(self) -> str:
@@ -393,6 +404,7 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
     p.lay_out_slots()
     p.connect()
     p.bind_parameters()
+    p.check_duplicate_names()
     p.experiment()
     return p.finish()
 
@@ -539,21 +551,24 @@ class _Planner:
 
     # ---- phase 3: slots, every output, then the extra recorded variables
     def lay_out_slots(self) -> None:
-        by_comp: dict[str, list[tuple[str, str, int, bool, str]]] = {n: [] for n in self.names}
+        by_comp: dict[str, list[tuple[str, str, int, bool, str, bool]]] = {n: [] for n in self.names}
         for comp in self.system.components:
             if comp.name not in self.mds:
                 continue
             skipped = []
+            declared = declared_dependencies(self.mds[comp.name])
             for v in self.mds[comp.name].modelVariables:
                 if v.causality == "output" and v.type in VALUE_TYPES and fixed_shape(v) is not None:
                     by_comp[comp.name].append((v.name, v.type, v.valueReference,
-                                               self.feedthrough[comp.name][v.name], _variability(v)))
+                                               self.feedthrough[comp.name][v.name], _variability(v),
+                                               bool(declared.get(v.name))))
                 elif v.causality == "output":
                     skipped.append(v.name)
             if skipped:
                 self.notes.append(f"outputs of {comp.name!r} the master does not run are not recorded: "
                                   f"{_names(skipped)}")
         comp_ft = {n: any(ft.values()) for n, ft in self.feedthrough.items()}
+        comp_declares = {n: any(bool(d) for d in declared_dependencies(md).values()) for n, md in self.mds.items()}
         for qualified in self.options.record:
             recorded = self._recorded(qualified)
             if recorded is None:
@@ -561,16 +576,17 @@ class _Planner:
             cname, v = recorded
             if any(name == v.name for name, *_ in by_comp[cname]):
                 continue  # outputs are recorded anyway
-            by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname], _variability(v)))
+            by_comp[cname].append((v.name, v.type, v.valueReference, comp_ft[cname], _variability(v),
+                                   comp_declares[cname]))
         # each component's slots contiguous, in description order; an array's elements
         # contiguous, in its row-major order (the order fmi3GetXxx gives them)
         for cname in self.names:
-            for name, vtype, vr, ft, variability in by_comp[cname]:
+            for name, vtype, vr, ft, variability, declares in by_comp[cname]:
                 self.slot_of[(cname, name)] = len(self.slots)
                 shape = fixed_shape(self.variables[cname][name]) or ()
                 for element, element_name in enumerate(element_names(name, shape)):
                     self.slots.append(Slot(len(self.slots), cname, element_name, vtype, vr, ft, variability,
-                                           element if shape else -1, name if shape else ""))
+                                           element if shape else -1, name if shape else "", declares))
         self.plans = {
             n: ComponentPlan(name=n, fmu=self.fmu_files[n], model_description=self.mds[n],
                              slots=[s for s in self.slots if s.component == n], feedthrough=comp_ft[n],
@@ -951,6 +967,30 @@ class _Planner:
                     f"unconnected inputs of {n!r} keep their start values: {_names(unconnected)}"
                 )
 
+    def check_duplicate_names(self) -> None:
+        """A variable name declared more than once (a description read leniently) that the run
+        records, connects or sets is a problem: which declaration is meant is ambiguous."""
+        for cname, md in self.mds.items():
+            duplicates = duplicate_names(md)
+            if not duplicates or cname not in self.plans:
+                continue
+            uses: dict[str, list[str]] = {}
+            for s in self.plans[cname].slots:
+                uses.setdefault(s.variable or s.name, []).append("records")
+            for c in self.system.connections:
+                for element, connector in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
+                    if element == cname:
+                        uses.setdefault(connector, []).append("connects")
+            for name in self.plans[cname].set_names.values():
+                uses.setdefault(name, []).append("sets")
+            for name, vrs in duplicates.items():
+                if name in uses:
+                    what = " and ".join(dict.fromkeys(uses[name]))
+                    self.problems.append(
+                        f"component {cname!r}: the run {what} {name!r}, which {self.fmu_files[cname].name} "
+                        f"declares {len(vrs)} times (value references {', '.join(map(str, vrs))}): which one "
+                        "is meant is ambiguous; leave it out of the run or give the FMU unique names")
+
     # ---- phase 6: experiment
     def experiment(self) -> None:
         """Start, stop and step: the run's options, else the system's DefaultExperiment, else
@@ -962,16 +1002,19 @@ class _Planner:
         step_ok = stop_ok = False
         if step is None:
             if "stepSize" not in self._experiment_conflict:
-                self.problems.append("no step size: give one (the system has no OSP FixedStepAlgorithm "
-                                     "and no FMU a DefaultExperiment stepSize)")
+                self.problems.append("no step size: give one (RunOptions.step_size; the command line: --step): "
+                                     "the system has no OSP FixedStepAlgorithm and no FMU a DefaultExperiment "
+                                     "stepSize")
         elif not (math.isfinite(step) and step > 0):
             self.problems.append(f"step size {step!r} must be finite and > 0")
         else:
             step_ok = True
         if stop is None:
             if "stopTime" not in self._experiment_conflict:
-                self.problems.append("no stop time: give one (neither the system's DefaultExperiment "
-                                     "nor any FMU's has one)")
+                self.problems.append(f"no stop time: give one (RunOptions.stop_time; the command line: "
+                                     f"--stop-time): neither the system's DefaultExperiment nor any FMU's has "
+                                     f"one (the run starts at {start!r} s); the master does not guess one, "
+                                     "where fmpy.simulate_fmu stops at start + 1 s")
         elif not (math.isfinite(stop) and math.isfinite(start) and stop > start):
             self.problems.append(f"stop time {stop!r} must be finite and after the start time {start!r}")
         else:
@@ -999,17 +1042,24 @@ class _Planner:
         if not ok or step is None:
             return
         for name, cp in self.plans.items():
-            if cp.kind != "ModelExchange":
-                continue
             tolerance = o.tolerance
             if tolerance is None:
                 de = cp.model_description.defaultExperiment
                 raw = getattr(de, "tolerance", None) if de is not None else None
                 try:
-                    tolerance = float(raw) if raw is not None else DEFAULT_TOLERANCE
+                    tolerance = float(raw) if raw is not None else None
                 except ValueError:
                     self.problems.append(f"component {name!r}: DefaultExperiment tolerance={raw!r} is not a number")
                     continue
+                if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
+                    self.problems.append(f"component {name!r}: DefaultExperiment tolerance={raw!r} must be "
+                                         "a finite number > 0")
+                    continue
+            if cp.kind != "ModelExchange":
+                cp.tolerance = tolerance
+                continue
+            if tolerance is None:
+                tolerance = DEFAULT_TOLERANCE
             solver_step = step if o.solver_step is None else min(o.solver_step, step)
             if o.solver == "euler" and not math.isclose(round(step / solver_step) * solver_step, step,
                                                         rel_tol=1e-9):
