@@ -233,13 +233,14 @@ def test_too_many_samples_per_step_are_refused_before_the_run(fmu_dir: Path, tmp
 
     write_systems(fmu_dir)
     ssd = fmu_dir / "rose-ctc-native-coarse.ssd"
-    ssd.write_text((fmu_dir / "rose-ctc-native.ssd").read_text().replace('baseStepSize="0.001"',
-                                                                          'baseStepSize="0.05"'))
+    ssd.write_text((fmu_dir / "rose-ctc-native.ssd").read_text()  # the OSP and the OpenModelica step
+                   .replace('baseStepSize="0.001"', 'baseStepSize="0.05"').replace('stepSize="0.001"', 'stepSize="0.05"'))
     out = tmp_path / "run"
     code = main(["run", str(ssd), "--param", "controller.h=1e-6", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2, err
-    assert "communication step = 0.05 is invalid: expected at most MAX_SAMPLES_PER_STEP = 10000" in err
+    assert "controller.h = 1e-06 is invalid: expected a sample period [s] that divides the communication step 0.05 s" in err
+    assert "at most MAX_SAMPLES_PER_STEP = 10000" in err
     assert not out.exists()
 
 

@@ -265,7 +265,6 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     _check_step(sys_desc, step, overrides, swaps)
     if not sys_desc.reading_problems:
         check_parameters(sys_desc, overrides, swaps)
-        _check_samples(sys_desc, step, overrides, swaps)
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
@@ -384,23 +383,6 @@ def _controller_period(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mappin
         return None  # the master names the bad value
 
 
-def _check_samples(sys_desc: Any, step: float | None, overrides: Mapping[str, Any],
-                   fmus: Mapping[str, str]) -> None:
-    """The run's communication step (``step``, else the system's default experiment) must be
-    n sample periods of the controller, 1 <= n <= MAX_SAMPLES_PER_STEP (ParameterError before
-    the run, as the controller FMUs refuse the step)."""
-    from rapm_cosim.control.base import MIN_SAMPLE_PERIOD
-    from rapm_cosim.fmu.components import check_samples_per_step
-
-    experiment = getattr(sys_desc, "default_experiment", None)
-    run_step = step if step is not None else getattr(experiment, "step_size", None)
-    h = _controller_period(sys_desc, overrides, fmus)
-    if run_step is None or h is None or not (math.isfinite(h) and h >= MIN_SAMPLE_PERIOD):
-        return  # no step known here, or an h that check_parameters refuses
-    if math.isfinite(run_step) and run_step > 0:
-        check_samples_per_step(run_step, h)
-
-
 def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any],
                 fmus: Mapping[str, str]) -> None:
     """``--step`` must equal the sample period h of the component ``controller``, when its FMU
@@ -467,9 +449,9 @@ def _without_default_bindings(sys_desc: Any, swaps: Mapping[str, str]) -> Any:
 
 def _check_sample_period(plan: Any) -> None:
     """A controller of this package runs n >= 1 samples of its period h per communication
-    step: an h that does not divide the run's step is refused before the run (it would
-    fail at t = 0)."""
-    from rapm_cosim.fmu.components import samples_per_step
+    step, at most MAX_SAMPLES_PER_STEP: an h that does not divide the run's step, or divides it
+    into more samples, is refused before the run (the FMU would refuse the step at t = 0)."""
+    from rapm_cosim.fmu.components import MAX_SAMPLES_PER_STEP, samples_per_step
 
     for comp in plan.components:
         md = comp.model_description
@@ -485,10 +467,11 @@ def _check_sample_period(plan: Any) -> None:
             continue
         if not (math.isfinite(h) and h > 0):
             raise ParameterError(f"{comp.name}.h", h, "a sample period > 0 [s]")
-        if samples_per_step(plan.step_size, h) is None:
+        if plan.step_size / h > MAX_SAMPLES_PER_STEP + 0.5 or samples_per_step(plan.step_size, h) is None:
             raise ParameterError(f"{comp.name}.h", h, f"a sample period [s] that divides the communication step "
-                                 f"{plan.step_size!r} s (step = n h, n = 1, 2, ...): set both, e.g. "
-                                 f"params={{'{comp.name}.h': {plan.step_size!r}}}, or a step of n h")
+                                 f"{plan.step_size!r} s (step = n h, n = 1, 2, ..., at most MAX_SAMPLES_PER_STEP = "
+                                 f"{MAX_SAMPLES_PER_STEP}): set both, e.g. params={{'{comp.name}.h': "
+                                 f"{plan.step_size!r}}}, or a step of n h")
 
 
 def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> None:
