@@ -866,3 +866,12 @@ def test_a_nested_description_that_cannot_be_read_is_one_problem(tmp_path: Path)
     assert "is not well-formed" in str(system.reading_problems[0])
     assert system.component_names == ("src", "sink")
     assert system.unread("Sub.h.k1") and system.unresolved_system_parameters() == []
+
+
+def test_a_parameter_connected_from_a_system_parameter_takes_the_connected_value() -> None:
+    # OMSimulator's import_export_parameters1 test expects addP.k1 = k_cref (30), not the
+    # value 10 the same parameter set gives addP.k1: the connection wins, at any level
+    values = read_ssd(SYSTEMS / "connected_parameter.ssd").parameter_values()
+    assert values[("g", "k1")].value == 30.0
+    assert values[("g", "k2")].value == -1.0
+    assert values[("Sub.h", "k1")].value == 3.0

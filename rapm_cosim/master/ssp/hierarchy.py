@@ -24,8 +24,11 @@ The reader parses every ``ssd:System`` (nested in ``ssd:Elements``, or read from
 * **parameter bindings** on a system name the system's connectors (``x``: the value
   flows along the connections from it, transformed as a connection's), or its elements'
   (``Component.variable``, ``Sub.x``, at any depth), after the binding's ``prefix``; they
-  become bindings of the flat system named by path. A binding of an outer system takes
-  precedence over one of an inner system, and a system's over its components' own.
+  become bindings of the flat system named by path. A value that reaches a parameter through
+  a connection from a system's parameter connector takes precedence over a direct binding of
+  that parameter (OMSimulator's rule: its test ``import_export_parameters1`` expects the
+  connected ``k_cref`` over ``addP.k1``'s own value); otherwise a binding of an outer system
+  takes precedence over one of an inner system, and a system's over its components' own.
 """
 
 from __future__ import annotations
@@ -135,7 +138,8 @@ class _Flattener:
         self.edges: list[_Edge] = []
         self.incoming: dict[_Key, list[_Edge]] = {}
         self.outgoing: dict[_Key, list[_Edge]] = {}
-        self.levels: list[tuple[int, ParameterBinding]] = []
+        #: (through a connection, depth, binding) of each binding read
+        self.levels: list[tuple[bool, int, ParameterBinding]] = []
         self.entry_units: dict[_Key, str | None] = {}  # the signal dictionaries' entries
         self.reported: set[_Key] = set()  # connectors whose problem is reported (once)
 
@@ -313,25 +317,35 @@ class _Flattener:
     # ---- parameters
     def bindings(self) -> tuple[ParameterBinding, ...]:
         self._collect(self.root, (), 0)
-        ordered = sorted(self.levels, key=lambda lb: -lb[0])  # inner systems first: outer ones win
-        return tuple(b for _, b in ordered)
+        # later bindings win: a value through a parameter connection beats a direct binding of
+        # the connected parameter (as a connected input's value beats its start value); among
+        # each kind, inner systems first, so outer ones win
+        ordered = sorted(self.levels, key=lambda lb: (lb[0], -lb[1]))
+        return tuple(b for _, _, b in ordered)
 
     def _collect(self, node: SystemNode, path: tuple[str, ...], depth: int) -> None:
         for e in node.elements:
             if isinstance(e, SystemNode):
                 self._collect(e, path + (e.name,), depth + 1)
         for b in node.bindings:
-            params: list[Parameter] = []
+            direct: list[Parameter] = []
+            connected: list[Parameter] = []
             for name, p in zip(b.names(), b.parameters, strict=True):
-                params += self._resolve(node, path, name, p)
-            self.levels.append((depth, ParameterBinding(tuple(params), prefix="", source=b.source, name=b.name)))
+                for flat, through in self._resolve(node, path, name, p):
+                    (connected if through else direct).append(flat)
+            for kind, params in ((False, direct), (True, connected)):
+                if params:
+                    self.levels.append((kind, depth, ParameterBinding(tuple(params), prefix="", source=b.source,
+                                                                      name=b.name)))
 
-    def _resolve(self, node: SystemNode, path: tuple[str, ...], name: str, p: Parameter) -> list[Parameter]:
-        """The flat parameters a binding's ``name`` at system ``path`` sets."""
+    def _resolve(self, node: SystemNode, path: tuple[str, ...], name: str,
+                 p: Parameter) -> list[tuple[Parameter, bool]]:
+        """The flat parameters a binding's ``name`` at system ``path`` sets, each with whether
+        it reaches the parameter through a connection from a system connector."""
         if node.connector(name) is not None:
             key: _Key = (path, True, name)
             unit = p.unit or node.connector(name).unit  # type: ignore[union-attr]
-            return [self._through(p, chain, unit) for chain in self._forward(key, [], {key})]
+            return [(self._through(p, chain, unit), True) for chain in self._forward(key, [], {key})]
         best: Component | SystemNode | DictionaryReference | None = None
         for e in node.elements:
             if name.startswith(e.name + ".") and (best is None or len(e.name) > len(best.name)):
@@ -339,7 +353,7 @@ class _Flattener:
         if isinstance(best, SystemNode):
             return self._resolve(best, path + (best.name,), name[len(best.name) + 1:], p)
         # a component's variable, or a name the planner reports (no such component)
-        return [dataclasses.replace(p, name=_dotted(path + (name,)))]
+        return [(dataclasses.replace(p, name=_dotted(path + (name,))), False)]
 
     def _forward(self, key: _Key, chain: list[_Edge], seen: set[_Key]) -> list[list[_Edge]]:
         found = []
