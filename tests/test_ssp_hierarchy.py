@@ -20,6 +20,7 @@ import pytest
 from rapm_cosim.master import (
     Component,
     Connection,
+    CosimWarning,
     LinearTransformation,
     Parameter,
     ParameterBinding,
@@ -875,3 +876,30 @@ def test_a_parameter_connected_from_a_system_parameter_takes_the_connected_value
     assert values[("g", "k1")].value == 30.0
     assert values[("g", "k2")].value == -1.0
     assert values[("Sub.h", "k1")].value == 3.0
+
+
+def test_mapping_entries_with_an_empty_source_map_nothing_with_one_warning(tmp_path: Path) -> None:
+    for name in ("mapping.ssv", "unfilled_mapping.ssm"):
+        shutil.copy(SYSTEMS / name, tmp_path / name)
+    text = (SYSTEMS / "mapping.ssd").read_text().replace('source="mapping.ssm"', 'source="unfilled_mapping.ssm"')
+    (tmp_path / "m.ssd").write_text(text)
+    with pytest.warns(CosimWarning) as record:
+        values = read_ssd(tmp_path / "m.ssd").parameter_values()
+    says = [str(w.message) for w in record if "empty source" in str(w.message)]
+    assert len(says) == 1 and "3 ssm:MappingEntry element(s) with an empty source" in says[0]
+    assert (values[("gain", "k1")].value, values[("gain", "k1")].transformation) == (1.5, LinearTransformation(2.0, 1.0))
+    assert (values[("gain", "k2")].value, values[("gain", "k2")].transformation) == (0.125, None)
+    assert ("types", "flag") not in values  # 'on' is not mapped: it binds its own name
+
+
+def test_many_parameters_naming_no_component_are_one_problem(hierarchy_dir: Path) -> None:
+    extra = "".join(f'<ssv:Parameter name="product_{i}.x"><ssv:Real value="{i}"/></ssv:Parameter>' for i in range(40))
+    text = (SYSTEMS / "two_level.ssd").read_text().replace(
+        '<ssv:Parameter name="h.k1"><ssv:Real value="0.25"/></ssv:Parameter>',
+        '<ssv:Parameter name="h.k1"><ssv:Real value="0.25"/></ssv:Parameter>' + extra, 1)
+    (hierarchy_dir / "unknown_names.ssd").write_text(text.replace('prefix="Sub."', "", 1).replace(
+        '"h.k1"><ssv:Real value="0.25"/>', '"Sub.h.k1"><ssv:Real value="0.25"/>', 1))
+    with pytest.raises(SystemValidationError) as info:
+        check_system(hierarchy_dir / "unknown_names.ssd", OPTIONS)
+    assert len(info.value.problems) == 1
+    assert "system parameter bindings name no component (40: 'product_0.x'" in info.value.problems[0]

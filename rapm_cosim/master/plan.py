@@ -829,11 +829,12 @@ class _Planner:
         system, options = self.system, self.options
         values: dict[tuple[str, str], tuple[Value, str]] = {}
         bound: dict[tuple[str, str], Parameter] = {}  # the binding's parameter: its unit and transformation
-        for name in system.unresolved_system_parameters():
-            self.problems.append(
-                f"system parameter binding {name!r}: expected component.variable with a "
-                f"component among {_names(self.names)}"
-            )
+        unresolved = system.unresolved_system_parameters()
+        if unresolved:  # one problem: a parameter set written for another system names hundreds
+            which = (f"binding {unresolved[0]!r}" if len(unresolved) == 1 else
+                     f"bindings name no component ({len(unresolved)}: {_names([repr(n) for n in unresolved], 5)})")
+            self.problems.append(f"system parameter {which}: expected component.variable with a "
+                                 f"component among {_names(self.names)}")
         for (cname, var), p in system.parameter_values().items():
             values[(cname, var)] = (p.value, f"parameter binding {cname}.{var}")
             bound[(cname, var)] = p

@@ -789,11 +789,21 @@ def _parse_mapping(el: ET.Element, place: _Place, report: _Report) -> tuple[_Map
     if mapping.tag != _qn(SSM, "ParameterMapping"):
         raise SspError(where, f"<{_short(mapping.tag)}>", f"expected ssm:ParameterMapping (namespace {SSM})")
     entries = []
+    unfilled = []
     for entry in mapping.findall(_qn(SSM, "MappingEntry")):
+        if entry.get("source") == "" and entry.get("target"):
+            unfilled.append(entry.get("target", ""))
+            continue
         try:
             entries.append(_parse_entry(entry, where))
         except SspError as exc:
             report.add(exc)
+    if unfilled:
+        # OMSimulator writes an entry per start value with source="" as a template for the
+        # user to fill in, and skips such entries when it reads them: they map nothing
+        warnings.warn(f"{where}: {len(unfilled)} ssm:MappingEntry element(s) with an empty source map no "
+                      f"parameter and are skipped (targets {', '.join(unfilled[:3])}"
+                      f"{', ...' if len(unfilled) > 3 else ''})", CosimWarning, stacklevel=2)
     return tuple(entries)
 
 
