@@ -59,7 +59,7 @@ def me_event_fmus(tmp_path_factory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("me_events")
     return {"sawtooth": build_native_fixture(out, FIXTURES / "native_me_events", "ModelExchange"),
             "sawtooth3": build_fmi3_fixture(out, FIXTURES / "native3_me_events"),
-            "decay": build_model_exchange_fixture(out)}
+            "decay": build_model_exchange_fixture(out, FIXTURES / "native_me")}
 
 
 def _alone(fmu: Path, name: str = "c", implementation: str = "any") -> SystemDescription:

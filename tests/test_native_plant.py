@@ -153,7 +153,7 @@ def native(fmus):
 def me_fmu(tmp_path_factory):
     from rapm_cosim.build.native import build_model_exchange_fixture
 
-    return build_model_exchange_fixture(tmp_path_factory.mktemp("me"))
+    return build_model_exchange_fixture(tmp_path_factory.mktemp("me"), Path(__file__).parent / "fixtures" / "native_me")
 
 
 

@@ -55,7 +55,6 @@ from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
 from rapm_cosim.model.plant import MAX_SUBSTEPS
 
 #: the model-exchange test fixture (only in a source checkout)
-ME_FIXTURE_DIR = Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "native_me"
 MODEL_NAME = "RapmPlantNative"
 HEADER_NAME = "rapm_plant_native_vars.h"
 
@@ -436,8 +435,9 @@ def build_native(model_name: str, out_dir: Path | str, source: Path | str | None
     return fmu
 
 
-def build_model_exchange_fixture(out_dir: Path | str, src_dir: Path | str = ME_FIXTURE_DIR) -> Path:
-    """Build the model-exchange-only test FMU of ``tests/fixtures/native_me`` (x' = -x) into
+def build_model_exchange_fixture(out_dir: Path | str, src_dir: Path | str) -> Path:
+    """Build the model-exchange-only test FMU of ``src_dir`` (the checkout's
+    ``tests/fixtures/native_me``, x' = -x; a wheel has no tests) into
     ``out_dir/<modelIdentifier>.fmu``; returns its path (:func:`build_native_fixture`)."""
     return build_native_fixture(out_dir, src_dir, "ModelExchange")
 
