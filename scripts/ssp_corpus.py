@@ -305,7 +305,8 @@ def run_file(path: Path, root: Path, args: argparse.Namespace, ecos: tuple[Path,
     work = Path(tempfile.mkdtemp(prefix="ssp_corpus_"))
     try:
         stop, step, pset = file_facts(path)
-        capped = None if stop is None or stop <= args.max_stop_time else args.max_stop_time
+        # the cap also where the file states no stop time (the FMUs' may be hours of small steps)
+        capped = None if stop is not None and stop <= args.max_stop_time else args.max_stop_time
         ours = run_ours(path, work, capped, args.timeout)
         stop = ours.stop_time or capped or stop or args.max_stop_time
         step = ours.step or step
