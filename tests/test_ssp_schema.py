@@ -228,9 +228,11 @@ def test_a_local_variable_gets_no_connector(tmp_path: Path, monkeypatch: pytest.
     import fmpy
 
     monkeypatch.setattr(fmpy, "read_model_description", lambda *a, **k: MD())
-    system = SystemDescription("s", (Component("a", "A.fmu"), Component("b", "B.fmu")),
+    fmu = tmp_path / "A.fmu"
+    fmu.write_bytes(b"")  # the model description is read once per file version: the file must exist
+    system = SystemDescription("s", (Component("a", str(fmu)), Component("b", "B.fmu")),
                                (Connection("a", "hidden", "b", "u"), Connection("a", "y", "b", "u2")))
-    declared = connectors_from_fmus(system, {"a": "A.fmu"})
+    declared = connectors_from_fmus(system, {"a": str(fmu)})
     assert [(c.name, c.kind) for c in declared.component("a").connectors] == [("y", "output")]
 
 

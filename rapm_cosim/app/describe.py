@@ -117,12 +117,11 @@ def fmu_ports(path: Path | str) -> list[Port]:
 
 
 def _model_description(path: Path | str) -> Any:
-    from fmpy import read_model_description
-
+    from rapm_cosim.master.model_descriptions import read_unvalidated
     from rapm_cosim.master.ssp.reader import check_fmu
 
     check_fmu(path)
-    return read_model_description(str(path), validate=False)
+    return read_unvalidated(path)
 
 
 def component_ports(target: str) -> tuple[str, list[Port]]:

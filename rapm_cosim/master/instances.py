@@ -360,15 +360,21 @@ class Instance:
         self._carg.value = self.fmu.component
         self.state = "instantiated"
 
-    def set_parameters(self, values: Sequence[tuple[int, str, Any]] | None = None) -> None:
-        """Set the plan's parameters and start values (``values``: those (vr, type, value) instead)."""
-        fmu = self.fmu
+    def _by_type(self, values: Sequence[tuple[int, str, Any]] | None) -> dict[str, tuple[list[int], list[Any]]]:
+        """``values`` (vr, type, value), default the plan's parameters and start values, as
+        type -> (value references, values): one set call per type."""
         groups: dict[str, tuple[list[int], list[Any]]] = {}
         for vr, vtype, value in self.plan.parameters if values is None else values:
             vrs, vals = groups.setdefault(vtype, ([], []))
             vrs.append(vr)
             vals.append(value)
-        for vtype, (vrs, vals) in groups.items():
+        return groups
+
+    def set_parameters(self, values: Sequence[tuple[int, str, Any]] | None = None) -> None:
+        """Set the plan's parameters and start values (``values``: those (vr, type, value) instead);
+        fmpy's FMU1Slave and FMU2Slave take the same calls."""
+        fmu = self.fmu
+        for vtype, (vrs, vals) in self._by_type(values).items():
             if vtype == "Real":
                 fmu.setReal(vrs, vals)
             elif vtype in ("Integer", "Enumeration"):

@@ -17,7 +17,7 @@ while ``fmiInstantiateSlave`` runs.
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 from rapm_cosim.master.instances import (
@@ -112,23 +112,6 @@ class Instance1(Instance):
         _LOG_SINKS[int(self.fmu.component)] = self
         self._carg.value = self.fmu.component
         self.state = "instantiated"
-
-    def set_parameters(self, values: Sequence[tuple[int, str, Any]] | None = None) -> None:
-        fmu = self.fmu
-        groups: dict[str, tuple[list[int], list[Any]]] = {}
-        for vr, vtype, value in self.plan.parameters if values is None else values:
-            vrs, vals = groups.setdefault(vtype, ([], []))
-            vrs.append(vr)
-            vals.append(value)
-        for vtype, (vrs, vals) in groups.items():
-            if vtype == "Real":
-                fmu.setReal(vrs, vals)
-            elif vtype in ("Integer", "Enumeration"):
-                fmu.setInteger(vrs, vals)
-            elif vtype == "Boolean":
-                fmu.setBoolean(vrs, [bool(v) for v in vals])
-            else:
-                fmu.setString(vrs, [str(v) for v in vals])
 
     def setup_experiment(self, t0: float, t_stop: float | None) -> None:
         """FMI 1.0 has no fmi2SetupExperiment: the times go to fmiInitializeSlave."""

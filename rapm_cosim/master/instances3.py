@@ -171,12 +171,7 @@ class Instance3(Instance):
 
     def set_parameters(self, values: Sequence[tuple[int, str, Any]] | None = None) -> None:
         fmu = self.fmu
-        groups: dict[str, tuple[list[int], list[Any]]] = {}
-        for vr, vtype, value in self.plan.parameters if values is None else values:
-            vrs, vals = groups.setdefault(vtype, ([], []))
-            vrs.append(vr)
-            vals.append(value)
-        for vtype, (vrs, vals) in groups.items():
+        for vtype, (vrs, vals) in self._by_type(values).items():
             # an array's value is the list of its elements: one value reference, all of them
             flat = [x for v in vals for x in (v if isinstance(v, list) else [v])]
             if vtype == "Boolean":

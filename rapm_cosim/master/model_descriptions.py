@@ -38,25 +38,41 @@ _LOCK = threading.Lock()
 _CACHE: collections.OrderedDict[tuple[Any, ...], Any] = collections.OrderedDict()
 
 
-def read_validated(path: str | Path) -> Any:
-    """``fmpy.read_model_description(path, validate=True)``, read once per file version."""
-    from fmpy import read_model_description
-
-    key = file_version(path)
+def _cached(key: tuple[Any, ...], read: Any) -> Any:
+    """The model description cached under ``key`` (a file version), else ``read()``, kept."""
     with _LOCK:
         md = _CACHE.get(key)
         if md is not None:
             _CACHE.move_to_end(key)
             return md
-    problem = identity_problem(path)
-    if problem is not None:
-        raise ValueError(problem)
-    md = read_model_description(str(path), validate=True)
+    md = read()
     with _LOCK:
         _CACHE[key] = md
         while len(_CACHE) > MAX_ENTRIES:
             _CACHE.popitem(last=False)
     return md
+
+
+def read_validated(path: str | Path) -> Any:
+    """``fmpy.read_model_description(path, validate=True)``, read once per file version."""
+    from fmpy import read_model_description
+
+    def read() -> Any:
+        problem = identity_problem(path)
+        if problem is not None:
+            raise ValueError(problem)
+        return read_model_description(str(path), validate=True)
+
+    return _cached(file_version(path), read)
+
+
+def read_unvalidated(path: str | Path) -> Any:
+    """``fmpy.read_model_description(path, validate=False)``, read once per file version
+    (``describe`` and the run's unit lookup read any FMU; the master reads so only what
+    :func:`read_lenient` lets through)."""
+    from fmpy import read_model_description
+
+    return _cached(("unvalidated", *file_version(path)), lambda: read_model_description(str(path), validate=False))
 
 
 #: fmpy's validation problems the master can run with, and why each is harmless: (pattern of
@@ -86,9 +102,7 @@ def harmless_reason(problem: str) -> str | None:
 def read_lenient(path: str | Path) -> tuple[Any, tuple[str, ...]]:
     """(the model description, the harmless problems of strict validation, each with why it is
     harmless): :func:`read_validated` when it validates; else, when every problem is harmless
-    (:data:`HARMLESS`), the description read without validation (once per file version);
-    else fmpy's ``ValidationError`` is raised."""
-    from fmpy import read_model_description
+    (:data:`HARMLESS`), :func:`read_unvalidated`; else fmpy's ``ValidationError`` is raised."""
     from fmpy.model_description import ValidationError
 
     try:
@@ -98,18 +112,7 @@ def read_lenient(path: str | Path) -> tuple[Any, tuple[str, ...]]:
         if not reasons or any(r is None for _, r in reasons):
             raise
         notes = tuple(f"{p} ({r})" for p, r in reasons)
-    key = ("lenient", *file_version(path))
-    with _LOCK:
-        md = _CACHE.get(key)
-        if md is not None:
-            _CACHE.move_to_end(key)
-            return md, notes
-    md = read_model_description(str(path), validate=False)
-    with _LOCK:
-        _CACHE[key] = md
-        while len(_CACHE) > MAX_ENTRIES:
-            _CACHE.popitem(last=False)
-    return md, notes
+    return read_unvalidated(path), notes
 
 
 #: the ``fmiVersion`` values of the standards this master implements

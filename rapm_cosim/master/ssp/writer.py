@@ -376,7 +376,7 @@ def connectors_from_fmus(
     """A copy where every connection end missing from a component's ``Connectors`` is
     declared, with kind and type from the FMU's model description, and every enumeration an
     Enumeration connector refers to is defined (``enumerations``, from the FMU's TypeDefinitions)."""
-    from fmpy import read_model_description
+    from rapm_cosim.master.model_descriptions import read_unvalidated
 
     used: dict[str, list[str]] = {c.name: [] for c in system.components}
     for c in system.connections:
@@ -390,7 +390,7 @@ def connectors_from_fmus(
         undefined = [c.enumeration for c in comp.connectors
                      if c.type == "Enumeration" and c.enumeration and c.enumeration not in enumerations]
         if (missing or undefined) and comp.name in fmu_paths:
-            md = read_model_description(str(fmu_paths[comp.name]), validate=False)
+            md = read_unvalidated(fmu_paths[comp.name])
             by_name = {v.name: v for v in md.modelVariables}
             added = []
             for n in missing:
@@ -417,7 +417,7 @@ def _experiment_from_fmus(system: SystemDescription, fmu_paths: Mapping[str, Pat
     runs it with: the archive then states its experiment for every engine (OMSimulator's
     importer refuses a system without a step). Where they disagree or none gives one, left
     unset (the master then asks for the value)."""
-    from fmpy import read_model_description
+    from rapm_cosim.master.model_descriptions import read_unvalidated
 
     de = system.default_experiment
     if de is not None and de.stop_time is not None and de.step_size is not None:
@@ -425,7 +425,7 @@ def _experiment_from_fmus(system: SystemDescription, fmu_paths: Mapping[str, Pat
     found: dict[str, set[float]] = {"startTime": set(), "stopTime": set(), "stepSize": set()}
     for path in dict.fromkeys(fmu_paths.values()):
         try:
-            fmu_de = read_model_description(str(path), validate=False).defaultExperiment
+            fmu_de = read_unvalidated(path).defaultExperiment
         except Exception as exc:  # fmpy raises what its parser meets (AttributeError on no fmiVersion)
             raise SspError(str(path), "modelDescription.xml", f"cannot be read ({type(exc).__name__}: {exc})") from None
         for attr, values in found.items():
