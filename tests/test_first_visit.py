@@ -3,6 +3,7 @@ the CLI (parameter names, stop time, messages), "did you mean", a subcommand's o
 
 from __future__ import annotations
 
+import argparse
 import re
 import warnings
 from pathlib import Path
@@ -264,3 +265,14 @@ def test_the_files_the_examples_name_are_the_ones_the_commands_write(tmp_path, m
         else:
             assert Path(path).name in _USERS, (page, path)
     assert checked >= 10
+
+
+def test_every_help_page_renders(capsys) -> None:
+    """``rapm-cosim --help`` and each command's ``--help`` print (argparse %-formats each help
+    text: a bare "%" in one made the top-level help an internal error) and exit 0."""
+    parser = build_parser()
+    commands = [name for a in parser._actions if isinstance(a, argparse._SubParsersAction) for name in a.choices]
+    assert "tune-check" in commands and "describe" in commands
+    for argv in (["--help"], *([c, "--help"] for c in commands)):
+        assert main(list(argv)) == 0, (argv, capsys.readouterr().err)
+        assert "usage:" in capsys.readouterr().out, argv

@@ -99,7 +99,7 @@ PAGES: dict[str, tuple[str, str]] = {
              "  rapm-cosim run rose-rafsmsc --parameter-set out/tune/tuned-rafsmsc-h1ms-omega1-w_tv1.ssv "
              "--stop-time 3.14159 --out out/tuned"),
     "tune-check": ("check the tuner's answer: a dense grid for the CTC family, restarts from other seeds for the "
-                   "others (within 5 %, or the report says not converged)",
+                   "others (within 5 %%, or the report says not converged)",
                    "  rapm-cosim tune-check --out out/tune-check --workers 2\n"
                    "  rapm-cosim tune-check --out out/check-ctc --controller ctc --condition 0.001 1 --weights 1 "
                    "--grid-points 5"),
