@@ -397,7 +397,15 @@ def test_a_signal_cancels_the_queued_runs_and_keeps_the_finished_records(tmp_pat
     log = out / "runs.jsonl"
     while not (log.exists() and log.read_text().strip()) and proc.poll() is None:
         time.sleep(0.05)
-    workers = psutil.Process(proc.pid).children(recursive=True)
+    # the pool's workers; not multiprocessing's resource tracker, which ends on its own once the
+    # batch process has gone (it was seen still running at the check below)
+    def command(p: psutil.Process) -> str:
+        try:
+            return " ".join(p.cmdline())
+        except psutil.Error:
+            return ""
+
+    workers = [c for c in psutil.Process(proc.pid).children(recursive=True) if "resource_tracker" not in command(c)]
     signalled = time.monotonic()
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=120) == 130, err.read_text()
