@@ -23,22 +23,66 @@ README = (ROOT / "README.md").read_text()
 # ----------------------------------------------------------------------- the README
 
 
-def test_every_rapm_cosim_command_the_readme_names_parses():
-    """The commands the README shows (in code spans and blocks) are ones the CLI takes: a
-    renamed or removed option fails here (this replaced a cap on the README's line count)."""
-    import shlex
+#: the pages whose commands are checked: the README, the reference docs, the studies' guide and reports
+DOC_PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "docs" / "studies").glob("*.md"))]
 
-    commands = re.findall(r"`((?:\.venv/bin/)?rapm-cosim [^`\n]+)`", README)
-    commands += re.findall(r"^(?:.*&& )?((?:\.venv/bin/)?rapm-cosim [^#\n]+)", README, re.M)
-    commands = [c.strip() for c in commands if "COMMAND" not in c and "--help" not in c]
-    assert len(commands) >= 6, commands
+_PROGRAM = r"(?:python -m rapm_cosim|(?:[\w./]*/)?rapm-cosim)"
+
+
+def _doc_commands(text: str) -> list[str]:
+    """The rapm-cosim command lines of a Markdown page: each code span that starts with the
+    program, and each command in a fenced block that is not Python (backslash continuations
+    joined), up to a comment, a quote or the end of the line; placeholders (``COMMAND``) left out."""
+    fence = re.compile(r"^```([^\n]*)\n(.*?)^```", re.M | re.S)
+    commands = re.findall(rf"`({_PROGRAM} [^`\n]+)`", fence.sub("", text))
+    for language, block in fence.findall(text):
+        if language.strip() in ("python", "py"):
+            continue  # a docstring's prose, not a command line
+        block = block.replace("\\\n", " ")
+        commands += re.findall(rf"(?:^|[\s\"'(])({_PROGRAM} [^#\n`\"']+)", block, re.M)
+    return [c.strip() for c in commands if "COMMAND" not in c]
+
+
+def _unknown_options(command: str, pages: dict) -> set[str]:
+    """The ``--options`` of a documented command line its command does not take. The command is
+    the one or two words after the program (``study montecarlo``); ``study a\\|b`` (a table's
+    alternatives) must hold for each; an unknown command is a KeyError naming it."""
+    words = command.replace("\\|", "|").split()
+    words = words[3:] if words[0] == "python" else words[1:]
+    if words[0].startswith("-"):
+        parsers = [build_parser()]
+    else:
+        alternatives = [f"{words[0]} {w}" for w in words[1].split("|")] if len(words) > 1 else []
+        known = alternatives and all(a in pages for a in alternatives)
+        parsers = [pages[a] for a in alternatives] if known else [pages[words[0]]]
+    used = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", command))
+    return {o for p in parsers for o in used - {s for a in p._actions for s in a.option_strings}}
+
+
+@pytest.mark.parametrize("path", DOC_PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_rapm_cosim_command_the_docs_name_is_a_command_with_those_options(path):
+    """The commands the README and the docs show (in code spans and code blocks) are ones the CLI
+    takes: a renamed or removed command or option fails here."""
+    commands = _doc_commands(path.read_text())
+    if path.name == "README.md" and path.parent == ROOT:
+        assert len(commands) >= 6, commands
     pages = dict(_pages())
     for command in commands:
-        words = shlex.split(command)[1:]
-        name = " ".join(words[:2]) if " ".join(words[:2]) in pages else words[0]
-        options = {o for a in pages[name]._actions for o in a.option_strings}
-        used = {w.partition("=")[0] for w in words if w.startswith("--")}
-        assert used <= options, (command, used - options)
+        unknown = _unknown_options(command, pages)
+        assert not unknown, (path.name, command, unknown)
+
+
+def test_the_docs_command_check_sees_a_wrong_option_a_wrong_command_and_each_alternative():
+    pages = dict(_pages())
+    text = "`rapm-cosim run X --out D --scenarios u`\n```sh\nrapm-cosim study montecarlo --out O \\\n    --wokers 2  # note\n```\n"
+    commands = _doc_commands(text)
+    assert commands == ["rapm-cosim run X --out D --scenarios u", "rapm-cosim study montecarlo --out O      --wokers 2"]
+    assert [_unknown_options(c, pages) for c in commands] == [{"--scenarios"}, {"--wokers"}]
+    assert _unknown_options("rapm-cosim study montecarlo\\|run --out D --grid-only", pages) == {"--grid-only"}
+    assert _unknown_options("python -m rapm_cosim run X --fmu-dir F", pages) == set()
+    assert _unknown_options("rapm-cosim --version", pages) == set()
+    with pytest.raises(KeyError, match="simulat"):
+        _unknown_options("rapm-cosim simulat rafsmsc", pages)
 
 
 def test_the_readme_quick_start_is_what_ci_runs():

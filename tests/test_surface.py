@@ -191,16 +191,95 @@ def test_the_compare_log_has_enough_digits(tmp_path, caplog):
     assert "0.0000 mm" not in lines[0] and re.search(r"RMS e +\d\.\d+e-\d+ mm", lines[0])
 
 
-@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
-def test_every_relative_link_in_the_docs_resolves_inside_the_repository(path):
-    text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)
-    for target in re.findall(r"\]\(([^)\s]+)\)", text):
-        if re.match(r"[a-z]+:", target) or target.startswith("#"):
+#: every page a link can be in or point to: the README, the reference docs, the studies' guide and reports
+PAGES = [*DOCS, *sorted((ROOT / "docs" / "studies").glob("*.md"))]
+
+_FENCED = re.compile(r"^```.*?^```", re.M | re.S)
+
+
+def _anchors(path: Path) -> set[str]:
+    """The fragments a link into a Markdown page can name: GitHub's slug of each heading (lower
+    case, punctuation but ``-`` and ``_`` dropped, blanks as ``-``, ``-1``, ``-2`` for repeats)."""
+    seen: dict[str, int] = {}
+    anchors = set()
+    for heading in re.findall(r"^#{1,6} +(.+?) *$", _FENCED.sub("", path.read_text()), re.M):
+        slug = re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-")
+        anchors.add(slug if slug not in seen else f"{slug}-{seen[slug]}")
+        seen[slug] = seen.get(slug, 0) + 1
+    return anchors
+
+
+def _broken_links(path: Path) -> list[str]:
+    """Each relative link of a page whose file does not exist, lies outside the repository, or
+    whose ``#fragment`` is no heading of the Markdown page it names."""
+    broken = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", _FENCED.sub("", path.read_text())):
+        if re.match(r"[a-z]+:", target):
             continue
-        resolved = (path.parent / target.split("#")[0]).resolve()
-        assert resolved.exists(), f"{path.name}: {target} does not exist"
-        assert ROOT in resolved.parents or resolved == ROOT, f"{path.name}: {target} is outside the repository"
-    assert "../shared" not in text
+        name, _, fragment = target.partition("#")
+        resolved = (path.parent / name).resolve() if name else path
+        if not resolved.exists():
+            broken.append(f"{target}: no such file")
+        elif ROOT not in resolved.parents and resolved != ROOT:
+            broken.append(f"{target}: outside the repository")
+        elif fragment and resolved.suffix == ".md" and fragment not in _anchors(resolved):
+            broken.append(f"{target}: no heading #{fragment} in {resolved.name}")
+    return broken
+
+
+@pytest.mark.parametrize("path", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_relative_link_in_the_docs_resolves_to_a_file_and_heading_inside_the_repository(path):
+    assert not _broken_links(path), (path.name, _broken_links(path))
+    assert "../shared" not in path.read_text()
+
+
+def test_the_link_check_sees_a_missing_file_a_missing_heading_and_a_way_out(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    (tmp_path / "b.md").write_text("# The B page\n## Step 1: `run`, then?\n## Step 1: `run`, then?\n")
+    page = tmp_path / "a.md"
+    page.write_text("[ok](b.md#the-b-page) [ok](b.md#step-1-run-then-1) [ok](#the-a-page) [web](https://x.org/#y)\n"
+                    "# The A page\n[x](c.md) [y](b.md#step-2) [z](#nowhere) [w](../outside.md)\n"
+                    "```\n[not a link](d.md)\n```\n")
+    (tmp_path.parent / "outside.md").write_text("")
+    assert _broken_links(page) == ["c.md: no such file", "b.md#step-2: no heading #step-2 in b.md",
+                                   "#nowhere: no heading #nowhere in a.md", "../outside.md: outside the repository"]
+
+
+#: a reference to a section by its name, as the docs and the code write it: docs/x.md, "Name"
+_SECTION_REFERENCE = re.compile(r"((?:docs/)?[\w/]+\.md)\)?,? \"([^\"]{3,80})\"")
+
+
+def _section_leads(path: Path) -> list[str]:
+    """What a reference to a section of a page can name: its headings, and the bold or plain
+    first words of its paragraphs and list items (``**Which Python: ...**``, ``Signals before ...``)."""
+    text = _FENCED.sub("", path.read_text())
+    leads = re.findall(r"^#{1,6} +(.+?) *$", text, re.M) + re.findall(r"^(?:- )?\*\*([^*]+)\*\*", text, re.M)
+    leads += re.findall(r"^([A-Z][^.\n]{2,80})\.", text, re.M)
+    return [lead.replace("`", "").lower() for lead in leads]
+
+
+def _section_references(source: Path) -> list[tuple[Path, str]]:
+    refs = []
+    for doc, name in _SECTION_REFERENCE.findall(source.read_text()):
+        name = re.sub(r"\s+#?\s*", " ", name)  # a name wrapped onto a comment's next line
+        beside = source.parent / doc
+        refs.append((beside if beside.is_file() else ROOT / doc if doc.startswith("docs/") else ROOT / "docs" / doc, name))
+    return refs
+
+
+_SOURCES = [*PAGES, *sorted(ROOT.glob("rapm_cosim/**/*.py")), *sorted(ROOT.glob("tests/*.py")),
+            *sorted(ROOT.glob("scripts/*.py")), *sorted(ROOT.glob("benchmarks/*.py"))]
+
+
+def test_every_section_the_docs_and_the_code_name_is_a_section_of_that_page():
+    """``docs/cosimulation.md, "Lenient reading"`` in a page, a docstring or a comment names a
+    heading or a paragraph's lead of that page: a renamed section fails here."""
+    refs = [(src, page, name) for src in _SOURCES if src.name != "test_surface.py"
+            for page, name in _section_references(src) if page.suffix == ".md" and "out/" not in str(page)]
+    assert len(refs) >= 15
+    missing = [(src.relative_to(ROOT).as_posix(), page.name, name) for src, page, name in refs
+               if not page.is_file() or not any(lead.startswith(name.lower()) for lead in _section_leads(page))]
+    assert not missing, missing
 
 
 # ----------------------------------------------------------------------- the CLI

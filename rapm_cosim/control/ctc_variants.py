@@ -1,5 +1,5 @@
 """The computed-torque baselines of issue 19, each the CTC law of :mod:`rapm_cosim.control.ctc`
-with one change (docs/controllers.md, "Baselines"):
+with one change (docs/controllers.md, "ctc-integral and ctc-sampled"):
 
 - ``ctc-integral``: integral action on the tracking error, the counterpart of RAFSMSC's
   synchronisation term R::
