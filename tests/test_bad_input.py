@@ -497,7 +497,9 @@ def _slave(model: str) -> Any:
 
 
 def _vr(slave: Any, name: str) -> int:
-    return next(vr for vr, p in slave._ports.items() if p[0] == name)
+    """The value reference of ``name``: the one the slave registered it under (pythonfmu's
+    ``vars``, what its modelDescription.xml declares)."""
+    return next(vr for vr, v in slave.vars.items() if v.name == name)
 
 
 def _ready(model: str = "RapmPlant") -> Any:

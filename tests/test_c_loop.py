@@ -234,15 +234,11 @@ def test_without_a_compiler_the_python_loop_runs(systems: Path, tmp_path: Path,
     monkeypatch.setenv("RAPM_COSIM_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
     monkeypatch.delenv("CC", raising=False)
-    c_loop._library.cache_clear()
-    try:
-        assert c_loop.library() is None
-        spy = _Spy(monkeypatch)
-        result = run(systems / "rose-ctc-native.ssd", RunOptions(stop_time=0.1))
-        assert result.completed and spy.blocks == 0
-        assert not (tmp_path / "cache").exists()
-    finally:
-        c_loop._library.cache_clear()
+    assert c_loop.library() is None  # a cache folder of its own: nothing loaded from another test's
+    spy = _Spy(monkeypatch)
+    result = run(systems / "rose-ctc-native.ssd", RunOptions(stop_time=0.1))
+    assert result.completed and spy.blocks == 0
+    assert not (tmp_path / "cache").exists()
 
 
 def test_a_loop_that_does_not_compile_is_reported_and_the_python_loop_runs(
@@ -251,12 +247,8 @@ def test_a_loop_that_does_not_compile_is_reported_and_the_python_loop_runs(
     broken = tmp_path / "c_loop.c"
     broken.write_text("this is not C\n")
     monkeypatch.setattr(c_loop, "SOURCE", broken)
-    monkeypatch.setenv("RAPM_COSIM_CACHE", str(tmp_path / "cache"))
-    c_loop._library.cache_clear()
-    try:
-        with caplog.at_level(logging.WARNING, logger="rapm_cosim.master.c_loop"):
-            assert c_loop.library() is None
-        assert "compiling the master's C loop failed" in caplog.text
-        assert list((tmp_path / "cache").iterdir()) == []  # no half-written library left
-    finally:
-        c_loop._library.cache_clear()
+    monkeypatch.setenv("RAPM_COSIM_CACHE", str(tmp_path / "cache"))  # a folder of its own: compiled afresh
+    with caplog.at_level(logging.WARNING, logger="rapm_cosim.master.c_loop"):
+        assert c_loop.library() is None
+    assert "compiling the master's C loop failed" in caplog.text
+    assert list((tmp_path / "cache").iterdir()) == []  # no half-written library left

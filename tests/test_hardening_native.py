@@ -5,6 +5,7 @@ master checks what the loop returns (planted, truncated, symlinked, world-writab
 from __future__ import annotations
 
 import ctypes
+import json
 import logging
 import math
 import os
@@ -13,6 +14,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -31,13 +33,30 @@ long rapm_cosim_loop(void *c, long n, int gs, double t0, double h, long k0, long
 
 
 @pytest.fixture
-def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
-    """``$RAPM_COSIM_CACHE`` in a fresh folder, the loaded library forgotten before and after."""
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """``$RAPM_COSIM_CACHE`` in a folder of the test's own, so ``library()`` looks at it afresh
+    (what this process loaded from another folder is not this one's)."""
     folder = tmp_path / "cache"
     monkeypatch.setenv("RAPM_COSIM_CACHE", str(folder))
-    c_loop._library.cache_clear()
-    yield folder
-    c_loop._library.cache_clear()
+    return folder
+
+
+#: ``c_loop.library()`` as a later process of the same user calls it: whether a loop is loaded,
+#: and the libraries ctypes is asked to load
+_LATER_PROCESS = """
+import ctypes, json
+from rapm_cosim.master import c_loop
+seen, real = [], ctypes.CDLL
+ctypes.CDLL = lambda name, *args, **kw: (seen.append(str(name)), real(name, *args, **kw))[1]
+print(json.dumps([c_loop.library() is not None, seen]))
+"""
+
+
+def _in_a_later_process(run_process: Any) -> tuple[bool, list[str]]:
+    out = run_process([sys.executable, "-c", _LATER_PROCESS], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    loaded, seen = json.loads(out.stdout.splitlines()[-1])
+    return loaded, seen
 
 
 @pytest.fixture
@@ -143,26 +162,26 @@ def test_a_verified_library_that_does_not_load_is_reported_without_a_crash(cache
 
 # ------------------------------------------------------------------------------ the cache, compiled
 def test_a_compiled_loop_is_cached_with_its_digest_and_reused(cache: Path, c_compiler: list[str],
-                                                              loads: list[str]) -> None:
+                                                              loads: list[str], run_process: Any) -> None:
     assert c_loop.library() is not None
     lib = cache / _name()
     assert (os.stat(cache).st_mode & 0o077) == 0 and lib.is_file()
     digest = subprocess.run(["sha256sum", "-c", f"{lib.name}.sha256"], cwd=cache, capture_output=True, text=True)
     assert digest.returncode == 0, digest.stdout + digest.stderr
     stamp = os.stat(lib).st_mtime_ns
-    c_loop._library.cache_clear()
-    assert c_loop.library() is not None
-    assert os.stat(lib).st_mtime_ns == stamp  # read, not compiled again
-    assert len(loads) == 2 and all(not name.startswith(str(cache)) for name in loads)
+    loaded, later = _in_a_later_process(run_process)
+    assert loaded and os.stat(lib).st_mtime_ns == stamp  # read, not compiled again
+    assert len(loads) == 1 and len(later) == 1  # once per process, each time a private copy, never the cached path
+    assert all(not name.startswith(str(cache)) for name in loads + later)
 
 
-def test_a_truncated_cached_library_is_compiled_again(cache: Path, c_compiler: list[str]) -> None:
+def test_a_truncated_cached_library_is_compiled_again(cache: Path, c_compiler: list[str], run_process: Any) -> None:
     assert c_loop.library() is not None
     lib = cache / _name()
     whole = lib.read_bytes()
     os.truncate(lib, len(whole) // 3)
-    c_loop._library.cache_clear()
-    assert c_loop.library() is not None
+    loaded, _ = _in_a_later_process(run_process)
+    assert loaded
     assert lib.read_bytes() == whole  # the same compiler, the same bytes
 
 
