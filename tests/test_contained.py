@@ -221,22 +221,25 @@ def test_the_count_stops_an_archive_whose_reader_would_not(tmp_path: Path, monke
     assert _written(tmp_path / "out2") <= 5 * _MiB
 
 
-def test_the_master_extraction_leaves_nothing_behind_at_the_cap(tmp_path: Path,
-                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_master_extraction_leaves_nothing_behind_at_the_cap(tmp_path: Path) -> None:
     from rapm_cosim.master import extraction
 
-    archive = tmp_path / "a.fmu"
+    small, archive = tmp_path / "b.fmu", tmp_path / "a.fmu"
+    with zipfile.ZipFile(small, "w") as zf:
+        zf.writestr("modelDescription.xml", b"<b/>")
     with zipfile.ZipFile(archive, "w") as zf:
         zf.writestr("modelDescription.xml", b"<x/>" * 100)
         zf.writestr("resources/big.bin", b"z" * 5000)
-    monkeypatch.setattr(extraction, "_ROOT", tmp_path / "root")
-    (tmp_path / "root").mkdir()
+    other = extraction.acquire(small, "b")  # where this process extracts its FMUs, and what is there
+    root = other.parent
+    before = sorted(root.iterdir())
     with pytest.raises(LimitError, match=r"x.ssp!/a.fmu: more than the 1000 bytes its headers declare"):
         extraction.acquire(archive, "a", limit=1000, where="x.ssp!/a.fmu")
-    assert list((tmp_path / "root").iterdir()) == []
+    assert sorted(root.iterdir()) == before  # nothing of the refused archive left beside the others
     folder = extraction.acquire(archive, "a", limit=5400)
-    assert _written(folder) == 5400
+    assert folder.parent == root and _written(folder) == 5400
     extraction.release(folder)
+    extraction.release(other)
 
 
 @pytest.mark.parametrize("name", ["../evil", "a/../../evil", "/abs", "c:x", "a\\b"])

@@ -7,6 +7,7 @@ import os
 import shutil
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
@@ -47,9 +48,13 @@ def test_a_model_description_is_read_once_per_file_version(fmu_dir, tmp_path, mo
 
 
 def test_the_cache_is_bounded(tmp_path, monkeypatch):
+    """It keeps the MAX_ENTRIES model descriptions used last: those come without a read, another
+    one is read again (and then pushes out the one used longest ago)."""
     import fmpy
 
-    monkeypatch.setattr(fmpy, "read_model_description", lambda path, validate=True: ("md", path))
+    reads: list[str] = []
+    monkeypatch.setattr(fmpy, "read_model_description",
+                        lambda path, validate=True: (reads.append(Path(path).name), ("md", path))[1])
     monkeypatch.setattr(model_descriptions, "MAX_ENTRIES", 3)
     model_descriptions.clear()
     files = []
@@ -58,10 +63,16 @@ def test_the_cache_is_bounded(tmp_path, monkeypatch):
         f.write_bytes(b"x" * i)
         files.append(f)
         model_descriptions.read_validated(f)
-    assert len(model_descriptions._CACHE) == 3
-    from rapm_cosim.common.files import file_version
-
-    assert list(model_descriptions._CACHE) == [file_version(f) for f in files[2:]]  # the newest three
+    assert reads == [f.name for f in files]
+    reads.clear()
+    for f in files[2:]:  # the newest three
+        model_descriptions.read_validated(f)
+    assert reads == []
+    model_descriptions.read_validated(files[0])  # pushed out: read again, and m2 (used longest ago) out
+    model_descriptions.read_validated(files[3])  # kept, and now used last: m4 is the next out
+    model_descriptions.read_validated(files[2])
+    model_descriptions.read_validated(files[4])
+    assert reads == ["m0.fmu", "m2.fmu", "m4.fmu"]
     model_descriptions.clear()
 
 

@@ -332,20 +332,23 @@ def test_the_auto_build_writes_what_build_writes(tmp_path, monkeypatch):
 def test_rewritten_fmu_archives_get_the_umask_mode(tmp_path):
     """The pythonfmu post-processing rewrites the archive through mkstemp (0600): the result
     must have the mode a plain open() gives."""
-    from rapm_cosim.build.pythonfmu_build import _replace_member
+    from rapm_cosim.build.pythonfmu_build import patch_model_description
 
     fmu = tmp_path / "A.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
-        zf.writestr("modelDescription.xml", "<x/>")
+        zf.writestr("modelDescription.xml", '<fmiModelDescription fmiVersion="2.0"><ModelVariables/></fmiModelDescription>')
+        zf.writestr("resources/other.txt", "kept")
     old = os.umask(0o022)
     try:
-        _replace_member(fmu, "modelDescription.xml", b"<y/>")
+        patch_model_description(fmu, description="y")
         assert fmu.stat().st_mode & 0o777 == 0o644
         os.umask(0o007)
-        _replace_member(fmu, "modelDescription.xml", b"<z/>")
+        patch_model_description(fmu, description="z")
         assert fmu.stat().st_mode & 0o777 == 0o660
     finally:
         os.umask(old)
+    with zipfile.ZipFile(fmu) as zf:  # rewritten, the other members as they were
+        assert 'description="z"' in zf.read("modelDescription.xml").decode() and zf.read("resources/other.txt") == b"kept"
 
 
 def test_built_fmus_are_readable_by_others_and_describe_their_host(fmu_dir):
