@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from md_fmus import write_md_fmu
 
 from rapm_cosim.app.check_swap import SwapArgumentError, check_swap, parse_renames, write_mapping
-from rapm_cosim.app.check_swap.comparison import _normalise
 from rapm_cosim.app.cli import main
 from rapm_cosim.master.units import parse_unit, unit_transformation
 
@@ -69,11 +69,20 @@ def test_parse_unit_uses_the_fmus_base_units_first():
     assert parse_unit("bogus") is None
 
 
-def test_name_normalisation():
-    assert _normalise("v_x", "m/s") == _normalise("VX", None) == "vx"
-    assert _normalise("x_mm", "mm") == "x"
-    assert _normalise("Tau_A1", "N.m") == "taua1"
-    assert _normalise("mm", "mm") == "mm"  # a name that is only the unit stays
+def test_ports_pair_by_names_equal_after_normalising_case_separators_and_a_unit_suffix(tmp_path):
+    a = write_md_fmu(tmp_path / "RapmPlant.fmu", "RapmPlant")
+    b = write_md_fmu(tmp_path / "B.fmu", "RapmPlant", edit={
+        "vx": {"name": "V_X"}, "vy": {"name": "VY", "unit": None},  # case and separators; no unit
+        "x": {"name": "x_mm", "unit": "mm"}, "tau_a1": {"name": "Tau_A1"},  # a trailing _<its own unit>
+        "y": {"name": "ymm", "unit": "mm"},  # a unit without a separator is part of the name
+    })
+    report = check_swap(a, b)
+    renamed = {n: m.b_port for n, m in report.mapping.items() if m.b_port != n}
+    assert renamed == {"vx": "V_X", "vy": "VY", "x": "x_mm", "tau_a1": "Tau_A1"}
+    assert {report.mapping[n].reason for n in renamed} == {"names equal after normalising case, separators and a unit suffix"}
+    assert report.mapping["x"].transformation is not None and report.mapping["x"].transformation.factor == 0.001  # B's mm to the m the controller reads
+    assert "y" not in report.mapping
+    assert any(d.kind == "missing-port" and d.port == "y" and d.blocking for d in report.differences)
 
 
 def test_parse_renames():

@@ -10,8 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from md_fmus import write_md_fmu
 
 from rapm_cosim.app.building import built_system, shipped_ssd_paths
+from rapm_cosim.app.check_swap import check_swap
 from rapm_cosim.app.systems import named_system, system_names, write_shipped_ssd
 from rapm_cosim.common.errors import NotBuiltError, ParameterError
 from rapm_cosim.master.ssp import read_ssd
@@ -120,18 +122,6 @@ def test_a_study_base_by_an_unknown_name_lists_the_names() -> None:
         Exec(base="rose-ctc-nativ").resolve()
 
 
-def _info(model: str, interface_of: str | None = None, fmi: str = "2.0"):
-    """check-swap's view of an FMU with ``model``'s name and the interface of ``interface_of``."""
-    from rapm_cosim.app.check_swap.fmu_info import FmuInfo, Port
-    from rapm_cosim.fmu.interface import INTERFACES
-
-    iface = INTERFACES[interface_of or model]
-    ports = {v.name: Port(v.name, v.causality, v.type, None, v.unit, None if v.start is None else str(v.start),
-                          tuple(iface.dependencies[v.name]) if v.name in iface.dependencies else None)
-             for v in iface.variables}
-    return FmuInfo(Path(f"{model}.fmu"), fmi, model, {}, False, {}, ports, {})
-
-
 @pytest.mark.parametrize(("model", "component", "expected"), [
     ("CtcControllerNative", "controller", ("rose-ctc-native",)),
     ("RafsmscControllerNative", "controller", ("rose-rafsmsc-native",)),
@@ -143,23 +133,20 @@ def _info(model: str, interface_of: str | None = None, fmi: str = "2.0"):
     ("RapmPlant", "plant", ("rose-ctc", "rose-rafsmsc")),
 ])
 def test_check_swap_finds_a_twin_or_variant_by_its_model_name(model: str, component: str,
-                                                              expected: tuple[str, ...]) -> None:
-    from rapm_cosim.app.check_swap.comparison import _identify
-
-    base = model.removesuffix("Native")
-    a, b = _info(model, base), _info(model, base, "3.0")  # an FMU and its FMI 3.0 build
-    assert _identify(a, b, None) == (component, expected)
+                                                              expected: tuple[str, ...], tmp_path: Path) -> None:
+    fmu = write_md_fmu(tmp_path / f"{model}.fmu", model, model.removesuffix("Native"))
+    report = check_swap(fmu, fmu)
+    assert (report.component, report.systems) == (component, expected)
 
 
-def test_check_swap_fits_an_unknown_controller_by_its_ports_and_their_causality() -> None:
+def test_check_swap_fits_an_unknown_controller_by_its_ports_and_their_causality(tmp_path: Path) -> None:
     """A controller of another name has the trajectory's port names too (as inputs): only the
     controller fits; a trajectory's ports fit only the trajectory."""
-    from rapm_cosim.app.check_swap.comparison import _identify
-
-    ctrl = _info("TheirController", "CtcController")
-    assert _identify(ctrl, ctrl, None) == ("controller", ("rose-ctc", "rose-rafsmsc"))
-    traj = _info("TheirTrajectory", "RoseTrajectory")
-    assert _identify(traj, traj, None)[0] == "trajectory"
+    ctrl = write_md_fmu(tmp_path / "TheirController.fmu", "TheirController", "CtcController")
+    report = check_swap(ctrl, ctrl)
+    assert (report.component, report.systems) == ("controller", ("rose-ctc", "rose-rafsmsc"))
+    traj = write_md_fmu(tmp_path / "TheirTrajectory.fmu", "TheirTrajectory", "RoseTrajectory")
+    assert check_swap(traj, traj).component == "trajectory"
 
 
 # ------------------------------------------------------------------ slow: runs by name
@@ -199,20 +186,16 @@ def test_a_ctc_variant_by_name_runs_its_own_controller(fmu_dir: Path, tmp_path: 
     assert "resources/CtcSampledController.fmu" in zipfile.ZipFile(out).namelist()
 
 
-def test_check_swap_says_why_an_unknown_fmu_fits_no_component() -> None:
+def test_check_swap_says_why_an_unknown_fmu_fits_no_component(tmp_path: Path) -> None:
     """--component is needed only when the ports fit none or several components: the message
     says, per component, the port that does not fit."""
-    import dataclasses
-
-    from rapm_cosim.app.check_swap.comparison import _identify
     from rapm_cosim.app.check_swap.fmu_info import SwapArgumentError
 
-    ctrl = _info("TheirController", "CtcController")
     # the controller with x_d an output: neither a controller (x_d is an input there) nor anything else
-    odd = dataclasses.replace(ctrl, ports={**ctrl.ports, "x_d": dataclasses.replace(ctrl.ports["x_d"],
-                                                                                     causality="output")})
+    odd = write_md_fmu(tmp_path / "TheirController.fmu", "TheirController", "CtcController",
+                       edit={"x_d": {"causality": "output"}})
     with pytest.raises(SwapArgumentError) as info:
-        _identify(odd, odd, None)
+        check_swap(odd, odd)
     text = str(info.value)
     assert ("its ports fit no component (trajectory: A's 'y_d' is an input, not an output; controller: A's 'x_d' "
             "is an output, not an input; plant: A's 'tau_a1' is an output, not an input); pass component=NAME") in text
