@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import subprocess
@@ -129,15 +130,20 @@ def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monke
     from rapm_cosim.study.execute import InProcessBase
 
     seen: dict[str, object] = {}
-    real = engine._dask_client
+    real = engine.local_dask_cluster
 
-    def spying(scheduler):
-        client = real(scheduler)
-        seen["workers"] = list(client.run(_dask_settings).values())
-        seen["scheduler"] = client.run_on_scheduler(_dask_settings)
-        return client
+    @contextlib.contextmanager
+    def spying(workers: int):
+        """The batch's own LocalCluster, asked for its settings before the batch uses it."""
+        from distributed import Client
 
-    monkeypatch.setattr(engine, "_dask_client", spying)
+        with real(workers) as address:
+            with Client(address, timeout="10s") as client:
+                seen["workers"] = list(client.run(_dask_settings).values())
+                seen["scheduler"] = client.run_on_scheduler(_dask_settings)
+            yield address
+
+    monkeypatch.setattr(engine, "local_dask_cluster", spying)
     import distributed  # noqa: F401  (its defaults loaded, as in any caller that used Dask before)
 
     before = dask.config.get("distributed")
