@@ -280,44 +280,70 @@ def test_the_32_bit_bounds_themselves_are_integers() -> None:
     assert coerce_value("10", "Real") == 10.0
 
 
-def test_a_signal_interrupts_the_parsing_of_a_large_xml_file_promptly() -> None:
-    """XML is parsed in chunks, so a signal's handler runs during a long parse (issue 17:
-    SIGTERM on a 400 MB parameter set acted only once it was parsed). The kernel delivers
-    SIGALRM 0.2 s into a parse that takes seconds; the handler must run inside the parse."""
+def test_a_signal_interrupts_the_parsing_of_a_large_xml_file_promptly(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """XML is parsed in chunks, so a signal's handler runs during a long parse (SIGTERM on a
+    400 MB parameter set must not wait until it is parsed). The kernel delivers SIGALRM 0.2 s
+    into the reading of a parameter set that takes seconds to parse; the handler must run while
+    the parser has data still to take (no wall-clock bound, which a loaded machine would break)."""
     import signal
     import time
+    import xml.etree.ElementTree as ET
 
-    from rapm_cosim.master.ssp import reader
+    import rapm_cosim
 
     class Stop(Exception):
         pass
 
+    parsers: list[Any] = []
+
+    class WatchedParser(ET.XMLParser):
+        """The standard parser, counting what it was fed and whether the document was closed."""
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self.fed, self.closed = 0, False
+            parsers.append(self)
+
+        def feed(self, data: Any) -> None:
+            self.fed += len(data)  # counted first: a signal is taken when the feed returns
+            super().feed(data)
+
+        def close(self) -> Any:
+            self.closed = True
+            return super().close()
+
     row = b'<ssv:Parameter name="plant.m_a1"><ssv:Real value="0.4"/></ssv:Parameter>\n'
     data = (b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">'
             + row * 600_000 + b"</ssv:ParameterSet>")
-
-    where: dict[str, object] = {}
+    big = tmp_path / "big.ssv"
+    big.write_bytes(data)
+    monkeypatch.setenv("RAPM_COSIM_MAX_XML_BYTES", str(2 * len(data)))
+    monkeypatch.setattr(ET, "XMLParser", WatchedParser)
+    package = Path(rapm_cosim.__file__).parent
+    when: dict[str, object] = {}
 
     def handler(signum: int, frame: Any) -> None:
-        if frame.f_code.co_name != "_xml":
-            # elsewhere, e.g. in a weakref callback that the parse's garbage runs (an exception
-            # raised there is only printed, "Exception ignored in ..."): ask again a millisecond
-            # later; an unchunked parse never lands in _xml before it ends, and fails below
+        ours = frame.f_code is WatchedParser.feed.__code__ or Path(frame.f_code.co_filename).is_relative_to(package)
+        if not parsers or not ours:
+            # the file still being read, or elsewhere, e.g. in a weakref callback that the parse's
+            # garbage runs (an exception raised there is only printed, "Exception ignored in ..."):
+            # ask again a millisecond later
             signal.setitimer(signal.ITIMER_REAL, 0.001)
             return
-        where.update(function=frame.f_code.co_name, fed=frame.f_locals.get("start"))
+        when.update(parsers=len(parsers), fed=parsers[-1].fed if parsers else None,
+                    closed=parsers[-1].closed if parsers else None)
         raise Stop
 
     old = signal.signal(signal.SIGALRM, handler)
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.2)
         with pytest.raises(Stop):
-            reader._xml(data, "big.ssv")
-            time.sleep(10)  # pragma: no cover  (parsed before the signal: the handler runs here)
+            read_parameter_values(big)
+            time.sleep(10)  # pragma: no cover  (read before the signal: the handler runs here)
         # the handler ran between two chunks of the parse with data still to feed, not after it
-        # (no wall-clock bound, which a loaded machine would break)
-        assert where["function"] == "_xml", where
-        assert isinstance(where["fed"], int) and where["fed"] + reader._PARSE_CHUNK < len(data), where
+        assert when["parsers"] == 1 and when["closed"] is False, when
+        assert isinstance(when["fed"], int) and 0 < when["fed"] < len(data), when
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
