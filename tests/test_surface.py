@@ -233,6 +233,12 @@ def test_every_relative_link_in_the_docs_resolves_to_a_file_and_heading_inside_t
     assert "../shared" not in path.read_text()
 
 
+def test_the_readme_links_every_generated_study_report():
+    reports = {p.name for p in (ROOT / "docs" / "studies").glob("*.md")} - {"README.md"}
+    linked = {Path(t).name for t in re.findall(r"\]\(docs/studies/([^)#\s]+)", (ROOT / "README.md").read_text())}
+    assert reports and reports <= linked, reports - linked
+
+
 def test_the_link_check_sees_a_missing_file_a_missing_heading_and_a_way_out(tmp_path, monkeypatch):
     monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
     (tmp_path / "b.md").write_text("# The B page\n## Step 1: `run`, then?\n## Step 1: `run`, then?\n")
