@@ -233,6 +233,27 @@ def test_every_relative_link_in_the_docs_resolves_to_a_file_and_heading_inside_t
     assert "../shared" not in path.read_text()
 
 
+#: a repository path in a code span (``rapm_cosim/master/c_loop.c``), with an optional ``::test_name``
+_REPO_PATH = re.compile(r"`((?:rapm_cosim|tests|scripts|benchmarks|fmu_src|docs|\.ci)/[\w./-]+?)\.?(?:::(\w+)[^`]*)?`")
+
+
+@pytest.mark.parametrize("path", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_repository_file_and_test_the_docs_name_exists(path):
+    """The files the docs name in code spans are in the repository (what git ignores, the
+    folders ``.ci/run`` makes, aside), and a ``tests/test_x.py::name`` names a test there."""
+    ignored = {ln.strip().rstrip("/") for ln in (ROOT / ".gitignore").read_text().splitlines()}
+    missing = []
+    for name, test in _REPO_PATH.findall(path.read_text()):
+        target = ROOT / name
+        if name.rstrip("/") in ignored:
+            continue
+        if not target.exists():
+            missing.append(name)
+        elif test and not re.search(rf"^def {test}\(", target.read_text(), re.M):
+            missing.append(f"{name}::{test}")
+    assert not missing, (path.name, missing)
+
+
 def test_the_readme_links_every_generated_study_report():
     reports = {p.name for p in (ROOT / "docs" / "studies").glob("*.md")} - {"README.md"}
     linked = {Path(t).name for t in re.findall(r"\]\(docs/studies/([^)#\s]+)", (ROOT / "README.md").read_text())}
