@@ -47,15 +47,6 @@ class Port:
         return f"[{lo}, {hi}]"
 
 
-#: FMUs whose parameters can be checked in process before a run (model name -> component model)
-CHECKABLE = {"RapmPlant": "RapmPlant", "RapmPlantNative": "RapmPlant", "RoseTrajectory": "RoseTrajectory",
-              "RoseTrajectoryNative": "RoseTrajectory", "CtcControllerNative": "CtcController",
-              "CtcController": "CtcController", "RafsmscController": "RafsmscController",
-              "CtcIntegralController": "CtcIntegralController", "CtcSampledController": "CtcSampledController",
-              "RafsmscSampledController": "RafsmscSampledController",
-              "RafsmscControllerNative": "RafsmscController"}
-
-
 def component_fmu(sys_desc: Any, comp: Any, fmus: Mapping[str, str], built: bool = True) -> Path | None:
     """The FMU file ``comp`` will run, when it can be read before the run: the one swapped
     in, or the one the system names when it is a local file (inside the ``.ssd``'s folder,
@@ -117,11 +108,16 @@ def fmu_ports(path: Path | str) -> list[Port]:
 
 
 def _model_description(path: Path | str) -> Any:
-    from rapm_cosim.master.model_descriptions import read_unvalidated
+    """The model description of the FMU ``path``: the validated one the planner reads (one
+    read of the file serves both), else, for an FMU that fails validation, as written."""
+    from rapm_cosim.master.model_descriptions import read_unvalidated, read_validated
     from rapm_cosim.master.ssp.reader import check_fmu
 
     check_fmu(path)
-    return read_unvalidated(path)
+    try:
+        return read_validated(path)
+    except Exception:  # described all the same; the master reports what is wrong
+        return read_unvalidated(path)
 
 
 def component_ports(target: str) -> tuple[str, list[Port]]:
@@ -255,27 +251,11 @@ def shipped_port_finder(controllers: Iterable[str]) -> Callable[[str], Port | No
     return port_of
 
 
-def out_of_range(key: str, value: Any, port: Port | None) -> ParameterError | None:
-    """The error for a number outside ``port``'s declared [min, max] (None: inside, or not
-    a number, or no range declared)."""
-    if port is None or port.type not in ("Real", "Integer") or isinstance(value, bool):
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    lo, hi = port.minimum, port.maximum
-    if (lo is not None and number < lo) or (hi is not None and number > hi):
-        unit = f" {port.unit}" if port.unit else ""
-        return ParameterError(key, value, f"a value in {port.range}{unit}, the range its FMU declares")
-    return None
-
-
 def system_port_finder(sys_desc: Any, fmus: Mapping[str, str]) -> Callable[[str], Port | None]:
     """``port_of`` for a system's ``component.variable`` names: the ports of the FMU each
     component runs (read with fmpy when the file can be read before the run, else the
     shipped interface its file name stands for; None when neither is known)."""
-    from rapm_cosim.fmu.components import COMPONENTS
+    from rapm_cosim.fmu.components import BY_MODEL_NAME
 
     cache: dict[str, dict[str, Port]] = {}
 
@@ -285,14 +265,14 @@ def system_port_finder(sys_desc: Any, fmus: Mapping[str, str]) -> Callable[[str]
             found: list[Port] = []
             if comp is not None:
                 path = component_fmu(sys_desc, comp, fmus)
-                model = CHECKABLE.get(Path(str(comp.source)).stem)
+                model = BY_MODEL_NAME.get(Path(str(comp.source)).stem)
                 if path is not None:
                     try:
                         found = fmu_ports(path)
                     except Exception:  # an FMU fmpy cannot read: the master reports it
                         found = []
                 elif model is not None and name not in fmus:
-                    found = _interface_ports(COMPONENTS[model].interface)
+                    found = _interface_ports(model.interface)
             cache[name] = {p.name: p for p in found}
         return cache[name]
 
@@ -301,29 +281,3 @@ def system_port_finder(sys_desc: Any, fmus: Mapping[str, str]) -> Callable[[str]
         return None if split is None else ports(split[0]).get(split[1])
 
     return port_of
-
-
-def check_plan_ranges(plan: Any) -> None:
-    """Refuse a run whose parameters (bound by the system or given for the run) lie outside
-    the [min, max] their FMU's model description declares, before the run starts.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``component.parameter``, the value and the range.
-    """
-    for comp in plan.components:
-        md = comp.model_description
-        by_ref = {(v.valueReference, v.type): v for v in md.modelVariables}
-        for vr, vtype, value in comp.parameters:
-            v = by_ref.get((vr, vtype))
-            if v is None:
-                continue
-            declared = getattr(v, "declaredType", None)
-            lo = _bound(v.min if v.min is not None else getattr(declared, "min", None))
-            hi = _bound(v.max if v.max is not None else getattr(declared, "max", None))
-            vt = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "Int64": "Integer"}.get(vtype, vtype)
-            port = Port(v.name, "parameter", vt, v.unit or getattr(declared, "unit", None), None, lo, hi)
-            problem = out_of_range(f"{comp.name}.{v.name}", value, port)
-            if problem is not None:
-                raise problem

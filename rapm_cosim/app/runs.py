@@ -15,15 +15,13 @@ it started is a :class:`Run` whose status is ``failed``. It never prints, and ra
 from __future__ import annotations
 
 import logging
-import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.app.describe import CHECKABLE
-from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.common.errors import RapmError
 from rapm_cosim.common.results import Results
 from rapm_cosim.sim.metrics import Metrics, StreamingMetrics
 
@@ -246,9 +244,10 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     ``strict`` refuses an FMU whose modelDescription fails strict validation for a harmless
     reason (by default a warning).
     """
-    from rapm_cosim.app.describe import check_plan_ranges, system_port_finder, with_units
+    from rapm_cosim.app.describe import system_port_finder, with_units
     from rapm_cosim.common import interrupts
     from rapm_cosim.common.errors import StartError
+    from rapm_cosim.fmu.components import COMPONENT_CHECKS
     from rapm_cosim.master import CosimError, CosimWarning, RunOptions, load_system, planned
     from rapm_cosim.master import run as run_plan
     from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
@@ -262,19 +261,14 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
     overrides = {**overrides, **with_units(params or {}, system_port_finder(sys_desc, swaps))}
     sys_desc = _without_default_bindings(sys_desc, swaps)
-    _check_step(sys_desc, step, overrides, swaps)
-    if not sys_desc.reading_problems:
-        check_parameters(sys_desc, overrides, swaps)
     scenario_name = scenario or ("nominal" if shipped else None)
     runner = "co-simulation (fmpy master)"
     options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
                          fmus=swaps, skip_unknown_parameters=bool(swaps), refuse_ignored_values=refuse_ignored_values,
-                         strict=strict, solver=solver, tolerance=tolerance)
+                         strict=strict, solver=solver, tolerance=tolerance, component_checks=COMPONENT_CHECKS)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
-            check_plan_ranges(plan)
-            _check_sample_period(plan)
             info: dict[str, Any] = {"system": system, "scenario": scenario_name, "algorithm": algorithm,
                                     "runner": runner, "fmus": plan.fmu_sources(), "stop_time": plan.stop_time}
             if swaps:  # the components run by another FMU than the system's (--fmu)
@@ -334,18 +328,11 @@ def metric_sources(plan: Any) -> dict[str, tuple[str, float, float]]:
     """The columns the torque metrics read, from the plan's connections: what feeds
     ``plant.tau_a1..3`` (whatever the source's port names), with the conversion on the way
     (units, LinearTransformation), as :class:`StreamingMetrics` takes them."""
-    plant = next((c for c in plan.components if c.name == "plant"), None)
-    if plant is None:
+    if not any(c.name == "plant" for c in plan.components):
         return {}
-    names = {v.valueReference: v.name for v in plant.model_description.modelVariables if v.causality == "input"}
     # an unconnected torque input: only the plant's own column of it (if recorded) says what it got
-    out: dict[str, tuple[str, float, float]] = {needed: (f"plant.{port}", 1.0, 0.0)
-                                                for port, needed in _PLANT_TORQUES.items()}
-    for link in plant.inputs:
-        needed = _PLANT_TORQUES.get(names.get(link.value_reference, ""))
-        if needed is not None:
-            out[needed] = (plan.slots[link.source].column, link.factor, link.offset)
-    return out
+    return {needed: plan.source_of("plant", port) or (f"plant.{port}", 1.0, 0.0)
+            for port, needed in _PLANT_TORQUES.items()}
 
 
 _NOISE = ("Fatal py exception encountered", "unknown error")
@@ -360,41 +347,6 @@ def _without_pythonfmu_noise(exc: Any) -> str:
              for p in str(exc.message).split(" | ")]
     text = " | ".join(p for p in parts if p) or "(the FMU logged no message)"
     return f"component {exc.component!r} failed at t = {exc.time!r} s: {exc.function} returned {exc.status}: {text}"
-
-
-def _controller_period(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> float | None:
-    """The sample period h of the component ``controller`` (None: no such component, its FMU
-    (the one swapped in, or the system's) declares no parameter ``h`` (another tool's
-    controller, which runs at any step), or a value the master reports)."""
-    if "controller" not in sys_desc.component_names:
-        return None
-    if not _declares(sys_desc, sys_desc.component("controller"), fmus, "h"):
-        return None
-    from rapm_cosim.fmu.interface import STEP
-
-    if "controller.h" in overrides:
-        raw: Any = overrides["controller.h"]
-    else:
-        bound = sys_desc.parameter_values().get(("controller", "h"))
-        raw = bound.value if bound is not None else STEP
-    try:
-        return float(raw)
-    except (TypeError, ValueError):
-        return None  # the master names the bad value
-
-
-def _check_step(sys_desc: Any, step: float | None, overrides: Mapping[str, Any],
-                fmus: Mapping[str, str]) -> None:
-    """``--step`` must equal the sample period h of the component ``controller``, when its FMU
-    declares a parameter ``h`` (:func:`_controller_period`)."""
-    if step is None:
-        return
-    h = _controller_period(sys_desc, overrides, fmus)
-    if h is None:
-        return
-    if not math.isclose(step, h, rel_tol=1e-9, abs_tol=0.0):
-        raise ParameterError("step", step, f"the controller's sample period h = {h!r} s: pass "
-                             f"params={{'controller.h': {step!r}}} with step={step!r}, or do not pass step")
 
 
 def _same_value(a: Any, b: Any) -> bool:
@@ -445,144 +397,3 @@ def _without_default_bindings(sys_desc: Any, swaps: Mapping[str, str]) -> Any:
                        for c in sys_desc.components)
     system = tuple(kept(b, None) for b in sys_desc.parameter_bindings)
     return dataclasses.replace(sys_desc, components=components, parameter_bindings=system)
-
-
-def _check_sample_period(plan: Any) -> None:
-    """A controller of this package runs n >= 1 samples of its period h per communication
-    step, at most MAX_SAMPLES_PER_STEP: an h that does not divide the run's step, or divides it
-    into more samples, is refused before the run (the FMU would refuse the step at t = 0)."""
-    from rapm_cosim.fmu.components import MAX_SAMPLES_PER_STEP, samples_per_step
-
-    for comp in plan.components:
-        md = comp.model_description
-        if not CHECKABLE.get(str(md.modelName), "").endswith("Controller"):
-            continue
-        v = next((x for x in md.modelVariables if x.name == "h"), None)
-        if v is None:
-            continue
-        given = [value for vr, _t, value in comp.parameters if vr == v.valueReference]
-        try:
-            h = float(given[-1] if given else v.start)
-        except (TypeError, ValueError):
-            continue
-        if not (math.isfinite(h) and h > 0):
-            raise ParameterError(f"{comp.name}.h", h, "a sample period > 0 [s]")
-        if plan.step_size / h > MAX_SAMPLES_PER_STEP + 0.5 or samples_per_step(plan.step_size, h) is None:
-            raise ParameterError(f"{comp.name}.h", h, f"a sample period [s] that divides the communication step "
-                                 f"{plan.step_size!r} s (step = n h, n = 1, 2, ..., at most MAX_SAMPLES_PER_STEP = "
-                                 f"{MAX_SAMPLES_PER_STEP}): set both, e.g. params={{'{comp.name}.h': "
-                                 f"{plan.step_size!r}}}, or a step of n h")
-
-
-def check_parameters(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> None:
-    """Build each component of this package's FMUs in process with the parameters it will
-    get, so that a bad value is refused before the run (ParameterError naming
-    ``component.parameter`` as the user typed it, and the value) instead of failing at
-    initialisation inside the FMU. Values the master cannot convert are left to it."""
-    from rapm_cosim.fmu.components import COMPONENTS
-    from rapm_cosim.master.ssp import ValueCoercionError, coerce_value
-
-    bound = sys_desc.parameter_values()
-    for comp in sys_desc.components:
-        model = CHECKABLE.get(_model_name(sys_desc, comp, fmus))
-        if model is None:
-            continue
-        cls = COMPONENTS[model]
-        variables = {v.name: v for v in cls.interface.variables if v.causality == "parameter"}
-        given: dict[str, Any] = {}
-        for (cname, var), p in bound.items():
-            if cname == comp.name and var in variables:
-                given[var] = p.value
-        for key, raw in overrides.items():
-            split = sys_desc.split_name(key)
-            if split is not None and split[0] == comp.name and split[1] in variables:
-                given[split[1]] = raw
-        values: dict[str, Any] = {}
-        for name, raw in given.items():
-            try:
-                values[name] = coerce_value(raw, variables[name].type)
-            except ValueCoercionError:
-                continue  # the master reports the value it cannot convert
-        problem = _build_problem(cls, values)
-        if problem is None:
-            continue
-        # name the culprit: the first value that fails on its own (defaults elsewhere)
-        for name, value in values.items():
-            alone = _build_problem(cls, {name: value})
-            if alone is not None:
-                raise ParameterError(f"{comp.name}.{name}", value, f"a value {comp.name} ({model}) accepts: "
-                                     f"{_reason(alone)}") from None
-        raise ParameterError(f"{comp.name} parameters", {k: values[k] for k in values}, _reason(problem))
-
-
-def _model_description(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> tuple[Any, bool]:
-    """(the model description of ``comp``'s FMU or None, whether an FMU was named to read):
-    the FMU swapped in, or the one the system names when it is a local file; an FMU that
-    cannot be read gives None (the master reports it)."""
-    from rapm_cosim.master.model_descriptions import read_validated
-    from rapm_cosim.master.ssp.reader import check_fmu, fmu_file
-
-    path: Path | None = None
-    if comp.name in fmus:
-        path = Path(fmus[comp.name])
-    elif getattr(sys_desc, "origin", None) is not None:
-        path = fmu_file(sys_desc, comp)  # where the master reads it (a nested .ssd's own folder)
-    if path is not None:
-        try:
-            if path.is_file():
-                check_fmu(path)
-                return read_validated(path), True
-        except Exception:
-            pass
-    return None, comp.name in fmus
-
-
-def _declares(sys_desc: Any, comp: Any, fmus: Mapping[str, str], variable: str) -> bool:
-    """Whether ``comp``'s FMU has ``variable``; an FMU that is not read (a shipped system's:
-    its controllers all have ``h``) or cannot be read (the master reports it): whether the
-    component is not swapped."""
-    md, swapped = _model_description(sys_desc, comp, fmus)
-    if md is None:
-        return not swapped
-    return any(v.name == variable for v in md.modelVariables)
-
-
-def _model_name(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> str:
-    """The model name of ``comp``'s FMU (:func:`_model_description`), else the stem of its
-    source ("" for a swapped FMU that cannot be read: the master reports it)."""
-    md, swapped = _model_description(sys_desc, comp, fmus)
-    if md is not None:
-        return str(md.modelName)
-    return "" if swapped else Path(str(comp.source)).stem
-
-
-def _reason(exc: Exception) -> str:
-    from rapm_cosim.common.errors import ParameterError as PE
-
-    if isinstance(exc, PE):
-        return f"{exc.allowed}" if exc.allowed else str(exc)
-    return str(exc)
-
-
-def _build_problem(cls: Any, values: Mapping[str, Any]) -> Exception | None:
-    import math as _m
-
-    from rapm_cosim.common.errors import RapmError
-
-    comp = cls()
-    for name, value in values.items():
-        comp.set(name, value)
-    try:
-        comp.outputs_at_start()
-        if cls.__name__ == "TrajectoryComponent":
-            for t in (0.0, 1e-3, 1.0):
-                if not all(_m.isfinite(v) for v in comp.path.evaluate(t)):
-                    return ValueError(f"the reference is not finite at t = {t} s")
-        if cls.__name__ == "PlantComponent":
-            comp.step(0.0, 1e-3)  # one dry step with zero torques: a model that cannot move fails here
-        outs = [comp.values[n] for n in comp.interface.names("output")]
-        if not all(_m.isfinite(float(v)) for v in outs):
-            return ValueError("the initial outputs are not finite")
-    except (RapmError, ValueError, ArithmeticError, TypeError) as exc:
-        return exc
-    return None

@@ -6,7 +6,12 @@ parameters (:mod:`rapm_cosim.fmu.objects`) when first needed after a parameter c
 
 - ``outputs_at_start()``: the outputs valued at the start time (initialization mode);
 - ``step(t, h)``: one communication step [t, t + h] from the inputs in ``values``;
-- ``get_state()`` / ``set_state()``: the complete state, JSON-serialisable.
+- ``get_state()`` / ``set_state()``: the complete state, JSON-serialisable;
+- ``check(planned)`` (a class method): the values a planned run would set that the component
+  refuses, before the run (:mod:`rapm_cosim.common.component_checks`); each class declares the
+  ``model_names`` of the FMUs that run it, and :data:`COMPONENT_CHECKS` (model name -> check),
+  built from the classes, is what the callers of the co-simulation planner pass it
+  (``RunOptions.component_checks``).
 
 The pythonfmu slaves in ``fmu_src/`` are thin adapters over these classes; the
 tests drive the classes directly, without pythonfmu. Failures raise
@@ -19,7 +24,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from rapm_cosim.common.errors import InputError, ParameterError
+from rapm_cosim.common.component_checks import ComponentCheck, PlannedComponent
+from rapm_cosim.common.errors import InputError, ParameterError, RapmError
 from rapm_cosim.control.base import Controller
 from rapm_cosim.fmu import objects
 from rapm_cosim.fmu.interface import (
@@ -98,9 +104,49 @@ def check_samples_per_step(h: float, period: float) -> int:
 
 
 class Component:
-    """Common part: the variable store and the rebuild-on-parameter-change logic."""
+    """Common part: the variable store, the rebuild-on-parameter-change logic and the check of
+    a run's values."""
 
     interface: FmuInterface
+    #: the ``modelName`` of every FMU that runs this component (the Python FMU, its native twin)
+    model_names: tuple[str, ...] = ()
+
+    @classmethod
+    def check(cls, planned: PlannedComponent) -> list[ParameterError]:
+        """The values of ``planned`` this component refuses: built in process with them (its
+        defaults for the others) and run dry (:meth:`_dry_run`), the first value that fails on
+        its own is named (``component.parameter``), else the set of them."""
+        names = set(cls.interface.names("parameter"))
+        values = {n: v for n, v in planned.values.items() if n in names}
+        problem = cls._build_problem(values)
+        if problem is None:
+            return []
+        for name, value in values.items():
+            alone = cls._build_problem({name: value})
+            if alone is not None:
+                return [ParameterError(f"{planned.name}.{name}", value, f"a value {planned.name} "
+                                       f"({cls.interface.model_name}) accepts: {_reason(alone)}")]
+        return [ParameterError(f"{planned.name} parameters", values, _reason(problem))]
+
+    @classmethod
+    def _build_problem(cls, values: dict[str, Any]) -> Exception | None:
+        """Why the component with ``values`` cannot start (None: it can): it is built, its
+        outputs valued at the start and run dry, and they must be finite."""
+        comp = cls()
+        for name, value in values.items():
+            comp.set(name, value)
+        try:
+            comp.outputs_at_start()
+            comp._dry_run()
+            if not all(math.isfinite(float(comp.values[n])) for n in comp.interface.names("output")):
+                return ValueError("the initial outputs are not finite")
+        except (RapmError, ValueError, ArithmeticError, TypeError) as exc:
+            return exc
+        return None
+
+    def _dry_run(self) -> None:
+        """What the check runs after the outputs at the start (a class whose model can fail
+        later than its build says so here)."""
 
     def __init__(self) -> None:
         self.values: dict[str, Any] = {v.name: v.start for v in self.interface.variables}
@@ -194,6 +240,10 @@ class PlantComponent(Component):
     """RapmPlant: integrates the manipulator over each communication step (RK4)."""
 
     interface = PLANT
+    model_names = ("RapmPlant", "RapmPlantNative")
+
+    def _dry_run(self) -> None:
+        self.step(0.0, 1e-3)  # one dry step with zero torques: a model that cannot move fails here
 
     def _build(self, p: dict[str, Any]) -> None:
         self.plant = objects.plant(p)
@@ -228,6 +278,12 @@ class TrajectoryComponent(Component):
     """RoseTrajectory: outputs the reference valued at the end of each step."""
 
     interface = TRAJECTORY
+    model_names = ("RoseTrajectory", "RoseTrajectoryNative")
+
+    def _dry_run(self) -> None:
+        for t in (0.0, 1e-3, 1.0):
+            if not all(math.isfinite(v) for v in self.path.evaluate(t)):
+                raise ValueError(f"the reference is not finite at t = {t} s")
 
     def _build(self, p: dict[str, Any]) -> None:
         self.path = objects.trajectory(p)
@@ -255,6 +311,28 @@ class ControllerComponent(Component):
     """
 
     law: str
+
+    @classmethod
+    def check(cls, planned: PlannedComponent) -> list[ParameterError]:
+        """A step asked for the run must be the sample period h; the values must build
+        (:meth:`Component.check`); then h must divide the step into n = 1 ..
+        :data:`MAX_SAMPLES_PER_STEP` samples (the FMU would refuse the step at t = 0)."""
+        h = float(planned.values.get("h", cls.interface.defaults()["h"]))
+        step = planned.step_size
+        if planned.step_given and not math.isclose(step, h, rel_tol=1e-9, abs_tol=0.0):
+            return [ParameterError("step", step, f"the controller's sample period h = {h!r} s: pass "
+                                   f"params={{'{planned.name}.h': {step!r}}} with step={step!r}, or do not pass step")]
+        built = super().check(planned)
+        if built:
+            return built
+        if not (math.isfinite(h) and h > 0):
+            return [ParameterError(f"{planned.name}.h", h, "a sample period > 0 [s]")]
+        if step / h > MAX_SAMPLES_PER_STEP + 0.5 or samples_per_step(step, h) is None:
+            return [ParameterError(f"{planned.name}.h", h, f"a sample period [s] that divides the communication step "
+                                   f"{step!r} s (step = n h, n = 1, 2, ..., at most MAX_SAMPLES_PER_STEP = "
+                                   f"{MAX_SAMPLES_PER_STEP}): set both, e.g. params={{'{planned.name}.h': "
+                                   f"{step!r}}}, or a step of n h")]
+        return []
 
     def _build(self, p: dict[str, Any]) -> None:
         self.controller: Controller = objects.controller(self.law, p)
@@ -297,36 +375,52 @@ class ControllerComponent(Component):
 class CtcComponent(ControllerComponent):
     interface = CTC
     law = "ctc"
+    model_names = ("CtcController", "CtcControllerNative")
 
 
 class RafsmscComponent(ControllerComponent):
     interface = RAFSMSC
     law = "rafsmsc"
+    model_names = ("RafsmscController", "RafsmscControllerNative")
 
 
 class CtcIntegralComponent(ControllerComponent):
     interface = CTC_INTEGRAL
     law = "ctc-integral"
+    model_names = ("CtcIntegralController",)
 
 
 class CtcSampledComponent(ControllerComponent):
     interface = CTC_SAMPLED
     law = "ctc-sampled"
+    model_names = ("CtcSampledController",)
 
 
 class RafsmscSampledComponent(ControllerComponent):
     interface = RAFSMSC_SAMPLED
     law = "rafsmsc-sampled"
+    model_names = ("RafsmscSampledController",)
 
 
-COMPONENTS: dict[str, type[Component]] = {
-    "RapmPlant": PlantComponent, "RoseTrajectory": TrajectoryComponent,
-    "CtcController": CtcComponent, "RafsmscController": RafsmscComponent,
-    "CtcIntegralController": CtcIntegralComponent, "CtcSampledController": CtcSampledComponent,
-    "RafsmscSampledController": RafsmscSampledComponent,
-}
+#: the component classes, one per FMU interface of :mod:`rapm_cosim.fmu.interface`
+CLASSES: tuple[type[Component], ...] = (PlantComponent, TrajectoryComponent, CtcComponent, RafsmscComponent,
+                                        CtcIntegralComponent, CtcSampledComponent, RafsmscSampledComponent)
+#: interface model name -> its component class
+COMPONENTS: dict[str, type[Component]] = {cls.interface.model_name: cls for cls in CLASSES}
+#: the ``modelName`` of every FMU of this package -> the component class it runs
+BY_MODEL_NAME: dict[str, type[Component]] = {name: cls for cls in CLASSES for name in cls.model_names}
+#: ``modelName`` -> the check of its component, for ``RunOptions.component_checks``
+COMPONENT_CHECKS: dict[str, ComponentCheck] = {name: cls.check for name, cls in BY_MODEL_NAME.items()}
 
-__all__ = ["COMPONENTS", "Component", "CtcComponent", "CtcIntegralComponent", "CtcSampledComponent",
+
+def _reason(exc: Exception) -> str:
+    """What a refusal allows: a ParameterError's ``allowed``, else the message."""
+    if isinstance(exc, ParameterError) and exc.allowed:
+        return exc.allowed
+    return str(exc)
+
+
+__all__ = ["BY_MODEL_NAME", "CLASSES", "COMPONENTS", "COMPONENT_CHECKS", "Component", "CtcComponent", "CtcIntegralComponent", "CtcSampledComponent",
            "PlantComponent", "RafsmscComponent", "RafsmscSampledComponent",
            "TrajectoryComponent", "PLANT_OUTPUTS", "MAX_SAMPLES_PER_STEP", "SAMPLE_TOLERANCE", "TIME_TOLERANCE",
            "check_samples_per_step", "samples_per_step",

@@ -4,8 +4,10 @@ Modules, one concept each:
 
 * :mod:`~rapm_cosim.master.ssp` — SSP 1.0 object model, ``.ssd``/``.ssp``/``.ssv`` reader and
   writer, the coercion and type inference of parameter values;
-* :mod:`~rapm_cosim.master.plan` — a system resolved against its FMUs: validation, data
-  flow, Gauss-Seidel step order, :class:`RunOptions`;
+* :mod:`~rapm_cosim.master.plan` — a system resolved against its FMUs: validation (with the
+  component checks a run passes), data flow, Gauss-Seidel step order, :class:`RunOptions`;
+  its phases in ``plan_fmus``, ``plan_connections``, ``plan_parameters``, ``plan_experiment``,
+  its types in ``plan_types``;
 * :mod:`~rapm_cosim.master.cosim` — the fixed-step loop (Gauss-Seidel or Jacobi), and
   :func:`planned`: a run's plan, made once;
 * :mod:`~rapm_cosim.master.instances` — the FMU instances: loading, per-step calls,
@@ -20,7 +22,14 @@ not import it at all.
 
 from rapm_cosim.master.cosim import check_system, fmu_alone, load_system, planned, run
 from rapm_cosim.master.dependencies import gauss_seidel_order
-from rapm_cosim.master.errors import PHASES, CosimError, CosimWarning, SspError, SystemValidationError
+from rapm_cosim.master.errors import (
+    PHASES,
+    CosimError,
+    CosimWarning,
+    InvalidParameterError,
+    SspError,
+    SystemValidationError,
+)
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions
 from rapm_cosim.master.ssp import (
     Component,
@@ -49,6 +58,7 @@ __all__ = [
     "CosimError",
     "CosimWarning",
     "DefaultExperiment",
+    "InvalidParameterError",
     "LinearTransformation",
     "Parameter",
     "ParameterBinding",

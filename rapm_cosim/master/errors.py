@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from rapm_cosim.common.errors import RapmError
+from rapm_cosim.common.errors import ParameterError, RapmError
 
-__all__ = ["PHASES", "CosimError", "CosimWarning", "SspError", "SystemValidationError"]
+__all__ = ["PHASES", "CosimError", "CosimWarning", "InvalidParameterError", "SspError", "SystemValidationError"]
 
 
 class CosimWarning(UserWarning):
@@ -52,6 +52,22 @@ class SystemValidationError(RapmError, ValueError):
             lines += f"\n  ... and {more} more (the first {MAX_PROBLEMS_SHOWN} shown; all in .problems)"
         super().__init__(f"system {system!r} has {len(self.problems)} problem(s):\n{lines}")
 
+
+
+class InvalidParameterError(SystemValidationError, ParameterError):
+    """A system whose one problem is a value refused by its FMU's declared range or by its
+    component's check: a :class:`SystemValidationError` (``problems`` holds the one message)
+    and a :class:`~rapm_cosim.common.errors.ParameterError` (``field``, ``value``,
+    ``allowed``), whose message it is."""
+
+    def __init__(self, system: str, refused: ParameterError) -> None:
+        self.system = system
+        self.problems = [str(refused)]
+        self.field, self.value, self.allowed = refused.field, refused.value, refused.allowed
+        Exception.__init__(self, str(refused))
+
+    def __reduce__(self) -> Any:
+        return type(self), (self.system, ParameterError(self.field, self.value, self.allowed))
 
 #: the phases of a run a :class:`CosimError` can happen in, in their order
 PHASES = ("instantiate", "initialise", "step", "terminate")

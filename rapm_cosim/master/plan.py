@@ -13,8 +13,10 @@ dependencies (:mod:`rapm_cosim.master.dependencies`); an algebraic loop is a war
 :class:`~rapm_cosim.master.plan_state.PlannerState`: read the FMUs, check the declared
 connectors and lay out the recorded slots (:mod:`~rapm_cosim.master.plan_fmus`), resolve the
 connections (:mod:`~rapm_cosim.master.plan_connections`), bind the parameters
-(:mod:`~rapm_cosim.master.plan_parameters`), then the experiment, times and steps
-(:mod:`~rapm_cosim.master.plan_experiment`). The plan's types are in
+(:mod:`~rapm_cosim.master.plan_parameters`), the experiment, times and steps
+(:mod:`~rapm_cosim.master.plan_experiment`), then check the values set against the ranges
+the FMUs declare and the component checks the run passes
+(:mod:`~rapm_cosim.master.plan_parameters`, :mod:`rapm_cosim.common.component_checks`). The plan's types are in
 :mod:`~rapm_cosim.master.plan_types`, importable from here.
 """
 
@@ -24,7 +26,7 @@ import warnings
 from pathlib import Path
 
 from rapm_cosim.master.dependencies import gauss_seidel_order
-from rapm_cosim.master.errors import CosimWarning, SystemValidationError
+from rapm_cosim.master.errors import CosimWarning, InvalidParameterError, SystemValidationError
 from rapm_cosim.master.plan_connections import ConnectionPhase
 from rapm_cosim.master.plan_experiment import ExperimentPhase
 from rapm_cosim.master.plan_fmus import FmuPhase
@@ -78,7 +80,11 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
     first (a system read with ``collect=True``; those alone are raised as the reader raises
     them, :class:`SspError`); issues a :class:`CosimWarning` for each warning (also returned
     in ``Plan.warnings``). What names a component that could not be read is no problem of
-    its own (its reading problem says it).
+    its own (its reading problem says it). A value the run sets outside the range its FMU
+    declares, or refused by its component's check (``RunOptions.component_checks``), is one
+    of the problems; when it is the only one, the error is an
+    :class:`~rapm_cosim.master.errors.InvalidParameterError` (also a
+    :class:`~rapm_cosim.common.errors.ParameterError`) with the refusal's own message.
     """
     p = _Planner(system, options)
     p.work_dir = work_dir
@@ -89,6 +95,7 @@ def make_plan(system: SystemDescription, options: RunOptions, work_dir: Path) ->
     p.bind_parameters()
     p.check_duplicate_names()
     p.experiment()
+    p.check_values()
     return p.finish()
 
 
@@ -98,10 +105,13 @@ class _Planner(FmuPhase, ConnectionPhase, ParameterPhase, ExperimentPhase):
 
     def finish(self) -> Plan:
         reading = list(self.system.reading_problems)
-        if reading and not self.problems:
+        if reading and not self.problems and not self.refused:
             raise_problems(str(self.system.origin or self.system.name), reading)
-        if self.problems:
-            raise SystemValidationError(self.system.name, [str(p) for p in reading] + self.problems)
+        if reading or self.problems or len(self.refused) > 1:
+            raise SystemValidationError(self.system.name, [str(p) for p in reading] + self.problems
+                                        + [str(p) for p in self.refused])
+        if self.refused:
+            raise InvalidParameterError(self.system.name, self.refused[0])
         order, loop_note = gauss_seidel_order(list(self.plans), self.edges)
         if loop_note:
             if self.algorithm is not Algorithm.GAUSS_SEIDEL:  # Jacobi: no step order breaks the loop

@@ -7,10 +7,12 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from rapm_cosim.master.fmi3 import FMI3_ONLY, coerce_fmi3, fixed_shape, unsupported_reason
+from rapm_cosim.common.component_checks import PlannedComponent
+from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.master.fmi3 import FMI3_ONLY, INTEGER_RANGES, coerce_fmi3, fixed_shape, unsupported_reason
 from rapm_cosim.master.model_descriptions import duplicate_names
 from rapm_cosim.master.plan_state import PlannerState, _enum_name, _hint, _names
-from rapm_cosim.master.plan_types import SETTABLE
+from rapm_cosim.master.plan_types import FLOAT_TYPES, SETTABLE, variable_unit
 from rapm_cosim.master.ssp import Parameter, Value, ValueCoercionError, coerce_value
 from rapm_cosim.master.units import unit_transformation
 
@@ -207,3 +209,59 @@ class ParameterPhase(PlannerState):
                         f"component {cname!r}: the run {what} {name!r}, which {self.fmu_files[cname].name} "
                         f"declares {len(vrs)} times (value references {', '.join(map(str, vrs))}): which one "
                         "is meant is ambiguous; leave it out of the run or give the FMU unique names")
+
+    def check_values(self) -> None:
+        """The values the run sets, refused by the range their FMU declares or by the check
+        of their component (``RunOptions.component_checks``, by the FMU's ``modelName``),
+        which sees them as the FMU will get them, with the step; only once the step is known."""
+        if self.step is None or not math.isfinite(self.step) or self.step <= 0:
+            return
+        for cname in self.names:
+            cp = self.plans.get(cname)
+            if cp is None:
+                continue
+            check = self.options.component_checks.get(str(cp.model_description.modelName))
+            if check is not None:
+                planned = PlannedComponent(
+                    cname, str(cp.model_description.modelName),
+                    {cp.set_names[(vr, vtype)]: value for vr, vtype, value in cp.parameters},
+                    float(self.step), self.options.step_size is not None)
+                self.refused.extend(check(planned))
+        refused = {p.field for p in self.refused}
+        for cname in self.names:
+            cp = self.plans.get(cname)
+            if cp is None:
+                continue
+            by_ref = {(v.valueReference, v.type): v for v in cp.model_description.modelVariables}
+            for vr, vtype, value in cp.parameters:
+                v = by_ref.get((vr, vtype))
+                problem = None if v is None else _range_problem(f"{cname}.{v.name}", value, v)
+                if problem is not None and problem.field not in refused:
+                    self.refused.append(problem)
+
+
+def _bound(text: Any) -> float | None:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _range_problem(name: str, value: Any, v: Any) -> ParameterError | None:
+    """The refusal of a number outside the [min, max] the FMU declares for ``v`` (its own, else
+    its declared type's; None: inside, not a number, or no range declared)."""
+    if v.type not in (*FLOAT_TYPES, *INTEGER_RANGES) or isinstance(value, bool):
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    declared = getattr(v, "declaredType", None)
+    lo = _bound(v.min if v.min is not None else getattr(declared, "min", None))
+    hi = _bound(v.max if v.max is not None else getattr(declared, "max", None))
+    if (lo is not None and number < lo) or (hi is not None and number > hi):
+        shown = f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
+        unit = variable_unit(v)
+        return ParameterError(name, value, f"a value in {shown}{' ' + unit if unit else ''}, the range its FMU declares")
+    return None

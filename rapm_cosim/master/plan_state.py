@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.master.plan_types import Algorithm, ComponentPlan, RunOptions, Slot
 from rapm_cosim.master.ssp import SystemDescription
 from rapm_cosim.master.units import unit_definitions
@@ -41,6 +42,9 @@ class PlannerState:
         self.names = system.component_names
         self.problems: list[str] = []
         self.notes: list[str] = []
+        #: the values refused by their FMU's declared range or by a component check (reported
+        #: with the problems; one alone keeps its own message, :class:`InvalidParameterError`)
+        self.refused: list[ParameterError] = []
         try:
             self.algorithm = Algorithm(options.algorithm)
         except ValueError:

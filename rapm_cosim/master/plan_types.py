@@ -12,6 +12,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common.component_checks import ComponentCheck
 from rapm_cosim.master.fmi3 import FMI3_ONLY
 from rapm_cosim.master.ssp import SystemDescription, Value
 
@@ -62,6 +63,11 @@ class RunOptions:
             DefaultExperiment tolerance, else none for a co-simulation FMU (as fmpy) and 1e-6
             for CVode.
         solver_step: Euler's step, CVode's largest step [s]; None: the communication step.
+        component_checks: FMU ``modelName`` -> the check of a component running that FMU
+            (:mod:`rapm_cosim.common.component_checks`): the planner calls it with the values
+            it resolved and the step, and reports the values it refuses with its own problems.
+            The layer that owns the FMUs provides the table
+            (:data:`rapm_cosim.fmu.components.COMPONENT_CHECKS` for this package's).
     """
 
     step_size: float | None = None
@@ -78,6 +84,7 @@ class RunOptions:
     solver: str = "cvode"
     tolerance: float | None = None
     solver_step: float | None = None
+    component_checks: Mapping[str, ComponentCheck] = field(default_factory=dict)
 
 
 #: the integration methods of model-exchange FMUs (``RunOptions.solver``)
@@ -257,6 +264,23 @@ class Plan:
         """Component -> the FMU file it runs: the resolved path, ``archive.ssp!/resources/X.fmu``
         for an FMU inside an ``.ssp``."""
         return dict(self.sources)
+
+    def source_of(self, component: str, port: str) -> tuple[str, float, float] | None:
+        """Which slot feeds the scalar input (or parameter) ``component.port`` through a
+        connection: (the slot's column, factor, offset), the port getting ``factor * slot +
+        offset`` (the unit conversion and LinearTransformation on the way; a mapping
+        transformation is ``Link.mapping``); None where no connection feeds it (unconnected,
+        an array, no such component or variable)."""
+        cp = next((c for c in self.components if c.name == component), None)
+        if cp is None:
+            return None
+        v = next((x for x in cp.model_description.modelVariables if x.name == port), None)
+        if v is None:
+            return None
+        for link in (*cp.inputs, *cp.init_links):
+            if link.value_reference == v.valueReference and link.type == v.type and link.element == -1:
+                return self.slots[link.source].column, link.factor, link.offset
+        return None
 
 
 def _variability(v: Any) -> str:
