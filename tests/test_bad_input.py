@@ -24,7 +24,7 @@ from typing import Any
 import pytest
 
 from rapm_cosim.app.cli import main
-from rapm_cosim.common.files import DirLock
+from rapm_cosim.common.locks import DirLock
 
 SSD_NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
           'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from rapm_cosim.common.archives import extract_bounded
 from rapm_cosim.common.errors import LimitError
-from rapm_cosim.common.files import extract_bounded
 from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.ssp import Component, SystemDescription, contained_source, read_ssd, relative_source, write_ssd
 from rapm_cosim.master.ssp.writer import linked_fmu_dir

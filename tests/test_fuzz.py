@@ -31,7 +31,7 @@ from typing import Any
 import pytest
 
 from rapm_cosim.app.cli import main
-from rapm_cosim.common.files import LOCK_NAME
+from rapm_cosim.common.locks import LOCK_NAME
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = int(os.environ.get("RAPM_COSIM_FUZZ_SEED", "17"))

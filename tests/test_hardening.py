@@ -17,8 +17,10 @@ from typing import Any
 import pytest
 
 from rapm_cosim.app.runs import run_system
+from rapm_cosim.common.atomic import atomic_write_text
 from rapm_cosim.common.errors import BusyError, ParameterError, RefusedError
-from rapm_cosim.common.files import LOCK_NAME, DirLock, atomic_write_text, prepare_output_dir
+from rapm_cosim.common.locks import LOCK_NAME, DirLock
+from rapm_cosim.common.output_dir import prepare_output_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 FAIL = {"plant.dist_pulse_fx": "1e7", "plant.dist_pulse_duration": "1", "plant.dist_pulse_start": "0.01"}
@@ -166,7 +168,7 @@ def test_atomic_writes_take_the_umask_mode(tmp_path: Path) -> None:
 
 
 def test_a_failed_atomic_write_leaves_the_old_file(tmp_path: Path) -> None:
-    from rapm_cosim.common.files import atomic_output
+    from rapm_cosim.common.atomic import atomic_output
 
     target = tmp_path / "table.csv"
     target.write_text("old\n")
@@ -385,7 +387,7 @@ def test_the_csv_writer_and_the_units_sidecar_do_not_follow_links(tmp_path: Path
 
 
 def test_an_atomic_write_whose_temporary_file_is_swapped_for_a_link_is_refused(tmp_path: Path) -> None:
-    from rapm_cosim.common.files import atomic_output
+    from rapm_cosim.common.atomic import atomic_output
 
     victim = tmp_path / "victim"
     victim.write_text("ORIGINAL")
@@ -397,7 +399,7 @@ def test_an_atomic_write_whose_temporary_file_is_swapped_for_a_link_is_refused(t
 
 
 def test_limits_are_printed_without_exponent_notation() -> None:
-    from rapm_cosim.common.files import plain_number
+    from rapm_cosim.common.reading import plain_number
 
     assert plain_number(16 * 2**20) == "16777216"
     assert plain_number(200.0) == "200"
@@ -427,7 +429,7 @@ def test_a_file_size_limit_fails_the_run_with_the_path_and_keeps_complete_rows(f
 def test_an_atomic_write_into_an_unwritable_folder_names_the_target(tmp_path: Path, monkeypatch) -> None:
     import tempfile
 
-    from rapm_cosim.common.files import atomic_output
+    from rapm_cosim.common.atomic import atomic_output
 
     def refused(*args: Any, dir: Any = None, **kwargs: Any) -> Any:
         raise PermissionError(13, "Permission denied", str(Path(dir) / ".x.ssp.abc123.tmp"))

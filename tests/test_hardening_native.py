@@ -368,7 +368,7 @@ def test_a_second_signal_during_a_step_that_does_not_return_ends_the_run_at_once
     ends with a complete row, no lock and no temporary folder are left."""
     import random
 
-    from rapm_cosim.common.files import LOCK_NAME
+    from rapm_cosim.common.locks import LOCK_NAME
 
     rng = random.Random(29 + len(loop))
     for i in range(2):

@@ -59,7 +59,7 @@ def test_the_cache_is_bounded(tmp_path, monkeypatch):
         files.append(f)
         model_descriptions.read_validated(f)
     assert len(model_descriptions._CACHE) == 3
-    from rapm_cosim.common.files import file_version
+    from rapm_cosim.common.reading import file_version
 
     assert list(model_descriptions._CACHE) == [file_version(f) for f in files[2:]]  # the newest three
     model_descriptions.clear()

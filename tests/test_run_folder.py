@@ -21,7 +21,7 @@ import pytest
 
 from rapm_cosim.common import interrupts
 from rapm_cosim.common.errors import Interrupted, RefusedError
-from rapm_cosim.common.files import LOCK_NAME
+from rapm_cosim.common.locks import LOCK_NAME
 from rapm_cosim.sim.metrics import Metrics
 from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
 
@@ -214,11 +214,11 @@ def test_a_full_disk_names_the_file_and_the_final_status_replaces_running(tmp_pa
     the ``running`` one, in the space that file holds, instead of leaving ``running``."""
     import errno
 
-    import rapm_cosim.common.files as files
+    import rapm_cosim.common.atomic as atomic
 
     out = tmp_path / "o"
     with pytest.raises(OSError) as info, RunFolder(out, {"system": "s"}):
-        monkeypatch.setattr(files.Path, "write_bytes", _disk_full)  # the temporary file of every atomic write
+        monkeypatch.setattr(atomic.Path, "write_bytes", _disk_full)  # the temporary file of every atomic write
         raise OSError(errno.ENOSPC, "No space left on device", str(out / "results.csv"))
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["status"] == "failed" and doc["system"] == "s"
@@ -230,7 +230,7 @@ def test_a_full_disk_names_the_file_and_the_final_status_replaces_running(tmp_pa
 def test_an_atomic_write_that_fills_the_disk_names_the_target(tmp_path: Path) -> None:
     import errno
 
-    from rapm_cosim.common.files import atomic_output
+    from rapm_cosim.common.atomic import atomic_output
 
     with pytest.raises(OSError) as info, atomic_output(tmp_path / "metrics.json"):
         _disk_full()
@@ -239,7 +239,7 @@ def test_an_atomic_write_that_fills_the_disk_names_the_target(tmp_path: Path) ->
 
 
 def test_rewrite_in_place_only_within_the_space_the_file_holds(tmp_path: Path) -> None:
-    from rapm_cosim.common.files import rewrite_in_place
+    from rapm_cosim.common.atomic import rewrite_in_place
 
     p = tmp_path / "m.json"
     p.write_text("x" * 100)

@@ -143,7 +143,7 @@ def test_ssv_round_trip(tmp_path: Path) -> None:
 
 
 def test_ssv_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import rapm_cosim.common.files as files
+    import rapm_cosim.common.atomic as atomic
 
     target = tmp_path / "p.ssv"
     target.write_text("previous")
@@ -151,7 +151,7 @@ def test_ssv_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
     def failing_replace(src: str, dst: str) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr(files.os, "replace", failing_replace)
+    monkeypatch.setattr(atomic.os, "replace", failing_replace)
     with pytest.raises(OSError, match="disk full"):
         write_parameter_values({"a.b": 1.0}, target)
     assert target.read_text() == "previous"

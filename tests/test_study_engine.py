@@ -313,7 +313,7 @@ def test_a_busy_folder_is_refused_before_anything_is_removed_or_resumed(tmp_path
     import logging
 
     from rapm_cosim.common.errors import BusyError
-    from rapm_cosim.common.files import locked
+    from rapm_cosim.common.locks import locked
 
     run_batch(small_study(samples=1), InProcessBase(), tmp_path)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}

@@ -101,7 +101,8 @@ def run_comparison(out_dir: Path | str, controllers: Iterable[str] = PAPER_CONTR
     table; returns scenario -> controller -> metrics. ``params`` (``component.name``, as
     :func:`~rapm_cosim.sim.runner.simulate` takes them) are set in every run. Each run's
     outcome is logged (``rapm_cosim.app.compare``, INFO)."""
-    from rapm_cosim.common.files import atomic_write_text, prepare_output_dir
+    from rapm_cosim.common.atomic import atomic_write_text
+    from rapm_cosim.common.output_dir import prepare_output_dir
 
     out = Path(out_dir)
     with prepare_output_dir(out, overwrite=overwrite, purpose="compare",

@@ -68,7 +68,7 @@ def run_paper(out_dir: Path | str, fmu_dir: Path | str = "fmus", stop_time: floa
     (``rapm_cosim.app.paper``, INFO) as it starts or is resumed. ``scale``: the figures'
     (:func:`rapm_cosim.app.figures.run_figures`)."""
     from rapm_cosim.app.plot import _check_scale
-    from rapm_cosim.common.files import prepare_output_dir
+    from rapm_cosim.common.output_dir import prepare_output_dir
 
     _check_scale(scale)
     out = Path(out_dir)
@@ -122,7 +122,7 @@ def _run_paper(out: Path, out_dir: Path | str, fmu_dir: Path | str, stop_time: f
                progress: Callable[[float, float], None] | None, overwrite: bool,
                params: dict[str, Any], scale: str) -> PaperReport:
     from rapm_cosim.app.figures import fuzzy_figures, run_figures
-    from rapm_cosim.common.files import atomic_write_text
+    from rapm_cosim.common.atomic import atomic_write_text
 
     report = PaperReport()
     record = {} if overwrite else _read_record(out)

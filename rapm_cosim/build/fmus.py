@@ -27,7 +27,7 @@ from pathlib import Path
 from rapm_cosim.build.python_loader import install_python_loader
 from rapm_cosim.build.pythonfmu_build import ALWAYS_EXCLUDED, Experiment, build_fmu
 from rapm_cosim.build.sources import PACKAGE, SLAVES, slave_dir
-from rapm_cosim.common.files import apply_umask
+from rapm_cosim.common.atomic import apply_umask
 from rapm_cosim.fmu.interface import INTERFACES
 
 log = logging.getLogger(__name__)
@@ -106,7 +106,7 @@ def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] | None = Non
     is logged (``rapm_cosim.build.fmus``, INFO).
     """
     from rapm_cosim.common.errors import ParameterError
-    from rapm_cosim.common.files import DirLock
+    from rapm_cosim.common.locks import DirLock
 
     if fmi_version not in FMI_VERSIONS:
         raise ParameterError("fmi_version", fmi_version, " or ".join(map(str, FMI_VERSIONS)))
@@ -198,7 +198,7 @@ def ensure_fmus(fmu_dir: Path, wait: float | None = BUILD_WAIT) -> None:
     Concurrent callers on one folder build once: each takes the folder's build lock (waiting
     for another build to finish) and looks again for what is missing."""
     from rapm_cosim.build.native import NativeBuildError
-    from rapm_cosim.common.files import DirLock
+    from rapm_cosim.common.locks import DirLock
 
     fmu_dir = Path(fmu_dir)
 

@@ -49,7 +49,7 @@ from pathlib import Path
 
 from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
 from rapm_cosim.build.sources import c_compiler, slave_dir
-from rapm_cosim.common.files import apply_umask
+from rapm_cosim.common.atomic import apply_umask
 from rapm_cosim.fmu.interface import CTC, PLANT, RAFSMSC, TRAJECTORY, FmuInterface
 from rapm_cosim.model.kinematics import DEFAULT_MIN_SIN
 from rapm_cosim.model.plant import MAX_SUBSTEPS

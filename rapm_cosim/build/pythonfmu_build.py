@@ -79,8 +79,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from rapm_cosim.common.atomic import apply_umask
 from rapm_cosim.common.errors import RapmError
-from rapm_cosim.common.files import apply_umask
 from rapm_cosim.common.python_modules import forget_modules_under
 
 __all__ = [

@@ -40,7 +40,7 @@ class InputError(RapmError, ValueError):
     """A run-time input (measurement, reference, torque) is not finite or has a bad shape."""
 
 
-# ---- hardening: refusals, limits and interrupts (see rapm_cosim.common.files)
+# ---- hardening: refusals, limits and interrupts (see rapm_cosim.common.reading, archives, atomic, locks)
 class RefusedError(RapmError, ValueError):
     """A request refused before it starts (an output that would be destroyed, a busy folder)."""
 

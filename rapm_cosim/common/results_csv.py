@@ -31,7 +31,7 @@ from typing import IO
 
 import numpy as np
 
-from rapm_cosim.common.files import open_output
+from rapm_cosim.common.atomic import open_output
 
 KINDS = ("real", "integer", "string")
 _NEEDS_QUOTES = (",", '"', "\r", "\n")

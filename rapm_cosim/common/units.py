@@ -20,7 +20,7 @@ import json
 from collections.abc import Mapping
 from pathlib import Path
 
-from rapm_cosim.common.files import atomic_write_text
+from rapm_cosim.common.atomic import atomic_write_text
 
 FORMAT = "rapm-cosim units 1"
 

@@ -5,7 +5,7 @@ mapping, and the libraries of pythonfmu FMUs (pythonfmu's export
 library has ``STB_GNU_UNIQUE`` symbols, and the C loader in front of it) are never unloaded:
 each run then left about 0.8 MB mapped for good (measured with benchmarks/bench_memory.py:
 +33 MB over 40 runs with the loader, +0.35 MB with one extraction per FMU). So an FMU is
-extracted once per process and file version (:func:`rapm_cosim.common.files.file_version`:
+extracted once per process and file version (:func:`rapm_cosim.common.reading.file_version`:
 its stat identity, shared by the names of one file; hashing the content instead cost about 5 ms per run
 for the three shipped FMUs, callgrind of ``rapm-cosim run``), reused by every later run of
 the same FMU file, and removed at process exit.
@@ -28,8 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common import interrupts
-from rapm_cosim.common.files import extract_bounded, file_version
+from rapm_cosim.common.archives import extract_bounded
 from rapm_cosim.common.python_modules import forget_fmu_modules, release_pending
+from rapm_cosim.common.reading import file_version
 
 _LOCK = threading.Lock()
 _ROOT: Path | None = None
@@ -50,7 +51,7 @@ def acquire(fmu: Path | str, name: str, limit: int | None = None, where: str | N
     """The folder ``fmu`` is extracted in (extracted now if this process has not yet);
     counted as used until :func:`release`.
 
-    The extraction counts the bytes it writes (:func:`~rapm_cosim.common.files.extract_bounded`):
+    The extraction counts the bytes it writes (:func:`~rapm_cosim.common.archives.extract_bounded`):
     at most ``limit`` (the plan passes the uncompressed size the archive declared when the
     run's budget was counted, so what a run writes is under ``max_archive_bytes`` in all
     whatever the archive's headers say), else :class:`~rapm_cosim.common.errors.LimitError`

@@ -29,7 +29,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.common.files import file_version
+from rapm_cosim.common.reading import file_version
 
 #: how many file versions are kept (least recently used dropped first)
 MAX_ENTRIES = 64
@@ -127,7 +127,8 @@ def identity_problem(path: str | Path) -> str | None:
     import xml.etree.ElementTree as ET
     import zipfile
 
-    from rapm_cosim.common.files import read_bounded, read_member
+    from rapm_cosim.common.archives import read_member
+    from rapm_cosim.common.reading import read_bounded
 
     p = Path(path)
     where = f"{p.name}/modelDescription.xml"

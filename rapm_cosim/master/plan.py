@@ -25,7 +25,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.common.files import ExtractionBudget
+from rapm_cosim.common.archives import ExtractionBudget
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.master.dependencies import declared_dependencies, feedthrough, gauss_seidel_order, order_edge
 from rapm_cosim.master.errors import CosimWarning, SspError, SystemValidationError

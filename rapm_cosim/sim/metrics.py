@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from rapm_cosim.common.files import atomic_write_text
+from rapm_cosim.common.atomic import atomic_write_text
 
 #: metrics are also reported for the part of the run after this time [s] (transient excluded)
 SETTLE_TIME = 0.5

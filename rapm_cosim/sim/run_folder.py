@@ -26,8 +26,10 @@ from types import TracebackType
 from typing import Any, Literal
 
 from rapm_cosim.common import interrupts
+from rapm_cosim.common.atomic import DISK_FULL, rewrite_in_place
 from rapm_cosim.common.errors import Interrupted, RefusedError
-from rapm_cosim.common.files import DISK_FULL, RESULT_FILES, DirLock, now_iso, prepare_output_dir, rewrite_in_place
+from rapm_cosim.common.locks import DirLock
+from rapm_cosim.common.output_dir import RESULT_FILES, now_iso, prepare_output_dir
 from rapm_cosim.common.units import write_units
 from rapm_cosim.sim.metrics import Metrics, metrics_document, write_metrics
 

@@ -53,8 +53,8 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common import interrupts
+from rapm_cosim.common.atomic import atomic_output
 from rapm_cosim.common.errors import ParameterError, RapmError
-from rapm_cosim.common.files import atomic_output
 from rapm_cosim.fmu.interface import LAW_INTERFACES
 from rapm_cosim.sim.run_folder import RunFolder
 from rapm_cosim.study.execute import (

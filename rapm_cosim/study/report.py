@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from rapm_cosim.common.files import atomic_write_text
+from rapm_cosim.common.atomic import atomic_write_text
 from rapm_cosim.study import catalog, plots
 from rapm_cosim.study.engine import BatchResult, Progress
 from rapm_cosim.study.execute import Base, Bundle
@@ -98,7 +98,7 @@ def _claim(out: Path, kind: str, spec: Mapping[str, Any], ex: Runner) -> None:
     folder's lock: nothing is removed while another process (a batch in it) holds it."""
     import hashlib
 
-    from rapm_cosim.common.files import locked
+    from rapm_cosim.common.locks import locked
     from rapm_cosim.study.engine import claim_folder
 
     doc = {"report": kind, "base": ex.base, "spec": dict(spec)}
@@ -394,7 +394,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; budget: popsize "
                     f"{popsize}, {rule.describe()}.", "", *check.markdown()]) + "\n"
     path = out / "check.md"
-    from rapm_cosim.common.files import atomic_write_text
+    from rapm_cosim.common.atomic import atomic_write_text
 
     atomic_write_text(path, md)
     return StudyReport(out, md, [], [path], 0)

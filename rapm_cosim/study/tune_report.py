@@ -17,8 +17,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common.atomic import atomic_write_text
 from rapm_cosim.common.errors import ParameterError
-from rapm_cosim.common.files import atomic_write_text
 from rapm_cosim.fmu.interface import LAW_INTERFACES
 from rapm_cosim.study import tune_answer as ta
 from rapm_cosim.study.engine import Progress, run_batch

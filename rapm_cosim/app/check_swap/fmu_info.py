@@ -66,8 +66,8 @@ def read_fmu(path: str | Path) -> FmuInfo:
     """Read an FMU's model description (SwapArgumentError naming the file if it cannot)."""
     from fmpy import read_model_description
 
+    from rapm_cosim.common.archives import check_zip_file
     from rapm_cosim.common.errors import LimitError
-    from rapm_cosim.common.files import check_zip_file
     from rapm_cosim.master.model_descriptions import identity_problem
 
     path = Path(path)

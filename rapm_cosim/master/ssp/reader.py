@@ -1,8 +1,8 @@
 """Reading SSP 1.0: ``.ssd`` files, ``.ssp`` archives and ``.ssv`` parameter sets.
 
-Every file is read through the bounded reader (:func:`rapm_cosim.common.files.read_bounded`:
+Every file is read through the bounded reader (:func:`rapm_cosim.common.reading.read_bounded`:
 regular files only, at most ``max_xml_bytes``) and every archive is checked
-(:func:`~rapm_cosim.common.files.check_zip`) before anything is read from it. What cannot
+(:func:`~rapm_cosim.common.archives.check_zip`) before anything is read from it. What cannot
 be read raises :class:`~rapm_cosim.master.errors.SspError` naming the file, the element
 and what is wrong (a limit hit: :class:`~rapm_cosim.common.errors.LimitError`).
 
@@ -45,16 +45,8 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from rapm_cosim.common.files import (
-    CapReached,
-    check_zip,
-    check_zip_file,
-    copy_bounded,
-    limits,
-    over_cap,
-    read_bounded,
-    read_member,
-)
+from rapm_cosim.common.archives import CapReached, check_zip, check_zip_file, copy_bounded, over_cap, read_member
+from rapm_cosim.common.reading import limits, read_bounded
 from rapm_cosim.master.errors import CosimWarning, SspError
 from rapm_cosim.master.names import check_component_name, check_connector_name, check_parameter_names
 from rapm_cosim.master.ssp.annotations import read_experiment

@@ -1,6 +1,6 @@
 """Writing SSP 1.0: ``.ssd`` files, ``.ssp`` archives and ``.ssv`` parameter sets, atomically.
 
-Every file is written through :func:`rapm_cosim.common.files.atomic_output` (a reader sees
+Every file is written through :func:`rapm_cosim.common.atomic.atomic_output` (a reader sees
 the old or the new file, never half of one). The writer (:func:`write_ssd`,
 :func:`write_ssp`) produces what libcosim (``CosimExecution.from_ssp_file``) loads:
 libcosim reads only component-level parameter bindings and only the first parameter set of
@@ -25,7 +25,7 @@ import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from rapm_cosim.common.files import atomic_output, atomic_write_bytes
+from rapm_cosim.common.atomic import atomic_output, atomic_write_bytes
 from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.names import check_system_names
 from rapm_cosim.master.ssp.annotations import write_experiment
