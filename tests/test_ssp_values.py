@@ -287,7 +287,7 @@ def test_a_signal_interrupts_the_parsing_of_a_large_xml_file_promptly() -> None:
     import signal
     import time
 
-    from rapm_cosim.master.ssp import reader
+    from rapm_cosim.master.ssp import documents
 
     class Stop(Exception):
         pass
@@ -312,12 +312,12 @@ def test_a_signal_interrupts_the_parsing_of_a_large_xml_file_promptly() -> None:
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.2)
         with pytest.raises(Stop):
-            reader._xml(data, "big.ssv")
+            documents._xml(data, "big.ssv")
             time.sleep(10)  # pragma: no cover  (parsed before the signal: the handler runs here)
         # the handler ran between two chunks of the parse with data still to feed, not after it
         # (no wall-clock bound, which a loaded machine would break)
         assert where["function"] == "_xml", where
-        assert isinstance(where["fed"], int) and where["fed"] + reader._PARSE_CHUNK < len(data), where
+        assert isinstance(where["fed"], int) and where["fed"] + documents._PARSE_CHUNK < len(data), where
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)

@@ -66,7 +66,7 @@ def component_fmu(sys_desc: Any, comp: Any, fmus: Mapping[str, str], built: bool
         path = Path(fmus[comp.name])
     elif getattr(sys_desc, "archive_dir", None) is None and getattr(sys_desc, "origin", None) is not None:
         from rapm_cosim.master.errors import SspError
-        from rapm_cosim.master.ssp.reader import contained_source
+        from rapm_cosim.master.ssp.sources import contained_source
 
         try:  # only a file inside the .ssd's folder is read (the master refuses the others)
             path = contained_source(str(comp.source), Path(sys_desc.origin).parent, str(sys_desc.origin), "source")
@@ -97,7 +97,7 @@ def _bound(text: Any) -> float | None:
 def fmu_ports(path: Path | str) -> list[Port]:
     """The inputs, outputs and parameters of an FMU file (FMI 2.0 or 3.0), from its model
     description: unit and range its own or its declared type's. The archive is checked
-    against the reading limits first (:func:`rapm_cosim.master.ssp.reader.check_fmu`:
+    against the reading limits first (:func:`rapm_cosim.master.ssp.sources.check_fmu`:
     :class:`~rapm_cosim.common.errors.LimitError` for a zip bomb), as the master does."""
     md = _model_description(path)
     out = []
@@ -118,7 +118,7 @@ def fmu_ports(path: Path | str) -> list[Port]:
 
 def _model_description(path: Path | str) -> Any:
     from rapm_cosim.master.model_descriptions import read_unvalidated
-    from rapm_cosim.master.ssp.reader import check_fmu
+    from rapm_cosim.master.ssp.sources import check_fmu
 
     check_fmu(path)
     return read_unvalidated(path)

@@ -84,7 +84,7 @@ def _system_fmus(system: Any, ssd: Path) -> dict[str, Path]:
 
     from rapm_cosim.master.errors import SspError
     from rapm_cosim.master.ssp import check_fmu, fmu_file
-    from rapm_cosim.master.ssp.reader import component_origin
+    from rapm_cosim.master.ssp.sources import component_origin
 
     folder = ssd.resolve().parent  # as the reader takes it: an .ssd that is a link names files beside its target
     out: dict[str, Path] = {}

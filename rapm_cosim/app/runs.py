@@ -520,7 +520,7 @@ def _model_description(sys_desc: Any, comp: Any, fmus: Mapping[str, str]) -> tup
     the FMU swapped in, or the one the system names when it is a local file; an FMU that
     cannot be read gives None (the master reports it)."""
     from rapm_cosim.master.model_descriptions import read_validated
-    from rapm_cosim.master.ssp.reader import check_fmu, fmu_file
+    from rapm_cosim.master.ssp.sources import check_fmu, fmu_file
 
     path: Path | None = None
     if comp.name in fmus:

@@ -49,7 +49,7 @@ from rapm_cosim.master.ssp.model import (
     SystemDescription,
     Unit,
 )
-from rapm_cosim.master.ssp.reader import _is_uri, materialize_fmu
+from rapm_cosim.master.ssp.sources import _is_uri, materialize_fmu
 from rapm_cosim.master.ssp.values import format_value
 from rapm_cosim.master.units import parse_unit
 
@@ -267,7 +267,7 @@ def write_ssd(
 
     Component sources name files relative to the new file's directory (an absolute source
     inside it is written relative). The reader takes only files inside the ``.ssd``'s folder
-    (:func:`~rapm_cosim.master.ssp.reader.contained_source`), so a source that resolves
+    (:func:`~rapm_cosim.master.ssp.sources.contained_source`), so a source that resolves
     outside it (``../x.fmu``, an absolute path elsewhere, a link to a file elsewhere) is
     refused (:class:`SspError` naming the component), or with ``link_fmus`` its FMU is
     hard-linked (copied where a link cannot be made) into :func:`linked_fmu_dir` beside the
