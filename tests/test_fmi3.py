@@ -29,7 +29,7 @@ from rapm_cosim.master import (
     SystemValidationError,
     run,
 )
-from rapm_cosim.master.instances import InstanceCache
+from rapm_cosim.master.instance_cache import InstanceCache
 
 H = 0.1
 KP, KI = 2.0, 0.5

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import pytest
 
-from rapm_cosim.master.instances import Call, Instance, Step
+from rapm_cosim.master.calls import Call, Step
+from rapm_cosim.master.instances import Instance
 from rapm_cosim.master.instances1 import Instance1
 from rapm_cosim.master.instances3 import Instance3
 from rapm_cosim.master.model_exchange import ModelExchange1, ModelExchange2, ModelExchange3

@@ -218,7 +218,7 @@ def test_the_fmi3_native_system_and_mixed_ones_give_the_fmi2_columns_bit_for_bit
 
 def test_kept_fmi3_native_instances_are_reset_and_rerun_with_other_parameters(native_fmi3_fmus: Path) -> None:
     from rapm_cosim.app.systems import native_fmi3_system, native_system
-    from rapm_cosim.master.instances import InstanceCache
+    from rapm_cosim.master.instance_cache import InstanceCache
 
     system = native_fmi3_system("rose-ctc-native-fmi3", native_fmi3_fmus, "nominal")
     cache = InstanceCache()

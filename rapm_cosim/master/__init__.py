@@ -8,8 +8,11 @@ Modules, one concept each:
   flow, Gauss-Seidel step order, :class:`RunOptions`;
 * :mod:`~rapm_cosim.master.cosim` — the fixed-step loop (Gauss-Seidel or Jacobi), and
   :func:`planned`: a run's plan, made once;
-* :mod:`~rapm_cosim.master.instances` — the FMU instances: loading, per-step calls,
-  lifecycle, log messages, instances kept between runs;
+* :mod:`~rapm_cosim.master.instances` — the FMU instances: loading, per-step calls;
+  :mod:`~rapm_cosim.master.calls` the lifecycle calls, :mod:`~rapm_cosim.master.failures`
+  a failed call,
+  :mod:`~rapm_cosim.master.log_dispatch` the FMUs' log messages,
+  :mod:`~rapm_cosim.master.instance_cache` the instances kept between runs;
 * :mod:`~rapm_cosim.master.results` — the rows streamed to the CSV and kept as the run's
   :class:`~rapm_cosim.common.results.Results`;
 * :mod:`~rapm_cosim.master.errors` — exceptions and :class:`CosimWarning`.

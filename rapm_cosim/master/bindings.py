@@ -12,7 +12,8 @@ FMI        co-simulation                                 model exchange (integra
 
 from __future__ import annotations
 
-from rapm_cosim.master.instances import OPEN_INSTANCE, Instance
+from rapm_cosim.master.instance_cache import OPEN_INSTANCE
+from rapm_cosim.master.instances import Instance
 from rapm_cosim.master.instances1 import Instance1
 from rapm_cosim.master.instances3 import Instance3
 from rapm_cosim.master.model_exchange import ModelExchange1, ModelExchange2, ModelExchange3

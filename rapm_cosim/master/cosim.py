@@ -79,17 +79,11 @@ import numpy as np
 from rapm_cosim.common.results import Results
 from rapm_cosim.master.bindings import open_instance
 from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
+from rapm_cosim.master.calls import Step, raise_call_status, status_of
 from rapm_cosim.master.errors import CosimError, CosimWarning
-from rapm_cosim.master.instances import (
-    Failure,
-    Instance,
-    InstanceCache,
-    Step,
-    call,
-    raise_call_status,
-    release_folders,
-    status_of,
-)
+from rapm_cosim.master.failures import Failure, call
+from rapm_cosim.master.instance_cache import InstanceCache
+from rapm_cosim.master.instances import Instance, release_folders
 from rapm_cosim.master.names import check_system_names
 from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
@@ -407,7 +401,7 @@ def _loop(
     progress: ProgressCallback | None,
 ) -> tuple[float, str | None]:
     """The stepping loop; returns the final time and, if an FMU asked to terminate, why.
-    Raises :class:`~rapm_cosim.master.instances.Failure`."""
+    Raises :class:`~rapm_cosim.master.failures.Failure`."""
     t0, h, n_steps, t_stop = plan.start_time, plan.step_size, plan.n_steps, plan.stop_time
     every = plan.options.report_every
     gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL

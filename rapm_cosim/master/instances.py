@@ -1,15 +1,14 @@
-"""FMU instances of the master: loading, the per-step calls with their buffers, the FMI
-lifecycle, the FMUs' log messages, and the instances kept between runs.
+"""FMU instances of the master: loading and the per-step calls with their buffers.
 
 :class:`Instance` is the instance of one component of a :class:`~rapm_cosim.master.plan.Plan`,
 whatever its FMI version and interface, and the binding to FMI 2.0 co-simulation (fmpy's
 ``FMU2Slave``); the other bindings subclass it (:mod:`rapm_cosim.master.bindings` chooses).
 Value references and ctypes buffers are prepared once, so each step costs one
-``fmi2SetXxx``, one ``fmi2DoStep`` and one ``fmi2GetXxx`` per type used. :func:`call` runs
-one lifecycle call and turns its failure into :class:`Failure`, which carries the phase of
-the run it happened in (:data:`~rapm_cosim.master.errors.PHASES`). :class:`InstanceCache`
-keeps instances between runs of one process (``fmi2Reset``). The stepping algorithm that
-uses them is :mod:`rapm_cosim.master.cosim`.
+``fmi2SetXxx``, one ``fmi2DoStep`` and one ``fmi2GetXxx`` per type used. The lifecycle calls
+and their failures are :mod:`rapm_cosim.master.calls` and :mod:`rapm_cosim.master.failures`, the FMUs' log messages
+:mod:`rapm_cosim.master.log_dispatch`, the instances kept between runs
+:mod:`rapm_cosim.master.instance_cache`. The stepping algorithm that uses them is
+:mod:`rapm_cosim.master.cosim`.
 """
 
 from __future__ import annotations
@@ -17,92 +16,39 @@ from __future__ import annotations
 import collections
 import contextlib
 import ctypes
-import itertools
 import logging
 import math
 import operator
 import os
 import re
 from collections.abc import Callable, Sequence
-from enum import Enum
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.master.calls import Call, Step, _exported, _raise_status, _read_grouped
 from rapm_cosim.master.extraction import acquire as acquire_extraction
 from rapm_cosim.master.extraction import release as release_extraction
-from rapm_cosim.master.plan import ComponentPlan, Link, UnmappedValue
+from rapm_cosim.master.log_dispatch import _LOG_SINKS, _LOG_SINKS_BY_NAME, _fmi2_callbacks, _register_log_sink
+from rapm_cosim.master.plan import ComponentPlan, Link
 
-__all__ = ["FMI2_TERMINATED", "Call", "Failure", "Instance", "InstanceCache", "Step", "call", "release_folders",
-           "status_of"]
+__all__ = ["FMI2_TERMINATED", "Instance", "converts", "release_folders"]
+
 
 log = logging.getLogger("rapm_cosim.master")
+
 fmu_log = logging.getLogger("rapm_cosim.master.fmu")
 
-_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
           logging.INFO)
+
 _CTYPE: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
           "Enumeration": ctypes.c_int, "String": ctypes.c_char_p}
+
 #: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
 #: LastSuccessfulTime 2, Terminated 3)
 FMI2_TERMINATED = 3
+
 FMI2_LAST_SUCCESSFUL_TIME = 2
-
-class Call(Enum):
-    """An FMI function (or family of functions) of the lifecycle, which each binding names as
-    its FMI version and interface call it (:attr:`Instance.FUNCTIONS`)."""
-
-    INSTANTIATE = "instantiate"
-    SETUP = "setup"  # the experiment's times (FMI 2.0's fmi2SetupExperiment)
-    SET_TYPED = "set, each type's"  # the setter of every type (the parameters)
-    SET = "set"
-    GET = "get"
-    ENTER_INIT = "enter initialization"
-    EXIT_INIT = "exit initialization"
-    DO_STEP = "step"  # a communication step (model exchange: the integration over it)
-    COMPLETED_INTEGRATOR_STEP = "completed integrator step"  # model exchange only
-
-
-class Step(Enum):
-    """A step of the lifecycle as the loop names it in a failure: the calls it makes
-    (:class:`Call`) and what they are for (empty: the call says it)."""
-
-    INSTANTIATE = ((Call.INSTANTIATE,), "")
-    SETUP = ((Call.SETUP,), "")
-    SET_PARAMETERS = ((Call.SET_TYPED,), "parameters")
-    ENTER_INIT = ((Call.ENTER_INIT,), "")
-    SET_INPUT_STARTS = ((Call.SET,), "input start values")
-    GET_INITIAL_OUTPUTS = ((Call.GET,), "initial outputs")
-    SET_INITIAL_INPUTS = ((Call.SET,), "initial inputs")
-    SET_PARAMETER_LINKS = ((Call.SET,), "parameter connections")
-    EXIT_INIT = ((Call.EXIT_INIT,), "")
-    GET_OUTPUTS_AFTER_INIT = ((Call.GET,), "outputs after initialization")
-    READ_BACK = ((Call.GET,), "the values set, read back")
-    DO_STEP = ((Call.SET, Call.DO_STEP, Call.GET), "")
-    FINAL_VALUES = ((Call.SET, Call.GET), "the values at the stop time")
-    GET_OUTPUTS = ((Call.GET,), "outputs")
-    GET_OUTPUTS_AT_LAST = ((Call.GET,), "outputs at the last successful time")
-
-    def __init__(self, calls: tuple[Call, ...], purpose: str) -> None:
-        self.calls = calls
-        self.purpose = purpose
-
-
-class Failure(Exception):
-    """An FMI call of one instance failed (carries what :class:`~rapm_cosim.master.errors.CosimError`
-    needs, its phase among them)."""
-
-    def __init__(
-        self, instance: Instance, function: str, status: str, detail: str,
-        time: float | None = None, phase: str = "step",
-    ) -> None:
-        super().__init__(function)
-        self.instance = instance
-        self.function = function
-        self.status = status
-        self.detail = detail
-        self.time = time  # None: during initialization (reported as the start time)
-        self.phase = phase
 
 
 def _without_folder(text: str, folder: Path) -> str:
@@ -537,210 +483,7 @@ def release_folders(instances: Sequence[Instance]) -> None:
         release_extraction(*folders)
 
 
-_LOG_SINKS: dict[int, Instance] = {}
-_ENV_IDS = itertools.count(1)
-_DISPATCHER: Any = None
-
-
-def _read_grouped(refs: Sequence[tuple[int, str]], getters: dict[str, Callable[[list[int]], Any]]) -> list[Any]:
-    """``refs``' values read with one getter call per type, in the order of ``refs``."""
-    out: list[Any] = [None] * len(refs)
-    by_type: dict[str, list[int]] = {}
-    for i, (_, vtype) in enumerate(refs):
-        by_type.setdefault(vtype, []).append(i)
-    for vtype, positions in by_type.items():
-        got = getters[vtype]([refs[i][0] for i in positions])
-        for i, v in zip(positions, got, strict=True):
-            out[i] = v.decode("utf-8", "replace") if isinstance(v, bytes) else v
-    return out
-
-
-def _register_log_sink(inst: Instance) -> int:
-    env = next(_ENV_IDS)
-    _LOG_SINKS[env] = inst
-    return env
-
-
-def _fmi2_callbacks(env: int, struct: Any, allocate_type: Any, free_type: Any, calloc: Any, free: Any) -> Any:
-    """The FMI 2.0 callback functions of one instance: the master's logger, whose
-    ``componentEnvironment`` ``env`` names the instance."""
-    from fmpy.logging import addLoggerProxy
-
-    callbacks = struct()
-    callbacks.logger = _log_dispatcher()
-    callbacks.allocateMemory = allocate_type(calloc)
-    callbacks.freeMemory = free_type(free)
-    callbacks.componentEnvironment = env
-    # fmpy's native proxy formats printf-style messages, then calls the one Python logger
-    # registered last (a process-wide variable): ours, which dispatches on
-    # componentEnvironment and passes foreign messages on to fmpy's printLogMessage.
-    addLoggerProxy(ctypes.byref(callbacks))
-    return callbacks
-
-
-#: FMI 1.0 instances by instance name, while they are instantiated (FMI 1.0's logger gets the
-#: component, not an environment; the component is known once fmiInstantiateXxx returns)
-_LOG_SINKS_BY_NAME: dict[bytes, Instance] = {}
-
-
-def _dispatch_log(env: int | None, instance: bytes, status: int, category: bytes,
-                  message: bytes) -> None:
-    try:
-        sink = _LOG_SINKS.get(env or 0) or _LOG_SINKS_BY_NAME.get(instance or b"")
-        if sink is None:
-            from fmpy.fmi1 import printLogMessage
-
-            printLogMessage(env, instance, status, category, message)
-        else:
-            sink.on_log(status, category, message)
-    except Exception:
-        pass
-
-
-def _log_dispatcher() -> Any:
-    """The one ctypes logger callback of the master (kept alive for the process)."""
-    global _DISPATCHER
-    if _DISPATCHER is None:
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
-
-        _DISPATCHER = fmi2CallbackLoggerTYPE(_dispatch_log)
-    return _DISPATCHER
-
-
-def _exported(fmu: Any, name: str, argtypes: list[Any] | None = None) -> Any:
-    """The FMU library's exported function ``name`` as a ctypes function of its own (fmpy's
-    are left as they are), returning the fmi2Status as an int; without ``argtypes`` it takes
-    ctypes objects only."""
-    f = fmu.dll[name]
-    if argtypes is not None:
-        f.argtypes = argtypes
-    f.restype = ctypes.c_int
-    return f
-
-
 def converts(links: Sequence[Link]) -> bool:
     """Does any of these connections convert its value (``factor * value + offset`` with
     factor not 1 or offset not 0)? Else the values are passed as they are."""
     return any(ln.factor != 1.0 or ln.offset != 0.0 for ln in links)
-
-
-def _raise_status(f: Any, status: int) -> None:
-    """Raise what fmpy raises for a call that returned ``status`` above warning."""
-    raise_call_status(f.__name__, status)
-
-
-def raise_call_status(function: str, status: int) -> None:
-    """Raise what fmpy raises for a call of ``function`` that returned ``status`` above warning."""
-    from fmpy.fmi1 import FMICallException
-
-    raise FMICallException(function=function, status=status)
-
-
-class TerminateRequest(Exception):
-    """A model-exchange FMU asked to end the run (``terminateSimulation``) in ``function`` at
-    ``time`` (:mod:`rapm_cosim.master.model_exchange`): raised as fmpy raises a call's failure,
-    with status ok, so that the loop asks the instance's ``is_terminate_request``."""
-
-    def __init__(self, function: str, time: float) -> None:
-        super().__init__(function)
-        self.function = function
-        self.status = 0
-        self.time = time
-
-
-#: what a failure names when a connection's mapping transformation has no target for a value
-#: (:class:`~rapm_cosim.master.plan.UnmappedValue`: the master refuses it, no FMU is called)
-MAPPING = "the mapping transformation of a connection"
-
-
-def status_of(exc: BaseException) -> tuple[str, str]:
-    """(function, status) of an exception raised by an fmpy call (or a terminate request, or
-    the master's refusal of a value a connection's mapping does not list: status ``refused``)."""
-    from fmpy.fmi1 import FMICallException
-
-    if isinstance(exc, UnmappedValue):
-        return MAPPING, "refused"
-    if isinstance(exc, (FMICallException, TerminateRequest)):
-        status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else "illegal status"
-        return exc.function, status
-    return "fmpy call", "exception"
-
-
-def call(inst: Instance, phase: str, function: str, fn: Callable[..., Any], *args: Any) -> Any:
-    """Run one lifecycle call of ``phase``, turning a failure into :class:`Failure`."""
-    try:
-        return fn(*args)
-    except Exception as exc:
-        name, status = status_of(exc)
-        if name == "fmpy call":
-            name = function
-        raise Failure(inst, name, status, str(exc), phase=phase) from exc
-
-
-#: the function that opens an instance of the binding of a plan's FMI version and interface,
-#: registered by :mod:`rapm_cosim.master.bindings` when it is imported (the master's
-#: :mod:`~rapm_cosim.master.cosim` imports it), so that this module does not import the bindings back
-OPEN_INSTANCE: list[Callable[[ComponentPlan], Instance]] = []
-
-
-def _open(plan: ComponentPlan) -> Instance:
-    """A new instance of ``plan``'s FMU (:func:`rapm_cosim.master.bindings.open_instance`)."""
-    if not OPEN_INSTANCE:
-        raise RuntimeError("import rapm_cosim.master.bindings first")
-    return OPEN_INSTANCE[0](plan)
-
-
-class InstanceCache:
-    """FMU instances kept between runs of one process (opt-in, ``run(..., keep=cache)``).
-
-    An instance is keyed by its component name, FMU file and GUID. After a run that
-    completed, :func:`run` terminates it and puts it back; the next run with the same key
-    takes it with ``fmi2Reset`` (back to the instantiated state, start values restored)
-    instead of extracting, loading and instantiating the FMU again. A run that failed frees
-    its instances as usual. :meth:`close` frees every kept instance.
-    """
-
-    def __init__(self) -> None:
-        self._kept: dict[tuple[str, str, str], Instance] = {}
-        self.loads = 0
-        self.resets = 0
-
-    def take(self, plan: ComponentPlan) -> Instance:
-        key = (plan.name, str(plan.fmu), str(plan.model_description.guid))
-        inst = self._kept.pop(key, None)
-        if inst is None:
-            self.loads += 1
-            return _open(plan)
-        try:
-            inst.reset()
-        except Exception:
-            inst.state = "error"
-            inst.close()
-            self.loads += 1
-            return _open(plan)
-        self.resets += 1
-        inst.plan = plan
-        inst.messages.clear()
-        inst.state = "instantiated"
-        _LOG_SINKS[inst.env] = inst
-        inst.__dict__.pop("do_step", None)
-        inst._prepare_buffers()
-        return inst
-
-    def put(self, inst: Instance) -> None:
-        try:
-            inst.fmu.terminate()
-        except Exception:
-            inst.close()
-            return
-        key = (inst.plan.name, str(inst.plan.fmu), str(inst.plan.model_description.guid))
-        old = self._kept.pop(key, None)
-        if old is not None:
-            old.close()
-        self._kept[key] = inst
-
-    def close(self) -> None:
-        for inst in self._kept.values():
-            inst.state = "instantiated"  # terminated: free without a second fmi2Terminate
-            inst.close()
-        self._kept.clear()

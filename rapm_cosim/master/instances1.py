@@ -20,15 +20,9 @@ import ctypes
 from collections.abc import Callable
 from typing import Any
 
-from rapm_cosim.master.instances import (
-    _LOG_SINKS,
-    _LOG_SINKS_BY_NAME,
-    Call,
-    Instance,
-    _exported,
-    _log_dispatcher,
-    _raise_status,
-)
+from rapm_cosim.master.calls import Call, _exported, _raise_status
+from rapm_cosim.master.instances import Instance
+from rapm_cosim.master.log_dispatch import _LOG_SINKS, _LOG_SINKS_BY_NAME, _log_dispatcher
 from rapm_cosim.master.plan import ComponentPlan
 
 __all__ = ["Instance1", "fmi1_callbacks"]
@@ -42,7 +36,7 @@ _DISPATCHER1: Any = None
 
 def fmi1_callbacks() -> Any:
     """The FMI 1.0 callback functions (shared by every FMI 1.0 instance: the logger dispatches
-    on the component, :func:`rapm_cosim.master.instances._dispatch_log`)."""
+    on the component, :func:`rapm_cosim.master.log_dispatch._dispatch_log`)."""
     global _DISPATCHER1
     from fmpy import calloc, free
     from fmpy.fmi1 import (

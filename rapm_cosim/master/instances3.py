@@ -27,7 +27,9 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from rapm_cosim.master.instances import _LOG_SINKS, Call, Instance
+from rapm_cosim.master.calls import Call
+from rapm_cosim.master.instances import Instance
+from rapm_cosim.master.log_dispatch import _LOG_SINKS
 from rapm_cosim.master.plan import ComponentPlan
 
 __all__ = ["Instance3"]

@@ -33,7 +33,8 @@ import ctypes
 import math
 from typing import Any
 
-from rapm_cosim.master.instances import Call, Instance, TerminateRequest
+from rapm_cosim.master.calls import Call, TerminateRequest
+from rapm_cosim.master.instances import Instance
 from rapm_cosim.master.instances1 import Instance1, fmi1_callbacks
 from rapm_cosim.master.instances3 import Instance3, _log_dispatcher3
 from rapm_cosim.master.plan import ComponentPlan
@@ -209,7 +210,7 @@ class ModelExchange2(ModelExchange):
             fmi2CallbackFunctions,
         )
 
-        from rapm_cosim.master.instances import _fmi2_callbacks
+        from rapm_cosim.master.log_dispatch import _fmi2_callbacks
 
         self._load(plan, FMU2Model)
         self._callbacks = _fmi2_callbacks(self.env, fmi2CallbackFunctions, fmi2CallbackAllocateMemoryTYPE,
@@ -329,7 +330,7 @@ class ModelExchange1(ModelExchange, Instance1):
         self._prepare_buffers()
 
     def instantiate(self) -> None:
-        from rapm_cosim.master.instances import _LOG_SINKS, _LOG_SINKS_BY_NAME
+        from rapm_cosim.master.log_dispatch import _LOG_SINKS, _LOG_SINKS_BY_NAME
 
         _LOG_SINKS_BY_NAME[self.name.encode("utf-8")] = self
         self.fmu.instantiate(functions=fmi1_callbacks(), loggingOn=True)
