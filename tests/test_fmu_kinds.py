@@ -30,7 +30,7 @@ from rapm_cosim.master import (
     check_system,
     run,
 )
-from rapm_cosim.master.cosim import InstanceCache
+from rapm_cosim.master.instance_cache import InstanceCache
 
 FIXTURES = Path(__file__).parent / "fixtures"
 H = 0.1

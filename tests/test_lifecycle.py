@@ -27,7 +27,7 @@ import pytest
 
 from rapm_cosim.common.results_csv import read_results
 from rapm_cosim.master import Component, Connection, CosimError, RunOptions, SystemDescription, run, write_ssd
-from rapm_cosim.master.cosim import same_value
+from rapm_cosim.master.initialization import same_value
 
 FIXTURES = Path(__file__).parent / "fixtures"
 H = 0.1

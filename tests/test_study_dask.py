@@ -38,7 +38,8 @@ def fmu_base(fmu_dir: Path):
 def test_reused_instance_is_bit_identical_to_a_fresh_one(fmu_dir: Path) -> None:
     from rapm_cosim.app.systems import write_shipped_ssd
     from rapm_cosim.master import RunOptions
-    from rapm_cosim.master.cosim import InstanceCache, run
+    from rapm_cosim.master.cosim import run
+    from rapm_cosim.master.instance_cache import InstanceCache
 
     ssd = write_shipped_ssd("rose-rafsmsc", fmu_dir, "uncertain")
     opts = RunOptions(stop_time=0.3, parameters={"plant.m_payload": 0.7, "controller.rho": 2.0})

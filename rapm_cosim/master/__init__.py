@@ -6,8 +6,9 @@ Modules, one concept each:
   writer, the coercion and type inference of parameter values;
 * :mod:`~rapm_cosim.master.plan` — a system resolved against its FMUs: validation, data
   flow, Gauss-Seidel step order, :class:`RunOptions`;
-* :mod:`~rapm_cosim.master.cosim` — the fixed-step loop (Gauss-Seidel or Jacobi), and
-  :func:`planned`: a run's plan, made once;
+* :mod:`~rapm_cosim.master.cosim` — a run (:func:`run`) of the fixed-step loop (Gauss-Seidel
+  or Jacobi), and :func:`planned`: a run's plan, made once; its parts:
+  :mod:`~rapm_cosim.master.initialization` and :mod:`~rapm_cosim.master.stepping` (the loop);
 * :mod:`~rapm_cosim.master.instances` — the FMU instances: loading, per-step calls;
   :mod:`~rapm_cosim.master.calls` the lifecycle calls, :mod:`~rapm_cosim.master.failures`
   a failed call,

@@ -3,7 +3,7 @@ loop, in the same order, with the same arithmetic, so the same results to the bi
 
 :func:`prepare_c_loop` gives a :class:`CLoop` for a run whose components are all FMI 2.0 or
 FMI 3.0 FMUs that exchange Real (Float64) values only and record no value read at the inputs
-(no continuous feedthrough read before the step); otherwise None, and the Python loop runs (:mod:`rapm_cosim.master.cosim`).
+(no continuous feedthrough read before the step); otherwise None, and the Python loop runs (:mod:`rapm_cosim.master.stepping`).
 The loop (``c_loop.c``, beside this module) is compiled once with the system's C compiler into
 a per-user cache (``$RAPM_COSIM_CACHE``, else ``$XDG_CACHE_HOME/rapm-cosim``, else
 ``~/.cache/rapm-cosim``), keyed by the source's hash; without a compiler, the Python loop runs.

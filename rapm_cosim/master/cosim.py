@@ -5,7 +5,7 @@
 per-run overrides), calls ``enterInitializationMode`` (the inputs' values are set there),
 propagates the initial outputs along the connections in initialization mode (in the step
 order, repeated until nothing changes), calls ``exitInitializationMode``, reads back the
-values it set (:func:`ignored_values`: a warning, or a refusal with
+values it set (:func:`~rapm_cosim.master.initialization.ignored_values`: a warning, or a refusal with
 ``RunOptions.refuse_ignored_values``), and then steps all components from the
 communication points t_k = t0 + k h (k an integer step counter) up to t_N = stop time. The
 order is fmpy's and libcosim's (docs/cosimulation.md, "Initialization").
@@ -45,7 +45,7 @@ t_N are set). Extra recorded variables follow their component's feedthrough.
 
 Terminate requests: an FMU whose step from t_k returns discard with fmi2Terminated ends
 the run; the row at t_k is recorded as far as it is known and, when its
-fmi2LastSuccessfulTime is past t_k, the row there (:func:`_terminated`).
+fmi2LastSuccessfulTime is past t_k, the row there (:func:`~rapm_cosim.master.stepping._terminated`).
 
 Failure: an FMI call returning discard, error or fatal, or an exception in fmpy, stops
 the run; the CSV keeps every row up to t_{k-1} (the rows before the failing step at t_k)
@@ -65,7 +65,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import logging
-import math
 import re
 import shutil
 import tempfile
@@ -74,26 +73,23 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from rapm_cosim.common.results import Results
 from rapm_cosim.master.bindings import open_instance
-from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
-from rapm_cosim.master.calls import Step, raise_call_status, status_of
 from rapm_cosim.master.errors import CosimError, CosimWarning
-from rapm_cosim.master.failures import Failure, call
+from rapm_cosim.master.failures import Failure
+from rapm_cosim.master.initialization import _initialize, ignored_values
 from rapm_cosim.master.instance_cache import InstanceCache
 from rapm_cosim.master.instances import Instance, release_folders
 from rapm_cosim.master.names import check_system_names
-from rapm_cosim.master.plan import Algorithm, Plan, RunOptions, make_plan
+from rapm_cosim.master.plan import Plan, RunOptions, make_plan
 from rapm_cosim.master.results import ResultRecorder
 from rapm_cosim.master.ssp import Component, SystemDescription, read_system
+from rapm_cosim.master.stepping import ProgressCallback, _loop
 
-__all__ = ["InstanceCache", "check_system", "fmu_alone", "load_system", "planned", "run"]
+__all__ = ["check_system", "fmu_alone", "load_system", "planned", "run"]
+
 
 log = logging.getLogger("rapm_cosim.master")
-
-ProgressCallback = Callable[[float, float], None]
 
 
 # ------------------------------------------------------------------------------------
@@ -283,267 +279,3 @@ def _execute(
                 inst.close(release=False)
                 freed.append(inst)
         release_folders(freed)
-
-
-def _initialize(
-    instances: list[Instance], order: list[Instance], values: list[Any], t0: float,
-    t_stop: float,
-) -> None:
-    """FMI 2.0 initialization in the mainstream hosts' order (fmpy's ``simulate_fmu``,
-    libcosim): instantiate, setupExperiment, the parameters and start values, then
-    initialization mode (the inputs' values set there), the initial exchange, exit."""
-    for inst in instances:
-        if inst.state != "instantiated":  # a kept instance was reset (InstanceCache)
-            call(inst, "instantiate", inst.step_name(Step.INSTANTIATE), inst.instantiate)
-    for inst in instances:
-        call(inst, "initialise", inst.step_name(Step.SETUP), inst.setup_experiment, t0, t_stop)
-        inst.state = "ok"
-    for inst in instances:
-        call(inst, "initialise", inst.step_name(Step.SET_PARAMETERS), inst.set_parameters)
-    for inst in instances:
-        call(inst, "initialise", inst.step_name(Step.ENTER_INIT), inst.enter_initialization)
-    for inst in instances:
-        if inst.plan.input_values:
-            call(inst, "initialise", inst.step_name(Step.SET_INPUT_STARTS), inst.set_parameters,
-                 inst.plan.input_values)
-    for inst in instances:
-        call(inst, "initialise", inst.step_name(Step.GET_INITIAL_OUTPUTS), inst.get_outputs, values)
-    # Propagate the initial outputs along the connections, in the step order, until they
-    # settle (an acyclic system settles within len(order) passes).
-    for _ in range(len(order) + 1):
-        before = list(values)
-        for inst in order:
-            call(inst, "initialise", inst.step_name(Step.SET_INITIAL_INPUTS), inst.set_inputs, values)
-            call(inst, "initialise", inst.step_name(Step.SET_PARAMETER_LINKS), inst.set_init_links, values)
-            call(inst, "initialise", inst.step_name(Step.GET_INITIAL_OUTPUTS), inst.get_outputs, values)
-        if values == before:
-            break
-    for inst in instances:
-        call(inst, "initialise", inst.step_name(Step.EXIT_INIT), inst.exit_initialization)
-    for inst in instances:
-        call(inst, "initialise", inst.step_name(Step.GET_OUTPUTS_AFTER_INIT), inst.get_outputs, values)
-        inst.bind_step()
-
-
-def same_value(vtype: str, given: Any, read: Any) -> bool:
-    """Whether an FMU's value ``read`` back is the value ``given`` of type ``vtype`` it was set.
-
-    Integers, Enumeration, Boolean, String and Binary (hexadecimal text): equal; an array element
-    by element. Real and Float32: the same number (bit equality,
-    NaN equal to NaN: what an FMU that keeps a double gives), or the value rounded to the
-    nearest float32 when that is finite (an FMU that stores its variable in single precision
-    gives that and nothing else). Any other difference, however small, is a value the FMU
-    did not keep.
-    """
-    if isinstance(given, list):  # an FMI 3.0 array: element by element
-        return isinstance(read, list) and len(read) == len(given) and all(
-            same_value(vtype, g, r) for g, r in zip(given, read, strict=True))
-    if vtype in ("Real", "Float32"):
-        g, r = float(given), float(read)
-        if g == r or (math.isnan(g) and math.isnan(r)):
-            return True
-        with np.errstate(over="ignore"):
-            single = float(np.float32(g))
-        return single == r and math.isfinite(single)  # out of float32's range is no rounding
-    if vtype == "Boolean":
-        return bool(given) == bool(read)
-    if vtype in ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64"):
-        return int(given) == int(read)
-    return str(given) == str(read)
-
-
-def ignored_values(inst: Instance) -> list[str]:
-    """The values the run set on ``inst`` (parameters and start values) that it reports
-    otherwise after its initialization, each as a sentence naming component.variable, the
-    value set and the value read. Inputs and parameters fed by a connection are left out
-    (the connection gives them their value)."""
-    cp = inst.plan
-    fed = {(link.value_reference, link.type) for link in (*cp.inputs, *cp.init_links)}
-    given = [(vr, vtype, value) for vr, vtype, value in (*cp.parameters, *cp.input_values) if (vr, vtype) not in fed]
-    if not given:
-        return []
-    refs = [(vr, vtype) for vr, vtype, _ in given]
-    sizes = [len(value) if isinstance(value, list) else None for _, _, value in given]
-    read = call(inst, "initialise", inst.step_name(Step.READ_BACK), inst.read_values,
-                refs, *([sizes] if any(s is not None for s in sizes) else []))
-    return [f"{inst.name}.{cp.set_names.get((vr, vtype), f'#{vr}')}: the run set {value!r}, the FMU reports "
-            f"{got!r} after its initialization (it ignored or reset the value)"
-            for (vr, vtype, value), got in zip(given, read, strict=True) if not same_value(vtype, value, got)]
-
-
-#: the steps the C loop takes between two returns to Python (its row buffer: this many rows)
-_C_BLOCK = 512
-
-
-def _c_steps(fast: CLoop, gauss_seidel: bool, t0: float, h: float, k0: int, k1: int, values: list[Any],
-             recorder: ResultRecorder) -> tuple[float, Instance, list[Any], str, int] | None:
-    """Steps k0 .. k1 - 1 through the C loop, their rows recorded; a failed call's (time,
-    instance, row of its step, function, status), or None."""
-    c0 = k0
-    while c0 < k1:
-        c1 = min(k1, c0 + _C_BLOCK)
-        rows, failed, row = fast.steps(gauss_seidel, t0, h, c0, c1, values)
-        recorder.add_block(rows)
-        if failed is not None:
-            k, position, function, status = failed
-            return t0 + k * h, fast.order[position], row, function, status
-        c0 += len(rows)
-        if c0 < c1:  # a stop request (a signal) ended the block early: taken now, else stepped on
-            fast.take_signal()
-    return None
-
-
-def _loop(
-    plan: Plan,
-    order: list[Instance],
-    values: list[Any],
-    recorder: ResultRecorder,
-    progress: ProgressCallback | None,
-) -> tuple[float, str | None]:
-    """The stepping loop; returns the final time and, if an FMU asked to terminate, why.
-    Raises :class:`~rapm_cosim.master.failures.Failure`."""
-    t0, h, n_steps, t_stop = plan.start_time, plan.step_size, plan.n_steps, plan.stop_time
-    every = plan.options.report_every
-    gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL
-    # row positions (value index + 1) recorded after the step (Gauss-Seidel only): the
-    # discrete feedthrough outputs, held over [t_k, t_k+1)
-    after = [s.index for s in plan.slots if s.read_after_step] if gauss_seidel else []
-    record = recorder.add
-    # the continuous feedthrough values are read into the row after the inputs are set
-    steppers = [(inst, inst.set_inputs, inst.do_step, inst.get_outputs, inst.get_at_inputs) for inst in order]
-    readers = [(inst, get_now) for inst, _, _, _, get_now in steppers if get_now is not None]
-    # Gauss-Seidel: row t_k holds values of t_k only. A component's continuous feedthrough
-    # values are read with its inputs taken from the row as it stands when the component's
-    # turn comes (the states of t_k, the feedthrough values of t_k of the components before
-    # it, their discrete values held from t_k; an algebraic loop is broken with the values
-    # read after the step to t_k), then its step gets its inputs as before (``values``)
-    held_after = set(after)
-    gs_steps = [(inst, set_inputs, do_step, get_outputs, get_now,
-                 [s.index for s in inst.plan.slots if s.index in held_after])
-                for inst, set_inputs, do_step, get_outputs, get_now in steppers]
-    inst: Instance | None = None
-    t = t0
-    row: list[Any] = []
-    fast = prepare_c_loop(order, len(values), after, min(every, _C_BLOCK))
-    for k0 in range(0, n_steps, every):
-        k1 = min(n_steps, k0 + every)
-        # the C loop's rows are stored and written here, outside the handling of the FMUs'
-        # failures (a full disk is not a component's failure: it is raised as it is)
-        failed = _c_steps(fast, gauss_seidel, t0, h, k0, k1, values, recorder) if fast is not None else None
-        try:
-            if failed is not None:  # raised as the Python loop raises it
-                t, inst, row, function, status = failed
-                raise_call_status(function, status)
-            if fast is None:
-                for k in range(k0, k1):
-                    t = t0 + k * h
-                    row = [t, *values]  # values at t_k, before any component steps
-                    if gauss_seidel:
-                        for inst, set_inputs, do_step, get_outputs, get_now, held in gs_steps:  # (inst names the failing component)
-                            if get_now is not None:  # its row values: its inputs from the row
-                                inst.set_inputs(row[1:])
-                                get_now(row)
-                            set_inputs(values)
-                            do_step(t, h)
-                            get_outputs(values)
-                            for i in held:
-                                row[i + 1] = values[i]
-                    else:
-                        for inst, set_inputs, _, _, _ in steppers:  # noqa: B007
-                            set_inputs(values)
-                        for inst, get_now in readers:  # noqa: B007
-                            get_now(row)
-                        for inst, _, do_step, _, _ in steppers:  # noqa: B007
-                            do_step(t, h)
-                        for inst, _, _, get_outputs, _ in steppers:  # noqa: B007
-                            get_outputs(values)
-                    record(row)
-        except Exception as exc:
-            assert inst is not None
-            return _step_failed(exc, plan, order, inst, values, row, recorder, t)
-        recorder.flush()
-        if progress is not None:
-            progress(t0 + k1 * h, t_stop)
-    t_end = t0 + n_steps * h
-    _final_row(t_end, values, readers, recorder, after, gauss_seidel)
-    return t_end, None
-
-
-def _step_failed(exc: Exception, plan: Plan, order: list[Instance], inst: Instance, values: list[Any],
-                 row: list[Any], recorder: ResultRecorder, t: float) -> tuple[float, str | None]:
-    """A call of ``inst``'s in the step from ``t`` raised ``exc``: the end of a run the FMU
-    asked to terminate (:func:`_terminated`), or :class:`Failure` raised."""
-    function, status = status_of(exc)
-    if inst.is_terminate_request(function, status):
-        return _terminated(plan, order, inst, values, row, recorder)
-    recorder.flush()  # the rows of the steps that completed
-    if function == "fmpy call":
-        function = inst.step_name(Step.DO_STEP)
-    detail = str(exc) if status in ("exception", "refused") else ""
-    raise Failure(inst, function, status, detail, time=t, phase="step") from exc
-
-
-def _final_row(t_end: float, values: list[Any], readers: list[tuple[Instance, Any]],
-               recorder: ResultRecorder, after: list[int], gauss_seidel: bool) -> None:
-    """Record the row at t_N: every value known there; the continuous feedthrough values
-    read after the inputs of t_N are set (Gauss-Seidel: from the row, as at every t_k)."""
-    final = [t_end, *values]
-    inst: Instance | None = None
-    try:
-        for inst, get_now in readers:
-            inst.set_inputs(final[1:] if gauss_seidel else values)
-            get_now(final)
-    except Exception as exc:
-        recorder.flush()
-        function, status = status_of(exc)
-        assert inst is not None
-        raise Failure(inst, inst.step_name(Step.FINAL_VALUES) if function == "fmpy call"
-                      else function, status, str(exc) if status in ("exception", "refused") else "",
-                      time=t_end, phase="step") from exc
-    recorder.add(final, missing=[i + 1 for i in after])
-    recorder.flush()
-
-
-def _terminated(plan: Plan, order: list[Instance], inst: Instance, values: list[Any], row: list[Any],
-                recorder: ResultRecorder) -> tuple[float, str | None]:
-    """An FMU asked to end the run in its step from t_k (``row``): record the row at t_k as
-    far as it is known and, if the FMU reached a later time (``fmi2LastSuccessfulTime``), the
-    row there; returns that time and the reason."""
-    t = float(row[0])
-    h = plan.step_size
-    gauss_seidel = plan.algorithm is Algorithm.GAUSS_SEIDEL
-    inst.state = "discard"
-    stepped = order[: order.index(inst)]  # the components whose step from t_k completed
-    if not gauss_seidel:
-        for other in stepped:
-            call(other, "step", other.step_name(Step.GET_OUTPUTS), other.get_outputs, values)
-    done = {s.index for other in stepped for s in other.plan.slots}
-    own = {s.index for s in inst.plan.slots}
-    reached = inst.last_successful_time()
-    progressed = reached is not None and t < reached <= t + h * (1 + 1e-9)
-    if progressed:
-        # the terminating FMU's values where it stopped (FMI 2.0 allows fmi2GetXxx after the discard)
-        call(inst, "step", inst.step_name(Step.GET_OUTPUTS_AT_LAST), inst.get_outputs, values)
-    missing: list[int] = []
-    if gauss_seidel:
-        stepped_from_tk = done | own if progressed else done
-        for s in plan.slots:
-            if s.read_after_step and s.index in stepped_from_tk:
-                row[s.index + 1] = values[s.index]
-            elif s.read_after_step or (s.read_at_inputs and s.index not in done | own):
-                missing.append(s.index + 1)
-    recorder.add(row, missing=missing)
-    end = t
-    if progressed:
-        assert reached is not None
-        # the others' values are known there only if it is t_k+1 and they stepped to it; a
-        # discrete feedthrough value held from there on is not (Gauss-Seidel, as at t_N)
-        known = own | done if math.isclose(reached, t + h, rel_tol=1e-12, abs_tol=1e-12 * h) else own
-        recorder.add([reached, *values], missing=[s.index + 1 for s in plan.slots
-                                                  if s.index not in known or (gauss_seidel and s.read_after_step)])
-        end = reached
-    recorder.flush()
-    reason = (f"component {inst.name!r} asked to end the run at t = {end!r} s "
-              f"({inst.termination_note(t, reached)}): {inst.failure_text()}")
-    log.info("%s", reason)
-    return end, reason

@@ -66,7 +66,7 @@ class Instance:
     lifecycle: :class:`rapm_cosim.master.instances1.Instance1` (FMI 1.0 co-simulation),
     :class:`rapm_cosim.master.instances3.Instance3` (FMI 3.0 co-simulation) and the
     model-exchange instances of :mod:`rapm_cosim.master.model_exchange` (FMI 1.0, 2.0, 3.0).
-    The stepping loop (:mod:`rapm_cosim.master.cosim`) calls the same methods of each:
+    The stepping loop (:mod:`rapm_cosim.master.stepping`) calls the same methods of each:
     ``instantiate``, ``set_parameters``, ``setup_experiment``, ``enter_initialization``,
     ``exit_initialization``, ``set_inputs``, ``do_step`` (``bind_step``), ``get_outputs``,
     ``close``.

@@ -12,7 +12,7 @@ Two bases:
 - :class:`FmuBase`: an ``.ssd``/``.ssp`` and its FMUs carried as bytes (a
   :class:`Bundle`): each worker writes them once into its own cache folder (no shared
   disk) and runs them with the fmpy master, keeping its FMU instances between runs
-  (:class:`~rapm_cosim.master.cosim.InstanceCache`, ``fmi2Reset``).
+  (:class:`~rapm_cosim.master.instance_cache.InstanceCache`, ``fmi2Reset``).
 
 :func:`execute` never raises for a run that fails: the record says ``status = "failed"``
 with the component, the time and the message.
@@ -234,7 +234,7 @@ class _WorkerState:
         if not self.reuse:
             return None
         if self.cache is None:
-            from rapm_cosim.master.cosim import InstanceCache
+            from rapm_cosim.master.instance_cache import InstanceCache
 
             self.cache = InstanceCache()
         return self.cache
