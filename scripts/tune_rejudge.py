@@ -19,7 +19,8 @@ from pathlib import Path
 
 from rapm_cosim.app.progress import Progress
 from rapm_cosim.app.studies import Exec
-from rapm_cosim.study.tune_report import TUNE_JSON, markdown, rejudge, with_readme_section
+from rapm_cosim.study.tune_report import markdown, with_readme_section
+from rapm_cosim.study.tune_run import TUNE_JSON, rejudge
 
 ROOT = Path(__file__).resolve().parents[1]
 

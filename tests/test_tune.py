@@ -404,7 +404,8 @@ def test_the_sets_judged_again_give_the_same_medians_and_keep_the_runs(tmp_path:
     """rejudge (scripts/tune_rejudge.py): a document's sets run again on its held-out plants give
     its medians bit for bit, now with each plant's run; more plants extend the same draws."""
     from rapm_cosim.app.studies import Exec
-    from rapm_cosim.study.tune_report import markdown, rejudge
+    from rapm_cosim.study.tune_report import markdown
+    from rapm_cosim.study.tune_run import rejudge
 
     _tiny(tmp_path / "tune")
     doc = json.loads((tmp_path / "tune" / "tune.json").read_text())

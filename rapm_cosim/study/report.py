@@ -337,12 +337,12 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
              maxiter: int = 5, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
              weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
              tol: float = 0.01, patience: int = 2) -> StudyReport:
-    """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_report.run_tune`;
+    """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_run.run_tune`;
     default: the five tunable controllers, the three conditions of :data:`rapm_cosim.study.tune.CONDITIONS`).
     Bad names, weights, conditions or stop rules are refused before the folder is claimed."""
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers
-    from rapm_cosim.study.tune_report import check_conditions, check_weights
-    from rapm_cosim.study.tune_report import run_tune as run
+    from rapm_cosim.study.tune_run import check_conditions, check_weights
+    from rapm_cosim.study.tune_run import run_tune as run
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
@@ -368,7 +368,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     from rapm_cosim.common.errors import ParameterError
     from rapm_cosim.study import tune_check as tc
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers, sets
-    from rapm_cosim.study.tune_report import check_conditions, check_weights
+    from rapm_cosim.study.tune_run import check_conditions, check_weights
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
