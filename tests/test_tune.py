@@ -14,7 +14,8 @@ import pytest
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.study.execute import InProcessBase
-from rapm_cosim.study.tune import HELD_OUT, TRAINING, Objective, held_out_study, sets, training_study, tune
+from rapm_cosim.study.tune import HELD_OUT, TRAINING, Objective, held_out_study, sets, training_study
+from rapm_cosim.study.tune_search import tune
 
 OK = {"status": "ok", "bounded": True, "saturated": False}
 
@@ -124,8 +125,8 @@ def _tiny(out: Path) -> Any:
 
 
 def test_the_report_states_objective_budget_sets_and_writes_fronts_per_condition(tmp_path: Path) -> None:
-    from rapm_cosim.study.tune import StopRule
     from rapm_cosim.study.tune_report import markdown, readme_section
+    from rapm_cosim.study.tune_search import StopRule
 
     rep = _tiny(tmp_path)
     md = rep.markdown
@@ -216,7 +217,7 @@ def test_every_tunable_controller_has_knobs_whose_bounds_hold_its_defaults() -> 
 
 
 def test_the_stop_rule_is_the_stated_one() -> None:
-    from rapm_cosim.study.tune import StopRule
+    from rapm_cosim.study.tune_search import StopRule
 
     rule = StopRule(maxiter=5, tol=0.01, patience=2)
     assert not rule.converged([1.0, 0.999], 1e3)               # not yet 2 generations
@@ -231,7 +232,8 @@ def test_the_stop_rule_is_the_stated_one() -> None:
 def test_the_search_minimises_within_its_bounds_and_stops_by_its_rule() -> None:
     """Differential evolution on a known bowl (no runs): it gets close to the optimum, never
     leaves the bounds, and stops as soon as the rule says (or at the budget)."""
-    from rapm_cosim.study.tune import Condition, Search, StopRule
+    from rapm_cosim.study.tune import Condition
+    from rapm_cosim.study.tune_search import Search, StopRule
 
     s = Search("ctc-integral", Objective(), Condition(), 10, StopRule(maxiter=60, tol=1e-9, patience=5), seed=3)
     target = np.array([3.5, 2.0, 4.0])  # log10 Kp, Kd, Ki
@@ -262,7 +264,7 @@ def test_the_search_minimises_within_its_bounds_and_stops_by_its_rule() -> None:
 
 def test_a_candidate_seen_before_is_not_run_again(tmp_path: Path) -> None:
     """Two weights of one controller share the initial population: its runs happen once."""
-    from rapm_cosim.study.tune import StopRule, Task, tune_all
+    from rapm_cosim.study.tune_search import StopRule, Task, tune_all
 
     calls: dict[str, list[tuple[int, int, int]]] = {}
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from rapm_cosim.study import tune_check as tc
-from rapm_cosim.study.tune import KNOBS, TRAINING, Condition, StopRule
+from rapm_cosim.study.tune import KNOBS, TRAINING, Condition
+from rapm_cosim.study.tune_search import StopRule
 
 TINY = TRAINING.__class__("training", 1, TRAINING.seed, TRAINING.noise_seed, 0.05)
 

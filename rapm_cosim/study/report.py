@@ -340,9 +340,10 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
     """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_run.run_tune`;
     default: the five tunable controllers, the three conditions of :data:`rapm_cosim.study.tune.CONDITIONS`).
     Bad names, weights, conditions or stop rules are refused before the folder is claimed."""
-    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers
+    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers
     from rapm_cosim.study.tune_run import check_conditions, check_weights
     from rapm_cosim.study.tune_run import run_tune as run
+    from rapm_cosim.study.tune_search import StopRule
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
@@ -367,8 +368,9 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
 
     from rapm_cosim.common.errors import ParameterError
     from rapm_cosim.study import tune_check as tc
-    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers, sets
+    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers, sets
     from rapm_cosim.study.tune_run import check_conditions, check_weights
+    from rapm_cosim.study.tune_search import StopRule
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)

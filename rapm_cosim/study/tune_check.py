@@ -12,7 +12,7 @@
   seeds (its initial population and its draws); the best J of the restarts must agree within
   :data:`AGREE` (max / min - 1), else the search *disagrees* with itself.
 
-Every evaluation goes through one store (the tuner's own, :class:`rapm_cosim.study.tune._Runner`):
+Every evaluation goes through one store (the tuner's own, :class:`rapm_cosim.study.tune_search._Runner`):
 a candidate already run is not run again. :func:`cost` counts the runs a check needs.
 """
 
@@ -29,20 +29,8 @@ import numpy as np
 
 from rapm_cosim.study import tune_answer as ta
 from rapm_cosim.study.tables import outcome
-from rapm_cosim.study.tune import (
-    KNOBS,
-    TRAINING,
-    BatchProgress,
-    Condition,
-    Objective,
-    RunSet,
-    StopRule,
-    Task,
-    _key,
-    _Runner,
-    candidate_params,
-    tune_all,
-)
+from rapm_cosim.study.tune import KNOBS, TRAINING, Condition, Objective, RunSet, candidate_params
+from rapm_cosim.study.tune_search import BatchProgress, StopRule, Task, _key, _Runner, tune_all
 
 #: controllers with at most this many knobs get the grid reference; the others restarts
 GRID_MAX_KNOBS = 3

@@ -11,11 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.study import tune_answer as ta
-from rapm_cosim.study.tune import (
-    Condition,
-    TuneResult,
-)
+from rapm_cosim.study.tune import Condition
 from rapm_cosim.study.tune_report import NOISE
+from rapm_cosim.study.tune_search import TuneResult
 
 __all__ = ["convergence_figure", "pareto_figure"]
 

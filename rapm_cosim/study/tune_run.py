@@ -27,16 +27,13 @@ from rapm_cosim.study.tune import (
     STOP_TIME,
     Condition,
     Objective,
-    StopRule,
-    Task,
-    TuneResult,
     check_controllers,
     held_out_study,
     sets,
-    tune_all,
 )
 from rapm_cosim.study.tune_figures import convergence_figure, pareto_figure
 from rapm_cosim.study.tune_report import README_SECTION, markdown, readme_section
+from rapm_cosim.study.tune_search import StopRule, Task, TuneResult, tune_all
 
 __all__ = ["TUNE_JSON", "WEIGHTS", "answers", "check_conditions", "check_weights", "held_out_specs", "initial_velocity", "label", "rejudge", "reproduce_command", "run_tune", "ssv_name"]
 
