@@ -35,19 +35,15 @@ __all__ = ["FMI2_TERMINATED", "Instance", "converts", "release_folders"]
 
 
 log = logging.getLogger("rapm_cosim.master")
-
 fmu_log = logging.getLogger("rapm_cosim.master.fmu")
 
 _LEVEL = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
           logging.INFO)
-
 _CTYPE: dict[str, Any] = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
           "Enumeration": ctypes.c_int, "String": ctypes.c_char_p}
-
 #: fmi2StatusKind fmi2Terminated (fmi2FunctionTypes.h: DoStepStatus 0, PendingStatus 1,
 #: LastSuccessfulTime 2, Terminated 3)
 FMI2_TERMINATED = 3
-
 FMI2_LAST_SUCCESSFUL_TIME = 2
 
 

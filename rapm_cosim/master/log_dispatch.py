@@ -20,7 +20,6 @@ class LogSink(Protocol):
 _LOG_SINKS: dict[int, LogSink] = {}
 
 _ENV_IDS = itertools.count(1)
-
 _DISPATCHER: Any = None
 
 

@@ -21,7 +21,6 @@ __all__ = ["ProgressCallback"]
 
 log = logging.getLogger("rapm_cosim.master")
 
-
 ProgressCallback = Callable[[float, float], None]
 
 

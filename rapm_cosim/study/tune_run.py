@@ -42,7 +42,6 @@ log = logging.getLogger(__name__)
 
 #: the metrics record of every tune write-up (full precision: what the tests compare with)
 TUNE_JSON = "tune.json"
-
 #: the weights of TV(tau) of ``tune`` by default (a front of three points per controller)
 WEIGHTS = (0.1, 1.0, 10.0)
 

@@ -179,10 +179,10 @@ def _read_description(data: bytes, place: _Place, collect: bool = False) -> Syst
     )
 
 
+
 #: systems nested at most this deep (in one description), and descriptions (x-ssp-definition,
 #: x-ssp-package) at most this deep
 MAX_DEPTH = 32
-
 
 def _parse_description(data: bytes, place: _Place, report: _Report, units: dict[str, Unit],
                        name: str | None) -> tuple[ET.Element | None, SystemNode | None]:
