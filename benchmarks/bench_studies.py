@@ -55,9 +55,9 @@ def _verdict(ok: bool) -> str:
 
 
 def _dask_started_before(st: Study, base: InProcessBase, out: Path, startups: list[float]) -> float:
-    """A LocalCluster started (the engine's, :func:`~rapm_cosim.study.engine.local_dask_cluster`)
+    """A LocalCluster started (the engine's, :func:`~rapm_cosim.study.executor_dask.local_dask_cluster`)
     before the timed batch, which runs on it through its address, as ``--scheduler`` does."""
-    from rapm_cosim.study.engine import local_dask_cluster
+    from rapm_cosim.study.executor_dask import local_dask_cluster
 
     t_start = time.perf_counter()
     with local_dask_cluster(2) as address:
@@ -67,14 +67,14 @@ def _dask_started_before(st: Study, base: InProcessBase, out: Path, startups: li
 
 def _dask_default_monitors(st: Study, base: InProcessBase, out: Path) -> float:
     """The engine's LocalCluster with distributed's monitors at their default rates."""
-    from rapm_cosim.study import engine
+    from rapm_cosim.study import executor_dask
 
-    quiet = engine.QUIET_DASK_CONFIG
-    engine.QUIET_DASK_CONFIG = {}
+    quiet = executor_dask.QUIET_DASK_CONFIG
+    executor_dask.QUIET_DASK_CONFIG = {}
     try:
         return _time(st, base, out, executor="dask", workers=2)
     finally:
-        engine.QUIET_DASK_CONFIG = quiet
+        executor_dask.QUIET_DASK_CONFIG = quiet
 
 
 def _throughput(runs: int, stop: float, repeat: int, which: str, single: bool, tmp: Path) -> None:

@@ -6,7 +6,7 @@ import os
 import signal
 from pathlib import Path
 
-from rapm_cosim.study.engine import read_table
+from rapm_cosim.study.run_log import read_table
 
 
 def table_rows(path: Path) -> list[dict[str, str]]:

@@ -115,7 +115,7 @@ def test_dask_scheduler_and_worker_subprocesses(tmp_path: Path, fmu_base) -> Non
 def _dask_settings() -> dict:
     import dask
 
-    from rapm_cosim.study.engine import QUIET_DASK_CONFIG
+    from rapm_cosim.study.executor_dask import QUIET_DASK_CONFIG
 
     return {k: dask.config.get(k) for k in QUIET_DASK_CONFIG}
 
@@ -126,11 +126,11 @@ def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monke
     ``distributed`` section included)."""
     import dask
 
-    from rapm_cosim.study import engine
+    from rapm_cosim.study import executor_dask
     from rapm_cosim.study.execute import InProcessBase
 
     seen: dict[str, object] = {}
-    real = engine._dask_client
+    real = executor_dask._dask_client
 
     def spying(scheduler):
         client = real(scheduler)
@@ -138,15 +138,15 @@ def test_the_engines_localcluster_runs_with_quiet_monitors(tmp_path: Path, monke
         seen["scheduler"] = client.run_on_scheduler(_dask_settings)
         return client
 
-    monkeypatch.setattr(engine, "_dask_client", spying)
+    monkeypatch.setattr(executor_dask, "_dask_client", spying)
     import distributed  # noqa: F401  (its defaults loaded, as in any caller that used Dask before)
 
     before = dask.config.get("distributed")
     st = study_from_dict({"controllers": ["ctc"], "samples": 1, "seed": 1, "stop_time": 0.05})
     res = run_batch(st, InProcessBase(), tmp_path / "d", executor="dask", workers=1)
     assert res.failed == 0
-    assert seen["workers"] == [engine.QUIET_DASK_CONFIG]
-    assert seen["scheduler"] == engine.QUIET_DASK_CONFIG
+    assert seen["workers"] == [executor_dask.QUIET_DASK_CONFIG]
+    assert seen["scheduler"] == executor_dask.QUIET_DASK_CONFIG
     assert dask.config.get("distributed") == before
     assert dask.config.get("distributed.worker.profile.enabled") is True
 
@@ -178,7 +178,7 @@ def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkey
     import distributed
 
     from rapm_cosim.app.studies import Exec
-    from rapm_cosim.study import engine
+    from rapm_cosim.study import executor_dask
 
     started: list[object] = []
     real = distributed.LocalCluster
@@ -196,6 +196,6 @@ def test_a_session_keeps_one_localcluster_for_every_batch(tmp_path: Path, monkey
         first = ex.run(st, tmp_path / "a")
         second = ex.run(st, tmp_path / "b")
     assert ex.scheduler is None
-    assert started == [engine.QUIET_DASK_CONFIG]
+    assert started == [executor_dask.QUIET_DASK_CONFIG]
     serial = Exec().run(st, tmp_path / "serial")
     assert table_rows(first.table) == table_rows(second.table) == table_rows(serial.table)

@@ -15,9 +15,11 @@ import pytest
 from study_helpers import WorkerKiller, table_rows
 
 from rapm_cosim.common.errors import ParameterError
-from rapm_cosim.study.engine import StudyError, read_table, run_batch
+from rapm_cosim.study.engine import run_batch
 from rapm_cosim.study.execute import InProcessBase
+from rapm_cosim.study.run_log import read_table
 from rapm_cosim.study.spec import Study, load_study, study_from_dict
+from rapm_cosim.study.workers import StudyError
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP = 0.3

@@ -8,8 +8,8 @@ import re
 import sys
 from pathlib import Path
 
-from rapm_cosim.study.engine import TABLE_FIXED, TABLE_TAIL, read_table
 from rapm_cosim.study.execute import SUMMARY
+from rapm_cosim.study.run_log import TABLE_FIXED, TABLE_TAIL, read_table
 from rapm_cosim.study.spec import load_study
 
 ROOT = Path(__file__).resolve().parents[1]

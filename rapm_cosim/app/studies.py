@@ -72,7 +72,7 @@ class Exec:
         if not (self.dask and self.scheduler is None):
             yield self
             return
-        from rapm_cosim.study.engine import local_dask_cluster
+        from rapm_cosim.study.executor_dask import local_dask_cluster
 
         with local_dask_cluster(self.workers) as address:
             self.scheduler = address
