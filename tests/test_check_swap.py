@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from rapm_cosim.app.check_swap import SwapArgumentError, check_swap, parse_renames, write_mapping
-from rapm_cosim.app.check_swap.comparison import _normalise
+from rapm_cosim.app.check_swap.ports import _normalise
 from rapm_cosim.app.cli import main
 from rapm_cosim.master.units import parse_unit, unit_transformation
 

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from rapm_cosim.app.studies import Exec, run_montecarlo
+from rapm_cosim.app.studies import Exec
+from rapm_cosim.study.report import run_montecarlo
 
 ROOT = Path(__file__).resolve().parents[1]
 FP = json.loads((ROOT / "docs" / "studies" / "fingerprints.json").read_text())

@@ -247,7 +247,8 @@ def test_study_commands_refuse_another_study_and_report_resumed_runs(tmp_path: P
 
 
 def test_a_grid_study_is_summarised_per_grid_point_with_a_figure(tmp_path: Path) -> None:
-    from rapm_cosim.app.studies import Exec, run_file
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.report import run_file
 
     study = tmp_path / "grid.json"
     study.write_text(json.dumps({"name": "grid", "controllers": ["ctc"], "stop_time": 0.05,
@@ -294,7 +295,8 @@ def test_a_law_the_fmu_base_cannot_run_is_refused_before_any_run(tmp_path: Path)
 def test_a_study_file_sweeping_fewer_than_30_plants_says_so(tmp_path: Path) -> None:
     """Issue 19: sweeps over 30 plants by default; a study file's own ``samples`` stands, and its
     summary says when a grid point rests on fewer plants."""
-    from rapm_cosim.app.studies import Exec, run_file
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.report import run_file
 
     spec = {"name": "few", "controllers": ["ctc"], "stop_time": 0.05, "grid": {"trajectory.omega": [1.0, 2.0]},
             "distributions": {"plant.m_payload": {"kind": "uniform", "lo": 0.0, "hi": 1.0}}, "samples": 2}

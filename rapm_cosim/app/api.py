@@ -35,7 +35,7 @@ from rapm_cosim.model.parameters import ManipulatorParams
 from rapm_cosim.sim.metrics import Metrics
 
 if TYPE_CHECKING:
-    from rapm_cosim.app.check_swap.comparison import SwapReport
+    from rapm_cosim.app.check_swap.report import SwapReport
     from rapm_cosim.app.paper import PaperReport
 
 __all__ = [

@@ -1,6 +1,6 @@
 """The ``rapm-cosim study ...`` and ``rapm-cosim tune`` commands: how their studies run
 (:class:`Exec`: base, executor, workers, Dask). The write-ups (tables, summaries, figures)
-are :mod:`rapm_cosim.study.report`'s; they are importable from here too. Nothing here prints.
+are :mod:`rapm_cosim.study.report`'s. Nothing here prints.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from pathlib import Path
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.study.engine import BatchResult, Progress, run_batch
 from rapm_cosim.study.execute import Base, Bundle, InProcessBase, bundle_from_system
-from rapm_cosim.study.report import StudyReport, run_fair, run_file, run_montecarlo, run_sweep, run_tune
 from rapm_cosim.study.spec import Study
 
 
@@ -88,4 +87,4 @@ class Exec:
                          overwrite=self.overwrite)
 
 
-__all__ = ["Exec", "StudyReport", "run_fair", "run_file", "run_montecarlo", "run_sweep", "run_tune"]
+__all__ = ["Exec"]

@@ -79,23 +79,11 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from rapm_cosim.fmu.interface import Variable
-from rapm_cosim.fmu.slave_core import (
-    ALLOW_MIXED_VERSIONS,
-    INITIALIZATION,
-    INSTANTIATED,
-    MODES,
-    STATE_FORMAT,
-    STEPPING,
-    TERMINATED,
-    ComponentSlaveCore,
-    FmiCallRefused,
-    _fmi_entry,
-    bundled_version,
-    keep_module_globals,
-)
+from rapm_cosim.fmu.slave_core import ComponentSlaveCore, FmiCallRefused, _fmi_entry, keep_module_globals
 
-__all__ = ["ALLOW_MIXED_VERSIONS", "INITIALIZATION", "INSTANTIATED", "MODES", "STATE_FORMAT", "STEPPING",
-           "TERMINATED", "ComponentSlave", "FmiCallRefused", "bundled_version", "keep_module_globals"]
+#: ``keep_module_globals`` is what each FMI 2.0 slave script calls at top level (the FMI 3.0 one,
+#: :mod:`rapm_cosim.fmu.slave3`, has its own), so it is imported from here
+__all__ = ["ComponentSlave", "FmiCallRefused", "keep_module_globals"]
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output, "parameter": Fmi2Causality.parameter}

@@ -56,18 +56,14 @@ def label(controller: str, condition: Condition, w_tv: float | None) -> str:
     return f"{controller}@{condition.tag}" if w_tv is None else f"{controller}-w{w_tv:g}@{condition.tag}"
 
 
-def _weights(weights: Sequence[float]) -> list[float]:
+def check_weights(weights: Sequence[float]) -> list[float]:
+    """The weights of TV(tau), checked (ParameterError naming ``weights`` or the objective's field)."""
     ws = [float(w) for w in weights]
     if not ws or len(set(ws)) != len(ws):
         raise ParameterError("weights", list(weights), "one or more distinct weights of TV(tau)")
     for w in ws:
         Objective(w_tv=w)  # refuses a negative or non-finite weight, by name
     return ws
-
-
-def check_weights(weights: Sequence[float]) -> list[float]:
-    """The weights of TV(tau), checked (ParameterError naming ``weights`` or the objective's field)."""
-    return _weights(weights)
 
 
 def check_conditions(conditions: Sequence[Condition | tuple[float, float]]) -> list[Condition]:
@@ -207,7 +203,7 @@ def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc")
     from rapm_cosim.master.ssp import write_parameter_values
 
     ctrls = check_controllers(controllers)
-    ws = _weights(weights)
+    ws = check_weights(weights)
     conds = check_conditions(conditions)
     rule = StopRule(maxiter, tol, patience)
     train, hold = sets(plants, held_out, stop_time)

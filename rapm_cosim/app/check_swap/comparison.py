@@ -12,7 +12,7 @@ from typing import Any
 
 from rapm_cosim.app.check_swap.fmu_info import CAPABILITIES, FmuInfo, Port, SwapArgumentError, read_fmu
 from rapm_cosim.app.check_swap.loops import check_dependencies, shipped
-from rapm_cosim.app.check_swap.ports import PortChoice, _normalise, map_ports, parse_renames
+from rapm_cosim.app.check_swap.ports import PortChoice, map_ports
 from rapm_cosim.app.check_swap.report import Add, Difference, PortMapping, SwapReport, describe_transformation
 from rapm_cosim.app.systems import NATIVE_SYSTEMS, SYSTEMS, VARIANT_SYSTEMS, interface_of, system_models
 from rapm_cosim.master.ssp import LinearTransformation
@@ -306,7 +306,4 @@ def _note_extra_ports(report: SwapReport, add: Add) -> None:
         add("extra-port", bn, None, pb.causality, "note", f"B has an extra {pb.causality} {bn!r}{extra}")
 
 
-#: ``Difference``, ``PortMapping``, ``SwapReport`` (:mod:`~rapm_cosim.app.check_swap.report`) and
-#: ``parse_renames``, ``_normalise`` (:mod:`~rapm_cosim.app.check_swap.ports`) are importable from here too
-__all__ = ["COMPONENT_MODELS", "Difference", "PortMapping", "SwapReport", "_normalise", "check_swap",
-           "parse_renames"]
+__all__ = ["COMPONENT_MODELS", "check_swap"]
