@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.common.files import ExtractionBudget
+from rapm_cosim.common.archives import ExtractionBudget
 from rapm_cosim.master.dependencies import declared_dependencies, feedthrough
 from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.fmi3 import INTEGER_RANGES, element_names, fixed_shape, is_fmi3, master_view, unsupported_reason

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from rapm_cosim.common.files import atomic_write_text
+from rapm_cosim.common.atomic import atomic_write_text
 from rapm_cosim.study import catalog, plots
 from rapm_cosim.study.engine import BatchResult, Progress
 from rapm_cosim.study.execute import Base, Bundle
@@ -98,7 +98,7 @@ def _claim(out: Path, kind: str, spec: Mapping[str, Any], ex: Runner) -> None:
     folder's lock: nothing is removed while another process (a batch in it) holds it."""
     import hashlib
 
-    from rapm_cosim.common.files import locked
+    from rapm_cosim.common.locks import locked
     from rapm_cosim.study.engine import claim_folder
 
     doc = {"report": kind, "base": ex.base, "spec": dict(spec)}
@@ -337,12 +337,13 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
              maxiter: int = 5, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
              weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
              tol: float = 0.01, patience: int = 2) -> StudyReport:
-    """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_report.run_tune`;
+    """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_run.run_tune`;
     default: the five tunable controllers, the three conditions of :data:`rapm_cosim.study.tune.CONDITIONS`).
     Bad names, weights, conditions or stop rules are refused before the folder is claimed."""
-    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers
-    from rapm_cosim.study.tune_report import check_conditions, check_weights
-    from rapm_cosim.study.tune_report import run_tune as run
+    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers
+    from rapm_cosim.study.tune_run import check_conditions, check_weights
+    from rapm_cosim.study.tune_run import run_tune as run
+    from rapm_cosim.study.tune_search import StopRule
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
@@ -367,8 +368,9 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
 
     from rapm_cosim.common.errors import ParameterError
     from rapm_cosim.study import tune_check as tc
-    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, StopRule, check_controllers, sets
-    from rapm_cosim.study.tune_report import check_conditions, check_weights
+    from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers, sets
+    from rapm_cosim.study.tune_run import check_conditions, check_weights
+    from rapm_cosim.study.tune_search import StopRule
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
@@ -394,7 +396,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; budget: popsize "
                     f"{popsize}, {rule.describe()}.", "", *check.markdown()]) + "\n"
     path = out / "check.md"
-    from rapm_cosim.common.files import atomic_write_text
+    from rapm_cosim.common.atomic import atomic_write_text
 
     atomic_write_text(path, md)
     return StudyReport(out, md, [], [path], 0)

@@ -1,6 +1,6 @@
 """Writing SSP 1.0: ``.ssd`` files, ``.ssp`` archives and ``.ssv`` parameter sets, atomically.
 
-Every file is written through :func:`rapm_cosim.common.files.atomic_output` (a reader sees
+Every file is written through :func:`rapm_cosim.common.atomic.atomic_output` (a reader sees
 the old or the new file, never half of one). The writer (:func:`write_ssd`,
 :func:`write_ssp`) produces what libcosim (``CosimExecution.from_ssp_file``) loads:
 libcosim reads only component-level parameter bindings and only the first parameter set of
@@ -25,7 +25,7 @@ import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from rapm_cosim.common.files import atomic_output, atomic_write_bytes
+from rapm_cosim.common.atomic import atomic_output, atomic_write_bytes
 from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.names import check_system_names
 from rapm_cosim.master.ssp.annotations import write_experiment
@@ -49,7 +49,7 @@ from rapm_cosim.master.ssp.model import (
     SystemDescription,
     Unit,
 )
-from rapm_cosim.master.ssp.reader import _is_uri, materialize_fmu
+from rapm_cosim.master.ssp.sources import _is_uri, materialize_fmu
 from rapm_cosim.master.ssp.values import format_value
 from rapm_cosim.master.units import parse_unit
 
@@ -267,7 +267,7 @@ def write_ssd(
 
     Component sources name files relative to the new file's directory (an absolute source
     inside it is written relative). The reader takes only files inside the ``.ssd``'s folder
-    (:func:`~rapm_cosim.master.ssp.reader.contained_source`), so a source that resolves
+    (:func:`~rapm_cosim.master.ssp.sources.contained_source`), so a source that resolves
     outside it (``../x.fmu``, an absolute path elsewhere, a link to a file elsewhere) is
     refused (:class:`SspError` naming the component), or with ``link_fmus`` its FMU is
     hard-linked (copied where a link cannot be made) into :func:`linked_fmu_dir` beside the
