@@ -145,7 +145,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
-    from rapm_cosim.app.systems import STOP_TIME, shipped_system
+    from rapm_cosim.app.systems import STOP_TIME, named_system
     from rapm_cosim.build.fmus import build_all
     from rapm_cosim.master import CosimWarning, RunOptions, run
     from rapm_cosim.sim.runner import simulate
@@ -160,7 +160,7 @@ def main() -> int:
               f" {'in-proc us/step':>16s} {'co-sim us/step':>15s}")
         for system, ctrl in (("rose-ctc", "ctc"), ("rose-rafsmsc", "rafsmsc")):
             inproc, _ = best(lambda c=ctrl: simulate(c, args.scenario, stop_time=STOP_TIME), args.repeat)
-            desc = shipped_system(system, fmu_dir, args.scenario)
+            desc = named_system(system, fmu_dir, args.scenario)
             cosim, _ = best(lambda d=desc: run(d, RunOptions()), args.repeat)
             n = round(STOP_TIME / 1e-3)
             print(f"{system:14s} {inproc:10.3f}s {cosim:8.3f}s {cosim / inproc:6.2f} {STOP_TIME / cosim:11.1f}x"

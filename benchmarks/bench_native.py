@@ -106,7 +106,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
-    from rapm_cosim.app.systems import STOP_TIME, scenario_parameters, shipped_system
+    from rapm_cosim.app.systems import STOP_TIME, named_system, scenario_parameters
     from rapm_cosim.build.fmus import build_all
     from rapm_cosim.master import CosimWarning, RunOptions, run
 
@@ -136,7 +136,7 @@ def main() -> int:
               f" {'speed-up':>9s} {'max|diff| vs python':>20s}")
         replay = {}
         for system in ("rose-ctc", "rose-rafsmsc"):
-            desc = shipped_system(system, fmu_dir, args.scenario)
+            desc = named_system(system, fmu_dir, args.scenario)
             ref, ref_best = None, None
             for label, swaps in configs_of(system).items():
                 opts = RunOptions(fmus=swaps, skip_unknown_parameters=True)

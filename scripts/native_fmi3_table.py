@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rapm_cosim.app.systems import NATIVE_FMI3_SYSTEMS, native_fmi3_system, native_scenarios, native_system
+from rapm_cosim.app.systems import SYSTEM_TABLE, named_system, native_scenarios
 from rapm_cosim.build.native import TWINS, build_all_native_fmi3, build_native
 from rapm_cosim.master.cosim import run
 from rapm_cosim.master.plan import RunOptions
@@ -60,10 +60,13 @@ def main(argv: list[str] | None = None) -> int:
         failed = False
         print("| system | scenario | algorithm | FMI 3.0 | rows | columns | max abs difference (column) |")
         print("| --- | --- | --- | --- | --- | --- | --- |")
-        for name, (base, _comps) in NATIVE_FMI3_SYSTEMS.items():
+        for row in SYSTEM_TABLE:
+            if row.kind != "native" or row.fmi_version != 3:
+                continue
+            base = row.name.removesuffix("-fmi3")  # the FMI 2.0 native system it equals
             for scenario in args.scenario or native_scenarios():
                 for algorithm in ("gauss-seidel", "jacobi"):
-                    failed |= _compare(fmus, name, base, scenario, algorithm, args.stop_time)
+                    failed |= _compare(fmus, row.name, base, scenario, algorithm, args.stop_time)
     return 1 if failed else 0
 
 
@@ -71,9 +74,9 @@ def _compare(fmus: Path, name: str, base: str, scenario: str, algorithm: str, st
     """Print the rows of ``name``'s variants against ``base`` (FMI 2.0); True if one differs."""
     failed = False
     options = RunOptions(stop_time=stop_time, algorithm=algorithm)
-    ref = run(native_system(base, fmus, scenario), options)
+    ref = run(named_system(base, fmus, scenario), options)
     for label, comps in VARIANTS.items():
-        res = run(native_fmi3_system(name, fmus, scenario, comps), options)
+        res = run(named_system(name, fmus, scenario, comps), options)
         diff, where = max_difference(res, ref)
         failed |= diff != 0.0
         shown = "0.0 (every column)" if diff == 0.0 else f"{diff!r} ({where})"

@@ -297,7 +297,7 @@ def test_written_mapping_carries_the_transformations_to_the_master(plant, varian
 
 @pytest.mark.parametrize("system", ["rose-ctc", "rose-rafsmsc"])
 def test_written_mapping_of_a_renamed_plant_runs_like_the_original(plant, variants, fmu_dir, tmp_path, system):
-    from rapm_cosim.app.systems import shipped_system
+    from rapm_cosim.app.systems import named_system
 
     out = tmp_path / "swap.ssd"
     assert main(["check-swap", str(plant), str(variants["renamed"]), "--write-mapping", str(out),
@@ -311,7 +311,7 @@ def test_written_mapping_of_a_renamed_plant_runs_like_the_original(plant, varian
         else "RafsmscController.fmu")), sources
     assert all((tmp_path / s).is_file() and not (tmp_path / s).is_symlink() for s in sources)
     swapped = _quiet_run(out)
-    original = _quiet_run(shipped_system(system, fmu_dir, "offset"))
+    original = _quiet_run(named_system(system, fmu_dir, "offset"))
     assert len(swapped.time) == len(original.time) == 6284
     for a_col, b_col in (("plant.x", "plant.X"), ("plant.y", "plant.y"), ("plant.vx", "plant.v_x")):
         assert np.max(np.abs(swapped.columns[b_col] - original.columns[a_col])) <= 1e-9, b_col

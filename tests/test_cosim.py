@@ -114,10 +114,10 @@ def test_master_runs_the_written_ssd(tmp_path, fmu_dir):
 def test_an_unconnected_input_warns_unless_it_is_bound(fmu_dir):
     import warnings
 
-    from rapm_cosim.app.systems import shipped_system
+    from rapm_cosim.app.systems import named_system
     from rapm_cosim.master import CosimWarning, RunOptions, check_system
 
-    system = shipped_system("rose-ctc", fmu_dir)  # binds plant.f_ext_x, f_ext_y to 0
+    system = named_system("rose-ctc", fmu_dir)  # binds plant.f_ext_x, f_ext_y to 0
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CosimWarning)
         check_system(system, RunOptions())

@@ -443,7 +443,7 @@ def test_an_fmu_of_ours_failing_at_initialisation_returns_error_and_is_freed(fmu
     """The C loader returns fmi2Error where pythonfmu returns fmi2Fatal (the instance is
     intact), so the master frees the instance instead of leaking it (FMI 2.0: no call after
     fatal, not even fmi2FreeInstance)."""
-    from rapm_cosim.app.systems import shipped_system
+    from rapm_cosim.app.systems import named_system
     from rapm_cosim.master import instances
     from rapm_cosim.master.cosim import run
     from rapm_cosim.master.errors import CosimError
@@ -458,7 +458,7 @@ def test_an_fmu_of_ours_failing_at_initialisation_returns_error_and_is_freed(fmu
         closed.append((self.name, f"{before}->{self.state}"))
 
     monkeypatch.setattr(instances.Instance, "close", close)
-    system = shipped_system("rose-ctc", fmu_dir)
+    system = named_system("rose-ctc", fmu_dir)
     with pytest.raises(CosimError, match=r"component 'plant' .*returned error") as info:
         run(system, RunOptions(stop_time=0.01, parameters={"plant.m_a1": -1.0}))
     assert info.value.phase == "initialise"

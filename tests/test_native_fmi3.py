@@ -206,21 +206,21 @@ def _same_columns(a, b) -> None:
                          ids=["all-fmi3", "fmi3-plant", "fmi3-trajectory-controller"])
 def test_the_fmi3_native_system_and_mixed_ones_give_the_fmi2_columns_bit_for_bit(
         native_fmi3_fmus: Path, fmi3: tuple[str, ...], algorithm: str) -> None:
-    from rapm_cosim.app.systems import native_fmi3_system, native_system
+    from rapm_cosim.app.systems import named_system
 
     options = RunOptions(stop_time=0.5, algorithm=algorithm)
-    ref = run(native_system("rose-ctc-native", native_fmi3_fmus, "uncertain"), options)
-    res = run(native_fmi3_system("rose-ctc-native-fmi3", native_fmi3_fmus, "uncertain", fmi3), options)
+    ref = run(named_system("rose-ctc-native", native_fmi3_fmus, "uncertain"), options)
+    res = run(named_system("rose-ctc-native-fmi3", native_fmi3_fmus, "uncertain", fmi3), options)
     _same_columns(res, ref)
     assert {c for c, path in res.fmus.items() if path.endswith("-fmi3.fmu")} == set(fmi3)
     assert np.ptp(res["plant.x"]) > 1e-3  # the loop moves the plant
 
 
 def test_kept_fmi3_native_instances_are_reset_and_rerun_with_other_parameters(native_fmi3_fmus: Path) -> None:
-    from rapm_cosim.app.systems import native_fmi3_system, native_system
+    from rapm_cosim.app.systems import named_system
     from rapm_cosim.master.instances import InstanceCache
 
-    system = native_fmi3_system("rose-ctc-native-fmi3", native_fmi3_fmus, "nominal")
+    system = named_system("rose-ctc-native-fmi3", native_fmi3_fmus, "nominal")
     cache = InstanceCache()
     options = RunOptions(stop_time=0.2)
     other = RunOptions(stop_time=0.2, parameters={"plant.m_payload": 0.5})
@@ -232,24 +232,25 @@ def test_kept_fmi3_native_instances_are_reset_and_rerun_with_other_parameters(na
         cache.close()
     assert cache.loads == 3 and cache.resets == 6
     _same_columns(first, third)
-    _same_columns(first, run(native_system("rose-ctc-native", native_fmi3_fmus, "nominal"), options))
-    _same_columns(second, run(native_system("rose-ctc-native", native_fmi3_fmus, "nominal"), other))
+    _same_columns(first, run(named_system("rose-ctc-native", native_fmi3_fmus, "nominal"), options))
+    _same_columns(second, run(named_system("rose-ctc-native", native_fmi3_fmus, "nominal"), other))
     assert not np.array_equal(first["plant.x"], second["plant.x"])
 
 
 def test_the_written_fmi3_native_systems_run_and_equal_the_fmi2_ones(native_fmi3_fmus: Path) -> None:
-    from rapm_cosim.app.systems import NATIVE_FMI3_SYSTEMS, native_scenarios, native_system, write_native_fmi3_systems
+    from rapm_cosim.app.building import write_systems
+    from rapm_cosim.app.systems import named_system, native_scenarios
 
-    written = write_native_fmi3_systems(native_fmi3_fmus)
-    assert "rose-ctc-native-fmi3" in NATIVE_FMI3_SYSTEMS
+    written = write_systems(native_fmi3_fmus, 3, kind="native")
+    names = ("rose-ctc-native-fmi3", "rose-rafsmsc-native-fmi3")
     assert [p.name for p in written] == [name + ("" if s == "nominal" else f"-{s}") + ".ssd"
-                                         for name in NATIVE_FMI3_SYSTEMS for s in native_scenarios()]
+                                         for name in names for s in native_scenarios()]
     path = native_fmi3_fmus / "rose-ctc-native-fmi3-disturbance.ssd"
     text = path.read_text()
     for model in ("RoseTrajectoryNative", "CtcControllerNative", "RapmPlantNative"):
         assert f'source="{model}-fmi3.fmu"' in text
     options = RunOptions(stop_time=0.3)
-    _same_columns(run(path, options), run(native_system("rose-ctc-native", native_fmi3_fmus, "disturbance"), options))
+    _same_columns(run(path, options), run(named_system("rose-ctc-native", native_fmi3_fmus, "disturbance"), options))
 
 
 def test_the_build_entry_point_writes_the_fmi3_fmus_and_systems_beside_the_fmi2_ones(
@@ -285,11 +286,12 @@ def test_build_native_fmu_builds_either_version_and_refuses_others(tmp_path: Pat
 @pytest.mark.parametrize("model", MODELS)
 def test_check_swap_says_the_fmi3_build_is_a_drop_in_for_the_fmi2_one(native_fmi3_fmus: Path, model: str,
                                                                        run_process) -> None:
-    from rapm_cosim.app.systems import NATIVE_SYSTEMS
+    from rapm_cosim.app.systems import SYSTEM_TABLE
 
-    role = {m: c for _base, models in NATIVE_SYSTEMS.values() for c, m in models.items()}
+    native = [r for r in SYSTEM_TABLE if r.kind == "native" and r.fmi_version == 2]
+    role = {m: c for r in native for c, m in r.models.items()}
     # no --component: A's model name is a native twin's, whose systems are the all-native ones
-    holding = ", ".join(name for name, (_base, models) in NATIVE_SYSTEMS.items() if model in models.values())
+    holding = ", ".join(r.name for r in native if model in r.models.values())
     proc = run_process([sys.executable, "-m", "rapm_cosim", "check-swap",
                         str(native_fmi3_fmus / f"{model}.fmu"), str(_fmi3(native_fmi3_fmus, model))],
                        capture_output=True, text=True, timeout=600)

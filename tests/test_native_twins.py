@@ -236,13 +236,13 @@ def test_build_writes_the_all_native_system_and_run_and_export_take_it(tmp_path,
 
 @pytest.mark.parametrize("name", ["rose-ctc-native", "rose-rafsmsc-native"])
 def test_a_native_system_in_the_noise_scenario_is_refused_naming_why(name):
-    from rapm_cosim.app.systems import native_system
+    from rapm_cosim.app.systems import named_system
     from rapm_cosim.common.errors import ParameterError
 
     with pytest.raises(ParameterError, match=r"scenario = 'noise' is invalid: expected one of nominal, uncertain, "
                                              rf"disturbance, offset for {name} \(its native controller has "
                                              r"no measurement noise\)"):
-        native_system(name, ".", "noise")
+        named_system(name, ".", "noise")
 
 
 def test_a_study_on_the_native_system_keeps_its_native_controller(fmu_dir) -> None:

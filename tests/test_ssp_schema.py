@@ -153,12 +153,11 @@ def test_the_writer_makes_system_names_identifiers(tmp_path: Path) -> None:
 
 
 def test_build_ssd_files_are_valid(tmp_path: Path, ssd_schema) -> None:  # type: ignore[no-untyped-def]
-    from rapm_cosim.app.systems import SYSTEMS, write_shipped_ssd
-    from rapm_cosim.sim.scenarios import SCENARIOS
+    from rapm_cosim.app.systems import SYSTEM_TABLE, write_shipped_ssd
 
-    for name in SYSTEMS:
-        for scenario in SCENARIOS:
-            path = write_shipped_ssd(name, tmp_path, scenario)
+    for row in SYSTEM_TABLE:
+        for scenario in row.scenarios:
+            path = write_shipped_ssd(row.name, tmp_path, scenario)
             data = path.read_bytes()
             assert_valid(ssd_schema, data, path.name)
             assert_units_defined(data, path.name)

@@ -1,24 +1,16 @@
-"""Build the FMUs and write the shipped systems beside them: what ``rapm-cosim build`` writes,
-and what the commands that need FMUs (``run``, ``paper``, ``export``) write when the FMU folder
-is incomplete, so the two never differ.
+"""Build the FMUs and write the systems beside them: what ``rapm-cosim build`` writes, and
+what the commands that need FMUs (``run``, ``paper``, ``export``) write when the FMU folder is
+incomplete, so the two never differ.
 
-Into one folder: ``RapmPlant.fmu``, ``RoseTrajectory.fmu``, ``CtcController.fmu``,
-``RafsmscController.fmu``, the native twins ``RapmPlantNative.fmu``, ``RoseTrajectoryNative.fmu``,
-``CtcControllerNative.fmu``, ``RafsmscControllerNative.fmu`` (when a C compiler is at hand), the
-shipped systems ``rose-ctc.ssd``, ``rose-rafsmsc.ssd`` (nominal parameters) and
-``rose-ctc-<scenario>.ssd``, ``rose-rafsmsc-<scenario>.ssd`` for the other scenarios, and the
-all-native ``rose-ctc-native.ssd``, ``rose-rafsmsc-native.ssd`` and
-``rose-ctc-native-<scenario>.ssd``, ``rose-rafsmsc-native-<scenario>.ssd`` (every scenario but ``noise``),
-and the controller variants ``rose-rafsmsc-sampled``, ``rose-ctc-integral``, ``rose-ctc-sampled``
-(``[-<scenario>].ssd``, every scenario). Every one runs by name (:func:`built_system`).
-
-``rapm-cosim build --fmi-version 3`` (:func:`build` with ``fmi_version=3``) writes the FMI 3.0
-builds instead, beside the FMI 2.0 ones and never over them: ``RapmPlant-fmi3.fmu``,
-``RoseTrajectory-fmi3.fmu``, ``CtcController-fmi3.fmu``, ``RafsmscController-fmi3.fmu`` (every
-Python FMU), the native ones from the same C sources (``<model>Native-fmi3.fmu``), and the
-systems that use them, ``rose-ctc-fmi3.ssd``, ``rose-rafsmsc-fmi3.ssd``,
-``rose-ctc-fmi3-<scenario>.ssd``, ``rose-rafsmsc-fmi3-<scenario>.ssd`` and the all-native
-``rose-ctc-native-fmi3[-<scenario>].ssd``, ``rose-rafsmsc-native-fmi3[-<scenario>].ssd``.
+Both follow the one table of systems, :data:`rapm_cosim.app.systems.SYSTEM_TABLE`: ``build``
+(FMI version 2, the default) builds the FMUs of its FMI 2.0 rows (``<model>.fmu``: the Python
+FMUs and their native twins, the latter when a C compiler is at hand) and writes each FMI 2.0
+row in each of its scenarios as ``<name>[-<scenario>].ssd`` (``rose-ctc.ssd``,
+``rose-ctc-offset.ssd``, ``rose-ctc-native.ssd``, ...); ``rapm-cosim build --fmi-version 3``
+(:func:`build` with ``fmi_version=3``) builds the FMI 3.0 builds of the FMI 3.0 rows' models
+instead, beside the FMI 2.0 ones and never over them (``RapmPlant-fmi3.fmu``,
+``RapmPlantNative-fmi3.fmu``, ...), and writes those rows (``rose-ctc-fmi3[-<scenario>].ssd``,
+``rose-ctc-native-fmi3[-<scenario>].ssd``, ...). Every one runs by name (:func:`built_system`).
 """
 
 from __future__ import annotations
@@ -26,21 +18,10 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from rapm_cosim.app.systems import (
-    FMI3_SYSTEMS,
-    NATIVE_FMI3_SYSTEMS,
-    NATIVE_SYSTEMS,
-    SYSTEMS,
-    VARIANT_SYSTEMS,
-    build_command,
-    named_system,
-    native_scenarios,
-    ssd_name,
-    write_shipped_ssd,
-)
+from rapm_cosim.app import systems as table
+from rapm_cosim.app.systems import build_command, named_system, ssd_name, write_shipped_ssd
 from rapm_cosim.common.errors import NotBuiltError
 from rapm_cosim.master.ssp import SystemDescription
-from rapm_cosim.sim.scenarios import SCENARIOS
 
 log = logging.getLogger(__name__)
 
@@ -56,42 +37,32 @@ def shipped_ssd_paths(fmu_dir: Path | str) -> list[Path]:
     Returns
     -------
     list[Path]
-        One per shipped system and scenario.
+        One per FMI 2.0 system of the table and scenario it is written for.
     """
     d = Path(fmu_dir)
-    return [d / ssd_name(name, scen) for name, scen in _systems()]
+    return [d / ssd_name(name, scen) for name, scen in table.written_systems(2)]
 
 
-def _systems() -> list[tuple[str, str]]:
-    """(system, scenario) of every ``.ssd`` written: the shipped systems in every scenario, the
-    native ones in every scenario they run (:func:`rapm_cosim.app.systems.native_scenarios`)."""
-    return ([(name, scen) for name in SYSTEMS for scen in SCENARIOS]
-            + [(name, scen) for name in NATIVE_SYSTEMS for scen in native_scenarios()]
-            + [(name, scen) for name in VARIANT_SYSTEMS for scen in SCENARIOS])
-
-
-def _systems3() -> list[tuple[str, str]]:
-    """(system, scenario) of every ``.ssd`` of the FMI 3.0 build: the FMI 3.0 systems in every scenario."""
-    return ([(name, scen) for name in FMI3_SYSTEMS for scen in SCENARIOS]
-            + [(name, scen) for name in NATIVE_FMI3_SYSTEMS for scen in native_scenarios()])
-
-
-def write_systems(fmu_dir: Path | str, fmi_version: int = 2) -> list[Path]:
-    """Write every shipped system in every scenario as ``fmu_dir/<system>[-<scenario>].ssd``.
+def write_systems(fmu_dir: Path | str, fmi_version: int = 2, kind: str | None = None) -> list[Path]:
+    """Write every system of FMI version ``fmi_version`` (and ``kind``, if given) in every
+    scenario it is written for (:func:`rapm_cosim.app.systems.written_systems`) as
+    ``fmu_dir/<system>[-<scenario>].ssd``.
 
     Parameters
     ----------
     fmu_dir : Path or str
         The folder holding the FMUs (the ``.ssd`` files name them relative to it).
     fmi_version : int, default 2
-        3: the FMI 3.0 systems (``rose-ctc-fmi3[-<scenario>].ssd``) instead.
+        3: the FMI 3.0 systems (``rose-ctc-fmi3[-<scenario>].ssd``, ...) instead.
+    kind : str, optional
+        Only the rows of this kind (``shipped``, ``variant``, ``native``).
 
     Returns
     -------
     list[Path]
         The files written.
     """
-    return [write_shipped_ssd(name, fmu_dir, scen) for name, scen in (_systems3() if fmi_version == 3 else _systems())]
+    return [write_shipped_ssd(name, fmu_dir, scen) for name, scen in table.written_systems(fmi_version, kind)]
 
 
 def build(fmu_dir: Path | str = "fmus", fmi_version: int = 2) -> list[Path]:
@@ -118,7 +89,7 @@ def build(fmu_dir: Path | str = "fmus", fmi_version: int = 2) -> list[Path]:
     """
     from rapm_cosim.build.fmus import build_all
 
-    built = list(build_all(fmu_dir, fmi_version=fmi_version).values())
+    built = list(build_all(fmu_dir, models=table.built_models(fmi_version), fmi_version=fmi_version).values())
     systems = write_systems(fmu_dir, fmi_version)
     for p in systems:
         log.info("wrote %s", p)
@@ -145,7 +116,7 @@ def ensure_built(fmu_dir: Path | str) -> list[Path]:
     from rapm_cosim.build.fmus import ensure_fmus
 
     d = Path(fmu_dir)
-    ensure_fmus(d)
+    ensure_fmus(d, table.built_models(2))
     if all(p.exists() for p in shipped_ssd_paths(d)):
         return []
     written = write_systems(d)
@@ -157,8 +128,8 @@ def build_fmi3_native_fmus_and_systems(fmu_dir: Path | str = "fmus") -> list[Pat
     """The native part of ``rapm-cosim build --fmi-version 3``: build the FMI 3.0 builds of the
     native FMUs (``<model>-fmi3.fmu``, :func:`rapm_cosim.build.native.build_all_native_fmi3`)
     into ``fmu_dir`` and write the FMI 3.0 native systems beside them
-    (``rose-ctc-native-fmi3[-<scenario>].ssd``,
-    :func:`rapm_cosim.app.systems.write_native_fmi3_systems`), each file logged at INFO.
+    (the native rows of FMI version 3 of :data:`rapm_cosim.app.systems.SYSTEM_TABLE`,
+    ``rose-ctc-native-fmi3[-<scenario>].ssd``, ...), each file logged at INFO.
 
     Parameters
     ----------
@@ -175,13 +146,12 @@ def build_fmi3_native_fmus_and_systems(fmu_dir: Path | str = "fmus") -> list[Pat
     NativeBuildError
         A build failed (no C compiler: the message says how to get one).
     """
-    from rapm_cosim.app.systems import write_native_fmi3_systems
     from rapm_cosim.build.native import build_all_native_fmi3
 
-    built = build_all_native_fmi3(fmu_dir)
+    built = build_all_native_fmi3(fmu_dir, [m for m in table.built_models(3) if m.endswith("Native")])
     for p in built:
         log.info("built %s (FMI 3.0)", p)
-    systems = write_native_fmi3_systems(fmu_dir)
+    systems = write_systems(fmu_dir, 3, kind="native")
     for p in systems:
         log.info("wrote %s", p)
     return built + systems

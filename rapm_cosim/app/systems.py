@@ -1,9 +1,10 @@
-"""The shipped systems ``rose-ctc`` and ``rose-rafsmsc`` and the scenarios as parameter sets;
-the variants, all-native and FMI 3.0 systems built on them; every one by name
-(:func:`system_names`, :func:`named_system`).
+"""Every system ``rapm-cosim build`` writes, as one table (:data:`SYSTEM_TABLE`, one
+:class:`SystemRow` per system, every family and every FMI version), and every one by name
+(:func:`system_names`, :func:`named_system`); the scenarios as parameter sets.
 
 Each system has three components, ``trajectory`` (RoseTrajectory), ``controller``
-(CtcController or RafsmscController) and ``plant`` (RapmPlant), wired:
+(CtcController, RafsmscController or a variant) and ``plant`` (RapmPlant), or their native
+twins or FMI 3.0 builds, wired:
 
     trajectory.{x_d, y_d, vx_d, vy_d, ax_d, ay_d} -> controller.{same names}
     plant.{x, y, vx, vy}                         -> controller.{x, y, vx, vy}
@@ -12,12 +13,18 @@ Each system has three components, ``trajectory`` (RoseTrajectory), ``controller`
 (the plant's ``f_ext_x``, ``f_ext_y`` are not connected; they are bound to 0 N, and
 the ``disturbance`` scenario uses the plant's built-in force profile). A scenario is a set of
 parameter bindings on ``plant`` and ``controller``
-(:func:`rapm_cosim.sim.scenarios.scenario_parameters`, also importable from here).
+(:func:`rapm_cosim.sim.scenarios.scenario_parameters`, also importable from here). A row
+names the model of each component's FMU and the FMI version it is built for; the table
+drives what ``rapm-cosim build`` builds and writes (:mod:`rapm_cosim.app.building`), the
+names, and the table of docs/reference.md (:func:`markdown_table`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.fmu.interface import INTERFACES, STEP, FmuInterface
@@ -32,172 +39,108 @@ from rapm_cosim.master.ssp import (
     SystemDescription,
     write_ssd,
 )
-from rapm_cosim.sim.scenarios import scenario_parameters
+from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
 
-#: system name -> controller model name
-SYSTEMS = {"rose-ctc": "CtcController", "rose-rafsmsc": "RafsmscController"}
-#: the all-native variants, written by ``rapm-cosim build`` as ``.ssd`` files beside the FMUs:
-#: name -> (the shipped system it equals, component -> native model)
-NATIVE_SYSTEMS = {"rose-ctc-native": ("rose-ctc", {"trajectory": "RoseTrajectoryNative",
-                                                   "controller": "CtcControllerNative",
-                                                   "plant": "RapmPlantNative"}),
-                  "rose-rafsmsc-native": ("rose-rafsmsc", {"trajectory": "RoseTrajectoryNative",
-                                                           "controller": "RafsmscControllerNative",
-                                                           "plant": "RapmPlantNative"})}
-#: the variants written by ``rapm-cosim build`` as ``.ssd`` files beside the FMUs, in every scenario:
-#: name -> (the shipped system it is built on, component -> model of the FMU swapped in)
-VARIANT_SYSTEMS = {"rose-rafsmsc-sampled": ("rose-rafsmsc", {"controller": "RafsmscSampledController"}),
-                   "rose-ctc-integral": ("rose-ctc", {"controller": "CtcIntegralController"}),
-                   "rose-ctc-sampled": ("rose-ctc", {"controller": "CtcSampledController"})}
-
-#: the FMI 3.0 variants, written by ``rapm-cosim build --fmi-version 3`` beside the FMI 3.0 FMUs:
-#: name -> the shipped system it equals (each FMU ``<model>-fmi3.fmu`` instead of ``<model>.fmu``)
-FMI3_SYSTEMS = {"rose-ctc-fmi3": "rose-ctc", "rose-rafsmsc-fmi3": "rose-rafsmsc"}
-#: the scenarios a native system is not written for: the native controller has no
-#: measurement noise (it refuses noise_pos, noise_vel other than 0)
-NATIVE_UNSUPPORTED_SCENARIOS = ("noise",)
-#: the FMI 3.0 native systems (``rapm-cosim build --fmi-version 3``), one per native system:
-#: ``<native system>-fmi3`` -> (the FMI 2.0 native system it equals, the components whose FMU is
-#: the FMI 3.0 build ``<model>-fmi3.fmu`` of :mod:`rapm_cosim.build.native_fmi3`: all)
-NATIVE_FMI3_SYSTEMS = {f"{name}-fmi3": (name, tuple(models)) for name, (_base, models) in NATIVE_SYSTEMS.items()}
 #: the run of the paper, t in [0, 2 pi] on a 1 ms grid (the last grid point before 2 pi)
 STOP_TIME = STOP
 MEASURED = ("x", "y", "vx", "vy")
+#: the components of every system, in the order of the ``.ssd``
+COMPONENTS = ("trajectory", "controller", "plant")
+#: the FMI versions a system is built for (``rapm-cosim build --fmi-version``)
+FMI_VERSIONS = (2, 3)
+#: the scenarios a native system is not written for: the native controller has no
+#: measurement noise (it refuses noise_pos, noise_vel other than 0)
+NATIVE_UNSUPPORTED_SCENARIOS = ("noise",)
+_NATIVE_WHY = "its native controller has no measurement noise"
 
-__all__ = ["FMI3_SYSTEMS", "MEASURED", "NATIVE_SYSTEMS", "NATIVE_UNSUPPORTED_SCENARIOS", "STOP_TIME", "SYSTEMS",
-           "VARIANT_SYSTEMS", "fmi3_system", "native_system", "native_scenarios", "scenario_parameters",
-           "shipped_system", "variant_system", "write_shipped_ssd"]
-__all__ += ["build_command", "named_system", "ssd_name", "system_models", "system_names",
-            "unknown_system_error", "interface_of"]
-
-
-def _connectors(model: str) -> tuple[Connector, ...]:
-    iface = INTERFACES[model]
-    kinds = {"input": "input", "output": "output", "parameter": "parameter"}
-    return tuple(Connector(v.name, kinds[v.causality], v.type, v.unit) for v in iface.variables)
-
-
-def _binding(values: dict) -> ParameterBinding:
-    return ParameterBinding.from_values(values)
+__all__ = ["COMPONENTS", "MEASURED", "NATIVE_UNSUPPORTED_SCENARIOS", "STOP_TIME", "SYSTEM_TABLE", "SystemRow",
+           "build_command", "built_models", "interface_of", "markdown_table", "named_system", "native_scenarios", "row",
+           "scenario_parameters", "ssd_name", "system_models", "system_names", "unknown_system_error",
+           "write_shipped_ssd", "written_systems"]
 
 
-def shipped_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
-    """System ``name`` with its FMUs taken from ``fmu_dir`` and the scenario's parameters bound."""
-    try:
-        ctrl_model = SYSTEMS[name]
-    except KeyError:
-        from rapm_cosim.common.validation import did_you_mean
+@dataclass(frozen=True)
+class SystemRow:
+    """One system ``rapm-cosim build`` writes: ``<name>[-<scenario>].ssd`` for each of its
+    ``scenarios``, beside its FMUs ``<model>.fmu`` (``<model>-fmi3.fmu`` for ``fmi_version`` 3).
 
-        raise ParameterError("system", name, f"one of {', '.join(SYSTEMS)} or a path to an .ssd/.ssp"
-                             f"{did_you_mean(name, SYSTEMS)}") from None
-    fmu_dir = Path(fmu_dir)
-    values = scenario_parameters(scenario)
-    per: dict[str, dict[str, float | int | bool]] = {"plant": {}, "controller": {}}
-    for key, v in values.items():
-        comp, var = key.split(".", 1)
-        per[comp][var] = v
-    # the external-force inputs are not connected: bound to 0 N (scenarios use the plant's force profile)
-    per["plant"].update(f_ext_x=0.0, f_ext_y=0.0)
-    comps = (
-        Component("trajectory", str(fmu_dir / "RoseTrajectory.fmu"), _connectors("RoseTrajectory")),
-        Component("controller", str(fmu_dir / f"{ctrl_model}.fmu"), _connectors(ctrl_model),
-                  (_binding(per["controller"]),)),
-        Component("plant", str(fmu_dir / "RapmPlant.fmu"), _connectors("RapmPlant"), (_binding(per["plant"]),)),
-    )
-    conns = ([Connection("trajectory", n, "controller", n) for n in TRAJECTORY_OUTPUTS]
-             + [Connection("plant", n, "controller", n) for n in MEASURED]
-             + [Connection("controller", n, "plant", n) for n in TORQUES])
-    return SystemDescription(name=name, components=comps, connections=tuple(conns),
-                             default_experiment=DefaultExperiment(0.0, STOP_TIME, STEP))
+    ``base`` is the shipped system it is built on (its connections and parameter bindings; the
+    shipped systems name themselves); ``kind`` says what is swapped in: ``shipped`` (the Python
+    FMUs), ``variant`` (another Python controller), ``native`` (the C twins); ``why``: why the
+    scenarios left out are (the refusal of one says so)."""
+
+    name: str
+    base: str
+    kind: Literal["shipped", "variant", "native"]
+    #: component -> the model of its FMU (:data:`COMPONENTS`; the FMI 3.0 builds have the FMI 2.0 models' names)
+    models: Mapping[str, str]
+    fmi_version: int = 2
+    scenarios: tuple[str, ...] = field(default_factory=lambda: tuple(SCENARIOS))
+    why: str = ""
+
+    def __post_init__(self) -> None:
+        if tuple(self.models) != COMPONENTS:
+            raise ParameterError(f"{self.name}.models", ", ".join(self.models), ", ".join(COMPONENTS))
+        if self.fmi_version not in FMI_VERSIONS:
+            raise ParameterError(f"{self.name}.fmi_version", self.fmi_version, " or ".join(map(str, FMI_VERSIONS)))
+        unknown = [s for s in self.scenarios if s not in SCENARIOS]
+        if unknown or not self.scenarios:
+            raise ParameterError(f"{self.name}.scenarios", ", ".join(unknown) or "(none)",
+                                 f"some of {', '.join(SCENARIOS)}")
+
+    def fmu_file(self, component: str, fmi_version: int | None = None) -> str:
+        """The file name of ``component``'s FMU (``fmi_version``: the row's by default)."""
+        version = self.fmi_version if fmi_version is None else fmi_version
+        return f"{self.models[component]}{'-fmi3' if version == 3 else ''}.fmu"
+
+
+def _models(controller: str, native: bool = False) -> dict[str, str]:
+    suffix = "Native" if native else ""
+    return {"trajectory": f"RoseTrajectory{suffix}", "controller": f"{controller}{suffix}",
+            "plant": f"RapmPlant{suffix}"}
+
+
+_NATIVE = tuple(s for s in SCENARIOS if s not in NATIVE_UNSUPPORTED_SCENARIOS)
+
+#: every system ``rapm-cosim build`` writes, in the order of :func:`system_names`
+SYSTEM_TABLE: tuple[SystemRow, ...] = (
+    SystemRow("rose-ctc", "rose-ctc", "shipped", _models("CtcController")),
+    SystemRow("rose-rafsmsc", "rose-rafsmsc", "shipped", _models("RafsmscController")),
+    SystemRow("rose-rafsmsc-sampled", "rose-rafsmsc", "variant", _models("RafsmscSampledController")),
+    SystemRow("rose-ctc-integral", "rose-ctc", "variant", _models("CtcIntegralController")),
+    SystemRow("rose-ctc-sampled", "rose-ctc", "variant", _models("CtcSampledController")),
+    SystemRow("rose-ctc-native", "rose-ctc", "native", _models("CtcController", native=True),
+              scenarios=_NATIVE, why=_NATIVE_WHY),
+    SystemRow("rose-rafsmsc-native", "rose-rafsmsc", "native", _models("RafsmscController", native=True),
+              scenarios=_NATIVE, why=_NATIVE_WHY),
+    SystemRow("rose-ctc-fmi3", "rose-ctc", "shipped", _models("CtcController"), fmi_version=3),
+    SystemRow("rose-rafsmsc-fmi3", "rose-rafsmsc", "shipped", _models("RafsmscController"), fmi_version=3),
+    SystemRow("rose-ctc-native-fmi3", "rose-ctc", "native", _models("CtcController", native=True), fmi_version=3,
+              scenarios=_NATIVE, why=_NATIVE_WHY),
+    SystemRow("rose-rafsmsc-native-fmi3", "rose-rafsmsc", "native", _models("RafsmscController", native=True),
+              fmi_version=3, scenarios=_NATIVE, why=_NATIVE_WHY),
+)
+
+
+def system_names() -> tuple[str, ...]:
+    """Every system ``rapm-cosim build`` writes, by name (``<name>[-<scenario>].ssd``), in the
+    order of :data:`SYSTEM_TABLE`: the shipped systems, the variants, the all-native ones, then
+    the FMI 3.0 ones."""
+    return tuple(r.name for r in SYSTEM_TABLE)
+
+
+def row(name: str) -> SystemRow:
+    """The row of system ``name``; an unknown name is refused (:func:`unknown_system_error`)."""
+    for r in SYSTEM_TABLE:
+        if r.name == name:
+            return r
+    raise unknown_system_error(name)
 
 
 def native_scenarios() -> tuple[str, ...]:
     """The scenarios the native systems are written for (every scenario but
     :data:`NATIVE_UNSUPPORTED_SCENARIOS`)."""
-    from rapm_cosim.sim.scenarios import SCENARIOS
-
-    return tuple(s for s in SCENARIOS if s not in NATIVE_UNSUPPORTED_SCENARIOS)
-
-
-def native_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
-    """The all-native system ``name`` (:data:`NATIVE_SYSTEMS`): its shipped system with each
-    component's FMU replaced by its native twin (the same ports, parameters and bindings)."""
-    base, models = NATIVE_SYSTEMS[name]
-    if scenario in NATIVE_UNSUPPORTED_SCENARIOS:
-        raise ParameterError("scenario", scenario, f"one of {', '.join(native_scenarios())} for {name} (its "
-                             "native controller has no measurement noise)")
-    system = shipped_system(base, fmu_dir, scenario)
-    fmu_dir = Path(fmu_dir)
-    comps = tuple(Component(c.name, str(fmu_dir / f"{models[c.name]}.fmu"), c.connectors, c.parameter_bindings)
-                  for c in system.components)
-    return SystemDescription(name=name, components=comps, connections=system.connections,
-                             default_experiment=system.default_experiment)
-
-
-def variant_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
-    """The variant ``name`` (:data:`VARIANT_SYSTEMS`): its shipped system with the named
-    components' FMUs swapped (their own connectors; the scenario's bindings, which the
-    swapped-in FMU has too)."""
-    base, models = VARIANT_SYSTEMS[name]
-    system = shipped_system(base, fmu_dir, scenario)
-    fmu_dir = Path(fmu_dir)
-    comps = tuple(c if c.name not in models else Component(c.name, str(fmu_dir / f"{models[c.name]}.fmu"),
-                                                           _connectors(models[c.name]), c.parameter_bindings)
-                  for c in system.components)
-    return SystemDescription(name=name, components=comps, connections=system.connections,
-                             default_experiment=system.default_experiment)
-
-
-def fmi3_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
-    """The FMI 3.0 system ``name`` (:data:`FMI3_SYSTEMS`): its shipped system with each FMU
-    replaced by its FMI 3.0 build (the same ports, parameters, bindings and connections)."""
-    from rapm_cosim.build.fmus import fmu_file_name
-
-    system = shipped_system(FMI3_SYSTEMS[name], fmu_dir, scenario)
-    comps = tuple(Component(c.name, str(Path(c.source).with_name(fmu_file_name(Path(c.source).stem, 3))),
-                            c.connectors, c.parameter_bindings) for c in system.components)
-    return SystemDescription(name=name, components=comps, connections=system.connections,
-                             default_experiment=system.default_experiment)
-
-
-def write_shipped_ssd(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> Path:
-    """Write ``fmu_dir/<name>.ssd`` (FMU sources relative to it) and return its path; ``name``
-    is a shipped system, a native one (:data:`NATIVE_SYSTEMS`), a variant (:data:`VARIANT_SYSTEMS`)
-    or an FMI 3.0 one (:data:`FMI3_SYSTEMS`)."""
-    path = Path(fmu_dir) / ssd_name(name, scenario)
-    write_ssd(named_system(name, Path("."), scenario), path)
-    return path
-
-
-def system_names() -> tuple[str, ...]:
-    """Every system ``rapm-cosim build`` writes, by name (``<name>[-<scenario>].ssd``): the
-    shipped systems, the variants, the all-native ones, then the FMI 3.0 ones."""
-    return (*SYSTEMS, *VARIANT_SYSTEMS, *NATIVE_SYSTEMS, *FMI3_SYSTEMS, *NATIVE_FMI3_SYSTEMS)
-
-
-def ssd_name(name: str, scenario: str = "nominal") -> str:
-    """The file name of system ``name`` in ``scenario`` as ``rapm-cosim build`` writes it."""
-    return name + ("" if scenario == "nominal" else f"-{scenario}") + ".ssd"
-
-
-def build_command(name: str) -> str:
-    """The command that writes system ``name``'s FMUs and ``.ssd`` files (into ``--out``)."""
-    if name in FMI3_SYSTEMS or name in NATIVE_FMI3_SYSTEMS:
-        return "rapm-cosim build --fmi-version 3"
-    return "rapm-cosim build"
-
-
-def unknown_system_error(name: str, files: str = "a path to an .ssd/.ssp") -> ParameterError:
-    """The refusal of a system name that is none of :func:`system_names`: the names, ``files``
-    (what else is taken), a "did you mean", and for ``<system>-<scenario>`` (an ``.ssd``'s stem)
-    the scenario to pass instead."""
-    from rapm_cosim.common.validation import did_you_mean
-    from rapm_cosim.sim.scenarios import SCENARIOS
-
-    names = system_names()
-    hint = next((f" (did you mean {base} with scenario={scen!r}?)" for base in names for scen in SCENARIOS
-                 if name == f"{base}-{scen}"), "") or did_you_mean(name, names)
-    return ParameterError("system", name, f"a shipped system ({', '.join(names)}) or {files}{hint}")
+    return _NATIVE
 
 
 def interface_of(model: str) -> FmuInterface:
@@ -206,73 +149,120 @@ def interface_of(model: str) -> FmuInterface:
     return INTERFACES.get(model) or INTERFACES[model.removesuffix("Native")]
 
 
-def system_models(name: str) -> dict[str, str]:
-    """Component -> the model name of its FMU in system ``name`` (the FMI 3.0 builds' models
-    are those of the FMI 2.0 ones)."""
-    from rapm_cosim.build.fmus import FMI3_SUFFIX
-
-    return {c.name: Path(c.source).stem.removesuffix(FMI3_SUFFIX) for c in named_system(name, ".").components}
+def _connectors(model: str) -> tuple[Connector, ...]:
+    kinds = {"input": "input", "output": "output", "parameter": "parameter"}
+    return tuple(Connector(v.name, kinds[v.causality], v.type, v.unit) for v in interface_of(model).variables)
 
 
-def named_system(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> SystemDescription:
+def _bindings(scenario: str) -> dict[str, tuple[ParameterBinding, ...]]:
+    """Component -> the parameter bindings of ``scenario`` (the plant's external forces bound to 0 N)."""
+    per: dict[str, dict[str, float | int | bool]] = {"plant": {}, "controller": {}}
+    for key, v in scenario_parameters(scenario).items():
+        comp, var = key.split(".", 1)
+        per[comp][var] = v
+    # the external-force inputs are not connected: bound to 0 N (scenarios use the plant's force profile)
+    per["plant"].update(f_ext_x=0.0, f_ext_y=0.0)
+    return {"trajectory": (), **{c: (ParameterBinding.from_values(values),) for c, values in per.items()}}
+
+
+def named_system(name: str, fmu_dir: Path | str, scenario: str = "nominal",
+                 fmi3: Iterable[str] | None = None) -> SystemDescription:
     """System ``name`` (any of :func:`system_names`) with its FMUs taken from ``fmu_dir`` and
     the scenario's parameters bound: what ``rapm-cosim build`` writes as ``fmu_dir/<name>[-<scenario>].ssd``.
+
+    ``fmi3``: the components whose FMU is the FMI 3.0 build (``<model>-fmi3.fmu``); default:
+    every one for a row of FMI version 3, none for one of FMI version 2. Another choice gives a
+    mixed-version system (the same ports, bindings and connections).
 
     Raises
     ------
     ParameterError
-        An unknown name (the message lists the known ones), or a scenario the system is not
-        written for.
+        An unknown name (the message lists the known ones), a scenario the system is not
+        written for, or an ``fmi3`` that names no component.
     """
-    if name in VARIANT_SYSTEMS:
-        return variant_system(name, fmu_dir, scenario)
-    if name in NATIVE_SYSTEMS:
-        return native_system(name, fmu_dir, scenario)
-    if name in FMI3_SYSTEMS:
-        return fmi3_system(name, fmu_dir, scenario)
-    if name in NATIVE_FMI3_SYSTEMS:
-        return native_fmi3_system(name, fmu_dir, scenario)
-    if name in SYSTEMS:
-        return shipped_system(name, fmu_dir, scenario)
-    raise unknown_system_error(name)
-
-
-# ------------------------------------------------------------------ FMI 3.0 native systems
-
-__all__ += ["NATIVE_FMI3_SYSTEMS", "native_fmi3_system", "write_native_fmi3_systems"]
-
-
-def native_fmi3_system(name: str, fmu_dir: Path | str, scenario: str = "nominal",
-                       fmi3: tuple[str, ...] | None = None) -> SystemDescription:
-    """The FMI 3.0 native system ``name`` (:data:`NATIVE_FMI3_SYSTEMS`): its FMI 2.0 native system
-    with the FMU of each component of ``fmi3`` (default: the system's, all three) replaced by
-    its FMI 3.0 build ``<model>-fmi3.fmu`` (the same ports, parameters and bindings). A subset
-    gives a mixed-version system."""
-    from rapm_cosim.build.native_fmi3 import fmi3_file_name
-
-    base, default = NATIVE_FMI3_SYSTEMS[name]
-    chosen = default if fmi3 is None else tuple(fmi3)
-    system = native_system(base, fmu_dir, scenario)
-    unknown = sorted(set(chosen) - {c.name for c in system.components})
+    r = row(name)
+    if scenario in SCENARIOS and scenario not in r.scenarios:
+        raise ParameterError("scenario", scenario, f"one of {', '.join(r.scenarios)} for {name} ({r.why})")
+    bindings = _bindings(scenario)
+    chosen = set(COMPONENTS if r.fmi_version == 3 else ()) if fmi3 is None else set(fmi3)
+    unknown = sorted(chosen - set(COMPONENTS))
     if unknown:
-        raise ParameterError("fmi3", ", ".join(unknown), f"components of {name}: "
-                             f"{', '.join(c.name for c in system.components)}")
-    models = NATIVE_SYSTEMS[base][1]
+        raise ParameterError("fmi3", ", ".join(unknown), f"components of {name}: {', '.join(COMPONENTS)}")
     fmu_dir = Path(fmu_dir)
-    comps = tuple(Component(c.name, str(fmu_dir / fmi3_file_name(models[c.name])), c.connectors,
-                            c.parameter_bindings) if c.name in chosen else c for c in system.components)
-    return SystemDescription(name=name, components=comps, connections=system.connections,
-                             default_experiment=system.default_experiment)
+    comps = tuple(Component(c, str(fmu_dir / r.fmu_file(c, 3 if c in chosen else 2)), _connectors(r.models[c]),
+                            bindings[c]) for c in COMPONENTS)
+    conns = ([Connection("trajectory", n, "controller", n) for n in TRAJECTORY_OUTPUTS]
+             + [Connection("plant", n, "controller", n) for n in MEASURED]
+             + [Connection("controller", n, "plant", n) for n in TORQUES])
+    return SystemDescription(name=name, components=comps, connections=tuple(conns),
+                             default_experiment=DefaultExperiment(0.0, STOP_TIME, STEP))
 
 
-def write_native_fmi3_systems(fmu_dir: Path | str) -> list[Path]:
-    """Write every FMI 3.0 native system (:data:`NATIVE_FMI3_SYSTEMS`) in every scenario it runs
-    as ``fmu_dir/<name>[-<scenario>].ssd`` (FMU sources relative to it); returns the paths."""
-    fmu_dir = Path(fmu_dir)
-    written = []
-    for name in NATIVE_FMI3_SYSTEMS:
-        for scenario in native_scenarios():
-            path = fmu_dir / ssd_name(name, scenario)
-            write_ssd(native_fmi3_system(name, Path("."), scenario), path)
-            written.append(path)
-    return written
+def ssd_name(name: str, scenario: str = "nominal") -> str:
+    """The file name of system ``name`` in ``scenario`` as ``rapm-cosim build`` writes it."""
+    return name + ("" if scenario == "nominal" else f"-{scenario}") + ".ssd"
+
+
+def write_shipped_ssd(name: str, fmu_dir: Path | str, scenario: str = "nominal") -> Path:
+    """Write ``fmu_dir/<name>[-<scenario>].ssd`` of system ``name`` (any of :func:`system_names`;
+    FMU sources relative to it) and return its path."""
+    path = Path(fmu_dir) / ssd_name(name, scenario)
+    write_ssd(named_system(name, Path("."), scenario), path)
+    return path
+
+
+def written_systems(fmi_version: int = 2, kind: str | None = None) -> list[tuple[str, str]]:
+    """(system, scenario) of every ``.ssd`` ``rapm-cosim build --fmi-version N`` writes: each
+    row of :data:`SYSTEM_TABLE` of that FMI version (and ``kind``, if given) in each of its scenarios."""
+    return [(r.name, s) for r in SYSTEM_TABLE if r.fmi_version == fmi_version and kind in (None, r.kind)
+            for s in r.scenarios]
+
+
+def built_models(fmi_version: int = 2) -> tuple[str, ...]:
+    """The models of the FMUs the systems of FMI version ``fmi_version`` use, each once, in
+    the order of :data:`SYSTEM_TABLE` (Python FMUs first, then the native ones)."""
+    models = dict.fromkeys(m for r in SYSTEM_TABLE if r.fmi_version == fmi_version for m in r.models.values())
+    return (*(m for m in models if not m.endswith("Native")), *(m for m in models if m.endswith("Native")))
+
+
+def build_command(name: str) -> str:
+    """The command that writes system ``name``'s FMUs and ``.ssd`` files (into ``--out``)."""
+    return "rapm-cosim build --fmi-version 3" if row(name).fmi_version == 3 else "rapm-cosim build"
+
+
+def unknown_system_error(name: str, files: str = "a path to an .ssd/.ssp") -> ParameterError:
+    """The refusal of a system name that is none of :func:`system_names`: the names, ``files``
+    (what else is taken), a "did you mean", and for ``<system>-<scenario>`` (an ``.ssd``'s stem)
+    the scenario to pass instead."""
+    from rapm_cosim.common.validation import did_you_mean
+
+    names = system_names()
+    hint = next((f" (did you mean {base} with scenario={scen!r}?)" for base in names for scen in SCENARIOS
+                 if name == f"{base}-{scen}"), "") or did_you_mean(name, names)
+    return ParameterError("system", name, f"a shipped system ({', '.join(names)}) or {files}{hint}")
+
+
+def system_models(name: str) -> dict[str, str]:
+    """Component -> the model name of its FMU in system ``name`` (the FMI 3.0 builds' models
+    are those of the FMI 2.0 ones)."""
+    return dict(row(name).models)
+
+
+#: what the docs' table says of a kind of system
+_KIND_WORDS = {"shipped": "the Python FMUs", "variant": "the shipped system with another controller",
+               "native": "the native (C) twins"}
+
+
+def markdown_table() -> str:
+    """The table of docs/reference.md ("Systems by name"), one line per row of
+    :data:`SYSTEM_TABLE` (tests/test_system_table.py keeps the two equal)."""
+    lines = ["| name | FMUs | trajectory, controller, plant | built on | scenarios | written by |",
+             "|---|---|---|---|---|---|"]
+    for r in SYSTEM_TABLE:
+        models = ", ".join(f"`{r.fmu_file(c)}`" for c in COMPONENTS)
+        left_out = [s for s in SCENARIOS if s not in r.scenarios]
+        scenarios = "every one" + (f" but {', '.join(left_out)} ({r.why})" if left_out else "")
+        compiler = " (needs a C compiler)" if r.kind == "native" else ""
+        lines.append(f"| `{r.name}` | {_KIND_WORDS[r.kind]}, FMI {r.fmi_version}.0 | {models} | `{r.base}` "
+                     f"| {scenarios} | `{build_command(r.name)}`{compiler} |")
+    return "\n".join(lines)

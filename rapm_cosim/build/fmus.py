@@ -110,10 +110,13 @@ def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] | None = Non
 
     if fmi_version not in FMI_VERSIONS:
         raise ParameterError("fmi_version", fmi_version, " or ".join(map(str, FMI_VERSIONS)))
+    models = default_models(fmi_version) if models is None else tuple(models)
+    unknown = [m for m in models if m not in SLAVES and m not in NATIVE]
+    if unknown:
+        raise ParameterError("models", ", ".join(unknown), f"FMUs this project builds: {', '.join((*SLAVES, *NATIVE))}")
     out = _checked_dir(out_dir)
     with DirLock(out, "build", wait=wait):
-        return _build_locked(out, default_models(fmi_version) if models is None else models,
-                             fmi_version=fmi_version)
+        return _build_locked(out, models, fmi_version=fmi_version)
 
 
 def _checked_dir(out_dir: Path | str) -> Path:
@@ -191,9 +194,10 @@ def _build_locked(out: Path, models: tuple[str, ...], announce: bool = True,
     return built
 
 
-def ensure_fmus(fmu_dir: Path, wait: float | None = BUILD_WAIT) -> None:
-    """Build the Python FMUs the shipped systems use into ``fmu_dir`` unless they are there,
-    and the native plant if it is missing and a C compiler is at hand (else a logged warning).
+def ensure_fmus(fmu_dir: Path, models: tuple[str, ...] | None = None, wait: float | None = BUILD_WAIT) -> None:
+    """Build the FMI 2.0 FMUs ``models`` (default: every one this project builds) into
+    ``fmu_dir`` unless they are there: the Python ones, and the native ones if a C compiler is
+    at hand (else a logged warning: the shipped systems do not need them).
 
     Concurrent callers on one folder build once: each takes the folder's build lock (waiting
     for another build to finish) and looks again for what is missing."""
@@ -201,19 +205,20 @@ def ensure_fmus(fmu_dir: Path, wait: float | None = BUILD_WAIT) -> None:
     from rapm_cosim.common.files import DirLock
 
     fmu_dir = Path(fmu_dir)
+    wanted = default_models(2) if models is None else tuple(models)
 
-    def missing(names: tuple[str, ...] | dict[str, str]) -> list[str]:
-        return [m for m in names if not (fmu_dir / f"{m}.fmu").is_file()]
+    def missing(native: bool) -> list[str]:
+        return [m for m in wanted if (m in NATIVE) == native and not (fmu_dir / fmu_file_name(m)).is_file()]
 
-    if not missing(SLAVES) and not missing(NATIVE):
+    if not missing(False) and not missing(True):
         return
     out = _checked_dir(fmu_dir)
     with DirLock(out, "build", wait=wait):
-        todo = missing(SLAVES)
+        todo = missing(False)
         if todo:
             log.info("building %s into %s (rapm-cosim build)", ", ".join(todo), fmu_dir)
             _build_locked(out, tuple(todo), announce=False)
-        native = missing(NATIVE)
+        native = missing(True)
         if native:
             try:
                 _build_locked(out, tuple(native), announce=False)

@@ -14,14 +14,15 @@ from rapm_cosim.app.check_swap.fmu_info import CAPABILITIES, FmuInfo, Port, Swap
 from rapm_cosim.app.check_swap.loops import check_dependencies, shipped
 from rapm_cosim.app.check_swap.ports import PortChoice, _normalise, map_ports, parse_renames
 from rapm_cosim.app.check_swap.report import Add, Difference, PortMapping, SwapReport, describe_transformation
-from rapm_cosim.app.systems import NATIVE_SYSTEMS, SYSTEMS, VARIANT_SYSTEMS, interface_of, system_models
+from rapm_cosim.app.systems import SYSTEM_TABLE, interface_of, system_models
 from rapm_cosim.master.ssp import LinearTransformation
 from rapm_cosim.master.units import unit_transformation
 from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
 
 #: the systems A is looked for in, by model name: the shipped and the all-native ones first, then the
 #: variants (a model in neither group: the shipped systems); the FMI 3.0 systems have the same models
-SYSTEM_GROUPS = ((*SYSTEMS, *NATIVE_SYSTEMS), tuple(VARIANT_SYSTEMS))
+SYSTEM_GROUPS = (tuple(r.name for r in SYSTEM_TABLE if r.fmi_version == 2 and r.kind != "variant"),
+                 tuple(r.name for r in SYSTEM_TABLE if r.fmi_version == 2 and r.kind == "variant"))
 #: system -> component -> the model name of its FMU
 SYSTEM_MODELS = {name: system_models(name) for group in SYSTEM_GROUPS for name in group}
 #: the component of those systems -> the model names of its FMU (Python FMUs, native twins, variants)
@@ -44,7 +45,7 @@ def _systems_of(component: str, model: str | None) -> tuple[str, ...]:
         matching = tuple(s for s in group if SYSTEM_MODELS[s][component] == model)
         if matching:
             return matching
-    return tuple(SYSTEMS)
+    return tuple(r.name for r in SYSTEM_TABLE if r.fmi_version == 2 and r.kind == "shipped")
 
 
 def _connected_ports(component: str, systems: Sequence[str]) -> dict[str, list[str]]:
