@@ -366,9 +366,9 @@ def test_fmi2_and_fmi3_slaves_compute_the_same_numbers():
 def test_the_fmi3_copy_of_a_slave_script_swaps_only_the_binding(tmp_path):
     from rapm_cosim.build.pythonfmu3_build import fmi3_script
     from rapm_cosim.build.pythonfmu_build import FmuBuildError
-    from rapm_cosim.build.sources import SLAVES, slave_dir
+    from rapm_cosim.build.sources import slave_script
 
-    src = slave_dir() / SLAVES["CtcController"]
+    src = slave_script("CtcController", tmp_path / "fmi2")
     out = fmi3_script(src, tmp_path)
     assert out.name == "ctc_controller_fmu_fmi3.py"
     old, new = src.read_text().splitlines(), out.read_text().splitlines()[1:]

@@ -38,7 +38,7 @@ def wheel(tmp_path_factory) -> Path:
 
 def test_the_wheel_carries_the_fmu_sources_and_only_the_package(wheel):
     names = zipfile.ZipFile(wheel).namelist()
-    for member in ("rapm_cosim/build/fmu_src/rapm_plant_fmu.py", "rapm_cosim/build/fmu_src/native/rapm_plant_native.c",
+    for member in ("rapm_cosim/build/fmu_src/component_slave.py.in", "rapm_cosim/build/fmu_src/native/rapm_plant_native.c",
                    "rapm_cosim/build/fmu_src/loader/pythonfmu_loader.c",
                    "rapm_cosim/build/fmu_src/native/native_fmi2.c", "rapm_cosim/build/fmu_src/native/native_fmi2.h",
                    "rapm_cosim/build/fmu_src/native/rapm_model.h",

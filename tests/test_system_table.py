@@ -77,6 +77,15 @@ def test_a_row_added_to_the_table_is_written_and_built(extra_row: SystemRow, tmp
     assert "CtcController-fmi3" not in models and len(models) == len(set(models))
 
 
+def test_a_row_naming_a_model_the_project_does_not_build_fails_the_build_before_it_starts(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    motor = dataclasses.replace(EXTRA, models={**EXTRA.models, "plant": "RapmMotor"})
+    monkeypatch.setattr(systems, "SYSTEM_TABLE", (*SYSTEM_TABLE, motor))
+    with pytest.raises(ParameterError, match=r"models = 'RapmMotor' is invalid: expected FMUs this project builds"):
+        building.build(tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_build_builds_the_models_of_its_fmi_version_s_rows() -> None:
     fmi2, fmi3 = systems.built_models(2), systems.built_models(3)
     assert set(fmi2) == {m for r in SYSTEM_TABLE if r.fmi_version == 2 for m in r.models.values()}

@@ -3,13 +3,13 @@ what the commands that need FMUs (``run``, ``paper``, ``export``) write when the
 incomplete, so the two never differ.
 
 Both follow the one table of systems, :data:`rapm_cosim.app.systems.SYSTEM_TABLE`: ``build``
-(FMI version 2, the default) builds the FMUs of its FMI 2.0 rows (``<model>.fmu``: the Python
-FMUs and their native twins, the latter when a C compiler is at hand) and writes each FMI 2.0
-row in each of its scenarios as ``<name>[-<scenario>].ssd`` (``rose-ctc.ssd``,
+(FMI version 2, the default) builds every FMU (``<model>.fmu``: the Python FMUs and their
+native twins, the models of every FMI 2.0 row among them) and writes each FMI 2.0 row in each of
+its scenarios as ``<name>[-<scenario>].ssd`` (``rose-ctc.ssd``,
 ``rose-ctc-offset.ssd``, ``rose-ctc-native.ssd``, ...); ``rapm-cosim build --fmi-version 3``
-(:func:`build` with ``fmi_version=3``) builds the FMI 3.0 builds of the FMI 3.0 rows' models
-instead, beside the FMI 2.0 ones and never over them (``RapmPlant-fmi3.fmu``,
-``RapmPlantNative-fmi3.fmu``, ...), and writes those rows (``rose-ctc-fmi3[-<scenario>].ssd``,
+(:func:`build` with ``fmi_version=3``) builds the FMI 3.0 builds of every FMU instead, beside
+the FMI 2.0 ones and never over them (``RapmPlant-fmi3.fmu``, ``RapmPlantNative-fmi3.fmu``,
+...), and writes the FMI 3.0 rows (``rose-ctc-fmi3[-<scenario>].ssd``,
 ``rose-ctc-native-fmi3[-<scenario>].ssd``, ...). Every one runs by name (:func:`built_system`).
 """
 
@@ -66,8 +66,9 @@ def write_systems(fmu_dir: Path | str, fmi_version: int = 2, kind: str | None = 
 
 
 def build(fmu_dir: Path | str = "fmus", fmi_version: int = 2) -> list[Path]:
-    """Build every FMU into ``fmu_dir`` and write the shipped systems there (each file logged
-    at INFO).
+    """Build every FMU into ``fmu_dir`` (the Python FMUs and the native twins, those of the
+    table's rows among them) and write every system of the table of that FMI version there
+    (each file logged at INFO).
 
     Parameters
     ----------
@@ -87,9 +88,12 @@ def build(fmu_dir: Path | str = "fmus", fmi_version: int = 2) -> list[Path]:
     FmuBuildError, NativeBuildError
         A build failed.
     """
-    from rapm_cosim.build.fmus import build_all
+    from rapm_cosim.build.fmus import build_all, default_models
 
-    built = list(build_all(fmu_dir, models=table.built_models(fmi_version), fmi_version=fmi_version).values())
+    # every FMU this project builds for the version, and the models of the table's rows (a row
+    # naming a model it does not build is refused before anything is built)
+    models = tuple(dict.fromkeys((*default_models(fmi_version), *table.built_models(fmi_version))))
+    built = list(build_all(fmu_dir, models=models, fmi_version=fmi_version).values())
     systems = write_systems(fmu_dir, fmi_version)
     for p in systems:
         log.info("wrote %s", p)

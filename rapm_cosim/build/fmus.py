@@ -9,7 +9,8 @@ dependencies and a default experiment from :mod:`rapm_cosim.fmu.interface`, and
 ``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` (the slaves save their complete
 internal state).
 
-The slave scripts come from ``fmu_src/`` of a source checkout, or from the copy that
+The slave scripts are generated at build time from the one template of ``fmu_src/``
+(:func:`rapm_cosim.build.sources.slave_script`), of a source checkout or of the copy that
 travels in the installed distribution (``rapm_cosim/build/fmu_src``), so an installed
 wheel can build FMUs too.
 """
@@ -26,7 +27,7 @@ from pathlib import Path
 
 from rapm_cosim.build.python_loader import install_python_loader
 from rapm_cosim.build.pythonfmu_build import ALWAYS_EXCLUDED, Experiment, build_fmu
-from rapm_cosim.build.sources import PACKAGE, SLAVES, slave_dir
+from rapm_cosim.build.sources import BUNDLE_PRELUDE, PACKAGE, SLAVES, slave_script
 from rapm_cosim.common.files import apply_umask
 from rapm_cosim.fmu.interface import INTERFACES
 
@@ -52,8 +53,6 @@ FMI3_SUFFIX = "-fmi3"
 FMI_VERSIONS = (2, 3)
 #: what of ``rapm_cosim`` goes into a Python FMU: the FMU-side layers, nothing else
 BUNDLED = ("__init__.py", "common", "model", "control", "fmu")
-#: bundled beside each slave script: forgets a deleted copy of rapm_cosim before the script imports it
-BUNDLE_PRELUDE = "rapm_cosim_bundle.py"
 
 
 @contextmanager
@@ -143,23 +142,24 @@ def _build_native3(name: str, stage: Path) -> Path:
 
 
 def _build_python(name: str, stage: Path, fmi_version: int = 2) -> Path:
-    """The Python FMU ``name`` from its slave script and interface: FMI 2.0 (pythonfmu) or
-    FMI 3.0 (pythonfmu3, whose units come from the slave's variables), with the C loader that
-    runs it in hosts without Python and exits cleanly."""
+    """The Python FMU ``name`` from its slave script (generated, :func:`slave_script`) and
+    interface: FMI 2.0 (pythonfmu) or FMI 3.0 (pythonfmu3, whose units come from the slave's
+    variables), with the C loader that runs it in hosts without Python and exits cleanly."""
     iface = INTERFACES[name]
     start, stop, step = iface.default_experiment
     deps = {o: list(d) for o, d in iface.dependencies.items()}
     experiment = Experiment(start_time=start, stop_time=stop, step_size=step)
-    with staged_package() as package:
-        files = [package, slave_dir() / BUNDLE_PRELUDE]
+    with staged_package() as package, tempfile.TemporaryDirectory(prefix="rapm_slave_") as scripts:
+        script = slave_script(name, scripts)
+        files = [package, script.parent / BUNDLE_PRELUDE]
         if fmi_version == 3:
             from rapm_cosim.build.pythonfmu3_build import build_fmu3
 
-            path = build_fmu3(slave_dir() / SLAVES[name], stage, files, dependencies=deps,
+            path = build_fmu3(script, stage, files, dependencies=deps,
                               default_experiment=experiment, handle_state=True, serialize_state=True,
                               description=f"{iface.description}. {HOST_REQUIREMENTS3}")
         else:
-            path = build_fmu(slave_dir() / SLAVES[name], stage, files, dependencies=deps,
+            path = build_fmu(script, stage, files, dependencies=deps,
                              default_experiment=experiment, handle_state=True, serialize_state=True,
                              units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
                              description=f"{iface.description}. {HOST_REQUIREMENTS}")
