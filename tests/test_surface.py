@@ -239,7 +239,7 @@ def test_the_auto_build_writes_what_build_writes(tmp_path, monkeypatch):
     import rapm_cosim.build.fmus as fmus
     from rapm_cosim.app.building import ensure_built, shipped_ssd_paths
 
-    monkeypatch.setattr(fmus, "ensure_fmus", lambda d: None)
+    monkeypatch.setattr(fmus, "ensure_fmus", lambda d, models=None: None)
     written = ensure_built(tmp_path)
     # 2 x 5 shipped, 2 x 4 all-native, 3 x 5 controller variants (rafsmsc-sampled, ctc-integral, ctc-sampled)
     assert sorted(written) == sorted(shipped_ssd_paths(tmp_path)) and len(written) == 33

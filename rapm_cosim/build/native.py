@@ -15,9 +15,9 @@ source of truth: at build time this module generates from it
 * ``rapm_plant_native_vars.h``: the value-reference table (``VR_<name>``, names,
   types, causalities, start values as exact hexadecimal doubles), the GUID and
   ``DEFAULT_MIN_SIN``, included by ``fmu_src/native/rapm_plant_native.c``;
-* ``modelDescription.xml`` with the same value references, post-processed by
-  :func:`rapm_cosim.build.pythonfmu_build.patch_model_description` (Outputs with their
-  dependencies, InitialUnknowns, units and UnitDefinitions, DefaultExperiment).
+* ``modelDescription.xml`` with the same value references, from the one generator
+  (:func:`rapm_cosim.build.model_description.from_interface`, serialised for FMI 2.0: Outputs
+  with their dependencies, InitialUnknowns, units and UnitDefinitions, DefaultExperiment).
 
 The GUID is derived from the generated header and the C source (a uuid5), so it is
 new whenever the interface or the code changes and the same for identical builds.
@@ -44,10 +44,10 @@ import uuid
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
-from datetime import datetime, timezone
 from pathlib import Path
 
-from rapm_cosim.build.pythonfmu_build import Experiment, FmuBuildError, patch_model_description
+from rapm_cosim.build.errors import FmuBuildError
+from rapm_cosim.build.native_descriptions import model_description
 from rapm_cosim.build.sources import c_compiler, slave_dir
 from rapm_cosim.common.files import apply_umask
 from rapm_cosim.fmu.interface import CTC, PLANT, RAFSMSC, TRAJECTORY, FmuInterface
@@ -283,50 +283,6 @@ def generate_fuzzy_header(table: Path | str | None = None) -> tuple[str, str]:
     return "\n".join(lines), surface.fingerprint
 
 
-def _fmt_start(v) -> str:
-    if v.type == "Real":
-        return repr(float(v.start))
-    if v.type == "Boolean":
-        return "true" if v.start else "false"
-    return str(int(v.start))
-
-
-def model_description(iface: FmuInterface, guid: str, model_name: str, source_files: list[str]) -> bytes:
-    """The modelDescription before post-processing (ModelStructure, units and the default
-    experiment are added by :func:`patch_model_description`)."""
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": model_name, "guid": guid,
-        "description": iface.description + " (native C implementation)",
-        "generationTool": "rapm_cosim.build.native",
-        "generationDateAndTime": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "variableNamingConvention": "flat", "numberOfEventIndicators": "0"})
-    cs = ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": model_name, "needsExecutionTool": "false",
-        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
-        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true",
-        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "false"})
-    files = ET.SubElement(cs, "SourceFiles")
-    for name in source_files:
-        ET.SubElement(files, "File", {"name": name})
-    cats = ET.SubElement(root, "LogCategories")
-    for name, words in (("logStatusWarning", "warnings (always logged)"),
-                        ("logStatusError", "errors (always logged)"),
-                        ("logCalls", "every FMI call (with logging on)"),
-                        ("logAll", "all of the above")):
-        ET.SubElement(cats, "Category", {"name": name, "description": words})
-    mv = ET.SubElement(root, "ModelVariables")
-    for vr, v in enumerate(iface.variables):
-        sv = ET.SubElement(mv, "ScalarVariable", {
-            "name": v.name, "valueReference": str(vr), "description": v.description,
-            "causality": v.causality, "variability": v.variability})
-        attrib = {} if v.causality == "output" else {"start": _fmt_start(v)}
-        ET.SubElement(sv, v.type, attrib)
-    ET.SubElement(root, "ModelStructure")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
-
 def _guid(header_without_guid: str, source: bytes, model_name: str = MODEL_NAME) -> str:
     digest = hashlib.sha256(header_without_guid.encode() + b"\0" + source).hexdigest()
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rapm-cosim:{model_name}:{digest}")) + "}"
@@ -421,15 +377,6 @@ def build_native(model_name: str, out_dir: Path | str, source: Path | str | None
                    f"sources/{source.name}": src_bytes, f"sources/{twin.header}": header.encode(),
                    **{f"sources/{name}": text.encode() for name, text in extra.items()},
                    **{f"sources/{name}": data for name, data in shared.items()}})
-    start, stop, step = iface.default_experiment
-    try:
-        patch_model_description(
-            fmu, dependencies={o: list(d) for o, d in iface.dependencies.items()},
-            default_experiment=Experiment(start_time=start, stop_time=stop, step_size=step),
-            units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"})
-    except BaseException:
-        fmu.unlink(missing_ok=True)
-        raise
     if validate:
         _validate(fmu)
     return fmu

@@ -39,16 +39,14 @@ builders are there: :func:`rapm_cosim.build.native.build_native_fmi3` builds one
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from datetime import datetime, timezone
 from pathlib import Path
 
-from rapm_cosim.build.pythonfmu_build import FmuBuildError
+from rapm_cosim.build.model_description import FMI3_TYPES
+from rapm_cosim.build.native_descriptions import fmi3_model_description
 from rapm_cosim.build.sources import slave_dir
-from rapm_cosim.fmu.interface import FmuInterface, Variable
+from rapm_cosim.fmu.interface import FmuInterface
 
 ADAPTER = "fmi3_over_fmi2.c"
-#: FMI 2.0 type of the interface -> FMI 3.0 type
-FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
 __all__ = ["ADAPTER", "FMI3_TYPES", "adapter_source", "build_description", "fmi3_file_name",
            "fmi3_model_description", "fmi3_unit", "time_value_reference"]
@@ -68,86 +66,6 @@ def time_value_reference(iface: FmuInterface) -> int:
 def adapter_source() -> Path:
     """``fmu_src/native/fmi3_over_fmi2.c``."""
     return slave_dir() / "native" / ADAPTER
-
-
-def _start(v: Variable) -> str:
-    if v.type == "Real":
-        return repr(float(v.start))
-    if v.type == "Boolean":
-        return "true" if v.start else "false"
-    return str(int(v.start))
-
-
-def _deps(vrs: list[int]) -> str:
-    return " ".join(str(i) for i in sorted(set(vrs)))
-
-
-def _model_structure(root: ET.Element, iface: FmuInterface) -> None:
-    vr = {v.name: i for i, v in enumerate(iface.variables)}
-    params = [vr[n] for n in iface.names("parameter")]
-    structure = ET.SubElement(root, "ModelStructure")
-    outputs = iface.names("output")
-    for tag, extra in (("Output", []), ("InitialUnknown", params)):
-        for name in outputs:  # every output: initial = calculated (no start value)
-            attrib = {"valueReference": str(vr[name])}
-            if name in iface.dependencies:
-                attrib["dependencies"] = _deps([vr[n] for n in iface.dependencies[name]] + extra)
-            ET.SubElement(structure, tag, attrib)
-
-
-def fmi3_model_description(iface: FmuInterface, token: str, model_name: str) -> bytes:
-    """The FMI 3.0 modelDescription.xml of ``iface`` (see the module docstring)."""
-    for v in iface.variables:
-        if v.type not in FMI3_TYPES:
-            raise FmuBuildError(model_name, [f"variable {v.name}: type {v.type} has no FMI 3.0 mapping here "
-                                             f"(supported: {', '.join(FMI3_TYPES)})"])
-        if v.name == "time":
-            raise FmuBuildError(model_name, ["a variable is named 'time', the name of the independent variable"])
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "3.0", "modelName": model_name, "instantiationToken": token,
-        "description": iface.description + " (native C implementation, FMI 3.0 over its FMI 2.0 source)",
-        "generationTool": "rapm_cosim.build.native_fmi3",
-        "generationDateAndTime": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "variableNamingConvention": "flat"})
-    ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": model_name, "needsExecutionTool": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
-        "canSerializeFMUState": "true", "providesDirectionalDerivatives": "false",
-        "providesAdjointDerivatives": "false", "providesPerElementDependencies": "false",
-        "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
-        "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
-        "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
-        "providesEvaluateDiscreteStates": "false"})
-    units = sorted({v.unit for v in iface.variables if v.unit and v.type == "Real"} | {"s"})  # s: time's
-    defs = ET.SubElement(root, "UnitDefinitions")
-    for unit in units:
-        ET.SubElement(defs, "Unit", {"name": unit})
-    cats = ET.SubElement(root, "LogCategories")
-    for name, words in (("logStatusWarning", "warnings (always logged)"),
-                        ("logStatusError", "errors (always logged)"),
-                        ("logCalls", "every FMI call (with logging on)"),
-                        ("logAll", "all of the above")):
-        ET.SubElement(cats, "Category", {"name": name, "description": words})
-    start, stop, step = iface.default_experiment
-    ET.SubElement(root, "DefaultExperiment", {"startTime": repr(float(start)), "stopTime": repr(float(stop)),
-                                              "stepSize": repr(float(step))})
-    mv = ET.SubElement(root, "ModelVariables")
-    ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(time_value_reference(iface)),
-                                  "description": "simulation time", "causality": "independent",
-                                  "variability": "continuous", "unit": "s"})
-    for vr, v in enumerate(iface.variables):
-        attrib = {"name": v.name, "valueReference": str(vr)}
-        if v.description:
-            attrib["description"] = v.description
-        attrib.update(causality=v.causality, variability=v.variability)
-        if v.causality != "output":
-            attrib["start"] = _start(v)
-        if v.unit and v.type == "Real":
-            attrib["unit"] = v.unit
-        ET.SubElement(mv, FMI3_TYPES[v.type], attrib)
-    _model_structure(root, iface)
-    ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
 def build_description(model_name: str, unit_name: str) -> bytes:

@@ -15,10 +15,11 @@ modelDescription (the FMI 3.0 twin of :mod:`rapm_cosim.build.pythonfmu_build`).
   set from the last common option's value (a bug: it copies ``canSerializeFMUState``); start values
   with ``%.16g``; the binary as ``binaries/x86_64-linux/<modelIdentifier>.so`` (FMI 3.0's
   platform tuple) and pythonfmu3's own Python files under ``resources/pythonfmu3/``.
-* :func:`patch_model_description3` writes the ``dependencies`` of each ``Output`` and
-  ``InitialUnknown`` (value references; an initial unknown with declared dependencies may also
-  depend on every parameter, as for FMI 2.0), ``UnitDefinitions`` for the units used, the
-  ``DefaultExperiment``, the ``description`` and the ``CoSimulation`` capability flags.
+* :func:`rapm_cosim.build.pythonfmu_build.patch_model_description` rewrites it through the one
+  generator (:mod:`rapm_cosim.build.model_description`, its FMI 3.0 serialiser): the
+  ``dependencies`` of each ``Output`` and ``InitialUnknown`` (value references; an initial
+  unknown with declared dependencies may also depend on every parameter, as for FMI 2.0),
+  ``UnitDefinitions`` for the units used, the ``DefaultExperiment`` and the ``description``.
 """
 
 from __future__ import annotations
@@ -26,8 +27,6 @@ from __future__ import annotations
 import re
 import sys
 import tempfile
-import xml.etree.ElementTree as ET
-import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
@@ -35,24 +34,18 @@ from rapm_cosim.build.pythonfmu_build import (
     ALWAYS_EXCLUDED,
     Experiment,
     FmuBuildError,
-    _replace_member,
     _stage,
+    patch_model_description,
 )
 from rapm_cosim.common.python_modules import forget_modules_under
 
-__all__ = ["FMI3_SUFFIX", "build_fmu3", "fmi3_script", "patch_model_description3"]
+__all__ = ["FMI3_SUFFIX", "build_fmu3", "fmi3_script"]
 
 #: what the staged FMI 3.0 copy of a slave script adds to its module name
 FMI3_SUFFIX = "_fmi3"
 _IMPORT = "from rapm_cosim.fmu.slave import ComponentSlave, keep_module_globals"
 _IMPORT3 = "from rapm_cosim.fmu.slave3 import ComponentSlave, Fmi3Slave, keep_module_globals"
 _CLASS = re.compile(r"^class (\w+)\(ComponentSlave\):", re.MULTILINE)
-
-# Schema order of the children of fmiModelDescription (FMI 3.0).
-_TOP_ORDER3 = ("ModelExchange", "CoSimulation", "ScheduledExecution", "UnitDefinitions", "TypeDefinitions",
-               "LogCategories", "DefaultExperiment", "ModelVariables", "ModelStructure", "Annotations")
-_VARIABLE_TAGS = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64",
-                  "Boolean", "String", "Binary", "Enumeration", "Clock")
 
 
 def fmi3_script(script: Path, dest_dir: Path) -> Path:
@@ -117,8 +110,8 @@ def build_fmu3(
             forget_modules_under((Path(stage),), names=set(sys.modules) - modules_before, sys_path=False)
     fmu = Path(fmu)
     try:
-        patch_model_description3(fmu, dependencies=dependencies, default_experiment=default_experiment,
-                                 description=description)
+        patch_model_description(fmu, dependencies=dependencies, default_experiment=default_experiment,
+                                description=description)
         if validate:
             from fmpy.validation import validate_fmu
 
@@ -129,86 +122,3 @@ def build_fmu3(
         fmu.unlink(missing_ok=True)
         raise
     return fmu
-
-
-def patch_model_description3(fmu: Path, *, dependencies: Mapping[str, Sequence[str]] | None = None,
-                             default_experiment: Experiment | None = None, description: str | None = None) -> None:
-    """Rewrite the FMI 3.0 ``modelDescription.xml`` inside ``fmu`` in place (see the module
-    docstring); raises :class:`FmuBuildError` naming unknown outputs or inputs."""
-    fmu = Path(fmu)
-    with zipfile.ZipFile(fmu) as zf:
-        root = ET.fromstring(zf.read("modelDescription.xml"))
-    mv = root.find("ModelVariables")
-    variables = [v for v in (mv if mv is not None else []) if v.tag in _VARIABLE_TAGS]
-    deps = dict(dependencies or {})
-    problems = _dependency_problems(variables, deps)
-    if problems:
-        raise FmuBuildError(fmu, problems)
-    if description is not None:
-        root.set("description", description)
-    _write_structure3(root, variables, deps)
-    if default_experiment is not None:
-        for old in root.findall("DefaultExperiment"):
-            root.remove(old)
-        attrib = {k: repr(float(v)) for k, v in (("startTime", default_experiment.start_time),
-                                                  ("stopTime", default_experiment.stop_time),
-                                                  ("tolerance", default_experiment.tolerance),
-                                                  ("stepSize", default_experiment.step_size)) if v is not None}
-        _insert3(root, ET.Element("DefaultExperiment", attrib))
-    _write_units3(root, variables)
-    ET.indent(root, space="  ")
-    _replace_member(fmu, "modelDescription.xml", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
-
-
-def _dependency_problems(variables: Sequence[ET.Element], deps: Mapping[str, Sequence[str]]) -> list[str]:
-    causality = {v.get("name"): v.get("causality", "local") for v in variables}
-    inputs = [str(v.get("name")) for v in variables if v.get("causality") == "input"]
-    problems = []
-    for out, ins in deps.items():
-        if causality.get(out) != "output":
-            problems.append(f"dependencies: {out!r} is not an output")
-            continue
-        if isinstance(ins, str):
-            problems.append(f"dependencies[{out!r}] must be a list of input names, not a string")
-            continue
-        problems += [f"dependencies[{out!r}]: {n!r} is not an input (inputs: {', '.join(inputs) or 'none'})"
-                     for n in ins if causality.get(n) != "input"]
-    return problems
-
-
-def _write_structure3(root: ET.Element, variables: Sequence[ET.Element], deps: Mapping[str, Sequence[str]]) -> None:
-    vr = {str(v.get("name")): int(str(v.get("valueReference"))) for v in variables}
-    name_of = {i: n for n, i in vr.items()}
-    parameters = [str(v.get("name")) for v in variables if v.get("causality") == "parameter"]
-    structure = root.find("ModelStructure")
-    if structure is None:
-        structure = ET.SubElement(root, "ModelStructure")
-    for el in structure:
-        if el.tag not in ("Output", "InitialUnknown"):
-            continue
-        name = name_of[int(str(el.get("valueReference")))]
-        if name not in deps:
-            continue
-        extra = parameters if el.tag == "InitialUnknown" else []
-        el.set("dependencies", " ".join(str(i) for i in sorted({vr[n] for n in [*deps[name], *extra]})))
-
-
-def _write_units3(root: ET.Element, variables: Sequence[ET.Element]) -> None:
-    used = sorted({str(v.get("unit")) for v in variables if v.get("unit")})
-    for old in root.findall("UnitDefinitions"):
-        root.remove(old)
-    if used:
-        defs = ET.Element("UnitDefinitions")
-        for unit in used:
-            ET.SubElement(defs, "Unit", {"name": unit})
-        _insert3(root, defs)
-
-
-def _insert3(root: ET.Element, element: ET.Element) -> None:
-    rank = _TOP_ORDER3.index(element.tag)
-    for i, child in enumerate(root):
-        if child.tag in _TOP_ORDER3 and _TOP_ORDER3.index(child.tag) > rank:
-            root.insert(i, element)
-            return
-    root.append(element)
-

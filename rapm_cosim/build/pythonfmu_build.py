@@ -76,10 +76,10 @@ import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
-from rapm_cosim.common.errors import RapmError
+from rapm_cosim.build.errors import FmuBuildError
+from rapm_cosim.build.model_description import Experiment, declare, read, serialise
 from rapm_cosim.common.files import apply_umask
 from rapm_cosim.common.python_modules import forget_modules_under
 
@@ -92,26 +92,6 @@ __all__ = [
 
 #: Patterns never bundled into an FMU's resources.
 ALWAYS_EXCLUDED = ("__pycache__", "*.pyc", "*.pyo", "*.egg-info", ".pytest_cache", ".mypy_cache")
-
-
-class FmuBuildError(RapmError, RuntimeError):
-    """Building or post-processing an FMU failed; the message names the FMU and the cause."""
-
-    def __init__(self, fmu: str | os.PathLike[str], problems: Sequence[str]) -> None:
-        self.fmu = str(fmu)
-        self.problems = list(problems)
-        lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"{self.fmu}: {len(self.problems)} problem(s):\n{lines}")
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """The ``DefaultExperiment`` of a modelDescription (times in s); None leaves it out."""
-
-    start_time: float | None = 0.0
-    stop_time: float | None = None
-    step_size: float | None = None
-    tolerance: float | None = None
 
 
 def build_fmu(
@@ -228,36 +208,6 @@ def _stage(src: Path, stage: Path, patterns: Sequence[str], script: Path) -> Pat
 # modelDescription post-processing
 # --------------------------------------------------------------------------------------
 
-# FMI 2.0 default of `initial` (table in section 2.2.7), by (causality, variability).
-_INITIAL_DEFAULT = {
-    ("parameter", "fixed"): "exact",
-    ("parameter", "tunable"): "exact",
-    ("calculatedParameter", "fixed"): "calculated",
-    ("calculatedParameter", "tunable"): "calculated",
-    ("output", "constant"): "exact",
-    ("output", "discrete"): "calculated",
-    ("output", "continuous"): "calculated",
-    ("local", "constant"): "exact",
-    ("local", "fixed"): "calculated",
-    ("local", "tunable"): "calculated",
-    ("local", "discrete"): "calculated",
-    ("local", "continuous"): "calculated",
-}
-
-# Schema order of the children of fmiModelDescription (FMI 2.0).
-_TOP_ORDER = (
-    "ModelExchange",
-    "CoSimulation",
-    "UnitDefinitions",
-    "TypeDefinitions",
-    "LogCategories",
-    "DefaultExperiment",
-    "VendorAnnotations",
-    "ModelVariables",
-    "ModelStructure",
-)
-
-
 def patch_model_description(
     fmu: Path,
     *,
@@ -266,161 +216,27 @@ def patch_model_description(
     units: Mapping[str, str] | None = None,
     description: str | None = None,
 ) -> None:
-    """Rewrite ``modelDescription.xml`` inside ``fmu`` in place.
+    """Rewrite the ``modelDescription.xml`` pythonfmu or pythonfmu3 wrote inside ``fmu`` in
+    place, through the one generator (:mod:`rapm_cosim.build.model_description`: read, declare,
+    serialise for the FMU's FMI version):
 
-    * ``description`` (what ``fmpy info`` prints) when given.
-
-    * ``ModelStructure/Outputs``: one ``Unknown`` per output (ordered by index), with
-      ``dependencies`` from ``dependencies`` (1-based indices of the inputs in
-      ``ModelVariables``) where given.
-    * ``ModelStructure/InitialUnknowns``: every output with ``initial`` approx/calculated
-      (explicit or by the FMI default) and every calculatedParameter, ordered by index. An
-      output with declared dependencies gets, as initial unknown, those inputs plus every
-      parameter (the knowns of initialization mode it may depend on); otherwise the
-      attribute is left out (depends on every known).
-    * ``DefaultExperiment`` and ``unit`` attributes with ``UnitDefinitions`` if given.
+    * ``description`` (what ``fmpy info`` prints) when given;
+    * ``ModelStructure``: every output (ordered by index) with its ``dependencies`` where given,
+      and the initial unknowns (every output with ``initial`` approx/calculated, explicit or by
+      the FMI default, and every calculatedParameter); an initial unknown with declared
+      dependencies gets those inputs plus every parameter (the knowns of initialization mode it
+      may depend on); otherwise the attribute is left out (depends on every known);
+    * ``DefaultExperiment``, and ``unit`` attributes with ``UnitDefinitions``, if given.
 
     Raises :class:`FmuBuildError` naming unknown outputs/inputs/variables.
     """
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as zf:
-        root = ET.fromstring(zf.read("modelDescription.xml"))
-    variables = root.findall("ModelVariables/ScalarVariable")
-    deps = dict(dependencies or {})
-    problems = _argument_problems(variables, deps, units or {})
-    if problems:
-        raise FmuBuildError(fmu, problems)
-    if description is not None:
-        root.set("description", description)
-    _write_model_structure(root, variables, deps)
-    if default_experiment is not None:
-        _write_default_experiment(root, default_experiment)
-    if units:
-        _write_units(fmu, root, variables, units)
-    ET.indent(root, space="  ")
-    xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-    _replace_member(fmu, "modelDescription.xml", xml)
-
-
-def _names_by_causality(variables: Sequence[ET.Element], wanted: str) -> list[str]:
-    return [str(v.get("name")) for v in variables if v.get("causality", "local") == wanted]
-
-
-def _argument_problems(variables: Sequence[ET.Element], deps: Mapping[str, Sequence[str]],
-                       units: Mapping[str, str]) -> list[str]:
-    """What is wrong with the ``dependencies`` and ``units`` given for these variables."""
-    causality = {v.get("name"): v.get("causality", "local") for v in variables}
-    outputs = _names_by_causality(variables, "output")
-    inputs = _names_by_causality(variables, "input")
-    problems: list[str] = []
-    for out, ins in deps.items():
-        if out not in causality:
-            problems.append(f"dependencies: no output {out!r} (outputs: {', '.join(outputs)})")
-            continue
-        if causality[out] != "output":
-            problems.append(f"dependencies: {out!r} has causality {causality[out]!r}, not output")
-        if isinstance(ins, str):
-            problems.append(f"dependencies[{out!r}] must be a list of input names, not a string")
-            continue
-        for name in ins:
-            if causality.get(name) != "input":
-                problems.append(
-                    f"dependencies[{out!r}]: {name!r} is not an input "
-                    f"(inputs: {', '.join(inputs) or 'none'})"
-                )
-    for name in units:
-        if name not in causality:
-            problems.append(f"units: no variable {name!r}")
-    return problems
-
-
-def _write_model_structure(root: ET.Element, variables: Sequence[ET.Element],
-                           deps: Mapping[str, Sequence[str]]) -> None:
-    """``ModelStructure/Outputs`` and ``InitialUnknowns`` (see :func:`patch_model_description`)."""
-    index = {v.get("name"): i + 1 for i, v in enumerate(variables)}
-    outputs = _names_by_causality(variables, "output")
-    parameters = _names_by_causality(variables, "parameter")
-
-    def dep_attr(names: Iterable[str]) -> str:
-        return " ".join(str(i) for i in sorted({index[n] for n in names}))
-
-    def unknowns(tag: str, names: Sequence[str], extra: Sequence[str]) -> ET.Element:
-        el = ET.Element(tag)
-        for name in names:
-            attrib = {"index": str(index[name])}
-            if name in deps:
-                attrib["dependencies"] = dep_attr([*deps[name], *extra])
-            ET.SubElement(el, "Unknown", attrib)
-        return el
-
-    structure = root.find("ModelStructure")
-    if structure is None:
-        structure = ET.SubElement(root, "ModelStructure")
-    for tag in ("Outputs", "InitialUnknowns"):
-        for old in structure.findall(tag):
-            structure.remove(old)
-    initial_unknowns = []
-    for v in variables:
-        name = str(v.get("name"))
-        caus = v.get("causality", "local")
-        initial = v.get("initial") or _INITIAL_DEFAULT.get((caus, v.get("variability", "continuous")))
-        if (caus == "output" and initial in ("approx", "calculated")) or caus == "calculatedParameter":
-            initial_unknowns.append(name)
-    # Outputs first, then whatever else was there (Derivatives), then InitialUnknowns.
-    rest = list(structure)
-    for child in rest:
-        structure.remove(child)
-    if outputs:
-        structure.append(unknowns("Outputs", outputs, ()))
-    for child in rest:
-        structure.append(child)
-    if initial_unknowns:
-        # an initial unknown with declared dependencies may also depend on every parameter
-        structure.append(unknowns("InitialUnknowns", initial_unknowns, parameters))
-
-
-def _write_default_experiment(root: ET.Element, experiment: Experiment) -> None:
-    for old in root.findall("DefaultExperiment"):
-        root.remove(old)
-    attrib = {}
-    for key, value in (
-        ("startTime", experiment.start_time),
-        ("stopTime", experiment.stop_time),
-        ("tolerance", experiment.tolerance),
-        ("stepSize", experiment.step_size),
-    ):
-        if value is not None:
-            attrib[key] = repr(float(value))
-    _insert_ordered(root, ET.Element("DefaultExperiment", attrib))
-
-
-def _write_units(fmu: Path, root: ET.Element, variables: Sequence[ET.Element], units: Mapping[str, str]) -> None:
-    """``unit`` attributes on the Real variables, and a ``UnitDefinitions`` entry per unit used."""
-    by_name = {v.get("name"): v for v in variables}
-    for name, unit in units.items():
-        real = by_name[name].find("Real")
-        if real is None:
-            raise FmuBuildError(fmu, [f"units: {name!r} is not a Real variable"])
-        real.set("unit", unit)
-    used = sorted({str(r.get("unit")) for r in root.iter("Real") if r.get("unit")})
-    unit_defs = root.find("UnitDefinitions")
-    if unit_defs is None:
-        unit_defs = ET.Element("UnitDefinitions")
-        _insert_ordered(root, unit_defs)
-    defined = {u.get("name") for u in unit_defs.findall("Unit")}
-    for unit in used:
-        if unit not in defined:
-            ET.SubElement(unit_defs, "Unit", {"name": unit})
-
-
-def _insert_ordered(root: ET.Element, element: ET.Element) -> None:
-    """Insert ``element`` among root's children at its schema position."""
-    rank = _TOP_ORDER.index(element.tag)
-    for i, child in enumerate(root):
-        if child.tag in _TOP_ORDER and _TOP_ORDER.index(child.tag) > rank:
-            root.insert(i, element)
-            return
-    root.append(element)
+        md = read(zf.read("modelDescription.xml"), str(fmu))
+        version = 3 if ET.fromstring(zf.read("modelDescription.xml")).get("fmiVersion") == "3.0" else 2
+    md = declare(md, where=str(fmu), dependencies=dependencies, units=units, experiment=default_experiment,
+                 description=description)
+    _replace_member(fmu, "modelDescription.xml", serialise(md, version))
 
 
 def _replace_member(archive: Path, member: str, data: bytes) -> None:
