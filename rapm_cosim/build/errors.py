@@ -1,4 +1,4 @@
-"""The error of a failed FMU build."""
+"""The errors of a failed FMU build."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 from rapm_cosim.common.errors import RapmError
 
-__all__ = ["FmuBuildError"]
+__all__ = ["FmuBuildError", "NativeBuildError"]
 
 
 class FmuBuildError(RapmError, RuntimeError):
@@ -18,3 +18,7 @@ class FmuBuildError(RapmError, RuntimeError):
         self.problems = list(problems)
         lines = "\n".join(f"  - {p}" for p in self.problems)
         super().__init__(f"{self.fmu}: {len(self.problems)} problem(s):\n{lines}")
+
+
+class NativeBuildError(FmuBuildError):
+    """Compiling or packaging a native FMU failed (the message has the command and its stderr)."""
