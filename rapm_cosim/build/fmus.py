@@ -9,7 +9,8 @@ dependencies and a default experiment from :mod:`rapm_cosim.fmu.interface`, and
 ``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` (the slaves save their complete
 internal state).
 
-The slave scripts come from ``fmu_src/`` of a source checkout, or from the copy that
+The slave scripts are generated at build time from the one template of ``fmu_src/``
+(:func:`rapm_cosim.build.sources.slave_script`), of a source checkout or of the copy that
 travels in the installed distribution (``rapm_cosim/build/fmu_src``), so an installed
 wheel can build FMUs too.
 """
@@ -26,7 +27,7 @@ from pathlib import Path
 
 from rapm_cosim.build.python_loader import install_python_loader
 from rapm_cosim.build.pythonfmu_build import ALWAYS_EXCLUDED, Experiment, build_fmu
-from rapm_cosim.build.sources import PACKAGE, SLAVES, slave_dir
+from rapm_cosim.build.sources import BUNDLE_PRELUDE, PACKAGE, SLAVES, slave_script
 from rapm_cosim.common.atomic import apply_umask
 from rapm_cosim.fmu.interface import INTERFACES
 
@@ -52,8 +53,6 @@ FMI3_SUFFIX = "-fmi3"
 FMI_VERSIONS = (2, 3)
 #: what of ``rapm_cosim`` goes into a Python FMU: the FMU-side layers, nothing else
 BUNDLED = ("__init__.py", "common", "model", "control", "fmu")
-#: bundled beside each slave script: forgets a deleted copy of rapm_cosim before the script imports it
-BUNDLE_PRELUDE = "rapm_cosim_bundle.py"
 
 
 @contextmanager
@@ -110,10 +109,13 @@ def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] | None = Non
 
     if fmi_version not in FMI_VERSIONS:
         raise ParameterError("fmi_version", fmi_version, " or ".join(map(str, FMI_VERSIONS)))
+    models = default_models(fmi_version) if models is None else tuple(models)
+    unknown = [m for m in models if m not in SLAVES and m not in NATIVE]
+    if unknown:
+        raise ParameterError("models", ", ".join(unknown), f"FMUs this project builds: {', '.join((*SLAVES, *NATIVE))}")
     out = _checked_dir(out_dir)
     with DirLock(out, "build", wait=wait):
-        return _build_locked(out, default_models(fmi_version) if models is None else models,
-                             fmi_version=fmi_version)
+        return _build_locked(out, models, fmi_version=fmi_version)
 
 
 def _checked_dir(out_dir: Path | str) -> Path:
@@ -140,23 +142,24 @@ def _build_native3(name: str, stage: Path) -> Path:
 
 
 def _build_python(name: str, stage: Path, fmi_version: int = 2) -> Path:
-    """The Python FMU ``name`` from its slave script and interface: FMI 2.0 (pythonfmu) or
-    FMI 3.0 (pythonfmu3, whose units come from the slave's variables), with the C loader that
-    runs it in hosts without Python and exits cleanly."""
+    """The Python FMU ``name`` from its slave script (generated, :func:`slave_script`) and
+    interface: FMI 2.0 (pythonfmu) or FMI 3.0 (pythonfmu3, whose units come from the slave's
+    variables), with the C loader that runs it in hosts without Python and exits cleanly."""
     iface = INTERFACES[name]
     start, stop, step = iface.default_experiment
     deps = {o: list(d) for o, d in iface.dependencies.items()}
     experiment = Experiment(start_time=start, stop_time=stop, step_size=step)
-    with staged_package() as package:
-        files = [package, slave_dir() / BUNDLE_PRELUDE]
+    with staged_package() as package, tempfile.TemporaryDirectory(prefix="rapm_slave_") as scripts:
+        script = slave_script(name, scripts)
+        files = [package, script.parent / BUNDLE_PRELUDE]
         if fmi_version == 3:
             from rapm_cosim.build.pythonfmu3_build import build_fmu3
 
-            path = build_fmu3(slave_dir() / SLAVES[name], stage, files, dependencies=deps,
+            path = build_fmu3(script, stage, files, dependencies=deps,
                               default_experiment=experiment, handle_state=True, serialize_state=True,
                               description=f"{iface.description}. {HOST_REQUIREMENTS3}")
         else:
-            path = build_fmu(slave_dir() / SLAVES[name], stage, files, dependencies=deps,
+            path = build_fmu(script, stage, files, dependencies=deps,
                              default_experiment=experiment, handle_state=True, serialize_state=True,
                              units={v.name: v.unit for v in iface.variables if v.unit and v.type == "Real"},
                              description=f"{iface.description}. {HOST_REQUIREMENTS}")
@@ -191,9 +194,10 @@ def _build_locked(out: Path, models: tuple[str, ...], announce: bool = True,
     return built
 
 
-def ensure_fmus(fmu_dir: Path, wait: float | None = BUILD_WAIT) -> None:
-    """Build the Python FMUs the shipped systems use into ``fmu_dir`` unless they are there,
-    and the native plant if it is missing and a C compiler is at hand (else a logged warning).
+def ensure_fmus(fmu_dir: Path, models: tuple[str, ...] | None = None, wait: float | None = BUILD_WAIT) -> None:
+    """Build the FMI 2.0 FMUs ``models`` (default: every one this project builds) into
+    ``fmu_dir`` unless they are there: the Python ones, and the native ones if a C compiler is
+    at hand (else a logged warning: the shipped systems do not need them).
 
     Concurrent callers on one folder build once: each takes the folder's build lock (waiting
     for another build to finish) and looks again for what is missing."""
@@ -201,19 +205,20 @@ def ensure_fmus(fmu_dir: Path, wait: float | None = BUILD_WAIT) -> None:
     from rapm_cosim.common.locks import DirLock
 
     fmu_dir = Path(fmu_dir)
+    wanted = default_models(2) if models is None else tuple(models)
 
-    def missing(names: tuple[str, ...] | dict[str, str]) -> list[str]:
-        return [m for m in names if not (fmu_dir / f"{m}.fmu").is_file()]
+    def missing(native: bool) -> list[str]:
+        return [m for m in wanted if (m in NATIVE) == native and not (fmu_dir / fmu_file_name(m)).is_file()]
 
-    if not missing(SLAVES) and not missing(NATIVE):
+    if not missing(False) and not missing(True):
         return
     out = _checked_dir(fmu_dir)
     with DirLock(out, "build", wait=wait):
-        todo = missing(SLAVES)
+        todo = missing(False)
         if todo:
             log.info("building %s into %s (rapm-cosim build)", ", ".join(todo), fmu_dir)
             _build_locked(out, tuple(todo), announce=False)
-        native = missing(NATIVE)
+        native = missing(True)
         if native:
             try:
                 _build_locked(out, tuple(native), announce=False)
