@@ -17,11 +17,12 @@ under ``rapm_cosim.master.fmu``). A :class:`logging.NullHandler` on that logger 
 silent unless the application configures logging; the command line shows INFO and above.
 
 One exception to "side-effect free": when this process is the ``rapm-cosim`` command itself
-(the console script, or ``python -m rapm_cosim``), SIGINT and SIGTERM end it at once with
-130/143 and no output (:func:`_early_exit`) from this module's first line until the
-command installs its real handlers: the import of the command line would otherwise end by
-the signal's default (SIGTERM) or with a KeyboardInterrupt traceback (SIGINT). What comes
-before this line is CPython's own start-up; see docs/cosimulation.md, "Signals".
+(the console script, or ``python -m rapm_cosim``), the package's first lines set the
+command's start-up handlers (:func:`rapm_cosim.common.interrupts.start_command`): SIGINT and
+SIGTERM end it at once with 130/143 and no output until the command installs its real
+handlers; the import of the command line would otherwise end by the signal's default
+(SIGTERM) or with a KeyboardInterrupt traceback (SIGINT). What comes before these lines is
+CPython's own start-up; see docs/cosimulation.md, "Signals".
 """
 
 from __future__ import annotations
@@ -32,18 +33,14 @@ import sys as _sys
 if (_sys.argv[:1] == ["-m"] and any(a == "-m" and b.split(".")[0] == "rapm_cosim"
                                     for a, b in zip(_sys.orig_argv, _sys.orig_argv[1:]))) \
         or _sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1].split(".")[0] == "rapm-cosim":
-    import os as _os  # loaded at start-up, like _signal: signal.py would build its enums first (ms)
+    try:  # the signal module imports nothing CPython has not loaded at start-up
+        from rapm_cosim.common.interrupts import start_command as _start_command
 
-    _signal = _sys.modules.get("_signal") or __import__("_signal")
+        _start_command()
+    except KeyboardInterrupt:  # a SIGINT before the handlers: nothing exists yet, leave quietly
+        import os as _os  # loaded at start-up
 
-    def _early_exit(signum: int, frame: object) -> None:
-        """Until the command installs its handlers nothing of the run exists yet: leave at
-        once (an exception could be lost: raised inside a weakref callback run by an
-        import, it is only printed, "Exception ignored in ...", and the command goes on)."""
-        _os._exit(128 + signum)
-
-    _signal.signal(_signal.SIGINT, _early_exit)
-    _signal.signal(_signal.SIGTERM, _early_exit)
+        _os._exit(130)
 
 import importlib as _importlib
 import logging as _logging

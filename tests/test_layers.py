@@ -238,10 +238,12 @@ def test_the_fmus_bundle_exactly_the_fmu_side():
 
 
 def test_the_package_init_is_light():
-    """``import rapm_cosim`` imports nothing of the package and no third-party package."""
+    """``import rapm_cosim`` imports nothing of the package and no third-party package; only the
+    command's start-up (``rapm-cosim``, ``python -m rapm_cosim``) imports the signal module
+    (tests/test_signals.py checks that a library import loads nothing and sets no handler)."""
     externals = external_imports(PACKAGE)["rapm_cosim"]
     assert externals <= set(sys.stdlib_module_names)
-    assert read_package(PACKAGE)["rapm_cosim"] == set()
+    assert read_package(PACKAGE)["rapm_cosim"] <= {"rapm_cosim.common.interrupts"}
 
 
 # ---------------------------------------------------------------- the checker itself

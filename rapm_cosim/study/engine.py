@@ -42,7 +42,6 @@ import logging
 import math
 import multiprocessing
 import os
-import signal
 import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -184,7 +183,7 @@ def _start_pool_worker(bundle_dir: str | None, digest: str | None, reuse: bool, 
     ``<tmp>/worker-started-<pid>``, or ``<tmp>/worker-failed-<pid>`` with the cause (then
     raises: the pool breaks and the batch names the cause)."""
     try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        interrupts.worker()
         sys.path[:] = [e for e in sys.path if e not in set(_foreign_entries(sys.path))]
         if str(_PACKAGE) != package:
             raise StudyError(f"the worker imported rapm_cosim from {_PACKAGE}, not {package} as the batch")
