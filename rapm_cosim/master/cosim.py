@@ -76,6 +76,7 @@ from typing import Any
 
 import numpy as np
 
+from rapm_cosim.common import interrupts
 from rapm_cosim.common.results import Results
 from rapm_cosim.master.bindings import open_instance
 from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
@@ -431,6 +432,7 @@ def _loop(
     t = t0
     row: list[Any] = []
     fast = prepare_c_loop(order, len(values), after, min(every, _C_BLOCK))
+    take_signal = interrupts.check  # the Python loop's: a signal is raised after the step it came in
     for k0 in range(0, n_steps, every):
         k1 = min(n_steps, k0 + every)
         # the C loop's rows are stored and written here, outside the handling of the FMUs'
@@ -464,6 +466,7 @@ def _loop(
                         for inst, _, _, get_outputs, _ in steppers:  # noqa: B007
                             get_outputs(values)
                     record(row)
+                    take_signal()
         except Exception as exc:
             assert inst is not None
             return _step_failed(exc, plan, order, inst, values, row, recorder, t)
