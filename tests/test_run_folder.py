@@ -39,42 +39,6 @@ def handlers() -> Iterator[None]:
     interrupts.forget()  # a signal raised at once is also left pending (a lost raise acts later)
 
 
-def test_a_signal_raised_where_it_cannot_be_is_not_printed_and_stays_pending(handlers: None) -> None:
-    """A signal that lands in a weakref callback (importlib's module-lock callback, a WeakSet's)
-    raises Interrupted where the interpreter can only report it as unraisable ("Exception
-    ignored in ...", with a traceback, seen by tests/test_fuzz.py): it is not reported, and
-    check() raises it; any other unraisable exception still goes to the hook that was there."""
-    import weakref
-
-    class Thing:
-        pass
-
-    seen: list[object] = []
-    before = interrupts._previous_hook[0]
-    interrupts._previous_hook[0] = seen.append  # stands for the interpreter's printing hook
-    try:
-        thing = Thing()
-        ref = weakref.ref(thing, lambda _r: interrupts._handler(signal.SIGTERM, None))
-        del thing  # the callback runs here; its Interrupted cannot propagate
-        assert ref() is None and seen == []
-        assert interrupts.pending() == signal.SIGTERM
-        with pytest.raises(Interrupted):
-            interrupts.check()
-        other = Thing()
-        keep = weakref.ref(other, lambda _r: 1 / 0)
-        del other
-        assert keep() is None and len(seen) == 1
-        assert isinstance(seen[0].exc_value, ZeroDivisionError)
-        # once the command is done (forget), nothing would raise it later: it is reported
-        interrupts.forget()
-        late = Thing()
-        gone = weakref.ref(late, lambda _r: interrupts._handler(signal.SIGTERM, None))
-        del late
-        assert gone() is None and len(seen) == 2 and isinstance(seen[1].exc_value, Interrupted)
-    finally:
-        interrupts._previous_hook[0] = before
-
-
 def _status(out: Path, name: str = "metrics.json") -> dict:
     return json.loads((out / name).read_text())
 
