@@ -296,6 +296,74 @@ def test_python_fmus_leave_the_hosts_sys_path_and_run_its_installed_package(fmu_
     assert seen["worker"]
 
 
+FREE_SCRIPT = """
+import json, os, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+
+def load(fmu, name):
+    md = read_model_description(fmu)
+    where = extract(fmu)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=where, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    return s, where
+
+
+def from_fmus(wheres):
+    folders = tuple(os.path.join(f, "") for w in wheres for f in (w, os.path.realpath(w)))
+    return sorted(n for n, m in list(sys.modules.items()) if str(getattr(m, "__file__", "") or "").startswith(folders))
+
+
+host = None
+if sys.argv[1] == "host-first":
+    import rapm_cosim as host
+a, where_a = load(sys.argv[2], "a")
+b, where_b = load(sys.argv[3], "b")
+wheres = [where_a, where_b]
+both = from_fmus(wheres)
+a.terminate()
+a.freeInstance()
+one = from_fmus(wheres)
+b.terminate()
+b.freeInstance()
+after = from_fmus(wheres)
+import rapm_cosim.study
+print(json.dumps({"both": both, "one": one, "after": after, "study": rapm_cosim.study.__file__,
+                  "same": sys.modules["rapm_cosim"] is host if host is not None else None}))
+"""
+
+
+@pytest.mark.parametrize("first", ["fmus-first", "host-first"])
+def test_python_fmus_leave_no_module_of_theirs_once_the_last_instance_is_freed(
+        fmu_dir: Path, tmp_path: Path, run_process, first: str) -> None:
+    """Two Python FMUs loaded through fmpy in one process share their modules (pythonfmu runs
+    them in one interpreter): freeing one leaves them all; freeing the last takes every module
+    imported from the FMUs' resources folders (the slave scripts, their prelude, an FMU's copy
+    of rapm_cosim) out of sys.modules, so the host's ``import rapm_cosim.study`` then finds its
+    own package; a ``rapm_cosim`` the host imported first stays the same module."""
+    import json
+
+    script = tmp_path / "host.py"
+    script.write_text(FREE_SCRIPT)
+    fmus = [str(fmu_dir / f"{m}.fmu") for m in ("CtcController", "RoseTrajectory")]
+    done = run_process([sys.executable, str(script), first, *fmus], env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert {"ctc_controller_fmu", "rose_trajectory_fmu", "rapm_cosim_bundle"} <= set(seen["both"]), seen
+    assert seen["one"] == seen["both"]  # the other FMU still runs them
+    assert seen["after"] == []
+    assert Path(seen["study"]).resolve().is_relative_to((ROOT / "rapm_cosim").resolve())
+    if first == "host-first":
+        assert seen["same"] is True
+        assert not [m for m in seen["both"] if m == "rapm_cosim" or m.startswith("rapm_cosim.")]  # the FMUs ran the host's
+
+
 # ------------------------------------------------------------------------------ signals during a long step
 SLOW_SSD = """<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"

@@ -21,6 +21,7 @@ import os
 import re
 import sys
 import traceback
+import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, NoReturn, TypeVar
@@ -44,6 +45,46 @@ def _leak_reference(obj: Any) -> None:
     exit).
     """
     _incref(obj)
+
+
+#: the live instances of this process's Python FMUs and the resources folders they run from
+#: (:func:`_track`)
+_LIVE: dict[str, Any] = {"count": 0, "folders": set()}
+
+
+def _track(slave: object, resources: str) -> None:
+    """Count ``slave`` (an instance of a Python FMU run from ``resources``) as live until it
+    is freed; when the last live instance of the process is freed, the modules imported from
+    the resources folders of its FMUs leave ``sys.modules`` (:func:`_forget_fmu_modules`)."""
+    _LIVE["count"] += 1
+    _LIVE["folders"].update({resources, os.path.realpath(resources)})
+    weakref.finalize(slave, _released).atexit = False
+
+
+def _released() -> None:
+    _LIVE["count"] -= 1
+    if _LIVE["count"] == 0:
+        folders, _LIVE["folders"] = _LIVE["folders"], set()
+        _forget_fmu_modules(folders)
+
+
+def _forget_fmu_modules(folders: set[str]) -> None:
+    """Take every module imported from one of ``folders`` (FMUs' resources folders: the slave
+    scripts, their prelude, an FMU's own copy of ``rapm_cosim``) out of ``sys.modules``, and
+    the folders' entries out of ``sys.path_importer_cache``, so that the host's later
+    ``import rapm_cosim`` finds its own package, not an FMU's lean copy (whose folder the host
+    may also delete). Modules imported from elsewhere (the host's ``rapm_cosim``) stay. Objects
+    still referenced (classes, functions) keep working: a module object is only unlisted."""
+    prefixes = tuple(os.path.join(f, "") for f in folders)
+
+    def inside(path: object) -> bool:
+        return isinstance(path, str) and (path.startswith(prefixes) or path in folders)
+
+    for name, module in list(sys.modules.items()):
+        if inside(getattr(module, "__file__", None)):
+            del sys.modules[name]
+    for entry in [e for e in sys.path_importer_cache if inside(e)]:
+        del sys.path_importer_cache[entry]
 
 
 #: format tag of the FMU state documents
@@ -208,8 +249,10 @@ class ComponentSlaveCore:
         # (the slave script's prelude, fmu_src/rapm_cosim_bundle.py, says which rapm_cosim runs).
         # Not in pythonfmu's build, which instantiates the class as "dummyInstance" and takes
         # out its own entry.
-        if self.resources and self.resources in sys.path and getattr(self, "instance_name", None) != "dummyInstance":
-            sys.path.remove(self.resources)
+        if self.resources and getattr(self, "instance_name", None) != "dummyInstance":
+            if self.resources in sys.path:
+                sys.path.remove(self.resources)
+            _track(self, self.resources)
         self.mode = INSTANTIATED
         self._built = False  # the component has been built (EnterInitializationMode succeeded)
         self._time: float | None = None  # the FMU's time once stepping: the end of its last step
