@@ -10,6 +10,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from rapm_cosim.common import interrupts
 from rapm_cosim.master.c_loop import CLoop, prepare_c_loop
 from rapm_cosim.master.calls import Step, raise_call_status, status_of
 from rapm_cosim.master.failures import Failure, call
@@ -78,6 +79,7 @@ def _loop(
     t = t0
     row: list[Any] = []
     fast = prepare_c_loop(order, len(values), after, min(every, _C_BLOCK))
+    take_signal = interrupts.check  # the Python loop's: a signal is raised after the step it came in
     for k0 in range(0, n_steps, every):
         k1 = min(n_steps, k0 + every)
         # the C loop's rows are stored and written here, outside the handling of the FMUs'
@@ -111,6 +113,7 @@ def _loop(
                         for inst, _, _, get_outputs, _ in steppers:  # noqa: B007
                             get_outputs(values)
                     record(row)
+                    take_signal()
         except Exception as exc:
             assert inst is not None
             return _step_failed(exc, plan, order, inst, values, row, recorder, t)

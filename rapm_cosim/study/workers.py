@@ -10,13 +10,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import signal
 import sys
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from rapm_cosim.common import interrupts
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.study.execute import (
     Base,
@@ -103,7 +103,7 @@ def _start_pool_worker(bundle_dir: str | None, digest: str | None, reuse: bool, 
     ``<tmp>/worker-started-<pid>``, or ``<tmp>/worker-failed-<pid>`` with the cause (then
     raises: the pool breaks and the batch names the cause)."""
     try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        interrupts.worker()
         sys.path[:] = [e for e in sys.path if e not in set(_foreign_entries(sys.path))]
         if str(_PACKAGE) != package:
             raise StudyError(f"the worker imported rapm_cosim from {_PACKAGE}, not {package} as the batch")
