@@ -254,6 +254,35 @@ def test_every_repository_file_and_test_the_docs_name_exists(path):
     assert not missing, (path.name, missing)
 
 
+def _resolves(dotted: str) -> bool:
+    """``rapm_cosim.a.b.name``: a module, or an attribute of the longest module prefix."""
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for part in parts[i:]:
+            if not hasattr(obj, part):
+                return False
+            obj = getattr(obj, part)
+        return True
+    return False
+
+
+@pytest.mark.parametrize("path", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_python_name_the_docs_give_exists(path):
+    """``rapm_cosim.study.engine.local_dask_cluster`` and ``rc.read_run`` in the docs are names
+    of the package (a logger's name, "the `rapm_cosim.master.fmu` logger", aside)."""
+    text = path.read_text()
+    dotted = {m.group(1) for m in re.finditer(r"`(rapm_cosim(?:\.\w+)+)`(?!\s+logger)", text)}
+    missing = sorted(n for n in dotted if not _resolves(n))
+    missing += sorted({f"rc.{n}" for n in re.findall(r"\brc\.([A-Za-z_]\w*)", text) if not hasattr(rc, n)})
+    assert not missing, (path.name, missing)
+
+
 def test_the_readme_links_every_generated_study_report():
     reports = {p.name for p in (ROOT / "docs" / "studies").glob("*.md")} - {"README.md"}
     linked = {Path(t).name for t in re.findall(r"\]\(docs/studies/([^)#\s]+)", (ROOT / "README.md").read_text())}
