@@ -48,13 +48,7 @@ from typing import Any
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.fmu.interface import LAW_INTERFACES
 from rapm_cosim.sim.run_folder import RunFolder
-from rapm_cosim.study.execute import (
-    Base,
-    Bundle,
-    FmuBase,
-    missing_controllers,
-    release_worker_state,
-)
+from rapm_cosim.study.execute import Base, Bundle, FmuBase, missing_controllers, release_worker_state
 from rapm_cosim.study.executor_dask import _run_dask
 from rapm_cosim.study.executor_pool import _run_pool
 from rapm_cosim.study.run_log import _read_log, write_table

@@ -12,10 +12,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from rapm_cosim.common import interrupts
-from rapm_cosim.study.execute import (
-    Base,
-    Bundle,
-)
+from rapm_cosim.study.execute import Base, Bundle
 from rapm_cosim.study.run_log import _lost
 from rapm_cosim.study.spec import Study, Variation
 from rapm_cosim.study.workers import StudyError, _check_workers, _dask_task, _spawn_path

@@ -16,10 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common import interrupts
-from rapm_cosim.study.execute import (
-    Base,
-    Bundle,
-)
+from rapm_cosim.study.execute import Base, Bundle
 from rapm_cosim.study.run_log import _lost
 from rapm_cosim.study.spec import Study, Variation
 from rapm_cosim.study.workers import _PACKAGE, StudyError, _pool_task, _spawn_path, _start_failure, _start_pool_worker

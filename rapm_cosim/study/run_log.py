@@ -13,9 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.atomic import atomic_output
-from rapm_cosim.study.execute import (
-    SUMMARY,
-)
+from rapm_cosim.study.execute import SUMMARY
 from rapm_cosim.study.spec import Variation
 
 __all__ = ["TABLE_FIXED", "TABLE_TAIL", "read_table", "write_table"]

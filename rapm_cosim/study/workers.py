@@ -18,12 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import ParameterError, RapmError
-from rapm_cosim.study.execute import (
-    Base,
-    Bundle,
-    execute,
-    set_instance_reuse,
-)
+from rapm_cosim.study.execute import Base, Bundle, execute, set_instance_reuse
 from rapm_cosim.study.spec import Variation
 
 __all__ = ["StudyError"]

@@ -14,14 +14,7 @@ from pathlib import Path
 
 from rapm_cosim.common.reading import read_bounded
 from rapm_cosim.master.errors import CosimWarning, SspError
-from rapm_cosim.master.ssp.model import (
-    OSP,
-    SSB,
-    SSC,
-    SSD,
-    SSM,
-    SSV,
-)
+from rapm_cosim.master.ssp.model import OSP, SSB, SSC, SSD, SSM, SSV
 
 __all__ = ["SspProblems", "raise_problems"]
 

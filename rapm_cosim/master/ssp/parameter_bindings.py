@@ -23,17 +23,7 @@ from rapm_cosim.master.ssp.documents import (
     _short,
     _xml,
 )
-from rapm_cosim.master.ssp.model import (
-    SSC,
-    SSD,
-    SSM,
-    SSV,
-    TYPES,
-    Parameter,
-    ParameterBinding,
-    Unit,
-    ValueMapping,
-)
+from rapm_cosim.master.ssp.model import SSC, SSD, SSM, SSV, TYPES, Parameter, ParameterBinding, Unit, ValueMapping
 from rapm_cosim.master.ssp.sources import _Place
 from rapm_cosim.master.ssp.values import Value, coerce_value
 from rapm_cosim.master.units import LinearTransformation

@@ -18,10 +18,7 @@ from rapm_cosim.common.archives import CapReached, check_zip, check_zip_file, co
 from rapm_cosim.common.reading import limits
 from rapm_cosim.master.errors import SspError
 from rapm_cosim.master.ssp.documents import _read_file
-from rapm_cosim.master.ssp.model import (
-    Component,
-    SystemDescription,
-)
+from rapm_cosim.master.ssp.model import Component, SystemDescription
 
 __all__ = ["check_fmu", "component_origin", "contained_source", "fmu_file", "fmu_where", "materialize_fmu", "relative_source"]
 
