@@ -1,5 +1,7 @@
 """The planner's parameter phase: the system's bindings and the run's overrides bound
-to the FMU variables, coerced to their types and converted to their units."""
+to the FMU variables, coerced to their types and converted to their units; once the
+experiment is known, the values set are checked against the ranges their FMUs declare and
+the run's component checks (``RunOptions.component_checks``)."""
 
 from __future__ import annotations
 
