@@ -23,6 +23,7 @@ from rapm_cosim.fmu.components import COMPONENT_CHECKS, MAX_SAMPLES_PER_STEP
 from rapm_cosim.master import (
     Component,
     Connection,
+    LinearTransformation,
     Parameter,
     ParameterBinding,
     RunOptions,
@@ -121,7 +122,8 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def _system(fmus: dict[str, Path], gain: str = "gain", *bound: Parameter) -> SystemDescription:
     return SystemDescription(
         name="s", components=(Component("src", str(fmus["source"])), Component("g", str(fmus[gain]))),
-        connections=(Connection("src", "y", "g", "u1"), Connection("src", "y", "g", "u2")),
+        connections=(Connection("src", "y", "g", "u1", LinearTransformation(2.0, 0.5)),
+                     Connection("src", "y", "g", "u2")),
         parameter_bindings=(ParameterBinding(bound),))
 
 
@@ -145,6 +147,8 @@ def test_a_component_check_sees_the_values_the_fmu_will_get_and_refuses_through_
     options = RunOptions(stop_time=0.5, parameters={"g.k1": "2.5"}, component_checks=checks)
     with planned(_system(fmus, "gain", Parameter("g.fail_mode", "Integer", 1)), options) as plan:
         assert plan.step_size == 0.1
+        assert plan.source_of("g", "u1") == ("src.y", 2.0, 0.5) and plan.source_of("g", "u2") == ("src.y", 1.0, 0.0)
+        assert plan.source_of("g", "k1") is None and plan.source_of("g", "nope") is None
     assert seen == [PlannedComponent("g", "FxGain", {"fail_mode": 1, "k1": 2.5}, 0.1, False)]  # coerced
 
     refused = _refused(_system(fmus), RunOptions(step_size=0.05, stop_time=0.5, parameters={"g.k1": 500},
