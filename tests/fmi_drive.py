@@ -605,12 +605,15 @@ def cmd_sequences(fmu_dir: str, models: list[str]) -> dict:
     return {"results": results}
 
 
-def cmd_versions(fmus: list[dict], allow_mixed: bool) -> dict:
+def cmd_versions(fmus: list[dict], allow_mixed: bool, together: bool = True) -> dict:
     """Instantiate and step FMUs one after the other in this process (``fmus``: dicts with
-    path, name, inputs, outputs, n_steps); report which rapm_cosim each one ran."""
+    path, name, inputs, outputs, n_steps); report which rapm_cosim each one ran. ``together``:
+    every instance stays alive until the last one has run (they share their modules), else
+    each is freed before the next one is instantiated."""
     if allow_mixed:
         os.environ["RAPM_COSIM_ALLOW_MIXED_VERSIONS"] = "1"
     out = {"rapm_cosim_importable": _importable("rapm_cosim"), "runs": []}
+    alive: list[Fmu] = []
     for spec in fmus:
         f = Fmu(spec["path"], spec["name"])
         entry: dict[str, Any] = {"name": spec["name"], "unzip_dir": f.unzip_dir, "version": f.md.version}
@@ -627,9 +630,14 @@ def cmd_versions(fmus: list[dict], allow_mixed: bool) -> dict:
             entry["rapm_cosim_file"] = mod.__file__
             entry["rapm_cosim_version"] = mod.__version__
             entry["marker"] = getattr(mod, "MARKER", None)
-            f.free()
+            if together:
+                alive.append(f)
+            else:
+                f.free()
         entry["log"] = [(s, m[:2000]) for s, m in f.messages()]
         out["runs"].append(entry)
+    for f in alive:
+        f.free()
     return out
 
 

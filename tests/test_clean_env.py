@@ -175,10 +175,12 @@ def plant_versions(tmp_path_factory, fmu_dir) -> dict[str, Path]:
             "C": _build_from_copy(tmp, "samever", None)}
 
 
-def _versions(python, work, tag, fmus, plants, allow_mixed=False) -> list[dict]:
+def _versions(python, work, tag, fmus, plants, allow_mixed=False, together=True) -> list[dict]:
+    """Each FMU of ``fmus`` instantiated and stepped in one clean process, in order; ``together``:
+    all alive until the last one has run, else each freed before the next."""
     specs = [{"path": str(plants[k]), "name": f"plant-{k}{i}", "n_steps": 20, "outputs": ["x", "y"],
               "inputs": {"tau_a1": 0.2, "tau_a2": -0.1, "tau_a3": 0.05}} for i, k in enumerate(fmus)]
-    r = run_clean(python, work, "versions", tag, fmus=specs, allow_mixed=allow_mixed)
+    r = run_clean(python, work, "versions", tag, fmus=specs, allow_mixed=allow_mixed, together=together)
     assert r["rapm_cosim_importable"] is False
     return r["runs"]
 
@@ -204,7 +206,7 @@ def test_the_first_rapm_cosim_imported_runs_every_fmu(clean_python, work, plant_
     assert b_alone["outputs"][0] - a_alone["outputs"][0] == pytest.approx(OFFSET, abs=1e-12)
     assert b_alone["outputs"][1] == a_alone["outputs"][1]
 
-    # A then B in one process (the version check overridden): B runs A's rapm_cosim
+    # A then B in one process, A still alive (the version check overridden): B runs A's rapm_cosim
     a, b = _versions(clean_python, work, "A-then-B", "AB", plant_versions, allow_mixed=True)
     assert a["outputs"] == a_alone["outputs"]
     assert b["instantiate"] == "ok" and b["outputs"] == a_alone["outputs"]  # no offset: not its own code
@@ -216,6 +218,20 @@ def test_the_first_rapm_cosim_imported_runs_every_fmu(clean_python, work, plant_
     b, a = _versions(clean_python, work, "B-then-A", "BA", plant_versions, allow_mixed=True)
     assert a["marker"] == "modified" and Path(a["rapm_cosim_file"]).is_relative_to(b["unzip_dir"])
     assert a["outputs"] == b_alone["outputs"]
+
+
+def test_an_fmu_instantiated_after_the_last_one_was_freed_runs_its_own_code(clean_python, work, plant_versions):
+    """A freed, then B: no instance of A is alive when B is instantiated, and A's modules
+    (its copy of rapm_cosim) left sys.modules when it was freed, so B imports and runs its own
+    bundle (no version refusal, its offset); and the same the other way round."""
+    (a_alone,) = _versions(clean_python, work, "A-alone-again", "A", plant_versions)
+    (b_alone,) = _versions(clean_python, work, "B-alone-again", "B", plant_versions)
+    a, b = _versions(clean_python, work, "A-freed-then-B", "AB", plant_versions, together=False)
+    assert a["outputs"] == a_alone["outputs"] and Path(a["rapm_cosim_file"]).is_relative_to(a["unzip_dir"])
+    assert b["instantiate"] == "ok" and b["marker"] == "modified"
+    assert Path(b["rapm_cosim_file"]).is_relative_to(b["unzip_dir"]) and b["outputs"] == b_alone["outputs"]
+    b, a = _versions(clean_python, work, "B-freed-then-A", "BA", plant_versions, together=False)
+    assert a["marker"] is None and a["outputs"] == a_alone["outputs"]
 
 
 def test_a_second_rapm_cosim_version_is_refused_at_instantiation(clean_python, work, plant_versions):

@@ -249,10 +249,9 @@ class ComponentSlaveCore:
         # (the slave script's prelude, fmu_src/rapm_cosim_bundle.py, says which rapm_cosim runs).
         # Not in pythonfmu's build, which instantiates the class as "dummyInstance" and takes
         # out its own entry.
-        if self.resources and getattr(self, "instance_name", None) != "dummyInstance":
-            if self.resources in sys.path:
-                sys.path.remove(self.resources)
-            _track(self, self.resources)
+        tracked = bool(self.resources) and getattr(self, "instance_name", None) != "dummyInstance"
+        if tracked and self.resources in sys.path:
+            sys.path.remove(self.resources)
         self.mode = INSTANTIATED
         self._built = False  # the component has been built (EnterInitializationMode succeeded)
         self._time: float | None = None  # the FMU's time once stepping: the end of its last step
@@ -275,6 +274,8 @@ class ComponentSlaveCore:
         self._inputs = {t: {vr: p[0] for vr, p in self._ports.items() if p[1] == t and p[2] == "input"}
                         for t in _CAST}
         self._check_bundled_package()
+        if tracked:  # an instance refused above was never live
+            _track(self, str(self.resources))
 
     # ---------------------------------------------------------------- version check
     def _check_bundled_package(self) -> None:
