@@ -144,10 +144,10 @@ API_RUN = """
 @pytest.mark.parametrize("loop", ["c", "python"])
 def test_a_run_through_the_api_takes_a_signal_and_puts_back_the_programs_handlers(
         fmu_dir: Path, run_process, tmp_path: Path, loop: str) -> None:
-    """``rc.run`` in a program with its own SIGTERM handler: a SIGTERM during the run is taken
-    between steps (``Interrupted`` raised from ``rc.run``, ``interrupted`` in metrics.json
-    with the rows so far), the program's handlers are back afterwards, and its handler did
-    not see the run's signal."""
+    """``rc.run`` in a program with its own SIGTERM handler: a SIGTERM during the run (sent from
+    its first progress report, after 100 rows) is taken after the next step, by either loop
+    (``Interrupted`` raised from ``rc.run``, ``interrupted`` in metrics.json with 101 rows),
+    the program's handlers are back afterwards, and its handler did not see the run's signal."""
     out = tmp_path / "run"
     done = _python(run_process, API_RUN, "rose-ctc-native", str(out), str(fmu_dir),
                    env=dict(ENV, RAPM_COSIM_LOOP=loop))
@@ -156,7 +156,7 @@ def test_a_run_through_the_api_takes_a_signal_and_puts_back_the_programs_handler
     assert seen == {"signum": int(signal.SIGTERM), "restored": True}, done.stdout
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "interrupted" and m["error"].startswith("interrupted by SIGTERM"), m
-    assert 0 < m["rows"] < 501
+    assert m["rows"] == 101  # sent at the first progress report, after 100 rows: taken after the next step
 
 
 def test_the_python_loop_takes_a_signal_after_the_step_it_came_in(fmu_dir: Path, run_process,

@@ -111,6 +111,7 @@ def _handler(signum: int, frame: FrameType | None) -> None:
     _state["taken"] += 1
     if _state["defer"] and not _state["pending"]:
         _state["pending"] = signum
+        _stop_flag().value = 1  # a C loop entered before the watcher sets it stops after its next step
         return
     # raised now, and left pending too: an exception raised while a weakref callback or a
     # __del__ runs is only printed ("Exception ignored in ..."), and check() then raises it
