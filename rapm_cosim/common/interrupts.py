@@ -29,9 +29,9 @@ a long call into an FMU's C code, neither the first signal nor the second one wo
 while the outermost :func:`deferred` block runs (with the handlers set), a watcher thread
 reads the signal numbers that CPython's C-level handler writes at once to a wakeup pipe
 (``signal.set_wakeup_fd``): it sets :data:`stop_flag` at the first one (a C loop polls it
-between steps) and, at the second one, if the main thread has not taken it within
-:data:`GRACE` seconds, calls the block's ``on_end`` (the run folder writes its final status)
-and ends the process with ``128 + signum``.
+between steps; the handler sets it too, when it runs first) and, at the second one, if the
+main thread has not taken it within :data:`GRACE` seconds, calls the block's ``on_end`` (the
+run folder writes its final status) and ends the process with ``128 + signum``.
 
 The module imports at its top only what CPython has loaded before the package's first line
 (``os``, ``sys``, ``_signal``, ...), so that :func:`start_command` is set within microseconds
