@@ -332,12 +332,12 @@ def build_native_fmi3(model_name: str, out_dir: Path | str, source: Path | str |
     """
     import fmpy
 
+    from rapm_cosim.build.native_descriptions import fmi3_model_description
     from rapm_cosim.build.native_fmi3 import (
         ADAPTER,
         adapter_source,
         build_description,
         fmi3_file_name,
-        fmi3_model_description,
         fmi3_unit,
         time_value_reference,
     )

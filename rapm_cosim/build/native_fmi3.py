@@ -13,14 +13,15 @@ FMI 3.0 functions only. The C source and the headers generated for it are the FM
 (:func:`rapm_cosim.build.native.build_native`), byte for byte, and ``instantiationToken`` is
 its GUID.
 
-The modelDescription.xml is generated from the same interface as the FMI 2.0 one
-(:data:`rapm_cosim.build.native.TWINS`, :mod:`rapm_cosim.fmu.interface`): the same names,
+The modelDescription.xml is generated from the same interface as the FMI 2.0 one, by the one
+generator's FMI 3.0 serialiser (:func:`rapm_cosim.build.native_descriptions.fmi3_model_description`,
+:data:`rapm_cosim.build.native.TWINS`, :mod:`rapm_cosim.fmu.interface`): the same names,
 value references, descriptions, causalities, variabilities, start values and units (Real as
 Float64, Integer as Int32, Boolean as Boolean), the default experiment, the output
 dependencies as ``ModelStructure/Output`` and ``InitialUnknown`` (an initial unknown may also
 depend on every parameter, as in the FMI 2.0 build), ``instantiationToken`` = the GUID of the
-FMI 2.0 build, compiled into the binary. FMI 3.0 requires exactly one independent variable: ``time`` (Float64, value reference
-``len(variables)``, the first free one), which the adapter reads from
+FMI 2.0 build, compiled into the binary. FMI 3.0 requires exactly one independent variable:
+``time`` (Float64, value reference ``len(variables)``, the first free one), which the adapter reads from
 ``fmi2GetRealStatus(fmi2LastSuccessfulTime)``. The sources are declared in
 ``sources/buildDescription.xml`` (FMI 3.0's ``BuildConfiguration``/``SourceFileSet``), so
 ``fmpy compile`` rebuilds the binary.
