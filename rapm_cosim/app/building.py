@@ -150,9 +150,11 @@ def build_fmi3_native_fmus_and_systems(fmu_dir: Path | str = "fmus") -> list[Pat
     NativeBuildError
         A build failed (no C compiler: the message says how to get one).
     """
-    from rapm_cosim.build.native import build_all_native_fmi3
+    from rapm_cosim.build.native import TWINS, build_all_native_fmi3
 
-    built = build_all_native_fmi3(fmu_dir, [m for m in table.built_models(3) if m.endswith("Native")])
+    # every native twin, and the native models of the table's FMI 3.0 rows (one that is no twin is refused)
+    native = [m for m in table.built_models(3) if m.endswith("Native")]
+    built = build_all_native_fmi3(fmu_dir, tuple(dict.fromkeys((*TWINS, *native))))
     for p in built:
         log.info("built %s (FMI 3.0)", p)
     systems = write_systems(fmu_dir, 3, kind="native")
