@@ -145,10 +145,10 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
+    from rapm_cosim.app.api import simulate
     from rapm_cosim.app.systems import STOP_TIME, shipped_system
     from rapm_cosim.build.fmus import build_all
     from rapm_cosim.master import CosimWarning, RunOptions, run
-    from rapm_cosim.sim.runner import simulate
 
     warnings.simplefilter("ignore", CosimWarning)
     print(f"python {platform.python_version()}, {platform.machine()}; scenario {args.scenario}, "
@@ -159,7 +159,7 @@ def main() -> int:
         print(f"{'system':14s} {'in-process':>11s} {'co-sim':>9s} {'ratio':>6s} {'x real time':>12s}"
               f" {'in-proc us/step':>16s} {'co-sim us/step':>15s}")
         for system, ctrl in (("rose-ctc", "ctc"), ("rose-rafsmsc", "rafsmsc")):
-            inproc, _ = best(lambda c=ctrl: simulate(c, args.scenario, stop_time=STOP_TIME), args.repeat)
+            inproc, _ = best(lambda c=ctrl: simulate(c, args.scenario, stop_time=STOP_TIME, check=False), args.repeat)
             desc = shipped_system(system, fmu_dir, args.scenario)
             cosim, _ = best(lambda d=desc: run(d, RunOptions()), args.repeat)
             n = round(STOP_TIME / 1e-3)

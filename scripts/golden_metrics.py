@@ -1,7 +1,7 @@
 """Regenerate tests/data/golden_metrics.json, the regression guard of tests/test_golden_metrics.py.
 
 For each controller (ctc, rafsmsc) and scenario (nominal, uncertain, disturbance,
-offset, noise), one in-process run (``rapm_cosim.simulation.simulate``, 1 ms,
+offset, noise), one in-process run (``rapm_cosim.simulate``, 1 ms,
 RK4 with 1 substep, Gauss-Seidel) over the full rose, t in [0, 2 pi] (each run
 takes well under a second), and three of its metrics: RMS tracking error
 ``rms_e`` [m], RMS contour error ``rms_contour`` [m] and the largest actuator
@@ -25,7 +25,7 @@ import platform
 import sys
 from pathlib import Path
 
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.app.api import simulate
 
 CONTROLLERS = ("ctc", "rafsmsc")
 SCENARIOS = ("nominal", "uncertain", "disturbance", "offset", "noise")
@@ -39,7 +39,7 @@ OUT = Path(__file__).resolve().parent.parent / "tests" / "data" / "golden_metric
 
 def golden_run(controller: str, scenario: str) -> dict[str, float]:
     """The three recorded metrics of one run."""
-    _, m = simulate(controller, scenario, stop_time=STOP_TIME, h=STEP)
+    m = simulate(controller, scenario, stop_time=STOP_TIME, step=STEP, check=False).info
     if not m["completed"]:
         raise RuntimeError(f"{controller} / {scenario} did not complete: {m.get('error')}")
     return {"rms_e": m["rms_e"], "rms_contour": m["rms_contour"],

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sys
 
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.app.api import simulate
 
 SCENARIOS = ("uncertain", "disturbance", "offset", "noise")
 VARIANTS: list[tuple[str, str, dict]] = [
@@ -37,7 +37,8 @@ VARIANTS: list[tuple[str, str, dict]] = [
 
 
 def cell(controller: str, scenario: str, gains: dict) -> str:
-    res, m = simulate(controller, scenario, gains=gains)
+    run = simulate(controller, scenario, params={f"controller.{k}": v for k, v in gains.items()}, check=False)
+    res, m = run.results, run.info
     if res.status == "failed":
         return f"fails at t = {res.end_time:.3f} s"
     tv = sum(m[f"tv_rate_tau{i}"] for i in (1, 2, 3))

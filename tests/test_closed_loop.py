@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from rapm_cosim.app.api import simulate
 from rapm_cosim.common.results_csv import read_results
 from rapm_cosim.common.timegrid import communication_steps
 from rapm_cosim.control.base import Controller, ControlOutput
@@ -14,7 +15,6 @@ from rapm_cosim.control.registry import make_controller
 from rapm_cosim.model.plant import Plant
 from rapm_cosim.model.trajectory import RoseCurve
 from rapm_cosim.sim.closed_loop import SimulationError, result_columns, run_closed_loop
-from rapm_cosim.sim.runner import simulate
 from rapm_cosim.sim.scenarios import SCENARIOS
 
 ROSE = RoseCurve()
@@ -103,7 +103,7 @@ def test_header_names_components():
 
 def test_simulate_writes_its_files_on_success(tmp_path):
     # the failure path: tests/test_simulation_failure.py
-    _, m = simulate("ctc", "nominal", stop_time=0.05, out_dir=tmp_path / "ok")
+    m = simulate("ctc", "nominal", tmp_path / "ok", stop_time=0.05).info
     assert (tmp_path / "ok" / "results.csv").exists() and m["completed"] is True
     assert m["rms_e"] < 1e-5
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from run_helpers import run_code
 
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.app.api import simulate
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -48,8 +48,8 @@ def test_model_description_declares_units_dependencies_and_experiment(fmu_dir):
 def test_cosimulation_equals_the_in_process_loop(tmp_path, fmu_dir, system, controller, scenario):
     code, cosim = run_code(system, tmp_path / "cosim", fmu_dir, scenario=scenario)
     assert code == 0
-    result, _ = simulate(controller, scenario, out_dir=tmp_path / "inproc")
-    ref = result
+    inproc = simulate(controller, scenario, tmp_path / "inproc")
+    ref = inproc.results
     assert len(cosim["time"]) == len(ref["time"]) == 6284
     np.testing.assert_array_equal(cosim["time"], ref["time"])
     for name in ("plant.x", "plant.y"):
@@ -57,14 +57,14 @@ def test_cosimulation_equals_the_in_process_loop(tmp_path, fmu_dir, system, cont
     err = np.abs(cosim["controller.tau_a1"][:-1] - ref["controller.tau_a1"][:-1])
     assert np.max(err) <= 1e-6
     metrics = json.loads((tmp_path / "cosim" / "metrics.json").read_text())
-    assert metrics["completed"] is True and metrics["rms_e"] == pytest.approx(_["rms_e"], rel=1e-6)
+    assert metrics["completed"] is True and metrics["rms_e"] == pytest.approx(inproc.info["rms_e"], rel=1e-6)
 
 
 def test_jacobi_delays_the_torques_by_one_step(tmp_path, fmu_dir):
     code, jac = run_code("rose-ctc", tmp_path / "j", fmu_dir, scenario="uncertain", algorithm="jacobi",
                      stop_time=0.5)
     assert code == 0
-    result, _ = simulate("ctc", "uncertain", stop_time=0.5, algorithm="jacobi")
+    result = simulate("ctc", "uncertain", stop_time=0.5, algorithm="jacobi").results
     for name in ("plant.x", "plant.y"):
         assert np.max(np.abs(jac[name] - result[name])) <= 1e-9
     assert [jac[f"controller.tau_a{i}"][0] for i in (1, 2, 3)] == [0.0, 0.0, 0.0]
@@ -106,7 +106,7 @@ def test_master_runs_the_written_ssd(tmp_path, fmu_dir):
     ssd = write_shipped_ssd("rose-rafsmsc", fmu_dir)
     code, res = run_code(str(ssd), tmp_path / "ssd", fmu_dir, stop_time=0.2, scenario="offset")
     assert code == 0
-    ref, _ = simulate("rafsmsc", "offset", stop_time=0.2)
+    ref = simulate("rafsmsc", "offset", stop_time=0.2).results
     assert np.max(np.abs(res["plant.x"] - ref["plant.x"])) <= 1e-9
     assert math.isnan(res["controller.tau_a1"][-1])
 

@@ -244,10 +244,10 @@ def test_an_interrupted_paper_resumes_the_runs_it_finished(fmu_dir, tmp_path, ca
 
 @pytest.fixture(scope="module")
 def two_runs():
-    from rapm_cosim.sim.runner import simulate
+    from rapm_cosim.app.api import simulate
 
-    return {"CTC": simulate("ctc", "uncertain", stop_time=1.2)[0].as_dict(),
-            "RAFSMSC": simulate("rafsmsc", "uncertain", stop_time=1.2)[0].as_dict()}
+    return {"CTC": simulate("ctc", "uncertain", stop_time=1.2).results.as_dict(),
+            "RAFSMSC": simulate("rafsmsc", "uncertain", stop_time=1.2).results.as_dict()}
 
 
 def test_one_colour_per_controller_in_every_figure(two_runs):

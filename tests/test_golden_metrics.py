@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.app.api import simulate
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "golden_metrics.json").read_text())
 CASES = [(c, s) for c, per in GOLDEN["runs"].items() for s in per]
@@ -31,8 +31,8 @@ def test_golden_file_covers_both_controllers_in_every_scenario():
 
 @pytest.mark.parametrize(("controller", "scenario"), CASES)
 def test_metrics_equal_the_recorded_ones(controller, scenario):
-    _, m = simulate(controller, scenario, stop_time=GOLDEN["stop_time"], h=GOLDEN["step"],
-                    substeps=GOLDEN["substeps"], algorithm=GOLDEN["algorithm"])
+    m = simulate(controller, scenario, stop_time=GOLDEN["stop_time"], step=GOLDEN["step"],
+                 substeps=GOLDEN["substeps"], algorithm=GOLDEN["algorithm"], check=False).info
     assert m["completed"] is True
     got = {"rms_e": m["rms_e"], "rms_contour": m["rms_contour"],
            "max_tau": max(m[f"max_tau{i}"] for i in (1, 2, 3))}

@@ -12,15 +12,15 @@ import pytest
 
 from rapm_cosim.app.plot import plot_errors
 from rapm_cosim.app.plot import plot_paths
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.app.api import simulate
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
 def runs():
-    return {"CTC": simulate("ctc", "offset", stop_time=0.3)[0].as_dict(),
-            "RAFSMSC": simulate("rafsmsc", "offset", stop_time=0.3)[0].as_dict()}
+    return {"CTC": simulate("ctc", "offset", stop_time=0.3).results.as_dict(),
+            "RAFSMSC": simulate("rafsmsc", "offset", stop_time=0.3).results.as_dict()}
 
 
 def _png_size(path):
@@ -129,8 +129,8 @@ MIN_PX = 12
 @pytest.fixture(scope="module")
 def uncertain():
     """CTC's error is about 20 times RAFSMSC's in this scenario: one scale for both hides one."""
-    return {"CTC": simulate("ctc", "uncertain", stop_time=2.0)[0].as_dict(),
-            "RAFSMSC": simulate("rafsmsc", "uncertain", stop_time=2.0)[0].as_dict()}
+    return {"CTC": simulate("ctc", "uncertain", stop_time=2.0).results.as_dict(),
+            "RAFSMSC": simulate("rafsmsc", "uncertain", stop_time=2.0).results.as_dict()}
 
 
 def _px(ax, x, y):

@@ -28,7 +28,7 @@ from rapm_cosim.model.plant import Plant
 from rapm_cosim.common.results_csv import read_results
 from rapm_cosim.sim.scenarios import SCENARIOS
 from rapm_cosim.sim.scenarios import Scenario
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.app.api import simulate
 
 H = 1e-3
 SHOVE = Scenario("shove", "a 300 N push along +x from t = 0.1 s",
@@ -47,7 +47,8 @@ def shove(monkeypatch):
 
 def test_plant_leaving_the_workspace_keeps_rows_up_to_the_failure(tmp_path, shove):
     out = tmp_path / "run"
-    partial, doc = simulate("ctc", shove, stop_time=1.0, out_dir=out)
+    run = simulate("ctc", shove, out, stop_time=1.0, check=False)
+    partial, doc = run.results, run.info
     assert partial.status == "failed" and partial.completed is False
     assert re.match(r"^plant failed at t = 0\.\d+ s: chain \d cannot reach P", partial.error)
 
@@ -61,7 +62,7 @@ def test_plant_leaving_the_workspace_keeps_rows_up_to_the_failure(tmp_path, shov
     assert partial.error.startswith(f"plant failed at t = {t_fail:.6g} s")
 
     # up to the push the rows are those of the undisturbed run
-    ok = read_results(simulate("ctc", "nominal", stop_time=0.1, out_dir=tmp_path / "ok")[0].csv_path)
+    ok = read_results(simulate("ctc", "nominal", tmp_path / "ok", stop_time=0.1).csv_path)
     for name in ("plant.x", "plant.y", "controller.tau_a1"):
         _same(rows[name][:100], ok[name][:100])
     # the last row holds the last good state and the torques it got: stepping them really fails
@@ -96,9 +97,9 @@ def test_controller_failure_keeps_rows_and_reports_it(tmp_path, monkeypatch):
         ctrl.step = broken
         return ctrl
 
-    monkeypatch.setattr("rapm_cosim.sim.runner.make_controller", failing)
+    monkeypatch.setattr("rapm_cosim.fmu.objects.make_controller", failing)
     out = tmp_path / "run"
-    partial, _ = simulate("rafsmsc", "offset", stop_time=0.2, out_dir=out)
+    partial = simulate("rafsmsc", "offset", out, stop_time=0.2, check=False).results
     assert partial.status == "failed" and partial.error == "controller failed at t = 0.05 s: sensor lost"
     rows = read_results(out / "results.csv")
     assert len(rows["time"]) == 51 and rows["time"][-1] == pytest.approx(0.05)

@@ -217,7 +217,8 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
     RunFailedError
         With ``check``: the run stopped early.
     """
-    from rapm_cosim.sim.runner import simulate as _simulate
+    from rapm_cosim.run import RunSettings, RunSpec, execute
+    from rapm_cosim.run.spec import plant_parameters
 
     if gains:
         warnings.warn("simulate(gains={'A_x': ...}) is deprecated: pass params={'controller.A_x': ...}, "
@@ -228,11 +229,12 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
         from rapm_cosim.control.registry import CONTROLLERS
 
         params = with_units(params, shipped_port_finder([c for c in (controller,) if c in CONTROLLERS]))
-    results, info = _simulate(controller, scenario, stop_time, step, substeps, out, params=params,
-                              algorithm=algorithm, progress=progress, overwrite=overwrite, keep_rows=keep_rows,
-                              plant=plant)
-    res = Run(system=controller, scenario=scenario, algorithm=algorithm, runner="in-process", results=results,
-              metrics=Metrics.from_mapping(info), info=info, out_dir=Path(out) if out is not None else None)
+    if plant is not None:
+        params = {**plant_parameters(plant, params), **dict(params or {})}
+    settings = RunSettings(stop_time=stop_time, step=step, substeps=substeps, algorithm=algorithm,
+                           out=Path(out) if out is not None else None, overwrite=overwrite, keep_rows=keep_rows,
+                           progress=progress)
+    res = Run(execute(RunSpec(controller, scenario, dict(params or {}), settings, backend="inprocess")))
     return res.raise_for_status() if check else res
 
 

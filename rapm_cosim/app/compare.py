@@ -23,7 +23,7 @@ from typing import Any
 
 from rapm_cosim.control.registry import PAPER_CONTROLLERS
 from rapm_cosim.fmu.interface import STOP_TIME
-from rapm_cosim.sim.runner import simulate
+from rapm_cosim.run import RunSettings, RunSpec, execute
 from rapm_cosim.sim.scenarios import SCENARIOS
 
 log = logging.getLogger(__name__)
@@ -99,7 +99,7 @@ def run_comparison(out_dir: Path | str, controllers: Iterable[str] = PAPER_CONTR
                    params: Mapping[str, Any] | None = None) -> dict:
     """Run every controller in every scenario in process, write the run folders and the
     table; returns scenario -> controller -> metrics. ``params`` (``component.name``, as
-    :func:`~rapm_cosim.sim.runner.simulate` takes them) are set in every run. Each run's
+    :func:`rapm_cosim.simulate` takes them) are set in every run. Each run's
     outcome is logged (``rapm_cosim.app.compare``, INFO)."""
     from rapm_cosim.common.files import atomic_write_text, prepare_output_dir
 
@@ -118,7 +118,8 @@ def _run_comparison(out: Path, out_dir: Path | str, controllers: Iterable[str], 
         all_metrics[scen] = {}
         for ctrl in controllers:
             run_dir = out / scen / ctrl
-            _, m = simulate(ctrl, scen, stop_time, h, substeps, run_dir, overwrite=overwrite, params=params)
+            settings = RunSettings(stop_time=stop_time, step=h, substeps=substeps, out=run_dir, overwrite=overwrite)
+            m = execute(RunSpec(ctrl, scen, params, settings, backend="inprocess")).to_json()
             all_metrics[scen][ctrl] = m
             log.info("%-12s %-16s RMS e %10.4g mm  RMS contour %10.4g mm  %s", scen, ctrl, _mm(m.get("rms_e")),
                      _mm(m.get("rms_contour")), "ok" if m["completed"] else "FAILED: " + str(m.get("error")))

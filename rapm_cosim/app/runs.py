@@ -14,10 +14,11 @@ it started is a :class:`Run` whose status is ``failed``. It never prints, and ra
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,8 +26,8 @@ from typing import Any
 from rapm_cosim.app.describe import CHECKABLE
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.common.results import Results
-from rapm_cosim.run.prerun import metric_sources
-from rapm_cosim.sim.metrics import Metrics, StreamingMetrics
+from rapm_cosim.run.outcome import Outcome
+from rapm_cosim.sim.metrics import Metrics
 
 log = logging.getLogger(__name__)
 
@@ -47,79 +48,99 @@ class RunFailedError(RapmError):
 
 @dataclass(frozen=True)
 class Run:
-    """One run: what was run, its results with units, its metrics, and where its files are.
+    """One run as the API returns it: its :class:`~rapm_cosim.run.outcome.Outcome` (what ran,
+    how it ended, its results with units, its metrics) and the warnings of reading its system.
 
     Attributes
     ----------
-    system : str
-        The shipped system's name or the ``.ssd``/``.ssp`` path (co-simulation), or the
-        controller's name (in-process loop).
-    scenario : str or None
-        The scenario whose parameters were bound (None: the file's own).
-    algorithm : str
-        ``"gauss-seidel"`` or ``"jacobi"``.
-    runner : str
-        ``"co-simulation (fmpy master)"`` or ``"in-process"``.
-    results : Results
-        The time series with units and how the run ended (up to the last good step when
-        the run failed; the last row only for a run that kept no rows).
-    metrics : Metrics or None
-        None when the system does not have the columns the metrics need.
-    info : Mapping[str, Any]
-        The content of ``metrics.json`` (run facts, metrics, ``units``, ``fmus``), also
-        when no file was written.
-    out_dir : Path or None
-        The folder holding ``results.csv``, ``results.units.json`` and ``metrics.json``
-        (None: the run was asked for no files).
+    outcome : Outcome
+        The outcome of :func:`rapm_cosim.run.execute`.
     warnings : tuple[str, ...]
-        The master's warnings, each once.
+        The reader's and the master's warnings, each once.
     """
 
-    system: str
-    scenario: str | None
-    algorithm: str
-    runner: str
-    results: Results
-    metrics: Metrics | None
-    info: Mapping[str, Any]
-    out_dir: Path | None = None
+    outcome: Outcome
     warnings: tuple[str, ...] = ()
+
+    @property
+    def system(self) -> str:
+        """The shipped system's name or the ``.ssd``/``.ssp`` path (co-simulation), or the
+        controller's name (in-process loop)."""
+        return self.outcome.provenance.system
+
+    @property
+    def scenario(self) -> str | None:
+        """The scenario whose parameters were bound (None: the file's own)."""
+        return self.outcome.provenance.scenario
+
+    @property
+    def algorithm(self) -> str:
+        """``"gauss-seidel"`` or ``"jacobi"``."""
+        return self.outcome.provenance.algorithm
+
+    @property
+    def runner(self) -> str:
+        """``"co-simulation (fmpy master)"`` or ``"in-process"``."""
+        return self.outcome.provenance.runner
+
+    @property
+    def results(self) -> Results:
+        """The time series with units and how the run ended (up to the last good step when
+        the run failed; the last row only for a run that kept no rows)."""
+        assert self.outcome.results is not None  # every run the API returns has its results
+        return self.outcome.results
+
+    @property
+    def metrics(self) -> Metrics | None:
+        """None when the system does not have the columns the metrics need."""
+        return self.outcome.metrics
+
+    @property
+    def info(self) -> dict[str, Any]:
+        """The content of ``metrics.json`` (:meth:`Outcome.to_json`), also when no file was written."""
+        return self.outcome.to_json()
+
+    @property
+    def out_dir(self) -> Path | None:
+        """The folder holding ``results.csv``, ``results.units.json`` and ``metrics.json``
+        (None: the run was asked for no files)."""
+        return self.outcome.out_dir
 
     @property
     def status(self) -> str:
         """``completed``, ``terminated`` (an FMU ended the run early through fmi2Terminated:
         a completed run), ``failed`` or ``interrupted``."""
-        return str(self.info.get("status", self.results.status))
+        return self.outcome.status
 
     @property
     def completed(self) -> bool:
         """The run reached its stop time, or an FMU ended it early on purpose."""
-        return bool(self.info.get("completed"))
+        return self.outcome.completed
 
     @property
     def error(self) -> str | None:
-        """Why the run stopped early (None: it completed)."""
-        return self.info.get("error")
+        """Why the run stopped early (None: it completed): :attr:`Outcome.error` as text."""
+        return None if self.outcome.error is None else str(self.outcome.error)
 
     @property
     def stop_time(self) -> float | None:
         """The stop time the run used [s]."""
-        return self.info.get("stop_time")
+        return self.outcome.provenance.stop_time
 
     @property
     def last_time(self) -> float | None:
         """The last communication point reached [s] (the last grid point at or before the stop time)."""
-        return self.info.get("last_time")
+        return self.outcome.facts.last_time
 
     @property
     def elapsed(self) -> float | None:
         """Wall-clock time of the run [s]."""
-        return self.info.get("elapsed")
+        return self.outcome.facts.elapsed
 
     @property
     def fmus(self) -> dict[str, str]:
         """Component -> the FMU file it ran (empty for the in-process loop)."""
-        return dict(self.info.get("fmus") or {})
+        return dict(self.outcome.provenance.fmus)
 
     @property
     def csv_path(self) -> Path | None:
@@ -130,14 +151,15 @@ class Run:
         """One line: system, scenario, algorithm, every FMU swapped in (``with plant =
         RapmPlantNative.fmu``), errors [mm], run time [s], output folder."""
         head = f"{self.system} / {self.scenario or 'file parameters'} / {self.algorithm} ({self.runner})"
-        swapped = self.info.get("swapped") or {}
+        swapped = self.outcome.provenance.swapped
         if swapped:
             head += " with " + ", ".join(f"{c} = {Path(str(p)).name}" for c, p in swapped.items())
         parts = [head]
-        rms_e, rms_contour = self.info.get("rms_e"), self.info.get("rms_contour")  # also without the torque metrics
+        doc = self.info  # NaN as None: a metric that is not a number is not shown
+        rms_e, rms_contour = doc.get("rms_e"), doc.get("rms_contour")  # also without the torque metrics
         if isinstance(rms_e, float) and isinstance(rms_contour, float):
             parts.append(f"RMS tracking error {rms_e * 1e3:.4g} mm, RMS contour error {rms_contour * 1e3:.4g} mm")
-        missing = self.info.get("metrics_missing")
+        missing = self.outcome.metrics_missing
         if missing and isinstance(rms_e, float):  # some computed, some not (none: not a manipulator's run)
             parts.append(f"{len(missing)} metrics not computed ({'; '.join(dict.fromkeys(missing.values()))})")
         if self.last_time is not None:
@@ -168,13 +190,12 @@ def read_run(out_dir: Path | str) -> Run:
 
     out = Path(out_dir)
     info = json.loads((out / "metrics.json").read_text())
-    system = info.get("system") or info.get("controller") or str(out)
+    if not (info.get("system") or info.get("controller")):
+        info["system"] = str(out)
     results = Results.read(out / "results.csv").with_outcome(
         status=info.get("status", "completed"), error=info.get("error"), reason=info.get("termination_reason"),
         algorithm=info.get("algorithm", "gauss-seidel"), fmus=dict(info.get("fmus") or {}))
-    return Run(system=str(system), scenario=info.get("scenario"), algorithm=info.get("algorithm", "gauss-seidel"),
-               runner=info.get("runner", ""), results=results, metrics=Metrics.from_mapping(info), info=info,
-               out_dir=out)
+    return Run(Outcome.from_json(info, results=results, out_dir=out))
 
 
 def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[Any, dict[str, Any]]:
@@ -248,97 +269,33 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     reason (by default a warning).
     """
     from rapm_cosim.app.describe import check_plan_ranges, system_port_finder, with_units
-    from rapm_cosim.common import interrupts
-    from rapm_cosim.common.errors import StartError
-    from rapm_cosim.master import CosimError, CosimWarning, RunOptions, load_system, planned
-    from rapm_cosim.master import run as run_plan
-    from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
+    from rapm_cosim.master import CosimWarning, load_system
+    from rapm_cosim.run import RunSettings, RunSpec, execute, resolve_parameters
 
-    sys_desc, overrides = resolve_system(system, Path(fmu_dir), scenario)
+    sys_desc, _ = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))
     with warnings.catch_warnings(record=True) as read_notes:  # the reader's notes are the run's warnings too
         warnings.simplefilter("always", CosimWarning)
         if not shipped:  # its reading problems are reported with the planner's, in one report
             sys_desc = load_system(sys_desc, collect=True)
     swaps = resolve_fmus(fmus or {}, Path(fmu_dir))
-    overrides = {**overrides, **with_units(params or {}, system_port_finder(sys_desc, swaps))}
+    values = with_units(params or {}, system_port_finder(sys_desc, swaps))
     sys_desc = _without_default_bindings(sys_desc, swaps)
+    spec = RunSpec(sys_desc, scenario or ("nominal" if shipped else None), values, RunSettings(
+        stop_time=stop_time, step=step, algorithm=algorithm, out=Path(out_dir) if out_dir is not None else None,
+        overwrite=overwrite, keep_rows=keep_rows, progress=progress, bind_scenario=not shipped, name=system,
+        fmus=swaps, refuse_ignored_values=refuse_ignored_values, strict=strict, solver=solver, tolerance=tolerance,
+        plan_checks=(check_plan_ranges, _check_sample_period)), backend="cosim")
+    # ---- the app's checks of the values before the run, until the planner runs them (planner30) ----
+    overrides = resolve_parameters(spec).overrides
     _check_step(sys_desc, step, overrides, swaps)
     if not sys_desc.reading_problems:
         check_parameters(sys_desc, overrides, swaps)
-    scenario_name = scenario or ("nominal" if shipped else None)
-    runner = "co-simulation (fmpy master)"
-    options = RunOptions(step_size=step, stop_time=stop_time, algorithm=algorithm, parameters=overrides,
-                         fmus=swaps, skip_unknown_parameters=bool(swaps), refuse_ignored_values=refuse_ignored_values,
-                         strict=strict, solver=solver, tolerance=tolerance)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", CosimWarning)
-        with planned(sys_desc, options) as plan:  # the one validation, before the folder is touched
-            check_plan_ranges(plan)
-            _check_sample_period(plan)
-            info: dict[str, Any] = {"system": system, "scenario": scenario_name, "algorithm": algorithm,
-                                    "runner": runner, "fmus": plan.fmu_sources(), "stop_time": plan.stop_time}
-            if swaps:  # the components run by another FMU than the system's (--fmu)
-                info["swapped"] = {c: plan.fmu_sources().get(c, p) for c, p in swaps.items()}
-            streamed = StreamingMetrics(["time", *plan.columns], sources=metric_sources(plan))
-            seen = RowsSeen()
-
-            def on_block(block: Any) -> None:  # metrics as the rows stream by: memory stays bounded
-                streamed.add(block)
-                seen.add(block)
-
-            with RunFolder(out_dir, info, overwrite=overwrite, purpose="run", progress=progress) as folder:
-                if folder.stale:
-                    log.warning("took over the lock of %s left by %s", out_dir, folder.stale)
-                folder.partial = lambda: (streamed.result(), {**seen.facts(), **_partial(streamed)})
-                folder.write_units(plan.column_units())
-                try:
-                    result = run_plan(plan, csv_path=folder.csv_path, progress=folder.tick, keep_rows=keep_rows,
-                                      on_block=on_block)
-                except CosimError as exc:
-                    interrupts.check()  # a signal that made an FMU fail is reported as the signal
-                    message = _without_pythonfmu_noise(exc)
-                    if exc.phase in ("instantiate", "initialise") and exc.status != "refused":
-                        folder.discard()  # nothing ran: nothing is left behind
-                        raise StartError(exc.component, f"{message} (the run did not start)") from None
-                    doc = folder.finish("failed", metrics=streamed.result(), error=message, **seen.facts(),
-                                        warnings=_warnings(caught), **_partial(streamed))
-                    result = exc.result.with_outcome(error=message)
-                else:
-                    done: dict[str, Any] = {"step": result.step_size, "step_order": list(result.step_order),
-                                            "rows": result.rows, "last_time": result.end_time}
-                    if result.terminated:
-                        done.update(terminated_at=result.end_time, termination_reason=result.reason)
-                    done["warnings"] = _warnings(caught)
-                    doc = folder.finish(result.status, metrics=streamed.result(), **done, **_partial(streamed))
-    messages = tuple(dict.fromkeys((*(str(w.message) for w in read_notes), *_warnings(caught))))
-    return Run(system, scenario_name, algorithm, runner, result.with_outcome(warnings=messages),
-               Metrics.from_mapping(doc), doc, Path(out_dir) if out_dir is not None else None, messages)
-
-
-def _warnings(caught: Sequence[warnings.WarningMessage]) -> list[str]:
-    """The warnings caught so far, each once, in their order."""
-    return list(dict.fromkeys(str(w.message) for w in caught))
-
-
-def _partial(streamed: StreamingMetrics) -> dict[str, Any]:
-    """The metrics that can be computed and ``metrics_missing`` when some cannot (else nothing:
-    the full :class:`Metrics` are written)."""
-    return streamed.available() if streamed.missing else {}
-
-
-_NOISE = ("Fatal py exception encountered", "unknown error")
-
-
-def _without_pythonfmu_noise(exc: Any) -> str:
-    """The CosimError message without pythonfmu's generic lines ("Fatal py exception ...")."""
-    # pythonfmu's text is "Fatal py exception encountered: [doStep] ...\nValueError('...')": its first
-    # line is noise, the lines after it the Python exception raised in the FMU's code
-    parts = [" ".join(ln.strip() for ln in p.splitlines()
-                      if ln.strip() and not any(ln.strip().startswith(n) for n in _NOISE))
-             for p in str(exc.message).split(" | ")]
-    text = " | ".join(p for p in parts if p) or "(the FMU logged no message)"
-    return f"component {exc.component!r} failed at t = {exc.time!r} s: {exc.function} returned {exc.status}: {text}"
+    # ---- end of the app's checks (and plan_checks above) ----
+    outcome = execute(spec)
+    messages = tuple(dict.fromkeys((*(str(w.message) for w in read_notes), *(outcome.warnings or ()))))
+    assert outcome.results is not None
+    return Run(dataclasses.replace(outcome, results=outcome.results.with_outcome(warnings=messages)), messages)
 
 
 def _controller_period(sys_desc: Any, overrides: Mapping[str, Any], fmus: Mapping[str, str]) -> float | None:

@@ -4,3 +4,10 @@ May import: :mod:`rapm_cosim.common`, :mod:`rapm_cosim.model`, :mod:`rapm_cosim.
 :mod:`rapm_cosim.fmu`, :mod:`rapm_cosim.sim` and :mod:`rapm_cosim.master`. Imported by
 :mod:`rapm_cosim.study` and :mod:`rapm_cosim.app`.
 """
+
+from rapm_cosim.run.execute import execute
+from rapm_cosim.run.outcome import ErrorRecord, Outcome, Provenance, RunFacts
+from rapm_cosim.run.spec import ResolvedParameters, RunSettings, RunSpec, resolve_parameters
+
+__all__ = ["ErrorRecord", "Outcome", "Provenance", "ResolvedParameters", "RunFacts", "RunSettings", "RunSpec",
+           "execute", "resolve_parameters"]

@@ -38,11 +38,26 @@ from rapm_cosim.model.trajectory import ReferencePath
 
 
 class SimulationError(RapmError):
-    """A run stopped early; ``result`` holds everything up to the last good step (status ``failed``)."""
+    """A run stopped early; ``result`` holds everything up to the last good step (status ``failed``).
 
-    def __init__(self, message: str, result: Results) -> None:
-        super().__init__(message)
+    Attributes:
+        component: ``"plant"`` or ``"controller"``, the part that failed.
+        time: the step's time t_k [s].
+        reason: what the part raised (its message).
+        result: the rows up to the failure.
+    """
+
+    def __init__(self, component: str, time: float, reason: str, result: Results) -> None:
+        super().__init__(self.text(component, time, reason))
+        self.component = component
+        self.time = time
+        self.reason = reason
         self.result = result
+
+    @staticmethod
+    def text(component: str, time: float, reason: str) -> str:
+        """The message: ``plant failed at t = 0.123 s: ...``."""
+        return f"{component} failed at t = {time:.6g} s: {reason}"
 
 
 def result_columns(controller: Controller) -> list[str]:
@@ -117,7 +132,7 @@ def run_closed_loop(controller: Controller, plant: Plant, path: ReferencePath, s
     empty_ctrl = [math.nan] * (3 + n_diag)
     jacobi = algorithm == "jacobi"
     held = [0.0] * (3 + n_diag)  # Jacobi: the controller's outputs before it steps (initial: zeros)
-    error: str | None = None
+    error: tuple[str, float, str] | None = None  # (component, t, reason)
     # progress and signal checks at least every 100 steps: a signal acts within a fraction of a
     # second however long the run (1 % of a 1e5 s run was 344 s)
     every = max(1, min(n_steps // 100, 100))
@@ -135,7 +150,7 @@ def run_closed_loop(controller: Controller, plant: Plant, path: ReferencePath, s
                 out = controller.step(t, x, y, vx, vy, *ref)
             except RapmError as exc:
                 record(row + empty_ctrl)
-                error = f"controller failed at t = {t:.6g} s: {exc}"
+                error = ("controller", t, str(exc))
                 break
             d = out.diagnostics
             fresh = [*out.tau, *(d[n] for n in controller.diagnostic_names)]
@@ -145,17 +160,18 @@ def run_closed_loop(controller: Controller, plant: Plant, path: ReferencePath, s
             try:
                 plant.step(t, h, outputs[:3])
             except RapmError as exc:
-                error = f"plant failed at t = {t:.6g} s: {exc}"
+                error = ("plant", t, str(exc))
                 break
             if progress is not None and k % every == 0:
                 progress(t, stop_time)
     finally:
         arr = rows.close()
     result = Results(arr[:, 0], {n: arr[:, i] for i, n in enumerate(names) if i}, column_units(names),
-                     status="completed" if error is None else "failed", error=error,
+                     status="completed" if error is None else "failed",
+                     error=None if error is None else SimulationError.text(*error),
                      end_time=float(arr[-1, 0]) if len(arr) else math.nan, rows=rows.count, algorithm=algorithm,
                      step_size=h, step_order=() if jacobi else ("controller", "trajectory", "plant"),
                      csv_path=Path(csv_path) if csv_path is not None else None)
     if error is not None:
-        raise SimulationError(error, result)
+        raise SimulationError(*error, result)
     return result

@@ -1,21 +1,19 @@
 """One run of a variation, in whatever process runs it (the worker side of the engine).
 
-Two bases:
+Every run is one :func:`rapm_cosim.run.execute` of the variation's
+:class:`~rapm_cosim.run.RunSpec` (:func:`run_spec`), on one of two bases:
 
-- :class:`InProcessBase`: the closed loop of :mod:`rapm_cosim.sim` (no FMI). The
-  ``plant.*``, ``controller.*``, ``trajectory.*`` names are the shipped FMUs' parameters:
-  each component gets its FMU's defaults, the scenario's values
-  (:func:`~rapm_cosim.sim.scenarios.scenario_parameters`), the controller variant's gains
-  and the variation's values (``run.step`` sets ``controller.h``), and
-  :mod:`rapm_cosim.fmu.objects` builds the plant, the controller and the reference from
-  them, as the FMUs do.
+- :class:`InProcessBase`: the in-process backend (no FMI). The ``plant.*``,
+  ``controller.*``, ``trajectory.*`` names are the shipped FMUs' parameters, layered by
+  :func:`rapm_cosim.run.resolve_parameters` (``run.step`` is the step, ``controller.h``).
 - :class:`FmuBase`: an ``.ssd``/``.ssp`` and its FMUs carried as bytes (a
   :class:`Bundle`): each worker writes them once into its own cache folder (no shared
-  disk) and runs them with the fmpy master, keeping its FMU instances between runs
-  (:class:`~rapm_cosim.master.cosim.InstanceCache`, ``fmi2Reset``).
+  disk) and runs them on the co-simulation backend, keeping its FMU instances between
+  runs (:class:`~rapm_cosim.master.cosim.InstanceCache`, ``fmi2Reset``).
 
 :func:`execute` never raises for a run that fails: the record says ``status = "failed"``
-with the component, the time and the message.
+with the fields of the outcome's error record (``error_component``, ``error_time``,
+``error_phase``, ...; ``setup`` for values refused before the run) and its message.
 """
 
 from __future__ import annotations
@@ -35,13 +33,10 @@ from typing import Any
 import numpy as np
 
 from rapm_cosim.common.errors import ParameterError, RapmError
-from rapm_cosim.control.registry import CONTROLLERS, default_gain_parameters
-from rapm_cosim.fmu import objects
-from rapm_cosim.fmu.interface import LAW_INTERFACES, PLANT, STOP_TIME, TRAJECTORY
-from rapm_cosim.model.parameters import ManipulatorParams
-from rapm_cosim.model.trajectory import RoseCurve
+from rapm_cosim.control.registry import default_gain_parameters
+from rapm_cosim.fmu.interface import LAW_INTERFACES
+from rapm_cosim.run import execute as execute_spec
 from rapm_cosim.sim.metrics import compute_metrics
-from rapm_cosim.sim.scenarios import scenario_parameters
 from rapm_cosim.study.spec import Value, Variation
 
 #: the per-run metrics kept in the study table: fields of :class:`~rapm_cosim.sim.metrics.Metrics`
@@ -270,28 +265,17 @@ def set_instance_reuse(on: bool) -> None:
 
 
 # ---------------------------------------------------------------------- parameters
-def _split(params: Mapping[str, Value]) -> dict[str, dict[str, Value]]:
-    out: dict[str, dict[str, Value]] = {"plant": {}, "controller": {}, "trajectory": {}, "run": {}}
-    for name, value in params.items():
-        comp, _, var = name.partition(".")
-        out.setdefault(comp, {})[var] = value
-    return out
+def _base_values(v: Variation, params: Mapping[str, Value]) -> dict[str, Value]:
+    """The value every parameter has before the variation (for relative draws): the in-process
+    run's parameters (:func:`~rapm_cosim.run.resolve_parameters`) on the variation's reference."""
+    from rapm_cosim.run import RunSettings, RunSpec, resolve_parameters
+    from rapm_cosim.run.spec import COMPONENTS
 
-
-def _path(params: Mapping[str, Value]) -> RoseCurve:
-    """The reference of the variation's ``trajectory.*`` parameters (the others at their defaults)."""
-    return objects.trajectory({**TRAJECTORY.defaults(), **_split(params)["trajectory"]})
-
-
-def _base_values(v: Variation, path: RoseCurve) -> dict[str, Value]:
-    """The value every parameter has before the variation (for relative draws)."""
-    scenario = scenario_parameters(v.scenario, path)
-    base: dict[str, Value] = {k: val for k, val in scenario.items() if k.startswith("plant.")}
-    base.update({f"controller.{k}": val for k, val in ManipulatorParams().to_flat().items()})
-    base.update({f"controller.{k}": val for k, val in default_gain_parameters(v.controller.controller).items()})
-    base.update({k: val for k, val in scenario.items() if k.startswith("controller.")})
-    base.update({f"trajectory.{k}": val for k, val in path.__dict__.items()})
-    base["run.step"] = 1e-3
+    path = {k: val for k, val in params.items() if k.startswith("trajectory.")}
+    resolved = resolve_parameters(RunSpec(v.controller.controller, v.scenario, path,
+                                          RunSettings(controller=v.controller.controller), backend="inprocess"))
+    base: dict[str, Value] = {f"{c}.{k}": val for c in COMPONENTS for k, val in resolved.component(c).items()}
+    base["run.step"] = base["controller.h"]
     return base
 
 
@@ -299,34 +283,12 @@ def resolved_parameters(v: Variation) -> dict[str, Value]:
     """The variation's parameters with the relative draws applied to their base values."""
     params = dict(v.params)
     if v.relative:
-        base = _base_values(v, _path(params))
+        base = _base_values(v, params)
         for name, factor in v.relative.items():
             if name not in base:
                 raise ParameterError(name, factor, "a parameter with a base value for a relative draw")
             params[name] = float(base[name]) * factor
     return params
-
-
-def _component_parameters(v: Variation, params: Mapping[str, Value], substeps: int) -> dict[str, dict[str, Value]]:
-    """Every FMU parameter of the in-process run's plant, controller and trajectory, as the
-    shipped system in the variation's scenario would have them: the interface defaults
-    (``plant.substeps``: the base's), the scenario's values, the controller's variant, the
-    variation's values; ``run.step`` sets ``controller.h``."""
-    p = _split(params)
-    ctrl_iface = CONTROLLER_INTERFACES[v.controller.law]
-    trajectory = {**TRAJECTORY.defaults(), **p["trajectory"]}
-    scenario = _split(scenario_parameters(v.scenario, objects.trajectory(trajectory)))
-    plant = {**PLANT.defaults(), "substeps": substeps, **scenario["plant"], **p["plant"]}
-    controller = {**ctrl_iface.defaults(), **default_gain_parameters(v.controller.controller),
-                  **scenario["controller"], **p["controller"]}
-    if "step" in p["run"]:
-        controller["h"] = p["run"]["step"]
-    for comp, values, iface in (("plant", plant, PLANT), ("trajectory", trajectory, TRAJECTORY)):
-        known = iface.names("parameter")
-        for name in values:
-            if name not in known:
-                raise ParameterError(f"{comp}.{name}", values[name], f"a parameter of {comp}: one of {', '.join(known)}")
-    return {"plant": plant, "controller": controller, "trajectory": trajectory}
 
 
 # ---------------------------------------------------------------------- one run
@@ -339,48 +301,31 @@ def _summary(columns: Mapping[str, np.ndarray], tau_max: float) -> dict[str, Any
     return out
 
 
-def _run_inprocess(v: Variation, params: Mapping[str, Value], stop_time: float, substeps: int,
-                   csv: Path | None) -> tuple[dict[str, np.ndarray], str | None, float | None]:
-    from rapm_cosim.sim.closed_loop import SimulationError, run_closed_loop
+def run_spec(base: Base, bundle: Bundle | None, v: Variation, params: Mapping[str, Value],
+             stop_time: float | None, out: Path | None) -> Any:
+    """The :class:`~rapm_cosim.run.RunSpec` of variation ``v`` with its resolved ``params``
+    (``run.step`` is the step, ``controller.h`` of an FMU base too), keeping its rows in
+    ``out/results.csv`` (None: none)."""
+    from rapm_cosim.run import RunSettings, RunSpec
 
-    values = _component_parameters(v, params, substeps)
-    path = objects.trajectory(values["trajectory"])
-    ctrl = objects.controller(v.controller.controller, values["controller"])
-    plant = objects.plant(values["plant"])
-    h = float(values["controller"]["h"])
-    try:
-        result = run_closed_loop(ctrl, plant, path, stop_time, h, csv_path=csv)
-    except SimulationError as exc:
-        t = exc.result.time
-        return exc.result.as_dict(), str(exc), float(t[-1]) if t.size else 0.0
-    return result.as_dict(), None, None
-
-
-def _run_fmu(base: FmuBase, bundle: Bundle, v: Variation, params: Mapping[str, Value], stop_time: float | None,
-             csv: Path | None) -> tuple[dict[str, np.ndarray], str | None, float | None, str | None]:
-    from rapm_cosim.master import CosimError, RunOptions, run
-
+    step = params.get("run.step")
+    user = {k: val for k, val in params.items() if not k.startswith("run.")}
+    name = v.controller.controller
+    if isinstance(base, InProcessBase):
+        settings = RunSettings(controller=name, stop_time=stop_time, step=None if step is None else float(step),
+                               substeps=base.substeps, out=out, files="csv")
+        return RunSpec(name, v.scenario, user, settings, backend="inprocess")
+    if bundle is None:
+        raise ParameterError("bundle", None, "the FMU bundle of an FMU base")
     st = worker_state()
     folder = st.folder(bundle)
-    overrides: dict[str, Value] = scenario_parameters(v.scenario, _path(params))
-    overrides.update({f"controller.{k}": val for k, val in CONTROLLERS[v.controller.controller][1].items()})
-    step = params.get("run.step")
-    overrides.update({k: val for k, val in params.items() if not k.startswith("run.")})
     if step is not None:
-        overrides["controller.h"] = step
-    fmus = {}
+        user["controller.h"] = step
     law = v.controller.law
-    if law in base.controller_fmus:
-        fmus["controller"] = str(folder / base.controller_fmus[law])
-    options = RunOptions(step_size=None if step is None else float(step), stop_time=stop_time,
-                         parameters=overrides, fmus=fmus)
-    try:
-        result = run(folder / base.system_file, options, csv_path=csv, keep=st.instances())
-    except CosimError as exc:
-        partial: Any = exc.result
-        cols = partial.as_dict() if partial is not None else {}
-        return cols, exc.message, exc.time, exc.component
-    return result.as_dict(), None, None, None
+    fmus = {"controller": str(folder / base.controller_fmus[law])} if law in base.controller_fmus else {}
+    settings = RunSettings(controller=name, stop_time=stop_time, step=None if step is None else float(step),
+                           out=out, files="csv", fmus=fmus, instances=st.instances())
+    return RunSpec(folder / base.system_file, v.scenario, user, settings, backend="cosim")
 
 
 def execute(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time: float | None,
@@ -389,37 +334,27 @@ def execute(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time
     t_start = _time.perf_counter()
     record: dict[str, Any] = {"key": key, "index": v.index, "controller": v.controller.label,
                               "law": v.controller.law, "scenario": v.scenario, "sample": v.sample}
-    csv = None
+    run_dir = None
     if results_dir is not None:
-        d = Path(results_dir) / f"run_{v.index:05d}_{key}"
-        d.mkdir(parents=True, exist_ok=True)
-        csv = d / "results.csv"
-    component: str | None = None
+        run_dir = Path(results_dir) / f"run_{v.index:05d}_{key}"
+        run_dir.mkdir(parents=True, exist_ok=True)
     try:
         params = resolved_parameters(v)
         record["params"] = params
-        stop = stop_time if stop_time is not None else STOP_TIME
-        if isinstance(base, InProcessBase):
-            cols, error, when = _run_inprocess(v, params, stop, base.substeps, csv)
-            component = "closed loop" if error else None
-            if error:
-                component = "plant" if error.startswith("plant") else "controller"
-        else:
-            if bundle is None:
-                raise ParameterError("bundle", None, "the FMU bundle of an FMU base")
-            cols, error, when, component = _run_fmu(base, bundle, v, params, stop_time, csv)
+        outcome = execute_spec(run_spec(base, bundle, v, params, stop_time, run_dir))
     except (RapmError, ValueError) as exc:
-        record.update(status="failed", error_component=component or "setup", error_time=0.0, error=str(exc))
+        record.update(status="failed", error_component="setup", error_time=0.0, error=str(exc), error_phase="setup")
         record["wall_s"] = _time.perf_counter() - t_start
         return record
     tau_max = float(params.get("controller.tau_max", default_gain_parameters(v.controller.controller)["tau_max"]))
+    cols = outcome.results.as_dict() if outcome.results is not None else {}
     try:
         metrics = _summary(cols, tau_max) if cols and len(cols.get("time", ())) > 1 else {}
     except KeyError:
         metrics = {}
     record.update(metrics)
-    if error is not None:
-        record.update(status="failed", error_component=component, error_time=when, error=error)
+    if outcome.error is not None:
+        record.update(status="failed", **outcome.error.to_json())
     else:
         record.update(status="ok", error_component=None, error_time=None, error=None)
     record["wall_s"] = _time.perf_counter() - t_start
