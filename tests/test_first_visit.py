@@ -7,7 +7,6 @@ import argparse
 import re
 import warnings
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -170,15 +169,19 @@ def test_an_unknown_option_shows_the_subcommands_usage(argv, usage, capsys):
 
 
 def test_a_pythonfmu_exception_reaches_the_message():
-    from rapm_cosim.app.runs import _without_pythonfmu_noise
+    from rapm_cosim.master import CosimError
+    from rapm_cosim.run import ErrorRecord
 
-    exc = SimpleNamespace(component="controller", time=0.101, function="fmi2DoStep", status="fatal",
-                          message="Fatal py exception encountered: [doStep] PyObject_CallMethod\n"
-                                  "ValueError('gain table has no entry for this pose')")
-    assert _without_pythonfmu_noise(exc) == ("component 'controller' failed at t = 0.101 s: fmi2DoStep returned "
-                                             "fatal: ValueError('gain table has no entry for this pose')")
+    exc = CosimError("controller", 0.101, "fmi2DoStep", "fatal",
+                     "Fatal py exception encountered: [doStep] PyObject_CallMethod\n"
+                     "ValueError('gain table has no entry for this pose')")
+    record = ErrorRecord.from_cosim(exc)
+    assert str(record) == ("component 'controller' failed at t = 0.101 s: fmi2DoStep returned "
+                           "fatal: ValueError('gain table has no entry for this pose')")
+    assert (record.component, record.time, record.phase, record.function) == ("controller", 0.101, "step",
+                                                                               "fmi2DoStep")
     exc.message = "Fatal py exception encountered: [doStep] PyObject_CallMethod"
-    assert _without_pythonfmu_noise(exc).endswith("fatal: (the FMU logged no message)")
+    assert str(ErrorRecord.from_cosim(exc)).endswith("fatal: (the FMU logged no message)")
 
 
 def _pages():
