@@ -101,7 +101,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     finally:
         _end_progress()
     if not run.completed:
-        print(f"error: {run.error}\npartial results kept in {args.out}/results.csv", file=sys.stderr)
+        print(f"error: {run.outcome.error}\npartial results kept in {args.out}/results.csv", file=sys.stderr)
         return 1
     print(run.summary())
     return 0
@@ -142,13 +142,14 @@ def _print_run(report: Run) -> int:
     """Print a run's warnings and outcome; the exit code (0 done, 1 failed)."""
     for w in report.warnings:
         _say(f"warning: {w}")
-    if not report.completed:
-        kept = f"\npartial results kept in {report.out_dir}/results.csv" if report.info.get("rows") else ""
-        _say(f"error: {report.error}{kept}")
+    outcome = report.outcome
+    if not outcome.completed:
+        kept = f"\npartial results kept in {report.out_dir}/results.csv" if outcome.facts.rows else ""
+        _say(f"error: {outcome.error}{kept}")
         return 1
-    if report.info.get("status") == "terminated":
-        _say(f"note: the run ended early at t = {report.info.get('terminated_at')!r} s: "
-             f"{report.info.get('termination_reason')}")
+    if outcome.status == "terminated":
+        _say(f"note: the run ended early at t = {outcome.facts.terminated_at!r} s: "
+             f"{outcome.facts.termination_reason}")
     print(report.summary())
     return 0
 

@@ -1,14 +1,13 @@
-"""One co-simulation run with its files: what ``rapm-cosim run`` does, and the run object
-every command returns.
+"""One co-simulation run of a system by name or file: what ``rapm-cosim run`` does, and the
+run object every command returns.
 
-:func:`run_system` resolves the system (a shipped name or an ``.ssd``/``.ssp`` path), binds
-the scenario's parameters, applies ``--param`` overrides and ``--fmu`` swaps, plans the run
-once (:func:`rapm_cosim.master.planned`: the validation, the column units and the FMUs
-used all come from that one plan), and runs the fmpy master inside a
-:class:`~rapm_cosim.sim.run_folder.RunFolder`, streaming ``results.csv`` while the result is
-built in memory (nothing is read back). It returns a :class:`Run`; a run that failed after
-it started is a :class:`Run` whose status is ``failed``. It never prints, and raises
-:class:`~rapm_cosim.master.SystemValidationError` or
+:func:`run_system` resolves the system (a shipped name, built for its scenario, or an
+``.ssd``/``.ssp``/``.fmu`` path), converts the ``--param`` values' units, resolves the
+``--fmu`` swaps, runs the app's pre-run checks, and hands a
+:class:`~rapm_cosim.run.RunSpec` to :func:`rapm_cosim.run.execute` (backend ``cosim``).
+It returns a :class:`Run`, a view of the run's :class:`~rapm_cosim.run.Outcome`; a run
+that failed after it started is a :class:`Run` whose status is ``failed``. It never
+prints, and raises :class:`~rapm_cosim.master.SystemValidationError` or
 :class:`~rapm_cosim.common.errors.ParameterError` for a system that cannot start.
 """
 
@@ -198,20 +197,20 @@ def read_run(out_dir: Path | str) -> Run:
     return Run(Outcome.from_json(info, results=results, out_dir=out))
 
 
-def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> tuple[Any, dict[str, Any]]:
-    """(SystemDescription or path, scenario overrides) for a system name
-    (:func:`~rapm_cosim.app.systems.system_names`, :func:`~rapm_cosim.app.building.built_system`)
-    or a file."""
-    from rapm_cosim.app.systems import scenario_parameters, system_names, unknown_system_error
+def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> Any:
+    """The system description of a system name (:func:`~rapm_cosim.app.systems.system_names`,
+    built for ``scenario`` by :func:`~rapm_cosim.app.building.built_system`), or the path of
+    a file (whose scenario :func:`rapm_cosim.run.resolve_parameters` binds)."""
+    from rapm_cosim.app.systems import system_names, unknown_system_error
 
     if system in system_names():
         from rapm_cosim.app.building import built_system
 
-        return built_system(system, fmu_dir, scenario), {}
+        return built_system(system, fmu_dir, scenario)
     path = Path(system)
     if not path.exists():
         raise unknown_system_error(system, "an existing .ssd/.ssp file or an .fmu")
-    return path, (scenario_parameters(scenario) if scenario else {})
+    return path
 
 
 def resolve_fmus(fmus: Mapping[str, str], fmu_dir: Path) -> dict[str, str]:
@@ -272,7 +271,7 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     from rapm_cosim.master import CosimWarning, load_system
     from rapm_cosim.run import RunSettings, RunSpec, execute, resolve_parameters
 
-    sys_desc, _ = resolve_system(system, Path(fmu_dir), scenario)
+    sys_desc = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))
     with warnings.catch_warnings(record=True) as read_notes:  # the reader's notes are the run's warnings too
         warnings.simplefilter("always", CosimWarning)
