@@ -169,8 +169,8 @@ def test_an_unknown_option_shows_the_subcommands_usage(argv, usage, capsys):
 
 
 def test_a_pythonfmu_exception_reaches_the_message():
+    from rapm_cosim.execution import ErrorRecord
     from rapm_cosim.master import CosimError
-    from rapm_cosim.run import ErrorRecord
 
     exc = CosimError("controller", 0.101, "fmi2DoStep", "fatal",
                      "Fatal py exception encountered: [doStep] PyObject_CallMethod\n"

@@ -8,8 +8,8 @@ docstrings:
 - ``common`` imports no other layer; ``model`` only ``common``; ``control`` only ``common``
   and ``model``; ``fmu`` only those three; ``sim`` those four; ``build`` not ``sim``,
   ``master`` or ``app``; ``master`` only ``common`` (it is a general SSP/FMI master and
-  knows nothing of manipulators); ``run`` (one run: its specification, parameters,
-  backends and outcome) ``common``, ``model``, ``control``, ``fmu``, ``sim`` and ``master``;
+  knows nothing of manipulators); ``execution`` (one run: its specification, parameters,
+  backends and outcome; not ``run``, which is the API's function ``rapm_cosim.run``) ``common``, ``model``, ``control``, ``fmu``, ``sim`` and ``master``;
   ``study`` all but ``app``; ``app`` anything;
 - the FMU side (``common``, ``model``, ``control``, ``fmu``, what :data:`BUNDLED` puts in an
   FMU) imports no fmpy, matplotlib or argparse, and pythonfmu only in ``fmu.slave`` (pythonfmu3 only in ``fmu.slave3``);
@@ -38,9 +38,9 @@ ALLOWED = {
     "sim": {"common", "model", "control", "fmu", "sim"},
     "build": {"common", "model", "control", "fmu", "build"},
     "master": {"common", "master"},
-    "run": {"common", "model", "control", "fmu", "sim", "master", "run"},
-    "study": {"common", "model", "control", "fmu", "sim", "build", "master", "run", "study"},
-    "app": {"common", "model", "control", "fmu", "sim", "build", "master", "run", "study", "app"},
+    "execution": {"common", "model", "control", "fmu", "sim", "master", "execution"},
+    "study": {"common", "model", "control", "fmu", "sim", "build", "master", "execution", "study"},
+    "app": {"common", "model", "control", "fmu", "sim", "build", "master", "execution", "study", "app"},
 }
 FMU_SIDE = ("common", "model", "control", "fmu")
 BANNED_ON_FMU_SIDE = ("fmpy", "matplotlib", "argparse")

@@ -14,11 +14,11 @@ import pytest
 
 from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.control.registry import CONTROLLERS, default_gain_parameters
+from rapm_cosim.execution import ErrorRecord, Outcome, RunSettings, RunSpec, execute, resolve_parameters
 from rapm_cosim.fmu import objects
 from rapm_cosim.fmu.interface import PLANT, RAFSMSC, TRAJECTORY
 from rapm_cosim.master import CosimError
 from rapm_cosim.model.disturbance import ForceProfile
-from rapm_cosim.run import ErrorRecord, Outcome, RunSettings, RunSpec, execute, resolve_parameters
 from rapm_cosim.sim.scenarios import SCENARIOS, Scenario, scenario_parameters
 
 #: a user value over a scenario value (m_payload), over a variant gain (R_x of rafsmsc-nosync),
@@ -152,3 +152,12 @@ def test_an_fmu_error_record_is_made_of_the_cosim_errors_fields():
     # a message that is not an FMU's (a signal): a record of phase "run" holding it
     assert ErrorRecord.from_json({"error": "interrupted by SIGINT"}) == ErrorRecord(
         "run", None, None, None, None, "interrupted by SIGINT")
+
+
+def test_the_layer_does_not_shadow_the_api():
+    """``rapm_cosim.run`` and ``rapm_cosim.simulate`` stay the API's functions once the layer is imported."""
+    import rapm_cosim as rc
+    import rapm_cosim.execution
+    from rapm_cosim.app import api
+
+    assert rc.run is api.run and rc.simulate is api.simulate

@@ -217,8 +217,8 @@ def simulate(controller: str = "rafsmsc", scenario: str = "nominal", out: Path |
     RunFailedError
         With ``check``: the run stopped early.
     """
-    from rapm_cosim.run import RunSettings, RunSpec, execute
-    from rapm_cosim.run.spec import plant_parameters
+    from rapm_cosim.execution import RunSettings, RunSpec, execute
+    from rapm_cosim.execution.spec import plant_parameters
 
     if gains:
         warnings.warn("simulate(gains={'A_x': ...}) is deprecated: pass params={'controller.A_x': ...}, "

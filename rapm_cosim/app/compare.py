@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.control.registry import PAPER_CONTROLLERS
+from rapm_cosim.execution import RunSettings, RunSpec, execute
 from rapm_cosim.fmu.interface import STOP_TIME
-from rapm_cosim.run import RunSettings, RunSpec, execute
 from rapm_cosim.sim.scenarios import SCENARIOS
 
 log = logging.getLogger(__name__)

@@ -4,8 +4,8 @@ run object every command returns.
 :func:`run_system` resolves the system (a shipped name, built for its scenario, or an
 ``.ssd``/``.ssp``/``.fmu`` path), converts the ``--param`` values' units, resolves the
 ``--fmu`` swaps, runs the app's pre-run checks, and hands a
-:class:`~rapm_cosim.run.RunSpec` to :func:`rapm_cosim.run.execute` (backend ``cosim``).
-It returns a :class:`Run`, a view of the run's :class:`~rapm_cosim.run.Outcome`; a run
+:class:`~rapm_cosim.execution.RunSpec` to :func:`rapm_cosim.execution.execute` (backend ``cosim``).
+It returns a :class:`Run`, a view of the run's :class:`~rapm_cosim.execution.Outcome`; a run
 that failed after it started is a :class:`Run` whose status is ``failed``. It never
 prints, and raises :class:`~rapm_cosim.master.SystemValidationError` or
 :class:`~rapm_cosim.common.errors.ParameterError` for a system that cannot start.
@@ -25,7 +25,7 @@ from typing import Any
 from rapm_cosim.app.describe import CHECKABLE
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.common.results import Results
-from rapm_cosim.run.outcome import Outcome
+from rapm_cosim.execution.outcome import Outcome
 from rapm_cosim.sim.metrics import Metrics
 
 log = logging.getLogger(__name__)
@@ -47,13 +47,13 @@ class RunFailedError(RapmError):
 
 @dataclass(frozen=True)
 class Run:
-    """One run as the API returns it: its :class:`~rapm_cosim.run.outcome.Outcome` (what ran,
+    """One run as the API returns it: its :class:`~rapm_cosim.execution.outcome.Outcome` (what ran,
     how it ended, its results with units, its metrics) and the warnings of reading its system.
 
     Attributes
     ----------
     outcome : Outcome
-        The outcome of :func:`rapm_cosim.run.execute`.
+        The outcome of :func:`rapm_cosim.execution.execute`.
     warnings : tuple[str, ...]
         The reader's and the master's warnings, each once.
     """
@@ -200,7 +200,7 @@ def read_run(out_dir: Path | str) -> Run:
 def resolve_system(system: str, fmu_dir: Path, scenario: str | None) -> Any:
     """The system description of a system name (:func:`~rapm_cosim.app.systems.system_names`,
     built for ``scenario`` by :func:`~rapm_cosim.app.building.built_system`), or the path of
-    a file (whose scenario :func:`rapm_cosim.run.resolve_parameters` binds)."""
+    a file (whose scenario :func:`rapm_cosim.execution.resolve_parameters` binds)."""
     from rapm_cosim.app.systems import system_names, unknown_system_error
 
     if system in system_names():
@@ -268,8 +268,8 @@ def run_system(system: str, out_dir: Path | str | None, *, scenario: str | None 
     reason (by default a warning).
     """
     from rapm_cosim.app.describe import check_plan_ranges, system_port_finder, with_units
+    from rapm_cosim.execution import RunSettings, RunSpec, execute, resolve_parameters
     from rapm_cosim.master import CosimWarning, load_system
-    from rapm_cosim.run import RunSettings, RunSpec, execute, resolve_parameters
 
     sys_desc = resolve_system(system, Path(fmu_dir), scenario)
     shipped = not isinstance(sys_desc, (str, Path))

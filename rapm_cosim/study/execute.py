@@ -1,11 +1,11 @@
 """One run of a variation, in whatever process runs it (the worker side of the engine).
 
-Every run is one :func:`rapm_cosim.run.execute` of the variation's
-:class:`~rapm_cosim.run.RunSpec` (:func:`run_spec`), on one of two bases:
+Every run is one :func:`rapm_cosim.execution.execute` of the variation's
+:class:`~rapm_cosim.execution.RunSpec` (:func:`run_spec`), on one of two bases:
 
 - :class:`InProcessBase`: the in-process backend (no FMI). The ``plant.*``,
   ``controller.*``, ``trajectory.*`` names are the shipped FMUs' parameters, layered by
-  :func:`rapm_cosim.run.resolve_parameters` (``run.step`` is the step, ``controller.h``).
+  :func:`rapm_cosim.execution.resolve_parameters` (``run.step`` is the step, ``controller.h``).
 - :class:`FmuBase`: an ``.ssd``/``.ssp`` and its FMUs carried as bytes (a
   :class:`Bundle`): each worker writes them once into its own cache folder (no shared
   disk) and runs them on the co-simulation backend, keeping its FMU instances between
@@ -34,8 +34,8 @@ import numpy as np
 
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.control.registry import default_gain_parameters
+from rapm_cosim.execution import execute as execute_spec
 from rapm_cosim.fmu.interface import LAW_INTERFACES
-from rapm_cosim.run import execute as execute_spec
 from rapm_cosim.sim.metrics import compute_metrics
 from rapm_cosim.study.spec import Value, Variation
 
@@ -267,9 +267,9 @@ def set_instance_reuse(on: bool) -> None:
 # ---------------------------------------------------------------------- parameters
 def _base_values(v: Variation, params: Mapping[str, Value]) -> dict[str, Value]:
     """The value every parameter has before the variation (for relative draws): the in-process
-    run's parameters (:func:`~rapm_cosim.run.resolve_parameters`) on the variation's reference."""
-    from rapm_cosim.run import RunSettings, RunSpec, resolve_parameters
-    from rapm_cosim.run.spec import COMPONENTS
+    run's parameters (:func:`~rapm_cosim.execution.resolve_parameters`) on the variation's reference."""
+    from rapm_cosim.execution import RunSettings, RunSpec, resolve_parameters
+    from rapm_cosim.execution.spec import COMPONENTS
 
     path = {k: val for k, val in params.items() if k.startswith("trajectory.")}
     resolved = resolve_parameters(RunSpec(v.controller.controller, v.scenario, path,
@@ -303,10 +303,10 @@ def _summary(columns: Mapping[str, np.ndarray], tau_max: float) -> dict[str, Any
 
 def run_spec(base: Base, bundle: Bundle | None, v: Variation, params: Mapping[str, Value],
              stop_time: float | None, out: Path | None) -> Any:
-    """The :class:`~rapm_cosim.run.RunSpec` of variation ``v`` with its resolved ``params``
+    """The :class:`~rapm_cosim.execution.RunSpec` of variation ``v`` with its resolved ``params``
     (``run.step`` is the step, ``controller.h`` of an FMU base too), keeping its rows in
     ``out/results.csv`` (None: none)."""
-    from rapm_cosim.run import RunSettings, RunSpec
+    from rapm_cosim.execution import RunSettings, RunSpec
 
     step = params.get("run.step")
     user = {k: val for k, val in params.items() if not k.startswith("run.")}

@@ -1,4 +1,4 @@
-"""How one run ended: the one outcome type of :func:`rapm_cosim.run.execute`.
+"""How one run ended: the one outcome type of :func:`rapm_cosim.execution.execute`.
 
 An :class:`Outcome` holds the status, the error as an :class:`ErrorRecord` (built from the
 fields of the master's :class:`~rapm_cosim.master.errors.CosimError` or of the in-process
@@ -178,7 +178,7 @@ class RunFacts:
 
 @dataclass(frozen=True)
 class Outcome:
-    """How one run ended (:func:`rapm_cosim.run.execute`).
+    """How one run ended (:func:`rapm_cosim.execution.execute`).
 
     Attributes
     ----------

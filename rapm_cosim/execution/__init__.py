@@ -5,9 +5,9 @@ May import: :mod:`rapm_cosim.common`, :mod:`rapm_cosim.model`, :mod:`rapm_cosim.
 :mod:`rapm_cosim.study` and :mod:`rapm_cosim.app`.
 """
 
-from rapm_cosim.run.execute import execute
-from rapm_cosim.run.outcome import ErrorRecord, Outcome, Provenance, RunFacts
-from rapm_cosim.run.spec import ResolvedParameters, RunSettings, RunSpec, resolve_parameters
+from rapm_cosim.execution.execute import execute
+from rapm_cosim.execution.outcome import ErrorRecord, Outcome, Provenance, RunFacts
+from rapm_cosim.execution.spec import ResolvedParameters, RunSettings, RunSpec, resolve_parameters
 
 __all__ = ["ErrorRecord", "Outcome", "Provenance", "ResolvedParameters", "RunFacts", "RunSettings", "RunSpec",
            "execute", "resolve_parameters"]

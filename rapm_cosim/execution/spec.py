@@ -33,7 +33,7 @@ from rapm_cosim.model.parameters import ManipulatorParams
 __all__ = ["BACKENDS", "COMPONENTS", "ResolvedParameters", "RunSettings", "RunSpec", "plant_parameters",
            "resolve_parameters"]
 
-#: the backends :func:`rapm_cosim.run.execute` runs a spec with
+#: the backends :func:`rapm_cosim.execution.execute` runs a spec with
 BACKENDS = ("cosim", "inprocess")
 #: the components of the in-process loop, named as in the shipped systems
 COMPONENTS = ("controller", "plant", "trajectory")

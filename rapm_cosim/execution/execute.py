@@ -1,4 +1,4 @@
-"""One run of a :class:`~rapm_cosim.run.spec.RunSpec`, on one of two backends: what
+"""One run of a :class:`~rapm_cosim.execution.spec.RunSpec`, on one of two backends: what
 ``rapm-cosim run``, ``simulate``, ``paper``, ``compare`` and every study batch do.
 
 - ``cosim``: the fmpy master (:func:`rapm_cosim.master.planned`, :func:`rapm_cosim.master.run`)
@@ -12,8 +12,9 @@ With ``files="run"`` (the default) the run's folder is a
 :class:`~rapm_cosim.sim.run_folder.RunFolder`: locked, ``results.csv`` streamed,
 ``results.units.json`` and ``metrics.json`` (the outcome's :meth:`~Outcome.to_json`), a
 signal between steps leaves status ``interrupted`` and propagates. With ``files="csv"`` only
-``out/results.csv`` is written (a study's kept rows) and no signal is deferred. A run that
-fails after it started is an :class:`~rapm_cosim.run.outcome.Outcome` of status ``failed``
+``out/results.csv`` is written (a study's kept rows), no signal is deferred and the master's
+warnings are issued as they come (the batch shows them), not collected. A run that
+fails after it started is an :class:`~rapm_cosim.execution.outcome.Outcome` of status ``failed``
 whose error record holds the failing component, phase, time and function; a run that cannot
 start raises (:class:`~rapm_cosim.common.errors.ParameterError`,
 :class:`~rapm_cosim.master.SystemValidationError`,
@@ -22,6 +23,7 @@ start raises (:class:`~rapm_cosim.common.errors.ParameterError`,
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import warnings
@@ -29,8 +31,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rapm_cosim.run.outcome import ErrorRecord, Outcome, Provenance
-from rapm_cosim.run.spec import RunSpec, resolve_parameters
+from rapm_cosim.execution.outcome import ErrorRecord, Outcome, Provenance
+from rapm_cosim.execution.spec import RunSpec, resolve_parameters
 
 __all__ = ["COSIM_RUNNER", "INPROCESS_RUNNER", "execute"]
 
@@ -42,7 +44,7 @@ INPROCESS_RUNNER = "in-process"
 
 
 def execute(spec: RunSpec) -> Outcome:
-    """Run ``spec`` on its backend; the :class:`~rapm_cosim.run.outcome.Outcome`."""
+    """Run ``spec`` on its backend; the :class:`~rapm_cosim.execution.outcome.Outcome`."""
     if spec.backend == "inprocess":
         return _inprocess(spec)
     return _cosim(spec)
@@ -123,9 +125,9 @@ def _error_fields(error: ErrorRecord | None) -> dict[str, Any]:
 def _cosim(spec: RunSpec) -> Outcome:
     from rapm_cosim.common import interrupts
     from rapm_cosim.common.errors import StartError
+    from rapm_cosim.execution.prerun import metric_sources
     from rapm_cosim.master import CosimError, CosimWarning, RunOptions, planned
     from rapm_cosim.master import run as run_plan
-    from rapm_cosim.run.prerun import metric_sources
     from rapm_cosim.sim.metrics import StreamingMetrics
     from rapm_cosim.sim.run_folder import RowsSeen, RunFolder
 
@@ -136,8 +138,10 @@ def _cosim(spec: RunSpec) -> Outcome:
                          parameters=dict(resolved.overrides), fmus=swaps, skip_unknown_parameters=bool(swaps),
                          refuse_ignored_values=opts.refuse_ignored_values, strict=opts.strict, solver=opts.solver,
                          tolerance=opts.tolerance)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", CosimWarning)
+    csv_only = opts.files == "csv"  # a study's run: its warnings go where the batch shows them
+    with contextlib.nullcontext([]) if csv_only else warnings.catch_warnings(record=True) as caught:
+        if not csv_only:
+            warnings.simplefilter("always", CosimWarning)
         with planned(spec.system, options) as plan:  # the one validation, before the folder is touched
             # ---- the app's checks of the plan's values, until the planner runs them (planner30) ----
             for check in opts.plan_checks:
@@ -147,15 +151,14 @@ def _cosim(spec: RunSpec) -> Outcome:
             provenance = Provenance(system=spec.name, scenario=spec.scenario, backend="cosim", runner=COSIM_RUNNER,
                                     algorithm=opts.algorithm, stop_time=plan.stop_time, fmus=sources,
                                     swapped={c: sources.get(c, p) for c, p in swaps.items()})
-            if opts.files == "csv":
+            if csv_only:
                 try:
                     result = run_plan(plan, csv_path=_csv(spec), progress=opts.progress, keep=opts.instances,
                                       keep_rows=opts.keep_rows)
                 except CosimError as exc:
                     return Outcome("failed", provenance, error=ErrorRecord.from_cosim(exc), results=exc.result,
-                                   warnings=tuple(_warnings(caught)), out_dir=opts.out)
-                return Outcome(result.status, provenance, results=result, warnings=tuple(_warnings(caught)),
-                               out_dir=opts.out)
+                                   out_dir=opts.out)
+                return Outcome(result.status, provenance, results=result, out_dir=opts.out)
             streamed = StreamingMetrics(["time", *plan.columns], sources=metric_sources(plan))
             seen = RowsSeen()
 
