@@ -13,7 +13,10 @@
 
 Every function returns a value and raises the package's exceptions (subclasses of
 :class:`~rapm_cosim.common.errors.RapmError`); none prints. ``rapm-cosim`` (the CLI) is a
-thin layer over these functions.
+thin layer over these functions, and :func:`run`, :func:`simulate`, :func:`compare` and
+:func:`paper` are thin layers over :func:`rapm_cosim.execution.execute`: each builds a
+:class:`~rapm_cosim.execution.RunSpec` (backend ``cosim`` or ``inprocess``) and returns the
+:class:`Run` view of its :class:`~rapm_cosim.execution.Outcome`.
 
 Units: arrays and metrics are in SI (m, m/s, N.m, s) as in the files; ``Results.units``
 and ``Metrics.unit_of`` name them. The one-line summaries (:meth:`Run.summary`) and the

@@ -34,6 +34,7 @@ import numpy as np
 
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.control.registry import default_gain_parameters
+from rapm_cosim.execution import RunSpec
 from rapm_cosim.execution import execute as execute_spec
 from rapm_cosim.fmu.interface import LAW_INTERFACES
 from rapm_cosim.sim.metrics import compute_metrics
@@ -268,7 +269,7 @@ def set_instance_reuse(on: bool) -> None:
 def _base_values(v: Variation, params: Mapping[str, Value]) -> dict[str, Value]:
     """The value every parameter has before the variation (for relative draws): the in-process
     run's parameters (:func:`~rapm_cosim.execution.resolve_parameters`) on the variation's reference."""
-    from rapm_cosim.execution import RunSettings, RunSpec, resolve_parameters
+    from rapm_cosim.execution import RunSettings, resolve_parameters
     from rapm_cosim.execution.spec import COMPONENTS
 
     path = {k: val for k, val in params.items() if k.startswith("trajectory.")}
@@ -302,11 +303,11 @@ def _summary(columns: Mapping[str, np.ndarray], tau_max: float) -> dict[str, Any
 
 
 def run_spec(base: Base, bundle: Bundle | None, v: Variation, params: Mapping[str, Value],
-             stop_time: float | None, out: Path | None) -> Any:
+             stop_time: float | None, out: Path | None) -> RunSpec:
     """The :class:`~rapm_cosim.execution.RunSpec` of variation ``v`` with its resolved ``params``
     (``run.step`` is the step, ``controller.h`` of an FMU base too), keeping its rows in
     ``out/results.csv`` (None: none)."""
-    from rapm_cosim.execution import RunSettings, RunSpec
+    from rapm_cosim.execution import RunSettings
 
     step = params.get("run.step")
     user = {k: val for k, val in params.items() if not k.startswith("run.")}
