@@ -12,7 +12,6 @@ slave, statuses, state as an opaque Python object).
 
 from __future__ import annotations
 
-import ctypes
 import functools
 import hashlib
 import json
@@ -21,7 +20,6 @@ import os
 import re
 import sys
 import traceback
-import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, NoReturn, TypeVar
@@ -30,62 +28,7 @@ from rapm_cosim import __version__
 from rapm_cosim.common.errors import RapmError
 from rapm_cosim.fmu.components import Component, step_problem
 from rapm_cosim.fmu.interface import Variable
-
-_incref = ctypes.pythonapi.Py_IncRef
-_incref.argtypes = [ctypes.py_object]
-_incref.restype = None
-
-
-def _leak_reference(obj: Any) -> None:
-    """Add one reference to ``obj`` that nothing ever releases.
-
-    Compensates an over-release by pythonfmu's export library. A reference held in a Python
-    container would not do: the container is freed at interpreter shutdown, which releases
-    the reference a second time (measured: a segmentation fault while garbage-collecting at
-    exit).
-    """
-    _incref(obj)
-
-
-#: the live instances of this process's Python FMUs and the resources folders they run from
-#: (:func:`_track`)
-_LIVE: dict[str, Any] = {"count": 0, "folders": set()}
-
-
-def _track(slave: object, resources: str) -> None:
-    """Count ``slave`` (an instance of a Python FMU run from ``resources``) as live until it
-    is freed; when the last live instance of the process is freed, the modules imported from
-    the resources folders of its FMUs leave ``sys.modules`` (:func:`_forget_fmu_modules`)."""
-    _LIVE["count"] += 1
-    _LIVE["folders"].update({resources, os.path.realpath(resources)})
-    weakref.finalize(slave, _released).atexit = False
-
-
-def _released() -> None:
-    _LIVE["count"] -= 1
-    if _LIVE["count"] == 0:
-        folders, _LIVE["folders"] = _LIVE["folders"], set()
-        _forget_fmu_modules(folders)
-
-
-def _forget_fmu_modules(folders: set[str]) -> None:
-    """Take every module imported from one of ``folders`` (FMUs' resources folders: the slave
-    scripts, their prelude, an FMU's own copy of ``rapm_cosim``) out of ``sys.modules``, and
-    the folders' entries out of ``sys.path_importer_cache``, so that the host's later
-    ``import rapm_cosim`` finds its own package, not an FMU's lean copy (whose folder the host
-    may also delete). Modules imported from elsewhere (the host's ``rapm_cosim``) stay. Objects
-    still referenced (classes, functions) keep working: a module object is only unlisted."""
-    prefixes = tuple(os.path.join(f, "") for f in folders)
-
-    def inside(path: object) -> bool:
-        return isinstance(path, str) and (path.startswith(prefixes) or path in folders)
-
-    for name, module in list(sys.modules.items()):
-        if inside(getattr(module, "__file__", None)):
-            del sys.modules[name]
-    for entry in [e for e in sys.path_importer_cache if inside(e)]:
-        del sys.path_importer_cache[entry]
-
+from rapm_cosim.fmu.slave_lifetime import leak_reference, track_instance
 
 #: format tag of the FMU state documents
 STATE_FORMAT = "rapm_cosim.fmu_state/1"
@@ -110,9 +53,9 @@ def keep_module_globals(module_globals: dict) -> None:
     (measured: a segmentation fault in the master after the first run).
     Each slave script calls this at top level, so each execution adds back exactly
     the one reference that the instantiation takes away (a reference never released, see
-    :func:`_leak_reference`).
+    :func:`~rapm_cosim.fmu.slave_lifetime.leak_reference`).
     """
-    _leak_reference(module_globals)
+    leak_reference(module_globals)
 
 
 class FmiCallRefused(RapmError):
@@ -145,7 +88,7 @@ def _fmi_entry(fn: _F) -> _F:
                 self.log(f"{self.modelName}: {fn.__name__}: internal error\n{traceback.format_exc()}",
                          self.STATUS.error)
             for obj in (self, type(self), self.log_queue):
-                _leak_reference(obj)
+                leak_reference(obj)
             raise
 
     return wrapper  # type: ignore[return-value]
@@ -275,7 +218,7 @@ class ComponentSlaveCore:
                         for t in _CAST}
         self._check_bundled_package()
         if tracked:  # an instance refused above was never live
-            _track(self, str(self.resources))
+            track_instance(self, str(self.resources))
 
     # ---------------------------------------------------------------- version check
     def _check_bundled_package(self) -> None:
