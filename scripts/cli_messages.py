@@ -11,8 +11,8 @@ is the same, 1 otherwise::
 
 In a case, ``{out}`` is a fresh temporary folder (its files, if the case has any, written
 into it first) and ``{fmus}`` the installation's FMU folder. A refusal compares exit code,
-stdout and stderr; a run (kind ``run``) compares exit code, stdout and the list of files
-written into ``{out}``.
+stdout and stderr; a run (kind ``run``) compares those and the list of files written into
+``{out}`` (not their contents: those are scripts/results_fingerprint.py's).
 
 :func:`normalise` takes out what legitimately differs between two installations and two
 runs: the case's temporary folders, the FMU folder, the installation's own paths, random
@@ -57,8 +57,8 @@ _TEXT_FMU = {"text.fmu": "this is not a zip archive\n"}
 @dataclass(frozen=True)
 class Case:
     """One invocation: ``argv`` after ``rapm-cosim``; ``files`` written into ``{out}`` first;
-    kind ``message`` (exit code, stdout, stderr compared) or ``run`` (exit code, stdout, the
-    files written)."""
+    kind ``message`` (exit code, stdout, stderr compared) or ``run`` (those and the names of
+    the files written)."""
 
     name: str
     argv: tuple[str, ...]
@@ -205,6 +205,20 @@ CASES: tuple[Case, ...] = (
           "{out}/r", "--param", "plant.m_payload=500 g", kind="run", timeout=300),
     _case("run-h-with-unit", "run", "rose-ctc", "--fmu-dir", "{fmus}", "--stop-time", "0.01", "--out", "{out}/r",
           "--param", "controller.h=0.5 ms", kind="run", timeout=300),
+    _case("run-plant-swapped", "run", "rose-ctc", "--fmu-dir", "{fmus}", "--stop-time", "0.01", "--out", "{out}/r",
+          "--fmu", "plant={fmus}/RapmPlantNative.fmu", kind="run", timeout=300),
+    _case("run-jacobi-uncertain", "run", "rose-rafsmsc", "--fmu-dir", "{fmus}", "--stop-time", "0.01", "--out",
+          "{out}/r", "--scenario", "uncertain", "--algorithm", "jacobi", kind="run", timeout=300),
+    _case("run-ssd-file", "run", "{fmus}/rose-ctc-offset.ssd", "--stop-time", "0.01", "--out", "{out}/r",
+          kind="run", timeout=300),
+    _case("run-one-fmu", "run", "{fmus}/RoseTrajectory.fmu", "--stop-time", "0.01", "--out", "{out}/r",
+          kind="run", timeout=300),
+    _case("compare", "compare", "--stop-time", "0.01", "--out", "{out}/r", kind="run", timeout=600),
+    _case("paper", "paper", "--fmu-dir", "{fmus}", "--stop-time", "0.01", "--out", "{out}/r", kind="run",
+          timeout=900),
+    _case("study-run", "study", "run", "{out}/s.toml", "--out", "{out}/r", "--workers", "1",
+          files={"s.toml": 'controllers = ["ctc", "rafsmsc"]\nscenarios = ["nominal", "noise"]\nstop_time = 0.01\n'},
+          kind="run", timeout=600),
     _case("simulate", "simulate", "--stop-time", "0.01", "--out", "{out}/r", kind="run", timeout=300),
     _case("simulate-payload-g", "simulate", "--stop-time", "0.01", "--out", "{out}/r", "--param",
           "plant.m_payload=500 g", kind="run", timeout=300),
@@ -244,7 +258,7 @@ def normalise(text: str, places: Mapping[str, str]) -> str:
         for form in {path.rstrip("/"), os.path.realpath(path)}:
             pairs.setdefault(form, placeholder)
     for path in sorted(pairs, key=len, reverse=True):
-        text = re.sub(re.escape(path) + r"(?![\w.-])", lambda _m, p=pairs[path]: p, text)
+        text = re.sub(re.escape(path) + r"(?![\w-]|\.\w)", pairs[path].replace("\\", r"\\"), text)
     text = _ANSI.sub("", text)
     lines = []
     for line in text.split("\n"):  # a line redrawn with \r shows its last state; a bar is dropped
@@ -346,7 +360,7 @@ def run_case(case: Case, inst: Installation, own: Mapping[str, str], nice: int) 
             code = None
         places = {str(out): "{out}", str(tmp): "{tmp}", str(root): "{case}", str(inst.fmus): "{fmus}", **own}
         if case.kind == "run":
-            text = f"stdout:\n{stdout}\nfiles written:\n" + "".join(f"  {f}\n" for f in _written(out, case.files))
+            text = f"stdout:\n{stdout}\nstderr:\n{stderr}\nfiles written:\n" + "".join(f"  {f}\n" for f in _written(out, case.files))
         else:
             text = f"stdout:\n{stdout}\nstderr:\n{stderr}"
         if code is None:
@@ -371,7 +385,8 @@ def compare(cases: Sequence[Case], a: Installation, b: Installation, jobs: int =
         same_text = oa.text == ob.text
         rows.append(f"| {c.name} | {_code(oa.code)} | {_code(ob.code)} | {'yes' if same_text else 'no'} |")
         if not same_text or oa.code != ob.code:
-            diff = difflib.unified_diff(oa.text.splitlines(), ob.text.splitlines(), "A", "B", lineterm="")
+            diff = list(difflib.unified_diff(oa.text.splitlines(), ob.text.splitlines(), "A", "B", lineterm=""))
+            diff = diff or ["(the same text; the exit codes differ)"]
             diffs.append(f"### {c.name}\n\n`rapm-cosim {' '.join(_quoted(x) for x in c.argv)}`: exit "
                          f"{_code(oa.code)} (A), {_code(ob.code)} (B)\n\n```diff\n" + "\n".join(diff) + "\n```")
     shown = [f"### {c.name} (A, exit {_code(outcomes[(c.name, a.label)].code)})\n\n```\n"
