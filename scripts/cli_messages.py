@@ -423,10 +423,10 @@ def _quoted(arg: str) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--a", type=Path, required=True, help="installation A's rapm-cosim (e.g. VENV/bin/rapm-cosim)")
-    p.add_argument("--b", type=Path, required=True, help="installation B's rapm-cosim")
-    p.add_argument("--fmu-dir-a", type=Path, required=True, help="A's FMU folder (built by A's 'build --out')")
-    p.add_argument("--fmu-dir-b", type=Path, required=True, help="B's FMU folder")
+    p.add_argument("--a", type=Path, help="installation A's rapm-cosim (e.g. VENV/bin/rapm-cosim)")
+    p.add_argument("--b", type=Path, help="installation B's rapm-cosim")
+    p.add_argument("--fmu-dir-a", type=Path, help="A's FMU folder (built by A's 'build --out')")
+    p.add_argument("--fmu-dir-b", type=Path, help="B's FMU folder")
     p.add_argument("--only", nargs="+", default=None, metavar="CASE", help="run only these cases")
     p.add_argument("--list", action="store_true", help="list the cases and exit")
     p.add_argument("--jobs", type=int, default=2, help="processes at a time (default 2)")
@@ -438,6 +438,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         for c in CASES:
             print(f"{c.name}: rapm-cosim {' '.join(_quoted(x) for x in c.argv)}")
         return 0
+    missing = [o for o in ("a", "b", "fmu_dir_a", "fmu_dir_b") if getattr(args, o) is None]
+    if missing:
+        p.error("required: " + ", ".join("--" + o.replace("_", "-") for o in missing))
     cases = CASES if args.only is None else tuple(c for c in CASES if c.name in set(args.only))
     unknown = set(args.only or ()) - {c.name for c in cases}
     if unknown:

@@ -93,3 +93,21 @@ def test_the_case_table_names_each_case_once_with_known_placeholders(cm):
         assert all(not Path(name).is_absolute() and ".." not in Path(name).parts for name in case.files), case.name
     assert {c.argv[0] for c in cm.CASES if c.argv and c.argv[-1] == "--help"} >= {
         "run", "simulate", "compare", "paper", "export", "check-swap", "describe", "study", "tune", "build"}
+
+
+def test_every_command_of_the_command_line_has_its_help_case(cm):
+    import argparse
+
+    from rapm_cosim.app.cli import build_parser
+
+    def commands(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+        found = []
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    found += [(*prefix, name), *commands(sub, (*prefix, name))]
+        return found
+
+    helped = {c.argv[:-1] for c in cm.CASES if c.argv and c.argv[-1] == "--help"}
+    assert () in helped
+    assert [c for c in commands(build_parser()) if c not in helped] == []
