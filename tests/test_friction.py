@@ -80,6 +80,17 @@ def test_describe_a_misspelt_component(capsys):
     assert "FMU = 'missing.fmu' is invalid: expected an existing .fmu file" in capsys.readouterr().err
 
 
+def test_describe_refuses_a_file_that_is_not_an_fmu(tmp_path, capsys):
+    """A ``.fmu`` that is not a zip archive: exit 2 naming the file and what it is not (not an
+    internal error), as ``run --fmu`` and ``check-swap`` refuse it."""
+    text = tmp_path / "text.fmu"
+    text.write_text("not a zip archive\n")
+    assert main(["describe", str(text)]) == 2
+    err = capsys.readouterr().err
+    assert f"FMU = '{text}' is invalid: expected an FMU (a zip archive with a modelDescription.xml)" in err
+    assert "internal error" not in err
+
+
 def test_describe_an_fmu_reads_its_model_description(fmu_dir, capsys):
     assert main(["describe", str(fmu_dir / "RapmPlantNative.fmu")]) == 0
     out = capsys.readouterr().out

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+import zipfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,7 +146,10 @@ def component_ports(target: str) -> tuple[str, list[Port]]:
     if path.suffix.lower() == ".fmu":
         if not path.is_file():
             raise ParameterError("FMU", target, "an existing .fmu file")
-        md = _model_description(path)
+        try:
+            md = _model_description(path)
+        except (OSError, zipfile.BadZipFile) as exc:
+            raise ParameterError("FMU", target, f"an FMU (a zip archive with a modelDescription.xml): {exc}") from None
         return f"{path}: {md.modelName} (FMI {md.fmiVersion}){': ' + md.description if md.description else ''}", \
             fmu_ports(path)
     names = [*SHIPPED, *CONTROLLERS]
