@@ -286,3 +286,23 @@ def test_the_checker_finds_a_cycle_through_a_relative_import(tmp_path):
 def test_the_checker_finds_host_tooling_on_the_fmu_side(tmp_path, banned):
     root = _fake_package(tmp_path, {"control/x.py": f"import {banned}\n", "app/y.py": f"import {banned}\n"})
     assert banned_on_fmu_side(external_imports(root)) == [f"rapm_cosim.control.x imports {banned}"]
+
+
+def test_the_in_process_base_fingerprint_covers_what_its_runs_import():
+    """A study resumes an in-process run only under the same fingerprint of the sources: every
+    subpackage the in-process backend reaches (``execution.execute`` and what it imports, the
+    master aside, which only the co-simulation backend uses) must be hashed, else a change
+    there (the parameter chain in ``execution.spec``) would resume stale results."""
+    from rapm_cosim.study.execute import INPROCESS_SOURCES
+
+    graph = read_package(PACKAGE)
+    seen: set[str] = set()
+    todo = ["rapm_cosim.execution.execute", "rapm_cosim.execution.spec"]
+    while todo:
+        m = todo.pop()
+        if m in seen or layer(m) == "master":
+            continue
+        seen.add(m)
+        todo.extend(graph.get(m, ()))
+    reached = {layer(m) for m in seen} - {None}
+    assert reached <= set(INPROCESS_SOURCES), reached - set(INPROCESS_SOURCES)

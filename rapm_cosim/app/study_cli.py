@@ -14,6 +14,7 @@ from typing import Any
 
 from rapm_cosim.app.progress import Progress
 from rapm_cosim.study import catalog
+from rapm_cosim.study.tune import HELD_OUT
 
 Handler = Callable[[argparse.Namespace], tuple[int, str]]
 
@@ -203,7 +204,7 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
                          "--patience generations")
     tu.add_argument("--patience", type=int, default=2, help="generations the stop rule looks back")
     tu.add_argument("--plants", type=int, default=2, help="training plants (x no noise / noise)")
-    tu.add_argument("--held-out", type=int, default=10, help="held-out plants of the report")
+    tu.add_argument("--held-out", type=int, default=HELD_OUT.plants, help="held-out plants of the report")
     tu.add_argument("--weights", type=float, nargs="+", default=[0.1, 1.0, 10.0], metavar="W_TV",
                     help="weights of TV(tau) in the objective, one tuning per weight and condition (a Pareto front); "
                          "each gives tuned-<controller>-h<H>ms-omega<OMEGA>-w_tv<W>.ssv")

@@ -45,6 +45,11 @@ SUMMARY = ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled", "rms
            "max_tau", "tv_tau", "tv_rate_tau", "final_time")
 
 
+#: the subpackages whose sources an in-process run's results depend on (every one the
+#: in-process backend imports, the master aside): a change to any of them is another base
+INPROCESS_SOURCES = ("common", "model", "control", "fmu", "sim", "execution")
+
+
 @dataclass(frozen=True)
 class InProcessBase:
     """The in-process loop (:func:`rapm_cosim.sim.closed_loop.run_closed_loop`)."""
@@ -53,10 +58,10 @@ class InProcessBase:
     kind: str = "inprocess"
 
     def fingerprint(self) -> str:
-        """A hash of the sources the in-process runs depend on (model, control, fmu, sim)."""
+        """A hash of the sources the in-process runs depend on (:data:`INPROCESS_SOURCES`)."""
         root = Path(__file__).resolve().parents[1]
         h = hashlib.sha256(f"substeps={self.substeps}".encode())
-        for sub in ("model", "control", "fmu", "sim"):
+        for sub in INPROCESS_SOURCES:
             for p in sorted((root / sub).rglob("*.py")):
                 h.update(p.read_bytes())
         return "inprocess:" + h.hexdigest()[:16]

@@ -125,7 +125,7 @@ class RunSet:
 
 
 TRAINING = RunSet("training", 2, TRAIN_SEED, TRAIN_NOISE_SEED)
-HELD_OUT = RunSet("held-out", 10, HELD_OUT_SEED, HELD_OUT_NOISE_SEED)
+HELD_OUT = RunSet("held-out", 30, HELD_OUT_SEED, HELD_OUT_NOISE_SEED)
 
 
 @dataclass(frozen=True)

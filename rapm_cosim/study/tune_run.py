@@ -23,6 +23,7 @@ from rapm_cosim.study.spec import ControllerSpec, Study
 from rapm_cosim.study.tables import summarize
 from rapm_cosim.study.tune import (
     CONDITIONS,
+    HELD_OUT,
     KNOBS,
     STOP_TIME,
     Condition,
@@ -193,7 +194,7 @@ def rejudge(doc: Mapping[str, Any], out: Path, ex: Any, held_out: int | None = N
 
 
 def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc"), popsize: int = 8,
-             maxiter: int = 5, plants: int = 2, held_out: int = 10, stop_time: float | None = STOP_TIME,
+             maxiter: int = 5, plants: int = 2, held_out: int = HELD_OUT.plants, stop_time: float | None = STOP_TIME,
              weights: Sequence[float] = WEIGHTS, conditions: Sequence[Condition | tuple[float, float]] = CONDITIONS,
              tol: float = 0.01, patience: int = 2) -> tuple[str, list[Path], list[Path], int]:
     """Tune each controller under the same budget at each condition, once per weight of TV(tau);
