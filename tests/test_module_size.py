@@ -9,7 +9,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rapm_cosim"
 MAX_LINES = 500
 
 #: the modules over the limit today (package-relative paths); the list only shrinks
-OVER_THE_LIMIT = frozenset({"app/cli.py"})
+OVER_THE_LIMIT: frozenset[str] = frozenset()
 
 
 def line_counts(root: Path) -> dict[str, int]:

@@ -11,27 +11,38 @@ Subcommands:
 - ``check-swap``: can one FMU replace another in the shipped systems (and the SSP mapping).
 - ``describe``: a component's (or any FMU's) ports and parameters with units, defaults, ranges.
 
-Every command is a thin layer over the Python API, :mod:`rapm_cosim.app.api`.
+Every command is a thin layer over the Python API, :mod:`rapm_cosim.app.api`. Here: the
+parsers, the entry point and the log lines; the handlers of the run commands in
+:mod:`~rapm_cosim.app.cli_runs`, of the file commands in :mod:`~rapm_cosim.app.cli_build`, of
+``study`` and ``tune`` in :mod:`~rapm_cosim.app.study_cli`; a failure's message and exit code in
+:mod:`~rapm_cosim.app.cli_errors`.
 """
 
 from __future__ import annotations
 
 import argparse
-import errno
 import logging
 import math
 import re
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import NoReturn
 
+from rapm_cosim.app.cli_build import (
+    _cmd_build,
+    _cmd_check_swap,
+    _cmd_describe,
+    _cmd_export,
+    _cmd_fuzzy_table,
+    _cmd_port_tables,
+)
+from rapm_cosim.app.cli_errors import _failure, _refuse_empty_paths, _refuse_unwritable, _say, cli_terms
 from rapm_cosim.app.cli_help import MAIN_DESCRIPTION, MAIN_EPILOG, HelpFormatter, subcommand
+from rapm_cosim.app.cli_runs import _cmd_compare, _cmd_paper, _cmd_run, _cmd_simulate, _end_progress
 from rapm_cosim.app.progress import Progress
-from rapm_cosim.common.errors import ParameterError, RapmError
 
-if TYPE_CHECKING:
-    from rapm_cosim.app.api import Run
+__all__ = ["build_parser", "cli_terms", "entry", "main"]
 
 
 def _positive_float(text: str) -> float:
@@ -81,191 +92,6 @@ class _Parser(argparse.ArgumentParser):
 #: what --param says of its values
 PARAM_VALUES = ("values are SI, or a number and a unit, converted to the parameter's "
                 "('plant.m_payload=500 g'; 'rapm-cosim describe plant' lists the units)")
-
-
-#: the progress bar of the run commands (run, simulate, paper)
-_BAR = Progress()
-
-
-def _end_progress() -> None:
-    _BAR.close()
-
-
-def _cmd_simulate(args: argparse.Namespace) -> int:
-    from rapm_cosim.app import api
-
-    try:
-        run = api.simulate(args.controller, args.scenario, args.out, stop_time=args.stop_time, step=args.step,
-                           substeps=args.substeps, params=_parse_assignments(args.param, "param"), check=False,
-                           progress=_BAR, overwrite=args.overwrite, keep_rows=False)
-    finally:
-        _end_progress()
-    if not run.completed:
-        print(f"error: {run.outcome.error}\npartial results kept in {args.out}/results.csv", file=sys.stderr)
-        return 1
-    print(run.summary())
-    return 0
-
-
-def _cmd_compare(args: argparse.Namespace) -> int:
-    from rapm_cosim.app import api
-
-    api.compare(args.out, stop_time=args.stop_time, step=args.step, substeps=args.substeps,
-                overwrite=args.overwrite, params=_parse_assignments(args.param, "param"))
-    print(f"table written to {Path(args.out) / 'comparison.md'}")
-    return 0
-
-
-def _say(msg: str) -> None:
-    print(msg, file=sys.stderr)
-
-
-def _cmd_build(args: argparse.Namespace) -> int:
-    from rapm_cosim.app import api
-
-    written = api.build(args.out, fmi_version=args.fmi_version)
-    print(f"wrote {len(written)} files into {args.out}")
-    return 0
-
-
-def _parse_assignments(items: Sequence[str], what: str) -> dict[str, str]:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key or not value:
-            raise ParameterError(f"--{what}", item, "NAME=VALUE")
-        out[key.strip()] = value.strip()
-    return out
-
-
-def _print_run(report: Run) -> int:
-    """Print a run's warnings and outcome; the exit code (0 done, 1 failed)."""
-    for w in report.warnings:
-        _say(f"warning: {w}")
-    outcome = report.outcome
-    if not outcome.completed:
-        kept = f"\npartial results kept in {report.out_dir}/results.csv" if outcome.facts.rows else ""
-        _say(f"error: {outcome.error}{kept}")
-        return 1
-    if outcome.status == "terminated":
-        _say(f"note: the run ended early at t = {outcome.facts.terminated_at!r} s: "
-             f"{outcome.facts.termination_reason}")
-    print(report.summary())
-    return 0
-
-
-def _cmd_run(args: argparse.Namespace) -> int:
-    from rapm_cosim.app import api
-
-    params: dict = {}
-    if getattr(args, "parameter_set", None) is not None:
-        from rapm_cosim.master.ssp import read_parameter_values
-
-        params.update(read_parameter_values(args.parameter_set))
-    params.update(_parse_assignments(args.param, "param"))
-    fmus = _parse_assignments(args.fmu, "fmu")
-    try:
-        report = api.run(args.system, args.out, scenario=args.scenario, stop_time=args.stop_time,
-                         step=args.step, algorithm=args.algorithm, params=params, fmus=fmus,
-                         fmu_dir=args.fmu_dir, check=False, progress=_BAR, overwrite=args.overwrite,
-                         keep_rows=False, refuse_ignored_values=args.refuse_ignored_values,
-                         strict=args.strict, solver=args.solver, tolerance=args.tolerance)
-    finally:
-        _end_progress()
-    return _print_run(report)
-
-
-def _cmd_paper(args: argparse.Namespace) -> int:
-    from rapm_cosim.app import api
-
-    try:
-        report = api.paper(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time, progress=_BAR,
-                           overwrite=args.overwrite, params=_parse_assignments(args.param, "param"),
-                           scale=args.scale)
-    finally:
-        _end_progress()
-    worst = 0
-    for run in report.runs:
-        for w in run.warnings:
-            _say(f"warning ({run.system}, {run.out_dir}): {w}")
-        if not run.completed:
-            _say(f"error: {run.system} in {run.out_dir}: {run.error}")
-            worst = 1
-    print(report.markdown)
-    print(f"wrote {len(report.files)} files:")
-    for path in report.files:
-        print(f"  {path}")
-    return worst
-
-
-def _cmd_export(args: argparse.Namespace) -> int:
-    from rapm_cosim.app import api
-
-    extra = None
-    if getattr(args, "parameter_set", None) is not None:
-        from rapm_cosim.master.ssp import read_parameter_values
-
-        extra = read_parameter_values(args.parameter_set)
-    path = api.export(args.system, args.out, scenario=args.scenario, fmu_dir=args.fmu_dir, parameters=extra)
-    print(f"wrote {path}")
-    return 0
-
-
-def _cmd_check_swap(args: argparse.Namespace) -> int:
-    from rapm_cosim.app.check_swap import check_swap, parse_renames, write_mapping
-    from rapm_cosim.master.ssp.writer import linked_fmu_dir
-
-    report = check_swap(args.a, args.b, component=args.component, renames=parse_renames(args.rename))
-    print(report.format())
-    if not report.ok:
-        if args.write_mapping is not None:
-            print(f"{args.write_mapping} not written: B cannot replace A", file=sys.stderr)
-        return 1
-    if args.write_mapping is not None:
-        path = write_mapping(report, args.write_mapping, system=args.system, scenario=args.scenario,
-                             fmu_dir=args.fmu_dir)
-        linked = linked_fmu_dir(path)
-        print(f"wrote {path} (system {args.system or report.systems[0]}, scenario {args.scenario}, "
-              f"{report.component} = {args.b})"
-              + (f"; FMUs from outside its folder linked into {linked}/" if path.suffix.lower() == ".ssd"
-                 and f'source="{linked.name}/' in path.read_text() else ""))
-    return 0
-
-
-def _cmd_describe(args: argparse.Namespace) -> int:
-    from rapm_cosim.app.describe import describe_text
-
-    print(describe_text(args.target))
-    return 0
-
-
-def _cmd_fuzzy_table(args: argparse.Namespace) -> int:
-    from rapm_cosim.control.fuzzy.builder import check_table, regenerate_table
-
-    if args.check:
-        path, err = check_table(args.output, args.grid_size)
-        print(f"{path}: fingerprint ok, max |table - vectorised build| = {err:.3e}")
-        return 0 if err <= 1e-12 else 1
-
-    def progress(done: int, total: int) -> None:
-        if done % 16 == 0 or done == total:
-            _say(f"  row {done}/{total}")
-
-    path, seconds, surf = regenerate_table(args.grid_size, args.method, args.output, progress)
-    print(f"wrote {path} ({args.grid_size} x {args.grid_size}, {args.method}, {seconds:.1f} s, "
-          f"max |eps_n| {abs(surf.eps_table).max():.6f}, max |k_n| {abs(surf.k_table).max():.6f})")
-    return 0
-
-
-def _cmd_port_tables(args: argparse.Namespace) -> int:
-    from rapm_cosim.fmu.port_tables import markdown_tables, replace_tables
-
-    if args.write is None:
-        print(markdown_tables())
-        return 0
-    args.write.write_text(replace_tables(args.write.read_text()))
-    print(f"wrote the port tables into {args.write}")
-    return 0
 
 
 def _printing(handler: Callable[[argparse.Namespace], tuple[int, str]]) -> Callable[[argparse.Namespace], int]:
@@ -516,25 +342,6 @@ def _interrupted(signum: int, command: str | None) -> int:
     return 128 + signum
 
 
-def _failure(exc: Exception) -> int:
-    """The message and exit code of a command that ended with ``exc``."""
-    if isinstance(exc, RapmError):
-        _say(f"error: {cli_terms(exc)}")
-        return 2
-    if isinstance(exc, OSError):
-        if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):  # the run failed, the input was fine
-            _say(f"error: the disk is full: {exc.filename or '?'} ({exc.strerror or exc})")
-            return 1
-        _say(f"error: {_os_error_text(exc)}")
-        return 2
-    if isinstance(exc, MemoryError):
-        _say("error: out of memory")
-        return 1
-    # a bug: still no traceback, but say what it was
-    _say(f"error: internal error ({type(exc).__name__}: {exc}); please report it")
-    return 1
-
-
 class _StderrLog(logging.Handler):
     """The package's log records on stderr, one line each (above a progress bar that shows):
     INFO as the message, WARNING and above prefixed with the level. The FMUs' own log
@@ -555,78 +362,8 @@ def _show_logs() -> None:
     root.setLevel(logging.INFO)
 
 
-#: the API's words in a message -> the command line's (the API speaks of its keyword arguments)
-_CLI_WORDS = ((re.compile(r"params=\{'([\w.]+)': ([^}]+)\}"), r"--param \1=\2"),
-              (re.compile(r"\boverwrite=True\b"), "--overwrite"),
-              (re.compile(r"\brenames=\{'([^']*)': '([^']*)'\}"), r"--rename \1=\2"),
-              (re.compile(r"\brenames:"), "--rename:"),
-              (re.compile(r"\b(component|system|scenario)=NAME\b"), r"--\1 NAME"),
-              (re.compile(r"\b(component|system|scenario)='([^']*)'"), r"--\1 \2"),
-              (re.compile(r"\bstep=(\S+)"), r"--step \1"),
-              (re.compile(r"\bdo not pass step\b"), "leave --step out"),
-              (re.compile(r"\banother output folder\b"), "another --out"))
-#: ParameterError fields that are API keyword arguments -> their options
-_CLI_FIELDS = {"stop_time": "--stop-time", "step": "--step", "substeps": "--substeps", "out": "--out",
-               "params": "--param"}
-
-
-def cli_terms(exc: BaseException) -> str:
-    """The message of ``exc`` in the command line's terms: an API keyword argument named as
-    its option (``overwrite=True`` -> ``--overwrite``, field ``stop_time`` -> ``--stop-time``)."""
-    if isinstance(exc, ParameterError) and exc.field in _CLI_FIELDS:
-        text = str(ParameterError(_CLI_FIELDS[exc.field], exc.value, exc.allowed))
-    else:
-        text = str(exc)
-    for pattern, repl in _CLI_WORDS:
-        text = pattern.sub(repl, text)
-    return text
-
-
 #: the commands that write rows as they go (an interrupted one keeps those written)
 _ROW_COMMANDS = frozenset({"simulate", "run", "paper", "compare", "study", "tune"})
-
-
-def _refuse_empty_paths(argv: Sequence[str]) -> None:
-    """``--out ''`` is refused (``Path('')`` would be the current folder)."""
-    from rapm_cosim.common.errors import RefusedError
-
-    items = list(argv)
-    for i, item in enumerate(items):
-        if (item == "--out" and i + 1 < len(items) and not items[i + 1].strip()) or item.strip() == "--out=":
-            raise RefusedError("--out '': an empty path; name a folder or file (. for the current folder)")
-
-
-def _refuse_unwritable(out: Path) -> None:
-    """``--out`` where nothing can be written is refused before any work, naming the folder
-    that refuses and why (``--out /proc/x``: /proc takes no new folder)."""
-    import os
-    import tempfile
-
-    from rapm_cosim.common.errors import RefusedError
-
-    probe = out.absolute()
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if not probe.is_dir():
-        if probe != out.absolute():  # a file on the way: out cannot be made under it
-            raise RefusedError(f"--out {out}: {probe} is a file, not a folder; choose another --out")
-        probe = probe.parent  # a file the command replaces (export's .ssp)
-    try:
-        os.rmdir(tempfile.mkdtemp(prefix=".rapm-write-test-", dir=probe))
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise RefusedError(f"--out {out}: cannot write there: creating a folder in {probe} fails ({reason}); "
-                           "choose a writable place") from None
-
-
-def _os_error_text(exc: OSError) -> str:
-    """``path: reason`` (both paths of a rename) of an OSError."""
-    reason = exc.strerror or str(exc)
-    if exc.filename is not None and exc.filename2 is not None:
-        return f"{exc.filename} -> {exc.filename2}: {reason}"
-    if exc.filename is not None:
-        return f"{exc.filename}: {reason}"
-    return reason
 
 
 def entry() -> None:
