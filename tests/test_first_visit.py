@@ -157,17 +157,7 @@ def test_api_messages_speak_api_and_the_cli_speaks_options(tmp_path, capsys):
         rc.simulate("ctc", "nominal", stop_time=0.001)
     assert main(["simulate", "--stop-time", "0.001", "--out", str(tmp_path / "b")]) == 2
     assert "error: --stop-time = 0.001 is invalid" in capsys.readouterr().err
-    step = ParameterError("step", 0.002, "the controller's sample period h = 0.001 s: pass "
-                          "params={'controller.h': 0.002} with step=0.002, or do not pass step")
-    from rapm_cosim.app.check_swap import SwapArgumentError
-
-    for api_words, cli_words in (("renames={'x': 'X'}: A (a.fmu) has no port 'x'", "--rename x=X: A (a.fmu) has no port 'x'"),
-                                 ("system='rose-ctc': component", "--system rose-ctc: component"),
-                                 ("pass component=NAME (trajectory, controller or plant)",
-                                  "pass --component NAME (trajectory, controller or plant)")):
-        assert cli_terms(SwapArgumentError(api_words)) == cli_words
-    assert cli_terms(step) == ("--step = 0.002 is invalid: expected the controller's sample period h = 0.001 s: "
-                               "pass --param controller.h=0.002 with --step 0.002, or leave --step out")
+    # every other message kind in both vocabularies: tests/test_cli_messages.py
 
 
 def test_compare_takes_param_like_every_command_that_runs_a_loop(tmp_path):

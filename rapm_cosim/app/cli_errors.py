@@ -5,12 +5,11 @@ nothing can be written, made before any work."""
 from __future__ import annotations
 
 import errno
-import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.common.errors import Arg, ParameterError, RapmError, api_word
 
 
 def _say(msg: str) -> None:
@@ -36,31 +35,45 @@ def _failure(exc: Exception) -> int:
     return 1
 
 
-#: the API's words in a message -> the command line's (the API speaks of its keyword arguments)
-_CLI_WORDS = ((re.compile(r"params=\{'([\w.]+)': ([^}]+)\}"), r"--param \1=\2"),
-              (re.compile(r"\boverwrite=True\b"), "--overwrite"),
-              (re.compile(r"\brenames=\{'([^']*)': '([^']*)'\}"), r"--rename \1=\2"),
-              (re.compile(r"\brenames:"), "--rename:"),
-              (re.compile(r"\b(component|system|scenario)=NAME\b"), r"--\1 NAME"),
-              (re.compile(r"\b(component|system|scenario)='([^']*)'"), r"--\1 \2"),
-              (re.compile(r"\bstep=(\S+)"), r"--step \1"),
-              (re.compile(r"\bdo not pass step\b"), "leave --step out"),
-              (re.compile(r"\banother output folder\b"), "another --out"))
-#: ParameterError fields that are API keyword arguments -> their options
-_CLI_FIELDS = {"stop_time": "--stop-time", "step": "--step", "substeps": "--substeps", "out": "--out",
-               "params": "--param"}
+#: an API keyword argument -> the command line's option
+OPTIONS = {"stop_time": "--stop-time", "step": "--step", "substeps": "--substeps", "out": "--out",
+           "params": "--param", "overwrite": "--overwrite", "renames": "--rename", "component": "--component",
+           "system": "--system", "scenario": "--scenario"}
+#: the ParameterError fields that are API keyword arguments, named as their options
+_FIELDS = ("stop_time", "step", "substeps", "out", "params")
+
+
+def cli_word(arg: Arg) -> str:
+    """``arg`` as the command line names it: its option (``overwrite=True`` -> ``--overwrite``,
+    ``params={'controller.h': 0.002}`` -> ``--param controller.h=0.002``, ``component=NAME`` ->
+    ``--component NAME``); an argument the command line has no option for, as the API names it."""
+    option = OPTIONS.get(arg.name)
+    if option is None:
+        return api_word(arg)
+    if arg.how == "name":
+        return option
+    if arg.how == "omit":
+        return f"leave {option} out"
+    if arg.how == "another":
+        return f"another {option}"
+    if isinstance(arg.value, Mapping):  # params, renames: one option per entry
+        return " ".join(f"{option} {key}={_value_text(v)}" for key, v in arg.value.items())
+    if arg.value is True:  # a flag
+        return option
+    return f"{option} {_value_text(arg.value)}"
+
+
+def _value_text(value: object) -> str:
+    return value if isinstance(value, str) else repr(value)
 
 
 def cli_terms(exc: BaseException) -> str:
-    """The message of ``exc`` in the command line's terms: an API keyword argument named as
-    its option (``overwrite=True`` -> ``--overwrite``, field ``stop_time`` -> ``--stop-time``)."""
-    if isinstance(exc, ParameterError) and exc.field in _CLI_FIELDS:
-        text = str(ParameterError(_CLI_FIELDS[exc.field], exc.value, exc.allowed))
-    else:
-        text = str(exc)
-    for pattern, repl in _CLI_WORDS:
-        text = pattern.sub(repl, text)
-    return text
+    """The message of ``exc`` in the command line's terms: every argument of the call it names
+    (:class:`~rapm_cosim.common.errors.Arg`) by :func:`cli_word`, and a ParameterError's
+    field that is a keyword argument as its option (``stop_time`` -> ``--stop-time``)."""
+    if isinstance(exc, ParameterError) and exc.field in _FIELDS:
+        exc = ParameterError(OPTIONS[exc.field], exc.value, exc.allowed)
+    return exc.render(cli_word) if isinstance(exc, RapmError) else str(exc)
 
 
 def _refuse_empty_paths(argv: Sequence[str]) -> None:

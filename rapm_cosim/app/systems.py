@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.common.errors import Arg, Message, ParameterError
 from rapm_cosim.fmu.interface import INTERFACES, STEP, FmuInterface
 from rapm_cosim.fmu.interface import STOP_TIME as STOP
 from rapm_cosim.fmu.ports import TORQUES, TRAJECTORY_OUTPUTS
@@ -237,9 +237,9 @@ def unknown_system_error(name: str, files: str = "a path to an .ssd/.ssp") -> Pa
     from rapm_cosim.common.validation import did_you_mean
 
     names = system_names()
-    hint = next((f" (did you mean {base} with scenario={scen!r}?)" for base in names for scen in SCENARIOS
-                 if name == f"{base}-{scen}"), "") or did_you_mean(name, names)
-    return ParameterError("system", name, f"a shipped system ({', '.join(names)}) or {files}{hint}")
+    hint = next((Message(f" (did you mean {base} with ", Arg("scenario", scen), "?)") for base in names
+                 for scen in SCENARIOS if name == f"{base}-{scen}"), None) or did_you_mean(name, names)
+    return ParameterError("system", name, Message(f"a shipped system ({', '.join(names)}) or {files}", hint))
 
 
 def system_models(name: str) -> dict[str, str]:

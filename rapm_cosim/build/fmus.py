@@ -119,11 +119,11 @@ def build_all(out_dir: Path | str = "fmus", models: tuple[str, ...] | None = Non
 
 
 def _checked_dir(out_dir: Path | str) -> Path:
-    from rapm_cosim.common.errors import RefusedError
+    from rapm_cosim.common.errors import ANOTHER_OUT, Message, RefusedError
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise RefusedError(f"{out}: exists and is not a directory; choose another output folder")
+        raise RefusedError(Message(f"{out}: exists and is not a directory; choose ", ANOTHER_OUT))
     return out
 
 

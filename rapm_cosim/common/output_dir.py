@@ -12,7 +12,7 @@ import os
 import stat
 from pathlib import Path
 
-from rapm_cosim.common.errors import LimitError, RefusedError
+from rapm_cosim.common.errors import ANOTHER_OUT, OVERWRITE, LimitError, Message, RefusedError
 from rapm_cosim.common.locks import DirLock
 from rapm_cosim.common.reading import read_bounded
 
@@ -37,7 +37,7 @@ def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpos
     if not str(directory).strip():
         raise RefusedError("--out '': an empty path; name a folder (. for the current one)")
     if d.exists() and not d.is_dir():
-        raise RefusedError(f"{d}: exists and is not a directory; choose another output folder")
+        raise RefusedError(Message(f"{d}: exists and is not a directory; choose ", ANOTHER_OUT))
     lock = DirLock(d, purpose).acquire()
     try:
         for name in files:
@@ -45,11 +45,11 @@ def prepare_output_dir(directory: str | Path, *, overwrite: bool = False, purpos
             if not os.path.lexists(p):
                 continue
             if not stat.S_ISREG(os.lstat(p).st_mode):
-                raise RefusedError(f"{p}: exists and is not a regular file (a symbolic link, a folder or a "
-                                   "special file); remove it or choose another output folder")
+                raise RefusedError(Message(f"{p}: exists and is not a regular file (a symbolic link, a folder or a "
+                                           "special file); remove it or choose ", ANOTHER_OUT))
             if not overwrite:
-                raise RefusedError(f"{d} holds an earlier result ({_describe_result(d, name)}); pass "
-                                   "overwrite=True to replace it, or choose another output folder")
+                raise RefusedError(Message(f"{d} holds an earlier result ({_describe_result(d, name)}); pass ",
+                                           OVERWRITE, " to replace it, or choose ", ANOTHER_OUT))
         if overwrite:
             for name in files:
                 with contextlib.suppress(FileNotFoundError):

@@ -25,7 +25,7 @@ import math
 from typing import Any
 
 from rapm_cosim.common.component_checks import ComponentCheck, PlannedComponent
-from rapm_cosim.common.errors import InputError, ParameterError, RapmError
+from rapm_cosim.common.errors import Arg, InputError, Message, ParameterError, RapmError
 from rapm_cosim.control.base import Controller
 from rapm_cosim.fmu import objects
 from rapm_cosim.fmu.interface import (
@@ -320,18 +320,19 @@ class ControllerComponent(Component):
         h = float(planned.values.get("h", cls.interface.defaults()["h"]))
         step = planned.step_size
         if planned.step_given and not math.isclose(step, h, rel_tol=1e-9, abs_tol=0.0):
-            return [ParameterError("step", step, f"the controller's sample period h = {h!r} s: pass "
-                                   f"params={{'{planned.name}.h': {step!r}}} with step={step!r}, or do not pass step")]
+            return [ParameterError("step", step, Message(
+                f"the controller's sample period h = {h!r} s: pass ", Arg("params", {f"{planned.name}.h": step}),
+                " with ", Arg("step", step), ", or ", Arg("step", how="omit")))]
         built = super().check(planned)
         if built:
             return built
         if not (math.isfinite(h) and h > 0):
             return [ParameterError(f"{planned.name}.h", h, "a sample period > 0 [s]")]
         if step / h > MAX_SAMPLES_PER_STEP + 0.5 or samples_per_step(step, h) is None:
-            return [ParameterError(f"{planned.name}.h", h, f"a sample period [s] that divides the communication step "
-                                   f"{step!r} s (step = n h, n = 1, 2, ..., at most MAX_SAMPLES_PER_STEP = "
-                                   f"{MAX_SAMPLES_PER_STEP}): set both, e.g. params={{'{planned.name}.h': "
-                                   f"{step!r}}}, or a step of n h")]
+            return [ParameterError(f"{planned.name}.h", h, Message(
+                f"a sample period [s] that divides the communication step {step!r} s (step = n h, n = 1, 2, ..., "
+                f"at most MAX_SAMPLES_PER_STEP = {MAX_SAMPLES_PER_STEP}): set both, e.g. ",
+                Arg("params", {f"{planned.name}.h": step}), ", or a step of n h"))]
         return []
 
     def _build(self, p: dict[str, Any]) -> None:
@@ -416,7 +417,7 @@ COMPONENT_CHECKS: dict[str, ComponentCheck] = {name: cls.check for name, cls in 
 def _reason(exc: Exception) -> str:
     """What a refusal allows: a ParameterError's ``allowed``, else the message."""
     if isinstance(exc, ParameterError) and exc.allowed:
-        return exc.allowed
+        return str(exc.allowed)
     return str(exc)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from rapm_cosim.common.errors import ParameterError, RapmError
+from rapm_cosim.common.errors import Message, ParameterError, RapmError
 
 __all__ = ["PHASES", "CosimError", "CosimWarning", "InvalidParameterError", "SspError", "SystemValidationError"]
 
@@ -43,14 +43,16 @@ class SystemValidationError(RapmError, ValueError):
     ``problems`` lists every problem found (the check does not stop at the first).
     """
 
-    def __init__(self, system: str, problems: Sequence[str]) -> None:
+    def __init__(self, system: str, problems: Sequence[str | Message]) -> None:
         self.system = system
-        self.problems = list(problems)
-        lines = "\n".join(f"  {i}. {p}" for i, p in enumerate(self.problems[:MAX_PROBLEMS_SHOWN], 1))
+        self.problems = [str(p) for p in problems]
+        lines: list[str | Message] = []
+        for i, p in enumerate(problems[:MAX_PROBLEMS_SHOWN], 1):
+            lines += ["\n" if i > 1 else "", f"  {i}. ", p]
         more = len(self.problems) - MAX_PROBLEMS_SHOWN
         if more > 0:
-            lines += f"\n  ... and {more} more (the first {MAX_PROBLEMS_SHOWN} shown; all in .problems)"
-        super().__init__(f"system {system!r} has {len(self.problems)} problem(s):\n{lines}")
+            lines.append(f"\n  ... and {more} more (the first {MAX_PROBLEMS_SHOWN} shown; all in .problems)")
+        super().__init__(Message(f"system {system!r} has {len(self.problems)} problem(s):\n", *lines))
 
 
 
@@ -64,6 +66,7 @@ class InvalidParameterError(SystemValidationError, ParameterError):
         self.system = system
         self.problems = [str(refused)]
         self.field, self.value, self.allowed = refused.field, refused.value, refused.allowed
+        self.message_parts = refused.message_parts
         Exception.__init__(self, str(refused))
 
     def __reduce__(self) -> Any:

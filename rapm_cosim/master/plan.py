@@ -25,6 +25,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+from rapm_cosim.common.errors import message_of
 from rapm_cosim.master.dependencies import gauss_seidel_order
 from rapm_cosim.master.errors import CosimWarning, InvalidParameterError, SystemValidationError
 from rapm_cosim.master.plan_connections import ConnectionPhase
@@ -109,7 +110,7 @@ class _Planner(FmuPhase, ConnectionPhase, ParameterPhase, ExperimentPhase):
             raise_problems(str(self.system.origin or self.system.name), reading)
         if reading or self.problems or len(self.refused) > 1:
             raise SystemValidationError(self.system.name, [str(p) for p in reading] + self.problems
-                                        + [str(p) for p in self.refused])
+                                        + [message_of(p) for p in self.refused])
         if self.refused:
             raise InvalidParameterError(self.system.name, self.refused[0])
         order, loop_note = gauss_seidel_order(list(self.plans), self.edges)

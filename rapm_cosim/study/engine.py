@@ -209,7 +209,7 @@ def claim_folder(out: Path, fingerprint: str, name: str, overwrite: bool, files:
     is left as it is (to be resumed)."""
     import shutil
 
-    from rapm_cosim.common.errors import RefusedError
+    from rapm_cosim.common.errors import ANOTHER_OUT, OVERWRITE, Message, RefusedError
 
     present = [f for f in files if os.path.lexists(out / f)]
     if not present:
@@ -223,9 +223,9 @@ def claim_folder(out: Path, fingerprint: str, name: str, overwrite: bool, files:
     if not overwrite:
         other = (f"study {doc.get('study') or doc.get('report')!r} (fingerprint {doc.get('fingerprint')})"
                  if isinstance(doc, dict) and doc.get("fingerprint") else f"results without {status_file}")
-        raise RefusedError(f"{out} holds the results of another {other}: {', '.join(present)}; {name!r} "
-                           f"(fingerprint {fingerprint}) would replace them: pass overwrite=True to replace "
-                           "them, or choose another output folder")
+        raise RefusedError(Message(f"{out} holds the results of another {other}: {', '.join(present)}; {name!r} "
+                                   f"(fingerprint {fingerprint}) would replace them: pass ", OVERWRITE,
+                                   " to replace them, or choose ", ANOTHER_OUT))
     for f in present:
         path = out / f
         if path.is_dir() and not path.is_symlink():

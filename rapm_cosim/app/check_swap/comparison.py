@@ -15,6 +15,7 @@ from rapm_cosim.app.check_swap.loops import check_dependencies, shipped
 from rapm_cosim.app.check_swap.ports import PortChoice, map_ports
 from rapm_cosim.app.check_swap.report import Add, Difference, PortMapping, SwapReport, describe_transformation
 from rapm_cosim.app.systems import SYSTEM_TABLE, interface_of, system_models
+from rapm_cosim.common.errors import NAME, Arg, Message
 from rapm_cosim.master.ssp import LinearTransformation
 from rapm_cosim.master.units import unit_transformation
 from rapm_cosim.sim.scenarios import SCENARIOS, scenario_parameters
@@ -68,7 +69,8 @@ def _connected_ports(component: str, systems: Sequence[str]) -> dict[str, list[s
 def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple[str, ...]]:
     if component is not None:
         if component not in COMPONENT_MODELS:
-            raise SwapArgumentError(f"component={component!r}: expected one of {', '.join(COMPONENT_MODELS)}")
+            raise SwapArgumentError(Message(Arg("component", component),
+                                            f": expected one of {', '.join(COMPONENT_MODELS)}"))
         model = a.model_name if a.model_name in COMPONENT_MODELS[component] else b.model_name
         return component, _systems_of(component, model)
     for info in (a, b):
@@ -82,9 +84,9 @@ def _identify(a: FmuInfo, b: FmuInfo, component: str | None) -> tuple[str, tuple
     known = ", ".join(m for ms in COMPONENT_MODELS.values() for m in ms)
     why = ("no component (" + "; ".join(f"{c}: {w}" for c, w in misfits.items()) + ")" if not fits
            else "several components: " + ", ".join(fits))
-    raise SwapArgumentError(
+    raise SwapArgumentError(Message(
         f"{a.path}: model {a.model_name!r} (and B's {b.model_name!r}) is none of the shipped models ({known}) "
-        f"and its ports fit {why}; pass component=NAME (trajectory, controller or plant)")
+        f"and its ports fit {why}; pass ", Arg("component", NAME), " (trajectory, controller or plant)"))
 
 
 def _a(word: str) -> str:

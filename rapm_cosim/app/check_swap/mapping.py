@@ -8,6 +8,7 @@ from pathlib import Path
 from rapm_cosim.app.check_swap.fmu_info import SwapArgumentError
 from rapm_cosim.app.check_swap.report import SwapReport
 from rapm_cosim.app.systems import named_system
+from rapm_cosim.common.errors import Arg, Message
 from rapm_cosim.master.ssp import KINDS, TYPES, Connection, Connector, Parameter, write_ssd, write_ssp
 from rapm_cosim.master.units import unit_transformation
 from rapm_cosim.sim.scenarios import SCENARIOS
@@ -28,10 +29,10 @@ def write_mapping(report: SwapReport, path: str | Path, *, system: str | None = 
                                 f"({len(report.blocking)} blocking differences)")
     system = system or report.systems[0]
     if system not in report.systems:
-        raise SwapArgumentError(f"system={system!r}: component {report.component!r} with A's model "
-                                f"{report.a.model_name!r} is in {', '.join(report.systems)}")
+        raise SwapArgumentError(Message(Arg("system", system), f": component {report.component!r} with A's model "
+                                        f"{report.a.model_name!r} is in {', '.join(report.systems)}"))
     if scenario not in SCENARIOS:
-        raise SwapArgumentError(f"scenario={scenario!r}: expected one of {', '.join(SCENARIOS)}")
+        raise SwapArgumentError(Message(Arg("scenario", scenario), f": expected one of {', '.join(SCENARIOS)}"))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else report.a.path.resolve().parent

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from rapm_cosim.app.check_swap.fmu_info import FmuInfo, Port, SwapArgumentError
 from rapm_cosim.app.check_swap.report import SwapReport
+from rapm_cosim.common.errors import Arg, Message
 from rapm_cosim.master.units import unit_transformation
 
 #: the difflib ratio of normalised names from which a B port is suggested as a rename
@@ -69,13 +70,14 @@ def map_ports(report: SwapReport, ref: Mapping[str, Port], renames: dict[str, st
     a, b, connected, bound = report.a, report.b, report.connected, report.bound_parameters
     for an, bn in renames.items():
         if an not in ref:
-            raise SwapArgumentError(f"renames={{{an!r}: {bn!r}}}: A ({a.path}) has no port {an!r}")
+            raise SwapArgumentError(Message(Arg("renames", {an: bn}), f": A ({a.path}) has no port {an!r}"))
         if bn not in b.ports:
-            raise SwapArgumentError(f"renames={{{an!r}: {bn!r}}}: B ({b.path}) has no port {bn!r}")
+            raise SwapArgumentError(Message(Arg("renames", {an: bn}), f": B ({b.path}) has no port {bn!r}"))
     targets = list(renames.values())
     for bn in set(targets):
         if targets.count(bn) > 1:
-            raise SwapArgumentError(f"renames: B's port {bn!r} is the target of several renames")
+            raise SwapArgumentError(Message(Arg("renames", how="name"),
+                                            f": B's port {bn!r} is the target of several renames"))
     order = (list(connected) + [n for n in bound if n not in connected]
              + [n for n in ref if n not in connected and n not in bound])
     order = [n for n in order if n in ref]
