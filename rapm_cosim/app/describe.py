@@ -13,7 +13,6 @@ is refused naming the unit the parameter takes.
 
 from __future__ import annotations
 
-import math
 import re
 import zipfile
 from collections.abc import Callable, Iterable, Mapping
@@ -22,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.common.validation import finite_or_none
 
 
 @dataclass(frozen=True)
@@ -78,13 +78,6 @@ def _interface_ports(iface: Any, starts: Mapping[str, Any] | None = None) -> lis
             for v in iface.variables]
 
 
-def _bound(text: Any) -> float | None:
-    try:
-        value = float(text)
-    except (TypeError, ValueError):
-        return None
-    return value if math.isfinite(value) else None
-
 
 def fmu_ports(path: Path | str) -> list[Port]:
     """The inputs, outputs and parameters of an FMU file (FMI 2.0 or 3.0), from its model
@@ -104,7 +97,8 @@ def fmu_ports(path: Path | str) -> list[Port]:
 
         vtype = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "Int64": "Integer"}.get(v.type, v.type)
         out.append(Port(v.name, "parameter" if v.causality == "structuralParameter" else v.causality, vtype,
-                        own("unit") or None, v.start, _bound(own("min")), _bound(own("max")), v.description or ""))
+                        own("unit") or None, v.start, finite_or_none(own("min")), finite_or_none(own("max")),
+                        v.description or ""))
     return out
 
 

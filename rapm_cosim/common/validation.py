@@ -86,3 +86,13 @@ def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     """`` (did you mean a, b?)`` with the candidates close to ``name``, or ``""``."""
     close = difflib.get_close_matches(str(name), list(candidates), n=3, cutoff=0.5)
     return f" (did you mean {', '.join(close)}?)" if close else ""
+
+
+def finite_or_none(text: object) -> float | None:
+    """``text`` as a finite float (a declared bound such as a variable's ``min``/``max``
+    attribute), else None (absent, not a number, or infinite)."""
+    try:
+        value = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None

@@ -11,6 +11,7 @@ from typing import Any
 
 from rapm_cosim.common.component_checks import PlannedComponent
 from rapm_cosim.common.errors import ParameterError
+from rapm_cosim.common.validation import finite_or_none
 from rapm_cosim.master.fmi3 import FMI3_ONLY, INTEGER_RANGES, coerce_fmi3, fixed_shape, unsupported_reason
 from rapm_cosim.master.model_descriptions import duplicate_names
 from rapm_cosim.master.plan_state import PlannerState, _enum_name, _hint, _names
@@ -242,13 +243,6 @@ class ParameterPhase(PlannerState):
                     self.refused.append(problem)
 
 
-def _bound(text: Any) -> float | None:
-    try:
-        value = float(text)
-    except (TypeError, ValueError):
-        return None
-    return value if math.isfinite(value) else None
-
 
 def _range_problem(name: str, value: Any, v: Any) -> ParameterError | None:
     """The refusal of a number outside the [min, max] the FMU declares for ``v`` (its own, else
@@ -260,8 +254,8 @@ def _range_problem(name: str, value: Any, v: Any) -> ParameterError | None:
     except (TypeError, ValueError):
         return None
     declared = getattr(v, "declaredType", None)
-    lo = _bound(v.min if v.min is not None else getattr(declared, "min", None))
-    hi = _bound(v.max if v.max is not None else getattr(declared, "max", None))
+    lo = finite_or_none(v.min if v.min is not None else getattr(declared, "min", None))
+    hi = finite_or_none(v.max if v.max is not None else getattr(declared, "max", None))
     if (lo is not None and number < lo) or (hi is not None and number > hi):
         shown = f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
         unit = variable_unit(v)
