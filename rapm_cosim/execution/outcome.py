@@ -18,7 +18,11 @@ from pathlib import Path
 from typing import Any
 
 from rapm_cosim.common.results import Results
-from rapm_cosim.sim.metrics import Metrics, metrics_document
+from rapm_cosim.sim.metrics import Metrics, compute_metrics, metrics_document
+
+#: the metrics a study's row holds of its run (:meth:`Outcome.study_row`)
+STUDY_METRICS = ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled", "rms_contour_settled",
+                 "final_time", "max_tau", "tv_tau", "tv_rate_tau", "bounded")
 
 __all__ = ["ErrorRecord", "Outcome", "Provenance", "RunFacts"]
 
@@ -233,6 +237,27 @@ class Outcome:
         if self.metrics_missing:
             doc["metrics_missing"] = dict(self.metrics_missing)
         return metrics_document(doc)
+
+    def study_row(self, tau_max: float) -> dict[str, Any]:
+        """The outcome as a study's row (``table.csv``, ``runs.jsonl``): the metrics
+        :data:`STUDY_METRICS` of its rows and ``saturated`` (max |tau| at ``tau_max`` [N m]),
+        none for fewer than 2 rows or without a manipulator's columns; ``status`` ``ok`` or
+        ``failed`` with the error record's fields (:meth:`ErrorRecord.to_json`)."""
+        cols = self.results.as_dict() if self.results is not None else {}
+        row: dict[str, Any] = {}
+        if cols and len(cols.get("time", ())) > 1:
+            try:
+                m = compute_metrics(cols)
+                row = {k: m[k] for k in STUDY_METRICS}
+            except KeyError:  # not a manipulator's columns
+                row = {}
+            if row:
+                row["saturated"] = bool(math.isfinite(row["max_tau"]) and row["max_tau"] >= tau_max * (1 - 1e-9))
+        if self.error is not None:
+            row.update(status="failed", **self.error.to_json())
+        else:
+            row.update(status="ok", error_component=None, error_time=None, error=None)
+        return row
 
     @classmethod
     def from_json(cls, doc: Mapping[str, Any], *, results: Results | None = None,

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import atexit
 import hashlib
-import math
 import os
 import shutil
 import tempfile
@@ -30,14 +29,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from rapm_cosim.common.errors import ParameterError, RapmError
 from rapm_cosim.control.registry import default_gain_parameters
 from rapm_cosim.execution import RunSpec
 from rapm_cosim.execution import execute as execute_spec
 from rapm_cosim.fmu.interface import LAW_INTERFACES
-from rapm_cosim.sim.metrics import compute_metrics
 from rapm_cosim.study.spec import Value, Variation
 
 #: the per-run metrics kept in the study table: fields of :class:`~rapm_cosim.sim.metrics.Metrics`
@@ -298,15 +294,6 @@ def resolved_parameters(v: Variation) -> dict[str, Value]:
 
 
 # ---------------------------------------------------------------------- one run
-def _summary(columns: Mapping[str, np.ndarray], tau_max: float) -> dict[str, Any]:
-    m = compute_metrics(columns)
-    out: dict[str, Any] = {k: m[k] for k in ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled",
-                                            "rms_contour_settled", "final_time", "max_tau", "tv_tau",
-                                            "tv_rate_tau", "bounded")}
-    out["saturated"] = bool(math.isfinite(out["max_tau"]) and out["max_tau"] >= tau_max * (1 - 1e-9))
-    return out
-
-
 def run_spec(base: Base, bundle: Bundle | None, v: Variation, params: Mapping[str, Value],
              stop_time: float | None, out: Path | None) -> RunSpec:
     """The :class:`~rapm_cosim.execution.RunSpec` of variation ``v`` with its resolved ``params``
@@ -353,15 +340,6 @@ def execute(base: Base, bundle: Bundle | None, v: Variation, key: str, stop_time
         record["wall_s"] = _time.perf_counter() - t_start
         return record
     tau_max = float(params.get("controller.tau_max", default_gain_parameters(v.controller.controller)["tau_max"]))
-    cols = outcome.results.as_dict() if outcome.results is not None else {}
-    try:
-        metrics = _summary(cols, tau_max) if cols and len(cols.get("time", ())) > 1 else {}
-    except KeyError:
-        metrics = {}
-    record.update(metrics)
-    if outcome.error is not None:
-        record.update(status="failed", **outcome.error.to_json())
-    else:
-        record.update(status="ok", error_component=None, error_time=None, error=None)
+    record.update(outcome.study_row(tau_max))
     record["wall_s"] = _time.perf_counter() - t_start
     return record
