@@ -328,7 +328,9 @@ class ControllerComponent(Component):
             return built
         if not (math.isfinite(h) and h > 0):
             return [ParameterError(f"{planned.name}.h", h, "a sample period > 0 [s]")]
-        if step / h > MAX_SAMPLES_PER_STEP + 0.5 or samples_per_step(step, h) is None:
+        try:
+            check_samples_per_step(step, h)  # the FMU's own refusal of the step, named here by the parameter
+        except ParameterError:
             return [ParameterError(f"{planned.name}.h", h, Message(
                 f"a sample period [s] that divides the communication step {step!r} s (step = n h, n = 1, 2, ..., "
                 f"at most MAX_SAMPLES_PER_STEP = {MAX_SAMPLES_PER_STEP}): set both, e.g. ",
