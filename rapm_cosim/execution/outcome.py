@@ -246,8 +246,8 @@ class Outcome:
         cols = self.results.as_dict() if self.results is not None else {}
         row: dict[str, Any] = {}
         if cols and len(cols.get("time", ())) > 1:
-            try:
-                m = compute_metrics(cols)
+            try:  # the in-process backend computed them already; the co-simulation's csv runs did not
+                m = self.metrics if self.metrics is not None else compute_metrics(cols)
                 row = {k: m[k] for k in STUDY_METRICS}
             except KeyError:  # not a manipulator's columns
                 row = {}

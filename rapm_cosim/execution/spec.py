@@ -199,7 +199,7 @@ def resolve_parameters(spec: RunSpec) -> ResolvedParameters:
     if controller is not None:
         overrides.update({f"controller.{k}": v for k, v in CONTROLLERS[controller][1].items()})
     overrides.update(user)
-    if spec.backend == "inprocess":  # a co-simulation's FMUs keep theirs (the app checks step against h)
+    if spec.backend == "inprocess":  # a co-simulation's FMUs keep theirs (the planner checks step against h)
         if opts.step is not None:
             overrides["controller.h"] = opts.step
         if opts.substeps is not None:
