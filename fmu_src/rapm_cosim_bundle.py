@@ -21,10 +21,18 @@ FMU's resources folder is taken off ``sys.path`` again once ``rapm_cosim`` is im
 package's submodules are found through its own ``__path__``), here for the entry the script
 added and by the slave's instantiation for the one pythonfmu adds, so a process the host
 spawns later (a multiprocessing worker inherits ``sys.path``) never imports an FMU's copy.
+
+``sys.path`` is never changed in place, only rebound to a new list
+(:func:`remove_entry`): two FMUs instantiated at once from two threads import at the
+same time, and importlib's path finder iterates the list it read from ``sys.path``. An entry
+removed from under that loop, or the whole list swapped by a slice assignment, makes it skip
+entries: the other FMU's import failed with "No module named 'threading'" (or ``string``,
+``__future__``, its own slave module), 5 of 400 runs of tests/c_host/two_fmus.c under load.
 """
 
 import importlib
 import importlib.machinery
+import itertools
 import os
 import sys
 
@@ -48,6 +56,18 @@ def _same(a: str, b: str) -> bool:
         return False
 
 
+def remove_entry(entry: str) -> None:
+    """Take the first ``entry`` off ``sys.path`` (what ``sys.path.remove`` does) by binding a
+    new list to ``sys.path``: a thread iterating the old one (an import under way) goes on
+    undisturbed. Other code of ours that takes entries off follows the same rule
+    (``rapm_cosim.common.python_modules.remove_from_sys_path``, which this prelude cannot
+    import: it runs before the ``rapm_cosim`` to import is chosen)."""
+    if entry in sys.path:
+        path = sys.path.copy()
+        path.remove(entry)
+        sys.path = path
+
+
 def import_rapm_cosim(here: str) -> None:
     """Import ``rapm_cosim`` for the slave script in the folder ``here`` (the module
     docstring says which copy), then take ``here`` off ``sys.path`` (the first entry, the
@@ -55,17 +75,17 @@ def import_rapm_cosim(here: str) -> None:
     try:
         forget_deleted_rapm_cosim()
         if "rapm_cosim" not in sys.modules:
-            host = [p for p in sys.path if not (isinstance(p, str) and _same(p, here))]
+            ours = [p for p in sys.path if isinstance(p, str) and _same(p, here)]
+            host = list(itertools.filterfalse(ours.__contains__, sys.path))
             if importlib.machinery.PathFinder.find_spec("rapm_cosim", host) is not None:
-                saved = sys.path[:]
-                sys.path[:] = host
+                sys.path = host  # the host's copy, not the one beside this script
                 try:
                     importlib.import_module("rapm_cosim")
                 finally:
-                    sys.path[:] = saved
+                    # back in front, where pythonfmu and the script put them; what other
+                    # threads inserted meanwhile stays
+                    sys.path = ours + sys.path
             else:
                 importlib.import_module("rapm_cosim")
     finally:
-        if here in sys.path:
-            sys.path.remove(here)
-
+        remove_entry(here)

@@ -9,11 +9,25 @@ run the first one's code. The master, the FMU builder and the tests call
 
 from __future__ import annotations
 
+import itertools
 import os
 import sys
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
+
+
+def remove_from_sys_path(drop: Callable[[object], bool]) -> None:
+    """Take the ``sys.path`` entries for which ``drop`` is true off by binding a new list to
+    ``sys.path``, never by changing the list in place: another thread's import iterates the
+    list it read from ``sys.path`` (importlib's path finder), and an entry removed from under
+    that loop shifts the rest, so that it skips one. Two Python FMUs instantiated at once from
+    two threads failed that way with "No module named 'threading'" (tests/c_host/two_fmus.c).
+    The slave scripts' prelude (fmu_src/rapm_cosim_bundle.py) applies the same rule."""
+    gone = [p for p in sys.path if drop(p)]  # ``drop`` may wait on the disk: the GIL may change hands
+    if gone:
+        # one C-level pass over the current list: an entry another thread inserted meanwhile is kept
+        sys.path = list(itertools.filterfalse(gone.__contains__, sys.path))
 
 
 def forget_modules_under(roots: Iterable[str | os.PathLike[str]], *, names: Iterable[str] | None = None,
@@ -46,7 +60,7 @@ def forget_modules_under(roots: Iterable[str | os.PathLike[str]], *, names: Iter
         return os.path.join(real, name).startswith(starts)
 
     if sys_path:
-        sys.path[:] = [p for p in sys.path if not inside(p)]
+        remove_from_sys_path(inside)
     candidates = list(sys.modules) if names is None else [n for n in names if n in sys.modules]
     removed = [n for n in candidates if inside(getattr(sys.modules[n], "__file__", None))]
     for n in removed:

@@ -18,7 +18,6 @@ import json
 import math
 import os
 import re
-import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any, ClassVar, NoReturn, TypeVar
 
 from rapm_cosim import __version__
 from rapm_cosim.common.errors import RapmError
+from rapm_cosim.common.python_modules import remove_from_sys_path
 from rapm_cosim.fmu.components import Component, step_problem
 from rapm_cosim.fmu.interface import Variable
 from rapm_cosim.fmu.slave_lifetime import leak_reference, track_instance
@@ -193,8 +193,9 @@ class ComponentSlaveCore:
         # Not in pythonfmu's build, which instantiates the class as "dummyInstance" and takes
         # out its own entry.
         tracked = bool(self.resources) and getattr(self, "instance_name", None) != "dummyInstance"
-        if tracked and self.resources in sys.path:
-            sys.path.remove(self.resources)
+        if tracked:
+            resources = self.resources
+            remove_from_sys_path(lambda entry: entry == resources)
         self.mode = INSTANTIATED
         self._built = False  # the component has been built (EnterInitializationMode succeeded)
         self._time: float | None = None  # the FMU's time once stepping: the end of its last step
