@@ -24,7 +24,8 @@ import timeit
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
-from rapm_cosim import fuzzy as fz
+from rapm_cosim.control.fuzzy import builder, rules
+from rapm_cosim.control.fuzzy import surface as surfaces
 
 REPEAT = 7
 
@@ -45,22 +46,22 @@ def main() -> None:
                         help="also build 129 x 129 through ControlSystemSimulation (~2.5 min)")
     args = parser.parse_args()
     rng = np.random.default_rng(12345)
-    n = fz.DEFAULT_GRID_SIZE
+    n = rules.DEFAULT_GRID_SIZE
 
-    print(f"fuzzy system: {len(fz.S_TERMS)} x {len(fz.SDOT_TERMS)} = 15 rules, 2 outputs, "
-          f"universe {fz.UNIVERSE_POINTS} nodes; table {n} x {n}")
+    print(f"fuzzy system: {len(rules.S_TERMS)} x {len(rules.SDOT_TERMS)} = 15 rules, 2 outputs, "
+          f"universe {rules.UNIVERSE_POINTS} nodes; table {n} x {n}")
 
     # ---------------------------------------------------------- table load / build
     print("\ntable")
-    fz._shipped_surface.cache_clear()
-    t_load = min(timeit.repeat(lambda: fz.FuzzySurface.from_file(fz.shipped_surface_path(n)),
+    surfaces._shipped_surface.cache_clear()
+    t_load = min(timeit.repeat(lambda: surfaces.FuzzySurface.from_file(surfaces.shipped_surface_path(n)),
                                repeat=REPEAT, number=1))
     print(f"  load shipped .npz + fingerprint check                 {t_load * 1e3:10.2f} ms")
-    surface = fz.FuzzySurface.default()
-    t_vec = min(timeit.repeat(lambda: fz.build_tables(n, "vectorised"), repeat=3, number=1))
+    surface = surfaces.FuzzySurface.default()
+    t_vec = min(timeit.repeat(lambda: builder.build_tables(n, "vectorised"), repeat=3, number=1))
     print(f"  build {n}x{n}, vectorised skfuzzy functions            {t_vec:10.2f} s")
 
-    exact = fz.ExactFuzzySystem()
+    exact = builder.ExactFuzzySystem()
     pts = iter(rng.uniform(-1.0, 1.0, size=(REPEAT * 60 + 100, 2)).tolist())
 
     def one_exact() -> None:
@@ -71,7 +72,7 @@ def main() -> None:
     est = ex_stats[1] * 1e-6 * n * n
     if args.full:
         t0 = timeit.default_timer()
-        fz.build_tables(n, "simulation")
+        builder.build_tables(n, "simulation")
         print(f"  build {n}x{n}, ControlSystemSimulation.compute()      "
               f"{timeit.default_timer() - t0:10.2f} s")
     else:
@@ -82,14 +83,14 @@ def main() -> None:
     print("\nper evaluation (both outputs)")
     line("skfuzzy ControlSystemSimulation.compute()", ex_stats)
     batch = rng.uniform(-1.0, 1.0, size=(4096, 2))
-    vec = per_call_us(lambda: fz.vectorised_inference(batch[:, 0], batch[:, 1]), number=1, repeat=5)
+    vec = per_call_us(lambda: builder.vectorised_inference(batch[:, 0], batch[:, 1]), number=1, repeat=5)
     line("vectorised_inference, batch of 4096 (per point)",
          (vec[0] / batch.shape[0], vec[1] / batch.shape[0]))
 
     s_q, d_q = 0.3141, -0.2718
     line("FuzzySurface.evaluate (bilinear, scalar Python)",
          per_call_us(lambda: surface.evaluate(s_q, d_q), number=20000))
-    gains = fz.FuzzyGains()
+    gains = surfaces.FuzzyGains()
     line("FuzzyGains.evaluate (scaling + lookup)",
          per_call_us(lambda: gains.evaluate(0.0123, -0.456), number=20000))
     axis = surface.axis
@@ -105,7 +106,7 @@ def main() -> None:
     print(f"\ninterpolation error of the {n}x{n} table (normalised units; range width 2)")
     p200 = rng.uniform(-1.0, 1.0, size=(200, 2))
     ref200 = np.array([exact.exact_inference(s, d) for s, d in p200])
-    vec200 = np.stack(fz.vectorised_inference(p200[:, 0], p200[:, 1]), -1)
+    vec200 = np.stack(builder.vectorised_inference(p200[:, 0], p200[:, 1]), -1)
     print(f"  vectorised vs compute(), 200 random points: max |diff| "
           f"{np.abs(vec200 - ref200).max():.2e}")
     for label, p, ref in (
@@ -113,7 +114,7 @@ def main() -> None:
         ("100000 random points vs vectorised", rng.uniform(-1, 1, size=(100000, 2)), None),
     ):
         if ref is None:
-            ref = np.stack(fz.vectorised_inference(p[:, 0], p[:, 1]), -1)
+            ref = np.stack(builder.vectorised_inference(p[:, 0], p[:, 1]), -1)
         ours = np.array([surface.evaluate(s, d) for s, d in p])
         err = np.abs(ours - ref).max(axis=0)
         print(f"  {label:<38s} eps {err[0]:.5f} ({err[0] / 2:.4f} of range)   "
@@ -123,7 +124,7 @@ def main() -> None:
                   f"K [{ref[:, 1].min():.4f}, {ref[:, 1].max():.4f}]")
     print(f"  table max |eps_n| {np.abs(surface.eps_table).max():.10f}  "
           f"max |k_n| {np.abs(surface.k_table).max():.10f}  "
-          f"(OUTPUT_LIMIT = {fz.OUTPUT_LIMIT:.10f})")
+          f"(OUTPUT_LIMIT = {rules.OUTPUT_LIMIT:.10f})")
 
 
 if __name__ == "__main__":

@@ -306,3 +306,54 @@ def test_the_in_process_base_fingerprint_covers_what_its_runs_import():
         todo.extend(graph.get(m, ()))
     reached = {layer(m) for m in seen} - {None}
     assert reached <= set(INPROCESS_SOURCES), reached - set(INPROCESS_SOURCES)
+
+
+def rapm_cosim_names_imported(path: Path) -> set[tuple[str, str | None]]:
+    """``(module, name)`` for each ``from rapm_cosim... import name`` of a file, and
+    ``(module, None)`` for each ``import rapm_cosim...``."""
+    found: set[tuple[str, str | None]] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {(a.name, None) for a in node.names if a.name.split(".")[0] == "rapm_cosim"}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
+                and node.module.split(".")[0] == "rapm_cosim":
+            found |= {(node.module, a.name) for a in node.names}
+    return found
+
+
+def missing_imports(files: Iterable[Path]) -> list[str]:
+    """The ``rapm_cosim`` modules and names that ``files`` import and the package lacks."""
+    import importlib
+
+    missing = []
+    for f in files:
+        for module, name in sorted(rapm_cosim_names_imported(f), key=str):
+            try:
+                mod = importlib.import_module(module)
+            except ImportError:
+                missing.append(f"{f.name}: no module {module}")
+                continue
+            if name is not None and name != "*" and not hasattr(mod, name):
+                try:
+                    importlib.import_module(f"{module}.{name}")
+                except ImportError:
+                    missing.append(f"{f.name}: no {name} in {module}")
+    return missing
+
+
+def test_the_scripts_and_benchmarks_import_only_what_the_package_has():
+    """The scripts and benchmarks are not imported by the suite; a module moved or renamed
+    under them (benchmarks/bench_fuzzy.py once imported a ``rapm_cosim.fuzzy`` that no longer
+    existed) is found here."""
+    root = PACKAGE.parent
+    files = sorted([*(root / "scripts").glob("*.py"), *(root / "benchmarks").glob("*.py"), root / "build_fmus.py"])
+    assert len(files) > 10
+    assert missing_imports(files) == []
+
+
+def test_the_import_check_finds_a_missing_module_and_a_missing_name(tmp_path):
+    script = tmp_path / "old.py"
+    script.write_text("from rapm_cosim import fuzzy\nfrom rapm_cosim.common.errors import NoSuchError\n"
+                      "import rapm_cosim.nowhere\n")
+    assert set(missing_imports([script])) == {"old.py: no fuzzy in rapm_cosim", "old.py: no module rapm_cosim.nowhere",
+                                              "old.py: no NoSuchError in rapm_cosim.common.errors"}
