@@ -421,3 +421,109 @@ def test_the_sets_judged_again_give_the_same_medians_and_keep_the_runs(tmp_path:
     assert more["held_out"].startswith("2 plants") and all(len(p["runs"]) == 2 for p in more["points"])
     first = {(p["label"], p["noise"]): p["runs"][0] for p in new["points"]}
     assert all(p["runs"][0] == first[(p["label"], p["noise"])] for p in more["points"])
+
+
+def test_the_spread_test_stops_when_the_population_gathered_not_when_the_best_stalls() -> None:
+    from rapm_cosim.study.tune_search import StopRule
+
+    rule = StopRule(maxiter=5, tol=0.01, test="spread")
+    assert rule.converged([1.0, 1.0], 1e3, [1.0, 1.005, 0.995, 1.0])         # std 0.35 % of the mean
+    assert not rule.converged([1.0, 1.0, 1.0, 1.0], 1e3, [1.0, 1.3, 0.9, 2.0])  # stalled, spread wide
+    assert not rule.converged([1.0], 1e3, [1.0, 1.0, 1001.0])               # one member penalised
+    assert not rule.converged([1001.0], 1e3, [1001.0, 1001.0])              # every member penalised
+    assert "standard deviation at most 1 % of the mean" in rule.describe()
+    # the stall test on the same numbers: a best J that stopped moving is "converged"
+    assert StopRule(maxiter=5, tol=0.01, patience=2).converged([1.0, 1.0, 1.0, 1.0], 1e3, [1.0, 1.3, 0.9, 2.0])
+    with pytest.raises(ParameterError, match="stop = 'spred' is invalid: expected one of stall, spread.*spread"):
+        StopRule(test="spred")
+
+
+def _bowl(x: np.ndarray) -> float:
+    return float(np.sum((x - np.array([3.5, 2.0, 4.0])) ** 2)) + 0.1
+
+
+def test_cmaes_minimises_within_its_bounds_from_the_default_point_and_keeps_the_best_it_saw() -> None:
+    """CMA-ES on a known bowl (no runs): the default point is the first evaluated, every point
+    lies inside the bounds, the answer is the best point evaluated, and it stops by the rule."""
+    from rapm_cosim.study.tune import Condition
+    from rapm_cosim.study.tune_search import CMAESSearch, StopRule
+
+    s = CMAESSearch("ctc-integral", Objective(), Condition(), 8, StopRule(maxiter=80, tol=1e-3, test="spread"), seed=3)
+    assert np.array_equal(s.trials[0], s.default_x) and len(s.trials) == 9  # the default, then a generation
+    assert s.ask()[0] == s._params(s.default_x)
+    seen: list[tuple[float, np.ndarray]] = []
+    while s.running:
+        xs = s.trials.copy()
+        assert np.all(xs >= s.lo) and np.all(xs <= s.hi) and len(xs) in (8, 9)
+        js = [_bowl(x) for x in xs]
+        seen += list(zip(js, xs))
+        s.tell(js)
+    assert s.status == "converged" and s.history[0][1] > 0.11
+    r = s.result(1.0)
+    j_min, x_min = min(seen, key=lambda t: t[0])
+    assert r.objective == j_min < 0.1001 and r.evaluations == len(seen)
+    assert r.params["controller.kp_x"] == pytest.approx(10 ** x_min[0])
+    assert r.params["controller.kp_x"] == pytest.approx(10 ** 3.5, rel=0.05)
+    assert [h[1] for h in s.history] == sorted((h[1] for h in s.history), reverse=True)
+
+
+def test_a_cmaes_search_draws_only_from_its_own_seed() -> None:
+    """The same seed gives the same points whatever else runs beside it (numpy's global
+    generator is neither read nor reseeded); another seed gives other points."""
+    from rapm_cosim.study.tune import Condition
+    from rapm_cosim.study.tune_search import CMAESSearch, StopRule
+
+    def points(seed: int, disturb: bool) -> list[np.ndarray]:
+        s = CMAESSearch("ctc", Objective(), Condition(), 6, StopRule(maxiter=4, tol=0.0, test="spread"), seed=seed)
+        out = []
+        while s.running:
+            if disturb:
+                np.random.seed(99)  # noqa: NPY002 - the legacy global generator is what must not matter
+                CMAESSearch("ctc", Objective(), Condition(), 6, StopRule(), seed=seed + 1).tell([1.0] * 7)
+            out.append(s.trials.copy())
+            s.tell([float(np.sum(x ** 2)) for x in s.trials])
+        return out
+
+    state = np.random.get_state()[1].copy()  # noqa: NPY002 - cma would draw from the global generator
+    a = points(5, False)
+    assert np.array_equal(np.random.get_state()[1], state)  # noqa: NPY002
+    b = points(5, True)
+    assert len(a) == len(b) == 5 and all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not np.array_equal(points(6, False)[1], a[1])
+
+
+def test_a_search_that_cannot_gather_stops_at_the_budget_and_one_never_feasible_is_infeasible() -> None:
+    from rapm_cosim.study.tune import Condition
+    from rapm_cosim.study.tune_search import METHODS, StopRule
+
+    for kind in METHODS.values():
+        s = kind("ctc", Objective(), Condition(), 5, StopRule(maxiter=3, tol=0.0, test="spread"), seed=1)
+        k = 0
+        while s.running:
+            s.tell([float(k + i) for i in range(len(s.trials))])  # the population never gathers
+            k -= 10
+        assert s.status == "budget" and len(s.history) == 4, kind
+        s = kind("ctc", Objective(), Condition(), 5, StopRule(maxiter=3, test="spread"), seed=1)
+        while s.running:
+            s.tell([1e3 + 2] * len(s.trials))
+        assert s.status == "infeasible", kind
+
+
+def test_a_bad_method_or_stop_test_is_refused_by_name_before_the_folder_is_claimed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rapm_cosim.app.cli import main
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.report import run_tune, run_tune_check
+
+    for fn in (run_tune, run_tune_check):
+        with pytest.raises(ParameterError, match="method = 'cma' is invalid: expected one of de, cmaes"):
+            fn(tmp_path / "x", Exec(), ["ctc"], 5, 0, method="cma")
+        with pytest.raises(ParameterError) as err:
+            fn(tmp_path / "x", Exec(), ["ctc"], 5, 0, test="gather")
+        assert err.value.field == "stop"
+    assert not (tmp_path / "x").exists()
+    for cmd in ("tune", "tune-check"):
+        assert main([cmd, "--out", str(tmp_path / "t"), "--method", "cma"]) == 2
+        err_text = capsys.readouterr().err
+        assert "--method" in err_text and "'cma'" in err_text and "cmaes" in err_text
+    assert not (tmp_path / "t").exists()

@@ -87,3 +87,13 @@ def test_the_command_writes_its_check(tmp_path: Path, capsys):
                  "--popsize", "5", "--maxiter", "0", "--plants", "1", "--grid-points", "2", "--stop-time", "0.05"]) == 0
     text = (out / "check.md").read_text()
     assert "| ctc | h = 1 ms, omega = 1 rad/s | 4 |" in text and text in capsys.readouterr().out
+
+
+def test_the_check_states_the_seeds_it_ran_and_leaves_out_an_empty_grid_table():
+    r = tc.RestartCheck("rafsmsc", Condition(), 1.0, (4242, 12161), (0.2, 0.3))
+    text = "\n".join(tc.TuneCheck([], [r], 8).markdown())
+    assert "Restarts (the others: 2 seeds per search; best J within 5%):" in text
+    assert "Grid reference" not in text and "| rafsmsc | h = 1 ms, omega = 1 rad/s | 1 | 4242, 12161 | 0.2, 0.3 |" in text
+    g = tc.GridCheck("ctc", Condition(), [{}] * 4, [], [(100.0, 1e-3, 1e-3, True)])
+    text = "\n".join(tc.TuneCheck([g], [], 8).markdown())
+    assert "Grid reference" in text and "Restarts" not in text

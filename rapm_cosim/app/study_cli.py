@@ -94,7 +94,8 @@ def _tune(args: argparse.Namespace) -> tuple[int, str]:
     try:
         with ex.session():
             rep = run_tune(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants, args.held_out,
-                           args.stop_time, args.weights, args.condition, args.tol, args.patience)
+                           args.stop_time, args.weights, args.condition, args.tol, args.patience, args.method,
+                           args.stop)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -111,7 +112,7 @@ def _tune_check(args: argparse.Namespace) -> tuple[int, str]:
         with ex.session():
             rep = run_tune_check(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants,
                                  args.stop_time, args.weights, args.condition, args.tol, args.patience,
-                                 args.grid_points, args.restarts)
+                                 args.grid_points, args.restarts, args.method, args.stop)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -203,6 +204,14 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
                     help="stop rule: converged when the best J improved by less than this (relative) over the last "
                          "--patience generations")
     tu.add_argument("--patience", type=int, default=2, help="generations the stop rule looks back")
+    from rapm_cosim.study.tune_search import METHODS, STOP_TESTS
+
+    tu.add_argument("--method", choices=list(METHODS), default="de",
+                    help="the search: de (differential evolution, the default) or cmaes (CMA-ES, the cma package, "
+                         "from the default gains)")
+    tu.add_argument("--stop", choices=list(STOP_TESTS), default="stall",
+                    help="the stop rule's test: stall (the best J improved by less than --tol over --patience "
+                         "generations, the default) or spread (the population's J within --tol of their mean)")
     tu.add_argument("--plants", type=int, default=2, help="training plants (x no noise / noise)")
     tu.add_argument("--held-out", type=int, default=HELD_OUT.plants, help="held-out plants of the report")
     tu.add_argument("--weights", type=float, nargs="+", default=[0.1, 1.0, 10.0], metavar="W_TV",
@@ -213,7 +222,8 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     tc = sub.add_parser("tune-check", **subcommand("tune-check"))
     _common(tc, stop_help="[s] of every training run (default: 3.14159, as tune)")
     for action in tu._actions:  # the tuner's own budget options, with its defaults
-        if action.dest in ("controller", "condition", "popsize", "maxiter", "tol", "patience", "plants", "weights"):
+        if action.dest in ("controller", "condition", "popsize", "maxiter", "tol", "patience", "method", "stop",
+                           "plants", "weights"):
             tc._add_action(action)
     tc.add_argument("--grid-points", type=int, default=None,
                     help="grid points per tuned parameter of the CTC family (default: 9 for 2 parameters, 6 for 3)")

@@ -336,31 +336,39 @@ def run_grid(out: Path, ex: Runner, plants: int = catalog.SWEEP_PLANTS, seed: in
 def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = 8,
              maxiter: int = 5, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
              weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
-             tol: float = 0.01, patience: int = 2) -> StudyReport:
+             tol: float = 0.01, patience: int = 2, method: str = "de", test: str = "stall") -> StudyReport:
     """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_run.run_tune`;
     default: the five tunable controllers, the three conditions of :data:`rapm_cosim.study.tune.CONDITIONS`).
     Bad names, weights, conditions or stop rules are refused before the folder is claimed."""
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers
     from rapm_cosim.study.tune_run import check_conditions, check_weights
     from rapm_cosim.study.tune_run import run_tune as run
-    from rapm_cosim.study.tune_search import StopRule
+    from rapm_cosim.study.tune_search import StopRule, check_method
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
     conds = check_conditions(CONDITIONS if conditions is None else conditions)
-    StopRule(maxiter, tol, patience)
+    StopRule(maxiter, tol, patience, test)
+    check_method(method)
     _claim(out, "tune", {"controllers": list(ctrls), "popsize": popsize, "maxiter": maxiter, "plants": plants,
                          "held_out": held_out, "stop_time": stop_time, "weights": ws,
-                         "conditions": [[c.h, c.omega] for c in conds], "tol": tol, "patience": patience}, ex)
+                         "conditions": [[c.h, c.omega] for c in conds], "tol": tol, "patience": patience,
+                         **_search_settings(method, test)}, ex)
     return StudyReport(out, *run(out, ex, ctrls, popsize, maxiter, plants, held_out, stop_time, ws, conds, tol,
-                                 patience))
+                                 patience, method, test))
+
+
+def _search_settings(method: str, test: str) -> dict[str, str]:
+    """The search settings a claimed folder records beyond the budget (the defaults are left
+    out: a folder claimed before they existed resumes)."""
+    return {k: v for k, v, default in (("method", method, "de"), ("stop", test, "stall")) if v != default}
 
 
 def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = 8,
                    maxiter: int = 15, plants: int = 2, stop_time: float | None = 3.14159,
                    weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
                    tol: float = 0.01, patience: int = 2, grid_points: int | None = None,
-                   restarts: int | None = None) -> StudyReport:
+                   restarts: int | None = None, method: str = "de", test: str = "stall") -> StudyReport:
     """The checks of the tuner's answer (:mod:`rapm_cosim.study.tune_check`) with ``tune``'s
     budget and training set: the grid reference for the CTC family, restarts for the others;
     ``check.md`` in ``out``. The most training runs it needs is logged first."""
@@ -370,12 +378,14 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     from rapm_cosim.study import tune_check as tc
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers, sets
     from rapm_cosim.study.tune_run import check_conditions, check_weights
-    from rapm_cosim.study.tune_search import StopRule
+    from rapm_cosim.study.tune_search import StopRule, check_method
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
     conds = check_conditions(CONDITIONS if conditions is None else conditions)
-    rule = StopRule(maxiter, tol, patience)
+    rule = StopRule(maxiter, tol, patience, test)
+    check_method(method)
+    from rapm_cosim.study.tune_search import search_phrase
     n_restarts = tc.RESTARTS if restarts is None else restarts
     if not (isinstance(n_restarts, int) and n_restarts >= 2):
         raise ParameterError("restarts", n_restarts, "an integer >= 2")
@@ -385,16 +395,16 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     _claim(out, "tune-check", {"controllers": list(ctrls), "popsize": popsize, "maxiter": maxiter, "plants": plants,
                                "stop_time": stop_time, "weights": ws, "conditions": [[c.h, c.omega] for c in conds],
                                "tol": tol, "patience": patience, "grid_points": grid_points,
-                               "restarts": n_restarts}, ex)
+                               "restarts": n_restarts, **_search_settings(method, test)}, ex)
     most = tc.cost(ctrls, conds, ws, popsize=popsize, maxiter=maxiter, training=train, restarts=n_restarts)
     logging.getLogger(__name__).info("tune check: at most %d training runs beyond the tuner's own (grid %d, "
                                      "restarts %d)", most["runs"], most["grid_runs"], most["restart_runs"])
     base, bundle = ex.resolve()
-    check = tc.check_tuning(ctrls, conds, ws, base, out, popsize=popsize, rule=rule, training=train,
+    check = tc.check_tuning(ctrls, conds, ws, base, out, popsize=popsize, rule=rule, method=method, training=train,
                             grid_points=grid_points, restarts=n_restarts, bundle=bundle, executor=ex.executor(),
                             workers=ex.workers, scheduler=ex.scheduler, overwrite=ex.overwrite)
-    md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; budget: popsize "
-                    f"{popsize}, {rule.describe()}.", "", *check.markdown()]) + "\n"
+    md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; "
+                    f"{search_phrase(method)}budget: popsize {popsize}, {rule.describe()}.", "", *check.markdown()]) + "\n"
     path = out / "check.md"
     from rapm_cosim.common.atomic import atomic_write_text
 

@@ -140,11 +140,15 @@ class TuneCheck:
     runs: int
 
     def markdown(self) -> list[str]:
-        lines = [f"Grid reference (controllers with at most {GRID_MAX_KNOBS} tuned parameters; a dense grid over "
-                 "the search bounds, every point on the training set; mean RMS tracking against mean TV(tau) "
-                 f"over the training runs; the tuned front within {AGREE:.0%} of the grid's at each TV(tau) level):",
-                 "", "| controller | condition | grid points | TV(tau) [N m] | tuned RMS [mm] | grid RMS [mm] | "
-                 "within 5 % |", "|---|---|---|---|---|---|---|"]
+        """The check's tables: the grid reference (when some controller has one) and the
+        restarts (when some search was restarted)."""
+        lines: list[str] = []
+        if self.grids:
+            lines += [f"Grid reference (controllers with at most {GRID_MAX_KNOBS} tuned parameters; a dense grid "
+                      "over the search bounds, every point on the training set; mean RMS tracking against mean "
+                      f"TV(tau) over the training runs; the tuned front within {AGREE:.0%} of the grid's at each "
+                      "TV(tau) level):", "", "| controller | condition | grid points | TV(tau) [N m] | tuned RMS [mm] | "
+                      "grid RMS [mm] | within 5 % |", "|---|---|---|---|---|---|---|"]
         for g in self.grids:
             if not g.levels:
                 lines.append(f"| {g.controller} | {g.condition.describe()} | {len(g.grid)} | - | - | - | "
@@ -152,8 +156,11 @@ class TuneCheck:
             for lv, t, gr, ok in g.levels:
                 lines.append(f"| {g.controller} | {g.condition.describe()} | {len(g.grid)} | {lv:.3g} | "
                              f"{t * 1e3:.4g} | {gr * 1e3:.4g} | {'yes' if ok else 'not converged'} |")
-        lines += ["", f"Restarts (the others: {RESTARTS} seeds per search; best J within {AGREE:.0%}):", "",
-                  "| controller | condition | w_tv | seeds | best J | verdict |", "|---|---|---|---|---|---|"]
+        if self.restarts:
+            seeds = max(len(r.seeds) for r in self.restarts)
+            lines += [""] if lines else []
+            lines += [f"Restarts (the others: {seeds} seeds per search; best J within {AGREE:.0%}):", "",
+                      "| controller | condition | w_tv | seeds | best J | verdict |", "|---|---|---|---|---|---|"]
         for r in self.restarts:
             lines.append(f"| {r.controller} | {r.condition.describe()} | {r.w_tv:g} | "
                          f"{', '.join(str(s) for s in r.seeds)} | {', '.join(f'{j:.4g}' for j in r.objectives)} | "
@@ -175,7 +182,8 @@ def cost(controllers: Sequence[str], conditions: Sequence[Condition], weights: S
 
 
 def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], weights: Sequence[float], base: Any,
-                 out_dir: str | Path, *, popsize: int = 8, rule: StopRule | None = None, training: RunSet = TRAINING,
+                 out_dir: str | Path, *, popsize: int = 8, rule: StopRule | None = None, method: str = "de",
+                 training: RunSet = TRAINING,
                  grid_points: int | None = None, restarts: int = RESTARTS, bundle: Any = None,
                  executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
                  progress: BatchProgress | None = None) -> TuneCheck:
@@ -186,7 +194,8 @@ def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], we
     tasks = [Task(c, Objective(w_tv=w), cond, training.seed + k * SEED_STEP) for cond in conditions
              for c in controllers for w in weights
              for k in range(1 if len(KNOBS[c]) <= GRID_MAX_KNOBS else restarts)]
-    results = tune_all(tasks, base, out_dir, popsize=popsize, rule=rule, training=training, runner=runner)
+    results = tune_all(tasks, base, out_dir, popsize=popsize, rule=rule, method=method, training=training,
+                       runner=runner)
     grids: list[GridCheck] = []
     for cond in conditions:
         for c in controllers:

@@ -127,6 +127,24 @@ def _saturation_md(doc: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _search_words(doc: Mapping[str, Any]) -> str:
+    if doc.get("method", "de") == "cmaes":
+        from rapm_cosim.study.tune_search import SIGMA0
+
+        return (f"CMA-ES (the cma package), {doc['popsize']} points a generation from the default gains with step "
+                f"size {SIGMA0:g} of each range, the same for every controller; the answer is the best point "
+                "evaluated")
+    return ("differential evolution (best/1/bin, F dithered in [0.5, 1), crossover 0.7), population "
+            f"{doc['popsize']} from a Latin hypercube whose first member is the default gains, the same for every "
+            "controller")
+
+
+def _converged_words(doc: Mapping[str, Any]) -> str:
+    if doc.get("stop", "stall") == "spread":
+        return "the population gathered within the tolerance at this population size"
+    return "the best J stalled at this population size"
+
+
 def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
     n = doc["popsize"] * (doc["maxiter"] + 1)
     per = ", ".join(f"{c} {n / len(doc['knobs'][c]):.1f} ({len(doc['knobs'][c])} parameters)" for c in doc["controllers"])
@@ -134,10 +152,8 @@ def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
                                           for k in doc["knobs"][c]) for c in doc["controllers"])
     return [f"Objective (rapm_cosim.study.tune.Objective): {doc['objective']}. Weights of TV(tau) tuned: "
             + "; ".join(f"w_tv = {w:g}" for w in doc["weights"]) + ".\n",
-            f"Search: differential evolution (best/1/bin, F dithered in [0.5, 1), crossover 0.7), population "
-            f"{doc['popsize']} from a Latin hypercube whose first member is the default gains, the same for every "
-            f"controller; stop rule: {doc['stop_rule']} (converged means that this rule held: the best J stalled at "
-            "this population size, which does not show that the optimum was found). "
+            f"Search: {_search_words(doc)}; stop rule: {doc['stop_rule']} (converged means that this rule held: "
+            f"{_converged_words(doc)}, which does not show that the optimum was found). "
             f"So at most {n} evaluations per search: {per} at most, per parameter. A candidate already "
             "evaluated (same controller, gains and condition) is not run again and counts once.\n",
             f"Parameters tuned (bounds holding the defaults): {knobs}.\n",

@@ -196,7 +196,8 @@ def rejudge(doc: Mapping[str, Any], out: Path, ex: Any, held_out: int | None = N
 def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc"), popsize: int = 8,
              maxiter: int = 5, plants: int = 2, held_out: int = HELD_OUT.plants, stop_time: float | None = STOP_TIME,
              weights: Sequence[float] = WEIGHTS, conditions: Sequence[Condition | tuple[float, float]] = CONDITIONS,
-             tol: float = 0.01, patience: int = 2) -> tuple[str, list[Path], list[Path], int]:
+             tol: float = 0.01, patience: int = 2, method: str = "de", test: str = "stall"
+             ) -> tuple[str, list[Path], list[Path], int]:
     """Tune each controller under the same budget at each condition, once per weight of TV(tau);
     ``.ssv`` per set; held-out comparison per condition and noise, convergence, fronts, the
     answer. ``ex``: a :class:`rapm_cosim.study.report.Runner`. Returns (markdown, figures,
@@ -206,7 +207,7 @@ def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc")
     ctrls = check_controllers(controllers)
     ws = check_weights(weights)
     conds = check_conditions(conditions)
-    rule = StopRule(maxiter, tol, patience)
+    rule = StopRule(maxiter, tol, patience, test)
     train, hold = sets(plants, held_out, stop_time)
     log.info("tune objective: %s; weights of TV(tau): %s", Objective(w_tv=ws[0]).describe(),
              ", ".join(f"{w:g}" for w in ws))
@@ -214,7 +215,8 @@ def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc")
     log.info("tune training set: %s; held-out set: %s", train.describe(), hold.describe())
     base, bundle = ex.resolve()
     tasks = [Task(c, Objective(w_tv=w), cond) for cond in conds for c in ctrls for w in ws]
-    results = tune_all(tasks, base, out / "training", popsize=popsize, rule=rule, training=train, bundle=bundle,
+    results = tune_all(tasks, base, out / "training", popsize=popsize, rule=rule, method=method, training=train,
+                       bundle=bundle,
                        executor=ex.executor(), workers=ex.workers, scheduler=ex.scheduler, overwrite=ex.overwrite,
                        progress=lambda n: _named(ex, n))
     specs, meaning = held_out_specs(ctrls, conds, [(r.controller, r.condition, r.weights.w_tv, r.params)
@@ -235,7 +237,7 @@ def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc")
                    scheduler=ex.scheduler, progress=_named(ex, "tune shipped"), overwrite=ex.overwrite)
     points = _points(res.records, meaning)
     doc = _document(results, ws, popsize, rule, train, hold, conds, ctrls, points, sh.records, files, meaning,
-                    ex.base)
+                    ex.base, method)
     md = markdown(doc)
     figs = [convergence_figure(results, out / "tune_convergence.png")]
     figs += [pareto_figure(points, cond, out / f"tune_pareto_{cond.tag}.png") for cond in conds]
@@ -262,7 +264,8 @@ def answers(points: Sequence[Mapping[str, Any]], conds: Sequence[tuple[str, str]
 def _document(results: Sequence[TuneResult], ws: Sequence[float], popsize: int, rule: StopRule, train: Any,
               hold: Any, conds: Sequence[Condition], ctrls: Sequence[str], points: Sequence[Mapping[str, Any]],
               shipped: Sequence[Mapping[str, Any]], files: Mapping[str, str],
-              meaning: Mapping[str, tuple[str, Condition, float | None]], base: str) -> dict[str, Any]:
+              meaning: Mapping[str, tuple[str, Condition, float | None]], base: str, method: str = "de"
+              ) -> dict[str, Any]:
     """Everything the report states, as data (``tune.json``)."""
     answer = answers(points, [(c.tag, c.describe()) for c in conds], ctrls)
     ship = {r["controller"]: r for r in shipped}
@@ -275,7 +278,8 @@ def _document(results: Sequence[TuneResult], ws: Sequence[float], popsize: int, 
                         "command": reproduce_command(c, cond, f, train.stop_time, f"out/{f.removesuffix('.ssv')}"),
                           "rms_e": run.get("rms_e") if ok else None, "tv_tau": run.get("tv_tau") if ok else None})
     return {"objective": Objective(w_tv=ws[0]).describe(), "weights": list(ws), "stop_rule": rule.describe(),
-            "popsize": popsize, "maxiter": rule.maxiter, "training": train.describe(), "held_out": hold.describe(),
+            "popsize": popsize, "maxiter": rule.maxiter, **({} if method == "de" else {"method": method}),
+            **({} if rule.test == "stall" else {"stop": rule.test}), "training": train.describe(), "held_out": hold.describe(),
             "base": base, "controllers": list(ctrls), "knobs": {c: [[k.label, k.lo, k.hi, k.log] for k in KNOBS[c]]
                                                                for c in ctrls},
             "conditions": [{"tag": c.tag, "h": c.h, "omega": c.omega, "describe": c.describe()} for c in conds],

@@ -1,12 +1,14 @@
 """The search of ``rapm-cosim tune`` (:mod:`rapm_cosim.study.tune` states the problem).
 
-The search (:class:`Search`) is differential evolution, best/1/bin with dither F in
-[0.5, 1), crossover 0.7 and deferred updating (scipy's default strategy), from a
-Latin-hypercube population of ``popsize`` points (the same for every weight of one
-controller), in log10 space for scale parameters (:data:`~rapm_cosim.study.tune.KNOBS`). It
-stops by a stated rule (:class:`StopRule`): when the best J improved by less than ``tol``
-(1 %) over the last ``patience`` (2) generations and is not penalised, else after ``maxiter``
-generations; each search records whether it converged. All searches (controllers x weights x
+The search (:data:`METHODS`) is differential evolution (:class:`Search`, the default),
+best/1/bin with dither F in [0.5, 1), crossover 0.7 and deferred updating (scipy's default
+strategy), from a Latin-hypercube population of ``popsize`` points (the same for every weight
+of one controller), or CMA-ES (:class:`CMAESSearch`, the ``cma`` package) from the default
+gains, in log10 space for scale parameters (:data:`~rapm_cosim.study.tune.KNOBS`). It stops by
+a stated rule (:class:`StopRule`): by default when the best J improved by less than ``tol``
+(1 %) over the last ``patience`` (2) generations and is not penalised (a stall), or when the
+population's J lie within ``tol`` (a spread), else after ``maxiter`` generations; each search
+records whether it converged. All searches (controllers x weights x
 conditions) step in lockstep (:func:`tune_all`): one batch per generation holds every
 candidate of every running search (one progress bar per batch, named), and a candidate
 already evaluated (the same controller, gains and condition) is not run again. Every
@@ -43,20 +45,30 @@ from rapm_cosim.study.tune import (
     training_study,
 )
 
-__all__ = ["CROSSOVER", "DITHER", "BatchProgress", "Search", "StopRule", "Task", "TuneResult", "evaluate", "tune", "tune_all"]
+__all__ = ["CROSSOVER", "DITHER", "METHODS", "SIGMA0", "STOP_TESTS", "BatchProgress", "CMAESSearch", "Search",
+           "StopRule", "Task", "TuneResult", "check_method", "search_phrase", "evaluate", "tune", "tune_all"]
 
 log = logging.getLogger(__name__)
 
 
+#: the stop tests a :class:`StopRule` can apply
+STOP_TESTS = ("stall", "spread")
+
+
 @dataclass(frozen=True)
 class StopRule:
-    """Stop a search when its best J improved by less than ``tol`` (relative) over the last
-    ``patience`` generations and is not penalised (converged); else after ``maxiter``
-    generations after the initial population (the budget)."""
+    """When a search stops. ``test`` ``stall``: its best J improved by less than ``tol``
+    (relative) over the last ``patience`` generations and is not penalised (converged);
+    ``spread``: the J of its current population lie within ``tol`` (standard deviation at most
+    ``tol`` x |mean|, the test of scipy's ``differential_evolution``) and none is penalised
+    (converged). Else it stops after ``maxiter`` generations after the initial population
+    (the budget). A stall says the best J stopped moving; a small spread says the whole
+    population gathered where it is."""
 
     maxiter: int = 15
     tol: float = 0.01
     patience: int = 2
+    test: str = "stall"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.maxiter, int) and self.maxiter >= 0):
@@ -65,18 +77,37 @@ class StopRule:
             raise ParameterError("patience", self.patience, "an integer >= 1")
         if not (math.isfinite(self.tol) and self.tol >= 0):
             raise ParameterError("tol", self.tol, "a finite number >= 0")
+        if self.test not in STOP_TESTS:
+            from rapm_cosim.common.validation import did_you_mean
 
-    def converged(self, best: Sequence[float], penalty: float) -> bool:
-        """``best``: the best J after each batch (the initial population first)."""
-        if len(best) <= self.patience or best[-1] >= penalty:
+            raise ParameterError("stop", self.test, f"one of {', '.join(STOP_TESTS)}"
+                                 f"{did_you_mean(str(self.test), STOP_TESTS)}")
+
+    def converged(self, best: Sequence[float], penalty: float,
+                  population: Sequence[float] | np.ndarray = ()) -> bool:
+        """``best``: the best J after each batch (the initial population first);
+        ``population``: the J of the current population (the ``spread`` test's)."""
+        if not best or best[-1] >= penalty:
+            return False
+        if self.test == "spread":
+            pop = np.asarray(population, dtype=float)
+            if pop.size < 2 or not np.all(pop < penalty):
+                return False
+            return bool(np.std(pop) <= self.tol * abs(float(np.mean(pop))))
+        if len(best) <= self.patience:
             return False
         old = best[-1 - self.patience]
         return old - best[-1] <= self.tol * abs(old)
 
     def describe(self) -> str:
-        return (f"a search stops when its best J improved by less than {100 * self.tol:g} % over the last "
-                f"{self.patience} generations and is not penalised (converged), else after {self.maxiter} "
-                "generations after the initial population (not converged: the budget)")
+        if self.test == "spread":
+            when = (f"the J of its current population lie within {100 * self.tol:g} % (standard deviation at most "
+                    f"{100 * self.tol:g} % of the mean, scipy's test) and none is penalised (converged)")
+        else:
+            when = (f"its best J improved by less than {100 * self.tol:g} % over the last {self.patience} "
+                    "generations and is not penalised (converged)")
+        return (f"a search stops when {when}, else after {self.maxiter} generations after the initial population "
+                "(not converged: the budget)")
 
 
 @dataclass
@@ -135,12 +166,13 @@ DITHER = (0.5, 1.0)
 class Search:
     """Differential evolution (best/1/bin, dither, deferred updating) of one controller under
     one objective at one condition, driven from outside: :meth:`ask` the points to evaluate,
-    :meth:`tell` their J."""
+    :meth:`tell` their J. The base of every method of :data:`METHODS`: the bounds (the knobs'
+    search coordinates), the default point, the history and the stop rule are shared."""
+
+    method = "de"
 
     def __init__(self, controller: str, obj: Objective, condition: Condition, popsize: int, rule: StopRule,
                  seed: int) -> None:
-        from scipy.stats import qmc
-
         if popsize < 5:
             raise ParameterError("popsize", popsize, "an integer >= 5")
         self.controller, self.obj, self.condition, self.rule = controller, obj, condition, rule
@@ -149,16 +181,23 @@ class Search:
         self.lo = np.array([x[0] for x in b])
         self.hi = np.array([x[1] for x in b])
         self.rng = np.random.default_rng(seed)
-        self.trials = qmc.scale(qmc.LatinHypercube(d=len(knobs), seed=seed).random(popsize), self.lo, self.hi)
-        # the default gains are one member of the initial population: a tuned set is never worse on training
         dflt = default_params(controller)
         self.default_x = np.array([k.coordinate(dflt[k.names[0]]) for k in knobs])
-        self.trials[0] = self.default_x
-        self.pop = self.trials.copy()
-        self.fit = np.full(popsize, math.inf)
         self.history: list[tuple[int, float]] = []
         self.evaluations = 0
         self.status = "running"
+        self.trials = self._first(popsize, seed)
+
+    def _first(self, popsize: int, seed: int) -> np.ndarray:
+        """The initial population: a Latin hypercube whose first member is the default point."""
+        from scipy.stats import qmc
+
+        trials = qmc.scale(qmc.LatinHypercube(d=len(self.lo), seed=seed).random(popsize), self.lo, self.hi)
+        # the default gains are one member of the initial population: a tuned set is never worse on training
+        trials[0] = self.default_x
+        self.pop = trials.copy()
+        self.fit = np.full(popsize, math.inf)
+        return trials
 
     @property
     def tag(self) -> str:
@@ -179,18 +218,31 @@ class Search:
 
     def tell(self, js: Sequence[float]) -> None:
         j = np.asarray(js, dtype=float)
-        better = j <= self.fit
-        self.pop[better] = self.trials[better]
-        self.fit[better] = j[better]
+        population = self._update(j)
         self.evaluations += len(j)
-        self.history.append((self.evaluations, float(self.fit.min())))
+        self.history.append((self.evaluations, self._best()[1]))
         best = [h[1] for h in self.history]
-        if self.rule.converged(best, self.obj.penalty):
+        if self.rule.converged(best, self.obj.penalty, population) or (self._ended() and best[-1] < self.obj.penalty):
             self.status = "converged"
-        elif len(self.history) > self.rule.maxiter:
+        elif len(self.history) > self.rule.maxiter or self._ended():
             self.status = "infeasible" if best[-1] >= self.obj.penalty else "budget"
         else:
             self.trials = self._trials()
+
+    def _update(self, j: np.ndarray) -> np.ndarray:
+        """Take the J of :attr:`trials`; returns the J of the current population."""
+        better = j <= self.fit
+        self.pop[better] = self.trials[better]
+        self.fit[better] = j[better]
+        return self.fit
+
+    def _ended(self) -> bool:
+        """The method's own termination (none for differential evolution)."""
+        return False
+
+    def _best(self) -> tuple[np.ndarray, float]:
+        i = int(np.argmin(self.fit))
+        return self.pop[i], float(self.fit[i])
 
     def _trials(self) -> np.ndarray:
         n, d = self.pop.shape
@@ -209,10 +261,81 @@ class Search:
         return out
 
     def result(self, default_objective: float) -> TuneResult:
-        i = int(np.argmin(self.fit))
-        return TuneResult(self.controller, self._params(self.pop[i]), float(self.fit[i]),
-                          default_objective, self.evaluations, list(self.history), self.obj, self.condition,
-                          self.status)
+        x, j = self._best()
+        return TuneResult(self.controller, self._params(x), j, default_objective, self.evaluations,
+                          list(self.history), self.obj, self.condition, self.status)
+
+
+#: CMA-ES's initial step size, in the box scaled to [0, 1] per knob (a quarter of each range)
+SIGMA0 = 0.25
+
+
+class CMAESSearch(Search):
+    """CMA-ES (the ``cma`` package, N. Hansen's) in the search box scaled to [0, 1] per knob
+    (cma's boundary transformation keeps every point inside), from the default point with step
+    size :data:`SIGMA0`; ``popsize`` points a generation, drawn from the search's own
+    generator. The first batch is the default point and the first generation. The answer is
+    the best point evaluated; the ``spread`` test reads the J of the last generation. cma's own
+    termination criteria end a search too (converged unless penalised)."""
+
+    method = "cmaes"
+
+    def _first(self, popsize: int, seed: int) -> np.ndarray:
+        import cma
+
+        x0 = (self.default_x - self.lo) / (self.hi - self.lo)
+        # randn from the search's generator (cma's own seed option would reseed numpy's global one)
+        opts = {"popsize": popsize, "bounds": [0.0, 1.0], "seed": math.nan, "verbose": -9,
+                # a generation of equal J (every point penalised alike) widens the step, not ends the search
+                "tolflatfitness": 10 ** 6,
+                "randn": lambda *shape: self.rng.standard_normal(shape)}
+        self.es = cma.CMAEvolutionStrategy(list(x0), SIGMA0, opts)
+        self.best_x, self.best_j = self.default_x, math.inf
+        return np.vstack([self.default_x, self._ask()])
+
+    def _ask(self) -> np.ndarray:
+        self.asked = self.es.ask()
+        return self.lo + np.clip(np.asarray(self.asked), 0.0, 1.0) * (self.hi - self.lo)
+
+    def _update(self, j: np.ndarray) -> np.ndarray:
+        i = int(np.argmin(j))
+        if j[i] < self.best_j:
+            self.best_x, self.best_j = self.trials[i].copy(), float(j[i])
+        gen = j[-len(self.asked):]  # the first batch holds the default point before the generation
+        self.es.tell(self.asked, list(gen))
+        return gen
+
+    def _best(self) -> tuple[np.ndarray, float]:
+        return self.best_x, self.best_j
+
+    def _ended(self) -> bool:
+        """cma's own termination criteria (its tolerances on x and f, a flat or stagnating
+        generation, a degenerate covariance): the search cannot go on."""
+        return bool(self.es.stop())
+
+    def _trials(self) -> np.ndarray:
+        return self._ask()
+
+
+#: the search methods ``tune`` offers, by name
+METHODS: dict[str, type[Search]] = {"de": Search, "cmaes": CMAESSearch}
+
+
+def check_method(method: str) -> type[Search]:
+    """The search class of ``method`` (ParameterError naming the value and the allowed ones)."""
+    if method not in METHODS:
+        from rapm_cosim.common.validation import did_you_mean
+
+        raise ParameterError("method", method, f"one of {', '.join(METHODS)}{did_you_mean(str(method), METHODS)}")
+    return METHODS[method]
+
+
+def search_phrase(method: str) -> str:
+    """The words a report puts before its budget for a search other than the default one."""
+    if method == "de":
+        return ""
+    return (f"search: CMA-ES (the cma package) from the default gains, step size {SIGMA0:g} of each range, "
+            "the answer the best point evaluated; ")
 
 
 @dataclass(frozen=True)
@@ -273,11 +396,12 @@ class _Runner:
 
 
 def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize: int = 8,
-             rule: StopRule = StopRule(), training: RunSet = TRAINING, bundle: Bundle | None = None,
+             rule: StopRule = StopRule(), method: str = "de", training: RunSet = TRAINING, bundle: Bundle | None = None,
              executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
              progress: BatchProgress | None = None, runner: _Runner | None = None) -> list[TuneResult]:
     """Every task's search, in lockstep (one batch per generation for all running searches;
-    the default gains of each controller and condition in the first); ``progress(name)``
+    the default gains of each controller and condition in the first), by ``method`` (a name
+    of :data:`METHODS`); ``progress(name)``
     gives the progress callback of each batch. ``runner``: the evaluations' store, to share
     them with other batches (:mod:`rapm_cosim.study.tune_check`); None: a new one."""
     for t in tasks:
@@ -285,7 +409,8 @@ def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize:
     if len(set(tasks)) != len(tasks):
         raise ParameterError("tasks", [f"{t.controller} w_tv {t.obj.w_tv:g} @ {t.condition.describe()}"
                                        for t in tasks], "distinct tasks")
-    searches = [Search(t.controller, t.obj, t.condition, popsize, rule, training.seed if t.seed is None else t.seed)
+    kind = check_method(method)
+    searches = [kind(t.controller, t.obj, t.condition, popsize, rule, training.seed if t.seed is None else t.seed)
                 for t in tasks]
     if runner is None:
         runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
@@ -311,8 +436,8 @@ def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 8, 
          training: RunSet = TRAINING, obj: Objective = OBJECTIVE, bundle: Bundle | None = None,
          executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
          progress: BatchProgress | None = None, condition: Condition = Condition(), tol: float = 0.01,
-         patience: int = 2) -> TuneResult:
+         patience: int = 2, method: str = "de", test: str = "stall") -> TuneResult:
     """One search (:func:`tune_all` of one task)."""
     return tune_all([Task(controller, obj, condition)], base, out_dir, popsize=popsize,
-                    rule=StopRule(maxiter, tol, patience), training=training, bundle=bundle, executor=executor,
+                    rule=StopRule(maxiter, tol, patience, test), method=method, training=training, bundle=bundle, executor=executor,
                     workers=workers, scheduler=scheduler, overwrite=overwrite, progress=progress)[0]
