@@ -70,12 +70,13 @@ def _spawn_path() -> Iterator[None]:
     if foreign:
         log.info("workers started without %d sys.path entries that hold another rapm_cosim first: %s",
                     len(foreign), ", ".join(sorted(foreign)[:3]) + (" ..." if len(foreign) > 3 else ""))
-        sys.path[:] = [e for e in saved if e not in foreign]
+        # a new list, not an edit in place: an import in another thread may be iterating the old one
+        sys.path = [e for e in saved if e not in foreign]
     try:
         yield
     finally:
         if foreign:
-            sys.path[:] = saved
+            sys.path = saved
 
 
 #: the marker files a pool worker writes in its temporary folder (``<name>-<pid>``)
