@@ -527,3 +527,26 @@ def test_a_bad_method_or_stop_test_is_refused_by_name_before_the_folder_is_claim
         err_text = capsys.readouterr().err
         assert "--method" in err_text and "'cma'" in err_text and "cmaes" in err_text
     assert not (tmp_path / "t").exists()
+
+
+def test_an_interrupted_cmaes_tuning_resumes_to_the_same_answer(tmp_path: Path) -> None:
+    """A CMA-ES search draws from its seed alone, so a tuning cut short in a generation and
+    called again recomputes the same candidates, reads the finished runs back and ends where
+    an uninterrupted one ends."""
+    import shutil
+
+    from rapm_cosim.study.tune import Condition
+
+    train = sets(1, 1, 0.05)[0]
+    kw: dict[str, Any] = {"popsize": 5, "maxiter": 3, "training": train, "condition": Condition(), "method": "cmaes",
+                          "test": "spread"}
+    whole = tune("ctc", InProcessBase(), tmp_path / "whole", **kw)
+    cut = tmp_path / "cut"
+    shutil.copytree(tmp_path / "whole", cut)
+    shutil.rmtree(cut / "gen003")
+    log = cut / "gen002" / "runs.jsonl"
+    log.write_text("".join(log.read_text().splitlines(keepends=True)[:3]))
+    again = tune("ctc", InProcessBase(), cut, **kw)
+    assert (again.params, again.objective, again.history, again.status) == (whole.params, whole.objective,
+                                                                            whole.history, whole.status)
+    assert whole.generations == 3
