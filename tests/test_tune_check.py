@@ -97,3 +97,20 @@ def test_the_check_states_the_seeds_it_ran_and_leaves_out_an_empty_grid_table():
     g = tc.GridCheck("ctc", Condition(), [{}] * 4, [], [(100.0, 1e-3, 1e-3, True)])
     text = "\n".join(tc.TuneCheck([g], [], 8).markdown())
     assert "Grid reference" in text and "Restarts" not in text
+
+
+def test_the_command_states_the_search_and_the_stop_test_it_ran(tmp_path: Path, capsys):
+    from rapm_cosim.app.cli import main
+
+    out = tmp_path / "c"
+    assert main(["tune-check", "--out", str(out), "--controller", "rafsmsc", "--condition", "0.001", "1",
+                 "--weights", "1", "--popsize", "5", "--maxiter", "0", "--plants", "1", "--restarts", "2",
+                 "--stop-time", "0.02", "--method", "cmaes", "--stop", "spread"]) == 0
+    text = (out / "check.md").read_text()
+    assert "search: CMA-ES (the cma package), 5 points a generation from the default gains" in text
+    assert "the J of its current population lie within 1 %" in text and "2 seeds per search" in text
+    # the same folder with another search is another check: refused, nothing replaced
+    assert main(["tune-check", "--out", str(out), "--controller", "rafsmsc", "--condition", "0.001", "1",
+                 "--weights", "1", "--popsize", "5", "--maxiter", "0", "--plants", "1", "--restarts", "2",
+                 "--stop-time", "0.02"]) == 2
+    assert (out / "check.md").read_text() == text

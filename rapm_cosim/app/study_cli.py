@@ -207,11 +207,11 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     from rapm_cosim.study.tune_search import METHODS, STOP_TESTS
 
     tu.add_argument("--method", choices=list(METHODS), default="de",
-                    help="the search: de (differential evolution, the default) or cmaes (CMA-ES, the cma package, "
-                         "from the default gains)")
+                    help="the search: de (differential evolution) or cmaes (CMA-ES, the cma package, from the "
+                         "registry's gains)")
     tu.add_argument("--stop", choices=list(STOP_TESTS), default="stall",
                     help="the stop rule's test: stall (the best J improved by less than --tol over --patience "
-                         "generations, the default) or spread (the population's J within --tol of their mean)")
+                         "generations) or spread (the population's J within --tol of their mean)")
     tu.add_argument("--plants", type=int, default=2, help="training plants (x no noise / noise)")
     tu.add_argument("--held-out", type=int, default=HELD_OUT.plants, help="held-out plants of the report")
     tu.add_argument("--weights", type=float, nargs="+", default=[0.1, 1.0, 10.0], metavar="W_TV",

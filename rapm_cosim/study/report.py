@@ -385,7 +385,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     conds = check_conditions(CONDITIONS if conditions is None else conditions)
     rule = StopRule(maxiter, tol, patience, test)
     check_method(method)
-    from rapm_cosim.study.tune_search import search_phrase
+    from rapm_cosim.study.tune_search import describe_search
     n_restarts = tc.RESTARTS if restarts is None else restarts
     if not (isinstance(n_restarts, int) and n_restarts >= 2):
         raise ParameterError("restarts", n_restarts, "an integer >= 2")
@@ -403,8 +403,8 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     check = tc.check_tuning(ctrls, conds, ws, base, out, popsize=popsize, rule=rule, method=method, training=train,
                             grid_points=grid_points, restarts=n_restarts, bundle=bundle, executor=ex.executor(),
                             workers=ex.workers, scheduler=ex.scheduler, overwrite=ex.overwrite)
-    md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; "
-                    f"{search_phrase(method)}budget: popsize {popsize}, {rule.describe()}.", "", *check.markdown()]) + "\n"
+    md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; search: "
+                    f"{describe_search(method, popsize)}; stop rule: {rule.describe()}.", "", *check.markdown()]) + "\n"
     path = out / "check.md"
     from rapm_cosim.common.atomic import atomic_write_text
 

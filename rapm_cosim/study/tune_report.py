@@ -128,15 +128,9 @@ def _saturation_md(doc: Mapping[str, Any]) -> list[str]:
 
 
 def _search_words(doc: Mapping[str, Any]) -> str:
-    if doc.get("method", "de") == "cmaes":
-        from rapm_cosim.study.tune_search import SIGMA0
+    from rapm_cosim.study.tune_search import describe_search
 
-        return (f"CMA-ES (the cma package), {doc['popsize']} points a generation from the default gains with step "
-                f"size {SIGMA0:g} of each range, the same for every controller; the answer is the best point "
-                "evaluated")
-    return ("differential evolution (best/1/bin, F dithered in [0.5, 1), crossover 0.7), population "
-            f"{doc['popsize']} from a Latin hypercube whose first member is the default gains, the same for every "
-            "controller")
+    return describe_search(doc.get("method", "de"), doc["popsize"])
 
 
 def _converged_words(doc: Mapping[str, Any]) -> str:

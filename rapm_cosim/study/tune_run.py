@@ -34,7 +34,7 @@ from rapm_cosim.study.tune import (
 )
 from rapm_cosim.study.tune_figures import convergence_figure, pareto_figure
 from rapm_cosim.study.tune_report import README_SECTION, markdown, readme_section
-from rapm_cosim.study.tune_search import StopRule, Task, TuneResult, tune_all
+from rapm_cosim.study.tune_search import StopRule, Task, TuneResult, describe_search, tune_all
 
 __all__ = ["TUNE_JSON", "WEIGHTS", "answers", "check_conditions", "check_weights", "held_out_specs", "initial_velocity", "label", "rejudge", "reproduce_command", "run_tune", "ssv_name"]
 
@@ -211,6 +211,7 @@ def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc")
     train, hold = sets(plants, held_out, stop_time)
     log.info("tune objective: %s; weights of TV(tau): %s", Objective(w_tv=ws[0]).describe(),
              ", ".join(f"{w:g}" for w in ws))
+    log.info("tune search: %s", describe_search(method, popsize))
     log.info("tune stop rule: %s; conditions: %s", rule.describe(), "; ".join(c.describe() for c in conds))
     log.info("tune training set: %s; held-out set: %s", train.describe(), hold.describe())
     base, bundle = ex.resolve()

@@ -46,7 +46,7 @@ from rapm_cosim.study.tune import (
 )
 
 __all__ = ["CROSSOVER", "DITHER", "METHODS", "SIGMA0", "STOP_TESTS", "BatchProgress", "CMAESSearch", "Search",
-           "StopRule", "Task", "TuneResult", "check_method", "search_phrase", "evaluate", "tune", "tune_all"]
+           "StopRule", "Task", "TuneResult", "check_method", "describe_search", "evaluate", "tune", "tune_all"]
 
 log = logging.getLogger(__name__)
 
@@ -330,12 +330,14 @@ def check_method(method: str) -> type[Search]:
     return METHODS[method]
 
 
-def search_phrase(method: str) -> str:
-    """The words a report puts before its budget for a search other than the default one."""
-    if method == "de":
-        return ""
-    return (f"search: CMA-ES (the cma package) from the default gains, step size {SIGMA0:g} of each range, "
-            "the answer the best point evaluated; ")
+def describe_search(method: str, popsize: int) -> str:
+    """The search as the ``tune`` report states it."""
+    if method == "cmaes":
+        return (f"CMA-ES (the cma package), {popsize} points a generation from the default gains with step size "
+                f"{SIGMA0:g} of each range, the same for every controller; the answer is the best point evaluated")
+    return ("differential evolution (best/1/bin, F dithered in [0.5, 1), crossover 0.7), population "
+            f"{popsize} from a Latin hypercube whose first member is the default gains, the same for every "
+            "controller")
 
 
 @dataclass(frozen=True)
