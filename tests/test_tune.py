@@ -550,3 +550,21 @@ def test_an_interrupted_cmaes_tuning_resumes_to_the_same_answer(tmp_path: Path) 
     assert (again.params, again.objective, again.history, again.status) == (whole.params, whole.objective,
                                                                             whole.history, whole.status)
     assert whole.generations == 3
+
+
+def test_a_cmaes_tuning_reports_its_search_its_stop_test_and_its_budget(tmp_path: Path) -> None:
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.report import run_tune
+    from rapm_cosim.study.tune_report import markdown
+    from rapm_cosim.study.tune_search import StopRule
+
+    rep = run_tune(tmp_path, Exec(), ["ctc"], 5, 1, 1, 1, 0.05, weights=(1.0,), conditions=CONDS[:1],
+                   method="cmaes", test="spread")
+    md = rep.markdown
+    assert "Search: CMA-ES (the cma package), 5 points a generation from the default gains" in md
+    assert StopRule(1, test="spread").describe() in md and "the population gathered within the tolerance" in md
+    assert "at most 11 evaluations per search: ctc 5.5 (2 parameters)" in md  # the default point, 2 x 5
+    doc = json.loads((tmp_path / "tune.json").read_text())
+    assert (doc["method"], doc["stop"]) == ("cmaes", "spread") and markdown(doc) == md
+    [r] = doc["results"]
+    assert r["evaluations"] <= 11 and r["status"] in ("converged", "budget")

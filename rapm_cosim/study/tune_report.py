@@ -140,7 +140,8 @@ def _converged_words(doc: Mapping[str, Any]) -> str:
 
 
 def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
-    n = doc["popsize"] * (doc["maxiter"] + 1)
+    # CMA-ES evaluates the default point before its first generation
+    n = doc["popsize"] * (doc["maxiter"] + 1) + (doc.get("method", "de") == "cmaes")
     per = ", ".join(f"{c} {n / len(doc['knobs'][c]):.1f} ({len(doc['knobs'][c])} parameters)" for c in doc["controllers"])
     knobs = "; ".join(f"{c}: " + ", ".join(f"{k[0]} in [{k[1]:g}, {k[2]:g}]{' (log)' if k[3] else ''}"
                                           for k in doc["knobs"][c]) for c in doc["controllers"])
