@@ -568,3 +568,26 @@ def test_a_cmaes_tuning_reports_its_search_its_stop_test_and_its_budget(tmp_path
     assert (doc["method"], doc["stop"]) == ("cmaes", "spread") and markdown(doc) == md
     [r] = doc["results"]
     assert r["evaluations"] <= 11 and r["status"] in ("converged", "budget")
+
+
+def test_the_tune_diff_script_lists_each_changed_statement_old_and_new() -> None:
+    """scripts/tune_diff.py on the shipped document against a copy with one sentence, one
+    search's J and the method changed: exactly those three, each with both values."""
+    import copy
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("tune_diff", root / "scripts" / "tune_diff.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    old = json.loads((root / "docs" / "studies" / "tune.json").read_text())
+    assert mod.diff(old, old) == []
+    new = copy.deepcopy(old)
+    new["method"] = "cmaes"
+    new["answer"][1]["rafsmsc"][0] = "rafsmsc wins"
+    new["results"][2]["objective"] = 0.5
+    lines = mod.diff(old, new)
+    assert len(lines) == 3 and lines[0] == "- method: de -> cmaes"
+    assert f"\"{old['answer'][1]['rafsmsc'][0]}\" -> \"rafsmsc wins\"" in lines[1]
+    assert f"J {old['results'][2]['objective']:.4g} (" in lines[2] and "-> 0.5 (" in lines[2]
