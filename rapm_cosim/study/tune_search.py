@@ -169,8 +169,6 @@ class Search:
     :meth:`tell` their J. The base of every method of :data:`METHODS`: the bounds (the knobs'
     search coordinates), the default point, the history and the stop rule are shared."""
 
-    method = "de"
-
     def __init__(self, controller: str, obj: Objective, condition: Condition, popsize: int, rule: StopRule,
                  seed: int) -> None:
         if popsize < 5:
@@ -277,8 +275,6 @@ class CMAESSearch(Search):
     generator. The first batch is the default point and the first generation. The answer is
     the best point evaluated; the ``spread`` test reads the J of the last generation. cma's own
     termination criteria end a search too (converged unless penalised)."""
-
-    method = "cmaes"
 
     def _first(self, popsize: int, seed: int) -> np.ndarray:
         import cma
