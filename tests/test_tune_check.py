@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.study import tune_check as tc
 from rapm_cosim.study.tune import KNOBS, TRAINING, Condition
 from rapm_cosim.study.tune_search import StopRule
@@ -114,3 +115,46 @@ def test_the_command_states_the_search_and_the_stop_test_it_ran(tmp_path: Path, 
                  "--weights", "1", "--popsize", "5", "--maxiter", "0", "--plants", "1", "--restarts", "2",
                  "--stop-time", "0.02"]) == 2
     assert (out / "check.md").read_text() == text
+
+
+def _lines(folder: Path) -> int:
+    return sum(len(p.read_text().splitlines()) for p in folder.rglob("runs.jsonl"))
+
+
+def test_a_check_reads_the_runs_an_earlier_tuning_holds_and_only_runs_of_its_own_training_set(tmp_path: Path):
+    """The check's searches recompute the candidates of an earlier tuning from the same seeds:
+    with that tuning's folder to reuse, none is run again and the answer is the same; a check
+    on another horizon takes none of them (their resume keys differ)."""
+    from rapm_cosim.app.studies import Exec
+    from rapm_cosim.study.execute import InProcessBase
+    from rapm_cosim.study.report import run_tune
+
+    run_tune(tmp_path / "tune", Exec(), ["ctc-sampled"], 5, 1, 1, 1, 0.05, weights=(1.0,), conditions=[(1e-3, 1.0)],
+             method="cmaes", test="spread")
+    kw = {"popsize": 5, "rule": StopRule(1, test="spread"), "method": "cmaes", "restarts": 2}
+    alone = tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "alone",
+                            training=TINY, **kw)
+    again = tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "again",
+                            training=TINY, reuse=[tmp_path / "tune", tmp_path / "alone"], **kw)
+    assert again.restarts == alone.restarts and again.runs == alone.runs
+    assert _lines(tmp_path / "again") == 0 < _lines(tmp_path / "alone")
+    # the tuning's own folder alone: its seed's search is read, the other seed's is run
+    half = tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "half",
+                           training=TINY, reuse=[tmp_path / "tune"], **kw)
+    assert half.restarts == alone.restarts and 0 < _lines(tmp_path / "half") < _lines(tmp_path / "alone")
+    other = TRAINING.__class__("training", 1, TRAINING.seed, TRAINING.noise_seed, 0.04)
+    tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "other", training=other,
+                    reuse=[tmp_path / "alone"], **kw)
+    assert _lines(tmp_path / "other") == _lines(tmp_path / "alone")
+    with pytest.raises(ParameterError, match="reuse = .*nowhere.* is invalid"):
+        tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "x", training=TINY,
+                        reuse=[tmp_path / "nowhere"], **kw)
+
+
+def test_the_command_refuses_a_reuse_folder_that_does_not_exist_before_the_folder_is_claimed(tmp_path: Path, capsys):
+    from rapm_cosim.app.cli import main
+
+    assert main(["tune-check", "--out", str(tmp_path / "c"), "--reuse", str(tmp_path / "gone")]) == 2
+    err = capsys.readouterr().err
+    assert "reuse" in err and "gone" in err and "not found" in err
+    assert not (tmp_path / "c").exists()

@@ -112,7 +112,7 @@ def _tune_check(args: argparse.Namespace) -> tuple[int, str]:
         with ex.session():
             rep = run_tune_check(args.out, ex, args.controller, args.popsize, args.maxiter, args.plants,
                                  args.stop_time, args.weights, args.condition, args.tol, args.patience,
-                                 args.grid_points, args.restarts, args.method, args.stop)
+                                 args.grid_points, args.restarts, args.method, args.stop, args.reuse)
     finally:
         bar.close()
     return _finish(rep, bar)
@@ -228,4 +228,8 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     tc.add_argument("--grid-points", type=int, default=None,
                     help="grid points per tuned parameter of the CTC family (default: 9 for 2 parameters, 6 for 3)")
     tc.add_argument("--restarts", type=int, default=3, help="seeds per search of the other controllers")
+    tc.add_argument("--reuse", type=Path, nargs="+", default=[], metavar="DIR",
+                    help="out folders of earlier tune or tune-check runs: the training runs they hold that this "
+                         "check needs are read, not run again (only runs whose resume key, the run, the horizon "
+                         "and the base's fingerprint, is the one this check computes)")
     tc.set_defaults(func=wrap(_tune_check), stop_time=3.14159)

@@ -368,10 +368,13 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
                    maxiter: int = 15, plants: int = 2, stop_time: float | None = 3.14159,
                    weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
                    tol: float = 0.01, patience: int = 2, grid_points: int | None = None,
-                   restarts: int | None = None, method: str = "de", test: str = "stall") -> StudyReport:
+                   restarts: int | None = None, method: str = "de", test: str = "stall",
+                   reuse: Sequence[Path] = ()) -> StudyReport:
     """The checks of the tuner's answer (:mod:`rapm_cosim.study.tune_check`) with ``tune``'s
     budget and training set: the grid reference for the CTC family, restarts for the others;
-    ``check.md`` in ``out``. The most training runs it needs is logged first."""
+    ``check.md`` in ``out``. The most training runs it needs is logged first. ``reuse``:
+    folders of earlier tunings or checks whose training runs are read, not run again
+    (:func:`rapm_cosim.study.tune_check.reuse_runs`)."""
     import logging
 
     from rapm_cosim.common.errors import ParameterError
@@ -391,6 +394,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
         raise ParameterError("restarts", n_restarts, "an integer >= 2")
     if grid_points is not None and not (isinstance(grid_points, int) and grid_points >= 2):
         raise ParameterError("grid_points", grid_points, "an integer >= 2")
+    tc.check_reuse(reuse)
     train, _hold = sets(plants, 1, stop_time)
     _claim(out, "tune-check", {"controllers": list(ctrls), "popsize": popsize, "maxiter": maxiter, "plants": plants,
                                "stop_time": stop_time, "weights": ws, "conditions": [[c.h, c.omega] for c in conds],
@@ -401,6 +405,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
                                      "restarts %d)", most["runs"], most["grid_runs"], most["restart_runs"])
     base, bundle = ex.resolve()
     check = tc.check_tuning(ctrls, conds, ws, base, out, popsize=popsize, rule=rule, method=method, training=train,
+                            reuse=reuse,
                             grid_points=grid_points, restarts=n_restarts, bundle=bundle, executor=ex.executor(),
                             workers=ex.workers, scheduler=ex.scheduler, overwrite=ex.overwrite)
     md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; search: "

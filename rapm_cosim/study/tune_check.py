@@ -19,6 +19,7 @@ a candidate already run is not run again. :func:`cost` counts the runs a check n
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -27,10 +28,14 @@ from typing import Any
 
 import numpy as np
 
+from rapm_cosim.common.errors import ParameterError
 from rapm_cosim.study import tune_answer as ta
+from rapm_cosim.study.spec import ControllerSpec
 from rapm_cosim.study.tables import outcome
 from rapm_cosim.study.tune import KNOBS, TRAINING, Condition, Objective, RunSet, candidate_params
 from rapm_cosim.study.tune_search import BatchProgress, StopRule, Task, _key, _Runner, tune_all
+
+log = logging.getLogger(__name__)
 
 #: controllers with at most this many knobs get the grid reference; the others restarts
 GRID_MAX_KNOBS = 3
@@ -181,16 +186,67 @@ def cost(controllers: Sequence[str], conditions: Sequence[Condition], weights: S
     return {"grid_runs": grid * per, "restart_runs": extra * per, "runs": (grid + extra) * per}
 
 
+def check_reuse(folders: Sequence[str | Path]) -> list[Path]:
+    """``folders`` as paths, each an existing folder (ParameterError naming the first that is not)."""
+    out = [Path(f) for f in folders]
+    for f in out:
+        if not f.is_dir():
+            raise ParameterError("reuse", str(f), "a folder of an earlier tune or tune-check (not found)")
+    return out
+
+
+def reuse_runs(runner: _Runner, folders: Sequence[str | Path]) -> int:
+    """Put in ``runner``'s store the training runs that ``folders`` (a ``tune``'s or a
+    check's out folder, searched for ``runs.jsonl`` resume logs) hold for a candidate: its
+    controller, gains and condition read from each run, its runs on ``runner``'s training set
+    recomputed, and the candidate taken only when each of those runs' resume keys (the run,
+    the stop time and the base's fingerprint, :func:`rapm_cosim.study.engine.run_key`) is in
+    a log. So a run of another training set, horizon or base, or of other code, is never
+    taken. Returns the number of candidates taken."""
+    from rapm_cosim.study.engine import run_key
+    from rapm_cosim.study.run_log import _read_log
+
+    logs: dict[str, dict[str, Any]] = {}
+    for folder in check_reuse(folders):
+        for path in sorted(folder.rglob("runs.jsonl")):
+            logs.update(_read_log(path))
+    candidates: dict[tuple[Any, ...], tuple[str, str, Condition, dict[str, float]]] = {}
+    for rec in logs.values():
+        label = str(rec.get("controller"))
+        name = label.split("@", 1)[0]
+        params = rec.get("params") or {}
+        try:
+            gains = {n: float(params[n]) for k in KNOBS[name] for n in k.names}
+            cond = Condition(float(params["run.step"]), float(params["trajectory.omega"]))
+        except (KeyError, TypeError, ValueError, ParameterError):
+            continue  # not a tuning's training run
+        candidates.setdefault(_key(name, cond, gains), (label, name, cond, gains))
+    taken = 0
+    for key, (label, name, cond, gains) in candidates.items():
+        if key in runner.records:
+            continue
+        study = runner.training.study([ControllerSpec(label, name, {**gains, **cond.params()})])
+        keys = [run_key(runner.base, study, v) for v in study.variations()]
+        if all(k in logs for k in keys):
+            runner.records[key] = [logs[k] for k in keys]
+            taken += 1
+    return taken
+
+
 def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], weights: Sequence[float], base: Any,
                  out_dir: str | Path, *, popsize: int = 8, rule: StopRule | None = None, method: str = "de",
                  training: RunSet = TRAINING,
                  grid_points: int | None = None, restarts: int = RESTARTS, bundle: Any = None,
                  executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
-                 progress: BatchProgress | None = None) -> TuneCheck:
+                 progress: BatchProgress | None = None, reuse: Sequence[str | Path] = ()) -> TuneCheck:
     """Both checks for ``controllers`` at ``conditions`` and ``weights`` (the tuner's searches
-    are run again through one store: the first seed's are the tuner's own)."""
+    are run again through one store: the first seed's are the tuner's own). ``reuse``:
+    folders whose training runs are read instead of run again (:func:`reuse_runs`)."""
     rule = StopRule() if rule is None else rule
     runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
+    if reuse:
+        taken = reuse_runs(runner, reuse)
+        log.info("tune check: %d candidates' training runs read from %s", taken, ", ".join(map(str, reuse)))
     tasks = [Task(c, Objective(w_tv=w), cond, training.seed + k * SEED_STEP) for cond in conditions
              for c in controllers for w in weights
              for k in range(1 if len(KNOBS[c]) <= GRID_MAX_KNOBS else restarts)]
