@@ -19,6 +19,7 @@ with the fields of the outcome's error record (``error_component``, ``error_time
 from __future__ import annotations
 
 import atexit
+import functools
 import hashlib
 import os
 import shutil
@@ -46,6 +47,16 @@ SUMMARY = ("rms_e", "max_e", "rms_contour", "max_contour", "rms_e_settled", "rms
 INPROCESS_SOURCES = ("common", "model", "control", "fmu", "sim", "execution")
 
 
+@functools.cache
+def _inprocess_fingerprint(substeps: int) -> str:
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(f"substeps={substeps}".encode())
+    for sub in INPROCESS_SOURCES:
+        for p in sorted((root / sub).rglob("*.py")):
+            h.update(p.read_bytes())
+    return "inprocess:" + h.hexdigest()[:16]
+
+
 @dataclass(frozen=True)
 class InProcessBase:
     """The in-process loop (:func:`rapm_cosim.sim.closed_loop.run_closed_loop`)."""
@@ -54,13 +65,11 @@ class InProcessBase:
     kind: str = "inprocess"
 
     def fingerprint(self) -> str:
-        """A hash of the sources the in-process runs depend on (:data:`INPROCESS_SOURCES`)."""
-        root = Path(__file__).resolve().parents[1]
-        h = hashlib.sha256(f"substeps={self.substeps}".encode())
-        for sub in INPROCESS_SOURCES:
-            for p in sorted((root / sub).rglob("*.py")):
-                h.update(p.read_bytes())
-        return "inprocess:" + h.hexdigest()[:16]
+        """A hash of the sources the in-process runs depend on (:data:`INPROCESS_SOURCES`),
+        read once per process: every run key of a batch needs it, and the code a process runs
+        is the code it imported. Measured: a ``tune-check --reuse`` that read its 4804 runs back
+        took 23.8 s wall reading the sources for each key, 4.7 s reading them once."""
+        return _inprocess_fingerprint(self.substeps)
 
 
 @dataclass(frozen=True)
