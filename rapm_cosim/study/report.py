@@ -381,14 +381,13 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     from rapm_cosim.study import tune_check as tc
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers, sets
     from rapm_cosim.study.tune_run import check_conditions, check_weights
-    from rapm_cosim.study.tune_search import StopRule, check_method
+    from rapm_cosim.study.tune_search import StopRule, check_method, describe_search
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
     conds = check_conditions(CONDITIONS if conditions is None else conditions)
     rule = StopRule(maxiter, tol, patience, test)
     check_method(method)
-    from rapm_cosim.study.tune_search import describe_search
     n_restarts = tc.RESTARTS if restarts is None else restarts
     if not (isinstance(n_restarts, int) and n_restarts >= 2):
         raise ParameterError("restarts", n_restarts, "an integer >= 2")
@@ -405,8 +404,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
                                      "restarts %d)", most["runs"], most["grid_runs"], most["restart_runs"])
     base, bundle = ex.resolve()
     check = tc.check_tuning(ctrls, conds, ws, base, out, popsize=popsize, rule=rule, method=method, training=train,
-                            reuse=reuse,
-                            grid_points=grid_points, restarts=n_restarts, bundle=bundle, executor=ex.executor(),
+                            reuse=reuse, grid_points=grid_points, restarts=n_restarts, bundle=bundle, executor=ex.executor(),
                             workers=ex.workers, scheduler=ex.scheduler, overwrite=ex.overwrite)
     md = "\n".join(["### Is the tuner's answer checked?", "", f"Training set: {train.describe()}; search: "
                     f"{describe_search(method, popsize)}; stop rule: {rule.describe()}.", "", *check.markdown()]) + "\n"
