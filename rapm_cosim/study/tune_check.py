@@ -210,7 +210,8 @@ def reuse_runs(runner: _Runner, folders: Sequence[str | Path]) -> int:
     for folder in check_reuse(folders):
         for path in sorted(folder.rglob("runs.jsonl")):
             logs.update(_read_log(path))
-    candidates: dict[tuple[Any, ...], tuple[str, str, Condition, dict[str, float]]] = {}
+    # a candidate by its key, with every label its runs carry (one per batch that ran it)
+    candidates: dict[tuple[Any, ...], tuple[str, Condition, dict[str, float], set[str]]] = {}
     for rec in logs.values():
         label = str(rec.get("controller"))
         name = label.split("@", 1)[0]
@@ -220,16 +221,18 @@ def reuse_runs(runner: _Runner, folders: Sequence[str | Path]) -> int:
             cond = Condition(float(params["run.step"]), float(params["trajectory.omega"]))
         except (KeyError, TypeError, ValueError, ParameterError):
             continue  # not a tuning's training run
-        candidates.setdefault(_key(name, cond, gains), (label, name, cond, gains))
+        candidates.setdefault(_key(name, cond, gains), (name, cond, gains, set()))[3].add(label)
     taken = 0
-    for key, (label, name, cond, gains) in candidates.items():
+    for key, (name, cond, gains, labels) in candidates.items():
         if key in runner.records:
             continue
-        study = runner.training.study([ControllerSpec(label, name, {**gains, **cond.params()})])
-        keys = [run_key(runner.base, study, v) for v in study.variations()]
-        if all(k in logs for k in keys):
-            runner.records[key] = [logs[k] for k in keys]
-            taken += 1
+        for label in sorted(labels):
+            study = runner.training.study([ControllerSpec(label, name, {**gains, **cond.params()})])
+            keys = [run_key(runner.base, study, v) for v in study.variations()]
+            if all(k in logs for k in keys):
+                runner.records[key] = [logs[k] for k in keys]
+                taken += 1
+                break
     return taken
 
 
