@@ -343,7 +343,7 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers
     from rapm_cosim.study.tune_run import check_conditions, check_weights
     from rapm_cosim.study.tune_run import run_tune as run
-    from rapm_cosim.study.tune_search import StopRule, check_method
+    from rapm_cosim.study.tune_search import StopRule, check_method, search_settings
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
@@ -353,15 +353,9 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
     _claim(out, "tune", {"controllers": list(ctrls), "popsize": popsize, "maxiter": maxiter, "plants": plants,
                          "held_out": held_out, "stop_time": stop_time, "weights": ws,
                          "conditions": [[c.h, c.omega] for c in conds], "tol": tol, "patience": patience,
-                         **_search_settings(method, test)}, ex)
+                         **search_settings(method, test)}, ex)
     return StudyReport(out, *run(out, ex, ctrls, popsize, maxiter, plants, held_out, stop_time, ws, conds, tol,
                                  patience, method, test))
-
-
-def _search_settings(method: str, test: str) -> dict[str, str]:
-    """The search settings a claimed folder records beyond the budget (the defaults are left
-    out: a folder claimed before they existed resumes)."""
-    return {k: v for k, v, default in (("method", method, "de"), ("stop", test, "stall")) if v != default}
 
 
 def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = 8,
@@ -381,7 +375,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     from rapm_cosim.study import tune_check as tc
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers, sets
     from rapm_cosim.study.tune_run import check_conditions, check_weights
-    from rapm_cosim.study.tune_search import StopRule, check_method, describe_search
+    from rapm_cosim.study.tune_search import StopRule, check_method, describe_search, search_settings
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
@@ -398,7 +392,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     _claim(out, "tune-check", {"controllers": list(ctrls), "popsize": popsize, "maxiter": maxiter, "plants": plants,
                                "stop_time": stop_time, "weights": ws, "conditions": [[c.h, c.omega] for c in conds],
                                "tol": tol, "patience": patience, "grid_points": grid_points,
-                               "restarts": n_restarts, **_search_settings(method, test)}, ex)
+                               "restarts": n_restarts, **search_settings(method, test)}, ex)
     most = tc.cost(ctrls, conds, ws, popsize=popsize, maxiter=maxiter, training=train, restarts=n_restarts)
     logging.getLogger(__name__).info("tune check: at most %d training runs beyond the tuner's own (grid %d, "
                                      "restarts %d)", most["runs"], most["grid_runs"], most["restart_runs"])

@@ -34,7 +34,7 @@ from rapm_cosim.study.tune import (
 )
 from rapm_cosim.study.tune_figures import convergence_figure, pareto_figure
 from rapm_cosim.study.tune_report import README_SECTION, markdown, readme_section
-from rapm_cosim.study.tune_search import StopRule, Task, TuneResult, describe_search, tune_all
+from rapm_cosim.study.tune_search import StopRule, Task, TuneResult, describe_search, search_settings, tune_all
 
 __all__ = ["TUNE_JSON", "WEIGHTS", "answers", "check_conditions", "check_weights", "held_out_specs", "initial_velocity", "label", "rejudge", "reproduce_command", "run_tune", "ssv_name"]
 
@@ -279,8 +279,8 @@ def _document(results: Sequence[TuneResult], ws: Sequence[float], popsize: int, 
                         "command": reproduce_command(c, cond, f, train.stop_time, f"out/{f.removesuffix('.ssv')}"),
                           "rms_e": run.get("rms_e") if ok else None, "tv_tau": run.get("tv_tau") if ok else None})
     return {"objective": Objective(w_tv=ws[0]).describe(), "weights": list(ws), "stop_rule": rule.describe(),
-            "popsize": popsize, "maxiter": rule.maxiter, **({} if method == "de" else {"method": method}),
-            **({} if rule.test == "stall" else {"stop": rule.test}), "training": train.describe(), "held_out": hold.describe(),
+            "popsize": popsize, "maxiter": rule.maxiter, **search_settings(method, rule.test),
+            "training": train.describe(), "held_out": hold.describe(),
             "base": base, "controllers": list(ctrls), "knobs": {c: [[k.label, k.lo, k.hi, k.log] for k in KNOBS[c]]
                                                                for c in ctrls},
             "conditions": [{"tag": c.tag, "h": c.h, "omega": c.omega, "describe": c.describe()} for c in conds],

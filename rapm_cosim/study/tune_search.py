@@ -46,7 +46,7 @@ from rapm_cosim.study.tune import (
 )
 
 __all__ = ["CROSSOVER", "DITHER", "METHODS", "SIGMA0", "STOP_TESTS", "BatchProgress", "CMAESSearch", "Search",
-           "StopRule", "Task", "TuneResult", "check_method", "describe_search", "evaluate", "tune", "tune_all"]
+           "StopRule", "Task", "TuneResult", "check_method", "describe_search", "search_settings", "evaluate", "tune", "tune_all"]
 
 log = logging.getLogger(__name__)
 
@@ -220,9 +220,10 @@ class Search:
         self.evaluations += len(j)
         self.history.append((self.evaluations, self._best()[1]))
         best = [h[1] for h in self.history]
-        if self.rule.converged(best, self.obj.penalty, population) or (self._ended() and best[-1] < self.obj.penalty):
+        ended = self._ended()
+        if self.rule.converged(best, self.obj.penalty, population) or (ended and best[-1] < self.obj.penalty):
             self.status = "converged"
-        elif len(self.history) > self.rule.maxiter or self._ended():
+        elif len(self.history) > self.rule.maxiter or ended:
             self.status = "infeasible" if best[-1] >= self.obj.penalty else "budget"
         else:
             self.trials = self._trials()
@@ -324,6 +325,13 @@ def check_method(method: str) -> type[Search]:
 
         raise ParameterError("method", method, f"one of {', '.join(METHODS)}{did_you_mean(str(method), METHODS)}")
     return METHODS[method]
+
+
+def search_settings(method: str, test: str) -> dict[str, str]:
+    """The search settings a tuning records (its folder's claim, ``tune.json``): the method
+    and the stop test where they are not the defaults (de, stall), so that a folder or a
+    document made before they existed reads the same."""
+    return {k: v for k, v, default in (("method", method, "de"), ("stop", test, "stall")) if v != default}
 
 
 def describe_search(method: str, popsize: int) -> str:
