@@ -138,10 +138,15 @@ def test_a_check_reads_the_runs_an_earlier_tuning_holds_and_only_runs_of_its_own
                             training=TINY, reuse=[tmp_path / "tune", tmp_path / "alone"], **kw)
     assert again.restarts == alone.restarts and again.runs == alone.runs
     assert _lines(tmp_path / "again") == 0 < _lines(tmp_path / "alone")
+    # the report tells the runs read from the other folders from the runs the check ran
+    assert alone.reused == 0 and again.reused == again.runs
+    assert f"Training runs of the check: {alone.runs}." in alone.markdown()[-1]
+    assert f"{again.runs}, {again.runs} of them read from earlier folders, not run again" in again.markdown()[-1]
     # the tuning's own folder alone: its seed's search is read, the other seed's is run
     half = tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "half",
                            training=TINY, reuse=[tmp_path / "tune"], **kw)
     assert half.restarts == alone.restarts and 0 < _lines(tmp_path / "half") < _lines(tmp_path / "alone")
+    assert half.reused + _lines(tmp_path / "half") == half.runs
     other = TRAINING.__class__("training", 1, TRAINING.seed, TRAINING.noise_seed, 0.04)
     tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "other", training=other,
                     reuse=[tmp_path / "alone"], **kw)

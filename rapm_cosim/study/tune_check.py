@@ -142,7 +142,10 @@ class RestartCheck:
 class TuneCheck:
     grids: list[GridCheck]
     restarts: list[RestartCheck]
+    #: the training runs the checks rest on
     runs: int
+    #: of those, the runs read from the folders given to reuse (not run by this check)
+    reused: int = 0
 
     def markdown(self) -> list[str]:
         """The check's tables: the grid reference (when some controller has one) and the
@@ -170,7 +173,8 @@ class TuneCheck:
             lines.append(f"| {r.controller} | {r.condition.describe()} | {r.w_tv:g} | "
                          f"{', '.join(str(s) for s in r.seeds)} | {', '.join(f'{j:.4g}' for j in r.objectives)} | "
                          f"{r.status} |")
-        lines += ["", f"Training runs of the check: {self.runs}."]
+        read = f", {self.reused} of them read from earlier folders, not run again" if self.reused else ""
+        lines += ["", f"Training runs of the check: {self.runs}{read}."]
         return lines
 
 
@@ -247,9 +251,12 @@ def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], we
     folders whose training runs are read instead of run again (:func:`reuse_runs`)."""
     rule = StopRule() if rule is None else rule
     runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
+    reused = 0
     if reuse:
         taken = reuse_runs(runner, reuse)
-        log.info("tune check: %d candidates' training runs read from %s", taken, ", ".join(map(str, reuse)))
+        reused = sum(len(v) for v in runner.records.values())
+        log.info("tune check: %d candidates' training runs (%d runs) read from %s", taken, reused,
+                 ", ".join(map(str, reuse)))
     tasks = [Task(c, Objective(w_tv=w), cond, training.seed + k * SEED_STEP) for cond in conditions
              for c in controllers for w in weights
              for k in range(1 if len(KNOBS[c]) <= GRID_MAX_KNOBS else restarts)]
@@ -278,4 +285,4 @@ def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], we
                 restarts_out.append(RestartCheck(c, cond, w, tuple(int(t.seed or 0) for t, _ in mine),
                                                  tuple(r.objective for _, r in mine)))
     runs = sum(len(v) for v in runner.records.values())
-    return TuneCheck(grids, restarts_out, runs)
+    return TuneCheck(grids, restarts_out, runs, reused)
