@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -591,3 +593,37 @@ def test_the_tune_diff_script_lists_each_changed_statement_old_and_new() -> None
     assert len(lines) == 3 and lines[0] == "- method: de -> cmaes"
     assert f"\"{old['answer'][1]['rafsmsc'][0]}\" -> \"rafsmsc wins\"" in lines[1]
     assert f"J {old['results'][2]['objective']:.4g} (" in lines[2] and "-> 0.5 (" in lines[2]
+
+
+def test_a_search_takes_a_point_another_weight_of_its_seed_found_when_it_scores_better_there() -> None:
+    """The answer of each weight is the best, under that weight's J, of the points the searches
+    of its controller and condition from the same seed asked; a point of another seed's search
+    is never taken (the restarts stay independent), and an equal J keeps the search's own."""
+    from rapm_cosim.study.tune import Condition
+    from rapm_cosim.study.tune_search import Search, StopRule, pooled_answers
+
+    rule = StopRule(maxiter=0)
+    own, other, foreign = ({"controller.kp_x": v, "controller.kp_y": v, "controller.kd_x": 20.0,
+                            "controller.kd_y": 20.0} for v in (900.0, 2000.0, 5000.0))
+    # J by (w_tv, kp): the w_tv 0.1 search's point is the best under w_tv 1 too; the other seed's better still
+    table = {(1.0, 900.0): 0.5, (1.0, 2000.0): 0.3, (1.0, 5000.0): 0.1, (0.1, 900.0): 0.4, (0.1, 2000.0): 0.2,
+             (0.1, 5000.0): 0.1}
+
+    class Store:
+        def j(self, obj: Objective, controller: str, condition: Condition, p: Mapping[str, float]) -> float:
+            return table[(obj.w_tv, p["controller.kp_x"])]
+
+    searches = [Search("ctc", Objective(w_tv=w), Condition(), 5, rule, seed) for w, seed in ((1.0, 1), (0.1, 1), (1.0, 2))]
+    asked = [[own], [own, other], [foreign]]
+    results = []
+    for s, points in zip(searches, asked):  # each search's own answer: the best of its own points
+        j, best = min((table[(s.obj.w_tv, p["controller.kp_x"])], i) for i, p in enumerate(points))
+        s.tell([j] * 5)
+        results.append(replace(s.result(0.9), params=dict(points[best]), objective=j))
+    out = pooled_answers(searches, results, asked, Store())  # type: ignore[arg-type]
+    assert out[0].params == other and out[0].objective == 0.3 and out[0].found_by == 0.1
+    assert out[1] == results[1] and out[1].found_by is None      # its own point is its best
+    assert out[2] == results[2]                                  # another seed: nothing pooled
+    # a point of another search that only ties keeps the search's own answer
+    table[(1.0, 2000.0)] = 0.5
+    assert pooled_answers(searches, results, asked, Store())[0] == results[0]  # type: ignore[arg-type]

@@ -159,13 +159,15 @@ def _budget_lines(doc: Mapping[str, Any]) -> list[str]:
 def _searches_md(doc: Mapping[str, Any]) -> list[str]:
     lines = ["| condition | controller | w_tv | J default | J tuned | converged | evaluations | per parameter "
              "| best J by generation | tuned values |", "|---|---|---|---|---|---|---|---|---|---|"]
-    said = {"converged": "yes (the rule: best J stalled)", "budget": "no (budget)",
+    rule = "the population gathered" if doc.get("stop", "stall") == "spread" else "best J stalled"
+    said = {"converged": f"yes (the rule: {rule})", "budget": "no (budget)",
             "infeasible": "no (every candidate penalised)"}
     for r in doc["results"]:
         vals = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in sorted(r["params"].items()))
         hist = ", ".join(f"{h[1]:.4g}" for h in r["history"])
+        found = "" if r.get("found_by") is None else f" (a point of the w_tv {r['found_by']:g} search)"
         lines.append(f"| {r['condition']} | {r['controller']} | {r['w_tv']:g} | {r['default_objective']:.4g} | "
-                     f"{r['objective']:.4g} | {said[r['status']]} after {r['generations']} generations | "
+                     f"{r['objective']:.4g}{found} | {said[r['status']]} after {r['generations']} generations | "
                      f"{r['evaluations']} | {r['per_parameter']:.1f} | {hist} | {vals} |")
     return lines
 

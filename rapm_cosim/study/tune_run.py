@@ -288,4 +288,5 @@ def _document(results: Sequence[TuneResult], ws: Sequence[float], popsize: int, 
             "results": [{"controller": r.controller, "condition": r.condition.tag, "w_tv": r.weights.w_tv,
                          "params": r.params, "objective": r.objective, "default_objective": r.default_objective,
                          "evaluations": r.evaluations, "per_parameter": r.per_parameter, "status": r.status,
+                         "found_by": r.found_by,
                          "generations": r.generations, "history": [list(h) for h in r.history]} for r in results]}

@@ -11,7 +11,11 @@ population's J lie within ``tol`` (a spread), else after ``maxiter`` generations
 records whether it converged. All searches (controllers x weights x
 conditions) step in lockstep (:func:`tune_all`): one batch per generation holds every
 candidate of every running search (one progress bar per batch, named), and a candidate
-already evaluated (the same controller, gains and condition) is not run again. Every
+already evaluated (the same controller, gains and condition) is not run again. A search's
+answer is the best point, under its own J, of every point that the searches of its
+controller and condition from the same seed evaluated (:func:`pooled_answers`): each
+evaluation is a point of the trade-off whose J under every weight is known, so a point one
+weight's search found is taken for another weight when it scores better there. Every
 controller gets the same budget: the same population and the same maximum number of
 generations, so the same number of evaluations at most but not the same per parameter (2 to
 9 parameters; the report states both).
@@ -22,7 +26,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +50,8 @@ from rapm_cosim.study.tune import (
 )
 
 __all__ = ["CROSSOVER", "DITHER", "METHODS", "SIGMA0", "STOP_TESTS", "BatchProgress", "CMAESSearch", "Search",
-           "StopRule", "Task", "TuneResult", "check_method", "describe_search", "search_settings", "evaluate", "tune", "tune_all"]
+           "StopRule", "Task", "TuneResult", "check_method", "describe_search", "evaluate", "pooled_answers",
+           "search_settings", "tune", "tune_all"]
 
 log = logging.getLogger(__name__)
 
@@ -123,6 +128,9 @@ class TuneResult:
     condition: Condition = Condition()
     #: converged (the stop rule), budget (maxiter reached first) or infeasible (every candidate penalised)
     status: str = "budget"
+    #: the weight of TV(tau) of the search that evaluated the answer, when another search of the
+    #: same controller, condition and seed did (:func:`pooled_answers`); None: this search
+    found_by: float | None = None
 
     @property
     def per_parameter(self) -> float:
@@ -173,7 +181,7 @@ class Search:
                  seed: int) -> None:
         if popsize < 5:
             raise ParameterError("popsize", popsize, "an integer >= 5")
-        self.controller, self.obj, self.condition, self.rule = controller, obj, condition, rule
+        self.controller, self.obj, self.condition, self.rule, self.seed = controller, obj, condition, rule, seed
         knobs = KNOBS[controller]
         b = [k.bounds() for k in knobs]
         self.lo = np.array([x[0] for x in b])
@@ -337,11 +345,14 @@ def search_settings(method: str, test: str) -> dict[str, str]:
 def describe_search(method: str, popsize: int) -> str:
     """The search as the ``tune`` report states it."""
     if method == "cmaes":
-        return (f"CMA-ES (the cma package), {popsize} points a generation from the default gains with step size "
-                f"{SIGMA0:g} of each range, the same for every controller; the answer is the best point evaluated")
-    return ("differential evolution (best/1/bin, F dithered in [0.5, 1), crossover 0.7), population "
-            f"{popsize} from a Latin hypercube whose first member is the default gains, the same for every "
-            "controller")
+        how = (f"CMA-ES (the cma package), {popsize} points a generation from the default gains with step size "
+               f"{SIGMA0:g} of each range, the same for every controller")
+    else:
+        how = ("differential evolution (best/1/bin, F dithered in [0.5, 1), crossover 0.7), population "
+               f"{popsize} from a Latin hypercube whose first member is the default gains, the same for every "
+               "controller")
+    return (f"{how}; a search's answer is the best point under its J of all the points that the searches of its "
+            "controller and condition evaluated (another weight's point where that scores better)")
 
 
 @dataclass(frozen=True)
@@ -421,6 +432,8 @@ def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize:
     if runner is None:
         runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
     defaults = {(t.controller, t.condition): default_params(t.controller) for t in tasks}
+    #: per search: the points it asked, in order
+    asked_all: dict[int, list[dict[str, float]]] = {id(s): [] for s in searches}
     gen = 0
     while any(s.running for s in searches):
         live = [s for s in searches if s.running]
@@ -430,12 +443,38 @@ def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize:
             wanted += [(c, cond, p) for (c, cond), p in defaults.items()]
         runner.run(f"gen{gen:03d}", f"generation {gen}/{rule.maxiter}: {len(live)} searches", wanted)
         for s in live:
+            asked_all[id(s)] += asked[id(s)]
             s.tell([runner.j(s.obj, s.controller, s.condition, p) for p in asked[id(s)]])
             log.info("%s: generation %d (%d candidates), best J %.4g%s", s.tag, gen, len(asked[id(s)]),
                      s.history[-1][1], "" if s.running else f", {s.status}")
         gen += 1
-    return [s.result(runner.j(s.obj, s.controller, s.condition, defaults[(s.controller, s.condition)]))
-            for s in searches]
+    results = [s.result(runner.j(s.obj, s.controller, s.condition, defaults[(s.controller, s.condition)]))
+               for s in searches]
+    return pooled_answers(searches, results, [asked_all[id(s)] for s in searches], runner)
+
+
+def pooled_answers(searches: Sequence[Search], results: Sequence[TuneResult],
+                   asked: Sequence[Sequence[Mapping[str, float]]], runner: _Runner) -> list[TuneResult]:
+    """Each search's result with the best point, under its own J, of every point that the
+    searches of its controller and condition from the same seed asked (``asked``, per search),
+    where that point scores strictly better than its own answer (``found_by``: the weight of
+    the first search that asked it). Searches from other seeds are never pooled, so the
+    restarts of :mod:`rapm_cosim.study.tune_check` stay independent. Costs no run: every
+    point's training runs are in ``runner``'s store."""
+    groups: dict[tuple[Any, ...], dict[tuple[Any, ...], tuple[Mapping[str, float], float]]] = {}
+    for s, points in zip(searches, asked):
+        group = groups.setdefault((s.controller, s.condition, s.seed), {})
+        for p in points:
+            group.setdefault(_key(s.controller, s.condition, p), (p, s.obj.w_tv))
+    out = []
+    for s, r in zip(searches, results):
+        best = r
+        for p, w in groups[(s.controller, s.condition, s.seed)].values():
+            j = runner.j(s.obj, s.controller, s.condition, p)
+            if j < best.objective:
+                best = replace(r, params=dict(p), objective=j, found_by=None if w == s.obj.w_tv else w)
+        out.append(best)
+    return out
 
 
 def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 8, maxiter: int = 15,
