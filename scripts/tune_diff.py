@@ -21,6 +21,11 @@ from typing import Any
 NOISE = {False: "no noise", True: "noise"}
 
 
+def _found(r: Mapping[str, Any]) -> str:
+    """Where the answer came from when another weight's search evaluated it."""
+    return "" if r.get("found_by") is None else f"; a point of the w_tv {r['found_by']:g} search"
+
+
 def _answers(doc: Mapping[str, Any]) -> dict[tuple[str, bool], Mapping[str, Any]]:
     return {(a["condition"], bool(a["noise"])): a for a in doc["answer"]}
 
@@ -56,7 +61,7 @@ def diff(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
         if (o["objective"], o["status"]) != (n["objective"], n["status"]):
             lines.append(f"- search {k[0]} {k[1]} w_tv {k[2]:g}: J {o['objective']:.4g} ({o['status']}, "
                          f"{o['evaluations']} evaluations) -> {n['objective']:.4g} ({n['status']}, "
-                         f"{n['evaluations']} evaluations)")
+                         f"{n['evaluations']} evaluations{_found(n)})")
     return lines
 
 

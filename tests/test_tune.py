@@ -84,7 +84,7 @@ def test_tune_shows_one_named_progress_bar_per_batch_and_records_its_convergence
 
     train = sets(1, 1, 0.05)[0]
     r = tune("ctc", InProcessBase(), tmp_path, popsize=5, maxiter=1, training=train, obj=Objective(w_tv=0.5),
-             progress=batches)
+             progress=batches, method="de", test="stall")
     # the default gains are the first member of the initial population (J default), the last batch the budget's end
     # (a trial equal to one evaluated before is not run again: the second batch may hold fewer)
     first, second = calls
@@ -133,7 +133,8 @@ def test_the_report_states_objective_budget_sets_and_writes_fronts_per_condition
     rep = _tiny(tmp_path)
     md = rep.markdown
     assert Objective().describe() in md and StopRule(1).describe() in md
-    assert "at most 10 evaluations per search: ctc 5.0 (2 parameters), ctc-sampled 2.5 (4 parameters)" in md
+    # CMA-ES (the default): the default point, then 2 generations of 5
+    assert "at most 11 evaluations per search: ctc 5.5 (2 parameters), ctc-sampled 2.8 (4 parameters)" in md
     assert TRAINING.describe().replace("2 plants", "1 plants").replace("3.14159", "0.05") in md
     assert {p.name for p in rep.figures} == {"tune_convergence.png", "tune_pareto_h1ms-omega1.png",
                                             "tune_pareto_h4ms-omega2.5.png"}
@@ -221,7 +222,7 @@ def test_every_tunable_controller_has_knobs_whose_bounds_hold_its_defaults() -> 
 def test_the_stop_rule_is_the_stated_one() -> None:
     from rapm_cosim.study.tune_search import StopRule
 
-    rule = StopRule(maxiter=5, tol=0.01, patience=2)
+    rule = StopRule(maxiter=5, tol=0.01, patience=2, test="stall")
     assert not rule.converged([1.0, 0.999], 1e3)               # not yet 2 generations
     assert rule.converged([1.0, 0.999, 0.995], 1e3)            # 0.5 % over 2 generations
     assert not rule.converged([1.0, 0.999, 0.98], 1e3)         # 2 %
@@ -277,7 +278,7 @@ def test_a_candidate_seen_before_is_not_run_again(tmp_path: Path) -> None:
     train = sets(1, 1, 0.05)[0]
     rs = tune_all([Task("ctc", Objective(w_tv=1.0)), Task("ctc", Objective(w_tv=0.1))], InProcessBase(), tmp_path,
                   popsize=5, rule=StopRule(0),
-                  training=train, progress=batches)
+                  training=train, progress=batches, method="de")
     assert list(calls) == ["tune generation 0/0: 2 searches, 5 candidates"]
     assert calls["tune generation 0/0: 2 searches, 5 candidates"][-1] == (10, 0, 10)  # 5 (default first) x 2 noises
     assert rs[0].evaluations == rs[1].evaluations == 5
@@ -340,9 +341,9 @@ def test_the_cli_prints_the_objective_and_the_sets(tmp_path: Path, capsys: pytes
                  "--condition", "0.002", "1.5"])
     out, err = capsys.readouterr()
     assert code == 0
-    assert Objective(w_tv=2.0).describe() in out and "at most 5 evaluations per search: ctc 2.5 (2 parameters)" in out
+    assert Objective(w_tv=2.0).describe() in out and "at most 6 evaluations per search: ctc 3.0 (2 parameters)" in out
     assert "tune objective: " + Objective(w_tv=2.0).describe() in err  # before the training starts
-    assert "ctc w_tv 2 @ h = 2 ms, omega = 1.5 rad/s: generation 0 (5 candidates)" in err
+    assert "ctc w_tv 2 @ h = 2 ms, omega = 1.5 rad/s: generation 0 (6 candidates)" in err
     assert (tmp_path / "t" / "tuned-ctc-h2ms-omega1.5-w_tv2.ssv").is_file()
 
 
@@ -435,7 +436,7 @@ def test_the_spread_test_stops_when_the_population_gathered_not_when_the_best_st
     assert not rule.converged([1001.0], 1e3, [1001.0, 1001.0])              # every member penalised
     assert "standard deviation at most 1 % of the mean" in rule.describe()
     # the stall test on the same numbers: a best J that stopped moving is "converged"
-    assert StopRule(maxiter=5, tol=0.01, patience=2).converged([1.0, 1.0, 1.0, 1.0], 1e3, [1.0, 1.3, 0.9, 2.0])
+    assert StopRule(maxiter=5, tol=0.01, patience=2, test="stall").converged([1.0, 1.0, 1.0, 1.0], 1e3, [1.0, 1.3, 0.9, 2.0])
     with pytest.raises(ParameterError, match="stop = 'spred' is invalid: expected one of stall, spread.*spread"):
         StopRule(test="spred")
 

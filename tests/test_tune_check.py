@@ -113,7 +113,7 @@ def test_the_command_states_the_search_and_the_stop_test_it_ran(tmp_path: Path, 
     # the same folder with another search is another check: refused, nothing replaced
     assert main(["tune-check", "--out", str(out), "--controller", "rafsmsc", "--condition", "0.001", "1",
                  "--weights", "1", "--popsize", "5", "--maxiter", "0", "--plants", "1", "--restarts", "2",
-                 "--stop-time", "0.02"]) == 2
+                 "--stop-time", "0.02", "--method", "de", "--stop", "stall"]) == 2
     assert (out / "check.md").read_text() == text
 
 

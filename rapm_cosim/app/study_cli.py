@@ -198,18 +198,19 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     tu.add_argument("--condition", nargs=2, type=float, action="append", default=None, metavar=("H", "OMEGA"),
                     help="a condition tuned and judged at: sample period H [s] and rose speed OMEGA [rad/s] "
                          "(repeatable; default: " + ", ".join(f"{c.h:g} {c.omega:g}" for c in CONDITIONS) + ")")
-    tu.add_argument("--popsize", type=int, default=8, help="candidates per generation (every controller)")
-    tu.add_argument("--maxiter", type=int, default=15, help="the most generations after the initial one")
-    tu.add_argument("--tol", type=float, default=0.01,
-                    help="stop rule: converged when the best J improved by less than this (relative) over the last "
-                         "--patience generations")
-    tu.add_argument("--patience", type=int, default=2, help="generations the stop rule looks back")
-    from rapm_cosim.study.tune_search import METHODS, STOP_TESTS
+    from rapm_cosim.study.tune_search import METHOD, METHODS, POPSIZE, STOP_TESTS, StopRule
 
-    tu.add_argument("--method", choices=list(METHODS), default="de",
+    tu.add_argument("--popsize", type=int, default=POPSIZE, help="candidates per generation (every controller)")
+    tu.add_argument("--maxiter", type=int, default=StopRule.maxiter, help="the most generations after the initial one")
+    tu.add_argument("--tol", type=float, default=StopRule.tol,
+                    help="stop rule's tolerance (relative): of the population's J about their mean (spread), or of "
+                         "the best J's improvement over the last --patience generations (stall)")
+    tu.add_argument("--patience", type=int, default=StopRule.patience,
+                    help="generations the stall test looks back")
+    tu.add_argument("--method", choices=list(METHODS), default=METHOD,
                     help="the search: de (differential evolution) or cmaes (CMA-ES, the cma package, from the "
                          "registry's gains)")
-    tu.add_argument("--stop", choices=list(STOP_TESTS), default="stall",
+    tu.add_argument("--stop", choices=list(STOP_TESTS), default=StopRule.test,
                     help="the stop rule's test: stall (the best J improved by less than --tol over --patience "
                          "generations) or spread (the population's J within --tol of their mean)")
     tu.add_argument("--plants", type=int, default=2, help="training plants (x no noise / noise)")

@@ -31,6 +31,7 @@ from rapm_cosim.study.tables import (
     sweep_rows,
     verdicts,
 )
+from rapm_cosim.study.tune_search import METHOD, POPSIZE, StopRule
 
 log = logging.getLogger(__name__)
 
@@ -333,17 +334,17 @@ def run_grid(out: Path, ex: Runner, plants: int = catalog.SWEEP_PLANTS, seed: in
     return StudyReport(out, md, [], [res.table, _write(out, "summary.md", md)], res.failed)
 
 
-def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = 8,
-             maxiter: int = 5, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
+def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = POPSIZE,
+             maxiter: int = StopRule.maxiter, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
              weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
-             tol: float = 0.01, patience: int = 2, method: str = "de", test: str = "stall") -> StudyReport:
+             tol: float = 0.01, patience: int = 2, method: str = METHOD, test: str = StopRule.test) -> StudyReport:
     """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_run.run_tune`;
     default: the five tunable controllers, the three conditions of :data:`rapm_cosim.study.tune.CONDITIONS`).
     Bad names, weights, conditions or stop rules are refused before the folder is claimed."""
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers
     from rapm_cosim.study.tune_run import check_conditions, check_weights
     from rapm_cosim.study.tune_run import run_tune as run
-    from rapm_cosim.study.tune_search import StopRule, check_method, search_settings
+    from rapm_cosim.study.tune_search import check_method, search_settings
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)
@@ -358,11 +359,11 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
                                  patience, method, test))
 
 
-def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = 8,
-                   maxiter: int = 15, plants: int = 2, stop_time: float | None = 3.14159,
+def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = POPSIZE,
+                   maxiter: int = StopRule.maxiter, plants: int = 2, stop_time: float | None = 3.14159,
                    weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
                    tol: float = 0.01, patience: int = 2, grid_points: int | None = None,
-                   restarts: int | None = None, method: str = "de", test: str = "stall",
+                   restarts: int | None = None, method: str = METHOD, test: str = StopRule.test,
                    reuse: Sequence[Path] = ()) -> StudyReport:
     """The checks of the tuner's answer (:mod:`rapm_cosim.study.tune_check`) with ``tune``'s
     budget and training set: the grid reference for the CTC family, restarts for the others;
@@ -375,7 +376,7 @@ def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = No
     from rapm_cosim.study import tune_check as tc
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE, check_controllers, sets
     from rapm_cosim.study.tune_run import check_conditions, check_weights
-    from rapm_cosim.study.tune_search import StopRule, check_method, describe_search, search_settings
+    from rapm_cosim.study.tune_search import check_method, describe_search, search_settings
 
     ctrls = check_controllers(TUNABLE if controllers is None else controllers)
     ws = check_weights(weights)

@@ -33,7 +33,7 @@ from rapm_cosim.study import tune_answer as ta
 from rapm_cosim.study.spec import ControllerSpec
 from rapm_cosim.study.tables import outcome
 from rapm_cosim.study.tune import KNOBS, TRAINING, Condition, Objective, RunSet, candidate_params
-from rapm_cosim.study.tune_search import BatchProgress, StopRule, Task, _key, _Runner, tune_all
+from rapm_cosim.study.tune_search import METHOD, POPSIZE, BatchProgress, StopRule, Task, _key, _Runner, tune_all
 
 log = logging.getLogger(__name__)
 
@@ -241,7 +241,7 @@ def reuse_runs(runner: _Runner, folders: Sequence[str | Path]) -> int:
 
 
 def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], weights: Sequence[float], base: Any,
-                 out_dir: str | Path, *, popsize: int = 8, rule: StopRule | None = None, method: str = "de",
+                 out_dir: str | Path, *, popsize: int = POPSIZE, rule: StopRule | None = None, method: str = METHOD,
                  training: RunSet = TRAINING,
                  grid_points: int | None = None, restarts: int = RESTARTS, bundle: Any = None,
                  executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,

@@ -26,6 +26,7 @@ from rapm_cosim.study.tune import (
     HELD_OUT,
     KNOBS,
     STOP_TIME,
+    TUNABLE,
     Condition,
     Objective,
     check_controllers,
@@ -34,7 +35,16 @@ from rapm_cosim.study.tune import (
 )
 from rapm_cosim.study.tune_figures import convergence_figure, pareto_figure
 from rapm_cosim.study.tune_report import README_SECTION, markdown, readme_section
-from rapm_cosim.study.tune_search import StopRule, Task, TuneResult, describe_search, search_settings, tune_all
+from rapm_cosim.study.tune_search import (
+    METHOD,
+    POPSIZE,
+    StopRule,
+    Task,
+    TuneResult,
+    describe_search,
+    search_settings,
+    tune_all,
+)
 
 __all__ = ["TUNE_JSON", "WEIGHTS", "answers", "check_conditions", "check_weights", "held_out_specs", "initial_velocity", "label", "rejudge", "reproduce_command", "run_tune", "ssv_name"]
 
@@ -193,10 +203,11 @@ def rejudge(doc: Mapping[str, Any], out: Path, ex: Any, held_out: int | None = N
     return new, diff
 
 
-def run_tune(out: Path, ex: Any, controllers: Sequence[str] = ("ctc", "rafsmsc"), popsize: int = 8,
-             maxiter: int = 5, plants: int = 2, held_out: int = HELD_OUT.plants, stop_time: float | None = STOP_TIME,
+def run_tune(out: Path, ex: Any, controllers: Sequence[str] = TUNABLE, popsize: int = POPSIZE,
+             maxiter: int = StopRule.maxiter, plants: int = 2, held_out: int = HELD_OUT.plants, stop_time: float | None = STOP_TIME,
              weights: Sequence[float] = WEIGHTS, conditions: Sequence[Condition | tuple[float, float]] = CONDITIONS,
-             tol: float = 0.01, patience: int = 2, method: str = "de", test: str = "stall"
+             tol: float = StopRule.tol, patience: int = StopRule.patience, method: str = METHOD,
+             test: str = StopRule.test
              ) -> tuple[str, list[Path], list[Path], int]:
     """Tune each controller under the same budget at each condition, once per weight of TV(tau);
     ``.ssv`` per set; held-out comparison per condition and noise, convergence, fronts, the
@@ -265,7 +276,7 @@ def answers(points: Sequence[Mapping[str, Any]], conds: Sequence[tuple[str, str]
 def _document(results: Sequence[TuneResult], ws: Sequence[float], popsize: int, rule: StopRule, train: Any,
               hold: Any, conds: Sequence[Condition], ctrls: Sequence[str], points: Sequence[Mapping[str, Any]],
               shipped: Sequence[Mapping[str, Any]], files: Mapping[str, str],
-              meaning: Mapping[str, tuple[str, Condition, float | None]], base: str, method: str = "de"
+              meaning: Mapping[str, tuple[str, Condition, float | None]], base: str, method: str = METHOD
               ) -> dict[str, Any]:
     """Everything the report states, as data (``tune.json``)."""
     answer = answers(points, [(c.tag, c.describe()) for c in conds], ctrls)

@@ -49,7 +49,7 @@ from rapm_cosim.study.tune import (
     training_study,
 )
 
-__all__ = ["CROSSOVER", "DITHER", "METHODS", "SIGMA0", "STOP_TESTS", "BatchProgress", "CMAESSearch", "Search",
+__all__ = ["CROSSOVER", "DITHER", "METHOD", "METHODS", "POPSIZE", "SIGMA0", "STOP_TESTS", "BatchProgress", "CMAESSearch", "Search",
            "StopRule", "Task", "TuneResult", "check_method", "describe_search", "evaluate", "pooled_answers",
            "search_settings", "tune", "tune_all"]
 
@@ -58,6 +58,10 @@ log = logging.getLogger(__name__)
 
 #: the stop tests a :class:`StopRule` can apply
 STOP_TESTS = ("stall", "spread")
+#: the default search and points per generation (with :class:`StopRule`'s defaults: the budget
+#: docs/studies/tune.md was tuned with; tune_check_budget.md measures it against the others)
+METHOD = "cmaes"
+POPSIZE = 10
 
 
 @dataclass(frozen=True)
@@ -70,10 +74,10 @@ class StopRule:
     (the budget). A stall says the best J stopped moving; a small spread says the whole
     population gathered where it is."""
 
-    maxiter: int = 15
+    maxiter: int = 50
     tol: float = 0.01
     patience: int = 2
-    test: str = "stall"
+    test: str = "spread"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.maxiter, int) and self.maxiter >= 0):
@@ -412,8 +416,8 @@ class _Runner:
         return task_obj(self.records[_key(controller, condition, params)])
 
 
-def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize: int = 8,
-             rule: StopRule = StopRule(), method: str = "de", training: RunSet = TRAINING, bundle: Bundle | None = None,
+def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize: int = POPSIZE,
+             rule: StopRule = StopRule(), method: str = METHOD, training: RunSet = TRAINING, bundle: Bundle | None = None,
              executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
              progress: BatchProgress | None = None, runner: _Runner | None = None) -> list[TuneResult]:
     """Every task's search, in lockstep (one batch per generation for all running searches;
@@ -477,11 +481,12 @@ def pooled_answers(searches: Sequence[Search], results: Sequence[TuneResult],
     return out
 
 
-def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = 8, maxiter: int = 15,
+def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = POPSIZE,
+         maxiter: int = StopRule.maxiter,
          training: RunSet = TRAINING, obj: Objective = OBJECTIVE, bundle: Bundle | None = None,
          executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
          progress: BatchProgress | None = None, condition: Condition = Condition(), tol: float = 0.01,
-         patience: int = 2, method: str = "de", test: str = "stall") -> TuneResult:
+         patience: int = 2, method: str = METHOD, test: str = StopRule.test) -> TuneResult:
     """One search (:func:`tune_all` of one task)."""
     return tune_all([Task(controller, obj, condition)], base, out_dir, popsize=popsize,
                     rule=StopRule(maxiter, tol, patience, test), method=method, training=training, bundle=bundle, executor=executor,
