@@ -147,6 +147,10 @@ def test_a_check_reads_the_runs_an_earlier_tuning_holds_and_only_runs_of_its_own
                            training=TINY, reuse=[tmp_path / "tune"], **kw)
     assert half.restarts == alone.restarts and 0 < _lines(tmp_path / "half") < _lines(tmp_path / "alone")
     assert half.reused + _lines(tmp_path / "half") == half.runs
+    # a folder holding more than the check asks for: only the runs of the check's own candidates count
+    one = tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "one",
+                          training=TINY, reuse=[tmp_path / "alone"], **{**kw, "restarts": 1})
+    assert one.runs == one.reused == _lines(tmp_path / "tune" / "training") < alone.runs
     other = TRAINING.__class__("training", 1, TRAINING.seed, TRAINING.noise_seed, 0.04)
     tc.check_tuning(["ctc-sampled"], [Condition()], [1.0], InProcessBase(), tmp_path / "other", training=other,
                     reuse=[tmp_path / "alone"], **kw)

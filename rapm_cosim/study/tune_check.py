@@ -251,12 +251,12 @@ def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], we
     folders whose training runs are read instead of run again (:func:`reuse_runs`)."""
     rule = StopRule() if rule is None else rule
     runner = _Runner(base, Path(out_dir), training, bundle, executor, workers, scheduler, overwrite, progress)
-    reused = 0
+    read: set[tuple[Any, ...]] = set()
     if reuse:
         taken = reuse_runs(runner, reuse)
-        reused = sum(len(v) for v in runner.records.values())
-        log.info("tune check: %d candidates' training runs (%d runs) read from %s", taken, reused,
-                 ", ".join(map(str, reuse)))
+        read = set(runner.records)
+        log.info("tune check: %d candidates' training runs (%d runs) read from %s", taken,
+                 sum(len(v) for v in runner.records.values()), ", ".join(map(str, reuse)))
     tasks = [Task(c, Objective(w_tv=w), cond, training.seed + k * SEED_STEP) for cond in conditions
              for c in controllers for w in weights
              for k in range(1 if len(KNOBS[c]) <= GRID_MAX_KNOBS else restarts)]
@@ -284,5 +284,7 @@ def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], we
                         if t.controller == c and t.condition == cond and t.obj.w_tv == w]
                 restarts_out.append(RestartCheck(c, cond, w, tuple(int(t.seed or 0) for t, _ in mine),
                                                  tuple(r.objective for _, r in mine)))
-    runs = sum(len(v) for v in runner.records.values())
+    # the runs of the candidates the checks asked for (a reused folder may hold others)
+    runs = sum(len(runner.records[k]) for k in runner.used)
+    reused = sum(len(runner.records[k]) for k in runner.used & read)
     return TuneCheck(grids, restarts_out, runs, reused)

@@ -372,6 +372,8 @@ class _Runner:
     progress: BatchProgress | None
     #: the training runs of every candidate evaluated (weight-independent: each is run once)
     records: dict[tuple[Any, ...], list[dict[str, Any]]] = field(default_factory=dict)
+    #: the candidates some batch asked for (evaluated then, or earlier)
+    used: set[tuple[Any, ...]] = field(default_factory=set)
 
     def run(self, folder: str, name: str, wanted: Sequence[tuple[str, Condition, Mapping[str, float]]]) -> None:
         """Evaluate the candidates not yet evaluated, in one batch (its bar: ``name``, the count of
@@ -379,6 +381,7 @@ class _Runner:
         todo: dict[tuple[Any, ...], tuple[str, Condition, Mapping[str, float]]] = {}
         for c, cond, p in wanted:
             k = _key(c, cond, p)
+            self.used.add(k)
             if k not in self.records:
                 todo.setdefault(k, (c, cond, p))
         if not todo:
