@@ -587,11 +587,11 @@ def test_the_tune_diff_script_lists_each_changed_statement_old_and_new() -> None
     old = json.loads((root / "docs" / "studies" / "tune.json").read_text())
     assert mod.diff(old, old) == []
     new = copy.deepcopy(old)
-    new["method"] = "cmaes"
+    new["method"] = "de"
     new["answer"][1]["rafsmsc"][0] = "rafsmsc wins"
     new["results"][2]["objective"] = 0.5
     lines = mod.diff(old, new)
-    assert len(lines) == 3 and lines[0] == "- method: de -> cmaes"
+    assert len(lines) == 3 and lines[0] == f"- method: {old['method']} -> de"
     assert f"\"{old['answer'][1]['rafsmsc'][0]}\" -> \"rafsmsc wins\"" in lines[1]
     assert f"J {old['results'][2]['objective']:.4g} (" in lines[2] and "-> 0.5 (" in lines[2]
 
