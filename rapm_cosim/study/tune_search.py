@@ -341,8 +341,8 @@ def check_method(method: str) -> type[Search]:
 
 def search_settings(method: str, test: str) -> dict[str, str]:
     """The search settings a tuning records (its folder's claim, ``tune.json``): the method
-    and the stop test where they are not the defaults (de, stall), so that a folder or a
-    document made before they existed reads the same."""
+    and the stop test where they are not de and stall, the search of every folder and
+    document made before the settings existed (which hold neither key and read as de, stall)."""
     return {k: v for k, v, default in (("method", method, "de"), ("stop", test, "stall")) if v != default}
 
 
