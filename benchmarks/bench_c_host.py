@@ -99,7 +99,8 @@ def master_per_step(system: Path, repeat: int, loop: str = "c") -> tuple[float, 
             if stop == t_stop:
                 result = res
     per_step = (min(full) - min(short)) / (n - n // 10)
-    return per_step * 1e6, min(full), result
+    # the full run no slower than the tenth: timing noise above the loop's cost, no figure (raise --repeat)
+    return (per_step * 1e6 if per_step > 0 else math.nan), min(full), result
 
 
 def whole_command(system: Path, repeat: int) -> float:
@@ -165,8 +166,12 @@ def main(argv: list[str]) -> int:
             print(f"{system.name:28} {r['c_us']:14.1f} {r['master_us']:14.1f} {r['ratio']:5.2f}x "
                   f"{r['python_us']:15.1f} {r['python_ratio']:5.2f}x {r['c_rt']:7.0f}x "
                   f"{r['loop_rt']:8.1f}x {r['cmd']:7.3f}s {r['cmd_rt']:7.1f}x {r['diff']:9.3g}")
-        if rows:
-            print(f"median master/C per-step ratio {statistics.median(r['ratio'] for r in rows):.2f}x "
+        if any(math.isnan(r["master_us"]) or math.isnan(r["python_us"]) for r in rows):
+            print("nan: a full run was no slower than its first tenth (noise above the loop's cost): "
+                  "measure again with a larger --repeat")
+        ratios = [r["ratio"] for r in rows if not math.isnan(r["ratio"])]
+        if ratios:
+            print(f"median master/C per-step ratio {statistics.median(ratios):.2f}x "
                   f"(best of {args.repeat}; master: its C loop, py loop: RAPM_COSIM_LOOP=python; "
               "loop x rt: the master's whole in-process run with its C loop, setup included)")
     return 0

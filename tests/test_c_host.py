@@ -336,4 +336,5 @@ def test_a_c_host_stepping_the_masters_plan_of_the_all_native_loop_gets_its_valu
     exe = bench_c_host.compile_host(tmp_path)
     r = bench_c_host.measure(fmu_dir / "rose-ctc-native.ssd", exe, 1, tmp_path)
     assert r["diff"] == 0.0
-    assert r["c_us"] > 0 and r["master_us"] > 0
+    # no timing target: a per-step figure is positive, or nan when the noise hid it (never a negative time)
+    assert r["c_us"] > 0 and all(math.isnan(r[k]) or r[k] > 0 for k in ("master_us", "python_us"))
