@@ -93,7 +93,7 @@ def test_the_command_writes_its_check(tmp_path: Path, capsys):
 def test_the_check_states_the_seeds_it_ran_and_leaves_out_an_empty_grid_table():
     r = tc.RestartCheck("rafsmsc", Condition(), 1.0, (4242, 12161), (0.2, 0.3))
     text = "\n".join(tc.TuneCheck([], [r], 8).markdown())
-    assert "Restarts (the others: 2 seeds per search; best J within 5%):" in text
+    assert "Restarts (the others: 2 seeds per search, each seed's answer pooled over its own searches" in text
     assert "Grid reference" not in text and "| rafsmsc | h = 1 ms, omega = 1 rad/s | 1 | 4242, 12161 | 0.2, 0.3 |" in text
     g = tc.GridCheck("ctc", Condition(), [{}] * 4, [], [(100.0, 1e-3, 1e-3, True)])
     text = "\n".join(tc.TuneCheck([g], [], 8).markdown())

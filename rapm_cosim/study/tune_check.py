@@ -10,7 +10,9 @@
   each level, else that level is *not converged*.
 - **Restarts** for the others: each search is run again with :data:`RESTARTS` - 1 other
   seeds (its initial population and its draws); the best J of the restarts must agree within
-  :data:`AGREE` (max / min - 1), else the search *disagrees* with itself.
+  :data:`AGREE` (max / min - 1), else the search *disagrees* with itself. Each seed's answer
+  is the tuner's: pooled over the weights' searches of that seed
+  (:func:`rapm_cosim.study.tune_search.pooled_answers`), never over other seeds.
 
 Every evaluation goes through one store (the tuner's own, :class:`rapm_cosim.study.tune_search._Runner`):
 a candidate already run is not run again. :func:`cost` counts the runs a check needs.
@@ -167,7 +169,8 @@ class TuneCheck:
         if self.restarts:
             seeds = max(len(r.seeds) for r in self.restarts)
             lines += [""] if lines else []
-            lines += [f"Restarts (the others: {seeds} seeds per search; best J within {AGREE:.0%}):", "",
+            lines += [f"Restarts (the others: {seeds} seeds per search, each seed's answer pooled over its own "
+                      f"searches of the weights as the tuner's; best J within {AGREE:.0%}):", "",
                       "| controller | condition | w_tv | seeds | best J | verdict |", "|---|---|---|---|---|---|"]
         for r in self.restarts:
             lines.append(f"| {r.controller} | {r.condition.describe()} | {r.w_tv:g} | "
