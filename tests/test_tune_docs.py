@@ -78,3 +78,19 @@ def test_the_report_answers_for_every_condition_and_noise_level_and_says_where_r
         assert a["winners"] in text
         assert any(s.startswith("rafsmsc ") for s in a["rafsmsc"])
     assert all(r["status"] in ("converged", "budget", "infeasible") for r in doc["results"])
+
+
+def test_an_answer_found_by_another_weights_search_is_named_and_is_no_worse_than_that_searchs_own_best(
+        doc: dict) -> None:
+    """Every answer is at most the J its own search reached (its curve's last point); one that is
+    another weight's point says whose, in tune.md's searches table."""
+    md = (DOCS / "tune.md").read_text()
+    taken = [r for r in doc["results"] if r.get("found_by") is not None]
+    assert taken, "the shipped tuning pools no answer: this test checks nothing"
+    for r in doc["results"]:
+        assert r["objective"] <= r["history"][-1][1]
+        row = f"| {r['condition']} | {r['controller']} | {r['w_tv']:g} | {r['default_objective']:.4g} | {r['objective']:.4g}"
+        note = "" if r.get("found_by") is None else f" (a point of the w_tv {r['found_by']:g} search)"
+        assert row + note + " |" in md, row
+    for r in taken:
+        assert r["found_by"] != r["w_tv"] and r["objective"] < r["history"][-1][1]
