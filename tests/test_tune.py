@@ -628,3 +628,21 @@ def test_a_search_takes_a_point_another_weight_of_its_seed_found_when_it_scores_
     # a point of another search that only ties keeps the search's own answer
     table[(1.0, 2000.0)] = 0.5
     assert pooled_answers(searches, results, asked, Store())[0] == results[0]  # type: ignore[arg-type]
+
+
+def test_a_folder_tuned_another_way_is_refused_naming_each_setting_that_differs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A tuning folder made with differential evolution, called again with the defaults (CMA-ES,
+    the spread test): exit 2, the message names the settings of both, nothing is replaced."""
+    from rapm_cosim.app.cli import main
+
+    args = ["tune", "--out", str(tmp_path / "t"), "--controller", "ctc", "--popsize", "5", "--maxiter", "0",
+            "--plants", "1", "--held-out", "1", "--stop-time", "0.02", "--weights", "1", "--condition", "0.001", "1"]
+    assert main([*args, "--method", "de", "--stop", "stall"]) == 0
+    before = (tmp_path / "t" / "summary.md").read_text()
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "(it was made with no method, no stop; this one has method = 'cmaes', stop = 'spread')" in err
+    assert "--overwrite" in err and (tmp_path / "t" / "summary.md").read_text() == before
+    assert main([*args, "--method", "de", "--stop", "stall"]) == 0  # the same call resumes it

@@ -40,7 +40,7 @@ import hashlib
 import json
 import logging
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -203,10 +203,11 @@ def study_fingerprint(study: Study, base: Base) -> str:
 
 
 def claim_folder(out: Path, fingerprint: str, name: str, overwrite: bool, files: Sequence[str],
-                 status_file: str = STATUS_FILE) -> None:
+                 status_file: str = STATUS_FILE, settings: Mapping[str, Any] | None = None) -> None:
     """Refuse ``out`` when it holds ``files`` of another study (``status_file`` with another
     fingerprint, or none), unless ``overwrite``: then remove them. The same study's folder
-    is left as it is (to be resumed)."""
+    is left as it is (to be resumed). ``settings``: this study's, compared with the ``spec``
+    the status file records, so that the refusal names each setting that differs."""
     import shutil
 
     from rapm_cosim.common.errors import ANOTHER_OUT, OVERWRITE, Message, RefusedError
@@ -224,14 +225,34 @@ def claim_folder(out: Path, fingerprint: str, name: str, overwrite: bool, files:
         other = (f"study {doc.get('study') or doc.get('report')!r} (fingerprint {doc.get('fingerprint')})"
                  if isinstance(doc, dict) and doc.get("fingerprint") else f"results without {status_file}")
         raise RefusedError(Message(f"{out} holds the results of another {other}: {', '.join(present)}; {name!r} "
-                                   f"(fingerprint {fingerprint}) would replace them: pass ", OVERWRITE,
-                                   " to replace them, or choose ", ANOTHER_OUT))
+                                   f"(fingerprint {fingerprint}) would replace them{_differs(doc, settings)}: "
+                                   "pass ", OVERWRITE, " to replace them, or choose ", ANOTHER_OUT))
     for f in present:
         path = out / f
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         else:
             path.unlink()
+
+
+def _differs(doc: Any, settings: Mapping[str, Any] | None) -> str:
+    """`` (it was made with k = old, ...; this one has k = new, ...)`` for the settings that
+    differ between the status document's ``spec`` and ``settings``; empty when either is absent."""
+    spec = doc.get("spec") if isinstance(doc, dict) else None
+    if not isinstance(spec, dict) or settings is None:
+        return ""
+    keys = [k for k in sorted(set(spec) | set(settings)) if spec.get(k, _UNSET) != settings.get(k, _UNSET)]
+    if not keys:
+        return ""
+
+    def said(d: Mapping[str, Any], k: str) -> str:
+        return f"{k} = {d[k]!r}" if k in d else f"no {k}"
+
+    return (f" (it was made with {', '.join(said(spec, k) for k in keys)}; this one has "
+            f"{', '.join(said(settings, k) for k in keys)})")
+
+
+_UNSET = object()
 
 
 def _run_todo(todo: list[tuple[str, Variation]], log_path: Path, out: Path, base: Base, bundle: Bundle | None,

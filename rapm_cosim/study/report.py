@@ -105,7 +105,8 @@ def _claim(out: Path, kind: str, spec: Mapping[str, Any], ex: Runner) -> None:
     doc = {"report": kind, "base": ex.base, "spec": dict(spec)}
     fp = hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()[:16]
     with locked(out, "study"):
-        claim_folder(out, fp, kind, ex.overwrite, (REPORT_FILE, "summary.md"), status_file=REPORT_FILE)
+        claim_folder(out, fp, kind, ex.overwrite, (REPORT_FILE, "summary.md"), status_file=REPORT_FILE,
+                     settings=json.loads(json.dumps(doc["spec"], default=repr)))
         _write(out, REPORT_FILE, json.dumps({**doc, "fingerprint": fp}, indent=2, sort_keys=True, default=repr)
                + "\n")
 
