@@ -338,7 +338,8 @@ def run_grid(out: Path, ex: Runner, plants: int = catalog.SWEEP_PLANTS, seed: in
 def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = POPSIZE,
              maxiter: int = StopRule.maxiter, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
              weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
-             tol: float = 0.01, patience: int = 2, method: str = METHOD, test: str = StopRule.test) -> StudyReport:
+             tol: float = StopRule.tol, patience: int = StopRule.patience, method: str = METHOD,
+             test: str = StopRule.test) -> StudyReport:
     """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_run.run_tune`;
     default: the five tunable controllers, the three conditions of :data:`rapm_cosim.study.tune.CONDITIONS`).
     Bad names, weights, conditions or stop rules are refused before the folder is claimed."""
@@ -363,7 +364,7 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
 def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = POPSIZE,
                    maxiter: int = StopRule.maxiter, plants: int = 2, stop_time: float | None = 3.14159,
                    weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
-                   tol: float = 0.01, patience: int = 2, grid_points: int | None = None,
+                   tol: float = StopRule.tol, patience: int = StopRule.patience, grid_points: int | None = None,
                    restarts: int | None = None, method: str = METHOD, test: str = StopRule.test,
                    reuse: Sequence[Path] = ()) -> StudyReport:
     """The checks of the tuner's answer (:mod:`rapm_cosim.study.tune_check`) with ``tune``'s

@@ -1,13 +1,15 @@
 """The search of ``rapm-cosim tune`` (:mod:`rapm_cosim.study.tune` states the problem).
 
-The search (:data:`METHODS`) is differential evolution (:class:`Search`, the default),
-best/1/bin with dither F in [0.5, 1), crossover 0.7 and deferred updating (scipy's default
-strategy), from a Latin-hypercube population of ``popsize`` points (the same for every weight
-of one controller), or CMA-ES (:class:`CMAESSearch`, the ``cma`` package) from the default
-gains, in log10 space for scale parameters (:data:`~rapm_cosim.study.tune.KNOBS`). It stops by
-a stated rule (:class:`StopRule`): by default when the best J improved by less than ``tol``
-(1 %) over the last ``patience`` (2) generations and is not penalised (a stall), or when the
-population's J lie within ``tol`` (a spread), else after ``maxiter`` generations; each search
+The search (:data:`METHODS`) is CMA-ES (:class:`CMAESSearch`, the ``cma`` package, the
+default) from the default gains, or differential evolution (:class:`Search`), best/1/bin with
+dither F in [0.5, 1), crossover 0.7 and deferred updating (scipy's default strategy), from a
+Latin-hypercube population of ``popsize`` points (the same for every weight of one
+controller); both in log10 space for scale parameters (:data:`~rapm_cosim.study.tune.KNOBS`).
+It stops by a stated rule (:class:`~rapm_cosim.study.tune_settings.StopRule`; the default
+search and its recording are in :mod:`rapm_cosim.study.tune_settings`): by default when the
+population's J lie within ``tol`` (1 %, a spread), or, with the stall test, when the best J improved by less than
+``tol`` over the last ``patience`` (2) generations (a stall), neither with a penalised
+member, else after ``maxiter`` generations; each search
 records whether it converged. All searches (controllers x weights x
 conditions) step in lockstep (:func:`tune_all`): one batch per generation holds every
 candidate of every running search (one progress bar per batch, named), and a candidate
@@ -48,6 +50,13 @@ from rapm_cosim.study.tune import (
     default_params,
     training_study,
 )
+from rapm_cosim.study.tune_settings import (
+    METHOD,
+    POPSIZE,
+    STOP_TESTS,
+    StopRule,
+    search_settings,
+)
 
 __all__ = ["CROSSOVER", "DITHER", "METHOD", "METHODS", "POPSIZE", "SIGMA0", "STOP_TESTS", "BatchProgress", "CMAESSearch", "Search",
            "StopRule", "Task", "TuneResult", "check_method", "describe_search", "evaluate", "pooled_answers",
@@ -55,68 +64,6 @@ __all__ = ["CROSSOVER", "DITHER", "METHOD", "METHODS", "POPSIZE", "SIGMA0", "STO
 
 log = logging.getLogger(__name__)
 
-
-#: the stop tests a :class:`StopRule` can apply
-STOP_TESTS = ("stall", "spread")
-#: the default search and points per generation (with :class:`StopRule`'s defaults: the budget
-#: docs/studies/tune.md was tuned with; tune_check_budget.md measures it against the others)
-METHOD = "cmaes"
-POPSIZE = 10
-
-
-@dataclass(frozen=True)
-class StopRule:
-    """When a search stops. ``test`` ``stall``: its best J improved by less than ``tol``
-    (relative) over the last ``patience`` generations and is not penalised (converged);
-    ``spread``: the J of its current population lie within ``tol`` (standard deviation at most
-    ``tol`` x |mean|, the test of scipy's ``differential_evolution``) and none is penalised
-    (converged). Else it stops after ``maxiter`` generations after the initial population
-    (the budget). A stall says the best J stopped moving; a small spread says the whole
-    population gathered where it is."""
-
-    maxiter: int = 50
-    tol: float = 0.01
-    patience: int = 2
-    test: str = "spread"
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.maxiter, int) and self.maxiter >= 0):
-            raise ParameterError("maxiter", self.maxiter, "an integer >= 0")
-        if not (isinstance(self.patience, int) and self.patience >= 1):
-            raise ParameterError("patience", self.patience, "an integer >= 1")
-        if not (math.isfinite(self.tol) and self.tol >= 0):
-            raise ParameterError("tol", self.tol, "a finite number >= 0")
-        if self.test not in STOP_TESTS:
-            from rapm_cosim.common.validation import did_you_mean
-
-            raise ParameterError("stop", self.test, f"one of {', '.join(STOP_TESTS)}"
-                                 f"{did_you_mean(str(self.test), STOP_TESTS)}")
-
-    def converged(self, best: Sequence[float], penalty: float,
-                  population: Sequence[float] | np.ndarray = ()) -> bool:
-        """``best``: the best J after each batch (the initial population first);
-        ``population``: the J of the current population (the ``spread`` test's)."""
-        if not best or best[-1] >= penalty:
-            return False
-        if self.test == "spread":
-            pop = np.asarray(population, dtype=float)
-            if pop.size < 2 or not np.all(pop < penalty):
-                return False
-            return bool(np.std(pop) <= self.tol * abs(float(np.mean(pop))))
-        if len(best) <= self.patience:
-            return False
-        old = best[-1 - self.patience]
-        return old - best[-1] <= self.tol * abs(old)
-
-    def describe(self) -> str:
-        if self.test == "spread":
-            when = (f"the J of its current population lie within {100 * self.tol:g} % (standard deviation at most "
-                    f"{100 * self.tol:g} % of the mean, scipy's test) and none is penalised (converged)")
-        else:
-            when = (f"its best J improved by less than {100 * self.tol:g} % over the last {self.patience} "
-                    "generations and is not penalised (converged)")
-        return (f"a search stops when {when}, else after {self.maxiter} generations after the initial population "
-                "(not converged: the budget)")
 
 
 @dataclass
@@ -339,12 +286,6 @@ def check_method(method: str) -> type[Search]:
     return METHODS[method]
 
 
-def search_settings(method: str, test: str) -> dict[str, str]:
-    """The search settings a tuning records (its folder's claim, ``tune.json``): the method
-    and the stop test where they are not de and stall, the search of every folder and
-    document made before the settings existed (which hold neither key and read as de, stall)."""
-    return {k: v for k, v, default in (("method", method, "de"), ("stop", test, "stall")) if v != default}
-
 
 def describe_search(method: str, popsize: int) -> str:
     """The search as the ``tune`` report states it."""
@@ -420,7 +361,7 @@ class _Runner:
 
 
 def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize: int = POPSIZE,
-             rule: StopRule = StopRule(), method: str = METHOD, training: RunSet = TRAINING, bundle: Bundle | None = None,
+             rule: StopRule | None = None, method: str = METHOD, training: RunSet = TRAINING, bundle: Bundle | None = None,
              executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
              progress: BatchProgress | None = None, runner: _Runner | None = None) -> list[TuneResult]:
     """Every task's search, in lockstep (one batch per generation for all running searches;
@@ -428,6 +369,7 @@ def tune_all(tasks: Sequence[Task], base: Base, out_dir: str | Path, *, popsize:
     of :data:`METHODS`); ``progress(name)``
     gives the progress callback of each batch. ``runner``: the evaluations' store, to share
     them with other batches (:mod:`rapm_cosim.study.tune_check`); None: a new one."""
+    rule = StopRule() if rule is None else rule
     for t in tasks:
         check_controllers([t.controller])
     if len(set(tasks)) != len(tasks):
@@ -488,8 +430,8 @@ def tune(controller: str, base: Base, out_dir: str | Path, *, popsize: int = POP
          maxiter: int = StopRule.maxiter,
          training: RunSet = TRAINING, obj: Objective = OBJECTIVE, bundle: Bundle | None = None,
          executor: str = "serial", workers: int = 1, scheduler: str | None = None, overwrite: bool = False,
-         progress: BatchProgress | None = None, condition: Condition = Condition(), tol: float = 0.01,
-         patience: int = 2, method: str = METHOD, test: str = StopRule.test) -> TuneResult:
+         progress: BatchProgress | None = None, condition: Condition = Condition(), tol: float = StopRule.tol,
+         patience: int = StopRule.patience, method: str = METHOD, test: str = StopRule.test) -> TuneResult:
     """One search (:func:`tune_all` of one task)."""
     return tune_all([Task(controller, obj, condition)], base, out_dir, popsize=popsize,
                     rule=StopRule(maxiter, tol, patience, test), method=method, training=training, bundle=bundle, executor=executor,
