@@ -363,7 +363,7 @@ def test_a_similar_name_is_suggested_but_needs_confirming(plant, variants):
     assert "--rename tau_a1=tau_1" in report.blocking[0].message
     confirmed = check_swap(plant, variants["similar"], renames={"tau_a1": "tau_1"})
     assert confirmed.ok and confirmed.mapping["tau_a1"].b_port == "tau_1"
-    assert confirmed.mapping["tau_a1"].reason == "--rename"
+    assert confirmed.mapping["tau_a1"].reason == "renamed by the user"
 
 
 def test_missing_bound_parameter_is_a_warning_and_left_out_of_the_mapping(plant, variants, fmu_dir, tmp_path):

@@ -219,6 +219,36 @@ def test_every_tunable_controller_has_knobs_whose_bounds_hold_its_defaults() -> 
         assert set(default_params(c)) == {n for k in KNOBS[c] for n in k.names}
 
 
+@pytest.mark.parametrize("command", ["tune", "tune-check"])
+def test_the_python_api_tunes_with_the_cli_defaults(command: str) -> None:
+    """``report.run_tune`` and ``run_tune_check`` called without a setting do what the command does
+    without its option: the same budget, sets, horizon and weights (one home for each default)."""
+    import inspect
+
+    from rapm_cosim.app.cli import build_parser
+    from rapm_cosim.study import report
+    from rapm_cosim.study.tune import TUNABLE
+    from rapm_cosim.study.tune_check import RESTARTS
+
+    args = vars(build_parser().parse_args([command, "--out", "x"]))
+    meant = {"controllers": list(TUNABLE), "restarts": RESTARTS}  # what the API's None stands for
+    fn = report.run_tune if command == "tune" else report.run_tune_check
+    params = inspect.signature(fn).parameters
+    option = {"controllers": "controller", "conditions": "condition", "test": "stop"}
+    compared = [name for name in params if option.get(name, name) in args and name != "out"]
+    assert {"popsize", "maxiter", "plants", "stop_time", "weights", "tol", "patience", "method", "test"} <= set(compared)
+    if command == "tune":
+        assert "held_out" in compared
+    for name in compared:
+        cli = args[option.get(name, name)]
+        api = params[name].default
+        api = meant.get(name, api) if api is None else api
+        if cli is None or api is None:
+            assert cli is api, (name, cli, api)
+        else:
+            assert (list(api) if isinstance(api, tuple) else api) == cli, (name, api, cli)
+
+
 def test_the_stop_rule_is_the_stated_one() -> None:
     from rapm_cosim.study.tune_search import StopRule
 

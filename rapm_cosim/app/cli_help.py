@@ -92,7 +92,7 @@ PAGES: dict[str, tuple[str, str]] = {
               "  rapm-cosim study sweep --kind h omega --out out/sweep --workers 2\n"
               "  rapm-cosim study fair --out out/fair --workers 2\n"
               "  rapm-cosim study run my_study.toml --out out/mine --scheduler tcp://127.0.0.1:8786"),
-    "tune": ("tune the five controllers with differential evolution (same budget) per condition (h, omega), "
+    "tune": ("tune the five controllers with one search and one budget (default CMA-ES) per condition (h, omega), "
              ".ssv, held-out fronts, who wins at equal TV(tau)",
              "  rapm-cosim tune --out out/tune --workers 2\n"
              "  rapm-cosim tune --out out/tune-ctc --controller ctc ctc-sampled --condition 0.004 1 --weights 1\n"

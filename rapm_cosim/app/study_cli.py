@@ -14,7 +14,7 @@ from typing import Any
 
 from rapm_cosim.app.progress import Progress
 from rapm_cosim.study import catalog
-from rapm_cosim.study.tune import HELD_OUT
+from rapm_cosim.study.tune import HELD_OUT, STOP_TIME, TRAINING, WEIGHTS
 
 Handler = Callable[[argparse.Namespace], tuple[int, str]]
 
@@ -190,8 +190,9 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     fi.set_defaults(func=wrap(_file))
 
     tu = sub.add_parser("tune", **subcommand("tune"))
-    _common(tu, stop_help="[s] of every training and held-out run (default: 3.14159, half the rose)")
+    _common(tu, stop_help=f"[s] of every training and held-out run (default: {STOP_TIME}, half the rose)")
     from rapm_cosim.study.tune import CONDITIONS, TUNABLE
+    from rapm_cosim.study.tune_check import RESTARTS
 
     tu.add_argument("--controller", nargs="+", choices=list(TUNABLE), default=list(TUNABLE), metavar="NAME",
                     help=f"the controllers tuned, each under the same budget: some of {', '.join(TUNABLE)} (default: all)")
@@ -213,24 +214,24 @@ def add_study_commands(sub: Any, wrap: Callable[[Handler], Callable[[argparse.Na
     tu.add_argument("--stop", choices=list(STOP_TESTS), default=StopRule.test,
                     help="the stop rule's test: stall (the best J improved by less than --tol over --patience "
                          "generations) or spread (the population's J within --tol of their mean)")
-    tu.add_argument("--plants", type=int, default=2, help="training plants (x no noise / noise)")
+    tu.add_argument("--plants", type=int, default=TRAINING.plants, help="training plants (x no noise / noise)")
     tu.add_argument("--held-out", type=int, default=HELD_OUT.plants, help="held-out plants of the report")
-    tu.add_argument("--weights", type=float, nargs="+", default=[0.1, 1.0, 10.0], metavar="W_TV",
+    tu.add_argument("--weights", type=float, nargs="+", default=list(WEIGHTS), metavar="W_TV",
                     help="weights of TV(tau) in the objective, one tuning per weight and condition (a Pareto front); "
                          "each gives tuned-<controller>-h<H>ms-omega<OMEGA>-w_tv<W>.ssv")
-    tu.set_defaults(func=wrap(_tune), stop_time=3.14159)
+    tu.set_defaults(func=wrap(_tune), stop_time=STOP_TIME)
 
     tc = sub.add_parser("tune-check", **subcommand("tune-check"))
-    _common(tc, stop_help="[s] of every training run (default: 3.14159, as tune)")
+    _common(tc, stop_help=f"[s] of every training run (default: {STOP_TIME}, as tune)")
     for action in tu._actions:  # the tuner's own budget options, with its defaults
         if action.dest in ("controller", "condition", "popsize", "maxiter", "tol", "patience", "method", "stop",
                            "plants", "weights"):
             tc._add_action(action)
     tc.add_argument("--grid-points", type=int, default=None,
                     help="grid points per tuned parameter of the CTC family (default: 9 for 2 parameters, 6 for 3)")
-    tc.add_argument("--restarts", type=int, default=3, help="seeds per search of the other controllers")
+    tc.add_argument("--restarts", type=int, default=RESTARTS, help="seeds per search of the other controllers")
     tc.add_argument("--reuse", type=Path, nargs="+", default=[], metavar="DIR",
                     help="out folders of earlier tune or tune-check runs: the training runs they hold that this "
                          "check needs are read, not run again (only runs whose resume key, the run, the horizon "
                          "and the base's fingerprint, is the one this check computes)")
-    tc.set_defaults(func=wrap(_tune_check), stop_time=3.14159)
+    tc.set_defaults(func=wrap(_tune_check), stop_time=STOP_TIME)

@@ -31,6 +31,7 @@ from rapm_cosim.study.tables import (
     sweep_rows,
     verdicts,
 )
+from rapm_cosim.study.tune import HELD_OUT, STOP_TIME, TRAINING, WEIGHTS
 from rapm_cosim.study.tune_search import METHOD, POPSIZE, StopRule
 
 log = logging.getLogger(__name__)
@@ -336,8 +337,9 @@ def run_grid(out: Path, ex: Runner, plants: int = catalog.SWEEP_PLANTS, seed: in
 
 
 def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = POPSIZE,
-             maxiter: int = StopRule.maxiter, plants: int = 2, held_out: int = 10, stop_time: float | None = 3.14159,
-             weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
+             maxiter: int = StopRule.maxiter, plants: int = TRAINING.plants, held_out: int = HELD_OUT.plants,
+             stop_time: float | None = STOP_TIME,
+             weights: Sequence[float] = WEIGHTS, conditions: Sequence[Any] | None = None,
              tol: float = StopRule.tol, patience: int = StopRule.patience, method: str = METHOD,
              test: str = StopRule.test) -> StudyReport:
     """Tune each controller under the same budget at each condition (:func:`rapm_cosim.study.tune_run.run_tune`;
@@ -362,8 +364,8 @@ def run_tune(out: Path, ex: Runner, controllers: Sequence[str] | None = None, po
 
 
 def run_tune_check(out: Path, ex: Runner, controllers: Sequence[str] | None = None, popsize: int = POPSIZE,
-                   maxiter: int = StopRule.maxiter, plants: int = 2, stop_time: float | None = 3.14159,
-                   weights: Sequence[float] = (0.1, 1.0, 10.0), conditions: Sequence[Any] | None = None,
+                   maxiter: int = StopRule.maxiter, plants: int = TRAINING.plants, stop_time: float | None = STOP_TIME,
+                   weights: Sequence[float] = WEIGHTS, conditions: Sequence[Any] | None = None,
                    tol: float = StopRule.tol, patience: int = StopRule.patience, grid_points: int | None = None,
                    restarts: int | None = None, method: str = METHOD, test: str = StopRule.test,
                    reuse: Sequence[Path] = ()) -> StudyReport:

@@ -1,4 +1,4 @@
-"""Tuning the five controllers with differential evolution, identically for all: the problem.
+"""Tuning the five controllers, identically for all (one search, one budget): the problem.
 
 The objective (:class:`Objective`, the one definition; :data:`OBJECTIVE` is the default, and
 ``describe()`` is the sentence the ``tune`` report prints) of a candidate, over the training
@@ -38,6 +38,8 @@ TRAIN_NOISE_SEED = 2
 HELD_OUT_NOISE_SEED = 1
 #: the horizon of every training and held-out run [s] (half the rose)
 STOP_TIME = 3.14159
+#: the weights of TV(tau) of ``tune`` by default (a front of three points per controller)
+WEIGHTS = (0.1, 1.0, 10.0)
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from rapm_cosim.study.tune import (
     KNOBS,
     STOP_TIME,
     TUNABLE,
+    WEIGHTS,
     Condition,
     Objective,
     check_controllers,
@@ -53,8 +54,6 @@ log = logging.getLogger(__name__)
 
 #: the metrics record of every tune write-up (full precision: what the tests compare with)
 TUNE_JSON = "tune.json"
-#: the weights of TV(tau) of ``tune`` by default (a front of three points per controller)
-WEIGHTS = (0.1, 1.0, 10.0)
 
 
 def ssv_name(controller: str, condition: Condition, w_tv: float) -> str:

@@ -81,7 +81,7 @@ def map_ports(report: SwapReport, ref: Mapping[str, Port], renames: dict[str, st
     order = (list(connected) + [n for n in bound if n not in connected]
              + [n for n in ref if n not in connected and n not in bound])
     order = [n for n in order if n in ref]
-    chosen: dict[str, tuple[str, str]] = {an: (bn, "--rename") for an, bn in renames.items()}
+    chosen: dict[str, tuple[str, str]] = {an: (bn, "renamed by the user") for an, bn in renames.items()}
     taken = set(renames.values())
     for n in order:
         if n not in chosen and n in b.ports and n not in taken:
