@@ -47,6 +47,17 @@ def test_restarts_agree_within_five_percent_or_say_how_far_apart():
     assert far.status == "disagree (30.0% apart)"
 
 
+def test_the_restart_table_says_how_each_seed_stopped_and_how_far_the_tuners_own_answer_is_from_the_best():
+    own_best = tc.RestartCheck("rafsmsc", Condition(), 1.0, (1, 2, 3), (1.0, 1.3, 1.02), ("converged",) * 3)
+    beaten = tc.RestartCheck("rafsmsc", Condition(), 0.1, (1, 2, 3), (1.2, 1.0, 1.03), ("budget", "converged", "budget"))
+    assert own_best.own_excess == 0.0 and beaten.own_excess == pytest.approx(0.2)
+    text = "\n".join(tc.TuneCheck([], [own_best, beaten], 8).markdown())
+    assert "| 1, 2, 3 | 1, 1.3, 1.02 | converged, converged, converged | 0 (the best) | disagree (30.0% apart) |" in text
+    assert "| 1, 2, 3 | 1.2, 1, 1.03 | budget, converged, budget | 20.0% | disagree (20.0% apart) |" in text
+    assert "The seeds agree within 5% in 0 of 2 searches; the tuner's own answer is within 5% of the best seed's J " \
+           "in 1 of 2." in text
+
+
 def test_the_cost_counts_grid_points_and_restarted_searches():
     c = tc.cost(["ctc", "ctc-integral", "rafsmsc"], [Condition()], [0.1, 1.0], popsize=8, maxiter=15)
     assert c["grid_runs"] == (81 + 216) * 4 and c["restart_runs"] == 2 * 2 * 8 * 16 * 4

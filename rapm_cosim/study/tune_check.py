@@ -129,11 +129,22 @@ class RestartCheck:
     w_tv: float
     seeds: tuple[int, ...]
     objectives: tuple[float, ...]
+    #: how each seed's search ended ("converged" by the stop rule, or "budget"), in seed order
+    stops: tuple[str, ...] = ()
 
     @property
     def spread(self) -> float:
         js = [j for j in self.objectives if math.isfinite(j)]
         return max(js) / min(js) - 1.0 if js and min(js) > 0 else math.inf
+
+    @property
+    def own_excess(self) -> float:
+        """How far the first seed's J (the tuner's own search: the answer the tuning ships) lies
+        above the best seed's, as a fraction (0 when the tuner's own is the best)."""
+        js = [j for j in self.objectives if math.isfinite(j)]
+        if not js or not math.isfinite(self.objectives[0]) or min(js) <= 0:
+            return math.inf
+        return self.objectives[0] / min(js) - 1.0
 
     @property
     def status(self) -> str:
@@ -170,15 +181,27 @@ class TuneCheck:
             seeds = max(len(r.seeds) for r in self.restarts)
             lines += [""] if lines else []
             lines += [f"Restarts (the others: {seeds} seeds per search, each seed's answer pooled over its own "
-                      f"searches of the weights as the tuner's; best J within {AGREE:.0%}):", "",
-                      "| controller | condition | w_tv | seeds | best J | verdict |", "|---|---|---|---|---|---|"]
+                      f"searches of the weights as the tuner's; best J within {AGREE:.0%}; the first seed is the "
+                      "tuner's own, whose answer the tuning ships):", "",
+                      "| controller | condition | w_tv | seeds | best J | stopped by | the tuner's J above the best "
+                      "| verdict |", "|---|---|---|---|---|---|---|---|"]
         for r in self.restarts:
             lines.append(f"| {r.controller} | {r.condition.describe()} | {r.w_tv:g} | "
                          f"{', '.join(str(s) for s in r.seeds)} | {', '.join(f'{j:.4g}' for j in r.objectives)} | "
-                         f"{r.status} |")
+                         f"{', '.join(r.stops) or '-'} | {_percent(r.own_excess)} | {r.status} |")
+        if self.restarts:
+            n = len(self.restarts)
+            agree = sum(r.spread <= AGREE for r in self.restarts)
+            own = sum(r.own_excess <= AGREE for r in self.restarts)
+            lines += ["", f"The seeds agree within {AGREE:.0%} in {agree} of {n} searches; the tuner's own answer is "
+                          f"within {AGREE:.0%} of the best seed's J in {own} of {n}."]
         read = f", {self.reused} of them read from earlier folders, not run again" if self.reused else ""
         lines += ["", f"Training runs of the check: {self.runs}{read}."]
         return lines
+
+
+def _percent(x: float) -> str:
+    return "-" if not math.isfinite(x) else "0 (the best)" if x == 0 else f"{x:.1%}"
 
 
 def cost(controllers: Sequence[str], conditions: Sequence[Condition], weights: Sequence[float], *, popsize: int,
@@ -286,7 +309,8 @@ def check_tuning(controllers: Sequence[str], conditions: Sequence[Condition], we
                 mine = [(t, r) for t, r in zip(tasks, results)
                         if t.controller == c and t.condition == cond and t.obj.w_tv == w]
                 restarts_out.append(RestartCheck(c, cond, w, tuple(int(t.seed or 0) for t, _ in mine),
-                                                 tuple(r.objective for _, r in mine)))
+                                                 tuple(r.objective for _, r in mine),
+                                                 tuple(r.status for _, r in mine)))
     # the runs of the candidates the checks asked for (a reused folder may hold others)
     runs = sum(len(runner.records[k]) for k in runner.used)
     reused = sum(len(runner.records[k]) for k in runner.used & read)
