@@ -94,3 +94,43 @@ def test_an_answer_found_by_another_weights_search_is_named_and_is_no_worse_than
         assert row + note + " |" in md, row
     for r in taken:
         assert r["found_by"] != r["w_tv"] and r["objective"] < r["history"][-1][1]
+
+
+def test_the_shipped_check_is_of_the_shipped_tuning_and_its_restart_rows_add_up(doc: dict) -> None:
+    """docs/studies/tune_check.md checks the tuning tune.json records: each restart row's first seed
+    is the training seed and its J the J tune.json gives that search; every search of a
+    restarted controller has a row; the verdict, the tuner's excess over the best seed and the
+    counts under the table follow from the row's J (5 %)."""
+    from rapm_cosim.study.tune import KNOBS, TRAINING
+    from rapm_cosim.study.tune_check import AGREE, GRID_MAX_KNOBS
+
+    md = (DOCS / "tune_check.md").read_text()
+    tags = {c["describe"]: c["tag"] for c in doc["conditions"]}
+    js = {(r["controller"], r["condition"], r["w_tv"]): r["objective"] for r in doc["results"]}
+    restarted = {k for k in js if len(KNOBS[k[0]]) > GRID_MAX_KNOBS}
+    rows = [line.strip("|").split(" | ") for line in md.splitlines()
+            if line.startswith("| ") and line.count(" | ") == 7 and not line.startswith("| controller")]
+    assert rows, "tune_check.md has no restart table"
+    seen = set()
+    for controller, condition, w_tv, seeds, objectives, stops, excess, verdict in (
+            [c.strip() for c in row] for row in rows):
+        key = (controller, tags[condition], float(w_tv))
+        seen.add(key)
+        j = [float(x) for x in objectives.split(", ")]
+        assert int(seeds.split(", ")[0]) == TRAINING.seed and len(j) == len(seeds.split(", ")) >= 3
+        assert j[0] == pytest.approx(js[key], rel=5e-4), key
+        assert all(s in ("converged", "budget", "infeasible") for s in stops.split(", ")), key
+        spread = max(j) / min(j) - 1  # of J rounded to 4 digits: 1e-3 either side of the 5 %
+        if verdict == "agree":
+            assert spread <= AGREE + 1e-3, key
+        else:
+            assert verdict.startswith("disagree (") and spread >= AGREE - 1e-3, key
+        if excess == "0 (the best)":
+            assert j[0] == min(j), key
+        else:  # J printed to 4 digits: the excess to 0.1 % either side
+            assert j[0] / min(j) - 1 == pytest.approx(float(excess.rstrip("%")) / 100, abs=1e-3), key
+    assert seen == restarted
+    agree = sum(r[-1].strip() == "agree" for r in rows)
+    own = sum(r[-2].strip() == "0 (the best)" or float(r[-2].strip().rstrip("%")) <= 100 * AGREE for r in rows)
+    assert (f"The seeds agree within 5% in {agree} of {len(rows)} searches; the tuner's own answer is within 5% "
+            f"of the best seed's J in {own} of {len(rows)}.") in md
