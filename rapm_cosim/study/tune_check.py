@@ -129,26 +129,37 @@ class RestartCheck:
     w_tv: float
     seeds: tuple[int, ...]
     objectives: tuple[float, ...]
-    #: how each seed's search ended ("converged" by the stop rule, or "budget"), in seed order
+    #: how each seed's search ended (its status: "converged" by the stop rule, "budget" or
+    #: "infeasible"), in seed order
     stops: tuple[str, ...] = ()
 
     @property
-    def spread(self) -> float:
+    def best(self) -> float:
+        """The lowest finite J of the seeds (nan when none is finite and positive)."""
         js = [j for j in self.objectives if math.isfinite(j)]
-        return max(js) / min(js) - 1.0 if js and min(js) > 0 else math.inf
+        return min(js) if js and min(js) > 0 else math.nan
+
+    @property
+    def spread(self) -> float:
+        """max / min - 1 of the seeds' finite J (inf when there is no best)."""
+        js = [j for j in self.objectives if math.isfinite(j)]
+        return max(js) / self.best - 1.0 if math.isfinite(self.best) else math.inf
 
     @property
     def own_excess(self) -> float:
         """How far the first seed's J (the tuner's own search: the answer the tuning ships) lies
-        above the best seed's, as a fraction (0 when the tuner's own is the best)."""
-        js = [j for j in self.objectives if math.isfinite(j)]
-        if not js or not math.isfinite(self.objectives[0]) or min(js) <= 0:
-            return math.inf
-        return self.objectives[0] / min(js) - 1.0
+        above the best seed's, as a fraction (0 when the tuner's own is the best; inf when
+        either is not finite)."""
+        own = self.objectives[0] / self.best - 1.0
+        return own if math.isfinite(own) else math.inf
+
+    @property
+    def agrees(self) -> bool:
+        return self.spread <= AGREE
 
     @property
     def status(self) -> str:
-        return "agree" if self.spread <= AGREE else f"disagree ({self.spread:.1%} apart)"
+        return "agree" if self.agrees else f"disagree ({self.spread:.1%} apart)"
 
 
 @dataclass
@@ -178,23 +189,19 @@ class TuneCheck:
                 lines.append(f"| {g.controller} | {g.condition.describe()} | {len(g.grid)} | {lv:.3g} | "
                              f"{t * 1e3:.4g} | {gr * 1e3:.4g} | {'yes' if ok else 'not converged'} |")
         if self.restarts:
-            seeds = max(len(r.seeds) for r in self.restarts)
+            seeds, n = max(len(r.seeds) for r in self.restarts), len(self.restarts)
             lines += [""] if lines else []
             lines += [f"Restarts (the others: {seeds} seeds per search, each seed's answer pooled over its own "
                       f"searches of the weights as the tuner's; best J within {AGREE:.0%}; the first seed is the "
                       "tuner's own, whose answer the tuning ships):", "",
                       "| controller | condition | w_tv | seeds | best J | stopped by | the tuner's J above the best "
                       "| verdict |", "|---|---|---|---|---|---|---|---|"]
-        for r in self.restarts:
-            lines.append(f"| {r.controller} | {r.condition.describe()} | {r.w_tv:g} | "
-                         f"{', '.join(str(s) for s in r.seeds)} | {', '.join(f'{j:.4g}' for j in r.objectives)} | "
-                         f"{', '.join(r.stops) or '-'} | {_percent(r.own_excess)} | {r.status} |")
-        if self.restarts:
-            n = len(self.restarts)
-            agree = sum(r.spread <= AGREE for r in self.restarts)
-            own = sum(r.own_excess <= AGREE for r in self.restarts)
-            lines += ["", f"The seeds agree within {AGREE:.0%} in {agree} of {n} searches; the tuner's own answer is "
-                          f"within {AGREE:.0%} of the best seed's J in {own} of {n}."]
+            lines += [f"| {r.controller} | {r.condition.describe()} | {r.w_tv:g} | "
+                      f"{', '.join(str(s) for s in r.seeds)} | {', '.join(f'{j:.4g}' for j in r.objectives)} | "
+                      f"{', '.join(r.stops) or '-'} | {_percent(r.own_excess)} | {r.status} |" for r in self.restarts]
+            lines += ["", f"The seeds agree within {AGREE:.0%} in {sum(r.agrees for r in self.restarts)} of {n} "
+                          f"searches; the tuner's own answer is within {AGREE:.0%} of the best seed's J in "
+                          f"{sum(r.own_excess <= AGREE for r in self.restarts)} of {n}."]
         read = f", {self.reused} of them read from earlier folders, not run again" if self.reused else ""
         lines += ["", f"Training runs of the check: {self.runs}{read}."]
         return lines

@@ -47,7 +47,7 @@ from rapm_cosim.study.tune_search import (
     tune_all,
 )
 
-__all__ = ["TUNE_JSON", "WEIGHTS", "answers", "check_conditions", "check_weights", "held_out_specs", "initial_velocity", "label", "rejudge", "reproduce_command", "run_tune", "ssv_name"]
+__all__ = ["TUNE_JSON", "answers", "check_conditions", "check_weights", "held_out_specs", "initial_velocity", "label", "rejudge", "reproduce_command", "run_tune", "ssv_name"]
 
 
 log = logging.getLogger(__name__)
